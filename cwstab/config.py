@@ -1,0 +1,272 @@
+"""Settings: frozen dataclasses with documented defaults, loadable from a TOML file.
+
+Precedence is CLI option > config file > the defaults here. A config file has one table per
+settings class (``[wing]``, ``[noise]``, ``[observer]``, ``[mpc]``, ``[pid]``, ``[wind]``,
+``[sim]``) plus ``[scenarios.NAME]`` tables that add or replace scenarios; an unknown table or
+key is an error that names it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import tomllib
+import types
+import typing
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any, TypeVar
+
+from cwstab.errors import ConfigError
+from cwstab.units import KMH_MS, lb_torque
+from cwstab.validate import check_choice, check_int, check_scalar
+
+
+@dataclass(frozen=True)
+class WingSettings:
+    """The wing and its actuators."""
+
+    span_m: float = 11.0
+    """Wing span d, m; the wingtip displacement is θ·d/2 and weights hang at d/2."""
+    tau_max_Nm: float = 800.0
+    """Motor torque limit ±τmax, N·m (the paper gives none; its motors held ≈ 600 N·m)."""
+
+    def __post_init__(self) -> None:
+        check_scalar("wing.span_m", self.span_m, low=0.0, low_open=True)
+        check_scalar("wing.tau_max_Nm", self.tau_max_Nm, low=0.0, low_open=True)
+
+    @property
+    def arm_m(self) -> float:
+        """Moment arm of a wingtip weight, m (d/2)."""
+        return self.span_m / 2.0
+
+
+@dataclass(frozen=True)
+class NoiseSettings:
+    """IMU measurement noise on θ."""
+
+    imu_sigma_deg: float = 0.1
+    """Standard deviation of white noise on the measured roll angle, degrees."""
+    seed: int = 0
+    """Seed of the noise generator (runs are reproducible)."""
+
+    def __post_init__(self) -> None:
+        check_scalar("noise.imu_sigma_deg", self.imu_sigma_deg, low=0.0)
+        check_int("noise.seed", self.seed, low=0)
+
+
+@dataclass(frozen=True)
+class ObserverSettings:
+    """The wind-torque observer on x_a = (θ, θ', τw)."""
+
+    method: str = "kalman"
+    """``"place"`` (pole placement) or ``"kalman"`` (steady-state Kalman gain from the DARE)."""
+    poles: tuple[complex, ...] = (0.65, 0.7, 0.75)
+    """Observer error eigenvalues for ``method = "place"`` (inside the unit disc)."""
+    Q: tuple[float, ...] = (1e-4, 0.15, 3e8)
+    """Kalman process-noise covariance diagonal, units (rad², (rad/s)², (N·m)²)."""
+    R: float = 0.01
+    """Kalman measurement-noise variance, rad²."""
+    wind_filter_tau_s: float = 0.3
+    """Time constant of the first-order low-pass on the estimated wind torque, s (0 = off)."""
+
+    def __post_init__(self) -> None:
+        check_choice("observer.method", self.method, ("place", "kalman"))
+        check_scalar("observer.wind_filter_tau_s", self.wind_filter_tau_s, low=0.0)
+
+
+@dataclass(frozen=True)
+class MPCSettings:
+    """Model predictive controller (cost on the wind-cancelled nominal model)."""
+
+    Ts: float = 0.1
+    """Controller sample time, s."""
+    Np: int = 30
+    """Prediction horizon, samples past the delay."""
+    q_theta: float = 1.0
+    """Output weight on θ, per (1 mrad)², on each predicted sample."""
+    r_torque: float = 0.05
+    """Input weight on u, per (100 N·m)²."""
+    terminal_weight: float = 20.0
+    """Multiplier of the output weight on the last predicted sample."""
+    theta_max_rad: float = 0.05
+    """Soft output bound |θ| <= theta_max on the predicted roll (constrained MPC), rad."""
+    slack_penalty: float = 1e4
+    """Exact (L1) penalty on output-bound violation, per unit of theta_max."""
+    qp_backend: str = "cvxpy"
+    """Constrained MPC QP path: ``"cvxpy"`` (reference, OSQP through cvxpy) or ``"daqp"``."""
+
+    def __post_init__(self) -> None:
+        check_scalar("mpc.Ts", self.Ts, low=0.0, low_open=True)
+        check_int("mpc.Np", self.Np, low=1, high=2000)
+        check_scalar("mpc.q_theta", self.q_theta, low=0.0)
+        check_scalar("mpc.r_torque", self.r_torque, low=0.0, low_open=True)
+        check_scalar("mpc.terminal_weight", self.terminal_weight, low=0.0)
+        check_scalar("mpc.theta_max_rad", self.theta_max_rad, low=0.0, low_open=True)
+        check_scalar("mpc.slack_penalty", self.slack_penalty, low=0.0, low_open=True)
+        check_choice("mpc.qp_backend", self.qp_backend, ("cvxpy", "daqp"))
+
+
+@dataclass(frozen=True)
+class PIDSettings:
+    """The paper's baseline PID on the filtered roll angle."""
+
+    Ts: float = 0.1
+    """Sample time, s (10 Hz)."""
+    Kp: float = 3200.0
+    """Proportional gain, N·m/rad."""
+    Ki: float = 1200.0
+    """Integral gain, N·m/(rad·s)."""
+    Kd: float = 700.0
+    """Derivative gain, N·m·s/rad."""
+    filter_tau_s: float = 0.2
+    """Time constant of the first-order low-pass on the measured angle, s (0 = off)."""
+
+    def __post_init__(self) -> None:
+        check_scalar("pid.Ts", self.Ts, low=0.0, low_open=True)
+        for name in ("Kp", "Ki", "Kd"):
+            check_scalar(f"pid.{name}", getattr(self, name), low=0.0)
+        check_scalar("pid.filter_tau_s", self.filter_tau_s, low=0.0)
+
+
+@dataclass(frozen=True)
+class WindSettings:
+    """Wind-torque model τw = c·v·|v| (the paper's CFD model is not published)."""
+
+    ref_speed_kmh: float = 8.0
+    """Reference crosswind speed, km/h."""
+    ref_weight_lb: float = 15.0
+    """Wingtip weight, lb, whose torque equals the reference wind's (the paper: 15 lb ≈ 8 km/h)."""
+
+    def __post_init__(self) -> None:
+        check_scalar("wind.ref_speed_kmh", self.ref_speed_kmh, low=0.0, low_open=True)
+        check_scalar("wind.ref_weight_lb", self.ref_weight_lb, low=0.0, low_open=True)
+
+    def coefficient(self, arm_m: float) -> float:
+        """c in τw = c·v|v|, N·m/(m/s)²."""
+        v = self.ref_speed_kmh * KMH_MS
+        return lb_torque(self.ref_weight_lb, arm_m) / (v * v)
+
+
+@dataclass(frozen=True)
+class SimSettings:
+    """Closed-loop simulation."""
+
+    substeps: int = 20
+    """Integration sub-steps per controller sample (exact ZOH within each, disturbance sampled at midpoints)."""
+    plant: str = "simple"
+    """``"simple"`` (the roll model with delay and saturation) or ``"motors"`` (the paper's eq. 2–5)."""
+
+    def __post_init__(self) -> None:
+        check_int("sim.substeps", self.substeps, low=1, high=10000)
+        check_choice("sim.plant", self.plant, ("simple", "motors"))
+
+
+@dataclass(frozen=True)
+class Settings:
+    """All settings of one cwstab run."""
+
+    wing: WingSettings = field(default_factory=WingSettings)
+    noise: NoiseSettings = field(default_factory=NoiseSettings)
+    observer: ObserverSettings = field(default_factory=ObserverSettings)
+    mpc: MPCSettings = field(default_factory=MPCSettings)
+    pid: PIDSettings = field(default_factory=PIDSettings)
+    wind: WindSettings = field(default_factory=WindSettings)
+    sim: SimSettings = field(default_factory=SimSettings)
+    scenarios: dict[str, dict[str, Any]] = field(default_factory=dict)
+    """Extra or replaced scenarios, ``name -> description table`` (see cwstab.simulate.scenarios)."""
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-data form (JSON/TOML-serialisable; complex poles as [re, im])."""
+        return _jsonable(dataclasses.asdict(self))
+
+    def digest(self) -> str:
+        """Short SHA-256 of the settings' canonical JSON (identifies a design's settings)."""
+        blob = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+_SECTIONS = {f.name: f for f in fields(Settings) if f.name != "scenarios"}
+T = TypeVar("T")
+
+
+def _jsonable(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {k: _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, complex):
+        return obj.real if obj.imag == 0 else [obj.real, obj.imag]
+    return obj
+
+
+def _coerce(name: str, value: Any, hint: Any) -> Any:
+    """Convert a TOML value to the field's declared type, or raise ConfigError naming it."""
+    origin = typing.get_origin(hint)
+    if hint is float:
+        return check_scalar(name, value)
+    if hint is int:
+        return check_int(name, value)
+    if hint is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{name}: expected a string, got {value!r}")
+        return value
+    if origin is tuple:
+        (inner, _ellipsis) = typing.get_args(hint)
+        if not isinstance(value, list):
+            raise ConfigError(f"{name}: expected a list, got {value!r}")
+        return tuple(_coerce(f"{name}[{i}]", v, inner) for i, v in enumerate(value))
+    if hint is complex:
+        if isinstance(value, list) and len(value) == 2:
+            return complex(check_scalar(f"{name}.re", value[0]), check_scalar(f"{name}.im", value[1]))
+        return complex(check_scalar(name, value))
+    if isinstance(hint, types.UnionType):  # pragma: no cover - no such field yet
+        raise ConfigError(f"{name}: unsupported type")
+    raise ConfigError(f"{name}: unsupported setting type {hint!r}")  # pragma: no cover
+
+
+def section_from_mapping(cls: type[T], data: dict[str, Any], prefix: str) -> T:
+    """Build settings dataclass ``cls`` from a mapping, rejecting unknown keys by name."""
+    hints = typing.get_type_hints(cls)
+    known = {f.name for f in fields(cls)}  # type: ignore[arg-type]
+    for key in data:
+        if key not in known:
+            raise ConfigError(f"{prefix}.{key}: unknown setting (expected one of {', '.join(sorted(known))})")
+    kwargs = {k: _coerce(f"{prefix}.{k}", v, hints[k]) for k, v in data.items()}
+    return cls(**kwargs)
+
+
+def settings_from_mapping(doc: dict[str, Any]) -> Settings:
+    """Build :class:`Settings` from a parsed TOML document."""
+    parts: dict[str, Any] = {}
+    for key, value in doc.items():
+        if key == "scenarios":
+            if not isinstance(value, dict) or not all(isinstance(v, dict) for v in value.values()):
+                raise ConfigError("scenarios: expected [scenarios.NAME] tables")
+            parts["scenarios"] = dict(value)
+            continue
+        if key not in _SECTIONS:
+            raise ConfigError(f"[{key}]: unknown section (expected {', '.join(sorted([*_SECTIONS, 'scenarios']))})")
+        if not isinstance(value, dict):
+            raise ConfigError(f"{key}: expected a [{key}] table")
+        cls = typing.get_type_hints(Settings)[key]
+        parts[key] = section_from_mapping(cls, value, key)
+    return Settings(**parts)
+
+
+def load_settings(path: Path | str | None) -> Settings:
+    """Load settings from a TOML file (``None`` gives the defaults); errors name the file and key."""
+    if path is None:
+        return Settings()
+    path = Path(path)
+    try:
+        doc = tomllib.loads(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read config file ({exc.strerror or exc})") from None
+    except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise ConfigError(f"{path}: not a valid TOML file ({exc})") from None
+    try:
+        return settings_from_mapping(doc)
+    except ConfigError as exc:
+        raise ConfigError(f"{path}: {exc}") from None

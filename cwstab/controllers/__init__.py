@@ -1,0 +1,1 @@
+"""Controllers behind one interface: ``reset()`` and ``step(y) -> τ``."""

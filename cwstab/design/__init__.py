@@ -1,0 +1,1 @@
+"""Offline design: observer gains, MPC prediction and gains, PID settings."""

@@ -1,0 +1,1 @@
+"""Exports for the microcontroller: C header of gains, C controller, design JSON."""

@@ -1,0 +1,1 @@
+"""Closed-loop simulation: plants, wind scenarios, the simulation loop."""
