@@ -5,8 +5,10 @@ PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+# Extra prerequisites of the test run (e.g. third-party C sources), appended by mk/*.mk.
+TEST_PREREQS :=
 
-.PHONY: all venv test lint typecheck pytest report bench clean
+.PHONY: all venv test lint typecheck pytest bench clean
 
 all: report
 
@@ -18,6 +20,9 @@ $(STAMP): pyproject.toml
 
 venv: $(STAMP)
 
+# Feature makefiles: the report pipeline, the firmware/C export, ...
+include $(sort $(wildcard mk/*.mk))
+
 lint: $(STAMP)
 	$(BIN)/ruff check cwstab tests bench
 	$(BIN)/ruff format --check cwstab tests bench
@@ -25,16 +30,13 @@ lint: $(STAMP)
 typecheck: $(STAMP)
 	$(BIN)/mypy
 
-pytest: $(STAMP)
+pytest: $(STAMP) $(TEST_PREREQS)
 	$(BIN)/pytest -q
 
 test: lint typecheck pytest
 
-report: $(STAMP)
-	$(BIN)/cwstab compare --out reports
-
-bench: $(STAMP)
+bench: $(STAMP) $(TEST_PREREQS)
 	$(BIN)/python bench/run_all.py
 
 clean:
-	rm -rf build reports/* $(VENV)
+	rm -rf build reports/*.md reports/*.png reports/*.csv reports/*.pdf $(VENV)
