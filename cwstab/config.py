@@ -2,7 +2,7 @@
 
 Precedence is CLI option > config file > the defaults here. A config file has one table per
 settings class (``[wing]``, ``[noise]``, ``[observer]``, ``[mpc]``, ``[pid]``, ``[wind]``,
-``[sim]``) plus ``[scenarios.NAME]`` tables that add or replace scenarios; an unknown table or
+``[sim]``, ``[motors]``) plus ``[scenarios.NAME]`` tables that add or replace scenarios; an unknown table or
 key is an error that names it.
 """
 
@@ -60,7 +60,7 @@ class NoiseSettings:
 class ObserverSettings:
     """The wind-torque observer on x_a = (θ, θ', τw)."""
 
-    method: str = "kalman"
+    method: str = "place"
     """``"place"`` (pole placement) or ``"kalman"`` (steady-state Kalman gain from the DARE)."""
     poles: tuple[complex, ...] = (0.65, 0.7, 0.75)
     """Observer error eigenvalues for ``method = "place"`` (inside the unit disc)."""
@@ -86,7 +86,7 @@ class MPCSettings:
     """Prediction horizon, samples past the delay."""
     q_theta: float = 1.0
     """Output weight on θ, per (1 mrad)², on each predicted sample."""
-    r_torque: float = 0.05
+    r_torque: float = 0.1
     """Input weight on u, per (100 N·m)²."""
     terminal_weight: float = 20.0
     """Multiplier of the output weight on the last predicted sample."""
@@ -95,7 +95,9 @@ class MPCSettings:
     slack_penalty: float = 1e4
     """Exact (L1) penalty on output-bound violation, per unit of theta_max."""
     qp_backend: str = "cvxpy"
-    """Constrained MPC QP path: ``"cvxpy"`` (reference, OSQP through cvxpy) or ``"daqp"``."""
+    """Constrained MPC QP path: ``"cvxpy"`` (the reference) or ``"daqp"`` (the fast direct path)."""
+    cvxpy_solver: str = "CLARABEL"
+    """Solver behind the cvxpy path: ``"CLARABEL"`` (accurate, default) or ``"OSQP"`` (warm-started)."""
 
     def __post_init__(self) -> None:
         check_scalar("mpc.Ts", self.Ts, low=0.0, low_open=True)
@@ -106,6 +108,7 @@ class MPCSettings:
         check_scalar("mpc.theta_max_rad", self.theta_max_rad, low=0.0, low_open=True)
         check_scalar("mpc.slack_penalty", self.slack_penalty, low=0.0, low_open=True)
         check_choice("mpc.qp_backend", self.qp_backend, ("cvxpy", "daqp"))
+        check_choice("mpc.cvxpy_solver", self.cvxpy_solver, ("CLARABEL", "OSQP"))
 
 
 @dataclass(frozen=True)
@@ -164,6 +167,43 @@ class SimSettings:
 
 
 @dataclass(frozen=True)
+class MotorSettings:
+    """The two wingtip motors of the full plant (``sim.plant = "motors"``; the paper's eq. 2–5).
+
+    Identical motors, each ``J_m ω' = K_m I − b ω − b̃ ω²``, ``L I' = V − R I − K_m ω``,
+    thrust ``K̃ ω²``, voltage ``V(t) = u(t − Tc)`` clipped to [0, v_max]. The defaults give a
+    motor lag of ≈ 0.15–0.18 s and a maximum torque of ≈ 836 N·m (≈ 1.05 τmax) on the 11 m wing;
+    see docs/simulation.md.
+    """
+
+    thrust_coeff: float = 4.0e-4
+    """K̃, thrust per speed², N/(rad/s)²."""
+    inertia_kgm2: float = 0.012
+    """J_m, rotor + propeller inertia, kg·m²."""
+    torque_constant: float = 0.08
+    """K_m, torque constant = back-emf constant, N·m/A (= V·s/rad)."""
+    viscous_friction: float = 2.0e-4
+    """b, viscous friction, N·m·s/rad."""
+    drag_coeff: float = 1.2e-5
+    """b̃, propeller drag torque per speed², N·m/(rad/s)²."""
+    resistance_ohm: float = 0.1
+    """R, armature resistance, Ω."""
+    inductance_H: float = 2.0e-4
+    """L, armature inductance, H."""
+    v_max: float = 56.0
+    """Motor-controller voltage limit, V (commands are clipped to [0, v_max])."""
+    idle_speed_rad_s: float = 100.0
+    """Idle speed both motors are held at, rad/s (one-directional motors)."""
+    comm_delay_s: float = 0.85
+    """Tc, communication delay of the voltage commands, s (Tc + motor lag ≈ the model's Td = 1 s)."""
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            low_open = f.name not in ("viscous_friction", "drag_coeff", "comm_delay_s")
+            check_scalar(f"motors.{f.name}", getattr(self, f.name), low=0.0, low_open=low_open)
+
+
+@dataclass(frozen=True)
 class Settings:
     """All settings of one cwstab run."""
 
@@ -174,12 +214,14 @@ class Settings:
     pid: PIDSettings = field(default_factory=PIDSettings)
     wind: WindSettings = field(default_factory=WindSettings)
     sim: SimSettings = field(default_factory=SimSettings)
+    motors: MotorSettings = field(default_factory=MotorSettings)
     scenarios: dict[str, dict[str, Any]] = field(default_factory=dict)
     """Extra or replaced scenarios, ``name -> description table`` (see cwstab.simulate.scenarios)."""
 
     def to_dict(self) -> dict[str, Any]:
         """Plain-data form (JSON/TOML-serialisable; complex poles as [re, im])."""
-        return _jsonable(dataclasses.asdict(self))
+        out: dict[str, Any] = _jsonable(dataclasses.asdict(self))
+        return out
 
     def digest(self) -> str:
         """Short SHA-256 of the settings' canonical JSON (identifies a design's settings)."""
@@ -247,7 +289,9 @@ def settings_from_mapping(doc: dict[str, Any]) -> Settings:
             parts["scenarios"] = dict(value)
             continue
         if key not in _SECTIONS:
-            raise ConfigError(f"[{key}]: unknown section (expected {', '.join(sorted([*_SECTIONS, 'scenarios']))})")
+            raise ConfigError(
+                f"[{key}]: unknown section (expected {', '.join(sorted([*_SECTIONS, 'scenarios']))})"
+            )
         if not isinstance(value, dict):
             raise ConfigError(f"{key}: expected a [{key}] table")
         cls = typing.get_type_hints(Settings)[key]

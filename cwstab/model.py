@@ -68,7 +68,9 @@ class RollModel:
     def delay(self) -> float:
         """The input delay in s; raises :class:`ModelError` when it is unknown."""
         if self.Td is None:
-            raise ModelError("Td: the model has no input delay (it was not identifiable); give one with --delay")
+            raise ModelError(
+                "Td: the model has no input delay (it was not identifiable); give one with --delay"
+            )
         return self.Td
 
     def with_delay(self, Td: float) -> RollModel:
@@ -101,7 +103,7 @@ class RollModel:
         """Exact zero-order-hold discretisation at ``Ts`` seconds, fractional delay included."""
         Ts = check_scalar("Ts", Ts, low=0.0, low_open=True, error=ModelError)
         Td = self.delay
-        kd = int(math.floor(Td / Ts + 1e-9))
+        kd = math.floor(Td / Ts + 1e-9)
         frac = Td - kd * Ts
         if frac < 1e-9 * Ts:
             frac = 0.0
@@ -113,7 +115,14 @@ class RollModel:
             A_late, B0 = zoh(A, Bc, Ts - frac)
             B1 = A_late @ zoh(A, Bc, frac)[1]
         return DiscreteRollModel(
-            model=self, Ts=Ts, kd=kd, frac=frac, A=Ad, B0=B0, B1=B1, Bw=gamma_full,
+            model=self,
+            Ts=Ts,
+            kd=kd,
+            frac=frac,
+            A=Ad,
+            B0=B0,
+            B1=B1,
+            Bw=gamma_full,
             C=np.array([[1.0, 0.0]]),
         )
 

@@ -61,14 +61,20 @@ def check_scalar(
 
 
 def check_int(
-    name: str, value: Any, *, low: int | None = None, high: int | None = None,
+    name: str,
+    value: Any,
+    *,
+    low: int | None = None,
+    high: int | None = None,
     error: type[CwstabError] = ConfigError,
 ) -> int:
     """Return ``value`` as an int within ``[low, high]`` (see :func:`check_scalar`)."""
     return int(check_scalar(name, value, low=low, high=high, integer=True, error=error))
 
 
-def check_choice(name: str, value: Any, choices: Sequence[str], *, error: type[CwstabError] = ConfigError) -> str:
+def check_choice(
+    name: str, value: Any, choices: Sequence[str], *, error: type[CwstabError] = ConfigError
+) -> str:
     """Return ``value`` if it is one of ``choices``, else raise naming the allowed values."""
     if not isinstance(value, str) or value not in choices:
         raise error(f"{name}: expected one of {', '.join(map(repr, choices))}, got {value!r}")
@@ -109,4 +115,6 @@ def check_psd(name: str, value: Any, n: int, *, error: type[CwstabError] = Confi
 
 
 def _fmt_shape(shape: tuple[int | None, ...]) -> str:
-    return "(" + ", ".join("n" if s is None else str(s) for s in shape) + ("," if len(shape) == 1 else "") + ")"
+    return (
+        "(" + ", ".join("n" if s is None else str(s) for s in shape) + ("," if len(shape) == 1 else "") + ")"
+    )

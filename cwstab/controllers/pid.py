@@ -1,0 +1,57 @@
+"""The paper's baseline PID on the filtered roll angle (Section 5)."""
+
+from __future__ import annotations
+
+from collections import deque
+
+import numpy as np
+
+from cwstab.config import PIDSettings
+from cwstab.controllers.base import ControllerBase
+
+
+class PID(ControllerBase):
+    """``CO(k) = Kp e + Ki I + Kd Δe`` with ``e = −θf``.
+
+    θf is the measured angle through a first-order low-pass (time constant ``filter_tau_s``,
+    backward-Euler); ``I(k) = I(k−1) + Ts e(k)`` with ``Ki·I`` clamped to ±τmax (anti-windup);
+    ``Δe`` is the mean of the last three Euler differences ``(e(k) − e(k−1))/Ts``. The output
+    is saturated to ±τmax.
+
+    Parameters
+    ----------
+    settings : PIDSettings
+        Gains (N·m/rad, N·m/(rad·s), N·m·s/rad), sample time and filter.
+    tau_max : float
+        Actuation limit, N·m.
+    """
+
+    name = "pid"
+
+    def __init__(self, settings: PIDSettings, tau_max: float) -> None:
+        self.settings = settings
+        self.Ts = settings.Ts
+        self.tau_max = float(tau_max)
+        tf = settings.filter_tau_s
+        self._alpha = self.Ts / (tf + self.Ts) if tf > 0 else 1.0
+        self._i_max = self.tau_max / settings.Ki if settings.Ki > 0 else np.inf
+        self.reset()
+
+    def reset(self) -> None:
+        """Zero filter, integral and derivative history."""
+        self._theta_f: float | None = None
+        self._integral = 0.0
+        self._e_prev: float | None = None
+        self._de: deque[float] = deque(maxlen=3)
+
+    def step(self, y: float) -> float:
+        """Measured θ (rad) → saturated torque command (N·m)."""
+        s = self.settings
+        self._theta_f = y if self._theta_f is None else self._theta_f + self._alpha * (y - self._theta_f)
+        e = -self._theta_f
+        self._integral = min(max(self._integral + self.Ts * e, -self._i_max), self._i_max)
+        self._de.append(0.0 if self._e_prev is None else (e - self._e_prev) / self.Ts)
+        self._e_prev = e
+        d_avg = sum(self._de) / len(self._de)
+        co = s.Kp * e + s.Ki * self._integral + s.Kd * d_avg
+        return min(max(co, -self.tau_max), self.tau_max)
