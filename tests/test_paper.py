@@ -1,0 +1,56 @@
+"""The paper's headline results, reproduced on the nominal wing (15 lb step, default IMU noise).
+
+Each test prints the measured numbers (``pytest -s`` shows them); the limits are the paper's
+claims as stated in issue 2: constrained MPC settles in at most 20 % of the PID's time and in
+under 8 s, the PID takes over 30 s, the filtered wind estimate is within 5 % three seconds after
+the step, and the unconstrained MPC settles close to the constrained one.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from cwstab.compare import CompareResult, run_compare
+from cwstab.config import Settings
+from cwstab.model import RollModel
+from cwstab.units import lb_torque
+
+
+@pytest.fixture(scope="module")
+def step15() -> CompareResult:
+    return run_compare(RollModel.nominal(), Settings(), scenarios=["step_15lb"])
+
+
+def _settle(res: CompareResult, ctrl: str) -> float:
+    return res.metrics[("step_15lb", ctrl)].settling_time_s
+
+
+def test_constrained_mpc_settles_ten_times_faster_than_pid(step15: CompareResult) -> None:
+    pid, con = _settle(step15, "pid"), _settle(step15, "mpc_constrained")
+    print(f"\nstep_15lb settling: PID {pid:.1f} s, constrained MPC {con:.1f} s, ratio {con / pid:.3f}")
+    assert pid > 30.0
+    assert con < 8.0
+    assert con <= 0.2 * pid
+
+
+def test_unconstrained_mpc_settles_close_to_constrained(step15: CompareResult) -> None:
+    con, unc = _settle(step15, "mpc_constrained"), _settle(step15, "mpc_unconstrained")
+    iae_c = step15.metrics[("step_15lb", "mpc_constrained")].iae_m_s
+    iae_u = step15.metrics[("step_15lb", "mpc_unconstrained")].iae_m_s
+    print(f"\nstep_15lb: unconstrained {unc:.1f} s / IAE {iae_u:.4f} m·s; constrained {con:.1f} s / IAE {iae_c:.4f}")
+    assert math.isfinite(unc)
+    assert abs(unc - con) <= 0.25 * con
+    assert iae_u >= iae_c * (1 - 1e-3)  # never meaningfully better than the constrained one
+
+
+def test_filtered_wind_estimate_within_5_percent_three_seconds_after_the_step(step15: CompareResult) -> None:
+    true = lb_torque(15.0, Settings().wing.arm_m)
+    for ctrl in ("mpc_unconstrained", "mpc_constrained"):
+        run = step15.runs[("step_15lb", ctrl)]
+        k = int(np.argmin(np.abs(run.t - 13.0)))
+        est = run.tau_w_hat[k]
+        print(f"\n{ctrl}: filtered τ̂w at t = 13 s: {est:.1f} N·m vs true {true:.1f} N·m ({est / true - 1:+.1%})")
+        assert abs(est - true) <= 0.05 * true
