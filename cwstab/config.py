@@ -289,9 +289,7 @@ def settings_from_mapping(doc: dict[str, Any]) -> Settings:
             parts["scenarios"] = dict(value)
             continue
         if key not in _SECTIONS:
-            raise ConfigError(
-                f"[{key}]: unknown section (expected {', '.join(sorted([*_SECTIONS, 'scenarios']))})"
-            )
+            raise ConfigError(f"[{key}]: unknown section (expected {', '.join(sorted([*_SECTIONS, 'scenarios']))})")
         if not isinstance(value, dict):
             raise ConfigError(f"{key}: expected a [{key}] table")
         cls = typing.get_type_hints(Settings)[key]

@@ -38,3 +38,7 @@ class IdentificationError(CwstabError, ValueError):
 
 class ExportError(CwstabError, OSError):
     """Exported files cannot be written or compiled."""
+
+
+class ReportError(CwstabError, ValueError):
+    """The outputs a report is assembled from are missing or malformed (metrics, trajectories, design)."""

@@ -68,9 +68,7 @@ class RollModel:
     def delay(self) -> float:
         """The input delay in s; raises :class:`ModelError` when it is unknown."""
         if self.Td is None:
-            raise ModelError(
-                "Td: the model has no input delay (it was not identifiable); give one with --delay"
-            )
+            raise ModelError("Td: the model has no input delay (it was not identifiable); give one with --delay")
         return self.Td
 
     def with_delay(self, Td: float) -> RollModel:

@@ -72,9 +72,7 @@ def check_int(
     return int(check_scalar(name, value, low=low, high=high, integer=True, error=error))
 
 
-def check_choice(
-    name: str, value: Any, choices: Sequence[str], *, error: type[CwstabError] = ConfigError
-) -> str:
+def check_choice(name: str, value: Any, choices: Sequence[str], *, error: type[CwstabError] = ConfigError) -> str:
     """Return ``value`` if it is one of ``choices``, else raise naming the allowed values."""
     if not isinstance(value, str) or value not in choices:
         raise error(f"{name}: expected one of {', '.join(map(repr, choices))}, got {value!r}")
@@ -115,6 +113,4 @@ def check_psd(name: str, value: Any, n: int, *, error: type[CwstabError] = Confi
 
 
 def _fmt_shape(shape: tuple[int | None, ...]) -> str:
-    return (
-        "(" + ", ".join("n" if s is None else str(s) for s in shape) + ("," if len(shape) == 1 else "") + ")"
-    )
+    return "(" + ", ".join("n" if s is None else str(s) for s in shape) + ("," if len(shape) == 1 else "") + ")"

@@ -1,14 +1,103 @@
-"""`cwstab identify` (placeholder: replaced by the module that implements it)."""
+"""``cwstab identify``: fit J, K, B and the delay from test logs; write model.toml and a report."""
 
 from __future__ import annotations
 
+from pathlib import Path
+from typing import Annotated
+
 import typer
+from rich.console import Console
+from rich.table import Table
+
+from cwstab.config import load_settings
+from cwstab.identify import IdentResult, IdentSettings, identify_files
+from cwstab.logs import parse_columns
+
+LogsArg = Annotated[list[Path], typer.Argument(help="Estimation log CSVs (weight and/or motor tests).")]
+OutOpt = Annotated[Path | None, typer.Option("--out", help="Write model.toml here.")]
+ReportOpt = Annotated[Path | None, typer.Option("--report", help="Write identify.md and plots into this directory.")]
+ValidateOpt = Annotated[
+    list[Path] | None, typer.Option("--validate", help="Held-out validation log (repeatable).")
+]
+ColumnsOpt = Annotated[
+    str | None,
+    typer.Option("--columns", help="Column mapping, e.g. roll=IMU_roll,motor=cmd,time=t (keys: time, roll, "
+                 "roll_deg, motor, disturbance, weight_lb, weight_kg)."),
+]
+DelayOpt = Annotated[float | None, typer.Option("--delay", help="Fix the input delay Td, s, instead of fitting it.")]
+BootOpt = Annotated[int, typer.Option("--bootstrap", help="Residual-bootstrap replicates (0 = none).")]
+SeedOpt = Annotated[int, typer.Option("--seed", help="Bootstrap seed.")]
+MethodOpt = Annotated[
+    str, typer.Option("--method", help="output-error (default) or inverse-dynamics (integrating axes, closed loop).")
+]
+CoulombOpt = Annotated[
+    bool, typer.Option("--coulomb", help="Inverse dynamics: add Coulomb friction and a constant torque offset.")
+]
+StiffOpt = Annotated[
+    bool, typer.Option("--stiffness/--no-stiffness", help="Inverse dynamics: estimate K (or fix K = 0).")
+]
+CutoffOpt = Annotated[float | None, typer.Option("--id-cutoff", help="Inverse-dynamics low-pass cut-off, Hz.")]
+MaxDelayOpt = Annotated[float, typer.Option("--max-delay", help="Largest delay searched, s.")]
+ResampleOpt = Annotated[
+    bool, typer.Option("--resample", help="Resample irregular timestamps onto a uniform grid (with a warning).")
+]
+ConfigOpt = Annotated[Path | None, typer.Option("--config", help="Settings TOML ([wing] span_m gives the weight arm).")]
+
+
+def summary_table(res: IdentResult) -> Table:
+    """Parameters and fit per log as a rich table."""
+    table = Table(title=f"cwstab identify ({res.method}, {res.elapsed_s:.2f} s)", header_style="bold")
+    for h in ("parameter", "value", "std. error", "95 % interval", "unit"):
+        table.add_column(h, justify="left" if h in ("parameter", "unit") else "right")
+    for p in (*res.params, *res.extra):
+        table.add_row(p.name, f"{p.value:.6g}", f"{p.stderr:.3g}", f"[{p.low:.6g}, {p.high:.6g}]", p.unit)
+    table.add_section()
+    for f in res.fits:
+        white = "white" if f.whiteness.passed else "not white"
+        table.add_row(f.name, f"{f.fit_pct:.1f} %", f.role, f"{f.quantity} fit, residual {white}", "")
+    return table
 
 
 def register(app: typer.Typer) -> None:
     """Register the command on ``app``."""
 
     @app.command("identify")
-    def _cmd() -> None:
-        """Not implemented yet."""
-        raise typer.Exit(1)
+    def identify_cmd(
+        logs: LogsArg,
+        out: OutOpt = None,
+        report: ReportOpt = None,
+        validate: ValidateOpt = None,
+        columns: ColumnsOpt = None,
+        delay: DelayOpt = None,
+        bootstrap: BootOpt = 0,
+        seed: SeedOpt = 0,
+        method: MethodOpt = "output-error",
+        coulomb: CoulombOpt = False,
+        stiffness: StiffOpt = True,
+        id_cutoff: CutoffOpt = None,
+        max_delay: MaxDelayOpt = 3.0,
+        resample: ResampleOpt = False,
+        config: ConfigOpt = None,
+    ) -> None:
+        """Fit J, K, B and the delay Td (where identifiable) to test logs, with uncertainty."""
+        arm = load_settings(config).wing.arm_m
+        settings = IdentSettings(
+            method=method, delay=delay, max_delay_s=max_delay, coulomb=coulomb, stiffness=stiffness,
+            id_cutoff_hz=id_cutoff, bootstrap=bootstrap, seed=seed, arm_m=arm,
+        )
+        res = identify_files(
+            logs, settings, validate=validate or [], columns=parse_columns(columns), resample=resample,
+            out=out, report=report,
+        )
+        console = Console()
+        err = Console(stderr=True)
+        for note in res.notes:
+            err.print(f"cwstab: warning: {note}", markup=False, highlight=False)
+        console.print(summary_table(res))
+        for key, why in res.identifiability.items():
+            if not why.startswith("identified"):
+                console.print(f"{key}: {why}", markup=False, highlight=False)
+        if out is not None:
+            console.print(f"wrote {out}", markup=False, highlight=False)
+        if report is not None:
+            console.print(f"wrote {report / 'identify.md'}", markup=False, highlight=False)

@@ -1,14 +1,68 @@
-"""`cwstab simulate-log` (placeholder: replaced by the module that implements it)."""
+"""``cwstab simulate-log``: write a realistic test log from a chosen model (rehearse a test plan)."""
 
 from __future__ import annotations
 
+from pathlib import Path
+from typing import Annotated
+
 import typer
+from rich.console import Console
+
+from cwstab.config import load_settings
+from cwstab.model import RollModel, read_model_toml
+from cwstab.simlog import KINDS, SimLogSettings, simulate_log, write_log
+
+OutArg = Annotated[Path, typer.Argument(help="CSV log to write.")]
+KindOpt = Annotated[str, typer.Option("--kind", help=f"Test kind: {', '.join(KINDS)}.")]
+ModelOpt = Annotated[Path | None, typer.Option("--model", help="model.toml to simulate (default: nominal wing).")]
+FloatOpt = Annotated[float | None, typer.Option()]
 
 
 def register(app: typer.Typer) -> None:
     """Register the command on ``app``."""
 
     @app.command("simulate-log")
-    def _cmd() -> None:
-        """Not implemented yet."""
-        raise typer.Exit(1)
+    def simulate_log_cmd(
+        out: OutArg,
+        kind: KindOpt = "weight",
+        duration: Annotated[float, typer.Option("--duration", help="Log length, s.")] = 120.0,
+        rate: Annotated[float, typer.Option("--rate", help="Sample rate, Hz (10–200).")] = 50.0,
+        noise_deg: Annotated[float, typer.Option("--noise-deg", help="IMU white noise σ, deg.")] = 0.1,
+        bias_deg: Annotated[float, typer.Option("--bias-deg", help="IMU bias, deg.")] = 0.0,
+        quant_deg: Annotated[float, typer.Option("--quant-deg", help="IMU quantisation step, deg.")] = 0.0,
+        saturation_deg: Annotated[float, typer.Option("--saturation-deg", help="IMU range ±deg (0 = none).")] = 0.0,
+        weight_lb: Annotated[float, typer.Option("--weight-lb", help="Wingtip weight, lb.")] = 15.0,
+        motor_nm: Annotated[float, typer.Option("--motor-nm", help="Motor step/PRBS amplitude, N·m.")] = 400.0,
+        hold_min: Annotated[float, typer.Option("--hold-min", help="Shortest hold of weights/steps, s.")] = 8.0,
+        hold_max: Annotated[float, typer.Option("--hold-max", help="Longest hold of weights/steps, s.")] = 15.0,
+        prbs_bit: Annotated[float, typer.Option("--prbs-bit", help="PRBS bit time, s.")] = 1.0,
+        seed: Annotated[int, typer.Option("--seed", help="Seed of inputs and noise.")] = 0,
+        model: ModelOpt = None,
+        J: Annotated[float | None, typer.Option("--J", help="Override J, kg·m².")] = None,
+        K: Annotated[float | None, typer.Option("--K", help="Override K, N·m/rad.")] = None,
+        B: Annotated[float | None, typer.Option("--B", help="Override B, N·m·s/rad.")] = None,
+        Td: Annotated[float | None, typer.Option("--Td", help="Override the delay Td, s.")] = None,
+        roll_unit: Annotated[str, typer.Option("--roll-unit", help="Roll column unit: deg or rad.")] = "deg",
+        weight_column: Annotated[
+            bool, typer.Option("--weight-column", help="Write weights as a weight_lb column instead of torque.")
+        ] = False,
+        config: Annotated[Path | None, typer.Option("--config", help="Settings TOML ([wing] span_m).")] = None,
+    ) -> None:
+        """Simulate a roll test log (open loop, exact ZOH with the true fractional delay)."""
+        arm = load_settings(config).wing.arm_m
+        base = read_model_toml(model) if model is not None else RollModel.nominal()
+        m = RollModel(
+            J if J is not None else base.J, K if K is not None else base.K, B if B is not None else base.B,
+            Td if Td is not None else base.delay,
+        )
+        s = SimLogSettings(
+            kind=kind, duration_s=duration, rate_hz=rate, noise_deg=noise_deg, bias_deg=bias_deg,
+            quant_deg=quant_deg, saturation_deg=saturation_deg, weight_lb=weight_lb, motor_Nm=motor_nm,
+            hold_s=(hold_min, hold_max), prbs_bit_s=prbs_bit, seed=seed,
+        )
+        log = simulate_log(m, s, arm_m=arm, name=str(out))
+        write_log(log, out, roll_unit=roll_unit, weight_arm_m=arm if weight_column else None)
+        Console().print(
+            f"wrote {out}: {kind}, {log.n} samples at {rate:g} Hz, J={m.J:g} K={m.K:g} B={m.B:g} Td={m.delay:g}",
+            markup=False, highlight=False,
+        )
