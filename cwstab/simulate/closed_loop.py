@@ -1,0 +1,190 @@
+"""The closed loop: a controller, a plant and a scenario, sample by sample → :class:`SimResult`.
+
+At each sample k (t_k = k·Ts): record the true θ, time ``controller.step(y_k)`` with
+``time.perf_counter_ns``, record the command and the controller's wind estimate, then advance
+the plant one sample with the command (it reaches the wing after the plant's delay).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from cwstab.config import Settings
+from cwstab.controllers.base import Controller
+from cwstab.errors import ConfigError
+from cwstab.model import RollModel
+from cwstab.simulate.motors import MotorPlant
+from cwstab.simulate.plant import ImuNoise, Plant, SimplePlant
+from cwstab.simulate.scenarios import Scenario
+from cwstab.validate import FloatArray
+
+ProgressFn = Callable[[int], None]
+"""Called with the number of samples simulated since the last call."""
+
+
+@dataclass(frozen=True, eq=False)
+class SimResult:
+    """One closed-loop run, sampled at the controller rate (arrays of length n).
+
+    Attributes
+    ----------
+    scenario, controller, plant : str
+        Names.
+    Ts : float
+        Sample time, s.
+    arm_m : float
+        Wingtip arm d/2, m.
+    tau_max : float
+        Actuator limit, N·m.
+    edges : (e,) array
+        Disturbance-change times of the scenario, s.
+    t : array
+        Sample times, s.
+    theta, theta_meas : array
+        True and measured (noisy) roll angle, rad.
+    tip : array
+        True wingtip displacement θ·d/2, m.
+    tau_cmd : array
+        Saturated command returned by the controller, N·m.
+    tau_applied : array
+        Torque acting on the wing at t_k (delayed, saturated; the motors' for the motor plant), N·m.
+    tau_w, tau_w_hat : array
+        True wind torque and the controller's estimate (NaN for the PID), N·m.
+    step_ns : int array
+        Wall time of each ``controller.step``, ns.
+    qp_fallbacks : int
+        QP failures that fell back to the explicit law during the run.
+    noise_sigma_rad : float
+        IMU noise σ of the run, rad (the settling band's floor is σ·d/2).
+    """
+
+    scenario: str
+    controller: str
+    plant: str
+    Ts: float
+    arm_m: float
+    tau_max: float
+    edges: FloatArray
+    t: FloatArray
+    theta: FloatArray
+    theta_meas: FloatArray
+    tip: FloatArray
+    tau_cmd: FloatArray
+    tau_applied: FloatArray
+    tau_w: FloatArray
+    tau_w_hat: FloatArray
+    step_ns: np.ndarray
+    qp_fallbacks: int
+    noise_sigma_rad: float = 0.0
+
+
+def make_plant(model: RollModel, settings: Settings, Ts: float) -> Plant:
+    """The plant ``settings.sim.plant`` names, with the plant parameters of ``model``.
+
+    Parameters
+    ----------
+    model : RollModel
+        The plant's J, K, B, Td (Td unused by the motor plant).
+    settings : Settings
+        Wing (span, τmax), noise, sim (plant kind, substeps) and motor settings.
+    Ts : float
+        The controller's sample time, s.
+    """
+    noise = ImuNoise(np.deg2rad(settings.noise.imu_sigma_deg), settings.noise.seed)
+    if settings.sim.plant == "motors":
+        return MotorPlant(
+            model,
+            Ts,
+            settings.wing.tau_max_Nm,
+            settings.wing.arm_m,
+            settings.motors,
+            noise,
+            settings.sim.substeps,
+        )
+    return SimplePlant(model, Ts, settings.wing.tau_max_Nm, noise, settings.sim.substeps)
+
+
+def simulate(
+    controller: Controller,
+    plant: Plant,
+    scenario: Scenario,
+    settings: Settings,
+    *,
+    progress: ProgressFn | None = None,
+    progress_every: int = 100,
+) -> SimResult:
+    """Run ``controller`` against ``plant`` under ``scenario`` from rest.
+
+    Parameters
+    ----------
+    controller : Controller
+        Reset before the run.
+    plant : Plant
+        Must have the controller's sample time.
+    scenario : Scenario
+        Disturbance and duration; n = round(duration/Ts) + 1 samples from t = 0.
+    settings : Settings
+        For the wing geometry, τmax and the noise level recorded in the result.
+    progress : callable, optional
+        Called with the number of new samples every ``progress_every`` samples and at the end.
+    """
+    Ts = controller.Ts
+    if abs(plant.Ts - Ts) > 1e-12 * Ts:
+        raise ConfigError(f"plant Ts {plant.Ts} differs from the controller {controller.name!r} Ts {Ts}")
+    n = round(scenario.duration_s / Ts) + 1
+    t = np.arange(n, dtype=float) * Ts
+
+    def tau_w_fn(tt: FloatArray) -> FloatArray:
+        return scenario.tau_w(tt, settings)
+
+    controller.reset()
+    y = plant.reset(tau_w_fn, n)
+    theta = np.empty(n)
+    meas = np.empty(n)
+    cmd = np.empty(n)
+    applied = np.empty(n)
+    what = np.empty(n)
+    step_ns = np.empty(n, dtype=np.int64)
+    clock = time.perf_counter_ns
+    step = controller.step
+    last = 0
+    for k in range(n):
+        theta[k] = plant.theta
+        meas[k] = y
+        c0 = clock()
+        u = step(y)
+        step_ns[k] = clock() - c0
+        cmd[k] = u
+        what[k] = controller.tau_w_hat
+        y = plant.advance(u)
+        applied[k] = plant.applied
+        if progress is not None and k - last + 1 >= progress_every:
+            progress(k - last + 1)
+            last = k + 1
+    if progress is not None and n > last:
+        progress(n - last)
+    arm = settings.wing.arm_m
+    return SimResult(
+        scenario=scenario.name,
+        controller=controller.name,
+        plant=plant.name,
+        Ts=Ts,
+        arm_m=arm,
+        tau_max=settings.wing.tau_max_Nm,
+        edges=scenario.edges(),
+        t=t,
+        theta=theta,
+        theta_meas=meas,
+        tip=theta * arm,
+        tau_cmd=cmd,
+        tau_applied=applied,
+        tau_w=scenario.tau_w(t, settings),
+        tau_w_hat=what,
+        step_ns=step_ns,
+        qp_fallbacks=int(controller.qp_fallbacks),
+        noise_sigma_rad=float(np.deg2rad(settings.noise.imu_sigma_deg)),
+    )

@@ -1,0 +1,315 @@
+"""Disturbance scenarios as data: a named description of the wind torque τw(t), not code.
+
+A scenario is a frozen :class:`Scenario` (name, duration, description, one disturbance).
+A disturbance is one of a few *kinds*, each a small frozen dataclass that evaluates τw(t)
+for an array of times (vectorised):
+
+``weight_steps``
+    Weights hung at the wingtip, piecewise constant: from ``times_s[i]`` on the weight is
+    ``weights_lb[i]`` (lb, may be negative for the other wingtip); zero before the first time.
+    τw = m·g·d/2.
+``torque_steps``
+    The same with the torque given directly in N·m (``torques_Nm``).
+``wind_speed``
+    A crosswind-speed profile through breakpoints (``times_s``, ``speeds_kmh``), held
+    (``interpolation = "step"``, sudden changes) or linearly interpolated (``"linear"``), zero
+    before the first time; τw = c·v·|v| with c from :class:`cwstab.config.WindSettings`.
+``cosine_gust``
+    A discrete "1 − cos" gust on top of a steady wind: v(t) = base + (peak − base)/2 ·
+    (1 − cos(2π (t − start)/length)) for start ≤ t ≤ start + length, ``base_kmh`` otherwise.
+
+Users add or replace scenarios with ``[scenarios.NAME]`` tables in the config file (see
+:func:`scenario_from_mapping` and ``docs/simulation.md``). The built-ins are in
+:func:`builtin_scenarios`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from cwstab.config import Settings
+from cwstab.errors import ConfigError
+from cwstab.units import KMH_MS, lb_torque
+from cwstab.validate import FloatArray, check_array, check_choice, check_scalar
+
+
+def _breakpoints(name: str, times: Any, values: Any, vname: str) -> tuple[FloatArray, FloatArray]:
+    t = check_array(f"{name}.times_s", times, (None,))
+    v = check_array(f"{name}.{vname}", values, (None,))
+    if t.size == 0:
+        raise ConfigError(f"{name}.times_s: expected at least one time")
+    if v.size != t.size:
+        raise ConfigError(f"{name}.{vname}: expected {t.size} values (one per time), got {v.size}")
+    if np.any(t < 0) or np.any(np.diff(t) <= 0):
+        raise ConfigError(f"{name}.times_s: expected non-negative, strictly increasing times")
+    return t, v
+
+
+def _held(t: FloatArray, times: FloatArray, values: FloatArray) -> FloatArray:
+    """Piecewise-constant value from each breakpoint on, zero before the first."""
+    idx = np.searchsorted(times, t, side="right") - 1
+    out = np.where(idx >= 0, values[np.clip(idx, 0, None)], 0.0)
+    return np.asarray(out, dtype=float)
+
+
+def _wind_torque(v_ms: FloatArray, settings: Settings) -> FloatArray:
+    c = settings.wind.coefficient(settings.wing.arm_m)
+    return np.asarray(c * v_ms * np.abs(v_ms), dtype=float)
+
+
+@dataclass(frozen=True, eq=False)
+class WeightSteps:
+    """Wingtip weights, piecewise constant (lb from each time on; zero before the first)."""
+
+    times_s: FloatArray
+    weights_lb: FloatArray
+    kind = "weight_steps"
+
+    def torque(self, t: FloatArray, settings: Settings) -> FloatArray:
+        """τw(t), N·m, for an array of times t (s)."""
+        per_lb = lb_torque(1.0, settings.wing.arm_m)
+        return _held(np.asarray(t, dtype=float), self.times_s, self.weights_lb * per_lb)
+
+    def edges(self) -> FloatArray:
+        """Times of the abrupt changes, s."""
+        return self.times_s.copy()
+
+
+@dataclass(frozen=True, eq=False)
+class TorqueSteps:
+    """Disturbance torque steps given in N·m (from each time on; zero before the first)."""
+
+    times_s: FloatArray
+    torques_Nm: FloatArray
+    kind = "torque_steps"
+
+    def torque(self, t: FloatArray, settings: Settings) -> FloatArray:
+        """τw(t), N·m."""
+        return _held(np.asarray(t, dtype=float), self.times_s, self.torques_Nm)
+
+    def edges(self) -> FloatArray:
+        """Times of the abrupt changes, s."""
+        return self.times_s.copy()
+
+
+@dataclass(frozen=True, eq=False)
+class WindSpeed:
+    """Crosswind-speed breakpoints (km/h), held or linearly interpolated; τw = c·v|v|."""
+
+    times_s: FloatArray
+    speeds_kmh: FloatArray
+    interpolation: str = "step"
+    kind = "wind_speed"
+
+    def speed(self, t: FloatArray) -> FloatArray:
+        """Wind speed v(t), m/s."""
+        t = np.asarray(t, dtype=float)
+        if self.interpolation == "step":
+            v = _held(t, self.times_s, self.speeds_kmh)
+        else:
+            v = np.interp(t, self.times_s, self.speeds_kmh, left=0.0)
+            v = np.where(t < self.times_s[0], 0.0, v)
+        return np.asarray(v * KMH_MS, dtype=float)
+
+    def torque(self, t: FloatArray, settings: Settings) -> FloatArray:
+        """τw(t), N·m."""
+        return _wind_torque(self.speed(t), settings)
+
+    def edges(self) -> FloatArray:
+        """Breakpoint times, s."""
+        return self.times_s.copy()
+
+
+@dataclass(frozen=True, eq=False)
+class CosineGust:
+    """Discrete 1 − cos gust from ``base_kmh`` to ``peak_kmh`` lasting ``length_s`` from ``start_s``."""
+
+    start_s: float
+    length_s: float
+    peak_kmh: float
+    base_kmh: float = 0.0
+    kind = "cosine_gust"
+
+    def speed(self, t: FloatArray) -> FloatArray:
+        """Wind speed v(t), m/s."""
+        t = np.asarray(t, dtype=float)
+        s = (t - self.start_s) / self.length_s
+        inside = (s >= 0.0) & (s <= 1.0)
+        bump = 0.5 * (1.0 - np.cos(2.0 * math.pi * np.clip(s, 0.0, 1.0)))
+        v = self.base_kmh + np.where(inside, (self.peak_kmh - self.base_kmh) * bump, 0.0)
+        return np.asarray(v * KMH_MS, dtype=float)
+
+    def torque(self, t: FloatArray, settings: Settings) -> FloatArray:
+        """τw(t), N·m."""
+        return _wind_torque(self.speed(t), settings)
+
+    def edges(self) -> FloatArray:
+        """The gust start, s (the settling time is measured from it)."""
+        return np.array([self.start_s])
+
+
+Disturbance = WeightSteps | TorqueSteps | WindSpeed | CosineGust
+KINDS = ("weight_steps", "torque_steps", "wind_speed", "cosine_gust")
+"""The disturbance kinds a ``[scenarios.NAME]`` table may name."""
+
+
+@dataclass(frozen=True, eq=False)
+class Scenario:
+    """A named disturbance scenario.
+
+    Parameters
+    ----------
+    name : str
+        Identifier (the ``--scenario`` value and the row label in ``metrics.csv``).
+    duration_s : float
+        Simulated time, s (> 0).
+    disturbance : Disturbance
+        The wind-torque description.
+    description : str
+        One line for reports.
+    """
+
+    name: str
+    duration_s: float
+    disturbance: Disturbance
+    description: str = ""
+
+    def tau_w(self, t: FloatArray, settings: Settings) -> FloatArray:
+        """True wind torque τw(t), N·m, for an array of times t (s)."""
+        return self.disturbance.torque(t, settings)
+
+    def edges(self) -> FloatArray:
+        """Disturbance-change times inside the run, s (used for per-edge settling)."""
+        e = self.disturbance.edges()
+        return e[(e >= 0.0) & (e < self.duration_s)]
+
+
+_COMMON = {"kind", "duration_s", "description"}
+_KEYS: dict[str, set[str]] = {
+    "weight_steps": {"times_s", "weights_lb"},
+    "torque_steps": {"times_s", "torques_Nm"},
+    "wind_speed": {"times_s", "speeds_kmh", "interpolation"},
+    "cosine_gust": {"start_s", "length_s", "peak_kmh", "base_kmh"},
+}
+_REQUIRED: dict[str, set[str]] = {
+    "weight_steps": {"times_s", "weights_lb"},
+    "torque_steps": {"times_s", "torques_Nm"},
+    "wind_speed": {"times_s", "speeds_kmh"},
+    "cosine_gust": {"start_s", "length_s", "peak_kmh"},
+}
+
+
+def scenario_from_mapping(name: str, table: Mapping[str, Any]) -> Scenario:
+    """Build a :class:`Scenario` from a ``[scenarios.NAME]`` table; errors name the scenario and key.
+
+    Raises
+    ------
+    ConfigError
+        Unknown kind or key, a missing key, or an invalid value.
+    """
+    p = f"scenarios.{name}"
+    if not isinstance(table, Mapping):
+        raise ConfigError(f"{p}: expected a table")
+    kind = check_choice(f"{p}.kind", table.get("kind"), KINDS)
+    allowed = _COMMON | _KEYS[kind]
+    for key in table:
+        if key not in allowed:
+            raise ConfigError(f"{p}.{key}: unknown key for kind {kind!r} (expected {', '.join(sorted(allowed))})")
+    for key in sorted(_REQUIRED[kind] | {"duration_s"}):
+        if key not in table:
+            raise ConfigError(f"{p}.{key}: missing (required for kind {kind!r})")
+    duration = check_scalar(f"{p}.duration_s", table["duration_s"], low=0.0, low_open=True)
+    desc = table.get("description", "")
+    if not isinstance(desc, str):
+        raise ConfigError(f"{p}.description: expected a string, got {desc!r}")
+    dist: Disturbance
+    if kind == "weight_steps":
+        dist = WeightSteps(*_breakpoints(p, table["times_s"], table["weights_lb"], "weights_lb"))
+    elif kind == "torque_steps":
+        dist = TorqueSteps(*_breakpoints(p, table["times_s"], table["torques_Nm"], "torques_Nm"))
+    elif kind == "wind_speed":
+        t, v = _breakpoints(p, table["times_s"], table["speeds_kmh"], "speeds_kmh")
+        interp = check_choice(f"{p}.interpolation", table.get("interpolation", "step"), ("step", "linear"))
+        dist = WindSpeed(t, v, interp)
+    else:
+        dist = CosineGust(
+            start_s=check_scalar(f"{p}.start_s", table["start_s"], low=0.0),
+            length_s=check_scalar(f"{p}.length_s", table["length_s"], low=0.0, low_open=True),
+            peak_kmh=check_scalar(f"{p}.peak_kmh", table["peak_kmh"]),
+            base_kmh=check_scalar(f"{p}.base_kmh", table.get("base_kmh", 0.0)),
+        )
+    return Scenario(name=name, duration_s=duration, disturbance=dist, description=desc)
+
+
+BUILTIN_TABLES: dict[str, dict[str, Any]] = {
+    "step_15lb": {
+        "kind": "weight_steps",
+        "duration_s": 60.0,
+        "times_s": [10.0],
+        "weights_lb": [15.0],
+        "description": "15 lb at the wingtip from t = 10 s (≈ 8 km/h crosswind; the paper's Fig. 8)",
+    },
+    "square_gust_15lb": {
+        "kind": "weight_steps",
+        "duration_s": 115.0,
+        "times_s": [15.0, 40.0, 65.0, 90.0],
+        "weights_lb": [15.0, 0.0, 15.0, 0.0],
+        "description": "15 lb on/off every 25 s from t = 15 s (the paper's Fig. 9)",
+    },
+    "wind_profile": {
+        "kind": "wind_speed",
+        "duration_s": 95.0,
+        "times_s": [5.0, 25.0, 45.0, 60.0, 75.0],
+        "speeds_kmh": [6.0, 10.0, 4.0, 8.0, 0.0],
+        "interpolation": "step",
+        "description": "crosswind 6 → 10 → 4 → 8 → 0 km/h with sudden changes (the paper's Fig. 3a kind)",
+    },
+    "cosine_gust": {
+        "kind": "cosine_gust",
+        "duration_s": 50.0,
+        "start_s": 10.0,
+        "length_s": 6.0,
+        "peak_kmh": 10.0,
+        "base_kmh": 0.0,
+        "description": "discrete 1 − cos gust to 10 km/h over 6 s from t = 10 s",
+    },
+    "step_25lb": {
+        "kind": "weight_steps",
+        "duration_s": 60.0,
+        "times_s": [10.0],
+        "weights_lb": [25.0],
+        "description": "25 lb at the wingtip from t = 10 s (≈ 612 N·m, near the ±800 N·m limit)",
+    },
+}
+"""The built-in scenario descriptions (the same format as a ``[scenarios.NAME]`` table)."""
+
+
+def builtin_scenarios() -> dict[str, Scenario]:
+    """The five built-in scenarios, by name, in report order."""
+    return {name: scenario_from_mapping(name, table) for name, table in BUILTIN_TABLES.items()}
+
+
+def all_scenarios(settings: Settings) -> dict[str, Scenario]:
+    """Built-ins updated with the config's ``[scenarios.NAME]`` tables (same name replaces)."""
+    out = builtin_scenarios()
+    for name, table in settings.scenarios.items():
+        out[name] = scenario_from_mapping(name, table)
+    return out
+
+
+def select_scenarios(settings: Settings, names: list[str] | tuple[str, ...] | None = None) -> list[Scenario]:
+    """The scenarios named (all when ``names`` is empty), or a ConfigError listing the known ones."""
+    known = all_scenarios(settings)
+    if not names:
+        return list(known.values())
+    out = []
+    for n in names:
+        if n not in known:
+            raise ConfigError(f"scenario {n!r}: unknown (known: {', '.join(known)})")
+        out.append(known[n])
+    return out
