@@ -40,8 +40,8 @@ TRAJ_HEADER = (
     "tau_w_est_Nm",
 )
 """Columns of ``trajectories.csv``, exactly."""
-TORQUE_LIMIT_SCENARIO = "step_25lb"
-"""The scenario whose constrained-vs-clipped difference ``compare.md`` spells out."""
+TORQUE_LIMIT_SCENARIOS = ("step_25lb", "step_30lb")
+"""The scenarios whose constrained-vs-clipped difference ``compare.md`` spells out."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -192,7 +192,7 @@ def _md_num(v: float | int, digits: int = 3) -> str:
     return f"{v:.{digits}g}"
 
 
-def torque_limit_paragraph(result: CompareResult, scenario: str = TORQUE_LIMIT_SCENARIO) -> str:
+def torque_limit_paragraph(result: CompareResult, scenario: str) -> str:
     """A short paragraph: by how much the constrained MPC beats the clipped unconstrained one."""
     key_c, key_u = (scenario, "mpc_constrained"), (scenario, "mpc_unconstrained")
     if key_c not in result.metrics or key_u not in result.metrics:
@@ -261,9 +261,10 @@ def compare_markdown(result: CompareResult) -> str:
         cells += [f"{float(row[c]):.3f}" for c in ("step_ms_median", "step_ms_p99")]
         table.append("| " + " | ".join(cells) + " |")
     body = [*head, *table, ""]
-    para = torque_limit_paragraph(result)
-    if para:
-        body += [para, ""]
+    for scenario in TORQUE_LIMIT_SCENARIOS:
+        para = torque_limit_paragraph(result, scenario)
+        if para:
+            body += [para, ""]
     body += ["## Figures", ""]
     for sc in result.scenarios:
         body += [f"### {sc.name}", "", sc.description, "", f"![{sc.name}]({figure_name(sc.name)})", ""]

@@ -285,12 +285,19 @@ BUILTIN_TABLES: dict[str, dict[str, Any]] = {
         "weights_lb": [25.0],
         "description": "25 lb at the wingtip from t = 10 s (≈ 612 N·m, near the ±800 N·m limit)",
     },
+    "step_30lb": {
+        "kind": "weight_steps",
+        "duration_s": 60.0,
+        "times_s": [10.0],
+        "weights_lb": [30.0],
+        "description": "30 lb at the wingtip from t = 10 s (≈ 734 N·m, 92 % of the limit: it binds for seconds)",
+    },
 }
 """The built-in scenario descriptions (the same format as a ``[scenarios.NAME]`` table)."""
 
 
 def builtin_scenarios() -> dict[str, Scenario]:
-    """The five built-in scenarios, by name, in report order."""
+    """The built-in scenarios, by name, in report order."""
     return {name: scenario_from_mapping(name, table) for name, table in BUILTIN_TABLES.items()}
 
 
