@@ -54,3 +54,20 @@ def test_filtered_wind_estimate_within_5_percent_three_seconds_after_the_step(st
         est = run.tau_w_hat[k]
         print(f"\n{ctrl}: filtered τ̂w at t = 13 s: {est:.1f} N·m vs true {true:.1f} N·m ({est / true - 1:+.1%})")
         assert abs(est - true) <= 0.05 * true
+
+
+def test_constrained_beats_clipped_unconstrained_where_the_limit_binds() -> None:
+    res = run_compare(
+        RollModel.nominal(), Settings(), scenarios=["step_30lb"], controllers=["mpc_unconstrained", "mpc_constrained"]
+    )
+    mu = res.metrics[("step_30lb", "mpc_unconstrained")]
+    mc = res.metrics[("step_30lb", "mpc_constrained")]
+    print(
+        f"\nstep_30lb: saturated {mu.saturated_frac:.1%} (clipped) vs {mc.saturated_frac:.1%} (constrained); "
+        f"IAE {mu.iae_m_s:.4f} vs {mc.iae_m_s:.4f} m·s ({1 - mc.iae_m_s / mu.iae_m_s:+.1%})"
+    )
+    assert mu.saturated_frac > 0.1
+    assert mc.saturated_frac > 0.05
+    assert mc.iae_m_s <= 0.99 * mu.iae_m_s
+    assert mc.saturated_frac < mu.saturated_frac
+    assert mc.qp_fallbacks == 0
