@@ -223,6 +223,20 @@ class AugmentedModel:
                 "model: the augmented pair (A_a, C_a) is not observable from the roll angle "
                 f"(relative singular value {s[-1] / s[0]:.2e}); the wind torque cannot be estimated"
             )
+        # A mode hidden by the sampling (e.g. Ts = π/ω on an undamped mode) leaves only rounding noise in O,
+        # which the column scaling above magnifies: also apply the PBH test on the balanced pair.
+        Ab, T = scipy.linalg.matrix_balance(self.A, permute=False, separate=False)
+        nA = float(np.linalg.norm(Ab, 2))
+        Cb = self.C @ T
+        Cb = Cb * (nA / float(np.linalg.norm(Cb)))
+        eye = np.eye(Ab.shape[0])
+        for lam in np.linalg.eigvals(Ab):
+            smin = float(np.linalg.svd(np.vstack([Ab - lam * eye, Cb]), compute_uv=False)[-1])
+            if smin < 1e-10 * nA:
+                raise ModelError(
+                    f"model: the augmented pair (A_a, C_a) is not observable from the roll angle: the mode at "
+                    f"{complex(lam):.6g} is invisible at this sample time (PBH {smin / nA:.2e}); change mpc.Ts"
+                )
 
 
 def model_from_mapping(data: dict[str, Any], source: str) -> RollModel:

@@ -1,0 +1,166 @@
+"""``cwstab_gains.h``: every constant the C controller needs, printed so that it round-trips exactly.
+
+The header is a pure function of the design and the digest passed in (no timestamps, no paths), so
+the same inputs give the same bytes. Floats are printed with ``%.9g`` after rounding to float32
+(with an ``f`` suffix), doubles with ``%.17g``; both parse back to the identical binary value.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Iterable
+
+import numpy as np
+
+from cwstab.design.bundle import EstimationMPCDesign
+from cwstab.errors import ExportError
+
+HEADER_NAME = "cwstab_gains.h"
+"""File name of the generated header."""
+
+ARRAY_DOC = """\
+ * Names (stable; cwstab_controller.c relies on them). Arrays are row-major C arrays.
+ *   CWSTAB_NP                 horizon Np, samples past the delay
+ *   CWSTAB_NB                 number of past commands buffered, tau_m(k-1) .. tau_m(k-NB)  (n_buffer)
+ *   CWSTAB_NB_ALLOC           max(CWSTAB_NB, 1): array extent of the buffer (C has no empty arrays)
+ *   CWSTAB_KD                 whole samples of input delay kd (Td = kd*Ts + frac)
+ *   CWSTAB_HAS_B1             1 when the delay is fractional (the B1 tap on tau_m(k-kd-1) is used)
+ *   CWSTAB_NX_AUG             3: observer state (theta rad, theta' rad/s, tau_w N*m)
+ *   CWSTAB_TS_S               sample time, s
+ *   CWSTAB_DESIGN_HASH        string: content hash of the design.json these gains come from
+ *   CWSTAB_DOUBLE             defined (1) only in a header generated with --double
+ *   cwstab_real_t             float, or double with --double
+ *   cwstab_A_a[3][3]          augmented state matrix A_a (observer model)
+ *   cwstab_B0_a[3]            augmented input tap on tau_m(k-kd), per N*m
+ *   cwstab_B1_a[3]            augmented input tap on tau_m(k-kd-1), per N*m (zero unless CWSTAB_HAS_B1)
+ *   cwstab_L[3]               observer gain on y - theta_hat; units (1, 1/s, N*m/rad)
+ *   cwstab_Phi_x[NP][2]       free response of Y to (theta_hat, theta_hat'), rad per (rad, rad/s)
+ *   cwstab_Phi_b[NP][NB_ALLOC] free response of Y to the buffer tau_m(k-1..k-NB), rad/(N*m) (zeros if NB = 0)
+ *   cwstab_gamma[NP]          free response of Y to the fed-forward wind estimate, rad/(N*m)
+ *   cwstab_k_first[NP]        explicit MPC gain: u(k) = k_first . F, N*m/rad
+ *   cwstab_wind_alpha         wind-estimate low-pass: tau_f += alpha*(tau_w_hat - tau_f); 1 = no filter
+ *   cwstab_tau_max            actuation limit, N*m (also the QP input scale)
+ *   cwstab_Hn[NP][NP]         scaled QP Hessian (v = U/tau_max), dimensionless
+ *   cwstab_f_map[NP][NP]      QP linear term fn = f_map . F (F in rad), per rad
+ *   cwstab_Gn[NP][NP]         QP output rows: Y/theta_max = Gn v + F/theta_max
+ *   cwstab_theta_max          soft output bound, rad
+ *   cwstab_rho                exact L1 penalty on the output slack (per unit of theta_max)
+ * Per step (as cwstab.controllers.mpc.EstimationMPC.step):
+ *   tau_f += alpha*(xh[2] - tau_f);  F = Phi_x xh[0..1] + Phi_b buf + gamma tau_f;
+ *   u = k_first . F  (or U[0] of the QP);  tau = clamp(u - tau_f, +-tau_max);
+ *   xh = A_a xh + B0_a tau(k-kd) + B1_a tau(k-kd-1) + L (y - xh[0]);  push tau into buf."""
+
+
+def format_real(value: float, *, double: bool) -> str:
+    """One C floating literal that parses back to exactly ``value`` (float32-rounded unless ``double``)."""
+    v = float(value)
+    if not math.isfinite(v):
+        raise ExportError(f"{HEADER_NAME}: cannot export a non-finite value ({v!r})")
+    if double:
+        text = f"{v:.17g}"
+    else:
+        with np.errstate(over="ignore"):
+            v32 = float(np.float32(v))
+        if not math.isfinite(v32):
+            raise ExportError(f"{HEADER_NAME}: value {v!r} overflows float32; regenerate with --double")
+        text = f"{v32:.9g}"
+    if not any(c in text for c in ".e"):
+        text += ".0"
+    return text if double else text + "f"
+
+
+def _array(name: str, values: np.ndarray, *, double: bool, unit: str) -> str:
+    a = np.asarray(values, dtype=float)
+    dims = "".join(f"[{d}]" for d in a.shape)
+    if a.ndim == 1:
+        body = "{" + ", ".join(format_real(v, double=double) for v in a) + "}"
+    else:
+        rows = ("    {" + ", ".join(format_real(v, double=double) for v in row) + "}" for row in a)
+        body = "{\n" + ",\n".join(rows) + "\n}"
+    return f"/* {unit} */\nstatic const cwstab_real_t {name}{dims} = {body};\n"
+
+
+def _scalar(name: str, value: float, *, double: bool, unit: str) -> str:
+    return f"/* {unit} */\nstatic const cwstab_real_t {name} = {format_real(value, double=double)};\n"
+
+
+def _comment_lines(lines: Iterable[str]) -> str:
+    return "".join(f" * {ln}\n" if ln else " *\n" for ln in lines)
+
+
+def render_gains_header(design: EstimationMPCDesign, digest: str, *, double: bool = False) -> str:
+    """The text of ``cwstab_gains.h`` for ``design``.
+
+    Parameters
+    ----------
+    design : EstimationMPCDesign
+        The design to export.
+    digest : str
+        Content hash of the design (design.json's ``content_hash``), written into the header.
+    double : bool
+        Print ``double`` arrays (``%.17g``) instead of ``float`` (``%.9g`` with ``f`` suffixes).
+    """
+    if not re.fullmatch(r"[0-9A-Za-z_.:-]*", digest):
+        raise ExportError(f"{HEADER_NAME}: digest {digest!r}: expected letters, digits, '_', '-', '.', ':'")
+    dm, mpc, qp, m = design.dm, design.mpc, design.qp, design.model
+    Np, nb = mpc.Np, dm.n_buffer
+    phi_b = mpc.Phi[:, 2:] if nb else np.zeros((Np, 1))
+    real = "double" if double else "float"
+    td = "none" if m.Td is None else f"{m.Td:.17g} s"
+    head = (
+        "/* cwstab_gains.h: gains of the estimation-based MPC, generated by `cwstab design`. Do not edit.\n"
+        + _comment_lines(
+            [
+                f"design content hash (design.json): {digest}",
+                f"settings digest: {design.settings_digest}",
+                f"model: J = {m.J:.17g} kg*m^2, K = {m.K:.17g} N*m/rad, B = {m.B:.17g} N*m*s/rad, Td = {td}",
+                f"observer: {design.observer.method}; precision: {real}",
+                "",
+            ]
+        )
+        + ARRAY_DOC
+        + "\n */\n"
+    )
+    guard = "CWSTAB_GAINS_H"
+    out = [head, f"#ifndef {guard}\n#define {guard}\n\n"]
+    if double:
+        out.append("#ifndef CWSTAB_DOUBLE\n#define CWSTAB_DOUBLE 1\n#endif\ntypedef double cwstab_real_t;\n\n")
+    else:
+        out.append(
+            '#ifdef CWSTAB_DOUBLE\n#error "cwstab_gains.h was generated for float; regenerate with --double"\n'
+            "#endif\ntypedef float cwstab_real_t;\n\n"
+        )
+    defines = [
+        ("CWSTAB_NP", str(Np), "horizon, samples"),
+        ("CWSTAB_NB", str(nb), "buffered past commands"),
+        ("CWSTAB_NB_ALLOC", str(max(nb, 1)), "array extent of the buffer"),
+        ("CWSTAB_KD", str(dm.kd), "whole samples of delay"),
+        ("CWSTAB_HAS_B1", "1" if nb > dm.kd else "0", "fractional delay tap in use"),
+        ("CWSTAB_NX_AUG", "3", "observer states"),
+        ("CWSTAB_TS_S", format_real(dm.Ts, double=double), "sample time, s"),
+        ("CWSTAB_DESIGN_HASH", f'"{digest}"', "design.json content hash"),
+    ]
+    out.extend(f"#define {n} {v} /* {c} */\n" for n, v, c in defines)
+    out.append("\n")
+    aug = design.aug
+    blocks = [
+        _array("cwstab_A_a", aug.A, double=double, unit="A_a: rows/cols (theta rad, theta' rad/s, tau_w N*m)"),
+        _array("cwstab_B0_a", aug.B0, double=double, unit="B0_a: (rad, rad/s, -) per N*m on tau_m(k-kd)"),
+        _array("cwstab_B1_a", aug.B1, double=double, unit="B1_a: (rad, rad/s, -) per N*m on tau_m(k-kd-1)"),
+        _array("cwstab_L", design.observer.L, double=double, unit="L: (1, 1/s, N*m/rad)"),
+        _array("cwstab_Phi_x", mpc.Phi[:, :2], double=double, unit="Phi_x: rad per (rad, rad/s)"),
+        _array("cwstab_Phi_b", phi_b, double=double, unit="Phi_b: rad/(N*m) per buffered command"),
+        _array("cwstab_gamma", mpc.gamma, double=double, unit="gamma: rad/(N*m)"),
+        _array("cwstab_k_first", mpc.k_first, double=double, unit="k_first: N*m/rad"),
+        _scalar("cwstab_wind_alpha", design.wind_alpha, double=double, unit="wind filter coefficient, -"),
+        _scalar("cwstab_tau_max", design.tau_max, double=double, unit="actuation limit, N*m"),
+        _array("cwstab_Hn", qp.Hn, double=double, unit="QP Hessian, dimensionless"),
+        _array("cwstab_f_map", qp.f_map, double=double, unit="QP linear map fn = f_map F, 1/rad"),
+        _array("cwstab_Gn", qp.Gn, double=double, unit="QP output rows, dimensionless"),
+        _scalar("cwstab_theta_max", qp.theta_max, double=double, unit="soft output bound, rad"),
+        _scalar("cwstab_rho", qp.rho, double=double, unit="slack penalty, -"),
+    ]
+    out.append("\n".join(blocks))
+    out.append(f"\n#endif /* {guard} */\n")
+    return "".join(out)

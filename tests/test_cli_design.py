@@ -1,0 +1,187 @@
+"""`cwstab design` from the command line: outputs, properties of what it writes, one-line errors."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from cwstab.cli import main
+from cwstab.export.design_json import read_design_json
+
+
+def _run(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
+    code = 0
+    try:
+        main(argv)
+    except SystemExit as exc:
+        code = int(exc.code or 0)
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def _write(path: Path, text: str) -> Path:
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+def _value(doc: dict[str, Any], section: str, key: str) -> np.ndarray:
+    return np.asarray(doc[section][key]["value"], dtype=float)
+
+
+POLES_CFG = """
+[observer]
+poles = [0.5, [0.6, 0.1], [0.6, -0.1]]
+"""
+
+
+def test_design_writes_consistent_outputs(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    cfg = _write(tmp_path / "design.toml", POLES_CFG)
+    model = _write(tmp_path / "model.toml", "[model]\nJ = 6000.0\nK = 24000.0\nB = 2800.0\nTd = 0.95\n")
+    out = tmp_path / "out"
+    code, stdout, stderr = _run(["design", str(model), "--config", str(cfg), "--out", str(out)], capsys)
+    assert code == 0, stderr
+    for name in ("design.json", "design.md", "cwstab_gains.h"):
+        assert (out / name).is_file()
+    assert not list(out.glob(".cwstab-stage-*"))
+    doc = read_design_json(out / "design.json")  # checks the content hash too
+    assert "spectral radius" in stdout
+    assert doc["content_hash"][:16] in stdout
+    # the warnings printed are the ones stored
+    printed = [ln.removeprefix("cwstab: warning: ") for ln in stderr.splitlines() if ln.startswith("cwstab: warning")]
+    assert printed == doc["review"]["warnings"]
+    assert doc["model"]["J"]["value"] == 6000.0
+    assert doc["model"]["Td"]["value"] == 0.95
+    assert str(model) in doc["model"]["source"]
+    assert doc["discrete"]["kd"] == 9
+    assert doc["discrete"]["n_buffer"] == 10
+    # placed observer eigenvalues are the requested ones
+    eig = np.array([complex(re, im) for re, im in doc["observer"]["error_eigenvalues"]])
+    np.testing.assert_allclose(
+        np.sort_complex(eig), np.sort_complex(np.array([0.5, 0.6 + 0.1j, 0.6 - 0.1j])), atol=1e-9
+    )
+    A_a, L, C_a = _value(doc, "augmented", "A_a"), _value(doc, "observer", "L"), _value(doc, "augmented", "C_a")
+    np.testing.assert_allclose(
+        np.poly(A_a - np.outer(L, C_a[0])), np.real(np.poly([0.5, 0.6 + 0.1j, 0.6 - 0.1j])), atol=1e-9
+    )
+    # the explicit gain is the first row of −H⁻¹GᵀQcΦ (state-feedback form) and of −H⁻¹GᵀQc
+    H, G, Qc, Phi = (_value(doc, "mpc", k) for k in ("H", "G", "Qc", "Phi"))
+    GtQ = G.T * Qc
+    np.testing.assert_allclose(_value(doc, "mpc", "gain_z"), -np.linalg.solve(H, GtQ @ Phi)[0], rtol=1e-9)
+    np.testing.assert_allclose(_value(doc, "mpc", "k_first"), -np.linalg.solve(H, GtQ)[0], rtol=1e-9)
+    K_ref = -np.linalg.solve(H, GtQ)
+    np.testing.assert_allclose(_value(doc, "mpc", "K_full"), K_ref, rtol=0, atol=1e-11 * np.abs(K_ref).max())
+    # the loop eigenvalues stored have the stored spectral radius, which is below 1
+    loop = np.array([complex(re, im) for re, im in doc["review"]["loop_eigenvalues"]])
+    assert np.abs(loop).max() == pytest.approx(doc["review"]["spectral_radius"], rel=1e-12)
+    assert doc["review"]["spectral_radius"] < 1.0
+    assert len(loop) == 2 + 10 + 3 + 1
+    md = (out / "design.md").read_text(encoding="utf-8")
+    assert "## Robustness grid" in md
+    assert f"{doc['review']['grid']['worst_radius']:.4f}" in md
+
+
+def test_design_is_byte_for_byte_reproducible(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    runs = []
+    for name in ("a", "b"):
+        out = tmp_path / name
+        code, _, err = _run(["design", "--out", str(out), "--double"], capsys)
+        assert code == 0, err
+        runs.append({p.name: p.read_bytes() for p in sorted(out.iterdir()) if p.is_file()})
+    assert runs[0] == runs[1]
+    assert b"typedef double cwstab_real_t;" in runs[0]["cwstab_gains.h"]
+    doc = json.loads(runs[0]["design.json"])
+    assert doc["model"]["source"] == "nominal wing"
+    assert doc["content_hash"].encode() in runs[0]["cwstab_gains.h"]
+
+
+def test_model_without_delay_needs_and_takes_delay(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    model = _write(tmp_path / "model.toml", "[model]\nJ = 6374.5\nK = 25489.0\nB = 3000.0\n")
+    out = tmp_path / "out"
+    code, _, err = _run(["design", str(model), "--out", str(out)], capsys)
+    assert code == 2
+    assert "--delay" in err
+    assert not out.exists()
+    code, _, err = _run(["design", str(model), "--delay", "0.8", "--out", str(out)], capsys)
+    assert code == 0, err
+    doc = read_design_json(out / "design.json")
+    assert doc["model"]["Td"]["value"] == 0.8
+    assert "--delay" in doc["model"]["source"]
+
+
+UNOBSERVABLE_MODEL = f"[model]\nJ = 1.0\nK = {math.pi**2!r}\nB = 0.0\nTd = 2.0\n"  # ω = π rad/s sampled at Ts = 1 s
+
+
+@pytest.mark.parametrize(
+    ("config", "model", "extra", "message"),
+    [
+        ("[mpc]\nTs = 1.0\n", UNOBSERVABLE_MODEL, [], "not observable"),
+        ("[observer]\npoles = [0.5, 0.6, 1.2]\n", None, [], "inside the unit disc"),
+        ("[observer]\npoles = [0.5, 0.6]\n", None, [], "expected 3 poles"),
+        ("[observer]\npoles = [0.5, [0.6, 0.1], [0.6, 0.2]]\n", None, [], "has no conjugate"),
+        ('[observer]\nmethod = "kalman"\nQ = [1e-4, -0.15, 3e8]\n', None, [], "positive semidefinite"),
+        ('[observer]\nmethod = "kalman"\nR = 0.0\n', None, [], "observer.R: expected > 0"),
+        ("[mpc]\nNp = 0\n", None, [], "mpc.Np: expected >= 1"),
+        ("[mpc]\nTs = 0.0\n", None, [], "mpc.Ts: expected > 0"),
+        ("[mpc]\nTs = -0.1\n", None, [], "mpc.Ts: expected > 0"),
+        ("[mpc\nNp = 3\n", None, [], "not a valid TOML file"),
+        ("[mpc]\nhorizon = 3\n", None, [], "mpc.horizon: unknown setting"),
+        (
+            "[mpc]\nNp = 1\nterminal_weight = 1.0\nq_theta = 100.0\nr_torque = 1e-6\n",
+            None,
+            ["--delay", "1.09"],
+            "unstable",
+        ),
+        ("", None, ["--delay", "-1"], "--delay: expected >= 0"),
+        ("", None, ["--target", "avr"], "--target: expected one of"),
+        ("", "[model]\nJ = -1.0\nK = 1.0\nB = 1.0\nTd = 1.0\n", [], "[model].J: expected > 0"),
+        ("", "[model]\nJ = 1.0\nK = 1.0\nB = 1.0\nTd = 1.0\nfoo = 2\n", [], "unknown key [model].foo"),
+    ],
+)
+def test_bad_input_is_one_line_and_writes_nothing(
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    config: str,
+    model: str | None,
+    extra: list[str],
+    message: str,
+) -> None:
+    cfg = _write(tmp_path / "design.toml", config)
+    argv = ["design", "--config", str(cfg), "--out", str(tmp_path / "out"), *extra]
+    if model is not None:
+        argv.insert(1, str(_write(tmp_path / "model.toml", model)))
+    code, stdout, stderr = _run(argv, capsys)
+    assert code == 2, stdout + stderr
+    lines = stderr.strip().splitlines()
+    assert len(lines) == 1, stderr
+    assert lines[0].startswith("cwstab: error: ")
+    assert message in lines[0]
+    assert "Traceback" not in stderr
+    assert not (tmp_path / "out").exists()
+
+
+def test_unwritable_output_directory(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    blocker = _write(tmp_path / "file.txt", "not a directory\n")
+    code, _, stderr = _run(["design", "--out", str(blocker / "sub")], capsys)
+    assert code == 2
+    assert stderr.startswith("cwstab: error: ")
+    assert len(stderr.strip().splitlines()) == 1
+    assert str(blocker / "sub") in stderr
+    assert blocker.read_text(encoding="utf-8") == "not a directory\n"
+
+
+def test_failure_while_exporting_leaves_previous_outputs(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A limit float32 cannot hold fails in the header, after design.json was staged: nothing of it lands."""
+    out = tmp_path / "out"
+    out.mkdir()
+    old = _write(out / "design.json", '{"old": true}\n')
+    cfg = _write(tmp_path / "design.toml", "[wing]\ntau_max_Nm = 1e39\n")
+    code, _, stderr = _run(["design", "--config", str(cfg), "--out", str(out)], capsys)
+    assert code == 2
+    assert "float32" in stderr
+    assert old.read_text(encoding="utf-8") == '{"old": true}\n'
+    assert sorted(p.name for p in out.iterdir()) == ["design.json"]

@@ -1,0 +1,196 @@
+"""cwstab_gains.h: exact round trip of every number, reproducible bytes, a real C99 compile."""
+
+from __future__ import annotations
+
+import json
+import re
+import shutil
+import subprocess
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from cwstab.config import Settings
+from cwstab.design.bundle import EstimationMPCDesign, design_estimation_mpc
+from cwstab.design.review import review_design
+from cwstab.errors import ExportError
+from cwstab.export.c_header import format_real, render_gains_header
+from cwstab.export.design_json import content_hash, design_to_json, dumps_design, read_design_json
+from cwstab.model import RollModel
+
+CFLAGS = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-Wdouble-promotion", "-Wfloat-conversion"]
+
+# header array name -> (design.json section, key, column slice of the stored matrix or None)
+ARRAYS: dict[str, tuple[str, str]] = {
+    "cwstab_A_a": ("augmented", "A_a"),
+    "cwstab_B0_a": ("augmented", "B0_a"),
+    "cwstab_B1_a": ("augmented", "B1_a"),
+    "cwstab_L": ("observer", "L"),
+    "cwstab_Phi_x": ("mpc", "Phi_x"),
+    "cwstab_Phi_b": ("mpc", "Phi_b"),
+    "cwstab_gamma": ("mpc", "gamma"),
+    "cwstab_k_first": ("mpc", "k_first"),
+    "cwstab_Hn": ("qp", "Hn"),
+    "cwstab_f_map": ("qp", "f_map"),
+    "cwstab_Gn": ("qp", "Gn"),
+    "cwstab_wind_alpha": ("controller", "wind_alpha"),
+    "cwstab_tau_max": ("controller", "tau_max"),
+    "cwstab_theta_max": ("qp", "theta_max"),
+    "cwstab_rho": ("qp", "rho"),
+}
+DECL = re.compile(r"static const cwstab_real_t (\w+)((?:\[\d+\])*) = (\{.*?\}|[^;{]+);", re.S)
+NUMBER = re.compile(r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?f?")
+
+
+def _design(model: RollModel) -> tuple[EstimationMPCDesign, dict[str, Any]]:
+    s = Settings()
+    design = design_estimation_mpc(model, s)
+    doc = json.loads(dumps_design(design_to_json(design, review_design(design, s), s, "test")))
+    return design, doc
+
+
+@pytest.fixture(scope="module")
+def nominal() -> tuple[EstimationMPCDesign, dict[str, Any]]:
+    return _design(RollModel())
+
+
+def parse_header(text: str) -> dict[str, tuple[tuple[int, ...], list[str]]]:
+    """Every ``static const cwstab_real_t`` declaration: name -> (dimensions, literal texts)."""
+    out = {}
+    for name, dims, body in DECL.findall(text):
+        shape = tuple(int(d) for d in re.findall(r"\d+", dims))
+        out[name] = (shape, NUMBER.findall(body))
+    return out
+
+
+def _expected(doc: dict[str, Any], section: str, key: str) -> np.ndarray:
+    return np.asarray(doc[section][key]["value"], dtype=float)
+
+
+@pytest.mark.parametrize("double", [False, True])
+def test_header_parses_back_to_design_json(nominal: tuple[EstimationMPCDesign, dict[str, Any]], double: bool) -> None:
+    design, doc = nominal
+    text = render_gains_header(design, doc["content_hash"], double=double)
+    decls = parse_header(text)
+    assert set(decls) == set(ARRAYS)
+    for name, (section, key) in ARRAYS.items():
+        shape, literals = decls[name]
+        want = _expected(doc, section, key)
+        assert shape == want.shape, name
+        assert all(v.endswith("f") != double for v in literals), name
+        got = np.array([float(v.removesuffix("f")) for v in literals])
+        if double:
+            np.testing.assert_array_equal(got, want.ravel(), err_msg=name)
+        else:
+            np.testing.assert_array_equal(got.astype(np.float32), want.ravel().astype(np.float32), err_msg=name)
+    defines = dict(re.findall(r"#define (CWSTAB_\w+) (\S+)", text))
+    assert int(defines["CWSTAB_NP"]) == doc["mpc"]["Np"]
+    assert int(defines["CWSTAB_NB"]) == doc["discrete"]["n_buffer"]
+    assert int(defines["CWSTAB_KD"]) == doc["discrete"]["kd"]
+    assert defines["CWSTAB_DESIGN_HASH"] == f'"{doc["content_hash"]}"'
+    assert doc["content_hash"] in text
+    assert ("typedef double cwstab_real_t;" in text) == double
+
+
+def test_header_is_byte_for_byte_reproducible() -> None:
+    a, doc_a = _design(RollModel(Td=0.95))
+    b, doc_b = _design(RollModel(Td=0.95))
+    assert doc_a["content_hash"] == doc_b["content_hash"]
+    for double in (False, True):
+        assert render_gains_header(a, doc_a["content_hash"], double=double) == render_gains_header(
+            b, doc_b["content_hash"], double=double
+        )
+
+
+def _compile_and_run(tmp: Path, header: str, double: bool, names: list[str], extra: list[str] | None = None) -> str:
+    """Compile a C program that prints every array of the header, run it, return its output."""
+    gcc = shutil.which("gcc")
+    assert gcc is not None, "gcc is needed for the header tests"
+    (tmp / "cwstab_gains.h").write_text(header, encoding="utf-8")
+    fmt = "%.17g" if double else "%.9g"
+    lines = [
+        "#include <stdio.h>",
+        '#include "cwstab_gains.h"',
+        "static void dump(const char *n, const cwstab_real_t *p, unsigned len) {",
+        '  unsigned i; printf("%s", n);',
+        f'  for (i = 0; i < len; ++i) printf(" {fmt}", (double)p[i]);',
+        '  printf("\\n");',
+        "}",
+        "int main(void) {",
+    ]
+    for n in names:
+        lines.append(f'  dump("{n}", (const cwstab_real_t *)&{n}, (unsigned)(sizeof {n} / sizeof(cwstab_real_t)));')
+    lines += ['  printf("NB_ALLOC %d NP %d\\n", CWSTAB_NB_ALLOC, CWSTAB_NP);', "  return 0;", "}"]
+    (tmp / "dump.c").write_text("\n".join(lines) + "\n", encoding="utf-8")
+    exe = tmp / "dump"
+    proc = subprocess.run(
+        [gcc, *CFLAGS, *(extra or []), "dump.c", "-o", str(exe)], cwd=tmp, capture_output=True, text=True, check=False
+    )
+    assert proc.returncode == 0, proc.stderr
+    return subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout
+
+
+@pytest.mark.parametrize(("Td", "double"), [(1.0, False), (0.95, True), (0.0, False)])
+def test_header_compiles_and_c_reads_the_same_numbers(tmp_path: Path, Td: float, double: bool) -> None:
+    design, doc = _design(RollModel(Td=Td))
+    out = _compile_and_run(
+        tmp_path, render_gains_header(design, doc["content_hash"], double=double), double, list(ARRAYS)
+    )
+    rows = dict(line.split(" ", 1) for line in out.strip().splitlines() if line.startswith("cwstab_"))
+    for name, (section, key) in ARRAYS.items():
+        got = np.array([float(v) for v in rows[name].split()])
+        want = _expected(doc, section, key).ravel()
+        if name == "cwstab_Phi_b" and want.size == 0:  # no delay: one zero column keeps the array legal C
+            want = np.zeros(doc["mpc"]["Np"])
+        if double:
+            np.testing.assert_array_equal(got, want, err_msg=name)
+        else:
+            np.testing.assert_array_equal(got.astype(np.float32), want.astype(np.float32), err_msg=name)
+    assert f"NB_ALLOC {max(doc['discrete']['n_buffer'], 1)} NP {doc['mpc']['Np']}" in out
+
+
+def test_float_header_refuses_a_double_build(
+    tmp_path: Path, nominal: tuple[EstimationMPCDesign, dict[str, Any]]
+) -> None:
+    design, doc = nominal
+    (tmp_path / "cwstab_gains.h").write_text(render_gains_header(design, doc["content_hash"]), encoding="utf-8")
+    (tmp_path / "t.c").write_text('#include "cwstab_gains.h"\nint main(void) { return 0; }\n', encoding="utf-8")
+    proc = subprocess.run(
+        ["gcc", *CFLAGS, "-DCWSTAB_DOUBLE", "-c", "t.c", "-o", "t.o"], cwd=tmp_path, capture_output=True, text=True
+    )
+    assert proc.returncode != 0
+    assert "regenerate with --double" in proc.stderr
+
+
+@given(st.floats(allow_nan=False, allow_infinity=False, width=64))
+def test_format_real_round_trips(value: float) -> None:
+    d = format_real(value, double=True)
+    assert float(d) == value
+    assert re.fullmatch(r"-?\d+(\.\d*)?(e[-+]\d+)?", d)
+    if abs(value) < 3.4e38:
+        f = format_real(value, double=False)
+        assert f.endswith("f")
+        assert np.float32(float(f[:-1])) == np.float32(value)
+        assert "." in f or "e" in f
+
+
+@pytest.mark.parametrize("bad", [float("nan"), float("inf"), 1e39])
+def test_format_real_refuses_what_c_cannot_hold(bad: float) -> None:
+    with pytest.raises(ExportError):
+        format_real(bad, double=False)
+
+
+def test_design_json_hash_and_tamper_check(tmp_path: Path, nominal: tuple[EstimationMPCDesign, dict[str, Any]]) -> None:
+    _, doc = nominal
+    assert doc["content_hash"] == content_hash(doc)
+    p = tmp_path / "design.json"
+    p.write_text(dumps_design(doc), encoding="utf-8")
+    assert read_design_json(p)["content_hash"] == doc["content_hash"]
+    doc["mpc"]["k_first"]["value"][0] *= 1.0 + 1e-12
+    p.write_text(dumps_design(doc), encoding="utf-8")
+    with pytest.raises(ExportError, match="content_hash"):
+        read_design_json(p)
