@@ -23,6 +23,7 @@ from cwstab.metrics import METRIC_COLUMNS, Metrics, SettlingSpec, compute_metric
 from cwstab.model import RollModel
 from cwstab.simulate.closed_loop import SimResult, make_plant, simulate
 from cwstab.simulate.scenarios import Scenario, select_scenarios
+from cwstab.torque_study import MPC_NAMES, STUDY_R_TORQUE, STUDY_SCENARIO, TorqueStudy, run_torque_study, study_markdown
 
 ProgressFn = Callable[[float, str], None]
 """Progress callback: (simulated seconds just completed, label of the current run)."""
@@ -69,6 +70,8 @@ class CompareResult:
     plant: str
     model: RollModel
     plant_model: RollModel
+    study: TorqueStudy | None = None
+    """The torque-limit tuning study, when its scenario and both MPCs were run."""
 
     def rows(self) -> list[dict[str, str | float | int]]:
         """One ``metrics.csv`` row per (scenario, controller), in run order."""
@@ -79,9 +82,14 @@ class CompareResult:
         return out
 
 
-def total_sim_seconds(scenarios: Sequence[Scenario], n_controllers: int) -> float:
-    """Simulated seconds a comparison runs (the progress bar's total)."""
-    return n_controllers * sum(sc.duration_s for sc in scenarios)
+def total_sim_seconds(scenarios: Sequence[Scenario], controllers: Sequence[str], settings: Settings) -> float:
+    """Simulated seconds a comparison runs, the torque-limit study included (the progress bar's total)."""
+    total = len(controllers) * sum(sc.duration_s for sc in scenarios)
+    study = next((sc for sc in scenarios if sc.name == STUDY_SCENARIO), None)
+    if study is not None and all(c in controllers for c in MPC_NAMES):
+        extra = [r for r in STUDY_R_TORQUE if not math.isclose(r, settings.mpc.r_torque)]
+        total += len(extra) * len(MPC_NAMES) * study.duration_s
+    return total
 
 
 def run_compare(
@@ -126,6 +134,25 @@ def run_compare(
             res = simulate(ctrl, make_plant(pm, settings, ctrl.Ts), sc, settings, progress=cb)
             runs[(sc.name, name)] = res
             metrics[(sc.name, name)] = compute_metrics(res, settling)
+    study = None
+    sc_study = next((sc for sc in chosen if sc.name == STUDY_SCENARIO), None)
+    if sc_study is not None and all(c in ctrls for c in MPC_NAMES):
+        study_cb = None
+        if progress is not None:
+            prog = progress
+
+            def study_cb(label: str, Ts: float) -> Callable[[int], None]:
+                return _seconds_callback(prog, label, Ts, sc_study.duration_s)
+
+        study = run_torque_study(
+            model,
+            settings,
+            sc_study,
+            {c: metrics[(sc_study.name, c)] for c in MPC_NAMES},
+            plant_model=pm,
+            settling=settling,
+            progress=study_cb,
+        )
     return CompareResult(
         scenarios=tuple(chosen),
         controllers=tuple(ctrls),
@@ -134,6 +161,7 @@ def run_compare(
         plant=settings.sim.plant,
         model=model,
         plant_model=pm,
+        study=study,
     )
 
 
@@ -265,6 +293,8 @@ def compare_markdown(result: CompareResult) -> str:
         para = torque_limit_paragraph(result, scenario)
         if para:
             body += [para, ""]
+    if result.study is not None:
+        body += [study_markdown(result.study)]
     body += ["## Figures", ""]
     for sc in result.scenarios:
         body += [f"### {sc.name}", "", sc.description, "", f"![{sc.name}]({figure_name(sc.name)})", ""]

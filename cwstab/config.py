@@ -86,7 +86,7 @@ class MPCSettings:
     """Prediction horizon, samples past the delay."""
     q_theta: float = 1.0
     """Output weight on θ, per (1 mrad)², on each predicted sample."""
-    r_torque: float = 0.1
+    r_torque: float = 1.0
     """Input weight on u, per (100 N·m)²."""
     terminal_weight: float = 20.0
     """Multiplier of the output weight on the last predicted sample."""

@@ -13,7 +13,7 @@ import math
 import numpy as np
 import pytest
 
-from cwstab.compare import CompareResult, run_compare
+from cwstab.compare import CompareResult, compare_markdown, run_compare
 from cwstab.config import Settings
 from cwstab.model import RollModel
 from cwstab.units import lb_torque
@@ -57,17 +57,31 @@ def test_filtered_wind_estimate_within_5_percent_three_seconds_after_the_step(st
 
 
 def test_constrained_beats_clipped_unconstrained_where_the_limit_binds() -> None:
+    """With the default weights the limit hardly binds; the study's aggressive weights make it bind
+    for seconds, and there the constrained MPC is measurably better than the clipped one."""
     res = run_compare(
         RollModel.nominal(), Settings(), scenarios=["step_30lb"], controllers=["mpc_unconstrained", "mpc_constrained"]
     )
-    mu = res.metrics[("step_30lb", "mpc_unconstrained")]
-    mc = res.metrics[("step_30lb", "mpc_constrained")]
+    assert res.study is not None
+    r_aggr = min(res.study.r_values)
+    mu = res.study.metrics[(r_aggr, "mpc_unconstrained")]
+    mc = res.study.metrics[(r_aggr, "mpc_constrained")]
     print(
-        f"\nstep_30lb: saturated {mu.saturated_frac:.1%} (clipped) vs {mc.saturated_frac:.1%} (constrained); "
-        f"IAE {mu.iae_m_s:.4f} vs {mc.iae_m_s:.4f} m·s ({1 - mc.iae_m_s / mu.iae_m_s:+.1%})"
+        f"\nstep_30lb, r_torque {r_aggr:g}: saturated {mu.saturated_frac:.1%} (clipped) vs "
+        f"{mc.saturated_frac:.1%} (constrained); IAE {mu.iae_m_s:.4f} vs {mc.iae_m_s:.4f} m·s "
+        f"({1 - mc.iae_m_s / mu.iae_m_s:+.1%}); settling {mu.settling_time_s:.1f} vs {mc.settling_time_s:.1f} s"
     )
     assert mu.saturated_frac > 0.1
     assert mc.saturated_frac > 0.05
-    assert mc.iae_m_s <= 0.99 * mu.iae_m_s
-    assert mc.saturated_frac < mu.saturated_frac
+    assert mc.iae_m_s <= 0.95 * mu.iae_m_s
+    assert mc.settling_time_s < 8.0
     assert mc.qp_fallbacks == 0
+    r0 = res.study.r_values[0]
+    d_u = res.study.metrics[(r0, "mpc_unconstrained")]
+    d_c = res.study.metrics[(r0, "mpc_constrained")]
+    # the default weights keep the unconstrained MPC inside the limit: the QP buys (almost) nothing
+    assert d_u.saturated_frac < 0.05
+    assert abs(d_c.iae_m_s - d_u.iae_m_s) <= 0.02 * d_u.iae_m_s
+    md = compare_markdown(res)
+    assert "## Torque limit: when does the constrained MPC pay off? (step_30lb)" in md
+    assert f"{100 * (1 - mc.iae_m_s / mu.iae_m_s):+.1f} % at r_torque = {r_aggr:g}" in md

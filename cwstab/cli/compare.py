@@ -109,7 +109,7 @@ def register(app: typer.Typer) -> None:
         for n in names:
             if n not in CONTROLLER_NAMES:
                 raise ConfigError(f"--controller {n!r}: unknown (known: {', '.join(CONTROLLER_NAMES)})")
-        total = total_sim_seconds(chosen, len(names))
+        total = total_sim_seconds(chosen, names, settings)
         err = Console(stderr=True)
         with Progress(
             TextColumn("{task.description:<34}"),
