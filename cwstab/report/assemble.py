@@ -1,0 +1,421 @@
+"""Assemble a report from the pipeline's outputs into one :class:`Report` object.
+
+Inputs (each written by its own command; the report only reads them):
+
+* ``model.toml`` (``cwstab identify``): parameters, standard errors, 95 % intervals, fit per log,
+  residual tests, source logs with hashes, identifiability statements;
+* the identify report directory (``--report`` of ``cwstab identify``): its PNG figures;
+* the design directory (``cwstab design``): ``design.json`` (the review numbers) and the exported
+  files, listed with their SHA-256;
+* the compare directory (``cwstab compare``): ``metrics.csv`` and ``trajectories.csv``.
+
+The Markdown and the PDF are both rendered from the same :class:`Report`; neither parses the other.
+"""
+
+from __future__ import annotations
+
+import csv
+import datetime as dt
+import math
+import re
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from cwstab import __version__
+from cwstab.compare import METRICS_HEADER, TRAJ_HEADER
+from cwstab.config import Settings
+from cwstab.errors import ConfigError, ReportError
+from cwstab.fileio import sha256_file
+from cwstab.model import RollModel, read_model_toml
+from cwstab.report.claims import Claim, ClaimCriteria, compute_claims
+from cwstab.report.design_data import DesignReview, read_design_dir
+from cwstab.simulate.scenarios import all_scenarios
+from cwstab.validate import FloatArray
+
+SCENARIO_ORDER = ("step_15lb", "square_gust_15lb", "wind_profile", "cosine_gust", "step_25lb")
+CONTROLLER_ORDER = ("pid", "mpc_unconstrained", "mpc_constrained")
+PAPER_FIGURE_SCENARIOS = ("step_15lb", "square_gust_15lb", "wind_profile")
+"""Scenarios whose paper figures are recreated (wingtip, motor commands, wind torque)."""
+
+
+@dataclass(frozen=True)
+class MetricRow:
+    """One row of ``metrics.csv`` (units in the names)."""
+
+    scenario: str
+    controller: str
+    settling_time_s: float
+    peak_tip_m: float
+    iae_m_s: float
+    rms_tip_m: float
+    max_torque_Nm: float
+    saturated_frac: float
+    qp_fallbacks: int
+    step_ms_median: float
+    step_ms_p99: float
+
+
+@dataclass(frozen=True, eq=False)
+class Trajectory:
+    """One run of ``trajectories.csv`` (arrays of equal length)."""
+
+    scenario: str
+    controller: str
+    t: FloatArray
+    """Time, s."""
+    tip: FloatArray
+    """True wingtip displacement, m."""
+    tau_applied: FloatArray
+    """Torque acting on the wing, N·m."""
+    tau_w: FloatArray
+    """True wind torque, N·m."""
+    tau_w_hat: FloatArray
+    """Controller's wind-torque estimate, N·m (NaN for the PID)."""
+
+
+@dataclass(frozen=True)
+class ParamRow:
+    """An identified parameter with its standard error and 95 % interval (SI)."""
+
+    name: str
+    value: float
+    stderr: float | None
+    low: float | None
+    high: float | None
+    unit: str
+
+
+@dataclass(frozen=True)
+class LogFitRow:
+    """Fit quality on one log."""
+
+    name: str
+    role: str
+    quantity: str
+    fit_pct: float
+    samples: int | None
+    Ts: float | None
+    whiteness_passed: bool | None
+    independence_passed: bool | None
+    whiteness_stat: tuple[float, float] | None = None
+    """Portmanteau statistic N·Σρ² and its 99 % χ² threshold."""
+    independence_stat: tuple[float, float] | None = None
+    """The same for the residual–input cross-correlation."""
+
+
+@dataclass(frozen=True)
+class Identification:
+    """What ``model.toml`` (and the identify report) say."""
+
+    path: Path
+    model: RollModel
+    params: tuple[ParamRow, ...]
+    fits: tuple[LogFitRow, ...]
+    sources: tuple[tuple[str, str, str], ...]
+    """(path, sha256, role) of each log."""
+    identifiability: tuple[tuple[str, str], ...]
+    figures: tuple[tuple[Path, str], ...]
+    """PNG files of the identify report (measured vs model, residuals) with their captions, in name order."""
+
+
+@dataclass(frozen=True, eq=False)
+class Comparison:
+    """Metrics and trajectories of ``cwstab compare``."""
+
+    path: Path
+    rows: tuple[MetricRow, ...]
+    trajectories: Mapping[tuple[str, str], Trajectory]
+    edges: Mapping[str, tuple[float, ...]]
+    """Disturbance-change times per scenario, s."""
+
+    def metric(self, scenario: str, controller: str) -> MetricRow | None:
+        """The row of (scenario, controller), or None."""
+        for r in self.rows:
+            if r.scenario == scenario and r.controller == controller:
+                return r
+        return None
+
+
+@dataclass(frozen=True, eq=False)
+class Report:
+    """Everything the report shows; rendered to Markdown and PDF."""
+
+    title: str
+    generated_utc: str
+    version: str
+    settings_digest: str
+    tau_max_Nm: float
+    ident: Identification
+    design: DesignReview
+    compare: Comparison
+    claims: tuple[Claim, ...]
+    verdict: tuple[str, ...]
+
+
+UNITS = {"J": "kg·m²", "K": "N·m/rad", "B": "N·m·s/rad", "Td": "s"}
+
+
+def _num(v: Any, where: str) -> float:
+    if isinstance(v, bool) or not isinstance(v, int | float):
+        raise ReportError(f"{where}: expected a number, got {v!r}")
+    return float(v)
+
+
+def read_identification(model_path: Path, identify_dir: Path | None = None) -> Identification:
+    """Read ``model.toml`` (and the PNGs of the identify report directory, when given)."""
+    model = read_model_toml(model_path)
+    doc = tomllib.loads(Path(model_path).read_text(encoding="utf-8"))
+    stderr, ci = doc.get("stderr", {}), doc.get("ci95", {})
+    params = []
+    for name in ("J", "K", "B", "Td"):
+        if name not in doc["model"]:
+            continue
+        se = stderr.get(name)
+        lo_hi = ci.get(name)
+        if lo_hi is not None and (not isinstance(lo_hi, list) or len(lo_hi) != 2):
+            raise ReportError(f"{model_path}: ci95.{name}: expected [low, high], got {lo_hi!r}")
+        params.append(
+            ParamRow(
+                name=name,
+                value=_num(doc["model"][name], f"{model_path}: model.{name}"),
+                stderr=None if se is None else _num(se, f"{model_path}: stderr.{name}"),
+                low=None if lo_hi is None else _num(lo_hi[0], f"{model_path}: ci95.{name}[0]"),
+                high=None if lo_hi is None else _num(lo_hi[1], f"{model_path}: ci95.{name}[1]"),
+                unit=UNITS[name],
+            )
+        )
+    fits = []
+    for name, f in doc.get("fit", {}).get("logs", {}).items():
+        if not isinstance(f, dict) or "fit_pct" not in f:
+            raise ReportError(f"{model_path}: fit.logs.{name}: expected a table with fit_pct")
+        fits.append(
+            LogFitRow(
+                name=str(name),
+                role=str(f.get("role", "")),
+                quantity=str(f.get("quantity", "roll")),
+                fit_pct=_num(f["fit_pct"], f"{model_path}: fit.logs.{name}.fit_pct"),
+                samples=f.get("samples"),
+                Ts=f.get("Ts"),
+                whiteness_passed=f.get("whiteness_passed"),
+                independence_passed=f.get("independence_passed"),
+                whiteness_stat=_stat(f, "whiteness"),
+                independence_stat=_stat(f, "independence"),
+            )
+        )
+    sources = tuple(
+        (str(s.get("path", "")), str(s.get("sha256", "")), str(s.get("role", "")))
+        for s in doc.get("source", {}).get("logs", [])
+        if isinstance(s, dict)
+    )
+    ident = tuple((str(k), str(v)) for k, v in doc.get("identifiability", {}).items() if isinstance(v, str))
+    figures: tuple[tuple[Path, str], ...] = ()
+    if identify_dir is not None:
+        figures = _identify_figures(Path(identify_dir))
+    return Identification(Path(model_path), model, tuple(params), tuple(fits), sources, ident, figures)
+
+
+def _stat(f: dict[str, Any], prefix: str) -> tuple[float, float] | None:
+    stat, thr = f.get(f"{prefix}_stat"), f.get(f"{prefix}_threshold99")
+    if isinstance(stat, int | float) and isinstance(thr, int | float):
+        return (float(stat), float(thr))
+    return None
+
+
+_IMG = re.compile(r"!\[([^\]]*)\]\(([^)\s]+)\)")
+
+
+def _identify_figures(d: Path) -> tuple[tuple[Path, str], ...]:
+    """The identify report's figures: those ``identify.md`` links (so stale PNGs of logs no longer
+    fitted are left out), captioned with their alt text; every PNG when there is no identify.md."""
+    if not d.is_dir():
+        raise ReportError(f"{d}: identify report directory not found")
+    md = d / "identify.md"
+    if md.is_file():
+        links = [(m.group(2), m.group(1)) for m in _IMG.finditer(md.read_text(encoding="utf-8"))]
+        found = [(d / link, alt) for link, alt in links if not Path(link).is_absolute()]
+        missing = [str(p) for p, _ in found if not p.is_file()]
+        if missing:
+            raise ReportError(f"{md}: links figure(s) that do not exist: {', '.join(missing)}")
+    else:
+        found = [(p, p.stem.replace("_", " ")) for p in sorted(d.glob("*.png"))]
+    return tuple((p, f"Measured vs identified-model roll and the residual: {alt}.") for p, alt in found)
+
+
+def _float_cell(path: Path, row: int, col: str, v: str) -> float:
+    try:
+        return float(v)
+    except ValueError:
+        raise ReportError(f"{path}: row {row}: column {col}: expected a number, got {v!r}") from None
+
+
+def read_metrics(path: Path) -> tuple[MetricRow, ...]:
+    """Read ``metrics.csv`` (columns exactly as ``cwstab compare`` writes them)."""
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ReportError(f"{path}: cannot read metrics ({exc.strerror or exc})") from None
+    reader = csv.DictReader(text.splitlines())
+    missing = [c for c in METRICS_HEADER if c not in (reader.fieldnames or [])]
+    if missing:
+        raise ReportError(f"{path}: missing column(s) {', '.join(missing)} (expected {', '.join(METRICS_HEADER)})")
+    rows = []
+    for i, rec in enumerate(reader, start=2):
+        vals = {c: _float_cell(path, i, c, rec[c] or "") for c in METRICS_HEADER[2:]}
+        fb = vals.pop("qp_fallbacks")
+        if not (math.isfinite(fb) and fb == int(fb) and fb >= 0):
+            raise ReportError(f"{path}: row {i}: column qp_fallbacks: expected a count, got {rec['qp_fallbacks']!r}")
+        rows.append(MetricRow(scenario=rec["scenario"], controller=rec["controller"], qp_fallbacks=int(fb), **vals))
+    if not rows:
+        raise ReportError(f"{path}: no metric rows")
+    return tuple(rows)
+
+
+def read_trajectories(path: Path) -> dict[tuple[str, str], Trajectory]:
+    """Read ``trajectories.csv`` into one :class:`Trajectory` per (scenario, controller)."""
+    try:
+        df = pd.read_csv(path, dtype={"scenario": str, "controller": str}, keep_default_na=False)
+    except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
+        raise ReportError(f"{path}: cannot read trajectories ({exc})") from None
+    missing = [c for c in TRAJ_HEADER if c not in df.columns]
+    if missing:
+        raise ReportError(f"{path}: missing column(s) {', '.join(missing)} (expected {', '.join(TRAJ_HEADER)})")
+    num = {}
+    for c in ("time_s", "tip_m", "tau_applied_Nm", "tau_w_true_Nm", "tau_w_est_Nm"):
+        raw = df[c].astype(str).str.strip()
+        vals = pd.to_numeric(raw.replace("", "nan"), errors="coerce")
+        bad = vals.isna() & ~raw.str.lower().isin(["", "nan"])
+        if c != "tau_w_est_Nm":
+            bad |= vals.isna()
+        if bad.any():
+            i = int(np.flatnonzero(bad.to_numpy())[0])
+            raise ReportError(f"{path}: row {i + 2}: column {c}: expected a number, got {df[c].iloc[i]!r}")
+        num[c] = vals.to_numpy(dtype=float)
+    out: dict[tuple[str, str], Trajectory] = {}
+    groups = df.groupby(["scenario", "controller"], sort=False).indices
+    for (sc, ctrl), idx in groups.items():
+        t = num["time_s"][idx]
+        if t.size > 1 and np.any(np.diff(t) <= 0):
+            raise ReportError(f"{path}: run {sc}/{ctrl}: time_s not strictly increasing")
+        cols = (num[c][idx] for c in ("tip_m", "tau_applied_Nm", "tau_w_true_Nm", "tau_w_est_Nm"))
+        out[(str(sc), str(ctrl))] = Trajectory(str(sc), str(ctrl), t, *cols)
+    if not out:
+        raise ReportError(f"{path}: no trajectory rows")
+    return out
+
+
+def scenario_edges(
+    settings: Settings, trajectories: Mapping[tuple[str, str], Trajectory]
+) -> dict[str, tuple[float, ...]]:
+    """Disturbance edges of each scenario in the run: from its definition, else from jumps of τw."""
+    try:
+        known = all_scenarios(settings)
+    except ConfigError:
+        known = {}
+    out: dict[str, tuple[float, ...]] = {}
+    for (sc, _c), tr in trajectories.items():
+        if sc in out:
+            continue
+        if sc in known:
+            out[sc] = tuple(float(e) for e in known[sc].edges())
+        else:
+            jump = np.abs(np.diff(tr.tau_w))
+            thr = 0.05 * max(float(np.max(np.abs(tr.tau_w))), 1e-9)
+            out[sc] = tuple(float(tr.t[i + 1]) for i in np.flatnonzero(jump > thr))
+    return out
+
+
+def _verdict(design: DesignReview, comp: Comparison, claims: tuple[Claim, ...]) -> tuple[str, ...]:
+    lines = []
+    if design.stable is not None:
+        rho = f" (closed-loop spectral radius {design.spectral_radius:.4f})" if design.spectral_radius else ""
+        lines.append(("Stable" if design.stable else "**Unstable**") + f" at nominal{rho}.")
+    if design.margins:
+        lines.append("Margins: " + "; ".join(f"{k} {v}" for k, v in design.margins) + ".")
+    if design.grid is not None and design.grid_stable_frac is not None:
+        n = design.grid.radius.size
+        k = int(np.count_nonzero(design.grid.radius < 1.0))
+        lines.append(
+            f"Robustness grid (J, K, B ±30 %, Td ±2 samples): {k} of {n} plants stable "
+            f"({100 * design.grid_stable_frac:.1f} %)."
+        )
+    if design.warnings:
+        lines.append(f"Design warnings: {len(design.warnings)} (listed in the design review).")
+    pid, mpc = comp.metric("step_15lb", "pid"), comp.metric("step_15lb", "mpc_constrained")
+    if pid is not None and mpc is not None:
+        if math.isfinite(pid.settling_time_s) and math.isfinite(mpc.settling_time_s):
+            red = 100.0 * (1.0 - mpc.settling_time_s / pid.settling_time_s)
+            lines.append(
+                f"Settling after a 15 lb weight: constrained MPC {mpc.settling_time_s:.1f} s vs PID "
+                f"{pid.settling_time_s:.1f} s ({red:.0f} % shorter)."
+            )
+        else:
+            lines.append(
+                f"Settling after a 15 lb weight: constrained MPC {mpc.settling_time_s:.1f} s; PID "
+                + ("did not settle." if math.isinf(pid.settling_time_s) else f"{pid.settling_time_s:.1f} s.")
+            )
+    n_met = sum(c.met is True for c in claims)
+    lines.append(f"Paper claims met: {n_met} of {len(claims)} (see the paper-claims table).")
+    return tuple(lines)
+
+
+def assemble_report(
+    model: Path,
+    design_dir: Path,
+    compare_dir: Path,
+    identify_dir: Path | None = None,
+    settings: Settings | None = None,
+    criteria: ClaimCriteria | None = None,
+    now: dt.datetime | None = None,
+) -> Report:
+    """Read the outputs of identify, design and compare into a :class:`Report`.
+
+    Parameters
+    ----------
+    model : Path
+        ``model.toml`` of ``cwstab identify``.
+    design_dir : Path
+        Output directory of ``cwstab design`` (``design.json`` and the exported files).
+    compare_dir : Path
+        Output directory of ``cwstab compare`` (``metrics.csv``, ``trajectories.csv``).
+    identify_dir : Path, optional
+        ``--report`` directory of ``cwstab identify`` (its PNG figures).
+    settings : Settings, optional
+        The settings of the run (scenario edges, τmax); defaults when omitted.
+    criteria : ClaimCriteria, optional
+        Tolerances of the paper-claims table.
+    now : datetime, optional
+        Report time (UTC now by default).
+    """
+    settings = settings or Settings()
+    ident = read_identification(Path(model), identify_dir)
+    design = read_design_dir(Path(design_dir))
+    cdir = Path(compare_dir)
+    rows = read_metrics(cdir / "metrics.csv")
+    trajs = read_trajectories(cdir / "trajectories.csv")
+    edges = scenario_edges(settings, trajs)
+    comp = Comparison(cdir, rows, trajs, edges)
+    claims = compute_claims({(r.scenario, r.controller): r for r in rows}, trajs, edges, criteria)
+    when = (now or dt.datetime.now(dt.UTC)).strftime("%Y-%m-%d %H:%M UTC")
+    return Report(
+        title="Crosswind stabilisation: identified model, design review and comparison",
+        generated_utc=when,
+        version=__version__,
+        settings_digest=design.settings_digest or settings.digest(),
+        tau_max_Nm=design.tau_max_Nm or settings.wing.tau_max_Nm,
+        ident=ident,
+        design=design,
+        compare=comp,
+        claims=claims,
+        verdict=_verdict(design, comp, claims),
+    )
+
+
+def file_digest(path: Path) -> str:
+    """Short SHA-256 (16 hex digits) of a file, for the front page."""
+    return sha256_file(path)[:16]

@@ -1,0 +1,273 @@
+"""``report.md``: the report as GitHub-flavoured Markdown (relative figure links, real tables).
+
+The tables are built once here as :class:`TextTable` (headers and rows of strings) and used by
+both the Markdown and the PDF renderer, so the two show the same numbers.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from cwstab.report.assemble import CONTROLLER_ORDER, SCENARIO_ORDER, MetricRow, Report
+from cwstab.report.figures import FigureRef
+
+SECTIONS = ("Summary", "Identification", "Design review", "Comparison", "Paper claims")
+"""Section titles, in order (the PDF uses the same)."""
+FIT_NOTE = (
+    "Fit per log (NRMSE fit %) and residual tests: portmanteau N·Σρ² of the residual autocorrelation "
+    "(whiteness) and of its cross-correlation with the input (independence) vs the 99 % χ² quantile."
+)
+MAX_LOOP_EIGS = 8
+"""Closed-loop eigenvalues listed (largest modulus first)."""
+
+
+@dataclass(frozen=True)
+class TextTable:
+    """A table as text cells; ``widths`` are relative column widths for the PDF."""
+
+    headers: tuple[str, ...]
+    rows: tuple[tuple[str, ...], ...]
+    widths: tuple[float, ...] | None = None
+
+
+def fmt(v: float | None, digits: int = 4) -> str:
+    """A number for a table: ``—`` for missing, ``not settled`` for +inf."""
+    if v is None or (isinstance(v, float) and math.isnan(v)):
+        return "—"
+    if math.isinf(v):
+        return "not settled" if v > 0 else "-inf"
+    return f"{v:.{digits}g}"
+
+
+def fmt_complex(z: complex) -> str:
+    """``a ± bj`` with 4 decimals."""
+    if abs(z.imag) < 5e-5:
+        return f"{z.real:.4f}"
+    return f"{z.real:.4f} {'+' if z.imag > 0 else '−'} {abs(z.imag):.4f}j"
+
+
+def front_table(r: Report) -> TextTable:
+    """What, from which inputs, when, with which version and settings."""
+    fitted = [p for p, _h, role in r.ident.sources if role != "validation"]
+    held_out = [p for p, _h, role in r.ident.sources if role == "validation"]
+    logs = ", ".join(fitted) or "—"
+    if held_out:
+        logs += "; validated on " + ", ".join(held_out)
+    d = r.design
+    what = ["estimation-based MPC"]
+    if d.observer_method:
+        what.append(f"observer by {d.observer_method}")
+    if d.Np is not None:
+        what.append(f"Np = {d.Np}")
+    if d.Ts is not None:
+        what.append(f"Ts = {d.Ts:g} s")
+    what.append(f"τmax = {r.tau_max_Nm:g} N·m")
+    rows = [
+        ("Model", f"J, K, B{', Td' if r.ident.model.Td is not None else ''} identified from: {logs}"),
+        ("Designed", ", ".join(what) + f"; {len(d.files)} files in the design directory"),
+        ("Model file", str(r.ident.path)),
+        ("Design", str(r.design.path)),
+        ("Comparison", str(r.compare.path)),
+        ("Generated", r.generated_utc),
+        ("cwstab version", r.version),
+        ("Settings hash", r.settings_digest),
+    ]
+    if r.design.design_hash:
+        rows.append(("Design hash", r.design.design_hash))
+    return TextTable(("item", "value"), tuple(rows), (1.0, 4.0))
+
+
+def param_table(r: Report) -> TextTable:
+    """Identified parameters with standard error and 95 % interval."""
+    rows = tuple(
+        (
+            p.name,
+            fmt(p.value, 6),
+            fmt(p.stderr, 3),
+            "—" if p.low is None or p.high is None else f"[{fmt(p.low, 6)}, {fmt(p.high, 6)}]",
+            p.unit,
+        )
+        for p in r.ident.params
+    )
+    return TextTable(("parameter", "value", "std. error", "95 % interval", "unit"), rows, (1.0, 1.4, 1.2, 2.4, 1.3))
+
+
+def _passed(v: bool | None, stat: tuple[float, float] | None) -> str:
+    if v is None:
+        return "n/a"
+    word = "pass" if v else "FAIL"
+    return word if stat is None else f"{word} ({stat[0]:.3g} vs {stat[1]:.3g})"
+
+
+def sources_table(r: Report) -> TextTable:
+    """The logs the model was fitted to, with their SHA-256."""
+    rows = tuple((p, role or "—", h) for p, h, role in r.ident.sources)
+    return TextTable(("log", "role", "sha256"), rows, (2.0, 1.0, 4.4))
+
+
+def fit_table(r: Report) -> TextTable:
+    """Fit % and residual tests per log."""
+    rows = tuple(
+        (
+            f.name,
+            f.role or "—",
+            f"{f.fit_pct:.1f} % ({f.quantity})",
+            "—" if f.samples is None else str(f.samples),
+            "—" if f.Ts is None else f"{1.0 / f.Ts:.0f} Hz" if f.Ts else "—",
+            _passed(f.whiteness_passed, f.whiteness_stat),
+            _passed(f.independence_passed, f.independence_stat),
+        )
+        for f in r.ident.fits
+    )
+    heads = ("log", "role", "fit", "samples", "rate", "whiteness (99 %)", "input independence (99 %)")
+    return TextTable(heads, rows, (2.2, 1.2, 1.4, 1.0, 0.9, 1.4, 1.8))
+
+
+def eig_table(r: Report) -> TextTable:
+    """Observer error eigenvalues and the largest closed-loop eigenvalues."""
+    d = r.design
+    rows = [("observer (A_a − L C_a)", fmt_complex(z), f"{abs(z):.4f}") for z in d.observer_eigenvalues]
+    loop = sorted(d.loop_eigenvalues, key=abs, reverse=True)[:MAX_LOOP_EIGS]
+    rows += [("closed loop", fmt_complex(z), f"{abs(z):.4f}") for z in loop]
+    return TextTable(("", "eigenvalue", "|λ|"), tuple(rows), (2.0, 2.0, 1.0))
+
+
+def margin_table(r: Report) -> TextTable:
+    """Stability verdict, margins, conditioning, robustness grid."""
+    d = r.design
+    rows = []
+    if d.spectral_radius is not None:
+        verdict = "stable" if d.stable else "UNSTABLE"
+        rows.append(("nominal closed loop", f"{verdict} (spectral radius {d.spectral_radius:.4f})"))
+    rows += list(d.margins)
+    if d.cond_H is not None:
+        rows.append(("cond(H)", f"{d.cond_H:.3g}"))
+    if d.grid is not None and d.grid_stable_frac is not None:
+        rows.append(
+            (
+                "robustness grid",
+                (
+                    f"{100 * d.grid_stable_frac:.0f} % of {d.grid.radius.size} points stable; "
+                    f"worst spectral radius {float(d.grid.radius.max()):.4f}"
+                ),
+            )
+        )
+    return TextTable(("check", "result"), tuple(rows), (1.5, 4.0))
+
+
+def files_table(r: Report) -> TextTable:
+    """The design directory's files with their size and SHA-256."""
+    rows = tuple((f.name, str(f.size), f.sha256) for f in r.design.files)
+    return TextTable(("file", "bytes", "sha256"), rows, (1.6, 0.7, 4.4))
+
+
+def _ordered(rows: tuple[MetricRow, ...]) -> list[MetricRow]:
+    def key(m: MetricRow) -> tuple[int, str, int, str]:
+        s = SCENARIO_ORDER.index(m.scenario) if m.scenario in SCENARIO_ORDER else len(SCENARIO_ORDER)
+        c = CONTROLLER_ORDER.index(m.controller) if m.controller in CONTROLLER_ORDER else len(CONTROLLER_ORDER)
+        return (s, m.scenario, c, m.controller)
+
+    return sorted(rows, key=key)
+
+
+def metrics_table(r: Report) -> TextTable:
+    """The metrics of every (scenario, controller), in the paper's order."""
+    rows = tuple(
+        (
+            m.scenario,
+            m.controller,
+            fmt(m.settling_time_s, 3),
+            fmt(m.peak_tip_m, 3),
+            fmt(m.iae_m_s, 3),
+            fmt(m.rms_tip_m, 3),
+            fmt(m.max_torque_Nm, 3),
+            f"{100 * m.saturated_frac:.1f} %",
+            str(m.qp_fallbacks),
+            f"{m.step_ms_median:.3f}",
+            f"{m.step_ms_p99:.3f}",
+        )
+        for m in _ordered(r.compare.rows)
+    )
+    heads = (
+        "scenario",
+        "controller",
+        "settling (s)",
+        "peak tip (m)",
+        "IAE (m·s)",
+        "RMS tip (m)",
+        "max |τ| (N·m)",
+        "saturated",
+        "QP fallbacks",
+        "step median (ms)",
+        "step p99 (ms)",
+    )
+    return TextTable(heads, rows, (2.1, 2.3, 1.2, 1.1, 1.0, 1.0, 1.1, 1.1, 1.0, 1.1, 1.0))
+
+
+def claims_table(r: Report) -> TextTable:
+    """The paper-claims table."""
+    rows = tuple((c.claim, c.where, c.scenario, c.measured, c.criterion, c.status) for c in r.claims)
+    heads = ("paper claim", "where", "scenario", "measured by cwstab", "criterion", "verdict")
+    return TextTable(heads, rows, (2.3, 1.1, 1.9, 3.1, 2.6, 0.9))
+
+
+def _md_cell(s: str) -> str:
+    return s.replace("|", "\\|").replace("\n", " ")
+
+
+def md_table(t: TextTable) -> list[str]:
+    """Markdown lines of a table."""
+    lines = ["| " + " | ".join(_md_cell(h) for h in t.headers) + " |", "|" + "---|" * len(t.headers)]
+    lines += ["| " + " | ".join(_md_cell(c) for c in row) + " |" for row in t.rows]
+    return [*lines, ""]
+
+
+def _figs(figs: tuple[FigureRef, ...], section: str) -> list[str]:
+    out = []
+    for i, f in enumerate((f for f in figs if f.section == section), start=1):
+        out += [f"![{f.caption}]({f.file})", "", f"*Figure {section[0].upper()}{i}: {f.caption}*", ""]
+    return out
+
+
+def render_markdown(r: Report, figs: tuple[FigureRef, ...]) -> str:
+    """The text of ``report.md``; figure links are relative to the report's directory."""
+    out = [f"# {r.title}", ""]
+    out += [f"## {SECTIONS[0]}", "", *md_table(front_table(r))]
+    out += ["**Verdict.**", "", *(f"- {v}" for v in r.verdict), ""]
+    out += [f"## {SECTIONS[1]}", "", *md_table(param_table(r))]
+    if r.ident.fits:
+        out += [FIT_NOTE, ""]
+        out += md_table(fit_table(r))
+    if r.ident.sources:
+        out += ["Source logs:", "", *md_table(sources_table(r))]
+    if r.ident.identifiability:
+        out += ["Identifiability:", "", *(f"- **{k}**: {v}" for k, v in r.ident.identifiability), ""]
+    ident_figs = _figs(figs, "identification")
+    out += ident_figs or ["*No identify report directory was given (`--identify`): no measured-vs-model plots.*", ""]
+    out += [f"## {SECTIONS[2]}", ""]
+    d = r.design
+    if d.observer_method:
+        out += [f"Observer: `{d.observer_method}`.", ""]
+    if d.observer_eigenvalues or d.loop_eigenvalues:
+        n = len(d.loop_eigenvalues)
+        out += [f"Eigenvalues (closed loop: the {min(n, MAX_LOOP_EIGS)} largest of {n}):", ""]
+        out += md_table(eig_table(r))
+    else:
+        out += ["*design.json holds no review (eigenvalues, margins).*", ""]
+    mt = margin_table(r)
+    if mt.rows:
+        out += md_table(mt)
+    out += [f"- warning: {w}" for w in d.warnings] + ([""] if d.warnings else [])
+    out += _figs(figs, "design")
+    out += ["Exported files:", "", *md_table(files_table(r))]
+    if d.footprint:
+        out += ["MCU footprint: " + ", ".join(f"{k} {v}" for k, v in d.footprint) + ".", ""]
+    else:
+        out += ["MCU footprint: not recorded in design.json (`make firmware` measures it).", ""]
+    out += [f"## {SECTIONS[3]}", "", *md_table(metrics_table(r))]
+    out += _figs(figs, "comparison")
+    out += [f"## {SECTIONS[4]}", ""]
+    out += ["Each claim of the paper next to what this run measured; the verdict is computed from the data.", ""]
+    out += md_table(claims_table(r))
+    return "\n".join(out)

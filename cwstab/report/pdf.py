@@ -1,0 +1,224 @@
+"""``report.pdf``: the report typeset with fpdf2, from the same :class:`Report` as the Markdown.
+
+fpdf2 is pure Python (pip only: no LaTeX, no system libraries), embeds TrueType fonts with
+Unicode (θ, τ, ±, ·), lays out real tables with wrapped cells, and adds bookmarks; the font is
+the DejaVu Sans matplotlib already ships, so nothing else is downloaded. Layout: A4 portrait,
+a title block, one bookmarked heading per section, tables as tables, figures at the full text
+width with a numbered caption kept on the same page, and "page N of M" in every footer.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+from fpdf import FPDF
+from fpdf.fonts import FontFace
+from PIL import Image  # a matplotlib dependency
+
+from cwstab.report.assemble import Report
+from cwstab.report.figures import FigureRef
+from cwstab.report.markdown import (
+    FIT_NOTE,
+    MAX_LOOP_EIGS,
+    SECTIONS,
+    TextTable,
+    claims_table,
+    eig_table,
+    files_table,
+    fit_table,
+    front_table,
+    margin_table,
+    metrics_table,
+    param_table,
+    sources_table,
+)
+
+FONT = "DejaVu"
+MARGIN_MM = 15.0
+TEXT_W_MM = 210.0 - 2 * MARGIN_MM
+STATUS_COLOR = {"met": (20, 120, 40), "not met": (190, 30, 30), "no data": (120, 120, 120)}
+"""Text colour of the paper-claims verdicts."""
+
+
+def _font_dir() -> Path:
+    return Path(matplotlib.get_data_path()) / "fonts" / "ttf"
+
+
+class _Doc(FPDF):
+    """A4 document with a running header (title) and a "page N of M" footer."""
+
+    def __init__(self, title: str) -> None:
+        super().__init__(orientation="portrait", unit="mm", format="A4")
+        self.report_title = title
+        fd = _font_dir()
+        self.add_font(FONT, "", str(fd / "DejaVuSans.ttf"))
+        self.add_font(FONT, "B", str(fd / "DejaVuSans-Bold.ttf"))
+        self.add_font(FONT, "I", str(fd / "DejaVuSans-Oblique.ttf"))
+        self.set_margins(MARGIN_MM, MARGIN_MM, MARGIN_MM)
+        self.set_auto_page_break(True, margin=18)
+        self.set_title(title)
+        self.set_creator("cwstab")
+
+    def header(self) -> None:
+        if self.page_no() == 1:
+            return
+        self.set_font(FONT, "I", 7)
+        self.set_text_color(110)
+        self.cell(0, 5, self.report_title, align="R", new_x="LMARGIN", new_y="NEXT")
+        self.set_text_color(0)
+        self.ln(2)
+
+    def footer(self) -> None:
+        self.set_y(-12)
+        self.set_font(FONT, "", 8)
+        self.set_text_color(110)
+        self.cell(0, 6, f"page {self.page_no()} of {{nb}}", align="C")
+        self.set_text_color(0)
+
+
+def _plain(s: str) -> str:
+    return s.replace("**", "").replace("`", "")
+
+
+def _para(pdf: _Doc, text: str, size: float = 9.5, style: str = "") -> None:
+    pdf.set_font(FONT, style, size)
+    pdf.multi_cell(0, size * 0.5, _plain(text), align="L", new_x="LMARGIN", new_y="NEXT")
+    pdf.ln(1.5)
+
+
+def _need(pdf: _Doc, mm: float) -> None:
+    """Start a new page unless ``mm`` millimetres are left (keeps a label with its table)."""
+    if pdf.get_y() + mm > pdf.page_break_trigger:
+        pdf.add_page()
+
+
+def _heading(pdf: _Doc, text: str, level: int = 0) -> None:
+    size = 14 if level == 0 else 11
+    if pdf.get_y() > pdf.h - 50:
+        pdf.add_page()
+    pdf.start_section(text, level=level)
+    pdf.ln(2)
+    pdf.set_font(FONT, "B", size)
+    pdf.cell(0, size * 0.55, text, new_x="LMARGIN", new_y="NEXT")
+    pdf.ln(2)
+
+
+def _table(pdf: _Doc, t: TextTable, size: float = 7.5) -> None:
+    if not t.rows:
+        return
+    pdf.set_font(FONT, "", size)
+    widths = t.widths or tuple(1.0 for _ in t.headers)
+    scale = TEXT_W_MM / sum(widths)
+    with pdf.table(
+        col_widths=tuple(w * scale for w in widths),
+        width=TEXT_W_MM,
+        text_align="LEFT",
+        line_height=size * 0.5,
+        padding=0.8,
+        headings_style=FontFace(family=FONT, emphasis="BOLD", size_pt=size, fill_color=(225, 228, 235)),
+        first_row_as_headings=True,
+        repeat_headings=1,
+    ) as table:
+        for row in (t.headers, *t.rows):
+            r = table.row()
+            for cell in row:
+                color = STATUS_COLOR.get(cell) if row is not t.headers else None
+                style = FontFace(emphasis="BOLD", color=color) if color else None
+                r.cell(_plain(cell), style=style)
+    pdf.ln(3)
+
+
+def _figure(pdf: _Doc, root: Path, ref: FigureRef, number: int) -> None:
+    path = root / ref.file
+    with Image.open(path) as im:
+        w_px, h_px = im.size
+    w_mm = TEXT_W_MM * (0.8 if ref.section == "identification" else 1.0)
+    h_mm = w_mm * h_px / w_px
+    caption = f"Figure {number}: {ref.caption}"
+    if pdf.get_y() + h_mm + 12 > pdf.page_break_trigger:
+        pdf.add_page()
+    pdf.image(str(path), x=MARGIN_MM + (TEXT_W_MM - w_mm) / 2, w=w_mm, h=h_mm)
+    pdf.ln(1)
+    pdf.set_font(FONT, "I", 8)
+    pdf.multi_cell(0, 4, caption, new_x="LMARGIN", new_y="NEXT")
+    pdf.ln(3)
+
+
+def render_pdf(r: Report, figs: tuple[FigureRef, ...], root: Path) -> bytes:
+    """The PDF bytes of the report; figure files are read from ``root / ref.file``."""
+    pdf = _Doc(r.title)
+    pdf.set_author("cwstab")
+    pdf.add_page()
+    pdf.set_font(FONT, "B", 17)
+    pdf.multi_cell(0, 8, r.title, align="L", new_x="LMARGIN", new_y="NEXT")
+    pdf.ln(2)
+    pdf.set_font(FONT, "", 9)
+    pdf.cell(
+        0, 5, f"cwstab {r.version} · {r.generated_utc} · settings {r.settings_digest}", new_x="LMARGIN", new_y="NEXT"
+    )
+    pdf.ln(3)
+    n = [0]
+
+    def figures(section: str) -> None:
+        for ref in figs:
+            if ref.section == section:
+                n[0] += 1
+                _figure(pdf, root, ref, n[0])
+
+    _heading(pdf, SECTIONS[0])
+    _table(pdf, front_table(r), 8)
+    _para(pdf, "Verdict", 10, "B")
+    for v in r.verdict:
+        _para(pdf, f"• {v}", 9.5)
+
+    pdf.add_page()
+    _heading(pdf, SECTIONS[1])
+    _table(pdf, param_table(r), 8)
+    if r.ident.fits:
+        _need(pdf, 30)
+        _para(pdf, FIT_NOTE, 9)
+        _table(pdf, fit_table(r))
+    if r.ident.sources:
+        _need(pdf, 30)
+        _para(pdf, "Source logs:", 9)
+        _table(pdf, sources_table(r), 6.5)
+    for k, v in r.ident.identifiability:
+        _para(pdf, f"{k}: {v}", 8.5)
+    if not any(f.section == "identification" for f in figs):
+        _para(pdf, "No identify report directory was given (--identify): no measured-vs-model plots.", 8.5, "I")
+    figures("identification")
+
+    pdf.add_page()
+    _heading(pdf, SECTIONS[2])
+    d = r.design
+    if d.observer_method:
+        _para(pdf, f"Observer: {d.observer_method}.", 9)
+    if d.observer_eigenvalues or d.loop_eigenvalues:
+        n_loop = len(d.loop_eigenvalues)
+        _para(pdf, f"Eigenvalues (closed loop: the {min(n_loop, MAX_LOOP_EIGS)} largest of {n_loop}):", 9)
+        _table(pdf, eig_table(r), 8)
+    else:
+        _para(pdf, "design.json holds no review (eigenvalues, margins).", 9, "I")
+    _table(pdf, margin_table(r), 8)
+    for w in d.warnings:
+        _para(pdf, f"warning: {w}", 8.5)
+    figures("design")
+    _need(pdf, 30)
+    _para(pdf, "Exported files:", 9)
+    _table(pdf, files_table(r), 6.5)
+    if d.footprint:
+        _para(pdf, "MCU footprint: " + ", ".join(f"{a} {b}" for a, b in d.footprint) + ".", 9)
+    else:
+        _para(pdf, "MCU footprint: not recorded in design.json (make firmware measures it).", 9)
+
+    pdf.add_page()
+    _heading(pdf, SECTIONS[3])
+    _table(pdf, metrics_table(r), 6.5)
+    figures("comparison")
+
+    pdf.add_page()
+    _heading(pdf, SECTIONS[4])
+    _para(pdf, "Each claim of the paper next to what this run measured; the verdict is computed from the data.", 9)
+    _table(pdf, claims_table(r), 7)
+    return bytes(pdf.output())
