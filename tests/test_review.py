@@ -148,9 +148,21 @@ def test_unstable_nominal_design_is_an_error() -> None:
         review_design(design, s)
 
 
+# aggressive input weight: the default design (r_torque = 1) tolerates any extra delay up to the
+# 20-sample search limit, so its delay margin is infinite and cannot show the boundary
+AGGRESSIVE = Settings(wing=WingSettings(tau_max_Nm=1e12), mpc=MPCSettings(r_torque=0.1))
+
+
+def test_default_design_tolerates_any_extra_delay_searched() -> None:
+    review = review_design(_design(RollModel()), UNSATURATED)
+    assert review.stable
+    assert review.delay_margin_s == math.inf
+    assert not review.fragile
+
+
 def test_margins_are_the_stability_boundary() -> None:
-    design = _design(RollModel())
-    review = review_design(design, UNSATURATED)
+    design = _design(RollModel(), AGGRESSIVE)
+    review = review_design(design, AGGRESSIVE)
     assert review.stable
     ls = loop_structure(design)
     nominal = model_batch(design.model, design.Ts)
