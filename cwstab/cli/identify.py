@@ -16,13 +16,14 @@ from cwstab.logs import parse_columns
 LogsArg = Annotated[list[Path], typer.Argument(help="Estimation log CSVs (weight and/or motor tests).")]
 OutOpt = Annotated[Path | None, typer.Option("--out", help="Write model.toml here.")]
 ReportOpt = Annotated[Path | None, typer.Option("--report", help="Write identify.md and plots into this directory.")]
-ValidateOpt = Annotated[
-    list[Path] | None, typer.Option("--validate", help="Held-out validation log (repeatable).")
-]
+ValidateOpt = Annotated[list[Path] | None, typer.Option("--validate", help="Held-out validation log (repeatable).")]
 ColumnsOpt = Annotated[
     str | None,
-    typer.Option("--columns", help="Column mapping, e.g. roll=IMU_roll,motor=cmd,time=t (keys: time, roll, "
-                 "roll_deg, motor, disturbance, weight_lb, weight_kg)."),
+    typer.Option(
+        "--columns",
+        help="Column mapping, e.g. roll=IMU_roll,motor=cmd,time=t (keys: time, roll, "
+        "roll_deg, motor, disturbance, weight_lb, weight_kg).",
+    ),
 ]
 DelayOpt = Annotated[float | None, typer.Option("--delay", help="Fix the input delay Td, s, instead of fitting it.")]
 BootOpt = Annotated[int, typer.Option("--bootstrap", help="Residual-bootstrap replicates (0 = none).")]
@@ -53,8 +54,8 @@ def summary_table(res: IdentResult) -> Table:
         table.add_row(p.name, f"{p.value:.6g}", f"{p.stderr:.3g}", f"[{p.low:.6g}, {p.high:.6g}]", p.unit)
     table.add_section()
     for f in res.fits:
-        white = "white" if f.whiteness.passed else "not white"
-        table.add_row(f.name, f"{f.fit_pct:.1f} %", f.role, f"{f.quantity} fit, residual {white}", "")
+        white = "white" if f.whiteness.passed else "NOT white"
+        table.add_row(f.name, f"{f.fit_pct:.1f} %", f.role, f"{f.quantity}, {white}", "fit %")
     return table
 
 
@@ -82,12 +83,24 @@ def register(app: typer.Typer) -> None:
         """Fit J, K, B and the delay Td (where identifiable) to test logs, with uncertainty."""
         arm = load_settings(config).wing.arm_m
         settings = IdentSettings(
-            method=method, delay=delay, max_delay_s=max_delay, coulomb=coulomb, stiffness=stiffness,
-            id_cutoff_hz=id_cutoff, bootstrap=bootstrap, seed=seed, arm_m=arm,
+            method=method,
+            delay=delay,
+            max_delay_s=max_delay,
+            coulomb=coulomb,
+            stiffness=stiffness,
+            id_cutoff_hz=id_cutoff,
+            bootstrap=bootstrap,
+            seed=seed,
+            arm_m=arm,
         )
         res = identify_files(
-            logs, settings, validate=validate or [], columns=parse_columns(columns), resample=resample,
-            out=out, report=report,
+            logs,
+            settings,
+            validate=validate or [],
+            columns=parse_columns(columns),
+            resample=resample,
+            out=out,
+            report=report,
         )
         console = Console()
         err = Console(stderr=True)

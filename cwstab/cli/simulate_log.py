@@ -52,17 +52,29 @@ def register(app: typer.Typer) -> None:
         arm = load_settings(config).wing.arm_m
         base = read_model_toml(model) if model is not None else RollModel.nominal()
         m = RollModel(
-            J if J is not None else base.J, K if K is not None else base.K, B if B is not None else base.B,
+            J if J is not None else base.J,
+            K if K is not None else base.K,
+            B if B is not None else base.B,
             Td if Td is not None else base.delay,
         )
         s = SimLogSettings(
-            kind=kind, duration_s=duration, rate_hz=rate, noise_deg=noise_deg, bias_deg=bias_deg,
-            quant_deg=quant_deg, saturation_deg=saturation_deg, weight_lb=weight_lb, motor_Nm=motor_nm,
-            hold_s=(hold_min, hold_max), prbs_bit_s=prbs_bit, seed=seed,
+            kind=kind,
+            duration_s=duration,
+            rate_hz=rate,
+            noise_deg=noise_deg,
+            bias_deg=bias_deg,
+            quant_deg=quant_deg,
+            saturation_deg=saturation_deg,
+            weight_lb=weight_lb,
+            motor_Nm=motor_nm,
+            hold_s=(hold_min, hold_max),
+            prbs_bit_s=prbs_bit,
+            seed=seed,
         )
         log = simulate_log(m, s, arm_m=arm, name=str(out))
         write_log(log, out, roll_unit=roll_unit, weight_arm_m=arm if weight_column else None)
         Console().print(
             f"wrote {out}: {kind}, {log.n} samples at {rate:g} Hz, J={m.J:g} K={m.K:g} B={m.B:g} Td={m.delay:g}",
-            markup=False, highlight=False,
+            markup=False,
+            highlight=False,
         )

@@ -1,0 +1,313 @@
+"""Test logs: :class:`RollLog` and :func:`load_log`, which validates everything it reads.
+
+A log is a CSV file with a header row. The canonical columns (``../shared/DESIGN.md``) are
+
+- ``time_s`` — sample time, s, strictly increasing and uniformly sampled;
+- ``roll_rad`` or ``roll_deg`` — measured roll angle;
+- ``motor_torque_Nm`` — commanded total motor torque, N·m;
+- ``disturbance_torque_Nm`` — known applied torque (weights), N·m, optional;
+- ``weight_lb`` / ``weight_kg`` — a wingtip weight, optional, converted to torque ``m·g·arm``.
+
+Other header names are mapped with ``columns={"roll": "IMU_roll", ...}`` (the CLI's
+``--columns roll=IMU_roll,...``). Every problem raises :class:`cwstab.errors.LogError` with one
+line naming the file, the column and the row (1-based data row; the file line is row + 1).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+import warnings
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from cwstab.errors import LogError
+from cwstab.fileio import sha256_file
+from cwstab.units import G0, LB_KG
+from cwstab.validate import FloatArray
+
+CANONICAL = {
+    "time": "time_s",
+    "roll": "roll_rad",
+    "roll_rad": "roll_rad",
+    "roll_deg": "roll_deg",
+    "motor": "motor_torque_Nm",
+    "disturbance": "disturbance_torque_Nm",
+    "weight_lb": "weight_lb",
+    "weight_kg": "weight_kg",
+}
+"""Keys accepted by the column mapping and the canonical column each one names."""
+
+MIN_SAMPLES = 20
+"""Fewest data rows a log may have."""
+
+
+class LogWarning(UserWarning):
+    """Something in a log was repaired (e.g. resampled); the message says what."""
+
+
+@dataclass(frozen=True, eq=False)
+class RollLog:
+    """One validated, uniformly sampled test log (SI units inside).
+
+    Attributes
+    ----------
+    path : str
+        File the log was read from.
+    t : (n,) array
+        Sample times, s (uniform, starting where the file starts).
+    theta : (n,) array
+        Measured roll angle, rad.
+    tau_m : (n,) array
+        Commanded motor torque, N·m.
+    tau_d : (n,) array
+        Known disturbance torque (weights), N·m; zeros when the log has none.
+    Ts : float
+        Sample time, s.
+    sha256 : str
+        Hash of the file's bytes (empty for logs built in memory).
+    notes : tuple of str
+        What the loader repaired (resampling), for the user.
+    """
+
+    path: str
+    t: FloatArray
+    theta: FloatArray
+    tau_m: FloatArray
+    tau_d: FloatArray
+    Ts: float
+    sha256: str = ""
+    notes: tuple[str, ...] = ()
+
+    @property
+    def n(self) -> int:
+        """Number of samples."""
+        return int(self.t.size)
+
+    @property
+    def duration(self) -> float:
+        """Length of the log, s."""
+        return float(self.t[-1] - self.t[0])
+
+    @property
+    def name(self) -> str:
+        """File name without directories."""
+        return Path(self.path).name
+
+
+def parse_columns(spec: str | None) -> dict[str, str]:
+    """Parse ``"roll=IMU_roll,motor=cmd"`` into ``{"roll": "IMU_roll", "motor": "cmd"}``.
+
+    Keys are those of :data:`CANONICAL`; a key ``roll_deg`` says the mapped column is in degrees.
+    """
+    out: dict[str, str] = {}
+    if not spec:
+        return out
+    for part in spec.split(","):
+        part = part.strip()
+        if not part:
+            continue
+        key, sep, value = part.partition("=")
+        key, value = key.strip(), value.strip()
+        if not sep or not value:
+            raise LogError(f"--columns: expected KEY=COLUMN pairs separated by commas, got {part!r}")
+        if key not in CANONICAL:
+            raise LogError(f"--columns: unknown key {key!r} (expected one of {', '.join(sorted(CANONICAL))})")
+        out[key] = value
+    return out
+
+
+def _header_names(columns: Mapping[str, str] | None) -> dict[str, str]:
+    """Canonical column -> header name in the file."""
+    names = {c: c for c in set(CANONICAL.values())}
+    for key, header in (columns or {}).items():
+        if key not in CANONICAL:
+            raise LogError(f"columns: unknown key {key!r} (expected one of {', '.join(sorted(CANONICAL))})")
+        canon = CANONICAL[key]
+        names[canon] = header
+        if canon in ("roll_rad", "roll_deg"):  # a mapped roll column replaces both defaults
+            names["roll_deg" if canon == "roll_rad" else "roll_rad"] = ""
+    return names
+
+
+def _column(path: Path, rows: list[list[str]], idx: int, header: str) -> FloatArray:
+    """Convert one column to floats, naming the first bad row."""
+    cells = [r[idx] for r in rows]
+    try:
+        arr = np.array(cells, dtype=float)
+    except ValueError:
+        for i, cell in enumerate(cells):
+            try:
+                float(cell)
+            except ValueError:
+                shown = cell if cell.strip() else "an empty cell"
+                raise LogError(
+                    f"{path}: column {header!r}, row {i + 1} (line {i + 2}): {shown!r} is not a number"
+                ) from None
+        raise  # pragma: no cover - np.array and float() agree
+    bad = np.flatnonzero(~np.isfinite(arr))
+    if bad.size:
+        i = int(bad[0])
+        raise LogError(f"{path}: column {header!r}, row {i + 1} (line {i + 2}): {cells[i]!r} is not finite")
+    return arr
+
+
+def _read_table(path: Path) -> tuple[list[str], list[list[str]]]:
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise LogError(f"{path}: cannot read log ({exc.strerror or exc})") from None
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise LogError(f"{path}: not a UTF-8 text file (byte {exc.start})") from None
+    if not text.strip():
+        raise LogError(f"{path}: empty file (expected a header row and data rows)")
+    try:
+        table = [r for r in csv.reader(io.StringIO(text)) if r and any(c.strip() for c in r)]
+    except csv.Error as exc:
+        raise LogError(f"{path}: not a valid CSV file ({exc})") from None
+    header = [h.strip() for h in table[0]]
+    rows = table[1:]
+    for i, r in enumerate(rows):
+        if len(r) != len(header):
+            raise LogError(f"{path}: row {i + 1} (line {i + 2}) has {len(r)} fields, the header has {len(header)}")
+    return header, rows
+
+
+def load_log(
+    path: Path | str,
+    columns: Mapping[str, str] | None = None,
+    *,
+    arm_m: float = 5.5,
+    resample: bool = False,
+    rel_tol: float = 0.05,
+    max_gap: float = 1.5,
+    min_samples: int = MIN_SAMPLES,
+) -> RollLog:
+    """Read and validate one test log.
+
+    Parameters
+    ----------
+    path : path-like
+        CSV file.
+    columns : mapping, optional
+        Column mapping ``key -> header`` with keys from :data:`CANONICAL`.
+    arm_m : float
+        Moment arm of weights in ``weight_lb`` / ``weight_kg`` columns, m (the wing's d/2).
+    resample : bool
+        Resample irregular timestamps onto a uniform grid (linear interpolation, with a
+        :class:`LogWarning`) instead of rejecting them. Gaps are never interpolated.
+    rel_tol : float
+        Largest accepted deviation of a time step from the median step, as a fraction of it.
+    max_gap : float
+        A step longer than ``max_gap`` median steps is a gap (always an error).
+    min_samples : int
+        Fewest data rows accepted.
+
+    Returns
+    -------
+    RollLog
+        Uniformly sampled log in SI units.
+
+    Raises
+    ------
+    LogError
+        On anything unreadable or inconsistent, naming file, column and row.
+    """
+    path = Path(path)
+    header, rows = _read_table(path)
+    if not rows:
+        raise LogError(f"{path}: header only, no data rows")
+    names = _header_names(columns)
+    index = {h: i for i, h in enumerate(header)}
+    if len(index) != len(header):
+        dup = next(h for h in header if header.count(h) > 1)
+        raise LogError(f"{path}: column {dup!r} appears twice in the header")
+    found = ", ".join(header)
+
+    def optional(canon: str) -> FloatArray | None:
+        h = names[canon]
+        return _column(path, rows, index[h], h) if h and h in index else None
+
+    def required(canon: str) -> FloatArray:
+        v = optional(canon)
+        if v is None:
+            raise LogError(f"{path}: no column {names[canon]!r} (found: {found})")
+        return v
+
+    t = required("time_s")
+    roll_rad = optional("roll_rad")
+    roll_deg = optional("roll_deg")
+    if roll_rad is not None:
+        theta = roll_rad
+    elif roll_deg is not None:
+        theta = np.deg2rad(roll_deg)
+    else:
+        wanted = " or ".join(repr(names[c]) for c in ("roll_rad", "roll_deg") if names[c])
+        raise LogError(f"{path}: no roll column {wanted} (found: {found})")
+    tau_m = required("motor_torque_Nm")
+    tau_d = np.zeros_like(t)
+    dist = optional("disturbance_torque_Nm")
+    if dist is not None:
+        tau_d = tau_d + dist
+    for canon, kg_per_unit in (("weight_lb", LB_KG), ("weight_kg", 1.0)):
+        w = optional(canon)
+        if w is not None:
+            tau_d = tau_d + w * kg_per_unit * G0 * arm_m
+    if t.size < min_samples:
+        raise LogError(f"{path}: too short, {t.size} data rows (expected at least {min_samples})")
+
+    tname = names["time_s"]
+    dt = np.diff(t)
+    nonpos = np.flatnonzero(dt <= 0.0)
+    if nonpos.size:
+        i = int(nonpos[0]) + 1
+        what = "duplicate timestamp" if dt[i - 1] == 0.0 else "time goes backwards"
+        raise LogError(
+            f"{path}: column {tname!r}, row {i + 1} (line {i + 2}): {what} "
+            f"({t[i]:.9g} s after {t[i - 1]:.9g} s; expected strictly increasing)"
+        )
+    Ts = float(np.median(dt))
+    gaps = np.flatnonzero(dt > max_gap * Ts)
+    if gaps.size:
+        i = int(gaps[0]) + 1
+        raise LogError(
+            f"{path}: column {tname!r}, row {i + 1} (line {i + 2}): gap of {dt[i - 1]:.6g} s in the "
+            f"sampling (the median step is {Ts:.6g} s)"
+        )
+    notes: tuple[str, ...] = ()
+    irregular = np.flatnonzero(np.abs(dt - Ts) > rel_tol * Ts)
+    if irregular.size:
+        i = int(irregular[0]) + 1
+        if not resample:
+            raise LogError(
+                f"{path}: column {tname!r}, row {i + 1} (line {i + 2}): irregular sampling, step "
+                f"{dt[i - 1]:.6g} s vs median {Ts:.6g} s (tolerance {100 * rel_tol:g} %; use --resample)"
+            )
+        n = math.floor((t[-1] - t[0]) / Ts + 1e-9) + 1
+        grid = t[0] + Ts * np.arange(n)
+        theta, tau_m, tau_d = (np.interp(grid, t, v) for v in (theta, tau_m, tau_d))
+        note = (
+            f"{path}: resampled {irregular.size} irregular steps onto a uniform {Ts:.6g} s grid (first at row {i + 1})"
+        )
+        warnings.warn(note, LogWarning, stacklevel=2)
+        notes = (note,)
+        t = grid
+    else:
+        # jitter within tolerance: the samples are taken as uniform at the mean step
+        Ts = float((t[-1] - t[0]) / (t.size - 1))
+    return RollLog(
+        path=str(path),
+        t=t,
+        theta=theta,
+        tau_m=tau_m,
+        tau_d=tau_d,
+        Ts=Ts,
+        sha256=sha256_file(path),
+        notes=notes,
+    )
