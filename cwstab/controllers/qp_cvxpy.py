@@ -25,9 +25,10 @@ class CvxpyQP:
     qp : QPData
         The scaled QP data.
     solver : str
-        The solver cvxpy hands the problem to: ``"CLARABEL"`` (default; interior point, accurate
-        to about 1e-10 here) or ``"OSQP"`` (ADMM, warm-started; measured only ~1e-3 relative on
-        this problem even at tight tolerances, so it is not the reference).
+        The solver cvxpy hands the problem to: ``"CLARABEL"`` (default; interior point; with
+        the settings below within 1e-7·τmax of DAQP's active-set optimum on the compare runs) or
+        ``"OSQP"`` (ADMM, warm-started; measured only ~1e-3 relative on this problem
+        even at tight tolerances, so it is not the reference).
     tol : float
         Solver tolerance.
 
@@ -38,7 +39,7 @@ class CvxpyQP:
     exactness of the penalty, since it only adds to it.
     """
 
-    def __init__(self, qp: QPData, solver: str = "CLARABEL", tol: float = 1e-10) -> None:
+    def __init__(self, qp: QPData, solver: str = "CLARABEL", tol: float = 1e-12) -> None:
         self.qp = qp
         n = qp.Np
         self._v = cp.Variable(n, name="v")
@@ -75,6 +76,11 @@ class CvxpyQP:
                 "tol_gap_abs": tol,
                 "tol_gap_rel": tol,
                 "tol_feas": tol,
+                # Clarabel's default KKT regularisation (1e-8) and refinement (1e-12) left U off the
+                # active-set (DAQP) optimum by up to 1e-3·τmax on flat directions; these bring it to <1e-7.
+                "static_regularization_constant": 1e-12,
+                "iterative_refinement_reltol": 1e-14,
+                "iterative_refinement_abstol": 1e-14,
             }
         else:
             raise SolverError(f"mpc.cvxpy_solver: expected 'CLARABEL' or 'OSQP', got {solver!r}")

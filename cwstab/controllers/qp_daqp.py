@@ -1,0 +1,93 @@
+"""The constrained MPC's QP solved with DAQP (dual active-set), the fast path next to cvxpy.
+
+The condensed QP of :mod:`cwstab.design.qp` is handed to DAQP with the slack as explicit
+variables, ``x = (v, σ)`` (``n = 2 Np``), exactly as the cvxpy problem of
+:mod:`cwstab.controllers.qp_cvxpy` states it and as the exported C controller sets it up::
+
+    minimise    ½ xᵀ blkdiag(Hn, I) x + (fn, ρ·1)ᵀ x
+    subject to  lb ≤ v ≤ ub,   0 ≤ σ                      (2 Np simple bounds)
+                Gn v − σ ≤ 1 − F/θmax                       (Np general rows)
+                Gn v + σ ≥ −1 − F/θmax                      (Np general rows)
+
+DAQP's ``A`` holds the 2 Np general rows ``[[Gn, −I], [Gn, I]]``; the bound vectors are
+``[v bounds, σ bounds, first rows, second rows]`` with ±1e30 (DAQP's infinity) for the open sides.
+One :class:`daqp.Model` is set up once; each step updates ``f`` and the bounds and re-solves,
+warm-started from the previous working set (the same sequence of calls as the C controller).
+"""
+
+from __future__ import annotations
+
+import daqp
+import numpy as np
+
+from cwstab.design.qp import QPData
+from cwstab.errors import SolverError
+from cwstab.validate import FloatArray
+
+DAQP_INF = 1e30
+"""DAQP's infinity (``DAQP_INF`` in its C sources): a bound at or beyond it is open."""
+
+
+def daqp_matrices(qp: QPData) -> tuple[FloatArray, FloatArray]:
+    """``(H, A)`` of the explicit-slack QP: ``blkdiag(Hn, I)`` (2Np×2Np) and ``[[Gn, −I], [Gn, I]]``."""
+    n = qp.Np
+    eye = np.eye(n)
+    H = np.zeros((2 * n, 2 * n))
+    H[:n, :n] = qp.Hn
+    H[n:, n:] = eye
+    A = np.block([[qp.Gn, -eye], [qp.Gn, eye]])
+    return H, A
+
+
+def daqp_vectors(qp: QPData, F: FloatArray, tau_w_hat: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """``(f, bupper, blower)`` for free response ``F`` (rad) and wind estimate ``tau_w_hat`` (N·m)."""
+    n = qp.Np
+    Fn = np.asarray(F, dtype=float) / qp.theta_max
+    lb, ub = qp.input_bounds(tau_w_hat)
+    f = np.concatenate([qp.linear_term(F), np.full(n, qp.rho)])
+    inf = np.full(n, DAQP_INF)
+    bupper = np.concatenate([np.full(n, ub), inf, 1.0 - Fn, inf])
+    blower = np.concatenate([np.full(n, lb), np.zeros(n), -inf, -1.0 - Fn])
+    return f, bupper, blower
+
+
+class DaqpQP:
+    """Solve the condensed QP with the ``daqp`` Python package (warm-started workspace).
+
+    Parameters
+    ----------
+    qp : QPData
+        The scaled QP data.
+
+    Raises
+    ------
+    SolverError
+        DAQP refuses the set-up (the Hessian is not positive definite).
+    """
+
+    def __init__(self, qp: QPData) -> None:
+        self.qp = qp
+        self._H, self._A = daqp_matrices(qp)
+        f, bu, bl = daqp_vectors(qp, np.zeros(qp.Np), 0.0)
+        self._model = daqp.Model()
+        flag, _ = self._model.setup(self._H, f, self._A, bu, bl)
+        if flag < 0:
+            raise SolverError(f"daqp: set-up of the MPC QP failed (exit flag {flag})")
+        self.last_exitflag = 0
+        self.last_iterations = 0
+        self.last_lam: FloatArray = np.zeros(4 * qp.Np)
+        """Multipliers of the last solve, in the bound order of :func:`daqp_vectors` (nonzero = active)."""
+
+    def solve(self, F: FloatArray, tau_w_hat: float) -> FloatArray | None:
+        """Optimal U (N·m) for free response ``F`` (rad) and wind estimate (N·m); None on failure."""
+        f, bu, bl = daqp_vectors(self.qp, F, tau_w_hat)
+        if self._model.update(f=f, bupper=bu, blower=bl) < 0:
+            self.last_exitflag = -100
+            return None
+        x, _fval, exitflag, info = self._model.solve()
+        self.last_exitflag = int(exitflag)
+        self.last_iterations = int(info["iterations"])
+        self.last_lam = np.asarray(info["lam"], dtype=float)
+        if exitflag <= 0 or not np.all(np.isfinite(x)):
+            return None
+        return np.asarray(x[: self.qp.Np], dtype=float) * self.qp.tau_max

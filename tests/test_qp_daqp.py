@@ -1,0 +1,129 @@
+"""The DAQP QP path agrees with the cvxpy reference on every step of closed-loop runs."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from cwstab.config import Settings
+from cwstab.controllers.factory import build_controllers
+from cwstab.controllers.mpc import EstimationMPC
+from cwstab.controllers.qp_cvxpy import CvxpyQP
+from cwstab.controllers.qp_daqp import DAQP_INF, DaqpQP, daqp_matrices, daqp_vectors
+from cwstab.design.bundle import EstimationMPCDesign, design_estimation_mpc
+from cwstab.model import RollModel
+from cwstab.simulate.closed_loop import make_plant, simulate
+from cwstab.simulate.scenarios import select_scenarios
+from cwstab.validate import FloatArray
+
+TOL = 1e-5  # × τmax
+
+
+class _Both:
+    """Drives the loop with DAQP and solves the same QP with cvxpy at every step."""
+
+    def __init__(self, design: EstimationMPCDesign) -> None:
+        self.daqp = DaqpQP(design.qp)
+        self.ref = CvxpyQP(design.qp)
+        self.K = design.mpc.K_full
+        self.qp = design.qp
+        self.worst = 0.0
+        self.steps = 0
+        self.active = 0
+        self.output_active = 0
+
+    def solve(self, F: FloatArray, tau_w_hat: float) -> FloatArray | None:
+        U = self.daqp.solve(F, tau_w_hat)
+        R = self.ref.solve(F, tau_w_hat)
+        assert U is not None
+        assert R is not None
+        self.worst = max(self.worst, float(np.max(np.abs(U - R))))
+        self.steps += 1
+        n = self.qp.Np
+        self.output_active += int(np.any(self.daqp.last_lam[2 * n :] != 0.0))  # a soft output bound binds
+        if np.max(np.abs(U - self.K @ F)) > 1e-6 * self.qp.tau_max:
+            self.active += 1  # a constraint changed the optimum
+            lb, ub = self.qp.input_bounds(tau_w_hat)
+            v = U / self.qp.tau_max
+            assert np.all(v >= lb - 1e-6)
+            assert np.all(v <= ub + 1e-6)
+        return U
+
+
+@pytest.fixture(scope="module")
+def design() -> EstimationMPCDesign:
+    return design_estimation_mpc(RollModel.nominal(), Settings())
+
+
+def test_daqp_agrees_with_cvxpy_on_every_step() -> None:
+    """Default settings on every scenario, plus a stress design (r_torque 0.1, θmax 0.005 rad) where bounds bind."""
+    base = Settings()
+    stress = replace(base, mpc=replace(base.mpc, r_torque=0.1, theta_max_rad=0.005))
+    cases = [(base, sc, 0) for sc in select_scenarios(base)]
+    cases += [(stress, sc, 1) for sc in select_scenarios(stress, ["step_30lb", "cosine_gust", "step_25lb"])]
+    worst, steps, active, out_active = 0.0, 0, 0, 0
+    designs = {}
+    for s0, sc, seed in cases:
+        key = id(s0)
+        if key not in designs:
+            designs[key] = design_estimation_mpc(RollModel.nominal(), s0)
+        design = designs[key]
+        s = replace(s0, noise=replace(s0.noise, seed=seed))
+        both = _Both(design)
+        r = simulate(EstimationMPC(design, both), make_plant(design.model, s, design.Ts), sc, s)
+        assert r.qp_fallbacks == 0
+        worst = max(worst, both.worst / design.tau_max)
+        steps, active, out_active = steps + both.steps, active + both.active, out_active + both.output_active
+    print(
+        f"\nmax |U_daqp - U_cvxpy| = {worst:.3e} tau_max over {steps} steps "
+        f"({active} with an active constraint, {out_active} with an active output bound)"
+    )
+    assert steps > 5000
+    assert active > 100  # the comparison covers constrained steps, not only the explicit law
+    assert out_active > 0
+    assert worst < TOL
+
+
+def test_explicit_slack_layout(design: EstimationMPCDesign) -> None:
+    qp = design.qp
+    n = qp.Np
+    H, A = daqp_matrices(qp)
+    assert H.shape == (2 * n, 2 * n)
+    assert A.shape == (2 * n, 2 * n)
+    np.testing.assert_array_equal(H[n:, n:], np.eye(n))
+    np.testing.assert_array_equal(A[:n, n:], -np.eye(n))
+    F = np.linspace(-0.1, 0.1, n)
+    f, bu, bl = daqp_vectors(qp, F, 200.0)
+    np.testing.assert_allclose(f[:n], qp.f_map @ F)
+    assert np.all(f[n:] == qp.rho)
+    lb, ub = qp.input_bounds(200.0)
+    assert np.all(bu[:n] == ub)
+    assert np.all(bl[:n] == lb)
+    assert np.all(bl[n : 2 * n] == 0.0)
+    assert np.all(bu[n : 2 * n] == DAQP_INF)
+    np.testing.assert_allclose(bu[2 * n : 3 * n], 1 - F / qp.theta_max)
+    np.testing.assert_allclose(bl[3 * n :], -1 - F / qp.theta_max)
+
+
+def test_soft_output_bound_is_exact(design: EstimationMPCDesign) -> None:
+    """A free response far past θmax: the optimum meets the output bound where it can (σ = 0)."""
+    qp = design.qp
+    F = np.full(qp.Np, 2.0 * qp.theta_max)
+    U = DaqpQP(qp).solve(F, 0.0)
+    R = CvxpyQP(qp).solve(F, 0.0)
+    assert U is not None
+    assert R is not None
+    assert np.max(np.abs(U - R)) < TOL * qp.tau_max
+    y = qp.Gn @ (U / qp.tau_max) + F / qp.theta_max
+    assert np.max(y) <= 1.0 + 1e-6 or np.allclose(U, -qp.tau_max)  # bound met, or all torque spent
+
+
+def test_factory_selects_daqp() -> None:
+    s = Settings()
+    s = replace(s, mpc=replace(s.mpc, qp_backend="daqp"))
+    ctrl = build_controllers(RollModel.nominal(), s, ["mpc_constrained"])["mpc_constrained"]
+    assert isinstance(ctrl, EstimationMPC)
+    assert isinstance(ctrl.qp, DaqpQP)
+    assert np.isfinite(ctrl.step(0.01))
