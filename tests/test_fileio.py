@@ -27,9 +27,14 @@ def test_staged_dir_moves_nothing_when_the_body_fails(tmp_path: Path) -> None:
     out = tmp_path / "out"
     out.mkdir()
     (out / "old.txt").write_text("previous")
-    with pytest.raises(RuntimeError), staged_dir(out) as stage:
-        (stage / "old.txt").write_text("half")
-        raise RuntimeError("boom")
+
+    def fail_half_way() -> None:
+        with staged_dir(out) as stage:
+            (stage / "old.txt").write_text("half")
+            raise RuntimeError("boom")
+
+    with pytest.raises(RuntimeError):
+        fail_half_way()
     assert [p.name for p in out.iterdir()] == ["old.txt"]
     assert (out / "old.txt").read_text() == "previous"
 
