@@ -23,7 +23,15 @@ from cwstab.metrics import METRIC_COLUMNS, Metrics, SettlingSpec, compute_metric
 from cwstab.model import RollModel
 from cwstab.simulate.closed_loop import SimResult, make_plant, simulate
 from cwstab.simulate.scenarios import Scenario, select_scenarios
-from cwstab.torque_study import MPC_NAMES, STUDY_R_TORQUE, STUDY_SCENARIO, TorqueStudy, run_torque_study, study_markdown
+from cwstab.torque_study import (
+    MPC_NAMES,
+    STUDY_R_TORQUE,
+    STUDY_SCENARIO,
+    TorqueStudy,
+    run_torque_study,
+    study_csv,
+    study_markdown,
+)
 
 ProgressFn = Callable[[float, str], None]
 """Progress callback: (simulated seconds just completed, label of the current run)."""
@@ -319,6 +327,9 @@ def write_compare_outputs(result: CompareResult, out_dir: Path | str) -> list[Pa
             fig = compare_figure(runs, title=f"{sc.name}: {sc.description}")
             save_figure(fig, stage / figure_name(sc.name))
             names.append(figure_name(sc.name))
+        if result.study is not None:
+            (stage / "torque_study.csv").write_text(study_csv(result.study), encoding="utf-8")
+            names.append("torque_study.csv")
         (stage / "compare.md").write_text(compare_markdown(result), encoding="utf-8")
         names.append("compare.md")
     return [out / n for n in names]

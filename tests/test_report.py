@@ -8,7 +8,9 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import re
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -23,6 +25,7 @@ from cwstab.design.review import review_design
 from cwstab.model import RollModel
 from cwstab.report.assemble import assemble_report
 from cwstab.report.markdown import SECTIONS, metrics_table
+from cwstab.torque_study import STUDY_HEADER
 
 SCEN = {"step_15lb": (60.0, [10.0], [367.0]), "square_gust_15lb": (115.0, [15.0, 40.0], [367.0, 0.0])}
 SCEN["step_25lb"] = (60.0, [10.0], [612.0])
@@ -268,3 +271,38 @@ def test_bad_inputs_one_line_error(
     assert expect in err
     assert not (out / "report.md").exists()
     assert not (out / "report.pdf").exists()
+
+
+def test_torque_study_is_reported_when_the_comparison_ran_it(inputs: dict[str, Path], tmp_path: Path) -> None:
+    comp = tmp_path / "compare"
+    shutil.copytree(inputs["compare"], comp)
+    rows = [
+        ("step_30lb", 1.0, "mpc_unconstrained", 3.8, 0.5649, 0.0, 793.0),
+        ("step_30lb", 1.0, "mpc_constrained", 3.8, 0.5640, 0.002, 800.0),
+        ("step_30lb", 0.03, "mpc_unconstrained", math.inf, 0.6520, 0.464, 800.0),
+        ("step_30lb", 0.03, "mpc_constrained", 3.9, 0.5648, 0.361, 800.0),
+    ]
+    lines = [",".join(STUDY_HEADER), *(",".join(str(v) for v in r) for r in rows)]
+    (comp / "torque_study.csv").write_text("\n".join(lines) + "\n")
+    out = tmp_path / "out"
+    with pytest.raises(SystemExit) as exc:
+        main(
+            [
+                "report",
+                "--model",
+                str(inputs["model"]),
+                "--design",
+                str(inputs["design"]),
+                "--compare",
+                str(comp),
+                "--out",
+                str(out),
+            ]
+        )
+    assert exc.value.code in (0, None)
+    md = (out / "report.md").read_text()
+    assert "Torque-limit study" in md
+    assert "| step_30lb | 0.03 | mpc_constrained | 3.9 | 0.5648 | 36.1 % | +13.4 % |" in md
+    assert "| step_30lb | 0.03 | mpc_unconstrained | not settled |" in md
+    text = "\n".join(p.extract_text() for p in PdfReader(out / "report.pdf").pages)
+    assert "+13.4 %" in text

@@ -36,6 +36,7 @@ from cwstab.model import RollModel, read_model_toml
 from cwstab.report.claims import Claim, ClaimCriteria, compute_claims
 from cwstab.report.design_data import DesignReview, read_design_dir
 from cwstab.simulate.scenarios import all_scenarios
+from cwstab.torque_study import STUDY_HEADER
 from cwstab.validate import FloatArray
 
 SCENARIO_ORDER = ("step_15lb", "square_gust_15lb", "wind_profile", "cosine_gust", "step_25lb")
@@ -124,6 +125,19 @@ class Identification:
     """PNG files of the identify report (measured vs model, residuals) with their captions, in name order."""
 
 
+@dataclass(frozen=True)
+class StudyRow:
+    """One row of ``torque_study.csv``: an MPC on the torque-limit scenario at one input weight."""
+
+    scenario: str
+    r_torque: float
+    controller: str
+    settling_time_s: float
+    iae_m_s: float
+    saturated_frac: float
+    max_torque_Nm: float
+
+
 @dataclass(frozen=True, eq=False)
 class Comparison:
     """Metrics and trajectories of ``cwstab compare``."""
@@ -133,6 +147,8 @@ class Comparison:
     trajectories: Mapping[tuple[str, str], Trajectory]
     edges: Mapping[str, tuple[float, ...]]
     """Disturbance-change times per scenario, s."""
+    study: tuple[StudyRow, ...] = ()
+    """The torque-limit tuning study (``torque_study.csv``), when the comparison ran it."""
 
     def metric(self, scenario: str, controller: str) -> MetricRow | None:
         """The row of (scenario, controller), or None."""
@@ -276,6 +292,25 @@ def read_metrics(path: Path) -> tuple[MetricRow, ...]:
     return tuple(rows)
 
 
+def read_study(path: Path) -> tuple[StudyRow, ...]:
+    """Read ``torque_study.csv`` if it exists (an empty tuple otherwise)."""
+    if not Path(path).exists():
+        return ()
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ReportError(f"{path}: cannot read the torque study ({exc.strerror or exc})") from None
+    reader = csv.DictReader(text.splitlines())
+    missing = [c for c in STUDY_HEADER if c not in (reader.fieldnames or [])]
+    if missing:
+        raise ReportError(f"{path}: missing column(s) {', '.join(missing)} (expected {', '.join(STUDY_HEADER)})")
+    rows = []
+    for i, rec in enumerate(reader, start=2):
+        vals = {c: _float_cell(path, i, c, rec[c] or "") for c in STUDY_HEADER if c not in ("scenario", "controller")}
+        rows.append(StudyRow(scenario=rec["scenario"], controller=rec["controller"], **vals))
+    return tuple(rows)
+
+
 def read_trajectories(path: Path) -> dict[tuple[str, str], Trajectory]:
     """Read ``trajectories.csv`` into one :class:`Trajectory` per (scenario, controller)."""
     try:
@@ -399,7 +434,7 @@ def assemble_report(
     rows = read_metrics(cdir / "metrics.csv")
     trajs = read_trajectories(cdir / "trajectories.csv")
     edges = scenario_edges(settings, trajs)
-    comp = Comparison(cdir, rows, trajs, edges)
+    comp = Comparison(cdir, rows, trajs, edges, read_study(cdir / "torque_study.csv"))
     claims = compute_claims({(r.scenario, r.controller): r for r in rows}, trajs, edges, criteria)
     when = (now or dt.datetime.now(dt.UTC)).strftime("%Y-%m-%d %H:%M UTC")
     return Report(

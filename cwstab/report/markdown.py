@@ -205,6 +205,37 @@ def metrics_table(r: Report) -> TextTable:
     return TextTable(heads, rows, (2.1, 2.3, 1.2, 1.1, 1.0, 1.0, 1.1, 1.1, 1.0, 1.1, 1.0))
 
 
+STUDY_NOTE = (
+    "Torque-limit study: the heaviest weight step re-run with both MPCs at more aggressive input weights "
+    "(`mpc.r_torque`, the configured one first), where the ±τmax limit binds; IAE gain is the constrained MPC's "
+    "improvement over the clipped unconstrained one (positive = constrained better)."
+)
+
+
+def study_table(r: Report) -> TextTable:
+    """The torque-limit study (empty when the comparison did not run it)."""
+    rows = []
+    by_key = {(s.r_torque, s.controller): s for s in r.compare.study}
+    for s in r.compare.study:
+        gain = ""
+        u = by_key.get((s.r_torque, "mpc_unconstrained"))
+        if s.controller == "mpc_constrained" and u is not None and u.iae_m_s > 0:
+            gain = f"{100 * (u.iae_m_s - s.iae_m_s) / u.iae_m_s:+.1f} %"
+        rows.append(
+            (
+                s.scenario,
+                f"{s.r_torque:g}",
+                s.controller,
+                fmt(s.settling_time_s, 3),
+                fmt(s.iae_m_s, 4),
+                f"{100 * s.saturated_frac:.1f} %",
+                gain,
+            )
+        )
+    heads = ("scenario", "r_torque", "controller", "settling (s)", "IAE (m·s)", "saturated", "IAE gain")
+    return TextTable(heads, tuple(rows), (1.6, 1.0, 2.3, 1.2, 1.2, 1.1, 1.1))
+
+
 def claims_table(r: Report) -> TextTable:
     """The paper-claims table."""
     rows = tuple((c.claim, c.where, c.scenario, c.measured, c.criterion, c.status) for c in r.claims)
@@ -266,6 +297,8 @@ def render_markdown(r: Report, figs: tuple[FigureRef, ...]) -> str:
     else:
         out += ["MCU footprint: not recorded in design.json (`make firmware` measures it).", ""]
     out += [f"## {SECTIONS[3]}", "", *md_table(metrics_table(r))]
+    if r.compare.study:
+        out += [STUDY_NOTE, "", *md_table(study_table(r))]
     out += _figs(figs, "comparison")
     out += [f"## {SECTIONS[4]}", ""]
     out += ["Each claim of the paper next to what this run measured; the verdict is computed from the data.", ""]

@@ -22,6 +22,7 @@ from cwstab.report.markdown import (
     FIT_NOTE,
     MAX_LOOP_EIGS,
     SECTIONS,
+    STUDY_NOTE,
     TextTable,
     claims_table,
     eig_table,
@@ -32,6 +33,7 @@ from cwstab.report.markdown import (
     metrics_table,
     param_table,
     sources_table,
+    study_table,
 )
 
 FONT = "DejaVu"
@@ -215,6 +217,9 @@ def render_pdf(r: Report, figs: tuple[FigureRef, ...], root: Path) -> bytes:
     pdf.add_page()
     _heading(pdf, SECTIONS[3])
     _table(pdf, metrics_table(r), 6.5)
+    if r.compare.study:
+        _para(pdf, STUDY_NOTE.replace("`", ""), 9)
+        _table(pdf, study_table(r), 7)
     figures("comparison")
 
     pdf.add_page()
