@@ -7,9 +7,12 @@ all staged and moved in only when complete.
 
 from __future__ import annotations
 
+import concurrent.futures
 import csv
 import io
 import math
+import multiprocessing
+import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -17,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from cwstab.config import Settings
+from cwstab.controllers.base import Controller
 from cwstab.controllers.factory import CONTROLLER_NAMES, build_controllers
 from cwstab.fileio import staged_dir
 from cwstab.metrics import METRIC_COLUMNS, Metrics, SettlingSpec, compute_metrics
@@ -28,9 +32,9 @@ from cwstab.torque_study import (
     STUDY_R_TORQUE,
     STUDY_SCENARIO,
     TorqueStudy,
-    run_torque_study,
     study_csv,
     study_markdown,
+    study_settings,
 )
 
 ProgressFn = Callable[[float, str], None]
@@ -108,6 +112,7 @@ def run_compare(
     progress: ProgressFn | None = None,
     plant_model: RollModel | None = None,
     settling: SettlingSpec | None = None,
+    workers: int | None = None,
 ) -> CompareResult:
     """Run each controller on each scenario and compute the metrics.
 
@@ -122,48 +127,45 @@ def run_compare(
     controllers : sequence of str, optional
         Subset of ``pid, mpc_unconstrained, mpc_constrained``; all by default.
     progress : callable, optional
-        See :data:`ProgressFn`.
+        See :data:`ProgressFn`; called once per finished run when the runs are spread over processes.
     plant_model : RollModel, optional
         The plant's parameters (model mismatch); the design model by default.
     settling : SettlingSpec, optional
         Settling-band parameters.
+    workers : int, optional
+        Processes the independent runs are spread over; default: the CPUs this process may use
+        (at most 4). 1 runs everything in this process. Each run is timed in its own process, so
+        the per-step compute times are those of one core.
     """
     chosen = select_scenarios(settings, list(scenarios) if scenarios else None)
-    ctrls = build_controllers(model, settings, list(controllers) if controllers else None)
+    names = list(controllers) if controllers else list(CONTROLLER_NAMES)
+    build_controllers(model, settings, names)  # validate names and the design before any work
     pm = plant_model or model
+    tasks: list[_Task] = [(model, settings, sc, name, pm, settling) for sc in chosen for name in names]
+    sc_study = next((sc for sc in chosen if sc.name == STUDY_SCENARIO), None)
+    study_variants: list[tuple[float, Settings]] = []
+    if sc_study is not None and all(c in names for c in MPC_NAMES):
+        study_variants = study_settings(settings)
+        tasks += [(model, s, sc_study, name, pm, settling) for _, s in study_variants for name in MPC_NAMES]
+    results = _execute(tasks, progress, workers)
     runs: dict[tuple[str, str], SimResult] = {}
     metrics: dict[tuple[str, str], Metrics] = {}
-    for sc in chosen:
-        for name, ctrl in ctrls.items():
-            label = f"{sc.name} · {name}"
-            cb = None
-            if progress is not None:
-                cb = _seconds_callback(progress, label, ctrl.Ts, sc.duration_s)
-            res = simulate(ctrl, make_plant(pm, settings, ctrl.Ts), sc, settings, progress=cb)
-            runs[(sc.name, name)] = res
-            metrics[(sc.name, name)] = compute_metrics(res, settling)
+    n_main = len(chosen) * len(names)
+    for (_, _, sc, name, _, _), (res, met) in zip(tasks[:n_main], results[:n_main], strict=True):
+        runs[(sc.name, name)] = res
+        metrics[(sc.name, name)] = met
     study = None
-    sc_study = next((sc for sc in chosen if sc.name == STUDY_SCENARIO), None)
-    if sc_study is not None and all(c in ctrls for c in MPC_NAMES):
-        study_cb = None
-        if progress is not None:
-            prog = progress
-
-            def study_cb(label: str, Ts: float) -> Callable[[int], None]:
-                return _seconds_callback(prog, label, Ts, sc_study.duration_s)
-
-        study = run_torque_study(
-            model,
-            settings,
-            sc_study,
-            {c: metrics[(sc_study.name, c)] for c in MPC_NAMES},
-            plant_model=pm,
-            settling=settling,
-            progress=study_cb,
-        )
+    if sc_study is not None and all(c in names for c in MPC_NAMES):
+        extra = iter(results[n_main:])
+        study_metrics = {(settings.mpc.r_torque, c): metrics[(sc_study.name, c)] for c in MPC_NAMES}
+        for r, _ in study_variants:
+            for c in MPC_NAMES:
+                study_metrics[(r, c)] = next(extra)[1]
+        r_values = (settings.mpc.r_torque, *(r for r, _ in study_variants))
+        study = TorqueStudy(scenario=sc_study.name, r_values=r_values, metrics=study_metrics)
     return CompareResult(
         scenarios=tuple(chosen),
-        controllers=tuple(ctrls),
+        controllers=tuple(names),
         runs=runs,
         metrics=metrics,
         plant=settings.sim.plant,
@@ -171,6 +173,43 @@ def run_compare(
         plant_model=pm,
         study=study,
     )
+
+
+_Task = tuple[RollModel, Settings, Scenario, str, RollModel, SettlingSpec | None]
+_CACHE: dict[tuple[object, ...], Controller] = {}
+
+
+def _run_task(task: _Task, progress: Callable[[int], None] | None = None) -> tuple[SimResult, Metrics]:
+    """One (scenario, controller) run; controllers are built once per process and settings."""
+    model, settings, sc, name, pm, settling = task
+    key = (model, pm, settings.digest(), name)
+    ctrl = _CACHE.get(key)
+    if ctrl is None:
+        ctrl = _CACHE[key] = build_controllers(model, settings, [name])[name]
+    res = simulate(ctrl, make_plant(pm, settings, ctrl.Ts), sc, settings, progress=progress)
+    return res, compute_metrics(res, settling)
+
+
+def _execute(tasks: list[_Task], progress: ProgressFn | None, workers: int | None) -> list[tuple[SimResult, Metrics]]:
+    """Run the tasks, in order, in this process or spread over a process pool."""
+    n = workers if workers is not None else min(4, len(os.sched_getaffinity(0)))
+    n = max(1, min(n, len(tasks)))
+    if n == 1:
+        out = []
+        for t in tasks:
+            _, _, sc, name, _, _ = t
+            cb = _seconds_callback(progress, f"{sc.name} · {name}", t[1].mpc.Ts, sc.duration_s) if progress else None
+            out.append(_run_task(t, cb))
+        return out
+    # fork: the workers inherit the imported modules (a spawned worker would re-import cvxpy)
+    ctx = multiprocessing.get_context("fork")
+    with concurrent.futures.ProcessPoolExecutor(max_workers=n, mp_context=ctx) as pool:
+        futures = [pool.submit(_run_task, t) for t in tasks]
+        if progress is not None:
+            for t, fut in zip(tasks, futures, strict=True):
+                fut.result()
+                progress(t[2].duration_s, f"{t[2].name} · {t[3]}")
+        return [f.result() for f in futures]
 
 
 def _seconds_callback(progress: ProgressFn, label: str, Ts: float, duration: float) -> Callable[[int], None]:

@@ -12,15 +12,10 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable
 from dataclasses import dataclass
 
 from cwstab.config import Settings
-from cwstab.controllers.factory import build_controllers
-from cwstab.metrics import Metrics, SettlingSpec, compute_metrics
-from cwstab.model import RollModel
-from cwstab.simulate.closed_loop import make_plant, simulate
-from cwstab.simulate.scenarios import Scenario
+from cwstab.metrics import Metrics
 
 STUDY_SCENARIO = "step_30lb"
 """The scenario the study re-runs (30 lb ≈ 734 N·m, 92 % of the default ±800 N·m)."""
@@ -49,34 +44,14 @@ class TorqueStudy:
     metrics: dict[tuple[float, str], Metrics]
 
 
-def run_torque_study(
-    model: RollModel,
-    settings: Settings,
-    scenario: Scenario,
-    default_metrics: dict[str, Metrics],
-    *,
-    plant_model: RollModel | None = None,
-    settling: SettlingSpec | None = None,
-    progress: Callable[[str, float], Callable[[int], None]] | None = None,
-) -> TorqueStudy:
-    """Run both MPCs on ``scenario`` for each weight in :data:`STUDY_R_TORQUE`.
-
-    ``default_metrics`` (controller → Metrics) are the configured weight's results, reused.
-    ``progress(label, Ts)`` returns a per-run sample callback (optional).
-    """
+def study_settings(settings: Settings) -> list[tuple[float, Settings]]:
+    """``(r_torque, settings)`` for each study weight other than the configured one."""
     r0 = settings.mpc.r_torque
-    metrics = {(r0, c): default_metrics[c] for c in MPC_NAMES}
-    r_values = [r0]
-    for r in STUDY_R_TORQUE:
-        if math.isclose(r, r0):
-            continue
-        r_values.append(r)
-        s = dataclasses.replace(settings, mpc=dataclasses.replace(settings.mpc, r_torque=r))
-        for name, ctrl in build_controllers(model, s, MPC_NAMES).items():
-            cb = progress(f"{scenario.name} · {name} · r_torque={r:g}", ctrl.Ts) if progress else None
-            res = simulate(ctrl, make_plant(plant_model or model, s, ctrl.Ts), scenario, s, progress=cb)
-            metrics[(r, name)] = compute_metrics(res, settling)
-    return TorqueStudy(scenario=scenario.name, r_values=tuple(r_values), metrics=metrics)
+    return [
+        (r, dataclasses.replace(settings, mpc=dataclasses.replace(settings.mpc, r_torque=r)))
+        for r in STUDY_R_TORQUE
+        if not math.isclose(r, r0)
+    ]
 
 
 def study_csv(study: TorqueStudy) -> str:
