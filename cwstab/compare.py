@@ -13,6 +13,7 @@ import io
 import math
 import multiprocessing
 import os
+import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -201,8 +202,9 @@ def _execute(tasks: list[_Task], progress: ProgressFn | None, workers: int | Non
             cb = _seconds_callback(progress, f"{sc.name} · {name}", t[1].mpc.Ts, sc.duration_s) if progress else None
             out.append(_run_task(t, cb))
         return out
-    # fork: the workers inherit the imported modules (a spawned worker would re-import cvxpy)
-    ctx = multiprocessing.get_context("fork")
+    # fork: the workers inherit the imported modules (a spawned worker would re-import cvxpy); Python 3.12+
+    # warns about fork in a threaded process, so there the fork server is used
+    ctx = multiprocessing.get_context("fork" if sys.version_info < (3, 12) else "forkserver")
     with concurrent.futures.ProcessPoolExecutor(max_workers=n, mp_context=ctx) as pool:
         futures = [pool.submit(_run_task, t) for t in tasks]
         if progress is not None:
