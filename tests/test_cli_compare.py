@@ -5,8 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-
-from cwstab.cli import main
+from cli_helpers import run_cli as _run
 
 CFG = """
 [scenarios.tiny]
@@ -15,16 +14,6 @@ duration_s = 6.0
 times_s = [1.0]
 weights_lb = [15.0]
 """
-
-
-def _run(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
-    code = 0
-    try:
-        main(argv)
-    except SystemExit as exc:
-        code = int(exc.code or 0)
-    out, err = capsys.readouterr()
-    return code, out, err
 
 
 @pytest.fixture

@@ -9,19 +9,9 @@ from typing import Any
 
 import numpy as np
 import pytest
+from cli_helpers import run_cli as _run
 
-from cwstab.cli import main
 from cwstab.export.design_json import read_design_json
-
-
-def _run(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
-    code = 0
-    try:
-        main(argv)
-    except SystemExit as exc:
-        code = int(exc.code or 0)
-    out, err = capsys.readouterr()
-    return code, out, err
 
 
 def _write(path: Path, text: str) -> Path:

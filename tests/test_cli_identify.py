@@ -9,22 +9,13 @@ import tomllib
 from pathlib import Path
 
 import pytest
+from cli_helpers import run_cli as _run
 
 from cwstab.cli import main
 from cwstab.model import read_model_toml
 
 REPO = Path(__file__).resolve().parents[1]
 HEADER = "time_s,roll_rad,motor_torque_Nm,disturbance_torque_Nm"
-
-
-def _run(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
-    code = 0
-    try:
-        main(argv)
-    except SystemExit as exc:
-        code = int(exc.code or 0)
-    out, err = capsys.readouterr()
-    return code, out, err
 
 
 @pytest.fixture(scope="module")
