@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from cwstab.report.assemble import MetricRow, Trajectory
 from cwstab.report.claims import ClaimCriteria, compute_claims, estimator_errors
+from cwstab.report.readers import MetricRow, Trajectory
 
 SCEN = ("step_15lb", "square_gust_15lb", "step_25lb", "step_30lb")
 EDGES = {"step_15lb": (10.0,), "square_gust_15lb": (15.0, 40.0, 65.0, 90.0), "step_25lb": (10.0,), "step_30lb": (10.0,)}

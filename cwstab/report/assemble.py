@@ -14,7 +14,6 @@ The Markdown and the PDF are both rendered from the same :class:`Report`; neithe
 
 from __future__ import annotations
 
-import csv
 import datetime as dt
 import math
 import re
@@ -25,59 +24,21 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pandas as pd
 
 from cwstab import __version__
-from cwstab.compare import METRICS_HEADER, TRAJ_HEADER
 from cwstab.config import Settings
 from cwstab.errors import ConfigError, ReportError
 from cwstab.fileio import sha256_file
 from cwstab.model import RollModel, read_model_toml
 from cwstab.report.claims import Claim, ClaimCriteria, compute_claims
 from cwstab.report.design_data import DesignReview, read_design_dir
+from cwstab.report.readers import MetricRow, StudyRow, Trajectory, read_metrics, read_study, read_trajectories
 from cwstab.simulate.scenarios import all_scenarios
-from cwstab.torque_study import STUDY_HEADER
-from cwstab.validate import FloatArray
 
-SCENARIO_ORDER = ("step_15lb", "square_gust_15lb", "wind_profile", "cosine_gust", "step_25lb")
+SCENARIO_ORDER = ("step_15lb", "square_gust_15lb", "wind_profile", "cosine_gust", "step_25lb", "step_30lb")
 CONTROLLER_ORDER = ("pid", "mpc_unconstrained", "mpc_constrained")
 PAPER_FIGURE_SCENARIOS = ("step_15lb", "square_gust_15lb", "wind_profile")
 """Scenarios whose paper figures are recreated (wingtip, motor commands, wind torque)."""
-
-
-@dataclass(frozen=True)
-class MetricRow:
-    """One row of ``metrics.csv`` (units in the names)."""
-
-    scenario: str
-    controller: str
-    settling_time_s: float
-    peak_tip_m: float
-    iae_m_s: float
-    rms_tip_m: float
-    max_torque_Nm: float
-    saturated_frac: float
-    qp_fallbacks: int
-    step_ms_median: float
-    step_ms_p99: float
-
-
-@dataclass(frozen=True, eq=False)
-class Trajectory:
-    """One run of ``trajectories.csv`` (arrays of equal length)."""
-
-    scenario: str
-    controller: str
-    t: FloatArray
-    """Time, s."""
-    tip: FloatArray
-    """True wingtip displacement, m."""
-    tau_applied: FloatArray
-    """Torque acting on the wing, N·m."""
-    tau_w: FloatArray
-    """True wind torque, N·m."""
-    tau_w_hat: FloatArray
-    """Controller's wind-torque estimate, N·m (NaN for the PID)."""
 
 
 @dataclass(frozen=True)
@@ -123,19 +84,6 @@ class Identification:
     identifiability: tuple[tuple[str, str], ...]
     figures: tuple[tuple[Path, str], ...]
     """PNG files of the identify report (measured vs model, residuals) with their captions, in name order."""
-
-
-@dataclass(frozen=True)
-class StudyRow:
-    """One row of ``torque_study.csv``: an MPC on the torque-limit scenario at one input weight."""
-
-    scenario: str
-    r_torque: float
-    controller: str
-    settling_time_s: float
-    iae_m_s: float
-    saturated_frac: float
-    max_torque_Nm: float
 
 
 @dataclass(frozen=True, eq=False)
@@ -261,87 +209,6 @@ def _identify_figures(d: Path) -> tuple[tuple[Path, str], ...]:
     else:
         found = [(p, p.stem.replace("_", " ")) for p in sorted(d.glob("*.png"))]
     return tuple((p, f"Measured vs identified-model roll and the residual: {alt}.") for p, alt in found)
-
-
-def _float_cell(path: Path, row: int, col: str, v: str) -> float:
-    try:
-        return float(v)
-    except ValueError:
-        raise ReportError(f"{path}: row {row}: column {col}: expected a number, got {v!r}") from None
-
-
-def read_metrics(path: Path) -> tuple[MetricRow, ...]:
-    """Read ``metrics.csv`` (columns exactly as ``cwstab compare`` writes them)."""
-    try:
-        text = Path(path).read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ReportError(f"{path}: cannot read metrics ({exc.strerror or exc})") from None
-    reader = csv.DictReader(text.splitlines())
-    missing = [c for c in METRICS_HEADER if c not in (reader.fieldnames or [])]
-    if missing:
-        raise ReportError(f"{path}: missing column(s) {', '.join(missing)} (expected {', '.join(METRICS_HEADER)})")
-    rows = []
-    for i, rec in enumerate(reader, start=2):
-        vals = {c: _float_cell(path, i, c, rec[c] or "") for c in METRICS_HEADER[2:]}
-        fb = vals.pop("qp_fallbacks")
-        if not (math.isfinite(fb) and fb == int(fb) and fb >= 0):
-            raise ReportError(f"{path}: row {i}: column qp_fallbacks: expected a count, got {rec['qp_fallbacks']!r}")
-        rows.append(MetricRow(scenario=rec["scenario"], controller=rec["controller"], qp_fallbacks=int(fb), **vals))
-    if not rows:
-        raise ReportError(f"{path}: no metric rows")
-    return tuple(rows)
-
-
-def read_study(path: Path) -> tuple[StudyRow, ...]:
-    """Read ``torque_study.csv`` if it exists (an empty tuple otherwise)."""
-    if not Path(path).exists():
-        return ()
-    try:
-        text = Path(path).read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ReportError(f"{path}: cannot read the torque study ({exc.strerror or exc})") from None
-    reader = csv.DictReader(text.splitlines())
-    missing = [c for c in STUDY_HEADER if c not in (reader.fieldnames or [])]
-    if missing:
-        raise ReportError(f"{path}: missing column(s) {', '.join(missing)} (expected {', '.join(STUDY_HEADER)})")
-    rows = []
-    for i, rec in enumerate(reader, start=2):
-        vals = {c: _float_cell(path, i, c, rec[c] or "") for c in STUDY_HEADER if c not in ("scenario", "controller")}
-        rows.append(StudyRow(scenario=rec["scenario"], controller=rec["controller"], **vals))
-    return tuple(rows)
-
-
-def read_trajectories(path: Path) -> dict[tuple[str, str], Trajectory]:
-    """Read ``trajectories.csv`` into one :class:`Trajectory` per (scenario, controller)."""
-    try:
-        df = pd.read_csv(path, dtype={"scenario": str, "controller": str}, keep_default_na=False)
-    except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
-        raise ReportError(f"{path}: cannot read trajectories ({exc})") from None
-    missing = [c for c in TRAJ_HEADER if c not in df.columns]
-    if missing:
-        raise ReportError(f"{path}: missing column(s) {', '.join(missing)} (expected {', '.join(TRAJ_HEADER)})")
-    num = {}
-    for c in ("time_s", "tip_m", "tau_applied_Nm", "tau_w_true_Nm", "tau_w_est_Nm"):
-        raw = df[c].astype(str).str.strip()
-        vals = pd.to_numeric(raw.replace("", "nan"), errors="coerce")
-        bad = vals.isna() & ~raw.str.lower().isin(["", "nan"])
-        if c != "tau_w_est_Nm":
-            bad |= vals.isna()
-        if bad.any():
-            i = int(np.flatnonzero(bad.to_numpy())[0])
-            raise ReportError(f"{path}: row {i + 2}: column {c}: expected a number, got {df[c].iloc[i]!r}")
-        num[c] = vals.to_numpy(dtype=float)
-    out: dict[tuple[str, str], Trajectory] = {}
-    groups = df.groupby(["scenario", "controller"], sort=False).indices
-    for (sc, ctrl), idx in groups.items():
-        t = num["time_s"][idx]
-        if t.size > 1 and np.any(np.diff(t) <= 0):
-            raise ReportError(f"{path}: run {sc}/{ctrl}: time_s not strictly increasing")
-        cols = (num[c][idx] for c in ("tip_m", "tau_applied_Nm", "tau_w_true_Nm", "tau_w_est_Nm"))
-        out[(str(sc), str(ctrl))] = Trajectory(str(sc), str(ctrl), t, *cols)
-    if not out:
-        raise ReportError(f"{path}: no trajectory rows")
-    return out
 
 
 def scenario_edges(

@@ -29,7 +29,7 @@ from cwstab.metrics import SettlingSpec
 from cwstab.validate import check_scalar
 
 if TYPE_CHECKING:
-    from cwstab.report.assemble import MetricRow, Trajectory
+    from cwstab.report.readers import MetricRow, Trajectory
 
 Key = tuple[str, str]
 """(scenario, controller)."""

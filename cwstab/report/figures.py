@@ -17,9 +17,10 @@ import numpy as np
 from matplotlib.colors import TwoSlopeNorm
 from matplotlib.figure import Figure
 
-from cwstab.report.assemble import CONTROLLER_ORDER, PAPER_FIGURE_SCENARIOS, Report, Trajectory
+from cwstab.report.assemble import CONTROLLER_ORDER, PAPER_FIGURE_SCENARIOS, Report
 from cwstab.report.design_data import Grid
 from cwstab.report.plots import STYLE, new_figure, save_figure
+from cwstab.report.readers import Trajectory
 
 FIG_DIR = "figures"
 """Sub-directory of the report directory that holds the figures."""

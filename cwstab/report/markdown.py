@@ -9,8 +9,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from cwstab.report.assemble import CONTROLLER_ORDER, SCENARIO_ORDER, MetricRow, Report
+from cwstab.report.assemble import CONTROLLER_ORDER, SCENARIO_ORDER, Report
 from cwstab.report.figures import FigureRef
+from cwstab.report.readers import MetricRow
 
 SECTIONS = ("Summary", "Identification", "Design review", "Comparison", "Paper claims")
 """Section titles, in order (the PDF uses the same)."""
