@@ -70,8 +70,12 @@ $(MODEL_TOML): $(ALL_LOGS) $(CONFIG_ID_FILE) $(PY_MODEL) | $(STAMP)
 	@mkdir -p $(BUILD)
 	$(CWSTAB) identify $(LOG_FILES) $(VALIDATE_ARG) $(CONFIG_ARG) --out $@ --report $(IDENT_DIR)
 
+# With a cross compiler on the machine (`make firmware` installs one) the design step also measures the
+# Cortex-M4F footprint for the report; without one it does not try to install anything.
+FIRMWARE_ARG = $(if $(shell command -v arm-none-eabi-gcc),--target cortex-m4)
+
 $(DESIGN_JSON): $(MODEL_TOML) $(CONFIG_ID_FILE) $(PY_DESIGN) | $(STAMP)
-	$(CWSTAB) design $(MODEL_TOML) $(CONFIG_ARG) --out $(DESIGN_DIR)
+	$(CWSTAB) design $(MODEL_TOML) $(CONFIG_ARG) --out $(DESIGN_DIR) $(FIRMWARE_ARG)
 
 # The comparison designs its controllers from the same model and config; it runs only after the
 # design passed its checks (order-only: a new design.json alone does not re-run the simulations).

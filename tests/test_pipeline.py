@@ -56,6 +56,7 @@ def make(root: Path, *args: str, config: str = "fast.toml") -> subprocess.Comple
         "LOGS=logs",
         f"CONFIG={config}",
         "COMPARE_ARGS=--scenario step_15lb --scenario step_25lb",
+        "FIRMWARE_ARG=",  # no cross-compilation here, even where arm-none-eabi-gcc is installed
         *args,
     ]
     return subprocess.run(cmd, capture_output=True, text=True, env=_env(), timeout=600, check=False)

@@ -306,3 +306,29 @@ def test_torque_study_is_reported_when_the_comparison_ran_it(inputs: dict[str, P
     assert "| step_30lb | 0.03 | mpc_unconstrained | not settled |" in md
     text = "\n".join(p.extract_text() for p in PdfReader(out / "report.pdf").pages)
     assert "+13.4 %" in text
+
+
+def test_mcu_footprint_is_reported_when_the_firmware_build_ran(inputs: dict[str, Path], tmp_path: Path) -> None:
+    design = tmp_path / "design"
+    shutil.copytree(inputs["design"], design)
+    doc = {
+        "target": "cortex-m4",
+        "compiler": "arm-none-eabi-gcc 12.2.1",
+        "precision": "float",
+        "variants": [
+            {"name": "mpc_unconstrained", "flash_bytes": 3656, "ram_bytes": 476},
+            {"name": "mpc_constrained", "flash_bytes": 69456, "ram_bytes": 31920},
+        ],
+    }
+    (design / "footprint.json").write_text(json.dumps(doc))
+    out = tmp_path / "out"
+    argv = ["report", "--model", str(inputs["model"]), "--design", str(design), "--compare", str(inputs["compare"])]
+    with pytest.raises(SystemExit) as exc:
+        main([*argv, "--out", str(out)])
+    assert exc.value.code in (0, None)
+    md = (out / "report.md").read_text()
+    assert "cortex-m4 mpc_constrained: flash 69456 B, static RAM 31920 B (float)" in md
+    (design / "footprint.json").write_text("{}")
+    with pytest.raises(SystemExit) as exc:
+        main([*argv, "--out", str(tmp_path / "out2")])
+    assert exc.value.code == 2

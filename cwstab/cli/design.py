@@ -31,6 +31,8 @@ TARGETS = ("cortex-m4",)
 C_CONTROLLER_MODULE = "cwstab.export.c_controller"
 """Module that writes the C controller sources (``write_controller_sources(out_dir, *, double)``)."""
 FIRMWARE_MODULE = "cwstab.export.firmware"
+FOOTPRINT_FILE = "footprint.json"
+"""What the firmware build writes into the design directory (cwstab.export.firmware.FOOTPRINT_FILE)."""
 """Module that cross-compiles the exported files (``build_firmware(out_dir)``)."""
 
 ModelArg = Annotated[
@@ -144,3 +146,5 @@ def register(app: typer.Typer) -> None:
         typer.echo(f"design {run.content_hash[:16]}: wrote {', '.join(p.name for p in run.files)} to {out}")
         if target is not None:
             typer.echo(str(build_target(target, out)))
+        else:  # a footprint measured for an earlier design would be stale
+            (out / FOOTPRINT_FILE).unlink(missing_ok=True)

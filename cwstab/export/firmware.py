@@ -10,6 +10,7 @@ workspace, allocated once by ``cwstab_init`` (constrained), comes on top of the 
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import subprocess
@@ -18,8 +19,11 @@ from pathlib import Path
 
 from cwstab.errors import ExportError
 from cwstab.export.c_controller import SOURCES, STRICT_FLAGS, fetch_daqp_sources, find_daqp_sources
+from cwstab.fileio import atomic_write_text
 
 TARGET = "cortex-m4"
+FOOTPRINT_FILE = "footprint.json"
+"""Written next to the design files by :func:`build_firmware`; the report reads it."""
 ARCH_FLAGS = (
     "-mcpu=cortex-m4",
     "-mthumb",
@@ -102,6 +106,26 @@ class FirmwareFootprint:
     precision: str
     variants: tuple[VariantFootprint, ...]
     build_dir: Path
+
+    def to_dict(self) -> dict[str, object]:
+        """The measured sizes as plain data (what ``footprint.json`` holds)."""
+        return {
+            "target": self.target,
+            "compiler": self.compiler,
+            "precision": self.precision,
+            "variants": [
+                {
+                    "name": v.name,
+                    "flash_bytes": v.flash,
+                    "ram_bytes": v.ram,
+                    "text": v.text,
+                    "data": v.data,
+                    "bss": v.bss,
+                    "controller_text": v.controller_text,
+                }
+                for v in self.variants
+            ],
+        }
 
     def __str__(self) -> str:
         lines = [f"{self.target} ({self.compiler}; {self.precision}; -Os, newlib-nano, --gc-sections):"]
@@ -196,10 +220,12 @@ def build_firmware(out_dir: Path, daqp_src: Path | None = None, *, install: bool
         _run([*link, *map(str, objs), "-lm", "-o", str(elf)], f"{name}: link")
         (text, data, bss), (ctext, _, _) = _size([elf, ctrl])
         variants.append(VariantFootprint(name=name, text=text, data=data, bss=bss, controller_text=ctext))
-    return FirmwareFootprint(
+    result = FirmwareFootprint(
         target=TARGET,
         compiler=compiler,
         precision="double" if double else "float",
         variants=tuple(variants),
         build_dir=build,
     )
+    atomic_write_text(out_dir / FOOTPRINT_FILE, json.dumps(result.to_dict(), indent=2, sort_keys=True) + "\n")
+    return result

@@ -151,6 +151,24 @@ def _margins(rv: dict[str, Any]) -> tuple[tuple[str, str], ...]:
     return tuple(out)
 
 
+def _footprint(path: Path) -> list[tuple[str, str]]:
+    """``(variant, sizes)`` from the firmware build's ``footprint.json``; empty when it was not run."""
+    if not path.is_file():
+        return []
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+        out = [
+            (
+                f"{doc['target']} {v['name']}",
+                f"flash {int(v['flash_bytes'])} B, static RAM {int(v['ram_bytes'])} B ({doc['precision']})",
+            )
+            for v in doc["variants"]
+        ]
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
+        raise ReportError(f"{path}: not a footprint written by the firmware build ({exc})") from None
+    return out
+
+
 def read_design_dir(design_dir: Path) -> DesignReview:
     """Read ``design.json`` and list the exported files of a ``cwstab design`` output directory."""
     path = Path(design_dir) / "design.json"
@@ -168,11 +186,7 @@ def read_design_dir(design_dir: Path) -> DesignReview:
         for p in sorted(Path(design_dir).iterdir())
         if p.is_file() and not p.name.startswith(".")
     )
-    foot = []
-    for label, keys in (("flash", ("flash_bytes", "flash")), ("RAM", ("ram_bytes", "ram"))):
-        v = _find_key(doc, *keys)
-        if isinstance(v, int | float) and not isinstance(v, bool):
-            foot.append((label, f"{int(v)} bytes"))
+    foot = _footprint(Path(design_dir) / "footprint.json")
     tau = _find_key(doc, "tau_max_Nm", "tau_max")
     np_ = _find_key(doc, "Np")
     digest = _find_key(doc, "settings_digest")

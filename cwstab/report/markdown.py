@@ -213,6 +213,13 @@ STUDY_NOTE = (
 )
 
 
+FOOTPRINT_NOTE = "MCU footprint (cross-compiled, -Os; static RAM excludes the DAQP heap workspace): "
+NO_FOOTPRINT = (
+    "MCU footprint: not measured in this run (no arm-none-eabi-gcc on this machine; `make firmware` "
+    "installs it, and `make report` then measures it)."
+)
+
+
 def study_table(r: Report) -> TextTable:
     """The torque-limit study (empty when the comparison did not run it)."""
     rows = []
@@ -294,9 +301,9 @@ def render_markdown(r: Report, figs: tuple[FigureRef, ...]) -> str:
     out += _figs(figs, "design")
     out += ["Exported files:", "", *md_table(files_table(r))]
     if d.footprint:
-        out += ["MCU footprint: " + ", ".join(f"{k} {v}" for k, v in d.footprint) + ".", ""]
+        out += [FOOTPRINT_NOTE + "; ".join(f"{k}: {v}" for k, v in d.footprint) + ".", ""]
     else:
-        out += ["MCU footprint: not recorded in design.json (`make firmware` measures it).", ""]
+        out += [NO_FOOTPRINT, ""]
     out += [f"## {SECTIONS[3]}", "", *md_table(metrics_table(r))]
     if r.compare.study:
         out += [STUDY_NOTE, "", *md_table(study_table(r))]

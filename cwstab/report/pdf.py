@@ -20,7 +20,9 @@ from cwstab.report.assemble import Report
 from cwstab.report.figures import FigureRef
 from cwstab.report.markdown import (
     FIT_NOTE,
+    FOOTPRINT_NOTE,
     MAX_LOOP_EIGS,
+    NO_FOOTPRINT,
     SECTIONS,
     STUDY_NOTE,
     TextTable,
@@ -210,9 +212,9 @@ def render_pdf(r: Report, figs: tuple[FigureRef, ...], root: Path) -> bytes:
     _para(pdf, "Exported files:", 9)
     _table(pdf, files_table(r), 6.5)
     if d.footprint:
-        _para(pdf, "MCU footprint: " + ", ".join(f"{a} {b}" for a, b in d.footprint) + ".", 9)
+        _para(pdf, FOOTPRINT_NOTE + "; ".join(f"{a}: {b}" for a, b in d.footprint) + ".", 9)
     else:
-        _para(pdf, "MCU footprint: not recorded in design.json (make firmware measures it).", 9)
+        _para(pdf, NO_FOOTPRINT.replace("`", ""), 9)
 
     pdf.add_page()
     _heading(pdf, SECTIONS[3])
