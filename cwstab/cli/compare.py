@@ -12,19 +12,16 @@ from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
+from cwstab.cli.options import ConfigOpt, DelayOpt, load_cli_model
 from cwstab.compare import CompareResult, run_compare, total_sim_seconds, write_compare_outputs
 from cwstab.config import load_settings
 from cwstab.controllers.factory import CONTROLLER_NAMES
 from cwstab.errors import ConfigError, ExportError
-from cwstab.model import RollModel, read_model_toml
 from cwstab.simulate.scenarios import select_scenarios
 
 ModelOpt = Annotated[
     Path | None,
     typer.Option("--model", help="model.toml with the [model] J, K, B, Td (default: nominal wing)."),
-]
-ConfigOpt = Annotated[
-    Path | None, typer.Option("--config", help="Settings TOML (design.toml); [scenarios.NAME] add scenarios.")
 ]
 ScenarioOpt = Annotated[
     list[str] | None, typer.Option("--scenario", help="Scenario to run (repeatable; default: all).")
@@ -93,6 +90,7 @@ def register(app: typer.Typer) -> None:
         controller: ControllerOpt = None,
         out: OutOpt = None,
         plant: PlantOpt = None,
+        delay: DelayOpt = None,
     ) -> None:
         """Run PID, unconstrained and constrained MPC on the scenarios and print the metrics."""
         if out is not None and out.exists() and not out.is_dir():
@@ -102,7 +100,7 @@ def register(app: typer.Typer) -> None:
             if plant not in ("simple", "motors"):
                 raise ConfigError(f"--plant: expected 'simple' or 'motors', got {plant!r}")
             settings = dataclasses.replace(settings, sim=dataclasses.replace(settings.sim, plant=plant))
-        roll = read_model_toml(model) if model is not None else RollModel.nominal()
+        roll, _ = load_cli_model(model, delay)
         # validate names before any work
         chosen = select_scenarios(settings, scenario)
         names = list(controller) if controller else list(CONTROLLER_NAMES)

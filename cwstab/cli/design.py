@@ -16,32 +16,28 @@ from typing import Annotated
 
 import typer
 
+from cwstab.cli.options import ConfigOpt, DelayOpt, load_cli_model
 from cwstab.config import Settings, load_settings
 from cwstab.design.bundle import EstimationMPCDesign, design_estimation_mpc
 from cwstab.design.review import DesignReview, review_design, review_markdown, summary_lines
-from cwstab.errors import ConfigError, ExportError, ModelError
+from cwstab.errors import ConfigError, ExportError
 from cwstab.export.c_header import HEADER_NAME, render_gains_header
 from cwstab.export.design_json import design_to_json, dumps_design
-from cwstab.fileio import atomic_write_text, sha256_file, staged_dir
-from cwstab.model import RollModel, read_model_toml
-from cwstab.validate import check_choice, check_scalar
+from cwstab.fileio import atomic_write_text, staged_dir
+from cwstab.validate import check_choice
 
 TARGETS = ("cortex-m4",)
 """Cross-compilation targets of ``--target``."""
 C_CONTROLLER_MODULE = "cwstab.export.c_controller"
 """Module that writes the C controller sources (``write_controller_sources(out_dir, *, double)``)."""
 FIRMWARE_MODULE = "cwstab.export.firmware"
+"""Module that cross-compiles the exported files (``build_firmware(out_dir)``)."""
 FOOTPRINT_FILE = "footprint.json"
 """What the firmware build writes into the design directory (cwstab.export.firmware.FOOTPRINT_FILE)."""
-"""Module that cross-compiles the exported files (``build_firmware(out_dir)``)."""
 
 ModelArg = Annotated[
     Path | None,
     typer.Argument(help="model.toml from `cwstab identify` (default: the nominal wing).", show_default=False),
-]
-ConfigOpt = Annotated[Path | None, typer.Option("--config", help="Settings TOML (observer, mpc, wing tables).")]
-DelayOpt = Annotated[
-    float | None, typer.Option("--delay", help="Input delay Td in s (overrides the model's; needed if it has none).")
 ]
 OutOpt = Annotated[Path, typer.Option("--out", help="Directory for design.json, design.md, cwstab_gains.h, C files.")]
 DoubleOpt = Annotated[bool, typer.Option("--double", help="Export double-precision arrays instead of float32.")]
@@ -58,25 +54,6 @@ class DesignRun:
     review: DesignReview
     content_hash: str
     files: tuple[Path, ...]
-
-
-def load_design_model(model_path: Path | None, delay: float | None) -> tuple[RollModel, str]:
-    """The design model and a description of its source (path and SHA-256, any ``--delay``)."""
-    if delay is not None:
-        delay = check_scalar("--delay", delay, low=0.0, error=ModelError)
-    if model_path is None:
-        model, source = RollModel.nominal(), "nominal wing"
-    else:
-        model = read_model_toml(model_path)
-        source = f"{model_path} (sha256 {sha256_file(model_path)})"
-        if model.Td is None and delay is None:
-            raise ModelError(
-                f"{model_path}: the model has no Td (the delay was not identifiable); give it with --delay SECONDS"
-            )
-    if delay is not None:
-        model = model.with_delay(delay)
-        source += f"; Td = {delay:.17g} s from --delay"
-    return model, source
 
 
 def run_design(
@@ -96,7 +73,7 @@ def run_design(
         Bad settings, model, an unstable design or an output directory that cannot be written.
     """
     settings = load_settings(config) if settings is None else settings
-    model, source = load_design_model(model_path, delay)
+    model, source = load_cli_model(model_path, delay)
     design = design_estimation_mpc(model, settings)
     review = review_design(design, settings)
     doc = design_to_json(design, review, settings, source)

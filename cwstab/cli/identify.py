@@ -9,6 +9,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
+from cwstab.cli.options import ConfigOpt
 from cwstab.config import load_settings
 from cwstab.identify import IdentResult, IdentSettings, identify_files
 from cwstab.logs import parse_columns
@@ -42,7 +43,6 @@ MaxDelayOpt = Annotated[float, typer.Option("--max-delay", help="Largest delay s
 ResampleOpt = Annotated[
     bool, typer.Option("--resample", help="Resample irregular timestamps onto a uniform grid (with a warning).")
 ]
-ConfigOpt = Annotated[Path | None, typer.Option("--config", help="Settings TOML ([wing] span_m gives the weight arm).")]
 
 
 def summary_table(res: IdentResult) -> Table:

@@ -7,6 +7,7 @@ from typing import Annotated
 
 import typer
 
+from cwstab.cli.options import ConfigOpt
 from cwstab.config import load_settings
 from cwstab.errors import ReportError
 from cwstab.fileio import staged_dir
@@ -20,9 +21,6 @@ CompareOpt = Annotated[
 ]
 IdentifyOpt = Annotated[
     Path | None, typer.Option("--identify", help="Report directory of `cwstab identify --report` (its figures).")
-]
-ConfigOpt = Annotated[
-    Path | None, typer.Option("--config", help="Settings TOML the pipeline ran with (scenarios, τmax).")
 ]
 OutOpt = Annotated[Path, typer.Option("--out", help="Write report.md, report.pdf and figures/ here.")]
 
