@@ -39,4 +39,5 @@ bench: $(STAMP) $(TEST_PREREQS)
 	$(BIN)/python bench/run_all.py
 
 clean:
-	rm -rf build reports/*.md reports/*.png reports/*.csv reports/*.pdf $(VENV)
+	rm -rf build $(VENV)
+	find reports -mindepth 1 ! -name .gitkeep -exec rm -rf {} +
