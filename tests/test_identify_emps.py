@@ -6,6 +6,7 @@ the clone); the tests are skipped, saying so, only when that directory is absent
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
@@ -14,8 +15,9 @@ from cwstab.identify import IdentSettings, identify
 from cwstab.logs import load_log
 
 EMPS = Path(__file__).resolve().parents[1].parent / "shared" / "realdata" / "emps"
+# CI always has shared/ beside the clone: there a missing data set fails instead of skipping
 pytestmark = pytest.mark.skipif(
-    not (EMPS / "emps_main.csv").is_file(),
+    not (EMPS / "emps_main.csv").is_file() and os.environ.get("CI", "").lower() != "true",
     reason=f"EMPS real data not found at {EMPS} (needs ../shared beside the repo)",
 )
 M_REF, FV_REF, FC_REF, OFFSET_REF = 95.1, 203.5, 20.39, -3.16
