@@ -286,19 +286,7 @@ def test_torque_study_is_reported_when_the_comparison_ran_it(inputs: dict[str, P
     (comp / "torque_study.csv").write_text("\n".join(lines) + "\n")
     out = tmp_path / "out"
     with pytest.raises(SystemExit) as exc:
-        main(
-            [
-                "report",
-                "--model",
-                str(inputs["model"]),
-                "--design",
-                str(inputs["design"]),
-                "--compare",
-                str(comp),
-                "--out",
-                str(out),
-            ]
-        )
+        main(_argv({**inputs, "compare": comp}, out))
     assert exc.value.code in (0, None)
     md = (out / "report.md").read_text()
     assert "Torque-limit study" in md
@@ -322,13 +310,13 @@ def test_mcu_footprint_is_reported_when_the_firmware_build_ran(inputs: dict[str,
     }
     (design / "footprint.json").write_text(json.dumps(doc))
     out = tmp_path / "out"
-    argv = ["report", "--model", str(inputs["model"]), "--design", str(design), "--compare", str(inputs["compare"])]
+    with_footprint = {**inputs, "design": design}
     with pytest.raises(SystemExit) as exc:
-        main([*argv, "--out", str(out)])
+        main(_argv(with_footprint, out))
     assert exc.value.code in (0, None)
     md = (out / "report.md").read_text()
     assert "cortex-m4 mpc_constrained: flash 69456 B, static RAM 31920 B (float)" in md
     (design / "footprint.json").write_text("{}")
     with pytest.raises(SystemExit) as exc:
-        main([*argv, "--out", str(tmp_path / "out2")])
+        main(_argv(with_footprint, tmp_path / "out2"))
     assert exc.value.code == 2
