@@ -1,8 +1,8 @@
 """Settings: frozen dataclasses with documented defaults, loadable from a TOML file.
 
 Precedence is CLI option > config file > the defaults here. A config file has one table per
-settings class (``[wing]``, ``[noise]``, ``[observer]``, ``[mpc]``, ``[pid]``, ``[wind]``,
-``[sim]``, ``[motors]``) plus ``[scenarios.NAME]`` tables that add or replace scenarios; an unknown table or
+settings class (``[wing]``, ``[noise]``, ``[observer]``, ``[mpc]``, ``[pid]``, ``[wind]``, ``[sim]``,
+``[motors]``, ``[safety]``) plus ``[scenarios.NAME]`` tables that add or replace scenarios; an unknown table or
 key is an error that names it.
 """
 
@@ -204,6 +204,50 @@ class MotorSettings:
 
 
 @dataclass(frozen=True)
+class SafetySettings:
+    """Sensor-fault handling shared by every controller, Python and C alike (docs/safety.md).
+
+    A roll reading is *rejected* when it is not finite, when ``|y| > theta_bound_rad``, when it
+    repeats the previous reading bit for bit ``stale_samples`` times (0 = off), or when its
+    innovation ``|y − ŷ|`` exceeds the gate while fewer than ``reacquire_samples`` readings in a
+    row were rejected. A rejected sample is not used: the estimator predicts without its
+    measurement update. A run of rejections lasting ``failure_after_s`` is a declared sensor
+    failure: the command then ramps to zero at ``tau_max / failure_ramp_s`` until a reading is
+    accepted again.
+    """
+
+    theta_bound_rad: float = 1.5707963267948966
+    """Physical bound on the roll reading, rad (π/2: beyond it the wing would be on its side)."""
+    innovation_gate_sigma: float = 25.0
+    """Innovation gate in units of the IMU noise σ of ``[noise]`` (0 = no innovation gate)."""
+    innovation_gate_floor_rad: float = 0.02
+    """Smallest innovation gate, rad (for a noise-free or very quiet sensor)."""
+    reacquire_samples: int = 5
+    """After this many rejected readings in a row the innovation gate opens for the next reading."""
+    stale_samples: int = 0
+    """A reading equal to the previous one this many times in a row is rejected (0 = off)."""
+    failure_after_s: float = 2.0
+    """A run of rejected readings this long is a declared sensor failure, s."""
+    failure_ramp_s: float = 5.0
+    """During a declared failure the command ramps to zero at τmax per this many seconds."""
+
+    def __post_init__(self) -> None:
+        check_scalar("safety.theta_bound_rad", self.theta_bound_rad, low=0.0, low_open=True, high=10.0)
+        check_scalar("safety.innovation_gate_sigma", self.innovation_gate_sigma, low=0.0, high=1e6)
+        check_scalar("safety.innovation_gate_floor_rad", self.innovation_gate_floor_rad, low=0.0, high=10.0)
+        check_int("safety.reacquire_samples", self.reacquire_samples, low=1, high=1_000_000)
+        check_int("safety.stale_samples", self.stale_samples, low=0, high=1_000_000)
+        check_scalar("safety.failure_after_s", self.failure_after_s, low=0.0, low_open=True, high=1e6)
+        check_scalar("safety.failure_ramp_s", self.failure_ramp_s, low=0.0, low_open=True, high=1e6)
+
+    def gate_rad(self, imu_sigma_rad: float) -> float:
+        """The innovation gate for an IMU noise σ (rad); 0 means no innovation gate."""
+        if self.innovation_gate_sigma == 0.0:
+            return 0.0
+        return max(self.innovation_gate_sigma * imu_sigma_rad, self.innovation_gate_floor_rad)
+
+
+@dataclass(frozen=True)
 class Settings:
     """All settings of one cwstab run."""
 
@@ -215,6 +259,7 @@ class Settings:
     wind: WindSettings = field(default_factory=WindSettings)
     sim: SimSettings = field(default_factory=SimSettings)
     motors: MotorSettings = field(default_factory=MotorSettings)
+    safety: SafetySettings = field(default_factory=SafetySettings)
     scenarios: dict[str, dict[str, Any]] = field(default_factory=dict)
     """Extra or replaced scenarios, ``name -> description table`` (see cwstab.simulate.scenarios)."""
 

@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from cwstab.config import PIDSettings, Settings
+from cwstab.config import PIDSettings, SafetySettings, Settings
 from cwstab.controllers.factory import build_controllers
 from cwstab.controllers.mpc import EstimationMPC
 from cwstab.controllers.pid import PID
@@ -15,6 +15,7 @@ from cwstab.controllers.qp_cvxpy import CvxpyQP
 from cwstab.design.bundle import design_estimation_mpc
 from cwstab.errors import ConfigError
 from cwstab.model import RollModel
+from cwstab.safety import GateParams
 
 NOMINAL = RollModel()
 
@@ -34,15 +35,20 @@ def _discrete_loop(ctrl: EstimationMPC | PID, tau_w: float, n: int, model: RollM
     return ys
 
 
+def _no_innovation_gate(Ts: float, tau_max: float) -> GateParams:
+    return GateParams.from_settings(SafetySettings(innovation_gate_sigma=0.0), 0.0, Ts, tau_max)
+
+
 def test_pid_integral_is_clamped_and_derivative_averaged() -> None:
     s = PIDSettings(Kp=0.0, Ki=1000.0, Kd=0.0, filter_tau_s=0.0)
-    pid = PID(s, tau_max=500.0)
+    # the law itself: readings jump by up to 2 rad here, which the innovation gate would reject
+    pid = PID(s, tau_max=500.0, gate=_no_innovation_gate(0.1, 500.0))
     for _ in range(1000):
         out = pid.step(-1.0)  # e = +1 rad for 100 s: unclamped I·Ki would be 1e5 N·m
     assert out == pytest.approx(500.0)
     # one sample of opposite error unwinds at once (the integral never went past the clamp)
     assert pid.step(1.0) == pytest.approx(500.0 - 1000.0 * 0.1 * 1.0, rel=1e-9)
-    d = PID(PIDSettings(Kp=0.0, Ki=0.0, Kd=30.0, filter_tau_s=0.0), tau_max=1e9)
+    d = PID(PIDSettings(Kp=0.0, Ki=0.0, Kd=30.0, filter_tau_s=0.0), tau_max=1e9, gate=_no_innovation_gate(0.1, 1e9))
     outs = [d.step(y) for y in (0.0, -0.1, -0.2, -0.3)]
     # de = 0, 1, 1, 1 rad/s: averages 0, 0.5, 2/3, 1
     np.testing.assert_allclose(outs, [0.0, 15.0, 20.0, 30.0], rtol=1e-12)

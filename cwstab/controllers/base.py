@@ -2,7 +2,9 @@
 
 A controller runs at a fixed sample time: each :meth:`Controller.step` takes the measured
 roll angle θ (rad) at sample k and returns the motor torque command τm(k) (N·m), already
-saturated to ±τmax. It reaches the plant after the input delay.
+saturated to ±τmax. It reaches the plant after the input delay. Whatever ``y`` is (NaN, ±inf,
+1e30), the command is finite and within ±τmax: every controller runs its reading through the
+sensor gate of :mod:`cwstab.safety` (docs/safety.md).
 """
 
 from __future__ import annotations
@@ -34,6 +36,14 @@ class Controller(Protocol):
     def qp_fallbacks(self) -> int:
         """How many steps fell back from the QP to the saturated explicit law since reset."""
 
+    @property
+    def rejected_samples(self) -> int:
+        """Roll readings the sensor gate rejected since reset (cwstab.safety)."""
+
+    @property
+    def sensor_failures(self) -> int:
+        """Declared sensor failures (a run of rejections of ``failure_after_s``) since reset."""
+
 
 class ControllerBase:
     """Defaults shared by controllers without an estimator or QP."""
@@ -49,4 +59,14 @@ class ControllerBase:
     @property
     def qp_fallbacks(self) -> int:
         """No QP: zero."""
+        return 0
+
+    @property
+    def rejected_samples(self) -> int:
+        """No gate: zero."""
+        return 0
+
+    @property
+    def sensor_failures(self) -> int:
+        """No gate: zero."""
         return 0

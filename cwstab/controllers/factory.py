@@ -8,7 +8,7 @@ from cwstab.config import MPCSettings, Settings
 from cwstab.controllers.base import Controller
 from cwstab.controllers.mpc import EstimationMPC, QPSolver
 from cwstab.controllers.pid import PID
-from cwstab.design.bundle import EstimationMPCDesign, design_estimation_mpc
+from cwstab.design.bundle import EstimationMPCDesign, design_estimation_mpc, gate_params
 from cwstab.errors import ConfigError
 from cwstab.model import RollModel
 
@@ -50,7 +50,7 @@ def build_controllers(
     design = None
     for n in wanted:
         if n == "pid":
-            out[n] = PID(settings.pid, settings.wing.tau_max_Nm)
+            out[n] = PID(settings.pid, settings.wing.tau_max_Nm, gate_params(settings, settings.pid.Ts))
             continue
         if design is None:
             design = design_estimation_mpc(model, settings)

@@ -6,8 +6,9 @@ from collections import deque
 
 import numpy as np
 
-from cwstab.config import PIDSettings
+from cwstab.config import PIDSettings, SafetySettings
 from cwstab.controllers.base import ControllerBase
+from cwstab.safety import GateParams, SensorGate
 
 
 class PID(ControllerBase):
@@ -18,23 +19,32 @@ class PID(ControllerBase):
     ``Δe`` is the mean of the last three Euler differences ``(e(k) − e(k−1))/Ts``. The output
     is saturated to ±τmax.
 
+    Every reading first passes the sensor gate of :mod:`cwstab.safety`, with the filtered angle
+    θf as the predicted reading: a rejected reading leaves filter, integral and derivative
+    history untouched and the previous command is held (ramped to zero in a declared failure).
+
     Parameters
     ----------
     settings : PIDSettings
         Gains (N·m/rad, N·m/(rad·s), N·m·s/rad), sample time and filter.
     tau_max : float
         Actuation limit, N·m.
+    gate : GateParams, optional
+        The sensor gate; by default the ``[safety]`` defaults at the default IMU noise.
     """
 
     name = "pid"
 
-    def __init__(self, settings: PIDSettings, tau_max: float) -> None:
+    def __init__(self, settings: PIDSettings, tau_max: float, gate: GateParams | None = None) -> None:
         self.settings = settings
         self.Ts = settings.Ts
         self.tau_max = float(tau_max)
         tf = settings.filter_tau_s
         self._alpha = self.Ts / (tf + self.Ts) if tf > 0 else 1.0
         self._i_max = self.tau_max / settings.Ki if settings.Ki > 0 else np.inf
+        if gate is None:
+            gate = GateParams.from_settings(SafetySettings(), float(np.deg2rad(0.1)), self.Ts, self.tau_max)
+        self.gate = SensorGate(gate)
         self.reset()
 
     def reset(self) -> None:
@@ -43,9 +53,25 @@ class PID(ControllerBase):
         self._integral = 0.0
         self._e_prev: float | None = None
         self._de: deque[float] = deque(maxlen=3)
+        self._co = 0.0
+        self.gate.reset()
+
+    @property
+    def rejected_samples(self) -> int:
+        """Roll readings the sensor gate rejected since reset."""
+        return self.gate.rejected
+
+    @property
+    def sensor_failures(self) -> int:
+        """Declared sensor failures since reset."""
+        return self.gate.failures
 
     def step(self, y: float) -> float:
-        """Measured θ (rad) → saturated torque command (N·m)."""
+        """Measured θ (rad) → torque command (N·m): finite and within ±τmax whatever ``y`` is."""
+        y = float(y)
+        pred = y if self._theta_f is None else self._theta_f
+        if not self.gate.accept(y, pred):
+            return self.gate.guard(self._co)
         s = self.settings
         self._theta_f = y if self._theta_f is None else self._theta_f + self._alpha * (y - self._theta_f)
         e = -self._theta_f
@@ -54,4 +80,5 @@ class PID(ControllerBase):
         self._e_prev = e
         d_avg = sum(self._de) / len(self._de)
         co = s.Kp * e + s.Ki * self._integral + s.Kd * d_avg
-        return min(max(co, -self.tau_max), self.tau_max)
+        self._co = self.gate.guard(co)
+        return self._co

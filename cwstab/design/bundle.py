@@ -4,11 +4,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 from cwstab.config import Settings
 from cwstab.design.mpc import MPCDesign, design_mpc
 from cwstab.design.observer import ObserverDesign, design_observer
 from cwstab.design.qp import QPData, build_qp
 from cwstab.model import AugmentedModel, DiscreteRollModel, RollModel
+from cwstab.safety import GateParams
 
 
 @dataclass(frozen=True, eq=False)
@@ -35,6 +38,8 @@ class EstimationMPCDesign:
         Coefficient of the wind-estimate low-pass ``τf ← τf + α (τ̂w − τf)``; 1 means no filter.
     settings_digest : str
         Hash of the settings the design came from.
+    gate : GateParams
+        The sensor gate's numbers (cwstab.safety).
     """
 
     model: RollModel
@@ -46,6 +51,7 @@ class EstimationMPCDesign:
     tau_max: float
     wind_alpha: float
     settings_digest: str
+    gate: GateParams
 
     @property
     def Ts(self) -> float:
@@ -81,4 +87,11 @@ def design_estimation_mpc(model: RollModel, settings: Settings) -> EstimationMPC
         tau_max=settings.wing.tau_max_Nm,
         wind_alpha=alpha,
         settings_digest=settings.digest(),
+        gate=gate_params(settings, Ts),
     )
+
+
+def gate_params(settings: Settings, Ts: float) -> GateParams:
+    """The sensor gate of a controller at sample time ``Ts`` (s) designed with ``settings``."""
+    sigma = float(np.deg2rad(settings.noise.imu_sigma_deg))
+    return GateParams.from_settings(settings.safety, sigma, Ts, settings.wing.tau_max_Nm)
