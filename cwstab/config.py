@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 from cwstab.errors import ConfigError
+from cwstab.registry import CVXPY_SOLVERS, OBSERVERS, PLANTS, QP_BACKENDS, names
 from cwstab.units import KMH_MS, lb_torque
 from cwstab.validate import check_choice, check_int, check_scalar
 
@@ -72,7 +73,7 @@ class ObserverSettings:
     """Time constant of the first-order low-pass on the estimated wind torque, s (0 = off)."""
 
     def __post_init__(self) -> None:
-        check_choice("observer.method", self.method, ("place", "kalman"))
+        check_choice("observer.method", self.method, names(OBSERVERS))
         check_scalar("observer.wind_filter_tau_s", self.wind_filter_tau_s, low=0.0)
 
 
@@ -107,8 +108,8 @@ class MPCSettings:
         check_scalar("mpc.terminal_weight", self.terminal_weight, low=0.0)
         check_scalar("mpc.theta_max_rad", self.theta_max_rad, low=0.0, low_open=True)
         check_scalar("mpc.slack_penalty", self.slack_penalty, low=0.0, low_open=True)
-        check_choice("mpc.qp_backend", self.qp_backend, ("cvxpy", "daqp"))
-        check_choice("mpc.cvxpy_solver", self.cvxpy_solver, ("CLARABEL", "OSQP"))
+        check_choice("mpc.qp_backend", self.qp_backend, names(QP_BACKENDS))
+        check_choice("mpc.cvxpy_solver", self.cvxpy_solver, names(CVXPY_SOLVERS))
 
 
 @dataclass(frozen=True)
@@ -163,7 +164,7 @@ class SimSettings:
 
     def __post_init__(self) -> None:
         check_int("sim.substeps", self.substeps, low=1, high=10000)
-        check_choice("sim.plant", self.plant, ("simple", "motors"))
+        check_choice("sim.plant", self.plant, names(PLANTS))
 
 
 @dataclass(frozen=True)

@@ -1,16 +1,44 @@
-"""The one controller interface every cwstab controller implements.
+"""The one controller interface every cwstab controller implements, and the estimator + law composition.
 
 A controller runs at a fixed sample time: each :meth:`Controller.step` takes the measured
 roll angle θ (rad) at sample k and returns the motor torque command τm(k) (N·m), already
 saturated to ±τmax. It reaches the plant after the input delay. Whatever ``y`` is (NaN, ±inf,
 1e30), the command is finite and within ±τmax: every controller runs its reading through the
-sensor gate of :mod:`cwstab.safety` (docs/safety.md).
+sensor gate of :mod:`cwstab.safety` (docs/safety.md) — a controller composed with an estimator
+(:class:`EstimatorController`) through the estimator's, in the order of
+:mod:`cwstab.estimators.base`.
+
+Besides ``step``, the interface carries what the metrics read: the wind-torque estimate fed
+forward (NaN without an estimator) and the three counters (:class:`Counters`).
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
+
+from cwstab.estimators.base import Estimator
+from cwstab.safety import SensorGate
+
+
+@dataclass(frozen=True)
+class Counters:
+    """What a controller counted since its last reset.
+
+    Attributes
+    ----------
+    rejected_samples : int
+        Roll readings the sensor gate rejected.
+    sensor_failures : int
+        Declared sensor failures (a run of rejections of ``failure_after_s``).
+    qp_fallbacks : int
+        Steps on which a QP failed and the saturated explicit law was applied (0 without a QP).
+    """
+
+    rejected_samples: int = 0
+    sensor_failures: int = 0
+    qp_fallbacks: int = 0
 
 
 @runtime_checkable
@@ -18,7 +46,7 @@ class Controller(Protocol):
     """Discrete-time roll controller."""
 
     name: str
-    """Short identifier, e.g. ``"pid"``, ``"mpc_unconstrained"``, ``"mpc_constrained"``."""
+    """Short identifier, a name of :data:`cwstab.controllers.registry.CONTROLLERS`."""
     Ts: float
     """Sample time, s."""
 
@@ -30,11 +58,11 @@ class Controller(Protocol):
 
     @property
     def tau_w_hat(self) -> float:
-        """The wind-torque estimate used at the last step (feed-forward value), N·m; NaN if none."""
+        """The wind-torque estimate fed forward at the last step, N·m; NaN without an estimator."""
 
     @property
     def qp_fallbacks(self) -> int:
-        """How many steps fell back from the QP to the saturated explicit law since reset."""
+        """How many steps fell back from a QP to the saturated explicit law since reset (0 without a QP)."""
 
     @property
     def rejected_samples(self) -> int:
@@ -46,7 +74,7 @@ class Controller(Protocol):
 
 
 class ControllerBase:
-    """Defaults shared by controllers without an estimator or QP."""
+    """Defaults shared by controllers: no wind estimate, no QP, and :attr:`counters` from the three counts."""
 
     name: str = "controller"
     Ts: float = 0.1
@@ -70,3 +98,61 @@ class ControllerBase:
     def sensor_failures(self) -> int:
         """No gate: zero."""
         return 0
+
+    @property
+    def counters(self) -> Counters:
+        """The three counters as one object."""
+        return Counters(self.rejected_samples, self.sensor_failures, self.qp_fallbacks)
+
+
+class EstimatorController(ControllerBase):
+    """A control law composed with an :class:`~cwstab.estimators.base.Estimator`: its gate, its wind estimate.
+
+    Subclasses implement :meth:`law`; :meth:`step` is the fixed order of :mod:`cwstab.estimators.base`.
+
+    Parameters
+    ----------
+    estimator : Estimator
+        The disturbance observer (with its sensor gate) this controller runs.
+    """
+
+    def __init__(self, estimator: Estimator) -> None:
+        self.estimator = estimator
+        self.Ts = estimator.Ts
+
+    def reset(self) -> None:
+        """Reset the estimator (the law's own state: override and call this)."""
+        self.estimator.reset()
+
+    @property
+    def gate(self) -> SensorGate:
+        """The estimator's sensor gate."""
+        return self.estimator.gate
+
+    @property
+    def tau_w_hat(self) -> float:
+        """The (filtered) wind-torque estimate fed forward at the last step, N·m."""
+        return self.estimator.tau_w_hat
+
+    @property
+    def rejected_samples(self) -> int:
+        """Roll readings the estimator's sensor gate rejected since reset."""
+        return self.estimator.gate.rejected
+
+    @property
+    def sensor_failures(self) -> int:
+        """Declared sensor failures since reset."""
+        return self.estimator.gate.failures
+
+    def law(self, y: float, accepted: bool) -> float:
+        """The command before feed-forward and guard (N·m), from the estimator's state and, if accepted, ``y``."""
+        raise NotImplementedError
+
+    def step(self, y: float) -> float:
+        """Measured θ (rad) → torque command (N·m): finite and within ±τmax whatever ``y`` is."""
+        est = self.estimator
+        y = float(y)
+        accepted = est.observe(y)
+        tau = est.guard(self.law(y, accepted) - est.tau_w_hat)
+        est.update(tau)
+        return tau

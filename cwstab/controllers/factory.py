@@ -1,31 +1,41 @@
-"""Build the named controllers of a comparison from a model and settings."""
+"""Build the named controllers of a comparison from a model and settings, or from a given design."""
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 
-from cwstab.config import MPCSettings, Settings
+from cwstab.config import Settings
 from cwstab.controllers.base import Controller
-from cwstab.controllers.mpc import EstimationMPC, QPSolver
-from cwstab.controllers.pid import PID
-from cwstab.design.bundle import EstimationMPCDesign, design_estimation_mpc, gate_params
+from cwstab.controllers.registry import CONTROLLER_NAMES, BuildContext, controller_spec, make_qp_solver
+from cwstab.design.bundle import EstimationMPCDesign
 from cwstab.errors import ConfigError
 from cwstab.model import RollModel
 
-CONTROLLER_NAMES = ("pid", "mpc_unconstrained", "mpc_constrained")
-"""The controllers cwstab compares, in report order."""
+__all__ = [
+    "CONTROLLER_NAMES",
+    "build_controllers",
+    "check_controller_names",
+    "controllers_from_design",
+    "make_qp_solver",
+]
 
 
-def make_qp_solver(design: EstimationMPCDesign, mpc: MPCSettings) -> QPSolver:
-    """The constrained-MPC QP path named by ``mpc.qp_backend`` (``"cvxpy"`` or ``"daqp"``)."""
-    if mpc.qp_backend == "daqp":
-        from cwstab.controllers.qp_daqp import DaqpQP
+def check_controller_names(names: Sequence[str] | None, what: str = "controller") -> list[str]:
+    """The names asked for (all registered ones by default); an unknown one is a ConfigError listing the known."""
+    wanted = list(names) if names else list(CONTROLLER_NAMES)
+    for n in wanted:
+        if controller_spec(n) is None:
+            raise ConfigError(f"{what} {n!r}: unknown (expected one of {', '.join(CONTROLLER_NAMES)})")
+    return wanted
 
-        daqp_path: QPSolver = DaqpQP(design.qp)
-        return daqp_path
-    from cwstab.controllers.qp_cvxpy import CvxpyQP
 
-    return CvxpyQP(design.qp, solver=mpc.cvxpy_solver)
+def _build(ctx: BuildContext, names: Sequence[str] | None) -> dict[str, Controller]:
+    out: dict[str, Controller] = {}
+    for n in check_controller_names(names):
+        spec = controller_spec(n)
+        assert spec is not None
+        out[n] = spec.build(ctx)
+    return out
 
 
 def build_controllers(
@@ -40,20 +50,17 @@ def build_controllers(
     settings : Settings
         All settings; ``settings.mpc.qp_backend`` picks the constrained MPC's QP path.
     names : sequence of str, optional
-        Subset of :data:`CONTROLLER_NAMES`; all by default.
+        Names of :data:`cwstab.controllers.registry.CONTROLLERS`; all by default.
     """
-    wanted = list(names) if names else list(CONTROLLER_NAMES)
-    for n in wanted:
-        if n not in CONTROLLER_NAMES:
-            raise ConfigError(f"controller {n!r}: unknown (expected one of {', '.join(CONTROLLER_NAMES)})")
-    out: dict[str, Controller] = {}
-    design = None
-    for n in wanted:
-        if n == "pid":
-            out[n] = PID(settings.pid, settings.wing.tau_max_Nm, gate_params(settings, settings.pid.Ts))
-            continue
-        if design is None:
-            design = design_estimation_mpc(model, settings)
-        qp = make_qp_solver(design, settings.mpc) if n == "mpc_constrained" else None
-        out[n] = EstimationMPC(design, qp, name=n)
-    return out
+    return _build(BuildContext(model, settings), names)
+
+
+def controllers_from_design(
+    design: EstimationMPCDesign, settings: Settings, names: Sequence[str] | None = None
+) -> dict[str, Controller]:
+    """Controllers running exactly the gains of ``design`` (e.g. read from design.json), keyed by name.
+
+    This is the design-directory factory of ``cwstab compare --design DIR``; a controller that is not
+    built from the MPC design (the PID) takes its gains from ``settings`` (design.json stores them).
+    """
+    return _build(BuildContext(design.model, settings, design), names)

@@ -4,12 +4,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
-
 from cwstab.config import Settings
 from cwstab.design.mpc import MPCDesign, design_mpc
-from cwstab.design.observer import ObserverDesign, design_observer
 from cwstab.design.qp import QPData, build_qp
+from cwstab.estimators.design import EstimatorDesign, design_estimator, gate_params
+from cwstab.estimators.gains import ObserverDesign
 from cwstab.model import AugmentedModel, DiscreteRollModel, RollModel
 from cwstab.safety import GateParams
 
@@ -58,6 +57,13 @@ class EstimationMPCDesign:
         """Sample time, s."""
         return self.dm.Ts
 
+    @property
+    def estimator(self) -> EstimatorDesign:
+        """The estimator part of the design (what :class:`cwstab.estimators.observer.DisturbanceObserver` runs)."""
+        return EstimatorDesign(
+            dm=self.dm, aug=self.aug, observer=self.observer, wind_alpha=self.wind_alpha, gate=self.gate
+        )
+
 
 def design_estimation_mpc(model: RollModel, settings: Settings) -> EstimationMPCDesign:
     """Discretise ``model`` and design observer, MPC and QP from ``settings``.
@@ -69,29 +75,21 @@ def design_estimation_mpc(model: RollModel, settings: Settings) -> EstimationMPC
     DesignError
         Invalid poles, Q, R or an MPC that cannot be built.
     """
-    Ts = settings.mpc.Ts
-    dm = model.discretize(Ts)
-    aug = dm.augmented()
-    observer = design_observer(aug, settings.observer)
-    mpc = design_mpc(dm, settings.mpc)
+    est = design_estimator(model, settings, settings.mpc.Ts)
+    mpc = design_mpc(est.dm, settings.mpc)
     qp = build_qp(mpc, settings.mpc, settings.wing.tau_max_Nm)
-    tf = settings.observer.wind_filter_tau_s
-    alpha = Ts / (tf + Ts) if tf > 0 else 1.0
     return EstimationMPCDesign(
         model=model,
-        dm=dm,
-        aug=aug,
-        observer=observer,
+        dm=est.dm,
+        aug=est.aug,
+        observer=est.observer,
         mpc=mpc,
         qp=qp,
         tau_max=settings.wing.tau_max_Nm,
-        wind_alpha=alpha,
+        wind_alpha=est.wind_alpha,
         settings_digest=settings.digest(),
-        gate=gate_params(settings, Ts),
+        gate=est.gate,
     )
 
 
-def gate_params(settings: Settings, Ts: float) -> GateParams:
-    """The sensor gate of a controller at sample time ``Ts`` (s) designed with ``settings``."""
-    sigma = float(np.deg2rad(settings.noise.imu_sigma_deg))
-    return GateParams.from_settings(settings.safety, sigma, Ts, settings.wing.tau_max_Nm)
+__all__ = ["EstimationMPCDesign", "design_estimation_mpc", "gate_params"]

@@ -34,6 +34,7 @@ import numpy as np
 
 from cwstab.config import Settings
 from cwstab.errors import ConfigError
+from cwstab.registry import SCENARIO_KINDS, names
 from cwstab.units import KMH_MS, lb_torque
 from cwstab.validate import FloatArray, check_array, check_choice, check_scalar
 
@@ -154,7 +155,7 @@ class CosineGust:
 
 
 Disturbance = WeightSteps | TorqueSteps | WindSpeed | CosineGust
-KINDS = ("weight_steps", "torque_steps", "wind_speed", "cosine_gust")
+KINDS = names(SCENARIO_KINDS)
 """The disturbance kinds a ``[scenarios.NAME]`` table may name."""
 
 

@@ -1,0 +1,99 @@
+"""The predictor-form wind-torque observer on x_a = (θ, θ', τw) with its sensor gate.
+
+Per sample k (see :mod:`cwstab.estimators.base` for the order a controller calls it in):
+
+* :meth:`DisturbanceObserver.observe`: the sensor gate decides whether y(k) may be used (prediction
+  θ̂(k)); the fed-forward estimate is low-passed, ``τf ← τf + α (τ̂w − τf)``;
+* :meth:`DisturbanceObserver.update`: ``x̂(k+1) = A_a x̂ + B0_a τm(k−kd) + B1_a τm(k−kd−1) + L (y(k) − θ̂)``,
+  the last term only when y(k) was accepted (a rejected reading: predict without the measurement
+  update); the command history shifts in τm(k).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from cwstab.estimators.design import EstimatorDesign
+from cwstab.safety import SensorGate
+from cwstab.validate import FloatArray
+
+
+class DisturbanceObserver:
+    """Wind-torque observer (pole placement or Kalman gain) implementing :class:`cwstab.estimators.base.Estimator`.
+
+    Parameters
+    ----------
+    design : EstimatorDesign
+        Discrete model, gain, wind filter and gate numbers.
+    """
+
+    def __init__(self, design: EstimatorDesign) -> None:
+        self.design = design
+        self.Ts = design.Ts
+        dm = design.dm
+        self._nb = dm.n_buffer
+        self._kd = dm.kd
+        self._Aa = design.aug.A
+        self._B0 = design.aug.B0
+        self._B1 = design.aug.B1
+        self._L = design.observer.L
+        self._alpha = design.wind_alpha
+        self.gate = SensorGate(design.gate)
+        self.reset()
+
+    def reset(self) -> None:
+        """Zero estimate, empty command history, gate cleared."""
+        self._xh = np.zeros(3)
+        self._buf = np.zeros(self._nb)  # τm(k−1), τm(k−2), …
+        self._tf = 0.0
+        self._y = math.nan
+        self._accepted = False
+        self.gate.reset()
+
+    @property
+    def x_hat(self) -> FloatArray:
+        """x̂(k) = (θ̂ rad, θ̂' rad/s, τ̂w N·m) (no copy)."""
+        return self._xh
+
+    @property
+    def tau_w_hat(self) -> float:
+        """The (filtered) wind-torque estimate fed forward at this sample, N·m."""
+        return self._tf
+
+    @property
+    def commands(self) -> FloatArray:
+        """τm(k−1), τm(k−2), … (N·m; no copy)."""
+        return self._buf
+
+    def observe(self, y: float) -> bool:
+        """Gate reading ``y`` (rad) against θ̂(k) and advance the wind filter; True if accepted."""
+        y = float(y)
+        self._y = y
+        self._accepted = accepted = self.gate.accept(y, float(self._xh[0]))
+        self._tf += self._alpha * (self._xh[2] - self._tf)
+        return accepted
+
+    def guard(self, tau: float) -> float:
+        """The gate's command guard (finite, within ±τmax, ramped to zero in a declared failure), N·m."""
+        return self.gate.guard(tau)
+
+    def update(self, tau: float) -> None:
+        """x̂(k+1) with the guarded command ``tau`` (N·m) of this sample; shift the command history."""
+        xh, buf, kd = self._xh, self._buf, self._kd
+        t0 = tau if kd == 0 else buf[kd - 1]
+        xn = self._Aa @ xh + self._B0 * t0
+        if self._accepted:
+            xn += self._L * (self._y - xh[0])
+        if self._nb > kd:  # fractional delay: the older command still acts early in the interval
+            xn += self._B1 * buf[kd]
+        if not (math.isfinite(xn[0]) and math.isfinite(xn[1]) and math.isfinite(xn[2])):
+            # cannot happen with finite gains and guarded inputs; if it ever does, start over
+            # from rest rather than let a NaN latch (the command was already guarded)
+            xn = np.zeros(3)
+            self._tf = 0.0
+        self._xh = xn
+        if self._nb:
+            buf[1:] = buf[:-1]
+            buf[0] = tau

@@ -1,0 +1,77 @@
+"""Every list of choices cwstab offers, each declared once (the bottom floor: imports nothing of cwstab's but errors).
+
+A registry is a tuple of :class:`Choice` (name + one-line description). The implementations live
+in the package that owns them and are looked up by name there (``design_observer``,
+``make_qp_solver``, ``make_plant``, ``scenario_from_table``, the firmware build); a test checks that
+every registered name has an implementation and every implementation a name. The CLI choices, the
+config validation and the help texts read these tuples. Controllers are registered one floor up,
+in :mod:`cwstab.controllers.registry`, because their entries carry the builder function.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Choice:
+    """One registered choice.
+
+    Attributes
+    ----------
+    name : str
+        The identifier used in configs, options and files.
+    description : str
+        One line for help texts and docs.
+    """
+
+    name: str
+    description: str
+
+
+def names(registry: Sequence[Choice]) -> tuple[str, ...]:
+    """The names of a registry, in declaration order."""
+    return tuple(c.name for c in registry)
+
+
+def help_list(registry: Sequence[Choice]) -> str:
+    """``"a, b or c"`` for an option's help text."""
+    n = names(registry)
+    return n[0] if len(n) == 1 else ", ".join(n[:-1]) + " or " + n[-1]
+
+
+OBSERVERS: tuple[Choice, ...] = (
+    Choice("place", "pole placement of A_a − L C_a (observer.poles)"),
+    Choice("kalman", "steady-state Kalman predictor gain from the DARE (observer.Q, observer.R)"),
+)
+"""Disturbance-observer gain designs (``[observer] method``; :func:`cwstab.estimators.gains.design_observer`)."""
+
+QP_BACKENDS: tuple[Choice, ...] = (
+    Choice("cvxpy", "the reference: a parametrised DPP problem through cvxpy"),
+    Choice("daqp", "the fast direct path: DAQP on the condensed scaled QP"),
+)
+"""Constrained-MPC QP paths (``[mpc] qp_backend``; :func:`cwstab.controllers.registry.make_qp_solver`)."""
+
+CVXPY_SOLVERS: tuple[Choice, ...] = (
+    Choice("CLARABEL", "interior point (default)"),
+    Choice("OSQP", "ADMM"),
+)
+"""Solvers the cvxpy QP path may use (``[mpc] cvxpy_solver``)."""
+
+PLANTS: tuple[Choice, ...] = (
+    Choice("simple", "the roll model with delay and saturation"),
+    Choice("motors", "the paper's two wingtip motors, eq. 2–5"),
+)
+"""Simulated plants (``[sim] plant``, ``--plant``; :func:`cwstab.simulate.closed_loop.make_plant`)."""
+
+SCENARIO_KINDS: tuple[Choice, ...] = (
+    Choice("weight_steps", "weights hung at the wingtip at given times"),
+    Choice("torque_steps", "wind-torque steps"),
+    Choice("wind_speed", "a crosswind speed profile through the wind-torque model"),
+    Choice("cosine_gust", "a 1 − cos gust"),
+)
+"""Disturbance kinds of a ``[scenarios.NAME]`` table (:mod:`cwstab.simulate.scenarios`)."""
+
+EXPORT_TARGETS: tuple[Choice, ...] = (Choice("cortex-m4", "Cortex-M4F, hard float, -Os (arm-none-eabi-gcc)"),)
+"""Cross-compilation targets of ``cwstab design --target`` (:func:`cwstab.export.firmware.build_firmware`)."""
