@@ -10,11 +10,11 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from cwstab.cli.design import run_design
 from cwstab.config import Settings
 from cwstab.design.bundle import design_estimation_mpc
 from cwstab.design.review import delay_margin, gain_margins, review_design, robustness_grid
 from cwstab.model import RollModel
+from cwstab.steps.design import design_step
 
 
 def _median_s(fn: Callable[[], object], repeat: int) -> float:
@@ -42,7 +42,7 @@ def main() -> None:
     ]
     with tempfile.TemporaryDirectory() as tmp:
         rows.append(
-            ("run_design (in-process, all files)", _median_s(lambda: run_design(None, None, None, Path(tmp)), 5))
+            ("design_step (in-process, all files)", _median_s(lambda: design_step(None, None, None, Path(tmp)), 5))
         )
         exe = Path(sys.executable).with_name("cwstab")
         cmd = [str(exe), "design", "--out", tmp]

@@ -22,8 +22,6 @@ STUDY_SCENARIO = "step_30lb"
 STUDY_R_TORQUE = (0.1, 0.03)
 """Input weights (per (100 N·m)²) tried besides the configured one."""
 MPC_NAMES = ("mpc_unconstrained", "mpc_constrained")
-STUDY_HEADER = ("scenario", "r_torque", "controller", "settling_time_s", "iae_m_s", "saturated_frac", "max_torque_Nm")
-"""Columns of ``torque_study.csv`` (written next to ``metrics.csv``)."""
 
 
 @dataclass(frozen=True)
@@ -52,17 +50,6 @@ def study_settings(settings: Settings) -> list[tuple[float, Settings]]:
         for r in STUDY_R_TORQUE
         if not math.isclose(r, r0)
     ]
-
-
-def study_csv(study: TorqueStudy) -> str:
-    """``torque_study.csv``: one row per (r_torque, controller)."""
-    lines = [",".join(STUDY_HEADER)]
-    for r in study.r_values:
-        for c in MPC_NAMES:
-            m = study.metrics[(r, c)]
-            vals = (m.settling_time_s, m.iae_m_s, m.saturated_frac, m.max_torque_Nm)
-            lines.append(",".join([study.scenario, f"{r:.9g}", c, *(f"{v:.9g}" for v in vals)]))
-    return "\n".join(lines) + "\n"
 
 
 def _gain(better: float, worse: float) -> float:

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from cli_helpers import run_cli as _run
 
-from cwstab.export.design_json import read_design_json
+from cwstab.artifacts.design_json import read_design_json
 
 
 def _write(path: Path, text: str) -> Path:

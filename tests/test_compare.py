@@ -7,10 +7,10 @@ import dataclasses
 import math
 from pathlib import Path
 
+import cwstab.compare.outputs
 import numpy as np
 import pytest
 
-import cwstab.report.plots
 from cwstab.compare import METRICS_HEADER, TRAJ_HEADER, run_compare, write_compare_outputs
 from cwstab.config import Settings, SimSettings
 from cwstab.controllers.base import ControllerBase
@@ -86,7 +86,7 @@ def result_simple():  # type: ignore[no-untyped-def]
 def test_run_compare_all_controllers(result_simple) -> None:  # type: ignore[no-untyped-def]
     r = result_simple
     assert r.controllers == ("pid", "mpc_unconstrained", "mpc_constrained")
-    assert [row["scenario"] for row in r.rows()] == ["short_step"] * 3 + ["step_25lb"] * 3
+    assert [sc for sc, _c, _m in r.rows()] == ["short_step"] * 3 + ["step_25lb"] * 3
     for key, res in r.runs.items():
         assert r.metrics[key] == compute_metrics(res)
         assert np.isnan(res.tau_w_hat).all() == (key[1] == "pid")
@@ -117,7 +117,7 @@ def test_outputs_have_the_exact_columns(tmp_path: Path, result_simple) -> None: 
     assert float(traj[1][0]) == 0.0
     md = (tmp_path / "out" / "compare.md").read_text(encoding="utf-8")
     assert "![short_step](compare_short_step.png)" in md
-    assert "| short_step | `pid` |" in md
+    assert "| short_step | pid |" in md  # the one metrics table (cwstab.compare.table)
     assert "**Torque limit (step_25lb).**" in md
     png = (tmp_path / "out" / "compare_short_step.png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n"
@@ -131,7 +131,7 @@ def test_nothing_half_written_when_a_figure_fails(
     def boom(*_a: object, **_k: object) -> None:
         raise RuntimeError("figure failed")
 
-    monkeypatch.setattr(cwstab.report.plots, "compare_figure", boom)
+    monkeypatch.setattr(cwstab.compare.outputs, "compare_figure", boom)
     out = tmp_path / "out"
     with pytest.raises(RuntimeError):
         write_compare_outputs(result_simple, out)

@@ -14,12 +14,12 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+from cwstab.artifacts.design_json import content_hash, design_to_json, dumps_design, read_design_json
 from cwstab.config import Settings
 from cwstab.design.bundle import EstimationMPCDesign, design_estimation_mpc
 from cwstab.design.review import review_design
 from cwstab.errors import ExportError
 from cwstab.export.c_header import format_real, render_gains_header
-from cwstab.export.design_json import content_hash, design_to_json, dumps_design, read_design_json
 from cwstab.model import RollModel
 
 CFLAGS = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-Wdouble-promotion", "-Wfloat-conversion"]

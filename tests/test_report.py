@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 from pypdf import PdfReader
 
+from cwstab.artifacts.torque_study_csv import HEADER as STUDY_HEADER
 from cwstab.cli import main
 from cwstab.compare import METRICS_HEADER, TRAJ_HEADER
 from cwstab.config import Settings
@@ -25,7 +26,6 @@ from cwstab.design.review import review_design
 from cwstab.model import RollModel
 from cwstab.report.assemble import assemble_report
 from cwstab.report.markdown import SECTIONS, metrics_table
-from cwstab.torque_study import STUDY_HEADER
 
 SCEN = {"step_15lb": (60.0, [10.0], [367.0]), "square_gust_15lb": (115.0, [15.0, 40.0], [367.0, 0.0])}
 SCEN["step_25lb"] = (60.0, [10.0], [612.0])

@@ -8,8 +8,10 @@ import math
 import numpy as np
 import pytest
 
+from cwstab.artifacts.metrics_csv import MetricsRecord
+from cwstab.artifacts.trajectories_csv import Trajectory
+from cwstab.metrics import METRIC_COLUMNS
 from cwstab.report.claims import ClaimCriteria, compute_claims, estimator_errors
-from cwstab.report.readers import MetricRow, Trajectory
 
 SCEN = ("step_15lb", "square_gust_15lb", "step_25lb", "step_30lb")
 EDGES = {"step_15lb": (10.0,), "square_gust_15lb": (15.0, 40.0, 65.0, 90.0), "step_25lb": (10.0,), "step_30lb": (10.0,)}
@@ -17,11 +19,13 @@ END = {"step_15lb": 60.0, "square_gust_15lb": 115.0, "step_25lb": 60.0, "step_30
 LEVEL = {"step_15lb": 367.0, "square_gust_15lb": 367.0, "step_25lb": 612.0, "step_30lb": 734.0}
 
 
-def _row(sc: str, c: str, settle: float, iae: float) -> MetricRow:
-    return MetricRow(sc, c, settle, 0.13, iae, 0.02, 700.0, 0.0, 0, 0.01, 0.02)
+def _row(sc: str, c: str, settle: float, iae: float) -> MetricsRecord:
+    vals = dict.fromkeys(METRIC_COLUMNS, 0.0)
+    vals.update(settling_time_s=settle, peak_tip_m=0.13, iae_m_s=iae, rms_tip_m=0.02, max_torque_Nm=700.0)
+    return MetricsRecord(sc, c, vals)
 
 
-def _metrics(**over: tuple[float, float]) -> dict[tuple[str, str], MetricRow]:
+def _metrics(**over: tuple[float, float]) -> dict[tuple[str, str], MetricsRecord]:
     base = {"pid": (math.inf, 1.5), "mpc_unconstrained": (4.0, 0.35), "mpc_constrained": (3.9, 0.34)}
     out = {}
     for sc in SCEN:

@@ -26,17 +26,18 @@ from typing import Any
 import numpy as np
 
 from cwstab import __version__
+from cwstab.artifacts import metrics_csv, torque_study_csv, trajectories_csv
+from cwstab.artifacts.design_dir import DesignSummary, read_design_dir
+from cwstab.artifacts.metrics_csv import MetricsRecord, read_metrics
+from cwstab.artifacts.torque_study_csv import StudyRow, read_study
+from cwstab.artifacts.trajectories_csv import Trajectory, read_trajectories
 from cwstab.config import Settings
 from cwstab.errors import ConfigError, ReportError
 from cwstab.fileio import sha256_file
 from cwstab.model import RollModel, read_model_toml
 from cwstab.report.claims import Claim, ClaimCriteria, compute_claims
-from cwstab.report.design_data import DesignReview, read_design_dir
-from cwstab.report.readers import MetricRow, StudyRow, Trajectory, read_metrics, read_study, read_trajectories
 from cwstab.simulate.scenarios import all_scenarios
 
-SCENARIO_ORDER = ("step_15lb", "square_gust_15lb", "wind_profile", "cosine_gust", "step_25lb", "step_30lb")
-CONTROLLER_ORDER = ("pid", "mpc_unconstrained", "mpc_constrained")
 PAPER_FIGURE_SCENARIOS = ("step_15lb", "square_gust_15lb", "wind_profile")
 """Scenarios whose paper figures are recreated (wingtip, motor commands, wind torque)."""
 
@@ -91,14 +92,14 @@ class Comparison:
     """Metrics and trajectories of ``cwstab compare``."""
 
     path: Path
-    rows: tuple[MetricRow, ...]
+    rows: tuple[MetricsRecord, ...]
     trajectories: Mapping[tuple[str, str], Trajectory]
     edges: Mapping[str, tuple[float, ...]]
     """Disturbance-change times per scenario, s."""
     study: tuple[StudyRow, ...] = ()
     """The torque-limit tuning study (``torque_study.csv``), when the comparison ran it."""
 
-    def metric(self, scenario: str, controller: str) -> MetricRow | None:
+    def metric(self, scenario: str, controller: str) -> MetricsRecord | None:
         """The row of (scenario, controller), or None."""
         for r in self.rows:
             if r.scenario == scenario and r.controller == controller:
@@ -116,7 +117,7 @@ class Report:
     settings_digest: str
     tau_max_Nm: float
     ident: Identification
-    design: DesignReview
+    design: DesignSummary
     compare: Comparison
     claims: tuple[Claim, ...]
     verdict: tuple[str, ...]
@@ -232,7 +233,7 @@ def scenario_edges(
     return out
 
 
-def _verdict(design: DesignReview, comp: Comparison, claims: tuple[Claim, ...]) -> tuple[str, ...]:
+def _verdict(design: DesignSummary, comp: Comparison, claims: tuple[Claim, ...]) -> tuple[str, ...]:
     lines = []
     if design.stable is not None:
         rho = f" (closed-loop spectral radius {design.spectral_radius:.4f})" if design.spectral_radius else ""
@@ -298,10 +299,10 @@ def assemble_report(
     ident = read_identification(Path(model), identify_dir)
     design = read_design_dir(Path(design_dir))
     cdir = Path(compare_dir)
-    rows = read_metrics(cdir / "metrics.csv")
-    trajs = read_trajectories(cdir / "trajectories.csv")
+    rows = read_metrics(cdir / metrics_csv.FILE_NAME)
+    trajs = read_trajectories(cdir / trajectories_csv.FILE_NAME)
     edges = scenario_edges(settings, trajs)
-    comp = Comparison(cdir, rows, trajs, edges, read_study(cdir / "torque_study.csv"))
+    comp = Comparison(cdir, rows, trajs, edges, read_study(cdir / torque_study_csv.FILE_NAME))
     claims = compute_claims({(r.scenario, r.controller): r for r in rows}, trajs, edges, criteria)
     when = (now or dt.datetime.now(dt.UTC)).strftime("%Y-%m-%d %H:%M UTC")
     return Report(

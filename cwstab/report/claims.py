@@ -29,7 +29,8 @@ from cwstab.metrics import SettlingSpec
 from cwstab.validate import check_scalar
 
 if TYPE_CHECKING:
-    from cwstab.report.readers import MetricRow, Trajectory
+    from cwstab.artifacts.metrics_csv import MetricsRecord as MetricRow
+    from cwstab.artifacts.trajectories_csv import Trajectory
 
 Key = tuple[str, str]
 """(scenario, controller)."""

@@ -11,16 +11,16 @@ import shutil
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 from matplotlib.colors import TwoSlopeNorm
 from matplotlib.figure import Figure
 
-from cwstab.report.assemble import CONTROLLER_ORDER, PAPER_FIGURE_SCENARIOS, Report
-from cwstab.report.design_data import Grid
-from cwstab.report.plots import STYLE, new_figure, save_figure
-from cwstab.report.readers import Trajectory
+from cwstab.artifacts.trajectories_csv import Trajectory
+from cwstab.controllers.registry import controller_order
+from cwstab.design.review import RobustnessGrid
+from cwstab.plotting import new_figure, save_figure, style
+from cwstab.report.assemble import PAPER_FIGURE_SCENARIOS, Report
 
 FIG_DIR = "figures"
 """Sub-directory of the report directory that holds the figures."""
@@ -37,13 +37,10 @@ class FigureRef:
     caption: str
 
 
-def _style(name: str) -> dict[str, Any]:
-    return dict(STYLE.get(name, {"label": name}))
-
-
 def _runs(report: Report, scenario: str) -> list[Trajectory]:
+    """The runs of ``scenario``: registered controllers in registry order, then any other (kept, not dropped)."""
     tr = report.compare.trajectories
-    return [tr[(scenario, c)] for c in CONTROLLER_ORDER if (scenario, c) in tr]
+    return [tr[(scenario, c)] for c in controller_order([c for s, c in tr if s == scenario])]
 
 
 def _edges(ax: object, edges: tuple[float, ...]) -> None:
@@ -66,7 +63,7 @@ def tip_figure(runs: list[Trajectory], edges: tuple[float, ...]) -> Figure:
     fig = new_figure(2.6)
     ax = fig.subplots()
     for r in runs:
-        ax.plot(r.t, r.tip * 100.0, lw=1.1, **_style(r.controller))
+        ax.plot(r.t, r.tip * 100.0, lw=1.1, **style(r.controller))
     ax.axhline(0.0, color="0.5", lw=0.6)
     _edges(ax, edges)
     ax.set_ylabel("wingtip displacement (cm)", fontsize=9)
@@ -78,7 +75,7 @@ def torque_figure(runs: list[Trajectory], edges: tuple[float, ...], tau_max: flo
     fig = new_figure(2.6)
     ax = fig.subplots()
     for r in runs:
-        ax.plot(r.t, r.tau_applied, lw=1.0, **_style(r.controller))
+        ax.plot(r.t, r.tau_applied, lw=1.0, **style(r.controller))
     for sign in (-1.0, 1.0):
         ax.axhline(sign * tau_max, color="tab:red", lw=0.8, ls=":", label="±τmax" if sign > 0 else None)
     _edges(ax, edges)
@@ -94,7 +91,7 @@ def wind_figure(runs: list[Trajectory], edges: tuple[float, ...]) -> Figure:
         ax.plot(runs[0].t, runs[0].tau_w, color="black", lw=1.4, label="true wind torque", zorder=3)
     for r in runs:
         if np.any(np.isfinite(r.tau_w_hat)):
-            st = _style(r.controller)
+            st = style(r.controller)
             st["label"] = f"estimate, {st.get('label', r.controller)}"
             ax.plot(r.t, r.tau_w_hat, lw=0.9, alpha=0.85, **st)
     _edges(ax, edges)
@@ -102,7 +99,7 @@ def wind_figure(runs: list[Trajectory], edges: tuple[float, ...]) -> Figure:
     return _finish(fig)
 
 
-def stability_map(grid: Grid) -> Figure:
+def stability_map(grid: RobustnessGrid) -> Figure:
     """Worst spectral radius of the closed loop over the ±30 % grid: J × K (worst over B, Td), B × Td offset."""
     fig = new_figure(3.2)
     ax_jk, ax_bt = fig.subplots(1, 2)

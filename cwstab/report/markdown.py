@@ -1,17 +1,17 @@
 """``report.md``: the report as GitHub-flavoured Markdown (relative figure links, real tables).
 
-The tables are built once here as :class:`TextTable` (headers and rows of strings) and used by
-both the Markdown and the PDF renderer, so the two show the same numbers.
+The tables are built once here as :class:`~cwstab.compare.table.TextTable` (headers and rows of
+strings) and used by both the Markdown and the PDF renderer, so the two show the same numbers; the
+metrics table is the one of :mod:`cwstab.compare.table` (also in ``compare.md`` and the CLI).
 """
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass
-
-from cwstab.report.assemble import CONTROLLER_ORDER, SCENARIO_ORDER, Report
+from cwstab.compare import table
+from cwstab.compare.table import TextTable as TextTable
+from cwstab.compare.table import fmt
+from cwstab.report.assemble import Report
 from cwstab.report.figures import FigureRef
-from cwstab.report.readers import MetricRow
 
 SECTIONS = ("Summary", "Identification", "Design review", "Comparison", "Paper claims")
 """Section titles, in order (the PDF uses the same)."""
@@ -21,24 +21,6 @@ FIT_NOTE = (
 )
 MAX_LOOP_EIGS = 8
 """Closed-loop eigenvalues listed (largest modulus first)."""
-
-
-@dataclass(frozen=True)
-class TextTable:
-    """A table as text cells; ``widths`` are relative column widths for the PDF."""
-
-    headers: tuple[str, ...]
-    rows: tuple[tuple[str, ...], ...]
-    widths: tuple[float, ...] | None = None
-
-
-def fmt(v: float | None, digits: int = 4) -> str:
-    """A number for a table: ``—`` for missing, ``not settled`` for +inf."""
-    if v is None or (isinstance(v, float) and math.isnan(v)):
-        return "—"
-    if math.isinf(v):
-        return "not settled" if v > 0 else "-inf"
-    return f"{v:.{digits}g}"
 
 
 def fmt_complex(z: complex) -> str:
@@ -163,47 +145,9 @@ def files_table(r: Report) -> TextTable:
     return TextTable(("file", "bytes", "sha256"), rows, (1.6, 0.7, 4.4))
 
 
-def _ordered(rows: tuple[MetricRow, ...]) -> list[MetricRow]:
-    def key(m: MetricRow) -> tuple[int, str, int, str]:
-        s = SCENARIO_ORDER.index(m.scenario) if m.scenario in SCENARIO_ORDER else len(SCENARIO_ORDER)
-        c = CONTROLLER_ORDER.index(m.controller) if m.controller in CONTROLLER_ORDER else len(CONTROLLER_ORDER)
-        return (s, m.scenario, c, m.controller)
-
-    return sorted(rows, key=key)
-
-
 def metrics_table(r: Report) -> TextTable:
-    """The metrics of every (scenario, controller), in the paper's order."""
-    rows = tuple(
-        (
-            m.scenario,
-            m.controller,
-            fmt(m.settling_time_s, 3),
-            fmt(m.peak_tip_m, 3),
-            fmt(m.iae_m_s, 3),
-            fmt(m.rms_tip_m, 3),
-            fmt(m.max_torque_Nm, 3),
-            f"{100 * m.saturated_frac:.1f} %",
-            str(m.qp_fallbacks),
-            f"{m.step_ms_median:.3f}",
-            f"{m.step_ms_p99:.3f}",
-        )
-        for m in _ordered(r.compare.rows)
-    )
-    heads = (
-        "scenario",
-        "controller",
-        "settling (s)",
-        "peak tip (m)",
-        "IAE (m·s)",
-        "RMS tip (m)",
-        "max |τ| (N·m)",
-        "saturated",
-        "QP fallbacks",
-        "step median (ms)",
-        "step p99 (ms)",
-    )
-    return TextTable(heads, rows, (2.1, 2.3, 1.2, 1.1, 1.0, 1.0, 1.1, 1.1, 1.0, 1.1, 1.0))
+    """The metrics of every (scenario, controller), in the paper's order (:mod:`cwstab.compare.table`)."""
+    return table.metrics_table(r.compare.rows)
 
 
 STUDY_NOTE = (
@@ -251,15 +195,9 @@ def claims_table(r: Report) -> TextTable:
     return TextTable(heads, rows, (2.3, 1.1, 1.9, 3.1, 2.6, 0.9))
 
 
-def _md_cell(s: str) -> str:
-    return s.replace("|", "\\|").replace("\n", " ")
-
-
 def md_table(t: TextTable) -> list[str]:
-    """Markdown lines of a table."""
-    lines = ["| " + " | ".join(_md_cell(h) for h in t.headers) + " |", "|" + "---|" * len(t.headers)]
-    lines += ["| " + " | ".join(_md_cell(c) for c in row) + " |" for row in t.rows]
-    return [*lines, ""]
+    """Markdown lines of a table and a blank line."""
+    return [*table.md_table(t), ""]
 
 
 def _figs(figs: tuple[FigureRef, ...], section: str) -> list[str]:

@@ -1,33 +1,34 @@
-"""Figures of closed-loop comparisons (matplotlib, Agg canvas only; never ``plt.show``).
+"""Figure basics shared by the comparison and the report (matplotlib, Agg canvas only; never ``plt.show``).
 
 Figures are built on :class:`matplotlib.figure.Figure` directly (no pyplot global state), sized
-to be readable at ~16 cm width, every axis labelled with its unit.
+to be readable at ~16 cm width, every axis labelled with its unit. The line style of each
+controller comes from :data:`cwstab.controllers.registry.CONTROLLERS`; a name that is not
+registered is drawn with matplotlib's next colour and its name as the label (never dropped).
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from cwstab.controllers.registry import controller_spec
 from cwstab.simulate.closed_loop import SimResult
 
 WIDTH_IN = 6.3
 """Figure width, inches (16 cm)."""
 
-STYLE: dict[str, dict[str, object]] = {
-    "pid": {"color": "tab:blue", "linestyle": "--", "label": "PID"},
-    "mpc_unconstrained": {"color": "tab:green", "linestyle": "-.", "label": "MPC, unconstrained (clipped)"},
-    "mpc_constrained": {"color": "tab:purple", "linestyle": "-", "label": "MPC, constrained"},
-}
-"""Line style per controller name (the paper: PID dashed blue, constrained MPC solid magenta)."""
 
-
-def _style(name: str) -> dict[str, object]:
-    return dict(STYLE.get(name, {"label": name}))
+def style(name: str) -> dict[str, Any]:
+    """Matplotlib keyword arguments (color, linestyle, label) of controller ``name``."""
+    spec = controller_spec(name)
+    if spec is None:
+        return {"label": name}
+    return {"color": spec.color, "linestyle": spec.linestyle, "label": spec.label}
 
 
 def new_figure(height_in: float) -> Figure:
@@ -52,7 +53,7 @@ def compare_figure(runs: Mapping[str, SimResult], title: str = "") -> Figure:
     tau_max = 0.0
     first: SimResult | None = None
     for name, r in runs.items():
-        st = _style(name)
+        st = style(name)
         first = first or r
         tau_max = max(tau_max, r.tau_max)
         ax_tip.plot(r.t, r.tip * 100.0, lw=1.2, **st)

@@ -1,11 +1,12 @@
-"""The design-review part of a report, read from the output directory of ``cwstab design``.
+"""What a report shows of a design, read from the output directory of ``cwstab design``.
 
 ``design.json`` carries the review of :func:`cwstab.design.review.review_design` (its
 ``to_dict()``: observer and loop eigenvalues, spectral radius, gain and delay margins, the
 J/K/B/Td robustness grid, warnings); the report finds that table wherever the file nests it
 (it is the mapping that holds ``loop_eigenvalues``), so the report does not depend on the rest of
-the file's layout. Every other file in the directory is listed with its size and SHA-256 (the
-exported C files that go onto the MCU).
+the file's layout (the strict reader of the whole file is :mod:`cwstab.artifacts.design_json`).
+Every other file in the directory is listed with its size and SHA-256 (the exported C files that
+go onto the MCU); the firmware build's ``footprint.json`` is read by :mod:`cwstab.artifacts.footprint_json`.
 """
 
 from __future__ import annotations
@@ -19,21 +20,10 @@ from typing import Any
 
 import numpy as np
 
+from cwstab.artifacts.footprint_json import FOOTPRINT_FILE, read_footprint
+from cwstab.design.review import RobustnessGrid
 from cwstab.errors import ReportError
 from cwstab.fileio import sha256_file
-
-
-@dataclass(frozen=True, eq=False)
-class Grid:
-    """Spectral radius of the loop over the J, K, B, Td grid (controller fixed at nominal)."""
-
-    J_factors: tuple[float, ...]
-    K_factors: tuple[float, ...]
-    B_factors: tuple[float, ...]
-    Td_offsets: tuple[float, ...]
-    """Plant delay offsets, samples."""
-    radius: np.ndarray
-    """(nJ, nK, nB, nTd) spectral radii."""
 
 
 @dataclass(frozen=True)
@@ -47,8 +37,8 @@ class ExportedFile:
 
 
 @dataclass(frozen=True, eq=False)
-class DesignReview:
-    """What the report shows of the design."""
+class DesignSummary:
+    """What the report shows of a design directory (the review as stored, the files, the footprint)."""
 
     path: Path
     observer_method: str | None
@@ -59,7 +49,7 @@ class DesignReview:
     margins: tuple[tuple[str, str], ...]
     """(label, formatted value) pairs."""
     cond_H: float | None
-    grid: Grid | None
+    grid: RobustnessGrid | None
     warnings: tuple[str, ...]
     files: tuple[ExportedFile, ...]
     footprint: tuple[tuple[str, str], ...]
@@ -108,12 +98,12 @@ def _complex_list(v: Any, where: str) -> tuple[complex, ...]:
         raise ReportError(f"{where}: expected a list of [re, im] pairs") from None
 
 
-def _grid(g: Any, where: str) -> Grid | None:
+def _grid(g: Any, where: str) -> RobustnessGrid | None:
     if not isinstance(g, dict) or "spectral_radius" not in g:
         return None
     try:
         radius = np.asarray(g["spectral_radius"], dtype=float)
-        grid = Grid(
+        grid = RobustnessGrid(
             tuple(float(x) for x in g["J_factors"]),
             tuple(float(x) for x in g["K_factors"]),
             tuple(float(x) for x in g["B_factors"]),
@@ -151,25 +141,7 @@ def _margins(rv: dict[str, Any]) -> tuple[tuple[str, str], ...]:
     return tuple(out)
 
 
-def _footprint(path: Path) -> list[tuple[str, str]]:
-    """``(variant, sizes)`` from the firmware build's ``footprint.json``; empty when it was not run."""
-    if not path.is_file():
-        return []
-    try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-        out = [
-            (
-                f"{doc['target']} {v['name']}",
-                f"flash {int(v['flash_bytes'])} B, static RAM {int(v['ram_bytes'])} B ({doc['precision']})",
-            )
-            for v in doc["variants"]
-        ]
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
-        raise ReportError(f"{path}: not a footprint written by the firmware build ({exc})") from None
-    return out
-
-
-def read_design_dir(design_dir: Path) -> DesignReview:
+def read_design_dir(design_dir: Path) -> DesignSummary:
     """Read ``design.json`` and list the exported files of a ``cwstab design`` output directory."""
     path = Path(design_dir) / "design.json"
     try:
@@ -186,12 +158,12 @@ def read_design_dir(design_dir: Path) -> DesignReview:
         for p in sorted(Path(design_dir).iterdir())
         if p.is_file() and not p.name.startswith(".")
     )
-    foot = _footprint(Path(design_dir) / "footprint.json")
+    foot = read_footprint(Path(design_dir) / FOOTPRINT_FILE)
     tau = _find_key(doc, "tau_max_Nm", "tau_max")
     np_ = _find_key(doc, "Np")
     digest = _find_key(doc, "settings_digest")
     dhash = _find_key(doc, "content_hash", "design_hash", "hash", "sha256")
-    return DesignReview(
+    return DesignSummary(
         path=path,
         observer_method=rv.get("observer_method"),
         observer_eigenvalues=_complex_list(rv.get("observer_eigenvalues"), f"{where}: observer_eigenvalues"),

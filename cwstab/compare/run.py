@@ -1,0 +1,217 @@
+"""Compare controllers on scenarios: run every (scenario, controller) pair and compute the metrics.
+
+:func:`run_compare` is the orchestration (a process pool over the independent runs); the files are
+written by :mod:`cwstab.compare.outputs`, the Markdown page by :mod:`cwstab.compare.page`.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import math
+import multiprocessing
+import os
+import sys
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+from cwstab.artifacts.metrics_csv import MetricsRecord
+from cwstab.config import Settings
+from cwstab.controllers.base import Controller
+from cwstab.controllers.factory import build_controllers, check_controller_names, controllers_from_design
+from cwstab.design.bundle import EstimationMPCDesign
+from cwstab.metrics import Metrics, SettlingSpec, compute_metrics
+from cwstab.model import RollModel
+from cwstab.simulate.closed_loop import SimResult, make_plant, simulate
+from cwstab.simulate.scenarios import Scenario, select_scenarios
+from cwstab.torque_study import MPC_NAMES, STUDY_R_TORQUE, STUDY_SCENARIO, TorqueStudy, study_settings
+
+ProgressFn = Callable[[float, str], None]
+"""Progress callback: (simulated seconds just completed, label of the current run)."""
+
+
+@dataclass(frozen=True, eq=False)
+class CompareResult:
+    """Every run of a comparison, with its metrics.
+
+    Attributes
+    ----------
+    scenarios : tuple of Scenario
+        In run order.
+    controllers : tuple of str
+        Controller names, in run order.
+    runs : dict (scenario, controller) → SimResult
+    metrics : dict (scenario, controller) → Metrics
+    plant : str
+        Plant kind (``"simple"`` or ``"motors"``).
+    model, plant_model : RollModel
+        The controllers' design model and the simulated plant's parameters.
+    """
+
+    scenarios: tuple[Scenario, ...]
+    controllers: tuple[str, ...]
+    runs: dict[tuple[str, str], SimResult] = field(repr=False)
+    metrics: dict[tuple[str, str], Metrics]
+    plant: str
+    model: RollModel
+    plant_model: RollModel
+    study: TorqueStudy | None = None
+    """The torque-limit tuning study, when its scenario and both MPCs were run."""
+
+    design_hash: str | None = None
+    """Content hash of the design.json whose gains were simulated (``--design``), else None."""
+
+    def rows(self) -> list[tuple[str, str, Metrics]]:
+        """``(scenario, controller, Metrics)`` per run, in run order (the rows of ``metrics.csv``)."""
+        return [(sc.name, c, self.metrics[(sc.name, c)]) for sc in self.scenarios for c in self.controllers]
+
+    def records(self) -> list[MetricsRecord]:
+        """The rows as :class:`~cwstab.artifacts.metrics_csv.MetricsRecord` (what the tables render)."""
+        return [MetricsRecord.from_metrics(sc, c, m) for sc, c, m in self.rows()]
+
+
+def total_sim_seconds(scenarios: Sequence[Scenario], controllers: Sequence[str], settings: Settings) -> float:
+    """Simulated seconds a comparison runs, the torque-limit study included (the progress bar's total)."""
+    total = len(controllers) * sum(sc.duration_s for sc in scenarios)
+    study = next((sc for sc in scenarios if sc.name == STUDY_SCENARIO), None)
+    if study is not None and all(c in controllers for c in MPC_NAMES):
+        extra = [r for r in STUDY_R_TORQUE if not math.isclose(r, settings.mpc.r_torque)]
+        total += len(extra) * len(MPC_NAMES) * study.duration_s
+    return total
+
+
+def run_compare(
+    model: RollModel,
+    settings: Settings,
+    scenarios: Sequence[str] | None = None,
+    controllers: Sequence[str] | None = None,
+    progress: ProgressFn | None = None,
+    plant_model: RollModel | None = None,
+    settling: SettlingSpec | None = None,
+    workers: int | None = None,
+    design: EstimationMPCDesign | None = None,
+    design_hash: str | None = None,
+) -> CompareResult:
+    """Run each controller on each scenario and compute the metrics.
+
+    Parameters
+    ----------
+    model : RollModel
+        Design model of the controllers.
+    settings : Settings
+        All settings (``sim.plant`` selects the plant; ``scenarios`` adds config scenarios).
+    scenarios : sequence of str, optional
+        Scenario names; all (built-in + config) by default. Unknown → ConfigError listing the known.
+    controllers : sequence of str, optional
+        Subset of ``pid, mpc_unconstrained, mpc_constrained``; all by default.
+    progress : callable, optional
+        See :data:`ProgressFn`; called once per finished run when the runs are spread over processes.
+    plant_model : RollModel, optional
+        The plant's parameters (model mismatch); the design model by default.
+    settling : SettlingSpec, optional
+        Settling-band parameters.
+    workers : int, optional
+        Processes the independent runs are spread over; default: the CPUs this process may use
+        (at most 4). 1 runs everything in this process. Each run is timed in its own process, so
+        the per-step compute times are those of one core.
+    design : EstimationMPCDesign, optional
+        Run exactly these gains (read from a design.json) instead of designing from ``model``;
+        ``model`` is then the design's model. The torque-limit study's other input weights are
+        designed from ``settings`` as always.
+    design_hash : str, optional
+        The design.json content hash, recorded in the result.
+    """
+    chosen = select_scenarios(settings, list(scenarios) if scenarios else None)
+    names = check_controller_names(controllers)
+    _controllers(model, settings, design, names)  # validate the design before any work
+    pm = plant_model or model
+    tasks: list[_Task] = [(model, settings, sc, name, pm, settling, design) for sc in chosen for name in names]
+    sc_study = next((sc for sc in chosen if sc.name == STUDY_SCENARIO), None)
+    study_variants: list[tuple[float, Settings]] = []
+    if sc_study is not None and all(c in names for c in MPC_NAMES):
+        study_variants = study_settings(settings)
+        tasks += [(model, s, sc_study, name, pm, settling, None) for _, s in study_variants for name in MPC_NAMES]
+    results = _execute(tasks, progress, workers)
+    runs: dict[tuple[str, str], SimResult] = {}
+    metrics: dict[tuple[str, str], Metrics] = {}
+    n_main = len(chosen) * len(names)
+    for (_, _, sc, name, _, _, _), (res, met) in zip(tasks[:n_main], results[:n_main], strict=True):
+        runs[(sc.name, name)] = res
+        metrics[(sc.name, name)] = met
+    study = None
+    if sc_study is not None and all(c in names for c in MPC_NAMES):
+        extra = iter(results[n_main:])
+        study_metrics = {(settings.mpc.r_torque, c): metrics[(sc_study.name, c)] for c in MPC_NAMES}
+        for r, _ in study_variants:
+            for c in MPC_NAMES:
+                study_metrics[(r, c)] = next(extra)[1]
+        r_values = (settings.mpc.r_torque, *(r for r, _ in study_variants))
+        study = TorqueStudy(scenario=sc_study.name, r_values=r_values, metrics=study_metrics)
+    return CompareResult(
+        scenarios=tuple(chosen),
+        controllers=tuple(names),
+        runs=runs,
+        metrics=metrics,
+        plant=settings.sim.plant,
+        model=model,
+        plant_model=pm,
+        study=study,
+        design_hash=design_hash,
+    )
+
+
+_Task = tuple[RollModel, Settings, Scenario, str, RollModel, SettlingSpec | None, EstimationMPCDesign | None]
+_CACHE: dict[tuple[object, ...], Controller] = {}
+
+
+def _controllers(
+    model: RollModel, settings: Settings, design: EstimationMPCDesign | None, names: list[str]
+) -> dict[str, Controller]:
+    if design is None:
+        return build_controllers(model, settings, names)
+    return controllers_from_design(design, settings, names)
+
+
+def _run_task(task: _Task, progress: Callable[[int], None] | None = None) -> tuple[SimResult, Metrics]:
+    """One (scenario, controller) run; controllers are built once per process and settings (or design)."""
+    model, settings, sc, name, pm, settling, design = task
+    key = (model, pm, settings.digest(), name, design is not None)  # a given design: its own model/settings
+    ctrl = _CACHE.get(key)
+    if ctrl is None:
+        ctrl = _CACHE[key] = _controllers(model, settings, design, [name])[name]
+    res = simulate(ctrl, make_plant(pm, settings, ctrl.Ts), sc, settings, progress=progress)
+    return res, compute_metrics(res, settling)
+
+
+def _execute(tasks: list[_Task], progress: ProgressFn | None, workers: int | None) -> list[tuple[SimResult, Metrics]]:
+    """Run the tasks, in order, in this process or spread over a process pool."""
+    n = workers if workers is not None else min(4, len(os.sched_getaffinity(0)))
+    n = max(1, min(n, len(tasks)))
+    if n == 1:
+        out = []
+        for t in tasks:
+            _, _, sc, name, _, _, _ = t
+            cb = _seconds_callback(progress, f"{sc.name} · {name}", t[1].mpc.Ts, sc.duration_s) if progress else None
+            out.append(_run_task(t, cb))
+        return out
+    # fork: the workers inherit the imported modules (a spawned worker would re-import cvxpy); Python 3.12+
+    # warns about fork in a threaded process, so there the fork server is used
+    ctx = multiprocessing.get_context("fork" if sys.version_info < (3, 12) else "forkserver")
+    with concurrent.futures.ProcessPoolExecutor(max_workers=n, mp_context=ctx) as pool:
+        futures = [pool.submit(_run_task, t) for t in tasks]
+        if progress is not None:
+            for t, fut in zip(tasks, futures, strict=True):
+                fut.result()
+                progress(t[2].duration_s, f"{t[2].name} · {t[3]}")
+        return [f.result() for f in futures]
+
+
+def _seconds_callback(progress: ProgressFn, label: str, Ts: float, duration: float) -> Callable[[int], None]:
+    """Turn simulate()'s sample counts into simulated seconds (capped at the scenario duration)."""
+    done = [0.0]
+
+    def cb(n: int) -> None:
+        step = min(n * Ts, duration - done[0])
+        done[0] += step
+        progress(step, label)
+
+    return cb

@@ -1,0 +1,120 @@
+"""The metrics table, built once: the same headers and cells for ``compare.md``, the CLI and the report.
+
+Rows are :class:`~cwstab.artifacts.metrics_csv.MetricsRecord` (from a run or read back from
+``metrics.csv``), ordered by scenario (the built-in order, then others) and controller (the
+registry's order, then names that are not registered — kept, never dropped). A count column of
+``metrics.csv`` this table does not name (e.g. one added to :class:`cwstab.metrics.Metrics`) gets
+a column of its own, so a new counter shows up without an edit here.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+
+from cwstab.artifacts.metrics_csv import COUNT_COLUMNS, MetricsRecord
+from cwstab.controllers.registry import controller_order
+from cwstab.simulate.scenarios import BUILTIN_TABLES
+
+SCENARIO_ORDER: tuple[str, ...] = tuple(BUILTIN_TABLES)
+"""The built-in scenarios, in the order tables and figures show them."""
+
+
+def fmt(v: float | None, digits: int = 4) -> str:
+    """A number for a table: ``—`` for missing, ``not settled`` for +inf."""
+    if v is None or (isinstance(v, float) and math.isnan(v)):
+        return "—"
+    if math.isinf(v):
+        return "not settled" if v > 0 else "-inf"
+    return f"{v:.{digits}g}"
+
+
+def _g3(v: float) -> str:
+    return fmt(v, 3)
+
+
+def _pct(v: float) -> str:
+    return f"{100 * v:.1f} %"
+
+
+def _ms(v: float) -> str:
+    return f"{v:.3f}"
+
+
+def _count(v: float) -> str:
+    return str(int(v))
+
+
+@dataclass(frozen=True)
+class Column:
+    """One column of the metrics table: the ``metrics.csv`` column it shows, its header, its cell format."""
+
+    key: str
+    header: str
+    cell: Callable[[float], str]
+    width: float = 1.0
+    """Relative width in the PDF."""
+    short: str = ""
+    """Header in a terminal (the header when empty)."""
+
+
+COLUMNS: tuple[Column, ...] = (
+    Column("settling_time_s", "settling (s)", _g3, 1.2, short="settle s"),
+    Column("peak_tip_m", "peak tip (m)", _g3, 1.1, short="peak m"),
+    Column("iae_m_s", "IAE (m·s)", _g3, short="IAE m·s"),
+    Column("rms_tip_m", "RMS tip (m)", _g3, short="RMS m"),
+    Column("max_torque_Nm", "max |τ| (N·m)", _g3, 1.1, short="max|τ| N·m"),
+    Column("saturated_frac", "saturated", _pct, 1.1, short="sat"),
+    Column("qp_fallbacks", "QP fallbacks", _count, short="QP fb"),
+    Column("step_ms_median", "step median (ms)", _ms, 1.1, short="ms med"),
+    Column("step_ms_p99", "step p99 (ms)", _ms, short="ms p99"),
+)
+"""The metric columns shown, in order (after scenario and controller)."""
+
+
+def columns(records: Iterable[MetricsRecord] = ()) -> tuple[Column, ...]:
+    """:data:`COLUMNS` plus a column for each count of ``metrics.csv`` not named there."""
+    named = {c.key for c in COLUMNS}
+    extra = sorted(c for c in COUNT_COLUMNS if c not in named)
+    return COLUMNS + tuple(Column(c, c.replace("_", " "), _count) for c in extra)
+
+
+def ordered(records: Iterable[MetricsRecord]) -> list[MetricsRecord]:
+    """Records by scenario (built-in order first) and controller (registry order first, then the rest)."""
+    recs = list(records)
+    order = controller_order([r.controller for r in recs])
+
+    def key(m: MetricsRecord) -> tuple[int, str, int]:
+        s = SCENARIO_ORDER.index(m.scenario) if m.scenario in SCENARIO_ORDER else len(SCENARIO_ORDER)
+        return (s, m.scenario, order.index(m.controller))
+
+    return sorted(recs, key=key)
+
+
+@dataclass(frozen=True)
+class TextTable:
+    """A table as text cells; ``widths`` are relative column widths for the PDF."""
+
+    headers: tuple[str, ...]
+    rows: tuple[tuple[str, ...], ...]
+    widths: tuple[float, ...] | None = None
+
+
+def md_table(t: TextTable) -> list[str]:
+    """Markdown lines of a table (``|`` and newlines in a cell escaped)."""
+
+    def cell(s: str) -> str:
+        return s.replace("|", "\\|").replace("\n", " ")
+
+    lines = ["| " + " | ".join(cell(h) for h in t.headers) + " |", "|" + "---|" * len(t.headers)]
+    return lines + ["| " + " | ".join(cell(c) for c in row) + " |" for row in t.rows]
+
+
+def metrics_table(records: Iterable[MetricsRecord], sort: bool = True, short: bool = False) -> TextTable:
+    """The table of ``records`` (sorted as :func:`ordered` unless ``sort`` is False; terminal headers if ``short``)."""
+    recs = ordered(records) if sort else list(records)
+    cols = columns(recs)
+    rows = tuple((r.scenario, r.controller, *(c.cell(r.values[c.key]) for c in cols)) for r in recs)
+    headers = ("scenario", "controller", *((c.short or c.header) if short else c.header for c in cols))
+    return TextTable(headers, rows, (2.1, 2.3, *(c.width for c in cols)))

@@ -1,0 +1,126 @@
+"""The compare step: model + settings (or a design directory) → the comparison and its files."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from cwstab.artifacts.design_json import load_design
+from cwstab.compare.outputs import write_compare_outputs
+from cwstab.compare.run import CompareResult, ProgressFn, run_compare, total_sim_seconds
+from cwstab.config import Settings, load_settings
+from cwstab.controllers.factory import check_controller_names
+from cwstab.design.bundle import EstimationMPCDesign
+from cwstab.errors import ConfigError, ExportError
+from cwstab.model import RollModel
+from cwstab.registry import PLANTS, names
+from cwstab.simulate.scenarios import select_scenarios
+from cwstab.steps.design import DESIGN_JSON
+from cwstab.steps.inputs import load_model
+from cwstab.validate import check_choice
+
+
+@dataclass(frozen=True)
+class CompareRequest:
+    """What to compare (the options of ``cwstab compare``).
+
+    Attributes
+    ----------
+    model_path : Path or None
+        model.toml of the design model (nominal wing when None); not with ``design_dir``.
+    config : Path or None
+        Settings TOML; with ``design_dir`` it must be the one the design was made with.
+    delay : float or None
+        Override of the model's Td, s; not with ``design_dir``.
+    scenarios, controllers : sequence of str or None
+        Subsets (all by default).
+    plant : str or None
+        A plant of :data:`cwstab.registry.PLANTS` instead of ``[sim] plant``.
+    design_dir : Path or None
+        A ``cwstab design`` output: simulate exactly the gains of its design.json, with its settings.
+    out : Path or None
+        Write the outputs here.
+    workers : int or None
+        Processes for the independent runs (see :func:`cwstab.compare.run.run_compare`).
+    """
+
+    model_path: Path | None = None
+    config: Path | None = None
+    delay: float | None = None
+    scenarios: Sequence[str] | None = None
+    controllers: Sequence[str] | None = None
+    plant: str | None = None
+    design_dir: Path | None = None
+    out: Path | None = None
+    workers: int | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class CompareRun:
+    """The comparison and the files written (empty without ``out``)."""
+
+    result: CompareResult
+    files: tuple[Path, ...]
+
+
+def _inputs(req: CompareRequest) -> tuple[RollModel, Settings, EstimationMPCDesign | None, str | None]:
+    """Design model, settings, the given design and its content hash (from the design dir or the options)."""
+    if req.design_dir is None:
+        model, _ = load_model(req.model_path, req.delay)
+        return model, load_settings(req.config), None, None
+    if req.model_path is not None or req.delay is not None:
+        raise ConfigError("--design: the design directory fixes the model; drop --model/--delay")
+    loaded = load_design(Path(req.design_dir) / DESIGN_JSON)
+    if req.config is not None and load_settings(req.config).digest() != loaded.settings.digest():
+        raise ConfigError(
+            f"{req.config}: settings differ from those {req.design_dir} was designed with "
+            f"({loaded.settings.digest()}); drop --config or re-run cwstab design with it"
+        )
+    return loaded.design.model, loaded.settings, loaded.design, loaded.content_hash
+
+
+def compare_step(
+    req: CompareRequest,
+    progress: ProgressFn | None = None,
+    on_total: Callable[[float], None] | None = None,
+) -> CompareRun:
+    """Validate the request, run the comparison, write its outputs when ``req.out`` is given.
+
+    Parameters
+    ----------
+    req : CompareRequest
+        What to compare.
+    progress : callable, optional
+        ``(simulated seconds done, label)`` as the runs progress.
+    on_total : callable, optional
+        Called once, before any simulation, with the simulated seconds the comparison will run.
+
+    Raises
+    ------
+    ConfigError, ModelError, DesignError, ExportError
+        Bad options, files or settings (all checked before any simulation).
+    """
+    if req.out is not None and req.out.exists() and not req.out.is_dir():
+        raise ExportError(f"{req.out}: --out must be a directory")
+    model, settings, design, design_hash = _inputs(req)
+    if req.plant is not None:
+        plant = check_choice("--plant", req.plant, names(PLANTS))
+        settings = dataclasses.replace(settings, sim=dataclasses.replace(settings.sim, plant=plant))
+    chosen = select_scenarios(settings, list(req.scenarios) if req.scenarios else None)
+    ctrl = check_controller_names(req.controllers, "--controller")
+    if on_total is not None:
+        on_total(total_sim_seconds(chosen, ctrl, settings))
+    result = run_compare(
+        model,
+        settings,
+        [s.name for s in chosen],
+        ctrl,
+        progress=progress,
+        workers=req.workers,
+        design=design,
+        design_hash=design_hash,
+    )
+    files = tuple(write_compare_outputs(result, req.out)) if req.out is not None else ()
+    return CompareRun(result, files)

@@ -1,0 +1,32 @@
+"""The inputs every step shares: the design model from a model.toml (or the nominal wing) and a ``--delay``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from cwstab.errors import ModelError
+from cwstab.fileio import sha256_file
+from cwstab.model import RollModel, read_model_toml
+from cwstab.validate import check_scalar
+
+
+def load_model(model_path: Path | None, delay: float | None) -> tuple[RollModel, str]:
+    """The design model and a description of its source (path and SHA-256, any ``--delay``).
+
+    No path gives the nominal wing. A model without Td (not identifiable) needs ``delay``.
+    """
+    if delay is not None:
+        delay = check_scalar("--delay", delay, low=0.0, error=ModelError)
+    if model_path is None:
+        model, source = RollModel.nominal(), "nominal wing"
+    else:
+        model = read_model_toml(model_path)
+        source = f"{model_path} (sha256 {sha256_file(model_path)})"
+        if model.Td is None and delay is None:
+            raise ModelError(
+                f"{model_path}: the model has no Td (the delay was not identifiable); give it with --delay SECONDS"
+            )
+    if delay is not None:
+        model = model.with_delay(delay)
+        source += f"; Td = {delay:.17g} s from --delay"
+    return model, source

@@ -1,0 +1,41 @@
+"""The report step: model.toml + design dir + compare dir (+ identify dir) → report.md, report.pdf, figures/."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from cwstab.config import load_settings
+from cwstab.errors import ReportError
+from cwstab.fileio import staged_dir
+from cwstab.report.assemble import assemble_report
+from cwstab.report.figures import render_figures
+from cwstab.report.markdown import render_markdown
+from cwstab.report.pdf import render_pdf
+
+
+def report_step(
+    model: Path, design: Path, compare: Path, out: Path, identify: Path | None = None, config: Path | None = None
+) -> list[Path]:
+    """Assemble the report and write it into ``out`` (staged: nothing half-written). Returns the paths.
+
+    Raises
+    ------
+    ReportError, ConfigError
+        A missing or malformed input, or a config whose digest differs from the design's.
+    """
+    settings = load_settings(config)
+    for path, what in ((model, "model file"), (design, "design directory"), (compare, "compare directory")):
+        if not path.exists():
+            raise ReportError(f"{path}: {what} not found")
+    report = assemble_report(model, design, compare, identify_dir=identify, settings=settings)
+    made_with = report.design.settings_digest
+    if config is not None and made_with is not None and made_with != settings.digest():
+        raise ReportError(
+            f"{config}: settings hash {settings.digest()} differs from the {made_with} that "
+            f"{report.design.path} was designed with (re-run cwstab design with this config)"
+        )
+    with staged_dir(out) as stage:
+        figs = render_figures(report, stage)
+        (stage / "report.md").write_text(render_markdown(report, figs), encoding="utf-8")
+        (stage / "report.pdf").write_bytes(render_pdf(report, figs, stage))
+    return [out / "report.md", out / "report.pdf", *(out / f.file for f in figs)]
