@@ -7,13 +7,14 @@ import dataclasses
 import math
 from pathlib import Path
 
-import cwstab.compare.outputs
 import numpy as np
 import pytest
 
+import cwstab.compare.outputs
 from cwstab.compare import METRICS_HEADER, TRAJ_HEADER, run_compare, write_compare_outputs
 from cwstab.config import Settings, SimSettings
 from cwstab.controllers.base import ControllerBase
+from cwstab.controllers.registry import CONTROLLER_NAMES
 from cwstab.metrics import compute_metrics
 from cwstab.model import RollModel
 from cwstab.simulate.closed_loop import make_plant, simulate
@@ -85,8 +86,9 @@ def result_simple():  # type: ignore[no-untyped-def]
 
 def test_run_compare_all_controllers(result_simple) -> None:  # type: ignore[no-untyped-def]
     r = result_simple
-    assert r.controllers == ("pid", "mpc_unconstrained", "mpc_constrained")
-    assert [sc for sc, _c, _m in r.rows()] == ["short_step"] * 3 + ["step_25lb"] * 3
+    assert r.controllers == CONTROLLER_NAMES  # every registered controller, in registry order
+    n = len(CONTROLLER_NAMES)
+    assert [sc for sc, _c, _m in r.rows()] == ["short_step"] * n + ["step_25lb"] * n
     for key, res in r.runs.items():
         assert r.metrics[key] == compute_metrics(res)
         assert np.isnan(res.tau_w_hat).all() == (key[1] == "pid")
@@ -108,12 +110,12 @@ def test_outputs_have_the_exact_columns(tmp_path: Path, result_simple) -> None: 
         "scenario", "controller", "settling_time_s", "peak_tip_m", "iae_m_s", "rms_tip_m", "max_torque_Nm",
         "saturated_frac", "qp_fallbacks", "step_ms_median", "step_ms_p99",
     )  # fmt: skip
-    assert len(rows) == 1 + 6
-    assert {r[1] for r in rows[1:]} == {"pid", "mpc_unconstrained", "mpc_constrained"}
+    assert len(rows) == 1 + 2 * len(CONTROLLER_NAMES)
+    assert {r[1] for r in rows[1:]} == set(CONTROLLER_NAMES)
     with open(tmp_path / "out" / "trajectories.csv", encoding="utf-8") as fh:
         traj = list(csv.reader(fh))
     assert tuple(traj[0]) == TRAJ_HEADER
-    assert len(traj) == 1 + 6 * 121
+    assert len(traj) == 1 + 2 * len(CONTROLLER_NAMES) * 121
     assert float(traj[1][0]) == 0.0
     md = (tmp_path / "out" / "compare.md").read_text(encoding="utf-8")
     assert "![short_step](compare_short_step.png)" in md

@@ -6,7 +6,8 @@ from collections.abc import Sequence
 
 from cwstab.config import Settings
 from cwstab.controllers.base import Controller
-from cwstab.controllers.registry import CONTROLLER_NAMES, BuildContext, controller_spec, make_qp_solver
+from cwstab.controllers.context import BuildContext
+from cwstab.controllers.registry import CONTROLLER_NAMES, controller_spec, make_qp_solver
 from cwstab.design.bundle import EstimationMPCDesign
 from cwstab.errors import ConfigError
 from cwstab.model import RollModel

@@ -12,40 +12,13 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from cwstab.config import MPCSettings, Settings
+from cwstab.config import MPCSettings
 from cwstab.controllers.base import Controller
+from cwstab.controllers.context import BuildContext
 from cwstab.controllers.mpc import EstimationMPC, QPSolver
 from cwstab.controllers.pid import PID
-from cwstab.design.bundle import EstimationMPCDesign, design_estimation_mpc
+from cwstab.design.bundle import EstimationMPCDesign
 from cwstab.estimators.design import gate_params
-from cwstab.model import RollModel
-
-
-@dataclass(eq=False)
-class BuildContext:
-    """What a controller is built from: the design model, the settings and (made once, on demand) the MPC design.
-
-    Attributes
-    ----------
-    model : RollModel
-        The design model.
-    settings : Settings
-        All settings.
-    mpc_design : EstimationMPCDesign or None
-        A given design (``cwstab compare --design DIR``: the gains of design.json); designed from
-        ``model`` and ``settings`` on first use otherwise.
-    """
-
-    model: RollModel
-    settings: Settings
-    mpc_design: EstimationMPCDesign | None = None
-
-    @property
-    def design(self) -> EstimationMPCDesign:
-        """The estimation-based MPC design (observer, MPC gains, QP data, gate) of this context."""
-        if self.mpc_design is None:
-            self.mpc_design = design_estimation_mpc(self.model, self.settings)
-        return self.mpc_design
 
 
 def make_qp_solver(design: EstimationMPCDesign, mpc: MPCSettings) -> QPSolver:

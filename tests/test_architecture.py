@@ -1,0 +1,171 @@
+"""The layout holds: no import loop between floors, thin CLI commands, every registry matched by its implementations."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+import cwstab
+from cwstab.artifacts.metrics_csv import COUNT_COLUMNS, HEADER, MetricsRecord
+from cwstab.compare.table import metrics_table
+from cwstab.config import MPCSettings, ObserverSettings, Settings, SimSettings
+from cwstab.controllers.registry import CONTROLLER_NAMES, CONTROLLERS, QP_SOLVERS, controller_order
+from cwstab.errors import ConfigError
+from cwstab.estimators.gains import OBSERVER_DESIGNS
+from cwstab.metrics import METRIC_COLUMNS, Metrics
+from cwstab.model import RollModel
+from cwstab.plotting import style
+from cwstab.registry import EXPORT_TARGETS, OBSERVERS, PLANTS, QP_BACKENDS, SCENARIO_KINDS, names
+from cwstab.simulate.closed_loop import make_plant
+from cwstab.simulate.scenarios import KINDS
+from cwstab.steps.design import TARGET_BUILDS
+
+ROOT = Path(cwstab.__file__).parent
+
+
+def _module_name(path: Path) -> str:
+    rel = path.relative_to(ROOT.parent).with_suffix("")
+    parts = list(rel.parts)
+    if parts[-1] == "__init__":
+        parts.pop()
+    return ".".join(parts)
+
+
+def _imports(path: Path) -> set[str]:
+    """Every cwstab module ``path`` imports, at module level or inside functions (TYPE_CHECKING included)."""
+    out: set[str] = set()
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.Import):
+            out |= {a.name for a in node.names if a.name.startswith("cwstab")}
+        elif isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("cwstab"):
+            for a in node.names:  # ``from cwstab.pkg import submodule`` imports the submodule
+                sub = ROOT.parent.joinpath(*f"{node.module}.{a.name}".split("."))
+                is_mod = sub.with_suffix(".py").is_file() or (sub / "__init__.py").is_file()
+                out.add(f"{node.module}.{a.name}" if is_mod else node.module)
+    return out
+
+
+def _graph(level: int | None) -> dict[str, set[str]]:
+    """Import graph between modules (``level=None``) or between their first ``level`` name parts."""
+
+    def key(mod: str) -> str:
+        return mod if level is None else ".".join(mod.split(".")[: level + 1])
+
+    g: dict[str, set[str]] = {}
+    for path in sorted(ROOT.rglob("*.py")):
+        src = key(_module_name(path))
+        g.setdefault(src, set())
+        g[src] |= {key(m) for m in _imports(path) if key(m) != src}
+    return g
+
+
+def _cycle(g: dict[str, set[str]]) -> list[str] | None:
+    state: dict[str, int] = {}
+    stack: list[str] = []
+
+    def visit(n: str) -> list[str] | None:
+        state[n] = 1
+        stack.append(n)
+        for m in sorted(g.get(n, ())):
+            if state.get(m) == 1:
+                return [*stack[stack.index(m) :], m]
+            if m not in state and (c := visit(m)):
+                return c
+        stack.pop()
+        state[n] = 2
+        return None
+
+    for n in sorted(g):
+        if n not in state and (c := visit(n)):
+            return c
+    return None
+
+
+@pytest.mark.parametrize("level", [1, None], ids=["floors", "modules"])
+def test_no_import_loop(level: int | None) -> None:
+    """cwstab.X (a floor: a package or top-level module) never imports a floor that imports it back; nor modules."""
+    g = _graph(level)
+    assert len(g) > (20 if level == 1 else 80)
+    assert _cycle(g) is None, f"import loop: {' -> '.join(_cycle(g) or [])}"
+
+
+def test_floors_only_import_downwards() -> None:
+    """The named floors of docs/architecture.md: nothing imports the CLI, only the CLI imports the steps."""
+    g = _graph(1)
+    for src, dst in g.items():
+        if src != "cwstab.cli":
+            assert "cwstab.cli" not in dst, src
+        if src not in ("cwstab.cli", "cwstab.steps"):
+            assert "cwstab.steps" not in dst, src
+        if src.startswith(("cwstab.artifacts", "cwstab.compare")):
+            assert "cwstab.report" not in dst, src
+    assert "cwstab.compare" not in g["cwstab.artifacts"]
+    assert "cwstab.report" not in g["cwstab.artifacts"]
+
+
+def _command_bodies() -> dict[str, int]:
+    """Lines of each ``@app.command`` function body in cwstab/cli (docstring excluded)."""
+    out = {}
+    for path in sorted((ROOT / "cli").glob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.FunctionDef) and any(
+                isinstance(d, ast.Call) and getattr(d.func, "attr", "") == "command" for d in node.decorator_list
+            ):
+                body = node.body[1:] if isinstance(node.body[0], ast.Expr) else node.body
+                end = max(getattr(n, "end_lineno", n.lineno) for n in body)
+                out[f"{path.stem}.{node.name}"] = end - body[0].lineno + 1
+    return out
+
+
+def test_cli_commands_of_this_layout_are_thin() -> None:
+    bodies = _command_bodies()
+    for cmd in ("design.design_cmd", "compare.compare_cmd", "report.report_cmd"):
+        assert bodies[cmd] <= 20, (cmd, bodies[cmd])
+
+
+def test_every_registry_has_exactly_its_implementations() -> None:
+    assert tuple(OBSERVER_DESIGNS) == names(OBSERVERS)
+    assert tuple(QP_SOLVERS) == names(QP_BACKENDS)
+    assert names(SCENARIO_KINDS) == KINDS
+    assert tuple(TARGET_BUILDS) == names(EXPORT_TARGETS)
+    for plant in names(PLANTS):
+        s = Settings(sim=SimSettings(plant=plant))
+        assert make_plant(RollModel.nominal(), s, 0.1).name == plant
+    assert tuple(c.name for c in CONTROLLERS) == CONTROLLER_NAMES
+    assert len(set(CONTROLLER_NAMES)) == len(CONTROLLER_NAMES)
+
+
+@pytest.mark.parametrize(
+    ("make", "field"),
+    [
+        (lambda: ObserverSettings(method="luenberger2"), "observer.method"),
+        (lambda: MPCSettings(qp_backend="osqp-direct"), "mpc.qp_backend"),
+        (lambda: SimSettings(plant="wind-tunnel"), "sim.plant"),
+    ],
+)
+def test_config_validation_derives_from_the_registries(make: object, field: str) -> None:
+    with pytest.raises(ConfigError, match=field):
+        make()  # type: ignore[operator]
+
+
+def test_unregistered_controllers_are_kept_not_dropped() -> None:
+    assert controller_order(["zeta", "mpc_constrained", "pid", "zeta"]) == ["pid", "mpc_constrained", "zeta"]
+    vals = {c: (0 if c in COUNT_COLUMNS else 0.5) for c in METRIC_COLUMNS}
+    recs = [MetricsRecord("step_15lb", "zeta", vals), MetricsRecord("step_15lb", "pid", vals)]
+    assert [r[1] for r in metrics_table(recs).rows] == ["pid", "zeta"]
+    assert style("zeta") == {"label": "zeta"}
+    assert style("pid")["label"] == "PID"
+
+
+def test_metrics_csv_carries_every_count_of_metrics() -> None:
+    """A count (int field) added to Metrics reaches metrics.csv and the table: no second list to edit."""
+    ints = {f for f, t in Metrics.__annotations__.items() if t == "int"}
+    assert ints
+    assert ints == COUNT_COLUMNS
+    assert ints <= set(METRIC_COLUMNS)
+    assert HEADER[2:] == METRIC_COLUMNS
+    assert MetricsRecord("s", "c", {"iae_m_s": 1.5}).iae_m_s == 1.5
+    with pytest.raises(AttributeError):
+        _ = MetricsRecord("s", "c", {}).iae_m_s
