@@ -17,6 +17,7 @@ from cwstab.controllers.base import Controller
 from cwstab.controllers.context import BuildContext
 from cwstab.controllers.mpc import EstimationMPC, QPSolver
 from cwstab.controllers.pid import PID
+from cwstab.controllers.pid_ff import build_pid_ff
 from cwstab.design.bundle import EstimationMPCDesign
 from cwstab.estimators.design import gate_params
 
@@ -86,6 +87,7 @@ class ControllerSpec:
 
 CONTROLLERS: tuple[ControllerSpec, ...] = (
     ControllerSpec("pid", "PID", "tab:blue", "--", build_pid),
+    ControllerSpec("pid_ff", "PID + wind feed-forward", "tab:orange", ":", build_pid_ff),
     ControllerSpec(
         "mpc_unconstrained", "MPC, unconstrained (clipped)", "tab:green", "-.", build_mpc_unconstrained, True
     ),

@@ -1,0 +1,67 @@
+"""The paper's PID plus the estimated-wind feed-forward: ``τm = sat(CO − τ̂w)``.
+
+The law is the baseline :class:`~cwstab.controllers.pid.PID` (same gains, filter, anti-windup and
+derivative); the wind-torque estimate τ̂w comes from the same disturbance observer the MPC runs
+(:class:`~cwstab.estimators.observer.DisturbanceObserver`, designed at the PID's sample time on the
+design model), and is subtracted from the PID's output exactly as the MPC subtracts it from its
+plan. The observer's sensor gate is this controller's gate: a rejected reading leaves the PID's
+state untouched and holds its previous output (the feed-forward keeps following the observer's
+prediction); the command is guarded (finite, ±τmax, ramp to zero in a declared failure) as for
+every controller (docs/safety.md). Python only: the C export carries the MPC (docs/architecture.md).
+"""
+
+from __future__ import annotations
+
+import math
+
+from cwstab.controllers.base import Controller, EstimatorController
+from cwstab.controllers.context import BuildContext
+from cwstab.controllers.pid import PID
+from cwstab.estimators.design import design_estimator
+from cwstab.estimators.observer import DisturbanceObserver
+from cwstab.safety import GateParams
+
+
+class PIDFeedForward(EstimatorController):
+    """PID on the filtered roll angle + feed-forward of the observer's wind-torque estimate.
+
+    Parameters
+    ----------
+    pid : PID
+        The PID law (its own gate is bypassed: the estimator's gate decides).
+    estimator : DisturbanceObserver
+        The wind-torque observer at the PID's sample time.
+    """
+
+    name = "pid_ff"
+
+    def __init__(self, pid: PID, estimator: DisturbanceObserver) -> None:
+        super().__init__(estimator)
+        self.pid = pid
+        self.reset()
+
+    def reset(self) -> None:
+        """Zero PID state and observer, gate cleared."""
+        super().reset()
+        self.pid.reset()
+        self._co = 0.0
+
+    def law(self, y: float, accepted: bool) -> float:
+        """The PID's output on an accepted reading; its last output otherwise, N·m."""
+        if accepted:
+            self._co = self.pid.step(y)
+        return self._co
+
+
+def build_pid_ff(ctx: BuildContext) -> Controller:
+    """``pid_ff``: the ``[pid]`` gains and the MPC's observer.
+
+    The observer is the MPC design's (the gains of design.json with ``--design``) when the PID runs at
+    the MPC's sample time, else one designed with the same ``[observer]`` settings at the PID's.
+    """
+    s = ctx.settings
+    tau_max = s.wing.tau_max_Nm
+    open_gate = GateParams(math.inf, 0.0, 0, 0, 2**62, 0.0, tau_max)  # the estimator's gate decides
+    same_rate = math.isclose(s.pid.Ts, s.mpc.Ts, rel_tol=0.0, abs_tol=1e-12)
+    est = ctx.design.estimator if same_rate else design_estimator(ctx.model, s, s.pid.Ts)
+    return PIDFeedForward(PID(s.pid, tau_max, open_gate), DisturbanceObserver(est))
