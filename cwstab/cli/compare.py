@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 from rich.console import Console
-from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.progress import BarColumn, Progress, TaskID, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
 from cwstab.cli.options import ConfigOpt, DelayOpt
@@ -53,9 +53,29 @@ def rich_table(result: CompareResult) -> Table:
     return table
 
 
-def _progress_bar() -> Progress:
-    columns = (TextColumn("{task.description:<34}"), BarColumn(), TextColumn("{task.percentage:>3.0f}%"))
-    return Progress(*columns, TimeElapsedColumn(), console=Console(stderr=True), transient=True)
+class _Bar:
+    """A transient progress bar on stderr, shown only once the step knows its total (after validation,
+    so that an error stays the one line on stderr)."""
+
+    def __init__(self) -> None:
+        columns = (TextColumn("{task.description:<34}"), BarColumn(), TextColumn("{task.percentage:>3.0f}%"))
+        self.bar = Progress(*columns, TimeElapsedColumn(), console=Console(stderr=True), transient=True)
+        self.task: TaskID | None = None
+
+    def start(self, total: float) -> None:
+        self.bar.start()
+        self.task = self.bar.add_task("simulating", total=total)
+
+    def advance(self, n: float, label: str) -> None:
+        if self.task is not None:
+            self.bar.update(self.task, advance=n, description=label)
+
+    def __enter__(self) -> _Bar:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self.task is not None:
+            self.bar.stop()
 
 
 def register(app: typer.Typer) -> None:
@@ -74,13 +94,8 @@ def register(app: typer.Typer) -> None:
     ) -> None:
         """Run the controllers (PID, PID + wind feed-forward, both MPCs) on the scenarios and print the metrics."""
         req = CompareRequest(model, config, delay, scenario, controller, plant, design, out)
-        with _progress_bar() as bar:
-            task = bar.add_task("simulating", total=None)
-            run = compare_step(
-                req,
-                progress=lambda n, label: bar.update(task, advance=n, description=label),
-                on_total=lambda total: bar.update(task, total=total),
-            )
+        with _Bar() as bar:
+            run = compare_step(req, progress=bar.advance, on_total=bar.start)
         console = Console() if Console().is_terminal else Console(width=160)  # piped: do not squeeze to 80
         console.print(rich_table(run.result))
         if out is not None:

@@ -174,7 +174,7 @@ def _controllers(
 def _run_task(task: _Task, progress: Callable[[int], None] | None = None) -> tuple[SimResult, Metrics]:
     """One (scenario, controller) run; controllers are built once per process and settings (or design)."""
     model, settings, sc, name, pm, settling, design = task
-    key = (model, pm, settings.digest(), name, design is not None)  # a given design: its own model/settings
+    key = (model, pm, settings.digest(), name, None if design is None else design.fingerprint())
     ctrl = _CACHE.get(key)
     if ctrl is None:
         ctrl = _CACHE[key] = _controllers(model, settings, design, [name])[name]

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass
+
+import numpy as np
 
 from cwstab.config import Settings
 from cwstab.design.mpc import MPCDesign, design_mpc
@@ -56,6 +59,18 @@ class EstimationMPCDesign:
     def Ts(self) -> float:
         """Sample time, s."""
         return self.dm.Ts
+
+    def fingerprint(self) -> str:
+        """SHA-256 of every number the controllers run (gains, matrices, QP data, gate): equal designs, equal prints."""
+        h = hashlib.sha256()
+        arrays = [self.dm.A, self.dm.B0, self.dm.B1, self.aug.A, self.aug.B0, self.aug.B1, self.observer.L]
+        arrays += [self.mpc.Phi, self.mpc.gamma, self.mpc.k_first, self.qp.Hn, self.qp.f_map, self.qp.Gn]
+        for a in arrays:
+            h.update(np.ascontiguousarray(a, dtype=float).tobytes())
+        q = self.qp
+        h.update(repr((self.dm.kd, self.dm.frac, self.tau_max, self.wind_alpha, self.gate)).encode())
+        h.update(repr((q.tau_max, q.theta_max, q.rho, q.cost_scale)).encode())
+        return h.hexdigest()
 
     @property
     def estimator(self) -> EstimatorDesign:
