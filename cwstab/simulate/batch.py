@@ -28,8 +28,8 @@ Public API
     Every metric of ``metrics.csv`` (plus ``rejected_samples``, ``sensor_failures``) per row, computed as
     :func:`cwstab.metrics.compute_metrics` does.
 
-Disturbance functions (``BatchTorqueFn``) take times of shape (n,) (the same for every row) or (N, n) (row i
-for plant i) and return τw in N·m broadcastable to (N, n): a named scenario's ``tau_w`` works unchanged.
+Arrays are time-major, (n, N): axis 0 is time, axis 1 the rows. Disturbance functions (``BatchTorqueFn``)
+take times (n,) or (n, N) and return τw in N·m (see its docstring): a named scenario's ``tau_w`` works unchanged.
 
 Determinism: every per-row quantity is computed with element-wise operations only (no BLAS reductions across
 rows), so a row's trajectory does not depend on N or on which rows share its chunk; the constrained MPC's
@@ -50,7 +50,6 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
 from numpy.typing import NDArray
 
 from cwstab.config import PIDSettings, Settings
@@ -65,7 +64,8 @@ from cwstab.validate import FloatArray, check_int, check_scalar
 IntArray = NDArray[np.int64]
 BoolArray = NDArray[np.bool_]
 BatchTorqueFn = Callable[[FloatArray], FloatArray]
-"""τw(t) for times of shape (n,) (shared) or (N, n) (per row), N·m, broadcastable to (N, n)."""
+"""τw(t), N·m, element-wise on an array of times. A function with the attribute ``per_row = True`` is a
+per-row disturbance: times (n,) or (n, N) give (n, N), column i for row i."""
 
 EXTRA_COLUMNS = ("rejected_samples", "sensor_failures")
 """Counters of the sensor gate reported next to the ``metrics.csv`` columns."""
@@ -125,25 +125,45 @@ class PlantBatch:
         return PlantBatch(self.J[rows], self.K[rows], self.B[rows], self.Td[rows])
 
 
+def _expm_batch(M: FloatArray) -> FloatArray:
+    """e^M for a stack of small matrices (N, m, m): Taylor series of order 18 with scaling and squaring.
+
+    The scaling makes ``max ||M||_1 / 2^s <= 1/4``, where the truncation error of the series is below
+    1e-24 relative, i.e. the result is exact to rounding (vectorised; scipy's expm loops in Python).
+    """
+    norm = float(np.max(np.abs(M).sum(axis=1))) if M.size else 0.0
+    s = max(0, math.ceil(math.log2(norm / 0.25))) if norm > 0.25 else 0
+    A = M / (2.0**s)
+    n = M.shape[-1]
+    E = np.broadcast_to(np.eye(n), M.shape).copy()
+    term = E.copy()
+    for i in range(1, 19):
+        term = np.einsum("nij,njk->nik", term, A) / i
+        E += term
+    for _ in range(s):
+        E = np.einsum("nij,njk->nik", E, E)
+    return E
+
+
 def _zoh_batch(J: FloatArray, K: FloatArray, B: FloatArray, h: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """Per-plant ``(e^{A h}, Γ(h))`` of x = (θ, θ'): (N, 2, 2) and (N, 2), one batched expm."""
+    """Per-plant ``(e^{A h}, Γ(h))`` of x = (θ, θ'): (N, 2, 2) and (N, 2), from one augmented exponential."""
     n = J.size
     M = np.zeros((n, 3, 3))
     M[:, 0, 1] = 1.0
     M[:, 1, 0] = -K / J
     M[:, 1, 1] = -B / J
     M[:, 1, 2] = 1.0 / J
-    E = scipy.linalg.expm(M * h[:, None, None])
+    E = _expm_batch(M * h[:, None, None])
     return E[:, :2, :2].copy(), E[:, :2, 2].copy()
 
 
 def noise_batch(sigma_rad: float, seeds: IntArray, n: int) -> FloatArray:
-    """Per-row IMU noise, (N, n) rad: row i is what ``ImuNoise(sigma, seeds[i]).draw(n)`` gives."""
-    out = np.zeros((seeds.size, n))
+    """Per-row IMU noise, (n, N) rad: column i is what ``ImuNoise(sigma, seeds[i]).draw(n)`` gives."""
+    out = np.zeros((n, seeds.size))
     if sigma_rad == 0.0:
         return out
     for i, s in enumerate(seeds.tolist()):
-        out[i] = sigma_rad * np.random.default_rng(int(s)).standard_normal(n)
+        out[:, i] = sigma_rad * np.random.default_rng(int(s)).standard_normal(n)
     return out
 
 
@@ -186,7 +206,6 @@ class BatchSimplePlant:
         bounds.sort(axis=1)
         lengths = np.diff(bounds, axis=1)
         before = bounds[:, 1:] <= (frac + 1e-12 * self.Ts)[:, None]
-        self.mid = np.cumsum(lengths, axis=1) - 0.5 * lengths  # (N, S+1)
         h_eq = np.full(N, grid[1] - grid[0])
         E_eq, G_eq = _zoh_batch(plants.J, plants.K, plants.B, h_eq)
         # split plants: piece q = [grid[q], f] (a) and q + 1 = [f, grid[q+1]] (b); others: no a/b pieces
@@ -201,8 +220,8 @@ class BatchSimplePlant:
         Phi = np.broadcast_to(np.eye(2), (N, 2, 2)).copy()
         M = np.zeros((N, 2, S + 1))
         for j in range(S, -1, -1):
-            is_a = j == first
-            is_b = j == first + 1
+            is_a: BoolArray = np.equal(first, j)
+            is_b: BoolArray = np.equal(first + 1, j)
             is_empty = (~split) & (j == S)
             Ej = np.where(is_a[:, None, None], E_a, np.where(is_b[:, None, None], E_b, E_eq))
             Gj = np.where(is_a[:, None], G_a, np.where(is_b[:, None], G_b, G_eq))
@@ -214,6 +233,19 @@ class BatchSimplePlant:
         self.M = M
         self._b_old = np.einsum("nij,nj->ni", M, before.astype(float))
         self._b_new = np.einsum("nij,nj->ni", M, (~before).astype(float))
+        # the same pieces regrouped for the disturbance: the S grid pieces (midpoints shared by every
+        # plant; zero weight on a split one) and each split plant's two pieces (its own midpoints)
+        g = np.arange(S)
+        layout = np.where(split[:, None] & (g[None, :] > q[:, None]), g[None, :] + 1, g[None, :])
+        Meq = np.take_along_axis(M, np.broadcast_to(layout[:, None, :], (N, 2, S)), axis=2)
+        Meq = np.where((split[:, None] & (g[None, :] == q[:, None]))[:, None, :], 0.0, Meq)
+        self._Meq = Meq
+        self._grid_mid = grid[:-1] + 0.5 * np.diff(grid)
+        self._split = split
+        self._Ma = np.where(split[:, None], M[rows, :, qc], 0.0)
+        self._Mb = np.where(split[:, None], M[rows, :, qc + 1], 0.0)
+        self._mid_a = np.where(split, grid[qc] + 0.5 * la, 0.0)
+        self._mid_b = np.where(split, frac + 0.5 * lb, 0.0)
         self._frac_pos = frac > 0.0
         self._rows = np.arange(N)
         self._W0 = np.zeros((0, N))
@@ -238,19 +270,26 @@ class BatchSimplePlant:
         if seeds.shape != (N,):
             raise ConfigError(f"seeds: expected {N} noise seeds, got shape {seeds.shape}")
         tk = np.arange(n) * self.Ts
-        W0 = np.zeros((N, n))
-        W1 = np.zeros((N, n))
-        for j in range(self.mid.shape[1]):
-            m = self.mid[:, j]
-            if np.all(m == m[0]):
-                w = np.broadcast_to(np.asarray(tau_w(tk + m[0]), dtype=float), (N, n))
-            else:
-                w = np.broadcast_to(np.asarray(tau_w(tk[None, :] + m[:, None]), dtype=float), (N, n))
-            W0 += w * self.M[:, 0, j, None]
-            W1 += w * self.M[:, 1, j, None]
-        self._W0 = np.ascontiguousarray(W0.T)
-        self._W1 = np.ascontiguousarray(W1.T)
-        self._noise = np.ascontiguousarray(noise_batch(float(sigma_rad), seeds, n + 1).T)
+        Meq = self._Meq
+        if not getattr(tau_w, "per_row", False):  # the same disturbance for every row
+            w_eq = np.asarray(tau_w(tk[:, None] + self._grid_mid[None, :]), dtype=float)
+            W0 = w_eq @ Meq[:, 0, :].T
+            W1 = w_eq @ Meq[:, 1, :].T
+        else:
+            W0 = np.zeros((n, N))
+            W1 = np.zeros((n, N))
+            for j, m in enumerate(self._grid_mid.tolist()):
+                w = np.broadcast_to(np.asarray(tau_w(tk + m), dtype=float), (n, N))
+                W0 += w * Meq[:, 0, j]
+                W1 += w * Meq[:, 1, j]
+        if np.any(self._split):  # the split pieces (zero weights on the rows without a split)
+            for mid, Mx in ((self._mid_a, self._Ma), (self._mid_b, self._Mb)):
+                w = np.asarray(tau_w(np.asarray(tk[:, None] + mid[None, :], dtype=float)), dtype=float)
+                W0 += w * Mx[:, 0]
+                W1 += w * Mx[:, 1]
+        self._W0 = W0
+        self._W1 = W1
+        self._noise = noise_batch(float(sigma_rad), seeds, n + 1)
         self._hist = np.zeros((n, N))
         self._k = 0
         self._th = np.zeros(N)
@@ -450,6 +489,8 @@ class BatchMPC:
         self._gamma = design.mpc.gamma
         self._k = design.mpc.k_first
         self._alpha = design.wind_alpha
+        self._gain_z = design.mpc.gain_z
+        self._gain_w = design.mpc.gain_w
         self.constrained = constrained
         self._qp = None
         if constrained:
@@ -505,10 +546,15 @@ class BatchMPC:
         xh = self._xh
         acc = self.gate.accept(y, xh[0])
         self._tf = self._tf + self._alpha * (xh[2] - self._tf)
-        F = self._free_response()
-        u = self._explicit(F)
         if self.constrained:
-            u = self._constrained(F, u)
+            F = self._free_response()
+            u = self._constrained(F, self._explicit(F))
+        else:  # u = k·(Φ z + γ τf) in its state-feedback form (the same law, summed in another order)
+            gz = self._gain_z
+            u = gz[0] * xh[0] + gz[1] * xh[1]
+            for j in range(self._nb):
+                u = u + gz[2 + j] * self._buf[j]
+            u = u + self._gain_w * self._tf
         tau = self.gate.guard(u - self._tf)
         buf, kd, A, B0, B1, L = self._buf, self._kd, self._Aa, self._B0, self._B1, self._L
         t0 = tau if kd == 0 else buf[kd - 1]
@@ -595,7 +641,7 @@ def make_batch_controller(
 
 @dataclass(frozen=True, eq=False)
 class BatchResult:
-    """N closed-loop runs of one controller on one scenario; arrays (N, n) at the controller rate.
+    """N closed-loop runs of one controller on one scenario; time-major arrays (n, N) at the controller rate.
 
     Attributes mirror :class:`cwstab.simulate.closed_loop.SimResult`; the counters are (N,) arrays and
     ``step_ns`` is the wall time of one batched controller step divided by N (amortised per row), ns.
@@ -633,6 +679,7 @@ def simulate_batch(
     arm_m: float,
     edges: FloatArray | Sequence[float] = (),
     scenario: str = "",
+    full: bool = False,
 ) -> BatchResult:
     """Run N closed loops from rest for ``duration_s`` (n = round(duration/Ts) + 1 samples).
 
@@ -656,6 +703,8 @@ def simulate_batch(
         Disturbance-change times, s (for the settling metrics).
     scenario : str
         Name recorded in the result.
+    full : bool
+        Also record the measured θ and the wind estimates (otherwise they are empty (0, N) arrays).
     """
     Ts = controller.Ts
     if abs(plant.Ts - Ts) > 1e-12 * Ts:
@@ -666,25 +715,26 @@ def simulate_batch(
     N = plant.n
     controller.reset()
     theta = np.empty((n, N))
-    meas = np.empty((n, N))
+    meas = np.empty((n if full else 0, N))
     cmd = np.empty((n, N))
     applied = np.empty((n, N))
-    what = np.empty((n, N))
+    what = np.empty((n if full else 0, N))
     step_ns = np.empty(n)
     clock = time.perf_counter_ns
     with np.errstate(invalid="ignore", over="ignore"):
         y = plant.reset(tau_w, n, sigma_rad, seeds)
         for k in range(n):
             theta[k] = plant.theta
-            meas[k] = y
+            if full:
+                meas[k] = y
             c0 = clock()
             u = controller.step(y)
             step_ns[k] = (clock() - c0) / max(N, 1)
             cmd[k] = u
-            what[k] = controller.tau_w_hat
+            if full:
+                what[k] = controller.tau_w_hat
             y = plant.advance(u)
             applied[k] = plant.applied
-    th = np.ascontiguousarray(theta.T)
     ed = np.asarray(edges, dtype=float)
     return BatchResult(
         scenario=scenario,
@@ -694,12 +744,12 @@ def simulate_batch(
         tau_max=plant.tau_max,
         edges=ed[(ed >= 0.0) & (ed < duration_s)],
         t=np.arange(n, dtype=float) * Ts,
-        theta=th,
-        theta_meas=np.ascontiguousarray(meas.T),
-        tip=th * arm_m,
-        tau_cmd=np.ascontiguousarray(cmd.T),
-        tau_applied=np.ascontiguousarray(applied.T),
-        tau_w_hat=np.ascontiguousarray(what.T),
+        theta=theta,
+        theta_meas=meas,
+        tip=theta * arm_m,
+        tau_cmd=cmd,
+        tau_applied=applied,
+        tau_w_hat=what,
         step_ns=step_ns,
         qp_fallbacks=controller.qp_fallbacks.copy(),
         rejected_samples=controller.rejected.copy(),
@@ -718,6 +768,7 @@ def run_batch(
     seeds: IntArray,
     tau_w: BatchTorqueFn | None = None,
     design: EstimationMPCDesign | None = None,
+    full: bool = False,
 ) -> BatchResult:
     """Controller ``name`` designed on ``model`` against ``plants`` under ``scenario``, one noise seed per row.
 
@@ -740,34 +791,33 @@ def run_batch(
         arm_m=settings.wing.arm_m,
         edges=scenario.edges(),
         scenario=scenario.name,
+        full=full,
     )
 
 
 def batch_settling(
     t: FloatArray, e: FloatArray, edges: FloatArray, noise_sigma_m: float, spec: SettlingSpec
 ) -> FloatArray:
-    """Per-row, per-edge settling times (N, n_edges), s — :func:`cwstab.metrics.settling_times` for rows."""
+    """Per-edge, per-row settling times (n_edges, N), s, of time-major ``e`` (n, N) — as
+    :func:`cwstab.metrics.settling_times` computes them for one run."""
     a = np.abs(e)
-    N = a.shape[0]
+    N = a.shape[1]
     edges = np.sort(np.asarray(edges, dtype=float))
     bounds = [*edges.tolist(), math.inf]
-    out = np.full((N, edges.size), math.nan)
+    out = np.full((edges.size, N), math.nan)
     for i in range(edges.size):
         win = (t >= bounds[i]) & (t < bounds[i + 1])
         if not np.any(win):
             continue
-        tw, aw = t[win], a[:, win]
-        band = np.maximum(
-            np.maximum(spec.band_frac * aw.max(axis=1), spec.noise_factor * noise_sigma_m), spec.min_band_m
-        )
-        outside = aw > band[:, None]
-        anyout = outside.any(axis=1)
-        last = tw.size - 1 - np.argmax(outside[:, ::-1], axis=1)
-        nxt = np.minimum(last + 1, tw.size - 1)
-        t_s = tw[nxt]
+        tw, aw = t[win], a[win]
+        peak = aw.max(axis=0)
+        band = np.maximum(np.maximum(spec.band_frac * peak, spec.noise_factor * noise_sigma_m), spec.min_band_m)
+        outside = aw > band[None, :]
+        anyout = outside.any(axis=0)
+        last = tw.size - 1 - np.argmax(outside[::-1], axis=0)
+        t_s = tw[np.minimum(last + 1, tw.size - 1)]
         ok = (last + 1 < tw.size) & (float(tw[-1]) - t_s >= spec.min_dwell_s - 1e-9)
-        val = np.where(ok, t_s - bounds[i], math.inf)
-        out[:, i] = np.where(anyout, val, 0.0)
+        out[i] = np.where(anyout, np.where(ok, t_s - bounds[i], math.inf), 0.0)
     return out
 
 
@@ -776,23 +826,19 @@ def batch_metrics(result: BatchResult, spec: SettlingSpec | None = None) -> dict
     spec = spec or SettlingSpec()
     sigma_tip = result.noise_sigma_rad * result.arm_m
     per_edge = batch_settling(result.t, result.tip, result.edges, sigma_tip, spec)
-    if per_edge.shape[1]:
-        with np.errstate(invalid="ignore"):
-            valid = ~np.isnan(per_edge)
-            worst = np.where(valid.any(axis=1), np.nanmax(np.where(valid, per_edge, -np.inf), axis=1), math.nan)
-    else:
-        worst = np.full(per_edge.shape[0], math.nan)
+    N = result.tip.shape[1]
+    valid = ~np.isnan(per_edge)
+    worst = np.where(valid.any(axis=0), np.max(np.where(valid, per_edge, -np.inf), axis=0, initial=-np.inf), math.nan)
     tip = np.abs(result.tip)
     ms = result.step_ns / 1e6
     sat = np.abs(result.tau_cmd) >= result.tau_max * (1.0 - 1e-6)
-    N = tip.shape[0]
     cols: dict[str, FloatArray] = {
         "settling_time_s": np.asarray(worst, dtype=float),
-        "peak_tip_m": tip.max(axis=1),
-        "iae_m_s": tip.sum(axis=1) * result.Ts,
-        "rms_tip_m": np.sqrt(np.mean(tip**2, axis=1)),
-        "max_torque_Nm": np.abs(result.tau_applied).max(axis=1),
-        "saturated_frac": sat.mean(axis=1),
+        "peak_tip_m": tip.max(axis=0),
+        "iae_m_s": tip.sum(axis=0) * result.Ts,
+        "rms_tip_m": np.sqrt(np.mean(tip**2, axis=0)),
+        "max_torque_Nm": np.abs(result.tau_applied).max(axis=0),
+        "saturated_frac": sat.mean(axis=0),
         "qp_fallbacks": result.qp_fallbacks.astype(float),
         "step_ms_median": np.full(N, float(np.median(ms))),
         "step_ms_p99": np.full(N, float(np.percentile(ms, 99))),
