@@ -2,8 +2,8 @@
 
 Precedence is CLI option > config file > the defaults here. A config file has one table per
 settings class (``[wing]``, ``[noise]``, ``[observer]``, ``[mpc]``, ``[pid]``, ``[wind]``, ``[sim]``,
-``[motors]``, ``[safety]``) plus ``[scenarios.NAME]`` tables that add or replace scenarios; an unknown table or
-key is an error that names it.
+``[motors]``, ``[safety]``, ``[sweep]``) plus ``[scenarios.NAME]`` tables that add or replace scenarios; an unknown
+table or key is an error that names it (a ``[model]`` table is skipped: it is read by ``--plant-model``).
 """
 
 from __future__ import annotations
@@ -249,6 +249,50 @@ class SafetySettings:
 
 
 @dataclass(frozen=True)
+class SweepSettings:
+    """Monte Carlo sweep of ``cwstab sweep`` (docs/sweep.md).
+
+    A parameter distribution is a string: ``"normal(mean, std)"``, ``"uniform(low, high)"`` or
+    ``"lognormal(median, sigma_ln)"`` in SI units; ``""`` takes the parameter from ``source``.
+    """
+
+    samples: int = 1000
+    """Number of sampled plants (each with its own noise and turbulence seed)."""
+    seed: int = 0
+    """Seed of the ensemble: the parameter draws and every per-sample seed derive from it."""
+    source: str = "covariance"
+    """``"covariance"`` (model.toml's [covariance], else a diagonal from [stderr]), ``"nominal"`` (no spread)."""
+    J: str = ""
+    """Distribution of J, kg·m² (overrides the source for J)."""
+    K: str = ""
+    """Distribution of K, N·m/rad."""
+    B: str = ""
+    """Distribution of B, N·m·s/rad."""
+    Td: str = ""
+    """Distribution of Td, s."""
+    scenarios: tuple[str, ...] = ("step_15lb", "step_30lb", "turbulence")
+    """Scenarios of the sweep; ``turbulence`` is the default Dryden scenario unless the config defines it."""
+    controllers: tuple[str, ...] = ("pid", "mpc_unconstrained", "mpc_constrained")
+    """Controllers of the sweep."""
+    motor_spread: float = 0.0
+    """Motors plant: relative (log-normal σ) spread of every [motors] parameter, per sample."""
+    chunk_size: int = 250
+    """Samples per task (the unit of work and of retry on a cluster)."""
+    scheduler: str = ""
+    """Dask scheduler address (``tcp://host:port``); empty = local."""
+    workers: int = 0
+    """Local worker processes (0 = the CPUs this process may use; 1 = in this process, no Dask)."""
+
+    def __post_init__(self) -> None:
+        check_int("sweep.samples", self.samples, low=1, high=10_000_000)
+        check_int("sweep.seed", self.seed, low=0, high=2**63 - 1)
+        check_choice("sweep.source", self.source, ("covariance", "nominal"))
+        check_scalar("sweep.motor_spread", self.motor_spread, low=0.0, high=1.0)
+        check_int("sweep.chunk_size", self.chunk_size, low=1, high=1_000_000)
+        check_int("sweep.workers", self.workers, low=0, high=1024)
+
+
+@dataclass(frozen=True)
 class Settings:
     """All settings of one cwstab run."""
 
@@ -261,6 +305,7 @@ class Settings:
     sim: SimSettings = field(default_factory=SimSettings)
     motors: MotorSettings = field(default_factory=MotorSettings)
     safety: SafetySettings = field(default_factory=SafetySettings)
+    sweep: SweepSettings = field(default_factory=SweepSettings)
     scenarios: dict[str, dict[str, Any]] = field(default_factory=dict)
     """Extra or replaced scenarios, ``name -> description table`` (see cwstab.simulate.scenarios)."""
 
@@ -329,6 +374,8 @@ def settings_from_mapping(doc: dict[str, Any]) -> Settings:
     """Build :class:`Settings` from a parsed TOML document."""
     parts: dict[str, Any] = {}
     for key, value in doc.items():
+        if key == "model":  # a rerun file of `cwstab sweep` is also a --plant-model file (read there)
+            continue
         if key == "scenarios":
             if not isinstance(value, dict) or not all(isinstance(v, dict) for v in value.values()):
                 raise ConfigError("scenarios: expected [scenarios.NAME] tables")

@@ -70,6 +70,7 @@ SCENARIO_KINDS: tuple[Choice, ...] = (
     Choice("torque_steps", "wind-torque steps"),
     Choice("wind_speed", "a crosswind speed profile through the wind-torque model"),
     Choice("cosine_gust", "a 1 − cos gust"),
+    Choice("turbulence", "a mean crosswind with Dryden turbulence (MIL-F-8785C), seeded"),
 )
 """Disturbance kinds of a ``[scenarios.NAME]`` table (:mod:`cwstab.simulate.scenarios`)."""
 

@@ -36,6 +36,10 @@ OutOpt = Annotated[
     typer.Option("--out", help="Write metrics.csv, trajectories.csv, figures and compare.md here."),
 ]
 PlantOpt = Annotated[str | None, typer.Option("--plant", help=f"Plant: {help_list(PLANTS)}.")]
+PlantModelOpt = Annotated[
+    Path | None,
+    typer.Option("--plant-model", help="model.toml whose [model] is the simulated plant (default: the design model)."),
+]
 DesignOpt = Annotated[
     Path | None,
     typer.Option("--design", help="Output directory of `cwstab design`: simulate exactly its design.json gains."),
@@ -91,9 +95,10 @@ def register(app: typer.Typer) -> None:
         plant: PlantOpt = None,
         delay: DelayOpt = None,
         design: DesignOpt = None,
+        plant_model: PlantModelOpt = None,
     ) -> None:
         """Run the controllers (PID, PID + wind feed-forward, both MPCs) on the scenarios and print the metrics."""
-        req = CompareRequest(model, config, delay, scenario, controller, plant, design, out)
+        req = CompareRequest(model, config, delay, scenario, controller, plant, design, out, plant_model=plant_model)
         with _Bar() as bar:
             run = compare_step(req, progress=bar.advance, on_total=bar.start)
         console = Console() if Console().is_terminal else Console(width=160)  # piped: do not squeeze to 80

@@ -67,8 +67,8 @@ BatchTorqueFn = Callable[[FloatArray], FloatArray]
 """τw(t), N·m, element-wise on an array of times. A function with the attribute ``per_row = True`` is a
 per-row disturbance: times (n,) or (n, N) give (n, N), column i for row i."""
 
-EXTRA_COLUMNS = ("rejected_samples", "sensor_failures")
-"""Counters of the sensor gate reported next to the ``metrics.csv`` columns."""
+EXTRA_COLUMNS = ("rejected_samples", "sensor_failures", "torque_rms_Nm")
+"""Reported next to the ``metrics.csv`` columns: the sensor gate's counters and the RMS applied torque (N·m)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -844,6 +844,7 @@ def batch_metrics(result: BatchResult, spec: SettlingSpec | None = None) -> dict
         "step_ms_p99": np.full(N, float(np.percentile(ms, 99))),
         "rejected_samples": result.rejected_samples.astype(float),
         "sensor_failures": result.sensor_failures.astype(float),
+        "torque_rms_Nm": np.sqrt(np.mean(result.tau_applied**2, axis=0)),
     }
     missing = [c for c in METRIC_COLUMNS if c not in cols]
     if missing:  # a metric added to metrics.csv that the batch does not compute yet

@@ -17,6 +17,8 @@ for an array of times (vectorised):
 ``cosine_gust``
     A discrete "1 − cos" gust on top of a steady wind: v(t) = base + (peak − base)/2 ·
     (1 − cos(2π (t − start)/length)) for start ≤ t ≤ start + length, ``base_kmh`` otherwise.
+``turbulence``
+    Dryden crosswind turbulence on a mean wind, seeded (:mod:`cwstab.simulate.turbulence`).
 
 Users add or replace scenarios with ``[scenarios.NAME]`` tables in the config file (see
 :func:`scenario_from_mapping` and ``docs/simulation.md``). The built-ins are in
@@ -35,6 +37,7 @@ import numpy as np
 from cwstab.config import Settings
 from cwstab.errors import ConfigError
 from cwstab.registry import SCENARIO_KINDS, names
+from cwstab.simulate import turbulence
 from cwstab.units import KMH_MS, lb_torque
 from cwstab.validate import FloatArray, check_array, check_choice, check_scalar
 
@@ -154,7 +157,7 @@ class CosineGust:
         return np.array([self.start_s])
 
 
-Disturbance = WeightSteps | TorqueSteps | WindSpeed | CosineGust
+Disturbance = WeightSteps | TorqueSteps | WindSpeed | CosineGust | turbulence.Turbulence
 KINDS = names(SCENARIO_KINDS)
 """The disturbance kinds a ``[scenarios.NAME]`` table may name."""
 
@@ -196,12 +199,14 @@ _KEYS: dict[str, set[str]] = {
     "torque_steps": {"times_s", "torques_Nm"},
     "wind_speed": {"times_s", "speeds_kmh", "interpolation"},
     "cosine_gust": {"start_s", "length_s", "peak_kmh", "base_kmh"},
+    "turbulence": turbulence.KEYS,
 }
 _REQUIRED: dict[str, set[str]] = {
     "weight_steps": {"times_s", "weights_lb"},
     "torque_steps": {"times_s", "torques_Nm"},
     "wind_speed": {"times_s", "speeds_kmh"},
     "cosine_gust": {"start_s", "length_s", "peak_kmh"},
+    "turbulence": turbulence.REQUIRED,
 }
 
 
@@ -237,6 +242,8 @@ def scenario_from_mapping(name: str, table: Mapping[str, Any]) -> Scenario:
         t, v = _breakpoints(p, table["times_s"], table["speeds_kmh"], "speeds_kmh")
         interp = check_choice(f"{p}.interpolation", table.get("interpolation", "step"), ("step", "linear"))
         dist = WindSpeed(t, v, interp)
+    elif kind == "turbulence":
+        dist = turbulence.turbulence_from_table(p, table)
     else:
         dist = CosineGust(
             start_s=check_scalar(f"{p}.start_s", table["start_s"], low=0.0),

@@ -14,7 +14,7 @@ from cwstab.config import Settings, load_settings
 from cwstab.controllers.factory import check_controller_names
 from cwstab.design.bundle import EstimationMPCDesign
 from cwstab.errors import ConfigError, ExportError
-from cwstab.model import RollModel
+from cwstab.model import RollModel, read_model_toml
 from cwstab.registry import PLANTS, names
 from cwstab.simulate.scenarios import select_scenarios
 from cwstab.steps.design import DESIGN_JSON
@@ -44,6 +44,8 @@ class CompareRequest:
         Write the outputs here.
     workers : int or None
         Processes for the independent runs (see :func:`cwstab.compare.run.run_compare`).
+    plant_model : Path or None
+        model.toml whose ``[model]`` is the simulated plant (e.g. a ``cwstab sweep`` rerun file).
     """
 
     model_path: Path | None = None
@@ -55,6 +57,7 @@ class CompareRequest:
     design_dir: Path | None = None
     out: Path | None = None
     workers: int | None = None
+    plant_model: Path | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -110,6 +113,7 @@ def compare_step(
         settings = dataclasses.replace(settings, sim=dataclasses.replace(settings.sim, plant=plant))
     chosen = select_scenarios(settings, list(req.scenarios) if req.scenarios else None)
     ctrl = check_controller_names(req.controllers, "--controller")
+    plant_model = read_model_toml(req.plant_model) if req.plant_model is not None else None
     if on_total is not None:
         on_total(total_sim_seconds(chosen, ctrl, settings))
     result = run_compare(
@@ -121,6 +125,7 @@ def compare_step(
         workers=req.workers,
         design=design,
         design_hash=design_hash,
+        plant_model=plant_model,
     )
     files = tuple(write_compare_outputs(result, req.out)) if req.out is not None else ()
     return CompareRun(result, files)

@@ -1,0 +1,1 @@
+"""`cwstab sweep`: Monte Carlo ensembles over the identified uncertainty, noise and turbulence (docs/sweep.md)."""

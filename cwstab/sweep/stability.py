@@ -1,0 +1,61 @@
+"""Is a sampled plant stable under a controller? The spectral radius of the linear closed loop, per plant.
+
+"Unstable" in a sweep means: the closed loop of the controller's *linear* law (no saturation, no sensor
+fault) on the sample's plant has an eigenvalue on or outside the unit circle. Saturation then bounds the
+response to a limit cycle rather than letting it diverge, so this is the stricter, simulation-independent
+verdict (the simulated metrics show what the saturated loop does). The MPC loop is
+:mod:`cwstab.design.loop`'s (the constrained MPC shares it: its law is the explicit one while no bound is
+active); the PID loop is built here from :class:`cwstab.controllers.pid.PID`, with its derivative average
+over three differences and its first-order angle filter, the integral clamp inactive.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from cwstab.config import PIDSettings, Settings
+from cwstab.design.bundle import EstimationMPCDesign
+from cwstab.design.loop import discretize_batch, loop_matrices, loop_structure, spectral_radii
+from cwstab.simulate.batch import PlantBatch
+from cwstab.validate import FloatArray
+
+
+def pid_loop_matrices(pid: PIDSettings, plants: PlantBatch) -> FloatArray:
+    """Stacked loop matrices (N, m, m) of the linear PID on each plant.
+
+    State ``s = (θ, θ', τ(k−1) … τ(k−n), θf, I, e(k−1), Δe(k−1), Δe(k−2))``.
+    """
+    Ts = pid.Ts
+    dp = discretize_batch(plants.J, plants.K, plants.B, plants.Td, Ts)
+    n = max(dp.n, 1)
+    W = np.zeros((plants.n, n + 1, 2))
+    W[:, : dp.n + 1] = dp.W
+    m = 2 + n + 5
+    tf, ii, ep, d1, d2 = 2 + n, 3 + n, 4 + n, 5 + n, 6 + n
+    a = Ts / (pid.filter_tau_s + Ts) if pid.filter_tau_s > 0 else 1.0
+    u = np.eye(m)
+    theta_f = (1.0 - a) * u[tf] + a * u[0]
+    e = -theta_f
+    integ = u[ii] + Ts * e
+    de = (e - u[ep]) / Ts
+    avg = (de + u[d1] + u[d2]) / 3.0
+    r = pid.Kp * e + pid.Ki * integ + pid.Kd * avg
+    base = np.zeros((m, m))
+    base[2] = r
+    for i in range(1, n):
+        base[2 + i, 1 + i] = 1.0
+    base[tf], base[ii], base[ep], base[d1], base[d2] = theta_f, integ, e, de, u[d1]
+    M = np.repeat(base[None], plants.n, axis=0)
+    M[:, :2, :2] = dp.A
+    M[:, :2, :] += W[:, 0, :, None] * r[None, None, :]
+    M[:, :2, 2 : 2 + n] += W[:, 1:, :].transpose(0, 2, 1)
+    return M
+
+
+def linear_radius(name: str, design: EstimationMPCDesign, settings: Settings, plants: PlantBatch) -> FloatArray:
+    """Spectral radius of controller ``name``'s linear loop on each plant, (N,)."""
+    if name == "pid":
+        return spectral_radii(pid_loop_matrices(settings.pid, plants))
+    dp = discretize_batch(plants.J, plants.K, plants.B, plants.Td, design.Ts)
+    ls = loop_structure(design, max(dp.n, design.dm.n_buffer))
+    return spectral_radii(loop_matrices(ls, dp))
