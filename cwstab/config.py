@@ -285,7 +285,7 @@ class SweepSettings:
 
     def __post_init__(self) -> None:
         check_int("sweep.samples", self.samples, low=1, high=10_000_000)
-        check_int("sweep.seed", self.seed, low=0, high=2**63 - 1)
+        check_int("sweep.seed", self.seed, low=0, high=2**53)
         check_choice("sweep.source", self.source, ("covariance", "nominal"))
         check_scalar("sweep.motor_spread", self.motor_spread, low=0.0, high=1.0)
         check_int("sweep.chunk_size", self.chunk_size, low=1, high=1_000_000)

@@ -224,5 +224,5 @@ def turbulence_from_table(prefix: str, table: Mapping[str, Any]) -> Turbulence:
         airspeed_kmh=air,
         start_s=check_scalar(f"{prefix}.start_s", table.get("start_s", 10.0), low=0.0),
         dt_s=dt,
-        seed=check_int(f"{prefix}.seed", table.get("seed", 0), low=0, high=2**63 - 1),
+        seed=check_int(f"{prefix}.seed", table.get("seed", 0), low=0, high=2**53),
     )

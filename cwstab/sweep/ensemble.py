@@ -182,9 +182,12 @@ class Ensemble:
 
 
 def sample_seeds(seed: int, n: int) -> tuple[IntArray, IntArray]:
-    """Per-sample (noise, turbulence) seeds from ``seed`` (independent streams; 63-bit, TOML-safe)."""
+    """Per-sample (noise, turbulence) seeds from ``seed`` (independent streams).
+
+    52-bit: a config's integers pass through a float in :func:`cwstab.validate.check_int`, exact below 2⁵³.
+    """
     state = np.random.SeedSequence(seed).generate_state(2 * n, dtype=np.uint64).reshape(n, 2)
-    s = (state >> np.uint64(1)).astype(np.int64)
+    s = (state >> np.uint64(12)).astype(np.int64)
     return s[:, 0].copy(), s[:, 1].copy()
 
 

@@ -3,8 +3,8 @@
 A chunk is a contiguous range of samples; it runs every scenario × controller of the sweep on its samples
 and returns one column array per output column. Chunks are fixed by ``[sweep] chunk_size`` alone and every
 sample carries its own seeds, so the result is the same whatever the number of workers, and whichever worker
-(re)runs a chunk: a killed worker costs only its chunk, which Dask reschedules. The chunks are assembled in
-plan order, never in completion order.
+(re)runs a chunk: a killed worker costs only its chunk, which Dask reschedules. The rows are assembled in one
+canonical order (scenario, controller, sample), never in completion order.
 
 Execution: ``workers = 1`` runs the chunks in this process; otherwise a ``dask.distributed.LocalCluster`` of
 single-threaded worker processes on 127.0.0.1, or the cluster at ``scheduler`` (``tcp://host:port``). In every
@@ -205,6 +205,8 @@ class SweepRun:
     where: str
     blas_threads: int
     chunks: int
+    pids: tuple[int, ...] = ()
+    """Processes that ran the chunks (the result's, not necessarily every worker's)."""
 
 
 def run_sweep(
@@ -257,8 +259,20 @@ def run_sweep(
     for k in results[0]:
         if k != "_meta":
             cols[k] = np.concatenate([r[k] for r in results])
+    # canonical order, whatever the chunking: scenario, controller (the sweep's orders), sample
+    sc_i = {sc.name: i for i, sc in enumerate(spec.scenarios)}
+    ct_i = {c: i for i, c in enumerate(spec.controllers)}
+    order = np.lexsort(
+        (
+            cols["sample"],
+            np.array([ct_i[c] for c in cols["controller"]]),
+            np.array([sc_i[c] for c in cols["scenario"]]),
+        )
+    )
+    cols = {k: v[order] for k, v in cols.items()}
     blas = max(int(r["_meta"]["blas_threads"]) for r in results)
-    return SweepRun(cols, spec, time.perf_counter() - t0, total, n_workers, where, blas, len(chunks))
+    pids = tuple(sorted({int(r["_meta"]["pid"]) for r in results}))
+    return SweepRun(cols, spec, time.perf_counter() - t0, total, n_workers, where, blas, len(chunks), pids)
 
 
 def _connect(scheduler: str) -> Any:
@@ -267,7 +281,7 @@ def _connect(scheduler: str) -> Any:
     if not scheduler.startswith(("tcp://", "tls://", "inproc://", "ws://", "wss://")):
         raise ConfigError(f"--scheduler {scheduler!r}: expected an address like tcp://host:8786")
     try:
-        return Client(scheduler, timeout="5s", set_as_default=False)
+        return Client(scheduler, timeout="3s", set_as_default=False)
     except (OSError, TimeoutError, ValueError) as exc:
         msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise ConfigError(f"--scheduler {scheduler}: cannot connect to a Dask scheduler ({msg[:160]})") from None
@@ -294,7 +308,7 @@ def _run_dask(
             threads_per_worker=1,
             processes=True,
             host="127.0.0.1",
-            dashboard_address=None,
+            dashboard_address="127.0.0.1:0",
             silence_logs=logging.ERROR,
         )
         client = Client(cluster, set_as_default=False)
@@ -309,18 +323,19 @@ def _run_dask(
         ]
         steps = {f.key: spec.steps(b - a) for f, (a, b) in zip(futs, chunks, strict=True)}
         done = 0
-        for n_done, fut in enumerate(as_completed(futs), start=1):
-            if fut.status == "error":
-                exc = fut.exception()
-                if isinstance(exc, CwstabError):
-                    raise exc
-                raise ConfigError(f"sweep: a chunk failed on the cluster ({type(exc).__name__}: {exc})")
-            done += steps[fut.key]
-            if progress:
-                progress(done, total)
-            if on_chunk:
-                on_chunk(n_done, client)
-        results = client.gather(futs)
+        with client.as_current():
+            for n_done, fut in enumerate(as_completed(futs, raise_errors=False), start=1):
+                if fut.status == "error":
+                    exc = fut.exception()
+                    if isinstance(exc, CwstabError):
+                        raise exc
+                    raise ConfigError(f"sweep: a chunk failed on the cluster ({type(exc).__name__}: {exc})")
+                done += steps[fut.key]
+                if progress:
+                    progress(done, total)
+                if on_chunk:
+                    on_chunk(n_done, client)
+            results = client.gather(futs)
     finally:
         client.close()
         if cluster is not None:

@@ -1,0 +1,267 @@
+"""cwstab sweep: ensembles, turbulence, outputs, reruns through cwstab compare, bad input."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import socket
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from cli_helpers import run_cli
+
+from cwstab.artifacts.sweep import read_sweep, write_sweep_outputs
+from cwstab.config import Settings
+from cwstab.controllers.factory import build_controllers
+from cwstab.errors import ConfigError, ModelError
+from cwstab.model import RollModel
+from cwstab.simulate.batch import PlantBatch, run_batch
+from cwstab.simulate.closed_loop import simulate
+from cwstab.simulate.plant import ImuNoise, SimplePlant
+from cwstab.simulate.scenarios import scenario_from_mapping
+from cwstab.simulate.turbulence import (
+    BatchTurbulence,
+    discretise,
+    dryden_state_space,
+    gust_realisations,
+)
+from cwstab.sweep.ensemble import build_ensemble, covariance_from_doc, parse_distribution
+from cwstab.sweep.run import run_sweep, wilson
+from cwstab.sweep.spec import build_spec, sweep, with_sweep
+
+NOMINAL = RollModel.nominal()
+SHORT = {
+    "step_short": {"kind": "weight_steps", "duration_s": 15.0, "times_s": [2.0], "weights_lb": [30.0]},
+    "turb_short": {"kind": "turbulence", "duration_s": 15.0, "mean_kmh": 10.0, "start_s": 2.0},
+}
+COV_DOC = {
+    "covariance": {
+        "names": ["J", "K", "B", "Td"],
+        "matrix": [
+            [300.0**2, 0.5 * 300 * 900, 0, 0],
+            [0.5 * 300 * 900, 900.0**2, 0, 0],
+            [0, 0, 200.0**2, 0],
+            [0, 0, 0, 0.03**2],
+        ],
+    }
+}
+
+
+def test_turbulence_has_the_dryden_variance_and_is_the_same_in_batch() -> None:
+    A, B, C = dryden_state_space(2.0, 60.0, 3.0)
+    _, _, Lp = discretise(A, B, 0.01)
+    assert C @ (Lp @ Lp.T) @ C == pytest.approx(4.0, rel=1e-9)  # σ² exactly, stationary from t = 0
+    sc = scenario_from_mapping("t", {"kind": "turbulence", "duration_s": 30.0, "mean_kmh": 8.0, "sigma_kmh": 3.0})
+    g = gust_realisations(sc.disturbance, list(range(400)), 300)  # type: ignore[arg-type]
+    assert np.std(g[0]) == pytest.approx(3.0 / 3.6, rel=0.12)  # x(0) from the stationary covariance
+    s = Settings()
+    t = np.linspace(0.0, 30.0, 301)
+    bt = BatchTurbulence(sc.disturbance, [5, 9], s, 30.0)  # type: ignore[arg-type]
+    single = sc.disturbance.with_seed(9).torque(t, s)  # type: ignore[union-attr]
+    assert np.array_equal(bt(t)[:, 1], single)
+    assert np.all(single[t < 10.0] == 0.0)
+
+
+def test_turbulence_batch_run_equals_the_single_run() -> None:
+    s = Settings()
+    sc = scenario_from_mapping("turb_short", SHORT["turb_short"])
+    plants = PlantBatch(np.array([6000.0, 7000.0]), np.full(2, 25489.0), np.full(2, 3000.0), np.array([1.0, 1.07]))
+    seeds, tseeds = np.array([3, 4]), [11, 12]
+    br = run_batch(
+        "mpc_unconstrained", NOMINAL, s, plants, sc, seeds, tau_w=BatchTurbulence(sc.disturbance, tseeds, s, 16.0)
+    )  # type: ignore[arg-type]
+    for i in range(2):
+        ctrl = build_controllers(NOMINAL, s, ["mpc_unconstrained"])["mpc_unconstrained"]
+        sc_i = dataclasses.replace(sc, disturbance=sc.disturbance.with_seed(tseeds[i]))  # type: ignore[union-attr]
+        res = simulate(
+            ctrl, SimplePlant(plants.model(i), 0.1, 800.0, ImuNoise(np.deg2rad(0.1), int(seeds[i]))), sc_i, s
+        )
+        assert np.max(np.abs(br.theta[:, i] - res.theta)) <= 1e-9 * np.max(np.abs(res.theta))
+
+
+def test_ensemble_from_the_covariance_and_the_stderr_fallback() -> None:
+    cov = covariance_from_doc(COV_DOC, "model.toml")
+    assert cov is not None
+    assert cov.origin == "covariance"
+    ens = build_ensemble(NOMINAL, with_sweep(Settings(), samples=4000, seed=7).sweep, cov)
+    X = np.column_stack([ens.J, ens.K, ens.B, ens.Td])
+    assert np.allclose(X.mean(axis=0), [NOMINAL.J, NOMINAL.K, NOMINAL.B, NOMINAL.Td], rtol=0.01)
+    emp = np.cov(X.T)
+    assert emp[0, 1] / math.sqrt(emp[0, 0] * emp[1, 1]) == pytest.approx(0.5, abs=0.05)
+    assert math.sqrt(emp[3, 3]) == pytest.approx(0.03, rel=0.05)
+    diag = covariance_from_doc({"stderr": {"J": 100.0, "K": 50.0}}, "m")
+    assert diag is not None
+    assert diag.origin == "stderr"
+    assert diag.names == ("J", "K")
+    ens2 = build_ensemble(NOMINAL, with_sweep(Settings(), samples=50).sweep, diag)
+    assert np.all(ens2.B == NOMINAL.B)
+    assert np.std(ens2.J) > 0
+    # a stated distribution replaces the source for that parameter
+    ens3 = build_ensemble(NOMINAL, with_sweep(Settings(), samples=200, Td="uniform(0.5, 0.6)").sweep, diag)
+    assert ens3.Td.min() >= 0.5
+    assert ens3.Td.max() <= 0.6
+    assert parse_distribution("x", "lognormal(3000, 0.1)").kind == "lognormal"
+    assert wilson(0, 100)[1] == pytest.approx(0.037, abs=1e-3)
+
+
+def test_rows_do_not_depend_on_chunking() -> None:
+    s = with_sweep(
+        Settings(scenarios=SHORT),
+        samples=6,
+        source="nominal",
+        J="normal(6374.5, 500)",
+        scenarios=("step_short",),
+        controllers=("pid", "mpc_unconstrained"),
+    )
+    spec = build_spec(NOMINAL, s)
+    a = run_sweep(spec, chunk_size=2, workers=1)
+    b = run_sweep(spec, chunk_size=6, workers=1)
+    assert np.array_equal(a.columns["peak_tip_m"], b.columns["peak_tip_m"])
+    assert np.array_equal(a.columns["settling_time_s"], b.columns["settling_time_s"])
+
+
+@pytest.fixture(scope="module")
+def small_sweep(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    d = tmp_path_factory.mktemp("sweep")
+    model = d / "model.toml"
+    model.write_text(
+        "[model]\nJ = 6374.5\nK = 25489.0\nB = 3000.0\nTd = 1.0\n"
+        '[covariance]\nnames = ["J", "B", "Td"]\n'
+        "matrix = [[90000.0, 0.0, 0.0], [0.0, 40000.0, 0.0], [0.0, 0.0, 0.0025]]\n",
+        encoding="utf-8",
+    )
+    s = with_sweep(
+        Settings(scenarios=SHORT),
+        samples=6,
+        chunk_size=3,
+        workers=1,
+        scenarios=("step_short", "turb_short"),
+        controllers=("pid", "mpc_constrained"),
+    )
+    result = sweep(NOMINAL, s, model)
+    write_sweep_outputs(result, d / "out")
+    return d / "out", model
+
+
+def test_outputs_are_a_complete_set(small_sweep: tuple[Path, Path]) -> None:
+    out, _ = small_sweep
+    data = read_sweep(out)
+    t = data.table
+    assert len(t) == 6 * 2 * 2
+    for col in (
+        "sample",
+        "scenario",
+        "controller",
+        "J",
+        "K",
+        "B",
+        "Td",
+        "noise_seed",
+        "turb_seed",
+        "settling_time_s",
+        "peak_tip_m",
+        "iae_m_s",
+        "rms_tip_m",
+        "max_torque_Nm",
+        "saturated_frac",
+        "qp_fallbacks",
+        "rejected_samples",
+        "sensor_failures",
+        "torque_rms_Nm",
+        "unstable",
+        "radius",
+        "rerun_toml",
+    ):
+        assert col in t.columns, col
+    assert t["J"].std() > 0
+    assert (t["K"] == 25489.0).all()
+    assert len(data.summary) == 4
+    assert data.meta["covariance_origin"] == "covariance"
+    md = (out / "sweep.md").read_text()
+    for f in ("cdf_settle_step_short.png", "settle_vs_params_turb_short.png", "worst_step_short.png"):
+        assert (out / f).stat().st_size > 1000
+        assert f in md
+    assert len(list((out / "worst").glob("*.toml"))) == 4
+    assert not list(out.glob(".cwstab-stage-*"))
+
+
+def test_a_row_reruns_with_cwstab_compare(
+    small_sweep: tuple[Path, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out, _model = small_sweep
+    t = read_sweep(out).table
+    row = t[(t.scenario == "turb_short") & (t.controller == "mpc_constrained")].iloc[4]
+    f = tmp_path / "rerun.toml"
+    f.write_text(row.rerun_toml, encoding="utf-8")
+    cmd = row.rerun_toml.splitlines()[0].lstrip("# ").split()
+    assert cmd[:2] == ["cwstab", "compare"]
+    assert "--plant-model" in cmd
+    argv = [a.replace("rerun.toml", str(f)) for a in cmd[1:]] + ["--out", str(tmp_path / "c")]
+    code, _, err = run_cli(argv, capsys)
+    assert code == 0, err
+    m = pd.read_csv(tmp_path / "c" / "metrics.csv").iloc[0]
+    for c in ("peak_tip_m", "iae_m_s", "rms_tip_m", "max_torque_Nm", "saturated_frac"):
+        assert float(m[c]) == pytest.approx(float(row[c]), rel=1e-5), c
+    assert (math.isinf(float(m.settling_time_s)) and math.isinf(row.settling_time_s)) or float(
+        m.settling_time_s
+    ) == pytest.approx(row.settling_time_s, rel=1e-5)
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@pytest.mark.parametrize(
+    ("extra", "config", "model", "expect"),
+    [
+        (["--samples", "-3"], "", None, "--samples"),
+        ([], '[sweep]\nJ = "weibull(1, 2)"\n', None, "sweep.J: unknown distribution 'weibull'"),
+        ([], '[sweep]\nK = "normal(1)"\n', None, "sweep.K: expected"),
+        (
+            [],
+            "",
+            (
+                '[model]\nJ = 6374.5\nK = 25489.0\nB = 3000.0\nTd = 1.0\n[covariance]\nnames = ["J", "K"]\n'
+                "matrix = [[1.0, 2.0], [2.0, 1.0]]\n"
+            ),
+            "positive semidefinite",
+        ),
+        ([], "", "[model]\nJ = 6374.5\nK = 25489.0\nB = 3000.0\nTd = 1.0\n", "sweep.source: 'covariance' needs"),
+        (["--scheduler", "tcp://127.0.0.1:PORT", "--source", "nominal"], "", None, "cannot connect"),
+        (["--scheduler", "localhost:1", "--source", "nominal"], "", None, "expected an address like tcp://"),
+    ],
+)
+def test_bad_input_is_one_line_and_writes_nothing(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], extra: list[str], config: str, model: str | None, expect: str
+) -> None:
+    argv = ["sweep", "--out", str(tmp_path / "out"), "--samples", "4"]
+    if config:
+        (tmp_path / "c.toml").write_text(config, encoding="utf-8")
+        argv += ["--config", str(tmp_path / "c.toml")]
+    if model:
+        (tmp_path / "m.toml").write_text(model, encoding="utf-8")
+        argv += ["--model", str(tmp_path / "m.toml")]
+    elif "--source" not in extra and not config.startswith("[sweep]\nJ"):
+        argv += ["--source", "nominal"]
+    argv += [a.replace("PORT", str(_free_port())) for a in extra]
+    t0 = time.monotonic()
+    code, _, err = run_cli(argv, capsys)
+    assert time.monotonic() - t0 < 15
+    assert code == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert lines[0].startswith("cwstab: error: ")
+    assert expect in lines[0], err
+    assert not (tmp_path / "out").exists()
+
+
+def test_library_errors_derive_from_cwstab_error() -> None:
+    with pytest.raises(ConfigError, match=r"sweep\.samples"):
+        with_sweep(Settings(), samples=0)
+    with pytest.raises(ModelError, match=r"positive semidefinite"):
+        covariance_from_doc({"covariance": {"names": ["J"], "matrix": [[-1.0]]}}, "m")
