@@ -84,4 +84,4 @@ $(METRICS_CSV): $(MODEL_TOML) $(CONFIG_ID_FILE) $(COMPARE_ID_FILE) $(PY_COMPARE)
 
 $(REPORT_MD) $(REPORT_PDF) &: $(MODEL_TOML) $(DESIGN_JSON) $(METRICS_CSV) $(CONFIG_ID_FILE) $(PY_REPORT) | $(STAMP)
 	$(CWSTAB) report --model $(MODEL_TOML) --design $(DESIGN_DIR) --compare $(COMPARE_DIR) \
-		--identify $(IDENT_DIR) $(CONFIG_ARG) --out $(OUT)
+		--identify $(IDENT_DIR) $(CONFIG_ARG) $(REPORT_SWEEP_ARG) --out $(OUT)

@@ -265,3 +265,14 @@ def test_library_errors_derive_from_cwstab_error() -> None:
         with_sweep(Settings(), samples=0)
     with pytest.raises(ModelError, match=r"positive semidefinite"):
         covariance_from_doc({"covariance": {"names": ["J"], "matrix": [[-1.0]]}}, "m")
+
+
+def test_report_robustness_section(small_sweep: tuple[Path, Path], tmp_path: Path) -> None:
+    from cwstab.report.robustness import robustness_section
+
+    out, _ = small_sweep
+    md = robustness_section(out, tmp_path)
+    assert md.startswith("## Robustness (Monte Carlo sweep)")
+    assert "`mpc_constrained`: unstable on" in md
+    assert (tmp_path / "figures" / "sweep_cdf_settle_step_short.png").is_file()
+    assert "figures/sweep_cdf_settle_turb_short.png" in md

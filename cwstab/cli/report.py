@@ -21,6 +21,9 @@ IdentifyOpt = Annotated[
     Path | None, typer.Option("--identify", help="Report directory of `cwstab identify --report` (its figures).")
 ]
 OutOpt = Annotated[Path, typer.Option("--out", help="Write report.md, report.pdf and figures/ here.")]
+SweepOpt = Annotated[
+    Path | None, typer.Option("--sweep", help="Output directory of `cwstab sweep`: adds a robustness section.")
+]
 
 
 def register(app: typer.Typer) -> None:
@@ -34,7 +37,8 @@ def register(app: typer.Typer) -> None:
         out: OutOpt,
         identify: IdentifyOpt = None,
         config: ConfigOpt = None,
+        sweep: SweepOpt = None,
     ) -> None:
         """Assemble the Markdown + PDF report (identification, design review, comparison, paper claims)."""
-        paths = report_step(model, design, compare, out, identify=identify, config=config)
+        paths = report_step(model, design, compare, out, identify=identify, config=config, sweep=sweep)
         typer.echo(f"wrote {paths[0]}, {paths[1]} and {len(paths) - 2} figures")

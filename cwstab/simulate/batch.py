@@ -240,6 +240,7 @@ class BatchSimplePlant:
         Meq = np.take_along_axis(M, np.broadcast_to(layout[:, None, :], (N, 2, S)), axis=2)
         Meq = np.where((split[:, None] & (g[None, :] == q[:, None]))[:, None, :], 0.0, Meq)
         self._Meq = Meq
+        self._q = np.where(split, q, 0)
         self._grid_mid = grid[:-1] + 0.5 * np.diff(grid)
         self._split = split
         self._Ma = np.where(split[:, None], M[rows, :, qc], 0.0)
@@ -282,7 +283,15 @@ class BatchSimplePlant:
                 w = np.broadcast_to(np.asarray(tau_w(tk + m), dtype=float), (n, N))
                 W0 += w * Meq[:, 0, j]
                 W1 += w * Meq[:, 1, j]
-        if np.any(self._split):  # the split pieces (zero weights on the rows without a split)
+        if np.any(self._split) and getattr(tau_w, "constant_on_pieces", False) and not getattr(tau_w, "per_row", False):
+            # τw is constant over every grid piece (steps on the piece grid): the split pieces see the grid
+            # piece's value, exactly, so their weights fold into that column
+            Mf = np.zeros_like(Meq)
+            rows = np.flatnonzero(self._split)
+            Mf[rows, :, self._q[rows]] = self._Ma[rows] + self._Mb[rows]
+            W0 += w_eq @ Mf[:, 0, :].T
+            W1 += w_eq @ Mf[:, 1, :].T
+        elif np.any(self._split):  # the split pieces (zero weights on the rows without a split)
             for mid, Mx in ((self._mid_a, self._Ma), (self._mid_b, self._Mb)):
                 w = np.asarray(tau_w(np.asarray(tk[:, None] + mid[None, :], dtype=float)), dtype=float)
                 W0 += w * Mx[:, 0]
@@ -375,8 +384,9 @@ class BatchGate:
         """The commands that may leave the controllers (N·m): finite, ramped in a failure, within ±τmax."""
         p = self.params
         last = self._last_tau
-        tau = np.where(np.isfinite(tau), tau, last)
-        if np.any(self.failed):
+        if not np.isfinite(tau).all():
+            tau = np.where(np.isfinite(tau), tau, last)
+        if self.failed.any():
             ramp = np.where(last > 0.0, np.maximum(last - p.ramp_step, 0.0), np.minimum(last + p.ramp_step, 0.0))
             tau = np.where(self.failed, ramp, tau)
         tau = np.minimum(np.maximum(tau, -p.tau_max), p.tau_max)
@@ -411,6 +421,7 @@ class BatchPID:
         self._d = np.zeros((3, n))  # derivative history, oldest first (unfilled slots 0)
         self._count = np.zeros(n, dtype=np.int64)
         self._co = np.zeros(n)
+        self._steady = False
         self.gate.reset()
         self.qp_fallbacks = np.zeros(n, dtype=np.int64)
         self.qp_solves = 0
@@ -432,9 +443,24 @@ class BatchPID:
 
     def step(self, y: FloatArray) -> FloatArray:
         """Measured θ (rad, (N,)) → torque commands (N·m, (N,))."""
-        pred = np.where(self._started, self._theta_f, y)
-        acc = self.gate.accept(y, pred)
         s = self.settings
+        if self._steady:  # every row past its first three accepted readings: no first-sample branches
+            acc = self.gate.accept(y, self._theta_f)
+            if acc.all():
+                tf_new = self._theta_f + self._alpha * (y - self._theta_f)
+                e = -tf_new
+                integ = np.minimum(np.maximum(self._integral + self.Ts * e, -self._i_max), self._i_max)
+                de = (e - self._e_prev) / self.Ts
+                d = self._d
+                d[0], d[1], d[2] = d[1], d[2], de
+                d_avg = (((0.0 + d[0]) + d[1]) + d[2]) / 3
+                co = s.Kp * e + s.Ki * integ + s.Kd * d_avg
+                self._theta_f, self._integral, self._e_prev = tf_new, integ, e
+                out = self.gate.guard(co)
+                self._co = out
+                return out
+        else:
+            acc = self.gate.accept(y, np.where(self._started, self._theta_f, y))
         tf_new = np.where(self._started, self._theta_f + self._alpha * (y - self._theta_f), y)
         e = -tf_new
         integ = np.minimum(np.maximum(self._integral + self.Ts * e, -self._i_max), self._i_max)
@@ -455,6 +481,7 @@ class BatchPID:
         self._has_prev |= acc
         self._d = np.where(acc[None, :], np.stack([n0, n1, n2]), self._d)
         self._count = np.where(acc, cnt, c)
+        self._steady = bool(np.all(self._count >= 3) and self._has_prev.all() and self._started.all())
         out = self.gate.guard(np.where(acc, co, self._co))
         self._co = np.where(acc, out, self._co)
         return out
@@ -558,11 +585,12 @@ class BatchMPC:
         tau = self.gate.guard(u - self._tf)
         buf, kd, A, B0, B1, L = self._buf, self._kd, self._Aa, self._B0, self._B1, self._L
         t0 = tau if kd == 0 else buf[kd - 1]
-        innov = np.where(acc, y - xh[0], 0.0)
+        all_acc = bool(acc.all())
+        innov = y - xh[0] if all_acc else np.where(acc, y - xh[0], 0.0)
         xn = []
         for i in range(3):
             v = A[i, 0] * xh[0] + A[i, 1] * xh[1] + A[i, 2] * xh[2] + B0[i] * t0
-            v = np.where(acc, v + L[i] * innov, v)
+            v = v + L[i] * innov if all_acc else np.where(acc, v + L[i] * innov, v)
             if self._nb > kd:
                 v = v + B1[i] * buf[kd]
             xn.append(v)
@@ -778,9 +806,7 @@ def run_batch(
     ctrl = make_batch_controller(name, model, settings, plants.n, design)
     plant = BatchSimplePlant(plants, ctrl.Ts, settings.wing.tau_max_Nm, settings.sim.substeps)
 
-    def shared(t: FloatArray) -> FloatArray:
-        return scenario.tau_w(t, settings)
-
+    shared = SharedTorque(scenario, settings, ctrl.Ts / settings.sim.substeps)
     return simulate_batch(
         ctrl,
         plant,
@@ -793,6 +819,33 @@ def run_batch(
         scenario=scenario.name,
         full=full,
     )
+
+
+class SharedTorque:
+    """A scenario's τw(t) for every row (a :data:`BatchTorqueFn`).
+
+    ``constant_on_pieces`` is True when τw is piecewise constant with every change on the plant's piece grid
+    (weight or torque steps, held wind speeds at multiples of Ts/substeps: all built-in steps), which lets the
+    plant skip the per-row evaluation of its split pieces (their value is the grid piece's, exactly).
+    """
+
+    per_row = False
+
+    def __init__(self, scenario: Scenario, settings: Settings, piece_s: float) -> None:
+        from cwstab.simulate.scenarios import TorqueSteps, WeightSteps, WindSpeed
+
+        self.scenario = scenario
+        self.settings = settings
+        d = scenario.disturbance
+        held = False
+        if isinstance(d, WeightSteps | TorqueSteps) or (isinstance(d, WindSpeed) and d.interpolation == "step"):
+            x = np.asarray(d.times_s, dtype=float) / piece_s
+            held = bool(np.all(np.abs(x - np.round(x)) <= 1e-9 * np.maximum(1.0, np.abs(x))))
+        self.constant_on_pieces = held
+
+    def __call__(self, t: FloatArray) -> FloatArray:
+        """τw (N·m) at times t (s), any shape."""
+        return self.scenario.tau_w(t, self.settings)
 
 
 def batch_settling(

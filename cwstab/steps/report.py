@@ -14,7 +14,13 @@ from cwstab.report.pdf import render_pdf
 
 
 def report_step(
-    model: Path, design: Path, compare: Path, out: Path, identify: Path | None = None, config: Path | None = None
+    model: Path,
+    design: Path,
+    compare: Path,
+    out: Path,
+    identify: Path | None = None,
+    config: Path | None = None,
+    sweep: Path | None = None,
 ) -> list[Path]:
     """Assemble the report and write it into ``out`` (staged: nothing half-written). Returns the paths.
 
@@ -36,6 +42,11 @@ def report_step(
         )
     with staged_dir(out) as stage:
         figs = render_figures(report, stage)
-        (stage / "report.md").write_text(render_markdown(report, figs), encoding="utf-8")
+        md = render_markdown(report, figs)
+        if sweep is not None:  # report.md only (the PDF does not carry the sweep yet)
+            from cwstab.report.robustness import robustness_section
+
+            md += "\n\n" + robustness_section(sweep, stage)
+        (stage / "report.md").write_text(md, encoding="utf-8")
         (stage / "report.pdf").write_bytes(render_pdf(report, figs, stage))
     return [out / "report.md", out / "report.pdf", *(out / f.file for f in figs)]
