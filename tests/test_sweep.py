@@ -276,3 +276,39 @@ def test_report_robustness_section(small_sweep: tuple[Path, Path], tmp_path: Pat
     assert "`mpc_constrained`: unstable on" in md
     assert (tmp_path / "figures" / "sweep_cdf_settle_step_short.png").is_file()
     assert "figures/sweep_cdf_settle_turb_short.png" in md
+
+
+def test_motors_plant_with_its_spread_reruns_the_same() -> None:
+    """The motors plant: a per-sample loop on MotorPlant with the sample's [motors]; the rerun file carries them."""
+    import tomllib
+
+    from cwstab.config import settings_from_mapping
+    from cwstab.controllers.factory import build_controllers
+    from cwstab.metrics import compute_metrics
+    from cwstab.model import model_from_mapping
+    from cwstab.simulate.closed_loop import make_plant
+    from cwstab.simulate.scenarios import select_scenarios
+
+    base = dataclasses.replace(Settings(scenarios=SHORT), sim=dataclasses.replace(Settings().sim, plant="motors"))
+    s = with_sweep(
+        base,
+        samples=2,
+        workers=1,
+        motor_spread=0.05,
+        source="nominal",
+        scenarios=("step_short",),
+        controllers=("mpc_unconstrained",),
+    )
+    res = sweep(NOMINAL, s)
+    t = res.table
+    assert t["motors_thrust_coeff"].nunique() == 2
+    assert np.isnan(t["radius"]).all()
+    assert np.isnan(res.summary["unstable_frac"]).all()
+    doc = tomllib.loads(t.rerun_toml.iloc[1])
+    rs = settings_from_mapping(doc)
+    assert rs.sim.plant == "motors"
+    assert rs.motors.thrust_coeff == pytest.approx(float(t["motors_thrust_coeff"].iloc[1]))
+    ctrl = build_controllers(NOMINAL, rs, ["mpc_unconstrained"])["mpc_unconstrained"]
+    sc = select_scenarios(rs, ["step_short"])[0]
+    m = compute_metrics(simulate(ctrl, make_plant(model_from_mapping(doc["model"], "r"), rs, 0.1), sc, rs))
+    assert m.peak_tip_m == pytest.approx(float(t.peak_tip_m.iloc[1]), rel=1e-12)

@@ -198,8 +198,11 @@ def summary_frame(df: pd.DataFrame) -> pd.DataFrame:
         row["saturated_p95"] = _q(sat, 0.95)
         k_u = int(g["unstable"].sum())
         k_n = int(np.isinf(g["settling_time_s"].to_numpy(dtype=float)).sum())
-        row["unstable_frac"] = k_u / n
-        row["unstable_lo95"], row["unstable_hi95"] = wilson(k_u, n)
+        if np.isnan(g["radius"].to_numpy(dtype=float)).all():  # not evaluated (motors plant)
+            row["unstable_frac"] = row["unstable_lo95"] = row["unstable_hi95"] = math.nan
+        else:
+            row["unstable_frac"] = k_u / n
+            row["unstable_lo95"], row["unstable_hi95"] = wilson(k_u, n)
         row["not_settled_frac"] = k_n / n
         row["not_settled_lo95"], row["not_settled_hi95"] = wilson(k_n, n)
         rows.append(row)
