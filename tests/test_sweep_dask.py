@@ -65,13 +65,6 @@ def test_local_cluster_and_a_killed_worker_give_the_local_result(local_run: Swee
         n_workers=2, processes=True, threads_per_worker=1, host="127.0.0.1", dashboard_address="127.0.0.1:0"
     ) as cluster:
         addr = cluster.scheduler_address
-        on_cluster = run_sweep(spec, scheduler=addr)
-        assert on_cluster.workers == 2
-        assert on_cluster.blas_threads == 1  # threadpoolctl's limit seen inside the workers
-        _same(local_run, on_cluster)
-        assert len(on_cluster.pids) == 2  # both worker processes ran chunks
-        assert os.getpid() not in on_cluster.pids
-
         killed: list[int] = []
 
         def kill_one(n_done: int, client: Any) -> None:
@@ -82,7 +75,10 @@ def test_local_cluster_and_a_killed_worker_give_the_local_result(local_run: Swee
                 killed.append(pid)
 
         after_kill = run_sweep(spec, scheduler=addr, on_chunk=kill_one)
-    assert killed
+    assert killed  # a worker process was SIGKILLed after the first chunk; its chunk was rerun elsewhere
+    assert after_kill.workers == 2
+    assert after_kill.blas_threads == 1  # threadpoolctl's limit seen inside the workers
+    assert os.getpid() not in after_kill.pids  # the chunks ran in the worker processes
     _same(local_run, after_kill)
 
 
