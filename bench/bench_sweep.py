@@ -49,30 +49,31 @@ def _plants(n: int, seed: int = 1) -> PlantBatch:
     )
 
 
-def per_run_rate(name: str, runs: int) -> float:
-    """Closed-loop steps/s of today's loop: simulate() + compute_metrics-free, one run after another."""
+def per_run_rate(name: str, runs: int) -> tuple[float, float]:
+    """Closed-loop steps/s of today's loop (simulate + compute_metrics, one run after another): wall, CPU."""
     from cwstab.metrics import compute_metrics
 
     ctrl = build_controllers(NOMINAL, SETTINGS, [name])[name]
     plants = _plants(runs)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     steps = 0
     for i in range(runs):
         plant = SimplePlant(plants.model(i), 0.1, 800.0, ImuNoise(np.deg2rad(0.1), i), 20)
         res = simulate(ctrl, plant, SCENARIO, SETTINGS)
         compute_metrics(res)
         steps += res.t.size
-    return steps / (time.perf_counter() - t0)
+    return steps / (time.perf_counter() - t0), steps / (time.process_time() - c0)
 
 
-def batch_rate(name: str, n: int) -> tuple[float, int]:
-    """Closed-loop steps/s of the batched engine on ``n`` plants (and the QP solves it needed)."""
+def batch_rate(name: str, n: int) -> tuple[float, float, int]:
+    """Closed-loop steps/s of the batched engine on ``n`` plants (wall, CPU) and the QP solves it needed."""
     plants = _plants(n)
     design = design_estimation_mpc(NOMINAL, SETTINGS)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     res = run_batch(name, NOMINAL, SETTINGS, plants, SCENARIO, np.arange(n), design=design)
     batch_metrics(res)
-    return n * res.t.size / (time.perf_counter() - t0), res.qp_solves
+    steps = n * res.t.size
+    return steps / (time.perf_counter() - t0), steps / (time.process_time() - c0), res.qp_solves
 
 
 def big_spec() -> SweepSpec:
@@ -89,10 +90,12 @@ def big_sweeps() -> None:
     from distributed import LocalCluster
 
     spec = big_spec()
+    c0 = time.process_time()
     run = run_sweep(spec, workers=1)
+    cpu = time.process_time() - c0
     verdict = "OK" if run.seconds < 5 else "MISSED"
     print(
-        f"10 000 samples x 600 steps, unconstrained MPC, this process: {run.seconds:.2f} s "
+        f"10 000 samples x 600 steps, unconstrained MPC, this process: {run.seconds:.2f} s wall, {cpu:.2f} s CPU "
         f"({run.steps / run.seconds:,.0f} steps/s) [target < 5 s: {verdict}]"
     )
     t0 = time.perf_counter()
@@ -136,16 +139,17 @@ def main() -> None:
     load = os.getloadavg()
     print(f"machine: {len(os.sched_getaffinity(0))} CPUs, load average {load[0]:.1f} (other processes share them)")
     with threadpool_limits(limits=1):
-        print(f"{'controller':<18} {'per-run steps/s':>16} {'batched steps/s':>16} {'ratio':>7}  target")
+        print("closed-loop steps/s, wall (and per CPU second of this process, the rate a core of its own gives):")
+        print(f"{'controller':<18} {'per-run loop':>22} {'batched':>26} {'ratio':>6}  target")
         for name, n, target in (("pid", 2000, 2e6), ("mpc_unconstrained", 2000, 2e6), ("mpc_constrained", 500, 5e4)):
-            base = per_run_rate(name, 6 if name != "mpc_constrained" else 3)
-            rate, qp = batch_rate(name, n)
+            base, base_cpu = per_run_rate(name, 6 if name != "mpc_constrained" else 3)
+            rate, rate_cpu, qp = batch_rate(name, n)
             ok = rate >= target and (name == "mpc_constrained" or rate >= 30 * base)
             extra = f"  (DAQP solves on {100 * qp / (n * 600):.2f} % of the steps)" if name == "mpc_constrained" else ""
             tgt = f">= {target:.0e}" + (" and >= 30x" if name != "mpc_constrained" else "")
             print(
-                f"{name:<18} {base:>16,.0f} {rate:>16,.0f} {rate / base:>6.0f}x  {tgt}: "
-                f"{'OK' if ok else 'MISSED'}{extra}"
+                f"{name:<18} {base:>10,.0f} ({base_cpu:>9,.0f}) {rate:>12,.0f} ({rate_cpu:>11,.0f}) "
+                f"{rate / base:>5.0f}x  {tgt}: {'OK' if ok else 'MISSED'}{extra}"
             )
     big_sweeps()
     path = identified_model()
