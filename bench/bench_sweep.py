@@ -24,8 +24,9 @@ from threadpoolctl import threadpool_limits
 from cwstab.config import Settings
 from cwstab.controllers.factory import build_controllers
 from cwstab.design.bundle import design_estimation_mpc
+from cwstab.metrics_batch import batch_metrics
 from cwstab.model import RollModel, read_model_toml
-from cwstab.simulate.batch import PlantBatch, batch_metrics, run_batch
+from cwstab.simulate.batch import PlantBatch, run_batch
 from cwstab.simulate.closed_loop import simulate
 from cwstab.simulate.plant import ImuNoise, SimplePlant
 from cwstab.simulate.scenarios import select_scenarios

@@ -11,12 +11,12 @@ import pytest
 from cwstab.config import SafetySettings, Settings
 from cwstab.controllers.factory import build_controllers
 from cwstab.metrics import compute_metrics
+from cwstab.metrics_batch import batch_metrics
 from cwstab.model import RollModel
 from cwstab.simulate.batch import (
     BatchGate,
     BatchSimplePlant,
     PlantBatch,
-    batch_metrics,
     make_batch_controller,
     run_batch,
 )

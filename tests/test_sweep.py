@@ -13,7 +13,7 @@ import pandas as pd
 import pytest
 from cli_helpers import run_cli
 
-from cwstab.artifacts.sweep import read_sweep, write_sweep_outputs
+from cwstab.artifacts.sweep import read_sweep
 from cwstab.config import Settings
 from cwstab.controllers.factory import build_controllers
 from cwstab.errors import ConfigError, ModelError
@@ -29,6 +29,7 @@ from cwstab.simulate.turbulence import (
     gust_realisations,
 )
 from cwstab.sweep.ensemble import build_ensemble, covariance_from_doc, parse_distribution
+from cwstab.sweep.outputs import write_sweep_outputs
 from cwstab.sweep.run import run_sweep, wilson
 from cwstab.sweep.spec import build_spec, sweep, with_sweep
 

@@ -10,7 +10,8 @@ from __future__ import annotations
 import shutil
 from pathlib import Path
 
-from cwstab.artifacts.sweep import read_sweep, summary_markdown
+from cwstab.artifacts.sweep import read_sweep
+from cwstab.sweep.page import summary_markdown
 
 
 def robustness_section(sweep_dir: Path, stage: Path) -> str:

@@ -38,6 +38,16 @@ from cwstab.validate import FloatArray, check_int, check_scalar
 if TYPE_CHECKING:
     from cwstab.config import Settings
 
+DEFAULT_TURBULENCE: dict[str, Any] = {
+    "kind": "turbulence",
+    "duration_s": 60.0,
+    "mean_kmh": 8.0,
+    "start_s": 10.0,
+    "height_m": 10.0,
+    "description": "8 km/h crosswind from t = 10 s with Dryden turbulence (MIL-F-8785C low altitude, h = 10 m)",
+}
+"""The sweep's ``turbulence`` scenario unless the config defines ``[scenarios.turbulence]``."""
+
 FT_M = 0.3048
 """One foot, m."""
 KEYS = {"mean_kmh", "sigma_kmh", "length_m", "height_m", "airspeed_kmh", "start_s", "dt_s", "seed"}

@@ -9,13 +9,13 @@ import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 
-from cwstab.report.plots import STYLE, compare_figure, new_figure
+from cwstab.plotting import compare_figure, new_figure, style
 
 UNITS = {"J": "kg·m²", "K": "N·m/rad", "B": "N·m·s/rad", "Td": "s"}
 
 
 def _label(name: str) -> str:
-    return str(STYLE.get(name, {}).get("label", name))
+    return str(style(name).get("label", name))
 
 
 def cdf_figure(g: pd.DataFrame, scenario: str) -> Figure:
@@ -30,9 +30,9 @@ def cdf_figure(g: pd.DataFrame, scenario: str) -> Figure:
         if fin.size:
             finite_max = max(finite_max, float(fin.max()))
         y = np.arange(1, fin.size + 1) / max(n, 1)
-        st = {k: v for k, v in STYLE.get(str(name), {}).items() if k in ("color", "linestyle")}
+        st = {k: v for k, v in style(str(name)).items() if k in ("color", "linestyle")}
         ns = 100.0 * (n - fin.size) / max(n, 1)
-        ax.step(fin, y, where="post", label=f"{_label(str(name))} (not settled {ns:.1f} %)", **st)  # type: ignore[arg-type]
+        ax.step(fin, y, where="post", label=f"{_label(str(name))} (not settled {ns:.1f} %)", **st)
     ax.set_xlim(0.0, finite_max * 1.05)
     ax.set_ylim(0.0, 1.02)
     ax.set_xlabel("settling time (s)")
@@ -56,7 +56,7 @@ def params_figure(g: pd.DataFrame, scenario: str, spread: list[str]) -> Figure |
         for name, gc in g.groupby("controller", sort=False):
             s = gc["settling_time_s"].to_numpy(dtype=float)
             s = np.where(np.isinf(s), top, s)
-            color = STYLE.get(str(name), {}).get("color")
+            color = style(str(name)).get("color")
             ax.scatter(gc[p], s, s=4, alpha=0.5, color=color, label=_label(str(name)))
         ax.set_xlabel(f"{p} ({UNITS[p]})")
         ax.set_ylabel("settling (s)")

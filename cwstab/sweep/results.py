@@ -22,41 +22,12 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from cwstab.artifacts.sweep import SUMMARY_COLUMNS
 from cwstab.config import Settings
 from cwstab.simulate.scenarios import BUILTIN_TABLES
+from cwstab.simulate.turbulence import DEFAULT_TURBULENCE
 from cwstab.sweep.ensemble import MOTOR_PARAMS
 from cwstab.sweep.run import OUT_METRICS, SweepRun, wilson
-
-SUMMARY_COLUMNS = (
-    "scenario",
-    "controller",
-    "runs",
-    "settle_p50_s",
-    "settle_p95_s",
-    "settle_p99_s",
-    "settle_max_s",
-    "peak_p50_m",
-    "peak_p95_m",
-    "peak_p99_m",
-    "peak_max_m",
-    "iae_p50_m_s",
-    "iae_p95_m_s",
-    "iae_p99_m_s",
-    "iae_max_m_s",
-    "torque_rms_p50_Nm",
-    "torque_rms_p95_Nm",
-    "torque_rms_p99_Nm",
-    "torque_rms_max_Nm",
-    "saturated_mean",
-    "saturated_p95",
-    "unstable_frac",
-    "unstable_lo95",
-    "unstable_hi95",
-    "not_settled_frac",
-    "not_settled_lo95",
-    "not_settled_hi95",
-)
-"""Columns of ``summary.csv``, exactly."""
 
 
 def toml_value(v: Any) -> str:
@@ -97,8 +68,6 @@ def base_tables(settings: Settings) -> dict[str, dict[str, Any]]:
 
 def scenario_table(settings: Settings, name: str) -> dict[str, Any]:
     """The description table of scenario ``name`` (config, the sweep's turbulence default, or built-in)."""
-    from cwstab.sweep.spec import DEFAULT_TURBULENCE
-
     if name in settings.scenarios:
         return dict(settings.scenarios[name])
     if name == "turbulence":

@@ -31,8 +31,9 @@ from cwstab.config import Settings
 from cwstab.design.bundle import EstimationMPCDesign, design_estimation_mpc
 from cwstab.errors import ConfigError, CwstabError
 from cwstab.metrics import METRIC_COLUMNS, compute_metrics
+from cwstab.metrics_batch import EXTRA_COLUMNS, batch_metrics
 from cwstab.model import RollModel
-from cwstab.simulate.batch import EXTRA_COLUMNS, BatchTorqueFn, batch_metrics, run_batch
+from cwstab.simulate.batch import BatchTorqueFn, run_batch
 from cwstab.simulate.scenarios import Scenario
 from cwstab.simulate.turbulence import BatchTurbulence, Turbulence
 from cwstab.sweep.ensemble import Ensemble

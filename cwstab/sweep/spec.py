@@ -20,18 +20,9 @@ from cwstab.errors import ConfigError
 from cwstab.model import RollModel
 from cwstab.simulate.batch import BATCH_CONTROLLERS
 from cwstab.simulate.scenarios import Scenario, all_scenarios, scenario_from_mapping
+from cwstab.simulate.turbulence import DEFAULT_TURBULENCE
 from cwstab.sweep.ensemble import Covariance, build_ensemble, read_covariance
 from cwstab.sweep.run import ProgressFn, SweepRun, SweepSpec, run_sweep
-
-DEFAULT_TURBULENCE: dict[str, Any] = {
-    "kind": "turbulence",
-    "duration_s": 60.0,
-    "mean_kmh": 8.0,
-    "start_s": 10.0,
-    "height_m": 10.0,
-    "description": "8 km/h crosswind from t = 10 s with Dryden turbulence (MIL-F-8785C low altitude, h = 10 m)",
-}
-"""The sweep's ``turbulence`` scenario unless the config defines ``[scenarios.turbulence]``."""
 
 
 def sweep_scenarios(settings: Settings, names: tuple[str, ...] | list[str]) -> tuple[Scenario, ...]:
