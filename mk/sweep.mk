@@ -3,8 +3,9 @@
 #
 #   make sweep [SWEEP_SAMPLES=200] [SWEEP_ARGS=...]      → $(OUT)/sweep (sweep.parquet, summary.csv, sweep.md)
 #
-# Cost with the defaults (200 samples × step_15lb, step_30lb, turbulence × 3 controllers ≈ 1.1 M closed-loop
-# steps): see docs/sweep.md (measured there). `make report SWEEP_SAMPLES=0` leaves the sweep out.
+# Cost with the defaults (200 samples × step_15lb, step_30lb, turbulence × 3 controllers = 1.08 M closed-loop
+# steps): 10 s of CPU, figures and worst-case reruns included (46 s wall on the shared 2-CPU machine;
+# docs/sweep.md). `make report SWEEP_SAMPLES=0` leaves the sweep out.
 SWEEP_SAMPLES ?= 200
 SWEEP_ARGS ?=
 SWEEP_DIR := $(OUT)/sweep
