@@ -134,10 +134,10 @@ def _expm_batch(M: FloatArray) -> FloatArray:
     E = np.broadcast_to(np.eye(n), M.shape).copy()
     term = E.copy()
     for i in range(1, 19):
-        term = np.einsum("nij,njk->nik", term, A) / i
+        term = (term @ A) / i
         E += term
     for _ in range(s):
-        E = np.einsum("nij,njk->nik", E, E)
+        E = E @ E
     return E
 
 
@@ -245,6 +245,9 @@ class BatchSimplePlant:
         self._mid_b = np.where(split, frac + 0.5 * lb, 0.0)
         self._frac_pos = frac > 0.0
         self._rows = np.arange(N)
+        self._same_kd = bool(np.all(kd == kd[0])) if N else True
+        self._kd_max = int(kd.max()) if N else 0
+        self._flat_off = self._rows - kd * N
         self._W0 = np.zeros((0, N))
         self._W1 = np.zeros((0, N))
         self._noise = np.zeros((1, N))
@@ -302,10 +305,14 @@ class BatchSimplePlant:
         self._applied = np.zeros(N)
         return np.asarray(self._noise[0].copy(), dtype=float)
 
-    def _delayed(self, idx: IntArray) -> FloatArray:
-        if np.all(idx == idx[0]):
-            j = int(idx[0])
+    def _delayed(self, k: int, lag: int) -> FloatArray:
+        """Commands sent ``kd + lag`` samples before sample k, per row (0 before the first)."""
+        if self._same_kd:
+            j = k - int(self.kd[0]) - lag
             return self._hist[j].copy() if j >= 0 else np.zeros(self.n)
+        if k - self._kd_max - lag >= 0:  # every row has a past command: one flat gather
+            return np.asarray(self._hist.ravel().take(k * self.n + self._flat_off - lag * self.n), dtype=float)
+        idx = k - self.kd - lag
         vals = self._hist[np.maximum(idx, 0), self._rows]
         return np.asarray(np.where(idx >= 0, vals, 0.0), dtype=float)
 
@@ -314,8 +321,8 @@ class BatchSimplePlant:
         k = self._k
         tm = self.tau_max
         self._hist[k] = np.minimum(np.maximum(tau_cmd, -tm), tm)
-        new = self._delayed(k - self.kd)
-        old = self._delayed(k - self.kd - 1)
+        new = self._delayed(k, 0)
+        old = self._delayed(k, 1)
         self._applied = np.where(self._frac_pos, old, new)
         P, bo, bn = self.Phi, self._b_old, self._b_new
         th, om = self._th, self._om
