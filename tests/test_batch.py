@@ -59,7 +59,7 @@ def _close(a: float, b: float, rel: float = 1e-9) -> bool:
     return abs(a - b) <= rel * max(abs(a), abs(b), 1e-12)
 
 
-@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize("name", [*NAMES, "pid_ff"])
 @pytest.mark.parametrize("scenario", ["step_30lb", "wind_profile"])
 def test_batch_equals_single_run(name: str, scenario: str) -> None:
     plants = _plants(5)
@@ -110,7 +110,7 @@ def _faulty_readings(n_rows: int, n: int, seed: int) -> np.ndarray:
     return y
 
 
-@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize("name", [*NAMES, "pid_ff"])
 def test_batch_controllers_follow_the_sensor_gate(name: str) -> None:
     """Fed the same faulty readings, batched and scalar controllers return the same commands."""
     safety = SafetySettings(stale_samples=4)

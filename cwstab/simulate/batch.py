@@ -444,11 +444,14 @@ class BatchPID:
         """No wind estimate: NaN."""
         return np.full(self.n, math.nan)
 
-    def step(self, y: FloatArray) -> FloatArray:
-        """Measured θ (rad, (N,)) → torque commands (N·m, (N,))."""
+    def step(self, y: FloatArray, accept: BoolArray | None = None) -> FloatArray:
+        """Measured θ (rad, (N,)) → torque commands (N·m, (N,)).
+
+        ``accept`` replaces this PID's own gate decision (``pid_ff``: the estimator's gate decides).
+        """
         s = self.settings
         if self._steady:  # every row past its first three accepted readings: no first-sample branches
-            acc = self.gate.accept(y, self._theta_f)
+            acc = self.gate.accept(y, self._theta_f) if accept is None else accept
             if acc.all():
                 tf_new = self._theta_f + self._alpha * (y - self._theta_f)
                 e = -tf_new
@@ -463,7 +466,7 @@ class BatchPID:
                 self._co = out
                 return out
         else:
-            acc = self.gate.accept(y, np.where(self._started, self._theta_f, y))
+            acc = self.gate.accept(y, np.where(self._started, self._theta_f, y)) if accept is None else accept
         tf_new = np.where(self._started, self._theta_f + self._alpha * (y - self._theta_f), y)
         e = -tf_new
         integ = np.minimum(np.maximum(self._integral + self.Ts * e, -self._i_max), self._i_max)
@@ -576,16 +579,7 @@ class BatchMPC:
         xh = self._xh
         acc = self.gate.accept(y, xh[0])
         self._tf = self._tf + self._alpha * (xh[2] - self._tf)
-        if self.constrained:
-            F = self._free_response()
-            u = self._constrained(F, self._explicit(F))
-        else:  # u = k·(Φ z + γ τf) in its state-feedback form (the same law, summed in another order)
-            gz = self._gain_z
-            u = gz[0] * xh[0] + gz[1] * xh[1]
-            for j in range(self._nb):
-                u = u + gz[2 + j] * self._buf[j]
-            u = u + self._gain_w * self._tf
-        tau = self.gate.guard(u - self._tf)
+        tau = self.gate.guard(self._law(y, acc) - self._tf)
         buf, kd, A, B0, B1, L = self._buf, self._kd, self._Aa, self._B0, self._B1, self._L
         t0 = tau if kd == 0 else buf[kd - 1]
         all_acc = bool(acc.all())
@@ -607,6 +601,18 @@ class BatchMPC:
             buf[1:] = buf[:-1].copy()
             buf[0] = tau
         return tau
+
+    def _law(self, y: FloatArray, acc: BoolArray) -> FloatArray:
+        """The command before feed-forward and guard, N·m (the MPC plan's first move)."""
+        if self.constrained:
+            F = self._free_response()
+            return self._constrained(F, self._explicit(F))
+        # u = k·(Φ z + γ τf) in its state-feedback form (the same law, summed in another order)
+        xh, gz = self._xh, self._gain_z
+        u = gz[0] * xh[0] + gz[1] * xh[1]
+        for j in range(self._nb):
+            u = u + gz[2 + j] * self._buf[j]
+        return np.asarray(u + self._gain_w * self._tf, dtype=float)
 
     def _constrained(self, F: FloatArray, u: FloatArray) -> FloatArray:
         """Explicit law where no bound is active, DAQP elsewhere; fallbacks counted per row."""
@@ -649,8 +655,30 @@ class BatchMPC:
         return u
 
 
+class BatchPIDFF(BatchMPC):
+    """:class:`cwstab.controllers.pid_ff.PIDFeedForward` for N rows: the PID law, the MPC design's observer.
+
+    The observer's gate decides; a rejected reading holds the PID's output and state; the command is
+    ``guard(CO − τf)``. Needs ``pid.Ts == mpc.Ts`` (the observer is the MPC design's).
+    """
+
+    def __init__(self, design: EstimationMPCDesign, pid: PIDSettings, n: int) -> None:
+        tau_max = design.tau_max
+        self.pid = BatchPID(pid, tau_max, GateParams(math.inf, 0.0, 0, 0, 2**62, 0.0, tau_max), n)
+        super().__init__(design, n, constrained=False)
+        self.name = "pid_ff"
+
+    def reset(self) -> None:
+        """Observer and PID state zeroed, gate cleared."""
+        super().reset()
+        self.pid.reset()
+
+    def _law(self, y: FloatArray, acc: BoolArray) -> FloatArray:
+        return self.pid.step(y, accept=acc)
+
+
 BatchController = BatchPID | BatchMPC
-BATCH_CONTROLLERS = ("pid", "mpc_unconstrained", "mpc_constrained")
+BATCH_CONTROLLERS = ("pid", "mpc_unconstrained", "mpc_constrained", "pid_ff")
 """The controllers the batched engine runs."""
 
 
@@ -667,6 +695,10 @@ def make_batch_controller(
     if name not in BATCH_CONTROLLERS:
         raise ConfigError(f"controller {name!r}: unknown (expected one of {', '.join(BATCH_CONTROLLERS)})")
     design = design or design_estimation_mpc(model, settings)
+    if name == "pid_ff":
+        if not math.isclose(settings.pid.Ts, settings.mpc.Ts, rel_tol=0.0, abs_tol=1e-12):
+            raise ConfigError("pid_ff: the batched engine needs pid.Ts = mpc.Ts (it runs the MPC design's observer)")
+        return BatchPIDFF(design, settings.pid, n)
     return BatchMPC(design, n, constrained=name == "mpc_constrained")
 
 

@@ -56,6 +56,8 @@ def linear_radius(name: str, design: EstimationMPCDesign, settings: Settings, pl
     """Spectral radius of controller ``name``'s linear loop on each plant, (N,)."""
     if name == "pid":
         return spectral_radii(pid_loop_matrices(settings.pid, plants))
+    if name == "pid_ff":  # no linear loop model of the PID + observer feed-forward yet: not evaluated
+        return np.full(plants.n, np.nan)
     dp = discretize_batch(plants.J, plants.K, plants.B, plants.Td, design.Ts)
     ls = loop_structure(design, max(dp.n, design.dm.n_buffer))
     return spectral_radii(loop_matrices(ls, dp))
