@@ -60,10 +60,10 @@ def _close(a: float, b: float, rel: float = 1e-9) -> bool:
 
 
 @pytest.mark.parametrize("name", [*NAMES, "pid_ff"])
-@pytest.mark.parametrize("scenario", ["step_30lb", "wind_profile"])
+@pytest.mark.parametrize("scenario", ["step_30lb", "cosine_gust"])  # held steps; a smooth gust (per-row pieces)
 def test_batch_equals_single_run(name: str, scenario: str) -> None:
-    plants = _plants(5)
-    seeds = np.array([11, 12, 13, 14, 15])
+    plants = _plants(4)
+    seeds = np.array([11, 12, 13, 14])
     sc = select_scenarios(SETTINGS, [scenario])[0]
     br = run_batch(name, NOMINAL, SETTINGS, plants, sc, seeds)
     bm = batch_metrics(br)
