@@ -315,8 +315,12 @@ class Settings:
         return out
 
     def digest(self) -> str:
-        """Short SHA-256 of the settings' canonical JSON (identifies a design's settings)."""
-        blob = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
+        """Short SHA-256 of the settings' canonical JSON (identifies a design's settings).
+
+        ``[sweep]`` is left out: it says how to sample plants, not what is designed or simulated.
+        """
+        body = {k: v for k, v in self.to_dict().items() if k != "sweep"}
+        blob = json.dumps(body, sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
