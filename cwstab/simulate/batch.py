@@ -13,12 +13,14 @@ Public API
 ``BatchSimplePlant(plants, Ts, tau_max, substeps=20)``
     Exact ZOH per plant, fractional delay per plant (the same piece split as ``SimplePlant``),
     ``reset(tau_w, n_samples, sigma_rad, seeds) -> y0``, ``advance(tau) -> y``, ``.theta``, ``.applied``.
+(The controllers below live in :mod:`cwstab.simulate.batch_controllers` and are re-exported here.)
+
 ``BatchGate(params, n)``
     :class:`cwstab.safety.SensorGate`, vectorised, same rules in the same order.
-``BatchPID(settings, tau_max, gate, n)``, ``BatchMPC(design, n, constrained=False)``
+``BatchPID(settings, tau_max, gate, n)``, ``BatchMPC(design, n, constrained=False)``, ``BatchPIDFF(design, pid, n)``
     ``reset()``, ``step(y) -> tau`` on (N,) arrays; counters ``rejected``, ``failures``, ``qp_fallbacks`` (N,).
 ``make_batch_controller(name, design_model, settings, n)``
-    ``"pid"``, ``"mpc_unconstrained"`` or ``"mpc_constrained"`` (DAQP).
+    ``"pid"``, ``"mpc_unconstrained"``, ``"mpc_constrained"`` (DAQP) or ``"pid_ff"``.
 ``simulate_batch(controller, plant, tau_w, duration_s, sigma_rad, seeds, *, edges=(), scenario="")``
     → :class:`BatchResult` (arrays (N, n) at the controller rate).
 ``run_batch(name, design_model, settings, plants, scenario, seeds, tau_w=None)``
@@ -50,18 +52,45 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
 
-from cwstab.config import PIDSettings, Settings
-from cwstab.design.bundle import EstimationMPCDesign, design_estimation_mpc, gate_params
+from cwstab.config import Settings
+from cwstab.design.bundle import EstimationMPCDesign
 from cwstab.errors import ConfigError
 from cwstab.model import RollModel
-from cwstab.safety import GateParams
+from cwstab.simulate.batch_controllers import (
+    BATCH_CONTROLLERS,
+    BatchController,
+    BatchGate,
+    BatchMPC,
+    BatchPID,
+    BatchPIDFF,
+    BoolArray,
+    IntArray,
+    make_batch_controller,
+)
 from cwstab.simulate.scenarios import Scenario
 from cwstab.validate import FloatArray, check_int, check_scalar
 
-IntArray = NDArray[np.int64]
-BoolArray = NDArray[np.bool_]
+__all__ = [
+    "BATCH_CONTROLLERS",
+    "BatchController",
+    "BatchGate",
+    "BatchMPC",
+    "BatchPID",
+    "BatchPIDFF",
+    "BatchResult",
+    "BatchSimplePlant",
+    "BatchTorqueFn",
+    "BoolArray",
+    "IntArray",
+    "PlantBatch",
+    "SharedTorque",
+    "make_batch_controller",
+    "noise_batch",
+    "run_batch",
+    "simulate_batch",
+]
+
 BatchTorqueFn = Callable[[FloatArray], FloatArray]
 """τw(t), N·m, element-wise on an array of times. A function with the attribute ``per_row = True`` is a
 per-row disturbance: times (n,) or (n, N) give (n, N), column i for row i."""
@@ -341,365 +370,6 @@ class BatchSimplePlant:
     def applied(self) -> FloatArray:
         """Torques applied at the start of the last interval, N·m."""
         return self._applied
-
-
-class BatchGate:
-    """:class:`cwstab.safety.SensorGate` for N rows: the same rules, in the same order (docs/safety.md)."""
-
-    def __init__(self, params: GateParams, n: int) -> None:
-        self.params = params
-        self.n = n
-        self.reset()
-
-    def reset(self) -> None:
-        """Clear the counters and the history."""
-        n = self.n
-        self.rejected = np.zeros(n, dtype=np.int64)
-        self.failures = np.zeros(n, dtype=np.int64)
-        self.failed = np.zeros(n, dtype=bool)
-        self.run = np.zeros(n, dtype=np.int64)
-        self._same = np.zeros(n, dtype=np.int64)
-        self._last_y = np.full(n, math.nan)
-        self._last_tau = np.zeros(n)
-
-    def accept(self, y: FloatArray, y_pred: FloatArray) -> BoolArray:
-        """Which readings may be used (rad; predicted readings rad); updates the counters."""
-        p = self.params
-        ok = np.isfinite(y) & (np.abs(y) <= p.theta_bound)
-        if p.stale > 0:
-            same = np.where(y == self._last_y, self._same + 1, 0)
-            self._same = np.where(ok, same, self._same)
-            self._last_y = np.where(ok, y, self._last_y)
-            ok &= self._same < p.stale
-        if p.gate > 0.0:
-            r = y - y_pred
-            ok &= ~((self.run < p.reacquire) & np.isfinite(r) & (np.abs(r) > p.gate))
-        rej = ~ok
-        self.run = np.where(ok, 0, self.run + 1)
-        self.rejected += rej
-        self.failed &= rej
-        newly = rej & ~self.failed & (self.run >= p.fail_samples)
-        self.failed |= newly
-        self.failures += newly
-        return ok
-
-    def guard(self, tau: FloatArray) -> FloatArray:
-        """The commands that may leave the controllers (N·m): finite, ramped in a failure, within ±τmax."""
-        p = self.params
-        last = self._last_tau
-        if not np.isfinite(tau).all():
-            tau = np.where(np.isfinite(tau), tau, last)
-        if self.failed.any():
-            ramp = np.where(last > 0.0, np.maximum(last - p.ramp_step, 0.0), np.minimum(last + p.ramp_step, 0.0))
-            tau = np.where(self.failed, ramp, tau)
-        tau = np.minimum(np.maximum(tau, -p.tau_max), p.tau_max)
-        self._last_tau = tau
-        return np.asarray(tau, dtype=float)
-
-
-class BatchPID:
-    """:class:`cwstab.controllers.pid.PID` for N rows (same gains, one state per row)."""
-
-    name = "pid"
-
-    def __init__(self, settings: PIDSettings, tau_max: float, gate: GateParams, n: int) -> None:
-        self.settings = settings
-        self.Ts = settings.Ts
-        self.tau_max = float(tau_max)
-        self.n = n
-        tf = settings.filter_tau_s
-        self._alpha = self.Ts / (tf + self.Ts) if tf > 0 else 1.0
-        self._i_max = self.tau_max / settings.Ki if settings.Ki > 0 else np.inf
-        self.gate = BatchGate(gate, n)
-        self.reset()
-
-    def reset(self) -> None:
-        """Zero filter, integral and derivative history."""
-        n = self.n
-        self._started = np.zeros(n, dtype=bool)
-        self._theta_f = np.zeros(n)
-        self._integral = np.zeros(n)
-        self._e_prev = np.zeros(n)
-        self._has_prev = np.zeros(n, dtype=bool)
-        self._d = np.zeros((3, n))  # derivative history, oldest first (unfilled slots 0)
-        self._count = np.zeros(n, dtype=np.int64)
-        self._co = np.zeros(n)
-        self._steady = False
-        self.gate.reset()
-        self.qp_fallbacks = np.zeros(n, dtype=np.int64)
-        self.qp_solves = 0
-
-    @property
-    def rejected(self) -> IntArray:
-        """Readings rejected per row since reset."""
-        return self.gate.rejected
-
-    @property
-    def failures(self) -> IntArray:
-        """Declared sensor failures per row since reset."""
-        return self.gate.failures
-
-    @property
-    def tau_w_hat(self) -> FloatArray:
-        """No wind estimate: NaN."""
-        return np.full(self.n, math.nan)
-
-    def step(self, y: FloatArray, accept: BoolArray | None = None) -> FloatArray:
-        """Measured θ (rad, (N,)) → torque commands (N·m, (N,)).
-
-        ``accept`` replaces this PID's own gate decision (``pid_ff``: the estimator's gate decides).
-        """
-        s = self.settings
-        if self._steady:  # every row past its first three accepted readings: no first-sample branches
-            acc = self.gate.accept(y, self._theta_f) if accept is None else accept
-            if acc.all():
-                tf_new = self._theta_f + self._alpha * (y - self._theta_f)
-                e = -tf_new
-                integ = np.minimum(np.maximum(self._integral + self.Ts * e, -self._i_max), self._i_max)
-                de = (e - self._e_prev) / self.Ts
-                d = self._d
-                d[0], d[1], d[2] = d[1], d[2], de
-                d_avg = (((0.0 + d[0]) + d[1]) + d[2]) / 3
-                co = s.Kp * e + s.Ki * integ + s.Kd * d_avg
-                self._theta_f, self._integral, self._e_prev = tf_new, integ, e
-                out = self.gate.guard(co)
-                self._co = out
-                return out
-        else:
-            acc = self.gate.accept(y, np.where(self._started, self._theta_f, y)) if accept is None else accept
-        tf_new = np.where(self._started, self._theta_f + self._alpha * (y - self._theta_f), y)
-        e = -tf_new
-        integ = np.minimum(np.maximum(self._integral + self.Ts * e, -self._i_max), self._i_max)
-        de = np.where(self._has_prev, (e - self._e_prev) / self.Ts, 0.0)
-        c = self._count
-        d0, d1, d2 = self._d
-        full = c >= 3
-        n0 = np.where(full, d1, np.where(c == 0, de, d0))
-        n1 = np.where(full, d2, np.where(c == 1, de, d1))
-        n2 = np.where(full, de, np.where(c == 2, de, d2))
-        cnt = np.minimum(c + 1, 3)
-        d_avg = (((0.0 + n0) + n1) + n2) / cnt
-        co = s.Kp * e + s.Ki * integ + s.Kd * d_avg
-        self._theta_f = np.where(acc, tf_new, self._theta_f)
-        self._started |= acc
-        self._integral = np.where(acc, integ, self._integral)
-        self._e_prev = np.where(acc, e, self._e_prev)
-        self._has_prev |= acc
-        self._d = np.where(acc[None, :], np.stack([n0, n1, n2]), self._d)
-        self._count = np.where(acc, cnt, c)
-        self._steady = bool(np.all(self._count >= 3) and self._has_prev.all() and self._started.all())
-        out = self.gate.guard(np.where(acc, co, self._co))
-        self._co = np.where(acc, out, self._co)
-        return out
-
-
-class BatchMPC:
-    """:class:`cwstab.controllers.mpc.EstimationMPC` for N rows (one design, one observer state per row).
-
-    Parameters
-    ----------
-    design : EstimationMPCDesign
-        The shared design.
-    n : int
-        Rows.
-    constrained : bool
-        Solve the QP (DAQP) where a bound is active; otherwise the explicit law.
-    """
-
-    def __init__(self, design: EstimationMPCDesign, n: int, constrained: bool = False) -> None:
-        self.design = design
-        self.n = n
-        self.name = "mpc_constrained" if constrained else "mpc_unconstrained"
-        self.Ts = design.Ts
-        dm = design.dm
-        self._nb = dm.n_buffer
-        self._kd = dm.kd
-        self._Aa = design.aug.A
-        self._B0 = design.aug.B0
-        self._B1 = design.aug.B1
-        self._L = design.observer.L
-        self._Phi = design.mpc.Phi
-        self._gamma = design.mpc.gamma
-        self._k = design.mpc.k_first
-        self._alpha = design.wind_alpha
-        self._gain_z = design.mpc.gain_z
-        self._gain_w = design.mpc.gain_w
-        self.constrained = constrained
-        self._qp = None
-        if constrained:
-            from cwstab.controllers.qp_daqp import DaqpQP
-
-            self._qp = DaqpQP(design.qp)
-        self.gate = BatchGate(design.gate, n)
-        self.reset()
-
-    def reset(self) -> None:
-        """Zero estimates, empty command buffers, zero counters."""
-        n = self.n
-        self._xh = np.zeros((3, n))
-        self._buf = np.zeros((max(self._nb, 1), n))
-        self._tf = np.zeros(n)
-        self.qp_fallbacks = np.zeros(n, dtype=np.int64)
-        self.qp_solves = 0
-        self.gate.reset()
-
-    @property
-    def rejected(self) -> IntArray:
-        """Readings rejected per row since reset."""
-        return self.gate.rejected
-
-    @property
-    def failures(self) -> IntArray:
-        """Declared sensor failures per row since reset."""
-        return self.gate.failures
-
-    @property
-    def tau_w_hat(self) -> FloatArray:
-        """The (filtered) wind-torque estimates fed forward at the last step, N·m."""
-        return self._tf
-
-    def _free_response(self) -> FloatArray:
-        """F (Np, N), element-wise in the order of ``Φ z + γ τf``."""
-        Phi = self._Phi
-        z = [self._xh[0], self._xh[1], *(self._buf[i] for i in range(self._nb))]
-        F = Phi[:, 0, None] * z[0]
-        for j in range(1, len(z)):
-            F = F + Phi[:, j, None] * z[j]
-        return np.asarray(F + self._gamma[:, None] * self._tf, dtype=float)
-
-    def _explicit(self, F: FloatArray) -> FloatArray:
-        k = self._k
-        u = k[0] * F[0]
-        for j in range(1, k.size):
-            u = u + k[j] * F[j]
-        return np.asarray(u, dtype=float)
-
-    def step(self, y: FloatArray) -> FloatArray:
-        """Measured θ (rad, (N,)) → torque commands (N·m, (N,))."""
-        xh = self._xh
-        acc = self.gate.accept(y, xh[0])
-        self._tf = self._tf + self._alpha * (xh[2] - self._tf)
-        tau = self.gate.guard(self._law(y, acc) - self._tf)
-        buf, kd, A, B0, B1, L = self._buf, self._kd, self._Aa, self._B0, self._B1, self._L
-        t0 = tau if kd == 0 else buf[kd - 1]
-        all_acc = bool(acc.all())
-        innov = y - xh[0] if all_acc else np.where(acc, y - xh[0], 0.0)
-        xn = []
-        for i in range(3):
-            v = A[i, 0] * xh[0] + A[i, 1] * xh[1] + A[i, 2] * xh[2] + B0[i] * t0
-            v = v + L[i] * innov if all_acc else np.where(acc, v + L[i] * innov, v)
-            if self._nb > kd:
-                v = v + B1[i] * buf[kd]
-            xn.append(v)
-        new = np.stack(xn)
-        bad = ~np.all(np.isfinite(new), axis=0)
-        if np.any(bad):
-            new[:, bad] = 0.0
-            self._tf = np.where(bad, 0.0, self._tf)
-        self._xh = new
-        if self._nb:
-            buf[1:] = buf[:-1].copy()
-            buf[0] = tau
-        return tau
-
-    def _law(self, y: FloatArray, acc: BoolArray) -> FloatArray:
-        """The command before feed-forward and guard, N·m (the MPC plan's first move)."""
-        if self.constrained:
-            F = self._free_response()
-            return self._constrained(F, self._explicit(F))
-        # u = k·(Φ z + γ τf) in its state-feedback form (the same law, summed in another order)
-        xh, gz = self._xh, self._gain_z
-        u = gz[0] * xh[0] + gz[1] * xh[1]
-        for j in range(self._nb):
-            u = u + gz[2 + j] * self._buf[j]
-        return np.asarray(u + self._gain_w * self._tf, dtype=float)
-
-    def _constrained(self, F: FloatArray, u: FloatArray) -> FloatArray:
-        """Explicit law where no bound is active, DAQP elsewhere; fallbacks counted per row."""
-        qp = self.design.qp
-        tf = self._tf
-        finite = np.all(np.isfinite(F), axis=0) & np.isfinite(tf)
-        self.qp_fallbacks += ~finite
-        Kf = self.design.mpc.K_full
-        v = np.zeros_like(F)
-        for j in range(Kf.shape[1]):
-            v = v + Kf[:, j, None] * np.where(finite, F[j], 0.0)
-        v = v / qp.tau_max
-        lb = -1.0 + tf / qp.tau_max
-        ub = 1.0 + tf / qp.tau_max
-        yn = np.zeros_like(F)
-        for j in range(qp.Np):
-            yn = yn + qp.Gn[:, j, None] * v[j]
-        yn = yn + np.where(finite, F, 0.0) / qp.theta_max
-        margin = 1e-9
-        inside = (
-            np.all(v >= lb + margin, axis=0)
-            & np.all(v <= ub - margin, axis=0)
-            & np.all(np.abs(yn) <= 1.0 - margin, axis=0)
-        )
-        need = np.flatnonzero(finite & ~inside)
-        if need.size == 0:
-            return u
-        assert self._qp is not None
-        u = u.copy()
-        for i in need.tolist():
-            self.qp_solves += 1
-            try:
-                U = self._qp.solve(F[:, i], float(tf[i]))
-            except Exception:  # a solver failure is a counted fallback, never a crash
-                U = None
-            if U is None or not np.all(np.isfinite(U)):
-                self.qp_fallbacks[i] += 1
-            else:
-                u[i] = float(U[0])
-        return u
-
-
-class BatchPIDFF(BatchMPC):
-    """:class:`cwstab.controllers.pid_ff.PIDFeedForward` for N rows: the PID law, the MPC design's observer.
-
-    The observer's gate decides; a rejected reading holds the PID's output and state; the command is
-    ``guard(CO − τf)``. Needs ``pid.Ts == mpc.Ts`` (the observer is the MPC design's).
-    """
-
-    def __init__(self, design: EstimationMPCDesign, pid: PIDSettings, n: int) -> None:
-        tau_max = design.tau_max
-        self.pid = BatchPID(pid, tau_max, GateParams(math.inf, 0.0, 0, 0, 2**62, 0.0, tau_max), n)
-        super().__init__(design, n, constrained=False)
-        self.name = "pid_ff"
-
-    def reset(self) -> None:
-        """Observer and PID state zeroed, gate cleared."""
-        super().reset()
-        self.pid.reset()
-
-    def _law(self, y: FloatArray, acc: BoolArray) -> FloatArray:
-        return self.pid.step(y, accept=acc)
-
-
-BatchController = BatchPID | BatchMPC
-BATCH_CONTROLLERS = ("pid", "mpc_unconstrained", "mpc_constrained", "pid_ff")
-"""The controllers the batched engine runs."""
-
-
-def make_batch_controller(
-    name: str,
-    model: RollModel,
-    settings: Settings,
-    n: int,
-    design: EstimationMPCDesign | None = None,
-) -> BatchController:
-    """The batched controller ``name`` designed on ``model`` with ``settings`` for ``n`` rows."""
-    if name == "pid":
-        return BatchPID(settings.pid, settings.wing.tau_max_Nm, gate_params(settings, settings.pid.Ts), n)
-    if name not in BATCH_CONTROLLERS:
-        raise ConfigError(f"controller {name!r}: unknown (expected one of {', '.join(BATCH_CONTROLLERS)})")
-    design = design or design_estimation_mpc(model, settings)
-    if name == "pid_ff":
-        if not math.isclose(settings.pid.Ts, settings.mpc.Ts, rel_tol=0.0, abs_tol=1e-12):
-            raise ConfigError("pid_ff: the batched engine needs pid.Ts = mpc.Ts (it runs the MPC design's observer)")
-        return BatchPIDFF(design, settings.pid, n)
-    return BatchMPC(design, n, constrained=name == "mpc_constrained")
 
 
 @dataclass(frozen=True, eq=False)
