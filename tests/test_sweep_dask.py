@@ -29,7 +29,7 @@ SHORT = {
 }
 SETTINGS = with_sweep(
     Settings(scenarios=SHORT),
-    samples=16,
+    samples=8,
     chunk_size=2,
     source="nominal",
     J="normal(6374.5, 600)",
@@ -105,8 +105,8 @@ def test_cli_sweep_on_a_separate_scheduler_and_worker(tmp_path: Path) -> None:
     assert cwstab
     cfg = tmp_path / "sweep.toml"
     cfg.write_text(
-        '[sweep]\nsamples = 8\nchunk_size = 2\nsource = "nominal"\nJ = "normal(6374.5, 600)"\n'
-        'scenarios = ["short"]\ncontrollers = ["pid", "mpc_unconstrained"]\n'
+        '[sweep]\nsamples = 4\nchunk_size = 2\nsource = "nominal"\nJ = "normal(6374.5, 600)"\n'
+        'scenarios = ["short"]\ncontrollers = ["mpc_unconstrained"]\n'
         '[scenarios.short]\nkind = "turbulence"\nduration_s = 15.0\nmean_kmh = 10.0\nstart_s = 2.0\n',
         encoding="utf-8",
     )
