@@ -274,7 +274,7 @@ def test_report_robustness_section(small_sweep: tuple[Path, Path], tmp_path: Pat
     out, _ = small_sweep
     md = robustness_section(out, tmp_path)
     assert md.startswith("## Robustness (Monte Carlo sweep)")
-    assert "`mpc_constrained`: unstable on" in md
+    assert "mpc_constrained: unstable on" in md
     assert (tmp_path / "figures" / "sweep_cdf_settle_step_short.png").is_file()
     assert "figures/sweep_cdf_settle_turb_short.png" in md
 
@@ -313,3 +313,32 @@ def test_motors_plant_with_its_spread_reruns_the_same() -> None:
     sc = select_scenarios(rs, ["step_short"])[0]
     m = compute_metrics(simulate(ctrl, make_plant(model_from_mapping(doc["model"], "r"), rs, 0.1), sc, rs))
     assert m.peak_tip_m == pytest.approx(float(t.peak_tip_m.iloc[1]), rel=1e-12)
+
+
+def test_cwstab_report_with_a_sweep_has_the_section_in_md_and_pdf(
+    small_sweep: tuple[Path, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from pypdf import PdfReader
+    from test_report import MODEL_TOML, write_compare_dir
+
+    from cwstab.design.bundle import design_estimation_mpc
+    from cwstab.design.review import review_design
+
+    out, _ = small_sweep
+    (tmp_path / "model.toml").write_text(MODEL_TOML)
+    s = Settings()
+    review = review_design(design_estimation_mpc(RollModel.nominal(), s), s)
+    (tmp_path / "design").mkdir()
+    doc = {"settings_digest": s.digest(), "content_hash": "feedbeef", "review": review.to_dict()}
+    (tmp_path / "design" / "design.json").write_text(__import__("json").dumps(doc))
+    write_compare_dir(tmp_path / "compare")
+    argv = ["report", "--model", str(tmp_path / "model.toml"), "--design", str(tmp_path / "design")]
+    argv += ["--compare", str(tmp_path / "compare"), "--sweep", str(out), "--out", str(tmp_path / "r")]
+    code, _, err = run_cli(argv, capsys)
+    assert code == 0, err
+    md = (tmp_path / "r" / "report.md").read_text()
+    assert "## Robustness (Monte Carlo sweep)" in md
+    assert (tmp_path / "r" / "figures" / "sweep_cdf_settle_turb_short.png").is_file()
+    text = "\n".join(p.extract_text() for p in PdfReader(tmp_path / "r" / "report.pdf").pages)
+    assert "Robustness (Monte Carlo sweep)" in text
+    assert "mpc_constrained: unstable on" in text

@@ -37,6 +37,8 @@ from cwstab.report.markdown import (
     sources_table,
     study_table,
 )
+from cwstab.report.robustness import TITLE as ROBUSTNESS_TITLE
+from cwstab.report.robustness import Robustness
 
 FONT = "DejaVu"
 MARGIN_MM = 15.0
@@ -149,8 +151,11 @@ def _figure(pdf: _Doc, root: Path, ref: FigureRef, number: int) -> None:
     pdf.ln(3)
 
 
-def render_pdf(r: Report, figs: tuple[FigureRef, ...], root: Path) -> bytes:
-    """The PDF bytes of the report; figure files are read from ``root / ref.file``."""
+def render_pdf(r: Report, figs: tuple[FigureRef, ...], root: Path, robustness: Robustness | None = None) -> bytes:
+    """The PDF bytes of the report; figure files are read from ``root / ref.file``.
+
+    ``robustness`` (a ``cwstab sweep`` directory read by :mod:`cwstab.report.robustness`) adds its section last.
+    """
     pdf = _Doc(r.title)
     pdf.set_author("cwstab")
     pdf.add_page()
@@ -228,4 +233,14 @@ def render_pdf(r: Report, figs: tuple[FigureRef, ...], root: Path) -> bytes:
     _heading(pdf, SECTIONS[4])
     _para(pdf, "Each claim of the paper next to what this run measured; the verdict is computed from the data.", 9)
     _table(pdf, claims_table(r), 7)
+    if robustness is not None:
+        pdf.add_page()
+        _heading(pdf, ROBUSTNESS_TITLE)
+        _para(pdf, robustness.intro, 9)
+        _table(pdf, robustness.table, 6.5)
+        for note in robustness.notes:
+            _para(pdf, f"• {note}", 9)
+        for ref in robustness.figures:
+            n[0] += 1
+            _figure(pdf, root, ref, n[0])
     return bytes(pdf.output())

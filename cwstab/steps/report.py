@@ -11,6 +11,7 @@ from cwstab.report.assemble import assemble_report
 from cwstab.report.figures import render_figures
 from cwstab.report.markdown import render_markdown
 from cwstab.report.pdf import render_pdf
+from cwstab.report.robustness import read_robustness, robustness_markdown
 
 
 def report_step(
@@ -43,10 +44,10 @@ def report_step(
     with staged_dir(out) as stage:
         figs = render_figures(report, stage)
         md = render_markdown(report, figs)
-        if sweep is not None:  # report.md only (the PDF does not carry the sweep yet)
-            from cwstab.report.robustness import robustness_section
-
-            md += "\n\n" + robustness_section(sweep, stage)
+        rob = read_robustness(sweep, stage) if sweep is not None else None
+        if rob is not None:
+            md += "\n\n" + robustness_markdown(rob)
         (stage / "report.md").write_text(md, encoding="utf-8")
-        (stage / "report.pdf").write_bytes(render_pdf(report, figs, stage))
-    return [out / "report.md", out / "report.pdf", *(out / f.file for f in figs)]
+        (stage / "report.pdf").write_bytes(render_pdf(report, figs, stage, robustness=rob))
+    extra = rob.figures if rob is not None else ()
+    return [out / "report.md", out / "report.pdf", *(out / f.file for f in (*figs, *extra))]
