@@ -342,3 +342,34 @@ def test_cwstab_report_with_a_sweep_has_the_section_in_md_and_pdf(
     text = "\n".join(p.extract_text() for p in PdfReader(tmp_path / "r" / "report.pdf").pages)
     assert "Robustness (Monte Carlo sweep)" in text
     assert "mpc_constrained: unstable on" in text
+
+
+@pytest.mark.parametrize("name", ["pid", "pid_ff", "mpc_unconstrained"])
+def test_the_linear_loop_is_the_noise_free_simulation(name: str) -> None:
+    """The stability verdict's loop matrix reproduces the batched simulation (no noise, no saturation)."""
+    from cwstab.design.bundle import design_estimation_mpc
+    from cwstab.design.loop import discretize_batch, loop_matrices, loop_structure
+    from cwstab.simulate.scenarios import select_scenarios
+    from cwstab.sweep.stability import pid_loop_matrices, pidff_loop_matrices
+
+    s = dataclasses.replace(Settings(), noise=dataclasses.replace(Settings().noise, imu_sigma_deg=0.0))
+    design = design_estimation_mpc(NOMINAL, s)
+    plants = PlantBatch(np.array([7000.0]), np.array([23000.0]), np.array([3000.0]), np.array([1.23]))
+    sc = select_scenarios(s, ["step_15lb"])[0]
+    br = run_batch(name, NOMINAL, s, plants, sc, np.zeros(1, dtype=np.int64))
+    dp = discretize_batch(plants.J, plants.K, plants.B, plants.Td, 0.1)
+    if name == "pid":
+        M = pid_loop_matrices(s.pid, plants)[0]
+    elif name == "pid_ff":
+        M = pidff_loop_matrices(design, s.pid, plants)[0]
+    else:
+        M = loop_matrices(loop_structure(design, max(dp.n, design.dm.n_buffer)), dp)[0]
+    E = np.zeros(M.shape[0])
+    E[:2] = dp.Bw[0]
+    x = np.zeros(M.shape[0])
+    tw = sc.tau_w(br.t, s)
+    theta = []
+    for k in range(br.t.size):
+        theta.append(x[0])
+        x = M @ x + E * tw[k]
+    assert np.max(np.abs(np.array(theta) - br.theta[:, 0])) <= 1e-12 * np.max(np.abs(br.theta))

@@ -6,7 +6,8 @@ response to a limit cycle rather than letting it diverge, so this is the stricte
 verdict (the simulated metrics show what the saturated loop does). The MPC loop is
 :mod:`cwstab.design.loop`'s (the constrained MPC shares it: its law is the explicit one while no bound is
 active); the PID loop is built here from :class:`cwstab.controllers.pid.PID`, with its derivative average
-over three differences and its first-order angle filter, the integral clamp inactive.
+over three differences and its first-order angle filter, the integral clamp inactive, and the ``pid_ff`` loop
+from it and the MPC design's observer.
 """
 
 from __future__ import annotations
@@ -52,12 +53,59 @@ def pid_loop_matrices(pid: PIDSettings, plants: PlantBatch) -> FloatArray:
     return M
 
 
+def pidff_loop_matrices(design: EstimationMPCDesign, pid: PIDSettings, plants: PlantBatch) -> FloatArray:
+    """Stacked loop matrices (N, m, m) of the linear ``pid_ff`` (PID + the observer's wind feed-forward).
+
+    State ``s = (θ, θ', τ(k−1) … τ(k−n), x̂ (3), τf, θf, I, e(k−1), Δe(k−1), Δe(k−2))``; the command is
+    ``τ = CO − τf⁺`` with τf⁺ the filtered estimate, the observer that of :mod:`cwstab.design.loop`.
+    """
+    Ts = design.Ts
+    dp = discretize_batch(plants.J, plants.K, plants.B, plants.Td, Ts)
+    nbc, kdc = design.dm.n_buffer, design.dm.kd
+    n = max(dp.n, nbc, 1)
+    W = np.zeros((plants.n, n + 1, 2))
+    W[:, : dp.n + 1] = dp.W
+    bi, xh, tf = 2, 2 + n, 5 + n
+    pf, pi, pe, d1, d2 = 6 + n, 7 + n, 8 + n, 9 + n, 10 + n
+    m = 11 + n
+    u = np.eye(m)
+    alpha = design.wind_alpha
+    a_f = (1.0 - alpha) * u[tf] + alpha * u[xh + 2]
+    a = Ts / (pid.filter_tau_s + Ts) if pid.filter_tau_s > 0 else 1.0
+    theta_f = (1.0 - a) * u[pf] + a * u[0]
+    e = -theta_f
+    integ = u[pi] + Ts * e
+    de = (e - u[pe]) / Ts
+    avg = (de + u[d1] + u[d2]) / 3.0
+    r = pid.Kp * e + pid.Ki * integ + pid.Kd * avg - a_f
+    base = np.zeros((m, m))
+    aug, L = design.aug, design.observer.L
+    base[xh : xh + 3, xh : xh + 3] = aug.A - np.outer(L, aug.C[0])
+    base[xh : xh + 3, 0] += L
+    if kdc == 0:
+        base[xh : xh + 3] += np.outer(aug.B0, r)
+    else:
+        base[xh : xh + 3, bi + kdc - 1] += aug.B0
+    if nbc > kdc:
+        base[xh : xh + 3, bi + kdc] += aug.B1
+    base[bi] = r
+    for i in range(1, n):
+        base[bi + i, bi + i - 1] = 1.0
+    base[tf] = a_f
+    base[pf], base[pi], base[pe], base[d1], base[d2] = theta_f, integ, e, de, u[d1]
+    M = np.repeat(base[None], plants.n, axis=0)
+    M[:, :2, :2] = dp.A
+    M[:, :2, :] += W[:, 0, :, None] * r[None, None, :]
+    M[:, :2, 2 : 2 + n] += W[:, 1:, :].transpose(0, 2, 1)
+    return M
+
+
 def linear_radius(name: str, design: EstimationMPCDesign, settings: Settings, plants: PlantBatch) -> FloatArray:
     """Spectral radius of controller ``name``'s linear loop on each plant, (N,)."""
     if name == "pid":
         return spectral_radii(pid_loop_matrices(settings.pid, plants))
-    if name == "pid_ff":  # no linear loop model of the PID + observer feed-forward yet: not evaluated
-        return np.full(plants.n, np.nan)
+    if name == "pid_ff":
+        return spectral_radii(pidff_loop_matrices(design, settings.pid, plants))
     dp = discretize_batch(plants.J, plants.K, plants.B, plants.Td, design.Ts)
     ls = loop_structure(design, max(dp.n, design.dm.n_buffer))
     return spectral_radii(loop_matrices(ls, dp))
