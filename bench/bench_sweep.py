@@ -161,7 +161,7 @@ def main() -> None:
     design = design_estimation_mpc(model, s)
     origin = cov.origin if cov is not None else "none"
     print(f"instability over {ens.n} plants from {path} ({origin}: {ens.source}):")
-    for name in ("pid", "mpc_unconstrained", "mpc_constrained"):
+    for name in ("pid", "pid_ff", "mpc_unconstrained", "mpc_constrained"):
         r = linear_radius(name, design, s, ens.plants())
         k = int(np.sum(r >= 1.0))
         lo, hi = wilson(k, ens.n)
