@@ -10,7 +10,6 @@ so ``x(k+1) = A x(k) + B0 τm(k−kd) + B1 τm(k−kd−1) + Bw τw(k)`` with ``
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -45,12 +44,16 @@ class RollModel:
         Roll damping, N·m·s/rad (>= 0).
     Td : float or None
         Input (motor) delay, s (>= 0); ``None`` when it is unknown (e.g. could not be identified).
+    Tm : float
+        First-order motor lag time constant, s (>= 0; 0 = none). The design treats it as extra
+        delay, ``Td + Tm`` (see :attr:`effective_delay` and ``docs/identify.md``).
     """
 
     J: float = NOMINAL_J
     K: float = NOMINAL_K
     B: float = NOMINAL_B
     Td: float | None = NOMINAL_TD
+    Tm: float = 0.0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "J", check_scalar("J", self.J, low=0.0, low_open=True, error=ModelError))
@@ -58,6 +61,7 @@ class RollModel:
         object.__setattr__(self, "B", check_scalar("B", self.B, low=0.0, error=ModelError))
         if self.Td is not None:
             object.__setattr__(self, "Td", check_scalar("Td", self.Td, low=0.0, error=ModelError))
+        object.__setattr__(self, "Tm", check_scalar("Tm", self.Tm, low=0.0, error=ModelError))
 
     @classmethod
     def nominal(cls) -> RollModel:
@@ -73,11 +77,16 @@ class RollModel:
 
     def with_delay(self, Td: float) -> RollModel:
         """A copy with the delay replaced."""
-        return RollModel(self.J, self.K, self.B, Td)
+        return RollModel(self.J, self.K, self.B, Td, self.Tm)
+
+    @property
+    def effective_delay(self) -> float:
+        """``Td + Tm``, s: the delay the design uses (a first-order lag behind a long delay acts as added delay)."""
+        return self.delay + self.Tm
 
     def scaled(self, J: float = 1.0, K: float = 1.0, B: float = 1.0, dTd: float = 0.0) -> RollModel:
         """A copy with J, K, B multiplied by the factors and ``dTd`` seconds added to the delay."""
-        return RollModel(self.J * J, self.K * K, self.B * B, self.delay + dTd)
+        return RollModel(self.J * J, self.K * K, self.B * B, self.delay + dTd, self.Tm)
 
     def continuous(self) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Continuous state space of x = (θ, θ'), input torque (N·m), output θ.
@@ -240,32 +249,22 @@ class AugmentedModel:
 
 
 def model_from_mapping(data: dict[str, Any], source: str) -> RollModel:
-    """Build a RollModel from a ``[model]`` table (J, K, B required, Td optional)."""
-    allowed = {"J", "K", "B", "Td"}
+    """Build a RollModel from a ``[model]`` table (J, K, B required, Td and Tm optional)."""
+    allowed = {"J", "K", "B", "Td", "Tm"}
     unknown = sorted(set(data) - allowed)
     if unknown:
-        raise ModelError(f"{source}: unknown key [model].{unknown[0]} (expected J, K, B, Td)")
+        raise ModelError(f"{source}: unknown key [model].{unknown[0]} (expected J, K, B, Td, Tm)")
     for key in ("J", "K", "B"):
         if key not in data:
             raise ModelError(f"{source}: [model] has no {key}")
     try:
-        return RollModel(J=data["J"], K=data["K"], B=data["B"], Td=data.get("Td"))
+        return RollModel(J=data["J"], K=data["K"], B=data["B"], Td=data.get("Td"), Tm=data.get("Tm", 0.0))
     except ModelError as exc:
         raise ModelError(f"{source}: [model].{exc}") from None
 
 
 def read_model_toml(path: Path | str) -> RollModel:
-    """Read the ``[model]`` table of a ``model.toml`` written by ``cwstab identify`` (or by hand)."""
-    path = Path(path)
-    try:
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise ModelError(f"{path}: cannot read model file ({exc.strerror or exc})") from None
-    try:
-        doc = tomllib.loads(raw.decode("utf-8"))
-    except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
-        raise ModelError(f"{path}: not a valid TOML file ({exc})") from None
-    table = doc.get("model")
-    if not isinstance(table, dict):
-        raise ModelError(f"{path}: has no [model] table with J, K, B, Td")
-    return model_from_mapping(table, str(path))
+    """Read the ``[model]`` table of a ``model.toml`` (see :mod:`cwstab.artifacts.model_toml`)."""
+    from cwstab.artifacts.model_toml import read_model_toml as _read
+
+    return _read(path)

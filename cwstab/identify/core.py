@@ -165,6 +165,9 @@ def _identify_oe(logs: Sequence[RollLog], s: IdentSettings, validation: Sequence
             Td = None
         else:
             params.append(td_est)
+    names_cov = ["J", "K", "B", *(["Td"] if Td is not None and td_free else [])]
+    D = np.array([fit.J, fit.k_scale, fit.B, 1.0])[: len(names_cov)]
+    cov_si = cov[: len(names_cov), : len(names_cov)] * np.outer(D, D)
     if s.bootstrap:
         draws = _bootstrap(data, fit, s, s.max_delay_s)
         params = [_with_bootstrap(p, draws[p.name]) for p in params]
@@ -223,6 +226,7 @@ def _identify_oe(logs: Sequence[RollLog], s: IdentSettings, validation: Sequence
         traces=tuple(traces),
         residual_sigma=math.sqrt(s2),
         settings=s,
+        covariance=(tuple(names_cov), 0.5 * (cov_si + cov_si.T)),
     )
 
 
@@ -237,6 +241,9 @@ def _identify_id(logs: Sequence[RollLog], s: IdentSettings, validation: Sequence
         else "not estimated: the inverse-dynamics method takes the delay from --delay"
     )
     K = max(fit.value("K"), 0.0)
+    names_cov = [n for n in ("J", "K", "B") if n in fit.names]
+    ix = [fit.names.index(n) for n in names_cov]
+    cov_id = fit.cov[np.ix_(ix, ix)]
     params = [_interval(n, fit.value(n), fit.stderr(n), n in ("J", "B")) for n in ("J", "K", "B") if n in fit.names]
     if not s.stiffness:
         params.insert(1, ParamEstimate("K", 0.0, 0.0, 0.0, 0.0, UNITS["K"]))
@@ -279,6 +286,7 @@ def _identify_id(logs: Sequence[RollLog], s: IdentSettings, validation: Sequence
             np.sqrt(np.mean(np.concatenate([a - b for a, b in zip(fit.tau, fit.tau_hat, strict=True)]) ** 2))
         ),
         settings=s,
+        covariance=(tuple(names_cov), 0.5 * (cov_id + cov_id.T)),
     )
 
 

@@ -124,6 +124,11 @@ class IdentResult:
     residual_sigma: float = 0.0
     elapsed_s: float = 0.0
     settings: IdentSettings = field(default_factory=IdentSettings)
+    covariance: tuple[tuple[str, ...], FloatArray] | None = None
+    """Joint covariance of the identified physical parameters ``(names, matrix)``, SI units, names in the
+    order J, K, B, Td, Tm (only those identified); written to ``[covariance]`` of model.toml."""
+    sources: dict[str, dict[str, object]] = field(default_factory=dict)
+    """Per log path: what the import found (flight logs: topics, rates, armed spans, parameters)."""
 
     def param(self, name: str) -> ParamEstimate:
         """The estimate called ``name`` (J, K, B, Td, or an extra such as Fc)."""

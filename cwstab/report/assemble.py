@@ -17,7 +17,6 @@ from __future__ import annotations
 import datetime as dt
 import math
 import re
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -29,12 +28,13 @@ from cwstab import __version__
 from cwstab.artifacts import metrics_csv, torque_study_csv, trajectories_csv
 from cwstab.artifacts.design_dir import DesignSummary, read_design_dir
 from cwstab.artifacts.metrics_csv import MetricsRecord, read_metrics
+from cwstab.artifacts.model_toml import read_model_file
 from cwstab.artifacts.torque_study_csv import StudyRow, read_study
 from cwstab.artifacts.trajectories_csv import Trajectory, read_trajectories
 from cwstab.config import Settings
 from cwstab.errors import ConfigError, ReportError
 from cwstab.fileio import sha256_file
-from cwstab.model import RollModel, read_model_toml
+from cwstab.model import RollModel
 from cwstab.report.claims import Claim, ClaimCriteria, compute_claims
 from cwstab.simulate.scenarios import all_scenarios
 
@@ -134,8 +134,8 @@ def _num(v: Any, where: str) -> float:
 
 def read_identification(model_path: Path, identify_dir: Path | None = None) -> Identification:
     """Read ``model.toml`` (and the PNGs of the identify report directory, when given)."""
-    model = read_model_toml(model_path)
-    doc = tomllib.loads(Path(model_path).read_text(encoding="utf-8"))
+    mf = read_model_file(model_path)
+    model, doc = mf.model, mf.doc
     stderr, ci = doc.get("stderr", {}), doc.get("ci95", {})
     params = []
     for name in ("J", "K", "B", "Td"):

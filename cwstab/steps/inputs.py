@@ -6,7 +6,8 @@ from pathlib import Path
 
 from cwstab.errors import ModelError
 from cwstab.fileio import sha256_file
-from cwstab.model import RollModel, read_model_toml
+from cwstab.artifacts.model_toml import read_model_toml
+from cwstab.model import RollModel
 from cwstab.validate import check_scalar
 
 

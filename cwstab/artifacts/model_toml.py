@@ -1,0 +1,214 @@
+"""``model.toml``: the writer (``cwstab identify``) and the reader (design, report, simulate-log), in one place.
+
+Layout: ``[model]`` J, K, B, Td (and Tm when a motor lag was fitted) in SI units (Td absent when not
+identifiable); ``[stderr]`` the same keys; ``[ci95]`` ``[low, high]`` pairs; ``[covariance]`` the joint
+covariance of the identified parameters (``names`` in the order J, K, B, Td, Tm; ``matrix`` symmetric
+positive semi-definite, SI units: kg·m², N·m/rad, N·m·s/rad, s, s); ``[bootstrap]`` when run;
+``[extra]`` further estimates (Coulomb friction, torque offset); ``[fit]`` with one
+``[fit.logs."NAME"]`` table per log (fit %, residual tests); ``[[source.logs]]`` path, SHA-256 and
+role of every log (and, for flight logs, what the import found); ``[identifiability]`` one
+statement per parameter, the initial-condition decision and its evidence. No timestamps: the same
+fit writes the same bytes.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from cwstab.errors import ModelError
+from cwstab.fileio import atomic_write_text
+from cwstab.model import RollModel, model_from_mapping
+from cwstab.validate import FloatArray
+
+if TYPE_CHECKING:  # the writer only reads attributes; no import cycle with cwstab.identify
+    from cwstab.identify.result import IdentResult
+    from cwstab.identify.uncertainty import CorrTest
+
+COV_ORDER = ("J", "K", "B", "Td", "Tm")
+"""Order of the parameters in ``[covariance]`` (only the identified ones appear)."""
+
+
+def _v(x: object) -> str:
+    if isinstance(x, bool):
+        return "true" if x else "false"
+    if isinstance(x, int):
+        return str(x)
+    if isinstance(x, float):
+        if not math.isfinite(x):
+            return "nan" if math.isnan(x) else ("inf" if x > 0 else "-inf")
+        return repr(float(x))
+    if isinstance(x, str):
+        return json.dumps(x, ensure_ascii=False)
+    if isinstance(x, list | tuple):
+        return "[" + ", ".join(_v(i) for i in x) + "]"
+    raise TypeError(f"cannot write {x!r} to TOML")  # pragma: no cover
+
+
+def _key(k: str) -> str:
+    return k if k.replace("_", "").isalnum() and k.isascii() else json.dumps(k, ensure_ascii=False)
+
+
+def _test_lines(prefix: str, t: CorrTest | None) -> list[str]:
+    if t is None:
+        return [f"{prefix}_passed = true", f'{prefix}_note = "no varying input: test not applicable"']
+    return [
+        f"{prefix}_passed = {_v(t.passed)}",
+        f"{prefix}_stat = {_v(t.stat)}",
+        f"{prefix}_threshold99 = {_v(t.threshold)}",
+        f"{prefix}_max_abs = {_v(t.max_abs)}",
+        f"{prefix}_bound99 = {_v(t.bound99)}",
+        f"{prefix}_lags_outside = {t.outside}",
+        f"{prefix}_lags = {t.lags}",
+    ]
+
+
+def _table_lines(name: str, items: dict[str, Any]) -> list[str]:
+    return ["", f"[{name}]", *(f"{_key(k)} = {_v(v)}" for k, v in items.items())]
+
+
+def model_toml_text(res: IdentResult) -> str:
+    """The text of ``model.toml`` for an identification result."""
+    m = res.model
+    out = [f"# cwstab identify, method {res.method}; units SI (J kg·m², K N·m/rad, B N·m·s/rad, Td s, Tm s)", ""]
+    out += ["[model]", f"J = {_v(m.J)}", f"K = {_v(m.K)}", f"B = {_v(m.B)}"]
+    if m.Td is not None:
+        out.append(f"Td = {_v(float(m.Td))}")
+    if m.Tm > 0.0:
+        out.append(f"Tm = {_v(float(m.Tm))}")
+    shown = {"J", "K", "B", *(["Td"] if m.Td is not None else []), *(["Tm"] if m.Tm > 0.0 else [])}
+    estimated = [p for p in res.params if p.name in shown]
+    out += ["", "[stderr]", *(f"{p.name} = {_v(p.stderr)}" for p in estimated)]
+    out += ["", "[ci95]", *(f"{p.name} = {_v([p.low, p.high])}" for p in estimated)]
+    if res.covariance is not None:
+        names, cov = res.covariance
+        out += ["", "[covariance]", f"names = {_v(list(names))}", "matrix = ["]
+        out += [f"    {_v([float(c) for c in row])}," for row in np.asarray(cov)]
+        out += ["]"]
+    boot = [p for p in estimated if p.boot_stderr is not None]
+    if boot:
+        out += ["", "[bootstrap]", f"replicates = {res.settings.bootstrap}", f"seed = {res.settings.seed}"]
+        out += ["", "[bootstrap.stderr]", *(f"{p.name} = {_v(p.boot_stderr)}" for p in boot)]
+        out += ["", "[bootstrap.ci95]", *(f"{p.name} = {_v([p.boot_low, p.boot_high])}" for p in boot)]
+    if res.extra:
+        out += ["", "[extra]", *(f"{p.name} = {_v(p.value)}" for p in res.extra)]
+        out += [*(f"{p.name}_stderr = {_v(p.stderr)}" for p in res.extra)]
+    out += ["", "[fit]", f"method = {_v(res.method)}", f"residual_sigma = {_v(res.residual_sigma)}"]
+    for f in res.fits:
+        out += [
+            "",
+            f"[fit.logs.{_key(f.name)}]",
+            f"role = {_v(f.role)}",
+            f"quantity = {_v(f.quantity)}",
+            f"fit_pct = {_v(f.fit_pct)}",
+            f"rms_residual = {_v(f.rms_resid)}",
+            f"samples = {f.n}",
+            f"Ts = {_v(f.Ts)}",
+        ]
+        out += _test_lines("whiteness", f.whiteness) + _test_lines("independence", f.independence)
+    for f in res.fits:
+        out += ["", "[[source.logs]]", f"path = {_v(f.path)}", f"sha256 = {_v(f.sha256)}", f"role = {_v(f.role)}"]
+        for k, v in res.sources.get(f.path, {}).items():
+            out.append(f"{_key(k)} = {_v(v)}")
+    out += ["", "[identifiability]", *(f"{_key(k)} = {_v(v)}" for k, v in res.identifiability.items())]
+    if res.notes:
+        out.append(f"notes = {_v(list(res.notes))}")
+    return "\n".join(out) + "\n"
+
+
+def write_model_toml(res: IdentResult, path: Path | str) -> None:
+    """Write ``model.toml`` atomically (nothing half-written on error)."""
+    atomic_write_text(Path(path), model_toml_text(res))
+
+
+@dataclass(frozen=True, eq=False)
+class ModelFile:
+    """A ``model.toml`` read back.
+
+    Attributes
+    ----------
+    path : str
+    model : RollModel
+        The ``[model]`` table.
+    cov_names : tuple of str
+        Parameters of ``cov`` (subset of J, K, B, Td, Tm in that order); empty when the file has none.
+    cov : (p, p) array
+        Joint covariance in SI units (kg·m², N·m/rad, N·m·s/rad, s, s), symmetric PSD; shape (0, 0) when absent.
+    doc : dict
+        The whole parsed document (stderr, ci95, fit, source, identifiability tables).
+    """
+
+    path: str
+    model: RollModel
+    cov_names: tuple[str, ...] = ()
+    cov: FloatArray = field(default_factory=lambda: np.zeros((0, 0)))
+    doc: dict[str, Any] = field(default_factory=dict)
+
+
+def _read_doc(path: Path) -> dict[str, Any]:
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise ModelError(f"{path}: cannot read model file ({exc.strerror or exc})") from None
+    try:
+        return tomllib.loads(raw.decode("utf-8"))
+    except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise ModelError(f"{path}: not a valid TOML file ({exc})") from None
+
+
+def _covariance(table: object, source: str) -> tuple[tuple[str, ...], FloatArray]:
+    if not isinstance(table, dict):
+        raise ModelError(f"{source}: [covariance] must be a table with names and matrix")
+    names, matrix = table.get("names"), table.get("matrix")
+    if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
+        raise ModelError(f"{source}: [covariance].names: expected a list of parameter names")
+    order = [n for n in COV_ORDER if n in names]
+    if len(set(names)) != len(names) or list(names) != order or len(order) != len(names):
+        raise ModelError(f"{source}: [covariance].names: expected a subset of {list(COV_ORDER)} in that order")
+    p = len(names)
+    try:
+        cov = np.array(matrix, dtype=float)
+    except (TypeError, ValueError):
+        raise ModelError(f"{source}: [covariance].matrix: expected a {p}×{p} table of numbers") from None
+    if cov.shape != (p, p) or not np.all(np.isfinite(cov)):
+        raise ModelError(f"{source}: [covariance].matrix: expected a finite {p}×{p} matrix, got shape {cov.shape}")
+    scale = max(float(np.max(np.abs(cov))), 1e-300) if p else 1.0
+    if not np.allclose(cov, cov.T, rtol=1e-9, atol=1e-12 * scale):
+        raise ModelError(f"{source}: [covariance].matrix: not symmetric")
+    if p and float(np.min(np.linalg.eigvalsh(0.5 * (cov + cov.T)))) < -1e-9 * scale:
+        raise ModelError(f"{source}: [covariance].matrix: not positive semi-definite")
+    return tuple(names), 0.5 * (cov + cov.T)
+
+
+def read_model_file(path: Path | str) -> ModelFile:
+    """Read and validate a whole ``model.toml`` (the model, its covariance and the other tables)."""
+    path = Path(path)
+    doc = _read_doc(path)
+    table = doc.get("model")
+    if not isinstance(table, dict):
+        raise ModelError(f"{path}: has no [model] table with J, K, B, Td")
+    model = model_from_mapping(table, str(path))
+    if "covariance" in doc:
+        names, cov = _covariance(doc["covariance"], str(path))
+        missing = [n for n in names if n not in table]
+        if missing:
+            raise ModelError(f"{path}: [covariance] names {missing[0]} but [model] has no {missing[0]}")
+        return ModelFile(str(path), model, names, cov, doc)
+    return ModelFile(str(path), model, doc=doc)
+
+
+def read_model_toml(path: Path | str) -> RollModel:
+    """The ``[model]`` table of a ``model.toml`` written by ``cwstab identify`` (or by hand)."""
+    return read_model_file(path).model
+
+
+def read_covariance(path: Path | str) -> tuple[tuple[str, ...], FloatArray]:
+    """``(names, matrix)`` of the ``[covariance]`` table (empty names and a 0×0 array when absent)."""
+    mf = read_model_file(path)
+    return mf.cov_names, mf.cov
