@@ -82,6 +82,10 @@ class RollLog:
     Ts: float
     sha256: str = ""
     notes: tuple[str, ...] = ()
+    roll_column: str = ""
+    """Header of the roll column in the file (for messages)."""
+    roll_unit: str = "rad"
+    """Unit the file states for the roll column: ``"rad"`` or ``"deg"`` (``theta`` is always rad)."""
 
     @property
     def n(self) -> int:
@@ -171,6 +175,8 @@ def _read_table(path: Path) -> tuple[list[str], list[list[str]]]:
         table = [r for r in csv.reader(io.StringIO(text)) if r and any(c.strip() for c in r)]
     except csv.Error as exc:
         raise LogError(f"{path}: not a valid CSV file ({exc})") from None
+    if not table:
+        raise LogError(f"{path}: no header row (the file holds only separators; expected a CSV header and data rows)")
     header = [h.strip() for h in table[0]]
     rows = table[1:]
     for i, r in enumerate(rows):
@@ -244,9 +250,9 @@ def load_log(
     roll_rad = optional("roll_rad")
     roll_deg = optional("roll_deg")
     if roll_rad is not None:
-        theta = roll_rad
+        theta, roll_col, roll_unit = roll_rad, names["roll_rad"], "rad"
     elif roll_deg is not None:
-        theta = np.deg2rad(roll_deg)
+        theta, roll_col, roll_unit = np.deg2rad(roll_deg), names["roll_deg"], "deg"
     else:
         wanted = " or ".join(repr(names[c]) for c in ("roll_rad", "roll_deg") if names[c])
         raise LogError(f"{path}: no roll column {wanted} (found: {found})")
@@ -310,4 +316,6 @@ def load_log(
         Ts=Ts,
         sha256=sha256_file(path),
         notes=notes,
+        roll_column=roll_col,
+        roll_unit=roll_unit,
     )

@@ -14,10 +14,12 @@ sequence on a bit-time grid) and ``mixed`` (weights and PRBS together).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import scipy.linalg
 from numpy.typing import NDArray
 
 from cwstab.errors import ConfigError
@@ -39,13 +41,18 @@ class SimLogSettings:
     duration_s: float = 120.0
     """Log length, s."""
     rate_hz: float = 50.0
-    """Sample rate, Hz (10–200)."""
+    """Sample rate, Hz (10–2000)."""
     noise_deg: float = 0.1
     """Standard deviation of white IMU noise on θ, degrees."""
     bias_deg: float = 0.0
     """Constant IMU bias, degrees."""
     quant_deg: float = 0.0
     """IMU quantisation step, degrees (0 = none)."""
+    quant_mrad: float = 0.0
+    """IMU (encoder) quantisation step, mrad (0 = none; an alternative to ``quant_deg``)."""
+    start_at_step: bool = False
+    """The first weight / motor step happens at the first sample (no rest recorded before it; the rig
+    is at rest with no torque before the log)."""
     saturation_deg: float = 0.0
     """IMU range ±limit, degrees (0 = none)."""
     weight_lb: float = 15.0
@@ -62,13 +69,16 @@ class SimLogSettings:
     def __post_init__(self) -> None:
         check_choice("kind", self.kind, KINDS)
         check_scalar("duration_s", self.duration_s, low=0.0, low_open=True, high=86400.0)
-        check_scalar("rate_hz", self.rate_hz, low=10.0, high=200.0)
-        for name in ("noise_deg", "bias_deg", "quant_deg", "saturation_deg", "weight_lb", "motor_Nm"):
+        check_scalar("rate_hz", self.rate_hz, low=10.0, high=2000.0)
+        names = ("noise_deg", "bias_deg", "quant_deg", "quant_mrad", "saturation_deg", "weight_lb", "motor_Nm")
+        for name in names:
             check_scalar(name, getattr(self, name), low=None if name == "bias_deg" else 0.0)
         lo = check_scalar("hold_s[0]", self.hold_s[0], low=0.0, low_open=True)
         check_scalar("hold_s[1]", self.hold_s[1], low=lo)
         check_scalar("prbs_bit_s", self.prbs_bit_s, low=0.0, low_open=True)
         check_int("seed", self.seed, low=0)
+        if self.quant_deg > 0 and self.quant_mrad > 0:
+            raise ConfigError("quant_deg / quant_mrad: give one quantisation step, not both")
 
 
 def _holds(rng: np.random.Generator, t: FloatArray, lo: float, hi: float, start: float) -> NDArray[np.int_]:
@@ -84,36 +94,86 @@ def make_inputs(s: SimLogSettings, t: FloatArray, arm_m: float) -> tuple[FloatAr
     rng = np.random.default_rng([s.seed, 1])
     tau_m = np.zeros_like(t)
     tau_d = np.zeros_like(t)
+    first = t[0] if s.start_at_step else min(5.0, 0.1 * t[-1])
     if s.kind in ("weight", "mixed"):
-        seg = _holds(rng, t, *s.hold_s, start=min(5.0, 0.1 * t[-1]))
+        seg = _holds(rng, t, *s.hold_s, start=first)
         tau_d = np.where(seg % 2 == 1, s.weight_lb * LB_KG * G0 * arm_m, 0.0)
     if s.kind == "steps":
-        seg = _holds(rng, t, *s.hold_s, start=min(5.0, 0.1 * t[-1]))
+        seg = _holds(rng, t, *s.hold_s, start=first)
         tau_m = s.motor_Nm * np.array([0.0, 1.0, 0.0, -1.0])[seg % 4]
     if s.kind in ("prbs", "mixed"):
         nbits = int(t[-1] / s.prbs_bit_s) + 2
         bits = rng.integers(0, 2, nbits) * 2.0 - 1.0
         k = np.floor((t - t[0]) / s.prbs_bit_s + 1e-9).astype(int)
         tau_m = s.motor_Nm * bits[k]
-        tau_m[t < min(2.0, 0.05 * t[-1])] = 0.0
+        if not s.start_at_step:
+            tau_m[t < min(2.0, 0.05 * t[-1])] = 0.0
     return tau_m, tau_d
 
 
+def _lag_taps(model: RollModel, Ts: float) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, int]:
+    """ZOH of the state (θ, θ', τa) with a first-order motor lag: (A, B_new, B_old, Bw, kd)."""
+    J, K, B, Tm = model.J, model.K, model.B, model.Tm
+    A = np.array([[0.0, 1.0, 0.0], [-K / J, -B / J, 1.0 / J], [0.0, 0.0, -1.0 / Tm]])
+    kd = math.floor(model.delay / Ts + 1e-9)
+    f = model.delay - kd * Ts
+    f = 0.0 if f < 1e-9 * Ts else f
+
+    def step(h: float, col: FloatArray) -> tuple[FloatArray, FloatArray]:
+        M = np.zeros((4, 4))
+        M[:3, :3], M[:3, 3] = A * h, col * h
+        E = scipy.linalg.expm(M)
+        return E[:3, :3], E[:3, 3].copy()
+
+    bu = np.array([0.0, 0.0, 1.0 / Tm])
+    Ad, Gu = step(Ts, bu)
+    Bw = step(Ts, np.array([0.0, 1.0 / J, 0.0]))[1]
+    if f == 0.0:
+        return Ad, Gu, np.zeros(3), Bw, kd
+    A_late, B_new = step(Ts - f, bu)
+    return Ad, B_new, A_late @ step(f, bu)[1], Bw, kd
+
+
 def simulate_roll(
-    model: RollModel, Ts: float, tau_m: FloatArray, tau_d: FloatArray, x0: tuple[float, float] = (0.0, 0.0)
+    model: RollModel,
+    Ts: float,
+    tau_m: FloatArray,
+    tau_d: FloatArray,
+    x0: tuple[float, float] = (0.0, 0.0),
+    *,
+    pre: float | None = None,
 ) -> FloatArray:
     """Exact sampled roll angle (rad) for held inputs, state ``x0`` at the first sample.
 
-    Commands before the first sample are taken equal to the first one (as the fit assumes).
+    Commands before the first sample are ``pre`` (default: equal to the first one, as the fit's free
+    initial state assumes); a motor lag ``model.Tm`` starts at its steady state under them.
     """
+    first = float(tau_m[0]) if pre is None else pre
+    n = tau_m.size
+    idx = np.arange(n)
+    padded = np.concatenate(([first], tau_m))
+
+    def delayed(kd: int) -> FloatArray:
+        return padded[np.clip(idx - kd, -1, None) + 1]
+
+    if model.Tm > 0.0:
+        A3, b_new, b_old, bw3, kd = _lag_taps(model, Ts)
+        drive = np.outer(delayed(kd), b_new) + np.outer(delayed(kd + 1), b_old) + np.outer(tau_d, bw3)
+        th3 = np.empty(n)
+        x3 = np.array([x0[0], x0[1], first])
+        rows = drive.tolist()
+        a3 = A3.tolist()
+        for k in range(n):
+            th3[k] = x3[0]
+            p, q, r = float(x3[0]), float(x3[1]), float(x3[2])
+            x3 = np.array([a3[i][0] * p + a3[i][1] * q + a3[i][2] * r + rows[k][i] for i in range(3)])
+        return th3
     dm = model.discretize(Ts)
     A = dm.A
     a00, a01, a10, a11 = (float(v) for v in A.ravel())
     b0, b1, bw = dm.B0, dm.B1, dm.Bw
-    n = tau_m.size
-    idx = np.arange(n)
-    u0 = tau_m[np.clip(idx - dm.kd, 0, None)]
-    u1 = tau_m[np.clip(idx - dm.kd - 1, 0, None)]
+    u0 = delayed(dm.kd)
+    u1 = delayed(dm.kd + 1)
     v0 = b0[0] * u0 + b1[0] * u1 + bw[0] * tau_d
     v1 = b0[1] * u0 + b1[1] * u1 + bw[1] * tau_d
     th = np.empty(n)
@@ -134,11 +194,11 @@ def simulate_log(model: RollModel, s: SimLogSettings, *, arm_m: float = 5.5, nam
     n = round(s.duration_s * s.rate_hz) + 1
     t = np.asarray(Ts * np.arange(n), dtype=float)
     tau_m, tau_d = make_inputs(s, t, arm_m)
-    th = simulate_roll(model, Ts, tau_m, tau_d)
+    th = simulate_roll(model, Ts, tau_m, tau_d, pre=0.0 if s.start_at_step else None)
     rng = np.random.default_rng([s.seed, 2])
     meas = th + np.deg2rad(s.bias_deg) + np.deg2rad(s.noise_deg) * rng.standard_normal(n)
-    if s.quant_deg > 0:
-        q = np.deg2rad(s.quant_deg)
+    if s.quant_deg > 0 or s.quant_mrad > 0:
+        q = np.deg2rad(s.quant_deg) if s.quant_deg > 0 else 1e-3 * s.quant_mrad
         meas = q * np.round(meas / q)
     if s.saturation_deg > 0:
         lim = np.deg2rad(s.saturation_deg)

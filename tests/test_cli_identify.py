@@ -188,7 +188,7 @@ def test_bad_option_values_are_one_line(logs: dict[str, Path], capsys: pytest.Ca
     code, _, err = _run(["identify", str(logs["weight"]), "--columns", "spin=x"], capsys)
     assert code == 2
     assert "--columns" in err
-    code, _, err = _run(["simulate-log", "x.csv", "--rate", "1000"], capsys)
+    code, _, err = _run(["simulate-log", "x.csv", "--rate", "5000"], capsys)
     assert code == 2
     assert "rate_hz" in err
 

@@ -128,7 +128,7 @@ def test_logs_at_different_rates_fit_jointly() -> None:
 
 def test_free_axis_with_k_zero_is_reachable() -> None:
     free = RollModel(100.0, 0.0, 200.0, 0.0)
-    res = identify([sim(free, "prbs", rate=100.0, seed=40, motor_Nm=20.0, prbs_bit_s=0.5)])
+    res = identify([sim(free, "prbs", rate=100.0, seed=40, motor_Nm=10.0, prbs_bit_s=0.5)])
     assert res.model.K < 0.01 * res.model.B
     assert pytest.approx(100.0, rel=0.02) == res.model.J
     assert pytest.approx(200.0, rel=0.02) == res.model.B

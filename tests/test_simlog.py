@@ -92,7 +92,7 @@ def test_csv_round_trip_through_the_loader(tmp_path: Path, unit: str, weight: bo
 
 
 @pytest.mark.parametrize(
-    "kw", [{"kind": "sine"}, {"rate_hz": 5.0}, {"rate_hz": 500.0}, {"noise_deg": -1.0}, {"hold_s": (5.0, 1.0)}]
+    "kw", [{"kind": "sine"}, {"rate_hz": 5.0}, {"rate_hz": 5000.0}, {"noise_deg": -1.0}, {"hold_s": (5.0, 1.0)}]
 )
 def test_bad_settings(kw: dict[str, object]) -> None:
     with pytest.raises(ConfigError):

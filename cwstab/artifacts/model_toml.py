@@ -193,6 +193,12 @@ def read_model_file(path: Path | str) -> ModelFile:
     table = doc.get("model")
     if not isinstance(table, dict):
         raise ModelError(f"{path}: has no [model] table with J, K, B, Td")
+    ident = doc.get("identifiability", {})
+    if isinstance(ident, dict):
+        for k in ("J", "K", "B"):
+            why = ident.get(k)
+            if isinstance(why, str) and not why.startswith("identified"):
+                raise ModelError(f"{path}: [identifiability].{k}: {why}; the model is not usable")
     model = model_from_mapping(table, str(path))
     if "covariance" in doc:
         names, cov = _covariance(doc["covariance"], str(path))

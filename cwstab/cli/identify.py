@@ -40,6 +40,22 @@ StiffOpt = Annotated[
 ]
 CutoffOpt = Annotated[float | None, typer.Option("--id-cutoff", help="Inverse-dynamics low-pass cut-off, Hz.")]
 MaxDelayOpt = Annotated[float, typer.Option("--max-delay", help="Largest delay searched, s.")]
+InitialOpt = Annotated[
+    str,
+    typer.Option(
+        "--initial",
+        help="Initial condition: rest (at rest, no torque before the log: a log that starts at a step), "
+        "free (initial angle and rate fitted) or auto (rest when the first samples are flat within the noise).",
+    ),
+]
+LagOpt = Annotated[str, typer.Option("--lag", help="Motor lag Tm: auto (fitted with Td, kept if identified) or off.")]
+MaxLagOpt = Annotated[float, typer.Option("--max-lag", help="Largest motor lag searched, s.")]
+UnitCheckOpt = Annotated[
+    bool,
+    typer.Option(
+        "--unit-check/--no-unit-check", help="Refuse J, K, B all ~57.3x off the nominal wing (a deg/rad mix-up)."
+    ),
+]
 ResampleOpt = Annotated[
     bool, typer.Option("--resample", help="Resample irregular timestamps onto a uniform grid (with a warning).")
 ]
@@ -78,6 +94,10 @@ def register(app: typer.Typer) -> None:
         id_cutoff: CutoffOpt = None,
         max_delay: MaxDelayOpt = 3.0,
         resample: ResampleOpt = False,
+        initial: InitialOpt = "auto",
+        lag: LagOpt = "auto",
+        max_lag: MaxLagOpt = 0.5,
+        unit_check: UnitCheckOpt = True,
         config: ConfigOpt = None,
     ) -> None:
         """Fit J, K, B and the delay Td (where identifiable) to test logs, with uncertainty."""
@@ -92,6 +112,10 @@ def register(app: typer.Typer) -> None:
             bootstrap=bootstrap,
             seed=seed,
             arm_m=arm,
+            initial=initial,
+            lag=lag,
+            max_lag_s=max_lag,
+            unit_check=unit_check,
         )
         res = identify_files(
             logs,
@@ -108,7 +132,7 @@ def register(app: typer.Typer) -> None:
             err.print(f"cwstab: warning: {note}", markup=False, highlight=False)
         console.print(summary_table(res))
         for key, why in res.identifiability.items():
-            if not why.startswith("identified"):
+            if not why.startswith(("identified", "rest", "free", "auto")):
                 console.print(f"{key}: {why}", markup=False, highlight=False)
         if out is not None:
             console.print(f"wrote {out}", markup=False, highlight=False)

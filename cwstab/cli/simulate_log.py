@@ -26,10 +26,14 @@ def register(app: typer.Typer) -> None:
         out: OutArg,
         kind: KindOpt = "weight",
         duration: Annotated[float, typer.Option("--duration", help="Log length, s.")] = 120.0,
-        rate: Annotated[float, typer.Option("--rate", help="Sample rate, Hz (10–200).")] = 50.0,
+        rate: Annotated[float, typer.Option("--rate", help="Sample rate, Hz (10–2000).")] = 50.0,
         noise_deg: Annotated[float, typer.Option("--noise-deg", help="IMU white noise σ, deg.")] = 0.1,
         bias_deg: Annotated[float, typer.Option("--bias-deg", help="IMU bias, deg.")] = 0.0,
         quant_deg: Annotated[float, typer.Option("--quant-deg", help="IMU quantisation step, deg.")] = 0.0,
+        quant_mrad: Annotated[float, typer.Option("--quant-mrad", help="Encoder/IMU quantisation step, mrad.")] = 0.0,
+        start_at_step: Annotated[
+            bool, typer.Option("--start-at-step", help="First step at t = 0 (rig at rest before; no rest recorded).")
+        ] = False,
         saturation_deg: Annotated[float, typer.Option("--saturation-deg", help="IMU range ±deg (0 = none).")] = 0.0,
         weight_lb: Annotated[float, typer.Option("--weight-lb", help="Wingtip weight, lb.")] = 15.0,
         motor_nm: Annotated[float, typer.Option("--motor-nm", help="Motor step/PRBS amplitude, N·m.")] = 400.0,
@@ -42,6 +46,7 @@ def register(app: typer.Typer) -> None:
         K: Annotated[float | None, typer.Option("--K", help="Override K, N·m/rad.")] = None,
         B: Annotated[float | None, typer.Option("--B", help="Override B, N·m·s/rad.")] = None,
         Td: Annotated[float | None, typer.Option("--Td", help="Override the delay Td, s.")] = None,
+        Tm: Annotated[float | None, typer.Option("--Tm", help="First-order motor lag time constant, s.")] = None,
         roll_unit: Annotated[str, typer.Option("--roll-unit", help="Roll column unit: deg or rad.")] = "deg",
         weight_column: Annotated[
             bool, typer.Option("--weight-column", help="Write weights as a weight_lb column instead of torque.")
@@ -56,6 +61,7 @@ def register(app: typer.Typer) -> None:
             K if K is not None else base.K,
             B if B is not None else base.B,
             Td if Td is not None else base.delay,
+            Tm if Tm is not None else base.Tm,
         )
         s = SimLogSettings(
             kind=kind,
@@ -64,6 +70,8 @@ def register(app: typer.Typer) -> None:
             noise_deg=noise_deg,
             bias_deg=bias_deg,
             quant_deg=quant_deg,
+            quant_mrad=quant_mrad,
+            start_at_step=start_at_step,
             saturation_deg=saturation_deg,
             weight_lb=weight_lb,
             motor_Nm=motor_nm,
@@ -74,7 +82,8 @@ def register(app: typer.Typer) -> None:
         log = simulate_log(m, s, arm_m=arm, name=str(out))
         write_log(log, out, roll_unit=roll_unit, weight_arm_m=arm if weight_column else None)
         Console().print(
-            f"wrote {out}: {kind}, {log.n} samples at {rate:g} Hz, J={m.J:g} K={m.K:g} B={m.B:g} Td={m.delay:g}",
+            f"wrote {out}: {kind}, {log.n} samples at {rate:g} Hz, J={m.J:g} K={m.K:g} B={m.B:g} Td={m.delay:g}"
+            + (f" Tm={m.Tm:g}" if m.Tm > 0 else ""),
             markup=False,
             highlight=False,
         )

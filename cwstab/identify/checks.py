@@ -68,6 +68,20 @@ def saturation_mask(log: RollLog) -> tuple[BoolArray, str | None]:
     return ~bad, msg + "; they are left out of the fit"
 
 
+MIN_DURATION_S = 2.0
+"""Shortest estimation log accepted before any fit, s (the start grid works on 0.1 s blocks)."""
+
+
+def check_min_length(logs: Sequence[RollLog]) -> None:
+    """Raise "log too short" before any fitting when no log lasts :data:`MIN_DURATION_S`."""
+    longest = max(logs, key=lambda lg: lg.duration)
+    if longest.duration < MIN_DURATION_S:
+        raise IdentificationError(
+            f"{longest.path}: log too short: {longest.duration:.3g} s ({longest.n} rows); identification needs at "
+            f"least {MIN_DURATION_S:g} s, and in practice two time constants of the slowest mode plus the delay"
+        )
+
+
 def check_excitation(logs: Sequence[RollLog]) -> None:
     """Raise when no log has any known input that changes (nothing to identify J, K, B from)."""
     if any(varies(lg.tau_m) or varies(lg.tau_d) for lg in logs):
@@ -130,3 +144,106 @@ def check_snr(names: Sequence[str], forced: Sequence[FloatArray], resid: Sequenc
             "the noise (need >= 2); use larger weights or motor steps"
         )
     return best
+
+
+INITIAL_MODES = ("auto", "rest", "free")
+FLAT_WINDOW_S = 0.5
+"""Longest start window examined by ``--initial auto``, s (at most a tenth of the log, at least 10 samples)."""
+STEP_AT_START = (
+    "a step at the start of the log cannot be separated from the initial state: record rest before the step "
+    "or pass --initial rest"
+)
+
+
+def noise_sigma(y: FloatArray) -> float:
+    """Robust white-noise σ of a signal from its first differences, floored at its quantisation (rad)."""
+    dy = np.abs(np.diff(y))
+    sigma = float(np.median(dy)) / (0.6745 * math.sqrt(2.0)) if dy.size else 0.0
+    nz = dy[dy > 1e-12 * max(1.0, float(np.max(np.abs(y))))]
+    quantum = float(np.min(nz)) if nz.size else 0.0
+    return max(sigma, quantum / math.sqrt(12.0))
+
+
+def initial_decision(log: RollLog, mode: str) -> tuple[bool, str]:
+    """Whether ``log`` is fitted from rest (True) or with a free initial state, and the evidence.
+
+    ``auto``: rest when the first samples are flat within the noise: a line fitted to the first
+    ``min(0.5 s, 10 % of the log)`` changes by less than the noise σ (or by less than 3 of its standard
+    errors); free otherwise.
+    """
+    if mode == "rest":
+        return True, "rest (--initial rest): at rest with no torque before the first sample"
+    if mode == "free":
+        return False, "free (--initial free): initial angle, rate and offset fitted"
+    n = max(10, min(round(FLAT_WINDOW_S / log.Ts), log.n // 10))
+    n = min(n, log.n)
+    y = log.theta[:n]
+    tt = log.t[:n] - log.t[:n].mean()
+    W = float(log.t[n - 1] - log.t[0])
+    X = np.column_stack((np.ones(n), tt))
+    coef, *_ = np.linalg.lstsq(X, y, rcond=None)
+    r = y - X @ coef
+    s_win = float(np.sqrt(r @ r / max(n - 2, 1)))
+    sigma = max(noise_sigma(log.theta), s_win)
+    se = s_win / math.sqrt(max(float(tt @ tt), 1e-300)) * W
+    change = abs(float(coef[1]) * W)
+    flat = change <= max(sigma, 3.0 * se)
+    what = f"the first {W:.3g} s ({n} samples) change by {1e3 * change:.3g} mrad, noise σ {1e3 * sigma:.3g} mrad"
+    if flat:
+        return True, f"rest (auto: {what}: flat within the noise)"
+    return False, f"free (auto: {what}: the log does not start at rest)"
+
+
+def starts_at_step(log: RollLog) -> bool:
+    """True when the motor or known torque is already on at the first sample (a step at the start)."""
+    for v in (log.tau_m, log.tau_d):
+        top = float(np.max(np.abs(v)))
+        if top > 0 and abs(float(v[0])) > 0.01 * top:
+            return True
+    return False
+
+
+ROLL_LIMIT_RAD = math.pi / 2
+DEG = 180.0 / math.pi
+
+
+def check_roll_range(log: RollLog) -> None:
+    """Raise when the roll column is implausible in its stated unit (beyond ±π/2 rad)."""
+    top = float(np.max(np.abs(log.theta)))
+    if top <= ROLL_LIMIT_RAD:
+        return
+    col = log.roll_column or "roll"
+    i = int(np.argmax(np.abs(log.theta)))
+    stated = "deg" if log.roll_unit == "deg" else "rad"
+    shown = top * DEG if stated == "deg" else top
+    if stated == "rad" and top <= 90.0:
+        likely = "it looks like degrees: name the column roll_deg or map it with --columns roll_deg=" + col
+    else:
+        likely = "it is not a roll angle in rad or deg (a torque or another signal mapped to roll?): check --columns"
+    raise IdentificationError(
+        f"{log.path}: column {col!r}, row {i + 1}: roll {shown:.4g} {stated} is beyond ±90° (±π/2 rad); {likely}"
+    )
+
+
+UNIT_FACTOR = DEG
+UNIT_TOLERANCE = 3.0
+"""A fit whose J, K and B all sit within this factor of 57.3× (or 1/57.3×) the reference wing's looks
+like a degree/radian mix-up."""
+
+
+def unit_suspicion(log_columns: Sequence[tuple[str, str]], J: float, K: float, B: float, ref: object) -> str | None:
+    """A message when the fitted J, K, B are all about 57.3× off the reference model (a unit mix-up)."""
+    from cwstab.model import RollModel
+
+    if not isinstance(ref, RollModel) or K <= 0 or B <= 0:
+        return None
+    ratios = np.array([J / ref.J, K / ref.K, B / ref.B]) if ref.K > 0 and ref.B > 0 else np.array([J / ref.J])
+    for factor, likely, said in ((1 / UNIT_FACTOR, "degrees", "rad"), (UNIT_FACTOR, "radians", "deg")):
+        if np.all(np.abs(np.log(ratios / factor)) < math.log(UNIT_TOLERANCE)):
+            cols = ", ".join(f"{c!r}" for c, u in log_columns if u == said) or "the roll column"
+            return (
+                f"column {cols}: the fit gives J = {J:.4g}, K = {K:.4g}, B = {B:.4g}, all about {factor:.3g}× "
+                f"the reference wing (J {ref.J:g}); the roll looks like {likely}, not {said}: fix the column "
+                f"name / --columns (or pass --no-unit-check if the rig really is this different)"
+            )
+    return None

@@ -32,9 +32,23 @@ from cwstab.validate import FloatArray
 BoolArray = NDArray[np.bool_]
 
 
+def block_mean(v: FloatArray, q: int) -> FloatArray:
+    """Means of consecutive blocks of ``q`` samples (a trailing partial block is dropped)."""
+    if q <= 1:
+        return v
+    n = (v.size // q) * q
+    return np.asarray(v[:n].reshape(-1, q).mean(axis=1), dtype=float)
+
+
 @dataclass(frozen=True, eq=False)
 class FitData:
-    """One log prepared for the fit: samples, inputs and the mask of usable samples."""
+    """One log prepared for the fit.
+
+    The model is simulated at the log's own rate from the inputs ``u``, ``d`` (``Ts``); the residual is
+    taken on means of blocks of ``q`` samples (``y`` and ``mask`` are block-level). Block means of
+    white noise are white, and the same linear operation is applied to the measurement and to the
+    simulation, so this anti-alias decimation is exact for the model: it only makes high-rate logs cheap.
+    """
 
     name: str
     Ts: float
@@ -42,20 +56,40 @@ class FitData:
     u: FloatArray
     d: FloatArray
     mask: BoolArray
-    """Samples used in the residual."""
+    """Samples (blocks) used in the residual."""
+    q: int = 1
+    """Block length, samples of ``Ts``."""
+    rest: bool = False
+    """The log starts at rest with no torque before it (no free initial state; see ``--initial``)."""
+
+    @property
+    def n_lin(self) -> int:
+        """Linear nuisance parameters of the log: the offset, and (θ0, θ'0) unless it starts at rest."""
+        return 1 if self.rest else 3
 
     def decimated(self, target_Ts: float) -> FitData:
-        """Block averages over ``q = round(target_Ts / Ts)`` samples (a start-stage approximation)."""
-        q = max(1, round(target_Ts / self.Ts))
-        if q == 1:
+        """Block averages of measurement *and* inputs at about ``target_Ts`` (a start-stage approximation)."""
+        q2 = max(1, round(target_Ts / (self.Ts * self.q)))
+        q2 = min(q2, max(1, self.y.size // 10))
+        if q2 == 1 and self.q == 1:
             return self
-        n = (self.y.size // q) * q
+        qq = self.q * q2
+        nb = self.y.size // q2
+        y = block_mean(self.y, q2)[:nb]
+        m = np.asarray(self.mask[: nb * q2].reshape(-1, q2).all(axis=1), dtype=bool) if q2 > 1 else self.mask[:nb]
+        u, d = block_mean(self.u, qq)[:nb], block_mean(self.d, qq)[:nb]
+        return FitData(self.name, self.Ts * qq, y, u, d, m, 1, self.rest)
 
-        def avg(v: FloatArray) -> FloatArray:
-            return np.asarray(v[:n].reshape(-1, q).mean(axis=1), dtype=float)
+    def responses(self, a: float, b: float, Td: float, Tm: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Block means of :func:`unit_responses` (forced, free0, free1) for this log."""
+        forced, f0, f1 = unit_responses(a, b, Td, self.Ts, self.u, self.d, Tm=Tm, rest=self.rest)
+        nb = self.y.size
+        return block_mean(forced, self.q)[:nb], block_mean(f0, self.q)[:nb], block_mean(f1, self.q)[:nb]
 
-        m = np.asarray(self.mask[:n].reshape(-1, q).all(axis=1), dtype=bool)
-        return FitData(self.name, self.Ts * q, avg(self.y), avg(self.u), avg(self.d), m)
+    def free_columns(self, f0: FloatArray, f1: FloatArray) -> FloatArray:
+        """Columns of the linear nuisance parameters: (θ0, θ'0, offset), or the offset alone at rest."""
+        ones = np.ones_like(f0)
+        return ones[:, None] if self.rest else np.column_stack((f0, f1, ones))
 
 
 @dataclass(frozen=True, eq=False)
@@ -63,7 +97,8 @@ class OEFit:
     """Result of the joint refinement.
 
     ``x`` is the optimiser's vector, ``names`` its entries; ``jac`` the weighted Jacobian at the
-    optimum; ``resid`` per log (unweighted, masked samples zero), ``yhat`` per log.
+    optimum; ``resid`` per log (unweighted, block level, masked blocks zero), ``yhat`` per log.
+    ``states`` per log (θ0, θ'0, offset), zeros for the state of a log that starts at rest.
     """
 
     J: float
@@ -81,20 +116,26 @@ class OEFit:
     states: tuple[tuple[float, float, float], ...]
     k_scale: float
     nfev: int
+    Tm: float = 0.0
+    tm_free: bool = False
+    at_bound: tuple[str, ...] = ()
+    """Physical parameters that ended on a search bound (``"Td"`` at ``max_delay``, ``"Tm"`` at ``max_lag``)."""
 
 
-def _project(data: Sequence[FitData], a: float, b: float, Td: float) -> tuple[float, float, FloatArray]:
-    """VarPro: best ``1/J`` and per-log initial states/offsets for ``(a, b, Td)``; returns (rss, g, coefs)."""
-    L = len(data)
+def _project(
+    data: Sequence[FitData], a: float, b: float, Td: float, Tm: float = 0.0
+) -> tuple[float, float, FloatArray]:
+    """VarPro: best ``1/J`` and per-log initial states/offsets for ``(a, b, Td, Tm)``; returns (rss, g, coefs)."""
+    nlin = sum(dd.n_lin for dd in data)
     blocks_f, blocks_free = [], []
     ys = []
-    for i, dd in enumerate(data):
-        forced, f0, f1 = unit_responses(a, b, Td, dd.Ts, dd.u, dd.d)
+    col = 0
+    for dd in data:
+        forced, f0, f1 = dd.responses(a, b, Td, Tm)
         m = dd.mask
-        cols = np.zeros((int(m.sum()), 3 * L))
-        cols[:, 3 * i] = f0[m]
-        cols[:, 3 * i + 1] = f1[m]
-        cols[:, 3 * i + 2] = 1.0
+        cols = np.zeros((int(m.sum()), nlin))
+        cols[:, col : col + dd.n_lin] = dd.free_columns(f0, f1)[m]
+        col += dd.n_lin
         blocks_f.append(forced[m])
         blocks_free.append(cols)
         ys.append(dd.y[m])
@@ -102,12 +143,14 @@ def _project(data: Sequence[FitData], a: float, b: float, Td: float) -> tuple[fl
     y = np.concatenate(ys)
     scale = np.maximum(np.linalg.norm(X, axis=0), 1e-300)
     Xs = X / scale
-    try:  # normal equations of the column-scaled problem: small, well conditioned, fast
-        coef = np.linalg.solve(Xs.T @ Xs, Xs.T @ y) / scale
-    except np.linalg.LinAlgError:
-        coef = np.linalg.lstsq(Xs, y, rcond=None)[0] / scale
-    r = y - X @ coef
-    return float(r @ r), float(coef[0]), coef[1:]
+    with np.errstate(all="ignore"):
+        try:  # normal equations of the column-scaled problem: small, well conditioned, fast
+            coef = np.linalg.solve(Xs.T @ Xs, Xs.T @ y) / scale
+        except np.linalg.LinAlgError:
+            coef = np.linalg.lstsq(Xs, y, rcond=None)[0] / scale
+        r = y - X @ coef
+    rss = float(r @ r)
+    return (rss if math.isfinite(rss) else math.inf), float(coef[0]), coef[1:]
 
 
 def start_estimate(
@@ -156,6 +199,21 @@ def start_estimate(
     return J, a * J, b * J, td
 
 
+def lag_start(
+    data: Sequence[FitData], J: float, K: float, B: float, Td: float, *, td_free: bool = True
+) -> tuple[float, float]:
+    """Start of (Td, Tm) from a converged lag-free fit: its delay is about ``Td + Tm``, so the lag is
+    searched on a grid with the sum kept (at ~100 Hz block means)."""
+    fine = [dd.decimated(0.01) for dd in data]
+    best = (math.inf, Td, 0.02)
+    for tm in (0.005, 0.01, 0.02, 0.035, 0.05, 0.07, 0.1, 0.15, 0.2, 0.3):
+        td = max(Td - tm, 0.0) if td_free else Td
+        rss, g, _ = _project(fine, K / J, B / J, td, tm)
+        if g > 0 and rss < best[0]:
+            best = (rss, td, tm)
+    return best[1], best[2]
+
+
 def refine(
     data: Sequence[FitData],
     start: tuple[float, float, float, float],
@@ -166,47 +224,72 @@ def refine(
     x0: FloatArray | None = None,
     max_nfev: int | None = None,
     k_scale: float | None = None,
+    Tm: float = 0.0,
+    tm_free: bool = False,
+    max_lag: float = 0.5,
 ) -> OEFit:
     """Stage 3: joint least-squares refinement at the full sample rate.
 
-    ``x0`` (an earlier :attr:`OEFit.x`) warm-starts it; pass that fit's ``k_scale`` with it.
+    ``x0`` (an earlier :attr:`OEFit.x`) warm-starts it; pass that fit's ``k_scale`` with it. With
+    ``tm_free`` the motor lag is fitted in ``[0, max_lag]`` from ``Tm``; otherwise ``Tm`` is fixed.
     """
     J0, K0, B0, Td0 = start
-    L = len(data)
     k_scale = k_scale if k_scale is not None else max(K0, 1e-3 * J0)
-    w = np.ones(L) if weights is None else weights
-    names = ["logJ", "K/scale", "logB", *(["Td"] if td_free else [])]
+    w = np.ones(len(data)) if weights is None else weights
+    names = ["logJ", "K/scale", "logB", *(["Td"] if td_free else []), *(["Tm"] if tm_free else [])]
     for dd in data:
-        names += [f"{dd.name}:theta0", f"{dd.name}:omega0", f"{dd.name}:offset"]
-    npar = 3 + int(td_free)
+        names += [f"{dd.name}:offset"] if dd.rest else [f"{dd.name}:theta0", f"{dd.name}:omega0", f"{dd.name}:offset"]
+    npar = 3 + int(td_free) + int(tm_free)
+    i_td, i_tm = 3, 3 + int(td_free)
+    offs = np.cumsum([npar, *(dd.n_lin for dd in data)])
 
-    def unpack(x: FloatArray) -> tuple[float, float, float, float]:
-        return (math.exp(x[0]), x[1] * k_scale, math.exp(x[2]), float(x[3]) if td_free else Td0)
+    # with a fitted lag the optimiser sees S = Td + Tm (well determined) and Tm: far less correlated than (Td, Tm)
+    sum_par = td_free and tm_free
+
+    def unpack(x: FloatArray) -> tuple[float, float, float, float, float]:
+        tm = float(x[i_tm]) if tm_free else Tm
+        td = float(x[i_td]) if td_free else Td0
+        if sum_par:
+            td = max(td - tm, 0.0)
+        return math.exp(x[0]), x[1] * k_scale, math.exp(x[2]), td, tm
 
     def simulate(x: FloatArray) -> tuple[list[FloatArray], list[FloatArray]]:
-        J, K, B, Td = unpack(x)
+        J, K, B, Td, tm = unpack(x)
         outs, forced_all = [], []
         for i, dd in enumerate(data):
-            forced, f0, f1 = unit_responses(K / J, B / J, Td, dd.Ts, dd.u, dd.d)
-            th0, om0, c = x[npar + 3 * i : npar + 3 * i + 3]
-            outs.append(forced / J + th0 * f0 + om0 * f1 + c)
+            forced, f0, f1 = dd.responses(K / J, B / J, Td, tm)
+            lin = x[offs[i] : offs[i + 1]]
+            outs.append(forced / J + dd.free_columns(f0, f1) @ lin)
             forced_all.append(forced / J)
         return outs, forced_all
 
     def fun(x: FloatArray) -> FloatArray:
-        outs, _ = simulate(x)
-        return np.concatenate([w[i] * (dd.y - outs[i])[dd.mask] for i, dd in enumerate(data)])
+        with np.errstate(all="ignore"):
+            outs, _ = simulate(x)
+            r = np.concatenate([w[i] * (dd.y - outs[i])[dd.mask] for i, dd in enumerate(data)])
+        return np.where(np.isfinite(r), r, 1e150)
 
     if x0 is None:
-        lin = _project(data, K0 / J0, B0 / J0, Td0)[2]
-        x0 = np.array([math.log(J0), K0 / k_scale, math.log(max(B0, 1e-9 * J0)), *([Td0] if td_free else []), *lin])
+        lin = _project(data, K0 / J0, B0 / J0, Td0, Tm)[2]
+        x0 = np.array(
+            [
+                math.log(J0),
+                K0 / k_scale,
+                math.log(max(B0, 1e-9 * J0)),
+                *([Td0 + Tm if sum_par else Td0] if td_free else []),
+                *([Tm] if tm_free else []),
+                *lin,
+            ]
+        )
     lo = np.full(x0.size, -np.inf)
     hi = np.full(x0.size, np.inf)
     lo[1] = 0.0
     lo[[0, 2]], hi[[0, 2]] = x0[[0, 2]] - 25.0, x0[[0, 2]] + 25.0  # e^±25: far beyond any plausible error
     if td_free:
-        lo[3], hi[3] = 0.0, max_delay
-    x0 = np.clip(x0, lo + 1e-12 * np.isfinite(lo), hi)
+        lo[i_td], hi[i_td] = 0.0, max_delay + (max_lag if sum_par else 0.0)
+    if tm_free:
+        lo[i_tm], hi[i_tm] = 0.0, max_lag
+    x0 = np.clip(x0, lo + 1e-12 * np.isfinite(lo), hi - 1e-12 * np.isfinite(hi))
     res = least_squares(
         fun,
         x0,
@@ -218,12 +301,18 @@ def refine(
         ftol=1e-10,
         gtol=1e-10,
     )
-    J, K, B, Td = unpack(res.x)
+    J, K, B, Td, tm = unpack(res.x)
     outs, forced = simulate(res.x)
     resid = tuple(np.where(dd.mask, dd.y - outs[i], 0.0) for i, dd in enumerate(data))
-    states = tuple(
-        (float(res.x[npar + 3 * i]), float(res.x[npar + 3 * i + 1]), float(res.x[npar + 3 * i + 2])) for i in range(L)
-    )
+    states = []
+    for i, dd in enumerate(data):
+        lin = res.x[offs[i] : offs[i + 1]]
+        states.append((0.0, 0.0, float(lin[0])) if dd.rest else (float(lin[0]), float(lin[1]), float(lin[2])))
+    at_bound = []
+    if (td_free and Td >= max_delay * (1 - 1e-6) - 1e-9) or (sum_par and res.x[i_td] >= hi[i_td] - 1e-9):
+        at_bound.append("Td")
+    if tm_free and tm >= max_lag * (1 - 1e-6) - 1e-9:
+        at_bound.append("Tm")
     return OEFit(
         J=J,
         K=K,
@@ -237,22 +326,53 @@ def refine(
         resid=resid,
         yhat=tuple(outs),
         forced=tuple(forced),
-        states=states,
+        states=tuple(states),
         k_scale=k_scale,
         nfev=int(res.nfev),
+        Tm=tm,
+        tm_free=tm_free,
+        at_bound=tuple(at_bound),
     )
 
 
-def fit_output_error(data: Sequence[FitData], *, td_free: bool, fixed_td: float, max_delay: float) -> OEFit:
-    """Stages 1–3 with one reweighting pass (per-log σ)."""
+def fit_output_error(
+    data: Sequence[FitData],
+    *,
+    td_free: bool,
+    fixed_td: float,
+    max_delay: float,
+    tm_free: bool = False,
+    max_lag: float = 0.5,
+) -> OEFit:
+    """Stages 1–3 with one reweighting pass (per-log σ); with ``tm_free`` the motor lag is fitted too."""
     step = 0.02  # the grid only brackets Td; the refinement makes it continuous
     td_grid = list(np.arange(0.0, max_delay + 1e-9, step))
     start = start_estimate(data, td_grid, fixed_td=None if td_free else fixed_td)
     if not td_free:
         start = (*start[:3], fixed_td)
     first = refine(data, start, td_free=td_free, max_delay=max_delay)
-    sig = np.array([max(float(np.std(r[dd.mask])), 1e-15) for r, dd in zip(first.resid, data, strict=True)])
+    if tm_free:  # from the converged lag-free fit, whose delay is about Td + Tm
+        td0, Tm = lag_start(data, first.J, first.K, first.B, first.Td, td_free=td_free)
+        first = refine(
+            data,
+            (first.J, first.K, first.B, td0),
+            td_free=td_free,
+            max_delay=max_delay,
+            Tm=Tm,
+            tm_free=True,
+            max_lag=max_lag,
+        )
     if len(data) == 1:
         return first
+    sig = np.array([max(float(np.std(r[dd.mask])), 1e-15) for r, dd in zip(first.resid, data, strict=True)])
     w = sig.min() / sig
-    return refine(data, (first.J, first.K, first.B, first.Td), td_free=td_free, max_delay=max_delay, weights=w)
+    return refine(
+        data,
+        (first.J, first.K, first.B, first.Td),
+        td_free=td_free,
+        max_delay=max_delay,
+        weights=w,
+        Tm=first.Tm,
+        tm_free=tm_free,
+        max_lag=max_lag,
+    )

@@ -10,6 +10,7 @@ from cwstab.model import RollModel
 from cwstab.validate import FloatArray, check_choice, check_int, check_scalar
 
 METHODS = ("output-error", "inverse-dynamics")
+INITIAL_MODES = ("auto", "rest", "free")
 
 
 @dataclass(frozen=True)
@@ -37,12 +38,30 @@ class IdentSettings:
     """Lags of the residual correlation tests."""
     arm_m: float = 5.5
     """Arm of weight columns, m (the wing's d/2); used by the loader."""
+    initial: str = "auto"
+    """Initial condition of each log: ``"rest"`` (at rest, no torque before the first sample: a log that
+    starts at a step), ``"free"`` (initial angle and rate fitted) or ``"auto"`` (rest when the first samples
+    are flat within the noise)."""
+    lag: str = "auto"
+    """Motor lag Tm: ``"auto"`` (fitted with Td when a motor command changes; kept only if identified) or ``"off"``."""
+    max_lag_s: float = 0.5
+    """Largest motor lag searched, s."""
+    block_hz: float = 200.0
+    """Residual rate of high-rate logs, Hz: logs faster than this are compared on block means."""
+    unit_check: bool = True
+    """Refuse a fit whose J, K, B are all about 57.3× off :attr:`reference` (a degree/radian mix-up)."""
+    reference: RollModel = field(default_factory=RollModel.nominal)
+    """Reference wing of the unit check."""
 
     def __post_init__(self) -> None:
         check_choice("method", self.method, METHODS)
         if self.delay is not None:
             check_scalar("delay", self.delay, low=0.0, high=60.0)
-        check_scalar("max_delay_s", self.max_delay_s, low=0.0, high=60.0)
+        check_scalar("max_delay_s", self.max_delay_s, low=0.0, low_open=True, high=60.0)
+        check_choice("initial", self.initial, INITIAL_MODES)
+        check_choice("lag", self.lag, ("auto", "off"))
+        check_scalar("max_lag_s", self.max_lag_s, low=0.0, low_open=True, high=10.0)
+        check_scalar("block_hz", self.block_hz, low=10.0, high=1e5)
         if self.id_cutoff_hz is not None:
             check_scalar("id_cutoff_hz", self.id_cutoff_hz, low=0.0, low_open=True)
         check_int("bootstrap", self.bootstrap, low=0, high=10000)
@@ -129,6 +148,11 @@ class IdentResult:
     order J, K, B, Td, Tm (only those identified); written to ``[covariance]`` of model.toml."""
     sources: dict[str, dict[str, object]] = field(default_factory=dict)
     """Per log path: what the import found (flight logs: topics, rates, armed spans, parameters)."""
+
+    @property
+    def usable(self) -> bool:
+        """False when J, K or B is not identified (the reasons are in :attr:`identifiability`)."""
+        return all(self.identifiability.get(k, "identified").startswith("identified") for k in ("J", "K", "B"))
 
     def param(self, name: str) -> ParamEstimate:
         """The estimate called ``name`` (J, K, B, Td, or an extra such as Fc)."""

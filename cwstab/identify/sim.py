@@ -14,6 +14,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numpy.typing import NDArray
+from scipy.linalg import expm
 from scipy.signal import lfilter
 
 from cwstab.validate import FloatArray
@@ -72,19 +74,75 @@ def _tf(A: np.ndarray, G: np.ndarray) -> tuple[FloatArray, FloatArray]:
     return num, den
 
 
-def shift(u: FloatArray, k: int) -> FloatArray:
-    """``u(i − k)`` with the first value held before the start."""
+def shift(u: FloatArray, k: int, fill: float | None = None) -> FloatArray:
+    """``u(i − k)`` with ``fill`` (default: the first value, held) before the start."""
+    pre = float(u[0]) if fill is None else fill
     if k <= 0:
         return u
     if k >= u.size:
-        return np.full_like(u, u[0])
-    return np.concatenate((np.full(k, u[0]), u[:-k]))
+        return np.full_like(u, pre)
+    return np.concatenate((np.full(k, pre), u[:-k]))
+
+
+def lag_modes(
+    a: float, b: float, Tm: float, h: float, f: float
+) -> tuple[NDArray[np.complex128], NDArray[np.complex128], NDArray[np.complex128]]:
+    """Modal form of θ driven through a first-order motor lag ``Tm`` (unit inertia), ZOH at ``h``.
+
+    State ``(θ, θ', τa)`` with ``θ'' = −aθ − bθ' + τa``, ``Tm τa' = u − τa``; the command switches ``f``
+    seconds into each interval (fractional delay). Returns the discrete eigenvalues ``λ`` and the
+    residues of the current tap (acting during ``[f, h)``) and of the older tap (during ``[0, f)``):
+    ``θ(k) = Re Σ_i r_i Σ_j λ_i^(k−1−j) u(j)``. First-order complex recursions keep full precision at
+    kHz rates, where the coefficients of a third-order transfer function (poles crowding 1) do not.
+    """
+    A = np.array([[0.0, 1.0, 0.0], [-a, -b, 1.0], [0.0, 0.0, -1.0 / Tm]])
+    Bc = np.array([0.0, 0.0, 1.0 / Tm])
+
+    def zoh3(t: float) -> tuple[FloatArray, FloatArray]:
+        M = np.zeros((4, 4))
+        M[:3, :3] = A * t
+        M[:3, 3] = Bc * t
+        E = expm(M)
+        return E[:3, :3], E[:3, 3].copy()
+
+    Ad, G = zoh3(h)
+    if f == 0.0:
+        G_new, G_old = G, np.zeros(3)
+    else:
+        A_late, G_new = zoh3(h - f)
+        G_old = A_late @ zoh3(f)[1]
+    lam, V = np.linalg.eig(Ad)
+    cv = V[0, :]
+    Vi = np.linalg.inv(V)
+    lam_c = np.asarray(lam, dtype=complex)
+    return lam_c, np.asarray(cv * (Vi @ G_new), dtype=complex), np.asarray(cv * (Vi @ G_old), dtype=complex)
+
+
+def _modal_filter(lam: NDArray[np.complex128], res: NDArray[np.complex128], u: FloatArray) -> FloatArray:
+    """``Re Σ_i res_i · (z⁻¹ / (1 − λ_i z⁻¹)) u``: the response of a modal form to ``u``, from rest."""
+    out = np.zeros(u.size)
+    for li, ri in zip(lam, res, strict=True):
+        if ri != 0:
+            out += np.real(ri * lfilter(np.array([0.0, 1.0]), np.array([1.0, -li]), u.astype(complex)))
+    return out
 
 
 def unit_responses(
-    a: float, b: float, Td: float, Ts: float, tau_m: FloatArray, tau_d: FloatArray
+    a: float,
+    b: float,
+    Td: float,
+    Ts: float,
+    tau_m: FloatArray,
+    tau_d: FloatArray,
+    *,
+    Tm: float = 0.0,
+    rest: bool = False,
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Responses of θ for a unit-inertia plant (multiply the forced part by 1/J).
+
+    With ``rest`` the rig was at rest with no torque before the first sample (a log that starts at a
+    step); otherwise the commands before the log are held at the first one and the motor lag (if any)
+    starts at its steady state under it.
 
     Parameters
     ----------
@@ -96,6 +154,10 @@ def unit_responses(
         Sample time, s.
     tau_m, tau_d : (n,) arrays
         Motor and disturbance torque, N·m, held over each sample interval.
+    Tm : float
+        First-order motor lag time constant, s (0 = none).
+    rest : bool
+        Zero torque before the first sample (rest), instead of the first command held.
 
     Returns
     -------
@@ -118,12 +180,22 @@ def unit_responses(
     n0, den = _tf(Ad, G0)
     n1, _ = _tf(Ad, G1)
     nw, _ = _tf(Ad, G)
-    um = shift(tau_m, kd)
-    # before the log the commands in the delay line are the first one; the state at k = 0 is
-    # the fit's initial state, so the forced part starts from rest
-    forced = lfilter(n0, den, um)
-    if f > 0.0:
-        forced = forced + lfilter(n1, den, shift(tau_m, kd + 1))
+    pre = 0.0 if rest else float(tau_m[0])
+    if Tm > 1e-6 * Ts:
+        # the lag acts on the change from the pre-log command; the pre-log command itself is at steady state
+        lam, r_new, r_old = lag_modes(a, b, Tm, Ts, f)
+        v = tau_m - pre
+        forced = _modal_filter(lam, r_new, shift(v, kd, 0.0))
+        if f > 0.0:
+            forced = forced + _modal_filter(lam, r_old, shift(v, kd + 1, 0.0))
+        if pre != 0.0:
+            forced = forced + lfilter(nw, den, np.full(tau_m.size, pre))
+    else:
+        # before the log the commands in the delay line are ``pre``; the state at k = 0 is
+        # the fit's initial state, so the forced part starts from rest
+        forced = lfilter(n0, den, shift(tau_m, kd, pre))
+        if f > 0.0:
+            forced = forced + lfilter(n1, den, shift(tau_m, kd + 1, pre))
     forced = forced + lfilter(nw, den, tau_d)
     imp = np.zeros(tau_m.size)
     imp[0] = 1.0
