@@ -82,10 +82,23 @@ def check_min_length(logs: Sequence[RollLog]) -> None:
         )
 
 
-def check_excitation(logs: Sequence[RollLog]) -> None:
-    """Raise when no log has any known input that changes (nothing to identify J, K, B from)."""
-    if any(varies(lg.tau_m) or varies(lg.tau_d) for lg in logs):
+def moves(v: FloatArray, rest: bool) -> bool:
+    """An input that carries information: it changes, or (log at rest, zero before it) it is on at the start."""
+    return varies(v) or (rest and float(np.max(np.abs(v))) > 0.0)
+
+
+def check_excitation(logs: Sequence[RollLog], rest: Sequence[bool] | None = None) -> None:
+    """Raise when no log has any known input that changes (nothing to identify J, K, B from).
+
+    A log fitted from rest (``rest[i]``) whose torque is on from its first sample is excited: the
+    torque steps from zero at the start.
+    """
+    flags = list(rest) if rest is not None else [False] * len(logs)
+    if any(moves(lg.tau_m, r) or moves(lg.tau_d, r) for lg, r in zip(logs, flags, strict=True)):
         return
+    stuck = [lg.path for lg, r in zip(logs, flags, strict=True) if not r and starts_at_step(lg)]
+    if stuck:
+        raise IdentificationError(f"{stuck[0]}: {STEP_AT_START}")
     first = logs[0]
     raise IdentificationError(
         f"{first.path}: no excitation: columns 'motor_torque_Nm' and 'disturbance_torque_Nm' never change"
@@ -94,9 +107,10 @@ def check_excitation(logs: Sequence[RollLog]) -> None:
     )
 
 
-def delay_identifiable(logs: Sequence[RollLog]) -> tuple[bool, str]:
+def delay_identifiable(logs: Sequence[RollLog], rest: Sequence[bool] | None = None) -> tuple[bool, str]:
     """Whether Td can be estimated: only a motor command that changes carries delay information."""
-    moving = [lg.name for lg in logs if varies(lg.tau_m)]
+    flags = list(rest) if rest is not None else [False] * len(logs)
+    moving = [lg.name for lg, r in zip(logs, flags, strict=True) if moves(lg.tau_m, r)]
     if moving:
         return True, f"motor command changes in {', '.join(moving)}"
     return False, (
@@ -217,7 +231,7 @@ def check_roll_range(log: RollLog) -> None:
     stated = "deg" if log.roll_unit == "deg" else "rad"
     shown = top * DEG if stated == "deg" else top
     if stated == "rad" and top <= 90.0:
-        likely = "it looks like degrees: name the column roll_deg or map it with --columns roll_deg=" + col
+        likely = "if the values are degrees, name the column roll_deg or map it with --columns roll_deg=" + col
     else:
         likely = "it is not a roll angle in rad or deg (a torque or another signal mapped to roll?): check --columns"
     raise IdentificationError(

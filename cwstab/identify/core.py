@@ -55,7 +55,8 @@ def identify(
         raise IdentificationError("identify: no estimation logs given")
     t0 = time.perf_counter()
     checks.check_min_length(logs)
-    checks.check_excitation(logs)
+    rest = [s.method == "output-error" and checks.initial_decision(lg, s.initial)[0] for lg in logs]
+    checks.check_excitation(logs, rest)
     run = _identify_id if s.method == "inverse-dynamics" else _identify_oe
     # the fit's linear algebra is many small BLAS calls: threads only add start-up and, on a busy
     # machine, contention (measured 5-10x slower with 2 OpenBLAS threads on 2 loaded cores)
@@ -240,7 +241,7 @@ def _identify_oe(logs: Sequence[RollLog], s: IdentSettings, validation: Sequence
         td_free, fixed_td = False, s.delay
         ident["Td"] = f"fixed at {s.delay:g} s by --delay"
     else:
-        td_free, why = checks.delay_identifiable(logs)
+        td_free, why = checks.delay_identifiable(logs, [dd.rest for dd in data])
         fixed_td = 0.0
         ident["Td"] = f"identified ({why})" if td_free else why
     tm_free = s.lag == "auto" and td_free
