@@ -20,10 +20,11 @@ import io
 import math
 import warnings
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from numpy.typing import NDArray
 
 from cwstab.errors import LogError
 from cwstab.fileio import sha256_file
@@ -86,6 +87,10 @@ class RollLog:
     """Header of the roll column in the file (for messages)."""
     roll_unit: str = "rad"
     """Unit the file states for the roll column: ``"rad"`` or ``"deg"`` (``theta`` is always rad)."""
+    source: Mapping[str, object] = field(default_factory=dict)
+    """What the import found, for ``[[source.logs]]`` of model.toml (flight logs: topics, armed spans, ...)."""
+    armed: NDArray[np.bool_] | None = None
+    """Per sample, whether the vehicle was armed (flight logs; ``None`` when unknown)."""
 
     @property
     def n(self) -> int:

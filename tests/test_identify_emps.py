@@ -1,12 +1,12 @@
 """Real data: the EMPS benchmark (a DC-motor prismatic axis, K = 0, closed loop, 1 kHz).
 
-The logs are read from ``<repo>/../shared/realdata/emps`` (in CI a copy of ``shared/`` sits beside
-the clone); the tests are skipped, saying so, only when that directory is absent.
+The logs are in the project, ``tests/data/emps`` (provenance and Apache-2.0 licence in its PROVENANCE.md),
+so these tests run in a clone by itself and in CI.
 """
 
 from __future__ import annotations
 
-import os
+import tomllib
 from pathlib import Path
 
 import pytest
@@ -14,14 +14,9 @@ import pytest
 from cwstab.identify import IdentSettings, identify
 from cwstab.logs import load_log
 
-EMPS = Path(__file__).resolve().parents[1].parent / "shared" / "realdata" / "emps"
-# CI always has shared/ beside the clone: there a missing data set fails instead of skipping
-pytestmark = pytest.mark.skipif(
-    not (EMPS / "emps_main.csv").is_file() and os.environ.get("CI", "").lower() != "true",
-    reason=f"EMPS real data not found at {EMPS} (needs ../shared beside the repo)",
-)
+EMPS = Path(__file__).resolve().parent / "data" / "emps"
 M_REF, FV_REF, FC_REF, OFFSET_REF = 95.1, 203.5, 20.39, -3.16
-"""Published reference values (the benchmark's IDIM-LS identification), see shared/realdata/README.md."""
+"""Published reference values (the benchmark's IDIM-LS identification), see tests/data/emps/PROVENANCE.md."""
 
 
 def test_emps_inverse_dynamics_with_coulomb_matches_the_reference() -> None:
@@ -55,9 +50,12 @@ def test_emps_from_the_command_line(tmp_path: Path, capsys: pytest.CaptureFixtur
     out = tmp_path / "emps.toml"
     with pytest.raises(SystemExit) as info:
         main(["identify", str(EMPS / "emps_main.csv"), "--out", str(out)])
-    assert info.value.code == 2
-    assert "--method inverse-dynamics" in capsys.readouterr().err
-    assert not out.exists()
+    assert not info.value.code
+    # output error on a closed-loop integrating axis: detected, and pointed to inverse dynamics
+    err = capsys.readouterr().err
+    assert "cwstab: warning: K: identified as indistinguishable from 0" in err
+    assert "--method inverse-dynamics" in err
+    assert "integrating" in tomllib.loads(out.read_text(encoding="utf-8"))["identifiability"]["K"]
     argv = ["identify", str(EMPS / "emps_main.csv"), "--validate", str(EMPS / "emps_pulses.csv")]
     argv += ["--method", "inverse-dynamics", "--coulomb", "--no-stiffness", "--out", str(out)]
     with pytest.raises(SystemExit) as info:

@@ -114,8 +114,11 @@ def model_toml_text(res: IdentResult) -> str:
         out += _test_lines("whiteness", f.whiteness) + _test_lines("independence", f.independence)
     for f in res.fits:
         out += ["", "[[source.logs]]", f"path = {_v(f.path)}", f"sha256 = {_v(f.sha256)}", f"role = {_v(f.role)}"]
-        for k, v in res.sources.get(f.path, {}).items():
-            out.append(f"{_key(k)} = {_v(v)}")
+        src = res.sources.get(f.path, {})
+        out += [f"{_key(k)} = {_v(v)}" for k, v in src.items() if not isinstance(v, dict)]
+        for k, v in src.items():
+            if isinstance(v, dict):
+                out += ["", f"[source.logs.{_key(k)}]", *(f"{_key(str(a))} = {_v(b)}" for a, b in v.items())]
     out += ["", "[identifiability]", *(f"{_key(k)} = {_v(v)}" for k, v in res.identifiability.items())]
     if res.notes:
         out.append(f"notes = {_v(list(res.notes))}")
@@ -197,7 +200,7 @@ def read_model_file(path: Path | str) -> ModelFile:
     if isinstance(ident, dict):
         for k in ("J", "K", "B"):
             why = ident.get(k)
-            if isinstance(why, str) and not why.startswith("identified"):
+            if isinstance(why, str) and why.startswith("not identified"):
                 raise ModelError(f"{path}: [identifiability].{k}: {why}; the model is not usable")
     model = model_from_mapping(table, str(path))
     if "covariance" in doc:

@@ -13,8 +13,25 @@ from cwstab.cli.options import ConfigOpt
 from cwstab.config import load_settings
 from cwstab.identify import IdentResult, IdentSettings, identify_files
 from cwstab.logs import parse_columns
+from cwstab.ulog import ROLL_DEFAULT, UlogOptions
 
-LogsArg = Annotated[list[Path], typer.Argument(help="Estimation log CSVs (weight and/or motor tests).")]
+LogsArg = Annotated[
+    list[Path], typer.Argument(help="Estimation logs: CSV (weight and/or motor tests) or PX4 ULog (.ulg).")
+]
+RollSigOpt = Annotated[str, typer.Option("--roll", help="ULog: roll topic with a quaternion (or TOPIC.FIELD in rad).")]
+TorqueSigOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--torque",
+        help="ULog: roll-torque TOPIC.FIELD (default vehicle_torque_setpoint.xyz[0], "
+        "else actuator_controls_0.control[0]).",
+    ),
+]
+TorqueScaleOpt = Annotated[
+    float | None, typer.Option("--torque-scale", help="ULog: N·m of roll torque per unit of the torque field.")
+]
+FromOpt = Annotated[float | None, typer.Option("--from", help="ULog: start of the span, s from the log start.")]
+ToOpt = Annotated[float | None, typer.Option("--to", help="ULog: end of the span, s from the log start.")]
 OutOpt = Annotated[Path | None, typer.Option("--out", help="Write model.toml here.")]
 ReportOpt = Annotated[Path | None, typer.Option("--report", help="Write identify.md and plots into this directory.")]
 ValidateOpt = Annotated[list[Path] | None, typer.Option("--validate", help="Held-out validation log (repeatable).")]
@@ -98,6 +115,11 @@ def register(app: typer.Typer) -> None:
         lag: LagOpt = "auto",
         max_lag: MaxLagOpt = 0.5,
         unit_check: UnitCheckOpt = True,
+        roll: RollSigOpt = ROLL_DEFAULT,
+        torque: TorqueSigOpt = None,
+        torque_scale: TorqueScaleOpt = None,
+        t_from: FromOpt = None,
+        t_to: ToOpt = None,
         config: ConfigOpt = None,
     ) -> None:
         """Fit J, K, B and the delay Td (where identifiable) to test logs, with uncertainty."""
@@ -125,6 +147,7 @@ def register(app: typer.Typer) -> None:
             resample=resample,
             out=out,
             report=report,
+            ulog=UlogOptions(roll, torque, torque_scale, t_from, t_to),
         )
         console = Console()
         err = Console(stderr=True)
@@ -132,7 +155,9 @@ def register(app: typer.Typer) -> None:
             err.print(f"cwstab: warning: {note}", markup=False, highlight=False)
         console.print(summary_table(res))
         for key, why in res.identifiability.items():
-            if not why.startswith(("identified", "rest", "free", "auto")):
+            if "--method" in why:
+                err.print(f"cwstab: warning: {key}: {why}", markup=False, highlight=False, soft_wrap=True)
+            elif not why.startswith(("identified", "rest", "free", "auto")):
                 console.print(f"{key}: {why}", markup=False, highlight=False)
         if out is not None:
             console.print(f"wrote {out}", markup=False, highlight=False)

@@ -20,6 +20,7 @@ from cwstab.identify.result import IdentResult, IdentSettings, LogFit, ParamEsti
 from cwstab.identify.uncertainty import CorrTest, corr_test, covariance, nrmse_fit
 from cwstab.logs import LogWarning, RollLog, load_log
 from cwstab.model import RollModel
+from cwstab.ulog import UlogOptions, is_ulog, load_ulog
 from cwstab.validate import FloatArray
 
 Z95 = 1.959963984540054
@@ -62,7 +63,8 @@ def identify(
     # machine, contention (measured 5-10x slower with 2 OpenBLAS threads on 2 loaded cores)
     with threadpool_limits(limits=1, user_api="blas"):
         result = run(logs, s, validation)
-    return dataclasses.replace(result, elapsed_s=time.perf_counter() - t0)
+    sources = {lg.path: dict(lg.source) for lg in (*logs, *validation) if lg.source}
+    return dataclasses.replace(result, elapsed_s=time.perf_counter() - t0, sources=sources)
 
 
 def _interval(name: str, value: float, se: float, log_scale: bool) -> ParamEstimate:
@@ -496,10 +498,12 @@ def identify_files(
     resample: bool = False,
     out: Path | str | None = None,
     report: Path | str | None = None,
+    ulog: UlogOptions | None = None,
 ) -> IdentResult:
     """Load the logs, identify, and write ``model.toml`` / the report (only if everything succeeded).
 
-    The loader's repair notes (``--resample``) are added to the result's notes.
+    The loader's repair notes (``--resample``) are added to the result's notes. ``.ulg`` files are read
+    as PX4 flight logs with ``ulog`` (signals, scale and span; see :mod:`cwstab.ulog`).
     """
     from cwstab.identify.io import write_model_toml
     from cwstab.identify.report import write_report
@@ -511,7 +515,13 @@ def identify_files(
     def load(p: Path | str) -> RollLog:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", LogWarning)
-            lg = load_log(p, columns, arm_m=s.arm_m, resample=resample)
+            if is_ulog(p):
+                o = ulog or UlogOptions()
+                lg = load_ulog(
+                    p, roll=o.roll, torque=o.torque, torque_scale=o.torque_scale, t_from=o.t_from, t_to=o.t_to
+                )
+            else:
+                lg = load_log(p, columns, arm_m=s.arm_m, resample=resample)
         load_notes.extend(lg.notes)
         return lg
 
@@ -528,7 +538,7 @@ def identify_files(
     if out is not None:
         write_model_toml(res, out)
     if not res.usable:
-        bad = next(k for k in ("J", "K", "B") if not res.identifiability[k].startswith("identified"))
+        bad = next(k for k in ("J", "K", "B") if res.identifiability[k].startswith("not identified"))
         where = f" (written to {out} for the record; design refuses it)" if out is not None else ""
         raise IdentificationError(f"{logs[0].path}: {bad} {res.identifiability[bad]}{where}")
     return res

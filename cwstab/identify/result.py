@@ -152,7 +152,7 @@ class IdentResult:
     @property
     def usable(self) -> bool:
         """False when J, K or B is not identified (the reasons are in :attr:`identifiability`)."""
-        return all(self.identifiability.get(k, "identified").startswith("identified") for k in ("J", "K", "B"))
+        return not any(self.identifiability.get(k, "").startswith("not identified") for k in ("J", "K", "B"))
 
     def param(self, name: str) -> ParamEstimate:
         """The estimate called ``name`` (J, K, B, Td, or an extra such as Fc)."""

@@ -1,0 +1,52 @@
+"""``cwstab convert``: a PX4 ULog flight log to cwstab's CSV (roll, torque, armed), with what the log holds."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+
+from cwstab.cli.identify import FromOpt, RollSigOpt, ToOpt, TorqueScaleOpt, TorqueSigOpt
+from cwstab.errors import LogError
+from cwstab.fileio import atomic_write_text
+from cwstab.ulog import ROLL_DEFAULT, load_ulog, summarize, summary_lines
+
+InArg = Annotated[Path, typer.Argument(help="PX4 ULog (.ulg).")]
+OutOpt = Annotated[Path, typer.Option("--out", help="CSV to write (time_s, roll_rad, motor_torque_Nm, armed).")]
+
+
+def csv_text(path: Path, **kw: object) -> tuple[str, int, float]:
+    """The CSV text of a ULog's selected signals, its row count and sample time (s)."""
+    lg = load_ulog(path, require_armed=False, **kw)  # type: ignore[arg-type]
+    armed = lg.armed if lg.armed is not None else [True] * lg.n
+    lines = ["time_s,roll_rad,motor_torque_Nm,armed"]
+    lines += [f"{t:.9g},{r:.9g},{m:.9g},{int(a)}" for t, r, m, a in zip(lg.t, lg.theta, lg.tau_m, armed, strict=True)]
+    return "\n".join(lines) + "\n", lg.n, lg.Ts
+
+
+def register(app: typer.Typer) -> None:
+    """Register the command on ``app``."""
+
+    @app.command("convert")
+    def convert_cmd(
+        ulg: InArg,
+        out: OutOpt,
+        roll: RollSigOpt = ROLL_DEFAULT,
+        torque: TorqueSigOpt = None,
+        torque_scale: TorqueScaleOpt = None,
+        t_from: FromOpt = None,
+        t_to: ToOpt = None,
+    ) -> None:
+        """Convert a PX4 ULog to a CSV log that ``cwstab identify`` reads (topics aligned on the torque clock)."""
+        if out.is_dir():
+            raise LogError(f"--out {out}: is a directory (expected a CSV path)")
+        if out.exists() and ulg.exists() and out.resolve() == ulg.resolve():
+            raise LogError(f"--out {out}: the same path as the input")
+        text, n, Ts = csv_text(ulg, roll=roll, torque=torque, torque_scale=torque_scale, t_from=t_from, t_to=t_to)
+        atomic_write_text(out, text)
+        console = Console()
+        for line in summary_lines(summarize(ulg), topics=("vehicle_attitude", "actuator_controls_0")):
+            console.print(line, markup=False, highlight=False)
+        console.print(f"wrote {out}: {n} rows at {1.0 / Ts:.4g} Hz", markup=False, highlight=False)

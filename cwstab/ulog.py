@@ -1,0 +1,362 @@
+"""PX4 ULog flight logs (``.ulg``) read with PX4's ``pyulog``: topics, armed spans, dropouts, and a :class:`RollLog`.
+
+``load_ulog`` picks the roll from ``vehicle_attitude`` (quaternion → roll) or any ``topic.field`` in rad, and
+the roll torque from ``vehicle_torque_setpoint.xyz[0]`` (newer PX4) or ``actuator_controls_0.control[0]``
+(older PX4), scaled by ``torque_scale`` N·m per unit. The topics come at different rates; they are aligned on
+the **controller's clock**: a uniform grid at the torque topic's median rate, the command held (ZOH, as the
+autopilot holds it) and the roll linearly interpolated. Logging dropouts and topic gaps are reported; a gap
+longer than :data:`MAX_GAP_S` (or three steps) inside the span is an error (never bridged), as in the CSV loader.
+Armed spans come from ``vehicle_status.arming_state`` (2 = armed) or ``actuator_armed.armed``: while
+disarmed the command does not reach the motors, so a span that is not armed throughout is refused.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import re
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from cwstab.errors import LogError
+from cwstab.fileio import sha256_file
+from cwstab.logs import RollLog
+from cwstab.validate import FloatArray
+
+ROLL_DEFAULT = "vehicle_attitude"
+TORQUE_DEFAULTS = ("vehicle_torque_setpoint.xyz[0]", "actuator_controls_0.control[0]")
+"""Roll-torque fields tried in this order when ``--torque`` is not given."""
+ARMING_STATE_ARMED = 2
+MAX_GAP_S = 0.05
+"""A topic gap longer than this (and than three of its median steps) inside the span is an error, s."""
+HARDWARE_KEYS = ("sys_name", "ver_hw", "ver_hw_subtype", "ver_sw", "ver_sw_release", "sys_os_name", "sys_uuid")
+
+
+@dataclass(frozen=True)
+class TopicInfo:
+    """One logged topic instance: name, multi-instance id, sample count, mean rate (Hz) and fields."""
+
+    name: str
+    multi_id: int
+    samples: int
+    rate_hz: float
+    fields: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class UlogSummary:
+    """What a ULog holds (times in s from the log start)."""
+
+    path: str
+    duration_s: float
+    topics: tuple[TopicInfo, ...]
+    armed_spans: tuple[tuple[float, float], ...]
+    armed_source: str
+    """Topic the armed spans come from (empty when the log has neither)."""
+    dropouts: tuple[tuple[float, float], ...]
+    """(time s, duration s) of each logging dropout."""
+    hardware: dict[str, str] = field(default_factory=dict)
+    parameters: dict[str, float] = field(default_factory=dict)
+    messages: tuple[str, ...] = ()
+
+    def topic(self, name: str) -> TopicInfo | None:
+        """The first instance of topic ``name``, if logged."""
+        return next((t for t in self.topics if t.name == name), None)
+
+
+def _open(path: Path) -> Any:
+    from pyulog import ULog
+
+    try:
+        ulog = ULog(str(path))
+    except OSError as exc:
+        raise LogError(f"{path}: cannot read ULog ({exc.strerror or exc})") from None
+    except Exception as exc:  # pyulog raises its own ULogException and struct/Index errors on corrupt files
+        raise LogError(f"{path}: not a valid PX4 ULog file ({type(exc).__name__}: {exc})") from None
+    if not ulog.data_list:
+        raise LogError(f"{path}: not a valid PX4 ULog file (no logged topics)")
+    return ulog
+
+
+def _secs(ulog: Any, ts: Any) -> FloatArray:
+    return np.asarray((np.asarray(ts, dtype=np.float64) - float(ulog.start_timestamp)) * 1e-6, dtype=float)
+
+
+def _armed(ulog: Any) -> tuple[tuple[tuple[float, float], ...], str]:
+    end = (float(ulog.last_timestamp) - float(ulog.start_timestamp)) * 1e-6
+    for topic, fld, on in (("vehicle_status", "arming_state", ARMING_STATE_ARMED), ("actuator_armed", "armed", 1)):
+        ds = next((d for d in ulog.data_list if d.name == topic and fld in d.data), None)
+        if ds is None:
+            continue
+        t = _secs(ulog, ds.data["timestamp"])
+        a = np.asarray(ds.data[fld]) == on
+        spans, start = [], None
+        for ti, ai in zip(t.tolist(), a.tolist(), strict=True):
+            if ai and start is None:
+                start = ti
+            elif not ai and start is not None:
+                spans.append((start, ti))
+                start = None
+        if start is not None:
+            spans.append((start, end))
+        spans = [(max(a0, 0.0), b0) for a0, b0 in spans]
+        return tuple(spans), f"{topic}.{fld}"
+    return (), ""
+
+
+def summarize(path: Path | str) -> UlogSummary:
+    """Topics with rates, armed spans, dropouts, hardware and parameters of a ULog."""
+    return _summary_of(_open(Path(path)), Path(path))
+
+
+def _summary_of(ulog: Any, path: Path) -> UlogSummary:
+    topics = []
+    for d in sorted(ulog.data_list, key=lambda d: (d.name, d.multi_id)):
+        t = np.asarray(d.data["timestamp"], dtype=float)
+        span = (t[-1] - t[0]) * 1e-6 if t.size > 1 else 0.0
+        rate = (t.size - 1) / span if span > 0 else 0.0
+        topics.append(TopicInfo(d.name, int(d.multi_id), int(t.size), float(rate), tuple(d.data.keys())))
+    spans, source = _armed(ulog)
+    drops = tuple(
+        ((float(x.timestamp) - float(ulog.start_timestamp)) * 1e-6, float(x.duration) * 1e-3) for x in ulog.dropouts
+    )
+    info = {k: str(ulog.msg_info_dict[k]) for k in HARDWARE_KEYS if k in ulog.msg_info_dict}
+    params = {str(k): float(v) for k, v in sorted(ulog.initial_parameters.items())}
+    return UlogSummary(
+        path=str(path),
+        duration_s=(float(ulog.last_timestamp) - float(ulog.start_timestamp)) * 1e-6,
+        topics=tuple(topics),
+        armed_spans=spans,
+        armed_source=source,
+        dropouts=drops,
+        hardware=info,
+        parameters=params,
+        messages=tuple(m.message for m in ulog.logged_messages),
+    )
+
+
+_SIGNAL = re.compile(r"^(?P<topic>[A-Za-z0-9_]+)(?::(?P<multi>\d+))?(?:\.(?P<field>.+))?$")
+
+
+def _dataset(ulog: Any, path: Path, spec: str, what: str) -> tuple[Any, str | None]:
+    m = _SIGNAL.match(spec.strip())
+    if m is None:
+        raise LogError(f"{path}: --{what} {spec!r}: expected TOPIC, TOPIC.FIELD or TOPIC:INSTANCE.FIELD")
+    topic, multi, fld = m["topic"], int(m["multi"] or 0), m["field"]
+    ds = next((d for d in ulog.data_list if d.name == topic and d.multi_id == multi), None)
+    if ds is None:
+        found = ", ".join(sorted({d.name for d in ulog.data_list}))
+        raise LogError(f"{path}: --{what}: topic {topic!r} (instance {multi}) is not in the log (found: {found})")
+    if fld is not None and fld not in ds.data:
+        raise LogError(f"{path}: --{what}: topic {topic!r} has no field {fld!r} (fields: {', '.join(ds.data)})")
+    return ds, fld
+
+
+def quaternion_roll(q0: FloatArray, q1: FloatArray, q2: FloatArray, q3: FloatArray) -> FloatArray:
+    """Roll angle (rad) of PX4's Hamilton quaternion ``q = (w, x, y, z)``, body FRD to NED: ZYX Euler φ."""
+    return np.asarray(np.arctan2(2.0 * (q0 * q1 + q2 * q3), 1.0 - 2.0 * (q1 * q1 + q2 * q2)), dtype=float)
+
+
+def _roll_signal(ulog: Any, path: Path, spec: str) -> tuple[FloatArray, FloatArray, str]:
+    ds, fld = _dataset(ulog, path, spec, "roll")
+    t = _secs(ulog, ds.data["timestamp"])
+    if fld is None:
+        if not all(f"q[{i}]" in ds.data for i in range(4)):
+            raise LogError(f"{path}: --roll {spec!r}: the topic has no quaternion q[0..3]; name a field (TOPIC.FIELD)")
+        q = [np.asarray(ds.data[f"q[{i}]"], dtype=float) for i in range(4)]
+        return t, quaternion_roll(*q), f"{ds.name}.q → roll"
+    return t, np.asarray(ds.data[fld], dtype=float), f"{ds.name}.{fld}"
+
+
+def _torque_signal(ulog: Any, path: Path, spec: str | None) -> tuple[FloatArray, FloatArray, str]:
+    specs: Sequence[str] = (spec,) if spec else TORQUE_DEFAULTS
+    for s in specs:
+        m = _SIGNAL.match(s)
+        if spec is None and (m is None or not any(d.name == m["topic"] for d in ulog.data_list)):
+            continue
+        ds, fld = _dataset(ulog, path, s, "torque")
+        if fld is None:
+            raise LogError(f"{path}: --torque {s!r}: name the field, e.g. {TORQUE_DEFAULTS[1]}")
+        return _secs(ulog, ds.data["timestamp"]), np.asarray(ds.data[fld], dtype=float), f"{ds.name}.{fld}"
+    raise LogError(f"{path}: no roll-torque topic ({' or '.join(TORQUE_DEFAULTS)}); give --torque TOPIC.FIELD")
+
+
+def _gaps(t: FloatArray, lo: float, hi: float) -> list[tuple[float, float]]:
+    inside = t[(t >= lo) & (t <= hi)]
+    if inside.size < 2:
+        return []
+    dt = np.diff(inside)
+    med = float(np.median(dt))
+    big = np.flatnonzero(dt > max(3.0 * med, MAX_GAP_S))
+    return [(float(inside[i]), float(dt[i])) for i in big]
+
+
+@dataclass(frozen=True)
+class UlogOptions:
+    """Which signals of a ULog to use (the CLI's ``--roll --torque --torque-scale --from --to``)."""
+
+    roll: str = ROLL_DEFAULT
+    torque: str | None = None
+    torque_scale: float | None = None
+    t_from: float | None = None
+    t_to: float | None = None
+
+
+def is_ulog(path: Path | str) -> bool:
+    """True for a ``.ulg`` path (or a file starting with the ULog magic bytes)."""
+    p = Path(path)
+    if p.suffix.lower() == ".ulg":
+        return True
+    try:
+        with p.open("rb") as fh:
+            return fh.read(7) == b"ULog\x01\x12\x35"
+    except OSError:
+        return False
+
+
+def load_ulog(
+    path: Path | str,
+    *,
+    roll: str = ROLL_DEFAULT,
+    torque: str | None = None,
+    torque_scale: float | None = None,
+    t_from: float | None = None,
+    t_to: float | None = None,
+    require_armed: bool = True,
+) -> RollLog:
+    """A :class:`RollLog` from a PX4 ULog, aligned on the torque topic's clock.
+
+    Parameters
+    ----------
+    path : path-like
+        ``.ulg`` file.
+    roll : str
+        ``TOPIC`` with a quaternion ``q[0..3]`` (roll computed from it) or ``TOPIC.FIELD`` in rad.
+    torque : str, optional
+        ``TOPIC.FIELD`` of the roll-torque command (default: the first of :data:`TORQUE_DEFAULTS` present).
+    torque_scale : float
+        N·m per unit of the torque field (PX4's are normalised to ±1); required.
+    t_from, t_to : float, optional
+        Span, s from the log start (default: where both signals exist).
+    require_armed : bool
+        Refuse a span that is not armed throughout (``cwstab convert`` passes False and writes an armed column).
+
+    Raises
+    ------
+    LogError
+        Unreadable file, missing topic/field, no scale, empty or disarmed span, a gap or dropout inside the span.
+    """
+    path = Path(path)
+    if torque_scale is None:
+        raise LogError(f"{path}: give --torque-scale: N·m of roll torque per unit of the torque field")
+    if not (math.isfinite(torque_scale) and torque_scale > 0):
+        raise LogError(f"{path}: --torque-scale: expected a finite number > 0 N·m per unit, got {torque_scale!r}")
+    ulog = _open(path)
+    summary = _summary_of(ulog, path)
+    tr, theta, roll_name = _roll_signal(ulog, path, roll)
+    tu, u, torque_name = _torque_signal(ulog, path, torque)
+    lo = max(tr[0], tu[0], t_from if t_from is not None else -math.inf)
+    hi = min(tr[-1], tu[-1], t_to if t_to is not None else math.inf)
+    if not hi > lo:
+        raise LogError(
+            f"{path}: --from/--to: no time where both {roll_name} ({tr[0]:.3g}–{tr[-1]:.3g} s) and {torque_name} "
+            f"({tu[0]:.3g}–{tu[-1]:.3g} s) are logged"
+        )
+    sel = tu[(tu >= lo) & (tu <= hi)]
+    if sel.size < 3:
+        raise LogError(f"{path}: {lo:.3g}–{hi:.3g} s holds {sel.size} samples of {torque_name}")
+    Ts = float(np.median(np.diff(sel)))
+    notes: list[str] = []
+    n = math.floor((hi - lo) / Ts + 1e-9) + 1
+    grid = lo + Ts * np.arange(n)
+    k = np.clip(np.searchsorted(tu, grid, side="right") - 1, 0, tu.size - 1)
+    tau = torque_scale * u[k]
+    th = np.interp(grid, tr, theta)
+    armed = _armed_mask(summary, grid)
+    if require_armed and summary.armed_source:
+        if not armed.any():
+            raise LogError(
+                f"{path}: disarmed throughout {lo:.3g}–{hi:.3g} s ({summary.armed_source}): the commanded torque "
+                "never reaches the motors, so there is no motor excitation to identify from"
+                + (f"; armed spans: {_spans(summary.armed_spans)}" if summary.armed_spans else "")
+            )
+        if not armed.all():
+            i = int(np.flatnonzero(~armed)[0])
+            raise LogError(
+                f"{path}: disarmed at {grid[i]:.3f} s inside {lo:.3g}–{hi:.3g} s ({summary.armed_source}); choose "
+                f"--from/--to inside an armed span: {_spans(summary.armed_spans)}"
+            )
+    drops = [(t0, d) for t0, d in summary.dropouts if lo <= t0 <= hi]
+    gaps = [(name, g) for name, t in ((roll_name, tr), (torque_name, tu)) for g in _gaps(t, lo, hi)]
+    if gaps:
+        name, (t0, d) = gaps[0]
+        raise LogError(
+            f"{path}: {name}: gap of {1e3 * d:.0f} ms at {t0:.3f} s inside {lo:.3g}–{hi:.3g} s (never bridged); "
+            f"choose --from/--to around it ({len(drops)} logging dropouts in the span)"
+        )
+    if drops:
+        notes.append(
+            f"{path}: {len(drops)} logging dropouts in {lo:.3g}–{hi:.3g} s (longest "
+            f"{1e3 * max(d for _, d in drops):.0f} ms), shorter than three samples: the command is held and the "
+            "roll interpolated across them"
+        )
+    if not summary.armed_source:
+        notes.append(f"{path}: no vehicle_status / actuator_armed topic: armed state unknown")
+    source: dict[str, object] = {
+        "format": "PX4 ULog",
+        "roll_signal": roll_name,
+        "torque_signal": torque_name,
+        "torque_scale_Nm": float(torque_scale),
+        "span_s": [float(lo), float(grid[-1])],
+        "clock": f"{torque_name} timestamps, uniform grid at {1.0 / Ts:.4g} Hz",
+        "armed_spans_s": [list(s) for s in summary.armed_spans],
+        "dropouts_s": [list(d) for d in summary.dropouts],
+        **{f"hw_{k}": v for k, v in summary.hardware.items()},
+        "parameter_count": len(summary.parameters),
+        "parameters_sha256": hashlib.sha256(repr(sorted(summary.parameters.items())).encode()).hexdigest(),
+        "parameters": summary.parameters,
+    }
+    return RollLog(
+        path=str(path),
+        t=grid,
+        theta=th,
+        tau_m=tau,
+        tau_d=np.zeros(n),
+        Ts=Ts,
+        sha256=sha256_file(path),
+        notes=tuple(notes),
+        roll_column=roll_name,
+        roll_unit="rad",
+        source=source,
+        armed=armed,
+    )
+
+
+def _armed_mask(summary: UlogSummary, t: FloatArray) -> np.ndarray:
+    if not summary.armed_source:
+        return np.ones(t.size, dtype=bool)
+    m = np.zeros(t.size, dtype=bool)
+    for a, b in summary.armed_spans:
+        m |= (t >= a) & (t <= b)
+    return m
+
+
+def _spans(spans: Sequence[tuple[float, float]]) -> str:
+    return ", ".join(f"{a:.3f}–{b:.3f} s" for a, b in spans) or "none"
+
+
+def summary_lines(s: UlogSummary, *, topics: Sequence[str] = ()) -> list[str]:
+    """Human-readable lines of a summary (hardware, duration, armed spans, dropouts, selected topic rates)."""
+    hw = ", ".join(f"{k} {v}" for k, v in s.hardware.items() if k in ("sys_name", "ver_hw", "sys_os_name"))
+    out = [f"{s.path}: {hw}; {s.duration_s:.1f} s, {len(s.topics)} topics, {len(s.parameters)} parameters"]
+    out.append(f"armed ({s.armed_source or 'unknown'}): {_spans(s.armed_spans)}")
+    drops = ", ".join(f"{t:.3f} s ({1e3 * d:.0f} ms)" for t, d in s.dropouts) or "none"
+    out.append(f"logging dropouts: {drops}")
+    for t in s.topics:
+        if not topics or t.name in topics:
+            out.append(f"  {t.name}:{t.multi_id} {t.samples} samples, {t.rate_hz:.1f} Hz")
+    return out
