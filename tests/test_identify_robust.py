@@ -209,3 +209,21 @@ def test_runtime_warnings_never_precede_the_error_line(tmp_path: Path, capsys: p
     err = capsys.readouterr().err
     assert err.count("\n") == 1
     assert err.startswith("cwstab: error: ")
+
+
+def test_plant_motor_lag_matches_the_log_generator_and_zero_lag_is_unchanged() -> None:
+    from cwstab.simlog import simulate_roll
+    from cwstab.simulate.plant import ImuNoise, SimplePlant
+
+    rng = np.random.default_rng(1)
+    u = np.repeat(rng.uniform(-700.0, 700.0, 40), 10)
+    zero = np.zeros(u.size)
+    for model in (RollModel(6374.5, 25489.0, 3000.0, 1.0137, 0.05), NOMINAL):
+        plant = SimplePlant(model, 0.1, 800.0, ImuNoise(0.0, 0), substeps=5)
+        plant.reset(lambda t: np.zeros_like(t), u.size)
+        theta = [plant.theta]
+        for k in range(u.size - 1):
+            plant.advance(float(u[k]))
+            theta.append(plant.theta)
+        ref = simulate_roll(model, 0.1, u, zero, pre=0.0)
+        np.testing.assert_allclose(theta, ref, atol=1e-12)

@@ -97,13 +97,12 @@ def check_excitation(logs: Sequence[RollLog], rest: Sequence[bool] | None = None
     if any(moves(lg.tau_m, r) or moves(lg.tau_d, r) for lg, r in zip(logs, flags, strict=True)):
         return
     stuck = [lg.path for lg, r in zip(logs, flags, strict=True) if not r and starts_at_step(lg)]
-    if stuck:
-        raise IdentificationError(f"{stuck[0]}: {STEP_AT_START}")
     first = logs[0]
     raise IdentificationError(
         f"{first.path}: no excitation: columns 'motor_torque_Nm' and 'disturbance_torque_Nm' never change"
         + (f" (nor in the {len(logs) - 1} other logs)" if len(logs) > 1 else "")
         + "; put weights on and off or step the motors"
+        + (f"; if the torque switched on at the first sample: {STEP_AT_START}" if stuck else "")
     )
 
 

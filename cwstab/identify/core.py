@@ -56,8 +56,8 @@ def identify(
         raise IdentificationError("identify: no estimation logs given")
     t0 = time.perf_counter()
     checks.check_min_length(logs)
-    rest = [s.method == "output-error" and checks.initial_decision(lg, s.initial)[0] for lg in logs]
-    checks.check_excitation(logs, rest)
+    # a torque already on at the first sample counts as a step only when the user states rest (--initial rest)
+    checks.check_excitation(logs, [s.method == "output-error" and s.initial == "rest"] * len(logs))
     run = _identify_id if s.method == "inverse-dynamics" else _identify_oe
     # the fit's linear algebra is many small BLAS calls: threads only add start-up and, on a busy
     # machine, contention (measured 5-10x slower with 2 OpenBLAS threads on 2 loaded cores)

@@ -82,7 +82,7 @@ class FitData:
 
     def responses(self, a: float, b: float, Td: float, Tm: float) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Block means of :func:`unit_responses` (forced, free0, free1) for this log."""
-        forced, f0, f1 = unit_responses(a, b, Td, self.Ts, self.u, self.d, Tm=Tm, rest=self.rest)
+        forced, f0, f1 = unit_responses(a, b, Td, self.Ts, self.u, self.d, Tm=Tm, rest=self.rest, free=not self.rest)
         nb = self.y.size
         return block_mean(forced, self.q)[:nb], block_mean(f0, self.q)[:nb], block_mean(f1, self.q)[:nb]
 

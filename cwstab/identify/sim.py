@@ -119,11 +119,19 @@ def lag_modes(
 
 
 def _modal_filter(lam: NDArray[np.complex128], res: NDArray[np.complex128], u: FloatArray) -> FloatArray:
-    """``Re Σ_i res_i · (z⁻¹ / (1 − λ_i z⁻¹)) u``: the response of a modal form to ``u``, from rest."""
+    """``Re Σ_i res_i · (z⁻¹ / (1 − λ_i z⁻¹)) u``: the response of a modal form to ``u``, from rest.
+
+    A complex-conjugate pair is filtered once (twice the real part); a real mode with a real recursion.
+    """
     out = np.zeros(u.size)
+    one = np.array([0.0, 1.0])
     for li, ri in zip(lam, res, strict=True):
-        if ri != 0:
-            out += np.real(ri * lfilter(np.array([0.0, 1.0]), np.array([1.0, -li]), u.astype(complex)))
+        if ri == 0 or li.imag < -1e-14:
+            continue
+        if abs(li.imag) <= 1e-14:
+            out += float(np.real(ri)) * lfilter(one, np.array([1.0, -float(np.real(li))]), u)
+        else:
+            out += 2.0 * np.real(ri * lfilter(one, np.array([1.0, -li]), u.astype(complex)))
     return out
 
 
@@ -137,6 +145,7 @@ def unit_responses(
     *,
     Tm: float = 0.0,
     rest: bool = False,
+    free: bool = True,
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Responses of θ for a unit-inertia plant (multiply the forced part by 1/J).
 
@@ -158,6 +167,8 @@ def unit_responses(
         First-order motor lag time constant, s (0 = none).
     rest : bool
         Zero torque before the first sample (rest), instead of the first command held.
+    free : bool
+        Compute the free responses (a log fitted from rest needs none: zeros are returned).
 
     Returns
     -------
@@ -196,13 +207,17 @@ def unit_responses(
         forced = lfilter(n0, den, shift(tau_m, kd, pre))
         if f > 0.0:
             forced = forced + lfilter(n1, den, shift(tau_m, kd + 1, pre))
-    forced = forced + lfilter(nw, den, tau_d)
+    if np.any(tau_d != 0.0):
+        forced = forced + lfilter(nw, den, tau_d)
+    if not free:
+        z = np.zeros(tau_m.size)
+        return forced, z, z
     imp = np.zeros(tau_m.size)
     imp[0] = 1.0
     # free response C A^k x0: y0 = c·x0, y1 = c·A x0 -> numerator [y0, y1 + a1 y0]
-    free = []
+    resp = []
     for e in (np.array([1.0, 0.0]), np.array([0.0, 1.0])):
         y0 = e[0]
         y1 = (Ad @ e)[0]
-        free.append(lfilter(np.array([y0, y1 + den[1] * y0]), den, imp))
-    return forced, free[0], free[1]
+        resp.append(lfilter(np.array([y0, y1 + den[1] * y0]), den, imp))
+    return forced, resp[0], resp[1]

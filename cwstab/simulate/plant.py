@@ -133,6 +133,9 @@ class SimplePlant:
         Measurement noise.
     substeps : int
         Sub-steps per sample at which the disturbance is sampled (midpoint rule).
+
+    A model with a motor lag ``Tm > 0`` adds the state τa (``Tm τa' = sat(τm(t − Td)) − τa``, the torque
+    that acts on the wing), composed exactly like the rest; ``Tm = 0`` is the plant without it.
     """
 
     name = "simple"
@@ -145,6 +148,9 @@ class SimplePlant:
         self.kd, self.frac = delay_split(model.delay, self.Ts)
         lengths, before = split_interval(self.Ts, check_int("sim.substeps", substeps, low=1), self.frac)
         self.mid = np.cumsum(lengths) - 0.5 * lengths
+        self._lag = model.Tm > 0.0
+        if self._lag:
+            self._compose_lag(lengths, before)
         A, Bc, _ = model.continuous()
         cache: dict[float, tuple[FloatArray, FloatArray]] = {}
         M = np.zeros((2, lengths.size))
@@ -167,11 +173,29 @@ class SimplePlant:
         self._k = 0
         self._applied = 0.0
 
+    def _compose_lag(self, lengths: FloatArray, before: NDArray[np.bool_]) -> None:
+        """The interval map of (θ, θ', τa) with the motor lag: Φ3, command taps and disturbance columns."""
+        m = self.model
+        A3 = np.array([[0.0, 1.0, 0.0], [-m.K / m.J, -m.B / m.J, 1.0 / m.J], [0.0, 0.0, -1.0 / m.Tm]])
+        Phi, M_u, M_w = np.eye(3), np.zeros((3, lengths.size)), np.zeros((3, lengths.size))
+        for i in range(lengths.size - 1, -1, -1):
+            Ei, Gu = zoh(A3, np.array([0.0, 0.0, 1.0 / m.Tm]), float(lengths[i]))
+            Gw = zoh(A3, np.array([0.0, 1.0 / m.J, 0.0]), float(lengths[i]))[1]
+            M_u[:, i], M_w[:, i] = Phi @ Gu, Phi @ Gw
+            Phi = Phi @ Ei
+        self._Phi3, self._M3 = Phi, M_w
+        self._b3_old = M_u @ before.astype(float)
+        self._b3_new = M_u @ np.logical_not(before).astype(float)
+        self._x3 = np.zeros(3)
+
     def reset(self, tau_w: TorqueFn, n_samples: int) -> float:
         """Rest state, no past commands; disturbance sampled for ``n_samples`` intervals; measured θ(0)."""
         n = check_int("n_samples", n_samples, low=1)
         t_mid = (np.arange(n)[:, None] * self.Ts + self.mid[None, :]).ravel()
         w = np.asarray(tau_w(t_mid), dtype=float).reshape(n, self.mid.size)
+        if self._lag:
+            self._W3 = w @ self._M3.T
+            self._x3 = np.zeros(3)
         self._W = w @ self.M.T
         self._noise = self.noise.draw(n + 1)
         self._cmds = []
@@ -191,6 +215,12 @@ class SimplePlant:
         new = self._delayed(k - self.kd)
         old = self._delayed(k - self.kd - 1)
         self._applied = old if self.frac > 0.0 else new
+        if self._lag:
+            self._applied = float(self._x3[2])  # the lagged torque acting at the start of the interval
+            self._x3 = self._Phi3 @ self._x3 + self._W3[k] + self._b3_old * old + self._b3_new * new
+            self._x = (float(self._x3[0]), float(self._x3[1]))
+            self._k = k + 1
+            return self._x[0] + float(self._noise[k + 1])
         th, om = self._x
         P, w, bo, bn = self.Phi, self._W[k], self._b_old, self._b_new
         th2 = P[0, 0] * th + P[0, 1] * om + w[0] + bo[0] * old + bn[0] * new
