@@ -273,7 +273,8 @@ def load_ulog(
     notes: list[str] = []
     n = math.floor((hi - lo) / Ts + 1e-9) + 1
     grid = lo + Ts * np.arange(n)
-    k = np.clip(np.searchsorted(tu, grid, side="right") - 1, 0, tu.size - 1)
+    # the command published at t acts from t; ULog stamps are whole µs, so half a µs absorbs the grid's rounding
+    k = np.clip(np.searchsorted(tu, grid + 5e-7, side="right") - 1, 0, tu.size - 1)
     tau = torque_scale * u[k]
     th = np.interp(grid, tr, theta)
     armed = _armed_mask(summary, grid)

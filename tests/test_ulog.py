@@ -9,7 +9,7 @@ import pytest
 
 from cwstab.errors import CwstabError, IdentificationError, LogError
 from cwstab.identify import IdentSettings, identify, identify_files
-from cwstab.logs import load_log
+from cwstab.logs import RollLog, load_log
 from cwstab.model import RollModel
 from cwstab.simlog import SimLogSettings, make_inputs, simulate_roll
 from cwstab.ulog import UlogOptions, load_ulog, quaternion_roll, summarize
@@ -93,7 +93,7 @@ def test_quaternion_roll_matches_euler() -> None:
     np.testing.assert_allclose(quaternion_roll(*q), phi, atol=1e-12)
 
 
-def _write_simulated_ulog(path: Path, model: RollModel, scale: float, seed: int) -> None:
+def _write_simulated_ulog(path: Path, model: RollModel, scale: float, seed: int) -> RollLog:
     """A simulated roll test written with pyulog's writer in a real file's formats (attitude 100 Hz, torque 50 Hz)."""
     from pyulog import ULog
 
@@ -124,11 +124,12 @@ def _write_simulated_ulog(path: Path, model: RollModel, scale: float, seed: int)
             new[k] = np.asarray(np.broadcast_to(v, (n,)), dtype=d.data[k].dtype)
         d.data = new
     ulog.write_ulog(str(path))
+    return RollLog("direct.csv", t50, theta[::2], tau50, np.zeros(t50.size), 0.02)  # what the CSV path would read
 
 
 def test_simulated_ulog_round_trip_recovers_the_model(tmp_path: Path) -> None:
     path = tmp_path / "sim_flight.ulg"
-    _write_simulated_ulog(path, NOMINAL, scale=400.0, seed=11)
+    direct = _write_simulated_ulog(path, NOMINAL, scale=400.0, seed=12)
     s = summarize(path)
     assert s.topic("vehicle_attitude") is not None
     lg = load_ulog(path, torque_scale=400.0, t_from=1.0)
@@ -138,7 +139,12 @@ def test_simulated_ulog_round_trip_recovers_the_model(tmp_path: Path) -> None:
     for name in ("J", "K", "B"):
         assert getattr(m, name) == pytest.approx(getattr(NOMINAL, name), rel=0.02), name
     assert m.Td is not None
-    assert abs(m.Td - 1.0) < 0.020
+    assert abs(m.Td - 1.0) < 0.010  # a one-sample (20 ms) misalignment of the two topics would fail here
+    ref = identify([direct]).model  # the CSV path on the same samples: the ULog path adds no error
+    assert ref.Td is not None
+    for name in ("J", "K", "B"):
+        assert getattr(m, name) == pytest.approx(getattr(ref, name), rel=1e-3), name
+    assert abs(m.Td - ref.Td) < 1e-3
     assert res.sources[str(path)]["format"] == "PX4 ULog"
 
 
