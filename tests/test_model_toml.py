@@ -72,3 +72,14 @@ def test_tm_round_trips_and_defaults_to_zero(tmp_path: Path) -> None:
     assert m.effective_delay == pytest.approx(1.05)
     assert RollModel(1.0, 2.0, 3.0, 1.0).Tm == 0.0
     assert m.with_delay(0.5).Tm == 0.05
+
+
+def test_design_model_takes_the_motor_lag_as_added_delay(tmp_path: Path) -> None:
+    from cwstab.cli.options import load_cli_model
+
+    p = tmp_path / "m.toml"
+    p.write_text("[model]\nJ = 6374.5\nK = 25489.0\nB = 3000.0\nTd = 1.0\nTm = 0.05\n", encoding="utf-8")
+    model, source = load_cli_model(p, None)
+    assert model.Td == pytest.approx(1.05)
+    assert model.Tm == 0.0
+    assert "Td_eff = Td + Tm = 1.05 s" in source

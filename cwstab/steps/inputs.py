@@ -14,7 +14,8 @@ from cwstab.validate import check_scalar
 def load_model(model_path: Path | None, delay: float | None) -> tuple[RollModel, str]:
     """The design model and a description of its source (path and SHA-256, any ``--delay``).
 
-    No path gives the nominal wing. A model without Td (not identifiable) needs ``delay``.
+    No path gives the nominal wing. A model without Td (not identifiable) needs ``delay``. A model with a
+    motor lag Tm is designed with ``Td_eff = Td + Tm`` (and Tm = 0), stated in the source description.
     """
     if delay is not None:
         delay = check_scalar("--delay", delay, low=0.0, error=ModelError)
@@ -30,4 +31,8 @@ def load_model(model_path: Path | None, delay: float | None) -> tuple[RollModel,
     if delay is not None:
         model = model.with_delay(delay)
         source += f"; Td = {delay:.17g} s from --delay"
+    if model.Tm > 0.0:  # the documented approximation (docs/identify.md): a motor lag acts as added delay
+        eff = model.effective_delay
+        source += f"; motor lag Tm = {model.Tm:.6g} s taken as delay: Td_eff = Td + Tm = {eff:.6g} s"
+        model = RollModel(model.J, model.K, model.B, eff)
     return model, source
