@@ -227,3 +227,21 @@ def test_bundled_data_logs_are_valid_and_identify(capsys: pytest.CaptureFixture[
     assert pytest.approx(25489.0, rel=0.02) == m.K
     assert pytest.approx(3000.0, rel=0.02) == m.B
     assert m.Td == pytest.approx(1.0, abs=0.02)
+
+
+def test_cli_rig_log_that_starts_at_the_step_with_lag(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    import tomllib
+
+    log, out = tmp_path / "rig.csv", tmp_path / "rig.toml"
+    argv = ["simulate-log", str(log), "--kind", "steps", "--rate", "1000", "--quant-mrad", "3", "--start-at-step"]
+    code, _, _ = _run([*argv, "--Tm", "0.05", "--motor-nm", "800", "--duration", "120"], capsys)
+    assert code == 0
+    code, text, _ = _run(["identify", str(log), "--initial", "auto", "--out", str(out)], capsys)
+    assert code == 0, text
+    doc = tomllib.loads(out.read_text(encoding="utf-8"))
+    assert doc["model"]["Tm"] == pytest.approx(0.05, rel=0.2)
+    assert doc["identifiability"]["initial:rig.csv"].startswith("rest (auto:")
+    assert doc["covariance"]["names"] == ["J", "K", "B", "Td", "Tm"]
+    code, _, err = _run(["identify", str(log), "--initial", "sideways"], capsys)
+    assert code == 2
+    assert "initial" in err
