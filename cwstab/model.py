@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -261,10 +260,3 @@ def model_from_mapping(data: dict[str, Any], source: str) -> RollModel:
         return RollModel(J=data["J"], K=data["K"], B=data["B"], Td=data.get("Td"), Tm=data.get("Tm", 0.0))
     except ModelError as exc:
         raise ModelError(f"{source}: [model].{exc}") from None
-
-
-def read_model_toml(path: Path | str) -> RollModel:
-    """Read the ``[model]`` table of a ``model.toml`` (see :mod:`cwstab.artifacts.model_toml`)."""
-    from cwstab.artifacts.model_toml import read_model_toml as _read
-
-    return _read(path)

@@ -11,8 +11,8 @@ from pathlib import Path
 import pytest
 from cli_helpers import run_cli as _run
 
+from cwstab.artifacts.model_toml import read_model_toml
 from cwstab.cli import main
-from cwstab.model import read_model_toml
 
 REPO = Path(__file__).resolve().parents[1]
 HEADER = "time_s,roll_rad,motor_torque_Nm,disturbance_torque_Nm"

@@ -8,12 +8,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from cwstab.artifacts.model_toml import read_model_toml
 from cwstab.errors import ConfigError, IdentificationError
 from cwstab.identify import IdentSettings, identify
 from cwstab.identify.io import model_toml_text, write_model_toml
 from cwstab.identify.report import write_report
 from cwstab.logs import RollLog
-from cwstab.model import RollModel, read_model_toml
+from cwstab.model import RollModel
 from cwstab.simlog import SimLogSettings, simulate_log
 
 NOMINAL = RollModel(6374.5, 25489.0, 3000.0, 1.0)

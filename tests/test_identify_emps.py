@@ -44,8 +44,8 @@ def test_emps_without_coulomb_friction_misattributes_it_to_viscous_damping() -> 
 
 
 def test_emps_from_the_command_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from cwstab.artifacts.model_toml import read_model_toml
     from cwstab.cli import main
-    from cwstab.model import read_model_toml
 
     out = tmp_path / "emps.toml"
     with pytest.raises(SystemExit) as info:

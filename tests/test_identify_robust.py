@@ -9,13 +9,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from cwstab.artifacts.model_toml import read_model_toml
 from cwstab.errors import CwstabError, IdentificationError, LogError, ModelError
 from cwstab.identify import IdentSettings, identify, identify_files
 from cwstab.identify.checks import STEP_AT_START
 from cwstab.identify.core import _width_verdict
 from cwstab.identify.result import ParamEstimate
 from cwstab.logs import RollLog, load_log
-from cwstab.model import RollModel, read_model_toml
+from cwstab.model import RollModel
 from cwstab.simlog import SimLogSettings, simulate_log, write_log
 
 NOMINAL = RollModel(6374.5, 25489.0, 3000.0, 1.0)

@@ -7,10 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cwstab.artifacts.model_toml import read_covariance, read_model_file, write_model_toml
+from cwstab.artifacts.model_toml import read_covariance, read_model_file, read_model_toml, write_model_toml
 from cwstab.errors import ModelError
 from cwstab.identify import IdentSettings, identify
-from cwstab.model import RollModel, read_model_toml
+from cwstab.model import RollModel
 from cwstab.simlog import SimLogSettings, simulate_log
 
 NOMINAL = RollModel(6374.5, 25489.0, 3000.0, 1.0)

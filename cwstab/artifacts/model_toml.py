@@ -16,9 +16,10 @@ from __future__ import annotations
 import json
 import math
 import tomllib
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -27,9 +28,33 @@ from cwstab.fileio import atomic_write_text
 from cwstab.model import RollModel, model_from_mapping
 from cwstab.validate import FloatArray
 
-if TYPE_CHECKING:  # the writer only reads attributes; no import cycle with cwstab.identify
-    from cwstab.identify.result import IdentResult
-    from cwstab.identify.uncertainty import CorrTest
+
+class IdentResultLike(Protocol):
+    """What the writer reads of :class:`cwstab.identify.IdentResult` (structural: artifacts sit below identify)."""
+
+    @property
+    def model(self) -> RollModel: ...
+    @property
+    def method(self) -> str: ...
+    @property
+    def params(self) -> Sequence[Any]: ...
+    @property
+    def fits(self) -> Sequence[Any]: ...
+    @property
+    def extra(self) -> Sequence[Any]: ...
+    @property
+    def identifiability(self) -> Mapping[str, str]: ...
+    @property
+    def notes(self) -> Sequence[str]: ...
+    @property
+    def residual_sigma(self) -> float: ...
+    @property
+    def settings(self) -> Any: ...
+    @property
+    def covariance(self) -> tuple[tuple[str, ...], FloatArray] | None: ...
+    @property
+    def sources(self) -> Mapping[str, Mapping[str, object]]: ...
+
 
 COV_ORDER = ("J", "K", "B", "Td", "Tm")
 """Order of the parameters in ``[covariance]`` (only the identified ones appear)."""
@@ -55,7 +80,7 @@ def _key(k: str) -> str:
     return k if k.replace("_", "").isalnum() and k.isascii() else json.dumps(k, ensure_ascii=False)
 
 
-def _test_lines(prefix: str, t: CorrTest | None) -> list[str]:
+def _test_lines(prefix: str, t: Any) -> list[str]:
     if t is None:
         return [f"{prefix}_passed = true", f'{prefix}_note = "no varying input: test not applicable"']
     return [
@@ -73,7 +98,7 @@ def _table_lines(name: str, items: dict[str, Any]) -> list[str]:
     return ["", f"[{name}]", *(f"{_key(k)} = {_v(v)}" for k, v in items.items())]
 
 
-def model_toml_text(res: IdentResult) -> str:
+def model_toml_text(res: IdentResultLike) -> str:
     """The text of ``model.toml`` for an identification result."""
     m = res.model
     out = [f"# cwstab identify, method {res.method}; units SI (J kg·m², K N·m/rad, B N·m·s/rad, Td s, Tm s)", ""]
@@ -125,7 +150,7 @@ def model_toml_text(res: IdentResult) -> str:
     return "\n".join(out) + "\n"
 
 
-def write_model_toml(res: IdentResult, path: Path | str) -> None:
+def write_model_toml(res: IdentResultLike, path: Path | str) -> None:
     """Write ``model.toml`` atomically (nothing half-written on error)."""
     atomic_write_text(Path(path), model_toml_text(res))
 

@@ -8,8 +8,9 @@ from typing import Annotated
 import typer
 from rich.console import Console
 
+from cwstab.artifacts.model_toml import read_model_toml
 from cwstab.config import load_settings
-from cwstab.model import RollModel, read_model_toml
+from cwstab.model import RollModel
 from cwstab.simlog import KINDS, SimLogSettings, simulate_log, write_log
 
 OutArg = Annotated[Path, typer.Argument(help="CSV log to write.")]

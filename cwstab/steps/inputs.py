@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from cwstab.artifacts.model_toml import read_model_toml
 from cwstab.errors import ModelError
 from cwstab.fileio import sha256_file
-from cwstab.artifacts.model_toml import read_model_toml
 from cwstab.model import RollModel
 from cwstab.validate import check_scalar
 
