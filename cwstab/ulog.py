@@ -12,7 +12,9 @@ disarmed the command does not reach the motors, so a span that is not armed thro
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
+import io
 import math
 import re
 from collections.abc import Sequence
@@ -71,14 +73,18 @@ class UlogSummary:
 def _open(path: Path) -> Any:
     from pyulog import ULog
 
+    chatter = io.StringIO()  # pyulog prints its corruption warnings; keep them off the user's terminal
     try:
-        ulog = ULog(str(path))
+        with contextlib.redirect_stdout(chatter):
+            ulog = ULog(str(path))
     except OSError as exc:
         raise LogError(f"{path}: cannot read ULog ({exc.strerror or exc})") from None
     except Exception as exc:  # pyulog raises its own ULogException and struct/Index errors on corrupt files
         raise LogError(f"{path}: not a valid PX4 ULog file ({type(exc).__name__}: {exc})") from None
     if not ulog.data_list:
         raise LogError(f"{path}: not a valid PX4 ULog file (no logged topics)")
+    if "corrupt" in chatter.getvalue():
+        ulog.cwstab_corrupt = True
     return ulog
 
 
@@ -113,7 +119,18 @@ def summarize(path: Path | str) -> UlogSummary:
     return _summary_of(_open(Path(path)), Path(path))
 
 
+CORRUPT = (ValueError, TypeError, IndexError, KeyError, OverflowError, AttributeError)
+"""What a damaged ULog's contents raise when read (pyulog parses them leniently)."""
+
+
 def _summary_of(ulog: Any, path: Path) -> UlogSummary:
+    try:
+        return _summary_raw(ulog, path)
+    except CORRUPT as exc:
+        raise LogError(f"{path}: corrupt PX4 ULog ({type(exc).__name__}: {exc})") from None
+
+
+def _summary_raw(ulog: Any, path: Path) -> UlogSummary:
     topics = []
     for d in sorted(ulog.data_list, key=lambda d: (d.name, d.multi_id)):
         t = np.asarray(d.data["timestamp"], dtype=float)
@@ -257,8 +274,17 @@ def load_ulog(
         raise LogError(f"{path}: --torque-scale: expected a finite number > 0 N·m per unit, got {torque_scale!r}")
     ulog = _open(path)
     summary = _summary_of(ulog, path)
-    tr, theta, roll_name = _roll_signal(ulog, path, roll)
-    tu, u, torque_name = _torque_signal(ulog, path, torque)
+    try:
+        tr, theta, roll_name = _roll_signal(ulog, path, roll)
+        tu, u, torque_name = _torque_signal(ulog, path, torque)
+    except CORRUPT as exc:
+        raise LogError(f"{path}: corrupt PX4 ULog ({type(exc).__name__}: {exc})") from None
+    for name, t, v in ((roll_name, tr, theta), (torque_name, tu, u)):
+        if t.size < 2 or not (np.all(np.isfinite(t)) and np.all(np.diff(t) >= 0)):
+            raise LogError(f"{path}: {name}: timestamps missing, not finite or going backwards (corrupt log?)")
+        bad = np.flatnonzero(~np.isfinite(v))
+        if bad.size:
+            raise LogError(f"{path}: {name}: sample {int(bad[0])} at {t[bad[0]]:.3f} s is not finite")
     lo = max(tr[0], tu[0], t_from if t_from is not None else -math.inf)
     hi = min(tr[-1], tu[-1], t_to if t_to is not None else math.inf)
     if not hi > lo:
@@ -307,6 +333,8 @@ def load_ulog(
         )
     if not summary.armed_source:
         notes.append(f"{path}: no vehicle_status / actuator_armed topic: armed state unknown")
+    if getattr(ulog, "cwstab_corrupt", False):
+        notes.append(f"{path}: pyulog reports file corruption (it skipped damaged messages)")
     source: dict[str, object] = {
         "format": "PX4 ULog",
         "roll_signal": roll_name,

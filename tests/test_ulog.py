@@ -174,3 +174,20 @@ def test_cli_identify_ulog_one_line_error(capsys: pytest.CaptureFixture[str]) ->
     assert err.count("\n") == 1
     assert "no motor excitation" in err
     assert issubclass(LogError, CwstabError)
+
+
+def test_damaged_ulog_files_give_one_line_errors(tmp_path: Path) -> None:
+    raw = SMALL.read_bytes()
+    rng = np.random.default_rng(1)
+    for i in range(12):
+        data = bytearray(raw[: int(rng.integers(0, len(raw)))] if i % 2 else raw)
+        for _ in range(50 * (i % 3 == 0)):
+            data[int(rng.integers(0, len(data)))] = int(rng.integers(0, 256))
+        p = tmp_path / f"damaged_{i}.ulg"
+        p.write_bytes(bytes(data))
+        msg = ""
+        try:
+            load_ulog(p, torque_scale=10.0, t_from=0.5, t_to=5.0)
+        except CwstabError as exc:  # anything else (ValueError from a damaged message, ...) fails the test
+            msg = str(exc)
+        assert "\n" not in msg
