@@ -123,7 +123,7 @@ class Report:
     verdict: tuple[str, ...]
 
 
-UNITS = {"J": "kg·m²", "K": "N·m/rad", "B": "N·m·s/rad", "Td": "s"}
+UNITS = {"J": "kg·m²", "K": "N·m/rad", "B": "N·m·s/rad", "Td": "s", "Tm": "s"}
 
 
 def _num(v: Any, where: str) -> float:
@@ -138,7 +138,7 @@ def read_identification(model_path: Path, identify_dir: Path | None = None) -> I
     model, doc = mf.model, mf.doc
     stderr, ci = doc.get("stderr", {}), doc.get("ci95", {})
     params = []
-    for name in ("J", "K", "B", "Td"):
+    for name in ("J", "K", "B", "Td", "Tm"):
         if name not in doc["model"]:
             continue
         se = stderr.get(name)
