@@ -13,7 +13,7 @@ from cwstab.cli.options import ConfigOpt
 from cwstab.config import load_settings
 from cwstab.identify import IdentResult, IdentSettings, identify_files
 from cwstab.logs import parse_columns
-from cwstab.ulog import ROLL_DEFAULT, UlogOptions
+from cwstab.ulog import ROLL_DEFAULT, UlogOptions, is_ulog, summarize, summary_lines
 
 LogsArg = Annotated[
     list[Path], typer.Argument(help="Estimation logs: CSV (weight and/or motor tests) or PX4 ULog (.ulg).")
@@ -153,6 +153,12 @@ def register(app: typer.Typer) -> None:
         err = Console(stderr=True)
         for note in res.notes:
             err.print(f"cwstab: warning: {note}", markup=False, highlight=False)
+        for path in (*logs, *(validate or [])):
+            if is_ulog(path):  # what the flight log holds: rates, armed spans, dropouts
+                for line in summary_lines(
+                    summarize(path), topics=(roll, "actuator_controls_0", "vehicle_torque_setpoint")
+                ):
+                    console.print(line, markup=False, highlight=False)
         console.print(summary_table(res))
         for key, why in res.identifiability.items():
             if "--method" in why:
