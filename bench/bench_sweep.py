@@ -21,11 +21,12 @@ from pathlib import Path
 import numpy as np
 from threadpoolctl import threadpool_limits
 
+from cwstab.artifacts.model_toml import read_model_toml
 from cwstab.config import Settings
 from cwstab.controllers.factory import build_controllers
 from cwstab.design.bundle import design_estimation_mpc
 from cwstab.metrics_batch import batch_metrics
-from cwstab.model import RollModel, read_model_toml
+from cwstab.model import RollModel
 from cwstab.simulate.batch import PlantBatch, run_batch
 from cwstab.simulate.closed_loop import simulate
 from cwstab.simulate.plant import ImuNoise, SimplePlant

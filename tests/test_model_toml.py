@@ -52,7 +52,7 @@ def test_inverse_dynamics_covariance_without_stiffness(tmp_path: Path) -> None:
     [
         ('names = ["K", "J"]\nmatrix = [[1.0, 0.0], [0.0, 1.0]]', "in that order"),
         ('names = ["J", "K"]\nmatrix = [[1.0, 2.0], [0.0, 1.0]]', "not symmetric"),
-        ('names = ["J", "K"]\nmatrix = [[1.0, 2.0], [2.0, 1.0]]', "positive semi-definite"),
+        ('names = ["J", "K"]\nmatrix = [[1.0, 2.0], [2.0, 1.0]]', "positive semidefinite"),
         ('names = ["J", "K"]\nmatrix = [[1.0]]', "2×2"),
         ('names = ["J", "Td"]\nmatrix = [[1.0, 0.0], [0.0, 1.0]]', "no Td"),
     ],

@@ -210,7 +210,7 @@ def _covariance(table: object, source: str) -> tuple[tuple[str, ...], FloatArray
     if not np.allclose(cov, cov.T, rtol=1e-9, atol=1e-12 * scale):
         raise ModelError(f"{source}: [covariance].matrix: not symmetric")
     if p and float(np.min(np.linalg.eigvalsh(0.5 * (cov + cov.T)))) < -1e-9 * scale:
-        raise ModelError(f"{source}: [covariance].matrix: not positive semi-definite")
+        raise ModelError(f"{source}: [covariance].matrix: not positive semidefinite")
     return tuple(names), 0.5 * (cov + cov.T)
 
 

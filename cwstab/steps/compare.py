@@ -8,13 +8,14 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from cwstab.artifacts.design_json import load_design
+from cwstab.artifacts.model_toml import read_model_toml
 from cwstab.compare.outputs import write_compare_outputs
 from cwstab.compare.run import CompareResult, ProgressFn, run_compare, total_sim_seconds
 from cwstab.config import Settings, load_settings
 from cwstab.controllers.factory import check_controller_names
 from cwstab.design.bundle import EstimationMPCDesign
 from cwstab.errors import ConfigError, ExportError
-from cwstab.model import RollModel, read_model_toml
+from cwstab.model import RollModel
 from cwstab.registry import PLANTS, names
 from cwstab.simulate.scenarios import select_scenarios
 from cwstab.steps.design import DESIGN_JSON
