@@ -373,3 +373,19 @@ def test_the_linear_loop_is_the_noise_free_simulation(name: str) -> None:
         theta.append(x[0])
         x = M @ x + E * tw[k]
     assert np.max(np.abs(np.array(theta) - br.theta[:, 0])) <= 1e-12 * np.max(np.abs(br.theta))
+
+
+def test_a_fitted_motor_lag_in_the_covariance_is_marginalised_out() -> None:
+    # identify appends Tm to [covariance] when it fits a motor lag; the sweep spreads J, K, B, Td only
+    doc = {
+        "covariance": {
+            "names": ["J", "K", "Tm"],
+            "matrix": [[4.0, 1.0, 0.5], [1.0, 9.0, 0.2], [0.5, 0.2, 1e-4]],
+        }
+    }
+    cov = covariance_from_doc(doc, "model.toml")
+    assert cov is not None
+    assert cov.names == ("J", "K")
+    np.testing.assert_array_equal(cov.matrix, [[4.0, 1.0], [1.0, 9.0]])
+    with pytest.raises(ModelError, match="Tm"):
+        covariance_from_doc({"covariance": {"names": ["J", "Tq"], "matrix": [[1.0, 0], [0, 1.0]]}}, "m")

@@ -38,6 +38,8 @@ from cwstab.validate import FloatArray, check_array, check_psd, check_scalar
 
 PARAMS = ("J", "K", "B", "Td")
 """The roll-model parameters a sweep may spread."""
+_COV_NAMES = (*PARAMS, "Tm")
+"""Names a model.toml ``[covariance]`` may hold (identify appends Tm when it fitted a motor lag)."""
 DISTRIBUTIONS = ("normal", "uniform", "lognormal")
 """The per-parameter distributions."""
 MOTOR_PARAMS = tuple(f.name for f in fields(MotorSettings))
@@ -118,14 +120,19 @@ def covariance_from_doc(doc: dict[str, Any], source: str) -> Covariance | None:
         if (
             not isinstance(names, list)
             or not names
-            or any(n not in PARAMS for n in names)
+            or any(n not in _COV_NAMES for n in names)
             or len(set(names)) != len(names)
         ):
-            raise ModelError(f"{source}: [covariance].names: expected distinct names among {', '.join(PARAMS)}")
+            raise ModelError(f"{source}: [covariance].names: expected distinct names among {', '.join(_COV_NAMES)}")
         n = len(names)
         mat = check_array(f"{source}: [covariance].matrix", cov["matrix"], (n, n), error=ModelError)
         mat = check_psd(f"{source}: [covariance].matrix", mat, n, error=ModelError)
-        return Covariance(tuple(names), mat, "covariance")
+        # parameters a sweep does not spread (the motor lag Tm: the batched plant has none) are
+        # marginalised out exactly by dropping their rows and columns
+        keep = [i for i, name in enumerate(names) if name in PARAMS]
+        if not keep:
+            return None
+        return Covariance(tuple(names[i] for i in keep), mat[np.ix_(keep, keep)], "covariance")
     se = doc.get("stderr")
     if isinstance(se, dict) and se:
         names = [k for k in PARAMS if k in se]
