@@ -380,7 +380,7 @@ def test_a_fitted_motor_lag_in_the_covariance_is_marginalised_out() -> None:
     doc = {
         "covariance": {
             "names": ["J", "K", "Tm"],
-            "matrix": [[4.0, 1.0, 0.5], [1.0, 9.0, 0.2], [0.5, 0.2, 1e-4]],
+            "matrix": [[4.0, 1.0, 0.01], [1.0, 9.0, 0.002], [0.01, 0.002, 1e-4]],
         }
     }
     cov = covariance_from_doc(doc, "model.toml")
