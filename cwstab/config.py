@@ -2,8 +2,9 @@
 
 Precedence is CLI option > config file > the defaults here. A config file has one table per
 settings class (``[wing]``, ``[noise]``, ``[observer]``, ``[mpc]``, ``[pid]``, ``[wind]``, ``[sim]``,
-``[motors]``, ``[safety]``, ``[sweep]``) plus ``[scenarios.NAME]`` tables that add or replace scenarios; an unknown
-table or key is an error that names it (a ``[model]`` table is skipped: it is read by ``--plant-model``).
+``[motors]``, ``[safety]``, ``[sweep]``, ``[tune]``) plus ``[scenarios.NAME]`` tables that add or replace
+scenarios; an unknown table or key is an error that names it (a ``[model]`` table is skipped: it is read by
+``--plant-model``).
 """
 
 from __future__ import annotations
@@ -290,6 +291,62 @@ class SweepSettings:
         check_scalar("sweep.motor_spread", self.motor_spread, low=0.0, high=1.0)
         check_int("sweep.chunk_size", self.chunk_size, low=1, high=1_000_000)
         check_int("sweep.workers", self.workers, low=0, high=1024)
+class TuneSettings:
+    """``cwstab tune``: search ranges, objectives and the robustness it must keep (docs/tune.md).
+
+    A range ``[low, high]`` is searched (log scale for the weights and the Kalman covariances); one value
+    fixes the parameter; an empty list leaves it at the design settings' value.
+    """
+
+    Np: tuple[float, ...] = (15.0, 60.0)
+    """MPC horizon range, samples."""
+    q_theta: tuple[float, ...] = (0.1, 10.0)
+    """Output weight range, per (1 mrad)² (log)."""
+    r_torque: tuple[float, ...] = (0.1, 10.0)
+    """Input weight range, per (100 N·m)² (log)."""
+    terminal_weight: tuple[float, ...] = (1.0, 100.0)
+    """Terminal multiplier range (log)."""
+    observer: str = "place"
+    """Observer structures searched: ``"place"``, ``"kalman"`` or ``"both"``."""
+    poles: tuple[float, ...] = (0.3, 0.95)
+    """Range of each of the three real observer poles (pole placement)."""
+    kalman_q_tau: tuple[float, ...] = (1e4, 1e10)
+    """Range of the Kalman process noise on τw, (N·m)² (log; Q on θ, θ' stays at [observer] Q)."""
+    kalman_r: tuple[float, ...] = (1e-7, 1e-2)
+    """Range of the Kalman measurement-noise variance, rad² (log)."""
+    wind_filter_tau_s: tuple[float, ...] = (0.0, 1.0)
+    """Range of the wind-estimate low-pass time constant, s."""
+    scenarios: tuple[str, ...] = ()
+    """Scenarios of the worst-case settling objective (empty: every built-in and config scenario)."""
+    grid_rel: float = 0.10
+    """Least half-width of the robustness grid on J, K, B, relative (widened to the model's 99 % interval)."""
+    grid_td_samples: float = 1.0
+    """Least half-width of the grid on Td, samples (widened to the model's 99 % interval)."""
+    grid_points: int = 5
+    """Grid points per axis (J, K, B and Td)."""
+    ensemble_samples: int = 500
+    """Plants × noise seeds of the ensemble constraint, drawn uniformly over the grid's box (0 = off)."""
+    ensemble_scenario: str = "step_15lb"
+    """Scenario the ensemble runs."""
+    max_not_settled: float = 0.005
+    """Largest fraction of the ensemble allowed not to settle."""
+    seed: int = 0
+    """Seed of the sampler and of the ensemble."""
+    sampler: str = "tpe"
+    """``"tpe"`` (multivariate TPE with constraints) or ``"nsga2"``."""
+    chatter_factor: float = 1.5
+    """The chosen design's chatter may be at most this multiple of the default design's."""
+
+    def __post_init__(self) -> None:
+        check_choice("tune.observer", self.observer, ("place", "kalman", "both"))
+        check_choice("tune.sampler", self.sampler, ("tpe", "nsga2"))
+        check_scalar("tune.grid_rel", self.grid_rel, low=0.0, high=0.9)
+        check_scalar("tune.grid_td_samples", self.grid_td_samples, low=0.0, high=20.0)
+        check_int("tune.grid_points", self.grid_points, low=1, high=15)
+        check_int("tune.ensemble_samples", self.ensemble_samples, low=0, high=10_000_000)
+        check_scalar("tune.max_not_settled", self.max_not_settled, low=0.0, high=1.0)
+        check_int("tune.seed", self.seed, low=0, high=2**32 - 1)
+        check_scalar("tune.chatter_factor", self.chatter_factor, low=0.0, low_open=True)
 
 
 @dataclass(frozen=True)
@@ -306,6 +363,7 @@ class Settings:
     motors: MotorSettings = field(default_factory=MotorSettings)
     safety: SafetySettings = field(default_factory=SafetySettings)
     sweep: SweepSettings = field(default_factory=SweepSettings)
+    tune: TuneSettings = field(default_factory=TuneSettings)
     scenarios: dict[str, dict[str, Any]] = field(default_factory=dict)
     """Extra or replaced scenarios, ``name -> description table`` (see cwstab.simulate.scenarios)."""
 

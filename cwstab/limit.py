@@ -27,6 +27,7 @@ Every LP is built once per edge as a parametrised cvxpy problem (DPP) and solved
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -162,7 +163,7 @@ def _edge_problem(
     for j in range(n):
         imp[j] = plant.theta
         plant.advance(1.0 if j == 0 else 0.0)
-    t = t0 + np.arange(n) * Ts
+    t = np.asarray(t0 + np.arange(n) * Ts, dtype=float)
     i0 = int(np.count_nonzero(t < t_e - 1e-9))  # local samples before the edge (0 or 1)
     allowed = np.flatnonzero(t >= t_e + reaction_s - 1e-9)
     first = int(allowed[0]) if allowed.size else n
@@ -176,7 +177,7 @@ def _edge_problem(
     tail = np.arange(max(first, last), max(first, n - lag))
     base = np.full(n, -prev)
     if tail.size:
-        ff = np.clip(-dist(tail * Ts + model.delay), -tmax + prev, tmax + prev)
+        ff = np.clip(-dist(np.asarray(tail * Ts + model.delay, dtype=float)), -tmax + prev, tmax + prev)
         trow = np.arange(n)[:, None] - tail[None, :]
         free = free + np.where(trow >= 0, imp[np.clip(trow, 0, None)], 0.0) @ ff
         base[tail] += ff
@@ -370,7 +371,7 @@ def scenario_limit(
     bounds = [*edges, scenario.duration_s]
     out = tuple(
         edge_limit(model, settings, scenario, t_e, t_next, reaction_s, spec, horizon_s)
-        for t_e, t_next in zip(bounds[:-1], bounds[1:], strict=True)
+        for t_e, t_next in itertools.pairwise(bounds)
     )
     return LimitResult(scenario=scenario.name, reaction_s=reaction_s, edges=out)
 
@@ -413,3 +414,30 @@ def _ratio(value: float, limit: float) -> float:
     if not math.isfinite(limit) or limit <= 0.0 or math.isnan(value):
         return math.nan
     return value / limit
+
+
+def limit_markdown(results: Sequence[LimitResult], model: RollModel, settings: Settings) -> str:
+    """``limit.md``: what was computed, and the table."""
+    lines = [
+        "# The physical limit",
+        "",
+        (
+            f"Plant J = {model.J:g} kg·m², K = {model.K:g} N·m/rad, B = {model.B:g} N·m·s/rad, Td = {model.delay:g} s; "
+            f"τmax = {settings.wing.tau_max_Nm:g} N·m, Ts = {settings.mpc.Ts:g} s, IMU noise σ = "
+            f"{settings.noise.imu_sigma_deg:g}° (the settling band's floor)."
+        ),
+        "",
+        (
+            "An oracle knows each disturbance from the moment it starts; its torque is piecewise constant at Ts, "
+            "within ±τmax, may change only from the reaction time after the edge on and still waits out the delay. "
+            "Least settling time (metrics.py's band) and least peak wingtip displacement, worst edge; computed by "
+            "`cwstab limit` (LPs, docs/limit.md). For a smooth disturbance (a gust) the oracle also knows its future."
+        ),
+        "",
+        "| scenario | reaction (s) | least settling (s) | least peak (m) |",
+        "|---|---|---|---|",
+    ]
+    for r in results:
+        st = "never" if math.isinf(r.settling_time_s) else f"{r.settling_time_s:.3g}"
+        lines.append(f"| {r.scenario} | {r.reaction_s:g} | {st} | {r.peak_tip_m:.3g} |")
+    return "\n".join(lines) + "\n"

@@ -16,7 +16,7 @@ from cwstab.errors import CwstabError
 
 def build_app() -> typer.Typer:
     """Create the Typer application with every subcommand registered."""
-    from cwstab.cli import compare, design, identify, report, simulate_log, sweep
+    from cwstab.cli import compare, design, identify, limit, report, simulate_log, sweep, tune
 
     app = typer.Typer(
         name="cwstab",
@@ -25,7 +25,7 @@ def build_app() -> typer.Typer:
         add_completion=False,
         pretty_exceptions_enable=False,
     )
-    for module in (identify, simulate_log, design, compare, report, sweep):
+    for module in (identify, simulate_log, design, compare, report, sweep, limit, tune):
         module.register(app)
     return app
 

@@ -1,0 +1,123 @@
+"""``limit.csv`` and ``limit_trajectories.csv``: what ``cwstab limit`` writes and compare/report read.
+
+``limit.csv`` has one row per (scenario, reaction time): ``scenario, reaction_s, settling_time_s,
+peak_tip_m`` (``inf`` = no admissible torque settles it). ``limit_trajectories.csv`` holds the
+least-settling and least-peak trajectories per edge window: ``time_s, scenario, reaction_s,
+tip_settle_m, tau_settle_Nm, tip_peak_m, tau_peak_Nm``.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+from collections.abc import Sequence
+from pathlib import Path
+
+from cwstab.errors import ReportError
+from cwstab.limit import LIMIT_COLUMNS, LimitResult
+
+LIMIT_FILE = "limit.csv"
+"""File name of the limit table."""
+LIMIT_TRAJ_FILE = "limit_trajectories.csv"
+"""File name of the limit trajectories."""
+LIMIT_TRAJ_COLUMNS = (
+    "time_s",
+    "scenario",
+    "reaction_s",
+    "tip_settle_m",
+    "tau_settle_Nm",
+    "tip_peak_m",
+    "tau_peak_Nm",
+)
+"""Columns of ``limit_trajectories.csv``, exactly."""
+
+
+def _fmt(v: float) -> str:
+    if math.isinf(v):
+        return "inf"
+    return "nan" if math.isnan(v) else f"{v:.6g}"
+
+
+def limit_csv(results: Sequence[LimitResult]) -> str:
+    """``limit.csv`` text."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(LIMIT_COLUMNS)
+    for r in results:
+        w.writerow([r.scenario, f"{r.reaction_s:g}", _fmt(r.settling_time_s), _fmt(r.peak_tip_m)])
+    return buf.getvalue()
+
+
+def limit_trajectories_csv(results: Sequence[LimitResult]) -> str:
+    """``limit_trajectories.csv`` text (long format)."""
+    buf = io.StringIO()
+    buf.write(",".join(LIMIT_TRAJ_COLUMNS) + "\n")
+    for r in results:
+        for e in r.edges:
+            for k in range(e.t.size):
+                buf.write(
+                    f"{e.t[k]:.3f},{r.scenario},{r.reaction_s:g},{e.tip_settle[k]:.9g},{e.tau_settle[k]:.9g},"
+                    f"{e.tip_peak[k]:.9g},{e.tau_peak[k]:.9g}\n"
+                )
+    return buf.getvalue()
+
+
+def read_limit_csv(path: Path | str) -> list[dict[str, str | float]]:
+    """Rows of a ``limit.csv`` (numbers as floats); ReportError naming the file and row when malformed."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ReportError(f"{path}: cannot read the limit table ({exc})") from None
+    reader = csv.DictReader(io.StringIO(text))
+    if tuple(reader.fieldnames or ()) != LIMIT_COLUMNS:
+        raise ReportError(f"{path}: expected the header {','.join(LIMIT_COLUMNS)}")
+    rows: list[dict[str, str | float]] = []
+    for i, raw in enumerate(reader, start=2):
+        try:
+            rows.append(
+                {
+                    "scenario": raw["scenario"],
+                    "reaction_s": float(raw["reaction_s"]),
+                    "settling_time_s": float(raw["settling_time_s"]),
+                    "peak_tip_m": float(raw["peak_tip_m"]),
+                }
+            )
+        except (TypeError, ValueError):
+            raise ReportError(f"{path}: row {i}: expected numbers in reaction_s, settling_time_s, peak_tip_m") from None
+    return rows
+
+
+def read_limit_trajectories(path: Path | str) -> dict[tuple[str, float], dict[str, list[float]]]:
+    """``(scenario, reaction_s) -> {column: values}`` of a ``limit_trajectories.csv``."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ReportError(f"{path}: cannot read the limit trajectories ({exc})") from None
+    reader = csv.DictReader(io.StringIO(text))
+    if tuple(reader.fieldnames or ()) != LIMIT_TRAJ_COLUMNS:
+        raise ReportError(f"{path}: expected the header {','.join(LIMIT_TRAJ_COLUMNS)}")
+    out: dict[tuple[str, float], dict[str, list[float]]] = {}
+    for i, raw in enumerate(reader, start=2):
+        try:
+            key = (raw["scenario"], float(raw["reaction_s"]))
+            cols = out.setdefault(key, {c: [] for c in LIMIT_TRAJ_COLUMNS if c not in ("scenario", "reaction_s")})
+            for c in cols:
+                cols[c].append(float(raw[c]))
+        except (TypeError, ValueError):
+            raise ReportError(f"{path}: row {i}: expected numbers") from None
+    return out
+
+
+def write_limit_dir(results: Sequence[LimitResult], markdown: str, out: Path | str) -> list[Path]:
+    """Write limit.csv, limit_trajectories.csv and limit.md into ``out`` (staged: all or nothing)."""
+    from cwstab.fileio import staged_dir
+
+    out = Path(out)
+    files = {LIMIT_FILE: limit_csv(results), LIMIT_TRAJ_FILE: limit_trajectories_csv(results), "limit.md": markdown}
+    with staged_dir(out) as stage:
+        for name, text in files.items():
+            (stage / name).write_text(text, encoding="utf-8")
+    return [out / n for n in files]

@@ -1,0 +1,71 @@
+"""``cwstab limit``: the least settling time and peak any controller could reach (an oracle LP)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from cwstab.cli.options import ConfigOpt, DelayOpt, load_cli_model
+from cwstab.config import load_settings
+from cwstab.errors import ExportError
+from cwstab.limit import limit_markdown, scenario_limit
+from cwstab.simulate.scenarios import select_scenarios
+from cwstab.validate import check_scalar
+
+DEFAULT_SCENARIOS = ("step_15lb", "step_25lb", "step_30lb")
+"""Scenarios ``cwstab limit`` computes when none is named."""
+
+ModelOpt = Annotated[
+    Path | None, typer.Option("--model", help="model.toml with the plant's J, K, B, Td (default: nominal wing).")
+]
+ScenarioOpt = Annotated[
+    list[str] | None,
+    typer.Option("--scenario", help="Scenario (repeatable; default: step_15lb, step_25lb, step_30lb)."),
+]
+ReactionOpt = Annotated[
+    list[float] | None,
+    typer.Option("--reaction", help="Reaction time after each edge, s (repeatable; 0 = oracle; default: 0 and 0.1)."),
+]
+TauMaxOpt = Annotated[float | None, typer.Option("--tau-max", help="Torque limit τmax, N·m (default: [wing]).")]
+OutOpt = Annotated[
+    Path | None, typer.Option("--out", help="Write limit.csv, limit_trajectories.csv and limit.md here.")
+]
+
+
+def register(app: typer.Typer) -> None:
+    """Register ``limit`` on ``app``."""
+
+    @app.command("limit")
+    def limit_cmd(
+        model: ModelOpt = None,
+        config: ConfigOpt = None,
+        delay: DelayOpt = None,
+        scenario: ScenarioOpt = None,
+        reaction: ReactionOpt = None,
+        tau_max: TauMaxOpt = None,
+        out: OutOpt = None,
+    ) -> None:
+        """Least settling time and least peak wingtip displacement of an oracle that waits out the delay."""
+        from cwstab.artifacts.limit_csv import write_limit_dir
+
+        if out is not None and out.exists() and not out.is_dir():
+            raise ExportError(f"{out}: --out must be a directory")
+        settings = load_settings(config)
+        if tau_max is not None:
+            tm = check_scalar("--tau-max", tau_max, low=0.0, low_open=True)
+            settings = dataclasses.replace(settings, wing=dataclasses.replace(settings.wing, tau_max_Nm=tm))
+        roll, _ = load_cli_model(model, delay)
+        chosen = select_scenarios(settings, scenario or list(DEFAULT_SCENARIOS))
+        reactions = [check_scalar("--reaction", r, low=0.0) for r in (reaction or [0.0, 0.1])]
+        results = [scenario_limit(roll, settings, sc, r) for sc in chosen for r in reactions]
+        typer.echo(f"{'scenario':<20} {'reaction s':>10} {'settle s':>9} {'peak m':>8}")
+        for r in results:
+            st = "never" if math.isinf(r.settling_time_s) else f"{r.settling_time_s:.3g}"
+            typer.echo(f"{r.scenario:<20} {r.reaction_s:>10g} {st:>9} {r.peak_tip_m:>8.4g}")
+        if out is not None:
+            paths = write_limit_dir(results, limit_markdown(results, roll, settings), out)
+            typer.echo(f"wrote {len(paths)} files to {out}")

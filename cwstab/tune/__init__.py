@@ -1,0 +1,1 @@
+"""``cwstab tune``: optuna over the design settings, scored on scenarios, a stability grid and an ensemble."""

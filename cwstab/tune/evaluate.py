@@ -1,0 +1,234 @@
+"""One tuning trial: design from the trial's settings, then objectives and constraints.
+
+Objectives (both minimised):
+
+* ``worst_settle_s`` — the worst settling time (metrics.py) of the unconstrained MPC over the chosen
+  scenarios, nominal plant, the configured IMU noise and seed (the single-run simulator, as ``compare``);
+  a scenario that does not settle counts as :data:`NOT_SETTLED_S`;
+* ``chatter_Nm`` — the steady-state RMS of the torque command caused by the IMU noise alone: the
+  stationary covariance of the linear loop of :mod:`cwstab.design.loop` driven by white noise of σ
+  through the observer gain (a discrete Lyapunov equation; exact for the unsaturated loop).
+
+Constraints (feasible when <= 0, as optuna wants them):
+
+* ``grid_worst_radius − 1`` — the spectral radius of the loop on every plant of the tuning grid (the
+  identified model's 99 % interval widened to at least ±``grid_rel`` in J, K, B and ±``grid_td_samples``
+  in Td; see :func:`tuning_grid`) must stay below 1;
+* ``not_settled_frac − max_not_settled`` — the fraction of an ensemble (plants drawn uniformly over the
+  grid's box, one IMU-noise seed each) that does not settle on ``ensemble_scenario``, simulated with the
+  sweep's batched engine (:mod:`cwstab.simulate.batch`). Skipped (counted as 1) when the grid already fails.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import scipy.linalg
+
+from cwstab.config import Settings, TuneSettings
+from cwstab.controllers.mpc import EstimationMPC
+from cwstab.design.bundle import EstimationMPCDesign, design_estimation_mpc
+from cwstab.design.loop import loop_matrices, loop_structure, model_batch, plant_from_discrete, spectral_radii
+from cwstab.errors import CwstabError
+from cwstab.metrics import compute_metrics
+from cwstab.model import RollModel
+from cwstab.simulate.batch import PlantBatch as SimPlants
+from cwstab.simulate.batch import batch_metrics, run_batch
+from cwstab.simulate.closed_loop import make_plant, simulate
+from cwstab.simulate.scenarios import Scenario, select_scenarios
+
+NOT_SETTLED_S = 1000.0
+"""Settling time a scenario that does not settle counts as in the objective, s."""
+Z99 = 2.5758293035489
+"""Two-sided 99 % normal quantile."""
+
+
+@dataclass(frozen=True)
+class TuningGrid:
+    """The plants every design must keep stable: J, K, B × factors, Td + offsets (s)."""
+
+    J: tuple[float, ...]
+    K: tuple[float, ...]
+    B: tuple[float, ...]
+    dTd_s: tuple[float, ...]
+    source: str
+
+    @property
+    def n(self) -> int:
+        """Number of plants."""
+        return len(self.J) * len(self.K) * len(self.B) * len(self.dTd_s)
+
+    def describe(self) -> str:
+        """One line for tune.md."""
+        return (
+            f"J ×{self.J[0]:.3g}…{self.J[-1]:.3g}, K ×{self.K[0]:.3g}…{self.K[-1]:.3g}, "
+            f"B ×{self.B[0]:.3g}…{self.B[-1]:.3g}, Td {self.dTd_s[0]:+.3g}…{self.dTd_s[-1]:+.3g} s "
+            f"({self.n} plants; {self.source})"
+        )
+
+
+def read_stderr(model_path: Path | str | None) -> dict[str, float]:
+    """The ``[stderr]`` table of a model.toml (empty when there is none or no path)."""
+    if model_path is None:
+        return {}
+    try:
+        doc = tomllib.loads(Path(model_path).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        return {}  # read_model_toml has already reported a bad file
+    table = doc.get("stderr", {})
+    return {k: float(v) for k, v in table.items() if isinstance(v, int | float)} if isinstance(table, dict) else {}
+
+
+def tuning_grid(model: RollModel, Ts: float, tune: TuneSettings, stderr: dict[str, float] | None = None) -> TuningGrid:
+    """The grid: the 99 % interval of each identified parameter, at least ±grid_rel (±grid_td_samples·Ts on Td)."""
+    stderr = stderr or {}
+    half: dict[str, float] = {}
+    for k, v in (("J", model.J), ("K", model.K), ("B", model.B)):
+        half[k] = max(tune.grid_rel, Z99 * stderr.get(k, 0.0) / v if v > 0 else 0.0)
+    td_half = max(tune.grid_td_samples * Ts, Z99 * stderr.get("Td", 0.0))
+    n = tune.grid_points
+
+    def axis(h: float) -> tuple[float, ...]:
+        return tuple(np.linspace(1 - h, 1 + h, n).tolist()) if n > 1 else (1.0,)
+
+    td = tuple(np.linspace(-td_half, td_half, n).tolist()) if n > 1 else (0.0,)
+    td = tuple(o for o in td if model.delay + o >= 0)
+    src = "99 % interval of model.toml's [stderr]" if stderr else "no [stderr]: the stated least widths"
+    return TuningGrid(axis(half["J"]), axis(half["K"]), axis(half["B"]), td, src)
+
+
+def grid_radii(design: EstimationMPCDesign, grid: TuningGrid) -> np.ndarray:
+    """Spectral radius of the loop on every plant of ``grid`` (the controller fixed at its design)."""
+    JJ, KK, BB, OO = np.meshgrid(grid.J, grid.K, grid.B, grid.dTd_s, indexing="ij")
+    plants = model_batch(design.model, design.Ts, J=JJ, K=KK, B=BB, dTd=OO)
+    ls = loop_structure(design, max(plants.n, design.dm.n_buffer))
+    return spectral_radii(loop_matrices(ls, plants))
+
+
+def chatter_rms(design: EstimationMPCDesign, sigma_rad: float) -> float:
+    """Stationary RMS of the torque command from white IMU noise of σ (rad) on the nominal loop, N·m."""
+    ls = loop_structure(design)
+    M = loop_matrices(ls, plant_from_discrete(design.dm, ls.n))[0]
+    if float(np.max(np.abs(np.linalg.eigvals(M)))) >= 1.0:
+        return math.inf
+    Nn = np.zeros(ls.m)
+    xh = 2 + ls.n
+    Nn[xh : xh + 3] = design.observer.L
+    P = scipy.linalg.solve_discrete_lyapunov(M, np.outer(Nn, Nn) * sigma_rad**2)
+    return float(math.sqrt(max(float(ls.r @ P @ ls.r), 0.0)))
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """What one trial measured (see the module docstring)."""
+
+    worst_settle_s: float
+    chatter_Nm: float
+    grid_worst_radius: float
+    grid_unstable: int
+    not_settled_frac: float
+    settle_s: dict[str, float] = field(default_factory=dict)
+    peak_m: dict[str, float] = field(default_factory=dict)
+    error: str = ""
+
+    def attrs(self) -> dict[str, Any]:
+        """JSON-safe user attributes of the trial."""
+        return {
+            "worst_settle_s": self.worst_settle_s,
+            "chatter_Nm": self.chatter_Nm,
+            "grid_worst_radius": self.grid_worst_radius,
+            "grid_unstable": self.grid_unstable,
+            "not_settled_frac": self.not_settled_frac,
+            "settle_s": {k: _finite(v) for k, v in self.settle_s.items()},
+            "peak_m": dict(self.peak_m),
+            "error": self.error,
+        }
+
+
+def _finite(v: float) -> float:
+    return NOT_SETTLED_S if not math.isfinite(v) else v
+
+
+class Evaluator:
+    """Evaluates designs against one model, settings, scenarios, grid and ensemble (built once).
+
+    Parameters
+    ----------
+    model : RollModel
+        Design model and nominal plant.
+    settings : Settings
+        The base settings (``[tune]`` included); a trial changes ``[mpc]`` and ``[observer]``.
+    stderr : dict, optional
+        ``[stderr]`` of the model (widens the grid to its 99 % interval).
+    """
+
+    def __init__(self, model: RollModel, settings: Settings, stderr: dict[str, float] | None = None) -> None:
+        self.model = model
+        self.stderr = dict(stderr or {})
+        self.settings = settings
+        self.tune = settings.tune
+        self.scenarios: list[Scenario] = select_scenarios(settings, list(self.tune.scenarios) or None)
+        self.grid = tuning_grid(model, settings.mpc.Ts, self.tune, stderr)
+        self.sigma = float(np.deg2rad(settings.noise.imu_sigma_deg))
+        n = self.tune.ensemble_samples
+        self.ens_scenario = select_scenarios(settings, [self.tune.ensemble_scenario])[0] if n else None
+        rng = np.random.default_rng(self.tune.seed)
+        box = {k: (min(v), max(v)) for k, v in (("J", self.grid.J), ("K", self.grid.K), ("B", self.grid.B))}
+        self.ensemble = SimPlants(
+            model.J * rng.uniform(*box["J"], n),
+            model.K * rng.uniform(*box["K"], n),
+            model.B * rng.uniform(*box["B"], n),
+            np.maximum(model.delay + rng.uniform(min(self.grid.dTd_s), max(self.grid.dTd_s), n), 0.0),
+        )
+        self.seeds = rng.integers(0, 2**31 - 1, n, dtype=np.int64)
+
+    def evaluate(self, settings: Settings) -> Evaluation:
+        """Objectives and constraints of the design ``settings`` describe (a design error: infeasible)."""
+        try:
+            design = design_estimation_mpc(self.model, settings)
+        except CwstabError as exc:
+            return Evaluation(NOT_SETTLED_S, 1e9, math.inf, self.grid.n, 1.0, error=str(exc))
+        radii = grid_radii(design, self.grid)
+        worst_r = float(radii.max())
+        chatter = chatter_rms(design, self.sigma)
+        settle: dict[str, float] = {}
+        peak: dict[str, float] = {}
+        ctrl = EstimationMPC(design, None, name="mpc_unconstrained")
+        for sc in self.scenarios:
+            res = simulate(ctrl, make_plant(self.model, settings, design.Ts), sc, settings)
+            met = compute_metrics(res)
+            settle[sc.name], peak[sc.name] = met.settling_time_s, met.peak_tip_m
+        worst = max((_finite(v) for v in settle.values()), default=0.0)
+        frac = 1.0
+        if worst_r < 1.0:
+            frac = self.not_settled(design, settings)
+        return Evaluation(
+            worst_settle_s=worst,
+            chatter_Nm=chatter if math.isfinite(chatter) else 1e9,
+            grid_worst_radius=worst_r if math.isfinite(worst_r) else 1e9,
+            grid_unstable=int(np.count_nonzero(radii >= 1.0)),
+            not_settled_frac=frac,
+            settle_s=settle,
+            peak_m=peak,
+        )
+
+    def not_settled(self, design: EstimationMPCDesign, settings: Settings, n: int | None = None) -> float:
+        """Fraction of the (first ``n``) ensemble rows that do not settle on the ensemble scenario."""
+        if self.ens_scenario is None or self.ensemble.n == 0:
+            return 0.0
+        rows = slice(0, n if n is not None else self.ensemble.n)
+        plants = self.ensemble.take(rows)
+        res = run_batch(
+            "mpc_unconstrained", self.model, settings, plants, self.ens_scenario, self.seeds[rows], design=design
+        )
+        st = batch_metrics(res)["settling_time_s"]
+        return float(np.mean(~np.isfinite(st)))
+
+    def constraints(self, ev: Evaluation) -> tuple[float, float]:
+        """optuna constraint values (<= 0 feasible)."""
+        return (ev.grid_worst_radius - 1.0, ev.not_settled_frac - self.tune.max_not_settled)

@@ -1,0 +1,322 @@
+"""The optuna study of ``cwstab tune``: storage, sampler, workers, and what the trials found.
+
+One study lives in one optuna storage (``sqlite:///path``): every trial's parameters, objectives,
+constraints and measurements (user attributes) are there, so a study resumes (``resume=True``) and any
+number of processes — local (``workers``) or Dask workers (``scheduler``) — evaluate trials against it at
+once, optuna's RDB storage serialising their writes. The first trial of a new study is the base design
+itself (the one to beat). The total number of finished trials is capped at ``n_trials`` across workers.
+
+Seeded and reproducible: the sampler of worker w is seeded with ``tune.seed + w``; one worker and the same
+seed give the same trials (several workers interleave through the storage, so their order is not fixed).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import multiprocessing
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from cwstab.config import Settings
+from cwstab.errors import ConfigError, CwstabError
+from cwstab.model import RollModel
+from cwstab.tune.evaluate import Evaluator
+from cwstab.tune.space import Param, apply_params, default_params, search_space, suggest
+from cwstab.validate import check_int, check_scalar
+
+OBJECTIVES = ("worst_settle_s", "chatter_Nm")
+"""The two objectives, both minimised."""
+CONSTRAINTS = ("grid_radius_minus_1", "not_settled_excess")
+"""The two constraints, feasible when <= 0."""
+SQLITE_MAGIC = b"SQLite format 3\x00"
+
+
+@dataclass(frozen=True)
+class TrialRecord:
+    """One finished trial as read back from the storage."""
+
+    number: int
+    params: dict[str, float | str]
+    values: tuple[float, float]
+    constraints: tuple[float, float]
+    attrs: dict[str, Any]
+    is_default: bool
+
+    @property
+    def feasible(self) -> bool:
+        """Every constraint met."""
+        return all(c <= 0.0 for c in self.constraints)
+
+
+def _sqlite_path(url: str) -> Path | None:
+    return Path(url[len("sqlite:///") :]) if url.startswith("sqlite:///") else None
+
+
+def open_storage(url: str) -> Any:
+    """An optuna RDB storage for ``url``; ConfigError (one line) for a bad URL or a file that is not a study DB."""
+    import optuna
+
+    if not url.startswith("sqlite:///"):
+        raise ConfigError(f"--storage: expected sqlite:///PATH, got {url!r}")
+    path = _sqlite_path(url)
+    assert path is not None
+    if path.exists():
+        if path.is_dir():
+            raise ConfigError(f"--storage {path}: is a directory, expected an SQLite file")
+        with open(path, "rb") as fh:
+            head = fh.read(16)
+        if head and head != SQLITE_MAGIC:
+            raise ConfigError(f"--storage {path}: not an SQLite database (corrupt or another file)")
+    elif not path.parent.is_dir():
+        raise ConfigError(f"--storage {path}: directory {path.parent} does not exist")
+    try:
+        return optuna.storages.RDBStorage(url, engine_kwargs={"connect_args": {"timeout": 120}})
+    except Exception as exc:  # sqlalchemy / optuna errors on a damaged database
+        raise ConfigError(f"--storage {path}: cannot open the study database ({type(exc).__name__}: {exc})") from None
+
+
+def space_digest(model: RollModel, settings: Settings) -> str:
+    """What a study's trials depend on (model, every setting): a resumed study must match it."""
+    blob = json.dumps({"model": [model.J, model.K, model.B, model.Td], "settings": settings.to_dict()}, sort_keys=True)
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+def _sampler(settings: Settings, worker: int) -> Any:
+    import optuna
+
+    seed = settings.tune.seed + worker
+    if settings.tune.sampler == "nsga2":
+        return optuna.samplers.NSGAIISampler(seed=seed, population_size=16)
+    return optuna.samplers.TPESampler(seed=seed, multivariate=True, n_startup_trials=12)
+
+
+def _objective(evaluator: Evaluator, space: tuple[Param, ...], base: Settings) -> Any:
+    def objective(trial: Any) -> tuple[float, float]:
+        params = suggest(trial, space, base.tune)
+        ev = evaluator.evaluate(apply_params(base, params))
+        trial.set_user_attr("eval", ev.attrs())
+        cons = evaluator.constraints(ev)
+        trial.set_user_attr("constraints", list(cons))
+        for name, value in zip(CONSTRAINTS, cons, strict=True):
+            trial.set_constraint(name, value)  # the samplers read feasibility from these
+        trial.set_user_attr("params_all", params)
+        return ev.worst_settle_s, ev.chatter_Nm
+
+    return objective
+
+
+@dataclass(frozen=True)
+class WorkerJob:
+    """What one worker process needs (picklable)."""
+
+    storage: str
+    study: str
+    model: RollModel
+    settings: Settings
+    stderr: dict[str, float]
+    n_trials: int
+    timeout_s: float | None
+    worker: int
+
+
+def run_worker(job: WorkerJob) -> int:
+    """Evaluate trials of the study until it holds ``n_trials`` finished ones (or the timeout); returns how many ran."""
+    import optuna
+    from optuna.study import MaxTrialsCallback
+    from optuna.trial import TrialState
+    from threadpoolctl import threadpool_limits
+
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    with threadpool_limits(limits=1):
+        storage = open_storage(job.storage)
+        study = optuna.load_study(study_name=job.study, storage=storage, sampler=_sampler(job.settings, job.worker))
+        space = search_space(job.settings.tune)
+        evaluator = Evaluator(job.model, job.settings, job.stderr)
+        done = len(study.get_trials(deepcopy=False, states=(TrialState.COMPLETE, TrialState.FAIL)))
+        if done >= job.n_trials:
+            return 0
+        cap = MaxTrialsCallback(job.n_trials, states=(TrialState.COMPLETE, TrialState.FAIL))
+        before = done
+        study.optimize(
+            _objective(evaluator, space, job.settings),
+            n_trials=job.n_trials - done,
+            timeout=job.timeout_s,
+            callbacks=[cap],
+            catch=(CwstabError,),
+        )
+        after = len(study.get_trials(deepcopy=False, states=(TrialState.COMPLETE, TrialState.FAIL)))
+        return max(after - before, 0)
+
+
+def create_or_load(storage_url: str, study: str, model: RollModel, settings: Settings, *, resume: bool) -> Any:
+    """Create the study (its first trial queued: the base design), or load it to resume; errors in one line."""
+    import optuna
+
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    space = search_space(settings.tune)  # an empty space is an error before anything is written
+    storage = open_storage(storage_url)
+    digest = space_digest(model, settings)
+    names = [s.study_name for s in _summaries(storage, storage_url)]
+    if study in names:
+        if not resume:
+            raise ConfigError(f"--study {study!r}: already in {storage_url}; pass --resume to continue it")
+        st = optuna.load_study(study_name=study, storage=storage)
+        if st.user_attrs.get("digest") != digest:
+            raise ConfigError(
+                f"--resume: study {study!r} was run with another model or settings "
+                f"(digest {st.user_attrs.get('digest')} vs {digest}); use another --study"
+            )
+        return st
+    if resume:
+        raise ConfigError(f"--resume: no study {study!r} in {storage_url}")
+    st = optuna.create_study(storage=storage, study_name=study, directions=["minimize", "minimize"])
+    st.set_user_attr("digest", digest)
+    st.enqueue_trial(default_params(settings, space, settings.tune), user_attrs={"is_default": True})
+    return st
+
+
+def _summaries(storage: Any, url: str) -> list[Any]:
+    import optuna
+
+    try:
+        return list(optuna.get_all_study_summaries(storage=storage, include_best_trial=False))
+    except Exception as exc:
+        raise ConfigError(f"--storage {url}: cannot read the studies ({type(exc).__name__}: {exc})") from None
+
+
+def run_study(
+    storage_url: str,
+    study: str,
+    model: RollModel,
+    settings: Settings,
+    *,
+    stderr: dict[str, float] | None = None,
+    n_trials: int = 50,
+    timeout_s: float | None = None,
+    workers: int = 1,
+    scheduler: str | None = None,
+    resume: bool = False,
+) -> list[TrialRecord]:
+    """Run (or continue) the study until it holds ``n_trials`` finished trials; return every finished trial.
+
+    Parameters
+    ----------
+    storage_url : str
+        ``sqlite:///path`` of the study database.
+    study : str
+        Study name inside it.
+    model, settings : RollModel, Settings
+        Design model (the nominal plant) and base settings with ``[tune]``.
+    stderr : dict, optional
+        ``[stderr]`` of model.toml (widens the grid).
+    n_trials : int
+        Total finished trials the study should hold (a resumed study continues up to it).
+    timeout_s : float, optional
+        Wall-time budget of each worker, s.
+    workers : int
+        Local processes evaluating trials against the storage (1 = this process).
+    scheduler : str, optional
+        A Dask scheduler address: the workers run as Dask tasks instead of local processes.
+    resume : bool
+        Continue an existing study (an error if there is none); without it an existing study is an error.
+    """
+    n_trials = check_int("--trials", n_trials, low=1, high=1_000_000)
+    workers = check_int("--workers", workers, low=1, high=256)
+    if timeout_s is not None:
+        timeout_s = check_scalar("--timeout", timeout_s, low=0.0, low_open=True)
+    create_or_load(storage_url, study, model, settings, resume=resume)
+    jobs = [
+        WorkerJob(storage_url, study, model, settings, dict(stderr or {}), n_trials, timeout_s, w)
+        for w in range(workers)
+    ]
+    if scheduler is not None:
+        _run_dask(scheduler, jobs)
+    elif workers == 1:
+        run_worker(jobs[0])
+    else:
+        ctx = multiprocessing.get_context("spawn")
+        with ctx.Pool(workers) as pool:
+            pool.map(run_worker, jobs)
+    return read_trials(storage_url, study)
+
+
+def _run_dask(scheduler: str, jobs: list[WorkerJob]) -> None:
+    try:
+        from dask.distributed import Client
+    except ImportError:
+        raise ConfigError("--scheduler: dask.distributed is not installed") from None
+    try:
+        client = Client(scheduler, timeout=10)
+    except Exception as exc:
+        raise ConfigError(f"--scheduler {scheduler}: cannot connect ({type(exc).__name__}: {exc})") from None
+    with client:
+        futures = [client.submit(run_worker, j, pure=False, key=f"cwstab-tune-{j.worker}") for j in jobs]
+        client.gather(futures)
+
+
+def read_trials(storage_url: str, study: str) -> list[TrialRecord]:
+    """Every complete trial of the study, in trial order."""
+    import optuna
+    from optuna.trial import TrialState
+
+    st = optuna.load_study(study_name=study, storage=open_storage(storage_url))
+    out = []
+    for t in st.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)):
+        cons = t.user_attrs.get("constraints", [math.inf, math.inf])
+        out.append(
+            TrialRecord(
+                number=t.number,
+                params=dict(t.user_attrs.get("params_all", t.params)),
+                values=(float(t.values[0]), float(t.values[1])),
+                constraints=(float(cons[0]), float(cons[1])),
+                attrs=dict(t.user_attrs.get("eval", {})),
+                is_default=bool(t.user_attrs.get("is_default", False)),
+            )
+        )
+    return out
+
+
+def pareto_front(trials: Sequence[TrialRecord]) -> list[TrialRecord]:
+    """The feasible trials no other feasible trial dominates (both objectives minimised), by settle time."""
+    feas = [t for t in trials if t.feasible]
+    front = []
+    for a in feas:
+        dominated = any(
+            b.values[0] <= a.values[0] and b.values[1] <= a.values[1] and b.values != a.values for b in feas
+        )
+        if not dominated:
+            front.append(a)
+    seen: set[tuple[float, float]] = set()
+    uniq = []
+    for t in sorted(front, key=lambda t: (t.values, t.number)):
+        if t.values not in seen:
+            seen.add(t.values)
+            uniq.append(t)
+    return uniq
+
+
+def choose(front: Sequence[TrialRecord], default: TrialRecord | None, chatter_factor: float) -> TrialRecord:
+    """The fastest front design whose chatter is within ``chatter_factor`` × the default's.
+
+    Raises
+    ------
+    ConfigError
+        No trial met the constraints (nothing to choose).
+    """
+    if not front:
+        raise ConfigError(
+            "tune: no trial met the constraints (grid stability and the ensemble's not-settled fraction); "
+            "widen the search ranges or relax [tune] max_not_settled"
+        )
+    cap = default.values[1] * chatter_factor if default is not None and math.isfinite(default.values[1]) else math.inf
+    ok = [t for t in front if t.values[1] <= cap] or list(front)
+    return min(ok, key=lambda t: (t.values[0], t.values[1], t.number))
+
+
+def chosen_settings(base: Settings, trial: TrialRecord) -> Settings:
+    """The settings of a trial's design."""
+    return apply_params(base, trial.params)
