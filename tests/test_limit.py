@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import scipy.signal
+from cli_helpers import run_cli
 
 from cwstab.artifacts.limit_csv import read_limit_csv, read_limit_trajectories
 from cwstab.config import Settings
@@ -16,7 +17,6 @@ from cwstab.metrics import settling_times
 from cwstab.model import RollModel
 from cwstab.simulate.plant import ImuNoise, SimplePlant
 from cwstab.simulate.scenarios import builtin_scenarios
-from cli_helpers import run_cli
 
 SETTINGS = Settings()
 NOMINAL = RollModel.nominal()
@@ -31,7 +31,9 @@ def limits() -> dict[str, LimitResult]:
 @pytest.mark.parametrize(
     ("name", "settle", "peak"), [("step_15lb", 1.7, 0.105), ("step_25lb", 2.0, 0.183), ("step_30lb", 2.1, 0.222)]
 )
-def test_issue_numbers_on_the_nominal_wing(limits: dict[str, LimitResult], name: str, settle: float, peak: float) -> None:
+def test_issue_numbers_on_the_nominal_wing(
+    limits: dict[str, LimitResult], name: str, settle: float, peak: float
+) -> None:
     lim = limits[name]
     assert lim.settling_time_s == pytest.approx(settle, abs=1e-6)
     assert lim.peak_tip_m == pytest.approx(peak, abs=1.5e-3)
@@ -72,7 +74,9 @@ def test_replayed_on_the_simulator(limits: dict[str, LimitResult]) -> None:
     np.testing.assert_allclose(tip[k0 : k0 + e.t.size], e.tip_settle, atol=1e-9)
 
 
-def _fine_simulation(tau_w: float, cmds: np.ndarray, horizon_s: float, h: float = 0.01) -> tuple[np.ndarray, np.ndarray]:
+def _fine_simulation(
+    tau_w: float, cmds: np.ndarray, horizon_s: float, h: float = 0.01
+) -> tuple[np.ndarray, np.ndarray]:
     """Independent integrator: scipy's ZOH at h = 10 ms, delay as a shift of the fine samples; rows = candidates."""
     Ts, Td = SETTINGS.mpc.Ts, NOMINAL.delay
     A, Bc, C = NOMINAL.continuous()
@@ -100,9 +104,9 @@ def test_against_a_bang_bang_search(limits: dict[str, LimitResult], name: str) -
     horizon = 25.0
     ns = round(horizon / SETTINGS.mpc.Ts)
     cands = []
-    for n1 in range(0, 16):
+    for n1 in range(16):
         for level in np.linspace(-tmax, tmax, 17):
-            for n2 in range(0, 8):
+            for n2 in range(8):
                 u = np.full(ns, -tau_w)
                 u[:n1] = -tmax
                 u[n1 : n1 + n2] = level
@@ -155,7 +159,9 @@ def test_cli_writes_the_artifacts(tmp_path: Path, capsys: pytest.CaptureFixture[
 def test_cli_bad_input(tmp_path: Path, capsys: pytest.CaptureFixture[str], argv: list[str], needle: str) -> None:
     code, _, err = run_cli([*argv, "--out", str(tmp_path / "o")], capsys)
     assert code == 2
-    assert err.startswith("cwstab: error: ") and needle in err and err.count("\n") == 1
+    assert err.startswith("cwstab: error: ")
+    assert needle in err
+    assert err.count("\n") == 1
     assert not (tmp_path / "o").exists()
 
 

@@ -45,11 +45,19 @@ class TrialRecord:
     constraints: tuple[float, float]
     attrs: dict[str, Any]
     is_default: bool
+    worker: int = 0
 
     @property
     def feasible(self) -> bool:
         """Every constraint met."""
         return all(c <= 0.0 for c in self.constraints)
+
+
+def _one_line(exc: BaseException) -> str:
+    """The first line of a library error (sqlalchemy's carry the SQL and a link on further lines)."""
+    inner = getattr(exc, "orig", None) or exc
+    text = str(inner).strip().splitlines()
+    return f"{type(inner).__name__}: {text[0] if text else ''}"
 
 
 def _sqlite_path(url: str) -> Path | None:
@@ -76,7 +84,7 @@ def open_storage(url: str) -> Any:
     try:
         return optuna.storages.RDBStorage(url, engine_kwargs={"connect_args": {"timeout": 120}})
     except Exception as exc:  # sqlalchemy / optuna errors on a damaged database
-        raise ConfigError(f"--storage {path}: cannot open the study database ({type(exc).__name__}: {exc})") from None
+        raise ConfigError(f"--storage {path}: cannot open the study database ({_one_line(exc)})") from None
 
 
 def space_digest(model: RollModel, settings: Settings) -> str:
@@ -94,8 +102,9 @@ def _sampler(settings: Settings, worker: int) -> Any:
     return optuna.samplers.TPESampler(seed=seed, multivariate=True, n_startup_trials=12)
 
 
-def _objective(evaluator: Evaluator, space: tuple[Param, ...], base: Settings) -> Any:
+def _objective(evaluator: Evaluator, space: tuple[Param, ...], base: Settings, worker: int) -> Any:
     def objective(trial: Any) -> tuple[float, float]:
+        trial.set_user_attr("worker", worker)
         params = suggest(trial, space, base.tune)
         ev = evaluator.evaluate(apply_params(base, params))
         trial.set_user_attr("eval", ev.attrs())
@@ -142,7 +151,7 @@ def run_worker(job: WorkerJob) -> int:
         cap = MaxTrialsCallback(job.n_trials, states=(TrialState.COMPLETE, TrialState.FAIL))
         before = done
         study.optimize(
-            _objective(evaluator, space, job.settings),
+            _objective(evaluator, space, job.settings, job.worker),
             n_trials=job.n_trials - done,
             timeout=job.timeout_s,
             callbacks=[cap],
@@ -185,7 +194,7 @@ def _summaries(storage: Any, url: str) -> list[Any]:
     try:
         return list(optuna.get_all_study_summaries(storage=storage, include_best_trial=False))
     except Exception as exc:
-        raise ConfigError(f"--storage {url}: cannot read the studies ({type(exc).__name__}: {exc})") from None
+        raise ConfigError(f"--storage {url}: cannot read the studies ({_one_line(exc)})") from None
 
 
 def run_study(
@@ -252,7 +261,7 @@ def _run_dask(scheduler: str, jobs: list[WorkerJob]) -> None:
     try:
         client = Client(scheduler, timeout=10)
     except Exception as exc:
-        raise ConfigError(f"--scheduler {scheduler}: cannot connect ({type(exc).__name__}: {exc})") from None
+        raise ConfigError(f"--scheduler {scheduler}: cannot connect ({_one_line(exc)})") from None
     with client:
         futures = [client.submit(run_worker, j, pure=False, key=f"cwstab-tune-{j.worker}") for j in jobs]
         client.gather(futures)
@@ -275,6 +284,7 @@ def read_trials(storage_url: str, study: str) -> list[TrialRecord]:
                 constraints=(float(cons[0]), float(cons[1])),
                 attrs=dict(t.user_attrs.get("eval", {})),
                 is_default=bool(t.user_attrs.get("is_default", False)),
+                worker=int(t.user_attrs.get("worker", 0)),
             )
         )
     return out
