@@ -298,13 +298,13 @@ class TuneSettings:
     fixes the parameter; an empty list leaves it at the design settings' value.
     """
 
-    Np: tuple[float, ...] = (15.0, 60.0)
+    Np: tuple[float, ...] = (5.0, 60.0)
     """MPC horizon range, samples."""
-    q_theta: tuple[float, ...] = (0.1, 10.0)
+    q_theta: tuple[float, ...] = (0.01, 10.0)
     """Output weight range, per (1 mrad)² (log)."""
-    r_torque: tuple[float, ...] = (0.1, 10.0)
+    r_torque: tuple[float, ...] = (0.1, 30.0)
     """Input weight range, per (100 N·m)² (log)."""
-    terminal_weight: tuple[float, ...] = (1.0, 100.0)
+    terminal_weight: tuple[float, ...] = (1.0, 1000.0)
     """Terminal multiplier range (log)."""
     observer: str = "place"
     """Observer structures searched: ``"place"``, ``"kalman"`` or ``"both"``."""

@@ -79,7 +79,7 @@ def summarise(
     """Front, chosen design, limits and the stress checks (±30 % grid; the ensemble at ``check_samples``)."""
     front = pareto_front(trials)
     default = next((t for t in trials if t.is_default), None)
-    chosen = choose(front, default, settings.tune.chatter_factor)
+    chosen = choose(trials, front, default, settings.tune.chatter_factor)
     limits = {sc.name: scenario_limit(model, settings, sc, 0.0) for sc in evaluator.scenarios}
     stress: dict[str, tuple[int, int]] = {}
     ens: dict[str, float] = {}

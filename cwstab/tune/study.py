@@ -309,8 +309,21 @@ def pareto_front(trials: Sequence[TrialRecord]) -> list[TrialRecord]:
     return uniq
 
 
-def choose(front: Sequence[TrialRecord], default: TrialRecord | None, chatter_factor: float) -> TrialRecord:
-    """The fastest front design whose chatter is within ``chatter_factor`` × the default's.
+def dominates_default(t: TrialRecord, default: TrialRecord | None, chatter_factor: float) -> bool:
+    """Feasible, no scenario slower than the default's, and chatter within ``chatter_factor`` × the default's."""
+    if default is None or not t.feasible:
+        return False
+    mine, ref = t.attrs.get("settle_s", {}), default.attrs.get("settle_s", {})
+    no_slower = all(float(mine.get(k, math.inf)) <= float(v) + 1e-9 for k, v in ref.items())
+    return no_slower and t.values[1] <= default.values[1] * chatter_factor
+
+
+def choose(
+    trials: Sequence[TrialRecord], front: Sequence[TrialRecord], default: TrialRecord | None, chatter_factor: float
+) -> TrialRecord:
+    """The chosen design: the fastest (worst settle) feasible trial that dominates the default scenario by
+    scenario within the chatter cap (see :func:`dominates_default`); failing that, the fastest front design
+    within the cap; failing that, the fastest front design.
 
     Raises
     ------
@@ -322,6 +335,9 @@ def choose(front: Sequence[TrialRecord], default: TrialRecord | None, chatter_fa
             "tune: no trial met the constraints (grid stability and the ensemble's not-settled fraction); "
             "widen the search ranges or relax [tune] max_not_settled"
         )
+    better = [t for t in trials if dominates_default(t, default, chatter_factor)]
+    if better:
+        return min(better, key=lambda t: (t.values[0], t.values[1], t.number))
     cap = default.values[1] * chatter_factor if default is not None and math.isfinite(default.values[1]) else math.inf
     ok = [t for t in front if t.values[1] <= cap] or list(front)
     return min(ok, key=lambda t: (t.values[0], t.values[1], t.number))

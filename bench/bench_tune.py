@@ -1,0 +1,98 @@
+"""A budgeted ``cwstab tune`` run that tries to dominate the default design (``make bench``).
+
+Budget: at most TRIALS finished trials or TIMEOUT_S seconds per worker, WORKERS local processes against one
+SQLite storage; the six built-in scenarios; the tuning grid ±10 % in J, K, B and ±1 sample in Td (5 points per
+axis, 625 plants); a 500-sample ensemble per trial; the chosen and the default re-checked on 2 000 samples.
+
+"Dominates the default" (issue 12): no built-in scenario slower, the worst settling time over the six at least
+10 % shorter, every plant of the grid stable, at most 0.5 % of the 2 000-sample ensemble not settling, torque
+chatter at most 1.5× the default's. Printed: the verdict, the chosen design's ratio to the limit and its ±30 %
+stress-grid result (the design review's grid).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from cwstab.config import Settings
+from cwstab.model import RollModel
+from cwstab.tune.evaluate import Evaluator
+from cwstab.tune.outputs import ratios, summarise, write_tune_dir
+from cwstab.tune.study import run_study
+
+TRIALS = int(os.environ.get("CWSTAB_BENCH_TUNE_TRIALS", "240"))
+TIMEOUT_S = float(os.environ.get("CWSTAB_BENCH_TUNE_TIMEOUT_S", "360"))
+WORKERS = 2
+CHECK_SAMPLES = 2000
+
+
+def main() -> None:
+    """Run the study, print the default against the chosen design and the verdict."""
+    settings = Settings()
+    model = RollModel.nominal()
+    out = Path(os.environ.get("CWSTAB_BENCH_TUNE_OUT", "build/bench_tune"))
+    out.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory() as tmp:
+        url = f"sqlite:///{Path(tmp) / 'bench.db'}"
+        t0 = time.perf_counter()
+        trials = run_study(url, "bench", model, settings, n_trials=TRIALS, timeout_s=TIMEOUT_S, workers=WORKERS)
+        wall = time.perf_counter() - t0
+        ev = Evaluator(model, settings)
+        summary = summarise(trials, model, settings, ev, check_samples=CHECK_SAMPLES)
+        write_tune_dir(summary, settings, out, [f"make bench (bench/bench_tune.py): {len(trials)} trials."])
+    d, c = summary.default, summary.chosen
+    assert d is not None
+    print(
+        f"budget: {TRIALS} trials or {TIMEOUT_S:g} s per worker, {WORKERS} workers; "
+        f"ran {len(trials)} trials in {wall:.0f} s ({wall / max(len(trials), 1):.2f} s per trial per core pair)"
+    )
+    print(f"tuning grid: {summary.grid.describe()}")
+    print(f"{'scenario':<18} {'limit s':>8} {'default s':>10} {'chosen s':>9}")
+    slower = []
+    for name, lim in summary.limits.items():
+        sd = float(d.attrs["settle_s"][name])
+        sc = float(c.attrs["settle_s"][name])
+        if sc > sd + 1e-9:
+            slower.append(name)
+        print(f"{name:<18} {lim.settling_time_s:>8.3g} {sd:>10.3g} {sc:>9.3g}")
+    worst_d, worst_c = d.values[0], c.values[0]
+    print(f"worst settle: default {worst_d:.3g} s, chosen {worst_c:.3g} s ({100 * (1 - worst_c / worst_d):+.1f} %)")
+    print(f"chatter: default {d.values[1]:.3g} N·m, chosen {c.values[1]:.3g} N·m ({c.values[1] / d.values[1]:.2f}×)")
+    sr, pr = ratios(c.attrs, summary.limits)
+    sr_d, pr_d = ratios(d.attrs, summary.limits)
+    print(
+        f"ratio to the limit (worst scenario): settle {sr:.2f}× (default {sr_d:.2f}×), peak {pr:.2f}× (default {pr_d:.2f}×)"
+    )
+    print(
+        f"tuning grid: chosen worst radius {c.attrs['grid_worst_radius']:.4f}, {c.attrs['grid_unstable']} unstable "
+        f"of {summary.grid.n}"
+    )
+    ens_c, ens_d = summary.ensemble_check["chosen"], summary.ensemble_check["default"]
+    print(
+        f"ensemble ({CHECK_SAMPLES} samples, step_15lb): not settled chosen {100 * ens_c:.2f} %, default {100 * ens_d:.2f} %"
+    )
+    st_c, st_d = summary.stress_unstable["chosen"], summary.stress_unstable["default"]
+    print(f"±30 % stress grid: chosen {st_c[0]} of {st_c[1]} unstable, default {st_d[0]} of {st_d[1]}")
+    checks = {
+        "no scenario slower": not slower,
+        "worst settle >= 10 % shorter": worst_c <= 0.9 * worst_d,
+        "grid stable": int(c.attrs["grid_unstable"]) == 0,
+        "ensemble <= 0.5 % not settled": ens_c <= 0.005,
+        "chatter <= 1.5x default": c.values[1] <= 1.5 * d.values[1],
+    }
+    for k, v in checks.items():
+        print(f"  {'ok  ' if v else 'FAIL'} {k}")
+    found = all(checks.values()) and c.number != d.number
+    print(f"dominating design found: {'YES' if found else 'NO'} (trial {c.number}; params {c.params})")
+    print(f"outputs: {out}/ (pareto.csv, pareto.png, chosen.toml, tune.md)")
+    if not math.isfinite(worst_c):  # pragma: no cover - a broken run
+        sys.exit(1)
+
+
+if __name__ == "__main__":
+    main()
