@@ -291,6 +291,9 @@ class SweepSettings:
         check_scalar("sweep.motor_spread", self.motor_spread, low=0.0, high=1.0)
         check_int("sweep.chunk_size", self.chunk_size, low=1, high=1_000_000)
         check_int("sweep.workers", self.workers, low=0, high=1024)
+
+
+@dataclass(frozen=True)
 class TuneSettings:
     """``cwstab tune``: search ranges, objectives and the robustness it must keep (docs/tune.md).
 
