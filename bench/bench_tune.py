@@ -66,7 +66,8 @@ def main() -> None:
     sr, pr = ratios(c.attrs, summary.limits)
     sr_d, pr_d = ratios(d.attrs, summary.limits)
     print(
-        f"ratio to the limit (worst scenario): settle {sr:.2f}× (default {sr_d:.2f}×), peak {pr:.2f}× (default {pr_d:.2f}×)"
+        f"ratio to the limit (worst scenario): settle {sr:.2f}× (default {sr_d:.2f}×), "
+        f"peak {pr:.2f}× (default {pr_d:.2f}×)"
     )
     print(
         f"tuning grid: chosen worst radius {c.attrs['grid_worst_radius']:.4f}, {c.attrs['grid_unstable']} unstable "
@@ -74,7 +75,8 @@ def main() -> None:
     )
     ens_c, ens_d = summary.ensemble_check["chosen"], summary.ensemble_check["default"]
     print(
-        f"ensemble ({CHECK_SAMPLES} samples, step_15lb): not settled chosen {100 * ens_c:.2f} %, default {100 * ens_d:.2f} %"
+        f"ensemble ({CHECK_SAMPLES} samples, step_15lb): not settled chosen {100 * ens_c:.2f} %, "
+        f"default {100 * ens_d:.2f} %"
     )
     st_c, st_d = summary.stress_unstable["chosen"], summary.stress_unstable["default"]
     print(f"±30 % stress grid: chosen {st_c[0]} of {st_c[1]} unstable, default {st_d[0]} of {st_d[1]}")

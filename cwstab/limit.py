@@ -29,8 +29,9 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -377,7 +378,7 @@ def scenario_limit(
 
 
 def limit_ratios(
-    metric_rows: Sequence[dict[str, str | float | int]], limits: Sequence[LimitResult] | Sequence[dict[str, object]]
+    metric_rows: Sequence[Mapping[str, Any]], limits: Sequence[LimitResult] | Sequence[Mapping[str, Any]]
 ) -> dict[tuple[str, str], tuple[float, float]]:
     """Each controller's settling time and peak as a ratio to the limit of its scenario.
 
@@ -397,9 +398,9 @@ def limit_ratios(
     best: dict[str, tuple[float, float, float]] = {}
     for lim in limits:
         row = lim.row() if isinstance(lim, LimitResult) else lim
-        sc, r = str(row["scenario"]), float(row["reaction_s"])  # type: ignore[arg-type]
+        sc, r = str(row["scenario"]), float(row["reaction_s"])
         if sc not in best or r < best[sc][0]:
-            best[sc] = (r, float(row["settling_time_s"]), float(row["peak_tip_m"]))  # type: ignore[arg-type]
+            best[sc] = (r, float(row["settling_time_s"]), float(row["peak_tip_m"]))
     out: dict[tuple[str, str], tuple[float, float]] = {}
     for m in metric_rows:
         sc, c = str(m["scenario"]), str(m["controller"])
@@ -408,6 +409,13 @@ def limit_ratios(
         _, ls, lp = best[sc]
         out[(sc, c)] = (_ratio(float(m["settling_time_s"]), ls), _ratio(float(m["peak_tip_m"]), lp))
     return out
+
+
+def ratio_text(r: float) -> str:
+    """A ratio to the limit as text: ``"2.1×"``, ``"did not settle"`` (inf) or ``"—"`` (no limit)."""
+    if math.isnan(r):
+        return "—"
+    return "did not settle" if math.isinf(r) else f"{r:.2f}×"
 
 
 def _ratio(value: float, limit: float) -> float:

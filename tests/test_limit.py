@@ -130,7 +130,7 @@ def test_ratios() -> None:
     rows = [{"scenario": "s", "controller": "c", "settling_time_s": 3.0, "peak_tip_m": 0.13}]
     rows.append({"scenario": "s", "controller": "d", "settling_time_s": math.inf, "peak_tip_m": 0.5})
     rows.append({"scenario": "other", "controller": "c", "settling_time_s": 3.0, "peak_tip_m": 0.13})
-    r = limit_ratios(rows, lim)  # type: ignore[arg-type]
+    r = limit_ratios(rows, lim)
     assert r[("s", "c")] == pytest.approx((3.0, 1.3))  # the oracle (smallest reaction) is the reference
     assert math.isinf(r[("s", "d")][0])
     assert ("other", "c") not in r

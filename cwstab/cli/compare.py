@@ -40,6 +40,9 @@ PlantModelOpt = Annotated[
     Path | None,
     typer.Option("--plant-model", help="model.toml whose [model] is the simulated plant (default: the design model)."),
 ]
+LimitOpt = Annotated[
+    bool, typer.Option("--limit", help="Also compute the physical limit (cwstab limit) and each ratio to it.")
+]
 DesignOpt = Annotated[
     Path | None,
     typer.Option("--design", help="Output directory of `cwstab design`: simulate exactly its design.json gains."),
@@ -48,7 +51,7 @@ DesignOpt = Annotated[
 
 def rich_table(result: CompareResult) -> Table:
     """The metrics table (:mod:`cwstab.compare.table`) as a rich table, in run order."""
-    t = metrics_table(result.records(), sort=False, short=True)
+    t = metrics_table(result.records(), sort=False, short=True, ratios=result.ratios())
     table = Table(title=f"cwstab compare (plant: {result.plant})", header_style="bold")
     for i, h in enumerate(t.headers):
         table.add_column(h, justify="left" if i < 2 else "right")
@@ -96,9 +99,12 @@ def register(app: typer.Typer) -> None:
         delay: DelayOpt = None,
         design: DesignOpt = None,
         plant_model: PlantModelOpt = None,
+        limit: LimitOpt = False,
     ) -> None:
         """Run the controllers (PID, PID + wind feed-forward, both MPCs) on the scenarios and print the metrics."""
-        req = CompareRequest(model, config, delay, scenario, controller, plant, design, out, plant_model=plant_model)
+        req = CompareRequest(
+            model, config, delay, scenario, controller, plant, design, out, plant_model=plant_model, limit=limit
+        )
         with _Bar() as bar:
             run = compare_step(req, progress=bar.advance, on_total=bar.start)
         console = Console() if Console().is_terminal else Console(width=160)  # piped: do not squeeze to 80

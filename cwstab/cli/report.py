@@ -21,6 +21,9 @@ IdentifyOpt = Annotated[
     Path | None, typer.Option("--identify", help="Report directory of `cwstab identify --report` (its figures).")
 ]
 OutOpt = Annotated[Path, typer.Option("--out", help="Write report.md, report.pdf and figures/ here.")]
+TuneOpt = Annotated[
+    Path | None, typer.Option("--tune", help="Output directory of `cwstab tune`: adds a tuning section.")
+]
 SweepOpt = Annotated[
     Path | None, typer.Option("--sweep", help="Output directory of `cwstab sweep`: adds a robustness section.")
 ]
@@ -38,7 +41,8 @@ def register(app: typer.Typer) -> None:
         identify: IdentifyOpt = None,
         config: ConfigOpt = None,
         sweep: SweepOpt = None,
+        tune: TuneOpt = None,
     ) -> None:
         """Assemble the Markdown + PDF report (identification, design review, comparison, paper claims)."""
-        paths = report_step(model, design, compare, out, identify=identify, config=config, sweep=sweep)
+        paths = report_step(model, design, compare, out, identify=identify, config=config, sweep=sweep, tune=tune)
         typer.echo(f"wrote {paths[0]}, {paths[1]} and {len(paths) - 2} figures")

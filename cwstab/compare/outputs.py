@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from cwstab.artifacts import metrics_csv, torque_study_csv, trajectories_csv
+from cwstab.artifacts import limit_csv, metrics_csv, torque_study_csv, trajectories_csv
 from cwstab.compare.page import compare_markdown, figure_name
 from cwstab.compare.run import CompareResult
 from cwstab.fileio import staged_dir
@@ -30,6 +30,11 @@ def write_compare_outputs(result: CompareResult, out_dir: Path | str) -> list[Pa
         if result.study is not None:
             torque_study_csv.write_study(stage / torque_study_csv.FILE_NAME, result.study)
             names.append(torque_study_csv.FILE_NAME)
+        if result.limits:  # compare --limit: the limit next to metrics.csv
+            (stage / limit_csv.LIMIT_FILE).write_text(limit_csv.limit_csv(result.limits), encoding="utf-8")
+            traj = limit_csv.limit_trajectories_csv(result.limits)
+            (stage / limit_csv.LIMIT_TRAJ_FILE).write_text(traj, encoding="utf-8")
+            names += [limit_csv.LIMIT_FILE, limit_csv.LIMIT_TRAJ_FILE]
         (stage / "compare.md").write_text(compare_markdown(result), encoding="utf-8")
         names.append("compare.md")
     return [out / n for n in names]

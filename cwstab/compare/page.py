@@ -69,7 +69,7 @@ def compare_markdown(result: CompareResult) -> str:
         "is shown."
     )
     head = ["# Controller comparison", "", plant_line, "", settle_line, ""]
-    body = [*head, *md_table(metrics_table(result.records(), sort=False)), ""]
+    body = [*head, *md_table(metrics_table(result.records(), sort=False, ratios=result.ratios())), ""]
     for scenario in TORQUE_LIMIT_SCENARIOS:
         para = torque_limit_paragraph(result, scenario)
         if para:

@@ -19,6 +19,7 @@ from cwstab.config import Settings
 from cwstab.controllers.base import Controller
 from cwstab.controllers.factory import build_controllers, check_controller_names, controllers_from_design
 from cwstab.design.bundle import EstimationMPCDesign
+from cwstab.limit import LimitResult, limit_ratios, scenario_limit
 from cwstab.metrics import Metrics, SettlingSpec, compute_metrics
 from cwstab.model import RollModel
 from cwstab.simulate.closed_loop import SimResult, make_plant, simulate
@@ -59,6 +60,13 @@ class CompareResult:
 
     design_hash: str | None = None
     """Content hash of the design.json whose gains were simulated (``--design``), else None."""
+    limits: tuple[LimitResult, ...] = ()
+    """The physical limit of each scenario on the plant (``run_compare(limit=True)``; cwstab.limit)."""
+
+    def ratios(self) -> dict[tuple[str, str], tuple[float, float]]:
+        """(scenario, controller) → (settle, peak) as a ratio to the limit; empty without limits."""
+        rows = [{"scenario": s, "controller": c, **m.row()} for s, c, m in self.rows()]
+        return limit_ratios(rows, self.limits) if self.limits else {}
 
     def rows(self) -> list[tuple[str, str, Metrics]]:
         """``(scenario, controller, Metrics)`` per run, in run order (the rows of ``metrics.csv``)."""
@@ -90,6 +98,7 @@ def run_compare(
     workers: int | None = None,
     design: EstimationMPCDesign | None = None,
     design_hash: str | None = None,
+    limit: bool = False,
 ) -> CompareResult:
     """Run each controller on each scenario and compute the metrics.
 
@@ -119,6 +128,8 @@ def run_compare(
         designed from ``settings`` as always.
     design_hash : str, optional
         The design.json content hash, recorded in the result.
+    limit : bool
+        Also compute the physical limit of each scenario on the plant (reaction 0; about 1 s per scenario).
     """
     chosen = select_scenarios(settings, list(scenarios) if scenarios else None)
     names = check_controller_names(controllers)
@@ -156,6 +167,7 @@ def run_compare(
         plant_model=pm,
         study=study,
         design_hash=design_hash,
+        limits=tuple(scenario_limit(pm, settings, sc, 0.0, settling) for sc in chosen) if limit else (),
     )
 
 

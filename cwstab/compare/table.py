@@ -10,11 +10,12 @@ a column of its own, so a new counter shows up without an edit here.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 
 from cwstab.artifacts.metrics_csv import COUNT_COLUMNS, MetricsRecord
 from cwstab.controllers.registry import controller_order
+from cwstab.limit import ratio_text
 from cwstab.simulate.scenarios import BUILTIN_TABLES
 
 SCENARIO_ORDER: tuple[str, ...] = tuple(BUILTIN_TABLES)
@@ -111,10 +112,27 @@ def md_table(t: TextTable) -> list[str]:
     return lines + ["| " + " | ".join(cell(c) for c in row) + " |" for row in t.rows]
 
 
-def metrics_table(records: Iterable[MetricsRecord], sort: bool = True, short: bool = False) -> TextTable:
-    """The table of ``records`` (sorted as :func:`ordered` unless ``sort`` is False; terminal headers if ``short``)."""
+def metrics_table(
+    records: Iterable[MetricsRecord],
+    sort: bool = True,
+    short: bool = False,
+    ratios: Mapping[tuple[str, str], tuple[float, float]] | None = None,
+) -> TextTable:
+    """The table of ``records`` (sorted as :func:`ordered` unless ``sort`` is False; terminal headers if ``short``);
+    with ``ratios`` ((scenario, controller) → settle and peak over the limit, cwstab.limit) two more columns."""
     recs = ordered(records) if sort else list(records)
     cols = columns(recs)
     rows = tuple((r.scenario, r.controller, *(c.cell(r.values[c.key]) for c in cols)) for r in recs)
     headers = ("scenario", "controller", *((c.short or c.header) if short else c.header for c in cols))
-    return TextTable(headers, rows, (2.1, 2.3, *(c.width for c in cols)))
+    widths = (2.1, 2.3, *(c.width for c in cols))
+    if ratios:  # settle / limit and peak / limit after the settle and peak columns
+        nan2 = (math.nan, math.nan)
+        cells = [tuple(ratio_text(v) for v in ratios.get((r.scenario, r.controller), nan2)) for r in recs]
+        rows = tuple((*row[:4], *c, *row[4:]) for row, c in zip(rows, cells, strict=True))
+        headers = (
+            *headers[:4],
+            *(("settle×lim", "peak×lim") if short else ("settle / limit", "peak / limit")),
+            *headers[4:],
+        )
+        widths = (*widths[:4], 1.1, 1.1, *widths[4:])
+    return TextTable(headers, rows, widths)

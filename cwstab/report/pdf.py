@@ -9,6 +9,7 @@ width with a numbered caption kept on the same page, and "page N of M" in every 
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 import matplotlib
@@ -17,6 +18,7 @@ from fpdf.fonts import FontFace
 from PIL import Image  # a matplotlib dependency
 
 from cwstab.report.assemble import Report
+from cwstab.report.extra_sections import ExtraSection
 from cwstab.report.figures import FigureRef
 from cwstab.report.markdown import (
     FIT_NOTE,
@@ -151,10 +153,17 @@ def _figure(pdf: _Doc, root: Path, ref: FigureRef, number: int) -> None:
     pdf.ln(3)
 
 
-def render_pdf(r: Report, figs: tuple[FigureRef, ...], root: Path, robustness: Robustness | None = None) -> bytes:
+def render_pdf(
+    r: Report,
+    figs: tuple[FigureRef, ...],
+    root: Path,
+    robustness: Robustness | None = None,
+    extras: Sequence[ExtraSection] = (),
+) -> bytes:
     """The PDF bytes of the report; figure files are read from ``root / ref.file``.
 
-    ``robustness`` (a ``cwstab sweep`` directory read by :mod:`cwstab.report.robustness`) adds its section last.
+    ``robustness`` (a ``cwstab sweep`` directory read by :mod:`cwstab.report.robustness`) adds its section;
+    ``extras`` (the limit and tuning sections, :mod:`cwstab.report.extra_sections`) go last.
     """
     pdf = _Doc(r.title)
     pdf.set_author("cwstab")
@@ -243,4 +252,13 @@ def render_pdf(r: Report, figs: tuple[FigureRef, ...], root: Path, robustness: R
         for ref in robustness.figures:
             n[0] += 1
             _figure(pdf, root, ref, n[0])
+    for sec in extras:  # the limit and tuning sections (cwstab/report/extra_sections.py)
+        pdf.add_page()
+        _heading(pdf, sec.title)
+        for p in sec.paragraphs:
+            _para(pdf, p, 9)
+        _table(pdf, TextTable(sec.headers, sec.rows), 7)
+        for file, caption in sec.figures:
+            n[0] += 1
+            _figure(pdf, root, FigureRef(sec.key, file, caption), n[0])
     return bytes(pdf.output())

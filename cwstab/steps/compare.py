@@ -46,6 +46,8 @@ class CompareRequest:
         Processes for the independent runs (see :func:`cwstab.compare.run.run_compare`).
     plant_model : Path or None
         model.toml whose ``[model]`` is the simulated plant (e.g. a ``cwstab sweep`` rerun file).
+    limit : bool
+        Also compute the physical limit per scenario (cwstab.limit) and the ratios to it; writes limit.csv.
     """
 
     model_path: Path | None = None
@@ -58,6 +60,7 @@ class CompareRequest:
     out: Path | None = None
     workers: int | None = None
     plant_model: Path | None = None
+    limit: bool = False
 
 
 @dataclass(frozen=True, eq=False)
@@ -126,6 +129,7 @@ def compare_step(
         design=design,
         design_hash=design_hash,
         plant_model=plant_model,
+        limit=req.limit,
     )
     files = tuple(write_compare_outputs(result, req.out)) if req.out is not None else ()
     return CompareRun(result, files)

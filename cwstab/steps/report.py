@@ -8,6 +8,7 @@ from cwstab.config import load_settings
 from cwstab.errors import ReportError
 from cwstab.fileio import staged_dir
 from cwstab.report.assemble import assemble_report
+from cwstab.report.extra_sections import extra_sections, sections_markdown
 from cwstab.report.figures import render_figures
 from cwstab.report.markdown import render_markdown
 from cwstab.report.pdf import render_pdf
@@ -22,6 +23,7 @@ def report_step(
     identify: Path | None = None,
     config: Path | None = None,
     sweep: Path | None = None,
+    tune: Path | None = None,
 ) -> list[Path]:
     """Assemble the report and write it into ``out`` (staged: nothing half-written). Returns the paths.
 
@@ -41,13 +43,18 @@ def report_step(
             f"{config}: settings hash {settings.digest()} differs from the {made_with} that "
             f"{report.design.path} was designed with (re-run cwstab design with this config)"
         )
+    if tune is not None and not tune.is_dir():
+        raise ReportError(f"{tune}: tuning directory not found")
     with staged_dir(out) as stage:
         figs = render_figures(report, stage)
         md = render_markdown(report, figs)
         rob = read_robustness(sweep, stage) if sweep is not None else None
         if rob is not None:
             md += "\n\n" + robustness_markdown(rob)
+        extras = extra_sections(compare, tune, stage)  # the limit (compare --limit) and tuning sections, last
+        md += sections_markdown(extras)
         (stage / "report.md").write_text(md, encoding="utf-8")
-        (stage / "report.pdf").write_bytes(render_pdf(report, figs, stage, robustness=rob))
+        (stage / "report.pdf").write_bytes(render_pdf(report, figs, stage, robustness=rob, extras=extras))
     extra = rob.figures if rob is not None else ()
-    return [out / "report.md", out / "report.pdf", *(out / f.file for f in (*figs, *extra))]
+    extra_files = [out / f for sec in extras for f, _ in sec.figures]
+    return [out / "report.md", out / "report.pdf", *(out / f.file for f in (*figs, *extra)), *extra_files]
