@@ -1,6 +1,6 @@
 # The report pipeline: logs → model → design → comparison → report, with real file dependencies.
 #
-#   make report [LOGS=dir] [CONFIG=file.toml] [OUT=dir] [BUILD=dir] [COMPARE_ARGS=...]
+#   make report [LOGS=dir] [CONFIG=file.toml] [OUT=dir] [BUILD=dir] [COMPARE_ARGS=...] [TUNE=dir]
 #   (each step is its own target too: make model, make design, make compare)
 #
 # Each step is one cwstab command that writes atomically (a temporary file or a staged directory,
@@ -16,6 +16,8 @@ OUT ?= reports
 BUILD ?= build
 # Extra options of `cwstab compare` (e.g. --plant motors, --scenario NAME).
 COMPARE_ARGS ?=
+# A `cwstab tune` output directory whose Pareto front the report shows (optional).
+TUNE ?=
 
 CWSTAB = $(BIN)/cwstab
 # Logs named validation*.csv are held out (`cwstab identify --validate`); all other *.csv are fitted.
@@ -80,8 +82,9 @@ $(DESIGN_JSON): $(MODEL_TOML) $(CONFIG_ID_FILE) $(PY_DESIGN) | $(STAMP)
 # The comparison designs its controllers from the same model and config; it runs only after the
 # design passed its checks (order-only: a new design.json alone does not re-run the simulations).
 $(METRICS_CSV): $(MODEL_TOML) $(CONFIG_ID_FILE) $(COMPARE_ID_FILE) $(PY_COMPARE) | $(STAMP) $(DESIGN_JSON)
-	$(CWSTAB) compare --model $(MODEL_TOML) $(CONFIG_ARG) $(COMPARE_ARGS) --out $(COMPARE_DIR)
+	$(CWSTAB) compare --model $(MODEL_TOML) $(CONFIG_ARG) --limit $(COMPARE_ARGS) --out $(COMPARE_DIR)
 
-$(REPORT_MD) $(REPORT_PDF) &: $(MODEL_TOML) $(DESIGN_JSON) $(METRICS_CSV) $(CONFIG_ID_FILE) $(PY_REPORT) | $(STAMP)
+$(REPORT_MD) $(REPORT_PDF) &: $(MODEL_TOML) $(DESIGN_JSON) $(METRICS_CSV) $(CONFIG_ID_FILE) $(PY_REPORT) \
+		$(if $(TUNE),$(wildcard $(TUNE)/pareto.csv)) | $(STAMP)
 	$(CWSTAB) report --model $(MODEL_TOML) --design $(DESIGN_DIR) --compare $(COMPARE_DIR) \
-		--identify $(IDENT_DIR) $(CONFIG_ARG) $(REPORT_SWEEP_ARG) --out $(OUT)
+		--identify $(IDENT_DIR) $(CONFIG_ARG) $(REPORT_SWEEP_ARG) $(if $(TUNE),--tune $(TUNE)) --out $(OUT)

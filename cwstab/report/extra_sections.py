@@ -202,3 +202,19 @@ def section_markdown(sec: ExtraSection) -> list[str]:
     for file, caption in sec.figures:
         out += [f"![{caption}]({file})", "", f"*{caption}*", ""]
     return out
+
+
+def extra_sections(compare_dir: Path, tune_dir: Path | None, stage: Path) -> tuple[ExtraSection, ...]:
+    """The limit section (when the compare directory has limit.csv) and the tuning section (when given)."""
+    out = [limit_section(compare_dir, stage)]
+    if tune_dir is not None:
+        out.append(tuning_section(tune_dir, stage))
+    return tuple(s for s in out if s is not None)
+
+
+def sections_markdown(sections: tuple[ExtraSection, ...]) -> str:
+    """The sections as Markdown to append to report.md ("" when there are none)."""
+    lines: list[str] = []
+    for sec in sections:
+        lines += ["", *section_markdown(sec)]
+    return "\n".join(lines) + ("\n" if lines else "")
