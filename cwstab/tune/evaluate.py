@@ -14,6 +14,8 @@ Constraints (feasible when <= 0, as optuna wants them):
 * ``grid_worst_radius − 1`` — the spectral radius of the loop on every plant of the tuning grid (the
   identified model's 99 % interval widened to at least ±``grid_rel`` in J, K, B and ±``grid_td_samples``
   in Td; see :func:`tuning_grid`) must stay below 1;
+* ``chatter − chatter_factor × the base design's chatter`` — the torque chatter may not exceed that multiple
+  of the base design's (the base design is the one in ``settings``: the one to beat);
 * ``not_settled_frac − max_not_settled`` — the fraction of an ensemble (plants drawn uniformly over the
   grid's box, one IMU-noise seed each) that does not settle on ``ensemble_scenario``, simulated with the
   sweep's batched engine (:mod:`cwstab.simulate.batch`). Skipped (counted as 1) when the grid already fails.
@@ -186,6 +188,10 @@ class Evaluator:
             np.maximum(model.delay + rng.uniform(min(self.grid.dTd_s), max(self.grid.dTd_s), n), 0.0),
         )
         self.seeds = rng.integers(0, 2**31 - 1, n, dtype=np.int64)
+        try:
+            self.base_chatter = chatter_rms(design_estimation_mpc(model, settings), self.sigma)
+        except CwstabError:
+            self.base_chatter = math.inf
 
     def evaluate(self, settings: Settings) -> Evaluation:
         """Objectives and constraints of the design ``settings`` describe (a design error: infeasible)."""
@@ -229,6 +235,11 @@ class Evaluator:
         st = batch_metrics(res)["settling_time_s"]
         return float(np.mean(~np.isfinite(st)))
 
-    def constraints(self, ev: Evaluation) -> tuple[float, float]:
-        """optuna constraint values (<= 0 feasible)."""
-        return (ev.grid_worst_radius - 1.0, ev.not_settled_frac - self.tune.max_not_settled)
+    def constraints(self, ev: Evaluation) -> tuple[float, float, float]:
+        """optuna constraint values (<= 0 feasible): grid radius − 1, not-settled excess, chatter excess (N·m)."""
+        cap = self.tune.chatter_factor * self.base_chatter
+        return (
+            ev.grid_worst_radius - 1.0,
+            ev.not_settled_frac - self.tune.max_not_settled,
+            ev.chatter_Nm - cap if math.isfinite(cap) else 0.0,
+        )

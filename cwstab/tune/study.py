@@ -30,8 +30,8 @@ from cwstab.validate import check_int, check_scalar
 
 OBJECTIVES = ("worst_settle_s", "chatter_Nm")
 """The two objectives, both minimised."""
-CONSTRAINTS = ("grid_radius_minus_1", "not_settled_excess")
-"""The two constraints, feasible when <= 0."""
+CONSTRAINTS = ("grid_radius_minus_1", "not_settled_excess", "chatter_excess_Nm")
+"""The constraints, feasible when <= 0 (see cwstab.tune.evaluate)."""
 SQLITE_MAGIC = b"SQLite format 3\x00"
 
 
@@ -42,7 +42,7 @@ class TrialRecord:
     number: int
     params: dict[str, float | str]
     values: tuple[float, float]
-    constraints: tuple[float, float]
+    constraints: tuple[float, ...]
     attrs: dict[str, Any]
     is_default: bool
     worker: int = 0
@@ -275,13 +275,13 @@ def read_trials(storage_url: str, study: str) -> list[TrialRecord]:
     st = optuna.load_study(study_name=study, storage=open_storage(storage_url))
     out = []
     for t in st.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)):
-        cons = t.user_attrs.get("constraints", [math.inf, math.inf])
+        cons = t.user_attrs.get("constraints", [math.inf] * len(CONSTRAINTS))
         out.append(
             TrialRecord(
                 number=t.number,
                 params=dict(t.user_attrs.get("params_all", t.params)),
                 values=(float(t.values[0]), float(t.values[1])),
-                constraints=(float(cons[0]), float(cons[1])),
+                constraints=tuple(float(c) for c in cons),
                 attrs=dict(t.user_attrs.get("eval", {})),
                 is_default=bool(t.user_attrs.get("is_default", False)),
                 worker=int(t.user_attrs.get("worker", 0)),
