@@ -82,7 +82,8 @@ def test_chatter_matches_a_noise_only_simulation() -> None:
     import numpy as np
 
     from cwstab.design.bundle import design_estimation_mpc
-    from cwstab.simulate.batch import PlantBatch, batch_metrics, run_batch
+    from cwstab.metrics_batch import batch_metrics
+    from cwstab.simulate.batch import PlantBatch, run_batch
     from cwstab.simulate.scenarios import scenario_from_mapping
 
     s = Settings()

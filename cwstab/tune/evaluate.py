@@ -38,9 +38,10 @@ from cwstab.design.bundle import EstimationMPCDesign, design_estimation_mpc
 from cwstab.design.loop import loop_matrices, loop_structure, model_batch, plant_from_discrete, spectral_radii
 from cwstab.errors import CwstabError
 from cwstab.metrics import compute_metrics
+from cwstab.metrics_batch import batch_metrics
 from cwstab.model import RollModel
 from cwstab.simulate.batch import PlantBatch as SimPlants
-from cwstab.simulate.batch import batch_metrics, run_batch
+from cwstab.simulate.batch import run_batch
 from cwstab.simulate.closed_loop import make_plant, simulate
 from cwstab.simulate.scenarios import Scenario, select_scenarios
 
