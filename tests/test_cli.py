@@ -13,7 +13,7 @@ from cli_helpers import run_cli
 
 from cwstab.cli import build_app
 
-EXPECTED = {"identify", "simulate-log", "design", "compare", "report", "sweep"}
+EXPECTED = {"identify", "simulate-log", "design", "compare", "report", "sweep", "limit", "tune"}
 
 
 def test_every_command_and_option_has_help() -> None:

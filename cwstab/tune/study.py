@@ -237,7 +237,13 @@ def run_study(
     workers = check_int("--workers", workers, low=1, high=256)
     if timeout_s is not None:
         timeout_s = check_scalar("--timeout", timeout_s, low=0.0, low_open=True)
-    create_or_load(storage_url, study, model, settings, resume=resume)
+    st = create_or_load(storage_url, study, model, settings, resume=resume)
+    queued = _queued(st)
+    if queued and workers > 1:
+        # the queued trials (the base design) run here first: optuna's RDB storage cannot stop two processes
+        # from popping the same queued trial from SQLite at once ("Cannot tell a COMPLETE trial")
+        first = WorkerJob(storage_url, study, model, settings, dict(stderr or {}), min(n_trials, queued), timeout_s, 0)
+        run_worker(first)
     jobs = [
         WorkerJob(storage_url, study, model, settings, dict(stderr or {}), n_trials, timeout_s, w)
         for w in range(workers)
@@ -251,6 +257,20 @@ def run_study(
         with ctx.Pool(workers) as pool:
             pool.map(run_worker, jobs)
     return read_trials(storage_url, study)
+
+
+def _queued(st: Any) -> int:
+    """Finished plus queued (WAITING) trials of a study."""
+    from optuna.trial import TrialState
+
+    states = (TrialState.COMPLETE, TrialState.FAIL, TrialState.WAITING)
+    return len(st.get_trials(deepcopy=False, states=states)) if _waiting(st) else 0
+
+
+def _waiting(st: Any) -> bool:
+    from optuna.trial import TrialState
+
+    return bool(st.get_trials(deepcopy=False, states=(TrialState.WAITING,)))
 
 
 def _run_dask(scheduler: str, jobs: list[WorkerJob]) -> None:
