@@ -225,3 +225,18 @@ def test_trials_are_read_back(tmp_path: Path) -> None:
     recs = read_trials(url, "r")
     assert len(recs) == 2
     assert set(recs[0].attrs) >= {"worst_settle_s", "chatter_Nm", "grid_worst_radius", "not_settled_frac"}
+
+
+@pytest.mark.slow
+def test_dask_workers_share_the_storage(tmp_path: Path) -> None:
+    """--scheduler: the workers run as tasks of a real dask.distributed cluster (2 worker processes)."""
+    from dask.distributed import LocalCluster
+
+    url = f"sqlite:///{tmp_path / 'dask.db'}"
+    with LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+    ) as lc:
+        trials = run_study(url, "d", NOMINAL, _settings(), n_trials=6, workers=2, scheduler=lc.scheduler_address)
+    assert len(trials) >= 6
+    assert trials[0].is_default
+    assert {t.worker for t in trials} == {0, 1}

@@ -4,7 +4,8 @@ One study lives in one optuna storage (``sqlite:///path``): every trial's parame
 constraints and measurements (user attributes) are there, so a study resumes (``resume=True``) and any
 number of processes — local (``workers``) or Dask workers (``scheduler``) — evaluate trials against it at
 once, optuna's RDB storage serialising their writes. The first trial of a new study is the base design
-itself (the one to beat). The total number of finished trials is capped at ``n_trials`` across workers.
+itself (the one to beat), run before the workers start. The workers split the remaining trials evenly (each
+runs at most its share) and the total number of finished trials is capped at ``n_trials``.
 
 Seeded and reproducible: the sampler of worker w is seeded with ``tune.seed + w``; one worker and the same
 seed give the same trials (several workers interleave through the storage, so their order is not fixed).
@@ -130,6 +131,8 @@ class WorkerJob:
     n_trials: int
     timeout_s: float | None
     worker: int
+    quota: int | None = None
+    """Most trials this worker runs itself (the workers split the remaining trials), None = no own cap."""
 
 
 def run_worker(job: WorkerJob) -> int:
@@ -152,7 +155,7 @@ def run_worker(job: WorkerJob) -> int:
         before = done
         study.optimize(
             _objective(evaluator, space, job.settings, job.worker),
-            n_trials=job.n_trials - done,
+            n_trials=min(job.n_trials - done, job.quota if job.quota is not None else job.n_trials),
             timeout=job.timeout_s,
             callbacks=[cap],
             catch=(CwstabError,),
@@ -244,8 +247,10 @@ def run_study(
         # from popping the same queued trial from SQLite at once ("Cannot tell a COMPLETE trial")
         first = WorkerJob(storage_url, study, model, settings, dict(stderr or {}), min(n_trials, queued), timeout_s, 0)
         run_worker(first)
+    remaining = max(n_trials - _finished(st), 0)
+    quota = -(-remaining // workers)  # each worker runs its share: none is starved by a faster one
     jobs = [
-        WorkerJob(storage_url, study, model, settings, dict(stderr or {}), n_trials, timeout_s, w)
+        WorkerJob(storage_url, study, model, settings, dict(stderr or {}), n_trials, timeout_s, w, quota)
         for w in range(workers)
     ]
     if scheduler is not None:
@@ -265,6 +270,12 @@ def _queued(st: Any) -> int:
 
     states = (TrialState.COMPLETE, TrialState.FAIL, TrialState.WAITING)
     return len(st.get_trials(deepcopy=False, states=states)) if _waiting(st) else 0
+
+
+def _finished(st: Any) -> int:
+    from optuna.trial import TrialState
+
+    return len(st.get_trials(deepcopy=False, states=(TrialState.COMPLETE, TrialState.FAIL)))
 
 
 def _waiting(st: Any) -> bool:
