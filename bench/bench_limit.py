@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import time
 
-from cwstab.compare import run_compare
+from cwstab.compare.run import run_compare
 from cwstab.config import Settings
-from cwstab.limit import limit_ratios, scenario_limit
+from cwstab.limit import ratio_text, scenario_limit
 from cwstab.model import RollModel
 from cwstab.simulate.scenarios import builtin_scenarios
 
@@ -20,20 +20,17 @@ def main() -> None:
     model = RollModel.nominal()
     scen = builtin_scenarios()
     print(f"{'scenario':<18} {'reaction s':>10} {'settle s':>9} {'peak m':>8} {'time s':>7}")
-    oracle = []
     for name, sc in scen.items():
         for r in REACTIONS:
             t0 = time.perf_counter()
             lim = scenario_limit(model, settings, sc, r)
             dt = time.perf_counter() - t0
-            if r == 0.0:
-                oracle.append(lim)
             print(f"{name:<18} {r:>10g} {lim.settling_time_s:>9.3g} {lim.peak_tip_m:>8.4g} {dt:>7.2f}")
-    res = run_compare(model, settings, controllers=["mpc_unconstrained"], workers=1)
-    ratios = limit_ratios(res.rows(), oracle)
+    res = run_compare(model, settings, controllers=["mpc_unconstrained"], workers=1, limit=True)
+    ratios = res.ratios()
     print("default unconstrained MPC against the oracle (reaction 0):")
     for (sc, _), (rs, rp) in ratios.items():
-        print(f"  {sc:<18} settle {rs:6.2f}×   peak {rp:6.2f}×")
+        print(f"  {sc:<18} settle {ratio_text(rs):>7}   peak {ratio_text(rp):>7}")
 
 
 if __name__ == "__main__":

@@ -45,6 +45,8 @@ from cwstab.validate import FloatArray, check_scalar
 
 LIMIT_COLUMNS = ("scenario", "reaction_s", "settling_time_s", "peak_tip_m")
 """Columns of ``limit.csv``, exactly."""
+MIN_PEAK_FOR_RATIO_M = 0.01
+"""A limit peak below this (a gust the oracle cancels) gives no peak ratio, m."""
 _SHRINK = 1.0 - 1e-6
 """The LP's band is this fraction of the metric's band (solver tolerance must not decide a sample)."""
 
@@ -392,8 +394,8 @@ def limit_ratios(
     Returns
     -------
     dict
-        ``(scenario, controller) -> (settle ratio, peak ratio)``; NaN where the limit is missing or zero,
-        inf when the controller did not settle.
+        ``(scenario, controller) -> (settle ratio, peak ratio)``; NaN where the limit is missing or zero (or
+        its peak below :data:`MIN_PEAK_FOR_RATIO_M`), inf when the controller did not settle.
     """
     best: dict[str, tuple[float, float, float]] = {}
     for lim in limits:
@@ -407,7 +409,10 @@ def limit_ratios(
         if sc not in best:
             continue
         _, ls, lp = best[sc]
-        out[(sc, c)] = (_ratio(float(m["settling_time_s"]), ls), _ratio(float(m["peak_tip_m"]), lp))
+        out[(sc, c)] = (
+            _ratio(float(m["settling_time_s"]), ls),
+            _ratio(float(m["peak_tip_m"]), lp) if lp >= MIN_PEAK_FOR_RATIO_M else math.nan,
+        )
     return out
 
 

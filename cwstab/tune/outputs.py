@@ -14,7 +14,7 @@ from cwstab.config import Settings
 from cwstab.design.bundle import design_estimation_mpc
 from cwstab.design.review import robustness_grid
 from cwstab.fileio import staged_dir
-from cwstab.limit import LimitResult, scenario_limit
+from cwstab.limit import MIN_PEAK_FOR_RATIO_M, LimitResult, scenario_limit
 from cwstab.model import RollModel
 from cwstab.simulate.scenarios import select_scenarios
 from cwstab.tune.evaluate import Evaluator, TuningGrid
@@ -49,7 +49,7 @@ def ratios(attrs: dict[str, Any], limits: dict[str, LimitResult]) -> tuple[float
         p = attrs.get("peak_m", {}).get(sc)
         if s is not None and lim.settling_time_s > 0 and math.isfinite(lim.settling_time_s):
             sr.append(float(s) / lim.settling_time_s)
-        if p is not None and lim.peak_tip_m > 0.01:  # a gust the oracle cancels has no meaningful peak ratio
+        if p is not None and lim.peak_tip_m >= MIN_PEAK_FOR_RATIO_M:  # a gust the oracle cancels: no peak ratio
             pr.append(float(p) / lim.peak_tip_m)
     return (max(sr) if sr else math.nan, max(pr) if pr else math.nan)
 
