@@ -29,6 +29,7 @@ TRIALS = int(os.environ.get("CWSTAB_BENCH_TUNE_TRIALS", "240"))
 TIMEOUT_S = float(os.environ.get("CWSTAB_BENCH_TUNE_TIMEOUT_S", "360"))
 WORKERS = 2
 CHECK_SAMPLES = 2000
+PROBE = 400
 
 
 def main() -> None:
@@ -92,8 +93,45 @@ def main() -> None:
     found = all(checks.values()) and c.number != d.number
     print(f"dominating design found: {'YES' if found else 'NO'} (trial {c.number}; params {c.params})")
     print(f"outputs: {out}/ (pareto.csv, pareto.png, chosen.toml, tune.md)")
+    if not found:
+        _structure_probe(model, settings, 0.9 * worst_d, d.values[1])
     if not math.isfinite(worst_c):  # pragma: no cover - a broken run
         sys.exit(1)
+
+
+def _structure_probe(model: RollModel, settings: Settings, target_s: float, chatter_d: float, n: int = PROBE) -> None:
+    """Why not: random designs over the whole search space, scored on the scenario that sets the worst case."""
+    import dataclasses
+
+    import numpy as np
+
+    from cwstab.tune.space import apply_params
+
+    worst_sc = "cosine_gust"
+    s1 = dataclasses.replace(
+        settings, tune=dataclasses.replace(settings.tune, scenarios=(worst_sc,), ensemble_samples=0)
+    )
+    ev = Evaluator(model, s1)
+    rng = np.random.default_rng(1)
+    hits = []
+    t = settings.tune
+    for _ in range(n):
+        p = {f"pole_{i}": rng.uniform(*t.poles) for i in (1, 2, 3)}
+        p |= {
+            "wind_filter_tau_s": rng.uniform(*t.wind_filter_tau_s),
+            "q_theta": float(np.exp(rng.uniform(*np.log(t.q_theta)))),
+            "r_torque": float(np.exp(rng.uniform(*np.log(t.r_torque)))),
+            "terminal_weight": float(np.exp(rng.uniform(*np.log(t.terminal_weight)))),
+            "Np": int(rng.integers(int(t.Np[0]), int(t.Np[1]) + 1)),
+        }
+        e = ev.evaluate(apply_params(s1, p))
+        if e.worst_settle_s <= target_s + 1e-9 and e.grid_worst_radius < 1.0:
+            hits.append(e.chatter_Nm)
+    least = f"{min(hits):.3g} N·m ({min(hits) / chatter_d:.2f}× the default's)" if hits else "—"
+    print(
+        f"structure probe: {n} random designs over the search space on {worst_sc}: {len(hits)} settle it within "
+        f"{target_s:.3g} s with the tuning grid stable; the least chatter among them {least}"
+    )
 
 
 if __name__ == "__main__":
