@@ -45,6 +45,8 @@ from cwstab.validate import FloatArray, check_scalar
 
 LIMIT_COLUMNS = ("scenario", "reaction_s", "settling_time_s", "peak_tip_m")
 """Columns of ``limit.csv``, exactly."""
+POLISH_DU_WEIGHT = 0.05
+"""Weight of the command changes in the polishing LP of the least-settling trajectory (per τmax, against cm)."""
 MIN_PEAK_FOR_RATIO_M = 0.01
 """A limit peak below this (a gust the oracle cancels) gives no peak ratio, m."""
 _SHRINK = 1.0 - 1e-6
@@ -278,6 +280,36 @@ def _least_settle_index(lp: _LP, band: float, dwell_ok: int) -> tuple[int, Float
     return hi, best
 
 
+def _polish(p: _EdgeProblem, k: int, band: float, floor: tuple[int, float, float] | None, du: FloatArray) -> FloatArray:
+    """Among the commands settling at ``k``, the one with the least ∑|tip| (cm) after it plus
+    :data:`POLISH_DU_WEIGHT` × ∑|Δu| (τmax) (a minimax solution rides the band's edges); ``du`` when that LP
+    fails. The settling time stays ``k``: no command settles earlier."""
+    import cvxpy as cp
+
+    if p.G.shape[1] == 0:
+        return du
+    scale = max(float(np.max(np.abs(np.r_[p.lo, p.hi]))), 1.0)
+    unit = _LP.TIP_UNIT
+    v = cp.Variable(p.G.shape[1])
+    a = cp.Variable(p.t.size - k)  # a >= |tip| on the settled tail
+    tail = p.free[k:] / unit + (p.G[k:] * (scale / unit)) @ v
+    lim = band * _SHRINK / unit
+    cons = [tail <= a, -tail <= a, a <= lim, v >= p.lo / scale, v <= p.hi / scale]
+    if floor is not None:
+        cons.append(floor[1] * (p.free[floor[0]] / unit + (p.G[floor[0]] * (scale / unit)) @ v) >= floor[2] / unit)
+    d = cp.Variable(max(p.G.shape[1] - 1, 0))  # d >= |Δu|: a small price on command changes (no zig-zag)
+    if d.size:
+        cons += [cp.diff(v) <= d, -cp.diff(v) <= d]
+    prob = cp.Problem(cp.Minimize(cp.sum(a) + POLISH_DU_WEIGHT * cp.sum(d)), cons)
+    try:
+        prob.solve(solver="SCIPY", scipy_options={"method": "highs"})
+    except cp.error.SolverError:
+        return du
+    if prob.status != "optimal" or v.value is None:
+        return du
+    return np.clip(np.asarray(v.value, dtype=float) * scale, p.lo, p.hi)
+
+
 def edge_limit(
     model: RollModel,
     settings: Settings,
@@ -310,14 +342,17 @@ def edge_limit(
     found = _least_settle_index(peak_lp, band_for(p_free), dwell_ok)
     du_settle = found[1] if found is not None else du_peak
     if found is not None:
+        used: tuple[int, float, tuple[int, float, float] | None] = (found[0], band_for(p_free), None)
         tip0 = tip_of(du_settle)
         j1 = int(np.argmax(np.abs(tip0)))
         level = float(abs(tip0[j1]))
         if band_for(level) > band_for(p_free) * (1 + 1e-9) and p.G.shape[1]:
-            lp2 = _LP(p, floor=(j1, float(np.sign(tip0[j1])), level))
-            found2 = _least_settle_index(lp2, band_for(level), dwell_ok)
+            floor = (j1, float(np.sign(tip0[j1])), level)
+            found2 = _least_settle_index(_LP(p, floor=floor), band_for(level), dwell_ok)
             if found2 is not None and found2[0] < found[0]:
                 du_settle = found2[1]
+                used = (found2[0], band_for(level), floor)
+        du_settle = _polish(p, *used, du_settle)
     tip_settle = tip_of(du_settle)
     times, bands = settling_times(p.t, tip_settle, np.array([t_e]), sigma_tip, spec)
     settle = times[0] if found is not None else math.inf
