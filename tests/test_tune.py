@@ -234,7 +234,7 @@ def test_dask_workers_share_the_storage(tmp_path: Path) -> None:
 
     url = f"sqlite:///{tmp_path / 'dask.db'}"
     with LocalCluster(
-        n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+        n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address="127.0.0.1:0"
     ) as lc:
         trials = run_study(url, "d", NOMINAL, _settings(), n_trials=6, workers=2, scheduler=lc.scheduler_address)
     assert len(trials) >= 6
