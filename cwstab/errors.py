@@ -32,6 +32,10 @@ class SolverError(CwstabError, RuntimeError):
     """A numerical solver failed in a way that has no fallback."""
 
 
+class SimulationError(CwstabError, ArithmeticError):
+    """A closed-loop simulation diverged (a non-finite trajectory): an error, not a metric."""
+
+
 class IdentificationError(CwstabError, ValueError):
     """Identification cannot give an answer from the logs (no excitation, no convergence)."""
 

@@ -41,6 +41,8 @@ METRIC_COLUMNS = (
     "qp_fallbacks",
     "step_ms_median",
     "step_ms_p99",
+    "rejected_samples",
+    "sensor_failures",
 )
 """The metric columns of ``metrics.csv``, in order (after ``scenario, controller``)."""
 
@@ -98,6 +100,10 @@ class Metrics:
     """Median wall time of one controller step, ms."""
     step_ms_p99: float
     """99th percentile of the controller step time, ms."""
+    rejected_samples: int = 0
+    """Roll readings the sensor gate rejected (docs/safety.md)."""
+    sensor_failures: int = 0
+    """Sensor failures the gate declared (a run of rejections of ``safety.failure_after_s``)."""
 
     def row(self) -> dict[str, float | int]:
         """The ``metrics.csv`` columns of this run."""
@@ -185,4 +191,6 @@ def compute_metrics(result: SimResult, spec: SettlingSpec | None = None) -> Metr
         qp_fallbacks=int(result.qp_fallbacks),
         step_ms_median=float(np.median(ms)) if ms.size else math.nan,
         step_ms_p99=float(np.percentile(ms, 99)) if ms.size else math.nan,
+        rejected_samples=int(result.rejected_samples),
+        sensor_failures=int(result.sensor_failures),
     )

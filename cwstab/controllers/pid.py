@@ -22,6 +22,11 @@ class PID(ControllerBase):
     Every reading first passes the sensor gate of :mod:`cwstab.safety`, with the filtered angle
     θf as the predicted reading: a rejected reading leaves filter, integral and derivative
     history untouched and the previous command is held (ramped to zero in a declared failure).
+    The first accepted reading after ``g`` samples (g − 1 rejected) bridges the gap as the
+    fault-free PID would on a reading held over it: the filter applies ``1 − (1 − α)^g``, the
+    integral adds ``g·Ts·e`` and the Euler difference is taken over ``g·Ts`` — so a rejected
+    spike does not turn into a doubled derivative kick, and the re-acquisition is short
+    (docs/safety.md).
 
     Parameters
     ----------
@@ -54,6 +59,7 @@ class PID(ControllerBase):
         self._e_prev: float | None = None
         self._de: deque[float] = deque(maxlen=3)
         self._co = 0.0
+        self._gap = 1  # samples since the last accepted reading
         self.gate.reset()
 
     @property
@@ -71,12 +77,16 @@ class PID(ControllerBase):
         y = float(y)
         pred = y if self._theta_f is None else self._theta_f
         if not self.gate.accept(y, pred):
+            self._gap += 1
             return self.gate.guard(self._co)
         s = self.settings
-        self._theta_f = y if self._theta_f is None else self._theta_f + self._alpha * (y - self._theta_f)
+        g = self._gap
+        self._gap = 1
+        alpha = self._alpha if g == 1 else 1.0 - (1.0 - self._alpha) ** g
+        self._theta_f = y if self._theta_f is None else self._theta_f + alpha * (y - self._theta_f)
         e = -self._theta_f
-        self._integral = min(max(self._integral + self.Ts * e, -self._i_max), self._i_max)
-        self._de.append(0.0 if self._e_prev is None else (e - self._e_prev) / self.Ts)
+        self._integral = min(max(self._integral + g * self.Ts * e, -self._i_max), self._i_max)
+        self._de.append(0.0 if self._e_prev is None else (e - self._e_prev) / (g * self.Ts))
         self._e_prev = e
         d_avg = sum(self._de) / len(self._de)
         co = s.Kp * e + s.Ki * self._integral + s.Kd * d_avg

@@ -15,8 +15,9 @@ import numpy as np
 
 from cwstab.config import Settings
 from cwstab.controllers.base import Controller
-from cwstab.errors import ConfigError
+from cwstab.errors import ConfigError, SimulationError
 from cwstab.model import RollModel
+from cwstab.simulate.faults import FaultChannel
 from cwstab.simulate.motors import MotorPlant
 from cwstab.simulate.plant import ImuNoise, Plant, SimplePlant
 from cwstab.simulate.scenarios import Scenario
@@ -60,6 +61,12 @@ class SimResult:
         QP failures that fell back to the explicit law during the run.
     noise_sigma_rad : float
         IMU noise σ of the run, rad (the settling band's floor is σ·d/2).
+    rejected_samples : int
+        Readings the controller's sensor gate rejected (cwstab.safety).
+    sensor_failures : int
+        Sensor failures the gate declared.
+    faulted_samples : int
+        Samples the scenario's sensor faults corrupted (``theta_meas`` holds what the controller saw).
     """
 
     scenario: str
@@ -80,6 +87,9 @@ class SimResult:
     step_ns: np.ndarray
     qp_fallbacks: int
     noise_sigma_rad: float = 0.0
+    rejected_samples: int = 0
+    sensor_failures: int = 0
+    faulted_samples: int = 0
 
 
 def make_plant(model: RollModel, settings: Settings, Ts: float) -> Plant:
@@ -131,6 +141,16 @@ def simulate(
         For the wing geometry, τmax and the noise level recorded in the result.
     progress : callable, optional
         Called with the number of new samples every ``progress_every`` samples and at the end.
+
+    The scenario's sensor faults (``scenario.sensor``) corrupt the plant's noisy reading before the
+    controller sees it.
+
+    Raises
+    ------
+    ConfigError
+        The scenario's wind torque is not finite (e.g. a weight that overflows).
+    SimulationError
+        The run diverged: the true roll angle became non-finite (a diverged run is not a metric).
     """
     Ts = controller.Ts
     if abs(plant.Ts - Ts) > 1e-12 * Ts:
@@ -141,6 +161,14 @@ def simulate(
     def tau_w_fn(tt: FloatArray) -> FloatArray:
         return scenario.tau_w(tt, settings)
 
+    tw = scenario.tau_w(t, settings)
+    if not np.all(np.isfinite(tw)):
+        k_bad = int(np.flatnonzero(~np.isfinite(tw))[0])
+        raise ConfigError(
+            f"scenarios.{scenario.name}: the wind torque is not finite at t = {t[k_bad]:g} s "
+            "(a weight, torque or speed beyond the float range)"
+        )
+    channel = FaultChannel(scenario.sensor, t) if scenario.sensor else None
     controller.reset()
     y = plant.reset(tau_w_fn, n)
     theta = np.empty(n)
@@ -154,6 +182,8 @@ def simulate(
     last = 0
     for k in range(n):
         theta[k] = plant.theta
+        if channel is not None:
+            y = channel(k, y)
         meas[k] = y
         c0 = clock()
         u = step(y)
@@ -167,6 +197,13 @@ def simulate(
             last = k + 1
     if progress is not None and n > last:
         progress(n - last)
+    bad = ~np.isfinite(theta)
+    if np.any(bad):
+        k_bad = int(np.flatnonzero(bad)[0])
+        raise SimulationError(
+            f"scenario {scenario.name!r}, controller {controller.name!r}: the simulation diverged "
+            f"(roll angle not finite at t = {t[k_bad]:g} s); check the model and the scenario's magnitudes"
+        )
     arm = settings.wing.arm_m
     return SimResult(
         scenario=scenario.name,
@@ -182,9 +219,12 @@ def simulate(
         tip=theta * arm,
         tau_cmd=cmd,
         tau_applied=applied,
-        tau_w=scenario.tau_w(t, settings),
+        tau_w=tw,
         tau_w_hat=what,
         step_ns=step_ns,
         qp_fallbacks=int(controller.qp_fallbacks),
         noise_sigma_rad=float(np.deg2rad(settings.noise.imu_sigma_deg)),
+        rejected_samples=int(controller.rejected_samples),
+        sensor_failures=int(controller.sensor_failures),
+        faulted_samples=channel.corrupted if channel is not None else 0,
     )

@@ -38,6 +38,7 @@ from cwstab.config import Settings
 from cwstab.errors import ConfigError
 from cwstab.registry import SCENARIO_KINDS, names
 from cwstab.simulate import turbulence
+from cwstab.simulate.faults import SensorFaults, faults_from_mapping
 from cwstab.units import KMH_MS, lb_torque
 from cwstab.validate import FloatArray, check_array, check_choice, check_scalar
 
@@ -176,12 +177,15 @@ class Scenario:
         The wind-torque description.
     description : str
         One line for reports.
+    sensor : SensorFaults
+        Faults on the roll-measurement channel (:mod:`cwstab.simulate.faults`); none by default.
     """
 
     name: str
     duration_s: float
     disturbance: Disturbance
     description: str = ""
+    sensor: SensorFaults = SensorFaults()
 
     def tau_w(self, t: FloatArray, settings: Settings) -> FloatArray:
         """True wind torque τw(t), N·m, for an array of times t (s)."""
@@ -193,7 +197,9 @@ class Scenario:
         return e[(e >= 0.0) & (e < self.duration_s)]
 
 
-_COMMON = {"kind", "duration_s", "description"}
+MAX_DURATION_S = 36000.0
+"""Longest scenario accepted, s (10 h at 10 Hz is 360 000 samples per run)."""
+_COMMON = {"kind", "duration_s", "description", "sensor"}
 _KEYS: dict[str, set[str]] = {
     "weight_steps": {"times_s", "weights_lb"},
     "torque_steps": {"times_s", "torques_Nm"},
@@ -229,7 +235,7 @@ def scenario_from_mapping(name: str, table: Mapping[str, Any]) -> Scenario:
     for key in sorted(_REQUIRED[kind] | {"duration_s"}):
         if key not in table:
             raise ConfigError(f"{p}.{key}: missing (required for kind {kind!r})")
-    duration = check_scalar(f"{p}.duration_s", table["duration_s"], low=0.0, low_open=True)
+    duration = check_scalar(f"{p}.duration_s", table["duration_s"], low=0.0, low_open=True, high=MAX_DURATION_S)
     desc = table.get("description", "")
     if not isinstance(desc, str):
         raise ConfigError(f"{p}.description: expected a string, got {desc!r}")
@@ -251,7 +257,8 @@ def scenario_from_mapping(name: str, table: Mapping[str, Any]) -> Scenario:
             peak_kmh=check_scalar(f"{p}.peak_kmh", table["peak_kmh"]),
             base_kmh=check_scalar(f"{p}.base_kmh", table.get("base_kmh", 0.0)),
         )
-    return Scenario(name=name, duration_s=duration, disturbance=dist, description=desc)
+    sensor = faults_from_mapping(f"{p}.sensor", table["sensor"]) if "sensor" in table else SensorFaults()
+    return Scenario(name=name, duration_s=duration, disturbance=dist, description=desc, sensor=sensor)
 
 
 BUILTIN_TABLES: dict[str, dict[str, Any]] = {
@@ -299,6 +306,17 @@ BUILTIN_TABLES: dict[str, dict[str, Any]] = {
         "times_s": [10.0],
         "weights_lb": [30.0],
         "description": "30 lb at the wingtip from t = 10 s (≈ 734 N·m, 92 % of the limit: it binds for seconds)",
+    },
+    "step_15lb_faults": {
+        "kind": "weight_steps",
+        "duration_s": 60.0,
+        "times_s": [10.0],
+        "weights_lb": [15.0],
+        "sensor": {
+            "nan_bursts": {"times_s": [12.0], "durations_s": [1.0]},
+            "spikes": {"times_s": [20.0], "values_rad": [1e30]},
+        },
+        "description": "step_15lb with a faulty IMU: NaN for 1 s from t = 12 s and a 1e30 rad spike at t = 20 s",
     },
 }
 """The built-in scenario descriptions (the same format as a ``[scenarios.NAME]`` table)."""

@@ -1,0 +1,151 @@
+"""The sensor gate and the command guard (cwstab.safety) in every Python controller.
+
+Each test here reproduces a defect of issue 8 (a NaN latching, a solver exception escaping
+``step()``, a spike accepted) on the real controllers and solvers.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from cwstab.config import PIDSettings, SafetySettings, Settings
+from cwstab.controllers.base import Controller
+from cwstab.controllers.factory import build_controllers
+from cwstab.controllers.mpc import EstimationMPC
+from cwstab.controllers.pid import PID
+from cwstab.design.bundle import design_estimation_mpc
+from cwstab.model import RollModel
+from cwstab.safety import GateParams, SensorGate
+
+TAU_MAX = 800.0
+BAD = (math.nan, math.inf, -math.inf, 1e30, -1e300, 5.0)
+
+
+def _controllers(backend: str = "daqp") -> dict[str, Controller]:
+    s = Settings()
+    s = dataclasses.replace(s, mpc=dataclasses.replace(s.mpc, qp_backend=backend))
+    return build_controllers(RollModel(), s)
+
+
+ALL = [("pid", "daqp"), ("mpc_unconstrained", "daqp"), ("mpc_constrained", "daqp"), ("mpc_constrained", "cvxpy")]
+
+
+@pytest.mark.parametrize(("name", "backend"), ALL)
+@pytest.mark.parametrize("bad", BAD)
+def test_one_bad_reading_never_latches_and_is_counted(name: str, backend: str, bad: float) -> None:
+    """Issue 8: one NaN/inf/1e30 reading used to make every later command NaN (or raise, cvxpy)."""
+    ctrl = _controllers(backend)[name]
+    ctrl.reset()
+    ys = [0.01] * 20 + [bad] + [0.01] * 30
+    out = [ctrl.step(y) for y in ys]
+    assert all(math.isfinite(u) and abs(u) <= TAU_MAX for u in out)
+    assert ctrl.rejected_samples == 1
+    assert ctrl.sensor_failures == 0
+    ref = _controllers(backend)[name]
+    ref.reset()
+    clean = [ref.step(y) for y in [0.01] * 51]
+    # the command after the fault returns to the fault-free one (the PID holds one sample)
+    assert abs(out[-1] - clean[-1]) < 0.01 * TAU_MAX
+
+
+@pytest.mark.parametrize(("name", "backend"), ALL)
+def test_declared_failure_ramps_to_zero_and_recovers(name: str, backend: str) -> None:
+    ctrl = _controllers(backend)[name]
+    ctrl.reset()
+    for _ in range(30):
+        ctrl.step(0.02)
+    last = ctrl.step(0.02)
+    out = [ctrl.step(math.nan) for _ in range(120)]  # 12 s of NaN: failure after 2 s, 5 s ramp from τmax
+    assert ctrl.sensor_failures == 1
+    assert ctrl.rejected_samples == 120
+    del last
+    steps = np.abs(np.diff(out[18:]))  # from the 20th rejection (2 s) on: the ramp
+    assert steps.max() <= TAU_MAX * 0.1 / 5.0 + 1e-9
+    assert out[-1] == 0.0  # ramped to zero and stays there
+    assert all(abs(u) <= TAU_MAX for u in out)
+    after = [ctrl.step(0.02) for _ in range(10)]
+    assert any(u != 0.0 for u in after)  # re-acquired: the law runs again
+    assert ctrl.sensor_failures == 1
+
+
+def test_ramp_rate_during_a_failure() -> None:
+    p = GateParams.from_settings(SafetySettings(), math.radians(0.1), 0.1, TAU_MAX)
+    g = SensorGate(p)
+    g.guard(700.0)
+    for _ in range(p.fail_samples):
+        g.accept(math.nan, 0.0)
+    assert g.failed
+    seq = [g.guard(700.0) for _ in range(60)]
+    assert seq[0] == pytest.approx(700.0 - p.ramp_step)
+    assert np.allclose(-np.diff(seq[:40]), p.ramp_step)
+    assert seq[-1] == 0.0
+
+
+def test_innovation_gate_rejects_an_in_bound_spike_and_reopens() -> None:
+    p = GateParams.from_settings(SafetySettings(), math.radians(0.1), 0.1, TAU_MAX)
+    g = SensorGate(p)
+    assert g.accept(0.0, 0.0)
+    assert not g.accept(0.5, 0.0)  # within ±π/2 but 0.5 rad off the prediction
+    for _ in range(p.reacquire - 1):
+        assert not g.accept(0.5, 0.0)
+    assert g.accept(0.5, 0.0)  # after reacquire rejections the gate opens: a real change is followed
+    assert g.rejected == p.reacquire
+
+
+def test_stale_readings_are_rejected_when_configured() -> None:
+    p = GateParams.from_settings(SafetySettings(stale_samples=3), math.radians(0.1), 0.1, TAU_MAX)
+    g = SensorGate(p)
+    res = [g.accept(0.01, 0.01) for _ in range(6)]
+    assert res == [True, True, True, False, False, False]
+
+
+def test_pid_rejected_spike_gives_no_derivative_kick() -> None:
+    """A rejected reading used to make the next Euler difference span two samples over one Ts (2× kick)."""
+    s = PIDSettings()
+    gate = GateParams.from_settings(SafetySettings(), math.radians(0.1), s.Ts, TAU_MAX)
+    ramp = [0.001 * k for k in range(40)]
+    a, b = PID(s, TAU_MAX, gate), PID(s, TAU_MAX, gate)
+    clean = [a.step(y) for y in ramp]
+    faulty = [b.step(math.nan if k == 20 else y) for k, y in enumerate(ramp)]
+    assert b.rejected_samples == 1
+    # with the gap bridged the faulty PID is back on the clean one right after the held sample
+    assert max(abs(x - y) for x, y in zip(clean[22:], faulty[22:], strict=True)) < 0.01 * TAU_MAX
+
+
+class _Raising:
+    """A QP path whose solver raises what real solvers raise on bad numerics."""
+
+    def __init__(self, exc: BaseException) -> None:
+        self.exc = exc
+
+    def solve(self, F: object, tau_w_hat: float) -> None:
+        raise self.exc
+
+
+@pytest.mark.parametrize("exc", [RuntimeError("solver"), ArithmeticError("x"), ZeroDivisionError(), ValueError("v")])
+def test_any_solver_exception_is_a_counted_fallback(exc: BaseException) -> None:
+    """Issue 8: solver exceptions other than cvxpy's SolverError escaped step()."""
+    design = design_estimation_mpc(RollModel(), Settings())
+    qp = _Raising(exc)
+    ctrl = EstimationMPC(design, qp)
+    ref = EstimationMPC(design, None)
+    for y in [0.0, 0.01, 0.02, 0.03]:
+        u = ctrl.step(y)
+        assert u == ref.step(y)  # the saturated explicit law
+    assert ctrl.qp_fallbacks == 4
+
+
+def test_cvxpy_path_with_a_non_finite_estimate_does_not_raise() -> None:
+    """Issue 8: the cvxpy MPC raised 'Parameter value must be real' out of step() on one NaN."""
+    ctrl = _controllers("cvxpy")["mpc_constrained"]
+    assert isinstance(ctrl, EstimationMPC)
+    ctrl.reset()
+    ctrl._xh[:] = [math.nan, 0.0, 0.0]  # a state that cannot arise through step(): the last line of defence
+    u = ctrl.step(0.01)
+    assert math.isfinite(u) and abs(u) <= TAU_MAX
+    assert ctrl.qp_fallbacks == 1
+    assert np.all(np.isfinite(ctrl.state_estimate))
