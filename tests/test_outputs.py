@@ -48,9 +48,14 @@ def test_failure_leaves_the_old_set_and_no_stage(tmp_path: Path) -> None:
     out = tmp_path / "out"
     out.mkdir()
     (out / "a.txt").write_text("old")
-    with pytest.raises(RuntimeError), staged_dir(out) as stage:
-        (stage / "a.txt").write_text("half")
-        raise RuntimeError("boom")
+
+    def fail_half_way() -> None:
+        with staged_dir(out) as stage:
+            (stage / "a.txt").write_text("half")
+            raise RuntimeError("boom")
+
+    with pytest.raises(RuntimeError):
+        fail_half_way()
     assert (out / "a.txt").read_text() == "old"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
 
