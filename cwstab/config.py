@@ -34,8 +34,8 @@ class WingSettings:
     """Motor torque limit ±τmax, N·m (the paper gives none; its motors held ≈ 600 N·m)."""
 
     def __post_init__(self) -> None:
-        check_scalar("wing.span_m", self.span_m, low=0.0, low_open=True)
-        check_scalar("wing.tau_max_Nm", self.tau_max_Nm, low=0.0, low_open=True)
+        check_scalar("wing.span_m", self.span_m, low=0.0, low_open=True, high=1e4)
+        check_scalar("wing.tau_max_Nm", self.tau_max_Nm, low=1e-3, high=1e38)
 
     @property
     def arm_m(self) -> float:
@@ -53,8 +53,8 @@ class NoiseSettings:
     """Seed of the noise generator (runs are reproducible)."""
 
     def __post_init__(self) -> None:
-        check_scalar("noise.imu_sigma_deg", self.imu_sigma_deg, low=0.0)
-        check_int("noise.seed", self.seed, low=0)
+        check_scalar("noise.imu_sigma_deg", self.imu_sigma_deg, low=0.0, high=90.0)
+        check_int("noise.seed", self.seed, low=0, high=2**63 - 1)
 
 
 @dataclass(frozen=True)
@@ -74,7 +74,10 @@ class ObserverSettings:
 
     def __post_init__(self) -> None:
         check_choice("observer.method", self.method, names(OBSERVERS))
-        check_scalar("observer.wind_filter_tau_s", self.wind_filter_tau_s, low=0.0)
+        check_scalar("observer.wind_filter_tau_s", self.wind_filter_tau_s, low=0.0, high=1e4)
+        for i, q in enumerate(self.Q):  # the sign is checked with the matrix (positive semidefinite)
+            check_scalar(f"observer.Q[{i}]", q, low=-1e20, high=1e20)
+        check_scalar("observer.R", self.R, low=1e-20, high=1e6)
 
 
 @dataclass(frozen=True)
@@ -101,13 +104,13 @@ class MPCSettings:
     """Solver behind the cvxpy path: ``"CLARABEL"`` (accurate, default) or ``"OSQP"`` (warm-started)."""
 
     def __post_init__(self) -> None:
-        check_scalar("mpc.Ts", self.Ts, low=0.0, low_open=True)
+        check_scalar("mpc.Ts", self.Ts, low=1e-4, high=10.0)
         check_int("mpc.Np", self.Np, low=1, high=2000)
-        check_scalar("mpc.q_theta", self.q_theta, low=0.0)
-        check_scalar("mpc.r_torque", self.r_torque, low=0.0, low_open=True)
-        check_scalar("mpc.terminal_weight", self.terminal_weight, low=0.0)
-        check_scalar("mpc.theta_max_rad", self.theta_max_rad, low=0.0, low_open=True)
-        check_scalar("mpc.slack_penalty", self.slack_penalty, low=0.0, low_open=True)
+        check_scalar("mpc.q_theta", self.q_theta, low=0.0, high=1e8)
+        check_scalar("mpc.r_torque", self.r_torque, low=1e-8, high=1e8)
+        check_scalar("mpc.terminal_weight", self.terminal_weight, low=0.0, high=1e6)
+        check_scalar("mpc.theta_max_rad", self.theta_max_rad, low=1e-6, high=10.0)
+        check_scalar("mpc.slack_penalty", self.slack_penalty, low=1e-6, high=1e10)
         check_choice("mpc.qp_backend", self.qp_backend, names(QP_BACKENDS))
         check_choice("mpc.cvxpy_solver", self.cvxpy_solver, names(CVXPY_SOLVERS))
 
@@ -128,10 +131,10 @@ class PIDSettings:
     """Time constant of the first-order low-pass on the measured angle, s (0 = off)."""
 
     def __post_init__(self) -> None:
-        check_scalar("pid.Ts", self.Ts, low=0.0, low_open=True)
+        check_scalar("pid.Ts", self.Ts, low=1e-4, high=10.0)
         for name in ("Kp", "Ki", "Kd"):
-            check_scalar(f"pid.{name}", getattr(self, name), low=0.0)
-        check_scalar("pid.filter_tau_s", self.filter_tau_s, low=0.0)
+            check_scalar(f"pid.{name}", getattr(self, name), low=0.0, high=1e9)
+        check_scalar("pid.filter_tau_s", self.filter_tau_s, low=0.0, high=1e4)
 
 
 @dataclass(frozen=True)
@@ -144,8 +147,8 @@ class WindSettings:
     """Wingtip weight, lb, whose torque equals the reference wind's (the paper: 15 lb ≈ 8 km/h)."""
 
     def __post_init__(self) -> None:
-        check_scalar("wind.ref_speed_kmh", self.ref_speed_kmh, low=0.0, low_open=True)
-        check_scalar("wind.ref_weight_lb", self.ref_weight_lb, low=0.0, low_open=True)
+        check_scalar("wind.ref_speed_kmh", self.ref_speed_kmh, low=1e-3, high=1000.0)
+        check_scalar("wind.ref_weight_lb", self.ref_weight_lb, low=1e-6, high=1e6)
 
     def coefficient(self, arm_m: float) -> float:
         """c in τw = c·v|v|, N·m/(m/s)²."""
@@ -201,7 +204,7 @@ class MotorSettings:
     def __post_init__(self) -> None:
         for f in fields(self):
             low_open = f.name not in ("viscous_friction", "drag_coeff", "comm_delay_s")
-            check_scalar(f"motors.{f.name}", getattr(self, f.name), low=0.0, low_open=low_open)
+            check_scalar(f"motors.{f.name}", getattr(self, f.name), low=0.0, low_open=low_open, high=1e6)
 
 
 @dataclass(frozen=True)

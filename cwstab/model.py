@@ -29,6 +29,14 @@ NOMINAL_B = 3000.0
 """Nominal roll damping, N·m·s/rad."""
 NOMINAL_TD = 1.0
 """Nominal input delay, s."""
+J_RANGE = (1e-6, 1e9)
+"""Accepted roll inertia, kg·m² (docs/limits.md; beyond, the numerics are meaningless)."""
+K_MAX = 1e10
+"""Largest accepted roll stiffness, N·m/rad."""
+B_MAX = 1e10
+"""Largest accepted roll damping, N·m·s/rad."""
+TD_MAX = 60.0
+"""Longest accepted input delay, s (the design also needs Td <= Np·Ts: cwstab.limits)."""
 
 
 @dataclass(frozen=True)
@@ -53,11 +61,12 @@ class RollModel:
     Td: float | None = NOMINAL_TD
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "J", check_scalar("J", self.J, low=0.0, low_open=True, error=ModelError))
-        object.__setattr__(self, "K", check_scalar("K", self.K, low=0.0, error=ModelError))
-        object.__setattr__(self, "B", check_scalar("B", self.B, low=0.0, error=ModelError))
+        j_lo, j_hi = J_RANGE
+        object.__setattr__(self, "J", check_scalar("J", self.J, low=j_lo, high=j_hi, error=ModelError))
+        object.__setattr__(self, "K", check_scalar("K", self.K, low=0.0, high=K_MAX, error=ModelError))
+        object.__setattr__(self, "B", check_scalar("B", self.B, low=0.0, high=B_MAX, error=ModelError))
         if self.Td is not None:
-            object.__setattr__(self, "Td", check_scalar("Td", self.Td, low=0.0, error=ModelError))
+            object.__setattr__(self, "Td", check_scalar("Td", self.Td, low=0.0, high=TD_MAX, error=ModelError))
 
     @classmethod
     def nominal(cls) -> RollModel:

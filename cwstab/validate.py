@@ -51,12 +51,15 @@ def check_scalar(
         raise error(f"{name}: expected a finite number, got {value!r}")
     if integer and v != int(v):
         raise error(f"{name}: expected an integer, got {value!r}")
+    rng = ""
+    if low is not None and high is not None:
+        rng = f" (accepted range {'(' if low_open else '['}{low:g}, {high:g}{')' if high_open else ']'})"
     if low is not None and (v < low or (low_open and v == low)):
         op = ">" if low_open else ">="
-        raise error(f"{name}: expected {op} {low:g}, got {v:g}")
+        raise error(f"{name}: expected {op} {low:g}, got {v:g}{rng}")
     if high is not None and (v > high or (high_open and v == high)):
         op = "<" if high_open else "<="
-        raise error(f"{name}: expected {op} {high:g}, got {v:g}")
+        raise error(f"{name}: expected {op} {high:g}, got {v:g}{rng}")
     return v
 
 

@@ -114,10 +114,10 @@ UNOBSERVABLE_MODEL = f"[model]\nJ = 1.0\nK = {math.pi**2!r}\nB = 0.0\nTd = 2.0\n
         ("[observer]\npoles = [0.5, 0.6]\n", None, [], "expected 3 poles"),
         ("[observer]\npoles = [0.5, [0.6, 0.1], [0.6, 0.2]]\n", None, [], "has no conjugate"),
         ('[observer]\nmethod = "kalman"\nQ = [1e-4, -0.15, 3e8]\n', None, [], "positive semidefinite"),
-        ('[observer]\nmethod = "kalman"\nR = 0.0\n', None, [], "observer.R: expected > 0"),
+        ('[observer]\nmethod = "kalman"\nR = 0.0\n', None, [], "observer.R: expected >= 1e-20"),
         ("[mpc]\nNp = 0\n", None, [], "mpc.Np: expected >= 1"),
-        ("[mpc]\nTs = 0.0\n", None, [], "mpc.Ts: expected > 0"),
-        ("[mpc]\nTs = -0.1\n", None, [], "mpc.Ts: expected > 0"),
+        ("[mpc]\nTs = 0.0\n", None, [], "mpc.Ts: expected >= 0.0001"),
+        ("[mpc]\nTs = -0.1\n", None, [], "mpc.Ts: expected >= 0.0001"),
         ("[mpc\nNp = 3\n", None, [], "not a valid TOML file"),
         ("[mpc]\nhorizon = 3\n", None, [], "mpc.horizon: unknown setting"),
         (
@@ -128,7 +128,7 @@ UNOBSERVABLE_MODEL = f"[model]\nJ = 1.0\nK = {math.pi**2!r}\nB = 0.0\nTd = 2.0\n
         ),
         ("", None, ["--delay", "-1"], "--delay: expected >= 0"),
         ("", None, ["--target", "avr"], "--target: expected one of"),
-        ("", "[model]\nJ = -1.0\nK = 1.0\nB = 1.0\nTd = 1.0\n", [], "[model].J: expected > 0"),
+        ("", "[model]\nJ = -1.0\nK = 1.0\nB = 1.0\nTd = 1.0\n", [], "[model].J: expected >= 1e-06"),
         ("", "[model]\nJ = 1.0\nK = 1.0\nB = 1.0\nTd = 1.0\nfoo = 2\n", [], "unknown key [model].foo"),
     ],
 )
@@ -165,13 +165,17 @@ def test_unwritable_output_directory(tmp_path: Path, capsys: pytest.CaptureFixtu
 
 
 def test_failure_while_exporting_leaves_previous_outputs(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    """A limit float32 cannot hold fails in the header, after design.json was staged: nothing of it lands."""
+    """A limit float32 cannot hold is refused (wing.tau_max_Nm <= 1e38, docs/limits.md): nothing of it lands.
+
+    (It used to fail in the float32 header after design.json was staged; a failure after staging is
+    tested on the stage itself in tests/test_outputs.py.)
+    """
     out = tmp_path / "out"
     out.mkdir()
     old = _write(out / "design.json", '{"old": true}\n')
     cfg = _write(tmp_path / "design.toml", "[wing]\ntau_max_Nm = 1e39\n")
     code, _, stderr = _run(["design", "--config", str(cfg), "--out", str(out)], capsys)
     assert code == 2
-    assert "float32" in stderr
+    assert "wing.tau_max_Nm: expected <= 1e+38" in stderr
     assert old.read_text(encoding="utf-8") == '{"old": true}\n'
     assert sorted(p.name for p in out.iterdir()) == ["design.json"]

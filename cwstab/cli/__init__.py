@@ -1,15 +1,23 @@
 """The ``cwstab`` command line: a thin layer over the library.
 
 Each command parses its options, calls one library function and prints a short summary.
-cwstab's own errors become one line on stderr and exit code 2; nothing else is caught here
-(a traceback then means a bug in cwstab, not bad input).
+cwstab's own errors and the command-line usage errors (an unknown option, a missing argument,
+a value of the wrong type) become one line on stderr, ``cwstab: error: ...``, and exit code 2;
+nothing else is caught here (a traceback then means a bug in cwstab, not bad input).
+Python warnings raised while a command runs (e.g. numpy's RuntimeWarning) are collected: after
+an error only the error line is printed; after success each distinct warning is printed once,
+as ``cwstab: warning: ...``, after the command's output.
 """
 
 from __future__ import annotations
 
 import sys
+import warnings
 
 import typer
+
+# typer bundles click; its exception classes are only exported from the bundled module
+from typer._click.exceptions import ClickException, NoArgsIsHelpError, UsageError
 
 from cwstab.errors import CwstabError
 
@@ -30,11 +38,47 @@ def build_app() -> typer.Typer:
     return app
 
 
+def one_line(text: str) -> str:
+    """``text`` on one line: line breaks (e.g. in a user's file name) shown as ``\\n``."""
+    return text.replace("\r", "\\r").replace("\n", "\\n")
+
+
+def fail(message: str) -> None:
+    """Print ``cwstab: error: message`` as one line on stderr and exit 2."""
+    print(f"cwstab: error: {one_line(message)}", file=sys.stderr)
+    raise SystemExit(2)
+
+
+def usage_message(exc: UsageError) -> str:
+    """A usage error as ``command: what is wrong; see cwstab command --help``."""
+    ctx = exc.ctx
+    path = ctx.command_path if ctx is not None else "cwstab"
+    where = path.removeprefix("cwstab").strip()
+    msg = " ".join(exc.format_message().split())
+    return f"{where}: {msg} (see `{path} --help`)" if where else f"{msg} (see `cwstab --help`)"
+
+
 def main(argv: list[str] | None = None) -> None:
-    """Console entry point: run the app, turning :class:`CwstabError` into one line and exit 2."""
+    """Console entry point: run the app; cwstab and usage errors become one line and exit 2."""
     app = build_app()
-    try:
-        app(args=argv, prog_name="cwstab", standalone_mode=True)
-    except CwstabError as exc:
-        print(f"cwstab: error: {exc}", file=sys.stderr)
-        raise SystemExit(2) from None
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("default")
+        try:
+            rv = app(args=argv, prog_name="cwstab", standalone_mode=False)
+        except CwstabError as exc:
+            fail(str(exc))
+        except NoArgsIsHelpError as exc:  # bare `cwstab`: the help, as the usage error it is
+            print(exc.format_message(), file=sys.stderr)
+            raise SystemExit(2) from None
+        except UsageError as exc:
+            fail(usage_message(exc))
+        except ClickException as exc:
+            fail(exc.format_message())
+    seen: set[str] = set()
+    for w in caught:
+        text = one_line(f"{w.category.__name__}: {w.message}")
+        if text not in seen:
+            seen.add(text)
+            print(f"cwstab: warning: {text}", file=sys.stderr)
+    if isinstance(rv, int) and rv != 0:
+        raise SystemExit(rv)

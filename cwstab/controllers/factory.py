@@ -10,6 +10,7 @@ from cwstab.controllers.context import BuildContext
 from cwstab.controllers.registry import CONTROLLER_NAMES, controller_spec, make_qp_solver
 from cwstab.design.bundle import EstimationMPCDesign
 from cwstab.errors import ConfigError
+from cwstab.limits import check_model_for_settings
 from cwstab.model import RollModel
 
 __all__ = [
@@ -31,8 +32,12 @@ def check_controller_names(names: Sequence[str] | None, what: str = "controller"
 
 
 def _build(ctx: BuildContext, names: Sequence[str] | None) -> dict[str, Controller]:
+    wanted = check_controller_names(names)
+    s = ctx.settings
+    # the model must make sense at the controllers' sample times before anything is designed (cwstab.limits)
+    check_model_for_settings(ctx.model, s, Ts=min(s.mpc.Ts, s.pid.Ts), delay=any(n != "pid" for n in wanted))
     out: dict[str, Controller] = {}
-    for n in check_controller_names(names):
+    for n in wanted:
         spec = controller_spec(n)
         assert spec is not None
         out[n] = spec.build(ctx)

@@ -12,6 +12,7 @@ from cwstab.design.mpc import MPCDesign, design_mpc
 from cwstab.design.qp import QPData, build_qp
 from cwstab.estimators.design import EstimatorDesign, design_estimator, gate_params
 from cwstab.estimators.gains import ObserverDesign
+from cwstab.limits import check_model_for_settings
 from cwstab.model import AugmentedModel, DiscreteRollModel, RollModel
 from cwstab.safety import GateParams
 
@@ -86,10 +87,11 @@ def design_estimation_mpc(model: RollModel, settings: Settings) -> EstimationMPC
     Raises
     ------
     ModelError
-        The model has no delay or is not observable.
+        The model has no delay, is not observable, or lies outside the ranges of cwstab.limits.
     DesignError
         Invalid poles, Q, R or an MPC that cannot be built.
     """
+    check_model_for_settings(model, settings)
     est = design_estimator(model, settings, settings.mpc.Ts)
     mpc = design_mpc(est.dm, settings.mpc)
     qp = build_qp(mpc, settings.mpc, settings.wing.tau_max_Nm)

@@ -16,6 +16,7 @@ import numpy as np
 from cwstab.config import Settings
 from cwstab.controllers.base import Controller
 from cwstab.errors import ConfigError, SimulationError
+from cwstab.limits import check_model_for_settings
 from cwstab.model import RollModel
 from cwstab.simulate.faults import FaultChannel
 from cwstab.simulate.motors import MotorPlant
@@ -104,6 +105,7 @@ def make_plant(model: RollModel, settings: Settings, Ts: float) -> Plant:
     Ts : float
         The controller's sample time, s.
     """
+    check_model_for_settings(model, settings, Ts=Ts, delay=False)
     noise = ImuNoise(np.deg2rad(settings.noise.imu_sigma_deg), settings.noise.seed)
     if settings.sim.plant == "motors":
         return MotorPlant(

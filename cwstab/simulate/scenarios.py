@@ -42,10 +42,20 @@ from cwstab.simulate.faults import SensorFaults, faults_from_mapping
 from cwstab.units import KMH_MS, lb_torque
 from cwstab.validate import FloatArray, check_array, check_choice, check_scalar
 
+MAX_DURATION_S = 36000.0
+"""Longest scenario accepted, s (10 h at 10 Hz is 360 000 samples per run)."""
+VALUE_LIMITS = {"weights_lb": 1e6, "torques_Nm": 1e10, "speeds_kmh": 1000.0}
+"""Largest magnitude accepted per breakpoint-value key (docs/limits.md)."""
+
 
 def _breakpoints(name: str, times: Any, values: Any, vname: str) -> tuple[FloatArray, FloatArray]:
     t = check_array(f"{name}.times_s", times, (None,))
     v = check_array(f"{name}.{vname}", values, (None,))
+    lim = VALUE_LIMITS[vname]
+    if np.any(np.abs(v) > lim):
+        raise ConfigError(f"{name}.{vname}: expected values within ±{lim:g}, got {values!r}")
+    if np.any(t > MAX_DURATION_S * 10):
+        raise ConfigError(f"{name}.times_s: expected times <= {MAX_DURATION_S * 10:g} s, got {times!r}")
     if t.size == 0:
         raise ConfigError(f"{name}.times_s: expected at least one time")
     if v.size != t.size:
@@ -197,8 +207,6 @@ class Scenario:
         return e[(e >= 0.0) & (e < self.duration_s)]
 
 
-MAX_DURATION_S = 36000.0
-"""Longest scenario accepted, s (10 h at 10 Hz is 360 000 samples per run)."""
 _COMMON = {"kind", "duration_s", "description", "sensor"}
 _KEYS: dict[str, set[str]] = {
     "weight_steps": {"times_s", "weights_lb"},
@@ -252,10 +260,10 @@ def scenario_from_mapping(name: str, table: Mapping[str, Any]) -> Scenario:
         dist = turbulence.turbulence_from_table(p, table)
     else:
         dist = CosineGust(
-            start_s=check_scalar(f"{p}.start_s", table["start_s"], low=0.0),
-            length_s=check_scalar(f"{p}.length_s", table["length_s"], low=0.0, low_open=True),
-            peak_kmh=check_scalar(f"{p}.peak_kmh", table["peak_kmh"]),
-            base_kmh=check_scalar(f"{p}.base_kmh", table.get("base_kmh", 0.0)),
+            start_s=check_scalar(f"{p}.start_s", table["start_s"], low=0.0, high=MAX_DURATION_S * 10),
+            length_s=check_scalar(f"{p}.length_s", table["length_s"], low=1e-6, high=MAX_DURATION_S * 10),
+            peak_kmh=check_scalar(f"{p}.peak_kmh", table["peak_kmh"], low=-1000.0, high=1000.0),
+            base_kmh=check_scalar(f"{p}.base_kmh", table.get("base_kmh", 0.0), low=-1000.0, high=1000.0),
         )
     sensor = faults_from_mapping(f"{p}.sensor", table["sensor"]) if "sensor" in table else SensorFaults()
     return Scenario(name=name, duration_s=duration, disturbance=dist, description=desc, sensor=sensor)

@@ -6,7 +6,7 @@ from pathlib import Path
 
 from cwstab.errors import ModelError
 from cwstab.fileio import sha256_file
-from cwstab.model import RollModel, read_model_toml
+from cwstab.model import TD_MAX, RollModel, read_model_toml
 from cwstab.validate import check_scalar
 
 
@@ -16,7 +16,7 @@ def load_model(model_path: Path | None, delay: float | None) -> tuple[RollModel,
     No path gives the nominal wing. A model without Td (not identifiable) needs ``delay``.
     """
     if delay is not None:
-        delay = check_scalar("--delay", delay, low=0.0, error=ModelError)
+        delay = check_scalar("--delay", delay, low=0.0, high=TD_MAX, error=ModelError)
     if model_path is None:
         model, source = RollModel.nominal(), "nominal wing"
     else:

@@ -1,0 +1,71 @@
+"""The ranges in which cwstab's numerics mean something, checked before any computation.
+
+Every setting and model parameter has a range in its own check (config.py, model.py,
+scenarios.py, docs/limits.md); this module holds the checks that need the model *and* the
+settings together, i.e. the relation between the physics and the sample time and horizon:
+
+* ``Td / mpc.Ts <= MAX_DELAY_SAMPLES`` (5 s at the default Ts = 0.1 s) — the delay buffer and
+  every matrix of the design that grows with it (the prediction past the delay, the delay chain
+  of the closed-loop review, the C arrays) stay small; ``--delay 1e6`` would ask for terabytes,
+  ``--delay 30`` for minutes of design review;
+* ``sqrt(K/J) · Ts <= MAX_OMEGA_TS`` and ``(B/J) · Ts <= MAX_DAMPING_TS`` — the sample time
+  must resolve the roll mode; beyond, the discrete model is all rounding (e^{A·Ts} either
+  aliases a fast oscillation many times over or is zero to machine precision).
+"""
+
+from __future__ import annotations
+
+import math
+
+from cwstab.config import Settings
+from cwstab.errors import ModelError
+from cwstab.model import RollModel
+
+MAX_DELAY_SAMPLES = 50
+"""The delay may be at most this many controller samples long."""
+MAX_OMEGA_TS = 100.0
+"""Largest natural frequency times sample time, rad."""
+MAX_DAMPING_TS = 1000.0
+"""Largest (B/J)·Ts."""
+
+
+def check_model_for_settings(
+    model: RollModel, settings: Settings, *, Ts: float | None = None, delay: bool = True
+) -> None:
+    """Refuse a model the sampled design cannot represent meaningfully (see the module docstring).
+
+    Parameters
+    ----------
+    model : RollModel
+        The design model.
+    settings : Settings
+        Its ``mpc.Ts`` and ``mpc.Np`` set the horizon.
+    Ts : float, optional
+        The sample time to check the mode against (default ``settings.mpc.Ts``).
+    delay : bool
+        Also check the delay against the horizon (not for a simulated plant).
+
+    Raises
+    ------
+    ModelError
+        Naming the parameter and the accepted range.
+    """
+    Ts = settings.mpc.Ts if Ts is None else Ts
+    longest = MAX_DELAY_SAMPLES * settings.mpc.Ts
+    if delay and model.Td is not None and model.Td > longest * (1 + 1e-12):
+        raise ModelError(
+            f"Td: expected <= {MAX_DELAY_SAMPLES} samples of mpc.Ts = {longest:g} s "
+            f"(a longer delay needs a longer mpc.Ts), got {model.Td:g} s"
+        )
+    wn_ts = math.sqrt(model.K / model.J) * Ts
+    if wn_ts > MAX_OMEGA_TS:
+        raise ModelError(
+            f"K/J: expected sqrt(K/J)·Ts <= {MAX_OMEGA_TS:g} (the sample time must resolve the roll mode), "
+            f"got {wn_ts:.3g} (K = {model.K:g}, J = {model.J:g}, Ts = {Ts:g})"
+        )
+    d_ts = model.B / model.J * Ts
+    if d_ts > MAX_DAMPING_TS:
+        raise ModelError(
+            f"B/J: expected (B/J)·Ts <= {MAX_DAMPING_TS:g}, got {d_ts:.3g} "
+            f"(B = {model.B:g}, J = {model.J:g}, Ts = {Ts:g})"
+        )
