@@ -9,6 +9,14 @@
 # A step is rebuilt only when something it reads changed: its inputs, the cwstab sources it runs,
 # which CONFIG (path and contents) or COMPARE_ARGS it was made with (see below). The venv is an
 # order-only prerequisite: reinstalling it does not rebuild the reports (`make -B report` does).
+#
+# Every user-supplied value (LOGS, CONFIG, OUT, BUILD, BIN, COMPARE_ARGS and the log file names)
+# reaches the shell single-quoted by `sq` (an embedded ' becomes '\''), so a log named
+# `$(touch PWNED).csv`, or with quotes or backticks, is an argument, never shell code; the config
+# id is recorded with make's own $(file) function, not through a shell. What make itself cannot
+# carry is refused before any command runs: ';' or ':' in LOGS, CONFIG, OUT or BUILD (make stops),
+# a log name with a blank (make splits it), a backslash or a glob character, or with one of ; : | = % (make reads them as rule
+# syntax in a prerequisite list) — the model step prints one `cwstab: error:` line (docs/safety.md).
 
 LOGS ?= data
 CONFIG ?=
@@ -17,13 +25,27 @@ BUILD ?= build
 # Extra options of `cwstab compare` (e.g. --plant motors, --scenario NAME).
 COMPARE_ARGS ?=
 
-CWSTAB = $(BIN)/cwstab
+$(foreach v,LOGS CONFIG OUT BUILD,$(if $(findstring ;,$($(v)))$(findstring :,$($(v))),\
+  $(error cwstab: error: $(v)=$($(v)): a path for make may not contain ';' or ':')))
+# sq: one shell word, single-quoted; sqlist: each make word of a list single-quoted.
+sq = '$(subst ','\'',$(1))'
+sqlist = $(foreach w,$(1),$(call sq,$(w)))
+CWSTAB = $(call sq,$(BIN)/cwstab)
 # Logs named validation*.csv are held out (`cwstab identify --validate`); all other *.csv are fitted.
 ALL_LOGS = $(sort $(wildcard $(LOGS)/*.csv))
-VALIDATION_LOGS = $(filter $(LOGS)/validation%,$(ALL_LOGS))
-LOG_FILES = $(filter-out $(VALIDATION_LOGS),$(ALL_LOGS))
-VALIDATE_ARG = $(foreach v,$(VALIDATION_LOGS),--validate $(v))
-CONFIG_ARG = $(if $(CONFIG),--config $(CONFIG))
+VALIDATION_LOGS = $(filter $(LOGS)/validation%,$(PREREQ_LOGS))
+LOG_FILES = $(filter-out $(VALIDATION_LOGS),$(PREREQ_LOGS))
+# Names make would misread as rule syntax (; : | = %) in a prerequisite list are refused, never a prerequisite;
+# a name with a blank comes out of $(wildcard) as fragments that are not files: dropped here, and
+# the model step refuses to run when fewer logs remain than the directory holds.
+unsafe_word = $(or $(findstring ;,$(1)),$(findstring :,$(1)),$(findstring |,$(1)),$(findstring =,$(1)),$(findstring %,$(1)))
+UNSAFE_LOGS = $(strip $(foreach f,$(ALL_LOGS),$(if $(call unsafe_word,$(f)),$(f))))
+PREREQ_LOGS = $(strip $(foreach f,$(ALL_LOGS),$(if $(call unsafe_word,$(f)),,$(wildcard $(f)))))
+UNSAFE_MSG = cwstab: error: $(firstword $(UNSAFE_LOGS)): a log name may not contain any of ; : | = % (make reads them as rule syntax); rename it
+N_CSV = $(strip $(shell find $(call sq,$(LOGS))/ -maxdepth 1 -name '[!.]*.csv' 2>/dev/null | wc -l))
+BLANK_MSG = cwstab: error: $(LOGS): $(N_CSV) *.csv logs but only $(words $(PREREQ_LOGS)) usable by make: a log name may not contain blanks, backslashes or glob characters; rename it
+VALIDATE_ARG = $(foreach v,$(VALIDATION_LOGS),--validate $(call sq,$(v)))
+CONFIG_ARG = $(if $(CONFIG),--config $(call sq,$(CONFIG)))
 # A missing config is not a make error: the command reports it ("cannot read config file").
 CONFIG_FILE = $(wildcard $(CONFIG))
 
@@ -32,13 +54,15 @@ CONFIG_FILE = $(wildcard $(CONFIG))
 # or editing it rebuilds what depends on it. Evaluated only for the pipeline's own goals.
 CONFIG_ID_FILE := $(BUILD)/.config-id
 COMPARE_ID_FILE := $(BUILD)/.compare-args-id
-record = $(shell mkdir -p $(dir $(1)) && v='$(2)' && { [ -f $(1) ] && [ "$$(cat $(1))" = "$$v" ] || printf '%s\n' "$$v" > $(1); })
+# same = T when the two strings are equal; record rewrites file $(1) only when its text is not $(2).
+same = $(if $(subst _$(1),,_$(2))$(subst _$(2),,_$(1)),,T)
+record = $(if $(call same,$(file <$(1)),$(2)),,$(shell mkdir -p $(call sq,$(dir $(1))))$(file >$(1),$(2)))
 ifneq ($(filter report model design compare all,$(or $(MAKECMDGOALS),all)),)
-$(call record,$(CONFIG_ID_FILE),$(CONFIG) $(if $(CONFIG_FILE),$(firstword $(shell sha256sum $(CONFIG_FILE)))))
+$(call record,$(CONFIG_ID_FILE),$(CONFIG) $(if $(CONFIG_FILE),$(firstword $(shell sha256sum -- $(call sq,$(CONFIG_FILE))))))
 $(call record,$(COMPARE_ID_FILE),$(COMPARE_ARGS))
 endif
 $(CONFIG_ID_FILE) $(COMPARE_ID_FILE):
-	@mkdir -p $(@D) && touch $@
+	@mkdir -p $(call sq,$(@D)) && touch $(call sq,$@)
 
 MODEL_TOML := $(BUILD)/model.toml
 IDENT_DIR := $(BUILD)/identify
@@ -65,23 +89,28 @@ model: $(MODEL_TOML)
 design: $(DESIGN_JSON)
 compare: $(METRICS_CSV)
 
-$(MODEL_TOML): $(ALL_LOGS) $(CONFIG_ID_FILE) $(PY_MODEL) | $(STAMP)
-	@if [ -z "$(LOG_FILES)" ]; then echo "cwstab: error: $(LOGS): no *.csv logs (set LOGS=dir)" >&2; exit 2; fi
-	@mkdir -p $(BUILD)
-	$(CWSTAB) identify $(LOG_FILES) $(VALIDATE_ARG) $(CONFIG_ARG) --out $@ --report $(IDENT_DIR)
+$(MODEL_TOML): $(PREREQ_LOGS) $(CONFIG_ID_FILE) $(PY_MODEL) | $(STAMP)
+	$(if $(UNSAFE_LOGS),@printf '%s\n' $(call sq,$(UNSAFE_MSG)) >&2; exit 2)
+	$(if $(call same,$(words $(PREREQ_LOGS)),$(N_CSV)),,@printf '%s\n' $(call sq,$(BLANK_MSG)) >&2; exit 2)
+	$(if $(LOG_FILES),,@printf '%s\n' $(call sq,cwstab: error: $(LOGS): no *.csv logs (set LOGS=dir)) >&2; exit 2)
+	@mkdir -p $(call sq,$(BUILD))
+	$(CWSTAB) identify $(call sqlist,$(LOG_FILES)) $(VALIDATE_ARG) $(CONFIG_ARG) --out $(call sq,$@) \
+		--report $(call sq,$(IDENT_DIR))
 
 # With a cross compiler on the machine (`make firmware` installs one) the design step also measures the
 # Cortex-M4F footprint for the report; without one it does not try to install anything.
 FIRMWARE_ARG = $(if $(shell command -v arm-none-eabi-gcc),--target cortex-m4)
 
 $(DESIGN_JSON): $(MODEL_TOML) $(CONFIG_ID_FILE) $(PY_DESIGN) | $(STAMP)
-	$(CWSTAB) design $(MODEL_TOML) $(CONFIG_ARG) --out $(DESIGN_DIR) $(FIRMWARE_ARG)
+	$(CWSTAB) design $(call sq,$(MODEL_TOML)) $(CONFIG_ARG) --out $(call sq,$(DESIGN_DIR)) $(FIRMWARE_ARG)
 
 # The comparison designs its controllers from the same model and config; it runs only after the
 # design passed its checks (order-only: a new design.json alone does not re-run the simulations).
 $(METRICS_CSV): $(MODEL_TOML) $(CONFIG_ID_FILE) $(COMPARE_ID_FILE) $(PY_COMPARE) | $(STAMP) $(DESIGN_JSON)
-	$(CWSTAB) compare --model $(MODEL_TOML) $(CONFIG_ARG) $(COMPARE_ARGS) --out $(COMPARE_DIR)
+	$(CWSTAB) compare --model $(call sq,$(MODEL_TOML)) $(CONFIG_ARG) $(call sqlist,$(COMPARE_ARGS)) \
+		--out $(call sq,$(COMPARE_DIR))
 
 $(REPORT_MD) $(REPORT_PDF) &: $(MODEL_TOML) $(DESIGN_JSON) $(METRICS_CSV) $(CONFIG_ID_FILE) $(PY_REPORT) | $(STAMP)
-	$(CWSTAB) report --model $(MODEL_TOML) --design $(DESIGN_DIR) --compare $(COMPARE_DIR) \
-		--identify $(IDENT_DIR) $(CONFIG_ARG) $(REPORT_SWEEP_ARG) --out $(OUT)
+	$(CWSTAB) report --model $(call sq,$(MODEL_TOML)) --design $(call sq,$(DESIGN_DIR)) \
+		--compare $(call sq,$(COMPARE_DIR)) --identify $(call sq,$(IDENT_DIR)) $(CONFIG_ARG) $(REPORT_SWEEP_ARG) \
+		--out $(call sq,$(OUT))
