@@ -30,7 +30,7 @@ $(foreach v,LOGS CONFIG OUT BUILD,$(if $(findstring ;,$($(v)))$(findstring :,$($
 # sq: one shell word, single-quoted; sqlist: each make word of a list single-quoted.
 sq = '$(subst ','\'',$(1))'
 sqlist = $(foreach w,$(1),$(call sq,$(w)))
-CWSTAB = $(call sq,$(BIN)/cwstab)
+CWSTAB = $(call sq,$(BIN))/cwstab
 # Logs named validation*.csv are held out (`cwstab identify --validate`); all other *.csv are fitted.
 ALL_LOGS = $(sort $(wildcard $(LOGS)/*.csv))
 VALIDATION_LOGS = $(filter $(LOGS)/validation%,$(PREREQ_LOGS))

@@ -65,7 +65,7 @@ def test_model_step_runs_for_real_on_hostile_names(tree: Path) -> None:
     """Issue 8: `$(LOG_FILES)` unquoted in mk/report.mk ran shell code embedded in a log's name."""
     plan = _make(tree, "-n", "report")
     assert plan.returncode == 0, plan.stderr
-    assert "cwstab' identify 'logs/$(touch${IFS}PWNED1).csv'" in plan.stdout
+    assert "/cwstab identify 'logs/$(touch${IFS}PWNED1).csv'" in plan.stdout
     res = _make(tree, "model")
     assert res.returncode == 0, res.stderr
     assert (tree / BUILD / "model.toml").is_file()
@@ -73,7 +73,14 @@ def test_model_step_runs_for_real_on_hostile_names(tree: Path) -> None:
     assert _pwned(tree) == []
 
 
-@pytest.mark.parametrize(("name", "message"), [("a;b.csv", "may not contain any of ; :"), ("a|b.csv", "may not contain any of ; :"), ("a b.csv", "may not contain blanks")])
+@pytest.mark.parametrize(
+    ("name", "message"),
+    [
+        ("a;b.csv", "may not contain any of ; :"),
+        ("a|b.csv", "may not contain any of ; :"),
+        ("a b.csv", "may not contain blanks"),
+    ],
+)
 def test_names_make_cannot_carry_are_refused(tree: Path, name: str, message: str) -> None:
     shutil.copy2(tree / "logs" / EVIL_LOGS[0], tree / "logs" / name)
     res = _make(tree, "model")

@@ -195,6 +195,21 @@ def _stat(f: dict[str, Any], prefix: str) -> tuple[float, float] | None:
 _IMG = re.compile(r"!\[([^\]]*)\]\(([^)\s]+)\)")
 
 
+def confined(root: Path, link: str, where: Path) -> Path:
+    """``root/link`` resolved (symbolic links followed); a ReportError when it leaves ``root``.
+
+    A report copies the figures its inputs link into report.md and report.pdf, so a link must not
+    reach outside the input directory (``../../elsewhere/private.png``, an absolute path, or a
+    symbolic link pointing out): such a link is an error naming it, not silently dropped
+    (docs/safety.md).
+    """
+    base = root.resolve()
+    target = (root / link).resolve()
+    if not target.is_relative_to(base):
+        raise ReportError(f"{where}: the figure link {link!r} points outside {root} (to {target}); refused")
+    return target
+
+
 def _identify_figures(d: Path) -> tuple[tuple[Path, str], ...]:
     """The identify report's figures: those ``identify.md`` links (so stale PNGs of logs no longer
     fitted are left out), captioned with their alt text; every PNG when there is no identify.md."""
@@ -203,12 +218,12 @@ def _identify_figures(d: Path) -> tuple[tuple[Path, str], ...]:
     md = d / "identify.md"
     if md.is_file():
         links = [(m.group(2), m.group(1)) for m in _IMG.finditer(md.read_text(encoding="utf-8"))]
-        found = [(d / link, alt) for link, alt in links if not Path(link).is_absolute()]
+        found = [(confined(d, link, md), alt) for link, alt in links]
         missing = [str(p) for p, _ in found if not p.is_file()]
         if missing:
             raise ReportError(f"{md}: links figure(s) that do not exist: {', '.join(missing)}")
     else:
-        found = [(p, p.stem.replace("_", " ")) for p in sorted(d.glob("*.png"))]
+        found = [(confined(d, p.name, d), p.stem.replace("_", " ")) for p in sorted(d.glob("*.png"))]
     return tuple((p, f"Measured vs identified-model roll and the residual: {alt}.") for p, alt in found)
 
 
