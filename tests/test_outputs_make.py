@@ -58,7 +58,7 @@ def tree(tmp_path: Path) -> Path:
 
 
 def _pwned(root: Path) -> list[Path]:
-    return [p for p in root.rglob("PWNED*")]  # what the embedded commands would create
+    return list(root.rglob("PWNED*"))  # what the embedded commands would create
 
 
 def test_model_step_runs_for_real_on_hostile_names(tree: Path) -> None:
