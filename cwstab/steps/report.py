@@ -6,7 +6,7 @@ from pathlib import Path
 
 from cwstab.config import load_settings
 from cwstab.errors import ReportError
-from cwstab.fileio import staged_dir
+from cwstab.fileio import check_output_path, staged_dir
 from cwstab.report.assemble import assemble_report
 from cwstab.report.figures import render_figures
 from cwstab.report.markdown import render_markdown
@@ -29,7 +29,10 @@ def report_step(
     ------
     ReportError, ConfigError
         A missing or malformed input, or a config whose digest differs from the design's.
+    ExportError
+        ``out`` is one of the inputs.
     """
+    check_output_path("--out", out, [model, design, compare, identify, config], directory=True)
     settings = load_settings(config)
     for path, what in ((model, "model file"), (design, "design directory"), (compare, "compare directory")):
         if not path.exists():
