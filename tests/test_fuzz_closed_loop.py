@@ -43,15 +43,17 @@ def _controllers(variant: str, backend: str) -> dict[str, Controller]:
     return build_controllers(RollModel(), s, names)
 
 
-def _check(test: str, ctrl: Controller, tau_max: float, ys: list[float]) -> None:
-    ctrl.reset()
+def _check(test: str, controllers: dict[str, Controller], tau_max: float, ys: list[float]) -> None:
+    """Every controller on ``ys``: finite, bounded commands; one outcome line per example."""
     try:
-        for y in ys:
-            u = ctrl.step(y)
-            assert math.isfinite(u), (ctrl.name, ys, u)
-            assert abs(u) <= tau_max, (ctrl.name, ys, u)
-        bad = sum(1 for y in ys if not (math.isfinite(y) and abs(y) <= math.pi / 2))
-        assert ctrl.rejected_samples >= bad
+        for ctrl in controllers.values():
+            ctrl.reset()
+            for y in ys:
+                u = ctrl.step(y)
+                assert math.isfinite(u), (ctrl.name, ys, u)
+                assert abs(u) <= tau_max, (ctrl.name, ys, u)
+            bad = sum(1 for y in ys if not (math.isfinite(y) and abs(y) <= math.pi / 2))
+            assert ctrl.rejected_samples >= bad
     except BaseException as exc:
         record(test, exc)
         raise
@@ -62,13 +64,11 @@ def _check(test: str, ctrl: Controller, tau_max: float, ys: list[float]) -> None
 @given(variant=st.sampled_from(VARIANTS), ys=st.lists(reading, min_size=1, max_size=80))
 def test_fast_controllers_never_leave_the_limits(variant: str, ys: list[float]) -> None:
     tau_max = 5.0 if variant == "small_limit" else 800.0
-    for ctrl in _controllers(variant, "daqp").values():
-        _check("closed_loop_fast", ctrl, tau_max, ys)
+    _check("closed_loop_fast", _controllers(variant, "daqp"), tau_max, ys)
 
 
 @budget(5, 600)
 @given(variant=st.sampled_from(("default", "small_limit")), ys=st.lists(reading, min_size=1, max_size=12))
 def test_cvxpy_constrained_mpc_never_leaves_the_limits(variant: str, ys: list[float]) -> None:
     tau_max = 5.0 if variant == "small_limit" else 800.0
-    for ctrl in _controllers(variant, "cvxpy").values():
-        _check("closed_loop_cvxpy", ctrl, tau_max, ys)
+    _check("closed_loop_cvxpy", _controllers(variant, "cvxpy"), tau_max, ys)

@@ -107,13 +107,13 @@ def test_pid_rejected_spike_gives_no_derivative_kick() -> None:
     """A rejected reading used to make the next Euler difference span two samples over one Ts (2× kick)."""
     s = PIDSettings()
     gate = GateParams.from_settings(SafetySettings(), math.radians(0.1), s.Ts, TAU_MAX)
-    ramp = [0.001 * k for k in range(40)]
+    ys = [0.02 * math.sin(0.3 * k) for k in range(60)]
     a, b = PID(s, TAU_MAX, gate), PID(s, TAU_MAX, gate)
-    clean = [a.step(y) for y in ramp]
-    faulty = [b.step(math.nan if k == 20 else y) for k, y in enumerate(ramp)]
+    clean = [a.step(y) for y in ys]
+    faulty = [b.step(1e30 if k == 20 else y) for k, y in enumerate(ys)]
     assert b.rejected_samples == 1
-    # with the gap bridged the faulty PID is back on the clean one right after the held sample
-    assert max(abs(x - y) for x, y in zip(clean[22:], faulty[22:], strict=True)) < 0.01 * TAU_MAX
+    # measured: 9.1 N·m off on the first sample after the spike before the gap was bridged, 1.5 N·m now
+    assert max(abs(x - y) for x, y in zip(clean[21:], faulty[21:], strict=True)) < 3.0
 
 
 class _Raising:

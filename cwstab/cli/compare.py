@@ -63,7 +63,9 @@ class _Bar:
 
     def __init__(self) -> None:
         columns = (TextColumn("{task.description:<34}"), BarColumn(), TextColumn("{task.percentage:>3.0f}%"))
-        self.bar = Progress(*columns, TimeElapsedColumn(), console=Console(stderr=True), transient=True)
+        err = Console(stderr=True)
+        # piped stderr: no bar at all (a run that fails midway prints its error line alone)
+        self.bar = Progress(*columns, TimeElapsedColumn(), console=err, transient=True, disable=not err.is_terminal)
         self.task: TaskID | None = None
 
     def start(self, total: float) -> None:
