@@ -60,7 +60,7 @@ def _check(test: str, controllers: dict[str, Controller], tau_max: float, ys: li
     record(test)
 
 
-@budget(25, 8000)
+@budget(25, 10000)
 @given(variant=st.sampled_from(VARIANTS), ys=st.lists(reading, min_size=1, max_size=80))
 def test_fast_controllers_never_leave_the_limits(variant: str, ys: list[float]) -> None:
     tau_max = 5.0 if variant == "small_limit" else 800.0

@@ -76,7 +76,7 @@ model_doc = st.fixed_dictionaries(
 )
 
 
-@budget(30, 5000)
+@budget(30, 6000)
 @given(cfg=config_doc(), model=model_doc)
 def test_model_and_config_load_and_design_or_fail_cleanly(cfg: str, model: dict[str, Any]) -> None:
     with tempfile.TemporaryDirectory() as tmp:
