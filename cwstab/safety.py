@@ -19,6 +19,14 @@ from dataclasses import dataclass
 from cwstab.config import SafetySettings
 
 
+def as_reading(y: object) -> float:
+    """``y`` as a float; anything that is not one (an int beyond the float range, a string) is NaN."""
+    try:
+        return float(y)  # type: ignore[arg-type]
+    except (TypeError, ValueError, OverflowError):
+        return math.nan
+
+
 @dataclass(frozen=True)
 class GateParams:
     """The numbers of one controller's gate (what design.json and the C header carry).

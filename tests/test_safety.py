@@ -72,6 +72,16 @@ def test_declared_failure_ramps_to_zero_and_recovers(name: str, backend: str) ->
     assert ctrl.sensor_failures == 1
 
 
+@pytest.mark.parametrize(("name", "backend"), ALL)
+def test_a_reading_that_is_not_a_float_is_rejected(name: str, backend: str) -> None:
+    ctrl = _controllers(backend)[name]
+    ctrl.reset()
+    for y in (10**400, "x", None, 0.01):
+        u = ctrl.step(y)  # type: ignore[arg-type]
+        assert math.isfinite(u)
+    assert ctrl.rejected_samples == 3
+
+
 def test_ramp_rate_during_a_failure() -> None:
     p = GateParams.from_settings(SafetySettings(), math.radians(0.1), 0.1, TAU_MAX)
     g = SensorGate(p)

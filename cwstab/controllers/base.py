@@ -19,7 +19,7 @@ from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
 from cwstab.estimators.base import Estimator
-from cwstab.safety import SensorGate
+from cwstab.safety import SensorGate, as_reading
 
 
 @dataclass(frozen=True)
@@ -151,7 +151,7 @@ class EstimatorController(ControllerBase):
     def step(self, y: float) -> float:
         """Measured θ (rad) → torque command (N·m): finite and within ±τmax whatever ``y`` is."""
         est = self.estimator
-        y = float(y)
+        y = as_reading(y)
         accepted = est.observe(y)
         tau = est.guard(self.law(y, accepted) - est.tau_w_hat)
         est.update(tau)

@@ -8,7 +8,7 @@ import numpy as np
 
 from cwstab.config import PIDSettings, SafetySettings
 from cwstab.controllers.base import ControllerBase
-from cwstab.safety import GateParams, SensorGate
+from cwstab.safety import GateParams, SensorGate, as_reading
 
 
 class PID(ControllerBase):
@@ -74,7 +74,7 @@ class PID(ControllerBase):
 
     def step(self, y: float) -> float:
         """Measured θ (rad) → torque command (N·m): finite and within ±τmax whatever ``y`` is."""
-        y = float(y)
+        y = as_reading(y)
         pred = y if self._theta_f is None else self._theta_f
         if not self.gate.accept(y, pred):
             self._gap += 1

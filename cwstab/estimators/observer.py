@@ -16,7 +16,7 @@ import math
 import numpy as np
 
 from cwstab.estimators.design import EstimatorDesign
-from cwstab.safety import SensorGate
+from cwstab.safety import SensorGate, as_reading
 from cwstab.validate import FloatArray
 
 
@@ -69,7 +69,7 @@ class DisturbanceObserver:
 
     def observe(self, y: float) -> bool:
         """Gate reading ``y`` (rad) against θ̂(k) and advance the wind filter; True if accepted."""
-        y = float(y)
+        y = as_reading(y)
         self._y = y
         self._accepted = accepted = self.gate.accept(y, float(self._xh[0]))
         self._tf += self._alpha * (self._xh[2] - self._tf)
