@@ -108,7 +108,7 @@ def test_outputs_have_the_exact_columns(tmp_path: Path, result_simple) -> None: 
         rows = list(csv.reader(fh))
     assert tuple(rows[0]) == METRICS_HEADER == (
         "scenario", "controller", "settling_time_s", "peak_tip_m", "iae_m_s", "rms_tip_m", "max_torque_Nm",
-        "saturated_frac", "qp_fallbacks", "step_ms_median", "step_ms_p99",
+        "saturated_frac", "qp_fallbacks", "step_ms_median", "step_ms_p99", "rejected_samples", "sensor_failures",
     )  # fmt: skip
     assert len(rows) == 1 + 2 * len(CONTROLLER_NAMES)
     assert {r[1] for r in rows[1:]} == set(CONTROLLER_NAMES)

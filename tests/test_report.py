@@ -108,7 +108,7 @@ def write_compare_dir(d: Path, settle: dict[str, float] | None = None) -> None:
         for sc in SCEN:
             for c, ts in settle.items():
                 iae = {"pid": 1.51, "mpc_unconstrained": 0.36, "mpc_constrained": 0.342}[c]
-                w.writerow([sc, c, ts, 0.1337, iae, 0.0188, 697.25, 0.027, 0, 0.0071, 12.13])
+                w.writerow([sc, c, ts, 0.1337, iae, 0.0188, 697.25, 0.027, 0, 0.0071, 12.13, 0, 0])
     with open(d / "trajectories.csv", "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(TRAJ_HEADER)

@@ -156,6 +156,7 @@ def test_cvxpy_path_with_a_non_finite_estimate_does_not_raise() -> None:
     ctrl.reset()
     ctrl._xh[:] = [math.nan, 0.0, 0.0]  # a state that cannot arise through step(): the last line of defence
     u = ctrl.step(0.01)
-    assert math.isfinite(u) and abs(u) <= TAU_MAX
+    assert math.isfinite(u)
+    assert abs(u) <= TAU_MAX
     assert ctrl.qp_fallbacks == 1
     assert np.all(np.isfinite(ctrl.state_estimate))

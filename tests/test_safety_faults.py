@@ -52,13 +52,16 @@ def test_fault_channel_applies_every_kind() -> None:
     )
     ch = FaultChannel(faults, t)
     y = [ch(k, 0.001 * k) for k in range(20)]
-    assert math.isnan(y[2]) and math.isnan(y[3]) and y[4] == 0.004
+    assert math.isnan(y[2])
+    assert math.isnan(y[3])
+    assert y[4] == 0.004
     assert y[6] == y[7] == 0.005  # dropout repeats the last delivered value
     assert y[9] == pytest.approx(5.009)  # one-sample spike, added
     assert y[10] == 0.010
     assert y[11] == y[12] == 0.3
     assert y[15] == y[16] == 0.014  # stuck without a value: the value delivered before
-    assert y[18] == pytest.approx(0.028) and y[19] == pytest.approx(0.029)  # bias to the end
+    assert y[18] == pytest.approx(0.028)
+    assert y[19] == pytest.approx(0.029)
     assert ch.corrupted == 2 + 2 + 1 + 4 + 2
 
 
@@ -90,9 +93,11 @@ def test_sensor_table_in_a_config_file(tmp_path: Path) -> None:
     )
     sc = all_scenarios(load_settings(cfg))["faulty"]
     r = _run("mpc_unconstrained", "daqp", sc)
-    assert r.faulted_samples == 6 and r.rejected_samples == 6
+    assert r.faulted_samples == 6
+    assert r.rejected_samples == 6
     assert compute_metrics(r).rejected_samples == 6
-    assert "rejected_samples" in METRIC_COLUMNS and "sensor_failures" in METRIC_COLUMNS
+    assert "rejected_samples" in METRIC_COLUMNS
+    assert "sensor_failures" in METRIC_COLUMNS
 
 
 @pytest.mark.slow
@@ -103,8 +108,10 @@ def test_step_15lb_with_nan_burst_and_spike(name: str, backend: str) -> None:
     nan_only = _scenario({"nan_bursts": {"times_s": [12.0], "durations_s": [1.0]}})
     clean = all_scenarios(Settings())["step_15lb"]
     r, r_nan, r0 = (_run(name, backend, sc) for sc in (faulty, nan_only, clean))
-    assert np.all(np.isfinite(r.tau_cmd)) and np.abs(r.tau_cmd).max() <= TAU_MAX
-    assert r.rejected_samples == 11 and r.sensor_failures == 0
+    assert np.all(np.isfinite(r.tau_cmd))
+    assert np.abs(r.tau_cmd).max() <= TAU_MAX
+    assert r.rejected_samples == 11
+    assert r.sensor_failures == 0
     m, m0 = compute_metrics(r), compute_metrics(r0)
     assert math.isfinite(m.settling_time_s)
     assert m.settling_time_s <= m0.settling_time_s + 1.0
@@ -112,7 +119,7 @@ def test_step_15lb_with_nan_burst_and_spike(name: str, backend: str) -> None:
     after = r.t >= 20.0
     assert np.abs(r.tip - r_nan.tip)[after].max() < 0.01
     # re-acquisition after the burst (good readings from t = 13 s): within 1 % of τmax of the fault-free torque
-    k_back = int(round(13.0 / r.Ts))
+    k_back = round(13.0 / r.Ts)
     diff = np.abs(r_nan.tau_cmd - r0.tau_cmd)[k_back:]
     late = np.flatnonzero(diff > 0.01 * TAU_MAX)
     n_back = 0 if late.size == 0 else int(late[-1]) + 1

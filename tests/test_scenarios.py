@@ -24,7 +24,15 @@ ARM = S.wing.arm_m
 
 def test_builtin_names_and_durations() -> None:
     sc = builtin_scenarios()
-    assert list(sc) == ["step_15lb", "square_gust_15lb", "wind_profile", "cosine_gust", "step_25lb", "step_30lb"]
+    assert list(sc) == [
+        "step_15lb",
+        "square_gust_15lb",
+        "wind_profile",
+        "cosine_gust",
+        "step_25lb",
+        "step_30lb",
+        "step_15lb_faults",
+    ]
     for s in sc.values():
         assert s.duration_s > 0
         assert s.description

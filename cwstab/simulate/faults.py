@@ -119,10 +119,10 @@ class FaultChannel:
 
     def __init__(self, faults: SensorFaults, t: FloatArray) -> None:
         bias, spike, mode, stuck = faults.masks(np.asarray(t, dtype=float))
-        self._bias = bias.tolist()
-        self._spike = spike.tolist()
-        self._mode = mode.tolist()
-        self._stuck = stuck.tolist()
+        self._bias: list[float] = bias.tolist()
+        self._spike: list[float] = spike.tolist()
+        self._mode: list[int] = mode.tolist()
+        self._stuck: list[float] = stuck.tolist()
         self._last = 0.0
         self._held = math.nan
         self.corrupted = int(np.count_nonzero((bias != 0.0) | (spike != 0.0) | (mode != _NONE)))
@@ -130,7 +130,7 @@ class FaultChannel:
 
     def __call__(self, k: int, y: float) -> float:
         """The reading the controller receives at sample ``k`` for the plant's reading ``y`` (rad)."""
-        out = y + self._bias[k]
+        out = float(y) + self._bias[k]
         s = self._spike[k]
         if s != 0.0:
             out = out + s
@@ -143,7 +143,7 @@ class FaultChannel:
                 if math.isnan(self._held):
                     self._held = self._last
                 v = self._held
-            out = v
+            out = float(v)
         elif m == _DROP:
             out = self._last
         else:

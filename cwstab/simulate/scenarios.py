@@ -173,6 +173,10 @@ KINDS = names(SCENARIO_KINDS)
 """The disturbance kinds a ``[scenarios.NAME]`` table may name."""
 
 
+NO_FAULTS = SensorFaults()
+"""A healthy sensor."""
+
+
 @dataclass(frozen=True, eq=False)
 class Scenario:
     """A named disturbance scenario.
@@ -195,7 +199,7 @@ class Scenario:
     duration_s: float
     disturbance: Disturbance
     description: str = ""
-    sensor: SensorFaults = SensorFaults()
+    sensor: SensorFaults = NO_FAULTS
 
     def tau_w(self, t: FloatArray, settings: Settings) -> FloatArray:
         """True wind torque τw(t), N·m, for an array of times t (s)."""
@@ -265,7 +269,7 @@ def scenario_from_mapping(name: str, table: Mapping[str, Any]) -> Scenario:
             peak_kmh=check_scalar(f"{p}.peak_kmh", table["peak_kmh"], low=-1000.0, high=1000.0),
             base_kmh=check_scalar(f"{p}.base_kmh", table.get("base_kmh", 0.0), low=-1000.0, high=1000.0),
         )
-    sensor = faults_from_mapping(f"{p}.sensor", table["sensor"]) if "sensor" in table else SensorFaults()
+    sensor = faults_from_mapping(f"{p}.sensor", table["sensor"]) if "sensor" in table else NO_FAULTS
     return Scenario(name=name, duration_s=duration, disturbance=dist, description=desc, sensor=sensor)
 
 
