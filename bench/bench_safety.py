@@ -24,7 +24,13 @@ from cwstab.model import RollModel
 from cwstab.simulate.closed_loop import SimResult, make_plant, simulate
 from cwstab.simulate.scenarios import BUILTIN_TABLES, Scenario, all_scenarios, scenario_from_mapping
 
-RUNS = [("pid", "daqp"), ("mpc_unconstrained", "daqp"), ("mpc_constrained", "daqp"), ("mpc_constrained", "cvxpy")]
+RUNS = [
+    ("pid", "daqp"),
+    ("pid_ff", "daqp"),
+    ("mpc_unconstrained", "daqp"),
+    ("mpc_constrained", "daqp"),
+    ("mpc_constrained", "cvxpy"),
+]
 
 
 def _burst(t0: float) -> Scenario:

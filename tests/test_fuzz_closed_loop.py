@@ -39,7 +39,7 @@ def _controllers(variant: str, backend: str) -> dict[str, Controller]:
     elif variant == "stale":
         s = dataclasses.replace(s, safety=SafetySettings(stale_samples=2, reacquire_samples=1))
     s = dataclasses.replace(s, mpc=dataclasses.replace(s.mpc, qp_backend=backend))
-    names = ["pid", "mpc_unconstrained", "mpc_constrained"] if backend == "daqp" else ["mpc_constrained"]
+    names = ["pid", "pid_ff", "mpc_unconstrained", "mpc_constrained"] if backend == "daqp" else ["mpc_constrained"]
     return build_controllers(RollModel(), s, names)
 
 

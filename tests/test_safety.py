@@ -31,7 +31,13 @@ def _controllers(backend: str = "daqp") -> dict[str, Controller]:
     return build_controllers(RollModel(), s)
 
 
-ALL = [("pid", "daqp"), ("mpc_unconstrained", "daqp"), ("mpc_constrained", "daqp"), ("mpc_constrained", "cvxpy")]
+ALL = [
+    ("pid", "daqp"),
+    ("pid_ff", "daqp"),
+    ("mpc_unconstrained", "daqp"),
+    ("mpc_constrained", "daqp"),
+    ("mpc_constrained", "cvxpy"),
+]
 
 
 @pytest.mark.parametrize(("name", "backend"), ALL)
@@ -154,7 +160,7 @@ def test_cvxpy_path_with_a_non_finite_estimate_does_not_raise() -> None:
     ctrl = _controllers("cvxpy")["mpc_constrained"]
     assert isinstance(ctrl, EstimationMPC)
     ctrl.reset()
-    ctrl._xh[:] = [math.nan, 0.0, 0.0]  # a state that cannot arise through step(): the last line of defence
+    ctrl.estimator.x_hat[:] = [math.nan, 0.0, 0.0]  # a state that cannot arise through step(): the last defence
     u = ctrl.step(0.01)
     assert math.isfinite(u)
     assert abs(u) <= TAU_MAX

@@ -19,7 +19,13 @@ from cwstab.simulate.faults import FaultChannel, faults_from_mapping
 from cwstab.simulate.scenarios import BUILTIN_TABLES, Scenario, all_scenarios, scenario_from_mapping
 
 TAU_MAX = 800.0
-RUNS = [("pid", "daqp"), ("mpc_unconstrained", "daqp"), ("mpc_constrained", "daqp"), ("mpc_constrained", "cvxpy")]
+RUNS = [
+    ("pid", "daqp"),
+    ("pid_ff", "daqp"),
+    ("mpc_unconstrained", "daqp"),
+    ("mpc_constrained", "daqp"),
+    ("mpc_constrained", "cvxpy"),
+]
 REACQUIRE_MPC = 40
 """Stated in docs/safety.md: samples after good readings return until the MPC torque is within 1 % τmax."""
 REACQUIRE_PID = 200
@@ -123,14 +129,14 @@ def test_step_15lb_with_nan_burst_and_spike(name: str, backend: str) -> None:
     diff = np.abs(r_nan.tau_cmd - r0.tau_cmd)[k_back:]
     late = np.flatnonzero(diff > 0.01 * TAU_MAX)
     n_back = 0 if late.size == 0 else int(late[-1]) + 1
-    assert n_back <= (REACQUIRE_PID if name == "pid" else REACQUIRE_MPC)
+    assert n_back <= (REACQUIRE_PID if name.startswith("pid") else REACQUIRE_MPC)
 
 
-@pytest.mark.parametrize(("name", "backend"), [("pid", "daqp"), ("mpc_constrained", "daqp")])
+@pytest.mark.parametrize(("name", "backend"), [("pid", "daqp"), ("pid_ff", "daqp"), ("mpc_constrained", "daqp")])
 def test_reacquisition_at_rest(name: str, backend: str) -> None:
     """A 1 s NaN burst at t = 25 s (settled): back within 1 % of τmax of the fault-free torque in time."""
     r = _run(name, backend, _scenario({"nan_bursts": {"times_s": [25.0], "durations_s": [1.0]}}))
     r0 = _run(name, backend, all_scenarios(Settings())["step_15lb"])
     diff = np.abs(r.tau_cmd - r0.tau_cmd)[260:]
     late = np.flatnonzero(diff > 0.01 * TAU_MAX)
-    assert (0 if late.size == 0 else int(late[-1]) + 1) <= (REACQUIRE_PID if name == "pid" else REACQUIRE_MPC)
+    assert (0 if late.size == 0 else int(late[-1]) + 1) <= (REACQUIRE_PID if name.startswith("pid") else REACQUIRE_MPC)
