@@ -137,7 +137,7 @@ def test_nothing_half_written_when_a_figure_fails(
     out = tmp_path / "out"
     with pytest.raises(RuntimeError):
         write_compare_outputs(result_simple, out)
-    assert list(out.iterdir()) == []
+    assert list(tmp_path.iterdir()) == []  # no output directory was made and no stage is left
 
 
 def test_motor_plant_compare_runs_and_stays_close_to_the_simple_plant() -> None:

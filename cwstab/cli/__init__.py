@@ -80,5 +80,4 @@ def main(argv: list[str] | None = None) -> None:
         if text not in seen:
             seen.add(text)
             print(f"cwstab: warning: {text}", file=sys.stderr)
-    if isinstance(rv, int) and rv != 0:
-        raise SystemExit(rv)
+    raise SystemExit(rv if isinstance(rv, int) else 0)  # as click's standalone mode: always exit
