@@ -1,3 +1,4 @@
+# (user-supplied values reach the shell single-quoted by report.mk's `sq`/`sqlist`: docs/safety.md)
 # `make sweep` (and, through `make report`, the report's robustness section): a small Monte Carlo sweep
 # over the identified model's covariance, IMU noise and Dryden turbulence on the local cores.
 #
@@ -16,11 +17,12 @@ PY_SWEEP = $(PY_CORE) $(wildcard cwstab/sweep/*.py cwstab/simulate/*.py cwstab/a
 sweep: $(SWEEP_PARQUET)
 
 $(SWEEP_PARQUET): $(MODEL_TOML) $(CONFIG_ID_FILE) $(PY_SWEEP) | $(STAMP) $(DESIGN_JSON)
-	$(CWSTAB) sweep --model $(MODEL_TOML) $(CONFIG_ARG) --samples $(SWEEP_SAMPLES) $(SWEEP_ARGS) --out $(SWEEP_DIR)
+	$(CWSTAB) sweep --model $(call sq,$(MODEL_TOML)) $(CONFIG_ARG) --samples $(call sq,$(SWEEP_SAMPLES)) \
+		$(call sqlist,$(SWEEP_ARGS)) --out $(call sq,$(SWEEP_DIR))
 
 ifneq ($(SWEEP_SAMPLES),0)
 # the report reads the sweep (report.mk passes $(REPORT_SWEEP_ARG) to `cwstab report`)
 $(REPORT_MD): $(SWEEP_PARQUET)
 $(REPORT_PDF): $(SWEEP_PARQUET)
-REPORT_SWEEP_ARG = --sweep $(SWEEP_DIR)
+REPORT_SWEEP_ARG = --sweep $(call sq,$(SWEEP_DIR))
 endif
