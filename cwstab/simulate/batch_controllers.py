@@ -78,7 +78,13 @@ class BatchGate:
 
 
 class BatchPID:
-    """:class:`cwstab.controllers.pid.PID` for N rows (same gains, one state per row)."""
+    """:class:`cwstab.controllers.pid.PID` for N rows (same gains, one state per row).
+
+    As the scalar PID, the first accepted reading after g samples bridges the gap (filter
+    ``1 − (1 − α)^g``, integral ``+ g·Ts·e``, Euler difference over ``g·Ts``) — except when the
+    accept decision comes from outside (``pid_ff``), where the scalar PID never sees the rejected
+    samples either.
+    """
 
     name = "pid"
 
@@ -104,6 +110,8 @@ class BatchPID:
         self._d = np.zeros((3, n))  # derivative history, oldest first (unfilled slots 0)
         self._count = np.zeros(n, dtype=np.int64)
         self._co = np.zeros(n)
+        self._gap = np.ones(n)  # samples since the last accepted reading (own gate only)
+        self._gapped = False
         self._steady = False
         self.gate.reset()
         self.qp_fallbacks = np.zeros(n, dtype=np.int64)
@@ -132,7 +140,7 @@ class BatchPID:
         s = self.settings
         if self._steady:  # every row past its first three accepted readings: no first-sample branches
             acc = self.gate.accept(y, self._theta_f) if accept is None else accept
-            if acc.all():
+            if acc.all() and not self._gapped:
                 tf_new = self._theta_f + self._alpha * (y - self._theta_f)
                 e = -tf_new
                 integ = np.minimum(np.maximum(self._integral + self.Ts * e, -self._i_max), self._i_max)
@@ -147,10 +155,13 @@ class BatchPID:
                 return out
         else:
             acc = self.gate.accept(y, np.where(self._started, self._theta_f, y)) if accept is None else accept
-        tf_new = np.where(self._started, self._theta_f + self._alpha * (y - self._theta_f), y)
+        g = self._gap
+        alpha = np.where(g == 1.0, self._alpha, 1.0 - (1.0 - self._alpha) ** g) if self._gapped else self._alpha
+        tf_new = np.where(self._started, self._theta_f + alpha * (y - self._theta_f), y)
         e = -tf_new
-        integ = np.minimum(np.maximum(self._integral + self.Ts * e, -self._i_max), self._i_max)
-        de = np.where(self._has_prev, (e - self._e_prev) / self.Ts, 0.0)
+        gts = g * self.Ts if self._gapped else self.Ts
+        integ = np.minimum(np.maximum(self._integral + gts * e, -self._i_max), self._i_max)
+        de = np.where(self._has_prev, (e - self._e_prev) / gts, 0.0)
         c = self._count
         d0, d1, d2 = self._d
         full = c >= 3
@@ -167,6 +178,9 @@ class BatchPID:
         self._has_prev |= acc
         self._d = np.where(acc[None, :], np.stack([n0, n1, n2]), self._d)
         self._count = np.where(acc, cnt, c)
+        if accept is None:
+            self._gap = np.where(acc, 1.0, g + 1.0)
+            self._gapped = bool(np.any(self._gap > 1.0))
         self._steady = bool(np.all(self._count >= 3) and self._has_prev.all() and self._started.all())
         out = self.gate.guard(np.where(acc, co, self._co))
         self._co = np.where(acc, out, self._co)
