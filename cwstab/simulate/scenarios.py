@@ -38,13 +38,24 @@ from cwstab.config import Settings
 from cwstab.errors import ConfigError
 from cwstab.registry import SCENARIO_KINDS, names
 from cwstab.simulate import turbulence
+from cwstab.simulate.faults import SensorFaults, faults_from_mapping
 from cwstab.units import KMH_MS, lb_torque
 from cwstab.validate import FloatArray, check_array, check_choice, check_scalar
+
+MAX_DURATION_S = 36000.0
+"""Longest scenario accepted, s (10 h at 10 Hz is 360 000 samples per run)."""
+VALUE_LIMITS = {"weights_lb": 1e6, "torques_Nm": 1e10, "speeds_kmh": 1000.0}
+"""Largest magnitude accepted per breakpoint-value key (docs/limits.md)."""
 
 
 def _breakpoints(name: str, times: Any, values: Any, vname: str) -> tuple[FloatArray, FloatArray]:
     t = check_array(f"{name}.times_s", times, (None,))
     v = check_array(f"{name}.{vname}", values, (None,))
+    lim = VALUE_LIMITS[vname]
+    if np.any(np.abs(v) > lim):
+        raise ConfigError(f"{name}.{vname}: expected values within ±{lim:g}, got {values!r}")
+    if np.any(t > MAX_DURATION_S * 10):
+        raise ConfigError(f"{name}.times_s: expected times <= {MAX_DURATION_S * 10:g} s, got {times!r}")
     if t.size == 0:
         raise ConfigError(f"{name}.times_s: expected at least one time")
     if v.size != t.size:
@@ -162,6 +173,10 @@ KINDS = names(SCENARIO_KINDS)
 """The disturbance kinds a ``[scenarios.NAME]`` table may name."""
 
 
+NO_FAULTS = SensorFaults()
+"""A healthy sensor."""
+
+
 @dataclass(frozen=True, eq=False)
 class Scenario:
     """A named disturbance scenario.
@@ -176,12 +191,15 @@ class Scenario:
         The wind-torque description.
     description : str
         One line for reports.
+    sensor : SensorFaults
+        Faults on the roll-measurement channel (:mod:`cwstab.simulate.faults`); none by default.
     """
 
     name: str
     duration_s: float
     disturbance: Disturbance
     description: str = ""
+    sensor: SensorFaults = NO_FAULTS
 
     def tau_w(self, t: FloatArray, settings: Settings) -> FloatArray:
         """True wind torque τw(t), N·m, for an array of times t (s)."""
@@ -193,7 +211,7 @@ class Scenario:
         return e[(e >= 0.0) & (e < self.duration_s)]
 
 
-_COMMON = {"kind", "duration_s", "description"}
+_COMMON = {"kind", "duration_s", "description", "sensor"}
 _KEYS: dict[str, set[str]] = {
     "weight_steps": {"times_s", "weights_lb"},
     "torque_steps": {"times_s", "torques_Nm"},
@@ -229,7 +247,7 @@ def scenario_from_mapping(name: str, table: Mapping[str, Any]) -> Scenario:
     for key in sorted(_REQUIRED[kind] | {"duration_s"}):
         if key not in table:
             raise ConfigError(f"{p}.{key}: missing (required for kind {kind!r})")
-    duration = check_scalar(f"{p}.duration_s", table["duration_s"], low=0.0, low_open=True)
+    duration = check_scalar(f"{p}.duration_s", table["duration_s"], low=0.0, low_open=True, high=MAX_DURATION_S)
     desc = table.get("description", "")
     if not isinstance(desc, str):
         raise ConfigError(f"{p}.description: expected a string, got {desc!r}")
@@ -246,12 +264,13 @@ def scenario_from_mapping(name: str, table: Mapping[str, Any]) -> Scenario:
         dist = turbulence.turbulence_from_table(p, table)
     else:
         dist = CosineGust(
-            start_s=check_scalar(f"{p}.start_s", table["start_s"], low=0.0),
-            length_s=check_scalar(f"{p}.length_s", table["length_s"], low=0.0, low_open=True),
-            peak_kmh=check_scalar(f"{p}.peak_kmh", table["peak_kmh"]),
-            base_kmh=check_scalar(f"{p}.base_kmh", table.get("base_kmh", 0.0)),
+            start_s=check_scalar(f"{p}.start_s", table["start_s"], low=0.0, high=MAX_DURATION_S * 10),
+            length_s=check_scalar(f"{p}.length_s", table["length_s"], low=1e-6, high=MAX_DURATION_S * 10),
+            peak_kmh=check_scalar(f"{p}.peak_kmh", table["peak_kmh"], low=-1000.0, high=1000.0),
+            base_kmh=check_scalar(f"{p}.base_kmh", table.get("base_kmh", 0.0), low=-1000.0, high=1000.0),
         )
-    return Scenario(name=name, duration_s=duration, disturbance=dist, description=desc)
+    sensor = faults_from_mapping(f"{p}.sensor", table["sensor"]) if "sensor" in table else NO_FAULTS
+    return Scenario(name=name, duration_s=duration, disturbance=dist, description=desc, sensor=sensor)
 
 
 BUILTIN_TABLES: dict[str, dict[str, Any]] = {
@@ -299,6 +318,17 @@ BUILTIN_TABLES: dict[str, dict[str, Any]] = {
         "times_s": [10.0],
         "weights_lb": [30.0],
         "description": "30 lb at the wingtip from t = 10 s (≈ 734 N·m, 92 % of the limit: it binds for seconds)",
+    },
+    "step_15lb_faults": {
+        "kind": "weight_steps",
+        "duration_s": 60.0,
+        "times_s": [10.0],
+        "weights_lb": [15.0],
+        "sensor": {
+            "nan_bursts": {"times_s": [12.0], "durations_s": [1.0]},
+            "spikes": {"times_s": [20.0], "values_rad": [1e30]},
+        },
+        "description": "step_15lb with a faulty IMU: NaN for 1 s from t = 12 s and a 1e30 rad spike at t = 20 s",
     },
 }
 """The built-in scenario descriptions (the same format as a ``[scenarios.NAME]`` table)."""

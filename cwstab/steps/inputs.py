@@ -7,7 +7,7 @@ from pathlib import Path
 from cwstab.artifacts.model_toml import read_model_toml
 from cwstab.errors import ModelError
 from cwstab.fileio import sha256_file
-from cwstab.model import RollModel
+from cwstab.model import TD_MAX, RollModel
 from cwstab.validate import check_scalar
 
 
@@ -18,7 +18,7 @@ def load_model(model_path: Path | None, delay: float | None) -> tuple[RollModel,
     motor lag Tm is designed with ``Td_eff = Td + Tm`` (and Tm = 0), stated in the source description.
     """
     if delay is not None:
-        delay = check_scalar("--delay", delay, low=0.0, error=ModelError)
+        delay = check_scalar("--delay", delay, low=0.0, high=TD_MAX, error=ModelError)
     if model_path is None:
         model, source = RollModel.nominal(), "nominal wing"
     else:
