@@ -13,7 +13,6 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-import pytest
 from fuzz_support import any_float, budget, check_cli, finite, toml_literal
 from hypothesis import given
 from hypothesis import strategies as st
@@ -53,14 +52,6 @@ def _write(d: Path, name: str, data: bytes | str) -> Path:
     return p
 
 
-IDENTIFY_PENDING = pytest.mark.xfail(
-    reason="identify-side defects of issue 8 (a file of only commas, very short logs, --max-delay 0, "
-    "--columns) are fixed on the identification helper's branch; remove this marker once it is merged",
-    strict=False,
-)
-
-
-@IDENTIFY_PENDING
 @budget(20, 2500)
 @given(
     log=log_text(),

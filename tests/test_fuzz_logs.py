@@ -7,7 +7,6 @@ import warnings
 from pathlib import Path
 
 import numpy as np
-import pytest
 from fuzz_support import assert_one_line, budget, record
 from hypothesis import given
 from hypothesis import strategies as st
@@ -26,11 +25,6 @@ columns = st.one_of(
 )
 
 
-@pytest.mark.xfail(
-    reason="logs.py defects of issue 8 (a file of only commas, --columns mapping torque to roll) are fixed on the "
-    "identification helper's branch; remove this marker once it is merged",
-    strict=False,
-)
 @budget(40, 4000)
 @given(data=log_text(), cols=columns, resample=st.booleans())
 def test_loader_answers_with_data_or_its_own_error(data: bytes, cols: dict[str, str] | None, resample: bool) -> None:
