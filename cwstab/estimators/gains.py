@@ -65,17 +65,15 @@ def place_observer(aug: AugmentedModel, poles: tuple[complex, ...] | list[comple
     """Observer gain placing the eigenvalues of ``A_a − L C_a`` at ``poles``."""
     aug.check_observable()
     p = check_poles(poles, aug.A.shape[0])
-    # dual problem: place eig(A' − C' L') ; scipy needs multiplicity <= rank(C) = 1
-    if len(np.unique(np.round(p, 12))) < p.size:
-        L = _ackermann(aug, p)
-    else:
-        res = scipy.signal.place_poles(aug.A.T, aug.C.T, p, method="YT")
-        L = np.asarray(res.gain_matrix, dtype=float).T[:, 0]
+    # single output: the gain is unique and Ackermann's formula gives it directly. On the nominal wing it
+    # matches the exact (rational-arithmetic) gain to 1e-14, where scipy's place_poles (YT, iterative on
+    # the dual problem) was 1e-9 off (tests/reference/nominal_reference.py, tests/test_reference_values.py)
+    L = _ackermann(aug, p)
     return ObserverDesign(L=L, method="place", error_eigenvalues=_eig(aug, L))
 
 
 def _ackermann(aug: AugmentedModel, p: np.ndarray) -> FloatArray:
-    """Ackermann's formula for the single-output observer (handles repeated poles)."""
+    """Ackermann's formula for the single-output observer ``L = φ(A) O⁻¹ eₙ`` (repeated poles included)."""
     n = aug.A.shape[0]
     coeffs = np.real(np.poly(p))
     phi = sum(c * np.linalg.matrix_power(aug.A, n - i) for i, c in enumerate(coeffs))
