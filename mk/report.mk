@@ -76,13 +76,13 @@ REPORT_MD := $(OUT)/report.md
 REPORT_PDF := $(OUT)/report.pdf
 
 # The cwstab sources each step runs (by package; the shared core is in every step).
-PY_CORE = $(wildcard cwstab/*.py cwstab/cli/__init__.py)
+PY_CORE = $(wildcard cwstab/*.py cwstab/cli/__init__.py cwstab/cli/options.py cwstab/steps/*.py cwstab/artifacts/*.py)
 PY_MODEL = $(PY_CORE) $(wildcard cwstab/identify/*.py cwstab/cli/identify.py)
-PY_DESIGN = $(PY_CORE) $(wildcard cwstab/design/*.py cwstab/export/*.py cwstab/export/templates/* \
-	cwstab/controllers/*.py cwstab/cli/design.py)
-PY_COMPARE = $(PY_CORE) $(wildcard cwstab/design/*.py cwstab/controllers/*.py cwstab/simulate/*.py \
-	cwstab/report/plots.py cwstab/cli/compare.py)
-PY_REPORT = $(PY_CORE) $(wildcard cwstab/report/*.py cwstab/cli/report.py)
+PY_DESIGN = $(PY_CORE) $(wildcard cwstab/design/*.py cwstab/estimators/*.py cwstab/export/*.py \
+	cwstab/export/templates/* cwstab/controllers/*.py cwstab/cli/design.py)
+PY_COMPARE = $(PY_CORE) $(wildcard cwstab/design/*.py cwstab/estimators/*.py cwstab/controllers/*.py \
+	cwstab/simulate/*.py cwstab/compare/*.py cwstab/cli/compare.py)
+PY_REPORT = $(PY_CORE) $(wildcard cwstab/report/*.py cwstab/compare/*.py cwstab/cli/report.py)
 
 .PHONY: report model design compare
 
