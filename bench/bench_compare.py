@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cwstab.compare import run_compare
+from cwstab.compare.run import run_compare
 from cwstab.config import Settings
 from cwstab.model import RollModel
 

@@ -11,7 +11,10 @@ import numpy as np
 import pytest
 
 import cwstab.compare.outputs
-from cwstab.compare import METRICS_HEADER, TRAJ_HEADER, run_compare, write_compare_outputs
+from cwstab.artifacts.metrics_csv import HEADER as METRICS_HEADER
+from cwstab.artifacts.trajectories_csv import HEADER as TRAJ_HEADER
+from cwstab.compare.outputs import write_compare_outputs
+from cwstab.compare.run import run_compare
 from cwstab.config import Settings, SimSettings
 from cwstab.controllers.base import ControllerBase
 from cwstab.controllers.registry import CONTROLLER_NAMES

@@ -13,8 +13,8 @@ import math
 import numpy as np
 import pytest
 
-from cwstab.compare import CompareResult, run_compare
 from cwstab.compare.page import compare_markdown
+from cwstab.compare.run import CompareResult, run_compare
 from cwstab.config import Settings
 from cwstab.model import RollModel
 from cwstab.units import lb_torque

@@ -17,9 +17,10 @@ import numpy as np
 import pytest
 from pypdf import PdfReader
 
+from cwstab.artifacts.metrics_csv import HEADER as METRICS_HEADER
 from cwstab.artifacts.torque_study_csv import HEADER as STUDY_HEADER
+from cwstab.artifacts.trajectories_csv import HEADER as TRAJ_HEADER
 from cwstab.cli import main
-from cwstab.compare import METRICS_HEADER, TRAJ_HEADER
 from cwstab.config import Settings
 from cwstab.design.bundle import design_estimation_mpc
 from cwstab.design.review import review_design

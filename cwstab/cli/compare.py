@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 from rich.console import Console
@@ -11,11 +11,12 @@ from rich.progress import BarColumn, Progress, TaskID, TextColumn, TimeElapsedCo
 from rich.table import Table
 
 from cwstab.cli.options import ConfigOpt, DelayOpt
-from cwstab.compare.run import CompareResult
 from cwstab.compare.table import metrics_table
 from cwstab.controllers.registry import CONTROLLER_NAMES
 from cwstab.registry import PLANTS, help_list
-from cwstab.steps.compare import CompareRequest, compare_step
+
+if TYPE_CHECKING:
+    from cwstab.compare.run import CompareResult
 
 ModelOpt = Annotated[
     Path | None,
@@ -104,6 +105,8 @@ def register(app: typer.Typer) -> None:
         limit: LimitOpt = False,
     ) -> None:
         """Run the controllers (PID, PID + wind feed-forward, both MPCs) on the scenarios and print the metrics."""
+        from cwstab.steps.compare import CompareRequest, compare_step  # matplotlib & co. only when running
+
         req = CompareRequest(
             model, config, delay, scenario, controller, plant, design, out, plant_model=plant_model, limit=limit
         )

@@ -8,7 +8,6 @@ from typing import Annotated
 import typer
 
 from cwstab.cli.options import ConfigOpt
-from cwstab.steps.report import report_step
 
 ModelOpt = Annotated[Path, typer.Option("--model", help="model.toml written by `cwstab identify`.")]
 DesignOpt = Annotated[
@@ -44,5 +43,7 @@ def register(app: typer.Typer) -> None:
         tune: TuneOpt = None,
     ) -> None:
         """Assemble the Markdown + PDF report (identification, design review, comparison, paper claims)."""
+        from cwstab.steps.report import report_step  # matplotlib and fpdf only when running
+
         paths = report_step(model, design, compare, out, identify=identify, config=config, sweep=sweep, tune=tune)
         typer.echo(f"wrote {paths[0]}, {paths[1]} and {len(paths) - 2} figures")

@@ -12,7 +12,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
-import scipy.signal
 
 from cwstab.config import ObserverSettings
 from cwstab.errors import DesignError
