@@ -29,6 +29,7 @@ def test_every_command_and_option_has_help() -> None:
             assert (text or "").strip(), f"{name} {p.name}: no help text"
 
 
+@pytest.mark.slow
 def test_cwstab_error_is_one_line_without_traceback() -> None:
     res = subprocess.run(
         [sys.executable, "-m", "cwstab.cli", "compare", "--scenario", "no_such_scenario"],

@@ -80,6 +80,7 @@ def test_constrained_first_move_equals_explicit_when_bounds_inactive() -> None:
     assert worst < 1e-6
 
 
+@pytest.mark.slow
 def test_constrained_mpc_respects_the_torque_limit_when_it_binds() -> None:
     settings = Settings()
     settings = dataclasses.replace(settings, wing=dataclasses.replace(settings.wing, tau_max_Nm=450.0))

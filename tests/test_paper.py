@@ -57,6 +57,7 @@ def test_filtered_wind_estimate_within_5_percent_three_seconds_after_the_step(st
         assert abs(est - true) <= 0.05 * true
 
 
+@pytest.mark.slow
 def test_constrained_beats_clipped_unconstrained_where_the_limit_binds() -> None:
     """With the default weights the limit hardly binds; the study's aggressive weights make it bind
     for seconds, and there the constrained MPC is measurably better than the clipped one."""

@@ -20,6 +20,8 @@ import pytest
 from cwstab.model import RollModel
 from cwstab.simlog import SimLogSettings, simulate_log, write_log
 
+pytestmark = pytest.mark.slow  # minutes of closed-loop runs / C builds (still part of make test)
+
 REPO = Path(__file__).resolve().parents[1]
 FAST_CONFIG = """\
 [scenarios.step_15lb]

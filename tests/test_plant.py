@@ -176,6 +176,7 @@ def test_motor_plant_torque_moves_only_after_the_communication_delay() -> None:
     assert after[-1] == pytest.approx(500.0, rel=2e-3)
 
 
+@pytest.mark.slow
 def test_motor_plant_matches_solve_ivp() -> None:
     """ETD2RK sub-steps vs a tight Radau solution of the same 6-state ODE (fractional Tc)."""
     m = MotorSettings(comm_delay_s=0.33)

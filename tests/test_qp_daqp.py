@@ -57,6 +57,7 @@ def design() -> EstimationMPCDesign:
     return design_estimation_mpc(RollModel.nominal(), Settings())
 
 
+@pytest.mark.slow
 def test_daqp_agrees_with_cvxpy_on_every_step() -> None:
     """Default settings on every scenario, plus a stress design (r_torque 0.1, θmax 0.005 rad) where bounds bind."""
     base = Settings()
