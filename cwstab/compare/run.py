@@ -13,6 +13,7 @@ import os
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 
 from cwstab.artifacts.metrics_csv import MetricsRecord
 from cwstab.config import Settings
@@ -99,6 +100,7 @@ def run_compare(
     design: EstimationMPCDesign | None = None,
     design_hash: str | None = None,
     limit: bool = False,
+    design_dir: Path | None = None,
 ) -> CompareResult:
     """Run each controller on each scenario and compute the metrics.
 
@@ -130,12 +132,15 @@ def run_compare(
         The design.json content hash, recorded in the result.
     limit : bool
         Also compute the physical limit of each scenario on the plant (reaction 0; about 1 s per scenario).
+    design_dir : Path, optional
+        The design directory ``design`` was read from (passed to the controller builders).
     """
     chosen = select_scenarios(settings, list(scenarios) if scenarios else None)
     names = check_controller_names(controllers)
-    _controllers(model, settings, design, names)  # validate the design before any work
+    given = None if design is None else (design, design_dir)
+    _controllers(model, settings, given, names)  # validate the design before any work
     pm = plant_model or model
-    tasks: list[_Task] = [(model, settings, sc, name, pm, settling, design) for sc in chosen for name in names]
+    tasks: list[_Task] = [(model, settings, sc, name, pm, settling, given) for sc in chosen for name in names]
     sc_study = next((sc for sc in chosen if sc.name == STUDY_SCENARIO), None)
     study_variants: list[tuple[float, Settings]] = []
     if sc_study is not None and all(c in names for c in MPC_NAMES):
@@ -171,25 +176,25 @@ def run_compare(
     )
 
 
-_Task = tuple[RollModel, Settings, Scenario, str, RollModel, SettlingSpec | None, EstimationMPCDesign | None]
+_Given = tuple[EstimationMPCDesign, Path | None] | None
+"""A given design and the directory it was read from, or None (design from the model and settings)."""
+_Task = tuple[RollModel, Settings, Scenario, str, RollModel, SettlingSpec | None, _Given]
 _CACHE: dict[tuple[object, ...], Controller] = {}
 
 
-def _controllers(
-    model: RollModel, settings: Settings, design: EstimationMPCDesign | None, names: list[str]
-) -> dict[str, Controller]:
-    if design is None:
+def _controllers(model: RollModel, settings: Settings, given: _Given, names: list[str]) -> dict[str, Controller]:
+    if given is None:
         return build_controllers(model, settings, names)
-    return controllers_from_design(design, settings, names)
+    return controllers_from_design(given[0], settings, names, given[1])
 
 
 def _run_task(task: _Task, progress: Callable[[int], None] | None = None) -> tuple[SimResult, Metrics]:
     """One (scenario, controller) run; controllers are built once per process and settings (or design)."""
-    model, settings, sc, name, pm, settling, design = task
-    key = (model, pm, settings.digest(), name, None if design is None else design.fingerprint())
+    model, settings, sc, name, pm, settling, given = task
+    key = (model, pm, settings.digest(), name, None if given is None else (given[0].fingerprint(), given[1]))
     ctrl = _CACHE.get(key)
     if ctrl is None:
-        ctrl = _CACHE[key] = _controllers(model, settings, design, [name])[name]
+        ctrl = _CACHE[key] = _controllers(model, settings, given, [name])[name]
     res = simulate(ctrl, make_plant(pm, settings, ctrl.Ts), sc, settings, progress=progress)
     return res, compute_metrics(res, settling)
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 from cwstab.config import Settings
 from cwstab.design.bundle import EstimationMPCDesign, design_estimation_mpc
@@ -22,11 +23,15 @@ class BuildContext:
     mpc_design : EstimationMPCDesign or None
         A given design (``cwstab compare --design DIR``: the gains of design.json); designed from
         ``model`` and ``settings`` on first use otherwise.
+    design_dir : Path or None
+        The design directory ``mpc_design`` was read from (its exported C files: a builder of a
+        compiled-C controller loads them from here), else None.
     """
 
     model: RollModel
     settings: Settings
     mpc_design: EstimationMPCDesign | None = None
+    design_dir: Path | None = None
 
     @property
     def design(self) -> EstimationMPCDesign:

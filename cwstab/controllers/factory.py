@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from pathlib import Path
 
 from cwstab.config import Settings
 from cwstab.controllers.base import Controller
@@ -62,11 +63,16 @@ def build_controllers(
 
 
 def controllers_from_design(
-    design: EstimationMPCDesign, settings: Settings, names: Sequence[str] | None = None
+    design: EstimationMPCDesign,
+    settings: Settings,
+    names: Sequence[str] | None = None,
+    design_dir: Path | None = None,
 ) -> dict[str, Controller]:
     """Controllers running exactly the gains of ``design`` (e.g. read from design.json), keyed by name.
 
     This is the design-directory factory of ``cwstab compare --design DIR``; a controller that is not
     built from the MPC design (the PID) takes its gains from ``settings`` (design.json stores them).
+    ``design_dir`` (where design.json was read from) reaches the builders through
+    :class:`~cwstab.controllers.context.BuildContext`, for controllers that run the exported C.
     """
-    return _build(BuildContext(design.model, settings, design), names)
+    return _build(BuildContext(design.model, settings, design, design_dir), names)

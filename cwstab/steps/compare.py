@@ -131,6 +131,7 @@ def compare_step(
         design_hash=design_hash,
         plant_model=plant_model,
         limit=req.limit,
+        design_dir=req.design_dir,
     )
     files = tuple(write_compare_outputs(result, req.out)) if req.out is not None else ()
     return CompareRun(result, files)
