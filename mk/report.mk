@@ -106,10 +106,10 @@ FIRMWARE_ARG = $(if $(shell command -v arm-none-eabi-gcc),--target cortex-m4)
 $(DESIGN_JSON): $(MODEL_TOML) $(CONFIG_ID_FILE) $(PY_DESIGN) | $(STAMP)
 	$(CWSTAB) design $(call sq,$(MODEL_TOML)) $(CONFIG_ARG) --out $(call sq,$(DESIGN_DIR)) $(FIRMWARE_ARG)
 
-# The comparison designs its controllers from the same model and config; it runs only after the
-# design passed its checks (order-only: a new design.json alone does not re-run the simulations).
-$(METRICS_CSV): $(MODEL_TOML) $(CONFIG_ID_FILE) $(COMPARE_ID_FILE) $(PY_COMPARE) | $(STAMP) $(DESIGN_JSON)
-	$(CWSTAB) compare --model $(call sq,$(MODEL_TOML)) $(CONFIG_ARG) --limit $(call sqlist,$(COMPARE_ARGS)) \
+# The comparison simulates exactly the gains of design.json (`compare --design`: what flies), with the
+# settings the design was made with; it runs after the design passed its checks.
+$(METRICS_CSV): $(DESIGN_JSON) $(CONFIG_ID_FILE) $(COMPARE_ID_FILE) $(PY_COMPARE) | $(STAMP)
+	$(CWSTAB) compare --design $(call sq,$(DESIGN_DIR)) $(CONFIG_ARG) --limit $(call sqlist,$(COMPARE_ARGS)) \
 		--out $(call sq,$(COMPARE_DIR))
 
 $(REPORT_MD) $(REPORT_PDF) &: $(MODEL_TOML) $(DESIGN_JSON) $(METRICS_CSV) $(CONFIG_ID_FILE) $(PY_REPORT) \
