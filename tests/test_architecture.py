@@ -91,9 +91,34 @@ def test_no_import_loop(level: int | None) -> None:
     assert _cycle(g) is None, f"import loop: {' -> '.join(_cycle(g) or [])}"
 
 
+FLOORS = {
+    **dict.fromkeys(("cwstab", "errors", "units", "validate", "registry"), 0),
+    **dict.fromkeys(("config", "fileio"), 1),
+    **dict.fromkeys(("model", "safety", "logs"), 2),
+    **dict.fromkeys(("estimators", "identify", "simlog"), 3),
+    "design": 4,
+    "controllers": 5,
+    **dict.fromkeys(("simulate", "metrics", "torque_study"), 6),
+    **dict.fromkeys(("artifacts", "plotting", "export"), 7),
+    "compare": 8,
+    "report": 9,
+    "steps": 10,
+    "cli": 11,
+}
+"""The floors of docs/architecture.md (a new top-level module or package gets its floor here and there)."""
+
+
+def _floor(mod: str) -> int:
+    name = mod.split(".")[1] if "." in mod else "cwstab"
+    assert name in FLOORS, f"{mod}: not on a floor; add it to FLOORS here and to docs/architecture.md"
+    return FLOORS[name]
+
+
 def test_floors_only_import_downwards() -> None:
-    """The named floors of docs/architecture.md: nothing imports the CLI, only the CLI imports the steps."""
+    """Every import goes to the same floor or below; nothing imports the CLI, only the CLI imports the steps."""
     g = _graph(1)
+    up = [(s, d) for s, ds in g.items() for d in ds if _floor(d) > _floor(s)]
+    assert not up, f"imports up a floor: {up}"
     for src, dst in g.items():
         if src != "cwstab.cli":
             assert "cwstab.cli" not in dst, src
