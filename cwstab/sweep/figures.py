@@ -73,7 +73,7 @@ def rerun_worst(result: Any, worst: pd.DataFrame) -> dict[str, Any]:
     """Re-simulate each worst row with the single-run simulator from its rerun file: controller → SimResult."""
     import tomllib
 
-    from cwstab.compare import run_compare
+    from cwstab.compare.run import run_compare
     from cwstab.config import settings_from_mapping
     from cwstab.model import model_from_mapping
 
