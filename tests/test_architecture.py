@@ -94,18 +94,32 @@ def test_no_import_loop(level: int | None) -> None:
 FLOORS = {
     **dict.fromkeys(("cwstab", "errors", "units", "validate", "registry"), 0),
     **dict.fromkeys(("config", "fileio"), 1),
-    **dict.fromkeys(("model", "safety", "logs"), 2),
+    **dict.fromkeys(("model", "safety", "logs", "ulog"), 2),
     **dict.fromkeys(("estimators", "identify", "simlog"), 3),
     "design": 4,
     "controllers": 5,
-    **dict.fromkeys(("simulate", "metrics", "metrics_batch", "torque_study"), 6),
+    **dict.fromkeys(("simulate", "metrics", "metrics_batch", "torque_study", "limit"), 6),
     **dict.fromkeys(("artifacts", "plotting", "export"), 7),
-    **dict.fromkeys(("compare", "sweep"), 8),
+    **dict.fromkeys(("compare", "sweep", "tune"), 8),
     "report": 9,
     "steps": 10,
     "cli": 11,
 }
 """The floors of docs/architecture.md (a new top-level module or package gets its floor here and there)."""
+
+
+ALIASES = {("cwstab.identify", "cwstab.artifacts")}
+"""Upward edges of import aliases kept for old imports: identify/io.py re-exports artifacts/model_toml.py,
+which itself imports only floors 0–2 (checked below)."""
+
+
+def test_aliased_formats_stay_low() -> None:
+    assert _imports(ROOT / "artifacts" / "model_toml.py") <= {
+        "cwstab.errors",
+        "cwstab.fileio",
+        "cwstab.model",
+        "cwstab.validate",
+    }
 
 
 def _floor(mod: str) -> int:
@@ -117,7 +131,7 @@ def _floor(mod: str) -> int:
 def test_floors_only_import_downwards() -> None:
     """Every import goes to the same floor or below; nothing imports the CLI, only the CLI imports the steps."""
     g = _graph(1)
-    up = [(s, d) for s, ds in g.items() for d in ds if _floor(d) > _floor(s)]
+    up = [(s, d) for s, ds in g.items() for d in ds if _floor(d) > _floor(s) and (s, d) not in ALIASES]
     assert not up, f"imports up a floor: {up}"
     for src, dst in g.items():
         if src != "cwstab.cli":
