@@ -19,11 +19,12 @@ from fuzz_support import assert_one_line, budget, finite, record, toml_literal, 
 from hypothesis import given
 from hypothesis import strategies as st
 
+from cwstab.artifacts.model_toml import read_model_toml
 from cwstab.config import Settings, load_settings
 from cwstab.controllers.factory import build_controllers
 from cwstab.design.bundle import design_estimation_mpc
 from cwstab.errors import CwstabError
-from cwstab.model import RollModel, read_model_toml
+from cwstab.model import RollModel
 from cwstab.simulate.closed_loop import make_plant, simulate
 from cwstab.simulate.faults import FAULT_KINDS
 from cwstab.simulate.scenarios import KINDS, scenario_from_mapping
