@@ -20,13 +20,13 @@ from cwstab.controllers.mpc import EstimationMPC
 from cwstab.controllers.qp_cvxpy import CvxpyQP
 from cwstab.controllers.qp_daqp import DaqpQP
 from cwstab.design.bundle import design_estimation_mpc
-from cwstab.export.c_controller import (
+from cwstab.export.c_build import (
     CController,
     compile_harness,
     compile_shared,
     find_daqp_sources,
-    write_controller_sources,
 )
+from cwstab.export.c_controller import write_controller_sources
 from cwstab.export.c_header import HEADER_NAME, render_gains_header
 from cwstab.model import RollModel
 from cwstab.simulate.closed_loop import make_plant, simulate

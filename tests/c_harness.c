@@ -1,7 +1,10 @@
 /* c_harness.c: drive the exported controller over stdin/stdout (for the sanitizer build and timing).
  *
- *   c_harness            reads measured roll angles (rad, whitespace separated) until EOF and prints
- *                        one torque (N*m, %.17g) per line, then "fallbacks N"
+ *   c_harness            reads measured roll angles (rad, whitespace separated; "nan", "inf" too)
+ *                        until EOF and prints one torque (N*m, %.17g) per line, then
+ *                        "fallbacks N" and "rejected N"
+ *   c_harness --init-twice  the same after calling cwstab_init twice without cwstab_free (a leak
+ *                        check under ASan/LSan)
  *   c_harness --bench N  runs N steps on a synthetic measurement sequence and prints
  *                        "ns_per_step X" (CLOCK_MONOTONIC) and "heap_bytes B": the heap cwstab_init
  *                        allocated (DAQP's workspace; glibc mallinfo2, 0 under ASan)
@@ -21,7 +24,7 @@ static int run_stdin(cwstab_state_t *st) {
         const cwstab_real_t tau = cwstab_step(st, (cwstab_real_t)y);
         printf("%.17g\n", (double)tau);
     }
-    printf("fallbacks %lu\n", cwstab_qp_fallbacks(st));
+    printf("fallbacks %lu\nrejected %lu\n", cwstab_qp_fallbacks(st), cwstab_rejected(st));
     return 0;
 }
 
@@ -54,6 +57,10 @@ int main(int argc, char **argv) {
         return 3;
     }
     heap1 = mallinfo2().uordblks;
+    if (argc == 2 && strcmp(argv[1], "--init-twice") == 0 && cwstab_init(&st) != 0) {
+        fprintf(stderr, "c_harness: second cwstab_init failed\n");
+        return 3;
+    }
     if (argc == 3 && strcmp(argv[1], "--bench") == 0) {
         printf("heap_bytes %lu\n", (unsigned long)(heap1 - heap0));
         rc = run_bench(&st, atol(argv[2]));

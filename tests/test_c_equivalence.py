@@ -23,15 +23,15 @@ from cwstab.controllers.mpc import EstimationMPC
 from cwstab.controllers.qp_daqp import DaqpQP
 from cwstab.design.bundle import EstimationMPCDesign, design_estimation_mpc
 from cwstab.errors import ExportError
-from cwstab.export.c_controller import (
+from cwstab.export.c_build import (
     SOURCES,
     CController,
     compile_harness,
     compile_shared,
     find_daqp_sources,
     require_daqp_sources,
-    write_controller_sources,
 )
+from cwstab.export.c_controller import write_controller_sources
 from cwstab.export.c_header import HEADER_NAME, render_gains_header
 from cwstab.model import RollModel
 from cwstab.simulate.closed_loop import make_plant, simulate
@@ -207,7 +207,7 @@ def test_controller_object_uses_no_malloc_or_libm(
     export_dirs: dict[tuple[str, bool], Path], daqp_src: Path, daqp_cache: Path
 ) -> None:
     """The controller's own object references no allocator and no libm (DAQP's are its own)."""
-    from cwstab.export.c_controller import build_objects
+    from cwstab.export.c_build import build_objects
 
     for constrained in (False, True):
         out = export_dirs[("default", False)]

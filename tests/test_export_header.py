@@ -42,6 +42,12 @@ ARRAYS: dict[str, tuple[str, str]] = {
     "cwstab_theta_max": ("qp", "theta_max"),
     "cwstab_rho": ("qp", "rho"),
 }
+GATE_REALS = {
+    "cwstab_gate_theta_bound": "theta_bound",
+    "cwstab_gate_innov": "gate",
+    "cwstab_gate_ramp_step": "ramp_step",
+}
+"""Header scalars of the sensor gate -> GateParams attribute."""
 DECL = re.compile(r"static const cwstab_real_t (\w+)((?:\[\d+\])*) = (\{.*?\}|[^;{]+);", re.S)
 NUMBER = re.compile(r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?f?")
 
@@ -76,7 +82,13 @@ def test_header_parses_back_to_design_json(nominal: tuple[EstimationMPCDesign, d
     design, doc = nominal
     text = render_gains_header(design, doc["content_hash"], double=double)
     decls = parse_header(text)
-    assert set(decls) == set(ARRAYS)
+    assert set(decls) == set(ARRAYS) | set(GATE_REALS)
+    # the sensor gate's numbers come from the design (design.json does not carry them yet)
+    for name, value in GATE_REALS.items():
+        (lit,) = decls[name][1]
+        got = float(lit.removesuffix("f"))
+        want = float(getattr(design.gate, value))
+        assert got == want if double else np.float32(got) == np.float32(want), name
     for name, (section, key) in ARRAYS.items():
         shape, literals = decls[name]
         want = _expected(doc, section, key)
@@ -92,6 +104,10 @@ def test_header_parses_back_to_design_json(nominal: tuple[EstimationMPCDesign, d
     assert int(defines["CWSTAB_NB"]) == doc["discrete"]["n_buffer"]
     assert int(defines["CWSTAB_KD"]) == doc["discrete"]["kd"]
     assert defines["CWSTAB_DESIGN_HASH"] == f'"{doc["content_hash"]}"'
+    assert int(defines["CWSTAB_GATE_REACQUIRE"]) == design.gate.reacquire
+    assert int(defines["CWSTAB_GATE_STALE"]) == design.gate.stale
+    assert int(defines["CWSTAB_GATE_FAIL_SAMPLES"]) == design.gate.fail_samples
+    assert int(defines["CWSTAB_QP_ITER_CAP"]) == design.qp.iter_cap
     assert doc["content_hash"] in text
     assert ("typedef double cwstab_real_t;" in text) == double
 

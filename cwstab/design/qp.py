@@ -42,6 +42,9 @@ class QPData:
         Exact-penalty weight on the slack.
     cost_scale : float
         ``c``: the SI cost divided by c is the scaled cost.
+    iter_cap : int
+        DAQP iteration limit of one solve (the Python DAQP path and the C export); reaching it is a
+        counted fallback to the saturated explicit law.
     """
 
     Hn: FloatArray
@@ -51,6 +54,7 @@ class QPData:
     theta_max: float
     rho: float
     cost_scale: float
+    iter_cap: int = 10000
 
     @property
     def Np(self) -> int:

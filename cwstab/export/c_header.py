@@ -46,10 +46,18 @@ ARRAY_DOC = """\
  *   cwstab_Gn[NP][NP]         QP output rows: Y/theta_max = Gn v + F/theta_max
  *   cwstab_theta_max          soft output bound, rad
  *   cwstab_rho                exact L1 penalty on the output slack (per unit of theta_max)
+ *   CWSTAB_QP_ITER_CAP        DAQP iteration limit of one solve; a solve that reaches it is a counted fallback
+ *   CWSTAB_GATE_REACQUIRE     rejections in a row after which the innovation gate opens (cwstab.safety)
+ *   CWSTAB_GATE_STALE         bit-identical repeats that reject a reading; 0 = off
+ *   CWSTAB_GATE_FAIL_SAMPLES  rejections in a row that declare a sensor failure
+ *   CWSTAB_GATE_RUN_CAP       max of the two above: the run counter saturates there
+ *   cwstab_gate_theta_bound   readings with |y| > bound are rejected, rad
+ *   cwstab_gate_innov         innovation gate, rad; 0 = none
+ *   cwstab_gate_ramp_step     command change per sample towards zero in a sensor failure, N*m
  * Per step (as cwstab.controllers.mpc.EstimationMPC.step):
- *   tau_f += alpha*(xh[2] - tau_f);  F = Phi_x xh[0..1] + Phi_b buf + gamma tau_f;
- *   u = k_first . F  (or U[0] of the QP);  tau = clamp(u - tau_f, +-tau_max);
- *   xh = A_a xh + B0_a tau(k-kd) + B1_a tau(k-kd-1) + L (y - xh[0]);  push tau into buf."""
+ *   accepted = gate(y, xh[0]);  tau_f += alpha*(xh[2] - tau_f);  F = Phi_x xh[0..1] + Phi_b buf + gamma tau_f;
+ *   u = k_first . F  (or U[0] of the QP);  tau = guard(u - tau_f);
+ *   xh = A_a xh + B0_a tau(k-kd) + B1_a tau(k-kd-1) [+ L (y - xh[0]) if accepted];  push tau into buf."""
 
 
 def format_real(value: float, *, double: bool) -> str:
@@ -103,7 +111,7 @@ def render_gains_header(design: EstimationMPCDesign, digest: str, *, double: boo
     """
     if not re.fullmatch(r"[0-9A-Za-z_.:-]*", digest):
         raise ExportError(f"{HEADER_NAME}: digest {digest!r}: expected letters, digits, '_', '-', '.', ':'")
-    dm, mpc, qp, m = design.dm, design.mpc, design.qp, design.model
+    dm, mpc, qp, m, gate = design.dm, design.mpc, design.qp, design.model, design.gate
     Np, nb = mpc.Np, dm.n_buffer
     phi_b = mpc.Phi[:, 2:] if nb else np.zeros((Np, 1))
     real = "double" if double else "float"
@@ -140,6 +148,11 @@ def render_gains_header(design: EstimationMPCDesign, digest: str, *, double: boo
         ("CWSTAB_NX_AUG", "3", "observer states"),
         ("CWSTAB_TS_S", format_real(dm.Ts, double=double), "sample time, s"),
         ("CWSTAB_DESIGN_HASH", f'"{digest}"', "design.json content hash"),
+        ("CWSTAB_GATE_REACQUIRE", str(gate.reacquire), "gate opens after this many rejections in a row"),
+        ("CWSTAB_GATE_STALE", str(gate.stale), "bit-identical repeats that reject; 0 = off"),
+        ("CWSTAB_GATE_FAIL_SAMPLES", str(gate.fail_samples), "rejections in a row = sensor failure"),
+        ("CWSTAB_QP_ITER_CAP", str(qp.iter_cap), "DAQP iteration cap; reaching it = fallback"),
+        ("CWSTAB_GATE_RUN_CAP", str(max(gate.reacquire, gate.fail_samples)), "run counter saturation"),
     ]
     out.extend(f"#define {n} {v} /* {c} */\n" for n, v, c in defines)
     out.append("\n")
@@ -160,6 +173,9 @@ def render_gains_header(design: EstimationMPCDesign, digest: str, *, double: boo
         _array("cwstab_Gn", qp.Gn, double=double, unit="QP output rows, dimensionless"),
         _scalar("cwstab_theta_max", qp.theta_max, double=double, unit="soft output bound, rad"),
         _scalar("cwstab_rho", qp.rho, double=double, unit="slack penalty, -"),
+        _scalar("cwstab_gate_theta_bound", gate.theta_bound, double=double, unit="sensor gate: reading bound, rad"),
+        _scalar("cwstab_gate_innov", gate.gate, double=double, unit="sensor gate: innovation gate (0 = none), rad"),
+        _scalar("cwstab_gate_ramp_step", gate.ramp_step, double=double, unit="failure ramp per sample, N*m"),
     ]
     out.append("\n".join(blocks))
     out.append(f"\n#endif /* {guard} */\n")

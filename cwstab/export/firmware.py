@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from cwstab.errors import ExportError
-from cwstab.export.c_controller import SOURCES, STRICT_FLAGS, fetch_daqp_sources, find_daqp_sources
+from cwstab.export.c_build import SOURCES, STRICT_FLAGS, fetch_daqp_sources, find_daqp_sources
 from cwstab.fileio import atomic_write_text
 
 TARGET = "cortex-m4"
@@ -177,7 +177,7 @@ def build_firmware(out_dir: Path, daqp_src: Path | None = None, *, install: bool
     out_dir : Path
         A ``cwstab design`` output (``cwstab_gains.h`` and the controller sources).
     daqp_src : Path, optional
-        DAQP sources; looked up (:func:`cwstab.export.c_controller.find_daqp_sources`) or, if not
+        DAQP sources; looked up (:func:`cwstab.export.c_build.find_daqp_sources`) or, if not
         found, fetched from PyPI into ``out_dir/firmware/daqp-src``.
     install : bool
         Install the cross compiler with apt-get when it is missing.

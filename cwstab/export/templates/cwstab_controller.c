@@ -4,6 +4,7 @@
 #include <string.h>
 
 #if CWSTAB_CONSTRAINED
+#include "daqp.h"  /* DAQP: reset_daqp_workspace */
 #include "utils.h" /* DAQP: daqp_update_ldp */
 #if defined(CWSTAB_DOUBLE) == defined(DAQP_SINGLE_PRECISION)
 #error "DAQP's precision must match cwstab_gains.h: compile DAQP and this file with -DDAQP_SINGLE_PRECISION for a float header, without it for --double"
@@ -37,6 +38,7 @@ static void cwstab_qp_vectors(cwstab_state_t *st) {
 
 static int cwstab_qp_setup(cwstab_state_t *st) {
     const int n = CWSTAB_NP, nq = CWSTAB_QP_N;
+    DAQPWorkspace *w = &st->work;
     int i, j, flag;
     memset(st->H, 0, sizeof st->H);
     memset(st->A, 0, sizeof st->A);
@@ -67,11 +69,38 @@ static int cwstab_qp_setup(cwstab_state_t *st) {
     st->qp.break_points = NULL;
     st->qp.nh = 0;
     st->qp.problem_type = 0;
-    memset(&st->work, 0, sizeof st->work);
-    allocate_daqp_settings(&st->work);
-    if (st->work.settings == NULL) return -1;
-    flag = setup_daqp(&st->qp, &st->work, NULL);
-    if (flag < 0) return flag;
+    /* DAQP's workspace on the static arrays of the state (what allocate_daqp_workspace and
+     * allocate_daqp_ldp would take from the heap, for n = CWSTAB_QP_N variables, no soft or binary
+     * constraints), then the LDP formed as setup_daqp_ldp forms it. */
+    daqp_default_settings(&st->settings);
+    st->settings.iter_limit = CWSTAB_QP_ITER_CAP;
+    w->settings = &st->settings;
+    w->n = nq;
+    w->lam = st->dq_lam;
+    w->lam_star = st->dq_lam_star;
+    w->WS = st->dq_WS;
+    w->D = st->dq_D;
+    w->xldl = st->dq_xldl;
+    w->zldl = st->dq_zldl;
+    w->L = st->dq_L;
+    w->u = st->dq_u; /* zero: the first solve starts from the unconstrained optimum */
+    w->x = w->u;
+    w->xold = st->dq_xold;
+    w->prox_mask = st->dq_prox_mask;
+    w->outer_iter = 1;
+    reset_daqp_workspace(w);
+    for (i = 0; i < nq; ++i) st->dq_scaling[i] = CWSTAB_ONE; /* the simple bounds: ms = nq */
+    w->scaling = st->dq_scaling;
+    w->M = st->dq_M;
+    w->Mu = st->dq_Mu;
+    w->dupper = st->dq_dupper;
+    w->dlower = st->dq_dlower;
+    w->sense = st->dq_sense;
+    w->Rinv = st->dq_Rinv;
+    w->v = st->dq_v;
+    flag = daqp_update_ldp(DAQP_UPDATE_M + DAQP_UPDATE_d + DAQP_UPDATE_sense + DAQP_UPDATE_Rinv + DAQP_UPDATE_v, w,
+                           &st->qp);
+    if (flag < 0 || w->n_prox != 0) return flag < 0 ? flag : -1; /* Hn is positive definite by design */
     st->ready = 1;
     return 0;
 }
@@ -88,6 +117,8 @@ static int cwstab_qp_solve(cwstab_state_t *st, cwstab_real_t *u0) {
     res.lam = st->lam;
     daqp_solve(&res, &st->work);
     st->last_exitflag = res.exitflag;
+    st->last_iterations = st->work.iterations;
+    if (res.exitflag == DAQP_EXIT_ITERLIMIT) st->qp_iter_cap_hits += 1UL;
     if (res.exitflag <= 0) return 0;
     /* a NaN fails both comparisons */
     if (!(st->x[0] > -DAQP_INF && st->x[0] < DAQP_INF)) return 0;
@@ -97,32 +128,82 @@ static int cwstab_qp_solve(cwstab_state_t *st, cwstab_real_t *u0) {
 #endif
 
 int cwstab_init(cwstab_state_t *st) {
+    memset(st, 0, sizeof *st); /* everything lives in *st: nothing to release, nothing to leak */
 #if CWSTAB_CONSTRAINED
-    memset(st, 0, sizeof *st);
     return cwstab_qp_setup(st);
 #else
-    memset(st, 0, sizeof *st);
     return 0;
 #endif
 }
 
 void cwstab_free(cwstab_state_t *st) {
+    /* no heap: kept for the API (and so that an old integration still links) */
 #if CWSTAB_CONSTRAINED
-    if (st->ready) {
-        free_daqp_workspace(&st->work);
-        free_daqp_ldp(&st->work);
-        st->ready = 0;
-    }
+    st->ready = 0;
 #else
     (void)st;
 #endif
 }
 
+/* x is finite (not NaN, not +-inf): x - x is 0 only then. Needs IEEE arithmetic (no -ffast-math). */
+#define CWSTAB_FINITE(x) ((x) - (x) == CWSTAB_ZERO)
+
+/* The sensor gate (cwstab.safety.SensorGate.accept): 1 when reading y may update the observer. */
+static int cwstab_gate_accept(cwstab_state_t *st, cwstab_real_t y, cwstab_real_t y_pred) {
+    int ok = CWSTAB_FINITE(y) && y <= cwstab_gate_theta_bound && y >= -cwstab_gate_theta_bound;
+#if CWSTAB_GATE_STALE > 0
+    if (ok) {
+        st->same = (st->have_y && y == st->last_y) ? st->same + 1 : 0;
+        st->last_y = y;
+        st->have_y = 1;
+        if (st->same >= CWSTAB_GATE_STALE) ok = 0;
+    }
+#endif
+    if (ok && cwstab_gate_innov > CWSTAB_ZERO && st->run < CWSTAB_GATE_REACQUIRE) {
+        const cwstab_real_t r = y - y_pred;
+        /* a non-finite prediction cannot gate: the reading is the better information */
+        if (CWSTAB_FINITE(r) && (r > cwstab_gate_innov || r < -cwstab_gate_innov)) ok = 0;
+    }
+    if (ok) {
+        st->run = 0;
+        st->failed = 0;
+        return 1;
+    }
+    if (st->run < CWSTAB_GATE_RUN_CAP) st->run += 1; /* saturates past every threshold: no overflow */
+    st->rejected += 1UL;
+    if (!st->failed && st->run >= CWSTAB_GATE_FAIL_SAMPLES) {
+        st->failed = 1;
+        st->failures += 1UL;
+    }
+    return 0;
+}
+
+/* The command guard (cwstab.safety.SensorGate.guard): finite, ramped to zero in a failure, saturated. */
+static cwstab_real_t cwstab_guard(cwstab_state_t *st, cwstab_real_t tau) {
+    if (!CWSTAB_FINITE(tau)) tau = st->last_tau;
+    if (st->failed) {
+        const cwstab_real_t last = st->last_tau;
+        if (last > CWSTAB_ZERO) {
+            tau = last - cwstab_gate_ramp_step;
+            if (tau < CWSTAB_ZERO) tau = CWSTAB_ZERO;
+        } else {
+            tau = last + cwstab_gate_ramp_step;
+            if (tau > CWSTAB_ZERO) tau = CWSTAB_ZERO;
+        }
+    }
+    if (tau > cwstab_tau_max) tau = cwstab_tau_max;
+    if (tau < -cwstab_tau_max) tau = -cwstab_tau_max;
+    st->last_tau = tau;
+    return tau;
+}
+
 cwstab_real_t cwstab_step(cwstab_state_t *st, cwstab_real_t measured_roll) {
     cwstab_real_t *xh = st->xh;
-    cwstab_real_t u = CWSTAB_ZERO, tau, t0, innov;
+    cwstab_real_t u = CWSTAB_ZERO, tau, t0;
     cwstab_real_t xn[CWSTAB_NX_AUG];
-    int i, j;
+    int i, j, accepted, finite_state = 1;
+    /* 0. the sensor gate: may this reading update the observer? */
+    accepted = cwstab_gate_accept(st, measured_roll, xh[0]);
     /* 1. wind-estimate low-pass */
     st->tau_f += cwstab_wind_alpha * (xh[2] - st->tau_f);
     /* 2. free response past the delay */
@@ -131,37 +212,47 @@ cwstab_real_t cwstab_step(cwstab_state_t *st, cwstab_real_t measured_roll) {
         for (j = 0; j < CWSTAB_NB; ++j) Fi += cwstab_Phi_b[i][j] * st->buf[j];
         st->F[i] = Fi + cwstab_gamma[i] * st->tau_f;
     }
-    /* 3. explicit law, or the QP's first move */
+    /* 3. explicit law, or the QP's first move (any QP failure: counted fallback to the explicit law) */
     for (i = 0; i < CWSTAB_NP; ++i) u += cwstab_k_first[i] * st->F[i];
 #if CWSTAB_CONSTRAINED
     {
         cwstab_real_t u_qp = CWSTAB_ZERO;
-        if (st->ready && cwstab_qp_solve(st, &u_qp))
+        int finite_in = CWSTAB_FINITE(st->tau_f);
+        for (i = 0; i < CWSTAB_NP; ++i) finite_in = finite_in && CWSTAB_FINITE(st->F[i]);
+        if (st->ready && finite_in && cwstab_qp_solve(st, &u_qp))
             u = u_qp;
         else
             st->qp_fallbacks += 1UL;
     }
 #endif
-    /* 4. feed-forward and saturation */
-    tau = u - st->tau_f;
-    if (tau > cwstab_tau_max) tau = cwstab_tau_max;
-    if (tau < -cwstab_tau_max) tau = -cwstab_tau_max;
-    /* 5. observer update with the commands acting over [k, k+1) */
+    /* 4. feed-forward, then the guard: finite, ramped to zero in a sensor failure, saturated */
+    tau = cwstab_guard(st, u - st->tau_f);
+    /* 5. observer update with the commands acting over [k, k+1); no measurement term if rejected */
 #if CWSTAB_KD == 0
     t0 = tau;
 #else
     t0 = st->buf[CWSTAB_KD - 1];
 #endif
-    innov = measured_roll - xh[0];
     for (i = 0; i < CWSTAB_NX_AUG; ++i) {
         cwstab_real_t v = cwstab_A_a[i][0] * xh[0] + cwstab_A_a[i][1] * xh[1] + cwstab_A_a[i][2] * xh[2];
-        v += cwstab_B0_a[i] * t0 + cwstab_L[i] * innov;
+        v += cwstab_B0_a[i] * t0;
 #if CWSTAB_HAS_B1
         v += cwstab_B1_a[i] * st->buf[CWSTAB_KD];
 #endif
         xn[i] = v;
     }
-    for (i = 0; i < CWSTAB_NX_AUG; ++i) xh[i] = xn[i];
+    if (accepted) {
+        const cwstab_real_t innov = measured_roll - xh[0];
+        for (i = 0; i < CWSTAB_NX_AUG; ++i) xn[i] += cwstab_L[i] * innov;
+    }
+    for (i = 0; i < CWSTAB_NX_AUG; ++i) finite_state = finite_state && CWSTAB_FINITE(xn[i]);
+    if (finite_state) {
+        for (i = 0; i < CWSTAB_NX_AUG; ++i) xh[i] = xn[i];
+    } else {
+        /* cannot happen with finite gains and guarded inputs; if it ever does, start over from rest */
+        for (i = 0; i < CWSTAB_NX_AUG; ++i) xh[i] = CWSTAB_ZERO;
+        st->tau_f = CWSTAB_ZERO;
+    }
     /* 6. push the command sent */
 #if CWSTAB_NB > 0
     for (i = CWSTAB_NB - 1; i > 0; --i) st->buf[i] = st->buf[i - 1];
@@ -172,7 +263,22 @@ cwstab_real_t cwstab_step(cwstab_state_t *st, cwstab_real_t measured_roll) {
 
 unsigned long cwstab_qp_fallbacks(const cwstab_state_t *st) { return st->qp_fallbacks; }
 
+unsigned long cwstab_qp_iter_cap_hits(const cwstab_state_t *st) {
+#if CWSTAB_CONSTRAINED
+    return st->qp_iter_cap_hits;
+#else
+    (void)st;
+    return 0UL;
+#endif
+}
+
+unsigned long cwstab_rejected(const cwstab_state_t *st) { return st->rejected; }
+
+unsigned long cwstab_failures(const cwstab_state_t *st) { return st->failures; }
+
 cwstab_real_t cwstab_tau_w_hat(const cwstab_state_t *st) { return st->tau_f; }
+
+double cwstab_sample_time_s(void) { return (double)CWSTAB_TS_S; }
 
 unsigned long cwstab_state_size(void) { return (unsigned long)sizeof(cwstab_state_t); }
 

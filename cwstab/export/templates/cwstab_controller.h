@@ -12,13 +12,19 @@
  *                            header; DAQP allocates its workspace (heap) once in cwstab_init,
  *                            never in cwstab_step.
  *
- * Per sample (identical to cwstab.controllers.mpc.EstimationMPC.step):
+ * Per sample (identical to cwstab.controllers.mpc.EstimationMPC.step; docs/safety.md):
+ *   0. accepted = gate(y, xh[0])                        non-finite, |y| > bound or innovation beyond
+ *                                                       the gate: rejected (counted in `rejected`)
  *   1. tau_f += alpha*(tau_w_hat - tau_f)              wind-estimate low-pass
  *   2. F = Phi_x xh[0..1] + Phi_b buf + gamma tau_f     free response past the delay, rad
  *   3. u = k_first . F, or U[0] of the QP               N*m
- *   4. tau = clamp(u - tau_f, +-tau_max)                the command sent, N*m
- *   5. xh = A_a xh + B0_a tau(k-kd) + B1_a tau(k-kd-1) + L (y - xh[0])
+ *   4. tau = guard(u - tau_f)                           finite (else the last command), ramped to
+ *                                                       zero in a declared sensor failure, clamped
+ *                                                       to +-tau_max: the command sent, N*m
+ *   5. xh = A_a xh + B0_a tau(k-kd) + B1_a tau(k-kd-1) [+ L (y - xh[0]) only when accepted]
  *   6. push tau into the command buffer
+ * Whatever bits measured_roll holds (NaN, +-inf, 1e35), the result is finite and within +-tau_max.
+ * Compile without -ffast-math (the finiteness tests rely on IEEE arithmetic).
  *
  * Usage:
  *   static cwstab_state_t st;
@@ -40,6 +46,9 @@
 #include "api.h" /* DAQP */
 #define CWSTAB_QP_N (2 * CWSTAB_NP)   /* QP variables (v, sigma) */
 #define CWSTAB_QP_M (4 * CWSTAB_NP)   /* 2 NP simple bounds + 2 NP general rows */
+#ifndef CWSTAB_QP_ITER_CAP
+#define CWSTAB_QP_ITER_CAP 10000      /* DAQP's default; cwstab_gains.h sets the measured cap */
+#endif
 #endif
 
 #ifdef __cplusplus
@@ -53,6 +62,14 @@ typedef struct {
     cwstab_real_t tau_f;                 /* filtered wind estimate fed forward, N*m */
     cwstab_real_t F[CWSTAB_NP];          /* free response of the last step, rad */
     unsigned long qp_fallbacks;          /* steps where the QP failed and the explicit law was used */
+    unsigned long rejected;              /* roll readings the sensor gate rejected */
+    unsigned long failures;              /* declared sensor failures (a run of CWSTAB_GATE_FAIL_SAMPLES rejections) */
+    cwstab_real_t last_tau;              /* the last command sent, N*m (the guard's memory) */
+    cwstab_real_t last_y;                /* the last reading that passed the bound check (stale detection), rad */
+    long run;                            /* readings rejected in a row (saturates at CWSTAB_GATE_RUN_CAP) */
+    long same;                           /* bit-identical repeats in a row */
+    int have_y;                          /* last_y holds a reading */
+    int failed;                          /* a sensor failure is declared now */
     int last_exitflag;                   /* DAQP exit flag of the last step (1 = optimal; 0 unconstrained) */
 #if CWSTAB_CONSTRAINED
     DAQPWorkspace work;
@@ -66,6 +83,29 @@ typedef struct {
     int sense[CWSTAB_QP_M];
     c_float x[CWSTAB_QP_N];
     c_float lam[CWSTAB_QP_M];
+    unsigned long qp_iter_cap_hits;      /* solves stopped at CWSTAB_QP_ITER_CAP (each also a fallback) */
+    int last_iterations;                 /* DAQP iterations of the last solve */
+    /* DAQP's workspace, static (sized for n = CWSTAB_QP_N variables, m = CWSTAB_QP_M constraints,
+     * ms = n simple bounds, no soft or binary constraints; see allocate_daqp_workspace/_ldp) */
+    DAQPSettings settings;
+    c_float dq_lam[CWSTAB_QP_N + 1];
+    c_float dq_lam_star[CWSTAB_QP_N + 1];
+    int dq_WS[CWSTAB_QP_N + 1];
+    c_float dq_D[CWSTAB_QP_N + 1];
+    c_float dq_xldl[CWSTAB_QP_N + 1];
+    c_float dq_zldl[CWSTAB_QP_N + 1];
+    c_float dq_L[(CWSTAB_QP_N + 1) * (CWSTAB_QP_N + 2) / 2];
+    c_float dq_u[CWSTAB_QP_N];
+    c_float dq_xold[CWSTAB_QP_N];
+    int dq_prox_mask[CWSTAB_QP_N];
+    c_float dq_scaling[CWSTAB_QP_M];
+    c_float dq_M[CWSTAB_QP_N * (CWSTAB_QP_M - CWSTAB_QP_N)];
+    c_float dq_Mu[CWSTAB_QP_M - CWSTAB_QP_N];
+    c_float dq_dupper[CWSTAB_QP_M];
+    c_float dq_dlower[CWSTAB_QP_M];
+    int dq_sense[CWSTAB_QP_M];
+    c_float dq_Rinv[(CWSTAB_QP_N + 1) * CWSTAB_QP_N / 2];
+    c_float dq_v[CWSTAB_QP_N];
 #endif
 } cwstab_state_t;
 
@@ -81,8 +121,20 @@ void cwstab_free(cwstab_state_t *st);
 /** Steps on which the QP failed and the saturated explicit law was applied, since cwstab_init. */
 unsigned long cwstab_qp_fallbacks(const cwstab_state_t *st);
 
+/** QP solves stopped at the iteration cap CWSTAB_QP_ITER_CAP (each one also counts as a fallback). */
+unsigned long cwstab_qp_iter_cap_hits(const cwstab_state_t *st);
+
+/** Roll readings the sensor gate rejected since cwstab_init. */
+unsigned long cwstab_rejected(const cwstab_state_t *st);
+
+/** Declared sensor failures since cwstab_init. */
+unsigned long cwstab_failures(const cwstab_state_t *st);
+
 /** The (filtered) wind-torque estimate fed forward at the last step, N*m. */
 cwstab_real_t cwstab_tau_w_hat(const cwstab_state_t *st);
+
+/** The sample time the gains were designed for, s (CWSTAB_TS_S). */
+double cwstab_sample_time_s(void);
 
 /** sizeof(cwstab_state_t), for hosts that allocate the state themselves (e.g. Python ctypes). */
 unsigned long cwstab_state_size(void);

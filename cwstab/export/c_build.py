@@ -1,0 +1,379 @@
+"""A small C build helper for the exported controller: DAQP's sources, compiler flags, host builds, ctypes.
+
+Used by the tests, ``make firmware``/``make pil`` (through :mod:`cwstab.export.firmware`) and the
+benchmarks. The constrained variant (``-DCWSTAB_CONSTRAINED=1``) solves the condensed QP with
+DAQP, whose C sources are a dependency taken from the pinned ``daqp`` source distribution on PyPI,
+never committed (:func:`fetch_daqp_sources`; ``make daqp`` runs it into ``build/daqp-src``).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import shutil
+import struct
+import subprocess
+import sys
+import tarfile
+import tempfile
+from pathlib import Path
+
+from cwstab.errors import ExportError
+
+DAQP_VERSION = "0.11.0"
+"""The DAQP release whose C sources the export is built and tested with (same as the Python package)."""
+DAQP_SDIST_SHA256 = "2f27baf18d2acca14186498e651b34e0bed455627e777d3fd8ba655e7e40f920"
+"""SHA-256 of ``daqp-0.11.0.tar.gz`` on PyPI."""
+DAQP_ENV = "CWSTAB_DAQP_SRC"
+"""Environment variable naming an unpacked DAQP sdist (the directory holding ``csrc/``)."""
+SOURCES = ("cwstab_controller.h", "cwstab_controller.c")
+"""The controller's static C files (templates/)."""
+STRICT_FLAGS = (
+    "-std=c99",
+    "-Wall",
+    "-Wextra",
+    "-Werror",
+    "-pedantic",
+    "-Wdouble-promotion",
+    "-Wfloat-conversion",
+)
+"""Warnings the controller (not DAQP, which is third-party) is compiled with."""
+SANITIZE_FLAGS = ("-fsanitize=address,undefined", "-fno-sanitize-recover=all", "-fno-omit-frame-pointer", "-g")
+"""Flags of the sanitizer build (ASan + UBSan; any finding aborts)."""
+
+
+# --- DAQP sources -------------------------------------------------------------------------------
+
+
+def _csrc(root: Path) -> Path | None:
+    for cand in (root, root / "csrc"):
+        if (cand / "include" / "api.h").is_file() and any((cand / "src").glob("*.c")):
+            return cand
+    return None
+
+
+def find_daqp_sources(explicit: Path | None = None) -> Path | None:
+    """DAQP's ``csrc`` directory: ``explicit`` only if given, else ``$CWSTAB_DAQP_SRC``, else ``build/daqp-src``.
+
+    ``build/daqp-src`` is looked for under the working directory, then under the source tree.
+    """
+    if explicit is not None:
+        return _csrc(Path(explicit))
+    cands: list[Path] = []
+    if os.environ.get(DAQP_ENV):
+        cands.append(Path(os.environ[DAQP_ENV]))
+    cands.append(Path.cwd() / "build" / "daqp-src")
+    cands.append(Path(__file__).resolve().parents[2] / "build" / "daqp-src")
+    for c in cands:
+        found = _csrc(c)
+        if found is not None:
+            return found
+    return None
+
+
+def require_daqp_sources(explicit: Path | None = None) -> Path:
+    """Like :func:`find_daqp_sources` but an :class:`ExportError` naming the fix when absent."""
+    found = find_daqp_sources(explicit)
+    if found is None:
+        where = explicit if explicit is not None else os.environ.get(DAQP_ENV) or "build/daqp-src"
+        raise ExportError(
+            f"DAQP C sources not found at {where}: run `make daqp` (fetches daqp=={DAQP_VERSION} from PyPI) "
+            f"or set {DAQP_ENV}"
+        )
+    return found
+
+
+def fetch_daqp_sources(dest: Path) -> Path:
+    """Download the pinned DAQP sdist with pip, check its SHA-256 and unpack it to ``dest`` (atomically).
+
+    ``--no-binary daqp`` fetches the source tarball while the build tools pip needs to read its
+    metadata still come as wheels (``--no-binary :all:`` would compile Cython: ~5 min instead of ~6 s).
+
+    Returns
+    -------
+    Path
+        The ``csrc`` directory inside ``dest``.
+    """
+    dest = Path(dest)
+    if (found := _csrc(dest)) is not None:
+        return found
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=dest.parent, prefix=".daqp-dl-") as tmp:
+        cmd = [sys.executable, "-m", "pip", "download", "--quiet", "--no-deps", "--no-binary", "daqp"]
+        cmd += [f"daqp=={DAQP_VERSION}", "-d", tmp]
+        proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
+        tarball = Path(tmp) / f"daqp-{DAQP_VERSION}.tar.gz"
+        if proc.returncode != 0 or not tarball.is_file():
+            last = (proc.stderr.strip().splitlines() or ["no output"])[-1]
+            raise ExportError(f"pip download daqp=={DAQP_VERSION} failed: {last}")
+        digest = hashlib.sha256(tarball.read_bytes()).hexdigest()
+        if digest != DAQP_SDIST_SHA256:
+            raise ExportError(f"{tarball.name}: SHA-256 {digest}, expected {DAQP_SDIST_SHA256}")
+        unpack = Path(tmp) / "unpacked"
+        with tarfile.open(tarball) as tf:
+            tf.extractall(unpack, filter="data")
+        root = unpack / f"daqp-{DAQP_VERSION}"
+        if _csrc(root) is None:
+            raise ExportError(f"{tarball.name}: no csrc/include/api.h inside")
+        if dest.exists():
+            shutil.rmtree(dest)
+        root.rename(dest)
+    return dest / "csrc"
+
+
+# --- compiling ----------------------------------------------------------------------------------
+
+
+def _run(cmd: list[str], what: str) -> None:
+    if shutil.which(cmd[0]) is None:
+        raise ExportError(f"{what}: compiler {cmd[0]!r} not found")
+    proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    if proc.returncode != 0:
+        msg = " | ".join((proc.stderr or proc.stdout).strip().splitlines()[:6])
+        raise ExportError(f"{what}: {' '.join(cmd[:1])} failed: {msg}")
+
+
+def _daqp_objects(csrc: Path, obj_dir: Path, cc: str, flags: list[str]) -> list[Path]:
+    """Compile DAQP's sources (own flags, no -Werror: third-party) in parallel; reuse up-to-date objects."""
+    if shutil.which(cc) is None:
+        raise ExportError(f"compiler {cc!r} not found")
+    obj_dir.mkdir(parents=True, exist_ok=True)
+    srcs = sorted((csrc / "src").glob("*.c"))
+    objs = [obj_dir / (s.stem + ".o") for s in srcs]
+    pending = []
+    for s, o in zip(srcs, objs, strict=True):
+        if not o.is_file() or o.stat().st_mtime < s.stat().st_mtime:
+            cmd = [cc, *flags, "-I", str(csrc / "include"), "-c", str(s), "-o", str(o)]
+            pending.append((cmd, s))
+    width = max(1, min(4, os.cpu_count() or 1))
+    while pending:
+        batch, pending = pending[:width], pending[width:]
+        procs = [(subprocess.Popen(c, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True), s) for c, s in batch]
+        errors = []
+        for p, s in procs:  # wait for the whole batch before reporting
+            _out, err = p.communicate()
+            if p.returncode != 0:
+                errors.append(f"compiling DAQP {s.name} failed: {' | '.join(err.strip().splitlines()[:4])}")
+        if errors:
+            raise ExportError(errors[0])
+    return objs
+
+
+def _variant_flags(out_dir: Path, csrc: Path | None, *, double: bool, constrained: bool) -> list[str]:
+    flags = ["-I", str(out_dir)]
+    if constrained:
+        if csrc is None:
+            raise ExportError("the constrained controller needs the DAQP C sources")
+        flags += ["-DCWSTAB_CONSTRAINED=1", "-I", str(csrc / "include")]
+        if not double:
+            flags.append("-DDAQP_SINGLE_PRECISION")
+    return flags
+
+
+def build_objects(
+    out_dir: Path,
+    daqp_src: Path | None,
+    *,
+    double: bool,
+    constrained: bool = True,
+    sanitize: bool = False,
+    pic: bool = True,
+    daqp_cache: Path | None = None,
+) -> list[Path]:
+    """Compile ``out_dir``'s controller (strict flags) and, if constrained, DAQP; return the objects.
+
+    DAQP's objects go to ``daqp_cache`` (default ``out_dir/obj``) in a directory named after their
+    flags, so several exports can share one DAQP build.
+    """
+    out_dir = Path(out_dir)
+    if not (out_dir / "cwstab_gains.h").is_file() or not (out_dir / SOURCES[1]).is_file():
+        raise ExportError(f"{out_dir}: expected cwstab_gains.h and {SOURCES[1]} (run `cwstab design`)")
+    csrc = require_daqp_sources(daqp_src) if constrained else None
+    tag = f"{'con' if constrained else 'unc'}-{'double' if double else 'float'}{'-san' if sanitize else ''}"
+    # sanitizer builds at -O0: best diagnostics, and ASan at -O2 triples DAQP's compile time (~25 s)
+    extra = ["-O0" if sanitize else "-O2", *(["-fPIC"] if pic else []), *(SANITIZE_FLAGS if sanitize else ())]
+    vflags = _variant_flags(out_dir, csrc, double=double, constrained=constrained)
+    key = hashlib.sha256(" ".join([*extra, *vflags]).encode()).hexdigest()[:8]  # new flags, new objects
+    obj_dir = out_dir / "obj" / f"{tag}-{key}"
+    obj_dir.mkdir(parents=True, exist_ok=True)
+    ctrl = obj_dir / "cwstab_controller.o"
+    _run(["gcc", *STRICT_FLAGS, *extra, *vflags, "-c", str(out_dir / SOURCES[1]), "-o", str(ctrl)], SOURCES[1])
+    objs = [ctrl]
+    if csrc is not None:
+        dflags = ["-std=c99", *extra, *([] if double else ["-DDAQP_SINGLE_PRECISION"])]
+        dkey = hashlib.sha256(" ".join([str(csrc), *dflags]).encode()).hexdigest()[:8]
+        cache = Path(daqp_cache) if daqp_cache is not None else out_dir / "obj"
+        objs += _daqp_objects(csrc, cache / f"daqp-{dkey}", "gcc", dflags)
+    return objs
+
+
+def compile_shared(
+    out_dir: Path,
+    daqp_src: Path | None,
+    *,
+    double: bool,
+    sanitize: bool = False,
+    constrained: bool = True,
+    daqp_cache: Path | None = None,
+) -> Path:
+    """Build ``out_dir/libcwstab_<variant>_<precision>.so`` for ctypes; return its path.
+
+    Parameters
+    ----------
+    out_dir : Path
+        Directory with ``cwstab_gains.h`` and the controller sources.
+    daqp_src : Path or None
+        DAQP sdist root or its ``csrc``; None looks it up (:func:`find_daqp_sources`).
+    double : bool
+        Must match the gains header's precision.
+    sanitize : bool
+        Add ASan/UBSan (such a library only loads with the ASan runtime preloaded).
+    constrained : bool
+        The DAQP variant (True) or the explicit law only.
+    daqp_cache : Path, optional
+        Where DAQP's objects are kept (see :func:`build_objects`).
+    """
+    objs = build_objects(
+        out_dir, daqp_src, double=double, constrained=constrained, sanitize=sanitize, daqp_cache=daqp_cache
+    )
+    name = f"libcwstab_{'con' if constrained else 'unc'}_{'double' if double else 'float'}"
+    lib = Path(out_dir) / f"{name}{'_san' if sanitize else ''}.so"
+    san = list(SANITIZE_FLAGS) if sanitize else []
+    _run(["gcc", "-shared", *san, *map(str, objs), "-o", str(lib), "-lm"], lib.name)
+    return lib
+
+
+def compile_harness(
+    out_dir: Path,
+    daqp_src: Path | None,
+    harness_c: Path,
+    *,
+    double: bool,
+    constrained: bool = True,
+    sanitize: bool = False,
+    daqp_cache: Path | None = None,
+) -> Path:
+    """Build an executable from ``harness_c`` (strict flags) linked with the controller; return its path."""
+    objs = build_objects(
+        out_dir, daqp_src, double=double, constrained=constrained, sanitize=sanitize, pic=False, daqp_cache=daqp_cache
+    )
+    csrc = find_daqp_sources(daqp_src) if constrained else None
+    vflags = _variant_flags(Path(out_dir), csrc, double=double, constrained=constrained)
+    san = list(SANITIZE_FLAGS) if sanitize else []
+    tag = f"{'con' if constrained else 'unc'}_{'double' if double else 'float'}{'_san' if sanitize else ''}"
+    exe = Path(out_dir) / f"harness_{tag}"
+    cmd = [
+        "gcc",
+        *STRICT_FLAGS,
+        "-O0" if sanitize else "-O2",
+        *san,
+        *vflags,
+        str(harness_c),
+        *map(str, objs),
+        "-o",
+        str(exe),
+        "-lm",
+    ]
+    _run(cmd, Path(harness_c).name)
+    return exe
+
+
+class CController:
+    """The compiled controller loaded through ctypes: ``reset()``, ``step(y) -> τ`` like the Python one.
+
+    Parameters
+    ----------
+    lib_path : Path
+        A library from :func:`compile_shared`.
+    """
+
+    def __init__(self, lib_path: Path) -> None:
+        self.lib = ctypes.CDLL(str(lib_path))
+        size = ctypes.c_int(0)
+        self.constrained = bool(self.lib.cwstab_variant(ctypes.byref(size)))
+        self.real = ctypes.c_double if size.value == 8 else ctypes.c_float
+        self.real_size = int(size.value)
+        self.lib.cwstab_sample_time_s.restype = ctypes.c_double
+        self.sample_time_s = float(self.lib.cwstab_sample_time_s())
+        self.lib.cwstab_state_size.restype = ctypes.c_ulong
+        self.lib.cwstab_step.restype = self.real
+        self.lib.cwstab_step.argtypes = [ctypes.c_void_p, self.real]
+        self.lib.cwstab_tau_w_hat.restype = self.real
+        self.lib.cwstab_tau_w_hat.argtypes = [ctypes.c_void_p]
+        for counter in ("cwstab_qp_fallbacks", "cwstab_rejected", "cwstab_failures", "cwstab_qp_iter_cap_hits"):
+            getattr(self.lib, counter).restype = ctypes.c_ulong
+            getattr(self.lib, counter).argtypes = [ctypes.c_void_p]
+        self.lib.cwstab_init.argtypes = [ctypes.c_void_p]
+        self.lib.cwstab_free.argtypes = [ctypes.c_void_p]
+        self._state = ctypes.create_string_buffer(int(self.lib.cwstab_state_size()))
+        self._live = False
+        self.reset()
+
+    def reset(self) -> None:
+        """Free and re-initialise the state (zero estimate, empty buffer, zero counters)."""
+        if self._live:
+            self.lib.cwstab_free(self._state)
+        flag = int(self.lib.cwstab_init(self._state))
+        if flag != 0:
+            raise ExportError(f"cwstab_init failed (DAQP set-up flag {flag})")
+        self._live = True
+
+    def step(self, y: float) -> float:
+        """Measured θ (rad) → saturated torque command (N·m)."""
+        return float(self.lib.cwstab_step(self._state, y))
+
+    def step_bits(self, bits: int) -> float:
+        """One step on a reading given as its IEEE bit pattern (uint32 for float, uint64 for double)."""
+        fmt = "<Q" if self.real is ctypes.c_double else "<I"
+        y = self.real.from_buffer_copy(struct.pack(fmt, bits))
+        return float(self.lib.cwstab_step(self._state, y))
+
+    @property
+    def rejected_samples(self) -> int:
+        """Readings the sensor gate rejected since the last reset."""
+        return int(self.lib.cwstab_rejected(self._state))
+
+    @property
+    def sensor_failures(self) -> int:
+        """Declared sensor failures since the last reset."""
+        return int(self.lib.cwstab_failures(self._state))
+
+    @property
+    def qp_iter_cap_hits(self) -> int:
+        """QP solves stopped at the iteration cap since the last reset."""
+        return int(self.lib.cwstab_qp_iter_cap_hits(self._state))
+
+    @property
+    def tau_w_hat(self) -> float:
+        """Filtered wind estimate fed forward at the last step, N·m."""
+        return float(self.lib.cwstab_tau_w_hat(self._state))
+
+    @property
+    def qp_fallbacks(self) -> int:
+        """QP failures since the last reset."""
+        return int(self.lib.cwstab_qp_fallbacks(self._state))
+
+    def close(self) -> None:
+        """Release DAQP's workspace."""
+        if self._live:
+            self.lib.cwstab_free(self._state)
+            self._live = False
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m cwstab.export.c_build fetch-daqp DEST`` (used by ``make daqp``)."""
+    args = sys.argv[1:] if argv is None else argv
+    if len(args) != 2 or args[0] != "fetch-daqp":
+        print("usage: python -m cwstab.export.c_build fetch-daqp DEST", file=sys.stderr)
+        return 2
+    try:
+        print(fetch_daqp_sources(Path(args[1])))
+    except ExportError as exc:
+        print(f"cwstab: error: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
