@@ -227,7 +227,7 @@ def test_sources_are_deterministic(tmp_path: Path) -> None:
         b.mkdir()
         pa, pb = write_controller_sources(a, double=double), write_controller_sources(b, double=double)
         assert [p.name for p in pa] == [p.name for p in pb]
-        assert [p.name for p in pa][:2] == list(SOURCES)
+        assert [p.name for p in pa][: len(SOURCES)] == list(SOURCES)
         for x, y in zip(pa, pb, strict=True):
             assert x.read_bytes() == y.read_bytes()
     assert (tmp_path / "aFalse" / "cwstab_build.mk").read_text() != (tmp_path / "aTrue" / "cwstab_build.mk").read_text()

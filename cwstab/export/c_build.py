@@ -27,8 +27,23 @@ DAQP_SDIST_SHA256 = "2f27baf18d2acca14186498e651b34e0bed455627e777d3fd8ba655e7e4
 """SHA-256 of ``daqp-0.11.0.tar.gz`` on PyPI."""
 DAQP_ENV = "CWSTAB_DAQP_SRC"
 """Environment variable naming an unpacked DAQP sdist (the directory holding ``csrc/``)."""
-SOURCES = ("cwstab_controller.h", "cwstab_controller.c")
-"""The controller's static C files (templates/)."""
+SOURCES = ("cwstab_controller.h", "cwstab_controller.c", "cwstab_daqp_lean.c")
+"""The controller's static C files (templates/); the third replaces DAQP's optional modules."""
+DAQP_CORE = ("api.c", "auxiliary.c", "daqp.c", "factorization.c", "utils.c")
+"""The DAQP sources the constrained controller is linked with (the rest: ``cwstab_daqp_lean.c``)."""
+NO_HEAP_WRAP = ("-Wl,--wrap=malloc", "-Wl,--wrap=calloc", "-Wl,--wrap=realloc", "-Wl,--wrap=free")
+"""Target link flags binding the allocator references left in unreachable DAQP code to heap-less stubs."""
+
+
+def daqp_core_sources(csrc: Path) -> list[Path]:
+    """DAQP's core sources in ``csrc/src`` (see :data:`DAQP_CORE`); an ExportError if one is missing."""
+    srcs = [Path(csrc) / "src" / name for name in DAQP_CORE]
+    missing = [p.name for p in srcs if not p.is_file()]
+    if missing:
+        raise ExportError(f"{csrc}: DAQP sources {', '.join(missing)} missing (daqp=={DAQP_VERSION} expected)")
+    return srcs
+
+
 STRICT_FLAGS = (
     "-std=c99",
     "-Wall",
@@ -139,7 +154,7 @@ def _daqp_objects(csrc: Path, obj_dir: Path, cc: str, flags: list[str]) -> list[
     if shutil.which(cc) is None:
         raise ExportError(f"compiler {cc!r} not found")
     obj_dir.mkdir(parents=True, exist_ok=True)
-    srcs = sorted((csrc / "src").glob("*.c"))
+    srcs = daqp_core_sources(csrc)
     objs = [obj_dir / (s.stem + ".o") for s in srcs]
     pending = []
     for s, o in zip(srcs, objs, strict=True):
@@ -201,6 +216,9 @@ def build_objects(
     _run(["gcc", *STRICT_FLAGS, *extra, *vflags, "-c", str(out_dir / SOURCES[1]), "-o", str(ctrl)], SOURCES[1])
     objs = [ctrl]
     if csrc is not None:
+        lean = obj_dir / "cwstab_daqp_lean.o"
+        _run(["gcc", *STRICT_FLAGS, *extra, *vflags, "-c", str(out_dir / SOURCES[2]), "-o", str(lean)], SOURCES[2])
+        objs.append(lean)
         dflags = ["-std=c99", *extra, *([] if double else ["-DDAQP_SINGLE_PRECISION"])]
         dkey = hashlib.sha256(" ".join([str(csrc), *dflags]).encode()).hexdigest()[:8]
         cache = Path(daqp_cache) if daqp_cache is not None else out_dir / "obj"

@@ -11,7 +11,7 @@ from __future__ import annotations
 from importlib import resources
 from pathlib import Path
 
-from cwstab.export.c_build import DAQP_VERSION, SOURCES
+from cwstab.export.c_build import DAQP_CORE, DAQP_VERSION, NO_HEAP_WRAP, SOURCES
 from cwstab.fileio import atomic_write_text
 
 BUILD_MK = "cwstab_build.mk"
@@ -25,11 +25,15 @@ def _build_mk(double: bool) -> str:
         f"# {BUILD_MK}: how to compile the exported controller; precision: {prec}.\n"
         "# Unconstrained MPC: compile $(CWSTAB_SRCS) alone (no extra flags, no DAQP, no libm).\n"
         f"# Constrained MPC: set DAQP_DIR to csrc/ of the daqp=={DAQP_VERSION} sdist on PyPI, compile\n"
-        "# $(CWSTAB_SRCS) and $(DAQP_SRCS) with $(CWSTAB_CPPFLAGS) (DAQP and cwstab must agree on the\n"
-        "# precision) and link with $(CWSTAB_LDLIBS).\n"
+        "# $(CWSTAB_SRCS), $(CWSTAB_QP_SRCS) and $(DAQP_SRCS) with $(CWSTAB_CPPFLAGS) (DAQP and cwstab\n"
+        "# must agree on the precision) and link with $(CWSTAB_LDLIBS). Only DAQP's core is needed\n"
+        "# (cwstab_daqp_lean.c replaces its optional modules); no heap: on a bare-metal target add\n"
+        "# -DCWSTAB_NO_HEAP to $(CWSTAB_QP_SRCS) and $(CWSTAB_NO_HEAP_LDFLAGS) to the link.\n"
         "CWSTAB_SRCS = cwstab_controller.c\n"
+        "CWSTAB_QP_SRCS = cwstab_daqp_lean.c\n"
         f"CWSTAB_CPPFLAGS = -DCWSTAB_CONSTRAINED=1{daqp_def} -I$(DAQP_DIR)/include\n"
-        "DAQP_SRCS = $(wildcard $(DAQP_DIR)/src/*.c)\n"
+        f"DAQP_SRCS = {' '.join('$(DAQP_DIR)/src/' + c for c in DAQP_CORE)}\n"
+        f"CWSTAB_NO_HEAP_LDFLAGS = {' '.join(NO_HEAP_WRAP)}\n"
         "CWSTAB_LDLIBS = -lm\n"
     )
 

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from cwstab.errors import ExportError
-from cwstab.export.c_build import SOURCES, STRICT_FLAGS, fetch_daqp_sources, find_daqp_sources
+from cwstab.export.c_build import SOURCES, STRICT_FLAGS, daqp_core_sources, fetch_daqp_sources, find_daqp_sources
 from cwstab.fileio import atomic_write_text
 
 TARGET = "cortex-m4"
@@ -208,7 +208,10 @@ def build_firmware(out_dir: Path, daqp_src: Path | None = None, *, install: bool
         _run([*strict, "-c", str(build / "firmware_main.c"), "-o", str(main)], f"{name}: firmware_main.c")
         objs = [main, ctrl]
         if constrained:
-            for src in sorted((csrc / "src").glob("*.c")):
+            lean = vdir / "cwstab_daqp_lean.o"
+            _run([*strict, "-c", str(out_dir / SOURCES[2]), "-o", str(lean)], f"{name}: {SOURCES[2]}")
+            objs.append(lean)
+            for src in daqp_core_sources(csrc):
                 obj = vdir / f"daqp_{src.stem}.o"
                 _run(
                     [cc, "-std=c99", *ARCH_FLAGS, *prec, "-I", str(csrc / "include"), "-c", str(src), "-o", str(obj)],
