@@ -103,6 +103,14 @@ class MPCSettings:
     """Constrained MPC QP path: ``"cvxpy"`` (the reference) or ``"daqp"`` (the fast direct path)."""
     cvxpy_solver: str = "CLARABEL"
     """Solver behind the cvxpy path: ``"CLARABEL"`` (accurate, default) or ``"OSQP"`` (warm-started)."""
+    blocks: tuple[int, ...] = (1, 1, 2, 3, 5, 8, 10)
+    """Move blocking: lengths (samples) of the input blocks from the first move on; each block holds
+    one free move. They are cut at Np and the last one kept is stretched to Np (``horizon_blocks``).
+    Empty: every move is free (Np moves). Applies to the explicit gain and the QP alike. The
+    default (7 moves for Np = 30) was chosen by measurement (docs/export.md)."""
+    constraint_horizon: int = 8
+    """Predicted outputs that carry the soft bound ``theta_max_rad`` in the QP (the first ones, at most
+    Np); 0 = all Np."""
 
     def __post_init__(self) -> None:
         check_scalar("mpc.Ts", self.Ts, low=1e-4, high=10.0)
@@ -114,6 +122,31 @@ class MPCSettings:
         check_scalar("mpc.slack_penalty", self.slack_penalty, low=1e-6, high=1e10)
         check_choice("mpc.qp_backend", self.qp_backend, names(QP_BACKENDS))
         check_choice("mpc.cvxpy_solver", self.cvxpy_solver, names(CVXPY_SOLVERS))
+        for i, b in enumerate(self.blocks):
+            check_int(f"mpc.blocks[{i}]", b, low=1, high=2000)
+        check_int("mpc.constraint_horizon", self.constraint_horizon, low=0, high=2000)
+
+    @property
+    def horizon_blocks(self) -> tuple[int, ...]:
+        """The block lengths over the horizon: ``blocks`` cut at Np, the last one stretched to Np; () = none."""
+        out: list[int] = []
+        for b in self.blocks:
+            if sum(out) >= self.Np:
+                break
+            out.append(b)
+        if out:
+            out[-1] += self.Np - sum(out)
+        return tuple(out)
+
+    @property
+    def n_moves(self) -> int:
+        """Free moves of the MPC (decision variables of the QP): one per block, or Np without blocking."""
+        return len(self.horizon_blocks) or self.Np
+
+    @property
+    def n_constrained(self) -> int:
+        """Predicted outputs with the soft bound: ``min(constraint_horizon, Np)``, or Np when 0."""
+        return min(self.constraint_horizon, self.Np) or self.Np
 
 
 @dataclass(frozen=True)

@@ -41,11 +41,10 @@ class CvxpyQP:
 
     def __init__(self, qp: QPData, solver: str = "CLARABEL", tol: float = 1e-12) -> None:
         self.qp = qp
-        n = qp.Np
-        self._v = cp.Variable(n, name="v")
-        self._s = cp.Variable(n, nonneg=True, name="slack")
-        self._f = cp.Parameter(n, name="f")
-        self._Fn = cp.Parameter(n, name="F_scaled")
+        self._v = cp.Variable(qp.n_v, name="v")
+        self._s = cp.Variable(qp.n_c, nonneg=True, name="slack")
+        self._f = cp.Parameter(qp.n_v, name="f")
+        self._Fn = cp.Parameter(qp.n_c, name="F_scaled")
         self._lb = cp.Parameter(name="lb")
         self._ub = cp.Parameter(name="ub")
         y = qp.Gn @ self._v + self._Fn
@@ -88,7 +87,7 @@ class CvxpyQP:
     def solve(self, F: FloatArray, tau_w_hat: float) -> FloatArray | None:
         """Optimal U (N·m) for free response ``F`` (rad) and wind estimate (N·m); None on failure."""
         self._f.value = self.qp.linear_term(F)
-        self._Fn.value = F / self.qp.theta_max
+        self._Fn.value = self.qp.scaled_output(F)
         lb, ub = self.qp.input_bounds(tau_w_hat)
         self._lb.value = lb
         self._ub.value = ub

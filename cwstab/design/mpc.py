@@ -7,8 +7,14 @@ The nominal (wind-cancelled) model is written delay-free on ``z = (θ, θ', τm(
     Y = F(k) + G U,      F(k) = Φ z(k) + γ τ̂w(k)
 
 where the applied torque is ``τm = u − τ̂w`` (feed-forward) and τ̂w is held constant over the
-horizon (persistence). The cost is ``YᵀQcY + UᵀRcU``, ``H = GᵀQcG + Rc``; the unconstrained
-optimum is ``U = −H⁻¹GᵀQc F`` and only its first row is applied.
+horizon (persistence). The cost is ``YᵀQcY + UᵀRcU``.
+
+Move blocking (``[mpc] blocks``): the plan is ``U = T w`` with ``T`` (Np × nw) holding one column of
+ones per block, so the free moves are ``w`` (nw = number of blocks; no blocking: T = I). The
+Hessian in the moves is ``H = TᵀGᵀQcGT + TᵀRcT``; the unconstrained optimum is
+``w = −H⁻¹TᵀGᵀQc F``, i.e. ``U = K_full F`` with ``K_full = −T H⁻¹ TᵀGᵀQc``, and only its first row
+is applied (the first block's move). The explicit gain, the QP (cwstab.design.qp) and the review
+all use this one parametrisation.
 """
 
 from __future__ import annotations
@@ -44,12 +50,14 @@ class MPCDesign:
         Forced response of the outputs to U, rad/(N·m) (lower triangular).
     Qc, Rc : (Np,) arrays
         Diagonals of the output weight (1/rad²) and input weight (1/(N·m)²).
-    H : (Np, Np) array
-        ``GᵀQcG + Rc``, 1/(N·m)².
+    H : (nw, nw) array
+        Hessian in the free moves, ``TᵀGᵀQcGT + TᵀRcT`` (``GᵀQcG + Rc`` without blocking), 1/(N·m)².
     K_full : (Np, Np) array
-        ``−H⁻¹GᵀQc``: maps F to the unconstrained optimal U, N·m/rad.
+        ``−T H⁻¹ TᵀGᵀQc``: maps F to the unconstrained optimal U, N·m/rad.
     k_first : (Np,) array
         First row of ``K_full``: ``u(k) = k_first · F(k)``.
+    T : (Np, nw) array
+        Move-blocking matrix, ``U = T w`` (identity without blocking).
     """
 
     Np: int
@@ -61,6 +69,17 @@ class MPCDesign:
     H: FloatArray
     K_full: FloatArray
     k_first: FloatArray
+    T: FloatArray
+
+    @property
+    def n_moves(self) -> int:
+        """Free moves nw (columns of T)."""
+        return int(self.T.shape[1])
+
+    @property
+    def GT(self) -> FloatArray:
+        """Forced response of the outputs to the moves, ``G T`` (Np × nw), rad/(N·m)."""
+        return np.asarray(self.G @ self.T, dtype=float)
 
     def free_response(self, z: FloatArray, tau_w_hat: float) -> FloatArray:
         """``F(k) = Φ z + γ τ̂w`` (rad)."""
@@ -122,22 +141,47 @@ def cost_weights(settings: MPCSettings) -> tuple[FloatArray, FloatArray]:
     return Qc, Rc
 
 
+def blocking_matrix(Np: int, blocks: tuple[int, ...] = ()) -> FloatArray:
+    """``T`` (Np × nw): column j is one on the samples of block j; the identity when ``blocks`` is empty."""
+    if not blocks:
+        return np.eye(Np)
+    if sum(blocks) != Np or min(blocks) < 1:
+        raise DesignError(f"mpc.blocks: expected positive block lengths summing to Np = {Np}, got {list(blocks)}")
+    T = np.zeros((Np, len(blocks)))
+    start = 0
+    for j, b in enumerate(blocks):
+        T[start : start + b, j] = 1.0
+        start += b
+    return T
+
+
 def design_mpc(dm: DiscreteRollModel, settings: MPCSettings) -> MPCDesign:
-    """Build the prediction, the Hessian and the explicit unconstrained gain."""
+    """Build the prediction, the Hessian in the free moves and the explicit unconstrained gain."""
     if abs(dm.Ts - settings.Ts) > 1e-12:
         raise DesignError(f"mpc.Ts: model discretised at {dm.Ts} s but settings ask {settings.Ts} s")
     Phi, gamma, G = prediction_matrices(dm, settings.Np)
     Qc, Rc = cost_weights(settings)
-    H = G.T @ (Qc[:, None] * G) + np.diag(Rc)
+    T = blocking_matrix(settings.Np, settings.horizon_blocks)
+    GT = G @ T
+    H = GT.T @ (Qc[:, None] * GT) + T.T @ (Rc[:, None] * T)
     H = 0.5 * (H + H.T)
     try:
         chol = np.asarray(np.linalg.cholesky(H), dtype=float)
     except np.linalg.LinAlgError:
-        raise DesignError("mpc: the Hessian H = GᵀQcG + Rc is not positive definite") from None
-    GtQ = np.asarray(G.T * Qc, dtype=float)
-    K_full = -_chol_solve(chol, GtQ)
+        raise DesignError("mpc: the Hessian H = TᵀGᵀQcGT + TᵀRcT is not positive definite") from None
+    GtQ = np.asarray(GT.T * Qc, dtype=float)
+    K_full = -T @ _chol_solve(chol, GtQ)
     return MPCDesign(
-        Np=settings.Np, Phi=Phi, gamma=gamma, G=G, Qc=Qc, Rc=Rc, H=H, K_full=K_full, k_first=K_full[0].copy()
+        Np=settings.Np,
+        Phi=Phi,
+        gamma=gamma,
+        G=G,
+        Qc=Qc,
+        Rc=Rc,
+        H=H,
+        K_full=K_full,
+        k_first=K_full[0].copy(),
+        T=T,
     )
 
 

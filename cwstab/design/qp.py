@@ -1,10 +1,14 @@
 """The condensed, scaled QP of the constrained MPC (shared by the cvxpy, DAQP and C paths).
 
-With ``v = U / τmax`` and ``σ`` the output-bound slack in units of θmax, each step solves::
+With ``v = w / τmax`` the free moves (``U = T w``, cwstab.design.mpc; without move blocking
+v = U/τmax) and ``σ`` the output-bound slack in units of θmax, each step solves::
 
     minimise    ½ vᵀ Hn v + fnᵀ v + ρ Σ σ
     subject to  lb ≤ v ≤ ub,             lb = −1 + τ̂w/τmax,  ub = 1 + τ̂w/τmax
-                −1 − σ ≤ Gn v + F/θmax ≤ 1 + σ,   σ ≥ 0
+                −1 − σ ≤ Gn v + F[:nc]/θmax ≤ 1 + σ,   σ ≥ 0
+
+on the first ``nc`` predicted outputs (``[mpc] constraint_horizon``; all Np by default). A block's
+move is one value of U, so the input bounds on v are the bounds on U.
 
 which is the MPC cost ``YᵀQcY + UᵀRcU`` divided by a constant ``c`` (so that ``max diag Hn = 1``),
 with ``fn = f_map · F``. The input bounds keep the applied torque ``u − τ̂w`` within ±τmax; the
@@ -28,12 +32,12 @@ class QPData:
 
     Attributes
     ----------
-    Hn : (Np, Np) array
-        Scaled Hessian.
-    f_map : (Np, Np) array
+    Hn : (nv, nv) array
+        Scaled Hessian in the free moves.
+    f_map : (nv, Np) array
         ``fn = f_map @ F`` with F in rad.
-    Gn : (Np, Np) array
-        Output map in units of θmax per unit of v.
+    Gn : (nc, nv) array
+        Output map of the constrained outputs in units of θmax per unit of v.
     tau_max : float
         Input scale, N·m.
     theta_max : float
@@ -58,12 +62,26 @@ class QPData:
 
     @property
     def Np(self) -> int:
-        """Horizon length."""
+        """Prediction horizon (length of F), samples."""
+        return int(self.f_map.shape[1])
+
+    @property
+    def n_v(self) -> int:
+        """Free moves of the QP (length of v)."""
         return int(self.Hn.shape[0])
+
+    @property
+    def n_c(self) -> int:
+        """Constrained predicted outputs (rows of Gn, slacks σ)."""
+        return int(self.Gn.shape[0])
 
     def linear_term(self, F: FloatArray) -> FloatArray:
         """``fn`` for a free response F (rad)."""
         return self.f_map @ F
+
+    def scaled_output(self, F: FloatArray) -> FloatArray:
+        """``F[:nc]/θmax``: the free response of the constrained outputs in units of θmax."""
+        return np.asarray(F, dtype=float)[: self.n_c] / self.theta_max
 
     def input_bounds(self, tau_w_hat: float) -> tuple[float, float]:
         """Scaled bounds on v that keep ``u − τ̂w`` within ±τmax."""
@@ -77,8 +95,9 @@ def build_qp(mpc: MPCDesign, settings: MPCSettings, tau_max: float) -> QPData:
     c = float(np.max(np.diag(H2)))
     Hn = H2 / c
     Hn = 0.5 * (Hn + Hn.T)
-    f_map = (2.0 * tau_max / c) * (mpc.G.T * mpc.Qc)
-    Gn = mpc.G * (tau_max / settings.theta_max_rad)
+    GT = mpc.GT
+    f_map = (2.0 * tau_max / c) * (GT.T * mpc.Qc)
+    Gn = GT[: settings.n_constrained] * (tau_max / settings.theta_max_rad)
     return QPData(
         Hn=Hn,
         f_map=f_map,

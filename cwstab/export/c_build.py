@@ -17,6 +17,7 @@ import subprocess
 import sys
 import tarfile
 import tempfile
+from importlib import resources
 from pathlib import Path
 
 from cwstab.errors import ExportError
@@ -27,12 +28,18 @@ DAQP_SDIST_SHA256 = "2f27baf18d2acca14186498e651b34e0bed455627e777d3fd8ba655e7e4
 """SHA-256 of ``daqp-0.11.0.tar.gz`` on PyPI."""
 DAQP_ENV = "CWSTAB_DAQP_SRC"
 """Environment variable naming an unpacked DAQP sdist (the directory holding ``csrc/``)."""
-SOURCES = ("cwstab_controller.h", "cwstab_controller.c", "cwstab_daqp_lean.c")
-"""The controller's static C files (templates/); the third replaces DAQP's optional modules."""
+SOURCES = ("cwstab_controller.h", "cwstab_controller.c", "cwstab_daqp_lean.c", "cwstab_daqp_float.h")
+"""The controller's static C files (templates/): the controller, the stubs replacing DAQP's optional
+modules, and the header force-included into DAQP's sources in a float build."""
 DAQP_CORE = ("api.c", "auxiliary.c", "daqp.c", "factorization.c", "utils.c")
 """The DAQP sources the constrained controller is linked with (the rest: ``cwstab_daqp_lean.c``)."""
 NO_HEAP_WRAP = ("-Wl,--wrap=malloc", "-Wl,--wrap=calloc", "-Wl,--wrap=realloc", "-Wl,--wrap=free")
 """Target link flags binding the allocator references left in unreachable DAQP code to heap-less stubs."""
+
+
+def daqp_float_flags(out_dir: Path) -> list[str]:
+    """Extra flags of DAQP's sources in a float build: float constants and ``sqrtf`` (cwstab_daqp_float.h)."""
+    return ["-fsingle-precision-constant", "-fno-math-errno", "-include", str(Path(out_dir) / SOURCES[3])]
 
 
 def daqp_core_sources(csrc: Path) -> list[Path]:
@@ -219,7 +226,9 @@ def build_objects(
         lean = obj_dir / "cwstab_daqp_lean.o"
         _run(["gcc", *STRICT_FLAGS, *extra, *vflags, "-c", str(out_dir / SOURCES[2]), "-o", str(lean)], SOURCES[2])
         objs.append(lean)
-        dflags = ["-std=c99", *extra, *([] if double else ["-DDAQP_SINGLE_PRECISION"])]
+        # the force-included header is the package's copy (same bytes as out_dir's): one DAQP build per flags
+        tmpl = Path(str(resources.files("cwstab.export") / "templates"))
+        dflags = ["-std=c99", *extra, *([] if double else ["-DDAQP_SINGLE_PRECISION", *daqp_float_flags(tmpl)])]
         dkey = hashlib.sha256(" ".join([str(csrc), *dflags]).encode()).hexdigest()[:8]
         cache = Path(daqp_cache) if daqp_cache is not None else out_dir / "obj"
         objs += _daqp_objects(csrc, cache / f"daqp-{dkey}", "gcc", dflags)

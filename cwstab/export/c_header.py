@@ -22,6 +22,8 @@ HEADER_NAME = "cwstab_gains.h"
 ARRAY_DOC = """\
  * Names (stable; cwstab_controller.c relies on them). Arrays are row-major C arrays.
  *   CWSTAB_NP                 horizon Np, samples past the delay
+ *   CWSTAB_NV                 free moves of the QP (move blocks; NP without blocking)
+ *   CWSTAB_NC                 predicted outputs with the soft bound (constraint horizon; NP by default)
  *   CWSTAB_NB                 number of past commands buffered, tau_m(k-1) .. tau_m(k-NB)  (n_buffer)
  *   CWSTAB_NB_ALLOC           max(CWSTAB_NB, 1): array extent of the buffer (C has no empty arrays)
  *   CWSTAB_KD                 whole samples of input delay kd (Td = kd*Ts + frac)
@@ -41,9 +43,9 @@ ARRAY_DOC = """\
  *   cwstab_k_first[NP]        explicit MPC gain: u(k) = k_first . F, N*m/rad
  *   cwstab_wind_alpha         wind-estimate low-pass: tau_f += alpha*(tau_w_hat - tau_f); 1 = no filter
  *   cwstab_tau_max            actuation limit, N*m (also the QP input scale)
- *   cwstab_Hn[NP][NP]         scaled QP Hessian (v = U/tau_max), dimensionless
- *   cwstab_f_map[NP][NP]      QP linear term fn = f_map . F (F in rad), per rad
- *   cwstab_Gn[NP][NP]         QP output rows: Y/theta_max = Gn v + F/theta_max
+ *   cwstab_Hn[NV][NV]         scaled QP Hessian in the free moves (v = w/tau_max, U = T w), dimensionless
+ *   cwstab_f_map[NV][NP]      QP linear term fn = f_map . F (F in rad), per rad
+ *   cwstab_Gn[NC][NV]         QP output rows: Y[:NC]/theta_max = Gn v + F[:NC]/theta_max
  *   cwstab_theta_max          soft output bound, rad
  *   cwstab_rho                exact L1 penalty on the output slack (per unit of theta_max)
  *   CWSTAB_QP_ITER_CAP        DAQP iteration limit of one solve; a solve that reaches it is a counted fallback
@@ -141,6 +143,8 @@ def render_gains_header(design: EstimationMPCDesign, digest: str, *, double: boo
         )
     defines = [
         ("CWSTAB_NP", str(Np), "horizon, samples"),
+        ("CWSTAB_NV", str(qp.n_v), "free moves of the QP"),
+        ("CWSTAB_NC", str(qp.n_c), "constrained predicted outputs"),
         ("CWSTAB_NB", str(nb), "buffered past commands"),
         ("CWSTAB_NB_ALLOC", str(max(nb, 1)), "array extent of the buffer"),
         ("CWSTAB_KD", str(dm.kd), "whole samples of delay"),

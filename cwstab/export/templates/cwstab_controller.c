@@ -17,44 +17,47 @@
 #if CWSTAB_CONSTRAINED
 /* Bounds that depend on the step: v bounds, then the general rows (sigma >= 0 is fixed). */
 static void cwstab_qp_vectors(cwstab_state_t *st) {
-    const int n = CWSTAB_NP;
+    const int nv = CWSTAB_NV, nc = CWSTAB_NC, nq = CWSTAB_QP_N;
     const cwstab_real_t s = st->tau_f / cwstab_tau_max;
     const cwstab_real_t lb = -CWSTAB_ONE + s;
     const cwstab_real_t ub = CWSTAB_ONE + s;
     int i, j;
-    for (i = 0; i < n; ++i) {
+    for (i = 0; i < nv; ++i) {
         cwstab_real_t fn = CWSTAB_ZERO;
-        const cwstab_real_t Fn = st->F[i] / cwstab_theta_max;
-        for (j = 0; j < n; ++j) fn += cwstab_f_map[i][j] * st->F[j];
+        for (j = 0; j < CWSTAB_NP; ++j) fn += cwstab_f_map[i][j] * st->F[j];
         st->f[i] = fn;
         st->bupper[i] = ub;
         st->blower[i] = lb;
-        st->bupper[2 * n + i] = CWSTAB_ONE - Fn;  /* Gn v - sigma <= 1 - F/theta_max */
-        st->bupper[3 * n + i] = DAQP_INF;
-        st->blower[2 * n + i] = -DAQP_INF;
-        st->blower[3 * n + i] = -CWSTAB_ONE - Fn; /* Gn v + sigma >= -1 - F/theta_max */
+    }
+    for (i = 0; i < nc; ++i) {
+        const cwstab_real_t Fn = st->F[i] / cwstab_theta_max;
+        st->bupper[nq + i] = CWSTAB_ONE - Fn;  /* Gn v - sigma <= 1 - F/theta_max */
+        st->bupper[nq + nc + i] = DAQP_INF;
+        st->blower[nq + i] = -DAQP_INF;
+        st->blower[nq + nc + i] = -CWSTAB_ONE - Fn; /* Gn v + sigma >= -1 - F/theta_max */
     }
 }
 
 static int cwstab_qp_setup(cwstab_state_t *st) {
-    const int n = CWSTAB_NP, nq = CWSTAB_QP_N;
+    const int nv = CWSTAB_NV, nc = CWSTAB_NC, nq = CWSTAB_QP_N;
     DAQPWorkspace *w = &st->work;
     int i, j, flag;
     memset(st->H, 0, sizeof st->H);
     memset(st->A, 0, sizeof st->A);
     memset(st->sense, 0, sizeof st->sense);
-    for (i = 0; i < n; ++i) {
-        for (j = 0; j < n; ++j) {
-            st->H[i * nq + j] = cwstab_Hn[i][j];
+    for (i = 0; i < nv; ++i)
+        for (j = 0; j < nv; ++j) st->H[i * nq + j] = cwstab_Hn[i][j];
+    for (i = 0; i < nc; ++i) {
+        for (j = 0; j < nv; ++j) {
             st->A[i * nq + j] = cwstab_Gn[i][j];
-            st->A[(n + i) * nq + j] = cwstab_Gn[i][j];
+            st->A[(nc + i) * nq + j] = cwstab_Gn[i][j];
         }
-        st->H[(n + i) * nq + n + i] = CWSTAB_ONE;
-        st->A[i * nq + n + i] = -CWSTAB_ONE;
-        st->A[(n + i) * nq + n + i] = CWSTAB_ONE;
-        st->f[n + i] = cwstab_rho;
-        st->bupper[n + i] = DAQP_INF; /* sigma >= 0 */
-        st->blower[n + i] = CWSTAB_ZERO;
+        st->H[(nv + i) * nq + nv + i] = CWSTAB_ONE;
+        st->A[i * nq + nv + i] = -CWSTAB_ONE;
+        st->A[(nc + i) * nq + nv + i] = CWSTAB_ONE;
+        st->f[nv + i] = cwstab_rho;
+        st->bupper[nv + i] = DAQP_INF; /* sigma >= 0 */
+        st->blower[nv + i] = CWSTAB_ZERO;
     }
     cwstab_qp_vectors(st); /* F = 0, tau_f = 0 at start-up */
     st->qp.n = nq;
@@ -218,6 +221,7 @@ cwstab_real_t cwstab_step(cwstab_state_t *st, cwstab_real_t measured_roll) {
     {
         cwstab_real_t u_qp = CWSTAB_ZERO;
         int finite_in = CWSTAB_FINITE(st->tau_f);
+        st->last_iterations = 0;
         for (i = 0; i < CWSTAB_NP; ++i) finite_in = finite_in && CWSTAB_FINITE(st->F[i]);
         if (st->ready && finite_in && cwstab_qp_solve(st, &u_qp))
             u = u_qp;

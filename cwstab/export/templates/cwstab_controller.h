@@ -44,8 +44,8 @@
 
 #if CWSTAB_CONSTRAINED
 #include "api.h" /* DAQP */
-#define CWSTAB_QP_N (2 * CWSTAB_NP)   /* QP variables (v, sigma) */
-#define CWSTAB_QP_M (4 * CWSTAB_NP)   /* 2 NP simple bounds + 2 NP general rows */
+#define CWSTAB_QP_N (CWSTAB_NV + CWSTAB_NC)     /* QP variables (v, sigma) */
+#define CWSTAB_QP_M (CWSTAB_QP_N + 2 * CWSTAB_NC) /* simple bounds + 2 NC general rows */
 #ifndef CWSTAB_QP_ITER_CAP
 #define CWSTAB_QP_ITER_CAP 10000      /* DAQP's default; cwstab_gains.h sets the measured cap */
 #endif

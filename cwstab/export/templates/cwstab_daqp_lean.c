@@ -51,12 +51,17 @@ void free_daqp_eq(DAQPWorkspace *work) { (void)work; }
  * in the C library's start-up bind here, and the image contains no heap. cwstab_init never
  * allocates: its workspace is in cwstab_state_t. */
 #include <stddef.h>
+#if defined(__GNUC__)
+#define CWSTAB_KEEP __attribute__((used)) /* kept under -flto, which resolves --wrap late */
+#else
+#define CWSTAB_KEEP
+#endif
 void *__wrap_malloc(size_t size);
 void *__wrap_calloc(size_t count, size_t size);
 void *__wrap_realloc(void *ptr, size_t size);
 void __wrap_free(void *ptr);
-void *__wrap_malloc(size_t size) { (void)size; return NULL; }
-void *__wrap_calloc(size_t count, size_t size) { (void)count; (void)size; return NULL; }
-void *__wrap_realloc(void *ptr, size_t size) { (void)ptr; (void)size; return NULL; }
-void __wrap_free(void *ptr) { (void)ptr; }
+CWSTAB_KEEP void *__wrap_malloc(size_t size) { (void)size; return NULL; }
+CWSTAB_KEEP void *__wrap_calloc(size_t count, size_t size) { (void)count; (void)size; return NULL; }
+CWSTAB_KEEP void *__wrap_realloc(void *ptr, size_t size) { (void)ptr; (void)size; return NULL; }
+CWSTAB_KEEP void __wrap_free(void *ptr) { (void)ptr; }
 #endif

@@ -1,0 +1,435 @@
+"""Processor-in-the-loop: the exported controller on an emulated Cortex-M4F, in closed loop with the Python plant.
+
+The controller of a design is cross-compiled for the Cortex-M4F (:func:`cwstab.export.firmware.cross_build`,
+``-Os``, hard float) with ``target/pil_main.c`` and run in QEMU's ``mps2-an386`` board model
+(Debian's ``qemu-system-arm``). UART0 is QEMU's stdio, a byte stream to this process: every Ts of
+simulated time :func:`cwstab.simulate.closed_loop.simulate` hands the plant's measured roll
+(float32) to :class:`PilController`, which writes it to the target and reads back the command,
+the instructions ``cwstab_step`` executed, the DAQP iterations and the counters.
+
+Instruction count: QEMU runs with ``-icount shift=10`` (every executed instruction advances the
+virtual clock by 1024 ns), and the target reads SysTick (processor clock, 25 MHz on this board)
+before and after ``cwstab_step``; at boot it times an empty measurement and a calibration loop
+of a known instruction count, from which the host converts ticks to instructions exactly.
+QEMU does not model pipeline timing, so a time in µs is an estimate: instructions × CPI / clock
+at the stated :data:`CLOCK_HZ` and :data:`CPI`.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+import struct
+import subprocess
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from cwstab.config import Settings
+from cwstab.controllers.mpc import EstimationMPC
+from cwstab.controllers.qp_daqp import DaqpQP
+from cwstab.design.bundle import EstimationMPCDesign
+from cwstab.errors import ExportError
+from cwstab.export.c_build import find_daqp_sources, require_daqp_sources
+from cwstab.export.c_controller import write_controller_sources
+from cwstab.export.c_header import HEADER_NAME, render_gains_header
+from cwstab.export.firmware import cross_build, ensure_cross_compiler, target_sources
+from cwstab.fileio import atomic_write_text
+from cwstab.simulate.closed_loop import SimResult, make_plant, simulate
+from cwstab.simulate.scenarios import Scenario, select_scenarios
+from cwstab.validate import FloatArray
+
+QEMU = "qemu-system-arm"
+QEMU_APT = ("qemu-system-arm",)
+"""Debian package of the emulator."""
+MACHINE = "mps2-an386"
+ICOUNT_SHIFT = 10
+CLOCK_HZ = 168e6
+"""Clock of the µs estimate: a 168 MHz Cortex-M4F (e.g. an STM32F4), Hz."""
+CPI = 1.25
+"""Cycles per instruction of the µs estimate (assumed: single-issue M4F, FPU ops and most ALU ops
+in one cycle, loads two, taken branches two to four; flash wait states ignored)."""
+HELLO = 0x31535743  # "CWS1"
+PIL_FILE = "pil.json"
+"""Written by :func:`run_pil_suite` into its output directory."""
+
+
+@dataclass(frozen=True)
+class SensorFaults:
+    """Measurement faults: NaN readings on ``[nan_from, nan_to)`` s, one ``spike`` (rad) at ``spike_at`` s."""
+
+    nan_from: float = 12.0
+    nan_to: float = 13.0
+    spike_at: float = 20.0
+    spike: float = 1e30
+
+    def reading(self, t: float, y: float) -> float:
+        """The reading the controller receives at time ``t`` (s) when the sensor measured ``y`` (rad)."""
+        if self.nan_from - 1e-9 <= t < self.nan_to - 1e-9:
+            return math.nan
+        if abs(t - self.spike_at) < 1e-9:
+            return self.spike
+        return y
+
+
+class FaultyReadings:
+    """A controller behind a faulty sensor (:class:`SensorFaults`); records the readings it passed on.
+
+    Implements the Controller protocol by delegation, so ``simulate`` runs it like any controller.
+    """
+
+    def __init__(self, inner: object, faults: SensorFaults) -> None:
+        self.inner = inner
+        self.faults = faults
+        self.name: str = str(getattr(inner, "name", "controller"))
+        self.Ts: float = float(getattr(inner, "Ts", 0.1))
+        self.sent: list[float] = []
+
+    def reset(self) -> None:
+        """Reset the controller and the record."""
+        self.inner.reset()  # type: ignore[attr-defined]
+        self.sent = []
+
+    def step(self, y: float) -> float:
+        """Corrupt ``y`` as the faults say at this sample's time, then step the controller."""
+        y = self.faults.reading(len(self.sent) * self.Ts, y)
+        self.sent.append(y)
+        return float(self.inner.step(y))  # type: ignore[attr-defined]
+
+    def __getattr__(self, name: str) -> object:
+        return getattr(self.inner, name)
+
+
+def ensure_qemu(*, install: bool = True) -> str:
+    """Path of ``qemu-system-arm``; installed with apt-get (as root) when missing and ``install``."""
+    found = shutil.which(QEMU)
+    if found is None and install:
+        # the cross compiler's installer knows apt; reuse it for the emulator's package
+        import os
+
+        if shutil.which("apt-get") and os.geteuid() == 0:
+            env = {**os.environ, "DEBIAN_FRONTEND": "noninteractive"}
+            for cmd in (["apt-get", "update", "-qq"], ["apt-get", "install", "-y", "-qq", *QEMU_APT]):
+                subprocess.run(cmd, capture_output=True, text=True, env=env, check=False)
+            found = shutil.which(QEMU)
+    if found is None:
+        raise ExportError(f"{QEMU} not found: install it with `apt-get install {' '.join(QEMU_APT)}`")
+    return found
+
+
+@dataclass(frozen=True)
+class StepRecord:
+    """What the target reports for one step."""
+
+    tau: float
+    instructions: int
+    iterations: int
+    fallbacks: int
+    rejected: int
+    failures: int
+    cap_hits: int
+    stack_bytes: int
+
+
+class PilController:
+    """The cross-compiled controller running in QEMU, behind the Controller protocol.
+
+    Parameters
+    ----------
+    elf : Path
+        A PIL image (:func:`build_pil_image`).
+    Ts : float
+        The design's sample time, s.
+    name : str
+        Identifier.
+    timeout_s : float
+        Longest wait for one answer of the target, s.
+    """
+
+    def __init__(self, elf: Path, Ts: float, name: str, timeout_s: float = 30.0) -> None:
+        self.elf = Path(elf)
+        self.Ts = Ts
+        self.name = name
+        self.timeout_s = timeout_s
+        self.records: list[StepRecord] = []
+        self._proc: subprocess.Popen[bytes] | None = None
+        self.constrained = False
+        self.state_bytes = 0
+        self.ticks_per_insn = 0.0
+        self._t_empty = 0
+
+    def _start(self) -> None:
+        self.close()
+        cmd = [ensure_qemu(install=False), "-M", MACHINE, "-display", "none", "-monitor", "none", "-nodefaults"]
+        cmd += ["-serial", "stdio", "-icount", f"shift={ICOUNT_SHIFT},align=off,sleep=off", "-kernel", str(self.elf)]
+        self._proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+        hello = struct.unpack("<8I", self._read(32))
+        magic, variant, real, state, t_empty, t_cal, cal_insns, flag = hello
+        if magic != HELLO:
+            raise ExportError(f"{self.elf.name}: unexpected hello {magic:#x} from the target")
+        if flag != 0:
+            raise ExportError(f"{self.elf.name}: cwstab_init returned {flag - (1 << 32) if flag >> 31 else flag}")
+        if real != 4:
+            raise ExportError(f"{self.elf.name}: the PIL runs float32 builds (sizeof(cwstab_real_t) = {real})")
+        self.constrained = bool(variant)
+        self.state_bytes = int(state)
+        self._t_empty = int(t_empty)
+        self.ticks_per_insn = (t_cal - t_empty) / cal_insns
+
+    def _read(self, n: int) -> bytes:
+        assert self._proc is not None
+        assert self._proc.stdout is not None
+        data = b""
+        while len(data) < n:
+            chunk = self._proc.stdout.read(n - len(data))
+            if not chunk:
+                err = self._proc.stderr.read().decode(errors="replace") if self._proc.stderr else ""
+                raise ExportError(f"{self.elf.name}: the target stopped answering ({err.strip()[-200:] or 'EOF'})")
+            data += chunk
+        return data
+
+    def reset(self) -> None:
+        """Boot the target afresh (cwstab_init on the processor)."""
+        self.records = []
+        self._start()
+
+    def step(self, y: float) -> float:
+        """Send the reading (float32) and return the target's command (N·m)."""
+        if self._proc is None:
+            self._start()
+        assert self._proc is not None
+        assert self._proc.stdin is not None
+        self._proc.stdin.write(struct.pack("<f", y))
+        self._proc.stdin.flush()
+        tau, ticks, iters, fb, rej, fail, caps, stack = struct.unpack("<f7I", self._read(32))
+        insns = round((ticks - self._t_empty) / self.ticks_per_insn)
+        self.records.append(StepRecord(float(tau), insns, iters, fb, rej, fail, caps, stack))
+        return float(tau)
+
+    @property
+    def tau_w_hat(self) -> float:
+        """Not sent by the target: NaN."""
+        return math.nan
+
+    @property
+    def qp_fallbacks(self) -> int:
+        """QP fallbacks reported by the target."""
+        return self.records[-1].fallbacks if self.records else 0
+
+    @property
+    def rejected_samples(self) -> int:
+        """Rejected readings reported by the target."""
+        return self.records[-1].rejected if self.records else 0
+
+    @property
+    def sensor_failures(self) -> int:
+        """Declared sensor failures reported by the target."""
+        return self.records[-1].failures if self.records else 0
+
+    def close(self) -> None:
+        """Stop QEMU."""
+        if self._proc is not None:
+            self._proc.kill()
+            self._proc.wait()
+            for s in (self._proc.stdin, self._proc.stdout, self._proc.stderr):
+                if s is not None:
+                    s.close()
+            self._proc = None
+
+
+def export_design(design: EstimationMPCDesign, out: Path, digest: str = "pil") -> Path:
+    """Write the float32 header and the controller sources of ``design`` into ``out``."""
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(out / HEADER_NAME, render_gains_header(design, digest, double=False))
+    write_controller_sources(out, double=False)
+    return out
+
+
+def build_pil_image(export_dir: Path, csrc: Path | None, *, constrained: bool) -> Path:
+    """Cross-compile the PIL image of the controller in ``export_dir``; the ELF's path."""
+    cc = ensure_cross_compiler(install=False)
+    build = Path(export_dir) / "pil" / ("mpc_constrained" if constrained else "mpc_unconstrained")
+    tgt = target_sources(build / "target")
+    elf, _ = cross_build(export_dir, csrc, tgt["pil_main.c"], build, constrained=constrained, cc=cc)
+    return elf
+
+
+@dataclass(frozen=True)
+class PilRun:
+    """One PIL closed-loop run and its comparison with the Python controller on the same readings."""
+
+    scenario: str
+    variant: str
+    faults: bool
+    result: SimResult
+    readings: FloatArray
+    tau_python: FloatArray
+    records: tuple[StepRecord, ...] = field(repr=False)
+    tau_max: float = 0.0
+
+    @property
+    def max_err(self) -> float:
+        """Largest |τ_target − τ_Python| over the run, N·m."""
+        return float(np.max(np.abs(self.result.tau_cmd - self.tau_python)))
+
+    @property
+    def instructions(self) -> np.ndarray:
+        """Instructions of each ``cwstab_step``."""
+        return np.array([r.instructions for r in self.records])
+
+    def summary(self) -> dict[str, object]:
+        """Plain-data figures of the run."""
+        ins = self.instructions
+        iters = np.array([r.iterations for r in self.records])
+        last = self.records[-1]
+        return {
+            "scenario": self.scenario,
+            "variant": self.variant,
+            "sensor_faults": self.faults,
+            "steps": len(self.records),
+            "max_abs_tau_error_Nm": self.max_err,
+            "max_abs_tau_error_per_tau_max": self.max_err / self.tau_max,
+            "max_abs_tau_Nm": float(np.max(np.abs(self.result.tau_cmd))),
+            "all_finite": bool(np.all(np.isfinite(self.result.tau_cmd))),
+            "instructions_median": int(np.median(ins)),
+            "instructions_p99": int(np.percentile(ins, 99)),
+            "instructions_max": int(ins.max()),
+            "instructions_max_after_first": int(ins[1:].max()) if len(ins) > 1 else int(ins.max()),
+            "us_max_estimate": float(ins.max() * CPI / CLOCK_HZ * 1e6),
+            "iterations_max": int(iters.max()),
+            "qp_fallbacks": last.fallbacks,
+            "rejected": last.rejected,
+            "sensor_failures": last.failures,
+            "iteration_cap_hits": last.cap_hits,
+            "stack_peak_bytes": max(r.stack_bytes for r in self.records),
+        }
+
+
+def python_commands(design: EstimationMPCDesign, constrained: bool, readings: FloatArray) -> FloatArray:
+    """The Python controller's commands for ``readings`` (the PIL's reference), N·m."""
+    ctrl = EstimationMPC(design, DaqpQP(design.qp) if constrained else None)
+    return np.array([ctrl.step(float(y)) for y in readings])
+
+
+def run_pil(
+    design: EstimationMPCDesign,
+    elf: Path,
+    scenario: Scenario,
+    settings: Settings,
+    *,
+    constrained: bool,
+    faults: SensorFaults | None = None,
+) -> PilRun:
+    """Close the loop on ``scenario``: Python plant, controller on the emulated target."""
+    name = "mpc_constrained" if constrained else "mpc_unconstrained"
+    target = PilController(elf, design.Ts, f"pil_{name}")
+    try:
+        ctrl: object = target if faults is None else FaultyReadings(target, faults)
+        plant = make_plant(design.model, settings, design.Ts)
+        r = simulate(ctrl, plant, scenario, settings)  # type: ignore[arg-type]
+        readings = np.array(ctrl.sent if isinstance(ctrl, FaultyReadings) else r.theta_meas, dtype=float)
+        # the target receives float32; the Python reference gets the same numbers
+        readings = readings.astype(np.float32).astype(float)
+        tau_py = python_commands(design, constrained, readings)
+        return PilRun(
+            scenario=scenario.name + ("+faults" if faults is not None else ""),
+            variant=name,
+            faults=faults is not None,
+            result=r,
+            readings=readings,
+            tau_python=tau_py,
+            records=tuple(target.records),
+            tau_max=design.tau_max,
+        )
+    finally:
+        target.close()
+
+
+SUITE = (("step_15lb", False), ("step_30lb", False), ("step_15lb", True))
+"""The PIL suite: (scenario, with the NaN burst + spike faults)."""
+
+
+def run_pil_suite(
+    design: EstimationMPCDesign,
+    settings: Settings,
+    out: Path,
+    *,
+    daqp_src: Path | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> list[PilRun]:
+    """Export, cross-compile both builds and run :data:`SUITE` on each; write ``out/pil.json``."""
+    ensure_cross_compiler(install=False)
+    ensure_qemu(install=False)
+    csrc = require_daqp_sources(daqp_src) if daqp_src is not None else find_daqp_sources()
+    if csrc is None:
+        csrc = require_daqp_sources(None)
+    export = export_design(design, Path(out) / "export")
+    scenarios = {sc.name: sc for sc in select_scenarios(settings)}
+    runs = []
+    for constrained in (False, True):
+        elf = build_pil_image(export, csrc, constrained=constrained)
+        for name, faulty in SUITE:
+            run = run_pil(
+                design,
+                elf,
+                scenarios[name],
+                settings,
+                constrained=constrained,
+                faults=SensorFaults() if faulty else None,
+            )
+            runs.append(run)
+            if progress is not None:
+                progress(format_run(run))
+    doc = {
+        "target": f"Cortex-M4F on QEMU {MACHINE} (-icount shift={ICOUNT_SHIFT})",
+        "precision": "float",
+        "clock_hz_assumed": CLOCK_HZ,
+        "cpi_assumed": CPI,
+        "runs": [r.summary() for r in runs],
+    }
+    atomic_write_text(Path(out) / PIL_FILE, json.dumps(doc, indent=2, sort_keys=True) + "\n")
+    return runs
+
+
+def format_run(run: PilRun) -> str:
+    """One line for the console."""
+    s = run.summary()
+    return (
+        f"{s['variant']:18s} {s['scenario']:17s} "
+        f"max|tau_target-tau_py| {s['max_abs_tau_error_per_tau_max']:.2e} tau_max, "
+        f"instructions median {s['instructions_median']} max {s['instructions_max']} "
+        f"(~{s['us_max_estimate']:.0f} us at {CLOCK_HZ / 1e6:.0f} MHz, CPI {CPI}), "
+        f"iterations max {s['iterations_max']}, "
+        f"fallbacks {s['qp_fallbacks']}, rejected {s['rejected']}, stack {s['stack_peak_bytes']} B"
+    )
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m cwstab.export.pil OUT [CONFIG]``: the PIL suite on the nominal design (``make pil``)."""
+    import sys
+
+    from cwstab.config import load_settings
+    from cwstab.design.bundle import design_estimation_mpc
+    from cwstab.model import RollModel
+
+    args = sys.argv[1:] if argv is None else argv
+    if len(args) not in (1, 2):
+        print("usage: python -m cwstab.export.pil OUT [CONFIG.toml]", file=sys.stderr)
+        return 2
+    try:
+        settings = load_settings(Path(args[1]) if len(args) == 2 else None)
+        design = design_estimation_mpc(RollModel.nominal(), settings)
+        runs = run_pil_suite(design, settings, Path(args[0]), progress=print)
+    except ExportError as exc:
+        print(f"cwstab: error: {exc}", file=sys.stderr)
+        return 2
+    worst = max(r.max_err / r.tau_max for r in runs)
+    print(f"largest |tau_target - tau_python| over the suite: {worst:.2e} tau_max (required <= 1e-3)")
+    return 0 if worst <= 1e-3 else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

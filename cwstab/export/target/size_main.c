@@ -1,0 +1,12 @@
+/* size_main.c: the smallest firmware around the controller, to measure its footprint: init once,
+ * then step forever on a volatile input (the PIL image adds the UART and the counters). */
+#include "cwstab_controller.h"
+
+volatile cwstab_real_t cwstab_fw_in;
+volatile cwstab_real_t cwstab_fw_out;
+static cwstab_state_t cwstab_fw_state;
+
+int main(void) {
+    if (cwstab_init(&cwstab_fw_state) != 0) return 1;
+    for (;;) cwstab_fw_out = cwstab_step(&cwstab_fw_state, cwstab_fw_in);
+}
