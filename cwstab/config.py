@@ -108,6 +108,10 @@ class MPCSettings:
     one free move. They are cut at Np and the last one kept is stretched to Np (``horizon_blocks``).
     Empty: every move is free (Np moves). Applies to the explicit gain and the QP alike. The
     default (7 moves for Np = 30) was chosen by measurement (docs/export.md)."""
+    qp_iter_cap: int = 100
+    """DAQP iteration limit of one step (Python DAQP path and the C export); reaching it is a counted
+    fallback to the saturated explicit law. The default covers the worst count found by sampling
+    (42 over 1e5 states, docs/export.md) with a margin above 2."""
     constraint_horizon: int = 8
     """Predicted outputs that carry the soft bound ``theta_max_rad`` in the QP (the first ones, at most
     Np); 0 = all Np."""
@@ -125,6 +129,7 @@ class MPCSettings:
         for i, b in enumerate(self.blocks):
             check_int(f"mpc.blocks[{i}]", b, low=1, high=2000)
         check_int("mpc.constraint_horizon", self.constraint_horizon, low=0, high=2000)
+        check_int("mpc.qp_iter_cap", self.qp_iter_cap, low=1, high=1_000_000)
 
     @property
     def horizon_blocks(self) -> tuple[int, ...]:

@@ -106,4 +106,5 @@ def build_qp(mpc: MPCDesign, settings: MPCSettings, tau_max: float) -> QPData:
         theta_max=settings.theta_max_rad,
         rho=settings.slack_penalty,
         cost_scale=c,
+        iter_cap=settings.qp_iter_cap,
     )
