@@ -407,28 +407,137 @@ def format_run(run: PilRun) -> str:
     )
 
 
+EMBEDDED_FILE = "embedded.json"
+"""The target figures of one design (footprint, iteration bound, PIL) written by :func:`main`."""
+
+
+def embedded_markdown(doc: dict[str, object]) -> str:
+    """The target figures of :data:`EMBEDDED_FILE` as a Markdown section (for design.md and the report)."""
+    fp = doc.get("footprint") or {}
+    bound = doc.get("qp_iterations") or {}
+    pil = doc.get("pil") or {}
+    lines = ["## On the target (Cortex-M4F, float32, -Os)", ""]
+    if isinstance(fp, dict) and fp.get("variants"):
+        lines += ["| variant | flash | static RAM | peak stack (PIL) | heap |", "|---|---|---|---|---|"]
+        stacks: dict[str, int] = {}
+        for r in pil.get("runs", []) if isinstance(pil, dict) else []:
+            stacks[r["variant"]] = max(stacks.get(r["variant"], 0), r["stack_peak_bytes"])
+        for v in fp["variants"]:
+            heap = "none" if not v.get("allocator_symbols") else "ALLOCATOR LINKED"
+            lines.append(
+                f"| {v['name']} | {v['flash_bytes']} B | {v['ram_bytes']} B | {stacks.get(v['name'], '-')} B | {heap} |"
+            )
+        lines.append("")
+    if isinstance(bound, dict) and bound:
+        lines.append(
+            f"DAQP iterations (cold start) over {bound['n_states']} sampled states ({bound['n_scenario_states']} "
+            f"from the scenarios, the rest from a box widened by {bound['box_widen']}× the range): worst "
+            f"{bound['worst_iterations']} (scenarios alone: {bound['worst_iterations_scenarios']}), p99 "
+            f"{bound['p99_iterations']:g}, median {bound['median_iterations']:g}; exported cap "
+            f"{bound['iteration_cap']} (reaching it is a counted fallback to the saturated explicit law)."
+        )
+        lines.append("")
+    if isinstance(pil, dict) and pil.get("runs"):
+        lines += [
+            (
+                f"Processor-in-the-loop ({pil.get('target')}); µs estimated at "
+                f"{float(pil['clock_hz_assumed']) / 1e6:g} MHz, CPI {pil['cpi_assumed']}:"
+            ),
+            "",
+            (
+                "| variant | scenario | max abs(tau_target - tau_Python) / tau_max | instructions median / max | "
+                "est. µs max | DAQP iterations max | rejected |"
+            ),
+            "|---|---|---|---|---|---|---|",
+        ]
+        for r in pil["runs"]:
+            lines.append(
+                f"| {r['variant']} | {r['scenario']} | {r['max_abs_tau_error_per_tau_max']:.2e} | "
+                f"{r['instructions_median']} / {r['instructions_max']} | {r['us_max_estimate']:.0f} | "
+                f"{r['iterations_max']} | {r['rejected']} |"
+            )
+        if "instructions_per_iteration" in pil:
+            fit = pil["instructions_per_iteration"]
+            worst_it = bound.get("worst_iterations", "?") if isinstance(bound, dict) else "?"
+            lines += [
+                "",
+                (
+                    f"Constrained step ≈ {fit['base']:.0f} + {fit['per_iteration']:.0f} × iterations instructions "
+                    f"(least squares over the PIL steps); at the sampled worst {worst_it} "
+                    f"iterations ≈ {fit['at_worst']:.0f} instructions (≈ {fit['at_worst_us']:.0f} µs), at the cap "
+                    f"≈ {fit['at_cap']:.0f} instructions (≈ {fit['at_cap_us']:.0f} µs)."
+                ),
+            ]
+    return "\n".join(lines) + "\n"
+
+
+def _iteration_fit(runs: list[PilRun], worst: int, cap: int) -> dict[str, float]:
+    pts = [(r.iterations, r.instructions) for run in runs if run.variant == "mpc_constrained" for r in run.records[1:]]
+    it = np.array([p[0] for p in pts], dtype=float)
+    ins = np.array([p[1] for p in pts], dtype=float)
+    per, base = np.polyfit(it, ins, 1) if np.ptp(it) > 0 else (0.0, float(ins.mean()))
+    at_worst, at_cap = base + per * worst, base + per * cap
+    us = CPI / CLOCK_HZ * 1e6
+    return {
+        "base": float(base),
+        "per_iteration": float(per),
+        "at_worst": float(at_worst),
+        "at_worst_us": float(at_worst * us),
+        "at_cap": float(at_cap),
+        "at_cap_us": float(at_cap * us),
+    }
+
+
 def main(argv: list[str] | None = None) -> int:
-    """``python -m cwstab.export.pil OUT [CONFIG]``: the PIL suite on the nominal design (``make pil``)."""
+    """``python -m cwstab.export.pil OUT [--model MODEL.toml] [--config CONFIG.toml]`` (``make pil``).
+
+    Designs the controller (nominal wing unless ``--model``), then: the footprint of both builds,
+    the sampled DAQP iteration bound, the PIL suite; writes ``OUT/embedded.json``,
+    ``OUT/embedded.md`` and ``OUT/pil.json``.
+    """
+    import argparse
     import sys
 
     from cwstab.config import load_settings
     from cwstab.design.bundle import design_estimation_mpc
-    from cwstab.model import RollModel
+    from cwstab.errors import CwstabError
+    from cwstab.export.firmware import build_firmware
+    from cwstab.export.qp_bound import iteration_bound
+    from cwstab.model import RollModel, read_model_toml
 
-    args = sys.argv[1:] if argv is None else argv
-    if len(args) not in (1, 2):
-        print("usage: python -m cwstab.export.pil OUT [CONFIG.toml]", file=sys.stderr)
-        return 2
+    ap = argparse.ArgumentParser(prog="python -m cwstab.export.pil")
+    ap.add_argument("out", type=Path)
+    ap.add_argument("--model", type=Path, default=None)
+    ap.add_argument("--config", type=Path, default=None)
+    args = ap.parse_args(sys.argv[1:] if argv is None else argv)
     try:
-        settings = load_settings(Path(args[1]) if len(args) == 2 else None)
-        design = design_estimation_mpc(RollModel.nominal(), settings)
-        runs = run_pil_suite(design, settings, Path(args[0]), progress=print)
-    except ExportError as exc:
+        settings = load_settings(args.config)
+        model = RollModel.nominal() if args.model is None else read_model_toml(args.model)
+        design = design_estimation_mpc(model, settings)
+        runs = run_pil_suite(design, settings, args.out, progress=print)
+        fp = build_firmware(Path(args.out) / "export", install=False)
+        print(fp)
+        bound = iteration_bound(design, settings)
+        print(f"DAQP iterations over {bound.n_states} states: worst {bound.worst}, cap {bound.cap}")
+    except CwstabError as exc:
         print(f"cwstab: error: {exc}", file=sys.stderr)
         return 2
+    pil = json.loads((Path(args.out) / PIL_FILE).read_text(encoding="utf-8"))
+    pil["instructions_per_iteration"] = _iteration_fit(runs, bound.worst, bound.cap)
+    doc = {
+        "model": "nominal" if args.model is None else str(args.model),
+        "settings_digest": design.settings_digest,
+        "footprint": fp.to_dict(),
+        "qp_iterations": bound.to_dict(),
+        "pil": pil,
+    }
+    atomic_write_text(Path(args.out) / EMBEDDED_FILE, json.dumps(doc, indent=2, sort_keys=True) + "\n")
+    md = embedded_markdown(doc)
+    atomic_write_text(Path(args.out) / "embedded.md", md)
+    print(md)
     worst = max(r.max_err / r.tau_max for r in runs)
     print(f"largest |tau_target - tau_python| over the suite: {worst:.2e} tau_max (required <= 1e-3)")
-    return 0 if worst <= 1e-3 else 1
+    return 0 if worst <= 1e-3 and bound.cap_ok else 1
 
 
 if __name__ == "__main__":
