@@ -1,8 +1,13 @@
-"""Per-step time of the constrained MPC's QP paths (cvxpy vs DAQP, same run) and of the exported C controller.
+"""The exported controller: host timing, target footprint, per-step instruction counts, DAQP iterations.
 
-Python paths: the closed loop of ``step_30lb`` (saturating, constraints active) with each QP path;
-the per-step time is ``simulate``'s ``perf_counter_ns`` around ``controller.step``. C: the same
-measurement sequence through ctypes, and a pure-C timing loop (``tests/c_harness.c --bench``).
+1. Host: per-step time of the constrained MPC's QP paths (cvxpy vs DAQP, closed loop of
+   ``step_30lb``), of the C controller through ctypes and in a pure-C loop (``tests/c_harness.c``).
+2. Target (Cortex-M4F, float32, -Os; needs ``arm-none-eabi-gcc`` and ``qemu-system-arm``): the
+   footprint of both builds for the default design, for the design without move blocking (all 30
+   moves, every output constrained: what the default replaced) and, when present, for the
+   identified model of ``make report`` (``build/model.toml``); the PIL suite's per-step instruction
+   counts; the DAQP iteration counts over 1e5 sampled states (:mod:`cwstab.export.qp_bound`).
+3. The closed loop of the six scenarios with the default move blocking vs none (settling, IAE).
 Run: ``make bench`` or ``.venv/bin/python bench/run_all.py export``.
 """
 
@@ -84,5 +89,63 @@ def main() -> None:
                 )
 
 
+def _target(settings: Settings) -> None:
+    import math
+    import shutil
+    from dataclasses import replace
+
+    from cwstab.export.firmware import build_firmware
+    from cwstab.export.pil import export_design, format_run, run_pil_suite
+    from cwstab.export.qp_bound import iteration_bound
+    from cwstab.metrics import compute_metrics
+    from cwstab.model import read_model_toml
+
+    if shutil.which("arm-none-eabi-gcc") is None or shutil.which("qemu-system-arm") is None:
+        print("target: skipped (arm-none-eabi-gcc / qemu-system-arm missing: `make pil-tools`)")
+        return
+    unblocked = replace(settings, mpc=replace(settings.mpc, blocks=(), constraint_horizon=0))
+    designs = [("default", RollModel.nominal(), settings), ("no blocking", RollModel.nominal(), unblocked)]
+    ident = Path("build/model.toml")
+    if ident.is_file():
+        designs.append(("identified (build/model.toml)", read_model_toml(ident), settings))
+    with tempfile.TemporaryDirectory() as tmp:
+        for label, model, s in designs:
+            d = design_estimation_mpc(model, s)
+            out = export_design(d, Path(tmp) / label.split()[0])
+            fp = build_firmware(out, install=False)
+            print(f"footprint, {label} (nv = {d.qp.n_v}, nc = {d.qp.n_c}):")
+            for v in fp.variants:
+                heap = "none" if not v.allocator else v.allocator
+                print(f"  {v.name:18s} flash {v.flash:6d} B  static RAM {v.ram:6d} B  heap {heap}")
+        d = design_estimation_mpc(RollModel.nominal(), settings)
+        print("PIL suite (default design):")
+        for run in run_pil_suite(d, settings, Path(tmp) / "pil"):
+            print("  " + format_run(run))
+    for label, model, s in designs[:1] + designs[2:]:
+        b = iteration_bound(design_estimation_mpc(model, s), s)
+        print(
+            f"DAQP iterations, {label}: {b.n_states} states, worst {b.worst} (scenarios {b.worst_scenarios}), "
+            f"p99 {b.p99:g}, median {b.median:g}, failed {b.failures}; cap {b.cap}"
+        )
+    print("closed loop, default move blocking vs none (six scenarios, default noise):")
+    for con in (False, True):
+        worst_ts, worst_iae = 0.0, 0.0
+        for sc in select_scenarios(settings):
+            m = {}
+            for key, s in (("blocked", settings), ("full", unblocked)):
+                d = design_estimation_mpc(RollModel.nominal(), s)
+                c = EstimationMPC(d, DaqpQP(d.qp) if con else None)
+                m[key] = compute_metrics(simulate(c, make_plant(d.model, s, d.Ts), sc, s))
+            ts = m["blocked"].settling_time_s / m["full"].settling_time_s - 1
+            iae = m["blocked"].iae_m_s / m["full"].iae_m_s - 1
+            worst_ts = max(worst_ts, abs(ts) if math.isfinite(ts) else 0.0)
+            worst_iae = max(worst_iae, abs(iae))
+        kind = "constrained (DAQP)" if con else "unconstrained"
+        print(
+            f"  {kind:20s} worst |settling change| {worst_ts * 100:.2f} %, worst |IAE change| {worst_iae * 100:.2f} %"
+        )
+
+
 if __name__ == "__main__":
     main()
+    _target(Settings())
