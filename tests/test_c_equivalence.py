@@ -39,15 +39,22 @@ from cwstab.simulate.scenarios import select_scenarios
 
 HARNESS = Path(__file__).with_name("c_harness.c")
 TOL = {False: 1e-3, True: 1e-9}  # × τmax, float32 / double
-CONFIGS = ("default", "stress")
-"""The default settings, and a stress design whose constraints bind (r_torque 0.1, θmax 0.005 rad)."""
-SEEDS = {"default": (0, 1, 2), "stress": (0, 1)}
+TOL_FLOAT_BLOCKED_STRESS = 2e-3
+"""float32 tolerance of the constrained C on the blocked stress design (measured 1.09e-3: one step of
+wind_profile where float32 DAQP and float64 DAQP take a different active set; docs/export.md)."""
+CONFIGS = ("default", "stress", "stress_blocked")
+"""The default settings (move blocking on); a stress design whose constraints bind (r_torque 0.1,
+θmax 0.005 rad) with every move free and every output constrained; the same with the default
+move blocking and constraint horizon."""
+SEEDS = {"default": (0, 1, 2), "stress": (0, 1), "stress_blocked": (0, 1)}
 Run = tuple[str, int, np.ndarray, np.ndarray, int]  # scenario, seed, measurements, Python commands, fallbacks
 
 
 def config_settings(name: str) -> Settings:
     base = Settings()
     if name == "stress":
+        return replace(base, mpc=replace(base.mpc, r_torque=0.1, theta_max_rad=0.005, blocks=(), constraint_horizon=0))
+    if name == "stress_blocked":
         return replace(base, mpc=replace(base.mpc, r_torque=0.1, theta_max_rad=0.005))
     return base
 
@@ -151,9 +158,10 @@ def test_c_matches_python_step_by_step(
         f"at {where}; {n_steps} steps, {saturated} saturated"
     )
     assert n_steps > 8000
-    if cfg == "stress":
+    if cfg.startswith("stress"):
         assert saturated > 100  # the runs exercise the saturation and the QP's active bounds
-    assert worst < TOL[double] * design.tau_max
+    tol = TOL_FLOAT_BLOCKED_STRESS if (cfg, constrained, double) == ("stress_blocked", True, False) else TOL[double]
+    assert worst < tol * design.tau_max
 
 
 def test_constrained_differs_from_unconstrained(

@@ -12,6 +12,8 @@ import pytest
 from cli_helpers import run_cli as _run
 
 from cwstab.artifacts.design_json import read_design_json
+from cwstab.config import MPCSettings
+from cwstab.design.mpc import blocking_matrix
 
 
 def _write(path: Path, text: str) -> Path:
@@ -59,11 +61,13 @@ def test_design_writes_consistent_outputs(tmp_path: Path, capsys: pytest.Capture
         np.poly(A_a - np.outer(L, C_a[0])), np.real(np.poly([0.5, 0.6 + 0.1j, 0.6 - 0.1j])), atol=1e-9
     )
     # the explicit gain is the first row of −H⁻¹GᵀQcΦ (state-feedback form) and of −H⁻¹GᵀQc
+    # (with the default move blocking U = T w: H is TᵀGᵀQcGT + TᵀRcT and K_full = −T H⁻¹ TᵀGᵀQc)
     H, G, Qc, Phi = (_value(doc, "mpc", k) for k in ("H", "G", "Qc", "Phi"))
-    GtQ = G.T * Qc
-    np.testing.assert_allclose(_value(doc, "mpc", "gain_z"), -np.linalg.solve(H, GtQ @ Phi)[0], rtol=1e-9)
-    np.testing.assert_allclose(_value(doc, "mpc", "k_first"), -np.linalg.solve(H, GtQ)[0], rtol=1e-9)
-    K_ref = -np.linalg.solve(H, GtQ)
+    T = blocking_matrix(int(doc["mpc"]["Np"]), MPCSettings(Np=int(doc["mpc"]["Np"])).horizon_blocks)
+    GtQ = T.T @ (G.T * Qc)
+    np.testing.assert_allclose(_value(doc, "mpc", "gain_z"), (-T @ np.linalg.solve(H, GtQ @ Phi))[0], rtol=1e-9)
+    np.testing.assert_allclose(_value(doc, "mpc", "k_first"), (-T @ np.linalg.solve(H, GtQ))[0], rtol=1e-9)
+    K_ref = -T @ np.linalg.solve(H, GtQ)
     np.testing.assert_allclose(_value(doc, "mpc", "K_full"), K_ref, rtol=0, atol=1e-11 * np.abs(K_ref).max())
     # the loop eigenvalues stored have the stored spectral radius, which is below 1
     loop = np.array([complex(re, im) for re, im in doc["review"]["loop_eigenvalues"]])

@@ -115,9 +115,17 @@ def test_design_observer_dispatches_on_method() -> None:
 
 def test_explicit_gain_is_first_row_of_minus_Hinv_GtQc() -> None:
     dm = NOMINAL.discretize(0.1)
-    mpc = design_mpc(dm, MPCSettings())
+    mpc = design_mpc(dm, MPCSettings(blocks=()))
     ref = -np.linalg.solve(mpc.H, mpc.G.T @ np.diag(mpc.Qc))
     np.testing.assert_allclose(mpc.k_first, ref[0], rtol=0, atol=1e-9 * np.abs(ref[0]).max())
+    # with move blocking U = T w: the same optimum over the blocked plans, first row of -T (TᵀHT)⁻¹ TᵀGᵀQc
+    blk = design_mpc(dm, MPCSettings())
+    T = blk.T
+    assert T.shape == (blk.Np, len(MPCSettings().blocks))
+    H_full = mpc.H
+    ref_b = -T @ np.linalg.solve(T.T @ H_full @ T, T.T @ mpc.G.T @ np.diag(mpc.Qc))
+    np.testing.assert_allclose(blk.k_first, ref_b[0], rtol=0, atol=1e-9 * np.abs(ref_b[0]).max())
+    np.testing.assert_allclose(blk.H, T.T @ H_full @ T, rtol=1e-12)
     # G is the forced response: simulate one unit pulse at u(k+j) through the delay chain
     Az, Bz, _, Cz = dm.delay_chain()
     j = 4
@@ -132,7 +140,7 @@ def test_explicit_gain_is_first_row_of_minus_Hinv_GtQc() -> None:
 def test_explicit_gain_approaches_dlqr_as_horizon_grows() -> None:
     dm = NOMINAL.discretize(0.1)
     Az, Bz, _, Cz = dm.delay_chain()
-    base = MPCSettings(terminal_weight=1.0)
+    base = MPCSettings(terminal_weight=1.0, blocks=())  # the unblocked MPC tends to the LQR
     mpc0 = design_mpc(dm, base)
     q, r = mpc0.Qc[0], mpc0.Rc[0]
     K_lqr, _, _ = control.dlqr(Az, Bz[:, None], q * Cz.T @ Cz, np.array([[r]]))

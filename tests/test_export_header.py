@@ -6,6 +6,7 @@ import json
 import re
 import shutil
 import subprocess
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -30,18 +31,34 @@ ARRAYS: dict[str, tuple[str, str]] = {
     "cwstab_B0_a": ("augmented", "B0_a"),
     "cwstab_B1_a": ("augmented", "B1_a"),
     "cwstab_L": ("observer", "L"),
-    "cwstab_Phi_x": ("mpc", "Phi_x"),
-    "cwstab_Phi_b": ("mpc", "Phi_b"),
-    "cwstab_gamma": ("mpc", "gamma"),
-    "cwstab_k_first": ("mpc", "k_first"),
     "cwstab_Hn": ("qp", "Hn"),
-    "cwstab_f_map": ("qp", "f_map"),
     "cwstab_Gn": ("qp", "Gn"),
     "cwstab_wind_alpha": ("controller", "wind_alpha"),
     "cwstab_tau_max": ("controller", "tau_max"),
     "cwstab_theta_max": ("qp", "theta_max"),
     "cwstab_rho": ("qp", "rho"),
 }
+
+
+def _phi_z(doc: dict[str, Any]) -> np.ndarray:
+    """``[Φx | Φb | γ]`` from design.json: the free response per unit of z = (θ̂, θ̂', buffer, τf)."""
+    n = doc["mpc"]["Np"]
+    px = np.asarray(doc["mpc"]["Phi_x"]["value"], dtype=float).reshape(n, 2)
+    pb = np.asarray(doc["mpc"]["Phi_b"]["value"], dtype=float).reshape(n, -1)
+    g = np.asarray(doc["mpc"]["gamma"]["value"], dtype=float).reshape(n, 1)
+    return np.hstack([px, pb, g])
+
+
+def _qp(doc: dict[str, Any], key: str) -> np.ndarray:
+    return np.asarray(doc["qp"][key]["value"], dtype=float)
+
+
+DERIVED: dict[str, Callable[[dict[str, Any]], np.ndarray]] = {
+    "cwstab_u_map": lambda doc: np.asarray(doc["mpc"]["k_first"]["value"], dtype=float) @ _phi_z(doc),
+    "cwstab_fn_map": lambda doc: _qp(doc, "f_map") @ _phi_z(doc),
+    "cwstab_Fc_map": lambda doc: _phi_z(doc)[: _qp(doc, "Gn").shape[0]],
+}
+"""Header arrays that are products of design.json arrays (the maps of z the controller uses)."""
 GATE_REALS = {
     "cwstab_gate_theta_bound": "theta_bound",
     "cwstab_gate_innov": "gate",
@@ -82,7 +99,18 @@ def test_header_parses_back_to_design_json(nominal: tuple[EstimationMPCDesign, d
     design, doc = nominal
     text = render_gains_header(design, doc["content_hash"], double=double)
     decls = parse_header(text)
-    assert set(decls) == set(ARRAYS) | set(GATE_REALS)
+    assert set(decls) == set(ARRAYS) | set(GATE_REALS) | set(DERIVED) | {"cwstab_v_scale"}
+    for name, fn in DERIVED.items():
+        want_d = fn(doc)
+        shape, literals = decls[name]
+        assert shape == want_d.shape, name
+        got_d = np.array([float(v.removesuffix("f")) for v in literals])
+        if double:
+            np.testing.assert_array_equal(got_d, want_d.ravel(), err_msg=name)
+        else:
+            np.testing.assert_array_equal(got_d.astype(np.float32), want_d.ravel().astype(np.float32), err_msg=name)
+    got_s = np.array([float(v.removesuffix("f")) for v in decls["cwstab_v_scale"][1]])
+    np.testing.assert_allclose(got_s, design.qp.scale, rtol=0 if double else 1e-7)
     # the sensor gate's numbers come from the design (design.json does not carry them yet)
     for name, value in GATE_REALS.items():
         (lit,) = decls[name][1]
@@ -154,14 +182,13 @@ def _compile_and_run(tmp: Path, header: str, double: bool, names: list[str], ext
 def test_header_compiles_and_c_reads_the_same_numbers(tmp_path: Path, Td: float, double: bool) -> None:
     design, doc = _design(RollModel(Td=Td))
     out = _compile_and_run(
-        tmp_path, render_gains_header(design, doc["content_hash"], double=double), double, list(ARRAYS)
+        tmp_path, render_gains_header(design, doc["content_hash"], double=double), double, [*ARRAYS, *DERIVED]
     )
     rows = dict(line.split(" ", 1) for line in out.strip().splitlines() if line.startswith("cwstab_"))
-    for name, (section, key) in ARRAYS.items():
+    expected = {name: _expected(doc, section, key).ravel() for name, (section, key) in ARRAYS.items()}
+    expected |= {name: fn(doc).ravel() for name, fn in DERIVED.items()}
+    for name, want in expected.items():
         got = np.array([float(v) for v in rows[name].split()])
-        want = _expected(doc, section, key).ravel()
-        if name == "cwstab_Phi_b" and want.size == 0:  # no delay: one zero column keeps the array legal C
-            want = np.zeros(doc["mpc"]["Np"])
         if double:
             np.testing.assert_array_equal(got, want, err_msg=name)
         else:

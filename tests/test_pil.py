@@ -120,8 +120,4 @@ def test_footprint_within_limits_and_no_heap(
             f"{v.name}: flash {v.flash} B (limit {flash_max}), RAM {v.ram} + stack {stack} = {ram} B (limit {ram_max})"
         )
         assert ram <= ram_max
-        if v.name == "mpc_unconstrained":
-            assert v.flash <= flash_max
-        else:
-            # NOT MET yet (docs/export.md): DAQP's LDP set-up code is in the image; recorded, not hidden
-            assert v.flash <= 24 * 1024
+        assert v.flash <= flash_max

@@ -27,7 +27,8 @@ class _Both:
     def __init__(self, design: EstimationMPCDesign) -> None:
         self.daqp = DaqpQP(design.qp)
         self.ref = CvxpyQP(design.qp)
-        self.K = design.mpc.K_full
+        # the unconstrained optimum of the moves: the first sample of each block of U = K_full F
+        self.K = design.mpc.K_full[np.argmax(design.mpc.T, axis=0)]
         self.qp = design.qp
         self.worst = 0.0
         self.steps = 0
@@ -41,14 +42,14 @@ class _Both:
         assert R is not None
         self.worst = max(self.worst, float(np.max(np.abs(U - R))))
         self.steps += 1
-        n = self.qp.Np
-        self.output_active += int(np.any(self.daqp.last_lam[2 * n :] != 0.0))  # a soft output bound binds
+        nv, nc = self.qp.n_v, self.qp.n_c
+        self.output_active += int(np.any(self.daqp.last_lam[nv + nc :] != 0.0))  # a soft output bound binds
         if np.max(np.abs(U - self.K @ F)) > 1e-6 * self.qp.tau_max:
             self.active += 1  # a constraint changed the optimum
-            lb, ub = self.qp.input_bounds(tau_w_hat)
-            v = U / self.qp.tau_max
-            assert np.all(v >= lb - 1e-6)
-            assert np.all(v <= ub + 1e-6)
+            s = tau_w_hat / self.qp.tau_max
+            v = U / self.qp.tau_max  # every move within the input bounds
+            assert np.all(v >= -1.0 + s - 1e-6)
+            assert np.all(v <= 1.0 + s + 1e-6)
         return U
 
 
@@ -88,23 +89,25 @@ def test_daqp_agrees_with_cvxpy_on_every_step() -> None:
 
 def test_explicit_slack_layout(design: EstimationMPCDesign) -> None:
     qp = design.qp
-    n = qp.Np
+    nv, nc = qp.n_v, qp.n_c
+    n = nv + nc
     H, A = daqp_matrices(qp)
-    assert H.shape == (2 * n, 2 * n)
-    assert A.shape == (2 * n, 2 * n)
-    np.testing.assert_array_equal(H[n:, n:], np.eye(n))
-    np.testing.assert_array_equal(A[:n, n:], -np.eye(n))
-    F = np.linspace(-0.1, 0.1, n)
+    assert H.shape == (n, n)
+    assert A.shape == (2 * nc, n)
+    np.testing.assert_array_equal(H[nv:, nv:], np.eye(nc))
+    np.testing.assert_array_equal(A[:nc, nv:], -np.eye(nc))
+    F = np.linspace(-0.1, 0.1, qp.Np)
     f, bu, bl = daqp_vectors(qp, F, 200.0)
-    np.testing.assert_allclose(f[:n], qp.f_map @ F)
-    assert np.all(f[n:] == qp.rho)
+    np.testing.assert_allclose(f[:nv], qp.f_map @ F)
+    assert np.all(f[nv:] == qp.rho)
     lb, ub = qp.input_bounds(200.0)
-    assert np.all(bu[:n] == ub)
-    assert np.all(bl[:n] == lb)
-    assert np.all(bl[n : 2 * n] == 0.0)
-    assert np.all(bu[n : 2 * n] == DAQP_INF)
-    np.testing.assert_allclose(bu[2 * n : 3 * n], 1 - F / qp.theta_max)
-    np.testing.assert_allclose(bl[3 * n :], -1 - F / qp.theta_max)
+    np.testing.assert_array_equal(bu[:nv], ub)
+    np.testing.assert_array_equal(bl[:nv], lb)
+    np.testing.assert_allclose(ub * qp.scale, 1.0 + 200.0 / qp.tau_max)  # bounds on v̄ = v / v_scale
+    assert np.all(bl[nv:n] == 0.0)
+    assert np.all(bu[nv:n] == DAQP_INF)
+    np.testing.assert_allclose(bu[n : n + nc], 1 - F[:nc] / qp.theta_max)
+    np.testing.assert_allclose(bl[n + nc :], -1 - F[:nc] / qp.theta_max)
 
 
 def test_soft_output_bound_is_exact(design: EstimationMPCDesign) -> None:
@@ -116,7 +119,7 @@ def test_soft_output_bound_is_exact(design: EstimationMPCDesign) -> None:
     assert U is not None
     assert R is not None
     assert np.max(np.abs(U - R)) < TOL * qp.tau_max
-    y = qp.Gn @ (U / qp.tau_max) + F / qp.theta_max
+    y = qp.Gn @ (U / (qp.tau_max * qp.scale)) + qp.scaled_output(F)  # the constrained outputs
     assert np.max(y) <= 1.0 + 1e-6 or np.allclose(U, -qp.tau_max)  # bound met, or all torque spent
 
 

@@ -5,7 +5,6 @@ from __future__ import annotations
 import warnings
 
 import cvxpy as cp
-import numpy as np
 
 from cwstab.design.qp import QPData
 from cwstab.errors import SolverError
@@ -45,8 +44,8 @@ class CvxpyQP:
         self._s = cp.Variable(qp.n_c, nonneg=True, name="slack")
         self._f = cp.Parameter(qp.n_v, name="f")
         self._Fn = cp.Parameter(qp.n_c, name="F_scaled")
-        self._lb = cp.Parameter(name="lb")
-        self._ub = cp.Parameter(name="ub")
+        self._lb = cp.Parameter(qp.n_v, name="lb")
+        self._ub = cp.Parameter(qp.n_v, name="ub")
         y = qp.Gn @ self._v + self._Fn
         objective = (
             0.5 * cp.quad_form(self._v, cp.psd_wrap(qp.Hn))
@@ -100,4 +99,4 @@ class CvxpyQP:
             return None
         if self.problem.status not in _OK or self._v.value is None:
             return None
-        return np.asarray(self._v.value, dtype=float) * self.qp.tau_max
+        return self.qp.moves(self._v.value)

@@ -43,13 +43,13 @@ def daqp_matrices(qp: QPData) -> tuple[FloatArray, FloatArray]:
 
 def daqp_vectors(qp: QPData, F: FloatArray, tau_w_hat: float) -> tuple[FloatArray, FloatArray, FloatArray]:
     """``(f, bupper, blower)`` for free response ``F`` (rad) and wind estimate ``tau_w_hat`` (N·m)."""
-    nv, nc = qp.n_v, qp.n_c
+    _nv, nc = qp.n_v, qp.n_c
     Fn = qp.scaled_output(F)
     lb, ub = qp.input_bounds(tau_w_hat)
     f = np.concatenate([qp.linear_term(F), np.full(nc, qp.rho)])
     inf = np.full(nc, DAQP_INF)
-    bupper = np.concatenate([np.full(nv, ub), inf, 1.0 - Fn, inf])
-    blower = np.concatenate([np.full(nv, lb), np.zeros(nc), -inf, -1.0 - Fn])
+    bupper = np.concatenate([ub, inf, 1.0 - Fn, inf])
+    blower = np.concatenate([lb, np.zeros(nc), -inf, -1.0 - Fn])
     return f, bupper, blower
 
 
@@ -93,4 +93,4 @@ class DaqpQP:
         self.last_lam = np.asarray(info["lam"], dtype=float)
         if exitflag <= 0 or not np.all(np.isfinite(x)):
             return None
-        return np.asarray(x[: self.qp.n_v], dtype=float) * self.qp.tau_max
+        return self.qp.moves(x)

@@ -1,7 +1,9 @@
 """The condensed, scaled QP of the constrained MPC (shared by the cvxpy, DAQP and C paths).
 
 With ``v = w / τmax`` the free moves (``U = T w``, cwstab.design.mpc; without move blocking
-v = U/τmax) and ``σ`` the output-bound slack in units of θmax, each step solves::
+v = U/τmax), scaled per move to ``v̄ = v / d`` (``QPData.v_scale``, unit diagonal of Hn), and
+``σ`` the output-bound slack in units of θmax, each step solves (written in v; Hn, fn and Gn below
+are those of v̄, and the bounds on v̄ are ``lb/d``, ``ub/d``)::
 
     minimise    ½ vᵀ Hn v + fnᵀ v + ρ Σ σ
     subject to  lb ≤ v ≤ ub,             lb = −1 + τ̂w/τmax,  ub = 1 + τ̂w/τmax
@@ -49,6 +51,10 @@ class QPData:
     iter_cap : int
         DAQP iteration limit of one solve (the Python DAQP path and the C export); reaching it is a
         counted fallback to the saturated explicit law.
+    v_scale : (nv,) array or None
+        Diagonal scaling of the moves: the QP variable is ``v̄ = v / v_scale`` (unit diagonal of
+        Hn; move blocking leaves the raw diagonal spread over two decades, which a float32 solver
+        feels). None: no scaling (all ones).
     """
 
     Hn: FloatArray
@@ -59,6 +65,7 @@ class QPData:
     rho: float
     cost_scale: float
     iter_cap: int = 10000
+    v_scale: FloatArray | None = None
 
     @property
     def Np(self) -> int:
@@ -83,21 +90,33 @@ class QPData:
         """``F[:nc]/θmax``: the free response of the constrained outputs in units of θmax."""
         return np.asarray(F, dtype=float)[: self.n_c] / self.theta_max
 
-    def input_bounds(self, tau_w_hat: float) -> tuple[float, float]:
-        """Scaled bounds on v that keep ``u − τ̂w`` within ±τmax."""
+    @property
+    def scale(self) -> FloatArray:
+        """``v_scale`` (ones when None)."""
+        return np.ones(self.n_v) if self.v_scale is None else np.asarray(self.v_scale, dtype=float)
+
+    def input_bounds(self, tau_w_hat: float) -> tuple[FloatArray, FloatArray]:
+        """Bounds on the QP variable v̄ that keep every move ``u − τ̂w`` within ±τmax: ``(lb, ub) / v_scale``."""
         s = tau_w_hat / self.tau_max
-        return -1.0 + s, 1.0 + s
+        d = self.scale
+        return (-1.0 + s) / d, (1.0 + s) / d
+
+    def moves(self, vbar: FloatArray) -> FloatArray:
+        """The moves (N·m) of a QP solution ``v̄``: ``τmax · v_scale · v̄``."""
+        return np.asarray(vbar, dtype=float)[: self.n_v] * self.scale * self.tau_max
 
 
 def build_qp(mpc: MPCDesign, settings: MPCSettings, tau_max: float) -> QPData:
     """Scale the MPC problem into :class:`QPData`."""
     H2 = 2.0 * tau_max**2 * mpc.H  # Hessian of the cost in v
     c = float(np.max(np.diag(H2)))
-    Hn = H2 / c
+    Hraw = H2 / c
+    d = 1.0 / np.sqrt(np.diag(Hraw))  # v = d v̄: unit diagonal
+    Hn = Hraw * np.outer(d, d)
     Hn = 0.5 * (Hn + Hn.T)
     GT = mpc.GT
-    f_map = (2.0 * tau_max / c) * (GT.T * mpc.Qc)
-    Gn = GT[: settings.n_constrained] * (tau_max / settings.theta_max_rad)
+    f_map = d[:, None] * ((2.0 * tau_max / c) * (GT.T * mpc.Qc))
+    Gn = GT[: settings.n_constrained] * (tau_max / settings.theta_max_rad) * d[None, :]
     return QPData(
         Hn=Hn,
         f_map=f_map,
@@ -107,4 +126,5 @@ def build_qp(mpc: MPCDesign, settings: MPCSettings, tau_max: float) -> QPData:
         rho=settings.slack_penalty,
         cost_scale=c,
         iter_cap=settings.qp_iter_cap,
+        v_scale=d,
     )

@@ -37,15 +37,18 @@ ARRAY_DOC = """\
  *   cwstab_B0_a[3]            augmented input tap on tau_m(k-kd), per N*m
  *   cwstab_B1_a[3]            augmented input tap on tau_m(k-kd-1), per N*m (zero unless CWSTAB_HAS_B1)
  *   cwstab_L[3]               observer gain on y - theta_hat; units (1, 1/s, N*m/rad)
- *   cwstab_Phi_x[NP][2]       free response of Y to (theta_hat, theta_hat'), rad per (rad, rad/s)
- *   cwstab_Phi_b[NP][NB_ALLOC] free response of Y to the buffer tau_m(k-1..k-NB), rad/(N*m) (zeros if NB = 0)
- *   cwstab_gamma[NP]          free response of Y to the fed-forward wind estimate, rad/(N*m)
- *   cwstab_k_first[NP]        explicit MPC gain: u(k) = k_first . F, N*m/rad
+ *   CWSTAB_NZ                 NB + 3: the prediction state z = (theta_hat, theta_hat', buf, tau_f); the free
+ *                             response past the delay is F = Phi_z z with Phi_z = [Phi_x | Phi_b | gamma]
+ *                             (design.json: mpc.Phi_x, mpc.Phi_b, mpc.gamma)
+ *   cwstab_u_map[NZ]          explicit MPC law u(k) = k_first . F = u_map . z, N*m per z unit
+ *   cwstab_fn_map[NV][NZ]     QP linear term fn = f_map . F = fn_map . z
+ *   cwstab_Fc_map[NC][NZ]     free response of the NC constrained outputs, F[:NC] = Fc_map . z, rad
  *   cwstab_wind_alpha         wind-estimate low-pass: tau_f += alpha*(tau_w_hat - tau_f); 1 = no filter
  *   cwstab_tau_max            actuation limit, N*m (also the QP input scale)
  *   cwstab_Hn[NV][NV]         scaled QP Hessian in the free moves (v = w/tau_max, U = T w), dimensionless
- *   cwstab_f_map[NV][NP]      QP linear term fn = f_map . F (F in rad), per rad
  *   cwstab_Gn[NC][NV]         QP output rows: Y[:NC]/theta_max = Gn v + F[:NC]/theta_max
+ *   cwstab_v_scale[NV]        per-move scaling: the QP variable is v/v_scale (bounds (1 +- tau_f/tau_max)/v_scale,
+ *                             move u = tau_max v_scale x), dimensionless
  *   cwstab_theta_max          soft output bound, rad
  *   cwstab_rho                exact L1 penalty on the output slack (per unit of theta_max)
  *   CWSTAB_QP_ITER_CAP        DAQP iteration limit of one solve; a solve that reaches it is a counted fallback
@@ -57,8 +60,8 @@ ARRAY_DOC = """\
  *   cwstab_gate_innov         innovation gate, rad; 0 = none
  *   cwstab_gate_ramp_step     command change per sample towards zero in a sensor failure, N*m
  * Per step (as cwstab.controllers.mpc.EstimationMPC.step):
- *   accepted = gate(y, xh[0]);  tau_f += alpha*(xh[2] - tau_f);  F = Phi_x xh[0..1] + Phi_b buf + gamma tau_f;
- *   u = k_first . F  (or U[0] of the QP);  tau = guard(u - tau_f);
+ *   accepted = gate(y, xh[0]);  tau_f += alpha*(xh[2] - tau_f);  z = (xh[0], xh[1], buf, tau_f);
+ *   u = u_map . z  (or U[0] of the QP on fn = fn_map z, F[:NC] = Fc_map z);  tau = guard(u - tau_f);
  *   xh = A_a xh + B0_a tau(k-kd) + B1_a tau(k-kd-1) [+ L (y - xh[0]) if accepted];  push tau into buf."""
 
 
@@ -99,6 +102,11 @@ def _comment_lines(lines: Iterable[str]) -> str:
     return "".join(f" * {ln}\n" if ln else " *\n" for ln in lines)
 
 
+def phi_z_matrix(design: EstimationMPCDesign) -> np.ndarray:
+    """``Φz`` (Np × (n_buffer + 3)): ``F = Φz z`` with ``z = (θ̂, θ̂', τm(k−1) … τm(k−n), τf)`` (``[Φ | γ]``)."""
+    return np.hstack([design.mpc.Phi, design.mpc.gamma[:, None]])
+
+
 def render_gains_header(design: EstimationMPCDesign, digest: str, *, double: bool = False) -> str:
     """The text of ``cwstab_gains.h`` for ``design``.
 
@@ -115,7 +123,10 @@ def render_gains_header(design: EstimationMPCDesign, digest: str, *, double: boo
         raise ExportError(f"{HEADER_NAME}: digest {digest!r}: expected letters, digits, '_', '-', '.', ':'")
     dm, mpc, qp, m, gate = design.dm, design.mpc, design.qp, design.model, design.gate
     Np, nb = mpc.Np, dm.n_buffer
-    phi_b = mpc.Phi[:, 2:] if nb else np.zeros((Np, 1))
+    phi_z = phi_z_matrix(design)
+    u_map = mpc.k_first @ phi_z
+    fn_map = qp.f_map @ phi_z
+    fc_map = phi_z[: qp.n_c]
     real = "double" if double else "float"
     td = "none" if m.Td is None else f"{m.Td:.17g} s"
     head = (
@@ -147,6 +158,7 @@ def render_gains_header(design: EstimationMPCDesign, digest: str, *, double: boo
         ("CWSTAB_NC", str(qp.n_c), "constrained predicted outputs"),
         ("CWSTAB_NB", str(nb), "buffered past commands"),
         ("CWSTAB_NB_ALLOC", str(max(nb, 1)), "array extent of the buffer"),
+        ("CWSTAB_NZ", str(nb + 3), "prediction state z = (theta_hat, theta_hat', buf, tau_f)"),
         ("CWSTAB_KD", str(dm.kd), "whole samples of delay"),
         ("CWSTAB_HAS_B1", "1" if nb > dm.kd else "0", "fractional delay tap in use"),
         ("CWSTAB_NX_AUG", "3", "observer states"),
@@ -166,15 +178,14 @@ def render_gains_header(design: EstimationMPCDesign, digest: str, *, double: boo
         _array("cwstab_B0_a", aug.B0, double=double, unit="B0_a: (rad, rad/s, -) per N*m on tau_m(k-kd)"),
         _array("cwstab_B1_a", aug.B1, double=double, unit="B1_a: (rad, rad/s, -) per N*m on tau_m(k-kd-1)"),
         _array("cwstab_L", design.observer.L, double=double, unit="L: (1, 1/s, N*m/rad)"),
-        _array("cwstab_Phi_x", mpc.Phi[:, :2], double=double, unit="Phi_x: rad per (rad, rad/s)"),
-        _array("cwstab_Phi_b", phi_b, double=double, unit="Phi_b: rad/(N*m) per buffered command"),
-        _array("cwstab_gamma", mpc.gamma, double=double, unit="gamma: rad/(N*m)"),
-        _array("cwstab_k_first", mpc.k_first, double=double, unit="k_first: N*m/rad"),
+        _array("cwstab_u_map", u_map, double=double, unit="u_map = k_first Phi_z: N*m per z unit"),
+        _array("cwstab_fn_map", fn_map, double=double, unit="fn_map = f_map Phi_z: QP linear term per z unit"),
+        _array("cwstab_Fc_map", fc_map, double=double, unit="Fc_map = Phi_z[:NC]: rad per z unit"),
         _scalar("cwstab_wind_alpha", design.wind_alpha, double=double, unit="wind filter coefficient, -"),
         _scalar("cwstab_tau_max", design.tau_max, double=double, unit="actuation limit, N*m"),
         _array("cwstab_Hn", qp.Hn, double=double, unit="QP Hessian, dimensionless"),
-        _array("cwstab_f_map", qp.f_map, double=double, unit="QP linear map fn = f_map F, 1/rad"),
         _array("cwstab_Gn", qp.Gn, double=double, unit="QP output rows, dimensionless"),
+        _array("cwstab_v_scale", qp.scale, double=double, unit="move scaling: QP variable = v / v_scale, -"),
         _scalar("cwstab_theta_max", qp.theta_max, double=double, unit="soft output bound, rad"),
         _scalar("cwstab_rho", qp.rho, double=double, unit="slack penalty, -"),
         _scalar("cwstab_gate_theta_bound", gate.theta_bound, double=double, unit="sensor gate: reading bound, rad"),

@@ -27,6 +27,7 @@ from cwstab.export.c_build import (
     NO_HEAP_WRAP,
     SOURCES,
     STRICT_FLAGS,
+    compile_harness,
     daqp_core_sources,
     daqp_float_flags,
     fetch_daqp_sources,
@@ -52,7 +53,7 @@ APT_PACKAGES = ("gcc-arm-none-eabi", "libnewlib-arm-none-eabi", "binutils-arm-no
 CC = "arm-none-eabi-gcc"
 SIZE = "arm-none-eabi-size"
 NM = "arm-none-eabi-nm"
-TARGET_FILES = ("startup.c", "mps2_an386.ld", "size_main.c", "pil_main.c")
+TARGET_FILES = ("startup.c", "mps2_an386.ld", "size_main.c", "pil_main.c", "ldp_dump.c")
 """The bare-metal sources in ``cwstab/export/target``."""
 ALLOCATOR_SYMBOLS = frozenset({"malloc", "calloc", "realloc", "free", "_malloc_r", "_free_r", "_calloc_r", "_sbrk"})
 """Symbols whose presence in an image would mean a heap."""
@@ -238,6 +239,10 @@ def cross_build(
         if csrc is None:
             raise ExportError("the constrained controller needs the DAQP C sources")
         inc += ["-DCWSTAB_CONSTRAINED=1", "-DCWSTAB_NO_HEAP", *prec, "-I", str(csrc / "include")]
+    if constrained:
+        assert csrc is not None
+        ldp = precompute_ldp(out_dir, csrc, tgt["ldp_dump.c"], build, double=double)
+        inc += ["-I", str(ldp.parent), f'-DCWSTAB_QP_LDP_FILE="{ldp.name}"']
     strict = [cc, *STRICT_FLAGS, *ARCH_FLAGS, *inc]
     ctrl, main, start = build / "cwstab_controller.o", build / f"{main_c.stem}.o", build / "startup.o"
     _run([*strict, "-c", str(out_dir / SOURCES[1]), "-o", str(ctrl)], f"{build.name}: {SOURCES[1]}")
@@ -259,6 +264,25 @@ def cross_build(
     link += ["-Wl,--gc-sections", *NO_HEAP_WRAP]
     _run([*link, *map(str, objs), "-lm", "-o", str(elf)], f"{build.name}: link")
     return elf, ctrl
+
+
+LDP_FILE = "cwstab_qp_ldp.h"
+"""The precomputed LDP of the target build (written by :func:`precompute_ldp`)."""
+
+
+def precompute_ldp(out_dir: Path, csrc: Path, dump_c: Path, build: Path, *, double: bool) -> Path:
+    """Form the QP's LDP on the host with DAQP (``target/ldp_dump.c``) and write :data:`LDP_FILE` into ``build``.
+
+    The target's ``cwstab_init`` copies it (``-DCWSTAB_QP_LDP_FILE``) instead of running DAQP's
+    set-up code, which then is not in the image.
+    """
+    exe = compile_harness(out_dir, csrc, dump_c, double=double, constrained=True, daqp_cache=build / "host-daqp")
+    proc = subprocess.run([str(exe)], capture_output=True, text=True, check=False)
+    if proc.returncode != 0:
+        raise ExportError(f"{dump_c.name}: {proc.stderr.strip() or 'failed'}")
+    dest = Path(build) / LDP_FILE
+    atomic_write_text(dest, proc.stdout)
+    return dest
 
 
 def build_firmware(out_dir: Path, daqp_src: Path | None = None, *, install: bool = True) -> FirmwareFootprint:

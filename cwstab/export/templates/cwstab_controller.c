@@ -4,8 +4,12 @@
 #include <string.h>
 
 #if CWSTAB_CONSTRAINED
-#include "daqp.h"  /* DAQP: reset_daqp_workspace */
-#include "utils.h" /* DAQP: daqp_update_ldp */
+#include "auxiliary.h" /* DAQP: daqp_refine_primal, daqp_reactivate_constraints */
+#include "daqp.h"      /* DAQP: daqp_ldp, ldp2qp_solution, reset_daqp_workspace */
+#include "utils.h"     /* DAQP: daqp_update_ldp, daqp_update_v, daqp_update_d, ... */
+#ifdef CWSTAB_QP_LDP_FILE
+#include CWSTAB_QP_LDP_FILE
+#endif
 #if defined(CWSTAB_DOUBLE) == defined(DAQP_SINGLE_PRECISION)
 #error "DAQP's precision must match cwstab_gains.h: compile DAQP and this file with -DDAQP_SINGLE_PRECISION for a float header, without it for --double"
 #endif
@@ -23,19 +27,72 @@ static void cwstab_qp_vectors(cwstab_state_t *st) {
     const cwstab_real_t ub = CWSTAB_ONE + s;
     int i, j;
     for (i = 0; i < nv; ++i) {
-        cwstab_real_t fn = CWSTAB_ZERO;
-        for (j = 0; j < CWSTAB_NP; ++j) fn += cwstab_f_map[i][j] * st->F[j];
+        cwstab_real_t fn = CWSTAB_ZERO; /* fn = f_map F = fn_map z */
+        for (j = 0; j < CWSTAB_NZ; ++j) fn += cwstab_fn_map[i][j] * st->z[j];
         st->f[i] = fn;
-        st->bupper[i] = ub;
-        st->blower[i] = lb;
+        st->bupper[i] = ub / cwstab_v_scale[i]; /* the QP variable is v / v_scale */
+        st->blower[i] = lb / cwstab_v_scale[i];
     }
     for (i = 0; i < nc; ++i) {
-        const cwstab_real_t Fn = st->F[i] / cwstab_theta_max;
+        cwstab_real_t Fi = CWSTAB_ZERO; /* free response of constrained output i = Fc_map z, rad */
+        cwstab_real_t Fn;
+        for (j = 0; j < CWSTAB_NZ; ++j) Fi += cwstab_Fc_map[i][j] * st->z[j];
+        Fn = Fi / cwstab_theta_max;
         st->bupper[nq + i] = CWSTAB_ONE - Fn;  /* Gn v - sigma <= 1 - F/theta_max */
         st->bupper[nq + nc + i] = DAQP_INF;
         st->blower[nq + i] = -DAQP_INF;
         st->blower[nq + nc + i] = -CWSTAB_ONE - Fn; /* Gn v + sigma >= -1 - F/theta_max */
     }
+}
+
+/* The LDP update of one step: what daqp_update_ldp(DAQP_UPDATE_v + DAQP_UPDATE_d, ...) does for this
+ * QP (no equality elimination, no presolve, no hierarchy: see cwstab_daqp_lean.c), in the same
+ * order, through DAQP's own functions; calling it directly keeps DAQP's set-up code out of the
+ * image when the LDP is precomputed (CWSTAB_QP_LDP_FILE). */
+static int cwstab_qp_update(cwstab_state_t *st) {
+    DAQPWorkspace *w = &st->work;
+    int flag;
+    w->qp = &st->qp;
+    w->state &= DAQP_STATE_RINV_NORMALIZED | DAQP_STATE_ILL_CONDITIONED | DAQP_STATE_CHOLESKY_PENDING;
+    flag = daqp_check_bounds(w, st->bupper, st->blower);
+    if (flag < 0) {
+        reset_daqp_workspace(w);
+        return flag;
+    }
+    daqp_update_v(st->f, w);
+    daqp_normalize_Rinv(w);
+    (void)daqp_update_d(w, st->bupper, st->blower);
+    if (flag == 1 || w->n_active == 0) {
+        flag = daqp_reactivate_constraints(w);
+        if (flag < 0) return flag;
+    }
+    return 0;
+}
+
+/* daqp_solve for this QP (the dual active-set LDP solver, the primal solution and its refinement),
+ * the same calls in the same order, without daqp_solve's branches to the optional modules. */
+static void cwstab_daqp_solve(DAQPResult *res, DAQPWorkspace *w) {
+    w->outer_iter = 1;
+    if (!(w->state & DAQP_STATE_UNCONSTRAINED)) {
+        if (w->n_prox == 0) {
+            res->exitflag = daqp_ldp(w);
+            if (res->exitflag > 0) {
+                ldp2qp_solution(w);
+                daqp_refine_primal(w);
+                if ((w->state & DAQP_STATE_NOISE_FLOOR) && daqp_violates_hard(w))
+                    res->exitflag = DAQP_EXIT_OPTIMAL_INEXACT;
+            }
+        } else {
+            res->exitflag = DAQP_EXIT_UNSUPPORTED; /* cannot happen: cwstab_init refuses n_prox > 0 */
+        }
+    } else {
+        w->iterations = 1;
+        w->fval = CWSTAB_ZERO;
+        w->soft_slack = CWSTAB_ZERO;
+        res->exitflag = DAQP_EXIT_OPTIMAL;
+    }
+    daqp_extract_result(res, w);
+    res->solve_time = CWSTAB_ZERO;
 }
 
 static int cwstab_qp_setup(cwstab_state_t *st) {
@@ -45,8 +102,10 @@ static int cwstab_qp_setup(cwstab_state_t *st) {
     memset(st->H, 0, sizeof st->H);
     memset(st->A, 0, sizeof st->A);
     memset(st->sense, 0, sizeof st->sense);
+#ifndef CWSTAB_QP_LDP_FILE /* the Hessian is only read by DAQP's set-up (precomputed otherwise) */
     for (i = 0; i < nv; ++i)
         for (j = 0; j < nv; ++j) st->H[i * nq + j] = cwstab_Hn[i][j];
+#endif
     for (i = 0; i < nc; ++i) {
         for (j = 0; j < nv; ++j) {
             st->A[i * nq + j] = cwstab_Gn[i][j];
@@ -101,9 +160,23 @@ static int cwstab_qp_setup(cwstab_state_t *st) {
     w->sense = st->dq_sense;
     w->Rinv = st->dq_Rinv;
     w->v = st->dq_v;
+#ifdef CWSTAB_QP_LDP_FILE
+    /* the LDP formed at export time by the same DAQP code on the host (cwstab_qp_ldp.h) */
+    memcpy(st->dq_Rinv, cwstab_ldp_Rinv, sizeof st->dq_Rinv);
+    memcpy(st->dq_M, cwstab_ldp_M, sizeof st->dq_M);
+    memcpy(st->dq_scaling, cwstab_ldp_scaling, sizeof st->dq_scaling);
+    memcpy(st->dq_sense, cwstab_ldp_sense, sizeof st->dq_sense);
+    w->qp = &st->qp;
+    w->m = CWSTAB_QP_M;
+    w->ms = nq;
+    w->state = CWSTAB_LDP_STATE;
+    flag = cwstab_qp_update(st);
+#else
     flag = daqp_update_ldp(DAQP_UPDATE_M + DAQP_UPDATE_d + DAQP_UPDATE_sense + DAQP_UPDATE_Rinv + DAQP_UPDATE_v, w,
                            &st->qp);
-    if (flag < 0 || w->n_prox != 0) return flag < 0 ? flag : -1; /* Hn is positive definite by design */
+#endif
+    if (flag < 0 || w->n_prox != 0 || w->RinvD != NULL || (w->state & DAQP_STATE_CHOLESKY_PENDING))
+        return flag < 0 ? flag : -1; /* Hn is dense and positive definite by design */
     st->ready = 1;
     return 0;
 }
@@ -112,20 +185,20 @@ static int cwstab_qp_setup(cwstab_state_t *st) {
 static int cwstab_qp_solve(cwstab_state_t *st, cwstab_real_t *u0) {
     DAQPResult res;
     cwstab_qp_vectors(st);
-    if (daqp_update_ldp(DAQP_UPDATE_v + DAQP_UPDATE_d, &st->work, &st->qp) < 0) {
+    if (cwstab_qp_update(st) < 0) {
         st->last_exitflag = -100;
         return 0;
     }
     res.x = st->x;
     res.lam = st->lam;
-    daqp_solve(&res, &st->work);
+    cwstab_daqp_solve(&res, &st->work);
     st->last_exitflag = res.exitflag;
     st->last_iterations = st->work.iterations;
     if (res.exitflag == DAQP_EXIT_ITERLIMIT) st->qp_iter_cap_hits += 1UL;
     if (res.exitflag <= 0) return 0;
     /* a NaN fails both comparisons */
     if (!(st->x[0] > -DAQP_INF && st->x[0] < DAQP_INF)) return 0;
-    *u0 = st->x[0] * cwstab_tau_max;
+    *u0 = st->x[0] * cwstab_v_scale[0] * cwstab_tau_max;
     return 1;
 }
 #endif
@@ -209,20 +282,21 @@ cwstab_real_t cwstab_step(cwstab_state_t *st, cwstab_real_t measured_roll) {
     accepted = cwstab_gate_accept(st, measured_roll, xh[0]);
     /* 1. wind-estimate low-pass */
     st->tau_f += cwstab_wind_alpha * (xh[2] - st->tau_f);
-    /* 2. free response past the delay */
-    for (i = 0; i < CWSTAB_NP; ++i) {
-        cwstab_real_t Fi = cwstab_Phi_x[i][0] * xh[0] + cwstab_Phi_x[i][1] * xh[1];
-        for (j = 0; j < CWSTAB_NB; ++j) Fi += cwstab_Phi_b[i][j] * st->buf[j];
-        st->F[i] = Fi + cwstab_gamma[i] * st->tau_f;
-    }
-    /* 3. explicit law, or the QP's first move (any QP failure: counted fallback to the explicit law) */
-    for (i = 0; i < CWSTAB_NP; ++i) u += cwstab_k_first[i] * st->F[i];
+    /* 2. the state the prediction past the delay depends on: z = (xh[0], xh[1], buf, tau_f); the free
+     * response is F = Phi z, and the law and the QP only need linear maps of it (cwstab_gains.h) */
+    st->z[0] = xh[0];
+    st->z[1] = xh[1];
+    for (j = 0; j < CWSTAB_NB; ++j) st->z[2 + j] = st->buf[j];
+    st->z[CWSTAB_NZ - 1] = st->tau_f;
+    /* 3. explicit law u = k_first . F = u_map . z, or the QP's first move (any QP failure: counted
+     * fallback to the explicit law) */
+    for (j = 0; j < CWSTAB_NZ; ++j) u += cwstab_u_map[j] * st->z[j];
 #if CWSTAB_CONSTRAINED
     {
         cwstab_real_t u_qp = CWSTAB_ZERO;
-        int finite_in = CWSTAB_FINITE(st->tau_f);
+        int finite_in = 1;
         st->last_iterations = 0;
-        for (i = 0; i < CWSTAB_NP; ++i) finite_in = finite_in && CWSTAB_FINITE(st->F[i]);
+        for (j = 0; j < CWSTAB_NZ; ++j) finite_in = finite_in && CWSTAB_FINITE(st->z[j]);
         if (st->ready && finite_in && cwstab_qp_solve(st, &u_qp))
             u = u_qp;
         else
