@@ -1,9 +1,7 @@
 """The condensed, scaled QP of the constrained MPC (shared by the cvxpy, DAQP and C paths).
 
 With ``v = w / τmax`` the free moves (``U = T w``, cwstab.design.mpc; without move blocking
-v = U/τmax), scaled per move to ``v̄ = v / d`` (``QPData.v_scale``, unit diagonal of Hn), and
-``σ`` the output-bound slack in units of θmax, each step solves (written in v; Hn, fn and Gn below
-are those of v̄, and the bounds on v̄ are ``lb/d``, ``ub/d``)::
+v = U/τmax) and ``σ`` the output-bound slack in units of θmax, each step solves::
 
     minimise    ½ vᵀ Hn v + fnᵀ v + ρ Σ σ
     subject to  lb ≤ v ≤ ub,             lb = −1 + τ̂w/τmax,  ub = 1 + τ̂w/τmax
@@ -52,9 +50,10 @@ class QPData:
         DAQP iteration limit of one solve (the Python DAQP path and the C export); reaching it is a
         counted fallback to the saturated explicit law.
     v_scale : (nv,) array or None
-        Diagonal scaling of the moves: the QP variable is ``v̄ = v / v_scale`` (unit diagonal of
-        Hn; move blocking leaves the raw diagonal spread over two decades, which a float32 solver
-        feels). None: no scaling (all ones).
+        Optional diagonal scaling of the moves: the QP variable is ``v̄ = v / v_scale``. None (what
+        :func:`build_qp` builds): no scaling. Scaling the blocked moves to a unit diagonal of Hn
+        was measured and did not change the float32 C's agreement (docs/export.md), so design.json
+        (which does not carry it) stays complete.
     """
 
     Hn: FloatArray
@@ -110,13 +109,11 @@ def build_qp(mpc: MPCDesign, settings: MPCSettings, tau_max: float) -> QPData:
     """Scale the MPC problem into :class:`QPData`."""
     H2 = 2.0 * tau_max**2 * mpc.H  # Hessian of the cost in v
     c = float(np.max(np.diag(H2)))
-    Hraw = H2 / c
-    d = 1.0 / np.sqrt(np.diag(Hraw))  # v = d v̄: unit diagonal
-    Hn = Hraw * np.outer(d, d)
+    Hn = H2 / c
     Hn = 0.5 * (Hn + Hn.T)
     GT = mpc.GT
-    f_map = d[:, None] * ((2.0 * tau_max / c) * (GT.T * mpc.Qc))
-    Gn = GT[: settings.n_constrained] * (tau_max / settings.theta_max_rad) * d[None, :]
+    f_map = (2.0 * tau_max / c) * (GT.T * mpc.Qc)
+    Gn = GT[: settings.n_constrained] * (tau_max / settings.theta_max_rad)
     return QPData(
         Hn=Hn,
         f_map=f_map,
@@ -126,5 +123,4 @@ def build_qp(mpc: MPCDesign, settings: MPCSettings, tau_max: float) -> QPData:
         rho=settings.slack_penalty,
         cost_scale=c,
         iter_cap=settings.qp_iter_cap,
-        v_scale=d,
     )
