@@ -120,7 +120,7 @@ def test_explicit_gain_is_first_row_of_minus_Hinv_GtQc() -> None:
     np.testing.assert_allclose(mpc.k_first, ref[0], rtol=0, atol=1e-9 * np.abs(ref[0]).max())
     # with move blocking U = T w: the same optimum over the blocked plans, first row of -T (TᵀHT)⁻¹ TᵀGᵀQc
     blk = design_mpc(dm, MPCSettings())
-    T = blk.T
+    T = blk.blocking
     assert T.shape == (blk.Np, len(MPCSettings().blocks))
     H_full = mpc.H
     ref_b = -T @ np.linalg.solve(T.T @ H_full @ T, T.T @ mpc.G.T @ np.diag(mpc.Qc))

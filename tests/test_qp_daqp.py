@@ -28,7 +28,7 @@ class _Both:
         self.daqp = DaqpQP(design.qp)
         self.ref = CvxpyQP(design.qp)
         # the unconstrained optimum of the moves: the first sample of each block of U = K_full F
-        self.K = design.mpc.K_full[np.argmax(design.mpc.T, axis=0)]
+        self.K = design.mpc.K_full[np.argmax(design.mpc.blocking, axis=0)]
         self.qp = design.qp
         self.worst = 0.0
         self.steps = 0

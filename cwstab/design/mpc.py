@@ -56,8 +56,9 @@ class MPCDesign:
         ``−T H⁻¹ TᵀGᵀQc``: maps F to the unconstrained optimal U, N·m/rad.
     k_first : (Np,) array
         First row of ``K_full``: ``u(k) = k_first · F(k)``.
-    T : (Np, nw) array
-        Move-blocking matrix, ``U = T w`` (identity without blocking).
+    T : (Np, nw) array or None
+        Move-blocking matrix, ``U = T w``; None means the identity (no blocking; e.g. an MPCDesign
+        rebuilt from a file that does not carry T).
     """
 
     Np: int
@@ -69,17 +70,22 @@ class MPCDesign:
     H: FloatArray
     K_full: FloatArray
     k_first: FloatArray
-    T: FloatArray
+    T: FloatArray | None = None
+
+    @property
+    def blocking(self) -> FloatArray:
+        """``T`` (Np × nw); the identity when None (no move blocking)."""
+        return np.eye(self.Np) if self.T is None else np.asarray(self.T, dtype=float)
 
     @property
     def n_moves(self) -> int:
         """Free moves nw (columns of T)."""
-        return int(self.T.shape[1])
+        return int(self.blocking.shape[1])
 
     @property
     def GT(self) -> FloatArray:
         """Forced response of the outputs to the moves, ``G T`` (Np × nw), rad/(N·m)."""
-        return np.asarray(self.G @ self.T, dtype=float)
+        return np.asarray(self.G @ self.blocking, dtype=float)
 
     def free_response(self, z: FloatArray, tau_w_hat: float) -> FloatArray:
         """``F(k) = Φ z + γ τ̂w`` (rad)."""

@@ -9,6 +9,8 @@ the counters are the C state's.
 
 from __future__ import annotations
 
+import shutil
+import tempfile
 from pathlib import Path
 
 from cwstab.design.bundle import EstimationMPCDesign
@@ -89,3 +91,67 @@ class CompiledController:
     def close(self) -> None:
         """Release the state (a no-op for the C: it has no heap)."""
         self._c.close()
+
+
+COMPILED_NAMES = {"mpc_unconstrained": False, "mpc_constrained": True}
+"""The controllers the C export implements: name → constrained variant."""
+
+
+def compiled_controllers(
+    design: EstimationMPCDesign,
+    design_dir: Path,
+    names: list[str] | tuple[str, ...] = tuple(COMPILED_NAMES),
+    *,
+    daqp_src: Path | None = None,
+    build_dir: Path | None = None,
+) -> dict[str, CompiledController]:
+    """The exported C of ``design_dir`` (``cwstab design --out``) compiled and loaded, one per name.
+
+    For ``cwstab compare --design DIR --c``: the controllers keep their names (the comparison is of
+    the same controllers, run by the C); the precision is the header's (float32 unless exported
+    with ``--double``). Names the C does not implement (the PIDs) raise an ExportError.
+
+    Parameters
+    ----------
+    design : EstimationMPCDesign
+        The design read from ``design_dir/design.json`` (its Ts and checks).
+    design_dir : Path
+        Holds ``cwstab_gains.h`` and the controller sources.
+    names : sequence of str
+        Keys of :data:`COMPILED_NAMES`.
+    daqp_src : Path, optional
+        DAQP's sources (looked up, see :func:`cwstab.export.c_build.find_daqp_sources`).
+    build_dir : Path, optional
+        Parent of the temporary build directory (default: the system's); the design directory
+        itself is not written to.
+    """
+    from cwstab.export.c_build import compile_shared, find_daqp_sources, require_daqp_sources
+
+    design_dir = Path(design_dir)
+    header = design_dir / "cwstab_gains.h"
+    if not header.is_file():
+        raise ExportError(f"{design_dir}: no cwstab_gains.h (run `cwstab design --out {design_dir}`)")
+    double = "typedef double cwstab_real_t;" in header.read_text(encoding="utf-8")
+    unknown = [n for n in names if n not in COMPILED_NAMES]
+    if unknown:
+        raise ExportError(f"--c: the exported C implements {', '.join(COMPILED_NAMES)}, not {', '.join(unknown)}")
+    csrc = None
+    if any(COMPILED_NAMES[n] for n in names):
+        csrc = require_daqp_sources(daqp_src) if daqp_src is not None else find_daqp_sources()
+        if csrc is None:
+            csrc = require_daqp_sources(None)
+    from cwstab.export.c_build import SOURCES
+
+    # compile a copy: the design directory stays as `cwstab design` wrote it
+    stage = Path(tempfile.mkdtemp(prefix="cwstab-c-", dir=build_dir))
+    try:
+        for f in ("cwstab_gains.h", *SOURCES):
+            if (design_dir / f).is_file():
+                shutil.copy2(design_dir / f, stage / f)
+        out: dict[str, CompiledController] = {}
+        for name in names:
+            lib = compile_shared(stage, csrc, double=double, constrained=COMPILED_NAMES[name])
+            out[name] = CompiledController(lib, design, name=name)  # loaded: the file may go
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+    return out

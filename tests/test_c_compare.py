@@ -1,0 +1,67 @@
+"""The compiled C behind the Controller protocol (the ``--c`` variant of ``compare --design``).
+
+The exported files of a design are compiled and loaded by
+:func:`cwstab.export.ctypes_controller.compiled_controllers`; ``simulate`` runs them exactly as it
+runs the Python controllers, and the closed loops agree to the equivalence tolerance.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cwstab.config import Settings
+from cwstab.controllers.mpc import EstimationMPC
+from cwstab.controllers.qp_daqp import DaqpQP
+from cwstab.design.bundle import design_estimation_mpc
+from cwstab.errors import ExportError
+from cwstab.export.c_build import find_daqp_sources
+from cwstab.export.c_controller import write_controller_sources
+from cwstab.export.c_header import HEADER_NAME, render_gains_header
+from cwstab.export.ctypes_controller import compiled_controllers
+from cwstab.metrics import compute_metrics
+from cwstab.model import RollModel
+from cwstab.simulate.closed_loop import make_plant, simulate
+from cwstab.simulate.scenarios import select_scenarios
+
+
+@pytest.mark.parametrize("double", [False, True], ids=["float32", "double"])
+def test_compiled_controllers_run_in_simulate(tmp_path: Path, double: bool) -> None:
+    if find_daqp_sources() is None:
+        msg = "DAQP C sources missing: run `make daqp`"
+        if os.environ.get("CI", "").lower() == "true":
+            pytest.fail(msg)
+        pytest.skip(msg)
+    s = Settings()
+    design = design_estimation_mpc(RollModel.nominal(), s)
+    (tmp_path / HEADER_NAME).write_text(render_gains_header(design, "compare-c", double=double))
+    write_controller_sources(tmp_path, double=double)
+    before = sorted(p.name for p in tmp_path.iterdir())
+    ctrls = compiled_controllers(design, tmp_path)
+    assert sorted(p.name for p in tmp_path.iterdir()) == before  # the design directory is not written to
+    (sc,) = select_scenarios(s, ["step_30lb"])
+    for name, c in ctrls.items():
+        assert c.name == name
+        assert c.constrained is (name == "mpc_constrained")
+        assert c.double is double
+        py = EstimationMPC(design, DaqpQP(design.qp) if c.constrained else None)
+        r_c = simulate(c, make_plant(design.model, s, design.Ts), sc, s)  # type: ignore[arg-type]
+        r_py = simulate(py, make_plant(design.model, s, design.Ts), sc, s)
+        tol = 1e-9 if double else 1e-3
+        assert np.max(np.abs(r_c.tau_cmd - r_py.tau_cmd)) < tol * design.tau_max
+        m_c, m_py = compute_metrics(r_c), compute_metrics(r_py)
+        assert m_c.settling_time_s == m_py.settling_time_s
+        assert m_c.iae_m_s == pytest.approx(m_py.iae_m_s, rel=1e-3)
+        c.close()
+
+
+def test_compiled_controllers_refuse_what_c_does_not_implement(tmp_path: Path) -> None:
+    design = design_estimation_mpc(RollModel.nominal(), Settings())
+    (tmp_path / HEADER_NAME).write_text(render_gains_header(design, "x"))
+    with pytest.raises(ExportError, match="implements"):
+        compiled_controllers(design, tmp_path, ["pid"])
+    with pytest.raises(ExportError, match=r"cwstab_gains\.h"):
+        compiled_controllers(design, tmp_path / "nowhere")
