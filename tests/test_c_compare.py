@@ -27,6 +27,8 @@ from cwstab.model import RollModel
 from cwstab.simulate.closed_loop import make_plant, simulate
 from cwstab.simulate.scenarios import select_scenarios
 
+pytestmark = pytest.mark.slow  # compiles and runs C (> 5 s)
+
 
 @pytest.mark.parametrize("double", [False, True], ids=["float32", "double"])
 def test_compiled_controllers_run_in_simulate(tmp_path: Path, double: bool) -> None:

@@ -42,6 +42,8 @@ HARNESS = Path(__file__).with_name("c_harness.c")
 NAN_BURST = (12.0, 13.0)  # s, readings NaN on [start, end)
 SPIKE_AT = 20.0  # s, one reading of 1e30 rad
 
+pytestmark = pytest.mark.slow  # compiles and runs C (> 5 s)
+
 
 class FaultyChannel:
     """A controller behind a faulty roll sensor: NaN on the burst, a 1e30 spike; records what it passed on."""
