@@ -26,7 +26,7 @@ from cwstab.config import Settings
 from cwstab.controllers.mpc import EstimationMPC
 from cwstab.controllers.qp_daqp import DaqpQP, daqp_matrices, daqp_vectors
 from cwstab.design.bundle import EstimationMPCDesign
-from cwstab.simulate.closed_loop import make_plant
+from cwstab.simulate.closed_loop import make_plant, simulate
 from cwstab.simulate.scenarios import select_scenarios
 from cwstab.validate import FloatArray
 
@@ -90,25 +90,30 @@ class IterationBound:
         }
 
 
+class _RecordingQP:
+    """The DAQP path, recording the state ``(x̂[:2], buffer, τf)`` of every QP the controller hands it."""
+
+    def __init__(self, design: EstimationMPCDesign) -> None:
+        self.inner = DaqpQP(design.qp)
+        self.rows: list[FloatArray] = []
+        self.ctrl: EstimationMPC | None = None
+
+    def solve(self, F: FloatArray, tau_w_hat: float) -> FloatArray | None:
+        assert self.ctrl is not None
+        est = self.ctrl.estimator
+        self.rows.append(np.concatenate([est.x_hat[:2], est.commands, [tau_w_hat]]))
+        return self.inner.solve(F, tau_w_hat)
+
+
 def scenario_states(design: EstimationMPCDesign, settings: Settings) -> FloatArray:
-    """``(z, τf)`` rows of every step of the constrained controller on the compare scenarios (Python plant)."""
-    rows = []
+    """``(z, τf)`` rows of every QP the constrained controller solved on the compare scenarios (Python plant)."""
+    rows: list[FloatArray] = []
     for sc in select_scenarios(settings):
-        ctrl = EstimationMPC(design, DaqpQP(design.qp))
-        plant = make_plant(design.model, settings, design.Ts)
-        n = round(sc.duration_s / design.Ts) + 1
-
-        def tau_w(tt: FloatArray, sc: object = sc) -> FloatArray:
-            return sc.tau_w(tt, settings)  # type: ignore[attr-defined, no-any-return]
-
-        ctrl.reset()
-        y = plant.reset(tau_w, n)
-        for _ in range(n):
-            # the state the QP of this step sees: the estimate, the buffer, the filtered wind after the update
-            xh = ctrl.state_estimate
-            tf = ctrl.tau_w_hat + design.wind_alpha * (xh[2] - ctrl.tau_w_hat)
-            rows.append(np.concatenate([xh[:2], ctrl._buf, [tf]]))
-            y = plant.advance(ctrl.step(y))
+        rec = _RecordingQP(design)
+        ctrl = EstimationMPC(design, rec)
+        rec.ctrl = ctrl
+        simulate(ctrl, make_plant(design.model, settings, design.Ts), sc, settings)
+        rows.extend(rec.rows)
     return np.array(rows)
 
 
