@@ -7,6 +7,7 @@ runs the Python controllers, and the closed loops agree to the equivalence toler
 
 from __future__ import annotations
 
+import dataclasses
 import os
 from pathlib import Path
 
@@ -17,7 +18,7 @@ from cwstab.config import Settings
 from cwstab.controllers.mpc import EstimationMPC
 from cwstab.controllers.qp_daqp import DaqpQP
 from cwstab.design.bundle import design_estimation_mpc
-from cwstab.errors import ExportError
+from cwstab.errors import ConfigError, ExportError
 from cwstab.export.c_build import find_daqp_sources
 from cwstab.export.c_controller import write_controller_sources
 from cwstab.export.c_header import HEADER_NAME, render_gains_header
@@ -67,3 +68,28 @@ def test_compiled_controllers_refuse_what_c_does_not_implement(tmp_path: Path) -
         compiled_controllers(design, tmp_path, ["pid"])
     with pytest.raises(ExportError, match=r"cwstab_gains\.h"):
         compiled_controllers(design, tmp_path / "nowhere")
+
+
+def test_compare_design_c_runs_the_exported_c(tmp_path: Path) -> None:
+    """``compare --design DIR --c``: the MPCs are the compiled C; metrics equal the Python run of the same gains."""
+    if find_daqp_sources() is None:
+        pytest.skip("DAQP C sources missing: run `make daqp`")
+    from cwstab.steps.compare import CompareRequest, compare_step
+    from cwstab.steps.design import design_step
+
+    design_step(None, None, None, tmp_path / "design")
+    names = ["mpc_unconstrained", "mpc_constrained", "pid"]
+    req = CompareRequest(scenarios=["step_15lb"], controllers=names, design_dir=tmp_path / "design", workers=1)
+    py = compare_step(req).result
+    c = compare_step(dataclasses.replace(req, compiled=True)).result
+    tau_max = Settings().wing.tau_max_Nm
+    for name in names:
+        a, b = py.runs[("step_15lb", name)], c.runs[("step_15lb", name)]
+        assert np.max(np.abs(a.tau_cmd - b.tau_cmd)) < 1e-3 * tau_max  # float32 C vs Python
+        assert c.metrics[("step_15lb", name)].settling_time_s == py.metrics[("step_15lb", name)].settling_time_s
+    # the C really ran: its per-step time is that of the compiled step, far below the Python QP path's
+    assert np.median(c.runs[("step_15lb", "mpc_constrained")].step_ns) < np.median(
+        py.runs[("step_15lb", "mpc_constrained")].step_ns
+    )
+    with pytest.raises(ConfigError, match="--design"):
+        compare_step(CompareRequest(scenarios=["step_15lb"], compiled=True))

@@ -49,6 +49,14 @@ DesignOpt = Annotated[
 ]
 
 
+CompiledOpt = Annotated[
+    bool,
+    typer.Option(
+        "--c", help="With --design: run the MPCs as the design's exported C (compiled, loaded through ctypes)."
+    ),
+]
+
+
 def rich_table(result: CompareResult) -> Table:
     """The metrics table (:mod:`cwstab.compare.table`) as a rich table, in run order."""
     t = metrics_table(result.records(), sort=False, short=True, ratios=result.ratios())
@@ -102,10 +110,21 @@ def register(app: typer.Typer) -> None:
         design: DesignOpt = None,
         plant_model: PlantModelOpt = None,
         limit: LimitOpt = False,
+        compiled: CompiledOpt = False,
     ) -> None:
         """Run the controllers (PID, PID + wind feed-forward, both MPCs) on the scenarios and print the metrics."""
         req = CompareRequest(
-            model, config, delay, scenario, controller, plant, design, out, plant_model=plant_model, limit=limit
+            model,
+            config,
+            delay,
+            scenario,
+            controller,
+            plant,
+            design,
+            out,
+            plant_model=plant_model,
+            limit=limit,
+            compiled=compiled,
         )
         with _Bar() as bar:
             run = compare_step(req, progress=bar.advance, on_total=bar.start)

@@ -11,8 +11,9 @@ import math
 import multiprocessing
 import os
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 
 from cwstab.artifacts.metrics_csv import MetricsRecord
 from cwstab.config import Settings
@@ -99,6 +100,7 @@ def run_compare(
     design: EstimationMPCDesign | None = None,
     design_hash: str | None = None,
     limit: bool = False,
+    c_libs: Mapping[str, Path] | None = None,
 ) -> CompareResult:
     """Run each controller on each scenario and compute the metrics.
 
@@ -130,22 +132,26 @@ def run_compare(
         The design.json content hash, recorded in the result.
     limit : bool
         Also compute the physical limit of each scenario on the plant (reaction 0; about 1 s per scenario).
+    c_libs : mapping of str to Path, optional
+        With ``design``: these controllers run as the compiled C of the design directory (libraries
+        from :func:`cwstab.export.ctypes_controller.compile_libraries`, loaded in each process).
     """
     chosen = select_scenarios(settings, list(scenarios) if scenarios else None)
     names = check_controller_names(controllers)
-    _controllers(model, settings, design, names)  # validate the design before any work
+    libs = tuple(sorted((k, str(v)) for k, v in (c_libs or {}).items())) or None
+    _controllers(model, settings, design, names, libs)  # validate the design before any work
     pm = plant_model or model
-    tasks: list[_Task] = [(model, settings, sc, name, pm, settling, design) for sc in chosen for name in names]
+    tasks: list[_Task] = [(model, settings, sc, name, pm, settling, design, libs) for sc in chosen for name in names]
     sc_study = next((sc for sc in chosen if sc.name == STUDY_SCENARIO), None)
     study_variants: list[tuple[float, Settings]] = []
     if sc_study is not None and all(c in names for c in MPC_NAMES):
         study_variants = study_settings(settings)
-        tasks += [(model, s, sc_study, name, pm, settling, None) for _, s in study_variants for name in MPC_NAMES]
+        tasks += [(model, s, sc_study, name, pm, settling, None, None) for _, s in study_variants for name in MPC_NAMES]
     results = _execute(tasks, progress, workers)
     runs: dict[tuple[str, str], SimResult] = {}
     metrics: dict[tuple[str, str], Metrics] = {}
     n_main = len(chosen) * len(names)
-    for (_, _, sc, name, _, _, _), (res, met) in zip(tasks[:n_main], results[:n_main], strict=True):
+    for (_, _, sc, name, _, _, _, _), (res, met) in zip(tasks[:n_main], results[:n_main], strict=True):
         runs[(sc.name, name)] = res
         metrics[(sc.name, name)] = met
     study = None
@@ -171,25 +177,32 @@ def run_compare(
     )
 
 
-_Task = tuple[RollModel, Settings, Scenario, str, RollModel, SettlingSpec | None, EstimationMPCDesign | None]
+_Libs = tuple[tuple[str, str], ...] | None
+_Task = tuple[RollModel, Settings, Scenario, str, RollModel, SettlingSpec | None, EstimationMPCDesign | None, _Libs]
 _CACHE: dict[tuple[object, ...], Controller] = {}
 
 
 def _controllers(
-    model: RollModel, settings: Settings, design: EstimationMPCDesign | None, names: list[str]
+    model: RollModel, settings: Settings, design: EstimationMPCDesign | None, names: list[str], libs: _Libs = None
 ) -> dict[str, Controller]:
     if design is None:
         return build_controllers(model, settings, names)
-    return controllers_from_design(design, settings, names)
+    out = controllers_from_design(design, settings, names)
+    for name, lib in libs or ():
+        if name in out:  # the exported C of the design directory, through ctypes
+            from cwstab.export.ctypes_controller import CompiledController
+
+            out[name] = CompiledController(Path(lib), design, name=name)
+    return out
 
 
 def _run_task(task: _Task, progress: Callable[[int], None] | None = None) -> tuple[SimResult, Metrics]:
     """One (scenario, controller) run; controllers are built once per process and settings (or design)."""
-    model, settings, sc, name, pm, settling, design = task
-    key = (model, pm, settings.digest(), name, None if design is None else design.fingerprint())
+    model, settings, sc, name, pm, settling, design, libs = task
+    key = (model, pm, settings.digest(), name, None if design is None else design.fingerprint(), libs)
     ctrl = _CACHE.get(key)
     if ctrl is None:
-        ctrl = _CACHE[key] = _controllers(model, settings, design, [name])[name]
+        ctrl = _CACHE[key] = _controllers(model, settings, design, [name], libs)[name]
     res = simulate(ctrl, make_plant(pm, settings, ctrl.Ts), sc, settings, progress=progress)
     return res, compute_metrics(res, settling)
 
@@ -201,7 +214,7 @@ def _execute(tasks: list[_Task], progress: ProgressFn | None, workers: int | Non
     if n == 1:
         out = []
         for t in tasks:
-            _, _, sc, name, _, _, _ = t
+            _, _, sc, name, _, _, _, _ = t
             cb = _seconds_callback(progress, f"{sc.name} · {name}", t[1].mpc.Ts, sc.duration_s) if progress else None
             out.append(_run_task(t, cb))
         return out

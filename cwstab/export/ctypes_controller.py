@@ -97,6 +97,40 @@ COMPILED_NAMES = {"mpc_unconstrained": False, "mpc_constrained": True}
 """The controllers the C export implements: name → constrained variant."""
 
 
+def compile_libraries(
+    design_dir: Path,
+    names: list[str] | tuple[str, ...],
+    dest: Path,
+    *,
+    daqp_src: Path | None = None,
+) -> dict[str, Path]:
+    """Compile the exported C of ``design_dir`` (a copy of it in ``dest``) once per name; name → library.
+
+    The design directory is not written to. Names the C does not implement (the PIDs) raise an
+    ExportError; the precision is the header's (float32 unless exported with ``--double``).
+    """
+    from cwstab.export.c_build import SOURCES, compile_shared, find_daqp_sources, require_daqp_sources
+
+    design_dir, dest = Path(design_dir), Path(dest)
+    header = design_dir / "cwstab_gains.h"
+    if not header.is_file():
+        raise ExportError(f"{design_dir}: no cwstab_gains.h (run `cwstab design --out {design_dir}`)")
+    double = "typedef double cwstab_real_t;" in header.read_text(encoding="utf-8")
+    unknown = [n for n in names if n not in COMPILED_NAMES]
+    if unknown:
+        raise ExportError(f"--c: the exported C implements {', '.join(COMPILED_NAMES)}, not {', '.join(unknown)}")
+    csrc = None
+    if any(COMPILED_NAMES[n] for n in names):
+        csrc = require_daqp_sources(daqp_src) if daqp_src is not None else find_daqp_sources()
+        if csrc is None:
+            csrc = require_daqp_sources(None)
+    dest.mkdir(parents=True, exist_ok=True)
+    for f in ("cwstab_gains.h", *SOURCES):
+        if (design_dir / f).is_file():
+            shutil.copy2(design_dir / f, dest / f)
+    return {n: compile_shared(dest, csrc, double=double, constrained=COMPILED_NAMES[n]) for n in names}
+
+
 def compiled_controllers(
     design: EstimationMPCDesign,
     design_dir: Path,
@@ -108,8 +142,7 @@ def compiled_controllers(
     """The exported C of ``design_dir`` (``cwstab design --out``) compiled and loaded, one per name.
 
     For ``cwstab compare --design DIR --c``: the controllers keep their names (the comparison is of
-    the same controllers, run by the C); the precision is the header's (float32 unless exported
-    with ``--double``). Names the C does not implement (the PIDs) raise an ExportError.
+    the same controllers, run by the C). See :func:`compile_libraries`.
 
     Parameters
     ----------
@@ -125,33 +158,10 @@ def compiled_controllers(
         Parent of the temporary build directory (default: the system's); the design directory
         itself is not written to.
     """
-    from cwstab.export.c_build import compile_shared, find_daqp_sources, require_daqp_sources
-
-    design_dir = Path(design_dir)
-    header = design_dir / "cwstab_gains.h"
-    if not header.is_file():
-        raise ExportError(f"{design_dir}: no cwstab_gains.h (run `cwstab design --out {design_dir}`)")
-    double = "typedef double cwstab_real_t;" in header.read_text(encoding="utf-8")
-    unknown = [n for n in names if n not in COMPILED_NAMES]
-    if unknown:
-        raise ExportError(f"--c: the exported C implements {', '.join(COMPILED_NAMES)}, not {', '.join(unknown)}")
-    csrc = None
-    if any(COMPILED_NAMES[n] for n in names):
-        csrc = require_daqp_sources(daqp_src) if daqp_src is not None else find_daqp_sources()
-        if csrc is None:
-            csrc = require_daqp_sources(None)
-    from cwstab.export.c_build import SOURCES
-
-    # compile a copy: the design directory stays as `cwstab design` wrote it
     stage = Path(tempfile.mkdtemp(prefix="cwstab-c-", dir=build_dir))
     try:
-        for f in ("cwstab_gains.h", *SOURCES):
-            if (design_dir / f).is_file():
-                shutil.copy2(design_dir / f, stage / f)
-        out: dict[str, CompiledController] = {}
-        for name in names:
-            lib = compile_shared(stage, csrc, double=double, constrained=COMPILED_NAMES[name])
-            out[name] = CompiledController(lib, design, name=name)  # loaded: the file may go
+        libs = compile_libraries(design_dir, names, stage, daqp_src=daqp_src)
+        # loaded: the files may go
+        return {n: CompiledController(lib, design, name=n) for n, lib in libs.items()}
     finally:
         shutil.rmtree(stage, ignore_errors=True)
-    return out

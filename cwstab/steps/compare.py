@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import tempfile
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -49,6 +50,9 @@ class CompareRequest:
         model.toml whose ``[model]`` is the simulated plant (e.g. a ``cwstab sweep`` rerun file).
     limit : bool
         Also compute the physical limit per scenario (cwstab.limit) and the ratios to it; writes limit.csv.
+    compiled : bool
+        With ``design_dir``: the MPCs run as the design's exported C, compiled and loaded through
+        ctypes (:mod:`cwstab.export.ctypes_controller`); the PIDs stay Python (not exported to C).
     """
 
     model_path: Path | None = None
@@ -62,6 +66,7 @@ class CompareRequest:
     workers: int | None = None
     plant_model: Path | None = None
     limit: bool = False
+    compiled: bool = False
 
 
 @dataclass(frozen=True, eq=False)
@@ -109,6 +114,8 @@ def compare_step(
     ConfigError, ModelError, DesignError, ExportError
         Bad options, files or settings (all checked before any simulation).
     """
+    if req.compiled and req.design_dir is None:
+        raise ConfigError("--c: runs the exported C of a design directory; give --design DIR")
     if req.out is not None and req.out.exists() and not req.out.is_dir():
         raise ExportError(f"{req.out}: --out must be a directory")
     model, settings, design, design_hash = _inputs(req)
@@ -120,17 +127,25 @@ def compare_step(
     plant_model = read_model_toml(req.plant_model) if req.plant_model is not None else None
     if on_total is not None:
         on_total(total_sim_seconds(chosen, ctrl, settings))
-    result = run_compare(
-        model,
-        settings,
-        [s.name for s in chosen],
-        ctrl,
-        progress=progress,
-        workers=req.workers,
-        design=design,
-        design_hash=design_hash,
-        plant_model=plant_model,
-        limit=req.limit,
-    )
+    with tempfile.TemporaryDirectory(prefix="cwstab-c-") as tmp:
+        libs = None
+        if req.compiled:
+            from cwstab.export.ctypes_controller import COMPILED_NAMES, compile_libraries
+
+            c_names = [n for n in ctrl if n in COMPILED_NAMES]
+            libs = compile_libraries(Path(req.design_dir or "."), c_names, Path(tmp))
+        result = run_compare(
+            model,
+            settings,
+            [s.name for s in chosen],
+            ctrl,
+            progress=progress,
+            workers=req.workers,
+            design=design,
+            design_hash=design_hash,
+            plant_model=plant_model,
+            limit=req.limit,
+            c_libs=libs,
+        )
     files = tuple(write_compare_outputs(result, req.out)) if req.out is not None else ()
     return CompareRun(result, files)
