@@ -96,3 +96,18 @@ def test_c_reaches_cap_and_falls_back(tmp_path: Path, daqp_src: Path, double: bo
         assert np.max(np.abs(tau_c - tau_py)) < tol * design.tau_max
     finally:
         c.close()
+
+
+def test_design_md_states_the_qp_and_its_cap(tmp_path: Path) -> None:
+    """design.md carries the QP's size and cap (and the sampled bound when ``--target`` builds the firmware)."""
+    from cwstab.export.qp_bound import design_md_section
+    from cwstab.steps.design import design_step
+
+    s = Settings()
+    design = design_estimation_mpc(RollModel.nominal(), s)
+    text = design_md_section(design, s, sample=False)
+    assert "7 free moves over Np = 30" in text
+    assert "15 variables, 31 constraints" in text
+    assert "Iteration cap 100" in text
+    design_step(None, None, None, tmp_path / "d")
+    assert text in (tmp_path / "d" / "design.md").read_text(encoding="utf-8")

@@ -166,3 +166,38 @@ def iteration_bound(
         cap=int(design.qp.iter_cap),
         widen=widen,
     )
+
+
+def design_md_section(design: EstimationMPCDesign, settings: Settings, *, sample: bool) -> str:
+    """The constrained QP's size and solve bound as a Markdown section of design.md.
+
+    With ``sample`` the iteration count is measured (:func:`iteration_bound`, ≈ 4 s: done by
+    ``cwstab design --target``); without, the section states the QP and the exported cap only.
+    """
+    qp = design.qp
+    m = settings.mpc
+    blocks = ", ".join(map(str, m.horizon_blocks)) or "none (every move free)"
+    n = qp.n_v + qp.n_c
+    lines = [
+        "## The constrained QP on the target",
+        "",
+        (
+            f"Move blocking: {blocks} ({qp.n_v} free moves over Np = {qp.Np}); soft output bound on the first "
+            f"{qp.n_c} predicted outputs. DAQP problem: {n} variables, {n + 2 * qp.n_c} constraints ({n} simple "
+            f"bounds). Iteration cap {qp.iter_cap} (`[mpc] qp_iter_cap`); a solve that reaches it is a counted "
+            "fallback to the saturated explicit law."
+        ),
+    ]
+    if sample:
+        b = iteration_bound(design, settings)
+        verdict = "covers it" if b.cap_ok else f"does NOT cover it with the margin of {CAP_MARGIN:g}"
+        lines += [
+            "",
+            (
+                f"DAQP iterations from a cold start over {b.n_states} sampled states ({b.n_scenario_states} met on "
+                f"the compare scenarios, the rest uniform in their box widened by {b.widen:g}× the range): worst "
+                f"{b.worst} (scenarios: {b.worst_scenarios}), p99 {b.p99:g}, median {b.median:g}, failed solves "
+                f"{b.failures}. The cap {b.cap} {verdict}."
+            ),
+        ]
+    return "\n".join(lines) + "\n"

@@ -14,6 +14,7 @@ from cwstab.design.review import DesignReview, review_design, review_markdown
 from cwstab.export.c_controller import write_controller_sources
 from cwstab.export.c_header import HEADER_NAME, render_gains_header
 from cwstab.export.firmware import build_firmware
+from cwstab.export.qp_bound import design_md_section
 from cwstab.fileio import atomic_write_text, staged_dir
 from cwstab.registry import EXPORT_TARGETS, names
 from cwstab.steps.inputs import load_model
@@ -102,7 +103,8 @@ def design_step(
     with staged_dir(out) as stage:
         atomic_write_text(stage / DESIGN_JSON, dumps_design(doc))
         title = f"Design review ({source}; design {digest[:16]})"
-        atomic_write_text(stage / DESIGN_MD, review_markdown(review, title=title))
+        qp_md = design_md_section(design, settings, sample=target is not None)  # export's section (issue 13)
+        atomic_write_text(stage / DESIGN_MD, review_markdown(review, title=title) + "\n" + qp_md)
         atomic_write_text(stage / HEADER_NAME, render_gains_header(design, digest, double=double))
         names_ += [DESIGN_JSON, DESIGN_MD, HEADER_NAME]
         names_ += [Path(p).name for p in write_controller_sources(stage, double=double)]
