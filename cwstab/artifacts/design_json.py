@@ -21,7 +21,7 @@ import numpy as np
 
 from cwstab.config import Settings, settings_from_mapping
 from cwstab.design.bundle import EstimationMPCDesign
-from cwstab.design.mpc import MPCDesign
+from cwstab.design.mpc import MPCDesign, blocking_matrix
 from cwstab.design.qp import QPData
 from cwstab.design.review import DesignReview
 from cwstab.errors import CwstabError, ExportError
@@ -280,9 +280,11 @@ def design_from_json(doc: dict[str, Any], where: str = "design.json") -> LoadedD
         eig = np.array([complex(z[0], z[1]) for z in o["error_eigenvalues"]])
         P = None if o.get("P") is None else _arr(o["P"], "observer.P")
         observer = ObserverDesign(L=_arr(o["L"], "observer.L"), method=str(o["method"]), error_eigenvalues=eig, P=P)
+        keys = ("Phi", "gamma", "G", "Qc", "Rc", "H", "K_full", "k_first")
         mpc = MPCDesign(
-            int(p["Np"]), *(_arr(p[k], f"mpc.{k}") for k in ("Phi", "gamma", "G", "Qc", "Rc", "H", "K_full", "k_first"))
-        )
+            int(p["Np"]), *(_arr(p[k], f"mpc.{k}") for k in keys),
+            T=blocking_matrix(int(p["Np"]), settings.mpc.horizon_blocks),  # move blocking: from the stored settings
+        )  # fmt: skip
         qp = QPData(
             Hn=_arr(q["Hn"], "qp.Hn"),
             f_map=_arr(q["f_map"], "qp.f_map"),
@@ -291,6 +293,7 @@ def design_from_json(doc: dict[str, Any], where: str = "design.json") -> LoadedD
             theta_max=_val(q["theta_max"], "qp.theta_max"),
             rho=_val(q["rho"], "qp.rho"),
             cost_scale=_val(q["cost_scale"], "qp.cost_scale"),
+            iter_cap=settings.mpc.qp_iter_cap,  # the cap the C header exports (issue 13)
         )
         gate = _gate_from(doc["gate"])
         c = doc["controller"]
