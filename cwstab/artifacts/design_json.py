@@ -281,8 +281,9 @@ def design_from_json(doc: dict[str, Any], where: str = "design.json") -> LoadedD
         P = None if o.get("P") is None else _arr(o["P"], "observer.P")
         observer = ObserverDesign(L=_arr(o["L"], "observer.L"), method=str(o["method"]), error_eigenvalues=eig, P=P)
         keys = ("Phi", "gamma", "G", "Qc", "Rc", "H", "K_full", "k_first")
+        Phi, gamma, G, Qc, Rc, H, K_full, k_first = (_arr(p[k], f"mpc.{k}") for k in keys)
         mpc = MPCDesign(
-            int(p["Np"]), *(_arr(p[k], f"mpc.{k}") for k in keys),
+            int(p["Np"]), Phi, gamma, G, Qc, Rc, H, K_full, k_first,
             T=blocking_matrix(int(p["Np"]), settings.mpc.horizon_blocks),  # move blocking: from the stored settings
         )  # fmt: skip
         qp = QPData(
