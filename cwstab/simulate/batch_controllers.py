@@ -314,17 +314,18 @@ class BatchMPC:
         tf = self._tf
         finite = np.all(np.isfinite(F), axis=0) & np.isfinite(tf)
         self.qp_fallbacks += ~finite
-        Kf = self.design.mpc.K_full
-        v = np.zeros_like(F)
+        # the unconstrained plan's free moves (one per block of U = T w; every move without blocking)
+        Kf = self.design.mpc.K_full[np.argmax(self.design.mpc.blocking, axis=0)]
+        v = np.zeros((Kf.shape[0], F.shape[1]))
         for j in range(Kf.shape[1]):
             v = v + Kf[:, j, None] * np.where(finite, F[j], 0.0)
         v = v / qp.tau_max
         lb = -1.0 + tf / qp.tau_max
         ub = 1.0 + tf / qp.tau_max
-        yn = np.zeros_like(F)
-        for j in range(qp.Np):
+        yn = np.zeros((qp.n_c, F.shape[1]))  # the constrained outputs
+        for j in range(qp.n_v):
             yn = yn + qp.Gn[:, j, None] * v[j]
-        yn = yn + np.where(finite, F, 0.0) / qp.theta_max
+        yn = yn + np.where(finite, F[: qp.n_c], 0.0) / qp.theta_max
         margin = 1e-9
         inside = (
             np.all(v >= lb + margin, axis=0)
