@@ -94,11 +94,11 @@ def _target(settings: Settings) -> None:
     import shutil
     from dataclasses import replace
 
+    from cwstab.artifacts.model_toml import read_model_toml
     from cwstab.export.firmware import build_firmware
     from cwstab.export.pil import export_design, format_run, run_pil_suite
     from cwstab.export.qp_bound import iteration_bound
     from cwstab.metrics import compute_metrics
-    from cwstab.model import read_model_toml
 
     if shutil.which("arm-none-eabi-gcc") is None or shutil.which("qemu-system-arm") is None:
         print("target: skipped (arm-none-eabi-gcc / qemu-system-arm missing: `make pil-tools`)")

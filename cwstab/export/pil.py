@@ -498,12 +498,13 @@ def main(argv: list[str] | None = None) -> int:
     import argparse
     import sys
 
+    from cwstab.artifacts.model_toml import read_model_toml
     from cwstab.config import load_settings
     from cwstab.design.bundle import design_estimation_mpc
     from cwstab.errors import CwstabError
     from cwstab.export.firmware import build_firmware
     from cwstab.export.qp_bound import iteration_bound
-    from cwstab.model import RollModel, read_model_toml
+    from cwstab.model import RollModel
 
     ap = argparse.ArgumentParser(prog="python -m cwstab.export.pil")
     ap.add_argument("out", type=Path)
