@@ -111,8 +111,8 @@ def _python_runs(design: EstimationMPCDesign, cfg: str, constrained: bool) -> li
     for seed in SEEDS[cfg]:
         s = config_settings(cfg)
         s = replace(s, noise=replace(s.noise, seed=seed))
-        # the built-in sensor-fault scenario waits for the C gate (the embedded helper's part of issue 8)
-        for sc in (sc for sc in select_scenarios(s) if not sc.sensor):
+        # every scenario, the built-in sensor-fault one too (the C runs the same gate: docs/export.md)
+        for sc in select_scenarios(s):
             ctrl = EstimationMPC(design, DaqpQP(design.qp) if constrained else None)
             r = simulate(ctrl, make_plant(design.model, s, design.Ts), sc, s)
             runs.append((sc.name, seed, r.theta_meas.copy(), r.tau_cmd.copy(), r.qp_fallbacks))
