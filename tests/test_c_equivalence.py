@@ -23,15 +23,15 @@ from cwstab.controllers.mpc import EstimationMPC
 from cwstab.controllers.qp_daqp import DaqpQP
 from cwstab.design.bundle import EstimationMPCDesign, design_estimation_mpc
 from cwstab.errors import ExportError
-from cwstab.export.c_controller import (
+from cwstab.export.c_build import (
     SOURCES,
     CController,
     compile_harness,
     compile_shared,
     find_daqp_sources,
     require_daqp_sources,
-    write_controller_sources,
 )
+from cwstab.export.c_controller import write_controller_sources
 from cwstab.export.c_header import HEADER_NAME, render_gains_header
 from cwstab.model import RollModel
 from cwstab.simulate.closed_loop import make_plant, simulate
@@ -41,15 +41,22 @@ pytestmark = pytest.mark.slow  # minutes of closed-loop runs / C builds (still p
 
 HARNESS = Path(__file__).with_name("c_harness.c")
 TOL = {False: 1e-3, True: 1e-9}  # × τmax, float32 / double
-CONFIGS = ("default", "stress")
-"""The default settings, and a stress design whose constraints bind (r_torque 0.1, θmax 0.005 rad)."""
-SEEDS = {"default": (0, 1, 2), "stress": (0, 1)}
+TOL_FLOAT_BLOCKED_STRESS = 2e-3
+"""float32 tolerance of the constrained C on the blocked stress design (measured 1.09e-3: one step of
+wind_profile where float32 DAQP and float64 DAQP take a different active set; docs/export.md)."""
+CONFIGS = ("default", "stress", "stress_blocked")
+"""The default settings (move blocking on); a stress design whose constraints bind (r_torque 0.1,
+θmax 0.005 rad) with every move free and every output constrained; the same with the default
+move blocking and constraint horizon."""
+SEEDS = {"default": (0, 1, 2), "stress": (0, 1), "stress_blocked": (0, 1)}
 Run = tuple[str, int, np.ndarray, np.ndarray, int]  # scenario, seed, measurements, Python commands, fallbacks
 
 
 def config_settings(name: str) -> Settings:
     base = Settings()
     if name == "stress":
+        return replace(base, mpc=replace(base.mpc, r_torque=0.1, theta_max_rad=0.005, blocks=(), constraint_horizon=0))
+    if name == "stress_blocked":
         return replace(base, mpc=replace(base.mpc, r_torque=0.1, theta_max_rad=0.005))
     return base
 
@@ -106,8 +113,8 @@ def _python_runs(design: EstimationMPCDesign, cfg: str, constrained: bool) -> li
     for seed in SEEDS[cfg]:
         s = config_settings(cfg)
         s = replace(s, noise=replace(s.noise, seed=seed))
-        # the built-in sensor-fault scenario waits for the C gate (the embedded helper's part of issue 8)
-        for sc in (sc for sc in select_scenarios(s) if not sc.sensor):
+        # every scenario, the built-in sensor-fault one too (the C runs the same gate: docs/export.md)
+        for sc in select_scenarios(s):
             ctrl = EstimationMPC(design, DaqpQP(design.qp) if constrained else None)
             r = simulate(ctrl, make_plant(design.model, s, design.Ts), sc, s)
             runs.append((sc.name, seed, r.theta_meas.copy(), r.tau_cmd.copy(), r.qp_fallbacks))
@@ -153,9 +160,10 @@ def test_c_matches_python_step_by_step(
         f"at {where}; {n_steps} steps, {saturated} saturated"
     )
     assert n_steps > 8000
-    if cfg == "stress":
+    if cfg.startswith("stress"):
         assert saturated > 100  # the runs exercise the saturation and the QP's active bounds
-    assert worst < TOL[double] * design.tau_max
+    tol = TOL_FLOAT_BLOCKED_STRESS if (cfg, constrained, double) == ("stress_blocked", True, False) else TOL[double]
+    assert worst < tol * design.tau_max
 
 
 def test_constrained_differs_from_unconstrained(
@@ -209,7 +217,7 @@ def test_controller_object_uses_no_malloc_or_libm(
     export_dirs: dict[tuple[str, bool], Path], daqp_src: Path, daqp_cache: Path
 ) -> None:
     """The controller's own object references no allocator and no libm (DAQP's are its own)."""
-    from cwstab.export.c_controller import build_objects
+    from cwstab.export.c_build import build_objects
 
     for constrained in (False, True):
         out = export_dirs[("default", False)]
@@ -229,7 +237,7 @@ def test_sources_are_deterministic(tmp_path: Path) -> None:
         b.mkdir()
         pa, pb = write_controller_sources(a, double=double), write_controller_sources(b, double=double)
         assert [p.name for p in pa] == [p.name for p in pb]
-        assert [p.name for p in pa][:2] == list(SOURCES)
+        assert [p.name for p in pa][: len(SOURCES)] == list(SOURCES)
         for x, y in zip(pa, pb, strict=True):
             assert x.read_bytes() == y.read_bytes()
     assert (tmp_path / "aFalse" / "cwstab_build.mk").read_text() != (tmp_path / "aTrue" / "cwstab_build.mk").read_text()

@@ -11,7 +11,7 @@ import math
 import multiprocessing
 import os
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -101,6 +101,7 @@ def run_compare(
     design_hash: str | None = None,
     limit: bool = False,
     design_dir: Path | None = None,
+    c_libs: Mapping[str, Path] | None = None,
 ) -> CompareResult:
     """Run each controller on each scenario and compute the metrics.
 
@@ -134,23 +135,27 @@ def run_compare(
         Also compute the physical limit of each scenario on the plant (reaction 0; about 1 s per scenario).
     design_dir : Path, optional
         The design directory ``design`` was read from (passed to the controller builders).
+    c_libs : mapping of str to Path, optional
+        With ``design``: these controllers run as the compiled C of the design directory (libraries
+        from :func:`cwstab.export.ctypes_controller.compile_libraries`, loaded in each process).
     """
     chosen = select_scenarios(settings, list(scenarios) if scenarios else None)
     names = check_controller_names(controllers)
     given = None if design is None else (design, design_dir)
-    _controllers(model, settings, given, names)  # validate the design before any work
+    libs = tuple(sorted((k, str(v)) for k, v in (c_libs or {}).items())) or None
+    _controllers(model, settings, given, names, libs)  # validate the design before any work
     pm = plant_model or model
-    tasks: list[_Task] = [(model, settings, sc, name, pm, settling, given) for sc in chosen for name in names]
+    tasks: list[_Task] = [(model, settings, sc, name, pm, settling, given, libs) for sc in chosen for name in names]
     sc_study = next((sc for sc in chosen if sc.name == STUDY_SCENARIO), None)
     study_variants: list[tuple[float, Settings]] = []
     if sc_study is not None and all(c in names for c in MPC_NAMES):
         study_variants = study_settings(settings)
-        tasks += [(model, s, sc_study, name, pm, settling, None) for _, s in study_variants for name in MPC_NAMES]
+        tasks += [(model, s, sc_study, name, pm, settling, None, None) for _, s in study_variants for name in MPC_NAMES]
     results = _execute(tasks, progress, workers)
     runs: dict[tuple[str, str], SimResult] = {}
     metrics: dict[tuple[str, str], Metrics] = {}
     n_main = len(chosen) * len(names)
-    for (_, _, sc, name, _, _, _), (res, met) in zip(tasks[:n_main], results[:n_main], strict=True):
+    for (_, _, sc, name, _, _, _, _), (res, met) in zip(tasks[:n_main], results[:n_main], strict=True):
         runs[(sc.name, name)] = res
         metrics[(sc.name, name)] = met
     study = None
@@ -178,23 +183,34 @@ def run_compare(
 
 _Given = tuple[EstimationMPCDesign, Path | None] | None
 """A given design and the directory it was read from, or None (design from the model and settings)."""
-_Task = tuple[RollModel, Settings, Scenario, str, RollModel, SettlingSpec | None, _Given]
+_Libs = tuple[tuple[str, str], ...] | None
+"""(controller name, compiled library path) pairs of controllers that run as the design's C, or None."""
+_Task = tuple[RollModel, Settings, Scenario, str, RollModel, SettlingSpec | None, _Given, _Libs]
 _CACHE: dict[tuple[object, ...], Controller] = {}
 
 
-def _controllers(model: RollModel, settings: Settings, given: _Given, names: list[str]) -> dict[str, Controller]:
+def _controllers(
+    model: RollModel, settings: Settings, given: _Given, names: list[str], libs: _Libs = None
+) -> dict[str, Controller]:
     if given is None:
         return build_controllers(model, settings, names)
-    return controllers_from_design(given[0], settings, names, given[1])
+    design, design_dir = given
+    out = controllers_from_design(design, settings, names, design_dir)
+    for name, lib in libs or ():
+        if name in out:  # the exported C of the design directory, through ctypes
+            from cwstab.export.ctypes_controller import CompiledController
+
+            out[name] = CompiledController(Path(lib), design, name=name)
+    return out
 
 
 def _run_task(task: _Task, progress: Callable[[int], None] | None = None) -> tuple[SimResult, Metrics]:
     """One (scenario, controller) run; controllers are built once per process and settings (or design)."""
-    model, settings, sc, name, pm, settling, given = task
-    key = (model, pm, settings.digest(), name, None if given is None else (given[0].fingerprint(), given[1]))
+    model, settings, sc, name, pm, settling, given, libs = task
+    key = (model, pm, settings.digest(), name, None if given is None else (given[0].fingerprint(), given[1]), libs)
     ctrl = _CACHE.get(key)
     if ctrl is None:
-        ctrl = _CACHE[key] = _controllers(model, settings, given, [name])[name]
+        ctrl = _CACHE[key] = _controllers(model, settings, given, [name], libs)[name]
     res = simulate(ctrl, make_plant(pm, settings, ctrl.Ts), sc, settings, progress=progress)
     return res, compute_metrics(res, settling)
 
@@ -206,7 +222,7 @@ def _execute(tasks: list[_Task], progress: ProgressFn | None, workers: int | Non
     if n == 1:
         out = []
         for t in tasks:
-            _, _, sc, name, _, _, _ = t
+            _, _, sc, name, _, _, _, _ = t
             cb = _seconds_callback(progress, f"{sc.name} · {name}", t[1].mpc.Ts, sc.duration_s) if progress else None
             out.append(_run_task(t, cb))
         return out

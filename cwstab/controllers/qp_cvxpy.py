@@ -5,7 +5,6 @@ from __future__ import annotations
 import warnings
 
 import cvxpy as cp
-import numpy as np
 
 from cwstab.design.qp import QPData
 from cwstab.errors import SolverError
@@ -41,13 +40,12 @@ class CvxpyQP:
 
     def __init__(self, qp: QPData, solver: str = "CLARABEL", tol: float = 1e-12) -> None:
         self.qp = qp
-        n = qp.Np
-        self._v = cp.Variable(n, name="v")
-        self._s = cp.Variable(n, nonneg=True, name="slack")
-        self._f = cp.Parameter(n, name="f")
-        self._Fn = cp.Parameter(n, name="F_scaled")
-        self._lb = cp.Parameter(name="lb")
-        self._ub = cp.Parameter(name="ub")
+        self._v = cp.Variable(qp.n_v, name="v")
+        self._s = cp.Variable(qp.n_c, nonneg=True, name="slack")
+        self._f = cp.Parameter(qp.n_v, name="f")
+        self._Fn = cp.Parameter(qp.n_c, name="F_scaled")
+        self._lb = cp.Parameter(qp.n_v, name="lb")
+        self._ub = cp.Parameter(qp.n_v, name="ub")
         y = qp.Gn @ self._v + self._Fn
         objective = (
             0.5 * cp.quad_form(self._v, cp.psd_wrap(qp.Hn))
@@ -88,7 +86,7 @@ class CvxpyQP:
     def solve(self, F: FloatArray, tau_w_hat: float) -> FloatArray | None:
         """Optimal U (N·m) for free response ``F`` (rad) and wind estimate (N·m); None on failure."""
         self._f.value = self.qp.linear_term(F)
-        self._Fn.value = F / self.qp.theta_max
+        self._Fn.value = self.qp.scaled_output(F)
         lb, ub = self.qp.input_bounds(tau_w_hat)
         self._lb.value = lb
         self._ub.value = ub
@@ -101,4 +99,4 @@ class CvxpyQP:
             return None
         if self.problem.status not in _OK or self._v.value is None:
             return None
-        return np.asarray(self._v.value, dtype=float) * self.qp.tau_max
+        return self.qp.moves(self._v.value)

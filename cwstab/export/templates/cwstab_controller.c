@@ -4,7 +4,12 @@
 #include <string.h>
 
 #if CWSTAB_CONSTRAINED
-#include "utils.h" /* DAQP: daqp_update_ldp */
+#include "auxiliary.h" /* DAQP: daqp_refine_primal, daqp_reactivate_constraints */
+#include "daqp.h"      /* DAQP: daqp_ldp, ldp2qp_solution, reset_daqp_workspace */
+#include "utils.h"     /* DAQP: daqp_update_ldp, daqp_update_v, daqp_update_d, ... */
+#ifdef CWSTAB_QP_LDP_FILE
+#include CWSTAB_QP_LDP_FILE
+#endif
 #if defined(CWSTAB_DOUBLE) == defined(DAQP_SINGLE_PRECISION)
 #error "DAQP's precision must match cwstab_gains.h: compile DAQP and this file with -DDAQP_SINGLE_PRECISION for a float header, without it for --double"
 #endif
@@ -16,43 +21,102 @@
 #if CWSTAB_CONSTRAINED
 /* Bounds that depend on the step: v bounds, then the general rows (sigma >= 0 is fixed). */
 static void cwstab_qp_vectors(cwstab_state_t *st) {
-    const int n = CWSTAB_NP;
+    const int nv = CWSTAB_NV, nc = CWSTAB_NC, nq = CWSTAB_QP_N;
     const cwstab_real_t s = st->tau_f / cwstab_tau_max;
     const cwstab_real_t lb = -CWSTAB_ONE + s;
     const cwstab_real_t ub = CWSTAB_ONE + s;
     int i, j;
-    for (i = 0; i < n; ++i) {
-        cwstab_real_t fn = CWSTAB_ZERO;
-        const cwstab_real_t Fn = st->F[i] / cwstab_theta_max;
-        for (j = 0; j < n; ++j) fn += cwstab_f_map[i][j] * st->F[j];
+    for (i = 0; i < nv; ++i) {
+        cwstab_real_t fn = CWSTAB_ZERO; /* fn = f_map F = fn_map z */
+        for (j = 0; j < CWSTAB_NZ; ++j) fn += cwstab_fn_map[i][j] * st->z[j];
         st->f[i] = fn;
-        st->bupper[i] = ub;
-        st->blower[i] = lb;
-        st->bupper[2 * n + i] = CWSTAB_ONE - Fn;  /* Gn v - sigma <= 1 - F/theta_max */
-        st->bupper[3 * n + i] = DAQP_INF;
-        st->blower[2 * n + i] = -DAQP_INF;
-        st->blower[3 * n + i] = -CWSTAB_ONE - Fn; /* Gn v + sigma >= -1 - F/theta_max */
+        st->bupper[i] = ub / cwstab_v_scale[i]; /* the QP variable is v / v_scale */
+        st->blower[i] = lb / cwstab_v_scale[i];
+    }
+    for (i = 0; i < nc; ++i) {
+        cwstab_real_t Fi = CWSTAB_ZERO; /* free response of constrained output i = Fc_map z, rad */
+        cwstab_real_t Fn;
+        for (j = 0; j < CWSTAB_NZ; ++j) Fi += cwstab_Fc_map[i][j] * st->z[j];
+        Fn = Fi / cwstab_theta_max;
+        st->bupper[nq + i] = CWSTAB_ONE - Fn;  /* Gn v - sigma <= 1 - F/theta_max */
+        st->bupper[nq + nc + i] = DAQP_INF;
+        st->blower[nq + i] = -DAQP_INF;
+        st->blower[nq + nc + i] = -CWSTAB_ONE - Fn; /* Gn v + sigma >= -1 - F/theta_max */
     }
 }
 
+/* The LDP update of one step: what daqp_update_ldp(DAQP_UPDATE_v + DAQP_UPDATE_d, ...) does for this
+ * QP (no equality elimination, no presolve, no hierarchy: see cwstab_daqp_lean.c), in the same
+ * order, through DAQP's own functions; calling it directly keeps DAQP's set-up code out of the
+ * image when the LDP is precomputed (CWSTAB_QP_LDP_FILE). */
+static int cwstab_qp_update(cwstab_state_t *st) {
+    DAQPWorkspace *w = &st->work;
+    int flag;
+    w->qp = &st->qp;
+    w->state &= DAQP_STATE_RINV_NORMALIZED | DAQP_STATE_ILL_CONDITIONED | DAQP_STATE_CHOLESKY_PENDING;
+    flag = daqp_check_bounds(w, st->bupper, st->blower);
+    if (flag < 0) {
+        reset_daqp_workspace(w);
+        return flag;
+    }
+    daqp_update_v(st->f, w);
+    daqp_normalize_Rinv(w);
+    (void)daqp_update_d(w, st->bupper, st->blower);
+    if (flag == 1 || w->n_active == 0) {
+        flag = daqp_reactivate_constraints(w);
+        if (flag < 0) return flag;
+    }
+    return 0;
+}
+
+/* daqp_solve for this QP (the dual active-set LDP solver, the primal solution and its refinement),
+ * the same calls in the same order, without daqp_solve's branches to the optional modules. */
+static void cwstab_daqp_solve(DAQPResult *res, DAQPWorkspace *w) {
+    w->outer_iter = 1;
+    if (!(w->state & DAQP_STATE_UNCONSTRAINED)) {
+        if (w->n_prox == 0) {
+            res->exitflag = daqp_ldp(w);
+            if (res->exitflag > 0) {
+                ldp2qp_solution(w);
+                daqp_refine_primal(w);
+                if ((w->state & DAQP_STATE_NOISE_FLOOR) && daqp_violates_hard(w))
+                    res->exitflag = DAQP_EXIT_OPTIMAL_INEXACT;
+            }
+        } else {
+            res->exitflag = DAQP_EXIT_UNSUPPORTED; /* cannot happen: cwstab_init refuses n_prox > 0 */
+        }
+    } else {
+        w->iterations = 1;
+        w->fval = CWSTAB_ZERO;
+        w->soft_slack = CWSTAB_ZERO;
+        res->exitflag = DAQP_EXIT_OPTIMAL;
+    }
+    daqp_extract_result(res, w);
+    res->solve_time = CWSTAB_ZERO;
+}
+
 static int cwstab_qp_setup(cwstab_state_t *st) {
-    const int n = CWSTAB_NP, nq = CWSTAB_QP_N;
+    const int nv = CWSTAB_NV, nc = CWSTAB_NC, nq = CWSTAB_QP_N;
+    DAQPWorkspace *w = &st->work;
     int i, j, flag;
     memset(st->H, 0, sizeof st->H);
     memset(st->A, 0, sizeof st->A);
     memset(st->sense, 0, sizeof st->sense);
-    for (i = 0; i < n; ++i) {
-        for (j = 0; j < n; ++j) {
-            st->H[i * nq + j] = cwstab_Hn[i][j];
+#ifndef CWSTAB_QP_LDP_FILE /* the Hessian is only read by DAQP's set-up (precomputed otherwise) */
+    for (i = 0; i < nv; ++i)
+        for (j = 0; j < nv; ++j) st->H[i * nq + j] = cwstab_Hn[i][j];
+#endif
+    for (i = 0; i < nc; ++i) {
+        for (j = 0; j < nv; ++j) {
             st->A[i * nq + j] = cwstab_Gn[i][j];
-            st->A[(n + i) * nq + j] = cwstab_Gn[i][j];
+            st->A[(nc + i) * nq + j] = cwstab_Gn[i][j];
         }
-        st->H[(n + i) * nq + n + i] = CWSTAB_ONE;
-        st->A[i * nq + n + i] = -CWSTAB_ONE;
-        st->A[(n + i) * nq + n + i] = CWSTAB_ONE;
-        st->f[n + i] = cwstab_rho;
-        st->bupper[n + i] = DAQP_INF; /* sigma >= 0 */
-        st->blower[n + i] = CWSTAB_ZERO;
+        st->H[(nv + i) * nq + nv + i] = CWSTAB_ONE;
+        st->A[i * nq + nv + i] = -CWSTAB_ONE;
+        st->A[(nc + i) * nq + nv + i] = CWSTAB_ONE;
+        st->f[nv + i] = cwstab_rho;
+        st->bupper[nv + i] = DAQP_INF; /* sigma >= 0 */
+        st->blower[nv + i] = CWSTAB_ZERO;
     }
     cwstab_qp_vectors(st); /* F = 0, tau_f = 0 at start-up */
     st->qp.n = nq;
@@ -67,11 +131,52 @@ static int cwstab_qp_setup(cwstab_state_t *st) {
     st->qp.break_points = NULL;
     st->qp.nh = 0;
     st->qp.problem_type = 0;
-    memset(&st->work, 0, sizeof st->work);
-    allocate_daqp_settings(&st->work);
-    if (st->work.settings == NULL) return -1;
-    flag = setup_daqp(&st->qp, &st->work, NULL);
-    if (flag < 0) return flag;
+    /* DAQP's workspace on the static arrays of the state (what allocate_daqp_workspace and
+     * allocate_daqp_ldp would take from the heap, for n = CWSTAB_QP_N variables, no soft or binary
+     * constraints), then the LDP formed as setup_daqp_ldp forms it. */
+    daqp_default_settings(&st->settings);
+    st->settings.iter_limit = CWSTAB_QP_ITER_CAP;
+    w->settings = &st->settings;
+    w->n = nq;
+    w->lam = st->dq_lam;
+    w->lam_star = st->dq_lam_star;
+    w->WS = st->dq_WS;
+    w->D = st->dq_D;
+    w->xldl = st->dq_xldl;
+    w->zldl = st->dq_zldl;
+    w->L = st->dq_L;
+    w->u = st->dq_u; /* zero: the first solve starts from the unconstrained optimum */
+    w->x = w->u;
+    w->xold = st->dq_xold;
+    w->prox_mask = st->dq_prox_mask;
+    w->outer_iter = 1;
+    reset_daqp_workspace(w);
+    for (i = 0; i < nq; ++i) st->dq_scaling[i] = CWSTAB_ONE; /* the simple bounds: ms = nq */
+    w->scaling = st->dq_scaling;
+    w->M = st->dq_M;
+    w->Mu = st->dq_Mu;
+    w->dupper = st->dq_dupper;
+    w->dlower = st->dq_dlower;
+    w->sense = st->dq_sense;
+    w->Rinv = st->dq_Rinv;
+    w->v = st->dq_v;
+#ifdef CWSTAB_QP_LDP_FILE
+    /* the LDP formed at export time by the same DAQP code on the host (cwstab_qp_ldp.h) */
+    memcpy(st->dq_Rinv, cwstab_ldp_Rinv, sizeof st->dq_Rinv);
+    memcpy(st->dq_M, cwstab_ldp_M, sizeof st->dq_M);
+    memcpy(st->dq_scaling, cwstab_ldp_scaling, sizeof st->dq_scaling);
+    memcpy(st->dq_sense, cwstab_ldp_sense, sizeof st->dq_sense);
+    w->qp = &st->qp;
+    w->m = CWSTAB_QP_M;
+    w->ms = nq;
+    w->state = CWSTAB_LDP_STATE;
+    flag = cwstab_qp_update(st);
+#else
+    flag = daqp_update_ldp(DAQP_UPDATE_M + DAQP_UPDATE_d + DAQP_UPDATE_sense + DAQP_UPDATE_Rinv + DAQP_UPDATE_v, w,
+                           &st->qp);
+#endif
+    if (flag < 0 || w->n_prox != 0 || w->RinvD != NULL || (w->state & DAQP_STATE_CHOLESKY_PENDING))
+        return flag < 0 ? flag : -1; /* Hn is dense and positive definite by design */
     st->ready = 1;
     return 0;
 }
@@ -80,88 +185,152 @@ static int cwstab_qp_setup(cwstab_state_t *st) {
 static int cwstab_qp_solve(cwstab_state_t *st, cwstab_real_t *u0) {
     DAQPResult res;
     cwstab_qp_vectors(st);
-    if (daqp_update_ldp(DAQP_UPDATE_v + DAQP_UPDATE_d, &st->work, &st->qp) < 0) {
+    if (cwstab_qp_update(st) < 0) {
         st->last_exitflag = -100;
         return 0;
     }
     res.x = st->x;
     res.lam = st->lam;
-    daqp_solve(&res, &st->work);
+    cwstab_daqp_solve(&res, &st->work);
     st->last_exitflag = res.exitflag;
+    st->last_iterations = st->work.iterations;
+    if (res.exitflag == DAQP_EXIT_ITERLIMIT) st->qp_iter_cap_hits += 1UL;
     if (res.exitflag <= 0) return 0;
     /* a NaN fails both comparisons */
     if (!(st->x[0] > -DAQP_INF && st->x[0] < DAQP_INF)) return 0;
-    *u0 = st->x[0] * cwstab_tau_max;
+    *u0 = st->x[0] * cwstab_v_scale[0] * cwstab_tau_max;
     return 1;
 }
 #endif
 
 int cwstab_init(cwstab_state_t *st) {
+    memset(st, 0, sizeof *st); /* everything lives in *st: nothing to release, nothing to leak */
 #if CWSTAB_CONSTRAINED
-    memset(st, 0, sizeof *st);
     return cwstab_qp_setup(st);
 #else
-    memset(st, 0, sizeof *st);
     return 0;
 #endif
 }
 
 void cwstab_free(cwstab_state_t *st) {
+    /* no heap: kept for the API (and so that an old integration still links) */
 #if CWSTAB_CONSTRAINED
-    if (st->ready) {
-        free_daqp_workspace(&st->work);
-        free_daqp_ldp(&st->work);
-        st->ready = 0;
-    }
+    st->ready = 0;
 #else
     (void)st;
 #endif
 }
 
+/* x is finite (not NaN, not +-inf): x - x is 0 only then. Needs IEEE arithmetic (no -ffast-math). */
+#define CWSTAB_FINITE(x) ((x) - (x) == CWSTAB_ZERO)
+
+/* The sensor gate (cwstab.safety.SensorGate.accept): 1 when reading y may update the observer. */
+static int cwstab_gate_accept(cwstab_state_t *st, cwstab_real_t y, cwstab_real_t y_pred) {
+    int ok = CWSTAB_FINITE(y) && y <= cwstab_gate_theta_bound && y >= -cwstab_gate_theta_bound;
+#if CWSTAB_GATE_STALE > 0
+    if (ok) {
+        st->same = (st->have_y && y == st->last_y) ? st->same + 1 : 0;
+        st->last_y = y;
+        st->have_y = 1;
+        if (st->same >= CWSTAB_GATE_STALE) ok = 0;
+    }
+#endif
+    if (ok && cwstab_gate_innov > CWSTAB_ZERO && st->run < CWSTAB_GATE_REACQUIRE) {
+        const cwstab_real_t r = y - y_pred;
+        /* a non-finite prediction cannot gate: the reading is the better information */
+        if (CWSTAB_FINITE(r) && (r > cwstab_gate_innov || r < -cwstab_gate_innov)) ok = 0;
+    }
+    if (ok) {
+        st->run = 0;
+        st->failed = 0;
+        return 1;
+    }
+    if (st->run < CWSTAB_GATE_RUN_CAP) st->run += 1; /* saturates past every threshold: no overflow */
+    st->rejected += 1UL;
+    if (!st->failed && st->run >= CWSTAB_GATE_FAIL_SAMPLES) {
+        st->failed = 1;
+        st->failures += 1UL;
+    }
+    return 0;
+}
+
+/* The command guard (cwstab.safety.SensorGate.guard): finite, ramped to zero in a failure, saturated. */
+static cwstab_real_t cwstab_guard(cwstab_state_t *st, cwstab_real_t tau) {
+    if (!CWSTAB_FINITE(tau)) tau = st->last_tau;
+    if (st->failed) {
+        const cwstab_real_t last = st->last_tau;
+        if (last > CWSTAB_ZERO) {
+            tau = last - cwstab_gate_ramp_step;
+            if (tau < CWSTAB_ZERO) tau = CWSTAB_ZERO;
+        } else {
+            tau = last + cwstab_gate_ramp_step;
+            if (tau > CWSTAB_ZERO) tau = CWSTAB_ZERO;
+        }
+    }
+    if (tau > cwstab_tau_max) tau = cwstab_tau_max;
+    if (tau < -cwstab_tau_max) tau = -cwstab_tau_max;
+    st->last_tau = tau;
+    return tau;
+}
+
 cwstab_real_t cwstab_step(cwstab_state_t *st, cwstab_real_t measured_roll) {
     cwstab_real_t *xh = st->xh;
-    cwstab_real_t u = CWSTAB_ZERO, tau, t0, innov;
+    cwstab_real_t u = CWSTAB_ZERO, tau, t0;
     cwstab_real_t xn[CWSTAB_NX_AUG];
-    int i, j;
+    int i, j, accepted, finite_state = 1;
+    /* 0. the sensor gate: may this reading update the observer? */
+    accepted = cwstab_gate_accept(st, measured_roll, xh[0]);
     /* 1. wind-estimate low-pass */
     st->tau_f += cwstab_wind_alpha * (xh[2] - st->tau_f);
-    /* 2. free response past the delay */
-    for (i = 0; i < CWSTAB_NP; ++i) {
-        cwstab_real_t Fi = cwstab_Phi_x[i][0] * xh[0] + cwstab_Phi_x[i][1] * xh[1];
-        for (j = 0; j < CWSTAB_NB; ++j) Fi += cwstab_Phi_b[i][j] * st->buf[j];
-        st->F[i] = Fi + cwstab_gamma[i] * st->tau_f;
-    }
-    /* 3. explicit law, or the QP's first move */
-    for (i = 0; i < CWSTAB_NP; ++i) u += cwstab_k_first[i] * st->F[i];
+    /* 2. the state the prediction past the delay depends on: z = (xh[0], xh[1], buf, tau_f); the free
+     * response is F = Phi z, and the law and the QP only need linear maps of it (cwstab_gains.h) */
+    st->z[0] = xh[0];
+    st->z[1] = xh[1];
+    for (j = 0; j < CWSTAB_NB; ++j) st->z[2 + j] = st->buf[j];
+    st->z[CWSTAB_NZ - 1] = st->tau_f;
+    /* 3. explicit law u = k_first . F = u_map . z, or the QP's first move (any QP failure: counted
+     * fallback to the explicit law) */
+    for (j = 0; j < CWSTAB_NZ; ++j) u += cwstab_u_map[j] * st->z[j];
 #if CWSTAB_CONSTRAINED
     {
         cwstab_real_t u_qp = CWSTAB_ZERO;
-        if (st->ready && cwstab_qp_solve(st, &u_qp))
+        int finite_in = 1;
+        st->last_iterations = 0;
+        for (j = 0; j < CWSTAB_NZ; ++j) finite_in = finite_in && CWSTAB_FINITE(st->z[j]);
+        if (st->ready && finite_in && cwstab_qp_solve(st, &u_qp))
             u = u_qp;
         else
             st->qp_fallbacks += 1UL;
     }
 #endif
-    /* 4. feed-forward and saturation */
-    tau = u - st->tau_f;
-    if (tau > cwstab_tau_max) tau = cwstab_tau_max;
-    if (tau < -cwstab_tau_max) tau = -cwstab_tau_max;
-    /* 5. observer update with the commands acting over [k, k+1) */
+    /* 4. feed-forward, then the guard: finite, ramped to zero in a sensor failure, saturated */
+    tau = cwstab_guard(st, u - st->tau_f);
+    /* 5. observer update with the commands acting over [k, k+1); no measurement term if rejected */
 #if CWSTAB_KD == 0
     t0 = tau;
 #else
     t0 = st->buf[CWSTAB_KD - 1];
 #endif
-    innov = measured_roll - xh[0];
     for (i = 0; i < CWSTAB_NX_AUG; ++i) {
         cwstab_real_t v = cwstab_A_a[i][0] * xh[0] + cwstab_A_a[i][1] * xh[1] + cwstab_A_a[i][2] * xh[2];
-        v += cwstab_B0_a[i] * t0 + cwstab_L[i] * innov;
+        v += cwstab_B0_a[i] * t0;
 #if CWSTAB_HAS_B1
         v += cwstab_B1_a[i] * st->buf[CWSTAB_KD];
 #endif
         xn[i] = v;
     }
-    for (i = 0; i < CWSTAB_NX_AUG; ++i) xh[i] = xn[i];
+    if (accepted) {
+        const cwstab_real_t innov = measured_roll - xh[0];
+        for (i = 0; i < CWSTAB_NX_AUG; ++i) xn[i] += cwstab_L[i] * innov;
+    }
+    for (i = 0; i < CWSTAB_NX_AUG; ++i) finite_state = finite_state && CWSTAB_FINITE(xn[i]);
+    if (finite_state) {
+        for (i = 0; i < CWSTAB_NX_AUG; ++i) xh[i] = xn[i];
+    } else {
+        /* cannot happen with finite gains and guarded inputs; if it ever does, start over from rest */
+        for (i = 0; i < CWSTAB_NX_AUG; ++i) xh[i] = CWSTAB_ZERO;
+        st->tau_f = CWSTAB_ZERO;
+    }
     /* 6. push the command sent */
 #if CWSTAB_NB > 0
     for (i = CWSTAB_NB - 1; i > 0; --i) st->buf[i] = st->buf[i - 1];
@@ -172,7 +341,22 @@ cwstab_real_t cwstab_step(cwstab_state_t *st, cwstab_real_t measured_roll) {
 
 unsigned long cwstab_qp_fallbacks(const cwstab_state_t *st) { return st->qp_fallbacks; }
 
+unsigned long cwstab_qp_iter_cap_hits(const cwstab_state_t *st) {
+#if CWSTAB_CONSTRAINED
+    return st->qp_iter_cap_hits;
+#else
+    (void)st;
+    return 0UL;
+#endif
+}
+
+unsigned long cwstab_rejected(const cwstab_state_t *st) { return st->rejected; }
+
+unsigned long cwstab_failures(const cwstab_state_t *st) { return st->failures; }
+
 cwstab_real_t cwstab_tau_w_hat(const cwstab_state_t *st) { return st->tau_f; }
+
+double cwstab_sample_time_s(void) { return (double)CWSTAB_TS_S; }
 
 unsigned long cwstab_state_size(void) { return (unsigned long)sizeof(cwstab_state_t); }
 

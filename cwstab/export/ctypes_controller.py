@@ -1,0 +1,167 @@
+"""The compiled C controller as a cwstab :class:`~cwstab.controllers.base.Controller`.
+
+:class:`CompiledController` wraps a library built by :func:`cwstab.export.c_build.compile_shared`
+(loaded through ctypes by :class:`cwstab.export.c_build.CController`) so that ``simulate``,
+``compare`` and the report can run the exported C exactly where they run a Python controller —
+``cwstab compare --design DIR --c`` is built on it. Every step is one call of ``cwstab_step``;
+the counters are the C state's.
+"""
+
+from __future__ import annotations
+
+import shutil
+import tempfile
+from pathlib import Path
+
+from cwstab.design.bundle import EstimationMPCDesign
+from cwstab.errors import ExportError
+from cwstab.export.c_build import CController
+
+
+class CompiledController:
+    """The exported controller (unconstrained or constrained, float or double) behind the Controller protocol.
+
+    Parameters
+    ----------
+    lib_path : Path
+        A shared library from :func:`cwstab.export.c_build.compile_shared`.
+    design : EstimationMPCDesign
+        The design the library was exported from (gives ``Ts``; checked against the library's
+        variant and sample time).
+    name : str, optional
+        Identifier; default ``c_mpc_constrained`` / ``c_mpc_unconstrained``.
+
+    Raises
+    ------
+    ExportError
+        The library cannot be loaded, its set-up fails, or its sample time is not the design's.
+    """
+
+    def __init__(self, lib_path: Path, design: EstimationMPCDesign, name: str | None = None) -> None:
+        try:
+            self._c = CController(Path(lib_path))
+        except OSError as exc:
+            raise ExportError(f"{lib_path}: cannot load the compiled controller ({exc})") from None
+        self.design = design
+        self.Ts: float = design.Ts
+        lib_ts = self._c.sample_time_s
+        if abs(lib_ts - design.Ts) > 1e-6 * design.Ts:
+            raise ExportError(f"{lib_path}: compiled for Ts = {lib_ts:.9g} s, the design has {design.Ts:.9g} s")
+        self.constrained = self._c.constrained
+        self.double = self._c.real_size == 8
+        self.name: str = name or ("c_mpc_constrained" if self.constrained else "c_mpc_unconstrained")
+
+    def reset(self) -> None:
+        """Re-initialise the C state (zero estimate, empty buffer, zero counters)."""
+        self._c.reset()
+
+    def step(self, y: float) -> float:
+        """Measured θ (rad) → torque command (N·m), computed by ``cwstab_step``."""
+        return self._c.step(y)
+
+    def step_bits(self, bits: int) -> float:
+        """One step on a reading given as its IEEE bit pattern (uint32 for float, uint64 for double)."""
+        return self._c.step_bits(bits)
+
+    @property
+    def tau_w_hat(self) -> float:
+        """The filtered wind estimate fed forward at the last step, N·m."""
+        return self._c.tau_w_hat
+
+    @property
+    def qp_fallbacks(self) -> int:
+        """Steps on which the QP failed (or reached its iteration cap) since reset."""
+        return self._c.qp_fallbacks
+
+    @property
+    def qp_iter_cap_hits(self) -> int:
+        """QP solves stopped at the exported iteration cap since reset."""
+        return self._c.qp_iter_cap_hits
+
+    @property
+    def rejected_samples(self) -> int:
+        """Readings the C sensor gate rejected since reset."""
+        return self._c.rejected_samples
+
+    @property
+    def sensor_failures(self) -> int:
+        """Declared sensor failures since reset."""
+        return self._c.sensor_failures
+
+    def close(self) -> None:
+        """Release the state (a no-op for the C: it has no heap)."""
+        self._c.close()
+
+
+COMPILED_NAMES = {"mpc_unconstrained": False, "mpc_constrained": True}
+"""The controllers the C export implements: name → constrained variant."""
+
+
+def compile_libraries(
+    design_dir: Path,
+    names: list[str] | tuple[str, ...],
+    dest: Path,
+    *,
+    daqp_src: Path | None = None,
+) -> dict[str, Path]:
+    """Compile the exported C of ``design_dir`` (a copy of it in ``dest``) once per name; name → library.
+
+    The design directory is not written to. Names the C does not implement (the PIDs) raise an
+    ExportError; the precision is the header's (float32 unless exported with ``--double``).
+    """
+    from cwstab.export.c_build import SOURCES, compile_shared, find_daqp_sources, require_daqp_sources
+
+    design_dir, dest = Path(design_dir), Path(dest)
+    header = design_dir / "cwstab_gains.h"
+    if not header.is_file():
+        raise ExportError(f"{design_dir}: no cwstab_gains.h (run `cwstab design --out {design_dir}`)")
+    double = "typedef double cwstab_real_t;" in header.read_text(encoding="utf-8")
+    unknown = [n for n in names if n not in COMPILED_NAMES]
+    if unknown:
+        raise ExportError(f"--c: the exported C implements {', '.join(COMPILED_NAMES)}, not {', '.join(unknown)}")
+    csrc = None
+    if any(COMPILED_NAMES[n] for n in names):
+        csrc = require_daqp_sources(daqp_src) if daqp_src is not None else find_daqp_sources()
+        if csrc is None:
+            csrc = require_daqp_sources(None)
+    dest.mkdir(parents=True, exist_ok=True)
+    for f in ("cwstab_gains.h", *SOURCES):
+        if (design_dir / f).is_file():
+            shutil.copy2(design_dir / f, dest / f)
+    return {n: compile_shared(dest, csrc, double=double, constrained=COMPILED_NAMES[n]) for n in names}
+
+
+def compiled_controllers(
+    design: EstimationMPCDesign,
+    design_dir: Path,
+    names: list[str] | tuple[str, ...] = tuple(COMPILED_NAMES),
+    *,
+    daqp_src: Path | None = None,
+    build_dir: Path | None = None,
+) -> dict[str, CompiledController]:
+    """The exported C of ``design_dir`` (``cwstab design --out``) compiled and loaded, one per name.
+
+    For ``cwstab compare --design DIR --c``: the controllers keep their names (the comparison is of
+    the same controllers, run by the C). See :func:`compile_libraries`.
+
+    Parameters
+    ----------
+    design : EstimationMPCDesign
+        The design read from ``design_dir/design.json`` (its Ts and checks).
+    design_dir : Path
+        Holds ``cwstab_gains.h`` and the controller sources.
+    names : sequence of str
+        Keys of :data:`COMPILED_NAMES`.
+    daqp_src : Path, optional
+        DAQP's sources (looked up, see :func:`cwstab.export.c_build.find_daqp_sources`).
+    build_dir : Path, optional
+        Parent of the temporary build directory (default: the system's); the design directory
+        itself is not written to.
+    """
+    stage = Path(tempfile.mkdtemp(prefix="cwstab-c-", dir=build_dir))
+    try:
+        libs = compile_libraries(design_dir, names, stage, daqp_src=daqp_src)
+        # loaded: the files may go
+        return {n: CompiledController(lib, design, name=n) for n, lib in libs.items()}
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
