@@ -8,7 +8,9 @@ the explicit gain by ``numpy.linalg.solve``; the loop matrix by stepping the con
 on basis vectors and its characteristic polynomial by Faddeev–LeVerrier in exact arithmetic).
 Run on 2026-12-15 (numpy 2.4.6, scipy 1.17.1); the printed
 values are pasted below. A consistent drift of the library (its own tests compare it with itself
-or with scipy at run time) fails here.
+or with scipy at run time) fails here. Pinned for the unblocked MPC (``[mpc] blocks = []``), the
+paper's formulation the script implements; the move-blocked default differs only in its
+parametrisation of U.
 
 The closed loop has a double eigenvalue at 0.75 (observer pole = wind-filter pole 1 − α) and a
 cluster of ten near 0.03 (the delay chain): individual eigenvalues there are only determined to
@@ -24,7 +26,7 @@ import control
 import numpy as np
 import pytest
 
-from cwstab.config import Settings
+from cwstab.config import MPCSettings, Settings
 from cwstab.design.bundle import EstimationMPCDesign, design_estimation_mpc
 from cwstab.design.review import DesignReview, gain_margins, review_design
 from cwstab.design.statespace import closed_loop, loop_gain
@@ -154,7 +156,9 @@ TOL = 1e-10
 
 @pytest.fixture(scope="module")
 def nominal() -> tuple[EstimationMPCDesign, DesignReview]:
-    s = Settings()
+    # the paper's formulation, which the reference script computes: every move free (no move
+    # blocking; the blocked default is checked against this one at run time in tests/test_blocking*)
+    s = Settings(mpc=MPCSettings(blocks=(), constraint_horizon=0))
     d = design_estimation_mpc(RollModel.nominal(), s)
     return d, review_design(d, s)
 

@@ -114,21 +114,12 @@ def register(app: typer.Typer) -> None:
         compiled: CompiledOpt = False,
     ) -> None:
         """Run the controllers (PID, PID + wind feed-forward, both MPCs) on the scenarios and print the metrics."""
+        from dataclasses import replace
+
         from cwstab.steps.compare import CompareRequest, compare_step  # matplotlib & co. only when running
 
-        req = CompareRequest(
-            model,
-            config,
-            delay,
-            scenario,
-            controller,
-            plant,
-            design,
-            out,
-            plant_model=plant_model,
-            limit=limit,
-            compiled=compiled,
-        )
+        req = CompareRequest(model, config, delay, scenario, controller, plant, design, out)
+        req = replace(req, plant_model=plant_model, limit=limit, compiled=compiled)
         with _Bar() as bar:
             run = compare_step(req, progress=bar.advance, on_total=bar.start)
         console = Console() if Console().is_terminal else Console(width=160)  # piped: do not squeeze to 80
