@@ -7,10 +7,10 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 from rich.console import Console
-from rich.progress import BarColumn, Progress, TaskID, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
 from cwstab.cli.options import ConfigOpt, DelayOpt
+from cwstab.cli.progress import StepBar
 from cwstab.compare.table import metrics_table
 from cwstab.controllers.registry import CONTROLLER_NAMES
 from cwstab.registry import PLANTS, help_list
@@ -69,33 +69,6 @@ def rich_table(result: CompareResult) -> Table:
     return table
 
 
-class _Bar:
-    """A transient progress bar on stderr, shown only once the step knows its total (after validation,
-    so that an error stays the one line on stderr)."""
-
-    def __init__(self) -> None:
-        columns = (TextColumn("{task.description:<34}"), BarColumn(), TextColumn("{task.percentage:>3.0f}%"))
-        err = Console(stderr=True)
-        # piped stderr: no bar at all (a run that fails midway prints its error line alone)
-        self.bar = Progress(*columns, TimeElapsedColumn(), console=err, transient=True, disable=not err.is_terminal)
-        self.task: TaskID | None = None
-
-    def start(self, total: float) -> None:
-        self.bar.start()
-        self.task = self.bar.add_task("simulating", total=total)
-
-    def advance(self, n: float, label: str) -> None:
-        if self.task is not None:
-            self.bar.update(self.task, advance=n, description=label)
-
-    def __enter__(self) -> _Bar:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        if self.task is not None:
-            self.bar.stop()
-
-
 def register(app: typer.Typer) -> None:
     """Register ``compare`` on ``app``."""
 
@@ -120,7 +93,7 @@ def register(app: typer.Typer) -> None:
 
         req = CompareRequest(model, config, delay, scenario, controller, plant, design, out)
         req = replace(req, plant_model=plant_model, limit=limit, compiled=compiled)
-        with _Bar() as bar:
+        with StepBar("simulating") as bar:
             run = compare_step(req, progress=bar.advance, on_total=bar.start)
         console = Console() if Console().is_terminal else Console(width=160)  # piped: do not squeeze to 80
         console.print(rich_table(run.result))

@@ -6,10 +6,9 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
-from rich.console import Console
-from rich.progress import BarColumn, Progress, TaskID, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
 from cwstab.cli.options import ConfigOpt, DelayOpt
+from cwstab.cli.progress import StepBar
 from cwstab.steps.sweep import SweepRequest, sweep_step
 from cwstab.sweep.page import summary_lines
 
@@ -38,32 +37,6 @@ SchedulerOpt = Annotated[
 ]
 
 
-class _Bar:
-    """A transient progress bar with the ETA on stderr, shown once the step knows its total (after validation)."""
-
-    def __init__(self) -> None:
-        cols = (TextColumn("sweep"), BarColumn(), TextColumn("{task.percentage:>3.0f}%"), TimeElapsedColumn())
-        self.bar = Progress(
-            *cols, TextColumn("ETA"), TimeRemainingColumn(), console=Console(stderr=True), transient=True
-        )
-        self.task: TaskID | None = None
-
-    def start(self, total: int) -> None:
-        self.bar.start()
-        self.task = self.bar.add_task("sweep", total=total)
-
-    def update(self, done: int, _total: int) -> None:
-        if self.task is not None:
-            self.bar.update(self.task, completed=done)
-
-    def __enter__(self) -> _Bar:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        if self.task is not None:
-            self.bar.stop()
-
-
 def register(app: typer.Typer) -> None:
     """Register ``sweep`` on ``app``."""
 
@@ -89,7 +62,7 @@ def register(app: typer.Typer) -> None:
             out, model, config, delay, samples, seed, source, scenario, controller, plant, imu_sigma_deg,
             chunk_size, workers, scheduler,
         )  # fmt: skip
-        with _Bar() as bar:
+        with StepBar("sweep", eta=True) as bar:
             run = sweep_step(req, progress=bar.update, on_total=bar.start)
         for line in summary_lines(run.result):
             typer.echo(line)
