@@ -92,7 +92,7 @@ def acceptance(n: int) -> None:
 
 def lag_approximation() -> None:
     """Closed loop step_15lb: the design uses Td + Tm; the plant has the true lag, or the pure delay it stands for."""
-    from cwstab.compare import run_compare
+    from cwstab.compare.run import run_compare
     from cwstab.config import Settings
 
     design = RollModel(6374.5, 25489.0, 3000.0, 1.05)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import runpy
 import sys
+import traceback
 from pathlib import Path
 
 
@@ -21,6 +22,9 @@ def main() -> int:
         except SystemExit as exc:  # a benchmark that ends with sys.exit must not end the others
             if exc.code not in (0, None):
                 failed.append(f"{path.stem} (exit {exc.code})")
+        except Exception:  # nor one that crashes: print it, go on, fail at the end
+            traceback.print_exc()
+            failed.append(f"{path.stem} (crashed)")
     if failed:
         print(f"failed: {', '.join(failed)}", file=sys.stderr)
         return 1
