@@ -14,6 +14,7 @@ import math
 from collections.abc import Sequence
 from pathlib import Path
 
+from cwstab.artifacts.csvio import csv_records
 from cwstab.errors import ReportError
 from cwstab.limit import LIMIT_COLUMNS, LimitResult
 
@@ -66,15 +67,8 @@ def limit_trajectories_csv(results: Sequence[LimitResult]) -> str:
 def read_limit_csv(path: Path | str) -> list[dict[str, str | float]]:
     """Rows of a ``limit.csv`` (numbers as floats); ReportError naming the file and row when malformed."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ReportError(f"{path}: cannot read the limit table ({exc})") from None
-    reader = csv.DictReader(io.StringIO(text))
-    if tuple(reader.fieldnames or ()) != LIMIT_COLUMNS:
-        raise ReportError(f"{path}: expected the header {','.join(LIMIT_COLUMNS)}")
     rows: list[dict[str, str | float]] = []
-    for i, raw in enumerate(reader, start=2):
+    for i, raw in csv_records(path, LIMIT_COLUMNS, "the limit table"):
         try:
             rows.append(
                 {
@@ -92,15 +86,8 @@ def read_limit_csv(path: Path | str) -> list[dict[str, str | float]]:
 def read_limit_trajectories(path: Path | str) -> dict[tuple[str, float], dict[str, list[float]]]:
     """``(scenario, reaction_s) -> {column: values}`` of a ``limit_trajectories.csv``."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ReportError(f"{path}: cannot read the limit trajectories ({exc})") from None
-    reader = csv.DictReader(io.StringIO(text))
-    if tuple(reader.fieldnames or ()) != LIMIT_TRAJ_COLUMNS:
-        raise ReportError(f"{path}: expected the header {','.join(LIMIT_TRAJ_COLUMNS)}")
     out: dict[tuple[str, float], dict[str, list[float]]] = {}
-    for i, raw in enumerate(reader, start=2):
+    for i, raw in csv_records(path, LIMIT_TRAJ_COLUMNS, "the limit trajectories"):
         try:
             key = (raw["scenario"], float(raw["reaction_s"]))
             cols = out.setdefault(key, {c: [] for c in LIMIT_TRAJ_COLUMNS if c not in ("scenario", "reaction_s")})

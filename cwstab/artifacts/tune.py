@@ -16,6 +16,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from cwstab.artifacts.csvio import csv_records
 from cwstab.config import Settings
 from cwstab.errors import ReportError
 
@@ -78,15 +79,8 @@ def rows_csv(rows: Sequence[Mapping[str, Any]]) -> str:
 def read_pareto_csv(path: Path | str) -> list[dict[str, str | float]]:
     """Rows of a ``pareto.csv`` (numbers as floats, ``observer`` as text); ReportError naming file and row."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ReportError(f"{path}: cannot read the Pareto table ({exc})") from None
-    reader = csv.DictReader(io.StringIO(text))
-    if tuple(reader.fieldnames or ()) != PARETO_COLUMNS:
-        raise ReportError(f"{path}: expected the header {','.join(PARETO_COLUMNS)}")
     out: list[dict[str, str | float]] = []
-    for i, raw in enumerate(reader, start=2):
+    for i, raw in csv_records(path, PARETO_COLUMNS, "the Pareto table"):
         row: dict[str, str | float] = {}
         for c in PARETO_COLUMNS:
             v = raw[c]
