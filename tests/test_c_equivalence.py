@@ -28,7 +28,6 @@ from cwstab.export.c_build import (
     CController,
     compile_harness,
     compile_shared,
-    find_daqp_sources,
     require_daqp_sources,
 )
 from cwstab.export.c_controller import write_controller_sources
@@ -59,17 +58,6 @@ def config_settings(name: str) -> Settings:
     if name == "stress_blocked":
         return replace(base, mpc=replace(base.mpc, r_torque=0.1, theta_max_rad=0.005))
     return base
-
-
-@pytest.fixture(scope="module")
-def daqp_src() -> Path:
-    found = find_daqp_sources()
-    if found is None:
-        msg = "DAQP C sources missing: run `make daqp` (or set CWSTAB_DAQP_SRC)"
-        if os.environ.get("CI", "").lower() == "true":
-            pytest.fail(msg)
-        pytest.skip(msg)
-    return found
 
 
 @pytest.fixture(scope="module")

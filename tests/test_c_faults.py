@@ -28,7 +28,7 @@ from cwstab.config import Settings
 from cwstab.controllers.mpc import EstimationMPC
 from cwstab.controllers.qp_daqp import DaqpQP
 from cwstab.design.bundle import EstimationMPCDesign, design_estimation_mpc
-from cwstab.export.c_build import compile_harness, compile_shared, find_daqp_sources
+from cwstab.export.c_build import compile_harness, compile_shared
 from cwstab.export.c_controller import write_controller_sources
 from cwstab.export.c_header import HEADER_NAME, render_gains_header
 from cwstab.export.ctypes_controller import CompiledController
@@ -70,17 +70,6 @@ class FaultyChannel:
 
     def __getattr__(self, name: str) -> object:
         return getattr(self.inner, name)
-
-
-@pytest.fixture(scope="module")
-def daqp_src() -> Path:
-    found = find_daqp_sources()
-    if found is None:
-        msg = "DAQP C sources missing: run `make daqp` (or set CWSTAB_DAQP_SRC)"
-        if os.environ.get("CI", "").lower() == "true":
-            pytest.fail(msg)
-        pytest.skip(msg)
-    return found
 
 
 @pytest.fixture(scope="module")

@@ -12,7 +12,6 @@
 from __future__ import annotations
 
 import math
-import os
 from dataclasses import replace
 from pathlib import Path
 
@@ -23,7 +22,7 @@ from cwstab.config import Settings
 from cwstab.controllers.mpc import EstimationMPC
 from cwstab.controllers.qp_daqp import DaqpQP
 from cwstab.design.bundle import EstimationMPCDesign, design_estimation_mpc
-from cwstab.export.c_build import compile_shared, find_daqp_sources
+from cwstab.export.c_build import compile_shared
 from cwstab.export.c_controller import write_controller_sources
 from cwstab.export.c_header import HEADER_NAME, render_gains_header
 from cwstab.export.ctypes_controller import CompiledController
@@ -31,17 +30,6 @@ from cwstab.export.qp_bound import CAP_MARGIN, iteration_bound
 from cwstab.model import RollModel
 
 READINGS = [0.0] * 5 + [0.04] * 10 + [-0.04] * 10 + [0.0] * 10  # rad: hard steps the QP must work for
-
-
-@pytest.fixture(scope="module")
-def daqp_src() -> Path:
-    found = find_daqp_sources()
-    if found is None:
-        msg = "DAQP C sources missing: run `make daqp` (or set CWSTAB_DAQP_SRC)"
-        if os.environ.get("CI", "").lower() == "true":
-            pytest.fail(msg)
-        pytest.skip(msg)
-    return found
 
 
 @pytest.mark.slow
