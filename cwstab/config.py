@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 from cwstab.errors import ConfigError
-from cwstab.registry import CVXPY_SOLVERS, OBSERVERS, PLANTS, QP_BACKENDS, names
+from cwstab.registry import CVXPY_SOLVERS, DISTURBANCE_MODELS, OBSERVERS, PLANTS, QP_BACKENDS, names
 from cwstab.units import KMH_MS, lb_torque
 from cwstab.validate import check_choice, check_int, check_scalar
 
@@ -60,21 +60,29 @@ class NoiseSettings:
 
 @dataclass(frozen=True)
 class ObserverSettings:
-    """The wind-torque observer on x_a = (θ, θ', τw)."""
+    """The wind-torque observer on x_a = (θ, θ', τw) or, with the ramp model, (θ, θ', τw, ṙ)."""
 
     method: str = "place"
     """``"place"`` (pole placement) or ``"kalman"`` (steady-state Kalman gain from the DARE)."""
     poles: tuple[complex, ...] = (0.65, 0.7, 0.75)
-    """Observer error eigenvalues for ``method = "place"`` (inside the unit disc)."""
+    """Observer error eigenvalues for ``method = "place"`` (inside the unit disc), one per observer state:
+    3 with ``disturbance = "constant"``, 4 with ``"ramp"``."""
     Q: tuple[float, ...] = (1e-4, 0.15, 3e8)
-    """Kalman process-noise covariance diagonal, units (rad², (rad/s)², (N·m)²)."""
+    """Kalman process-noise covariance diagonal, units (rad², (rad/s)², (N·m)²[, (N·m/s)²]); one per observer state."""
     R: float = 0.01
     """Kalman measurement-noise variance, rad²."""
     wind_filter_tau_s: float = 0.3
     """Time constant of the first-order low-pass on the estimated wind torque, s (0 = off)."""
+    disturbance: str = "constant"
+    """Wind-torque model of the observer and the MPC prediction: ``"constant"`` (the paper's) or ``"ramp"``
+    (a fourth state, the torque rate ṙ, which persists with time constant ``rate_tau_s``; docs/control.md)."""
+    rate_tau_s: float = 2.0
+    """Persistence of the estimated torque rate (ramp model): ``ṙ(k+1) = exp(−Ts/rate_tau_s) ṙ(k)``, s."""
 
     def __post_init__(self) -> None:
         check_choice("observer.method", self.method, names(OBSERVERS))
+        check_choice("observer.disturbance", self.disturbance, names(DISTURBANCE_MODELS))
+        check_scalar("observer.rate_tau_s", self.rate_tau_s, low=1e-3, high=1e6)
         check_scalar("observer.wind_filter_tau_s", self.wind_filter_tau_s, low=0.0, high=1e4)
         for i, q in enumerate(self.Q):  # the sign is checked with the matrix (positive semidefinite)
             check_scalar(f"observer.Q[{i}]", q, low=-1e20, high=1e20)

@@ -175,15 +175,29 @@ class DiscreteRollModel:
         """Number of past commands ``τm(k−1) … τm(k−n)`` the delay needs to be remembered."""
         return self.kd + (1 if self.frac > 0.0 else 0)
 
-    def augmented(self) -> AugmentedModel:
-        """Disturbance-augmented model with x_a = (θ, θ', τw) and τw(k+1) = τw(k)."""
-        Aa = np.zeros((3, 3))
+    def augmented(self, rate_beta: float | None = None) -> AugmentedModel:
+        """Disturbance-augmented model.
+
+        Parameters
+        ----------
+        rate_beta : float or None
+            None: the constant wind model, ``x_a = (θ, θ', τw)``, ``τw(k+1) = τw(k)``. A value β in
+            (0, 1]: the ramp model, ``x_a = (θ, θ', τw, ṙ)`` with ``τw(k+1) = τw + Ts·ṙ`` and
+            ``ṙ(k+1) = β ṙ`` (ṙ in N·m/s).
+        """
+        n = 3 if rate_beta is None else 4
+        Aa = np.zeros((n, n))
         Aa[:2, :2] = self.A
         Aa[:2, 2] = self.Bw
         Aa[2, 2] = 1.0
-        B0a = np.r_[self.B0, 0.0]
-        B1a = np.r_[self.B1, 0.0]
-        Ca = np.array([[1.0, 0.0, 0.0]])
+        if rate_beta is not None:
+            Aa[2, 3] = self.Ts
+            Aa[3, 3] = rate_beta
+        pad = np.zeros(n - 2)
+        B0a = np.r_[self.B0, pad]
+        B1a = np.r_[self.B1, pad]
+        Ca = np.zeros((1, n))
+        Ca[0, 0] = 1.0
         return AugmentedModel(Aa, B0a, B1a, Ca)
 
     def delay_chain(self) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
@@ -215,15 +229,25 @@ class DiscreteRollModel:
 
 @dataclass(frozen=True, eq=False)
 class AugmentedModel:
-    """The model augmented with a constant wind torque: ``x_a = (θ, θ', τw)``."""
+    """The model augmented with the wind torque: ``x_a = (θ, θ', τw)`` or, ramp model, ``(θ, θ', τw, ṙ)``."""
 
     A: FloatArray
     B0: FloatArray
     B1: FloatArray
     C: FloatArray
 
+    @property
+    def n(self) -> int:
+        """Observer states (3 constant wind model, 4 ramp)."""
+        return int(self.A.shape[0])
+
+    @property
+    def rate_beta(self) -> float | None:
+        """β of the ramp model, None for the constant one."""
+        return float(self.A[3, 3]) if self.n > 3 else None
+
     def observability_matrix(self) -> FloatArray:
-        """``[C; C A; C A²]``."""
+        """``[C; C A; …; C Aⁿ⁻¹]``."""
         rows = [self.C[0]]
         for _ in range(self.A.shape[0] - 1):
             rows.append(rows[-1] @ self.A)

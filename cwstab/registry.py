@@ -47,6 +47,13 @@ OBSERVERS: tuple[Choice, ...] = (
 )
 """Disturbance-observer gain designs (``[observer] method``; :func:`cwstab.estimators.gains.design_observer`)."""
 
+DISTURBANCE_MODELS: tuple[Choice, ...] = (
+    Choice("constant", "the paper's: τw(k+1) = τw(k) (3 observer states)"),
+    Choice("ramp", "a persistent rate: τw(k+1) = τw + Ts·ṙ, ṙ(k+1) = β ṙ (4 observer states; observer.rate_tau_s)"),
+)
+"""Wind-torque models of the observer and the prediction (``[observer] disturbance``;
+:meth:`cwstab.model.DiscreteRollModel.augmented`)."""
+
 QP_BACKENDS: tuple[Choice, ...] = (
     Choice("cvxpy", "the reference: a parametrised DPP problem through cvxpy"),
     Choice("daqp", "the fast direct path: DAQP on the condensed scaled QP"),

@@ -75,6 +75,18 @@ def _time_domain(
         # a plant unlike the design model: the controller keeps its design gains and delay
         (RollModel(), ObserverSettings(), RollModel(J=7000.0, K=22000.0, B=3500.0, Td=1.25)),
         (RollModel(Td=0.95), ObserverSettings(), RollModel(Td=0.8)),
+        # the ramp wind model: a fourth observer state and the rate term of the prediction
+        (RollModel(), ObserverSettings(disturbance="ramp", poles=(0.7, 0.75, 0.8, 0.85)), RollModel()),
+        (
+            RollModel(Td=0.95),
+            ObserverSettings(disturbance="ramp", poles=(0.6, 0.7, 0.8, 0.9), rate_tau_s=0.5),
+            RollModel(J=7000.0, K=22000.0, B=3500.0, Td=1.25),
+        ),
+        (
+            RollModel(),
+            ObserverSettings(disturbance="ramp", method="kalman", Q=(1e-4, 0.15, 3e8, 1e7), rate_tau_s=3.0),
+            RollModel(),
+        ),
     ],
 )
 def test_loop_matrix_reproduces_the_controller_in_closed_loop(

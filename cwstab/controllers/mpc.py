@@ -4,7 +4,7 @@ At each sample k, in the order of :mod:`cwstab.estimators.base`, with the observ
 x̂(k) = (θ̂, θ̂', τ̂w) (predictor form, from y up to k−1):
 
 0. the estimator's sensor gate decides whether y(k) may be used; τf ← τf + α (τ̂w − τf);
-1. F = Φ z + γ τf with z = (θ̂, θ̂', τm(k−1) … τm(k−n)) the commands already sent;
+1. F = Φ z + γ τf (+ γ_r ṙ̂, ramp wind model) with z = (θ̂, θ̂', τm(k−1) … τm(k−n)) the commands already sent;
 2. u = first row of −H⁻¹GᵀQc F (unconstrained) or of the QP solution (constrained; on any solver
    failure — an exception, a bad status, a non-finite parameter or result — the explicit law is
    used and counted);
@@ -54,6 +54,7 @@ class EstimationMPC(EstimatorController):
         self._Phi_b = design.mpc.Phi[:, 2:]
         self._gamma = design.mpc.gamma
         self._k = design.mpc.k_first
+        self._gamma_rate = design.mpc.gamma_rate
         self.reset()
 
     def reset(self) -> None:
@@ -75,7 +76,10 @@ class EstimationMPC(EstimatorController):
     def free_response(self) -> FloatArray:
         """F(k) for the current estimate and buffer (rad)."""
         est = self.estimator
-        return self._Phi_x @ est.x_hat[:2] + self._Phi_b @ est.commands + self._gamma * est.tau_w_hat
+        F = self._Phi_x @ est.x_hat[:2] + self._Phi_b @ est.commands + self._gamma * est.tau_w_hat
+        if self._gamma_rate is not None:  # ramp wind model: the predicted rest of the wind
+            F += self._gamma_rate * est.x_hat[3]
+        return F
 
     def law(self, y: float, accepted: bool) -> float:
         """u(k): the first planned input (N·m); x̂(k) does not depend on y(k)."""

@@ -66,6 +66,8 @@ class EstimationMPCDesign:
         h = hashlib.sha256()
         arrays = [self.dm.A, self.dm.B0, self.dm.B1, self.aug.A, self.aug.B0, self.aug.B1, self.observer.L]
         arrays += [self.mpc.Phi, self.mpc.gamma, self.mpc.k_first, self.qp.Hn, self.qp.f_map, self.qp.Gn]
+        if self.mpc.gamma_rate is not None:
+            arrays.append(self.mpc.gamma_rate)
         for a in arrays:
             h.update(np.ascontiguousarray(a, dtype=float).tobytes())
         q = self.qp
@@ -93,7 +95,7 @@ def design_estimation_mpc(model: RollModel, settings: Settings) -> EstimationMPC
     """
     check_model_for_settings(model, settings)
     est = design_estimator(model, settings, settings.mpc.Ts)
-    mpc = design_mpc(est.dm, settings.mpc)
+    mpc = design_mpc(est.dm, settings.mpc, est.aug.rate_beta)
     qp = build_qp(mpc, settings.mpc, settings.wing.tau_max_Nm)
     return EstimationMPCDesign(
         model=model,

@@ -3,11 +3,12 @@
 The unconstrained controller (:class:`cwstab.controllers.mpc.EstimationMPC` without a QP, no
 saturation) and the discrete plant form ``s(k+1) = M s(k) + E τw(k)`` on::
 
-    s = (x (2) | b (n) | x̂ (3) | τf (1)),   b = (τm(k−1), …, τm(k−n))
+    s = (x (2) | b (n) | x̂ (na) | τf (1)),   b = (τm(k−1), …, τm(k−n))
 
 ``x = (θ, θ')`` is the plant state, ``b`` the commands already sent (shared by the plant's delay
-and the controller's buffer), ``x̂`` the observer state and ``τf`` the filtered wind estimate. Row by
-row, from ``EstimationMPC.step``: ``τf⁺ = (1−α) τf + α x̂₃``; ``τm(k) = k·(Φx x̂₁₂ + Φb b + γ τf⁺) − τf⁺``;
+and the controller's buffer), ``x̂`` the observer state (na = 3, or 4 with the ramp wind model) and ``τf``
+the filtered wind estimate. Row by row, from ``EstimationMPC.step``: ``τf⁺ = (1−α) τf + α x̂₃``;
+``τm(k) = k·(Φx x̂₁₂ + Φb b + γ τf⁺ [+ γ_r x̂₄]) − τf⁺``;
 ``x̂⁺ = A_a x̂ + B0_a τm(k−kd) + B1_a τm(k−kd−1) + L (θ − x̂₁)``; ``b⁺ = (τm(k), b₁ … b_{n−1})``;
 ``x⁺ = A_p x + Σ_j W_j τm(k−j)`` with the plant's own taps ``W`` (``B0_p`` at its ``kd_p``, ``B1_p``
 at ``kd_p + 1``). The plant may differ from the design model (robustness grid, delay margin) while
@@ -38,19 +39,22 @@ class LoopStructure:
     n : int
         Buffer length (>= the controller's and every plant's ``n_buffer``).
     base : (m, m) array
-        Loop matrix without the plant rows' dynamics (rows 0–1 zero), m = n + 6.
+        Loop matrix without the plant rows' dynamics (rows 0–1 zero), m = n + 3 + na.
     r : (m,) array
         ``τm(k) = r · s(k)``: the unsaturated command as a function of the loop state, N·m per state unit.
+    na : int
+        Observer states (3 constant wind model, 4 ramp).
     """
 
     n: int
     base: FloatArray
     r: FloatArray
+    na: int = 3
 
     @property
     def m(self) -> int:
         """Loop state dimension."""
-        return self.n + 6
+        return self.n + 3 + self.na
 
 
 def loop_structure(design: EstimationMPCDesign, n: int | None = None) -> LoopStructure:
@@ -59,8 +63,9 @@ def loop_structure(design: EstimationMPCDesign, n: int | None = None) -> LoopStr
     n = nbc if n is None else n
     if n < nbc:
         raise DesignError(f"loop buffer: expected n >= {nbc}, got {n}")
-    m = n + 6
-    bi, xh, tf = 2, 2 + n, 5 + n
+    na = design.aug.n
+    m = n + 3 + na
+    bi, xh, tf = 2, 2 + n, 2 + n + na
     k = design.mpc.k_first
     phi_x, phi_b, gamma = design.mpc.Phi[:, :2], design.mpc.Phi[:, 2:], design.mpc.gamma
     alpha = design.wind_alpha
@@ -71,22 +76,25 @@ def loop_structure(design: EstimationMPCDesign, n: int | None = None) -> LoopStr
     r[xh : xh + 2] = k @ phi_x
     r[bi : bi + nbc] += k @ phi_b
     r += (float(k @ gamma) - 1.0) * a_f
+    if design.mpc.gamma_rate is not None:
+        r[xh + 3] += float(k @ design.mpc.gamma_rate)
     M = np.zeros((m, m))
     aug, L = design.aug, design.observer.L
-    M[xh : xh + 3, xh : xh + 3] = aug.A - np.outer(L, aug.C[0])
-    M[xh : xh + 3, 0] += L
+    ox = slice(xh, xh + na)
+    M[ox, ox] = aug.A - np.outer(L, aug.C[0])
+    M[ox, 0] += L
     if kdc == 0:
-        M[xh : xh + 3] += np.outer(aug.B0, r)
+        M[ox] += np.outer(aug.B0, r)
     else:
-        M[xh : xh + 3, bi + kdc - 1] += aug.B0
+        M[ox, bi + kdc - 1] += aug.B0
     if nbc > kdc:
-        M[xh : xh + 3, bi + kdc] += aug.B1
+        M[ox, bi + kdc] += aug.B1
     if n:
         M[bi] = r
         for i in range(1, n):
             M[bi + i, bi + i - 1] = 1.0
     M[tf] = a_f
-    return LoopStructure(n=n, base=M, r=r)
+    return LoopStructure(n=n, base=M, r=r, na=na)
 
 
 @dataclass(frozen=True, eq=False)

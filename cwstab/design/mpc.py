@@ -7,7 +7,10 @@ The nominal (wind-cancelled) model is written delay-free on ``z = (θ, θ', τm(
     Y = F(k) + G U,      F(k) = Φ z(k) + γ τ̂w(k)
 
 where the applied torque is ``τm = u − τ̂w`` (feed-forward) and τ̂w is held constant over the
-horizon (persistence). The cost is ``YᵀQcY + UᵀRcU``.
+horizon (persistence). With the ramp wind model (``[observer] disturbance = "ramp"``) the wind over the
+horizon is ``τ̂w + c_j ṙ̂`` with ``c_j = Ts (1 + β + … + β^(j−1))``, the observer's own prediction, and
+``F(k) = Φ z(k) + γ τ̂w(k) + γ_r ṙ̂(k)``; only τ̂w is fed forward, the MPC answers the predicted rest.
+The cost is ``YᵀQcY + UᵀRcU``.
 
 Move blocking (``[mpc] blocks``): the plan is ``U = T w`` with ``T`` (Np × nw) holding one column of
 ones per block, so the free moves are ``w`` (nw = number of blocks; no blocking: T = I). The
@@ -59,6 +62,9 @@ class MPCDesign:
     T : (Np, nw) array or None
         Move-blocking matrix, ``U = T w``; None means the identity (no blocking; e.g. an MPCDesign
         rebuilt from a file that does not carry T).
+    gamma_rate : (Np,) array or None
+        Output response to the estimated torque rate ṙ̂ (ramp wind model), rad/(N·m/s); None for the
+        constant wind model.
     """
 
     Np: int
@@ -71,6 +77,7 @@ class MPCDesign:
     K_full: FloatArray
     k_first: FloatArray
     T: FloatArray | None = None
+    gamma_rate: FloatArray | None = None
 
     @property
     def blocking(self) -> FloatArray:
@@ -87,9 +94,15 @@ class MPCDesign:
         """Forced response of the outputs to the moves, ``G T`` (Np × nw), rad/(N·m)."""
         return np.asarray(self.G @ self.blocking, dtype=float)
 
-    def free_response(self, z: FloatArray, tau_w_hat: float) -> FloatArray:
-        """``F(k) = Φ z + γ τ̂w`` (rad)."""
-        return self.Phi @ z + self.gamma * tau_w_hat
+    def free_response(self, z: FloatArray, tau_w_hat: float, rate_hat: float = 0.0) -> FloatArray:
+        """``F(k) = Φ z + γ τ̂w (+ γ_r ṙ̂)`` (rad)."""
+        F = self.Phi @ z + self.gamma * tau_w_hat
+        return F + self.gamma_rate * rate_hat if self.gamma_rate is not None else F
+
+    @property
+    def gain_rate(self) -> float:
+        """Rate-estimate gain of the state-feedback form (ramp model; 0 otherwise), N·m per N·m/s."""
+        return float(self.k_first @ self.gamma_rate) if self.gamma_rate is not None else 0.0
 
     @property
     def gain_z(self) -> FloatArray:
@@ -112,6 +125,20 @@ def prediction_matrices(dm: DiscreteRollModel, Np: int) -> tuple[FloatArray, Flo
     Np : int
         Horizon length in samples (>= 1).
     """
+    Phi, gamma, G, _ = _prediction(dm, Np, None)
+    return Phi, gamma, G
+
+
+def rate_response(dm: DiscreteRollModel, Np: int, rate_beta: float) -> FloatArray:
+    """``γ_r`` (Np,): outputs ``y(k+kd+1 … k+kd+Np)`` per N·m/s of estimated torque rate (ramp model, β)."""
+    gr = _prediction(dm, Np, rate_beta)[3]
+    assert gr is not None
+    return gr
+
+
+def _prediction(
+    dm: DiscreteRollModel, Np: int, rate_beta: float | None
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray | None]:
     if Np < 1:
         raise DesignError(f"mpc.Np: expected >= 1, got {Np}")
     Az, Bz, Ez, Cz = dm.delay_chain()
@@ -135,7 +162,12 @@ def prediction_matrices(dm: DiscreteRollModel, Np: int) -> tuple[FloatArray, Flo
     wind_direct = np.array([markov_e[:i].sum() for i in rows])
     ff = np.array([markov_b[:i].sum() for i in rows])  # response to −τ̂w on all inputs from k on
     gamma = wind_direct - ff
-    return Phi, gamma, G
+    if rate_beta is None:
+        return Phi, gamma, G, None
+    # ramp: τw(k+j) = τ̂w + c_j ṙ̂, c_j = Ts Σ_{m<j} β^m; y(k+i) gets Σ_{j<i} markov_e[i−1−j] c_j ṙ̂
+    c = dm.Ts * np.concatenate([[0.0], np.cumsum(rate_beta ** np.arange(n_rows - 1))])
+    gamma_rate = np.array([markov_e[:i][::-1] @ c[:i] for i in rows])
+    return Phi, gamma, G, gamma_rate
 
 
 def cost_weights(settings: MPCSettings) -> tuple[FloatArray, FloatArray]:
@@ -161,11 +193,14 @@ def blocking_matrix(Np: int, blocks: tuple[int, ...] = ()) -> FloatArray:
     return T
 
 
-def design_mpc(dm: DiscreteRollModel, settings: MPCSettings) -> MPCDesign:
-    """Build the prediction, the Hessian in the free moves and the explicit unconstrained gain."""
+def design_mpc(dm: DiscreteRollModel, settings: MPCSettings, rate_beta: float | None = None) -> MPCDesign:
+    """Build the prediction, the Hessian in the free moves and the explicit unconstrained gain.
+
+    ``rate_beta``: β of the ramp wind model (adds ``γ_r``), None for the constant one.
+    """
     if abs(dm.Ts - settings.Ts) > 1e-12:
         raise DesignError(f"mpc.Ts: model discretised at {dm.Ts} s but settings ask {settings.Ts} s")
-    Phi, gamma, G = prediction_matrices(dm, settings.Np)
+    Phi, gamma, G, gamma_rate = _prediction(dm, settings.Np, rate_beta)
     Qc, Rc = cost_weights(settings)
     T = blocking_matrix(settings.Np, settings.horizon_blocks)
     GT = G @ T
@@ -188,6 +223,7 @@ def design_mpc(dm: DiscreteRollModel, settings: MPCSettings) -> MPCDesign:
         K_full=K_full,
         k_first=K_full[0].copy(),
         T=T,
+        gamma_rate=gamma_rate,
     )
 
 

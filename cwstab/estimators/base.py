@@ -38,7 +38,7 @@ class Estimator(Protocol):
 
     @property
     def x_hat(self) -> FloatArray:
-        """The state estimate x̂(k) = (θ̂ rad, θ̂' rad/s, τ̂w N·m) used by the law at this sample (no copy)."""
+        """The state estimate x̂(k) = (θ̂ rad, θ̂' rad/s, τ̂w N·m[, ṙ N·m/s]) used by the law at this sample (no copy)."""
 
     @property
     def tau_w_hat(self) -> float:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -21,7 +22,7 @@ class EstimatorDesign:
     dm : DiscreteRollModel
         The design model's ZOH discretisation at the estimator's sample time (delay ``kd``, buffer).
     aug : AugmentedModel
-        The wind-augmented model (θ, θ', τw) the observer runs on.
+        The wind-augmented model (θ, θ', τw[, ṙ]) the observer runs on.
     observer : ObserverDesign
         Observer gain and error eigenvalues.
     wind_alpha : float
@@ -48,6 +49,12 @@ def wind_alpha(settings: Settings, Ts: float) -> float:
     return Ts / (tf + Ts) if tf > 0 else 1.0
 
 
+def rate_beta(settings: Settings, Ts: float) -> float | None:
+    """β of the ramp wind model at sample time ``Ts`` (s), ``exp(−Ts/rate_tau_s)``; None for the constant model."""
+    obs = settings.observer
+    return math.exp(-Ts / obs.rate_tau_s) if obs.disturbance == "ramp" else None
+
+
 def gate_params(settings: Settings, Ts: float) -> GateParams:
     """The sensor gate of a controller at sample time ``Ts`` (s) designed with ``settings``."""
     sigma = float(np.deg2rad(settings.noise.imu_sigma_deg))
@@ -65,7 +72,7 @@ def design_estimator(model: RollModel, settings: Settings, Ts: float) -> Estimat
         Invalid poles, Q or R.
     """
     dm = model.discretize(Ts)
-    aug = dm.augmented()
+    aug = dm.augmented(rate_beta(settings, Ts))
     return EstimatorDesign(
         dm=dm,
         aug=aug,

@@ -1,4 +1,4 @@
-"""Observer gain design for the wind-torque estimator on x_a = (θ, θ', τw).
+"""Observer gain design for the wind-torque estimator on x_a = (θ, θ', τw) (or (θ, θ', τw, ṙ), ramp model).
 
 Predictor form, as in the paper: ``x̂(k+1) = A_a x̂(k) + B_a τm(k−kd) + L (y(k) − C_a x̂(k))``.
 ``L`` is found by pole placement of ``A_a − L C_a`` or as the steady-state Kalman gain
@@ -28,13 +28,13 @@ class ObserverDesign:
 
     Attributes
     ----------
-    L : (3,) array
-        Gain on the output error; units (1, 1/s, N·m/rad).
+    L : (n,) array
+        Gain on the output error; units (1, 1/s, N·m/rad[, N·m/(rad·s)]); n = 3 (constant wind) or 4 (ramp).
     method : str
         ``"place"`` or ``"kalman"``.
-    error_eigenvalues : (3,) complex array
+    error_eigenvalues : (n,) complex array
         Eigenvalues of ``A_a − L C_a`` (the estimation-error dynamics).
-    P : (3, 3) array or None
+    P : (n, n) array or None
         Steady-state prediction-error covariance for the Kalman design.
     """
 
@@ -48,7 +48,8 @@ def check_poles(poles: tuple[complex, ...] | list[complex], n: int = 3) -> np.nd
     """Validate requested discrete observer poles: n of them, inside the unit disc, conjugate-closed."""
     p = np.asarray(poles, dtype=complex)
     if p.ndim != 1 or p.size != n:
-        raise DesignError(f"observer.poles: expected {n} poles, got {p.size}")
+        what = " (one per observer state: the ramp wind model has 4)" if n == 4 else ""
+        raise DesignError(f"observer.poles: expected {n} poles{what}, got {p.size}")
     if not np.all(np.isfinite(p)):
         raise DesignError("observer.poles: expected finite values")
     if np.any(np.abs(p) >= 1.0):

@@ -1,4 +1,4 @@
-"""The predictor-form wind-torque observer on x_a = (θ, θ', τw) with its sensor gate.
+"""The predictor-form wind-torque observer on x_a = (θ, θ', τw) (ramp model: (θ, θ', τw, ṙ)) with its sensor gate.
 
 Per sample k (see :mod:`cwstab.estimators.base` for the order a controller calls it in):
 
@@ -39,13 +39,14 @@ class DisturbanceObserver:
         self._B0 = design.aug.B0
         self._B1 = design.aug.B1
         self._L = design.observer.L
+        self._na = int(self._Aa.shape[0])
         self._alpha = design.wind_alpha
         self.gate = SensorGate(design.gate)
         self.reset()
 
     def reset(self) -> None:
         """Zero estimate, empty command history, gate cleared."""
-        self._xh = np.zeros(3)
+        self._xh = np.zeros(self._na)
         self._buf = np.zeros(self._nb)  # τm(k−1), τm(k−2), …
         self._tf = 0.0
         self._y = math.nan
@@ -54,7 +55,7 @@ class DisturbanceObserver:
 
     @property
     def x_hat(self) -> FloatArray:
-        """x̂(k) = (θ̂ rad, θ̂' rad/s, τ̂w N·m) (no copy)."""
+        """x̂(k) = (θ̂ rad, θ̂' rad/s, τ̂w N·m[, ṙ N·m/s]) (no copy)."""
         return self._xh
 
     @property
@@ -88,10 +89,10 @@ class DisturbanceObserver:
             xn += self._L * (self._y - xh[0])
         if self._nb > kd:  # fractional delay: the older command still acts early in the interval
             xn += self._B1 * buf[kd]
-        if not (math.isfinite(xn[0]) and math.isfinite(xn[1]) and math.isfinite(xn[2])):
+        if not all(math.isfinite(v) for v in xn):
             # cannot happen with finite gains and guarded inputs; if it ever does, start over
             # from rest rather than let a NaN latch (the command was already guarded)
-            xn = np.zeros(3)
+            xn = np.zeros(self._na)
             self._tf = 0.0
         self._xh = xn
         if self._nb:

@@ -121,7 +121,7 @@ def chatter_rms(design: EstimationMPCDesign, sigma_rad: float) -> float:
         return math.inf
     Nn = np.zeros(ls.m)
     xh = 2 + ls.n
-    Nn[xh : xh + 3] = design.observer.L
+    Nn[xh : xh + ls.na] = design.observer.L
     P = scipy.linalg.solve_discrete_lyapunov(M, np.outer(Nn, Nn) * sigma_rad**2)
     return float(math.sqrt(max(float(ls.r @ P @ ls.r), 0.0)))
 
