@@ -21,10 +21,13 @@ UNSATURATED = Settings(wing=WingSettings(tau_max_Nm=1e12))
 def test_ramp_model_has_four_states_and_the_rate_persistence() -> None:
     dm = RollModel().discretize(0.1)
     aug = dm.augmented(rate_beta=math.exp(-0.1 / 2.0))
-    assert aug.n == 4 and aug.A.shape == (4, 4)
-    assert aug.A[2, 3] == pytest.approx(0.1) and aug.A[3, 3] == pytest.approx(math.exp(-0.05))
+    assert aug.n == 4
+    assert aug.A.shape == (4, 4)
+    assert aug.A[2, 3] == pytest.approx(0.1)
+    assert aug.A[3, 3] == pytest.approx(math.exp(-0.05))
     assert aug.rate_beta == pytest.approx(math.exp(-0.05))
-    assert dm.augmented().n == 3 and dm.augmented().rate_beta is None
+    assert dm.augmented().n == 3
+    assert dm.augmented().rate_beta is None
     aug.check_observable()
 
 
@@ -35,9 +38,9 @@ def test_ramp_poles_are_placed_and_counted() -> None:
         design_estimation_mpc(
             RollModel(), dataclasses.replace(Settings(), observer=ObserverSettings(disturbance="ramp"))
         )
-    with pytest.raises(ConfigError, match="observer.disturbance"):
+    with pytest.raises(ConfigError, match=r"observer\.disturbance"):
         ObserverSettings(disturbance="quadratic")
-    with pytest.raises(ConfigError, match="observer.rate_tau_s"):
+    with pytest.raises(ConfigError, match=r"observer\.rate_tau_s"):
         ObserverSettings(disturbance="ramp", rate_tau_s=0.0)
 
 

@@ -240,3 +240,27 @@ def test_dask_workers_share_the_storage(tmp_path: Path) -> None:
     assert len(trials) >= 6
     assert trials[0].is_default
     assert {t.worker for t in trials} == {0, 1}
+
+
+def test_the_wind_model_is_searched_as_a_structure(tmp_path: Path) -> None:
+    """``[tune] disturbance = "both"``: trials of either wind model, the ramp ones with 4 poles and rate_tau_s."""
+    from cwstab.tune.space import apply_params
+
+    s = _settings(disturbance="both", ensemble_samples=16)
+    space = {p.name: p for p in search_space(s.tune)}
+    assert space["pole_4"].disturbance == "ramp"
+    assert space["rate_tau_s"].log
+    trials = run_study(f"sqlite:///{tmp_path / 'w.db'}", "w", NOMINAL, s, n_trials=14)
+    kinds = {str(t.params["disturbance"]) for t in trials if "disturbance" in t.params}
+    assert kinds == {"constant", "ramp"}
+    for t in trials:
+        if t.params.get("disturbance") == "ramp":
+            assert "pole_4" in t.params
+            assert "rate_tau_s" in t.params
+            obs = apply_params(s, t.params).observer
+            assert obs.disturbance == "ramp"
+            assert len(obs.poles) == 4
+        else:
+            assert "pole_4" not in t.params
+    with pytest.raises(ConfigError, match=r"tune\.disturbance"):
+        TuneSettings(disturbance="cubic")

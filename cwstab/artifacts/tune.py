@@ -22,6 +22,7 @@ from cwstab.errors import ReportError
 
 PARAM_COLUMNS = (
     "observer",
+    "disturbance",
     "Np",
     "q_theta",
     "r_torque",
@@ -32,6 +33,9 @@ PARAM_COLUMNS = (
     "pole_3",
     "kalman_q_tau",
     "kalman_r",
+    "pole_4",
+    "rate_tau_s",
+    "kalman_q_rate",
 )
 """The searched parameters, in column order."""
 PARETO_COLUMNS = (
@@ -77,14 +81,17 @@ def rows_csv(rows: Sequence[Mapping[str, Any]]) -> str:
 
 
 def read_pareto_csv(path: Path | str) -> list[dict[str, str | float]]:
-    """Rows of a ``pareto.csv`` (numbers as floats, ``observer`` as text); ReportError naming file and row."""
+    """Rows of a ``pareto.csv`` (numbers as floats, ``observer``/``disturbance`` as text).
+
+    Raises ReportError naming the file and row.
+    """
     path = Path(path)
     out: list[dict[str, str | float]] = []
     for i, raw in csv_records(path, PARETO_COLUMNS, "the Pareto table"):
         row: dict[str, str | float] = {}
         for c in PARETO_COLUMNS:
             v = raw[c]
-            if c == "observer":
+            if c in ("observer", "disturbance"):
                 row[c] = v
                 continue
             try:

@@ -32,6 +32,8 @@ class Param:
         Integer-valued.
     observer : str or None
         Only searched when the trial's observer is this one (``"place"``/``"kalman"``), else always.
+    disturbance : str or None
+        Only searched when the trial's wind model is this one (``"ramp"``), else always.
     """
 
     name: str
@@ -40,6 +42,7 @@ class Param:
     log: bool = False
     integer: bool = False
     observer: str | None = None
+    disturbance: str | None = None
 
     @property
     def fixed(self) -> bool:
@@ -85,6 +88,14 @@ def search_space(tune: TuneSettings) -> tuple[Param, ...]:
             ("kalman_q_tau", tune.kalman_q_tau, True, False, True, "kalman"),
             ("kalman_r", tune.kalman_r, True, False, True, "kalman"),
         ]
+    ramp = tune.disturbance in ("ramp", "both")
+    ramp_names = {"pole_4", "rate_tau_s", "kalman_q_rate"}
+    if ramp:
+        spec.append(("rate_tau_s", tune.rate_tau_s, True, False, True, None))
+        if tune.observer in ("place", "both"):
+            spec.append(("pole_4", tune.poles, False, False, False, "place"))
+        if tune.observer in ("kalman", "both"):
+            spec.append(("kalman_q_rate", tune.kalman_q_rate, True, False, True, "kalman"))
     for name, values, log, integer, positive, obs in spec:
         src = "poles" if name.startswith("pole_") else name
         rng = _range(src, values, log=log, positive=positive)
@@ -94,9 +105,10 @@ def search_space(tune: TuneSettings) -> tuple[Param, ...]:
             raise ConfigError(f"tune.poles: every pole must lie inside the unit disc, got {rng[1]:g}")
         if integer and (rng[0] < 1 or rng[0] != int(rng[0]) or rng[1] != int(rng[1])):
             raise ConfigError(f"tune.{name}: expected whole numbers >= 1, got [{rng[0]:g}, {rng[1]:g}]")
-        out.append(Param(name, rng[0], rng[1], log=log, integer=integer, observer=obs))
+        dist = "ramp" if name in ramp_names else None
+        out.append(Param(name, rng[0], rng[1], log=log, integer=integer, observer=obs, disturbance=dist))
     searched = [p for p in out if not p.fixed]
-    if not searched and tune.observer != "both":
+    if not searched and tune.observer != "both" and tune.disturbance != "both":
         raise ConfigError("tune: the search space is empty (every [tune] range is [] or a single value)")
     return tuple(out)
 
@@ -108,8 +120,14 @@ def suggest(trial: Any, space: tuple[Param, ...], tune: TuneSettings) -> dict[st
         params["observer"] = trial.suggest_categorical("observer", ["place", "kalman"])
     else:
         params["observer"] = tune.observer
+    if tune.disturbance == "both":
+        params["disturbance"] = trial.suggest_categorical("disturbance", ["constant", "ramp"])
+    else:
+        params["disturbance"] = tune.disturbance
     for p in space:
         if p.observer is not None and p.observer != params["observer"]:
+            continue
+        if p.disturbance is not None and p.disturbance != params["disturbance"]:
             continue
         if p.fixed:
             params[p.name] = int(p.low) if p.integer else p.low
@@ -131,12 +149,16 @@ def apply_params(base: Settings, params: Mapping[str, float | str]) -> Settings:
     )
     obs = base.observer
     method = str(params.get("observer", obs.method))
+    disturbance = str(params.get("disturbance", obs.disturbance))
+    n = 4 if disturbance == "ramp" else 3
     poles = obs.poles
-    if method == "place" and all(f"pole_{i}" in params for i in (1, 2, 3)):
-        poles = tuple(complex(float(params[f"pole_{i}"])) for i in (1, 2, 3))
+    if method == "place" and all(f"pole_{i}" in params for i in range(1, n + 1)):
+        poles = tuple(complex(float(params[f"pole_{i}"])) for i in range(1, n + 1))
     Q = obs.Q
     if "kalman_q_tau" in params:
-        Q = (*obs.Q[:2], float(params["kalman_q_tau"]))
+        Q = (*obs.Q[:2], float(params["kalman_q_tau"]), *obs.Q[3:])
+    if n == 4 and "kalman_q_rate" in params:
+        Q = (*Q[:3], float(params["kalman_q_rate"]))
     observer = dataclasses.replace(
         obs,
         method=method,
@@ -144,6 +166,8 @@ def apply_params(base: Settings, params: Mapping[str, float | str]) -> Settings:
         Q=Q,
         R=float(params.get("kalman_r", obs.R)),
         wind_filter_tau_s=float(params.get("wind_filter_tau_s", obs.wind_filter_tau_s)),
+        disturbance=disturbance,
+        rate_tau_s=float(params.get("rate_tau_s", obs.rate_tau_s)),
     )
     return dataclasses.replace(base, mpc=mpc, observer=observer)
 
@@ -159,14 +183,22 @@ def default_params(base: Settings, space: tuple[Param, ...], tune: TuneSettings)
         "wind_filter_tau_s": obs.wind_filter_tau_s,
         "kalman_q_tau": obs.Q[2],
         "kalman_r": obs.R,
+        "rate_tau_s": obs.rate_tau_s,
     }
-    if obs.method == "place" and len(obs.poles) == 3 and all(abs(complex(z).imag) == 0 for z in obs.poles):
+    if len(obs.Q) > 3:
+        values["kalman_q_rate"] = obs.Q[3]
+    if obs.method == "place" and len(obs.poles) in (3, 4) and all(abs(complex(z).imag) == 0 for z in obs.poles):
         for i, z in enumerate(sorted(complex(z).real for z in obs.poles), start=1):
             values[f"pole_{i}"] = z
     method = obs.method if tune.observer == "both" else tune.observer
+    dist = obs.disturbance if tune.disturbance == "both" else tune.disturbance
     out: dict[str, float | str] = {"observer": method} if tune.observer == "both" else {}
+    if tune.disturbance == "both":
+        out["disturbance"] = dist
     for p in space:
         if p.fixed or p.name not in values or (p.observer is not None and p.observer != method):
+            continue
+        if p.disturbance is not None and p.disturbance != dist:
             continue
         v = min(max(float(values[p.name]), p.low), p.high)
         out[p.name] = round(v) if p.integer else v
