@@ -23,9 +23,10 @@ from cwstab.config import Settings
 from cwstab.model import RollModel
 from cwstab.tune.evaluate import Evaluator
 from cwstab.tune.outputs import ratios, summarise, write_tune_dir
-from cwstab.tune.study import run_study
+from cwstab.tune.study import TrialRecord, run_study
 
 TRIALS = int(os.environ.get("CWSTAB_BENCH_TUNE_TRIALS", "240"))
+DISTURBANCE = os.environ.get("CWSTAB_BENCH_TUNE_DISTURBANCE", "both")
 TIMEOUT_S = float(os.environ.get("CWSTAB_BENCH_TUNE_TIMEOUT_S", "360"))
 WORKERS = 2
 CHECK_SAMPLES = 2000
@@ -34,7 +35,11 @@ PROBE = 400
 
 def main() -> None:
     """Run the study, print the default against the chosen design and the verdict."""
-    settings = Settings()
+    import dataclasses
+
+    base = Settings()
+    # the wind model is part of the search: the paper's constant model and the ramp model (issue 12, item 4)
+    settings = dataclasses.replace(base, tune=dataclasses.replace(base.tune, disturbance=DISTURBANCE))
     model = RollModel.nominal()
     out = Path(os.environ.get("CWSTAB_BENCH_TUNE_OUT", "build/bench_tune"))
     out.mkdir(parents=True, exist_ok=True)
@@ -93,10 +98,30 @@ def main() -> None:
     found = all(checks.values()) and c.number != d.number
     print(f"dominating design found: {'YES' if found else 'NO'} (trial {c.number}; params {c.params})")
     print(f"outputs: {out}/ (pareto.csv, pareto.png, chosen.toml, tune.md)")
+    _per_structure(trials, d.values)
     if not found:
         _structure_probe(model, settings, 0.9 * worst_d, d.values[1])
     if not math.isfinite(worst_c):  # pragma: no cover - a broken run
         sys.exit(1)
+
+
+def _per_structure(trials: list[TrialRecord], default_values: tuple[float, ...]) -> None:
+    """Per wind model: trials, feasible ones, the best worst-case settle among the feasible and its chatter."""
+    groups: dict[str, list[TrialRecord]] = {}
+    for t in trials:
+        groups.setdefault(str(t.params.get("disturbance", "constant")), []).append(t)
+    for name, ts in sorted(groups.items()):
+        feas = [t for t in ts if t.feasible]
+        if not feas:
+            print(f"wind model {name}: {len(ts)} trials, none feasible")
+            continue
+        best = min(feas, key=lambda t: (t.values[0], t.values[1]))
+        at_best = min(t.values[1] for t in feas if t.values[0] <= best.values[0] + 1e-9)
+        print(
+            f"wind model {name}: {len(ts)} trials, {len(feas)} feasible; best worst-case settle {best.values[0]:.3g} s "
+            f"(default {default_values[0]:.3g} s), least chatter at it {at_best:.3g} N·m "
+            f"({at_best / default_values[1]:.2f}× the default's)"
+        )
 
 
 def _structure_probe(model: RollModel, settings: Settings, target_s: float, chatter_d: float, n: int = PROBE) -> None:
