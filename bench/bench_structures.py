@@ -9,6 +9,9 @@ the default (the ensemble constraint is left out here; ``bench_tune.py`` checks 
 
 * ``constant`` — the paper's observer on (θ, θ', τw) (three poles);
 * ``ramp`` — the ramp wind model, ``[observer] disturbance = "ramp"`` (four poles, rate persistence);
+* ``gust`` — a PROTOTYPE, not a cwstab feature: a mean wind plus a damped-oscillator gust,
+  x_a = (θ, θ', τw, g, ġ) with τw = c + g, c constant and (g, ġ) a second-order mode of searched period
+  and damping (a Dryden-like coloured gust over the mean wind); five poles; the MPC predicts the mode;
 * ``triggered`` — a PROTOTYPE, not a cwstab feature: the constant-model observer with a second, fast gain
   blended in while an innovation detector fires (an EWMA of the innovation beyond k σ of its noise-only
   spread; the blend decays with a time constant after the last firing). Its chatter is the slow gain's
@@ -75,6 +78,7 @@ def main() -> None:
     model = RollModel.nominal()
     base = Settings()
     settings = dataclasses.replace(base, tune=dataclasses.replace(base.tune, scenarios=SCENARIOS, ensemble_samples=0))
+    _ramp_wind()
     ev = Evaluator(model, settings)
     default = ev.evaluate(settings)
     sigma = float(np.deg2rad(settings.noise.imu_sigma_deg))
@@ -110,9 +114,29 @@ def main() -> None:
             settle[sc.name] = compute_metrics(simulate(ctrl, make_plant(model, s, d.Ts), sc, s)).settling_time_s
         return settle, chatter_rms(d, sigma), radius
 
+    def gust(trial: optuna.Trial) -> tuple[dict[str, float], float, float]:
+        s = _suggest(trial, settings, False)
+        poles = (*s.observer.poles, *(complex(trial.suggest_float(f"pole_{i}", 0.3, 0.97)) for i in (4, 5)))
+        period = trial.suggest_float("gust_period_s", 2.0, 40.0, log=True)
+        zeta = trial.suggest_float("gust_damping", 0.05, 1.5, log=True)
+        try:
+            d, gx = _gust_design(design_estimation_mpc(model, s), 2 * math.pi / period, zeta, poles)
+        except CwstabError:
+            return {}, math.inf, math.inf
+        radius, chatter = _gust_radius_and_chatter(d, gx, ev.grid, sigma)
+        if not math.isfinite(chatter):
+            return {}, math.inf, radius
+        ctrl = _GustMPC(d, gx)
+        settle = {}
+        for sc in scen:
+            ctrl.reset()
+            settle[sc.name] = compute_metrics(simulate(ctrl, make_plant(model, s, d.Ts), sc, s)).settling_time_s
+        return settle, chatter, radius
+
     for name, fn in (
         ("constant", lambda t: linear(t, False)),
         ("ramp", lambda t: linear(t, True)),
+        ("gust", gust),
         ("triggered", triggered),
     ):
         t0 = time.perf_counter()
@@ -145,6 +169,37 @@ def main() -> None:
         )
 
 
+def _ramp_wind() -> None:
+    """Where the ramp model pays: tracking a 0 → 10 km/h wind ramp over 20 s, and what it costs in chatter."""
+    from cwstab.simulate.scenarios import scenario_from_mapping
+
+    model, s = RollModel.nominal(), Settings()
+    sc = scenario_from_mapping(
+        "wind_ramp",
+        {
+            "kind": "wind_speed",
+            "duration_s": 60.0,
+            "times_s": [10.0, 30.0, 40.0],
+            "speeds_kmh": [0.0, 10.0, 10.0],
+            "interpolation": "linear",
+        },
+    )
+    sigma = float(np.deg2rad(s.noise.imu_sigma_deg))
+    for label, obs in (
+        ("constant (default)", s.observer),
+        (
+            "ramp 0.7…0.85, 5 s",
+            dataclasses.replace(s.observer, disturbance="ramp", poles=(0.7, 0.75, 0.8, 0.85), rate_tau_s=5.0),
+        ),
+    ):
+        ss = dataclasses.replace(s, observer=obs)
+        d = design_estimation_mpc(model, ss)
+        r = simulate(EstimationMPC(d, None), make_plant(model, ss, d.Ts), sc, ss)
+        on = (r.t > 12.0) & (r.t < 30.0)
+        rms = 1000 * float(np.sqrt(np.mean(r.tip[on] ** 2)))
+        print(f"wind ramp, {label:<20}: tip RMS during the ramp {rms:.3g} mm, chatter {chatter_rms(d, sigma):.3g} N·m")
+
+
 def _suggest(trial: optuna.Trial, settings: Settings, ramp: bool) -> Settings:
     n = 4 if ramp else 3
     poles = tuple(complex(trial.suggest_float(f"pole_{i}", 0.3, 0.95)) for i in range(1, n + 1))
@@ -173,9 +228,92 @@ def _default_params(settings: Settings, structure: str) -> dict[str, float]:
     p["Np"] = settings.mpc.Np
     if structure == "ramp":
         p |= {"pole_4": 0.8, "rate_tau_s": 1.0}
+    if structure == "gust":
+        p |= {"pole_4": 0.8, "pole_5": 0.7, "gust_period_s": 10.0, "gust_damping": 0.7}
     if structure == "triggered":
         p |= {"fast_1": 0.4, "fast_2": 0.45, "fast_3": 0.5, "lam": 0.1, "k_sigma": 4.0, "decay_s": 2.0}
     return p
+
+
+def _gust_design(
+    d: EstimationMPCDesign, w: float, zeta: float, poles: tuple[complex, ...]
+) -> tuple[EstimationMPCDesign, np.ndarray]:
+    """The gust prototype: the (θ, θ', τw, g, ġ) observer on the constant design, and the mode's prediction ``gx``.
+
+    Returns the design (its ``mpc.gamma_rate`` is None: the prototype's controller and loop add ``gx · x̂[3:]``).
+    """
+    import scipy.linalg
+
+    from cwstab.model import AugmentedModel
+
+    dm, Ts = d.dm, d.dm.Ts
+    Pg = scipy.linalg.expm(np.array([[0.0, 1.0], [-w * w, -2.0 * zeta * w]]) * Ts)
+    A = np.zeros((5, 5))
+    A[:2, :2], A[:2, 2], A[2, 2] = dm.A, dm.Bw, 1.0
+    A[2, 3], A[2, 4] = Pg[0, 0] - 1.0, Pg[0, 1]  # τw = c + g: τw⁺ − τw = g⁺ − g
+    A[3:, 3:] = Pg
+    z3 = np.zeros(3)
+    aug = AugmentedModel(A, np.r_[dm.B0, z3], np.r_[dm.B1, z3], np.array([[1.0, 0.0, 0.0, 0.0, 0.0]]))
+    obs = place_observer(aug, poles)
+    # τw(k+j) − τw(k) = a (I + Pg + … + Pg^(j−1)) e(k), a = (Pg00 − 1, Pg01); outputs through the wind's Markov terms
+    Az, _, Ez, Cz = dm.delay_chain()
+    n_rows = dm.kd + d.mpc.Np
+    CA = [Cz[0]]
+    for _ in range(n_rows):
+        CA.append(CA[-1] @ Az)
+    markov_e = np.array([ca @ Ez for ca in CA[:-1]])
+    a = np.array([Pg[0, 0] - 1.0, Pg[0, 1]])
+    cs, S, P = [np.zeros(2)], np.zeros((2, 2)), np.eye(2)
+    for _ in range(1, n_rows):
+        S, P = S + P, P @ Pg
+        cs.append(a @ S)
+    c = np.array(cs)
+    rows = np.arange(dm.kd + 1, dm.kd + d.mpc.Np + 1)
+    gx = np.array([markov_e[:i][::-1] @ c[:i] for i in rows])
+    return dataclasses.replace(d, aug=aug, observer=obs), gx
+
+
+class _GustMPC(EstimationMPC):
+    """The unconstrained MPC with the gust mode's predicted wind added to the free response."""
+
+    def __init__(self, design: EstimationMPCDesign, gx: np.ndarray) -> None:
+        super().__init__(design, None)
+        self._gx = gx
+
+    def free_response(self) -> np.ndarray:
+        return np.asarray(super().free_response() + self._gx @ self.estimator.x_hat[3:], dtype=float)
+
+
+def _gust_loop(d: EstimationMPCDesign, gx: np.ndarray, plants: Any) -> tuple[Any, np.ndarray]:
+    """The review loop of the gust prototype: the library's loop with ``k·gx`` on x̂[3:] in the command row."""
+    from cwstab.design.loop import loop_matrices, loop_structure
+
+    ls = loop_structure(d, max(plants.n, d.dm.n_buffer))
+    xh = 2 + ls.n
+    r = ls.r.copy()
+    r[xh + 3 : xh + 5] += d.mpc.k_first @ gx
+    base = ls.base.copy()
+    if ls.n:
+        base[2] = r
+    ls = dataclasses.replace(ls, base=base, r=r)
+    return ls, loop_matrices(ls, plants)
+
+
+def _gust_radius_and_chatter(d: EstimationMPCDesign, gx: np.ndarray, grid: Any, sigma: float) -> tuple[float, float]:
+    import scipy.linalg
+
+    from cwstab.design.loop import model_batch, plant_from_discrete, spectral_radii
+
+    JJ, KK, BB, OO = np.meshgrid(grid.J, grid.K, grid.B, grid.dTd_s, indexing="ij")
+    radius = float(spectral_radii(_gust_loop(d, gx, model_batch(d.model, d.Ts, J=JJ, K=KK, B=BB, dTd=OO))[1]).max())
+    ls, M = _gust_loop(d, gx, plant_from_discrete(d.dm, max(d.dm.n_buffer, 0)))
+    M0 = M[0]
+    if radius >= 1.0 or float(np.max(np.abs(np.linalg.eigvals(M0)))) >= 1.0:
+        return radius, math.inf
+    Nn = np.zeros(ls.m)
+    Nn[2 + ls.n : 2 + ls.n + 5] = d.observer.L
+    P = scipy.linalg.solve_discrete_lyapunov(M0, np.outer(Nn, Nn) * sigma**2)
+    return radius, math.sqrt(max(float(ls.r @ P @ ls.r), 0.0))
 
 
 def _with_gain(d: EstimationMPCDesign, obs: ObserverDesign) -> EstimationMPCDesign:
