@@ -13,8 +13,8 @@ from cwstab.artifacts.model_toml import read_model_toml
 from cwstab.errors import CwstabError, IdentificationError, LogError, ModelError
 from cwstab.identify import IdentSettings, identify, identify_files
 from cwstab.identify.checks import STEP_AT_START
-from cwstab.identify.core import _width_verdict
 from cwstab.identify.result import ParamEstimate
+from cwstab.identify.verdicts import _width_verdict
 from cwstab.logs import RollLog, load_log
 from cwstab.model import RollModel
 from cwstab.simlog import SimLogSettings, simulate_log, write_log

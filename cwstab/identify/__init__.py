@@ -6,7 +6,8 @@ Markdown report: :func:`cwstab.identify.report.write_report`.
 
 from __future__ import annotations
 
-from cwstab.identify.core import identify, identify_files
+from cwstab.identify.core import identify
+from cwstab.identify.files import identify_files
 from cwstab.identify.result import IdentResult, IdentSettings, LogFit, ParamEstimate
 
 __all__ = ["IdentResult", "IdentSettings", "LogFit", "ParamEstimate", "identify", "identify_files"]

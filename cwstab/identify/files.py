@@ -1,0 +1,89 @@
+"""Identification from files: load the logs (CSV or PX4 ULog), identify, write model.toml and the report."""
+
+from __future__ import annotations
+
+import dataclasses
+import warnings
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+from cwstab.errors import IdentificationError
+from cwstab.identify.core import identify
+from cwstab.identify.result import IdentResult, IdentSettings
+from cwstab.logs import LogWarning, RollLog, load_log
+from cwstab.ulog import UlogOptions, is_ulog, load_ulog
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    try:
+        return a.resolve() == b.resolve() or (a.exists() and b.exists() and a.samefile(b))
+    except OSError:
+        return False
+
+
+def check_outputs(inputs: Sequence[Path | str], out: Path | str | None, report: Path | str | None) -> None:
+    """Refuse an ``--out`` that is a directory or the same file as an input, and a ``--report`` that is a file."""
+    if out is not None:
+        o = Path(out)
+        if o.is_dir():
+            raise IdentificationError(f"--out {o}: is a directory (expected the path of model.toml)")
+        for p in inputs:
+            if _same_file(o, Path(p)):
+                raise IdentificationError(f"--out {o}: the same path as an input log; the log would be overwritten")
+    if report is not None and Path(report).exists() and not Path(report).is_dir():
+        raise IdentificationError(f"--report {report}: exists and is not a directory")
+
+
+def identify_files(
+    paths: Sequence[Path | str],
+    settings: IdentSettings | None = None,
+    *,
+    validate: Sequence[Path | str] = (),
+    columns: Mapping[str, str] | None = None,
+    resample: bool = False,
+    out: Path | str | None = None,
+    report: Path | str | None = None,
+    ulog: UlogOptions | None = None,
+) -> IdentResult:
+    """Load the logs, identify, and write ``model.toml`` / the report (only if everything succeeded).
+
+    The loader's repair notes (``--resample``) are added to the result's notes. ``.ulg`` files are read
+    as PX4 flight logs with ``ulog`` (signals, scale and span; see :mod:`cwstab.ulog`).
+    """
+    from cwstab.identify.io import write_model_toml
+    from cwstab.identify.report import write_report
+
+    s = settings or IdentSettings()
+    check_outputs([*paths, *validate], out, report)
+    load_notes: list[str] = []
+
+    def load(p: Path | str) -> RollLog:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", LogWarning)
+            if is_ulog(p):
+                o = ulog or UlogOptions()
+                lg = load_ulog(
+                    p, roll=o.roll, torque=o.torque, torque_scale=o.torque_scale, t_from=o.t_from, t_to=o.t_to
+                )
+            else:
+                lg = load_log(p, columns, arm_m=s.arm_m, resample=resample)
+        load_notes.extend(lg.notes)
+        return lg
+
+    # numerical warnings (overflow in a wild start point, ...) are collected, never printed before an error line
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", RuntimeWarning)
+        logs = [load(p) for p in paths]
+        val = [load(p) for p in validate]
+        res = identify(logs, s, val)
+    numeric = sorted({f"numerical warning during the fit: {w.message}" for w in caught})
+    res = dataclasses.replace(res, notes=(*load_notes, *res.notes, *numeric))
+    if report is not None:
+        write_report(res, report)
+    if out is not None:
+        write_model_toml(res, out)
+    if not res.usable:
+        bad = next(k for k in ("J", "K", "B") if res.identifiability[k].startswith("not identified"))
+        where = f" (written to {out} for the record; design refuses it)" if out is not None else ""
+        raise IdentificationError(f"{logs[0].path}: {bad} {res.identifiability[bad]}{where}")
+    return res

@@ -1,0 +1,272 @@
+"""The output-error path of :func:`cwstab.identify.identify`: simulate the model, fit J, K, B, Td (and Tm)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from cwstab.errors import IdentificationError
+from cwstab.identify import checks
+from cwstab.identify.fit import FitData, OEFit, block_mean, fit_output_error, refine
+from cwstab.identify.result import IdentResult, IdentSettings, LogFit, Trace
+from cwstab.identify.uncertainty import CorrTest, corr_test, covariance, nrmse_fit
+from cwstab.identify.verdicts import (
+    TD_MAX_STDERR,
+    Z95,
+    _interval,
+    _lag_verdict,
+    _lr_stat,
+    _physical_cov,
+    _width_verdict,
+    _with_bootstrap,
+)
+from cwstab.logs import RollLog
+from cwstab.model import RollModel
+from cwstab.validate import FloatArray
+
+
+def block_factor(Ts: float, block_hz: float) -> int:
+    """Samples per block for the residual of a log sampled at ``Ts`` (1 up to ``block_hz``)."""
+    return max(1, math.floor(1.0 / (Ts * block_hz) + 1e-9))
+
+
+def _fit_data(logs: Sequence[RollLog], s: IdentSettings) -> tuple[list[FitData], list[str], dict[str, str]]:
+    data, notes, initial = [], [], {}
+    for lg in logs:
+        mask, note = checks.saturation_mask(lg)
+        if note:
+            notes.append(note)
+        rest, evidence = checks.initial_decision(lg, s.initial)
+        initial[f"initial:{lg.name}"] = evidence
+        q = block_factor(lg.Ts, s.block_hz)
+        nb = lg.n // q
+        m = mask[: nb * q].reshape(-1, q).all(axis=1) if q > 1 else mask
+        y = block_mean(lg.theta, q)[:nb]
+        data.append(FitData(lg.name, lg.Ts, y, lg.tau_m, lg.tau_d, np.asarray(m, dtype=bool), q, rest))
+    return data, notes, initial
+
+
+def _tests(e: FloatArray, lg: RollLog, lags: int, q: int = 1) -> tuple[CorrTest, CorrTest | None]:
+    """Whiteness of ``e`` and its independence from the log's varying input (motor, else disturbance)."""
+    u = lg.tau_m if checks.varies(lg.tau_m) else (lg.tau_d if checks.varies(lg.tau_d) else None)
+    if u is not None:
+        u = block_mean(u, q)
+    return corr_test(e, lags=lags), (corr_test(e, u[: e.size], lags=lags) if u is not None else None)
+
+
+def _validate_oe(
+    model: RollModel, lg: RollLog, Td: float, rest: bool, q: int
+) -> tuple[FloatArray, FloatArray, tuple[float, float, float]]:
+    """Simulate a validation log; fit only its initial state and offset. Returns (y, ŷ, state) at block level."""
+    dd = FitData(lg.name, lg.Ts, block_mean(lg.theta, q)[: lg.n // q], lg.tau_m, lg.tau_d, np.ones(1, bool), q, rest)
+    forced, f0, f1 = dd.responses(model.K / model.J, model.B / model.J, Td, model.Tm)
+    X = dd.free_columns(f0, f1)
+    coef, *_ = np.linalg.lstsq(X, dd.y - forced / model.J, rcond=None)
+    st = (0.0, 0.0, float(coef[0])) if rest else (float(coef[0]), float(coef[1]), float(coef[2]))
+    return dd.y, forced / model.J + X @ coef, st
+
+
+def _bootstrap(data: list[FitData], fit: OEFit, s: IdentSettings, max_delay: float) -> dict[str, FloatArray]:
+    rng = np.random.default_rng(s.seed)
+    draws: dict[str, list[float]] = {"J": [], "K": [], "B": [], "Td": [], "Tm": []}
+    for _ in range(s.bootstrap):
+        boot = []
+        for dd, yhat, r in zip(data, fit.yhat, fit.resid, strict=True):
+            e = r[dd.mask]
+            ystar = yhat.copy()
+            ystar[dd.mask] = yhat[dd.mask] + rng.choice(e, size=e.size, replace=True)
+            boot.append(dataclasses.replace(dd, y=ystar))
+        f = refine(
+            boot,
+            (fit.J, fit.K, fit.B, fit.Td),
+            td_free=fit.td_free,
+            max_delay=max_delay,
+            weights=fit.weights,
+            x0=fit.x,
+            max_nfev=50,
+            k_scale=fit.k_scale,
+            Tm=fit.Tm,
+            tm_free=fit.tm_free,
+            max_lag=s.max_lag_s,
+        )
+        for k, v in (("J", f.J), ("K", f.K), ("B", f.B), ("Td", f.Td), ("Tm", f.Tm)):
+            draws[k].append(v)
+    return {k: np.array(v) for k, v in draws.items()}
+
+
+def _identify_oe(logs: Sequence[RollLog], s: IdentSettings, validation: Sequence[RollLog]) -> IdentResult:
+    for lg in (*logs, *validation):
+        checks.check_roll_range(lg)
+    data, notes, initial = _fit_data(logs, s)
+    ident: dict[str, str] = {"J": "identified", "K": "identified", "B": "identified"}
+    if s.delay is not None:
+        td_free, fixed_td = False, s.delay
+        ident["Td"] = f"fixed at {s.delay:g} s by --delay"
+    else:
+        td_free, why = checks.delay_identifiable(logs, [dd.rest for dd in data])
+        fixed_td = 0.0
+        ident["Td"] = f"identified ({why})" if td_free else why
+    tm_free = s.lag == "auto" and td_free
+    free_at_step = [lg.path for lg, dd in zip(logs, data, strict=True) if not dd.rest and checks.starts_at_step(lg)]
+    try:
+        fit = fit_output_error(
+            data, td_free=td_free, fixed_td=fixed_td, max_delay=s.max_delay_s, tm_free=tm_free, max_lag=s.max_lag_s
+        )
+        resid = [r[d.mask] for r, d in zip(fit.resid, data, strict=True)]
+        checks.check_snr([lg.path for lg in logs], fit.forced, resid)
+    except IdentificationError:
+        if free_at_step:
+            raise IdentificationError(f"{free_at_step[0]}: {checks.STEP_AT_START}") from None
+        raise
+    for path in free_at_step:
+        notes.append(f"{path}: the torque is already on at the first sample; it is taken as held before the log")
+
+    def cov_of(f: OEFit) -> tuple[FloatArray, float]:
+        wres = np.concatenate([w * r[d.mask] for w, r, d in zip(f.weights, f.resid, data, strict=True)])
+        return covariance(f.jac, wres)
+
+    cov, s2 = cov_of(fit)
+    if tm_free:
+        names, pcov = _physical_cov(fit, cov)
+        nolag = refine(
+            data,
+            (fit.J, fit.K, fit.B, fit.Td + fit.Tm),
+            td_free=td_free,
+            max_delay=s.max_delay_s,
+            weights=fit.weights,
+            k_scale=fit.k_scale,
+        )
+        ok, why = _lag_verdict(fit, names, pcov, s.max_lag_s, _lr_stat(fit, nolag, data))
+        ident["Tm"] = why
+        if not ok:  # without the lag Td carries it (the design uses Td + Tm anyway)
+            fit = nolag
+            cov, s2 = cov_of(fit)
+    else:
+        ident["Tm"] = (
+            "not fitted (--lag off)"
+            if s.lag == "off"
+            else "not fitted: the lag is fitted only together with the delay (fixed or not identifiable here)"
+        )
+    names_cov, cov_si = _physical_cov(fit, cov)
+    se = np.sqrt(np.maximum(np.diag(cov_si), 0.0))
+    integrating = fit.K - Z95 * se[1] <= 0.0
+    checks.check_duration(logs, fit.K, fit.J, fit.B, fit.Td if td_free else 0.0, integrating=integrating)
+    params = [
+        _interval("J", fit.J, se[0], True),
+        _interval("K", fit.K, se[1], False),
+        _interval("B", fit.B, se[2], True),
+    ]
+    Td: float | None = fit.Td if td_free else s.delay
+    if td_free:
+        td_est = _interval("Td", fit.Td, float(se[3]), False)
+        if "Td" in fit.at_bound:
+            bound = (
+                f"not identified: Td reached the search bound --max-delay {s.max_delay_s:g} s (the true delay may "
+                "be longer); widen --max-delay"
+            )
+            ident["Td"] = bound
+            for k in ("J", "K", "B"):
+                ident[k] = "not identified: biased, because " + bound.removeprefix("not identified: ")
+            Td = None
+        elif td_est.stderr > TD_MAX_STDERR:
+            ident["Td"] = (
+                f"delay not identifiable: the motor excitation is too small (standard error {td_est.stderr:.3g} s "
+                f"> {TD_MAX_STDERR:g} s); give --delay or use larger motor steps"
+            )
+            Td = None
+        else:
+            params.append(td_est)
+    Tm = 0.0
+    if fit.tm_free:
+        Tm = fit.Tm
+        params.append(_interval("Tm", fit.Tm, float(se[3 + int(td_free)]), True))
+    jb_ok = all(_width_verdict(q) is None for q in (params[0], params[2]))
+    hint = "; the axis looks integrating (K reaches 0): try --method inverse-dynamics" if integrating else ""
+    for est in params[:3]:
+        wide = _width_verdict(est)
+        if wide is None or not ident[est.name].startswith("identified"):
+            continue
+        if est.name == "K" and integrating and jb_ok:
+            ident["K"] = (
+                f"identified as indistinguishable from 0 (K = {est.value:.3g} ± {est.stderr:.2g} N·m/rad): an "
+                "integrating axis; if it was logged in closed loop, output error is biased: use "
+                "--method inverse-dynamics"
+            )
+        else:
+            ident[est.name] = wide + hint
+    if s.unit_check:
+        cols = [(lg.roll_column, lg.roll_unit) for lg in logs]
+        msg = checks.unit_suspicion(cols, fit.J, fit.K, fit.B, s.reference)
+        if msg is not None:
+            raise IdentificationError(f"{logs[0].path}: {msg}")
+    keep = [i for i, n in enumerate(names_cov) if n != "Td" or (Td is not None and td_free)]
+    names_cov = [names_cov[i] for i in keep]
+    cov_si = cov_si[np.ix_(keep, keep)]
+    if s.bootstrap:
+        draws = _bootstrap(data, fit, s, s.max_delay_s)
+        params = [_with_bootstrap(p, draws[p.name]) for p in params]
+    model = RollModel(fit.J, fit.K, fit.B, Td, Tm)
+    fits, traces = [], []
+    for lg, dd, r, yhat, st in zip(logs, data, fit.resid, fit.yhat, fit.states, strict=True):
+        e = r[dd.mask]
+        wt, ind = _tests(e, lg, s.lags, dd.q)
+        fits.append(
+            LogFit(
+                lg.name,
+                lg.path,
+                lg.sha256,
+                "estimation",
+                lg.n,
+                lg.Ts,
+                "roll",
+                nrmse_fit(dd.y[dd.mask], yhat[dd.mask]),
+                float(np.sqrt(np.mean(e**2))),
+                wt,
+                ind,
+                st,
+            )
+        )
+        traces.append(Trace(lg.name, "estimation", "roll", block_mean(lg.t, dd.q)[: dd.y.size], dd.y, yhat))
+    for lg in validation:
+        if Td is None and checks.varies(lg.tau_m):
+            notes.append(f"{lg.path}: validated with Td = 0 s (the delay was not identified)")
+        rest, evidence = checks.initial_decision(lg, s.initial)
+        initial[f"initial:{lg.name}"] = evidence
+        q = block_factor(lg.Ts, s.block_hz)
+        yv, yhat, st = _validate_oe(model, lg, Td or 0.0, rest, q)
+        e = yv - yhat
+        wt, ind = _tests(e, lg, s.lags, q)
+        fits.append(
+            LogFit(
+                lg.name,
+                lg.path,
+                lg.sha256,
+                "validation",
+                lg.n,
+                lg.Ts,
+                "roll",
+                nrmse_fit(yv, yhat),
+                float(np.sqrt(np.mean(e**2))),
+                wt,
+                ind,
+                st,
+            )
+        )
+        traces.append(Trace(lg.name, "validation", "roll", block_mean(lg.t, q)[: yv.size], yv, yhat))
+    ident["initial"] = s.initial
+    ident.update(initial)
+    return IdentResult(
+        model=model,
+        method=s.method,
+        params=tuple(params),
+        fits=tuple(fits),
+        identifiability=ident,
+        notes=tuple(notes),
+        traces=tuple(traces),
+        residual_sigma=math.sqrt(s2),
+        settings=s,
+        covariance=(tuple(names_cov), cov_si),
+    )
