@@ -85,7 +85,7 @@ def compare_figure(runs: Mapping[str, SimResult], title: str = "") -> Figure:
     ax_tip.legend(fontsize=7, loc="best")  # the torque panel uses the same styles
     ax_w.legend(fontsize=7, loc="best")
     if title:
-        fig.suptitle(title, fontsize=9)
+        fig.suptitle(title, fontsize=9, parse_math=False)  # user text (scenario descriptions): no mathtext
     return fig
 
 

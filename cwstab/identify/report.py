@@ -7,6 +7,7 @@ staged and moved into ``DIR`` only when complete.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -14,10 +15,18 @@ from cwstab.fileio import staged_dir
 from cwstab.identify.result import IdentResult, Trace
 from cwstab.identify.uncertainty import Z99, CorrTest
 
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
 SCALE = {"roll": (np.rad2deg(1.0), "roll, deg"), "torque": (1.0, "torque (N·m or N)")}
 
 
 def _figure(tr: Trace, path: Path) -> None:
+    trace_figure(tr).savefig(path, dpi=110)
+
+
+def trace_figure(tr: Trace) -> Figure:
+    """Measured against model, the residual and its autocorrelation for one log (a matplotlib Figure)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -29,7 +38,7 @@ def _figure(tr: Trace, path: Path) -> None:
     ax1.plot(tr.t, k * tr.y, lw=0.7, color="0.5", label="measured")
     ax1.plot(tr.t, k * tr.yhat, lw=1.2, color="C0", label="model")
     ax1.set_ylabel(label)
-    ax1.set_title(f"{tr.name} ({tr.role})")
+    ax1.set_title(f"{tr.name} ({tr.role})", parse_math=False)  # a "$" in a file name is not mathtext
     ax1.legend(loc="upper right")
     ax2.plot(tr.t, k * e, lw=0.6, color="C3")
     ax2.set_ylabel("residual")
@@ -45,7 +54,7 @@ def _figure(tr: Trace, path: Path) -> None:
     ax3.set_xlabel("lag, samples")
     ax3.set_ylabel("residual autocorr.")
     ax3.legend(loc="upper right")
-    fig.savefig(path, dpi=110)
+    return fig
 
 
 def _test(t: CorrTest | None) -> str:
