@@ -27,6 +27,7 @@ from cwstab.tune.study import TrialRecord, run_study
 
 TRIALS = int(os.environ.get("CWSTAB_BENCH_TUNE_TRIALS", "240"))
 DISTURBANCE = os.environ.get("CWSTAB_BENCH_TUNE_DISTURBANCE", "both")
+NOISE_SEEDS = int(os.environ.get("CWSTAB_BENCH_TUNE_NOISE_SEEDS", "3"))
 TIMEOUT_S = float(os.environ.get("CWSTAB_BENCH_TUNE_TIMEOUT_S", "360"))
 WORKERS = 2
 CHECK_SAMPLES = 2000
@@ -39,7 +40,10 @@ def main() -> None:
 
     base = Settings()
     # the wind model is part of the search: the paper's constant model and the ramp model (issue 12, item 4)
-    settings = dataclasses.replace(base, tune=dataclasses.replace(base.tune, disturbance=DISTURBANCE))
+    # and each scenario is scored on NOISE_SEEDS noise realisations (the worst counts: no seed luck)
+    settings = dataclasses.replace(
+        base, tune=dataclasses.replace(base.tune, disturbance=DISTURBANCE, noise_seeds=NOISE_SEEDS)
+    )
     model = RollModel.nominal()
     out = Path(os.environ.get("CWSTAB_BENCH_TUNE_OUT", "build/bench_tune"))
     out.mkdir(parents=True, exist_ok=True)

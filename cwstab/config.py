@@ -376,6 +376,9 @@ class TuneSettings:
     """Range of the Kalman process noise on the torque rate (ramp model), (N·m/s)² (log)."""
     scenarios: tuple[str, ...] = ()
     """Scenarios of the worst-case settling objective (empty: every built-in and config scenario)."""
+    noise_seeds: int = 1
+    """IMU-noise realisations each scenario is scored on (seeds ``[noise] seed`` + 0, 1, …); the objective is
+    the worst over them, so a design is not chosen for one lucky noise sequence."""
     grid_rel: float = 0.10
     """Least half-width of the robustness grid on J, K, B, relative (widened to the model's 99 % interval)."""
     grid_td_samples: float = 1.0
@@ -402,6 +405,7 @@ class TuneSettings:
         check_scalar("tune.grid_rel", self.grid_rel, low=0.0, high=0.9)
         check_scalar("tune.grid_td_samples", self.grid_td_samples, low=0.0, high=20.0)
         check_int("tune.grid_points", self.grid_points, low=1, high=15)
+        check_int("tune.noise_seeds", self.noise_seeds, low=1, high=100)
         check_int("tune.ensemble_samples", self.ensemble_samples, low=0, high=10_000_000)
         check_scalar("tune.max_not_settled", self.max_not_settled, low=0.0, high=1.0)
         check_int("tune.seed", self.seed, low=0, high=2**32 - 1)

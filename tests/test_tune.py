@@ -264,3 +264,20 @@ def test_the_wind_model_is_searched_as_a_structure(tmp_path: Path) -> None:
             assert "pole_4" not in t.params
     with pytest.raises(ConfigError, match=r"tune\.disturbance"):
         TuneSettings(disturbance="cubic")
+
+
+def test_noise_seeds_score_the_worst_realisation() -> None:
+    """The objective is the worst over the seeds: equal to the max of single-seed runs (seed 1 is the worst here)."""
+    scen = ("step_15lb", "square_gust_15lb")
+    one = Evaluator(NOMINAL, _settings(ensemble_samples=0, scenarios=scen))
+    three = Evaluator(NOMINAL, _settings(ensemble_samples=0, scenarios=scen, noise_seeds=3))
+    e3 = three.evaluate(three.settings)
+    singles = [
+        one.evaluate(dataclasses.replace(one.settings, noise=dataclasses.replace(one.settings.noise, seed=k)))
+        for k in range(3)
+    ]
+    for name in scen:
+        assert e3.settle_s[name] == max(e.settle_s[name] for e in singles)
+    assert e3.worst_settle_s > singles[0].worst_settle_s  # seed 0 alone is not the worst case
+    with pytest.raises(ConfigError, match=r"tune\.noise_seeds"):
+        TuneSettings(noise_seeds=0)

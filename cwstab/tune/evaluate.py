@@ -3,7 +3,8 @@
 Objectives (both minimised):
 
 * ``worst_settle_s`` — the worst settling time (metrics.py) of the unconstrained MPC over the chosen
-  scenarios, nominal plant, the configured IMU noise and seed (the single-run simulator, as ``compare``);
+  scenarios and ``noise_seeds`` IMU-noise realisations (seeds from ``[noise] seed`` on), nominal plant
+  (the single-run simulator, as ``compare``);
   a scenario that does not settle counts as :data:`NOT_SETTLED_S`;
 * ``chatter_Nm`` — the steady-state RMS of the torque command caused by the IMU noise alone: the
   stationary covariance of the linear loop of :mod:`cwstab.design.loop` driven by white noise of σ
@@ -23,6 +24,7 @@ Constraints (feasible when <= 0, as optuna wants them):
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import tomllib
 from dataclasses import dataclass, field
@@ -207,9 +209,16 @@ class Evaluator:
         peak: dict[str, float] = {}
         ctrl = EstimationMPC(design, None, name="mpc_unconstrained")
         for sc in self.scenarios:
-            res = simulate(ctrl, make_plant(self.model, settings, design.Ts), sc, settings)
-            met = compute_metrics(res)
-            settle[sc.name], peak[sc.name] = met.settling_time_s, met.peak_tip_m
+            for i in range(self.tune.noise_seeds):  # the worst over the noise realisations
+                s_i = settings
+                if i:
+                    s_i = dataclasses.replace(
+                        settings, noise=dataclasses.replace(settings.noise, seed=settings.noise.seed + i)
+                    )
+                met = compute_metrics(simulate(ctrl, make_plant(self.model, s_i, design.Ts), sc, s_i))
+                if i == 0 or _finite(met.settling_time_s) > _finite(settle[sc.name]):
+                    settle[sc.name] = met.settling_time_s
+                peak[sc.name] = max(peak.get(sc.name, 0.0), met.peak_tip_m)
         worst = max((_finite(v) for v in settle.values()), default=0.0)
         frac = 1.0
         if worst_r < 1.0:
