@@ -14,7 +14,6 @@ and the image is checked to contain no allocator.
 
 from __future__ import annotations
 
-import json
 import os
 import shutil
 import subprocess
@@ -22,6 +21,7 @@ from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
+from cwstab.artifacts.footprint_json import FOOTPRINT_FILE, write_footprint
 from cwstab.errors import ExportError
 from cwstab.export.c_build import (
     NO_HEAP_WRAP,
@@ -36,8 +36,6 @@ from cwstab.export.c_build import (
 from cwstab.fileio import atomic_write_text
 
 TARGET = "cortex-m4"
-FOOTPRINT_FILE = "footprint.json"
-"""Written next to the design files by :func:`build_firmware`; the report reads it."""
 ARCH_FLAGS = (
     "-mcpu=cortex-m4",
     "-mthumb",
@@ -333,7 +331,7 @@ def build_firmware(out_dir: Path, daqp_src: Path | None = None, *, install: bool
         variants=tuple(variants),
         build_dir=build,
     )
-    atomic_write_text(out_dir / FOOTPRINT_FILE, json.dumps(result.to_dict(), indent=2, sort_keys=True) + "\n")
+    write_footprint(out_dir / FOOTPRINT_FILE, result.to_dict())
     return result
 
 

@@ -358,15 +358,19 @@ def run_pil_suite(
     out: Path,
     *,
     daqp_src: Path | None = None,
+    digest: str = "pil",
     progress: Callable[[str], None] | None = None,
 ) -> list[PilRun]:
-    """Export, cross-compile both builds and run :data:`SUITE` on each; write ``out/pil.json``."""
+    """Export (float32, header digest ``digest``), cross-compile both builds and run :data:`SUITE` on each.
+
+    Writes ``out/pil.json``.
+    """
     ensure_cross_compiler(install=False)
     ensure_qemu(install=False)
     csrc = require_daqp_sources(daqp_src) if daqp_src is not None else find_daqp_sources()
     if csrc is None:
         csrc = require_daqp_sources(None)
-    export = export_design(design, Path(out) / "export")
+    export = export_design(design, Path(out) / "export", digest)
     scenarios = {sc.name: sc for sc in select_scenarios(settings)}
     runs = []
     for constrained in (False, True):
@@ -407,71 +411,16 @@ def format_run(run: PilRun) -> str:
     )
 
 
-EMBEDDED_FILE = "embedded.json"
-"""The target figures of one design (footprint, iteration bound, PIL) written by :func:`main`."""
-
-
 def embedded_markdown(doc: dict[str, object]) -> str:
-    """The target figures of :data:`EMBEDDED_FILE` as a Markdown section (for design.md and the report)."""
-    fp = doc.get("footprint") or {}
-    bound = doc.get("qp_iterations") or {}
-    pil = doc.get("pil") or {}
-    lines = ["## On the target (Cortex-M4F, float32, -Os)", ""]
-    if isinstance(fp, dict) and fp.get("variants"):
-        lines += ["| variant | flash | static RAM | peak stack (PIL) | heap |", "|---|---|---|---|---|"]
-        stacks: dict[str, int] = {}
-        for r in pil.get("runs", []) if isinstance(pil, dict) else []:
-            stacks[r["variant"]] = max(stacks.get(r["variant"], 0), r["stack_peak_bytes"])
-        for v in fp["variants"]:
-            heap = "none" if not v.get("allocator_symbols") else "ALLOCATOR LINKED"
-            lines.append(
-                f"| {v['name']} | {v['flash_bytes']} B | {v['ram_bytes']} B | {stacks.get(v['name'], '-')} B | {heap} |"
-            )
-        lines.append("")
-    if isinstance(bound, dict) and bound:
-        lines.append(
-            f"DAQP iterations (cold start) over {bound['n_states']} sampled states ({bound['n_scenario_states']} "
-            f"from the scenarios, the rest from a box widened by {bound['box_widen']}× the range): worst "
-            f"{bound['worst_iterations']} (scenarios alone: {bound['worst_iterations_scenarios']}), p99 "
-            f"{bound['p99_iterations']:g}, median {bound['median_iterations']:g}; exported cap "
-            f"{bound['iteration_cap']} (reaching it is a counted fallback to the saturated explicit law)."
-        )
-        lines.append("")
-    if isinstance(pil, dict) and pil.get("runs"):
-        lines += [
-            (
-                f"Processor-in-the-loop ({pil.get('target')}); µs estimated at "
-                f"{float(pil['clock_hz_assumed']) / 1e6:g} MHz, CPI {pil['cpi_assumed']}:"
-            ),
-            "",
-            (
-                "| variant | scenario | max abs(tau_target - tau_Python) / tau_max | instructions median / max | "
-                "est. µs max | DAQP iterations max | rejected |"
-            ),
-            "|---|---|---|---|---|---|---|",
-        ]
-        for r in pil["runs"]:
-            lines.append(
-                f"| {r['variant']} | {r['scenario']} | {r['max_abs_tau_error_per_tau_max']:.2e} | "
-                f"{r['instructions_median']} / {r['instructions_max']} | {r['us_max_estimate']:.0f} | "
-                f"{r['iterations_max']} | {r['rejected']} |"
-            )
-        if "instructions_per_iteration" in pil:
-            fit = pil["instructions_per_iteration"]
-            worst_it = bound.get("worst_iterations", "?") if isinstance(bound, dict) else "?"
-            lines += [
-                "",
-                (
-                    f"Constrained step ≈ {fit['base']:.0f} + {fit['per_iteration']:.0f} × iterations instructions "
-                    f"(least squares over the PIL steps); at the sampled worst {worst_it} "
-                    f"iterations ≈ {fit['at_worst']:.0f} instructions (≈ {fit['at_worst_us']:.0f} µs), at the cap "
-                    f"≈ {fit['at_cap']:.0f} instructions (≈ {fit['at_cap_us']:.0f} µs)."
-                ),
-            ]
-    return "\n".join(lines) + "\n"
+    """The target figures of an embedded.json document as a Markdown section (for design.md and the report)."""
+    from cwstab.artifacts.embedded_json import parse_embedded
+    from cwstab.report.target_section import section_markdown, target_section
+
+    return "\n".join(section_markdown(target_section(parse_embedded(doc, Path("embedded.json"))))) + "\n"
 
 
-def _iteration_fit(runs: list[PilRun], worst: int, cap: int) -> dict[str, float]:
+def iteration_fit(runs: list[PilRun], worst: int, cap: int) -> dict[str, float]:
+    """Least-squares instructions ≈ base + per_iteration × iterations over the constrained PIL steps (not the first)."""
     pts = [(r.iterations, r.instructions) for run in runs if run.variant == "mpc_constrained" for r in run.records[1:]]
     it = np.array([p[0] for p in pts], dtype=float)
     ins = np.array([p[1] for p in pts], dtype=float)
@@ -491,9 +440,10 @@ def _iteration_fit(runs: list[PilRun], worst: int, cap: int) -> dict[str, float]
 def main(argv: list[str] | None = None) -> int:
     """``python -m cwstab.export.pil OUT [--model MODEL.toml] [--config CONFIG.toml]`` (``make pil``).
 
-    Designs the controller (nominal wing unless ``--model``), then: the footprint of both builds,
-    the sampled DAQP iteration bound, the PIL suite; writes ``OUT/embedded.json``,
-    ``OUT/embedded.md`` and ``OUT/pil.json``.
+    Designs the controller (nominal wing unless ``--model``), exports it to ``OUT/export`` and
+    measures it on the target (:func:`cwstab.export.on_target.measure_on_target`: footprint, the
+    sampled DAQP iteration bound, the PIL suite); writes ``OUT/embedded.json``, ``OUT/embedded.md``
+    and ``OUT/export/pil/pil.json``. Exit 1 when the PIL equivalence (1e-3 τmax) or the cap fails.
     """
     import argparse
     import sys
@@ -502,9 +452,9 @@ def main(argv: list[str] | None = None) -> int:
     from cwstab.config import load_settings
     from cwstab.design.bundle import design_estimation_mpc
     from cwstab.errors import CwstabError
-    from cwstab.export.firmware import build_firmware
-    from cwstab.export.qp_bound import iteration_bound
+    from cwstab.export.on_target import measure_on_target
     from cwstab.model import RollModel
+    from cwstab.report.target_section import section_markdown, target_section
 
     ap = argparse.ArgumentParser(prog="python -m cwstab.export.pil")
     ap.add_argument("out", type=Path)
@@ -515,30 +465,29 @@ def main(argv: list[str] | None = None) -> int:
         settings = load_settings(args.config)
         model = RollModel.nominal() if args.model is None else read_model_toml(args.model)
         design = design_estimation_mpc(model, settings)
-        runs = run_pil_suite(design, settings, args.out, progress=print)
-        fp = build_firmware(Path(args.out) / "export", install=False)
-        print(fp)
-        bound = iteration_bound(design, settings)
-        print(f"DAQP iterations over {bound.n_states} states: worst {bound.worst}, cap {bound.cap}")
+        export = export_design(design, Path(args.out) / "export", "pil")
+        run = measure_on_target(
+            design,
+            settings,
+            export,
+            model_path=args.model,
+            model_label="nominal" if args.model is None else str(args.model),
+            design_hash="pil",
+            install=False,
+            out=Path(args.out),
+            progress=print,
+        )
     except CwstabError as exc:
         print(f"cwstab: error: {exc}", file=sys.stderr)
         return 2
-    pil = json.loads((Path(args.out) / PIL_FILE).read_text(encoding="utf-8"))
-    pil["instructions_per_iteration"] = _iteration_fit(runs, bound.worst, bound.cap)
-    doc = {
-        "model": "nominal" if args.model is None else str(args.model),
-        "settings_digest": design.settings_digest,
-        "footprint": fp.to_dict(),
-        "qp_iterations": bound.to_dict(),
-        "pil": pil,
-    }
-    atomic_write_text(Path(args.out) / EMBEDDED_FILE, json.dumps(doc, indent=2, sort_keys=True) + "\n")
-    md = embedded_markdown(doc)
+    md = "\n".join(section_markdown(target_section(run.embedded))) + "\n"
     atomic_write_text(Path(args.out) / "embedded.md", md)
     print(md)
-    worst = max(r.max_err / r.tau_max for r in runs)
-    print(f"largest |tau_target - tau_python| over the suite: {worst:.2e} tau_max (required <= 1e-3)")
-    return 0 if worst <= 1e-3 and bound.cap_ok else 1
+    if run.worst_pil_error is None:
+        print(f"cwstab: error: the PIL did not run ({run.embedded.pil_not_measured})", file=sys.stderr)
+        return 2
+    print(f"largest |tau_target - tau_python| over the suite: {run.worst_pil_error:.2e} tau_max (required <= 1e-3)")
+    return 0 if run.worst_pil_error <= 1e-3 and run.embedded.cap_ok else 1
 
 
 if __name__ == "__main__":

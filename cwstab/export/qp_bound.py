@@ -4,10 +4,15 @@ The QP of a step depends on the controller state only through ``z = (θ̂, θ̂'
 and the fed-forward wind estimate τf (``F = Φ z + γ τf``, bounds shifted by τf). The states are
 
 * every state the controller met in closed loop on the compare scenarios (Python controller,
-  DAQP path), and
-* ``n_box`` states drawn uniformly from a box around them: each coordinate's range over the
-  scenarios, widened by ``widen`` times the range on each side (the buffered commands clipped to
-  ±τmax, the only values they can take).
+  DAQP path),
+* when a sweep ensemble is present (a model with a covariance or ``[stderr]``, or ``[sweep]``
+  distributions: what ``cwstab sweep`` would draw from the same model and settings), the states the
+  batched constrained MPC met on the sweep's scenarios against the first ``n_plants`` plants of that
+  ensemble (:func:`ensemble_states`; the sweep itself keeps metrics, not states, so they are
+  re-simulated here; at most ``max_ensemble`` of them, drawn uniformly), and
+* ``n_box`` states drawn uniformly from a box around all of them: each coordinate's range,
+  widened by ``widen`` times the range on each side (the buffered commands clipped to ±τmax, the
+  only values they can take).
 
 Each QP is solved by DAQP from a cold start (empty working set: the worst start; in flight the
 controller warm-starts from the previous step's working set), and the iteration counts are
@@ -17,7 +22,8 @@ margin; a solve that reaches it is a counted fallback to the saturated explicit 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from pathlib import Path
 
 import daqp
 import numpy as np
@@ -26,12 +32,67 @@ from cwstab.config import Settings
 from cwstab.controllers.mpc import EstimationMPC
 from cwstab.controllers.qp_daqp import DaqpQP, daqp_matrices, daqp_vectors
 from cwstab.design.bundle import EstimationMPCDesign
+from cwstab.errors import ConfigError, ExportError, ModelError
+from cwstab.model import RollModel
+from cwstab.simulate.batch import BatchSimplePlant, SharedTorque, simulate_batch
+from cwstab.simulate.batch_controllers import BatchMPC
 from cwstab.simulate.closed_loop import make_plant, simulate
 from cwstab.simulate.scenarios import select_scenarios
+from cwstab.simulate.turbulence import BatchTurbulence, Turbulence
 from cwstab.validate import FloatArray
 
 CAP_MARGIN = 2.0
 """The cap must be at least this many times the worst count found."""
+
+
+@dataclass(frozen=True)
+class SourceCount:
+    """Iteration counts over the states of one source.
+
+    Attributes
+    ----------
+    name : str
+        ``scenarios``, ``ensemble`` or ``box``.
+    n_states : int
+        States of this source that were solved (0: the source is absent).
+    worst : int
+        Largest iteration count (0 when absent).
+    p99, median : float
+        Percentiles (NaN when absent).
+    failures : int
+        Solves that did not end optimal.
+    note : str
+        Where the states came from, or why the source is absent.
+    """
+
+    name: str
+    n_states: int
+    worst: int
+    p99: float
+    median: float
+    failures: int
+    note: str
+
+    @classmethod
+    def of(cls, name: str, its: np.ndarray, failures: int, note: str) -> SourceCount:
+        """Summarise the counts ``its`` of one source."""
+        if its.size == 0:
+            return cls(name, 0, 0, float("nan"), float("nan"), 0, note)
+        return cls(
+            name, int(its.size), int(its.max()), float(np.percentile(its, 99)), float(np.median(its)), failures, note
+        )
+
+    def to_dict(self) -> dict[str, object]:
+        """Plain data (for JSON; NaN as None)."""
+        return {
+            "name": self.name,
+            "n_states": self.n_states,
+            "worst_iterations": self.worst,
+            "p99_iterations": None if np.isnan(self.p99) else self.p99,
+            "median_iterations": None if np.isnan(self.median) else self.median,
+            "failed_solves": self.failures,
+            "note": self.note,
+        }
 
 
 @dataclass(frozen=True)
@@ -41,7 +102,7 @@ class IterationBound:
     Attributes
     ----------
     n_states : int
-        States evaluated (scenario states + box samples).
+        States evaluated (all sources).
     n_scenario_states : int
         Of which from the closed-loop scenario runs.
     worst : int
@@ -56,6 +117,8 @@ class IterationBound:
         The design's iteration cap.
     widen : float
         Box widening factor.
+    sources : tuple of SourceCount
+        The counts per source: scenarios, ensemble (``n_states`` 0 when no ensemble is present), box.
     """
 
     n_states: int
@@ -67,11 +130,16 @@ class IterationBound:
     failures: int
     cap: int
     widen: float
+    sources: tuple[SourceCount, ...] = field(default=())
 
     @property
     def cap_ok(self) -> bool:
         """The cap covers the worst count with :data:`CAP_MARGIN`."""
         return self.cap >= CAP_MARGIN * self.worst
+
+    def source(self, name: str) -> SourceCount | None:
+        """The counts of source ``name`` (None if it was not sampled)."""
+        return next((s for s in self.sources if s.name == name), None)
 
     def to_dict(self) -> dict[str, object]:
         """Plain data (for JSON)."""
@@ -87,6 +155,7 @@ class IterationBound:
             "cap_margin_required": CAP_MARGIN,
             "cap_ok": self.cap_ok,
             "box_widen": self.widen,
+            "sources": [s.to_dict() for s in self.sources],
         }
 
 
@@ -115,6 +184,114 @@ def scenario_states(design: EstimationMPCDesign, settings: Settings) -> FloatArr
         simulate(ctrl, make_plant(design.model, settings, design.Ts), sc, settings)
         rows.extend(rec.rows)
     return np.array(rows)
+
+
+class _RecordingBatchMPC(BatchMPC):
+    """The batched constrained MPC, recording the ``(z, τf)`` of every row at every step.
+
+    The rows are checked against the controller's own free response once per step, so a change of
+    the batched controller's state layout is an error here, not a silently wrong sample.
+    """
+
+    def __init__(self, design: EstimationMPCDesign, n: int) -> None:
+        super().__init__(design, n, constrained=True)
+        self.rows: list[FloatArray] = []
+
+    def _law(self, y: FloatArray, acc: np.ndarray) -> FloatArray:
+        nb = self.design.dm.n_buffer
+        z = np.vstack([self._xh[:2], self._buf[:nb], self._tf[None, :]]).T
+        F = self._free_response()
+        mine = z[:, :-1] @ self.design.mpc.Phi.T + np.outer(z[:, -1], self.design.mpc.gamma)
+        if not np.allclose(mine, F.T, rtol=1e-9, atol=1e-9 * (1.0 + float(np.max(np.abs(F))))):
+            raise ExportError("qp_bound: the batched MPC's state no longer gives F = Φ z + γ τf (layout changed?)")
+        self.rows.append(z)
+        return super()._law(y, acc)
+
+
+@dataclass(frozen=True)
+class EnsembleStates:
+    """States met against the plants of a sweep ensemble (:func:`ensemble_states`)."""
+
+    states: FloatArray
+    """``(z, τf)`` rows (at most ``max_states``)."""
+    n_met: int
+    """States met in all (before the uniform subsample)."""
+    note: str
+    """Which plants and scenarios."""
+
+
+def ensemble_states(
+    design: EstimationMPCDesign,
+    settings: Settings,
+    model_path: Path | None,
+    *,
+    n_plants: int = 200,
+    max_states: int = 30_000,
+    seed: int = 0,
+) -> EnsembleStates | str:
+    """The constrained MPC's states against the sweep ensemble's plants; or why there is no ensemble.
+
+    The ensemble is the one ``cwstab sweep --model MODEL`` draws with ``settings`` (its first
+    ``n_plants`` samples: plants, IMU-noise and turbulence seeds); every one runs the sweep's
+    scenarios on the batched engine (simple plant) with the constrained MPC of ``design``.
+
+    Returns
+    -------
+    EnsembleStates or str
+        The states, or the reason no ensemble is present (e.g. a model without a covariance).
+    """
+    from cwstab.sweep.ensemble import read_covariance
+    from cwstab.sweep.spec import build_spec
+
+    model: RollModel = design.model
+    sw = settings.sweep
+    if model_path is None and sw.source == "covariance" and not any((sw.J, sw.K, sw.B, sw.Td)):
+        return (
+            "no sweep ensemble: no model file with [covariance] or [stderr] (the nominal wing), no [sweep] distribution"
+        )
+    try:
+        cov = read_covariance(model_path) if model_path is not None else None
+        spec = build_spec(model, settings, cov)
+    except (ConfigError, ModelError) as exc:
+        return f"no sweep ensemble ({exc})"
+    ens = spec.ensemble
+    if not ens.spread:
+        return "no sweep ensemble (no parameter spread: the model has no covariance or [stderr])"
+    rows = np.arange(min(n_plants, ens.n))
+    plants = ens.plants(rows)
+    tau_max = settings.wing.tau_max_Nm
+    sigma = float(np.deg2rad(settings.noise.imu_sigma_deg))
+    met: list[FloatArray] = []
+    for sc in spec.scenarios:
+        ctrl = _RecordingBatchMPC(design, rows.size)
+        plant = BatchSimplePlant(plants, design.Ts, tau_max, settings.sim.substeps)
+        if isinstance(sc.disturbance, Turbulence):
+            seeds = ens.turb_seed[rows].tolist()
+            tau_w: object = BatchTurbulence(sc.disturbance, seeds, settings, sc.duration_s + 2 * design.Ts)
+        else:
+            tau_w = SharedTorque(sc, settings, design.Ts / settings.sim.substeps)
+        simulate_batch(
+            ctrl,
+            plant,
+            tau_w,  # type: ignore[arg-type]
+            sc.duration_s,
+            sigma,
+            ens.noise_seed[rows],
+            arm_m=settings.wing.arm_m,
+            scenario=sc.name,
+        )
+        met.extend(ctrl.rows)
+    allrows = np.concatenate(met)
+    allrows = allrows[np.all(np.isfinite(allrows), axis=1)]
+    n_met = len(allrows)
+    if n_met > max_states:
+        allrows = allrows[np.sort(np.random.default_rng(seed).choice(n_met, max_states, replace=False))]
+    names = ", ".join(sc.name for sc in spec.scenarios)
+    note = (
+        f"{rows.size} plants of the sweep ensemble ({ens.source}; [sweep] seed {settings.sweep.seed}) on {names}, "
+        f"batched constrained MPC: {n_met} states met, {len(allrows)} solved"
+    )
+    return EnsembleStates(np.asarray(allrows, dtype=float), n_met, note)
 
 
 def box_states(states: FloatArray, n: int, widen: float, tau_max: float, n_buffer: int, seed: int = 0) -> FloatArray:
@@ -147,14 +324,55 @@ def cold_iterations(design: EstimationMPCDesign, states: FloatArray) -> tuple[np
 
 
 def iteration_bound(
-    design: EstimationMPCDesign, settings: Settings, *, n_box: int = 100_000, widen: float = 0.5, seed: int = 0
+    design: EstimationMPCDesign,
+    settings: Settings,
+    *,
+    n_box: int = 100_000,
+    widen: float = 0.5,
+    seed: int = 0,
+    model_path: Path | None = None,
+    ensemble: bool = True,
+    n_plants: int = 200,
+    max_ensemble: int = 30_000,
 ) -> IterationBound:
-    """Sample the scenario states and a box around them; summarise DAQP's cold-start iteration counts."""
+    """Sample the scenario states, the sweep ensemble's (when present) and a box around them all.
+
+    Parameters
+    ----------
+    design, settings
+        The design and the settings it was made with.
+    n_box : int
+        Uniform samples in the widened box.
+    widen : float
+        Box widening, × the range per side.
+    seed : int
+        Seed of the box samples and of the ensemble subsample.
+    model_path : Path, optional
+        The design's model.toml (its ``[covariance]``/``[stderr]`` define the ensemble).
+    ensemble : bool
+        Include the ensemble source (:func:`ensemble_states`).
+    n_plants, max_ensemble : int
+        Ensemble plants simulated; ensemble states solved at most.
+    """
     sc = scenario_states(design, settings)
-    box = box_states(sc, n_box, widen, design.tau_max, design.dm.n_buffer, seed)
+    ens = (
+        ensemble_states(design, settings, model_path, n_plants=n_plants, max_states=max_ensemble, seed=seed)
+        if (ensemble)
+        else "not sampled"
+    )
+    ens_rows = ens.states if isinstance(ens, EnsembleStates) else np.empty((0, sc.shape[1]))
+    box = box_states(np.vstack([sc, ens_rows]), n_box, widen, design.tau_max, design.dm.n_buffer, seed)
     its_sc, fail_sc = cold_iterations(design, sc)
+    its_en, fail_en = cold_iterations(design, ens_rows)
     its_box, fail_box = cold_iterations(design, box)
-    its = np.concatenate([its_sc, its_box])
+    its = np.concatenate([its_sc, its_en, its_box])
+    n_sc = len(select_scenarios(settings))
+    box_note = f"uniform in the box of the states above, widened by {widen:g}× per side"
+    sources = (
+        SourceCount.of("scenarios", its_sc, fail_sc, f"every QP state of the {n_sc} compare scenarios (Python MPC)"),
+        SourceCount.of("ensemble", its_en, fail_en, ens.note if isinstance(ens, EnsembleStates) else ens),
+        SourceCount.of("box", its_box, fail_box, box_note),
+    )
     return IterationBound(
         n_states=len(its),
         n_scenario_states=len(its_sc),
@@ -162,9 +380,10 @@ def iteration_bound(
         worst_scenarios=int(its_sc.max()),
         p99=float(np.percentile(its, 99)),
         median=float(np.median(its)),
-        failures=fail_sc + fail_box,
+        failures=fail_sc + fail_en + fail_box,
         cap=int(design.qp.iter_cap),
         widen=widen,
+        sources=sources,
     )
 
 
