@@ -246,9 +246,7 @@ def ensemble_states(
     model: RollModel = design.model
     sw = settings.sweep
     if model_path is None and sw.source == "covariance" and not any((sw.J, sw.K, sw.B, sw.Td)):
-        return (
-            "no sweep ensemble: no model file with [covariance] or [stderr] (the nominal wing), no [sweep] distribution"
-        )
+        return "no sweep ensemble: no model file with [covariance] or [stderr] (nominal wing), no [sweep] distribution"
     try:
         cov = read_covariance(model_path) if model_path is not None else None
         spec = build_spec(model, settings, cov)
