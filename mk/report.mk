@@ -79,7 +79,8 @@ REPORT_PDF := $(OUT)/report.pdf
 PY_CORE = $(wildcard cwstab/*.py cwstab/cli/__init__.py cwstab/cli/options.py cwstab/steps/*.py cwstab/artifacts/*.py)
 PY_MODEL = $(PY_CORE) $(wildcard cwstab/identify/*.py cwstab/cli/identify.py)
 PY_DESIGN = $(PY_CORE) $(wildcard cwstab/design/*.py cwstab/estimators/*.py cwstab/export/*.py \
-	cwstab/export/templates/* cwstab/controllers/*.py cwstab/cli/design.py)
+	cwstab/export/templates/* cwstab/export/target/* cwstab/controllers/*.py cwstab/cli/design.py \
+	cwstab/report/target_section.py $(if $(FIRMWARE_ARG),cwstab/simulate/*.py cwstab/sweep/*.py))
 PY_COMPARE = $(PY_CORE) $(wildcard cwstab/design/*.py cwstab/estimators/*.py cwstab/controllers/*.py \
 	cwstab/simulate/*.py cwstab/compare/*.py cwstab/cli/compare.py)
 PY_REPORT = $(PY_CORE) $(wildcard cwstab/report/*.py cwstab/compare/*.py cwstab/cli/report.py)
@@ -99,8 +100,12 @@ $(MODEL_TOML): $(PREREQ_LOGS) $(CONFIG_ID_FILE) $(PY_MODEL) | $(STAMP)
 	$(CWSTAB) identify $(call sqlist,$(LOG_FILES)) $(VALIDATE_ARG) $(CONFIG_ARG) --out $(call sq,$@) \
 		--report $(call sq,$(IDENT_DIR))
 
-# With a cross compiler on the machine (`make firmware` installs one) the design step also measures the
-# Cortex-M4F footprint for the report; without one it does not try to install anything.
+# With a cross compiler on the machine (`make firmware` or `make pil-tools` installs one) the design step
+# also measures the design on the Cortex-M4F (cwstab/export/on_target.py): the footprint of both builds,
+# the DAQP iteration bound over the scenario, sweep-ensemble and box states, and — when qemu-system-arm
+# is installed too — the processor-in-the-loop suite of both builds; design.md and the report's "On the
+# target" section state them (docs/pil.md). That adds ≈ 12 s to the design step (≈ 20 s in all); without
+# the tools it installs nothing and the report says how to get the figures.
 FIRMWARE_ARG = $(if $(shell command -v arm-none-eabi-gcc),--target cortex-m4)
 
 $(DESIGN_JSON): $(MODEL_TOML) $(CONFIG_ID_FILE) $(PY_DESIGN) | $(STAMP)

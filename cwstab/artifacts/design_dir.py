@@ -6,7 +6,8 @@ J/K/B/Td robustness grid, warnings); the report finds that table wherever the fi
 (it is the mapping that holds ``loop_eigenvalues``), so the report does not depend on the rest of
 the file's layout (the strict reader of the whole file is :mod:`cwstab.artifacts.design_json`).
 Every other file in the directory is listed with its size and SHA-256 (the exported C files that
-go onto the MCU); the firmware build's ``footprint.json`` is read by :mod:`cwstab.artifacts.footprint_json`.
+go onto the MCU); the firmware build's ``footprint.json`` is read by :mod:`cwstab.artifacts.footprint_json`,
+the target figures of ``cwstab design --target`` (``embedded.json``) by :mod:`cwstab.artifacts.embedded_json`.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from cwstab.artifacts.embedded_json import EMBEDDED_FILE, Embedded, read_embedded
 from cwstab.artifacts.footprint_json import FOOTPRINT_FILE, read_footprint
 from cwstab.design.review import RobustnessGrid
 from cwstab.errors import ReportError
@@ -61,6 +63,8 @@ class DesignSummary:
     """Prediction horizon, samples."""
     Ts: float | None = None
     """Sample time, s."""
+    embedded: Embedded | None = None
+    """The target figures (footprint, iteration bound, PIL) when ``cwstab design --target`` measured them."""
 
     @property
     def grid_stable_frac(self) -> float | None:
@@ -181,6 +185,7 @@ def read_design_dir(design_dir: Path) -> DesignSummary:
         tau_max_Nm=_float_or_none(tau),
         Np=None if _float_or_none(np_) is None else int(np_),
         Ts=_float_or_none(_find_key(doc, "Ts")),
+        embedded=read_embedded(Path(design_dir) / EMBEDDED_FILE),
     )
 
 

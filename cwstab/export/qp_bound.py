@@ -385,11 +385,14 @@ def iteration_bound(
     )
 
 
-def design_md_section(design: EstimationMPCDesign, settings: Settings, *, sample: bool) -> str:
+def design_md_section(
+    design: EstimationMPCDesign, settings: Settings, *, sample: bool, model_path: Path | None = None
+) -> str:
     """The constrained QP's size and solve bound as a Markdown section of design.md.
 
-    With ``sample`` the iteration count is measured (:func:`iteration_bound`, ≈ 4 s: done by
-    ``cwstab design --target``); without, the section states the QP and the exported cap only.
+    With ``sample`` the iteration count is measured here (:func:`iteration_bound`, ≈ 5 s); without,
+    the section states the QP and the exported cap only (``cwstab design --target`` adds the
+    measured figures in its "On the target" section, :mod:`cwstab.report.target_section`).
     """
     qp = design.qp
     m = settings.mpc
@@ -406,15 +409,14 @@ def design_md_section(design: EstimationMPCDesign, settings: Settings, *, sample
         ),
     ]
     if sample:
-        b = iteration_bound(design, settings)
+        b = iteration_bound(design, settings, model_path=model_path)
         verdict = "covers it" if b.cap_ok else f"does NOT cover it with the margin of {CAP_MARGIN:g}"
+        per = "; ".join(f"{c.name}: {c.n_states} states, worst {c.worst} ({c.note})" for c in b.sources)
         lines += [
             "",
             (
-                f"DAQP iterations from a cold start over {b.n_states} sampled states ({b.n_scenario_states} met on "
-                f"the compare scenarios, the rest uniform in their box widened by {b.widen:g}× the range): worst "
-                f"{b.worst} (scenarios: {b.worst_scenarios}), p99 {b.p99:g}, median {b.median:g}, failed solves "
-                f"{b.failures}. The cap {b.cap} {verdict}."
+                f"DAQP iterations from a cold start over {b.n_states} sampled states: worst {b.worst}, p99 "
+                f"{b.p99:g}, median {b.median:g}, failed solves {b.failures} ({per}). The cap {b.cap} {verdict}."
             ),
         ]
     return "\n".join(lines) + "\n"

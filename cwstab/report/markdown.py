@@ -12,6 +12,7 @@ from cwstab.compare.table import TextTable as TextTable
 from cwstab.compare.table import fmt
 from cwstab.report.assemble import Report
 from cwstab.report.figures import FigureRef
+from cwstab.report.target_section import NOT_MEASURED, section_markdown, target_section
 
 SECTIONS = ("Summary", "Identification", "Design review", "Comparison", "Paper claims")
 """Section titles, in order (the PDF uses the same)."""
@@ -157,7 +158,10 @@ STUDY_NOTE = (
 )
 
 
-FOOTPRINT_NOTE = "MCU footprint (cross-compiled, -Os; static RAM excludes the DAQP heap workspace): "
+FOOTPRINT_NOTE = (
+    "MCU footprint (cross-compiled, -Os; flash = text + data, static RAM = data + bss, the whole controller state "
+    "with DAQP's workspace included; heap 0 B when the image links no allocator): "
+)
 NO_FOOTPRINT = (
     "MCU footprint: not measured in this run (no arm-none-eabi-gcc on this machine; `make firmware` "
     "installs it, and `make report` then measures it)."
@@ -242,6 +246,10 @@ def render_markdown(r: Report, figs: tuple[FigureRef, ...]) -> str:
         out += [FOOTPRINT_NOTE + "; ".join(f"{k}: {v}" for k, v in d.footprint) + ".", ""]
     else:
         out += [NO_FOOTPRINT, ""]
+    if d.embedded is not None:
+        out += section_markdown(target_section(d.embedded), level=3)
+    else:
+        out += [NOT_MEASURED, ""]
     out += [f"## {SECTIONS[3]}", "", *md_table(metrics_table(r))]
     if r.compare.study:
         out += [STUDY_NOTE, "", *md_table(study_table(r))]

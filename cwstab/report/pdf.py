@@ -41,6 +41,7 @@ from cwstab.report.markdown import (
 )
 from cwstab.report.robustness import TITLE as ROBUSTNESS_TITLE
 from cwstab.report.robustness import Robustness
+from cwstab.report.target_section import NOT_MEASURED, target_section
 
 FONT = "DejaVu"
 MARGIN_MM = 15.0
@@ -229,6 +230,16 @@ def render_pdf(
         _para(pdf, FOOTPRINT_NOTE + "; ".join(f"{a}: {b}" for a, b in d.footprint) + ".", 9)
     else:
         _para(pdf, NO_FOOTPRINT.replace("`", ""), 9)
+    if d.embedded is not None:
+        tsec = target_section(d.embedded)
+        _heading(pdf, tsec.title, level=1)
+        for b in tsec.blocks:
+            if isinstance(b, TextTable):
+                _table(pdf, b, 6.5)
+            else:
+                _para(pdf, b.replace("`", ""), 8.5)
+    else:
+        _para(pdf, NOT_MEASURED.replace("`", ""), 9)
 
     pdf.add_page()
     _heading(pdf, SECTIONS[3])

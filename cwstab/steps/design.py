@@ -1,4 +1,10 @@
-"""The design step: model (+ settings) → design directory (design.json, design.md, the C export, footprint)."""
+"""The design step: model (+ settings) → design directory (design.json, design.md, the C export, the target figures).
+
+With a target (``--target cortex-m4``) the step also measures the design on it
+(:func:`cwstab.export.on_target.measure_on_target`: footprint.json, embedded.json, the PIL when
+QEMU is installed) inside the stage, and design.md states those figures (the same section the
+report shows, :mod:`cwstab.report.target_section`).
+"""
 
 from __future__ import annotations
 
@@ -7,24 +13,26 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from cwstab.artifacts.design_json import design_to_json, dumps_design
+from cwstab.artifacts.embedded_json import EMBEDDED_FILE
 from cwstab.artifacts.footprint_json import FOOTPRINT_FILE
 from cwstab.config import Settings, load_settings
 from cwstab.design.bundle import EstimationMPCDesign, design_estimation_mpc
 from cwstab.design.review import DesignReview, review_design, review_markdown
 from cwstab.export.c_controller import write_controller_sources
 from cwstab.export.c_header import HEADER_NAME, render_gains_header
-from cwstab.export.firmware import build_firmware
+from cwstab.export.on_target import TargetRun, measure_on_target
 from cwstab.export.qp_bound import design_md_section
 from cwstab.fileio import atomic_write_text, staged_dir
 from cwstab.registry import EXPORT_TARGETS, names
+from cwstab.report.target_section import section_markdown, target_section
 from cwstab.steps.inputs import load_model
 from cwstab.validate import check_choice
 
 DESIGN_JSON = "design.json"
 DESIGN_MD = "design.md"
 
-TARGET_BUILDS: dict[str, Callable[[Path], object]] = {"cortex-m4": build_firmware}
-"""The cross-build of each name of :data:`cwstab.registry.EXPORT_TARGETS` (a test checks they match)."""
+TARGET_BUILDS: dict[str, Callable[..., TargetRun]] = {"cortex-m4": measure_on_target}
+"""The measurement of each name of :data:`cwstab.registry.EXPORT_TARGETS` (a test checks they match)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -42,7 +50,7 @@ class DesignRun:
     files : tuple of Path
         The files written (in the output directory).
     target_summary : str or None
-        The cross-build's summary (flash, RAM) when a target was asked for.
+        The target measurement's summary (flash, RAM, iterations, PIL) when a target was asked for.
     """
 
     design: EstimationMPCDesign
@@ -84,8 +92,9 @@ def design_step(
     settings : Settings, optional
         Settings object instead of ``config``.
     target : str, optional
-        Also cross-compile for this target of :data:`cwstab.registry.EXPORT_TARGETS` (its
-        footprint.json lands in ``out``); without one a stale footprint.json is removed.
+        Also measure the design on this target of :data:`cwstab.registry.EXPORT_TARGETS`
+        (footprint.json, embedded.json and the builds land in ``out``; design.md states the
+        figures); without one a stale footprint.json / embedded.json is removed.
 
     Raises
     ------
@@ -100,17 +109,24 @@ def design_step(
     doc = design_to_json(design, review, settings, source)
     digest = str(doc["content_hash"])
     names_: list[str] = []
+    run: TargetRun | None = None
     with staged_dir(out) as stage:
         atomic_write_text(stage / DESIGN_JSON, dumps_design(doc))
-        title = f"Design review ({source}; design {digest[:16]})"
-        qp_md = design_md_section(design, settings, sample=target is not None)  # export's section (issue 13)
-        atomic_write_text(stage / DESIGN_MD, review_markdown(review, title=title) + "\n" + qp_md)
         atomic_write_text(stage / HEADER_NAME, render_gains_header(design, digest, double=double))
         names_ += [DESIGN_JSON, DESIGN_MD, HEADER_NAME]
         names_ += [Path(p).name for p in write_controller_sources(stage, double=double)]
-    summary = None
-    if target is not None:
-        summary = str(TARGET_BUILDS[target](out))
-    else:  # a footprint measured for an earlier design would be stale
+        if target is not None:
+            run = TARGET_BUILDS[target](
+                design, settings, stage, model_path=model_path, model_label=source, design_hash=digest
+            )
+            names_ += [FOOTPRINT_FILE, EMBEDDED_FILE]
+        title = f"Design review ({source}; design {digest[:16]})"
+        qp_md = design_md_section(design, settings, sample=False)  # the QP's size and cap (issue 13)
+        if run is not None:
+            qp_md += "\n" + "\n".join(section_markdown(target_section(run.embedded))) + "\n"
+        atomic_write_text(stage / DESIGN_MD, review_markdown(review, title=title) + "\n" + qp_md)
+    if run is None:  # figures measured for an earlier design would be stale
         (Path(out) / FOOTPRINT_FILE).unlink(missing_ok=True)
+        (Path(out) / EMBEDDED_FILE).unlink(missing_ok=True)
+    summary = None if run is None else "\n".join(run.lines)
     return DesignRun(design, review, digest, tuple(Path(out) / n for n in names_), summary)
