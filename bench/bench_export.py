@@ -122,9 +122,10 @@ def _target(settings: Settings) -> None:
         for run in run_pil_suite(d, settings, Path(tmp) / "pil"):
             print("  " + format_run(run))
     for label, model, s in designs[:1] + designs[2:]:
-        b = iteration_bound(design_estimation_mpc(model, s), s)
+        b = iteration_bound(design_estimation_mpc(model, s), s, model_path=ident if "identified" in label else None)
+        per = ", ".join(f"{c.name} {c.worst} over {c.n_states}" for c in b.sources)
         print(
-            f"DAQP iterations, {label}: {b.n_states} states, worst {b.worst} (scenarios {b.worst_scenarios}), "
+            f"DAQP iterations, {label}: {b.n_states} states, worst {b.worst} ({per}), "
             f"p99 {b.p99:g}, median {b.median:g}, failed {b.failures}; cap {b.cap}"
         )
     print("closed loop, default move blocking vs none (six scenarios, default noise):")

@@ -29,4 +29,4 @@ $(PIL_TOOLS):
 	fi
 
 pil: $(STAMP) $(DAQP_STAMP) $(PIL_TOOLS)
-	$(BIN)/python -m cwstab.export.pil $(PIL_OUT)
+	$(BIN)/python -m cwstab.steps.target $(PIL_OUT)

@@ -14,8 +14,9 @@ import numpy as np
 
 from cwstab.config import Settings
 from cwstab.design.bundle import design_estimation_mpc
-from cwstab.export.qp_bound import EnsembleStates, cold_iterations, ensemble_states, iteration_bound
+from cwstab.export.qp_bound import EnsembleSpec, cold_iterations, ensemble_states, iteration_bound
 from cwstab.model import RollModel
+from cwstab.steps.target import ensemble_spec
 
 MODEL = """\
 [model]
@@ -42,7 +43,9 @@ def test_ensemble_states_are_a_separate_source_and_within_the_cap(tmp_path: Path
     model_path.write_text(MODEL)
     s = _settings()
     design = design_estimation_mpc(RollModel(6379.57, 25503.3, 3019.33, 1.0015), s)
-    b = iteration_bound(design, s, model_path=model_path, n_box=5_000, max_ensemble=4_000)
+    spec = ensemble_spec(design, s, model_path)
+    assert isinstance(spec, EnsembleSpec)
+    b = iteration_bound(design, s, ensemble=spec, n_box=5_000, max_ensemble=4_000)
     print(f"\n{b}")
     ens = b.source("ensemble")
     assert ens is not None
@@ -66,8 +69,9 @@ def test_ensemble_rows_reproduce_the_batched_plants_spread(tmp_path: Path) -> No
     model_path.write_text(MODEL)
     s = _settings()
     design = design_estimation_mpc(RollModel(6379.57, 25503.3, 3019.33, 1.0015), s)
-    e = ensemble_states(design, s, model_path, n_plants=4, max_states=10**6)
-    assert isinstance(e, EnsembleStates)
+    spec = ensemble_spec(design, s, model_path, n_plants=4)
+    assert isinstance(spec, EnsembleSpec)
+    e = ensemble_states(design, s, spec, max_states=10**6)
     per_plant = e.states.reshape(-1, 4, e.states.shape[1])  # time-major: (steps, plants, z)
     assert per_plant.shape[0] == e.n_met // 4
     assert np.ptp(per_plant[-1, :, 0]) > 0  # final roll estimates differ between plants
@@ -79,10 +83,10 @@ def test_ensemble_rows_reproduce_the_batched_plants_spread(tmp_path: Path) -> No
 def test_no_ensemble_without_a_covariance() -> None:
     s = _settings()
     design = design_estimation_mpc(RollModel.nominal(), s)
-    e = ensemble_states(design, s, None)
+    e = ensemble_spec(design, s, None)
     assert isinstance(e, str)
     assert "no sweep ensemble" in e
-    b = iteration_bound(design, s, n_box=1_000)
+    b = iteration_bound(design, s, ensemble=e, n_box=1_000)
     ens = b.source("ensemble")
     assert ens is not None
     assert ens.n_states == 0

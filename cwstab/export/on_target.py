@@ -1,7 +1,8 @@
 """One design measured on the target: footprint, DAQP iteration bound, processor in the loop → ``embedded.json``.
 
 :func:`measure_on_target` is what ``cwstab design --target cortex-m4`` runs (and so ``make report``
-when arm-none-eabi-gcc is installed) and what ``make pil`` runs: the cross-built footprint of both
+when arm-none-eabi-gcc is installed) and what ``make pil`` runs (both through :mod:`cwstab.steps.target`,
+which draws the sweep ensemble): the cross-built footprint of both
 builds (:func:`cwstab.export.firmware.build_firmware`), the cold-start iteration counts over the
 scenario, sweep-ensemble and box states (:func:`cwstab.export.qp_bound.iteration_bound`), and, when
 ``qemu-system-arm`` is installed, the PIL suite of both builds (:func:`cwstab.export.pil.run_pil_suite`).
@@ -22,7 +23,7 @@ from cwstab.design.bundle import EstimationMPCDesign
 from cwstab.export.c_build import fetch_daqp_sources, find_daqp_sources
 from cwstab.export.firmware import build_firmware
 from cwstab.export.pil import PIL_FILE, QEMU, QEMU_APT, format_run, iteration_fit, run_pil_suite
-from cwstab.export.qp_bound import iteration_bound
+from cwstab.export.qp_bound import EnsembleSpec, iteration_bound
 
 PIL_DIR = "pil"
 """Sub-directory of the design directory with the PIL's float32 export, images and pil.json."""
@@ -44,7 +45,7 @@ def measure_on_target(
     settings: Settings,
     design_dir: Path,
     *,
-    model_path: Path | None,
+    ensemble: EnsembleSpec | str | None,
     model_label: str,
     design_hash: str,
     pil: bool = True,
@@ -62,8 +63,9 @@ def measure_on_target(
     design_dir : Path
         Holds cwstab_gains.h and the controller sources (a ``cwstab design`` output or its stage);
         the footprint build lands in ``design_dir/firmware``, the PIL in ``design_dir/pil``.
-    model_path : Path or None
-        The model file the design came from (its covariance defines the sweep ensemble).
+    ensemble : EnsembleSpec or str or None
+        The sweep ensemble's plants for the iteration bound, or why there is none
+        (:func:`cwstab.steps.target.ensemble_spec`).
     model_label, design_hash : str
         Recorded in embedded.json.
     pil : bool
@@ -82,7 +84,7 @@ def measure_on_target(
     fp = build_firmware(design_dir, daqp_src, install=install)
     lines = [str(fp)]
     say(lines[-1])
-    bound = iteration_bound(design, settings, model_path=model_path)
+    bound = iteration_bound(design, settings, ensemble=ensemble)
     per_source = ", ".join(f"{s.name} {s.worst} ({s.n_states})" for s in bound.sources)
     lines.append(f"DAQP iterations over {bound.n_states} states: worst {bound.worst} [{per_source}], cap {bound.cap}")
     say(lines[-1])

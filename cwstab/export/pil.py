@@ -411,14 +411,6 @@ def format_run(run: PilRun) -> str:
     )
 
 
-def embedded_markdown(doc: dict[str, object]) -> str:
-    """The target figures of an embedded.json document as a Markdown section (for design.md and the report)."""
-    from cwstab.artifacts.embedded_json import parse_embedded
-    from cwstab.report.target_section import section_markdown, target_section
-
-    return "\n".join(section_markdown(target_section(parse_embedded(doc, Path("embedded.json"))))) + "\n"
-
-
 def iteration_fit(runs: list[PilRun], worst: int, cap: int) -> dict[str, float]:
     """Least-squares instructions ≈ base + per_iteration × iterations over the constrained PIL steps (not the first)."""
     pts = [(r.iterations, r.instructions) for run in runs if run.variant == "mpc_constrained" for r in run.records[1:]]
@@ -435,60 +427,3 @@ def iteration_fit(runs: list[PilRun], worst: int, cap: int) -> dict[str, float]:
         "at_cap": float(at_cap),
         "at_cap_us": float(at_cap * us),
     }
-
-
-def main(argv: list[str] | None = None) -> int:
-    """``python -m cwstab.export.pil OUT [--model MODEL.toml] [--config CONFIG.toml]`` (``make pil``).
-
-    Designs the controller (nominal wing unless ``--model``), exports it to ``OUT/export`` and
-    measures it on the target (:func:`cwstab.export.on_target.measure_on_target`: footprint, the
-    sampled DAQP iteration bound, the PIL suite); writes ``OUT/embedded.json``, ``OUT/embedded.md``
-    and ``OUT/export/pil/pil.json``. Exit 1 when the PIL equivalence (1e-3 τmax) or the cap fails.
-    """
-    import argparse
-    import sys
-
-    from cwstab.artifacts.model_toml import read_model_toml
-    from cwstab.config import load_settings
-    from cwstab.design.bundle import design_estimation_mpc
-    from cwstab.errors import CwstabError
-    from cwstab.export.on_target import measure_on_target
-    from cwstab.model import RollModel
-    from cwstab.report.target_section import section_markdown, target_section
-
-    ap = argparse.ArgumentParser(prog="python -m cwstab.export.pil")
-    ap.add_argument("out", type=Path)
-    ap.add_argument("--model", type=Path, default=None)
-    ap.add_argument("--config", type=Path, default=None)
-    args = ap.parse_args(sys.argv[1:] if argv is None else argv)
-    try:
-        settings = load_settings(args.config)
-        model = RollModel.nominal() if args.model is None else read_model_toml(args.model)
-        design = design_estimation_mpc(model, settings)
-        export = export_design(design, Path(args.out) / "export", "pil")
-        run = measure_on_target(
-            design,
-            settings,
-            export,
-            model_path=args.model,
-            model_label="nominal" if args.model is None else str(args.model),
-            design_hash="pil",
-            install=False,
-            out=Path(args.out),
-            progress=print,
-        )
-    except CwstabError as exc:
-        print(f"cwstab: error: {exc}", file=sys.stderr)
-        return 2
-    md = "\n".join(section_markdown(target_section(run.embedded))) + "\n"
-    atomic_write_text(Path(args.out) / "embedded.md", md)
-    print(md)
-    if run.worst_pil_error is None:
-        print(f"cwstab: error: the PIL did not run ({run.embedded.pil_not_measured})", file=sys.stderr)
-        return 2
-    print(f"largest |tau_target - tau_python| over the suite: {run.worst_pil_error:.2e} tau_max (required <= 1e-3)")
-    return 0 if run.worst_pil_error <= 1e-3 and run.embedded.cap_ok else 1
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

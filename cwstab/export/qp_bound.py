@@ -6,10 +6,11 @@ and the fed-forward wind estimate τf (``F = Φ z + γ τf``, bounds shifted by 
 * every state the controller met in closed loop on the compare scenarios (Python controller,
   DAQP path),
 * when a sweep ensemble is present (a model with a covariance or ``[stderr]``, or ``[sweep]``
-  distributions: what ``cwstab sweep`` would draw from the same model and settings), the states the
-  batched constrained MPC met on the sweep's scenarios against the first ``n_plants`` plants of that
-  ensemble (:func:`ensemble_states`; the sweep itself keeps metrics, not states, so they are
-  re-simulated here; at most ``max_ensemble`` of them, drawn uniformly), and
+  distributions: what ``cwstab sweep`` would draw from the same model and settings;
+  :func:`cwstab.steps.target.ensemble_spec` draws it), the states the batched constrained MPC met on
+  the sweep's scenarios against its plants (:func:`ensemble_states`; the sweep itself keeps
+  metrics, not states, so they are re-simulated here; at most ``max_ensemble`` of them, drawn
+  uniformly), and
 * ``n_box`` states drawn uniformly from a box around all of them: each coordinate's range,
   widened by ``widen`` times the range on each side (the buffered commands clipped to ±τmax, the
   only values they can take).
@@ -23,7 +24,6 @@ margin; a solve that reaches it is a counted fallback to the saturated explicit 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import daqp
 import numpy as np
@@ -32,12 +32,11 @@ from cwstab.config import Settings
 from cwstab.controllers.mpc import EstimationMPC
 from cwstab.controllers.qp_daqp import DaqpQP, daqp_matrices, daqp_vectors
 from cwstab.design.bundle import EstimationMPCDesign
-from cwstab.errors import ConfigError, ExportError, ModelError
-from cwstab.model import RollModel
-from cwstab.simulate.batch import BatchSimplePlant, SharedTorque, simulate_batch
+from cwstab.errors import ExportError
+from cwstab.simulate.batch import BatchSimplePlant, IntArray, PlantBatch, SharedTorque, simulate_batch
 from cwstab.simulate.batch_controllers import BatchMPC
 from cwstab.simulate.closed_loop import make_plant, simulate
-from cwstab.simulate.scenarios import select_scenarios
+from cwstab.simulate.scenarios import Scenario, select_scenarios
 from cwstab.simulate.turbulence import BatchTurbulence, Turbulence
 from cwstab.validate import FloatArray
 
@@ -208,6 +207,29 @@ class _RecordingBatchMPC(BatchMPC):
         return super()._law(y, acc)
 
 
+@dataclass(frozen=True, eq=False)
+class EnsembleSpec:
+    """The plants of a sweep ensemble to sample states on (built by :func:`cwstab.steps.target.ensemble_spec`).
+
+    Attributes
+    ----------
+    plants : PlantBatch
+        The plants (J, K, B, Td per row).
+    noise_seed, turb_seed : int arrays
+        Per-row IMU-noise and turbulence seeds.
+    scenarios : tuple of Scenario
+        The sweep's scenarios.
+    source : str
+        How the ensemble was drawn (for the report).
+    """
+
+    plants: PlantBatch
+    noise_seed: IntArray
+    turb_seed: IntArray
+    scenarios: tuple[Scenario, ...]
+    source: str
+
+
 @dataclass(frozen=True)
 class EnsembleStates:
     """States met against the plants of a sweep ensemble (:func:`ensemble_states`)."""
@@ -221,50 +243,21 @@ class EnsembleStates:
 
 
 def ensemble_states(
-    design: EstimationMPCDesign,
-    settings: Settings,
-    model_path: Path | None,
-    *,
-    n_plants: int = 200,
-    max_states: int = 30_000,
-    seed: int = 0,
-) -> EnsembleStates | str:
-    """The constrained MPC's states against the sweep ensemble's plants; or why there is no ensemble.
+    design: EstimationMPCDesign, settings: Settings, spec: EnsembleSpec, *, max_states: int = 30_000, seed: int = 0
+) -> EnsembleStates:
+    """The constrained MPC's states against the plants of ``spec`` on its scenarios (batched engine, simple plant).
 
-    The ensemble is the one ``cwstab sweep --model MODEL`` draws with ``settings`` (its first
-    ``n_plants`` samples: plants, IMU-noise and turbulence seeds); every one runs the sweep's
-    scenarios on the batched engine (simple plant) with the constrained MPC of ``design``.
-
-    Returns
-    -------
-    EnsembleStates or str
-        The states, or the reason no ensemble is present (e.g. a model without a covariance).
+    At most ``max_states`` of the states met are kept, drawn uniformly (seed ``seed``).
     """
-    from cwstab.sweep.ensemble import read_covariance
-    from cwstab.sweep.spec import build_spec
-
-    model: RollModel = design.model
-    sw = settings.sweep
-    if model_path is None and sw.source == "covariance" and not any((sw.J, sw.K, sw.B, sw.Td)):
-        return "no sweep ensemble: no model file with [covariance] or [stderr] (nominal wing), no [sweep] distribution"
-    try:
-        cov = read_covariance(model_path) if model_path is not None else None
-        spec = build_spec(model, settings, cov)
-    except (ConfigError, ModelError) as exc:
-        return f"no sweep ensemble ({exc})"
-    ens = spec.ensemble
-    if not ens.spread:
-        return "no sweep ensemble (no parameter spread: the model has no covariance or [stderr])"
-    rows = np.arange(min(n_plants, ens.n))
-    plants = ens.plants(rows)
+    plants = spec.plants
     tau_max = settings.wing.tau_max_Nm
     sigma = float(np.deg2rad(settings.noise.imu_sigma_deg))
     met: list[FloatArray] = []
     for sc in spec.scenarios:
-        ctrl = _RecordingBatchMPC(design, rows.size)
+        ctrl = _RecordingBatchMPC(design, plants.n)
         plant = BatchSimplePlant(plants, design.Ts, tau_max, settings.sim.substeps)
         if isinstance(sc.disturbance, Turbulence):
-            seeds = ens.turb_seed[rows].tolist()
+            seeds = [int(x) for x in spec.turb_seed]
             tau_w: object = BatchTurbulence(sc.disturbance, seeds, settings, sc.duration_s + 2 * design.Ts)
         else:
             tau_w = SharedTorque(sc, settings, design.Ts / settings.sim.substeps)
@@ -274,7 +267,7 @@ def ensemble_states(
             tau_w,  # type: ignore[arg-type]
             sc.duration_s,
             sigma,
-            ens.noise_seed[rows],
+            spec.noise_seed,
             arm_m=settings.wing.arm_m,
             scenario=sc.name,
         )
@@ -286,8 +279,8 @@ def ensemble_states(
         allrows = allrows[np.sort(np.random.default_rng(seed).choice(n_met, max_states, replace=False))]
     names = ", ".join(sc.name for sc in spec.scenarios)
     note = (
-        f"{rows.size} plants of the sweep ensemble ({ens.source}; [sweep] seed {settings.sweep.seed}) on {names}, "
-        f"batched constrained MPC: {n_met} states met, {len(allrows)} solved"
+        f"{plants.n} plants of the sweep ensemble ({spec.source}) on {names}, batched constrained MPC: "
+        f"{n_met} states met, {len(allrows)} solved"
     )
     return EnsembleStates(np.asarray(allrows, dtype=float), n_met, note)
 
@@ -328,12 +321,10 @@ def iteration_bound(
     n_box: int = 100_000,
     widen: float = 0.5,
     seed: int = 0,
-    model_path: Path | None = None,
-    ensemble: bool = True,
-    n_plants: int = 200,
+    ensemble: EnsembleSpec | str | None = None,
     max_ensemble: int = 30_000,
 ) -> IterationBound:
-    """Sample the scenario states, the sweep ensemble's (when present) and a box around them all.
+    """Sample the scenario states, the sweep ensemble's (when given) and a box around them all.
 
     Parameters
     ----------
@@ -345,19 +336,17 @@ def iteration_bound(
         Box widening, × the range per side.
     seed : int
         Seed of the box samples and of the ensemble subsample.
-    model_path : Path, optional
-        The design's model.toml (its ``[covariance]``/``[stderr]`` define the ensemble).
-    ensemble : bool
-        Include the ensemble source (:func:`ensemble_states`).
-    n_plants, max_ensemble : int
-        Ensemble plants simulated; ensemble states solved at most.
+    ensemble : EnsembleSpec or str, optional
+        The ensemble's plants (:func:`ensemble_states`), or why there is none (reported as such).
+    max_ensemble : int
+        Ensemble states solved at most.
     """
     sc = scenario_states(design, settings)
-    ens = (
-        ensemble_states(design, settings, model_path, n_plants=n_plants, max_states=max_ensemble, seed=seed)
-        if (ensemble)
-        else "not sampled"
-    )
+    ens: EnsembleStates | str = "not sampled"
+    if isinstance(ensemble, str):
+        ens = ensemble
+    elif ensemble is not None:
+        ens = ensemble_states(design, settings, ensemble, max_states=max_ensemble, seed=seed)
     ens_rows = ens.states if isinstance(ens, EnsembleStates) else np.empty((0, sc.shape[1]))
     box = box_states(np.vstack([sc, ens_rows]), n_box, widen, design.tau_max, design.dm.n_buffer, seed)
     its_sc, fail_sc = cold_iterations(design, sc)
@@ -385,9 +374,7 @@ def iteration_bound(
     )
 
 
-def design_md_section(
-    design: EstimationMPCDesign, settings: Settings, *, sample: bool, model_path: Path | None = None
-) -> str:
+def design_md_section(design: EstimationMPCDesign, settings: Settings, *, sample: bool) -> str:
     """The constrained QP's size and solve bound as a Markdown section of design.md.
 
     With ``sample`` the iteration count is measured here (:func:`iteration_bound`, ≈ 5 s); without,
@@ -409,7 +396,7 @@ def design_md_section(
         ),
     ]
     if sample:
-        b = iteration_bound(design, settings, model_path=model_path)
+        b = iteration_bound(design, settings)
         verdict = "covers it" if b.cap_ok else f"does NOT cover it with the margin of {CAP_MARGIN:g}"
         per = "; ".join(f"{c.name}: {c.n_states} states, worst {c.worst} ({c.note})" for c in b.sources)
         lines += [

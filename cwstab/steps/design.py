@@ -1,7 +1,7 @@
 """The design step: model (+ settings) → design directory (design.json, design.md, the C export, the target figures).
 
 With a target (``--target cortex-m4``) the step also measures the design on it
-(:func:`cwstab.export.on_target.measure_on_target`: footprint.json, embedded.json, the PIL when
+(:func:`cwstab.steps.target.measure_target`: footprint.json, embedded.json, the PIL when
 QEMU is installed) inside the stage, and design.md states those figures (the same section the
 report shows, :mod:`cwstab.report.target_section`).
 """
@@ -20,18 +20,19 @@ from cwstab.design.bundle import EstimationMPCDesign, design_estimation_mpc
 from cwstab.design.review import DesignReview, review_design, review_markdown
 from cwstab.export.c_controller import write_controller_sources
 from cwstab.export.c_header import HEADER_NAME, render_gains_header
-from cwstab.export.on_target import TargetRun, measure_on_target
+from cwstab.export.on_target import TargetRun
 from cwstab.export.qp_bound import design_md_section
 from cwstab.fileio import atomic_write_text, staged_dir
 from cwstab.registry import EXPORT_TARGETS, names
 from cwstab.report.target_section import section_markdown, target_section
 from cwstab.steps.inputs import load_model
+from cwstab.steps.target import measure_target
 from cwstab.validate import check_choice
 
 DESIGN_JSON = "design.json"
 DESIGN_MD = "design.md"
 
-TARGET_BUILDS: dict[str, Callable[..., TargetRun]] = {"cortex-m4": measure_on_target}
+TARGET_BUILDS: dict[str, Callable[..., TargetRun]] = {"cortex-m4": measure_target}
 """The measurement of each name of :data:`cwstab.registry.EXPORT_TARGETS` (a test checks they match)."""
 
 
