@@ -1,12 +1,14 @@
-"""Why the float32 C differs from the float64 Python by ~1e-3 τmax on the blocked stress design (docs/export.md).
+"""Why the float32 C differed from the float64 Python by 1.08e-3 τmax on the blocked stress design (docs/export.md).
 
-Run: ``.venv/bin/python bench/float32_case.py`` (needs ``make daqp``; ≈ 10 s). Prints, for
-``wind_profile`` (noise seeds 0, 1): the largest |τ_C − τ_Py|, where; the sensitivity of the double
-QP at that step to float32-sized perturbations of its data; the active set and multipliers there.
+Run: ``.venv/bin/python bench/float32_case.py`` (needs ``make daqp``; ≈ 15 s). For the slack penalty
+of before (``[mpc] slack_penalty = 1e4``) and the default now, on ``wind_profile`` (noise seeds 0,
+1): the largest |τ_C − τ_Py| and where; the sensitivity of the double QP at that step to
+float32-sized perturbations of its data; the active set and the multipliers there.
 """
 
 from __future__ import annotations
 
+import subprocess
 import tempfile
 from dataclasses import replace
 from pathlib import Path
@@ -36,9 +38,54 @@ class _Recording:
         return self.qp.solve(F, tf)
 
 
+HERE = Path(__file__).parent
+
+
+def _standalone(exe: Path, H: np.ndarray, A: np.ndarray, vecs: list[tuple[np.ndarray, ...]]) -> np.ndarray:
+    """Rows (exitflag, iterations, x, lam) of ``bench/daqp_qp_seq.c`` on the QP sequence ``vecs``."""
+    n, m = H.shape[0], H.shape[0] + A.shape[0]
+
+    def g(a: np.ndarray) -> str:
+        return " ".join(f"{v:.17g}" for v in np.ravel(a))
+
+    text = "\n".join([f"{n} {m} {n} {len(vecs)}", g(H), g(A), *(g(v) for vec in vecs for v in vec)])
+    out = subprocess.run([str(exe)], input=text, capture_output=True, text=True, check=True).stdout
+    return np.array([[float(t) for t in line.split()] for line in out.splitlines() if line.strip()])
+
+
+def _compile(tmp: Path, single: bool) -> Path:
+    csrc = require_daqp_sources(None)
+    exe = tmp / ("qp_float" if single else "qp_double")
+    flags = ["-DDAQP_SINGLE_PRECISION", "-fsingle-precision-constant", "-include"] if single else []
+    if single:
+        flags.append(str(Path(__file__).parents[1] / "cwstab/export/templates/cwstab_daqp_float.h"))
+    src = [str(p) for p in sorted((csrc / "src").glob("*.c"))]
+    cmd = ["gcc", "-O2", "-std=c99", *flags, "-I", str(csrc / "include"), str(HERE / "daqp_qp_seq.c"), *src]
+    subprocess.run([*cmd, "-lm", "-o", str(exe)], check=True)
+    return exe
+
+
 def main() -> None:
     base = Settings()
-    s0 = replace(base, mpc=replace(base.mpc, r_torque=0.1, theta_max_rad=0.005))
+    for rho in (1e4, base.mpc.slack_penalty):
+        print(f"--- slack_penalty {rho:g}")
+        case(replace(base, mpc=replace(base.mpc, r_torque=0.1, theta_max_rad=0.005, slack_penalty=rho)))
+    print("--- is the penalty still exact? closed loops (Python, DAQP, double) at 1e4 vs the default, every scenario")
+    for name, extra in (("default", {}), ("stress", {"blocks": (), "constraint_horizon": 0}), ("stress blocked", {})):
+        stress = {} if name == "default" else {"r_torque": 0.1, "theta_max_rad": 0.005}
+        worst = 0.0
+        for sc in select_scenarios(base):
+            taus = []
+            for rho in (1e4, base.mpc.slack_penalty):
+                s = replace(base, mpc=replace(base.mpc, slack_penalty=rho, **stress, **extra))  # type: ignore[arg-type]
+                d = design_estimation_mpc(RollModel.nominal(), s)
+                taus.append(simulate(EstimationMPC(d, DaqpQP(d.qp)), make_plant(d.model, s, d.Ts), sc, s).tau_cmd)
+            worst = max(worst, float(np.max(np.abs(taus[0] - taus[1]))) / base.wing.tau_max_Nm)
+        print(f"  {name}: max |tau(1e4) - tau({base.mpc.slack_penalty:g})| = {worst:.2g} tau_max")
+
+
+def case(s0: Settings) -> None:
+    """Run the blocked stress design ``s0`` in Python and in the float32 C; print where and why they differ."""
     d = design_estimation_mpc(RollModel.nominal(), s0)
     tmp = Path(tempfile.mkdtemp())
     (tmp / HEADER_NAME).write_text(render_gains_header(d, "x", double=False))
@@ -75,6 +122,17 @@ def main() -> None:
         act = np.flatnonzero(np.abs(lam) > 0)
         print(f"  F0/theta_max {F[0] / d.qp.theta_max:.4f}; active rows {act.tolist()}")
         print(f"  multipliers {[float(f'{v:.10g}') for v in lam[act]]}")
+        if seed == 0:  # the same QP sequence in a stand-alone DAQP, float and double
+            vecs = [daqp_vectors(d.qp, Fk, float(tk)) for Fk, tk in rec.log]
+            rf, rd = (_standalone(_compile(tmp, single), H, A, vecs) for single in (True, False))
+            n = H.shape[0]
+            row = C @ rf[k, 2 : 2 + n] - vecs[k][1]
+            act_f = np.flatnonzero(rf[k, 2 + n :] != 0).tolist()
+            print(
+                f"  stand-alone DAQP: max |x0 float - x0 double| {np.max(np.abs(rf[:, 2] - rd[:, 2])):.3g} over "
+                f"{len(vecs)} QPs; at t = {k * d.Ts:.1f} s float active rows {act_f}, its largest violation of "
+                f"an upper bound {row.max():.2g} (units of theta_max)"
+            )
     c.close()
 
 

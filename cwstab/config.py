@@ -105,8 +105,12 @@ class MPCSettings:
     """Multiplier of the output weight on the last predicted sample."""
     theta_max_rad: float = 0.05
     """Soft output bound |θ| <= theta_max on the predicted roll (constrained MPC), rad."""
-    slack_penalty: float = 1e4
-    """Exact (L1) penalty on output-bound violation, per unit of theta_max."""
+    slack_penalty: float = 100.0
+    """Exact (L1) penalty on output-bound violation, per unit of theta_max.
+
+    100, not larger: the penalty is still exact on every scenario of the default and stress designs
+    (the closed loops equal those at 1e4 to 6e-10 τmax), while 1e4 put O(1e4) terms into the LDP's
+    right-hand side, where float32 DAQP could not resolve a just-violated output bound (docs/export.md)."""
     qp_backend: str = "cvxpy"
     """Constrained MPC QP path: ``"cvxpy"`` (the reference) or ``"daqp"`` (the fast direct path)."""
     cvxpy_solver: str = "CLARABEL"

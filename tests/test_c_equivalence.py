@@ -40,9 +40,6 @@ pytestmark = pytest.mark.slow  # minutes of closed-loop runs / C builds (still p
 
 HARNESS = Path(__file__).with_name("c_harness.c")
 TOL = {False: 1e-3, True: 1e-9}  # × τmax, float32 / double
-TOL_FLOAT_BLOCKED_STRESS = 2e-3
-"""float32 tolerance of the constrained C on the blocked stress design (measured 1.09e-3: one step of
-wind_profile where float32 DAQP and float64 DAQP take a different active set; docs/export.md)."""
 CONFIGS = ("default", "stress", "stress_blocked")
 """The default settings (move blocking on); a stress design whose constraints bind (r_torque 0.1,
 θmax 0.005 rad) with every move free and every output constrained; the same with the default
@@ -150,8 +147,7 @@ def test_c_matches_python_step_by_step(
     assert n_steps > 8000
     if cfg.startswith("stress"):
         assert saturated > 100  # the runs exercise the saturation and the QP's active bounds
-    tol = TOL_FLOAT_BLOCKED_STRESS if (cfg, constrained, double) == ("stress_blocked", True, False) else TOL[double]
-    assert worst < tol * design.tau_max
+    assert worst < TOL[double] * design.tau_max
 
 
 def test_constrained_differs_from_unconstrained(
