@@ -91,3 +91,23 @@ def test_no_ensemble_without_a_covariance() -> None:
     assert ens is not None
     assert ens.n_states == 0
     assert "no sweep ensemble" in ens.note
+
+
+def test_ramp_wind_model_states_carry_the_rate(tmp_path: Path) -> None:
+    """With the ramp wind model F has a rate term: the sampled rows carry it (each row is checked against F)."""
+    model_path = tmp_path / "model.toml"
+    model_path.write_text(MODEL)
+    s = _settings()
+    s = replace(s, observer=replace(s.observer, disturbance="ramp", poles=(0.7, 0.75, 0.8, 0.85)))
+    design = design_estimation_mpc(RollModel(6379.57, 25503.3, 3019.33, 1.0015), s)
+    assert design.mpc.gamma_rate is not None
+    spec = ensemble_spec(design, s, model_path)
+    b = iteration_bound(design, s, ensemble=spec, n_box=2_000, max_ensemble=2_000)
+    sc = b.source("scenarios")
+    assert sc is not None
+    assert sc.n_states > 1000
+    assert b.failures == 0
+    assert b.cap_ok
+    ens = b.source("ensemble")
+    assert ens is not None
+    assert ens.n_states > 0 or "ramp wind model" in ens.note

@@ -1,7 +1,8 @@
 """How many DAQP iterations can one step of the constrained MPC need? Measured over sampled states.
 
 The QP of a step depends on the controller state only through ``z = (θ̂, θ̂', τm(k−1) … τm(k−n))``
-and the fed-forward wind estimate τf (``F = Φ z + γ τf``, bounds shifted by τf). The states are
+(and the wind-rate estimate with the ramp wind model) and the fed-forward wind estimate τf
+(``F = Φ z + γ τf [+ γ_rate · rate]``, bounds shifted by τf). The states are
 
 * every state the controller met in closed loop on the compare scenarios (Python controller,
   DAQP path),
@@ -169,7 +170,11 @@ class _RecordingQP:
     def solve(self, F: FloatArray, tau_w_hat: float) -> FloatArray | None:
         assert self.ctrl is not None
         est = self.ctrl.estimator
-        self.rows.append(np.concatenate([est.x_hat[:2], est.commands, [tau_w_hat]]))
+        rate = [est.x_hat[3]] if self.ctrl.design.mpc.gamma_rate is not None else []
+        row = np.concatenate([est.x_hat[:2], est.commands, rate, [tau_w_hat]])
+        if not np.allclose(free_responses(self.ctrl.design, row[None, :])[0], F, rtol=1e-9, atol=1e-12):
+            raise ExportError("qp_bound: the controller's F is not Φ z + γ τf of its state (layout changed?)")
+        self.rows.append(row)
         return self.inner.solve(F, tau_w_hat)
 
 
@@ -198,13 +203,19 @@ class _RecordingBatchMPC(BatchMPC):
 
     def _law(self, y: FloatArray, acc: np.ndarray) -> FloatArray:
         nb = self.design.dm.n_buffer
-        z = np.vstack([self._xh[:2], self._buf[:nb], self._tf[None, :]]).T
+        rate = self._xh[3:4] if self.design.mpc.gamma_rate is not None else self._xh[:0]
+        z = np.vstack([self._xh[:2], self._buf[:nb], rate, self._tf[None, :]]).T
         F = self._free_response()
-        mine = z[:, :-1] @ self.design.mpc.Phi.T + np.outer(z[:, -1], self.design.mpc.gamma)
+        mine = free_responses(self.design, z)
         if not np.allclose(mine, F.T, rtol=1e-9, atol=1e-9 * (1.0 + float(np.max(np.abs(F))))):
             raise ExportError("qp_bound: the batched MPC's state no longer gives F = Φ z + γ τf (layout changed?)")
         self.rows.append(z)
         return super()._law(y, acc)
+
+
+def _batched_has_rate(design: EstimationMPCDesign) -> bool:
+    """Whether the batched MPC carries the wind-rate state of the ramp wind model."""
+    return bool(BatchMPC(design, 1, constrained=True)._xh.shape[0] > 3)
 
 
 @dataclass(frozen=True, eq=False)
@@ -297,15 +308,24 @@ def box_states(states: FloatArray, n: int, widen: float, tau_max: float, n_buffe
     return np.asarray(lo + (hi - lo) * rng.random((n, states.shape[1])), dtype=float)
 
 
+def free_responses(design: EstimationMPCDesign, states: FloatArray) -> FloatArray:
+    """F (rows, Np) of ``(θ̂, θ̂', buffer…, [wind rate], τf)`` rows: ``Φ z + γ τf`` (+ ``γ_rate · rate``)."""
+    mpc = design.mpc
+    nz = mpc.Phi.shape[1]
+    F = states[:, :nz] @ mpc.Phi.T + np.outer(states[:, -1], mpc.gamma)
+    if mpc.gamma_rate is not None:
+        F = F + np.outer(states[:, nz], mpc.gamma_rate)
+    return np.asarray(F, dtype=float)
+
+
 def cold_iterations(design: EstimationMPCDesign, states: FloatArray) -> tuple[np.ndarray, int]:
     """DAQP iterations of a cold-started solve for each ``(z, τf)`` row; and the number of failed solves."""
     qp = design.qp
     H, A = daqp_matrices(qp)
-    Phi, gamma = design.mpc.Phi, design.mpc.gamma
     sense = np.zeros(H.shape[0] + A.shape[0], dtype=np.int32)
     its = np.empty(len(states), dtype=np.int64)
     failed = 0
-    F_all = states[:, :-1] @ Phi.T + np.outer(states[:, -1], gamma)
+    F_all = free_responses(design, states)
     for k, (F, tf) in enumerate(zip(F_all, states[:, -1], strict=True)):
         f, bu, bl = daqp_vectors(qp, F, float(tf))
         _x, _fval, flag, info = daqp.solve(H, f, A, bu, bl, sense)
@@ -345,6 +365,8 @@ def iteration_bound(
     ens: EnsembleStates | str = "not sampled"
     if isinstance(ensemble, str):
         ens = ensemble
+    elif ensemble is not None and design.mpc.gamma_rate is not None and not _batched_has_rate(design):
+        ens = "no ensemble states: the batched engine does not run the ramp wind model (yet)"
     elif ensemble is not None:
         ens = ensemble_states(design, settings, ensemble, max_states=max_ensemble, seed=seed)
     ens_rows = ens.states if isinstance(ens, EnsembleStates) else np.empty((0, sc.shape[1]))
