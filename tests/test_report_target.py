@@ -139,3 +139,13 @@ def test_a_malformed_embedded_json_is_one_error_line(
     assert err[0].startswith("cwstab: error: ")
     assert "embedded.json: qp_iterations" in err[0]
     assert not (tmp_path / "out").exists()
+
+
+def test_a_design_without_target_leaves_no_stale_target_figures(measured: dict[str, Path], tmp_path: Path) -> None:
+    design = tmp_path / "design"
+    shutil.copytree(measured["design"], design)
+    assert (design / EMBEDDED_FILE).is_file()
+    design_step(measured["model"], measured["config"], None, design)
+    left = {p.name for p in design.iterdir()}
+    assert not left & {EMBEDDED_FILE, FOOTPRINT_FILE, "firmware", "pil"}, left
+    assert "On the target" not in (design / "design.md").read_text()

@@ -274,7 +274,13 @@ def precompute_ldp(out_dir: Path, csrc: Path, dump_c: Path, build: Path, *, doub
     The target's ``cwstab_init`` copies it (``-DCWSTAB_QP_LDP_FILE``) instead of running DAQP's
     set-up code, which then is not in the image.
     """
-    exe = compile_harness(out_dir, csrc, dump_c, double=double, constrained=True, daqp_cache=build / "host-daqp")
+    # the host build works on a copy of the exported files, so nothing lands in the design directory
+    src = Path(build) / "ldp-src"
+    src.mkdir(parents=True, exist_ok=True)
+    for f in Path(out_dir).glob("cwstab_*"):
+        if f.is_file():
+            shutil.copyfile(f, src / f.name)
+    exe = compile_harness(src, csrc, dump_c, double=double, constrained=True, daqp_cache=build / "host-daqp")
     proc = subprocess.run([str(exe)], capture_output=True, text=True, check=False)
     if proc.returncode != 0:
         raise ExportError(f"{dump_c.name}: {proc.stderr.strip() or 'failed'}")

@@ -8,6 +8,7 @@ report shows, :mod:`cwstab.report.target_section`).
 
 from __future__ import annotations
 
+import shutil
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,7 +21,7 @@ from cwstab.design.bundle import EstimationMPCDesign, design_estimation_mpc
 from cwstab.design.review import DesignReview, review_design, review_markdown
 from cwstab.export.c_controller import write_controller_sources
 from cwstab.export.c_header import HEADER_NAME, render_gains_header
-from cwstab.export.on_target import TargetRun
+from cwstab.export.on_target import PIL_DIR, TargetRun
 from cwstab.export.qp_bound import design_md_section
 from cwstab.fileio import atomic_write_text, staged_dir
 from cwstab.registry import EXPORT_TARGETS, names
@@ -31,6 +32,8 @@ from cwstab.validate import check_choice
 
 DESIGN_JSON = "design.json"
 DESIGN_MD = "design.md"
+FIRMWARE_DIR = "firmware"
+"""The cross builds (:func:`cwstab.export.firmware.build_firmware`) inside the design directory."""
 
 TARGET_BUILDS: dict[str, Callable[..., TargetRun]] = {"cortex-m4": measure_target}
 """The measurement of each name of :data:`cwstab.registry.EXPORT_TARGETS` (a test checks they match)."""
@@ -129,5 +132,8 @@ def design_step(
     if run is None:  # figures measured for an earlier design would be stale
         (Path(out) / FOOTPRINT_FILE).unlink(missing_ok=True)
         (Path(out) / EMBEDDED_FILE).unlink(missing_ok=True)
+    for stale, keep in ((FIRMWARE_DIR, run is not None), (PIL_DIR, run is not None and bool(run.embedded.pil))):
+        if not keep:  # builds of an earlier design (staged_dir keeps what the new set does not replace)
+            shutil.rmtree(Path(out) / stale, ignore_errors=True)
     summary = None if run is None else "\n".join(run.lines)
     return DesignRun(design, review, digest, tuple(Path(out) / n for n in names_), summary)
