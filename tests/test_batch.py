@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from cwstab.config import SafetySettings, Settings
+from cwstab.config import ObserverSettings, SafetySettings, Settings
 from cwstab.controllers.factory import build_controllers
 from cwstab.metrics import compute_metrics
 from cwstab.metrics_batch import batch_metrics
@@ -28,6 +28,11 @@ NAMES = ("pid", "mpc_unconstrained", "mpc_constrained")
 SETTINGS = Settings()
 SETTINGS = dataclasses.replace(SETTINGS, mpc=dataclasses.replace(SETTINGS.mpc, qp_backend="daqp"))
 NOMINAL = RollModel.nominal()
+RAMP = dataclasses.replace(
+    SETTINGS, observer=ObserverSettings(disturbance="ramp", poles=(0.7, 0.75, 0.8, 0.85), rate_tau_s=2.0)
+)
+"""The ramp wind model (4 observer states, the γ_r term of the prediction)."""
+WIND_MODELS = {"constant": SETTINGS, "ramp": RAMP}
 
 
 def _plants(n: int, seed: int = 3) -> PlantBatch:
@@ -42,11 +47,13 @@ def _plants(n: int, seed: int = 3) -> PlantBatch:
     )
 
 
-def _single(name: str, plant: RollModel, seed: int, scenario_name: str) -> tuple[object, object]:
-    ctrl = build_controllers(NOMINAL, SETTINGS, [name])[name]
-    sc = select_scenarios(SETTINGS, [scenario_name])[0]
-    s = dataclasses.replace(SETTINGS, noise=dataclasses.replace(SETTINGS.noise, seed=seed))
-    sim_plant = SimplePlant(plant, ctrl.Ts, SETTINGS.wing.tau_max_Nm, ImuNoise(np.deg2rad(0.1), seed), 20)
+def _single(
+    name: str, plant: RollModel, seed: int, scenario_name: str, settings: Settings = SETTINGS
+) -> tuple[object, object]:
+    ctrl = build_controllers(NOMINAL, settings, [name])[name]
+    sc = select_scenarios(settings, [scenario_name])[0]
+    s = dataclasses.replace(settings, noise=dataclasses.replace(settings.noise, seed=seed))
+    sim_plant = SimplePlant(plant, ctrl.Ts, settings.wing.tau_max_Nm, ImuNoise(np.deg2rad(0.1), seed), 20)
     res = simulate(ctrl, sim_plant, sc, s)
     return res, compute_metrics(res)
 
@@ -59,16 +66,24 @@ def _close(a: float, b: float, rel: float = 1e-9) -> bool:
     return abs(a - b) <= rel * max(abs(a), abs(b), 1e-12)
 
 
-@pytest.mark.parametrize("name", [*NAMES, "pid_ff"])
-@pytest.mark.parametrize("scenario", ["step_30lb", "cosine_gust"])  # held steps; a smooth gust (per-row pieces)
-def test_batch_equals_single_run(name: str, scenario: str) -> None:
+@pytest.mark.parametrize(
+    ("name", "scenario", "wind"),
+    [
+        *((n, sc, "constant") for sc in ("step_30lb", "cosine_gust") for n in (*NAMES, "pid_ff")),
+        # held steps; a smooth gust (per-row pieces); the ramp wind model's 4-state observer and γ_r term
+        *((n, "step_30lb", "ramp") for n in ("mpc_unconstrained", "mpc_constrained", "pid_ff")),
+        ("mpc_unconstrained", "cosine_gust", "ramp"),
+    ],
+)
+def test_batch_equals_single_run(name: str, scenario: str, wind: str) -> None:
+    settings = WIND_MODELS[wind]
     plants = _plants(4)
     seeds = np.array([11, 12, 13, 14])
-    sc = select_scenarios(SETTINGS, [scenario])[0]
-    br = run_batch(name, NOMINAL, SETTINGS, plants, sc, seeds)
+    sc = select_scenarios(settings, [scenario])[0]
+    br = run_batch(name, NOMINAL, settings, plants, sc, seeds)
     bm = batch_metrics(br)
     for i in range(plants.n):
-        res, met = _single(name, plants.model(i), int(seeds[i]), scenario)
+        res, met = _single(name, plants.model(i), int(seeds[i]), scenario, settings)
         scale = float(np.max(np.abs(res.theta)))  # type: ignore[attr-defined]
         assert np.max(np.abs(br.theta[:, i] - res.theta)) <= 1e-9 * scale  # type: ignore[attr-defined]
         assert np.max(np.abs(br.tau_cmd[:, i] - res.tau_cmd)) <= 1e-9 * 800  # type: ignore[attr-defined]
@@ -110,11 +125,13 @@ def _faulty_readings(n_rows: int, n: int, seed: int) -> np.ndarray:
     return y
 
 
-@pytest.mark.parametrize("name", [*NAMES, "pid_ff"])
-def test_batch_controllers_follow_the_sensor_gate(name: str) -> None:
+@pytest.mark.parametrize(
+    ("name", "wind"), [*((n, "constant") for n in (*NAMES, "pid_ff")), ("mpc_unconstrained", "ramp")]
+)
+def test_batch_controllers_follow_the_sensor_gate(name: str, wind: str) -> None:
     """Fed the same faulty readings, batched and scalar controllers return the same commands."""
     safety = SafetySettings(stale_samples=4)
-    s = dataclasses.replace(SETTINGS, safety=safety)
+    s = dataclasses.replace(WIND_MODELS[wind], safety=safety)
     n_rows, n = 4, 300
     y = _faulty_readings(n_rows, n, 7)
     batch = make_batch_controller(name, NOMINAL, s, n_rows)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import re
 import shutil
@@ -16,7 +17,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from cwstab.artifacts.design_json import content_hash, design_to_json, dumps_design, read_design_json
-from cwstab.config import Settings
+from cwstab.config import ObserverSettings, Settings
 from cwstab.design.bundle import EstimationMPCDesign, design_estimation_mpc
 from cwstab.design.review import review_design
 from cwstab.errors import ExportError
@@ -41,12 +42,15 @@ ARRAYS: dict[str, tuple[str, str]] = {
 
 
 def _phi_z(doc: dict[str, Any]) -> np.ndarray:
-    """``[Φx | Φb | γ]`` from design.json: the free response per unit of z = (θ̂, θ̂', buffer, τf)."""
+    """``[Φx | Φb | γ [| γ_r]]`` from design.json: the free response per unit of z = (θ̂, θ̂', buffer, τf[, ṙ̂])."""
     n = doc["mpc"]["Np"]
     px = np.asarray(doc["mpc"]["Phi_x"]["value"], dtype=float).reshape(n, 2)
     pb = np.asarray(doc["mpc"]["Phi_b"]["value"], dtype=float).reshape(n, -1)
     g = np.asarray(doc["mpc"]["gamma"]["value"], dtype=float).reshape(n, 1)
-    return np.hstack([px, pb, g])
+    cols = [px, pb, g]
+    if doc["observer"].get("disturbance") == "ramp":  # the ramp wind model's rate column
+        cols.append(np.asarray(doc["mpc"]["gamma_rate"]["value"], dtype=float).reshape(n, 1))
+    return np.hstack(cols)
 
 
 def _qp(doc: dict[str, Any], key: str) -> np.ndarray:
@@ -69,16 +73,19 @@ DECL = re.compile(r"static const cwstab_real_t (\w+)((?:\[\d+\])*) = (\{.*?\}|[^
 NUMBER = re.compile(r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?f?")
 
 
-def _design(model: RollModel) -> tuple[EstimationMPCDesign, dict[str, Any]]:
-    s = Settings()
+RAMP = ObserverSettings(disturbance="ramp", poles=(0.7, 0.75, 0.8, 0.85), rate_tau_s=3.0)
+
+
+def _design(model: RollModel, observer: ObserverSettings | None = None) -> tuple[EstimationMPCDesign, dict[str, Any]]:
+    s = Settings() if observer is None else dataclasses.replace(Settings(), observer=observer)
     design = design_estimation_mpc(model, s)
     doc = json.loads(dumps_design(design_to_json(design, review_design(design, s), s, "test")))
     return design, doc
 
 
-@pytest.fixture(scope="module")
-def nominal() -> tuple[EstimationMPCDesign, dict[str, Any]]:
-    return _design(RollModel())
+@pytest.fixture(scope="module", params=["constant", "ramp"])
+def nominal(request: pytest.FixtureRequest) -> tuple[EstimationMPCDesign, dict[str, Any]]:
+    return _design(RollModel(), RAMP if request.param == "ramp" else None)
 
 
 def parse_header(text: str) -> dict[str, tuple[tuple[int, ...], list[str]]]:
@@ -131,6 +138,9 @@ def test_header_parses_back_to_design_json(nominal: tuple[EstimationMPCDesign, d
     assert int(defines["CWSTAB_NP"]) == doc["mpc"]["Np"]
     assert int(defines["CWSTAB_NB"]) == doc["discrete"]["n_buffer"]
     assert int(defines["CWSTAB_KD"]) == doc["discrete"]["kd"]
+    na = 4 if doc["observer"]["disturbance"] == "ramp" else 3
+    assert int(defines["CWSTAB_NX_AUG"]) == na == design.aug.n
+    assert int(defines["CWSTAB_NZ"]) == doc["discrete"]["n_buffer"] + na
     assert defines["CWSTAB_DESIGN_HASH"] == f'"{doc["content_hash"]}"'
     assert int(defines["CWSTAB_GATE_REACQUIRE"]) == design.gate.reacquire
     assert int(defines["CWSTAB_GATE_STALE"]) == design.gate.stale
@@ -178,9 +188,11 @@ def _compile_and_run(tmp: Path, header: str, double: bool, names: list[str], ext
     return subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout
 
 
-@pytest.mark.parametrize(("Td", "double"), [(1.0, False), (0.95, True), (0.0, False)])
-def test_header_compiles_and_c_reads_the_same_numbers(tmp_path: Path, Td: float, double: bool) -> None:
-    design, doc = _design(RollModel(Td=Td))
+@pytest.mark.parametrize(
+    ("Td", "double", "ramp"), [(1.0, False, False), (0.95, True, False), (0.0, False, False), (0.95, False, True)]
+)
+def test_header_compiles_and_c_reads_the_same_numbers(tmp_path: Path, Td: float, double: bool, ramp: bool) -> None:
+    design, doc = _design(RollModel(Td=Td), RAMP if ramp else None)
     out = _compile_and_run(
         tmp_path, render_gains_header(design, doc["content_hash"], double=double), double, [*ARRAYS, *DERIVED]
     )

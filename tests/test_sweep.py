@@ -344,15 +344,22 @@ def test_cwstab_report_with_a_sweep_has_the_section_in_md_and_pdf(
     assert "mpc_constrained: unstable on" in text
 
 
-@pytest.mark.parametrize("name", ["pid", "pid_ff", "mpc_unconstrained"])
-def test_the_linear_loop_is_the_noise_free_simulation(name: str) -> None:
+@pytest.mark.parametrize(
+    ("name", "wind"),
+    [("pid", "constant"), ("pid_ff", "constant"), ("mpc_unconstrained", "constant"), ("pid_ff", "ramp"),
+     ("mpc_unconstrained", "ramp")],
+)  # fmt: skip
+def test_the_linear_loop_is_the_noise_free_simulation(name: str, wind: str) -> None:
     """The stability verdict's loop matrix reproduces the batched simulation (no noise, no saturation)."""
+    from cwstab.config import ObserverSettings
     from cwstab.design.bundle import design_estimation_mpc
     from cwstab.design.loop import discretize_batch, loop_matrices, loop_structure
     from cwstab.simulate.scenarios import select_scenarios
     from cwstab.sweep.stability import pid_loop_matrices, pidff_loop_matrices
 
     s = dataclasses.replace(Settings(), noise=dataclasses.replace(Settings().noise, imu_sigma_deg=0.0))
+    if wind == "ramp":
+        s = dataclasses.replace(s, observer=ObserverSettings(disturbance="ramp", poles=(0.7, 0.75, 0.8, 0.85)))
     design = design_estimation_mpc(NOMINAL, s)
     plants = PlantBatch(np.array([7000.0]), np.array([23000.0]), np.array([3000.0]), np.array([1.23]))
     sc = select_scenarios(s, ["step_15lb"])[0]

@@ -61,6 +61,8 @@ class DesignSummary:
     """Prediction horizon, samples."""
     Ts: float | None = None
     """Sample time, s."""
+    observer_disturbance: str | None = None
+    """Wind-torque model of the observer (``"constant"``, ``"ramp"``); None in a file that predates the choice."""
 
     @property
     def grid_stable_frac(self) -> float | None:
@@ -181,6 +183,7 @@ def read_design_dir(design_dir: Path) -> DesignSummary:
         tau_max_Nm=_float_or_none(tau),
         Np=None if _float_or_none(np_) is None else int(np_),
         Ts=_float_or_none(_find_key(doc, "Ts")),
+        observer_disturbance=None if rv.get("observer_disturbance") is None else str(rv["observer_disturbance"]),
     )
 
 

@@ -77,6 +77,8 @@ def design_to_json(
     """
     dm, aug, obs, mpc, qp, m = design.dm, design.aug, design.observer, design.mpc, design.qp, design.model
     x_unit = "rows (rad, rad/s)"
+    beta = aug.rate_beta  # the ramp wind model's rate persistence; None: the constant model
+    r_x, r_u, r_l = (", N*m/s", ", -", ", N*m/(rad*s)") if beta is not None else ("", "", "")
     doc: dict[str, Any] = {
         "format": FORMAT,
         "version": VERSION,
@@ -101,16 +103,17 @@ def design_to_json(
             "C": _mat(dm.C, "rad per state"),
         },
         "augmented": {
-            "A_a": _mat(aug.A, "state (rad, rad/s, N*m)"),
-            "B0_a": _mat(aug.B0, "(rad, rad/s, -) per N*m, on tau_m(k-kd)"),
-            "B1_a": _mat(aug.B1, "(rad, rad/s, -) per N*m, on tau_m(k-kd-1)"),
+            "A_a": _mat(aug.A, f"state (rad, rad/s, N*m{r_x})"),
+            "B0_a": _mat(aug.B0, f"(rad, rad/s, -{r_u}) per N*m, on tau_m(k-kd)"),
+            "B1_a": _mat(aug.B1, f"(rad, rad/s, -{r_u}) per N*m, on tau_m(k-kd-1)"),
             "C_a": _mat(aug.C, "rad per state"),
         },
         "observer": {
             "method": obs.method,
-            "L": _mat(obs.L, "(1, 1/s, N*m/rad)"),
+            "disturbance": "constant" if beta is None else "ramp",
+            "L": _mat(obs.L, f"(1, 1/s, N*m/rad{r_l})"),
             "error_eigenvalues": [[float(z.real), float(z.imag)] for z in np.asarray(obs.error_eigenvalues)],
-            "P": None if obs.P is None else _mat(obs.P, "covariance of (rad, rad/s, N*m)"),
+            "P": None if obs.P is None else _mat(obs.P, f"covariance of (rad, rad/s, N*m{r_x})"),
         },
         "mpc": {
             "Np": mpc.Np,
@@ -143,6 +146,11 @@ def design_to_json(
         "gate": _gate(design.gate),
         "review": review.to_dict(),
     }
+    if beta is not None:
+        doc["observer"]["rate_tau_s"] = _num(settings.observer.rate_tau_s, "s")
+        doc["observer"]["rate_beta"] = _num(beta, "- per sample (rate(k+1) = beta rate(k))")
+        assert mpc.gamma_rate is not None
+        doc["mpc"]["gamma_rate"] = _mat(mpc.gamma_rate, "rad/(N*m/s): output response to the estimated torque rate")
     doc["content_hash"] = content_hash(doc)
     return doc
 
@@ -259,6 +267,34 @@ def _val(node: Any, where: str) -> float:
         raise ExportError(f"{where}: expected {{unit, value}}") from None
 
 
+def _wind_model(o: Any, p: Any, aug: AugmentedModel, settings: Settings) -> np.ndarray | None:
+    """``mpc.gamma_rate`` for a ramp design (None for the constant one), checked against the other sections.
+
+    A file without ``observer.disturbance`` (written before the ramp model existed) is a constant design.
+    """
+    kind = o.get("disturbance", "constant")
+    if kind != settings.observer.disturbance:
+        raise ExportError(
+            f"observer.disturbance: {kind!r}, but the stored settings say {settings.observer.disturbance!r}"
+        )
+    n = 4 if kind == "ramp" else 3
+    if aug.A.shape != (n, n) or aug.B0.shape != (n,) or aug.B1.shape != (n,) or aug.C.shape != (1, n):
+        raise ExportError(f"augmented: expected {n} observer states for the {kind} wind model, got A_a {aug.A.shape}")
+    if kind != "ramp":
+        if "gamma_rate" in p:
+            raise ExportError("mpc.gamma_rate: present, but the wind model is constant")
+        return None
+    if "gamma_rate" not in p:
+        raise ExportError("mpc.gamma_rate: missing (the ramp wind model needs it)")
+    gr = _arr(p["gamma_rate"], "mpc.gamma_rate")
+    if gr.shape != (int(p["Np"]),):
+        raise ExportError(f"mpc.gamma_rate: expected shape ({int(p['Np'])},), got {gr.shape}")
+    beta = _val(o["rate_beta"], "observer.rate_beta")
+    if beta != float(aug.A[3, 3]):
+        raise ExportError(f"observer.rate_beta: {beta!r}, but augmented.A_a[3][3] is {float(aug.A[3, 3])!r}")
+    return gr
+
+
 def design_from_json(doc: dict[str, Any], where: str = "design.json") -> LoadedDesign:
     """Rebuild the design and its settings from a design.json document (see :func:`read_design_json`).
 
@@ -280,11 +316,17 @@ def design_from_json(doc: dict[str, Any], where: str = "design.json") -> LoadedD
         eig = np.array([complex(z[0], z[1]) for z in o["error_eigenvalues"]])
         P = None if o.get("P") is None else _arr(o["P"], "observer.P")
         observer = ObserverDesign(L=_arr(o["L"], "observer.L"), method=str(o["method"]), error_eigenvalues=eig, P=P)
+        if observer.L.shape != (aug.n,):
+            raise ExportError(
+                f"observer.L: expected shape ({aug.n},) (one gain per observer state), got {observer.L.shape}"
+            )
         keys = ("Phi", "gamma", "G", "Qc", "Rc", "H", "K_full", "k_first")
         Phi, gamma, G, Qc, Rc, H, K_full, k_first = (_arr(p[k], f"mpc.{k}") for k in keys)
+        gamma_rate = _wind_model(o, p, aug, settings)
         mpc = MPCDesign(
             int(p["Np"]), Phi, gamma, G, Qc, Rc, H, K_full, k_first,
             T=blocking_matrix(int(p["Np"]), settings.mpc.horizon_blocks),  # move blocking: from the stored settings
+            gamma_rate=gamma_rate,
         )  # fmt: skip
         qp = QPData(
             Hn=_arr(q["Hn"], "qp.Hn"),

@@ -99,9 +99,9 @@ class DesignReview:
         ``"place"`` or ``"kalman"``.
     observer_poles : tuple of complex or None
         Requested observer poles (pole placement), else None.
-    observer_eigenvalues : (3,) complex array
-        Eigenvalues of ``A_a − L C_a``.
-    loop_eigenvalues : (n_buffer + 6,) complex array
+    observer_eigenvalues : (na,) complex array
+        Eigenvalues of ``A_a − L C_a`` (na = 3 observer states, 4 with the ramp wind model).
+    loop_eigenvalues : (n_buffer + 3 + na,) complex array
         Eigenvalues of the nominal closed loop, by decreasing modulus.
     spectral_radius : float
         Largest modulus of ``loop_eigenvalues``.
@@ -123,6 +123,10 @@ class DesignReview:
         Fragility warnings with the numbers (empty if none).
     Ts : float
         Sample time, s.
+    disturbance : str
+        The wind-torque model of the observer and the prediction (``"constant"`` or ``"ramp"``).
+    rate_tau_s : float or None
+        Persistence of the estimated torque rate (ramp model), s; None for the constant model.
     """
 
     observer_method: str
@@ -138,6 +142,8 @@ class DesignReview:
     grid: RobustnessGrid
     Ts: float
     warnings: tuple[str, ...] = field(default=())
+    disturbance: str = "constant"
+    rate_tau_s: float | None = None
 
     @property
     def stable(self) -> bool:
@@ -154,6 +160,8 @@ class DesignReview:
         g = self.grid
         return {
             "observer_method": self.observer_method,
+            "observer_disturbance": self.disturbance,
+            "observer_rate_tau_s": self.rate_tau_s,
             "observer_poles": None if self.observer_poles is None else _cplx(np.array(self.observer_poles)),
             "observer_eigenvalues": _cplx(self.observer_eigenvalues),
             "loop_eigenvalues": _cplx(self.loop_eigenvalues),
@@ -310,6 +318,8 @@ def review_design(design: EstimationMPCDesign, settings: Settings) -> DesignRevi
         grid=grid,
         Ts=design.Ts,
         warnings=warnings,
+        disturbance="constant" if design.aug.rate_beta is None else "ramp",
+        rate_tau_s=None if design.aug.rate_beta is None else settings.observer.rate_tau_s,
     )
 
 
@@ -351,6 +361,12 @@ def _z(z: complex) -> str:
     return f"{z.real:.6g}" if abs(z.imag) < 1e-12 else f"{z.real:.6g} {'+' if z.imag >= 0 else '−'} {abs(z.imag):.6g}j"
 
 
+def _wind_model(r: DesignReview) -> str:
+    if r.disturbance == "ramp":
+        return f"ramp wind model, {len(r.observer_eigenvalues)} states, rate persistence {r.rate_tau_s:g} s"
+    return f"{r.disturbance} wind model, {len(r.observer_eigenvalues)} states"
+
+
 def summary_lines(review: DesignReview) -> list[str]:
     """The review in a few lines (printed by ``cwstab design``)."""
     r, g = review, review.grid
@@ -363,7 +379,7 @@ def summary_lines(review: DesignReview) -> list[str]:
     w = g.worst_point
     obs = ", ".join(_z(complex(z)) for z in r.observer_eigenvalues)
     lines = [
-        f"observer ({r.observer_method}) error eigenvalues: {obs}",
+        f"observer ({r.observer_method}, {_wind_model(r)}) error eigenvalues: {obs}",
         f"closed loop: {len(r.loop_eigenvalues)} eigenvalues, spectral radius {r.spectral_radius:.6g} ({verdict})",
         f"gain margin: up {_db(r.gain_margin_up)}, down {_db(r.gain_margin_down)}",
         f"delay margin: {dm}; whole samples tolerated: {r.delay_margin_samples}",
@@ -381,7 +397,11 @@ def review_markdown(review: DesignReview, *, title: str = "Design review") -> st
     """The review as Markdown (design.md): summary, eigenvalues, margins, grid slices, thresholds."""
     r, g = review, review.grid
     out = [f"# {title}", "", *(f"- {ln}" for ln in summary_lines(r)), ""]
-    out += ["## Observer", "", f"Method: {r.observer_method}."]
+    out += ["## Observer", "", f"Method: {r.observer_method}; {_wind_model(r)}."]
+    if r.disturbance == "ramp":
+        out.append(
+            "State (θ, θ', τw, ṙ): τw(k+1) = τw + Ts·ṙ, ṙ(k+1) = β ṙ; the MPC prediction adds γ_r ṙ̂ (docs/control.md)."
+        )
     if r.observer_poles is not None:
         out.append(f"Requested poles: {', '.join(_z(complex(p)) for p in r.observer_poles)}.")
     out += ["", "| eigenvalue of A_a − L C_a | modulus |", "|---|---|"]

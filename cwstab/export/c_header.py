@@ -28,18 +28,19 @@ ARRAY_DOC = """\
  *   CWSTAB_NB_ALLOC           max(CWSTAB_NB, 1): array extent of the buffer (C has no empty arrays)
  *   CWSTAB_KD                 whole samples of input delay kd (Td = kd*Ts + frac)
  *   CWSTAB_HAS_B1             1 when the delay is fractional (the B1 tap on tau_m(k-kd-1) is used)
- *   CWSTAB_NX_AUG             3: observer state (theta rad, theta' rad/s, tau_w N*m)
+ *   CWSTAB_NX_AUG             observer states: 3 (theta rad, theta' rad/s, tau_w N*m), or 4 with the ramp
+ *                             wind model (+ the torque rate r N*m/s: tau_w += Ts*r, r *= beta)
  *   CWSTAB_TS_S               sample time, s
  *   CWSTAB_DESIGN_HASH        string: content hash of the design.json these gains come from
  *   CWSTAB_DOUBLE             defined (1) only in a header generated with --double
  *   cwstab_real_t             float, or double with --double
- *   cwstab_A_a[3][3]          augmented state matrix A_a (observer model)
- *   cwstab_B0_a[3]            augmented input tap on tau_m(k-kd), per N*m
- *   cwstab_B1_a[3]            augmented input tap on tau_m(k-kd-1), per N*m (zero unless CWSTAB_HAS_B1)
- *   cwstab_L[3]               observer gain on y - theta_hat; units (1, 1/s, N*m/rad)
- *   CWSTAB_NZ                 NB + 3: the prediction state z = (theta_hat, theta_hat', buf, tau_f); the free
- *                             response past the delay is F = Phi_z z with Phi_z = [Phi_x | Phi_b | gamma]
- *                             (design.json: mpc.Phi_x, mpc.Phi_b, mpc.gamma)
+ *   cwstab_A_a[NX][NX]        augmented state matrix A_a (observer model), NX = CWSTAB_NX_AUG
+ *   cwstab_B0_a[NX]           augmented input tap on tau_m(k-kd), per N*m
+ *   cwstab_B1_a[NX]           augmented input tap on tau_m(k-kd-1), per N*m (zero unless CWSTAB_HAS_B1)
+ *   cwstab_L[NX]              observer gain on y - theta_hat; units (1, 1/s, N*m/rad[, N*m/(rad*s)])
+ *   CWSTAB_NZ                 NB + NX: the prediction state z = (theta_hat, theta_hat', buf, tau_f[, r_hat]); the
+ *                             free response past the delay is F = Phi_z z with Phi_z = [Phi_x | Phi_b | gamma
+ *                             [| gamma_rate]] (design.json: mpc.Phi_x, mpc.Phi_b, mpc.gamma[, mpc.gamma_rate])
  *   cwstab_u_map[NZ]          explicit MPC law u(k) = k_first . F = u_map . z, N*m per z unit
  *   cwstab_fn_map[NV][NZ]     QP linear term fn = f_map . F = fn_map . z
  *   cwstab_Fc_map[NC][NZ]     free response of the NC constrained outputs, F[:NC] = Fc_map . z, rad
@@ -60,7 +61,7 @@ ARRAY_DOC = """\
  *   cwstab_gate_innov         innovation gate, rad; 0 = none
  *   cwstab_gate_ramp_step     command change per sample towards zero in a sensor failure, N*m
  * Per step (as cwstab.controllers.mpc.EstimationMPC.step):
- *   accepted = gate(y, xh[0]);  tau_f += alpha*(xh[2] - tau_f);  z = (xh[0], xh[1], buf, tau_f);
+ *   accepted = gate(y, xh[0]);  tau_f += alpha*(xh[2] - tau_f);  z = (xh[0], xh[1], buf, tau_f[, xh[3]]);
  *   u = u_map . z  (or U[0] of the QP on fn = fn_map z, F[:NC] = Fc_map z);  tau = guard(u - tau_f);
  *   xh = A_a xh + B0_a tau(k-kd) + B1_a tau(k-kd-1) [+ L (y - xh[0]) if accepted];  push tau into buf."""
 
@@ -103,8 +104,32 @@ def _comment_lines(lines: Iterable[str]) -> str:
 
 
 def phi_z_matrix(design: EstimationMPCDesign) -> np.ndarray:
-    """``Φz`` (Np × (n_buffer + 3)): ``F = Φz z`` with ``z = (θ̂, θ̂', τm(k−1) … τm(k−n), τf)`` (``[Φ | γ]``)."""
-    return np.hstack([design.mpc.Phi, design.mpc.gamma[:, None]])
+    """``Φz`` (Np × (n_buffer + na)): ``F = Φz z`` with ``z = (θ̂, θ̂', τm(k−1) … τm(k−n), τf[, ṙ̂])``.
+
+    ``[Φ | γ]`` for the constant wind model (na = 3); ``[Φ | γ | γ_r]`` for the ramp model (na = 4), whose
+    estimated torque rate ṙ̂ = x̂[3] is the last element of z.
+    """
+    cols = [design.mpc.Phi, design.mpc.gamma[:, None]]
+    if design.mpc.gamma_rate is not None:
+        cols.append(design.mpc.gamma_rate[:, None])
+    return np.hstack(cols)
+
+
+def check_observer_dimensions(design: EstimationMPCDesign) -> int:
+    """The number of observer states (3 or 4); an ExportError when the arrays disagree with it."""
+    na = design.aug.n
+    ramp = design.mpc.gamma_rate is not None
+    if na not in (3, 4) or ramp != (na == 4) or design.observer.L.shape != (na,):
+        raise ExportError(
+            f"{HEADER_NAME}: observer with {na} states, L of shape {design.observer.L.shape} and "
+            f"{'a' if ramp else 'no'} gamma_rate: expected 3 states without or 4 with gamma_rate (ramp wind model)"
+        )
+    return na
+
+
+def _ramp_text(design: EstimationMPCDesign) -> str:
+    beta = design.aug.rate_beta
+    return "" if beta is None else f", ramp wind model (rate persistence beta = {beta:.17g} per sample)"
 
 
 def render_gains_header(design: EstimationMPCDesign, digest: str, *, double: bool = False) -> str:
@@ -123,6 +148,7 @@ def render_gains_header(design: EstimationMPCDesign, digest: str, *, double: boo
         raise ExportError(f"{HEADER_NAME}: digest {digest!r}: expected letters, digits, '_', '-', '.', ':'")
     dm, mpc, qp, m, gate = design.dm, design.mpc, design.qp, design.model, design.gate
     Np, nb = mpc.Np, dm.n_buffer
+    na = check_observer_dimensions(design)
     phi_z = phi_z_matrix(design)
     u_map = mpc.k_first @ phi_z
     fn_map = qp.f_map @ phi_z
@@ -136,7 +162,7 @@ def render_gains_header(design: EstimationMPCDesign, digest: str, *, double: boo
                 f"design content hash (design.json): {digest}",
                 f"settings digest: {design.settings_digest}",
                 f"model: J = {m.J:.17g} kg*m^2, K = {m.K:.17g} N*m/rad, B = {m.B:.17g} N*m*s/rad, Td = {td}",
-                f"observer: {design.observer.method}; precision: {real}",
+                f"observer: {design.observer.method}{_ramp_text(design)}; precision: {real}",
                 "",
             ]
         )
@@ -158,10 +184,10 @@ def render_gains_header(design: EstimationMPCDesign, digest: str, *, double: boo
         ("CWSTAB_NC", str(qp.n_c), "constrained predicted outputs"),
         ("CWSTAB_NB", str(nb), "buffered past commands"),
         ("CWSTAB_NB_ALLOC", str(max(nb, 1)), "array extent of the buffer"),
-        ("CWSTAB_NZ", str(nb + 3), "prediction state z = (theta_hat, theta_hat', buf, tau_f)"),
+        ("CWSTAB_NZ", str(nb + na), f"prediction state z = (theta_hat, theta_hat', buf, tau_f{', r_hat' * (na > 3)})"),
         ("CWSTAB_KD", str(dm.kd), "whole samples of delay"),
         ("CWSTAB_HAS_B1", "1" if nb > dm.kd else "0", "fractional delay tap in use"),
-        ("CWSTAB_NX_AUG", "3", "observer states"),
+        ("CWSTAB_NX_AUG", str(na), "observer states"),
         ("CWSTAB_TS_S", format_real(dm.Ts, double=double), "sample time, s"),
         ("CWSTAB_DESIGN_HASH", f'"{digest}"', "design.json content hash"),
         ("CWSTAB_GATE_REACQUIRE", str(gate.reacquire), "gate opens after this many rejections in a row"),
@@ -173,11 +199,12 @@ def render_gains_header(design: EstimationMPCDesign, digest: str, *, double: boo
     out.extend(f"#define {n} {v} /* {c} */\n" for n, v, c in defines)
     out.append("\n")
     aug = design.aug
+    r_x, r_u, r_l = (", r N*m/s", ", -", ", N*m/(rad*s)") if na > 3 else ("", "", "")
     blocks = [
-        _array("cwstab_A_a", aug.A, double=double, unit="A_a: rows/cols (theta rad, theta' rad/s, tau_w N*m)"),
-        _array("cwstab_B0_a", aug.B0, double=double, unit="B0_a: (rad, rad/s, -) per N*m on tau_m(k-kd)"),
-        _array("cwstab_B1_a", aug.B1, double=double, unit="B1_a: (rad, rad/s, -) per N*m on tau_m(k-kd-1)"),
-        _array("cwstab_L", design.observer.L, double=double, unit="L: (1, 1/s, N*m/rad)"),
+        _array("cwstab_A_a", aug.A, double=double, unit=f"A_a: rows/cols (theta rad, theta' rad/s, tau_w N*m{r_x})"),
+        _array("cwstab_B0_a", aug.B0, double=double, unit=f"B0_a: (rad, rad/s, -{r_u}) per N*m on tau_m(k-kd)"),
+        _array("cwstab_B1_a", aug.B1, double=double, unit=f"B1_a: (rad, rad/s, -{r_u}) per N*m on tau_m(k-kd-1)"),
+        _array("cwstab_L", design.observer.L, double=double, unit=f"L: (1, 1/s, N*m/rad{r_l})"),
         _array("cwstab_u_map", u_map, double=double, unit="u_map = k_first Phi_z: N*m per z unit"),
         _array("cwstab_fn_map", fn_map, double=double, unit="fn_map = f_map Phi_z: QP linear term per z unit"),
         _array("cwstab_Fc_map", fc_map, double=double, unit="Fc_map = Phi_z[:NC]: rad per z unit"),

@@ -214,6 +214,9 @@ class BatchMPC:
         self._L = design.observer.L
         self._Phi = design.mpc.Phi
         self._gamma = design.mpc.gamma
+        self._gamma_rate = design.mpc.gamma_rate  # ramp wind model (4 observer states); None: constant
+        self._gain_rate = design.mpc.gain_rate
+        self._na = design.aug.n
         self._k = design.mpc.k_first
         self._alpha = design.wind_alpha
         self._gain_z = design.mpc.gain_z
@@ -230,7 +233,7 @@ class BatchMPC:
     def reset(self) -> None:
         """Zero estimates, empty command buffers, zero counters."""
         n = self.n
-        self._xh = np.zeros((3, n))
+        self._xh = np.zeros((self._na, n))
         self._buf = np.zeros((max(self._nb, 1), n))
         self._tf = np.zeros(n)
         self.qp_fallbacks = np.zeros(n, dtype=np.int64)
@@ -253,13 +256,16 @@ class BatchMPC:
         return self._tf
 
     def _free_response(self) -> FloatArray:
-        """F (Np, N), element-wise in the order of ``Φ z + γ τf``."""
+        """F (Np, N), element-wise in the order of ``Φ z + γ τf (+ γ_r ṙ̂)``."""
         Phi = self._Phi
         z = [self._xh[0], self._xh[1], *(self._buf[i] for i in range(self._nb))]
         F = Phi[:, 0, None] * z[0]
         for j in range(1, len(z)):
             F = F + Phi[:, j, None] * z[j]
-        return np.asarray(F + self._gamma[:, None] * self._tf, dtype=float)
+        F = F + self._gamma[:, None] * self._tf
+        if self._gamma_rate is not None:  # ramp wind model: the predicted rest of the wind
+            F = F + self._gamma_rate[:, None] * self._xh[3]
+        return np.asarray(F, dtype=float)
 
     def _explicit(self, F: FloatArray) -> FloatArray:
         k = self._k
@@ -279,8 +285,11 @@ class BatchMPC:
         all_acc = bool(acc.all())
         innov = y - xh[0] if all_acc else np.where(acc, y - xh[0], 0.0)
         xn = []
-        for i in range(3):
-            v = A[i, 0] * xh[0] + A[i, 1] * xh[1] + A[i, 2] * xh[2] + B0[i] * t0
+        for i in range(self._na):
+            v = A[i, 0] * xh[0]
+            for j in range(1, self._na):
+                v = v + A[i, j] * xh[j]
+            v = v + B0[i] * t0
             v = v + L[i] * innov if all_acc else np.where(acc, v + L[i] * innov, v)
             if self._nb > kd:
                 v = v + B1[i] * buf[kd]
@@ -301,12 +310,15 @@ class BatchMPC:
         if self.constrained:
             F = self._free_response()
             return self._constrained(F, self._explicit(F))
-        # u = k·(Φ z + γ τf) in its state-feedback form (the same law, summed in another order)
+        # u = k·(Φ z + γ τf [+ γ_r ṙ̂]) in its state-feedback form (the same law, summed in another order)
         xh, gz = self._xh, self._gain_z
         u = gz[0] * xh[0] + gz[1] * xh[1]
         for j in range(self._nb):
             u = u + gz[2 + j] * self._buf[j]
-        return np.asarray(u + self._gain_w * self._tf, dtype=float)
+        u = u + self._gain_w * self._tf
+        if self._gamma_rate is not None:
+            u = u + self._gain_rate * xh[3]
+        return np.asarray(u, dtype=float)
 
     def _constrained(self, F: FloatArray, u: FloatArray) -> FloatArray:
         """Explicit law where no bound is active, DAQP elsewhere; fallbacks counted per row."""

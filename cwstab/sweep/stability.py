@@ -56,7 +56,8 @@ def pid_loop_matrices(pid: PIDSettings, plants: PlantBatch) -> FloatArray:
 def pidff_loop_matrices(design: EstimationMPCDesign, pid: PIDSettings, plants: PlantBatch) -> FloatArray:
     """Stacked loop matrices (N, m, m) of the linear ``pid_ff`` (PID + the observer's wind feed-forward).
 
-    State ``s = (θ, θ', τ(k−1) … τ(k−n), x̂ (3), τf, θf, I, e(k−1), Δe(k−1), Δe(k−2))``; the command is
+    State ``s = (θ, θ', τ(k−1) … τ(k−n), x̂ (na), τf, θf, I, e(k−1), Δe(k−1), Δe(k−2))`` (na = 3 observer states,
+    4 with the ramp wind model, whose rate the PID does not use); the command is
     ``τ = CO − τf⁺`` with τf⁺ the filtered estimate, the observer that of :mod:`cwstab.design.loop`.
     """
     Ts = design.Ts
@@ -65,9 +66,10 @@ def pidff_loop_matrices(design: EstimationMPCDesign, pid: PIDSettings, plants: P
     n = max(dp.n, nbc, 1)
     W = np.zeros((plants.n, n + 1, 2))
     W[:, : dp.n + 1] = dp.W
-    bi, xh, tf = 2, 2 + n, 5 + n
-    pf, pi, pe, d1, d2 = 6 + n, 7 + n, 8 + n, 9 + n, 10 + n
-    m = 11 + n
+    na = design.aug.n
+    bi, xh, tf = 2, 2 + n, 2 + n + na
+    pf, pi, pe, d1, d2 = tf + 1, tf + 2, tf + 3, tf + 4, tf + 5
+    m = tf + 6
     u = np.eye(m)
     alpha = design.wind_alpha
     a_f = (1.0 - alpha) * u[tf] + alpha * u[xh + 2]
@@ -80,14 +82,15 @@ def pidff_loop_matrices(design: EstimationMPCDesign, pid: PIDSettings, plants: P
     r = pid.Kp * e + pid.Ki * integ + pid.Kd * avg - a_f
     base = np.zeros((m, m))
     aug, L = design.aug, design.observer.L
-    base[xh : xh + 3, xh : xh + 3] = aug.A - np.outer(L, aug.C[0])
-    base[xh : xh + 3, 0] += L
+    ox = slice(xh, xh + na)
+    base[ox, ox] = aug.A - np.outer(L, aug.C[0])
+    base[ox, 0] += L
     if kdc == 0:
-        base[xh : xh + 3] += np.outer(aug.B0, r)
+        base[ox] += np.outer(aug.B0, r)
     else:
-        base[xh : xh + 3, bi + kdc - 1] += aug.B0
+        base[ox, bi + kdc - 1] += aug.B0
     if nbc > kdc:
-        base[xh : xh + 3, bi + kdc] += aug.B1
+        base[ox, bi + kdc] += aug.B1
     base[bi] = r
     for i in range(1, n):
         base[bi + i, bi + i - 1] = 1.0

@@ -282,12 +282,14 @@ cwstab_real_t cwstab_step(cwstab_state_t *st, cwstab_real_t measured_roll) {
     accepted = cwstab_gate_accept(st, measured_roll, xh[0]);
     /* 1. wind-estimate low-pass */
     st->tau_f += cwstab_wind_alpha * (xh[2] - st->tau_f);
-    /* 2. the state the prediction past the delay depends on: z = (xh[0], xh[1], buf, tau_f); the free
-     * response is F = Phi z, and the law and the QP only need linear maps of it (cwstab_gains.h) */
+    /* 2. the state the prediction past the delay depends on: z = (xh[0], xh[1], buf, tau_f[, xh[3]]) (the
+     * ramp wind model's estimated torque rate last); the free response is F = Phi z, and the law and the
+     * QP only need linear maps of it (cwstab_gains.h) */
     st->z[0] = xh[0];
     st->z[1] = xh[1];
     for (j = 0; j < CWSTAB_NB; ++j) st->z[2 + j] = st->buf[j];
-    st->z[CWSTAB_NZ - 1] = st->tau_f;
+    st->z[CWSTAB_NB + 2] = st->tau_f;
+    for (j = 3; j < CWSTAB_NX_AUG; ++j) st->z[CWSTAB_NB + j] = xh[j];
     /* 3. explicit law u = k_first . F = u_map . z, or the QP's first move (any QP failure: counted
      * fallback to the explicit law) */
     for (j = 0; j < CWSTAB_NZ; ++j) u += cwstab_u_map[j] * st->z[j];
@@ -312,7 +314,8 @@ cwstab_real_t cwstab_step(cwstab_state_t *st, cwstab_real_t measured_roll) {
     t0 = st->buf[CWSTAB_KD - 1];
 #endif
     for (i = 0; i < CWSTAB_NX_AUG; ++i) {
-        cwstab_real_t v = cwstab_A_a[i][0] * xh[0] + cwstab_A_a[i][1] * xh[1] + cwstab_A_a[i][2] * xh[2];
+        cwstab_real_t v = cwstab_A_a[i][0] * xh[0]; /* A_a xh, left to right */
+        for (j = 1; j < CWSTAB_NX_AUG; ++j) v += cwstab_A_a[i][j] * xh[j];
         v += cwstab_B0_a[i] * t0;
 #if CWSTAB_HAS_B1
         v += cwstab_B1_a[i] * st->buf[CWSTAB_KD];

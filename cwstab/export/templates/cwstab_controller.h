@@ -17,8 +17,9 @@
  *                                                       the gate: rejected (counted in `rejected`)
  *   1. tau_f += alpha*(tau_w_hat - tau_f)              wind-estimate low-pass
  *   2. F = Phi_x xh[0..1] + Phi_b buf + gamma tau_f     free response past the delay, rad, i.e.
- *      F = Phi z with z = (xh[0], xh[1], buf, tau_f); only the maps the law and the QP use are
- *      exported (u_map = k_first Phi, fn_map = f_map Phi, Fc_map = the NC constrained rows of Phi)
+ *      [+ gamma_rate xh[3]]                             F = Phi z with z = (xh[0], xh[1], buf, tau_f[, xh[3]])
+ *      (xh[3]: the ramp wind model's torque rate, CWSTAB_NX_AUG = 4); only the maps the law and the QP use
+ *      are exported (u_map = k_first Phi, fn_map = f_map Phi, Fc_map = the NC constrained rows of Phi)
  *   3. u = k_first . F, or U[0] of the QP               N*m
  *   4. tau = guard(u - tau_f)                           finite (else the last command), ramped to
  *                                                       zero in a declared sensor failure, clamped
@@ -59,10 +60,10 @@ extern "C" {
 
 /** Everything the controller keeps between samples. Treat as opaque. */
 typedef struct {
-    cwstab_real_t xh[CWSTAB_NX_AUG];     /* observer state (theta rad, theta' rad/s, tau_w N*m) */
+    cwstab_real_t xh[CWSTAB_NX_AUG];     /* observer state (theta rad, theta' rad/s, tau_w N*m[, rate N*m/s]) */
     cwstab_real_t buf[CWSTAB_NB_ALLOC];  /* commands sent: tau_m(k-1) .. tau_m(k-NB), N*m */
     cwstab_real_t tau_f;                 /* filtered wind estimate fed forward, N*m */
-    cwstab_real_t z[CWSTAB_NZ];          /* (theta_hat, theta_hat', buf, tau_f) of the last step: F = Phi z */
+    cwstab_real_t z[CWSTAB_NZ];          /* (theta_hat, theta_hat', buf, tau_f[, rate]) of the last step: F = Phi z */
     unsigned long qp_fallbacks;          /* steps where the QP failed and the explicit law was used */
     unsigned long rejected;              /* roll readings the sensor gate rejected */
     unsigned long failures;              /* declared sensor failures (a run of CWSTAB_GATE_FAIL_SAMPLES rejections) */
