@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cwstab.config import Settings
+from cwstab.config import ObserverSettings, Settings
 from cwstab.controllers.mpc import EstimationMPC
 from cwstab.controllers.qp_daqp import DaqpQP
 from cwstab.design.bundle import EstimationMPCDesign, design_estimation_mpc
@@ -43,11 +43,14 @@ TOL = {False: 1e-3, True: 1e-9}  # × τmax, float32 / double
 TOL_FLOAT_BLOCKED_STRESS = 2e-3
 """float32 tolerance of the constrained C on the blocked stress design (measured 1.09e-3: one step of
 wind_profile where float32 DAQP and float64 DAQP take a different active set; docs/export.md)."""
-CONFIGS = ("default", "stress", "stress_blocked")
+CONFIGS = ("default", "stress", "stress_blocked", "ramp")
 """The default settings (move blocking on); a stress design whose constraints bind (r_torque 0.1,
 θmax 0.005 rad) with every move free and every output constrained; the same with the default
-move blocking and constraint horizon."""
-SEEDS = {"default": (0, 1, 2), "stress": (0, 1), "stress_blocked": (0, 1)}
+move blocking and constraint horizon; the ramp wind model (4 observer states, the γ_r column of Φz)
+with a fractional delay (the B1 tap)."""
+SEEDS = {"default": (0, 1, 2), "stress": (0, 1), "stress_blocked": (0, 1), "ramp": (0, 1)}
+RAMP = ObserverSettings(disturbance="ramp", poles=(0.7, 0.75, 0.8, 0.85), rate_tau_s=2.0)
+"""The ramp observer of the equivalence runs (the poles of tests/test_ramp_observer.py)."""
 Run = tuple[str, int, np.ndarray, np.ndarray, int]  # scenario, seed, measurements, Python commands, fallbacks
 
 
@@ -57,12 +60,18 @@ def config_settings(name: str) -> Settings:
         return replace(base, mpc=replace(base.mpc, r_torque=0.1, theta_max_rad=0.005, blocks=(), constraint_horizon=0))
     if name == "stress_blocked":
         return replace(base, mpc=replace(base.mpc, r_torque=0.1, theta_max_rad=0.005))
+    if name == "ramp":
+        return replace(base, observer=RAMP)
     return base
+
+
+def config_model(name: str) -> RollModel:
+    return replace(RollModel.nominal(), Td=0.95) if name == "ramp" else RollModel.nominal()
 
 
 @pytest.fixture(scope="module")
 def designs() -> dict[str, EstimationMPCDesign]:
-    return {c: design_estimation_mpc(RollModel.nominal(), config_settings(c)) for c in CONFIGS}
+    return {c: design_estimation_mpc(config_model(c), config_settings(c)) for c in CONFIGS}
 
 
 @pytest.fixture(scope="module")
@@ -148,8 +157,12 @@ def test_c_matches_python_step_by_step(
         f"at {where}; {n_steps} steps, {saturated} saturated"
     )
     assert n_steps > 8000
-    if cfg.startswith("stress"):
+    if cfg.startswith("stress") or cfg == "ramp":
         assert saturated > 100  # the runs exercise the saturation and the QP's active bounds
+    if cfg == "ramp":
+        assert design.aug.n == 4
+        assert design.mpc.gamma_rate is not None
+        assert design.dm.n_buffer > design.dm.kd
     tol = TOL_FLOAT_BLOCKED_STRESS if (cfg, constrained, double) == ("stress_blocked", True, False) else TOL[double]
     assert worst < tol * design.tau_max
 

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cwstab.config import Settings
+from cwstab.config import ObserverSettings, Settings
 from cwstab.controllers.mpc import EstimationMPC
 from cwstab.controllers.qp_daqp import DaqpQP
 from cwstab.design.bundle import EstimationMPCDesign, design_estimation_mpc
@@ -72,24 +72,53 @@ class FaultyChannel:
         return getattr(self.inner, name)
 
 
+RAMP = ObserverSettings(disturbance="ramp", poles=(0.7, 0.75, 0.8, 0.85), rate_tau_s=2.0)
+"""The ramp wind model (4 observer states) of the fault runs, as in tests/test_c_equivalence.py."""
+
+
 @pytest.fixture(scope="module")
 def design() -> EstimationMPCDesign:
     return design_estimation_mpc(RollModel.nominal(), Settings())
 
 
 @pytest.fixture(scope="module")
-def libs(
-    tmp_path_factory: pytest.TempPathFactory, design: EstimationMPCDesign, daqp_src: Path
+def ramp_design() -> EstimationMPCDesign:
+    return design_estimation_mpc(RollModel.nominal(), replace(Settings(), observer=RAMP))
+
+
+def _compile(
+    factory: pytest.TempPathFactory, design: EstimationMPCDesign, daqp_src: Path, tag: str
 ) -> dict[tuple[bool, bool], Path]:
-    cache = tmp_path_factory.mktemp("daqp-obj")
+    cache = factory.mktemp(f"{tag}-daqp-obj")
     out = {}
     for double in (False, True):
-        d = tmp_path_factory.mktemp(f"fault-{'double' if double else 'float'}")
+        d = factory.mktemp(f"{tag}-{'double' if double else 'float'}")
         (d / HEADER_NAME).write_text(render_gains_header(design, "test-digest", double=double))
         write_controller_sources(d, double=double)
         for con in (False, True):
             out[(con, double)] = compile_shared(d, daqp_src, double=double, constrained=con, daqp_cache=cache)
     return out
+
+
+@pytest.fixture(scope="module")
+def libs(
+    tmp_path_factory: pytest.TempPathFactory, design: EstimationMPCDesign, daqp_src: Path
+) -> dict[tuple[bool, bool], Path]:
+    return _compile(tmp_path_factory, design, daqp_src, "fault")
+
+
+@pytest.fixture(scope="module")
+def ramp_libs(
+    tmp_path_factory: pytest.TempPathFactory, ramp_design: EstimationMPCDesign, daqp_src: Path
+) -> dict[tuple[bool, bool], Path]:
+    return _compile(tmp_path_factory, ramp_design, daqp_src, "ramp")
+
+
+def _case(request: pytest.FixtureRequest, wind: str) -> tuple[dict[tuple[bool, bool], Path], EstimationMPCDesign]:
+    """The libraries and the design of the constant or the ramp wind model."""
+    if wind == "ramp":
+        return request.getfixturevalue("ramp_libs"), request.getfixturevalue("ramp_design")
+    return request.getfixturevalue("libs"), request.getfixturevalue("design")
 
 
 def _scenario() -> tuple[Settings, object]:
@@ -116,11 +145,14 @@ def _check_fault_run(r: SimResult, r_nospike: SimResult, tau_max: float, what: s
     return excursion
 
 
+@pytest.mark.parametrize("wind", ["constant", "ramp"])
 @pytest.mark.parametrize("double", [False, True], ids=["float32", "double"])
 @pytest.mark.parametrize("constrained", [False, True], ids=["unconstrained", "constrained"])
 def test_fault_scenario_c_and_python(
-    libs: dict[tuple[bool, bool], Path], design: EstimationMPCDesign, constrained: bool, double: bool
+    request: pytest.FixtureRequest, constrained: bool, double: bool, wind: str
 ) -> None:
+    libs, design = _case(request, wind)
+
     def py() -> EstimationMPC:
         return EstimationMPC(design, DaqpQP(design.qp) if constrained else None)
 
@@ -166,11 +198,13 @@ def _special_bits(double: bool) -> list[int]:
     return [*bits, 0x7F800001, 0xFFC0FFEE, 0x7FFFFFFF, 0xFF800000]
 
 
+@pytest.mark.parametrize("wind", ["constant", "ramp"])
 @pytest.mark.parametrize("double", [False, True], ids=["float32", "double"])
 @pytest.mark.parametrize("constrained", [False, True], ids=["unconstrained", "constrained"])
 def test_any_bits_give_a_bounded_command(
-    libs: dict[tuple[bool, bool], Path], design: EstimationMPCDesign, constrained: bool, double: bool
+    request: pytest.FixtureRequest, constrained: bool, double: bool, wind: str
 ) -> None:
+    libs, design = _case(request, wind)
     rng = np.random.default_rng(7)
     width = 64 if double else 32
     tau_max = design.tau_max
