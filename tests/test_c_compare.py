@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cwstab.config import Settings
+from cwstab.config import ObserverSettings, Settings
 from cwstab.controllers.mpc import EstimationMPC
 from cwstab.controllers.qp_daqp import DaqpQP
 from cwstab.design.bundle import design_estimation_mpc
@@ -70,14 +70,22 @@ def test_compiled_controllers_refuse_what_c_does_not_implement(tmp_path: Path) -
         compiled_controllers(design, tmp_path / "nowhere")
 
 
-def test_compare_design_c_runs_the_exported_c(tmp_path: Path) -> None:
+@pytest.mark.parametrize("wind", ["constant", "ramp"])
+def test_compare_design_c_runs_the_exported_c(tmp_path: Path, wind: str) -> None:
     """``compare --design DIR --c``: the MPCs are the compiled C; metrics equal the Python run of the same gains."""
     if find_daqp_sources() is None:
         pytest.skip("DAQP C sources missing: run `make daqp`")
     from cwstab.steps.compare import CompareRequest, compare_step
     from cwstab.steps.design import design_step
 
-    design_step(None, None, None, tmp_path / "design")
+    settings = None
+    if wind == "ramp":  # the ramp wind model: CWSTAB_NX_AUG = 4 in the exported header
+        settings = dataclasses.replace(
+            Settings(), observer=ObserverSettings(disturbance="ramp", poles=(0.7, 0.75, 0.8, 0.85))
+        )
+    design_step(None, None, None, tmp_path / "design", settings=settings)
+    nx = 4 if wind == "ramp" else 3
+    assert f"#define CWSTAB_NX_AUG {nx} " in (tmp_path / "design" / "cwstab_gains.h").read_text()
     names = ["mpc_unconstrained", "mpc_constrained", "pid"]
     req = CompareRequest(scenarios=["step_15lb"], controllers=names, design_dir=tmp_path / "design", workers=1)
     py = compare_step(req).result

@@ -27,6 +27,11 @@ duration_s = 8.0
 times_s = [1.0]
 weights_lb = [30.0]
 """
+RAMP_CFG = CFG.replace(
+    "[scenarios.tiny]",
+    '[observer]\ndisturbance = "ramp"\npoles = [0.7, 0.75, 0.8, 0.85]\nrate_tau_s = 3.0\n\n[scenarios.tiny]',
+)
+"""The same with the ramp wind model (4 observer states, mpc.gamma_rate in design.json)."""
 TIMING = ("step_ms_median", "step_ms_p99")
 
 
@@ -35,19 +40,34 @@ def _metrics(path: Path) -> list[dict[str, str]]:
         return [{k: v for k, v in row.items() if k not in TIMING} for row in csv.DictReader(fh)]
 
 
-@pytest.fixture(scope="module")
-def design_dir(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
-    root = tmp_path_factory.mktemp("design_dir")
+def _design_dir(factory: pytest.TempPathFactory, text: str) -> tuple[Path, Path]:
+    root = factory.mktemp("design_dir")
     cfg = root / "cfg.toml"
-    cfg.write_text(CFG, encoding="utf-8")
+    cfg.write_text(text, encoding="utf-8")
     with pytest.raises(SystemExit) as exc:
         main(["design", "--config", str(cfg), "--out", str(root / "design")])
     assert exc.value.code in (0, None)
     return cfg, root / "design"
 
 
-def test_design_json_reads_back_the_designed_arrays_bit_for_bit(design_dir: tuple[Path, Path]) -> None:
-    cfg, d = design_dir
+@pytest.fixture(scope="module")
+def design_dir(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    return _design_dir(tmp_path_factory, CFG)
+
+
+@pytest.fixture(scope="module")
+def ramp_dir(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    return _design_dir(tmp_path_factory, RAMP_CFG)
+
+
+@pytest.fixture(params=["constant", "ramp"])
+def any_dir(request: pytest.FixtureRequest) -> tuple[Path, Path]:
+    """The design directory of the constant and of the ramp wind model."""
+    return request.getfixturevalue("ramp_dir" if request.param == "ramp" else "design_dir")  # type: ignore[no-any-return]
+
+
+def test_design_json_reads_back_the_designed_arrays_bit_for_bit(any_dir: tuple[Path, Path]) -> None:
+    cfg, d = any_dir
     loaded = load_design(d / "design.json")
     settings = load_settings(cfg)
     assert loaded.settings.digest() == settings.digest()
@@ -58,16 +78,26 @@ def test_design_json_reads_back_the_designed_arrays_bit_for_bit(design_dir: tupl
         (loaded.design.mpc.Phi, fresh.mpc.Phi),
         (loaded.design.qp.Hn, fresh.qp.Hn),
         (loaded.design.aug.A, fresh.aug.A),
+        (loaded.design.aug.B1, fresh.aug.B1),
     ):
         np.testing.assert_array_equal(got, want)
     assert loaded.design.gate == fresh.gate
+    assert loaded.design.aug.n == fresh.aug.n == (4 if settings.observer.disturbance == "ramp" else 3)
+    if fresh.mpc.gamma_rate is None:
+        assert loaded.design.mpc.gamma_rate is None
+    else:
+        assert loaded.design.mpc.gamma_rate is not None
+        np.testing.assert_array_equal(loaded.design.mpc.gamma_rate, fresh.mpc.gamma_rate)
+        assert loaded.doc["observer"]["disturbance"] == "ramp"
+        assert loaded.doc["observer"]["rate_beta"]["value"] == fresh.aug.rate_beta
+    assert loaded.design.fingerprint() == fresh.fingerprint()
 
 
 def test_compare_design_reproduces_compare_exactly(
-    design_dir: tuple[Path, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    any_dir: tuple[Path, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     """Every metric except the wall-clock step times is identical, for every registered controller."""
-    cfg, d = design_dir
+    cfg, d = any_dir
     a, b = tmp_path / "a", tmp_path / "b"
     code, _, err = run_cli(["compare", "--config", str(cfg), "--scenario", "tiny", "--out", str(a)], capsys)
     assert code == 0, err
