@@ -134,6 +134,11 @@ UNOBSERVABLE_MODEL = f"[model]\nJ = 1.0\nK = {math.pi**2!r}\nB = 0.0\nTd = 2.0\n
         ("", None, ["--target", "avr"], "--target: expected one of"),
         ("", "[model]\nJ = -1.0\nK = 1.0\nB = 1.0\nTd = 1.0\n", [], "[model].J: expected >= 1e-06"),
         ("", "[model]\nJ = 1.0\nK = 1.0\nB = 1.0\nTd = 1.0\nfoo = 2\n", [], "unknown key [model].foo"),
+        # the ramp wind model: 4 observer states, so 4 poles (or 4 Kalman Q values)
+        ('[observer]\ndisturbance = "ramp"\n', None, [], "expected 4 poles (one per observer state: the ramp"),
+        ('[observer]\ndisturbance = "ramp"\nmethod = "kalman"\n', None, [], "observer.Q: expected 4 values"),
+        ('[observer]\ndisturbance = "quadratic"\n', None, [], "observer.disturbance: expected one of"),
+        ('[observer]\ndisturbance = "ramp"\nrate_tau_s = 0.0\n', None, [], "observer.rate_tau_s: expected >="),
     ],
 )
 def test_bad_input_is_one_line_and_writes_nothing(
@@ -183,3 +188,53 @@ def test_failure_while_exporting_leaves_previous_outputs(tmp_path: Path, capsys:
     assert "wing.tau_max_Nm: expected <= 1e+38" in stderr
     assert old.read_text(encoding="utf-8") == '{"old": true}\n'
     assert sorted(p.name for p in out.iterdir()) == ["design.json"]
+
+
+RAMP_CFG = """
+[observer]
+disturbance = "ramp"
+poles = [0.7, 0.75, 0.8, 0.85]
+rate_tau_s = 3.0
+"""
+
+
+def test_design_with_the_ramp_wind_model_end_to_end(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """``cwstab design`` on a ramp config: design.json, design.md and a 4-state C that compiles and runs."""
+    from cwstab.artifacts.design_json import load_design
+    from cwstab.controllers.mpc import EstimationMPC
+    from cwstab.export.ctypes_controller import compiled_controllers
+
+    cfg = _write(tmp_path / "ramp.toml", RAMP_CFG)
+    out = tmp_path / "out"
+    code, stdout, stderr = _run(["design", "--config", str(cfg), "--out", str(out)], capsys)
+    assert code == 0, stderr
+    assert "observer (place, ramp wind model, 4 states, rate persistence 3 s)" in stdout
+    doc = read_design_json(out / "design.json")
+    assert doc["observer"]["disturbance"] == "ramp"
+    assert doc["observer"]["rate_beta"]["value"] == pytest.approx(math.exp(-0.1 / 3.0), rel=1e-15)
+    assert doc["observer"]["rate_tau_s"]["value"] == 3.0
+    assert len(doc["mpc"]["gamma_rate"]["value"]) == doc["mpc"]["Np"]
+    assert doc["review"]["observer_disturbance"] == "ramp"
+    eig = np.array([complex(re, im) for re, im in doc["review"]["observer_eigenvalues"]])
+    np.testing.assert_allclose(np.sort(eig.real), [0.7, 0.75, 0.8, 0.85], atol=1e-9)
+    assert len(doc["review"]["loop_eigenvalues"]) == 2 + 10 + 4 + 1
+    md = (out / "design.md").read_text(encoding="utf-8")
+    assert "ramp wind model, 4 states" in md
+    table = md.split("| eigenvalue of A_a − L C_a | modulus |")[1].split("\n\n")[0]
+    assert table.count("\n| ") == 4  # one row per observer eigenvalue
+    header = (out / "cwstab_gains.h").read_text(encoding="utf-8")
+    assert "#define CWSTAB_NX_AUG 4 " in header
+    assert "cwstab_A_a[4][4]" in header
+    assert "#define CWSTAB_NZ 14 " in header  # (theta, theta', 10 buffered commands, tau_f, rate)
+    # the exported C (float32, explicit law) compiles and runs the design.json gains
+    design = load_design(out / "design.json").design
+    (c,) = compiled_controllers(design, out, ["mpc_unconstrained"]).values()
+    py = EstimationMPC(design)
+    y = 0.01 * np.sin(0.05 * np.arange(400)) + 0.002 * np.sin(0.7 * np.arange(400))
+    try:
+        tau_c = np.array([c.step(float(v)) for v in y])
+    finally:
+        c.close()
+    tau_py = np.array([py.step(float(v)) for v in y])
+    assert np.max(np.abs(tau_py)) > 50.0
+    assert np.max(np.abs(tau_c - tau_py)) < 1e-3 * design.tau_max
