@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import csv
 import json
+import re
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -158,3 +160,34 @@ def test_compare_design_tampered_file_is_one_line_error(
     assert code == 2
     assert "content_hash does not match" in err
     assert err.count("\n") == 1
+
+
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (lambda doc: doc["mpc"].pop("gamma_rate"), "mpc.gamma_rate: missing"),
+        (lambda doc: doc["observer"]["rate_beta"].update(value=0.5), "observer.rate_beta: 0.5, but augmented.A_a"),
+        (lambda doc: doc["observer"].update(disturbance="constant"), "observer.disturbance: 'constant', but"),
+        (lambda doc: doc["observer"]["L"].update(shape=[3], value=doc["observer"]["L"]["value"][:3]), "observer.L"),
+    ],
+)
+def test_a_ramp_design_json_is_checked_when_read(
+    ramp_dir: tuple[Path, Path], tmp_path: Path, edit: Any, message: str
+) -> None:
+    """A ramp design.json whose wind-model entries disagree (hash re-sealed) is refused with the entry named."""
+    from cwstab.artifacts.design_json import design_from_json
+    from cwstab.errors import ExportError
+
+    doc = json.loads((ramp_dir[1] / "design.json").read_text(encoding="utf-8"))
+    edit(doc)
+    with pytest.raises(ExportError, match=re.escape(message)):
+        design_from_json(doc)
+
+
+def test_a_constant_design_json_without_the_disturbance_key_still_reads(design_dir: tuple[Path, Path]) -> None:
+    """Files written before the ramp model existed have no observer.disturbance: they are constant designs."""
+    from cwstab.artifacts.design_json import design_from_json
+
+    doc = json.loads((design_dir[1] / "design.json").read_text(encoding="utf-8"))
+    del doc["observer"]["disturbance"]
+    assert design_from_json(doc).design.mpc.gamma_rate is None
