@@ -110,4 +110,4 @@ def test_ramp_wind_model_states_carry_the_rate(tmp_path: Path) -> None:
     assert b.cap_ok
     ens = b.source("ensemble")
     assert ens is not None
-    assert ens.n_states > 0 or "ramp wind model" in ens.note
+    assert ens.n_states > 0  # the batched engine runs the ramp: its rows are checked against the controller's F

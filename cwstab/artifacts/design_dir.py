@@ -65,6 +65,8 @@ class DesignSummary:
     """Sample time, s."""
     embedded: Embedded | None = None
     """The target figures (footprint, iteration bound, PIL) when ``cwstab design --target`` measured them."""
+    observer_disturbance: str | None = None
+    """Wind-torque model of the observer (``"constant"``, ``"ramp"``); None in a file that predates the choice."""
 
     @property
     def grid_stable_frac(self) -> float | None:
@@ -186,6 +188,7 @@ def read_design_dir(design_dir: Path) -> DesignSummary:
         Np=None if _float_or_none(np_) is None else int(np_),
         Ts=_float_or_none(_find_key(doc, "Ts")),
         embedded=read_embedded(Path(design_dir) / EMBEDDED_FILE),
+        observer_disturbance=None if rv.get("observer_disturbance") is None else str(rv["observer_disturbance"]),
     )
 
 

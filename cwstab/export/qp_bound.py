@@ -213,11 +213,6 @@ class _RecordingBatchMPC(BatchMPC):
         return super()._law(y, acc)
 
 
-def _batched_has_rate(design: EstimationMPCDesign) -> bool:
-    """Whether the batched MPC carries the wind-rate state of the ramp wind model."""
-    return bool(BatchMPC(design, 1, constrained=True)._xh.shape[0] > 3)
-
-
 @dataclass(frozen=True, eq=False)
 class EnsembleSpec:
     """The plants of a sweep ensemble to sample states on (built by :func:`cwstab.steps.target.ensemble_spec`).
@@ -365,8 +360,6 @@ def iteration_bound(
     ens: EnsembleStates | str = "not sampled"
     if isinstance(ensemble, str):
         ens = ensemble
-    elif ensemble is not None and design.mpc.gamma_rate is not None and not _batched_has_rate(design):
-        ens = "no ensemble states: the batched engine does not run the ramp wind model (yet)"
     elif ensemble is not None:
         ens = ensemble_states(design, settings, ensemble, max_states=max_ensemble, seed=seed)
     ens_rows = ens.states if isinstance(ens, EnsembleStates) else np.empty((0, sc.shape[1]))
