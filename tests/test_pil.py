@@ -21,7 +21,7 @@ from cwstab.config import Settings
 from cwstab.design.bundle import EstimationMPCDesign, design_estimation_mpc
 from cwstab.export.c_build import find_daqp_sources
 from cwstab.export.firmware import APT_PACKAGES, build_firmware
-from cwstab.export.pil import QEMU, SUITE, PilRun, SensorFaults, build_pil_image, export_design, run_pil
+from cwstab.export.pil import QEMU, SUITE, PilRun, build_pil_image, export_design, run_pil
 from cwstab.model import RollModel
 from cwstab.simulate.scenarios import select_scenarios
 
@@ -66,10 +66,8 @@ def runs(export: Path, csrc: Path, design: EstimationMPCDesign) -> dict[tuple[bo
     out = {}
     for constrained in (False, True):
         elf = build_pil_image(export, csrc, constrained=constrained)
-        for name, faulty in SUITE:
-            run = run_pil(
-                design, elf, scenarios[name], s, constrained=constrained, faults=SensorFaults() if faulty else None
-            )
+        for name in SUITE:
+            run = run_pil(design, elf, scenarios[name], s, constrained=constrained)
             out[(constrained, run.scenario)] = run
     return out
 
@@ -77,7 +75,7 @@ def runs(export: Path, csrc: Path, design: EstimationMPCDesign) -> dict[tuple[bo
 @pytest.mark.parametrize("constrained", [False, True], ids=["unconstrained", "constrained"])
 def test_pil_matches_python(runs: dict[tuple[bool, str], PilRun], constrained: bool) -> None:
     mine = {k[1]: r for k, r in runs.items() if k[0] is constrained}
-    assert set(mine) == {"step_15lb", "step_30lb", "step_15lb+faults"}
+    assert set(mine) == {"step_15lb", "step_30lb", "step_15lb_faults"}
     for name, run in mine.items():
         s = run.summary()
         print(f"\n{name} {run.variant}: {s}")
@@ -99,7 +97,7 @@ def test_pil_matches_python(runs: dict[tuple[bool, str], PilRun], constrained: b
 
 def test_pil_fault_run_settles_and_stays_bounded(runs: dict[tuple[bool, str], PilRun]) -> None:
     for constrained in (False, True):
-        r = runs[(constrained, "step_15lb+faults")].result
+        r = runs[(constrained, "step_15lb_faults")].result
         ok = runs[(constrained, "step_15lb")].result
         assert np.all(np.isfinite(r.tau_cmd))
         assert np.max(np.abs(r.tau_cmd)) <= r.tau_max

@@ -85,7 +85,7 @@ def test_the_measurement_meets_the_issue(measured: dict[str, Path]) -> None:
     assert {(r.variant, r.scenario) for r in e.pil} == {
         (v, sc)
         for v in ("mpc_unconstrained", "mpc_constrained")
-        for sc in ("step_15lb", "step_30lb", "step_15lb+faults")
+        for sc in ("step_15lb", "step_30lb", "step_15lb_faults")
     }
     assert max(r.err_per_tau_max for r in e.pil) <= 1e-3
     assert e.fit is not None

@@ -57,52 +57,6 @@ PIL_FILE = "pil.json"
 """Written by :func:`run_pil_suite` into its output directory."""
 
 
-@dataclass(frozen=True)
-class SensorFaults:
-    """Measurement faults: NaN readings on ``[nan_from, nan_to)`` s, one ``spike`` (rad) at ``spike_at`` s."""
-
-    nan_from: float = 12.0
-    nan_to: float = 13.0
-    spike_at: float = 20.0
-    spike: float = 1e30
-
-    def reading(self, t: float, y: float) -> float:
-        """The reading the controller receives at time ``t`` (s) when the sensor measured ``y`` (rad)."""
-        if self.nan_from - 1e-9 <= t < self.nan_to - 1e-9:
-            return math.nan
-        if abs(t - self.spike_at) < 1e-9:
-            return self.spike
-        return y
-
-
-class FaultyReadings:
-    """A controller behind a faulty sensor (:class:`SensorFaults`); records the readings it passed on.
-
-    Implements the Controller protocol by delegation, so ``simulate`` runs it like any controller.
-    """
-
-    def __init__(self, inner: object, faults: SensorFaults) -> None:
-        self.inner = inner
-        self.faults = faults
-        self.name: str = str(getattr(inner, "name", "controller"))
-        self.Ts: float = float(getattr(inner, "Ts", 0.1))
-        self.sent: list[float] = []
-
-    def reset(self) -> None:
-        """Reset the controller and the record."""
-        self.inner.reset()  # type: ignore[attr-defined]
-        self.sent = []
-
-    def step(self, y: float) -> float:
-        """Corrupt ``y`` as the faults say at this sample's time, then step the controller."""
-        y = self.faults.reading(len(self.sent) * self.Ts, y)
-        self.sent.append(y)
-        return float(self.inner.step(y))  # type: ignore[attr-defined]
-
-    def __getattr__(self, name: str) -> object:
-        return getattr(self.inner, name)
-
-
 def ensure_qemu(*, install: bool = True) -> str:
     """Path of ``qemu-system-arm``; installed with apt-get (as root) when missing and ``install``."""
     found = shutil.which(QEMU)
@@ -321,23 +275,25 @@ def run_pil(
     settings: Settings,
     *,
     constrained: bool,
-    faults: SensorFaults | None = None,
 ) -> PilRun:
-    """Close the loop on ``scenario``: Python plant, controller on the emulated target."""
+    """Close the loop on ``scenario``: Python plant, controller on the emulated target.
+
+    The scenario's own sensor faults (``[scenarios.NAME] sensor``, e.g. the built-in ``step_15lb_faults``)
+    corrupt the readings the target receives, exactly as in ``cwstab compare``; ``r.theta_meas`` is what it saw.
+    """
     name = "mpc_constrained" if constrained else "mpc_unconstrained"
     target = PilController(elf, design.Ts, f"pil_{name}")
     try:
-        ctrl: object = target if faults is None else FaultyReadings(target, faults)
         plant = make_plant(design.model, settings, design.Ts)
-        r = simulate(ctrl, plant, scenario, settings)  # type: ignore[arg-type]
-        readings = np.array(ctrl.sent if isinstance(ctrl, FaultyReadings) else r.theta_meas, dtype=float)
+        r = simulate(target, plant, scenario, settings)
+        readings = np.array(r.theta_meas, dtype=float)
         # the target receives float32; the Python reference gets the same numbers
         readings = readings.astype(np.float32).astype(float)
         tau_py = python_commands(design, constrained, readings)
         return PilRun(
-            scenario=scenario.name + ("+faults" if faults is not None else ""),
+            scenario=scenario.name,
             variant=name,
-            faults=faults is not None,
+            faults=r.faulted_samples > 0,
             result=r,
             readings=readings,
             tau_python=tau_py,
@@ -348,8 +304,9 @@ def run_pil(
         target.close()
 
 
-SUITE = (("step_15lb", False), ("step_30lb", False), ("step_15lb", True))
-"""The PIL suite: (scenario, with the NaN burst + spike faults)."""
+SUITE = ("step_15lb", "step_30lb", "step_15lb_faults")
+"""The PIL suite: two weight steps and the hardening issue's sensor-fault scenario (a 1 s NaN burst from
+t = 12 s and a 1e30 rad spike at t = 20 s on the 15 lb step)."""
 
 
 def run_pil_suite(
@@ -375,15 +332,8 @@ def run_pil_suite(
     runs = []
     for constrained in (False, True):
         elf = build_pil_image(export, csrc, constrained=constrained)
-        for name, faulty in SUITE:
-            run = run_pil(
-                design,
-                elf,
-                scenarios[name],
-                settings,
-                constrained=constrained,
-                faults=SensorFaults() if faulty else None,
-            )
+        for name in SUITE:
+            run = run_pil(design, elf, scenarios[name], settings, constrained=constrained)
             runs.append(run)
             if progress is not None:
                 progress(format_run(run))
