@@ -1,6 +1,6 @@
 # Processor-in-the-loop (docs/pil.md). `make pil`: the nominal design's controller cross-compiled
 # for a Cortex-M4F (-Os, hard float), run in QEMU's mps2-an386 in closed loop with the Python
-# plant on step_15lb, step_30lb and step_15lb with a NaN burst + 1e30 spike, both builds (float32);
+# plant on step_15lb, step_30lb and step_15lb_faults (NaN burst + 1e30 spike), both builds (float32);
 # prints the equivalence to the Python controller and the per-step instruction counts, and writes
 # build/pil/pil.json. `make test` runs the same check (tests/test_pil.py) after PIL_TOOLS.
 #
