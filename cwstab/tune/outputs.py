@@ -114,12 +114,38 @@ def pareto_figure(summary: TuneSummary) -> Any:
 
     fig = Figure(figsize=(7.0, 4.6))
     ax = fig.add_subplot(1, 1, 1)
-    feas = [t for t in summary.trials if t.feasible]
-    infeas = [t for t in summary.trials if not t.feasible and t.values[0] < 999]
-    if infeas:
-        ax.scatter([t.values[1] for t in infeas], [t.values[0] for t in infeas], s=10, c="0.85", label="infeasible")
-    if feas:
-        ax.scatter([t.values[1] for t in feas], [t.values[0] for t in feas], s=12, c="0.55", label="feasible")
+    # the axes show the designs worth comparing: up to 3× the default's worst settle and 4× its chatter (or the
+    # front, if it reaches further); a trial beyond is drawn on the edge (open triangle) and counted in the title
+    ref = summary.default if summary.default is not None else summary.chosen
+    front_x = [t.values[1] for t in summary.front] or [ref.values[1]]
+    front_y = [t.values[0] for t in summary.front] or [ref.values[0]]
+    ymax = 1.05 * max(3.0 * ref.values[0], *front_y)
+    xmax = 1.05 * max(4.0 * ref.values[1], *front_x)
+    outside = 0
+
+    def clip(ts: list[Any]) -> tuple[list[float], list[float], list[float], list[float]]:
+        nonlocal outside
+        xs, ys, ox, oy = [], [], [], []
+        for t in ts:
+            x, y = float(t.values[1]), float(t.values[0])
+            if x <= xmax and y <= ymax:
+                xs.append(x)
+                ys.append(y)
+            else:
+                outside += 1
+                ox.append(min(x, xmax))
+                oy.append(min(y, ymax))
+        return xs, ys, ox, oy
+
+    for ts, colour, size, label in (
+        ([t for t in summary.trials if not t.feasible], "0.85", 10, "infeasible"),
+        ([t for t in summary.trials if t.feasible], "0.55", 12, "feasible"),
+    ):
+        xs, ys, ox, oy = clip(ts)
+        if xs:
+            ax.scatter(xs, ys, s=size, c=colour, label=label)
+        if ox:
+            ax.scatter(ox, oy, s=size + 8, marker="^", facecolors="none", edgecolors=colour)
     fr = sorted(summary.front, key=lambda t: t.values[1])
     sc = ax.scatter(
         [t.values[1] for t in fr],
@@ -140,7 +166,10 @@ def pareto_figure(summary: TuneSummary) -> Any:
     ax.scatter([c.values[1]], [c.values[0]], marker="*", s=160, c="r", label="chosen", zorder=4)
     ax.set_xlabel("torque chatter from IMU noise (steady-state RMS), N·m")
     ax.set_ylabel("worst settling time over the scenarios, s")
-    ax.set_title(f"cwstab tune: {len(summary.trials)} trials, {len(summary.front)} on the front")
+    beyond = f"; {outside} beyond the axes (on the edge, ▵)" if outside else ""
+    ax.set_title(f"cwstab tune: {len(summary.trials)} trials, {len(summary.front)} on the front{beyond}", fontsize=10)
+    ax.set_xlim(0.0, xmax)
+    ax.set_ylim(0.0, ymax)
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8, loc="upper right")
     fig.tight_layout()
