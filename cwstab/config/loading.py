@@ -1,0 +1,94 @@
+"""Settings from TOML: each table coerced to its section's declared field types, unknown tables and keys named.
+
+Precedence is CLI option > config file > the defaults of the section dataclasses. Re-exported by
+:mod:`cwstab.config`.
+"""
+
+from __future__ import annotations
+
+import tomllib
+import types
+import typing
+from dataclasses import fields
+from pathlib import Path
+from typing import Any, TypeVar
+
+from cwstab.config.settings import Settings
+from cwstab.errors import ConfigError
+from cwstab.validate import check_int, check_scalar
+
+_SECTIONS = {f.name: f for f in fields(Settings) if f.name != "scenarios"}
+T = TypeVar("T")
+
+
+def _coerce(name: str, value: Any, hint: Any) -> Any:
+    """Convert a TOML value to the field's declared type, or raise ConfigError naming it."""
+    origin = typing.get_origin(hint)
+    if hint is float:
+        return check_scalar(name, value)
+    if hint is int:
+        return check_int(name, value)
+    if hint is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{name}: expected a string, got {value!r}")
+        return value
+    if origin is tuple:
+        (inner, _ellipsis) = typing.get_args(hint)
+        if not isinstance(value, list):
+            raise ConfigError(f"{name}: expected a list, got {value!r}")
+        return tuple(_coerce(f"{name}[{i}]", v, inner) for i, v in enumerate(value))
+    if hint is complex:
+        if isinstance(value, list) and len(value) == 2:
+            return complex(check_scalar(f"{name}.re", value[0]), check_scalar(f"{name}.im", value[1]))
+        return complex(check_scalar(name, value))
+    if isinstance(hint, types.UnionType):  # pragma: no cover - no such field yet
+        raise ConfigError(f"{name}: unsupported type")
+    raise ConfigError(f"{name}: unsupported setting type {hint!r}")  # pragma: no cover
+
+
+def section_from_mapping(cls: type[T], data: dict[str, Any], prefix: str) -> T:
+    """Build settings dataclass ``cls`` from a mapping, rejecting unknown keys by name."""
+    hints = typing.get_type_hints(cls)
+    known = {f.name for f in fields(cls)}  # type: ignore[arg-type]
+    for key in data:
+        if key not in known:
+            raise ConfigError(f"{prefix}.{key}: unknown setting (expected one of {', '.join(sorted(known))})")
+    kwargs = {k: _coerce(f"{prefix}.{k}", v, hints[k]) for k, v in data.items()}
+    return cls(**kwargs)
+
+
+def settings_from_mapping(doc: dict[str, Any]) -> Settings:
+    """Build :class:`Settings` from a parsed TOML document."""
+    parts: dict[str, Any] = {}
+    for key, value in doc.items():
+        if key == "model":  # a rerun file of `cwstab sweep` is also a --plant-model file (read there)
+            continue
+        if key == "scenarios":
+            if not isinstance(value, dict) or not all(isinstance(v, dict) for v in value.values()):
+                raise ConfigError("scenarios: expected [scenarios.NAME] tables")
+            parts["scenarios"] = dict(value)
+            continue
+        if key not in _SECTIONS:
+            raise ConfigError(f"[{key}]: unknown section (expected {', '.join(sorted([*_SECTIONS, 'scenarios']))})")
+        if not isinstance(value, dict):
+            raise ConfigError(f"{key}: expected a [{key}] table")
+        cls = typing.get_type_hints(Settings)[key]
+        parts[key] = section_from_mapping(cls, value, key)
+    return Settings(**parts)
+
+
+def load_settings(path: Path | str | None) -> Settings:
+    """Load settings from a TOML file (``None`` gives the defaults); errors name the file and key."""
+    if path is None:
+        return Settings()
+    path = Path(path)
+    try:
+        doc = tomllib.loads(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read config file ({exc.strerror or exc})") from None
+    except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise ConfigError(f"{path}: not a valid TOML file ({exc})") from None
+    try:
+        return settings_from_mapping(doc)
+    except ConfigError as exc:
+        raise ConfigError(f"{path}: {exc}") from None

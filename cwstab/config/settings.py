@@ -1,0 +1,59 @@
+"""The :class:`Settings` of one cwstab run: one field per settings section, its plain-data form and its digest.
+
+Re-exported by :mod:`cwstab.config`; reading it from TOML is :mod:`cwstab.config.loading`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+from dataclasses import dataclass, field
+from typing import Any
+
+from cwstab.config.control import MPCSettings, ObserverSettings, PIDSettings, SafetySettings
+from cwstab.config.plant import MotorSettings, NoiseSettings, SimSettings, WindSettings, WingSettings
+from cwstab.config.studies import SweepSettings, TuneSettings
+
+
+@dataclass(frozen=True)
+class Settings:
+    """All settings of one cwstab run."""
+
+    wing: WingSettings = field(default_factory=WingSettings)
+    noise: NoiseSettings = field(default_factory=NoiseSettings)
+    observer: ObserverSettings = field(default_factory=ObserverSettings)
+    mpc: MPCSettings = field(default_factory=MPCSettings)
+    pid: PIDSettings = field(default_factory=PIDSettings)
+    wind: WindSettings = field(default_factory=WindSettings)
+    sim: SimSettings = field(default_factory=SimSettings)
+    motors: MotorSettings = field(default_factory=MotorSettings)
+    safety: SafetySettings = field(default_factory=SafetySettings)
+    sweep: SweepSettings = field(default_factory=SweepSettings)
+    tune: TuneSettings = field(default_factory=TuneSettings)
+    scenarios: dict[str, dict[str, Any]] = field(default_factory=dict)
+    """Extra or replaced scenarios, ``name -> description table`` (see cwstab.simulate.scenarios)."""
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-data form (JSON/TOML-serialisable; complex poles as [re, im])."""
+        out: dict[str, Any] = _jsonable(dataclasses.asdict(self))
+        return out
+
+    def digest(self) -> str:
+        """Short SHA-256 of the settings' canonical JSON (identifies a design's settings).
+
+        ``[sweep]`` is left out: it says how to sample plants, not what is designed or simulated.
+        """
+        body = {k: v for k, v in self.to_dict().items() if k != "sweep"}
+        blob = json.dumps(body, sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+def _jsonable(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {k: _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, complex):
+        return obj.real if obj.imag == 0 else [obj.real, obj.imag]
+    return obj
