@@ -16,6 +16,8 @@ from numpy.typing import NDArray
 from cwstab.errors import ConfigError, CwstabError
 
 FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+BoolArray = NDArray[np.bool_]
 
 
 def check_scalar(

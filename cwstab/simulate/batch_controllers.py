@@ -10,17 +10,13 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numpy.typing import NDArray
 
 from cwstab.config import PIDSettings, Settings
 from cwstab.design.bundle import EstimationMPCDesign, design_estimation_mpc, gate_params
 from cwstab.errors import ConfigError
 from cwstab.model import RollModel
 from cwstab.safety import GateParams
-from cwstab.validate import FloatArray
-
-IntArray = NDArray[np.int64]
-BoolArray = NDArray[np.bool_]
+from cwstab.validate import BoolArray, FloatArray, IntArray
 
 
 class BatchGate:
