@@ -1,0 +1,48 @@
+"""The physical limit: the least settling time and the least peak any controller could reach.
+
+An *oracle* knows the disturbance the moment it starts. Its torque is still piecewise constant at
+the controller's sample time Ts, bounded by ±τmax, and waits out the plant's (possibly fractional)
+input delay Td; with a *reaction time* t_r the command may change only at samples t_k >= t_e + t_r
+after a disturbance edge t_e (0 = the oracle; Ts = the earliest a sampled controller that sees the
+edge in its next measurement can act; more = a detection delay).
+
+Per disturbance edge (the same windows as :mod:`cwstab.metrics`): the wing is at rest at the edge,
+in the equilibrium of the disturbance just before it (θ = 0, torque cancelling it: the best any
+controller can have left behind), and the window runs to the next edge or the end of the run.
+The true tip displacement at the samples is affine in the commands,
+``e = e_free + G Δu`` (both taken from the :class:`~cwstab.simulate.plant.SimplePlant` with its
+exact ZOH, fractional delay and midpoint-sampled disturbance), so
+
+* the least peak is the LP ``min P  s.t. |e_j| <= P`` on the window, ``|u| <= τmax``;
+* the least settling time is the smallest sample index k_T for which the LP
+  ``min s  s.t. |e_j| <= s (j >= k_T)`` reaches ``s <= b``, found by bisection on k_T (feasibility
+  is monotone in k_T). ``b = max(band_frac·P, noise_factor·σ_tip, min_band)`` is the band of
+  metrics.py, with P the peak any admissible trajectory must reach (the part of the free response
+  the torque cannot yet affect); a second pass widens the band to the peak of the first solution
+  and keeps that peak as a constraint, which can only shorten the time. The reported settling time
+  and peak are computed by :func:`cwstab.metrics.settling_times` on the solution itself.
+
+Every LP is built once per edge as a parametrised cvxpy problem (DPP) and solved with HiGHS (Clarabel as the fallback).
+
+The LPs are :mod:`cwstab.limit.problem`, the per-edge and per-scenario limit :mod:`cwstab.limit.oracle`,
+the ratios to it and ``limit.md`` :mod:`cwstab.limit.ratios`; import them from here.
+"""
+
+from __future__ import annotations
+
+from cwstab.limit.oracle import LIMIT_COLUMNS, EdgeLimit, LimitResult, edge_limit, scenario_limit
+from cwstab.limit.problem import POLISH_DU_WEIGHT
+from cwstab.limit.ratios import MIN_PEAK_FOR_RATIO_M, limit_markdown, limit_ratios, ratio_text
+
+__all__ = [
+    "LIMIT_COLUMNS",
+    "MIN_PEAK_FOR_RATIO_M",
+    "POLISH_DU_WEIGHT",
+    "EdgeLimit",
+    "LimitResult",
+    "edge_limit",
+    "limit_markdown",
+    "limit_ratios",
+    "ratio_text",
+    "scenario_limit",
+]
