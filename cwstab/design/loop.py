@@ -59,7 +59,7 @@ class LoopStructure:
 
 def loop_structure(design: EstimationMPCDesign, n: int | None = None) -> LoopStructure:
     """Controller rows of the loop matrix (see the module docstring) with a buffer of ``n`` commands."""
-    nbc, kdc = design.dm.n_buffer, design.dm.kd
+    nbc = design.dm.n_buffer
     n = nbc if n is None else n
     if n < nbc:
         raise DesignError(f"loop buffer: expected n >= {nbc}, got {n}")
@@ -79,8 +79,22 @@ def loop_structure(design: EstimationMPCDesign, n: int | None = None) -> LoopStr
     if design.mpc.gamma_rate is not None:
         r[xh + 3] += float(k @ design.mpc.gamma_rate)
     M = np.zeros((m, m))
+    add_observer_rows(M, design, r, bi, xh)
+    if n:
+        add_buffer_rows(M, r, bi, n)
+    M[tf] = a_f
+    return LoopStructure(n=n, base=M, r=r, na=na)
+
+
+def add_observer_rows(M: FloatArray, design: EstimationMPCDesign, r: FloatArray, bi: int, xh: int) -> None:
+    """Write the observer rows ``x̂⁺ = (A_a − L C_a) x̂ + L θ + B0_a τm(k−kd) + B1_a τm(k−kd−1)`` into ``M``.
+
+    ``r`` is the command row (``τm(k) = r · s``, used when the design's delay is 0 samples), ``bi`` and ``xh``
+    the loop-state indices of the buffer's first command and of the observer's first state; θ is state 0.
+    """
+    nbc, kdc = design.dm.n_buffer, design.dm.kd
     aug, L = design.aug, design.observer.L
-    ox = slice(xh, xh + na)
+    ox = slice(xh, xh + aug.n)
     M[ox, ox] = aug.A - np.outer(L, aug.C[0])
     M[ox, 0] += L
     if kdc == 0:
@@ -89,12 +103,27 @@ def loop_structure(design: EstimationMPCDesign, n: int | None = None) -> LoopStr
         M[ox, bi + kdc - 1] += aug.B0
     if nbc > kdc:
         M[ox, bi + kdc] += aug.B1
-    if n:
-        M[bi] = r
-        for i in range(1, n):
-            M[bi + i, bi + i - 1] = 1.0
-    M[tf] = a_f
-    return LoopStructure(n=n, base=M, r=r, na=na)
+
+
+def add_buffer_rows(M: FloatArray, r: FloatArray, bi: int, n: int) -> None:
+    """Write the command buffer's rows into ``M``: ``b⁺ = (r · s, b₁ … b_{n−1})`` from loop-state index ``bi`` on."""
+    M[bi] = r
+    for i in range(1, n):
+        M[bi + i, bi + i - 1] = 1.0
+
+
+def with_plant_rows(base: FloatArray, r: FloatArray, A: FloatArray, W: FloatArray) -> FloatArray:
+    """``base`` stacked once per plant with the plant rows written: ``x⁺ = A x + W_0 (r · s) + Σ_{j≥1} W_j b_j``.
+
+    ``A`` (N, 2, 2), ``W`` (N, n + 1, 2) the plants' input taps (:class:`PlantBatch`), the buffer ``b`` from
+    loop-state index 2 on; returns (N, m, m).
+    """
+    n = int(W.shape[1]) - 1
+    M = np.repeat(base[None], A.shape[0], axis=0)
+    M[:, :2, :2] = A
+    M[:, :2, :] += W[:, 0, :, None] * r[None, None, :]
+    M[:, :2, 2 : 2 + n] += W[:, 1:, :].transpose(0, 2, 1)
+    return M
 
 
 @dataclass(frozen=True, eq=False)
@@ -190,12 +219,7 @@ def loop_matrices(ls: LoopStructure, plants: PlantBatch, gain: FloatArray | floa
         raise DesignError(f"loop buffer: plants need n >= {plants.n}, structure has {ls.n}")
     N = plants.A.shape[0]
     g = np.broadcast_to(np.asarray(gain, dtype=float), (N,))
-    W = plants.W * g[:, None, None]
-    M = np.repeat(ls.base[None], N, axis=0)
-    M[:, :2, :2] = plants.A
-    M[:, :2, :] += W[:, 0, :, None] * ls.r[None, None, :]
-    M[:, :2, 2 : 2 + plants.n] += W[:, 1:, :].transpose(0, 2, 1)
-    return M
+    return with_plant_rows(ls.base, ls.r, plants.A, plants.W * g[:, None, None])
 
 
 def wind_input(ls: LoopStructure, plants: PlantBatch) -> FloatArray:

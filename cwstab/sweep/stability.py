@@ -16,9 +16,40 @@ import numpy as np
 
 from cwstab.config import PIDSettings, Settings
 from cwstab.design.bundle import EstimationMPCDesign
-from cwstab.design.loop import discretize_batch, loop_matrices, loop_structure, spectral_radii
+from cwstab.design.loop import (
+    add_buffer_rows,
+    add_observer_rows,
+    discretize_batch,
+    loop_matrices,
+    loop_structure,
+    spectral_radii,
+    with_plant_rows,
+)
 from cwstab.simulate.batch import PlantBatch
 from cwstab.validate import FloatArray
+
+
+def _taps(plants: PlantBatch, Ts: float, n_min: int) -> tuple[FloatArray, FloatArray, int]:
+    """The plants at ``Ts``: A (N, 2, 2), taps W (N, n + 1, 2) zero-padded to a buffer of ``n = max(needed, n_min)``."""
+    dp = discretize_batch(plants.J, plants.K, plants.B, plants.Td, Ts)
+    n = max(dp.n, n_min)
+    W = np.zeros((plants.n, n + 1, 2))
+    W[:, : dp.n + 1] = dp.W
+    return dp.A, W, n
+
+
+def _pid_rows(pid: PIDSettings, Ts: float, u: FloatArray, pf: int) -> tuple[tuple[FloatArray, ...], FloatArray]:
+    """The linear PID's rows on the loop state's unit rows ``u``, its states (θf, I, e(k−1), Δe(k−1), Δe(k−2)) from
+    index ``pf`` on: the five rows of those states, and the output CO as a row."""
+    pi, pe, d1, d2 = pf + 1, pf + 2, pf + 3, pf + 4
+    a = Ts / (pid.filter_tau_s + Ts) if pid.filter_tau_s > 0 else 1.0
+    theta_f = (1.0 - a) * u[pf] + a * u[0]
+    e = -theta_f
+    integ = u[pi] + Ts * e
+    de = (e - u[pe]) / Ts
+    avg = (de + u[d1] + u[d2]) / 3.0
+    co = pid.Kp * e + pid.Ki * integ + pid.Kd * avg
+    return (theta_f, integ, e, de, u[d1]), co
 
 
 def pid_loop_matrices(pid: PIDSettings, plants: PlantBatch) -> FloatArray:
@@ -27,30 +58,14 @@ def pid_loop_matrices(pid: PIDSettings, plants: PlantBatch) -> FloatArray:
     State ``s = (θ, θ', τ(k−1) … τ(k−n), θf, I, e(k−1), Δe(k−1), Δe(k−2))``.
     """
     Ts = pid.Ts
-    dp = discretize_batch(plants.J, plants.K, plants.B, plants.Td, Ts)
-    n = max(dp.n, 1)
-    W = np.zeros((plants.n, n + 1, 2))
-    W[:, : dp.n + 1] = dp.W
+    A, W, n = _taps(plants, Ts, 1)
     m = 2 + n + 5
-    tf, ii, ep, d1, d2 = 2 + n, 3 + n, 4 + n, 5 + n, 6 + n
-    a = Ts / (pid.filter_tau_s + Ts) if pid.filter_tau_s > 0 else 1.0
-    u = np.eye(m)
-    theta_f = (1.0 - a) * u[tf] + a * u[0]
-    e = -theta_f
-    integ = u[ii] + Ts * e
-    de = (e - u[ep]) / Ts
-    avg = (de + u[d1] + u[d2]) / 3.0
-    r = pid.Kp * e + pid.Ki * integ + pid.Kd * avg
+    tf = 2 + n
+    rows, r = _pid_rows(pid, Ts, np.eye(m), tf)
     base = np.zeros((m, m))
-    base[2] = r
-    for i in range(1, n):
-        base[2 + i, 1 + i] = 1.0
-    base[tf], base[ii], base[ep], base[d1], base[d2] = theta_f, integ, e, de, u[d1]
-    M = np.repeat(base[None], plants.n, axis=0)
-    M[:, :2, :2] = dp.A
-    M[:, :2, :] += W[:, 0, :, None] * r[None, None, :]
-    M[:, :2, 2 : 2 + n] += W[:, 1:, :].transpose(0, 2, 1)
-    return M
+    add_buffer_rows(base, r, 2, n)
+    base[tf : tf + 5] = rows
+    return with_plant_rows(base, r, A, W)
 
 
 def pidff_loop_matrices(design: EstimationMPCDesign, pid: PIDSettings, plants: PlantBatch) -> FloatArray:
@@ -61,46 +76,21 @@ def pidff_loop_matrices(design: EstimationMPCDesign, pid: PIDSettings, plants: P
     ``τ = CO − τf⁺`` with τf⁺ the filtered estimate, the observer that of :mod:`cwstab.design.loop`.
     """
     Ts = design.Ts
-    dp = discretize_batch(plants.J, plants.K, plants.B, plants.Td, Ts)
-    nbc, kdc = design.dm.n_buffer, design.dm.kd
-    n = max(dp.n, nbc, 1)
-    W = np.zeros((plants.n, n + 1, 2))
-    W[:, : dp.n + 1] = dp.W
+    A, W, n = _taps(plants, Ts, max(design.dm.n_buffer, 1))
     na = design.aug.n
     bi, xh, tf = 2, 2 + n, 2 + n + na
-    pf, pi, pe, d1, d2 = tf + 1, tf + 2, tf + 3, tf + 4, tf + 5
     m = tf + 6
     u = np.eye(m)
     alpha = design.wind_alpha
     a_f = (1.0 - alpha) * u[tf] + alpha * u[xh + 2]
-    a = Ts / (pid.filter_tau_s + Ts) if pid.filter_tau_s > 0 else 1.0
-    theta_f = (1.0 - a) * u[pf] + a * u[0]
-    e = -theta_f
-    integ = u[pi] + Ts * e
-    de = (e - u[pe]) / Ts
-    avg = (de + u[d1] + u[d2]) / 3.0
-    r = pid.Kp * e + pid.Ki * integ + pid.Kd * avg - a_f
+    rows, co = _pid_rows(pid, Ts, u, tf + 1)
+    r = co - a_f
     base = np.zeros((m, m))
-    aug, L = design.aug, design.observer.L
-    ox = slice(xh, xh + na)
-    base[ox, ox] = aug.A - np.outer(L, aug.C[0])
-    base[ox, 0] += L
-    if kdc == 0:
-        base[ox] += np.outer(aug.B0, r)
-    else:
-        base[ox, bi + kdc - 1] += aug.B0
-    if nbc > kdc:
-        base[ox, bi + kdc] += aug.B1
-    base[bi] = r
-    for i in range(1, n):
-        base[bi + i, bi + i - 1] = 1.0
+    add_observer_rows(base, design, r, bi, xh)
+    add_buffer_rows(base, r, bi, n)
     base[tf] = a_f
-    base[pf], base[pi], base[pe], base[d1], base[d2] = theta_f, integ, e, de, u[d1]
-    M = np.repeat(base[None], plants.n, axis=0)
-    M[:, :2, :2] = dp.A
-    M[:, :2, :] += W[:, 0, :, None] * r[None, None, :]
-    M[:, :2, 2 : 2 + n] += W[:, 1:, :].transpose(0, 2, 1)
-    return M
+    base[tf + 1 : tf + 6] = rows
+    return with_plant_rows(base, r, A, W)
 
 
 def linear_radius(name: str, design: EstimationMPCDesign, settings: Settings, plants: PlantBatch) -> FloatArray:
