@@ -20,7 +20,27 @@ from cwstab.safety import SensorGate, as_reading
 from cwstab.validate import FloatArray
 
 
-class DisturbanceObserver:
+class ObserverNumbers:
+    """The numbers an observer's update runs on, taken from its design (this observer's and the batched engine's).
+
+    ``Ts`` (s), the command-buffer length and delay in samples, ``A_a``, ``B0_a``, ``B1_a``, the gain ``L``, the
+    number of observer states and the wind filter's α.
+    """
+
+    def _take_observer(self, design: EstimatorDesign) -> None:
+        self.Ts = design.Ts
+        dm = design.dm
+        self._nb = dm.n_buffer
+        self._kd = dm.kd
+        self._Aa = design.aug.A
+        self._B0 = design.aug.B0
+        self._B1 = design.aug.B1
+        self._L = design.observer.L
+        self._na = design.aug.n
+        self._alpha = design.wind_alpha
+
+
+class DisturbanceObserver(ObserverNumbers):
     """Wind-torque observer (pole placement or Kalman gain) implementing :class:`cwstab.estimators.base.Estimator`.
 
     Parameters
@@ -31,16 +51,7 @@ class DisturbanceObserver:
 
     def __init__(self, design: EstimatorDesign) -> None:
         self.design = design
-        self.Ts = design.Ts
-        dm = design.dm
-        self._nb = dm.n_buffer
-        self._kd = dm.kd
-        self._Aa = design.aug.A
-        self._B0 = design.aug.B0
-        self._B1 = design.aug.B1
-        self._L = design.observer.L
-        self._na = int(self._Aa.shape[0])
-        self._alpha = design.wind_alpha
+        self._take_observer(design)
         self.gate = SensorGate(design.gate)
         self.reset()
 

@@ -14,6 +14,7 @@ import numpy as np
 from cwstab.config import PIDSettings, Settings
 from cwstab.design.bundle import EstimationMPCDesign, design_estimation_mpc, gate_params
 from cwstab.errors import ConfigError
+from cwstab.estimators.observer import ObserverNumbers
 from cwstab.model import RollModel
 from cwstab.safety import GateParams
 from cwstab.validate import BoolArray, FloatArray, IntArray
@@ -73,7 +74,23 @@ class BatchGate:
         return np.asarray(tau, dtype=float)
 
 
-class BatchPID:
+class _GateCounters:
+    """The counters of a batched controller's sensor gate, per row."""
+
+    gate: BatchGate
+
+    @property
+    def rejected(self) -> IntArray:
+        """Readings rejected per row since reset."""
+        return self.gate.rejected
+
+    @property
+    def failures(self) -> IntArray:
+        """Declared sensor failures per row since reset."""
+        return self.gate.failures
+
+
+class BatchPID(_GateCounters):
     """:class:`cwstab.controllers.pid.PID` for N rows (same gains, one state per row).
 
     As the scalar PID, the first accepted reading after g samples bridges the gap (filter
@@ -112,16 +129,6 @@ class BatchPID:
         self.gate.reset()
         self.qp_fallbacks = np.zeros(n, dtype=np.int64)
         self.qp_solves = 0
-
-    @property
-    def rejected(self) -> IntArray:
-        """Readings rejected per row since reset."""
-        return self.gate.rejected
-
-    @property
-    def failures(self) -> IntArray:
-        """Declared sensor failures per row since reset."""
-        return self.gate.failures
 
     @property
     def tau_w_hat(self) -> FloatArray:
@@ -183,7 +190,7 @@ class BatchPID:
         return out
 
 
-class BatchMPC:
+class BatchMPC(_GateCounters, ObserverNumbers):
     """:class:`cwstab.controllers.mpc.EstimationMPC` for N rows (one design, one observer state per row).
 
     Parameters
@@ -200,21 +207,12 @@ class BatchMPC:
         self.design = design
         self.n = n
         self.name = "mpc_constrained" if constrained else "mpc_unconstrained"
-        self.Ts = design.Ts
-        dm = design.dm
-        self._nb = dm.n_buffer
-        self._kd = dm.kd
-        self._Aa = design.aug.A
-        self._B0 = design.aug.B0
-        self._B1 = design.aug.B1
-        self._L = design.observer.L
+        self._take_observer(design.estimator)
         self._Phi = design.mpc.Phi
         self._gamma = design.mpc.gamma
         self._gamma_rate = design.mpc.gamma_rate  # ramp wind model (4 observer states); None: constant
         self._gain_rate = design.mpc.gain_rate
-        self._na = design.aug.n
         self._k = design.mpc.k_first
-        self._alpha = design.wind_alpha
         self._gain_z = design.mpc.gain_z
         self._gain_w = design.mpc.gain_w
         self.constrained = constrained
@@ -235,16 +233,6 @@ class BatchMPC:
         self.qp_fallbacks = np.zeros(n, dtype=np.int64)
         self.qp_solves = 0
         self.gate.reset()
-
-    @property
-    def rejected(self) -> IntArray:
-        """Readings rejected per row since reset."""
-        return self.gate.rejected
-
-    @property
-    def failures(self) -> IntArray:
-        """Declared sensor failures per row since reset."""
-        return self.gate.failures
 
     @property
     def tau_w_hat(self) -> FloatArray:
