@@ -67,6 +67,7 @@ from cwstab.simulate.batch_controllers import (
     make_batch_controller,
 )
 from cwstab.simulate.batch_plant import BatchSimplePlant, BatchTorqueFn, PlantBatch, noise_batch
+from cwstab.simulate.closed_loop import loop_samples
 from cwstab.simulate.scenarios import Scenario
 from cwstab.validate import BoolArray, FloatArray, IntArray
 
@@ -158,12 +159,9 @@ def simulate_batch(
     full : bool
         Also record the measured θ and the wind estimates (otherwise they are empty (0, N) arrays).
     """
-    Ts = controller.Ts
-    if abs(plant.Ts - Ts) > 1e-12 * Ts:
-        raise ConfigError(f"plant Ts {plant.Ts} differs from the controller {controller.name!r} Ts {Ts}")
+    Ts, n = loop_samples(controller.name, controller.Ts, plant.Ts, duration_s)
     if controller.n != plant.n:
         raise ConfigError(f"controller has {controller.n} rows, plant {plant.n}")
-    n = round(duration_s / Ts) + 1
     N = plant.n
     controller.reset()
     theta = np.empty((n, N))

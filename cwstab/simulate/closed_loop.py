@@ -120,6 +120,20 @@ def make_plant(model: RollModel, settings: Settings, Ts: float) -> Plant:
     return SimplePlant(model, Ts, settings.wing.tau_max_Nm, noise, settings.sim.substeps)
 
 
+def loop_samples(name: str, Ts: float, plant_Ts: float, duration_s: float) -> tuple[float, int]:
+    """``(Ts, n)`` of a closed loop of controller ``name`` (sample time ``Ts``, s) over ``duration_s`` (s) from t = 0:
+    n = round(duration/Ts) + 1 samples.
+
+    Raises
+    ------
+    ConfigError
+        The plant's sample time ``plant_Ts`` (s) is not the controller's.
+    """
+    if abs(plant_Ts - Ts) > 1e-12 * Ts:
+        raise ConfigError(f"plant Ts {plant_Ts} differs from the controller {name!r} Ts {Ts}")
+    return Ts, round(duration_s / Ts) + 1
+
+
 def simulate(
     controller: Controller,
     plant: Plant,
@@ -154,10 +168,7 @@ def simulate(
     SimulationError
         The run diverged: the true roll angle became non-finite (a diverged run is not a metric).
     """
-    Ts = controller.Ts
-    if abs(plant.Ts - Ts) > 1e-12 * Ts:
-        raise ConfigError(f"plant Ts {plant.Ts} differs from the controller {controller.name!r} Ts {Ts}")
-    n = round(scenario.duration_s / Ts) + 1
+    Ts, n = loop_samples(controller.name, controller.Ts, plant.Ts, scenario.duration_s)
     t = np.arange(n, dtype=float) * Ts
 
     def tau_w_fn(tt: FloatArray) -> FloatArray:
