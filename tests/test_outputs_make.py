@@ -2,51 +2,36 @@
 
 from __future__ import annotations
 
-import os
 import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
+from make_helpers import copy_project, run_make
 
 from cwstab.model import RollModel
 from cwstab.simlog import SimLogSettings, simulate_log, write_log
 
-REPO = Path(__file__).resolve().parents[1]
 EVIL_LOGS = ("$(touch${IFS}PWNED1).csv", "q'u`touch${IFS}PWNED2`ote.csv", 'd"q>y&z.csv')
 BUILD = "b'x$(touch${IFS}PWNED3)"
 CONFIG = "c'`touch${IFS}PWNED4`.toml"
 
 
 def _make(root: Path, *args: str) -> subprocess.CompletedProcess[str]:
-    env = {k: v for k, v in os.environ.items() if k not in ("MAKEFLAGS", "MFLAGS", "MAKELEVEL")}
-    cmd = [
-        "make",
-        "--no-print-directory",
-        "-C",
-        str(root),
-        f"BIN={Path(sys.executable).parent}",
-        f"STAMP={root / '.stamp'}",
-        "LOGS=logs",
+    return run_make(
+        root,
         # make expands $ in a command-line value: $$ passes a literal $ to the file names
         "BUILD=" + BUILD.replace("$", "$$"),
         "CONFIG=" + CONFIG.replace("$", "$$"),
         "OUT=o'ut",
         "COMPARE_ARGS=--scenario 'x;touch PWNED5'",
-        "FIRMWARE_ARG=",
         *args,
-    ]
-    return subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600, check=False)
+    )
 
 
 @pytest.fixture
 def tree(tmp_path: Path) -> Path:
-    shutil.copy2(REPO / "Makefile", tmp_path / "Makefile")
-    shutil.copytree(REPO / "mk", tmp_path / "mk")
-    shutil.copy2(REPO / "pyproject.toml", tmp_path / "pyproject.toml")
-    shutil.copytree(REPO / "cwstab", tmp_path / "cwstab", ignore=shutil.ignore_patterns("__pycache__"))
-    (tmp_path / ".stamp").touch()
+    copy_project(tmp_path)
     (tmp_path / CONFIG).write_text("[mpc]\nNp = 30\n")
     logs = tmp_path / "logs"
     logs.mkdir()

@@ -9,20 +9,18 @@ scenarios, via a config and COMPARE_ARGS) to keep the test fast; every step is t
 from __future__ import annotations
 
 import os
-import shutil
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 import pytest
+from make_helpers import copy_project, run_make
 
 from cwstab.model import RollModel
 from cwstab.simlog import SimLogSettings, simulate_log, write_log
 
 pytestmark = pytest.mark.slow  # minutes of closed-loop runs / C builds (still part of make test)
 
-REPO = Path(__file__).resolve().parents[1]
 FAST_CONFIG = """\
 [scenarios.step_15lb]
 kind = "weight_steps"
@@ -40,38 +38,21 @@ description = "25 lb from t = 5 s (short, for the pipeline test)"
 """
 
 
-def _env() -> dict[str, str]:
-    env = {k: v for k, v in os.environ.items() if k not in ("MAKEFLAGS", "MFLAGS", "MAKELEVEL")}
-    env["NO_COLOR"] = "1"
-    return env
-
-
 def make(root: Path, *args: str, config: str = "fast.toml") -> subprocess.CompletedProcess[str]:
     """Run make in ``root`` with the test's venv and inputs."""
-    cmd = [
-        "make",
-        "--no-print-directory",
-        "-C",
-        str(root),
-        f"BIN={Path(sys.executable).parent}",
-        f"STAMP={root / '.stamp'}",
-        "LOGS=logs",
+    return run_make(
+        root,
         f"CONFIG={config}",
         "COMPARE_ARGS=--scenario step_15lb --scenario step_25lb",
-        "FIRMWARE_ARG=",  # no cross-compilation here, even where arm-none-eabi-gcc is installed
         *args,
-    ]
-    return subprocess.run(cmd, capture_output=True, text=True, env=_env(), timeout=600, check=False)
+        extra_env={"NO_COLOR": "1"},
+    )
 
 
 @pytest.fixture(scope="module")
 def tree(tmp_path_factory: pytest.TempPathFactory) -> Path:
     root = tmp_path_factory.mktemp("pipeline")
-    shutil.copy2(REPO / "Makefile", root / "Makefile")
-    shutil.copy2(REPO / "pyproject.toml", root / "pyproject.toml")
-    shutil.copytree(REPO / "mk", root / "mk")
-    shutil.copytree(REPO / "cwstab", root / "cwstab", ignore=shutil.ignore_patterns("__pycache__"))
-    (root / ".stamp").touch()
+    copy_project(root)
     (root / "fast.toml").write_text(FAST_CONFIG)
     logs = root / "logs"
     logs.mkdir()

@@ -1,0 +1,40 @@
+"""Shared helpers of the tests that run ``make`` on a copy of the project (test_pipeline.py, test_outputs_make.py)."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def copy_project(root: Path) -> None:
+    """Copy the Makefile, mk/, pyproject.toml and the cwstab sources (with their mtimes) into ``root``; mark the
+    venv as installed (``.stamp``: the commands come from the venv running the tests)."""
+    shutil.copy2(REPO / "Makefile", root / "Makefile")
+    shutil.copy2(REPO / "pyproject.toml", root / "pyproject.toml")
+    shutil.copytree(REPO / "mk", root / "mk")
+    shutil.copytree(REPO / "cwstab", root / "cwstab", ignore=shutil.ignore_patterns("__pycache__"))
+    (root / ".stamp").touch()
+
+
+def run_make(root: Path, *args: str, extra_env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
+    """Run make in ``root`` with the test's venv, ``LOGS=logs`` and no firmware build, then ``args`` (variables
+    and targets); the parent make's flags are not passed on."""
+    env = {k: v for k, v in os.environ.items() if k not in ("MAKEFLAGS", "MFLAGS", "MAKELEVEL")}
+    env.update(extra_env or {})
+    cmd = [
+        "make",
+        "--no-print-directory",
+        "-C",
+        str(root),
+        f"BIN={Path(sys.executable).parent}",
+        f"STAMP={root / '.stamp'}",
+        "LOGS=logs",
+        "FIRMWARE_ARG=",  # no cross-compilation here, even where arm-none-eabi-gcc is installed
+        *args,
+    ]
+    return subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600, check=False)
