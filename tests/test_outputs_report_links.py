@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import matplotlib
@@ -11,24 +10,13 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import pytest
 from cli_helpers import run_cli
-from test_report import MODEL_TOML, write_compare_dir
-
-from cwstab.config import Settings
-from cwstab.design.bundle import design_estimation_mpc
-from cwstab.design.review import review_design
-from cwstab.model import RollModel
+from test_report import write_report_inputs
 
 
 @pytest.fixture(scope="module")
 def inputs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     root = tmp_path_factory.mktemp("links")
-    (root / "model.toml").write_text(MODEL_TOML)
-    s = Settings()
-    review = review_design(design_estimation_mpc(RollModel.nominal(), s), s)
-    (root / "design").mkdir()
-    doc = {"settings_digest": s.digest(), "content_hash": "feedbeef", "review": review.to_dict()}
-    (root / "design" / "design.json").write_text(json.dumps(doc))
-    write_compare_dir(root / "compare")
+    write_report_inputs(root)
     secret = root / "elsewhere" / "private.png"
     secret.parent.mkdir()
     fig = plt.figure(figsize=(1, 1))

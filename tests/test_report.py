@@ -118,17 +118,23 @@ def write_compare_dir(d: Path, settle: dict[str, float] | None = None) -> None:
                 w.writerows(_trajectory(sc, c, rng))
 
 
-@pytest.fixture(scope="module")
-def inputs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
-    root = tmp_path_factory.mktemp("report_inputs")
+def write_report_inputs(root: Path) -> None:
+    """``root``/model.toml, a design directory (design.json: the nominal design's real review) and a synthetic
+    compare directory (:func:`write_compare_dir`)."""
     (root / "model.toml").write_text(MODEL_TOML)
     s = Settings()
     review = review_design(design_estimation_mpc(RollModel.nominal(), s), s)
     (root / "design").mkdir()
     doc = {"settings_digest": s.digest(), "content_hash": "feedbeef", "review": review.to_dict()}
     (root / "design" / "design.json").write_text(json.dumps(doc))
-    (root / "design" / "cwstab_gains.h").write_text("#define CWSTAB_NP 30\n")
     write_compare_dir(root / "compare")
+
+
+@pytest.fixture(scope="module")
+def inputs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    root = tmp_path_factory.mktemp("report_inputs")
+    write_report_inputs(root)
+    (root / "design" / "cwstab_gains.h").write_text("#define CWSTAB_NP 30\n")
     return {"model": root / "model.toml", "design": root / "design", "compare": root / "compare"}
 
 
