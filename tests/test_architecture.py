@@ -208,3 +208,21 @@ def test_metrics_csv_carries_every_count_of_metrics() -> None:
     assert MetricsRecord("s", "c", {"iae_m_s": 1.5}).iae_m_s == 1.5
     with pytest.raises(AttributeError):
         _ = MetricsRecord("s", "c", {}).iae_m_s
+
+
+@pytest.mark.parametrize("facade", ["cwstab.config", "cwstab.limit", "cwstab.simulate.batch"])
+def test_split_modules_keep_their_import_paths(facade: str) -> None:
+    """A module split into parts re-exports every name imported from it anywhere (cwstab, tests, bench)."""
+    import importlib
+
+    mod = importlib.import_module(facade)
+    exported = set(getattr(mod, "__all__", ()))
+    used: set[str] = set()
+    for top in (ROOT, ROOT.parent / "tests", ROOT.parent / "bench"):
+        for path in sorted(top.rglob("*.py")):
+            for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+                if isinstance(node, ast.ImportFrom) and node.module == facade:
+                    used |= {a.name for a in node.names}
+    assert used, facade
+    assert used <= exported, f"{facade}: imported but not in __all__: {sorted(used - exported)}"
+    assert all(hasattr(mod, name) for name in exported)
