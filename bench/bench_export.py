@@ -99,6 +99,7 @@ def _target(settings: Settings) -> None:
     from cwstab.export.pil import export_design, format_run, run_pil_suite
     from cwstab.export.qp_bound import iteration_bound
     from cwstab.metrics import compute_metrics
+    from cwstab.steps.target import ensemble_spec
 
     if shutil.which("arm-none-eabi-gcc") is None or shutil.which("qemu-system-arm") is None:
         print("target: skipped (arm-none-eabi-gcc / qemu-system-arm missing: `make pil-tools`)")
@@ -122,7 +123,8 @@ def _target(settings: Settings) -> None:
         for run in run_pil_suite(d, settings, Path(tmp) / "pil"):
             print("  " + format_run(run))
     for label, model, s in designs[:1] + designs[2:]:
-        b = iteration_bound(design_estimation_mpc(model, s), s, model_path=ident if "identified" in label else None)
+        d = design_estimation_mpc(model, s)
+        b = iteration_bound(d, s, ensemble=ensemble_spec(d, s, ident if "identified" in label else None))
         per = ", ".join(f"{c.name} {c.worst} over {c.n_states}" for c in b.sources)
         print(
             f"DAQP iterations, {label}: {b.n_states} states, worst {b.worst} ({per}), "

@@ -16,6 +16,7 @@ import numpy as np
 
 from cwstab.identify import IdentSettings, identify
 from cwstab.logs import RollLog, load_log
+from cwstab.metrics import Metrics
 from cwstab.model import RollModel
 from cwstab.simlog import SimLogSettings, simulate_log
 
@@ -98,7 +99,7 @@ def lag_approximation() -> None:
     design = RollModel(6374.5, 25489.0, 3000.0, 1.05)
     plants = {"pure delay 1.05 s": design, "delay 1.0 s + lag 50 ms": LAGGED}
     print("-- design with Td_eff = Td + Tm = 1.05 s; step_15lb, plant with the true lag vs the pure delay")
-    rows = {}
+    rows: dict[str, dict[str, Metrics]] = {}
     for name, pm in plants.items():
         r = run_compare(design, Settings(), scenarios=["step_15lb"], plant_model=pm, workers=1)
         for (_, c), mt in r.metrics.items():

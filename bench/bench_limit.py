@@ -29,8 +29,8 @@ def main() -> None:
     res = run_compare(model, settings, controllers=["mpc_unconstrained"], workers=1, limit=True)
     ratios = res.ratios()
     print("default unconstrained MPC against the oracle (reaction 0):")
-    for (sc, _), (rs, rp) in ratios.items():
-        print(f"  {sc:<18} settle {ratio_text(rs):>7}   peak {ratio_text(rp):>7}")
+    for (sc_name, _), (rs, rp) in ratios.items():
+        print(f"  {sc_name:<18} settle {ratio_text(rs):>7}   peak {ratio_text(rp):>7}")
 
 
 if __name__ == "__main__":

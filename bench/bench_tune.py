@@ -145,9 +145,9 @@ def _structure_probe(model: RollModel, settings: Settings, target_s: float, chat
     hits = []
     t = settings.tune
     for _ in range(n):
-        p = {f"pole_{i}": rng.uniform(*t.poles) for i in (1, 2, 3)}
+        p = {f"pole_{i}": float(rng.uniform(t.poles[0], t.poles[-1])) for i in (1, 2, 3)}
         p |= {
-            "wind_filter_tau_s": rng.uniform(*t.wind_filter_tau_s),
+            "wind_filter_tau_s": float(rng.uniform(t.wind_filter_tau_s[0], t.wind_filter_tau_s[-1])),
             "q_theta": float(np.exp(rng.uniform(*np.log(t.q_theta)))),
             "r_torque": float(np.exp(rng.uniform(*np.log(t.r_torque)))),
             "terminal_weight": float(np.exp(rng.uniform(*np.log(t.terminal_weight)))),

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import subprocess
 import tempfile
+from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
 
@@ -41,7 +42,7 @@ class _Recording:
 HERE = Path(__file__).parent
 
 
-def _standalone(exe: Path, H: np.ndarray, A: np.ndarray, vecs: list[tuple[np.ndarray, ...]]) -> np.ndarray:
+def _standalone(exe: Path, H: np.ndarray, A: np.ndarray, vecs: Sequence[tuple[np.ndarray, ...]]) -> np.ndarray:
     """Rows (exitflag, iterations, x, lam) of ``bench/daqp_qp_seq.c`` on the QP sequence ``vecs``."""
     n, m = H.shape[0], H.shape[0] + A.shape[0]
 
