@@ -327,3 +327,17 @@ def test_mcu_footprint_is_reported_when_the_firmware_build_ran(inputs: dict[str,
     with pytest.raises(SystemExit) as exc:
         main(_argv(with_footprint, tmp_path / "out2"))
     assert exc.value.code == 2
+
+
+def test_delay_chain_zeros_are_one_row_not_rounding_noise(built: Path, inputs: dict[str, Path]) -> None:
+    """The 10 eigenvalues of the delay chain (exactly 0) are one row, not a ring of 0.03 read as dynamics."""
+    from cwstab.report.markdown import eig_table
+
+    r = assemble_report(inputs["model"], inputs["design"], inputs["compare"])
+    assert r.design.loop_zero_eigenvalues == 10
+    rows = eig_table(r).rows
+    assert ("closed loop (× 10, the delay chain)", "0", "0") in rows
+    assert all(float(m) >= 0.5 for label, _, m in rows if label == "closed loop")  # only the real dynamics
+    md = (built / "report.md").read_text()
+    assert "10 at exactly 0 (the delay chain" in md
+    assert "10 at exactly 0" in "\n".join(p.extract_text() for p in PdfReader(built / "report.pdf").pages)

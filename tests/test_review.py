@@ -247,3 +247,18 @@ def test_grid_leaves_out_negative_delays() -> None:
     grid = robustness_grid(design)
     assert min(grid.Td_offsets) == -0.5
     assert grid.radius.shape[-1] == len(grid.Td_offsets)
+
+
+@pytest.mark.parametrize("Td", [1.0, 0.95, 0.35, 0.0])
+def test_delay_chain_eigenvalues_are_counted_as_exact_zeros(Td: float) -> None:
+    """The predictor cancels the delay chain: n_buffer eigenvalues at exactly 0, returned by eigvals as a ring."""
+    design = _design(RollModel(Td=Td), Settings())
+    r = review_design(design, Settings())
+    nb = design.dm.n_buffer
+    assert r.loop_zero_eigenvalues == nb
+    ring = np.abs(r.loop_eigenvalues[len(r.loop_eigenvalues) - nb :])
+    assert np.all(ring < 0.05)  # rounding noise of a Jordan block, not dynamics
+    if nb:
+        assert float(ring.max()) > 1e-6  # ... which eigvals does not return as 0
+        assert f"0 (× {nb})" in review_markdown(r)
+    assert r.to_dict()["loop_zero_eigenvalues"] == nb

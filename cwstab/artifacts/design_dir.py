@@ -66,6 +66,8 @@ class DesignSummary:
     embedded: Embedded | None = None
     """The target figures (footprint, iteration bound, PIL) when ``cwstab design --target`` measured them."""
     observer_disturbance: str | None = None
+    loop_zero_eigenvalues: int = 0
+    """How many of ``loop_eigenvalues`` (the smallest) are exactly 0: the delay chain (0 in an older file)."""
     """Wind-torque model of the observer (``"constant"``, ``"ramp"``); None in a file that predates the choice."""
 
     @property
@@ -147,6 +149,14 @@ def _margins(rv: dict[str, Any]) -> tuple[tuple[str, str], ...]:
     return tuple(out)
 
 
+def _zero_count(v: object, where: str) -> int:
+    if v is None:
+        return 0
+    if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+        raise ReportError(f"{where}: expected a whole number >= 0, got {v!r}")
+    return v
+
+
 def read_design_dir(design_dir: Path) -> DesignSummary:
     """Read ``design.json`` and list the exported files of a ``cwstab design`` output directory."""
     path = Path(design_dir) / "design.json"
@@ -174,6 +184,7 @@ def read_design_dir(design_dir: Path) -> DesignSummary:
         observer_method=rv.get("observer_method"),
         observer_eigenvalues=_complex_list(rv.get("observer_eigenvalues"), f"{where}: observer_eigenvalues"),
         loop_eigenvalues=_complex_list(rv.get("loop_eigenvalues"), f"{where}: loop_eigenvalues"),
+        loop_zero_eigenvalues=_zero_count(rv.get("loop_zero_eigenvalues"), f"{where}: loop_zero_eigenvalues"),
         spectral_radius=None if rho is None else float(rho),
         stable=rv.get("stable", None if rho is None else bool(float(rho) < 1.0)),
         margins=_margins(rv),

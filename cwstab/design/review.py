@@ -102,7 +102,11 @@ class DesignReview:
     observer_eigenvalues : (na,) complex array
         Eigenvalues of ``A_a − L C_a`` (na = 3 observer states, 4 with the ramp wind model).
     loop_eigenvalues : (n_buffer + 3 + na,) complex array
-        Eigenvalues of the nominal closed loop, by decreasing modulus.
+        Eigenvalues of the nominal closed loop, by decreasing modulus, as computed.
+    loop_zero_eigenvalues : int
+        How many of them are exactly 0 (see :func:`zero_eigenvalue_count`): with the design model as the
+        plant the predictor cancels the delay chain, whose ``n_buffer`` eigenvalues at 0 form a Jordan block
+        that floating point returns as a ring of radius ≈ eps^(1/k); they are the last ones of the array.
     spectral_radius : float
         Largest modulus of ``loop_eigenvalues``.
     gain_margin_up : float
@@ -144,6 +148,7 @@ class DesignReview:
     warnings: tuple[str, ...] = field(default=())
     disturbance: str = "constant"
     rate_tau_s: float | None = None
+    loop_zero_eigenvalues: int = 0
 
     @property
     def stable(self) -> bool:
@@ -165,6 +170,7 @@ class DesignReview:
             "observer_poles": None if self.observer_poles is None else _cplx(np.array(self.observer_poles)),
             "observer_eigenvalues": _cplx(self.observer_eigenvalues),
             "loop_eigenvalues": _cplx(self.loop_eigenvalues),
+            "loop_zero_eigenvalues": self.loop_zero_eigenvalues,
             "spectral_radius": self.spectral_radius,
             "stable": self.stable,
             "gain_margin_up": _fin(self.gain_margin_up),
@@ -280,6 +286,22 @@ def robustness_grid(
     return RobustnessGrid(tuple(factors), tuple(factors), tuple(factors), offsets, radius)
 
 
+def zero_eigenvalue_count(M: np.ndarray, eig: np.ndarray, rtol: float = 1e-12) -> int:
+    """Algebraic multiplicity of the eigenvalue 0 of ``M``: the nullity of ``M^m`` (m = its size).
+
+    A k-fold defective zero eigenvalue comes back from ``eigvals`` as a ring of radius ≈ (eps‖M‖)^(1/k)
+    (0.03 for k = 10), which reads like real dynamics; the null space of ``M^m`` has exactly its dimension.
+    Counted singular values are at most ``rtol`` of the largest, and never more than the eigenvalues of
+    modulus below 0.1 (``eig``), so a merely ill-conditioned matrix is not miscounted.
+    """
+    m = M.shape[0]
+    if m == 0:
+        return 0
+    sv = np.linalg.svd(np.linalg.matrix_power(M, m), compute_uv=False)
+    null = int(np.count_nonzero(sv <= rtol * max(float(sv[0]), 1e-300)))
+    return min(null, int(np.count_nonzero(np.abs(eig) < 0.1)))
+
+
 def review_design(design: EstimationMPCDesign, settings: Settings) -> DesignReview:
     """Review ``design``: observer, nominal loop, margins, conditioning and robustness grid.
 
@@ -309,6 +331,7 @@ def review_design(design: EstimationMPCDesign, settings: Settings) -> DesignRevi
         observer_poles=poles,
         observer_eigenvalues=design.observer.error_eigenvalues,
         loop_eigenvalues=eig,
+        loop_zero_eigenvalues=zero_eigenvalue_count(M, eig),
         spectral_radius=rho,
         gain_margin_up=g_up,
         gain_margin_down=g_dn,
@@ -380,7 +403,10 @@ def summary_lines(review: DesignReview) -> list[str]:
     obs = ", ".join(_z(complex(z)) for z in r.observer_eigenvalues)
     lines = [
         f"observer ({r.observer_method}, {_wind_model(r)}) error eigenvalues: {obs}",
-        f"closed loop: {len(r.loop_eigenvalues)} eigenvalues, spectral radius {r.spectral_radius:.6g} ({verdict})",
+        (
+            f"closed loop: {len(r.loop_eigenvalues)} eigenvalues ({r.loop_zero_eigenvalues} of them at 0, the delay "
+            f"chain), spectral radius {r.spectral_radius:.6g} ({verdict})"
+        ),
         f"gain margin: up {_db(r.gain_margin_up)}, down {_db(r.gain_margin_down)}",
         f"delay margin: {dm}; whole samples tolerated: {r.delay_margin_samples}",
         f"cond(H): {r.cond_H:.4g}",
@@ -408,7 +434,14 @@ def review_markdown(review: DesignReview, *, title: str = "Design review") -> st
     out += [f"| {_z(complex(z))} | {abs(z):.6g} |" for z in r.observer_eigenvalues]
     out += ["", "## Closed loop (plant + delay chain + observer + wind filter + unconstrained MPC)", ""]
     out += ["| # | eigenvalue | modulus |", "|---|---|---|"]
-    out += [f"| {i + 1} | {_z(complex(z))} | {abs(z):.6g} |" for i, z in enumerate(r.loop_eigenvalues)]
+    nz, n = r.loop_zero_eigenvalues, len(r.loop_eigenvalues)
+    out += [f"| {i + 1} | {_z(complex(z))} | {abs(z):.6g} |" for i, z in enumerate(r.loop_eigenvalues[: n - nz])]
+    if nz:
+        ring = float(np.max(np.abs(r.loop_eigenvalues[n - nz :])))
+        out.append(
+            f"| {n - nz + 1}–{n} | 0 (× {nz}) | 0: the delay chain, cancelled by the prediction (a Jordan block; "
+            f"floating point returns it as a ring of radius {ring:.2g}) |"
+        )
     out += [
         "",
         "## Margins",

@@ -112,9 +112,22 @@ def eig_table(r: Report) -> TextTable:
     """Observer error eigenvalues and the largest closed-loop eigenvalues."""
     d = r.design
     rows = [("observer (A_a − L C_a)", fmt_complex(z), f"{abs(z):.4f}") for z in d.observer_eigenvalues]
-    loop = sorted(d.loop_eigenvalues, key=abs, reverse=True)[:MAX_LOOP_EIGS]
+    ordered = sorted(d.loop_eigenvalues, key=abs, reverse=True)
+    nz = min(d.loop_zero_eigenvalues, len(ordered))
+    loop = ordered[: len(ordered) - nz][:MAX_LOOP_EIGS]
     rows += [("closed loop", fmt_complex(z), f"{abs(z):.4f}") for z in loop]
+    if nz:  # the delay chain's Jordan block: exactly 0, computed as a ring of rounding noise
+        rows.append((f"closed loop (× {nz}, the delay chain)", "0", "0"))
     return TextTable(("", "eigenvalue", "|λ|"), tuple(rows), (2.0, 2.0, 1.0))
+
+
+def loop_eig_caption(r: Report) -> str:
+    """The line above :func:`eig_table`: how many closed-loop eigenvalues it shows, and the ones at 0."""
+    d = r.design
+    n, nz = len(d.loop_eigenvalues), min(d.loop_zero_eigenvalues, len(d.loop_eigenvalues))
+    shown = min(n - nz, MAX_LOOP_EIGS)
+    zeros = f"; {nz} at exactly 0 (the delay chain, cancelled by the prediction)" if nz else ""
+    return f"Eigenvalues (closed loop: the {shown} largest non-zero of {n}{zeros}):"
 
 
 def margin_table(r: Report) -> TextTable:
@@ -231,8 +244,7 @@ def render_markdown(r: Report, figs: tuple[FigureRef, ...]) -> str:
     if d.observer_method:
         out += [f"Observer: `{d.observer_method}`.", ""]
     if d.observer_eigenvalues or d.loop_eigenvalues:
-        n = len(d.loop_eigenvalues)
-        out += [f"Eigenvalues (closed loop: the {min(n, MAX_LOOP_EIGS)} largest of {n}):", ""]
+        out += [loop_eig_caption(r), ""]
         out += md_table(eig_table(r))
     else:
         out += ["*design.json holds no review (eigenvalues, margins).*", ""]

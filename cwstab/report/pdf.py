@@ -23,7 +23,6 @@ from cwstab.report.figures import FigureRef
 from cwstab.report.markdown import (
     FIT_NOTE,
     FOOTPRINT_NOTE,
-    MAX_LOOP_EIGS,
     NO_FOOTPRINT,
     SECTIONS,
     STUDY_NOTE,
@@ -33,6 +32,7 @@ from cwstab.report.markdown import (
     files_table,
     fit_table,
     front_table,
+    loop_eig_caption,
     margin_table,
     metrics_table,
     param_table,
@@ -214,8 +214,7 @@ def render_pdf(
     if d.observer_method:
         _para(pdf, f"Observer: {d.observer_method}.", 9)
     if d.observer_eigenvalues or d.loop_eigenvalues:
-        n_loop = len(d.loop_eigenvalues)
-        _para(pdf, f"Eigenvalues (closed loop: the {min(n_loop, MAX_LOOP_EIGS)} largest of {n_loop}):", 9)
+        _para(pdf, loop_eig_caption(r), 9)
         _table(pdf, eig_table(r), 8)
     else:
         _para(pdf, "design.json holds no review (eigenvalues, margins).", 9, "I")
