@@ -22,7 +22,8 @@ from cwstab.design.loop import (
     spectral_radii,
     wind_input,
 )
-from cwstab.design.review import review_design, review_markdown, robustness_grid
+from cwstab.design.review import review_design, robustness_grid
+from cwstab.design.review_text import review_markdown
 from cwstab.errors import DesignError
 from cwstab.model import DiscreteRollModel, RollModel
 

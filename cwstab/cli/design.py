@@ -14,7 +14,7 @@ from typing import Annotated
 import typer
 
 from cwstab.cli.options import ConfigOpt, DelayOpt
-from cwstab.design.review import summary_lines
+from cwstab.design.review_text import summary_lines
 from cwstab.registry import EXPORT_TARGETS, help_list
 from cwstab.steps.design import design_step
 

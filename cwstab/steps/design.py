@@ -18,7 +18,8 @@ from cwstab.artifacts.embedded_json import EMBEDDED_FILE
 from cwstab.artifacts.footprint_json import FOOTPRINT_FILE
 from cwstab.config import Settings, load_settings
 from cwstab.design.bundle import EstimationMPCDesign, design_estimation_mpc
-from cwstab.design.review import DesignReview, review_design, review_markdown
+from cwstab.design.review import DesignReview, review_design
+from cwstab.design.review_text import review_markdown
 from cwstab.export.c_controller import write_controller_sources
 from cwstab.export.c_header import HEADER_NAME, render_gains_header
 from cwstab.export.on_target import PIL_DIR, TargetRun
