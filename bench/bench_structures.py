@@ -1,6 +1,6 @@
 """Which estimator structure moves the worst-case settling time? (issue 12, item 4; part of ``make bench``).
 
-Three structures, each searched by the same seeded multivariate TPE (optuna, in memory) for TRIALS trials
+Four structures, each searched by the same seeded multivariate TPE (optuna, in memory) for TRIALS trials per seed
 over the MPC weights, the horizon, the wind filter and the observer poles, minimising the worst settling
 time over the six built-in scenarios on the nominal wing (the configured IMU noise and seed), under the
 constraints of ``cwstab tune``'s dominance test: every plant of the tuning grid stable (±10 % J, K, B,
@@ -15,7 +15,7 @@ the default (the ensemble constraint is left out here; ``bench_tune.py`` checks 
 * ``triggered`` — a PROTOTYPE, not a cwstab feature: the constant-model observer with a second, fast gain
   blended in while an innovation detector fires (an EWMA of the innovation beyond k σ of its noise-only
   spread; the blend decays with a time constant after the last firing). Its chatter is the slow gain's
-  (the detector idles on noise alone); both gains' loops must be stable on the grid.
+  (checked afterwards: noise-only runs with the detector free to fire); both gains' loops must be stable on the grid.
 
 Printed: per structure, the best worst-case settle among the feasible trials and its chatter, and the
 best cosine-gust settle. The target of issue 12 is a worst case <= 0.9 × the default's.
@@ -44,6 +44,11 @@ from cwstab.simulate.closed_loop import make_plant, simulate
 from cwstab.tune.evaluate import Evaluator, chatter_rms, grid_radii
 
 TRIALS = int(os.environ.get("CWSTAB_BENCH_STRUCTURE_TRIALS", "150"))
+SEEDS = (1, 2)
+"""Each structure is searched with each of these sampler seeds (TPE's result depends on it: one seed found the
+triggered structure's 7.3 s, the other stopped at 7.5 s); the best over the seeds is printed."""
+QUIET_S = 600.0
+"""Length of the noise-only runs that measure the triggered prototype's real chatter and false firings, s."""
 SCENARIOS = ("step_15lb", "square_gust_15lb", "wind_profile", "cosine_gust", "step_25lb", "step_30lb")
 
 
@@ -96,10 +101,10 @@ def main() -> None:
 
     def triggered(trial: optuna.Trial) -> tuple[dict[str, float], float, float]:
         s = _suggest(trial, settings, False)
-        fast = tuple(trial.suggest_float(f"fast_{i}", 0.2, 0.8) for i in (1, 2, 3))
-        lam = trial.suggest_float("lam", 0.05, 0.5, log=True)
-        k_sigma = trial.suggest_float("k_sigma", 2.5, 6.0)
-        decay = math.exp(-s.mpc.Ts / trial.suggest_float("decay_s", 0.3, 5.0, log=True))
+        fast = tuple(trial.suggest_float(f"fast_{i}", 0.05, 0.8) for i in (1, 2, 3))
+        lam = trial.suggest_float("lam", 0.03, 0.5, log=True)
+        k_sigma = trial.suggest_float("k_sigma", 2.0, 6.0)
+        decay = math.exp(-s.mpc.Ts / trial.suggest_float("decay_s", 0.3, 8.0, log=True))
         try:
             d = design_estimation_mpc(model, s)
             obs_fast = place_observer(d.aug, fast)
@@ -140,9 +145,9 @@ def main() -> None:
         ("triggered", triggered),
     ):
         t0 = time.perf_counter()
-        rows: list[tuple[float, float, float]] = []
+        rows: list[tuple[float, float, float, dict[str, Any]]] = []
 
-        def objective(trial: optuna.Trial, fn: Any = fn, rows: list[tuple[float, float, float]] = rows) -> float:
+        def objective(trial: optuna.Trial, fn: Any = fn, rows: list[Any] = rows) -> float:
             settle, chatter, radius = fn(trial)
             worst = max((min(v, 1000.0) for v in settle.values()), default=1000.0)
             slower = max((min(settle[k], 1000.0) - default.settle_s[k] for k in settle), default=1000.0)
@@ -150,23 +155,141 @@ def main() -> None:
             for cname, value in zip(("grid", "chatter", "slower"), cons, strict=True):
                 trial.set_constraint(cname, value)
             if all(c <= 1e-9 for c in cons):
-                rows.append((worst, chatter, min(settle["cosine_gust"], 1000.0)))
+                rows.append((worst, chatter, min(settle["cosine_gust"], 1000.0), dict(trial.params)))
             return worst
 
-        sampler = optuna.samplers.TPESampler(seed=1, multivariate=True, n_startup_trials=12)
-        study = optuna.create_study(sampler=sampler)
-        study.enqueue_trial(_default_params(settings, name))
-        study.optimize(objective, n_trials=TRIALS)
+        for seed in SEEDS:
+            sampler = optuna.samplers.TPESampler(seed=seed, multivariate=True, n_startup_trials=12)
+            study = optuna.create_study(sampler=sampler)
+            study.enqueue_trial(_default_params(settings, name))
+            study.optimize(objective, n_trials=TRIALS)
         dt = time.perf_counter() - t0
         if not rows:
             print(f"{name:<10} no feasible trial ({dt:.0f} s)")
             continue
-        best = min(rows)
+        best = min(rows, key=lambda r: (r[0], r[1]))
+        n = TRIALS * len(SEEDS)
         print(
-            f"{name:<10} feasible {len(rows):>3}/{TRIALS}: best worst-case settle {best[0]:.3g} s "
+            f"{name:<10} feasible {len(rows):>3}/{n}: best worst-case settle {best[0]:.3g} s "
             f"({100 * (1 - best[0] / default.worst_settle_s):+.1f} %), chatter {best[1]:.3g} N·m "
             f"({best[1] / default.chatter_Nm:.2f}×), cosine gust {best[2]:.3g} s  [{dt:.0f} s]"
         )
+        if name == "triggered":
+            _quiet_check(model, settings, best[3], sigma)
+            _found_triggered(model, settings, ev, default, sigma)
+
+
+FOUND_TRIGGERED = {
+    "pole_1": 0.8814320818761913, "pole_2": 0.822888434423259, "pole_3": 0.729448447922856,
+    "wind_filter_tau_s": 0.3313112969918578, "q_theta": 0.1146576040602935, "r_torque": 0.5682651043637714,
+    "terminal_weight": 7.8731715450100825, "Np": 11,
+    "fast_1": 0.2674733545945168, "fast_2": 0.6475173065262317, "fast_3": 0.19548318435928982,
+    "lam": 0.07000828261911016, "k_sigma": 2.49942913964191, "decay_s": 3.21244327471898,
+}  # fmt: skip
+"""The best triggered design found: a 300-trial TPE (seed 2, 20 start-up trials) warm-started at the fastest
+cosine-gust design of an unconstrained search (fast poles 0.176, 0.633, 0.393, q_theta 0.597, r_torque 5.34,
+terminal weight 15.6, Np 40: the gust in 7.1 s at 107 N·m of chatter); re-measured here. Exact values: rounded
+to three digits the same design settles the gust in 7.4 s, not 7.3 s (the settling time jumps by the sample)."""
+
+
+def _found_triggered(model: RollModel, settings: Settings, ev: Evaluator, default: Any, sigma: float) -> None:
+    """Re-measure :data:`FOUND_TRIGGERED`: every scenario, both gains on the grid, chatter with the detector on."""
+    p = FOUND_TRIGGERED
+    obs = dataclasses.replace(
+        settings.observer,
+        poles=tuple(complex(p[f"pole_{i}"]) for i in (1, 2, 3)),
+        wind_filter_tau_s=p["wind_filter_tau_s"],
+    )
+    mpc = dataclasses.replace(
+        settings.mpc,
+        q_theta=p["q_theta"],
+        r_torque=p["r_torque"],
+        terminal_weight=p["terminal_weight"],
+        Np=int(p["Np"]),
+    )
+    s = dataclasses.replace(settings, observer=obs, mpc=mpc)
+    d = design_estimation_mpc(model, s)
+    fast = place_observer(d.aug, tuple(p[f"fast_{i}"] for i in (1, 2, 3)))
+    radius = max(float(grid_radii(d, ev.grid).max()), float(grid_radii(_with_gain(d, fast), ev.grid).max()))
+    ctrl = EstimationMPC(d, None)
+    ctrl.estimator = _TriggeredObserver(
+        d.estimator, fast.L, p["lam"], p["k_sigma"], math.exp(-d.Ts / p["decay_s"]), sigma
+    )
+    settle = {}
+    for sc in ev.scenarios:
+        ctrl.reset()
+        settle[sc.name] = compute_metrics(simulate(ctrl, make_plant(model, s, d.Ts), sc, s)).settling_time_s
+    worst = max(settle.values())
+    slower = [k for k, v in settle.items() if v > default.settle_s[k] + 1e-9]
+    print(
+        f"  triggered, the best design found (FOUND_TRIGGERED): worst settle {worst:.3g} s "
+        f"({100 * (1 - worst / default.worst_settle_s):+.1f} %; "
+        + ", ".join(f"{k} {v:.3g}" for k, v in settle.items())
+        + f"), slower than the default: {slower or 'none'}, grid radius (both gains) {radius:.4f}"
+    )
+    # the search scored one noise realisation; the same design and the default on seeds 0–3, worst per scenario
+    d0 = design_estimation_mpc(model, settings)
+    worst_t: dict[str, float] = {}
+    worst_d: dict[str, float] = {}
+    for seed in range(4):
+        s_i = dataclasses.replace(s, noise=dataclasses.replace(s.noise, seed=seed))
+        b_i = dataclasses.replace(settings, noise=dataclasses.replace(settings.noise, seed=seed))
+        for sc in ev.scenarios:
+            ctrl.reset()
+            t_i = compute_metrics(simulate(ctrl, make_plant(model, s_i, d.Ts), sc, s_i)).settling_time_s
+            d_i = compute_metrics(
+                simulate(EstimationMPC(d0, None), make_plant(model, b_i, d0.Ts), sc, b_i)
+            ).settling_time_s
+            worst_t[sc.name] = max(worst_t.get(sc.name, 0.0), t_i)
+            worst_d[sc.name] = max(worst_d.get(sc.name, 0.0), d_i)
+    print(
+        "  the same over noise seeds 0–3 (worst per scenario), triggered vs default: "
+        + ", ".join(f"{k} {worst_t[k]:.3g}/{worst_d[k]:.3g}" for k in worst_t)
+        + f" s; slower than the default: {[k for k in worst_t if worst_t[k] > worst_d[k] + 1e-9] or 'none'}"
+    )
+    _quiet_check(model, settings, p, sigma)
+
+
+def _quiet_check(model: RollModel, settings: Settings, p: dict[str, Any], sigma: float) -> None:
+    """The triggered prototype's chatter as it really is: noise-only runs, the detector free to fire."""
+    from cwstab.simulate.scenarios import scenario_from_mapping
+
+    obs = dataclasses.replace(
+        settings.observer,
+        poles=tuple(complex(p[f"pole_{i}"]) for i in (1, 2, 3)),
+        wind_filter_tau_s=p["wind_filter_tau_s"],
+    )
+    mpc = dataclasses.replace(
+        settings.mpc, q_theta=p["q_theta"], r_torque=p["r_torque"], terminal_weight=p["terminal_weight"], Np=p["Np"]
+    )
+    s = dataclasses.replace(settings, observer=obs, mpc=mpc)
+    d = design_estimation_mpc(model, s)
+    L_fast = place_observer(d.aug, tuple(p[f"fast_{i}"] for i in (1, 2, 3))).L
+    quiet = scenario_from_mapping(
+        "quiet", {"kind": "torque_steps", "duration_s": QUIET_S, "times_s": [0.0], "torques_Nm": [0.0]}
+    )
+    rms, on = [], []
+    for seed in (0, 1, 2):
+        s_i = dataclasses.replace(s, noise=dataclasses.replace(s.noise, seed=seed))
+        est = _TriggeredObserver(d.estimator, L_fast, p["lam"], p["k_sigma"], math.exp(-d.Ts / p["decay_s"]), sigma)
+        ctrl = EstimationMPC(d, None)
+        ctrl.estimator = est
+        weights: list[float] = []
+        update = est.update
+
+        def counted(tau: float, update: Any = update, est: Any = est, weights: list[float] = weights) -> None:
+            update(tau)
+            weights.append(est._w)
+
+        est.update = counted  # type: ignore[method-assign]
+        r = simulate(ctrl, make_plant(model, s_i, d.Ts), quiet, s_i)
+        rms.append(float(np.sqrt(np.mean(r.tau_cmd[200:] ** 2))))
+        on.append(float(np.mean(np.asarray(weights) > 0.5)))
+    print(
+        f"  triggered, best design, noise only ({QUIET_S:g} s x 3 seeds): torque RMS {min(rms):.3g}–{max(rms):.3g} N·m "
+        f"(the slow gain's Lyapunov value {chatter_rms(d, sigma):.3g}); fast gain above half weight "
+        f"{100 * max(on):.2g} % of the samples; params {', '.join(f'{k} {v:.3g}' for k, v in p.items())}"
+    )
 
 
 def _ramp_wind() -> None:
