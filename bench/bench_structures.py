@@ -195,21 +195,7 @@ to three digits the same design settles the gust in 7.4 s, not 7.3 s (the settli
 def _found_triggered(model: RollModel, settings: Settings, ev: Evaluator, default: Any, sigma: float) -> None:
     """Re-measure :data:`FOUND_TRIGGERED`: every scenario, both gains on the grid, chatter with the detector on."""
     p = FOUND_TRIGGERED
-    obs = dataclasses.replace(
-        settings.observer,
-        poles=tuple(complex(p[f"pole_{i}"]) for i in (1, 2, 3)),
-        wind_filter_tau_s=p["wind_filter_tau_s"],
-    )
-    mpc = dataclasses.replace(
-        settings.mpc,
-        q_theta=p["q_theta"],
-        r_torque=p["r_torque"],
-        terminal_weight=p["terminal_weight"],
-        Np=int(p["Np"]),
-    )
-    s = dataclasses.replace(settings, observer=obs, mpc=mpc)
-    d = design_estimation_mpc(model, s)
-    fast = place_observer(d.aug, tuple(p[f"fast_{i}"] for i in (1, 2, 3)))
+    s, d, fast = _triggered_design(model, settings, p)
     radius = max(float(grid_radii(d, ev.grid).max()), float(grid_radii(_with_gain(d, fast), ev.grid).max()))
     ctrl = EstimationMPC(d, None)
     ctrl.estimator = _TriggeredObserver(
@@ -250,21 +236,33 @@ def _found_triggered(model: RollModel, settings: Settings, ev: Evaluator, defaul
     _quiet_check(model, settings, p, sigma)
 
 
-def _quiet_check(model: RollModel, settings: Settings, p: dict[str, Any], sigma: float) -> None:
-    """The triggered prototype's chatter as it really is: noise-only runs, the detector free to fire."""
-    from cwstab.simulate.scenarios import scenario_from_mapping
-
+def _triggered_design(
+    model: RollModel, settings: Settings, p: dict[str, Any]
+) -> tuple[Settings, EstimationMPCDesign, ObserverDesign]:
+    """The triggered prototype's settings, its (slow-gain) design and the fast gain, from a trial's parameters."""
     obs = dataclasses.replace(
         settings.observer,
         poles=tuple(complex(p[f"pole_{i}"]) for i in (1, 2, 3)),
         wind_filter_tau_s=p["wind_filter_tau_s"],
     )
     mpc = dataclasses.replace(
-        settings.mpc, q_theta=p["q_theta"], r_torque=p["r_torque"], terminal_weight=p["terminal_weight"], Np=p["Np"]
+        settings.mpc,
+        q_theta=p["q_theta"],
+        r_torque=p["r_torque"],
+        terminal_weight=p["terminal_weight"],
+        Np=int(p["Np"]),
     )
     s = dataclasses.replace(settings, observer=obs, mpc=mpc)
     d = design_estimation_mpc(model, s)
-    L_fast = place_observer(d.aug, tuple(p[f"fast_{i}"] for i in (1, 2, 3))).L
+    return s, d, place_observer(d.aug, tuple(p[f"fast_{i}"] for i in (1, 2, 3)))
+
+
+def _quiet_check(model: RollModel, settings: Settings, p: dict[str, Any], sigma: float) -> None:
+    """The triggered prototype's chatter as it really is: noise-only runs, the detector free to fire."""
+    from cwstab.simulate.scenarios import scenario_from_mapping
+
+    s, d, obs_fast = _triggered_design(model, settings, p)
+    L_fast = obs_fast.L
     quiet = scenario_from_mapping(
         "quiet", {"kind": "torque_steps", "duration_s": QUIET_S, "times_s": [0.0], "torques_Nm": [0.0]}
     )
