@@ -3,7 +3,8 @@
 ``limit.csv`` has one row per (scenario, reaction time): ``scenario, reaction_s, settling_time_s,
 peak_tip_m`` (``inf`` = no admissible torque settles it). ``limit_trajectories.csv`` holds the
 least-settling and least-peak trajectories per edge window: ``time_s, scenario, reaction_s,
-tip_settle_m, tau_settle_Nm, tip_peak_m, tau_peak_Nm``.
+tip_settle_m, tau_settle_Nm, tip_peak_m, tau_peak_Nm``. With ``--causal-chatter``, ``causal_limit.csv`` has
+one row per scenario: the causal (LTI) limit and the settings it was computed with (:data:`CAUSAL_COLUMNS`).
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ from pathlib import Path
 
 from cwstab.artifacts.csvio import csv_records
 from cwstab.errors import ReportError
-from cwstab.limit import LIMIT_COLUMNS, LimitResult
+from cwstab.limit import LIMIT_COLUMNS, CausalLimit, LimitResult
 
 LIMIT_FILE = "limit.csv"
 """File name of the limit table."""
@@ -32,6 +33,19 @@ LIMIT_TRAJ_COLUMNS = (
     "tau_peak_Nm",
 )
 """Columns of ``limit_trajectories.csv``, exactly."""
+CAUSAL_FILE = "causal_limit.csv"
+"""File name of the causal-limit table (``cwstab limit --causal-chatter``)."""
+CAUSAL_COLUMNS = (
+    "scenario",
+    "chatter_cap_Nm",
+    "noise_margin",
+    "peak_factor",
+    "n_taps",
+    "settling_time_s",
+    "chatter_Nm",
+    "tip_noise_rms_m",
+)
+"""Columns of ``causal_limit.csv``, exactly."""
 
 
 def _fmt(v: float) -> str:
@@ -98,12 +112,37 @@ def read_limit_trajectories(path: Path | str) -> dict[tuple[str, float], dict[st
     return out
 
 
-def write_limit_dir(results: Sequence[LimitResult], markdown: str, out: Path | str) -> list[Path]:
-    """Write limit.csv, limit_trajectories.csv and limit.md into ``out`` (staged: all or nothing)."""
+def causal_csv(results: Sequence[CausalLimit]) -> str:
+    """``causal_limit.csv`` text: one row per scenario (:data:`CAUSAL_COLUMNS`)."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(CAUSAL_COLUMNS)
+    for r in results:
+        w.writerow(
+            [
+                r.scenario,
+                _fmt(r.chatter_cap_Nm),
+                _fmt(r.noise_margin),
+                _fmt(r.peak_factor),
+                r.n_taps,
+                _fmt(r.settling_time_s),
+                _fmt(r.chatter_Nm),
+                _fmt(r.tip_noise_rms_m),
+            ]
+        )
+    return buf.getvalue()
+
+
+def write_limit_dir(
+    results: Sequence[LimitResult], markdown: str, out: Path | str, causal: Sequence[CausalLimit] = ()
+) -> list[Path]:
+    """Write limit.csv, limit_trajectories.csv, limit.md (and causal_limit.csv) into ``out`` (staged)."""
     from cwstab.fileio import staged_dir
 
     out = Path(out)
     files = {LIMIT_FILE: limit_csv(results), LIMIT_TRAJ_FILE: limit_trajectories_csv(results), "limit.md": markdown}
+    if causal:
+        files[CAUSAL_FILE] = causal_csv(causal)
     with staged_dir(out) as stage:
         for name, text in files.items():
             (stage / name).write_text(text, encoding="utf-8")

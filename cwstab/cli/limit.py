@@ -1,4 +1,6 @@
-"""``cwstab limit``: the least settling time and peak any controller could reach (an oracle LP)."""
+"""``cwstab limit``: the least settling time and peak any controller could reach (an oracle LP), and with
+``--causal-chatter`` the least settling time of any linear controller that sees the wind through the noisy IMU
+(an SOCP over the Youla parameter, :mod:`cwstab.limit.causal`)."""
 
 from __future__ import annotations
 
@@ -12,7 +14,7 @@ import typer
 from cwstab.cli.options import ConfigOpt, DelayOpt, load_cli_model
 from cwstab.config import load_settings
 from cwstab.errors import ExportError
-from cwstab.limit import limit_markdown, scenario_limit
+from cwstab.limit import DEFAULT_NOISE_MARGIN, causal_limit, causal_markdown, limit_markdown, scenario_limit
 from cwstab.simulate.scenarios import select_scenarios
 from cwstab.validate import check_scalar
 
@@ -31,6 +33,21 @@ ReactionOpt = Annotated[
     typer.Option("--reaction", help="Reaction time after each edge, s (repeatable; 0 = oracle; default: 0 and 0.1)."),
 ]
 TauMaxOpt = Annotated[float | None, typer.Option("--tau-max", help="Torque limit τmax, N·m (default: [wing]).")]
+CausalOpt = Annotated[
+    float | None,
+    typer.Option(
+        "--causal-chatter",
+        help="Also the causal limit: the least settle any linear controller seeing the noisy IMU reaches "
+        "with at most this torque chatter (steady-state RMS from the noise), N·m.",
+    ),
+]
+MarginOpt = Annotated[
+    float,
+    typer.Option(
+        "--noise-margin",
+        help="Causal limit: tighten the band by this many tip-noise RMS (0 = the mean response alone).",
+    ),
+]
 OutOpt = Annotated[
     Path | None, typer.Option("--out", help="Write limit.csv, limit_trajectories.csv and limit.md here.")
 ]
@@ -47,6 +64,8 @@ def register(app: typer.Typer) -> None:
         scenario: ScenarioOpt = None,
         reaction: ReactionOpt = None,
         tau_max: TauMaxOpt = None,
+        causal_chatter: CausalOpt = None,
+        noise_margin: MarginOpt = DEFAULT_NOISE_MARGIN,
         out: OutOpt = None,
     ) -> None:
         """Least settling time and least peak wingtip displacement of an oracle that waits out the delay."""
@@ -61,11 +80,23 @@ def register(app: typer.Typer) -> None:
         roll, _ = load_cli_model(model, delay)
         chosen = select_scenarios(settings, scenario or list(DEFAULT_SCENARIOS))
         reactions = [check_scalar("--reaction", r, low=0.0) for r in (reaction or [0.0, 0.1])]
+        cap = (
+            None if causal_chatter is None else check_scalar("--causal-chatter", causal_chatter, low=0.0, low_open=True)
+        )
+        margin = check_scalar("--noise-margin", noise_margin, low=0.0)
         results = [scenario_limit(roll, settings, sc, r) for sc in chosen for r in reactions]
         typer.echo(f"{'scenario':<20} {'reaction s':>10} {'settle s':>9} {'peak m':>8}")
         for r in results:
             st = "never" if math.isinf(r.settling_time_s) else f"{r.settling_time_s:.3g}"
             typer.echo(f"{r.scenario:<20} {r.reaction_s:>10g} {st:>9} {r.peak_tip_m:>8.4g}")
+        causal = [causal_limit(roll, settings, sc, cap, noise_margin=margin) for sc in chosen] if cap else []
+        if causal:
+            typer.echo(f"causal limit (linear controllers, chatter <= {cap:g} N·m, noise margin {margin:g}):")
+            typer.echo(f"{'scenario':<20} {'settle s':>9} {'chatter N·m':>12}")
+            for c in causal:
+                st = "never" if math.isinf(c.settling_time_s) else f"{c.settling_time_s:.3g}"
+                typer.echo(f"{c.scenario:<20} {st:>9} {c.chatter_Nm:>12.3g}")
         if out is not None:
-            paths = write_limit_dir(results, limit_markdown(results, roll, settings), out)
+            md = limit_markdown(results, roll, settings) + causal_markdown(causal)
+            paths = write_limit_dir(results, md, out, causal)
             typer.echo(f"wrote {len(paths)} files to {out}")

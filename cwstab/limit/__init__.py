@@ -24,22 +24,31 @@ exact ZOH, fractional delay and midpoint-sampled disturbance), so
 
 Every LP is built once per edge as a parametrised cvxpy problem (DPP) and solved with HiGHS (Clarabel as the fallback).
 
+A controller only sees the disturbance through the noisy IMU: :mod:`cwstab.limit.causal` computes the
+*causal* limit, the least settling time of any linear time-invariant controller within a torque-chatter cap
+(an SOCP over the Youla parameter; :mod:`cwstab.limit.youla` replays its controller in the simulator).
+
 The LPs are :mod:`cwstab.limit.problem`, the per-edge and per-scenario limit :mod:`cwstab.limit.oracle`,
 the ratios to it and ``limit.md`` :mod:`cwstab.limit.ratios`; import them from here.
 """
 
 from __future__ import annotations
 
+from cwstab.limit.causal import DEFAULT_NOISE_MARGIN, CausalLimit, causal_limit, causal_markdown
 from cwstab.limit.oracle import LIMIT_COLUMNS, EdgeLimit, LimitResult, edge_limit, scenario_limit
 from cwstab.limit.problem import POLISH_DU_WEIGHT
 from cwstab.limit.ratios import MIN_PEAK_FOR_RATIO_M, limit_markdown, limit_ratios, ratio_text
 
 __all__ = [
+    "DEFAULT_NOISE_MARGIN",
     "LIMIT_COLUMNS",
     "MIN_PEAK_FOR_RATIO_M",
     "POLISH_DU_WEIGHT",
+    "CausalLimit",
     "EdgeLimit",
     "LimitResult",
+    "causal_limit",
+    "causal_markdown",
     "edge_limit",
     "limit_markdown",
     "limit_ratios",
