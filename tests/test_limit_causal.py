@@ -82,7 +82,8 @@ def test_replayed_on_the_simulator() -> None:
     """The Q the SOCP chose, run as a controller through the fine-step simulator (noise-free), gives the response
     the SOCP predicted, and settles (in the SOCP's band) at the limit and not a sample earlier."""
     lim = causal_limit(NOMINAL, SETTINGS, GUST, 30.0, n_taps=TAPS, noise_margin=0.0)
-    assert math.isfinite(lim.settling_time_s) and lim.q.size == TAPS
+    assert math.isfinite(lim.settling_time_s)
+    assert lim.q.size == TAPS
     quiet = dataclasses.replace(SETTINGS, noise=dataclasses.replace(SETTINGS.noise, imu_sigma_deg=0.0))
     Ts = SETTINGS.mpc.Ts
     h = responses(NOMINAL, SETTINGS, None, 400)
@@ -117,10 +118,14 @@ def test_cli_writes_the_causal_table(tmp_path: Path, capsys: pytest.CaptureFixtu
     assert code == 0, stdout
     assert "causal limit" in stdout
     rows = (out / "causal_limit.csv").read_text(encoding="utf-8").splitlines()
-    assert rows[0].split(",")[:2] == ["scenario", "chatter_cap_Nm"] and rows[1].startswith("step_15lb,34,3,")
+    assert rows[0].split(",")[:2] == ["scenario", "chatter_cap_Nm"]
+    assert rows[1].startswith("step_15lb,34,3,")
     settle = float(rows[1].split(",")[5])
     assert 1.7 <= settle < 3.6  # above the oracle, below the default MPC (bench_causal: 3.1 s)
     assert "## The causal limit" in (out / "limit.md").read_text(encoding="utf-8")
     code, _, err = run_cli(["limit", "--causal-chatter", "-3", "--out", str(tmp_path / "x")], capsys)
-    assert code != 0 and "--causal-chatter" in err and "Traceback" not in err
-    assert len(err.strip().splitlines()) == 1 and not (tmp_path / "x").exists()
+    assert code != 0
+    assert "--causal-chatter" in err
+    assert "Traceback" not in err
+    assert len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "x").exists()

@@ -5,7 +5,6 @@
 from __future__ import annotations
 
 import dataclasses
-import math
 from pathlib import Path
 from typing import Annotated
 
@@ -14,7 +13,14 @@ import typer
 from cwstab.cli.options import ConfigOpt, DelayOpt, load_cli_model
 from cwstab.config import load_settings
 from cwstab.errors import ExportError
-from cwstab.limit import DEFAULT_NOISE_MARGIN, causal_limit, causal_markdown, limit_markdown, scenario_limit
+from cwstab.limit import (
+    DEFAULT_NOISE_MARGIN,
+    causal_limit,
+    causal_markdown,
+    limit_markdown,
+    scenario_limit,
+    settle_text,
+)
 from cwstab.simulate.scenarios import select_scenarios
 from cwstab.validate import check_scalar
 
@@ -87,15 +93,13 @@ def register(app: typer.Typer) -> None:
         results = [scenario_limit(roll, settings, sc, r) for sc in chosen for r in reactions]
         typer.echo(f"{'scenario':<20} {'reaction s':>10} {'settle s':>9} {'peak m':>8}")
         for r in results:
-            st = "never" if math.isinf(r.settling_time_s) else f"{r.settling_time_s:.3g}"
-            typer.echo(f"{r.scenario:<20} {r.reaction_s:>10g} {st:>9} {r.peak_tip_m:>8.4g}")
+            typer.echo(f"{r.scenario:<20} {r.reaction_s:>10g} {settle_text(r.settling_time_s):>9} {r.peak_tip_m:>8.4g}")
         causal = [causal_limit(roll, settings, sc, cap, noise_margin=margin) for sc in chosen] if cap else []
         if causal:
             typer.echo(f"causal limit (linear controllers, chatter <= {cap:g} N·m, noise margin {margin:g}):")
             typer.echo(f"{'scenario':<20} {'settle s':>9} {'chatter N·m':>12}")
             for c in causal:
-                st = "never" if math.isinf(c.settling_time_s) else f"{c.settling_time_s:.3g}"
-                typer.echo(f"{c.scenario:<20} {st:>9} {c.chatter_Nm:>12.3g}")
+                typer.echo(f"{c.scenario:<20} {settle_text(c.settling_time_s):>9} {c.chatter_Nm:>12.3g}")
         if out is not None:
             md = limit_markdown(results, roll, settings) + causal_markdown(causal)
             paths = write_limit_dir(results, md, out, causal)

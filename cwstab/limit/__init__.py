@@ -34,10 +34,17 @@ the ratios to it and ``limit.md`` :mod:`cwstab.limit.ratios`; import them from h
 
 from __future__ import annotations
 
-from cwstab.limit.causal import DEFAULT_NOISE_MARGIN, CausalLimit, causal_limit, causal_markdown
+from cwstab.limit.causal import DEFAULT_NOISE_MARGIN, CausalLimit, causal_limit
 from cwstab.limit.oracle import LIMIT_COLUMNS, EdgeLimit, LimitResult, edge_limit, scenario_limit
 from cwstab.limit.problem import POLISH_DU_WEIGHT
-from cwstab.limit.ratios import MIN_PEAK_FOR_RATIO_M, limit_markdown, limit_ratios, ratio_text
+from cwstab.limit.ratios import (
+    MIN_PEAK_FOR_RATIO_M,
+    causal_markdown,
+    limit_markdown,
+    limit_ratios,
+    ratio_text,
+    settle_text,
+)
 
 __all__ = [
     "DEFAULT_NOISE_MARGIN",
@@ -54,4 +61,5 @@ __all__ = [
     "limit_ratios",
     "ratio_text",
     "scenario_limit",
+    "settle_text",
 ]

@@ -407,29 +407,3 @@ def noise_to_torque(controller_step: object, model: RollModel, settings: Setting
         u[k] = ctl.step(plant.theta + (eps if k == 0 else 0.0))
         plant.advance(u[k])
     return np.asarray(u / eps, dtype=float)
-
-
-def causal_markdown(results: Sequence[CausalLimit]) -> str:
-    """The causal-limit section of ``limit.md`` (empty without results)."""
-    if not results:
-        return ""
-    r0 = results[0]
-    lines = [
-        "",
-        "## The causal limit (linear controllers)",
-        "",
-        (
-            "A controller sees the wind only through the IMU. Least settling time any linear time-invariant "
-            f"controller reaches on this plant with at most {r0.chatter_cap_Nm:g} N·m of torque chatter (steady-state "
-            f"RMS from the IMU noise), its mean response judged with the band less {r0.noise_margin:g} × its tip "
-            f"noise RMS, peaks within {r0.peak_factor:g}× the uncontrolled wing's; an SOCP over the Youla parameter "
-            f"({r0.n_taps} taps; `cwstab limit --causal-chatter`, docs/limit.md)."
-        ),
-        "",
-        "| scenario | causal least settling (s) | its chatter (N·m) | its tip noise RMS (mm) |",
-        "|---|---|---|---|",
-    ]
-    for r in results:
-        st = "never" if math.isinf(r.settling_time_s) else f"{r.settling_time_s:.3g}"
-        lines.append(f"| {r.scenario} | {st} | {r.chatter_Nm:.3g} | {1e3 * r.tip_noise_rms_m:.3g} |")
-    return "\n".join(lines) + "\n"

@@ -11,6 +11,7 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 from cwstab.config import Settings
+from cwstab.limit.causal import CausalLimit
 from cwstab.limit.oracle import LimitResult
 from cwstab.model import RollModel
 
@@ -68,6 +69,11 @@ def _ratio(value: float, limit: float) -> float:
     return value / limit
 
 
+def settle_text(settle_s: float) -> str:
+    """A least settling time for a table: three digits, or "never" (no admissible command settles)."""
+    return "never" if math.isinf(settle_s) else f"{settle_s:.3g}"
+
+
 def limit_markdown(results: Sequence[LimitResult], model: RollModel, settings: Settings) -> str:
     """``limit.md``: what was computed, and the table."""
     lines = [
@@ -90,6 +96,32 @@ def limit_markdown(results: Sequence[LimitResult], model: RollModel, settings: S
         "|---|---|---|---|",
     ]
     for r in results:
-        st = "never" if math.isinf(r.settling_time_s) else f"{r.settling_time_s:.3g}"
-        lines.append(f"| {r.scenario} | {r.reaction_s:g} | {st} | {r.peak_tip_m:.3g} |")
+        lines.append(f"| {r.scenario} | {r.reaction_s:g} | {settle_text(r.settling_time_s)} | {r.peak_tip_m:.3g} |")
+    return "\n".join(lines) + "\n"
+
+
+def causal_markdown(results: Sequence[CausalLimit]) -> str:
+    """The causal-limit section of ``limit.md`` (empty without results)."""
+    if not results:
+        return ""
+    r0 = results[0]
+    lines = [
+        "",
+        "## The causal limit (linear controllers)",
+        "",
+        (
+            "A controller sees the wind only through the IMU. Least settling time any linear time-invariant "
+            f"controller reaches on this plant with at most {r0.chatter_cap_Nm:g} N·m of torque chatter (steady-state "
+            f"RMS from the IMU noise), its mean response judged with the band less {r0.noise_margin:g} × its tip "
+            f"noise RMS, peaks within {r0.peak_factor:g}× the uncontrolled wing's; an SOCP over the Youla parameter "
+            f"({r0.n_taps} taps; `cwstab limit --causal-chatter`, docs/limit.md)."
+        ),
+        "",
+        "| scenario | causal least settling (s) | its chatter (N·m) | its tip noise RMS (mm) |",
+        "|---|---|---|---|",
+    ]
+    for r in results:
+        lines.append(
+            f"| {r.scenario} | {settle_text(r.settling_time_s)} | {r.chatter_Nm:.3g} | {1e3 * r.tip_noise_rms_m:.3g} |"
+        )
     return "\n".join(lines) + "\n"
