@@ -50,6 +50,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from cwstab.config import Settings
+from cwstab.controllers.base import Controller
 from cwstab.errors import ConfigError, SolverError
 from cwstab.metrics import SettlingSpec, settling_times
 from cwstab.model import RollModel
@@ -387,23 +388,27 @@ def causal_limit(
     )
 
 
-def noise_to_torque(controller_step: object, model: RollModel, settings: Settings, n: int) -> FloatArray:
+def noise_to_torque(controller: Controller, model: RollModel, settings: Settings, n: int) -> FloatArray:
     """Q of an existing controller: its torque (N·m/rad) after a small pulse on the reading, in closed loop.
 
-    ``controller_step`` is a :class:`~cwstab.controllers.base.Controller` (reset here). The pulse (1e-5 rad)
-    stays far inside the sensor gate, so for a linear controller this is its Q exactly.
+    Parameters
+    ----------
+    controller : Controller
+        Reset here. The pulse (1e-5 rad) stays far inside its sensor gate, so for a linear controller the
+        result is its Q exactly (σ‖q‖ is then its steady-state torque chatter, N·m).
+    model : RollModel
+        The plant it runs against (noise-free).
+    settings : Settings
+        Ts and the simulator's substeps.
+    n : int
+        Samples (taps) returned.
     """
-    from cwstab.controllers.base import Controller
-
-    if not isinstance(controller_step, Controller):
-        raise ConfigError("noise_to_torque: expected a cwstab controller")
-    ctl = controller_step
-    ctl.reset()
+    controller.reset()
     plant = SimplePlant(model, settings.mpc.Ts, 1e12, ImuNoise(0.0, 0), settings.sim.substeps)
     plant.reset(lambda tt: np.zeros_like(tt), n)
     eps = 1e-5
     u = np.empty(n)
     for k in range(n):
-        u[k] = ctl.step(plant.theta + (eps if k == 0 else 0.0))
+        u[k] = controller.step(plant.theta + (eps if k == 0 else 0.0))
         plant.advance(u[k])
     return np.asarray(u / eps, dtype=float)
