@@ -213,7 +213,7 @@ class CausalProblem:
         self.data: list[tuple[FloatArray, FloatArray, FloatArray, FloatArray]] = []
         self.windows: list[_Window] = []
         self.torque_rows: list[bool] = []
-        masks: list[tuple[int, _Window]] = []
+        self.target_windows: list[_Window] = []
         for i, sc in enumerate(scen):
             n = round(sc.duration_s / Ts) + 1
             d = responses(model, settings, sc, n)
@@ -241,12 +241,11 @@ class CausalProblem:
                 w = _Window(i, k0, k1, band, int(ok[-1]) if ok.size else 0)
                 self.windows.append(w)
                 if i == 0:
-                    masks.append((len(self.windows) - 1, w))
+                    self.target_windows.append(w)
                 else:
                     ks = k0 + math.ceil(bounds[i - 1][1] / Ts - 1e-9)
                     if ks < k1:
                         cons.append(cp.abs(tip[ks:k1]) + tipn <= band * SHRINK / TIP_UNIT)
-        self.target_windows = [w for _, w in masks]
         self.weights = [cp.Parameter(w.k1 - w.k0, nonneg=True) for w in self.target_windows]
         for par, w in zip(self.weights, self.target_windows, strict=True):
             tip = (self.data[0][0][w.k0 : w.k1] + self.data[0][1][w.k0 : w.k1] @ v) / TIP_UNIT
