@@ -11,6 +11,7 @@ import contextlib
 import ctypes
 import errno
 import hashlib
+import json
 import os
 import re
 import secrets
@@ -18,10 +19,12 @@ import shutil
 import signal
 import tempfile
 import threading
+import tomllib
 from collections.abc import Iterable, Iterator
 from pathlib import Path
+from typing import Any
 
-from cwstab.errors import ExportError
+from cwstab.errors import CwstabError, ExportError
 
 
 def ensure_writable_dir(path: Path) -> Path:
@@ -293,3 +296,29 @@ def sha256_file(path: Path) -> str:
         for chunk in iter(lambda: fh.read(1 << 20), b""):
             h.update(chunk)
     return h.hexdigest()
+
+
+def _read_bytes(path: Path, what: str, error: type[CwstabError]) -> bytes:
+    try:
+        return path.read_bytes()
+    except OSError as exc:
+        raise error(f"{path}: cannot read {what} ({exc.strerror or exc})") from None
+
+
+def read_toml(path: Path, what: str, error: type[CwstabError]) -> dict[str, Any]:
+    """The TOML document at ``path``; ``error`` naming the file (``what``: "model file", ...) when it cannot
+    be read or is not UTF-8 TOML."""
+    raw = _read_bytes(path, what, error)
+    try:
+        return tomllib.loads(raw.decode("utf-8"))
+    except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise error(f"{path}: not a valid TOML file ({exc})") from None
+
+
+def read_json(path: Path, what: str, error: type[CwstabError]) -> Any:
+    """The JSON document at ``path``; ``error`` naming the file when it cannot be read or is not UTF-8 JSON."""
+    raw = _read_bytes(path, what, error)
+    try:
+        return json.loads(raw.decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise error(f"{path}: not valid JSON ({exc})") from None

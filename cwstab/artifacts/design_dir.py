@@ -12,7 +12,6 @@ the target figures of ``cwstab design --target`` (``embedded.json``) by :mod:`cw
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -25,7 +24,7 @@ from cwstab.artifacts.embedded_json import EMBEDDED_FILE, Embedded, read_embedde
 from cwstab.artifacts.footprint_json import FOOTPRINT_FILE, read_footprint
 from cwstab.design.review import RobustnessGrid
 from cwstab.errors import ReportError
-from cwstab.fileio import sha256_file
+from cwstab.fileio import read_json, sha256_file
 
 
 @dataclass(frozen=True)
@@ -160,12 +159,7 @@ def _zero_count(v: object, where: str) -> int:
 def read_design_dir(design_dir: Path) -> DesignSummary:
     """Read ``design.json`` and list the exported files of a ``cwstab design`` output directory."""
     path = Path(design_dir) / "design.json"
-    try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ReportError(f"{path}: cannot read design ({exc.strerror or exc})") from None
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ReportError(f"{path}: not valid JSON ({exc})") from None
+    doc = read_json(path, "design", ReportError)
     rv = next((d for d in _walk(doc) if "loop_eigenvalues" in d), {})
     where = str(path)
     rho = rv.get("spectral_radius")

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import json
 import math
-import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,7 +23,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from cwstab.errors import ModelError
-from cwstab.fileio import atomic_write_text
+from cwstab.fileio import atomic_write_text, read_toml
 from cwstab.model import RollModel, model_from_mapping
 from cwstab.validate import FloatArray
 
@@ -180,14 +179,7 @@ class ModelFile:
 
 
 def _read_doc(path: Path) -> dict[str, Any]:
-    try:
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise ModelError(f"{path}: cannot read model file ({exc.strerror or exc})") from None
-    try:
-        return tomllib.loads(raw.decode("utf-8"))
-    except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
-        raise ModelError(f"{path}: not a valid TOML file ({exc})") from None
+    return read_toml(path, "model file", ModelError)
 
 
 def _covariance(table: object, source: str) -> tuple[tuple[str, ...], FloatArray]:

@@ -11,8 +11,9 @@ from rich.table import Table
 
 from cwstab.cli.options import ConfigOpt
 from cwstab.config import load_settings
-from cwstab.identify import IdentResult, IdentSettings, identify_files
+from cwstab.identify import IdentResult, IdentSettings
 from cwstab.logs import parse_columns
+from cwstab.steps.identify import identify_step
 from cwstab.ulog import ROLL_DEFAULT, UlogOptions, is_ulog, summarize, summary_lines
 
 LogsArg = Annotated[
@@ -139,7 +140,7 @@ def register(app: typer.Typer) -> None:
             max_lag_s=max_lag,
             unit_check=unit_check,
         )
-        res = identify_files(
+        res = identify_step(
             logs,
             settings,
             validate=validate or [],

@@ -6,7 +6,6 @@ Precedence is CLI option > config file > the defaults of the section dataclasses
 
 from __future__ import annotations
 
-import tomllib
 import types
 import typing
 from dataclasses import fields
@@ -15,6 +14,7 @@ from typing import Any, TypeVar
 
 from cwstab.config.settings import Settings
 from cwstab.errors import ConfigError
+from cwstab.fileio import read_toml
 from cwstab.validate import check_int, check_scalar
 
 _SECTIONS = {f.name: f for f in fields(Settings) if f.name != "scenarios"}
@@ -82,12 +82,7 @@ def load_settings(path: Path | str | None) -> Settings:
     if path is None:
         return Settings()
     path = Path(path)
-    try:
-        doc = tomllib.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read config file ({exc.strerror or exc})") from None
-    except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
-        raise ConfigError(f"{path}: not a valid TOML file ({exc})") from None
+    doc = read_toml(path, "config file", ConfigError)
     try:
         return settings_from_mapping(doc)
     except ConfigError as exc:

@@ -23,7 +23,6 @@ bounded number of attempts.
 from __future__ import annotations
 
 import re
-import tomllib
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
@@ -32,6 +31,7 @@ import numpy as np
 
 from cwstab.config import MotorSettings, SweepSettings
 from cwstab.errors import ConfigError, ModelError
+from cwstab.fileio import read_toml
 from cwstab.model import RollModel
 from cwstab.simulate.batch import IntArray, PlantBatch
 from cwstab.validate import FloatArray, check_array, check_psd, check_scalar
@@ -101,12 +101,7 @@ class Covariance:
 def read_covariance(path: Path | str) -> Covariance | None:
     """The ``[covariance]`` of a model.toml, else a diagonal from ``[stderr]``, else None."""
     path = Path(path)
-    try:
-        doc = tomllib.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ModelError(f"{path}: cannot read model file ({exc.strerror or exc})") from None
-    except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
-        raise ModelError(f"{path}: not a valid TOML file ({exc})") from None
+    doc = read_toml(path, "model file", ModelError)
     return covariance_from_doc(doc, str(path))
 
 
