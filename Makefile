@@ -1,22 +1,54 @@
 # cwstab: the two commands a new user needs are `make report` and `make test`.
-# Both create .venv themselves and install the project into it.
+# Both create .venv themselves and install exactly uv.lock into it (hash-checked).
 SHELL := /bin/bash
 PYTHON ?= python3
+# make test-latest: the newest releases pyproject.toml allows, in their own venv (never CI's).
+ifeq ($(LATEST),1)
+VENV := .venv-latest
+else
 VENV := .venv
+endif
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+# uv, hash-pinned (mk/uv-requirements.txt), bootstrapped with the machine's Python into build/uv.
+UV_VENV := build/uv
+UV := $(UV_VENV)/bin/uv
+# Never download a Python: the machine's $(PYTHON) is the interpreter of every venv.
+export UV_PYTHON_DOWNLOADS := never
 # Extra prerequisites of the test run (e.g. third-party C sources), appended by mk/*.mk.
 TEST_PREREQS :=
+# pytest's worker count: both cores by default (`make test PYTEST_WORKERS=0` runs serially).
+PYTEST_WORKERS ?= auto
 
-.PHONY: all venv test lint typecheck pytest bench clean
+.PHONY: all venv test check lint typecheck pytest bench clean lock test-latest
 
 all: report
 
-$(STAMP): pyproject.toml
-	$(PYTHON) -m venv $(VENV)
-	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet -e '.[dev]'
+$(UV): mk/uv-requirements.txt
+	rm -rf $(UV_VENV)
+	$(PYTHON) -m venv $(UV_VENV)
+	$(UV_VENV)/bin/pip install --quiet --disable-pip-version-check --no-deps --require-hashes -r mk/uv-requirements.txt
+	touch $@
+
+# The lock is what gets installed: `uv sync --locked` refuses a uv.lock that no longer matches
+# pyproject.toml (run `make lock`) and removes whatever the lock does not list.
+$(STAMP): pyproject.toml uv.lock | $(UV)
+ifeq ($(LATEST),1)
+	rm -rf $(VENV)
+	$(UV) venv --quiet --python $(PYTHON) $(VENV)
+	VIRTUAL_ENV=$(abspath $(VENV)) $(UV) pip install --quiet --upgrade --resolution highest -e '.[dev]'
+else
+	UV_PROJECT_ENVIRONMENT=$(VENV) $(UV) sync --quiet --locked --extra dev --python $(PYTHON)
+endif
 	touch $(STAMP)
+
+# Refresh uv.lock after a change of pyproject.toml (or to take newer releases: `make lock UPGRADE=1`).
+lock: | $(UV)
+	$(UV) lock --python $(PYTHON) $(if $(UPGRADE),--upgrade)
+
+# The suite against the newest allowed releases, so an upstream break shows here before a lock refresh.
+test-latest:
+	$(MAKE) test LATEST=1
 
 venv: $(STAMP)
 
@@ -31,13 +63,17 @@ typecheck: $(STAMP)
 	$(BIN)/mypy
 
 pytest: $(STAMP) $(TEST_PREREQS)
-	$(BIN)/pytest -q
+	$(BIN)/pytest -q -n $(PYTEST_WORKERS)
 
 test: lint typecheck pytest
+
+# The edit-test loop (< 1 min): lint, types and the unit tests that are neither slow nor build C.
+check: lint typecheck
+	$(BIN)/pytest -q -n $(PYTEST_WORKERS) -m "not slow and not c and not pil and not dask"
 
 bench: $(STAMP) $(TEST_PREREQS)
 	$(BIN)/python bench/run_all.py
 
 clean:
-	rm -rf build $(VENV)
+	rm -rf build .venv .venv-latest dist
 	find reports -mindepth 1 ! -name .gitkeep -exec rm -rf {} +

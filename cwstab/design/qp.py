@@ -87,7 +87,7 @@ class QPData:
 
     def scaled_output(self, F: FloatArray) -> FloatArray:
         """``F[:nc]/θmax``: the free response of the constrained outputs in units of θmax."""
-        return np.asarray(F, dtype=float)[: self.n_c] / self.theta_max
+        return np.asarray(F, dtype=np.float64)[: self.n_c] / self.theta_max
 
     @property
     def scale(self) -> FloatArray:
@@ -102,7 +102,7 @@ class QPData:
 
     def moves(self, vbar: FloatArray) -> FloatArray:
         """The moves (N·m) of a QP solution ``v̄``: ``τmax · v_scale · v̄``."""
-        return np.asarray(vbar, dtype=float)[: self.n_v] * self.scale * self.tau_max
+        return np.asarray(vbar, dtype=np.float64)[: self.n_v] * self.scale * self.tau_max
 
 
 def build_qp(mpc: MPCDesign, settings: MPCSettings, tau_max: float) -> QPData:

@@ -221,7 +221,7 @@ def polish(p: EdgeProblem, k: int, band: float, floor: tuple[int, float, float] 
         return du
     if prob.status != "optimal" or v.value is None:
         return du
-    return np.clip(np.asarray(v.value, dtype=float) * scale, p.lo, p.hi)
+    return np.clip(np.asarray(v.value, dtype=np.float64) * scale, p.lo, p.hi)
 
 
 def window_commands(p: EdgeProblem, du: FloatArray) -> FloatArray:
