@@ -28,7 +28,7 @@ from cwstab.model import RollModel
 from cwstab.simulate.closed_loop import make_plant, simulate
 from cwstab.simulate.scenarios import select_scenarios
 
-pytestmark = pytest.mark.slow  # compiles and runs C (> 5 s)
+pytestmark = [pytest.mark.slow, pytest.mark.c]  # compiles and runs C (> 5 s)
 
 
 @pytest.mark.parametrize("double", [False, True], ids=["float32", "double"])

@@ -36,7 +36,7 @@ from cwstab.model import RollModel
 from cwstab.simulate.closed_loop import make_plant, simulate
 from cwstab.simulate.scenarios import select_scenarios
 
-pytestmark = pytest.mark.slow  # minutes of closed-loop runs / C builds (still part of make test)
+pytestmark = [pytest.mark.slow, pytest.mark.c]  # minutes of closed-loop runs / C builds (still part of make test)
 
 HARNESS = Path(__file__).with_name("c_harness.c")
 TOL = {False: 1e-3, True: 1e-9}  # × τmax, float32 / double

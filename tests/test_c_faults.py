@@ -42,7 +42,7 @@ HARNESS = Path(__file__).with_name("c_harness.c")
 NAN_BURST = (12.0, 13.0)  # s, readings NaN on [start, end)
 SPIKE_AT = 20.0  # s, one reading of 1e30 rad
 
-pytestmark = pytest.mark.slow  # compiles and runs C (> 5 s)
+pytestmark = [pytest.mark.slow, pytest.mark.c]  # compiles and runs C (> 5 s)
 
 
 class FaultyChannel:

@@ -28,7 +28,7 @@ from cwstab.simulate.scenarios import select_scenarios
 LIMITS = {"mpc_unconstrained": (4096, 1024), "mpc_constrained": (16384, 8192)}
 """(flash, RAM) limits of issue 13, bytes; RAM = data + bss + the stack the PIL run measured."""
 
-pytestmark = pytest.mark.slow  # compiles and runs C (> 5 s)
+pytestmark = [pytest.mark.slow, pytest.mark.c, pytest.mark.pil]  # cross-compiles and runs QEMU
 
 
 def _require_tools() -> None:

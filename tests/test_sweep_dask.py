@@ -21,7 +21,7 @@ from cwstab.model import RollModel
 from cwstab.sweep.run import SweepRun, run_sweep
 from cwstab.sweep.spec import build_spec, with_sweep
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.dask]
 
 SHORT = {
     "step_30lb_short": {"kind": "weight_steps", "duration_s": 20.0, "times_s": [2.0], "weights_lb": [30.0]},
