@@ -25,7 +25,7 @@ from cwstab.export.pil import QEMU
 from cwstab.report.target_section import NOT_MEASURED
 from cwstab.steps.design import design_step
 
-pytestmark = [pytest.mark.slow, pytest.mark.c, pytest.mark.pil]  # cross-compiles, samples 1e5 QPs and runs QEMU (≈ 20 s)
+pytestmark = [pytest.mark.slow, pytest.mark.c, pytest.mark.pil]  # cross-compiles, 1e5 QPs, QEMU (≈ 20 s)
 
 CONFIG = """\
 [sweep]

@@ -8,6 +8,7 @@ import os
 import shutil
 import subprocess
 import sys
+import tarfile
 from pathlib import Path
 
 import pytest
@@ -15,7 +16,7 @@ import pytest
 import cwstab
 
 sys.path.insert(0, str(Path(__file__).parent))
-from wheel_smoke import WheelError, build, check_wheel, copy_tracked  # noqa: E402
+from wheel_smoke import WheelError, build, check_wheel, copy_tracked
 
 ROOT = Path(__file__).resolve().parents[1]
 UV = Path(sys.executable).parent / "uv"
@@ -36,6 +37,9 @@ def installed(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
     src = copy_tracked(ROOT, base / "src")
     sdist, wheel = build(src, base / "dist")
     names = check_wheel(wheel)
+    with tarfile.open(sdist) as tar:
+        in_sdist = {n.split("/", 1)[1] for n in tar.getnames() if "/" in n}
+    assert {"uv.lock", "cwstab/export/templates/cwstab_controller.c", "cwstab/export/target/mps2_an386.ld"} <= in_sdist
     for needed in ("cwstab/export/templates/cwstab_controller.c", "cwstab/export/target/pil_main.c", "cwstab/py.typed"):
         assert needed in names
     constraints = base / "constraints.txt"
