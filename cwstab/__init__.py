@@ -4,6 +4,6 @@ The package follows the data flow ``log -> identify -> model -> design -> contro
 simulate -> metrics -> report/export``; nothing is computed or read at import time.
 """
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 __all__ = ["__version__"]

@@ -40,7 +40,12 @@ def installed(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
     with tarfile.open(sdist) as tar:
         in_sdist = {n.split("/", 1)[1] for n in tar.getnames() if "/" in n}
     assert {"uv.lock", "cwstab/export/templates/cwstab_controller.c", "cwstab/export/target/mps2_an386.ld"} <= in_sdist
-    for needed in ("cwstab/export/templates/cwstab_controller.c", "cwstab/export/target/pil_main.c", "cwstab/py.typed"):
+    for needed in (
+        "cwstab/export/templates/cwstab_controller.c",
+        "cwstab/export/target/pil_main.c",
+        "cwstab/py.typed",
+        f"cwstab-{cwstab.__version__}.dist-info/licenses/LICENSE",
+    ):
         assert needed in names
     constraints = base / "constraints.txt"
     _run(
