@@ -35,6 +35,14 @@ WorkersOpt = Annotated[
 SchedulerOpt = Annotated[
     str | None, typer.Option("--scheduler", help="Dask scheduler address, e.g. tcp://host:8786 ([sweep] scheduler).")
 ]
+ConnectTimeoutOpt = Annotated[
+    float | None,
+    typer.Option("--connect-timeout", help="Seconds for each step of reaching the scheduler (default 5)."),
+]
+FallbackOpt = Annotated[
+    str | None,
+    typer.Option("--fallback", help="Scheduler lost mid-sweep: none (exit 2, keep the chunks done) or local."),
+]
 
 
 def register(app: typer.Typer) -> None:
@@ -56,11 +64,13 @@ def register(app: typer.Typer) -> None:
         workers: WorkersOpt = None,
         scheduler: SchedulerOpt = None,
         delay: DelayOpt = None,
+        connect_timeout: ConnectTimeoutOpt = None,
+        fallback: FallbackOpt = None,
     ) -> None:
         """Run the controllers over an ensemble of plants, noise and turbulence; write the distribution."""
         req = SweepRequest(
             out, model, config, delay, samples, seed, source, scenario, controller, plant, imu_sigma_deg,
-            chunk_size, workers, scheduler,
+            chunk_size, workers, scheduler, connect_timeout, fallback,
         )  # fmt: skip
         with StepBar("sweep", eta=True) as bar:
             run = sweep_step(req, progress=bar.update, on_total=bar.start)

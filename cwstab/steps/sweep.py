@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import io
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -13,7 +14,8 @@ from cwstab.registry import PLANTS, names
 from cwstab.steps.inputs import load_model
 from cwstab.sweep.ensemble import read_covariance
 from cwstab.sweep.outputs import write_sweep_outputs
-from cwstab.sweep.run import ProgressFn
+from cwstab.sweep.run import FALLBACKS, ProgressFn, SweepLost
+from cwstab.sweep.scheduler import CONNECT_TIMEOUT_S, check_address, check_timeout
 from cwstab.sweep.spec import SweepResult, build_spec, sweep, with_sweep
 from cwstab.validate import check_choice, check_scalar
 
@@ -36,6 +38,10 @@ class SweepRequest:
     chunk_size: int | None = None
     workers: int | None = None
     scheduler: str | None = None
+    connect_timeout: float | None = None
+    """Seconds for each step of reaching the scheduler (None = :data:`~cwstab.sweep.scheduler.CONNECT_TIMEOUT_S`)."""
+    fallback: str | None = None
+    """A scheduler lost mid-sweep: ``none`` (exit 2, the chunks done kept) or ``local`` (None = ``none``)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -66,6 +72,8 @@ def request_settings(req: SweepRequest) -> Settings:
     if req.plant is not None:
         plant = check_choice("--plant", req.plant, names(PLANTS))
         settings = dataclasses.replace(settings, sim=dataclasses.replace(settings.sim, plant=plant))
+    if settings.sweep.scheduler:
+        check_address(settings.sweep.scheduler)  # a malformed address is refused before any work
     if req.imu_sigma_deg is not None:
         sigma = check_scalar("--imu-sigma-deg", req.imu_sigma_deg, low=0.0)
         settings = dataclasses.replace(settings, noise=dataclasses.replace(settings.noise, imu_sigma_deg=sigma))
@@ -81,11 +89,35 @@ def sweep_step(
     """
     if req.out.exists() and not req.out.is_dir():
         raise ExportError(f"{req.out}: --out must be a directory")
+    timeout = check_timeout(req.connect_timeout) if req.connect_timeout is not None else CONNECT_TIMEOUT_S
+    fallback = check_choice("--fallback", req.fallback or "none", FALLBACKS)
     settings = request_settings(req)
     model, _ = load_model(req.model_path, req.delay)
     cov = read_covariance(req.model_path) if req.model_path is not None else None
     spec = build_spec(model, settings, cov)  # distributions, covariance, scenarios, controllers
     if on_total is not None:
         on_total(spec.steps(spec.ensemble.n))
-    result = sweep(model, settings, req.model_path, progress=progress)
+    try:
+        result = sweep(model, settings, req.model_path, progress=progress, connect_timeout_s=timeout, fallback=fallback)
+    except SweepLost as exc:
+        raise SweepLost(_keep_partial(exc, req), exc.partial, exc.missing, exc.done) from None
     return SweepRun(result, tuple(write_sweep_outputs(result, req.out)))
+
+
+PARTIAL_FILE = "sweep.partial.parquet"
+"""The rows of the chunks done before a lost scheduler (no sweep.parquet: the set is not complete)."""
+
+
+def _keep_partial(exc: SweepLost, req: SweepRequest) -> str:
+    """Write the chunks done into ``req.out``/:data:`PARTIAL_FILE` (atomically); the message saying so."""
+    if exc.partial is None:
+        return f"{exc}; no chunk was done"
+    from cwstab.fileio import atomic_write_bytes
+    from cwstab.sweep.results import sweep_frame
+
+    table = sweep_frame(exc.partial, f" --model {req.model_path}" if req.model_path is not None else "")
+    buf = io.BytesIO()
+    table.to_parquet(buf, engine="pyarrow", index=False, compression="zstd")
+    req.out.mkdir(parents=True, exist_ok=True)
+    atomic_write_bytes(req.out / PARTIAL_FILE, buf.getvalue())
+    return f"{exc}; the {exc.done} chunks done ({len(table)} rows) are in {req.out / PARTIAL_FILE}"

@@ -15,11 +15,9 @@ threads only compete for the cores), and the chunk reports the BLAS thread count
 from __future__ import annotations
 
 import dataclasses
-import logging
 import math
 import os
 import time
-import uuid
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -29,7 +27,7 @@ from threadpoolctl import threadpool_info, threadpool_limits
 
 from cwstab.config import Settings
 from cwstab.design.bundle import EstimationMPCDesign, design_estimation_mpc
-from cwstab.errors import ConfigError, CwstabError
+from cwstab.errors import CwstabError
 from cwstab.metrics import METRIC_COLUMNS, compute_metrics
 from cwstab.metrics_batch import EXTRA_COLUMNS, batch_metrics
 from cwstab.model import RollModel
@@ -37,6 +35,7 @@ from cwstab.simulate.batch import BatchTorqueFn, run_batch
 from cwstab.simulate.scenarios import Scenario
 from cwstab.simulate.turbulence import BatchTurbulence, Turbulence
 from cwstab.sweep.ensemble import Ensemble
+from cwstab.sweep.scheduler import CONNECT_TIMEOUT_S
 from cwstab.sweep.stability import linear_radius
 
 ProgressFn = Callable[[int, int], None]
@@ -210,6 +209,20 @@ class SweepRun:
     """Processes that ran the chunks (the result's, not necessarily every worker's)."""
 
 
+FALLBACKS = ("none", "local")
+"""``--fallback``: what a sweep does when its Dask scheduler is lost (exit 2, or run the missing chunks here)."""
+
+
+class SweepLost(CwstabError, RuntimeError):
+    """The Dask scheduler was lost mid-sweep; ``partial`` holds the chunks that were done (None if none)."""
+
+    def __init__(self, message: str, partial: SweepRun | None, missing: int, done: int) -> None:
+        super().__init__(message)
+        self.partial = partial
+        self.missing = missing
+        self.done = done
+
+
 def run_sweep(
     spec: SweepSpec,
     *,
@@ -218,6 +231,8 @@ def run_sweep(
     scheduler: str | None = None,
     progress: ProgressFn | None = None,
     on_chunk: Callable[[int, Any], None] | None = None,
+    connect_timeout_s: float = CONNECT_TIMEOUT_S,
+    fallback: str = "none",
 ) -> SweepRun:
     """Run every chunk of ``spec`` and assemble the columns (see the module docstring).
 
@@ -231,7 +246,16 @@ def run_sweep(
         See :data:`ProgressFn`.
     on_chunk : callable, optional
         Called with (chunks done, the Dask client or None) after each chunk (tests kill a worker here).
+    connect_timeout_s : float
+        Longest wait, s, for each step of reaching ``scheduler`` (connection, handshake, a first worker) and
+        for a lost scheduler to come back (see :mod:`cwstab.sweep.scheduler`).
+    fallback : str
+        ``"none"``: a scheduler lost mid-sweep raises :class:`SweepLost` (the chunks done in it);
+        ``"local"``: the missing chunks run in this process and the sweep completes.
     """
+    from cwstab.validate import check_choice
+
+    fallback = check_choice("--fallback", fallback, FALLBACKS)
     sw = spec.settings.sweep
     size = chunk_size or sw.chunk_size
     chunks = plan_chunks(spec.ensemble.n, size)
@@ -241,26 +265,66 @@ def run_sweep(
     if n_workers == 0:
         n_workers = len(os.sched_getaffinity(0))
     t0 = time.perf_counter()
-    done = 0
-    results: list[dict[str, Any]]
+    results: dict[int, dict[str, Any]] = {}
     where = "this process"
     if not sched and (n_workers <= 1 or len(chunks) == 1):
-        results = []
-        for i, (a, b) in enumerate(chunks):
-            results.append(run_chunk(spec, a, b))
-            done += spec.steps(b - a)
-            if progress:
-                progress(done, total)
-            if on_chunk:
-                on_chunk(i + 1, None)
+        _run_here(spec, chunks, range(len(chunks)), results, progress, on_chunk, total)
         n_workers = 1
     else:
-        results, n_workers, where = _run_dask(spec, chunks, sched, n_workers, progress, on_chunk, total)
+        from cwstab.sweep.cluster import run_on_dask
+
+        got = run_on_dask(run_chunk, spec, chunks, sched, n_workers, progress, on_chunk, total, connect_timeout_s)
+        results, n_workers, where = got.results, got.workers, got.where
+        missing = [i for i in range(len(chunks)) if i not in results]
+        if missing:
+            samples = sum(chunks[i][1] - chunks[i][0] for i in missing)
+            what = f"{got.lost} after {len(results)} of {len(chunks)} chunks"
+            if fallback == "none":
+                partial = (
+                    _assemble(spec, results, time.perf_counter() - t0, n_workers, where, len(chunks))
+                    if results
+                    else None
+                )
+                raise SweepLost(
+                    f"sweep: {what}: {len(missing)} chunks ({samples} samples) missing "
+                    "(--fallback local runs them in this process)",
+                    partial,
+                    len(missing),
+                    len(results),
+                )
+            _run_here(spec, chunks, missing, results, progress, None, total)
+            where += f"; {len(missing)} of {len(chunks)} chunks run in this process ({what})"
+    return _assemble(spec, results, time.perf_counter() - t0, n_workers, where, len(chunks))
+
+
+def _run_here(
+    spec: SweepSpec,
+    chunks: Sequence[tuple[int, int]],
+    which: Sequence[int],
+    results: dict[int, dict[str, Any]],
+    progress: ProgressFn | None,
+    on_chunk: Callable[[int, Any], None] | None,
+    total: int,
+) -> None:
+    """Run the chunks ``which`` in this process into ``results``."""
+    for i in which:
+        a, b = chunks[i]
+        results[i] = run_chunk(spec, a, b)
+        if progress:
+            progress(sum(spec.steps(chunks[k][1] - chunks[k][0]) for k in results), total)
+        if on_chunk:
+            on_chunk(len(results), None)
+
+
+def _assemble(
+    spec: SweepSpec, done: dict[int, dict[str, Any]], seconds: float, workers: int, where: str, n_chunks: int
+) -> SweepRun:
+    """The columns of the chunks ``done`` in the canonical order (scenario, controller, sample)."""
+    results = [done[i] for i in sorted(done)]
     cols: dict[str, np.ndarray] = {}
     for k in results[0]:
         if k != "_meta":
             cols[k] = np.concatenate([r[k] for r in results])
-    # canonical order, whatever the chunking: scenario, controller (the sweep's orders), sample
     sc_i = {sc.name: i for i, sc in enumerate(spec.scenarios)}
     ct_i = {c: i for i, c in enumerate(spec.controllers)}
     order = np.lexsort(
@@ -273,75 +337,8 @@ def run_sweep(
     cols = {k: v[order] for k, v in cols.items()}
     blas = max(int(r["_meta"]["blas_threads"]) for r in results)
     pids = tuple(sorted({int(r["_meta"]["pid"]) for r in results}))
-    return SweepRun(cols, spec, time.perf_counter() - t0, total, n_workers, where, blas, len(chunks), pids)
-
-
-def _connect(scheduler: str) -> Any:
-    from distributed import Client
-
-    if not scheduler.startswith(("tcp://", "tls://", "inproc://", "ws://", "wss://")):
-        raise ConfigError(f"--scheduler {scheduler!r}: expected an address like tcp://host:8786")
-    try:
-        return Client(scheduler, timeout="3s", set_as_default=False)
-    except (OSError, TimeoutError, ValueError) as exc:
-        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise ConfigError(f"--scheduler {scheduler}: cannot connect to a Dask scheduler ({msg[:160]})") from None
-
-
-def _run_dask(
-    spec: SweepSpec,
-    chunks: Sequence[tuple[int, int]],
-    scheduler: str,
-    n_workers: int,
-    progress: ProgressFn | None,
-    on_chunk: Callable[[int, Any], None] | None,
-    total: int,
-) -> tuple[list[dict[str, Any]], int, str]:
-    from distributed import Client, LocalCluster, as_completed
-
-    cluster = None
-    if scheduler:
-        client = _connect(scheduler)
-        where = f"Dask cluster {scheduler}"
-    else:
-        cluster = LocalCluster(
-            n_workers=n_workers,
-            threads_per_worker=1,
-            processes=True,
-            host="127.0.0.1",
-            dashboard_address="127.0.0.1:0",
-            silence_logs=logging.ERROR,
-        )
-        client = Client(cluster, set_as_default=False)
-        where = f"local Dask cluster ({n_workers} processes)"
-    try:
-        n_workers = max(1, len(client.scheduler_info().get("workers", {})))
-        spec_f = client.scatter(spec, broadcast=True, hash=False)
-        token = uuid.uuid4().hex[:8]
-        futs = [
-            client.submit(run_chunk, spec_f, a, b, key=f"cwstab-sweep-{token}-{i}", retries=3, pure=False)
-            for i, (a, b) in enumerate(chunks)
-        ]
-        steps = {f.key: spec.steps(b - a) for f, (a, b) in zip(futs, chunks, strict=True)}
-        done = 0
-        with client.as_current():
-            for n_done, fut in enumerate(as_completed(futs, raise_errors=False), start=1):
-                if fut.status == "error":
-                    exc = fut.exception()
-                    if isinstance(exc, CwstabError):
-                        raise exc
-                    raise ConfigError(f"sweep: a chunk failed on the cluster ({type(exc).__name__}: {exc})")
-                done += steps[fut.key]
-                if progress:
-                    progress(done, total)
-                if on_chunk:
-                    on_chunk(n_done, client)
-            results = client.gather(futs)
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
-    return list(results), n_workers, where
+    n_samples = sum(int(np.unique(r["sample"]).size) for r in results)
+    return SweepRun(cols, spec, seconds, spec.steps(n_samples), workers, where, blas, n_chunks, pids)
 
 
 def wilson(k: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:

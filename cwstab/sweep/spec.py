@@ -23,6 +23,7 @@ from cwstab.simulate.scenarios import Scenario, all_scenarios, scenario_from_map
 from cwstab.simulate.turbulence import DEFAULT_TURBULENCE
 from cwstab.sweep.ensemble import Covariance, build_ensemble, read_covariance
 from cwstab.sweep.run import ProgressFn, SweepRun, SweepSpec, run_sweep
+from cwstab.sweep.scheduler import CONNECT_TIMEOUT_S
 
 
 def sweep_scenarios(settings: Settings, names: tuple[str, ...] | list[str]) -> tuple[Scenario, ...]:
@@ -83,13 +84,18 @@ def sweep(
     *,
     progress: ProgressFn | None = None,
     on_chunk: Any = None,
+    connect_timeout_s: float = CONNECT_TIMEOUT_S,
+    fallback: str = "none",
 ) -> SweepResult:
-    """Run the sweep ``settings.sweep`` describes on the design model (read from ``model_path`` if given)."""
+    """Run the sweep ``settings.sweep`` describes on the design model (read from ``model_path`` if given).
+
+    ``connect_timeout_s`` and ``fallback``: see :func:`cwstab.sweep.run.run_sweep`.
+    """
     from cwstab.sweep.results import summary_frame, sweep_frame
 
     cov = read_covariance(model_path) if model_path is not None else None
     spec = build_spec(model, settings, cov)
-    run = run_sweep(spec, progress=progress, on_chunk=on_chunk)
+    run = run_sweep(spec, progress=progress, on_chunk=on_chunk, connect_timeout_s=connect_timeout_s, fallback=fallback)
     model_arg = f" --model {model_path}" if model_path is not None else ""
     table = sweep_frame(run, model_arg)
     return SweepResult(table, summary_frame(table), run, model_path, cov)
