@@ -7,6 +7,7 @@ import io
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from cwstab.config import Settings, load_settings
 from cwstab.errors import ConfigError, ExportError
@@ -81,11 +82,15 @@ def request_settings(req: SweepRequest) -> Settings:
 
 
 def sweep_step(
-    req: SweepRequest, progress: ProgressFn | None = None, on_total: Callable[[int], None] | None = None
+    req: SweepRequest,
+    progress: ProgressFn | None = None,
+    on_total: Callable[[int], None] | None = None,
+    on_chunk: Callable[[int, Any], None] | None = None,
 ) -> SweepRun:
     """Validate everything (before any simulation), run the sweep, write its outputs into ``req.out``.
 
-    ``on_total`` is called once with the closed-loop steps the sweep will run, after validation.
+    ``on_total`` is called once with the closed-loop steps the sweep will run, after validation; ``on_chunk``
+    as in :func:`cwstab.sweep.run.run_sweep`.
     """
     if req.out.exists() and not req.out.is_dir():
         raise ExportError(f"{req.out}: --out must be a directory")
@@ -98,7 +103,15 @@ def sweep_step(
     if on_total is not None:
         on_total(spec.steps(spec.ensemble.n))
     try:
-        result = sweep(model, settings, req.model_path, progress=progress, connect_timeout_s=timeout, fallback=fallback)
+        result = sweep(
+            model,
+            settings,
+            req.model_path,
+            progress=progress,
+            on_chunk=on_chunk,
+            connect_timeout_s=timeout,
+            fallback=fallback,
+        )
     except SweepLost as exc:
         raise SweepLost(_keep_partial(exc, req), exc.partial, exc.missing, exc.done) from None
     return SweepRun(result, tuple(write_sweep_outputs(result, req.out)))
