@@ -75,7 +75,7 @@ def _sweep_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str], *extra: str) 
 def test_a_bad_address_is_one_line_and_nothing_else(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], address: str, needle: str
 ) -> None:
-    code, err, took = _sweep_cli(tmp_path, capsys, "--scheduler", address)
+    code, err, _ = _sweep_cli(tmp_path, capsys, "--scheduler", address)
     assert code == 2
     assert needle in _one_line(err), err
     assert not (tmp_path / "out").exists()
@@ -124,7 +124,7 @@ def http_server() -> Iterator[int]:
     """A local HTTP server (answers HTTP, not Dask)."""
 
     class Quiet(http.server.BaseHTTPRequestHandler):
-        def log_message(self, format: str, *args: Any) -> None:  # noqa: A002 - the base class's name
+        def log_message(self, format: str, *args: Any) -> None:
             pass
 
     srv = http.server.ThreadingHTTPServer(("127.0.0.1", 0), Quiet)

@@ -16,10 +16,8 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import multiprocessing
 from collections.abc import Sequence
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 from cwstab.config import Settings
@@ -27,13 +25,14 @@ from cwstab.errors import ConfigError, CwstabError
 from cwstab.model import RollModel
 from cwstab.tune.evaluate import Evaluator
 from cwstab.tune.space import Param, apply_params, default_params, search_space, suggest
+from cwstab.tune.storage import check_trials, open_storage
+from cwstab.tune.storage import one_line as _one_line
 from cwstab.validate import check_int, check_scalar
 
 OBJECTIVES = ("worst_settle_s", "chatter_Nm")
 """The two objectives, both minimised."""
 CONSTRAINTS = ("grid_radius_minus_1", "not_settled_excess", "chatter_excess_Nm")
 """The constraints, feasible when <= 0 (see cwstab.tune.evaluate)."""
-SQLITE_MAGIC = b"SQLite format 3\x00"
 
 
 @dataclass(frozen=True)
@@ -52,40 +51,6 @@ class TrialRecord:
     def feasible(self) -> bool:
         """Every constraint met."""
         return all(c <= 0.0 for c in self.constraints)
-
-
-def _one_line(exc: BaseException) -> str:
-    """The first line of a library error (sqlalchemy's carry the SQL and a link on further lines)."""
-    inner = getattr(exc, "orig", None) or exc
-    text = str(inner).strip().splitlines()
-    return f"{type(inner).__name__}: {text[0] if text else ''}"
-
-
-def _sqlite_path(url: str) -> Path | None:
-    return Path(url[len("sqlite:///") :]) if url.startswith("sqlite:///") else None
-
-
-def open_storage(url: str) -> Any:
-    """An optuna RDB storage for ``url``; ConfigError (one line) for a bad URL or a file that is not a study DB."""
-    import optuna
-
-    if not url.startswith("sqlite:///"):
-        raise ConfigError(f"--storage: expected sqlite:///PATH, got {url!r}")
-    path = _sqlite_path(url)
-    assert path is not None
-    if path.exists():
-        if path.is_dir():
-            raise ConfigError(f"--storage {path}: is a directory, expected an SQLite file")
-        with open(path, "rb") as fh:
-            head = fh.read(16)
-        if head and head != SQLITE_MAGIC:
-            raise ConfigError(f"--storage {path}: not an SQLite database (corrupt or another file)")
-    elif not path.parent.is_dir():
-        raise ConfigError(f"--storage {path}: directory {path.parent} does not exist")
-    try:
-        return optuna.storages.RDBStorage(url, engine_kwargs={"connect_args": {"timeout": 120}})
-    except Exception as exc:  # sqlalchemy / optuna errors on a damaged database
-        raise ConfigError(f"--storage {path}: cannot open the study database ({_one_line(exc)})") from None
 
 
 def space_digest(model: RollModel, settings: Settings) -> str:
@@ -182,6 +147,8 @@ def create_or_load(storage_url: str, study: str, model: RollModel, settings: Set
                 f"--resume: study {study!r} was run with another model or settings "
                 f"(digest {st.user_attrs.get('digest')} vs {digest}); use another --study"
             )
+        check_trials(st, storage_url, len(CONSTRAINTS))
+        _requeue_base(st, storage, settings, space)
         return st
     if resume:
         raise ConfigError(f"--resume: no study {study!r} in {storage_url}")
@@ -189,6 +156,27 @@ def create_or_load(storage_url: str, study: str, model: RollModel, settings: Set
     st.set_user_attr("digest", digest)
     st.enqueue_trial(default_params(settings, space, settings.tune), user_attrs={"is_default": True})
     return st
+
+
+def _requeue_base(st: Any, storage: Any, settings: Settings, space: tuple[Param, ...]) -> None:
+    """A base-design trial left RUNNING by a killed run is failed and queued again (the default must be scored).
+
+    Only when no base trial finished or waits: the "no slower than the default" rule needs its result.
+    """
+    from optuna.trial import TrialState
+
+    base = [t for t in st.get_trials(deepcopy=False) if t.user_attrs.get("is_default")]
+    if not base or any(t.state in (TrialState.COMPLETE, TrialState.WAITING) for t in base):
+        return
+    stale = [t for t in base if t.state == TrialState.RUNNING]
+    if not stale:
+        return
+    study_id = storage.get_study_id_from_name(st.study_name)
+    for t in stale:  # its process is gone (--resume continues a study no run is writing)
+        trial_id = storage.get_trial_id_from_study_id_trial_number(study_id, t.number)
+        storage.set_trial_user_attr(trial_id, "stale", "the run evaluating it was killed; re-queued")
+        storage.set_trial_state_values(trial_id, TrialState.FAIL)
+    st.enqueue_trial(default_params(settings, space, settings.tune), user_attrs={"is_default": True})
 
 
 def _summaries(storage: Any, url: str) -> list[Any]:
@@ -258,9 +246,9 @@ def run_study(
     elif workers == 1:
         run_worker(jobs[0])
     else:
-        ctx = multiprocessing.get_context("spawn")
-        with ctx.Pool(workers) as pool:
-            pool.map(run_worker, jobs)
+        from cwstab.tune.pool import run_pool
+
+        run_pool(run_worker, jobs)
     return read_trials(storage_url, study)
 
 
@@ -285,17 +273,20 @@ def _waiting(st: Any) -> bool:
 
 
 def _run_dask(scheduler: str, jobs: list[WorkerJob]) -> None:
-    try:
-        from dask.distributed import Client
-    except ImportError:
-        raise ConfigError("--scheduler: dask.distributed is not installed") from None
-    try:
-        client = Client(scheduler, timeout=10)
-    except Exception as exc:
-        raise ConfigError(f"--scheduler {scheduler}: cannot connect ({_one_line(exc)})") from None
-    with client:
-        futures = [client.submit(run_worker, j, pure=False, key=f"cwstab-tune-{j.worker}") for j in jobs]
-        client.gather(futures)
+    from cwstab.sweep.scheduler import CONNECT_TIMEOUT_S, close, connect, quiet_logs
+
+    with quiet_logs():
+        client = connect(scheduler, CONNECT_TIMEOUT_S)
+        try:
+            futures = [client.submit(run_worker, j, pure=False, key=f"cwstab-tune-{j.worker}") for j in jobs]
+            client.gather(futures)
+        except (OSError, TimeoutError) as exc:
+            raise ConfigError(
+                f"--scheduler {scheduler}: lost the Dask scheduler ({_one_line(exc)}); the trials finished are in "
+                "the storage (--resume continues the study)"
+            ) from None
+        finally:
+            close(client)
 
 
 def read_trials(storage_url: str, study: str) -> list[TrialRecord]:
@@ -303,7 +294,8 @@ def read_trials(storage_url: str, study: str) -> list[TrialRecord]:
     import optuna
     from optuna.trial import TrialState
 
-    st = optuna.load_study(study_name=study, storage=open_storage(storage_url))
+    st = optuna.load_study(study_name=study, storage=open_storage(storage_url, write=False))
+    check_trials(st, storage_url, len(CONSTRAINTS))
     out = []
     for t in st.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)):
         cons = t.user_attrs.get("constraints", [math.inf] * len(CONSTRAINTS))
