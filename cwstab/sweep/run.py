@@ -7,7 +7,9 @@ sample carries its own seeds, so the result is the same whatever the number of w
 canonical order (scenario, controller, sample), never in completion order.
 
 Execution: ``workers = 1`` runs the chunks in this process; otherwise a ``dask.distributed.LocalCluster`` of
-single-threaded worker processes on 127.0.0.1, or the cluster at ``scheduler`` (``tcp://host:port``). In every
+single-threaded worker processes on 127.0.0.1, or the cluster at ``scheduler`` (``tcp://host:port``, checked
+and connected by :mod:`cwstab.sweep.scheduler`; a scheduler lost mid-sweep keeps the chunks done and either
+raises :class:`SweepLost` or runs the rest here, ``fallback``, :mod:`cwstab.sweep.cluster`). In every
 worker the chunk runs under ``threadpoolctl.threadpool_limits(1)`` (the engine is element-wise; more BLAS
 threads only compete for the cores), and the chunk reports the BLAS thread count it saw.
 """
