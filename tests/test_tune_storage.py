@@ -240,3 +240,23 @@ def test_no_worker_outlives_tune(tmp_path: Path, sig: signal.Signals) -> None:
     n = _states(db).count("COMPLETE")
     time.sleep(2)
     assert _states(db).count("COMPLETE") == n < 200  # nobody goes on with the study
+
+
+@pytest.mark.dask
+def test_tune_on_a_silent_scheduler_is_one_line_in_time(tmp_path: Path) -> None:
+    """`tune --scheduler` reaches the cluster as `sweep --scheduler` does: a listener that never answers is
+    refused in one line within the connection timeout (5 s per step), before any work, not a hang."""
+    import socket
+
+    with socket.socket() as srv:
+        srv.bind(("127.0.0.1", 0))
+        srv.listen(4)  # accepted by the kernel, never answered
+        addr = f"tcp://127.0.0.1:{srv.getsockname()[1]}"
+        url = f"sqlite:///{tmp_path / 's.db'}"
+        t0 = time.monotonic()
+        with pytest.raises(ConfigError, match="no Dask scheduler answered") as info:
+            run_study(url, "s", NOMINAL, _settings(), n_trials=4, workers=2, scheduler=addr)
+        took = time.monotonic() - t0
+    assert "\n" not in str(info.value)
+    assert took < 20  # at most 3 × 5 s of connection steps
+    assert not (tmp_path / "s.db").exists()  # refused before the study was created

@@ -13,6 +13,7 @@ seed give the same trials (several workers interleave through the storage, so th
 
 from __future__ import annotations
 
+import concurrent.futures
 import hashlib
 import json
 import math
@@ -228,6 +229,10 @@ def run_study(
     workers = check_int("--workers", workers, low=1, high=256)
     if timeout_s is not None:
         timeout_s = check_scalar("--timeout", timeout_s, low=0.0, low_open=True)
+    if scheduler is not None:
+        from cwstab.sweep.scheduler import probe
+
+        probe(scheduler)  # a malformed, silent or wrong address is refused before anything is written
     st = create_or_load(storage_url, study, model, settings, resume=resume)
     queued = _queued(st)
     if queued and workers > 1:
@@ -280,7 +285,7 @@ def _run_dask(scheduler: str, jobs: list[WorkerJob]) -> None:
         try:
             futures = [client.submit(run_worker, j, pure=False, key=f"cwstab-tune-{j.worker}") for j in jobs]
             client.gather(futures)
-        except (OSError, TimeoutError) as exc:
+        except (OSError, TimeoutError, concurrent.futures.CancelledError) as exc:  # CommClosedError, a cancel
             raise ConfigError(
                 f"--scheduler {scheduler}: lost the Dask scheduler ({_one_line(exc)}); the trials finished are in "
                 "the storage (--resume continues the study)"
