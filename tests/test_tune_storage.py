@@ -70,8 +70,9 @@ def _read_only(directory: Path) -> Iterator[tuple[Path, str]]:
             if ro.returncode == 0:
                 yield view, "read-only file system"
                 return
-        finally:
-            subprocess.run(["umount", str(view)], check=False)
+        finally:  # a file still open in the view (a failing run) makes it busy: detach it lazily then
+            if subprocess.run(["umount", str(view)], capture_output=True, check=False).returncode:
+                subprocess.run(["umount", "-l", str(view)], capture_output=True, check=False)
     db = directory / "s.db"
     chattr = shutil.which("chattr")
     if chattr is None or subprocess.run([chattr, "+i", str(db)], capture_output=True, check=False).returncode:
