@@ -298,27 +298,69 @@ def sha256_file(path: Path) -> str:
     return h.hexdigest()
 
 
+MAX_INPUT_BYTES = 512 * 1024 * 1024
+"""Largest TOML or JSON input cwstab parses, bytes (a design.json at mpc.Np = 2000 is about 150 MB)."""
+MAX_INPUT_DEPTH = 32
+"""Deepest nesting of tables and arrays accepted in a TOML or JSON input (cwstab writes at most 8)."""
+
+
 def _read_bytes(path: Path, what: str, error: type[CwstabError]) -> bytes:
     try:
-        return path.read_bytes()
+        with open(path, "rb") as fh:
+            raw = fh.read(MAX_INPUT_BYTES + 1)
     except OSError as exc:
         raise error(f"{path}: cannot read {what} ({exc.strerror or exc})") from None
+    if len(raw) > MAX_INPUT_BYTES:
+        raise error(f"{path}: {what} larger than {MAX_INPUT_BYTES >> 20} MiB; not a cwstab input")
+    return raw
+
+
+def nesting_depth(doc: Any) -> int:
+    """Deepest nesting of dicts and lists in ``doc`` (a scalar: 0), computed without recursion."""
+    deepest, stack = 0, [(doc, 1)]
+    while stack:
+        node, depth = stack.pop()
+        if isinstance(node, dict):
+            children: Iterable[Any] = node.values()
+        elif isinstance(node, list):
+            children = node
+        else:
+            continue
+        deepest = max(deepest, depth)
+        stack.extend((c, depth + 1) for c in children if isinstance(c, dict | list))
+    return deepest
+
+
+def _check_depth(path: Path, doc: Any, error: type[CwstabError]) -> None:
+    depth = nesting_depth(doc)
+    if depth > MAX_INPUT_DEPTH:
+        raise error(f"{path}: tables and arrays nested {depth} deep; at most {MAX_INPUT_DEPTH} accepted")
 
 
 def read_toml(path: Path, what: str, error: type[CwstabError]) -> dict[str, Any]:
     """The TOML document at ``path``; ``error`` naming the file (``what``: "model file", ...) when it cannot
-    be read or is not UTF-8 TOML."""
+    be read, is not UTF-8 TOML, is larger than :data:`MAX_INPUT_BYTES` or nested deeper than
+    :data:`MAX_INPUT_DEPTH`."""
     raw = _read_bytes(path, what, error)
     try:
-        return tomllib.loads(raw.decode("utf-8"))
-    except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        doc = tomllib.loads(raw.decode("utf-8"))
+    except ValueError as exc:  # UnicodeDecodeError, TOMLDecodeError, an integer of more than 4300 digits
         raise error(f"{path}: not a valid TOML file ({exc})") from None
+    except RecursionError:
+        raise error(f"{path}: tables and arrays nested too deep; at most {MAX_INPUT_DEPTH} accepted") from None
+    _check_depth(path, doc, error)
+    return doc
 
 
 def read_json(path: Path, what: str, error: type[CwstabError]) -> Any:
-    """The JSON document at ``path``; ``error`` naming the file when it cannot be read or is not UTF-8 JSON."""
+    """The JSON document at ``path``; ``error`` naming the file when it cannot be read, is not UTF-8 JSON,
+    is larger than :data:`MAX_INPUT_BYTES` or nested deeper than :data:`MAX_INPUT_DEPTH`."""
     raw = _read_bytes(path, what, error)
     try:
-        return json.loads(raw.decode("utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        doc = json.loads(raw.decode("utf-8"))
+    except ValueError as exc:  # UnicodeDecodeError, JSONDecodeError, an integer of more than 4300 digits
         raise error(f"{path}: not valid JSON ({exc})") from None
+    except RecursionError:
+        raise error(f"{path}: objects and arrays nested too deep; at most {MAX_INPUT_DEPTH} accepted") from None
+    _check_depth(path, doc, error)
+    return doc

@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from cwstab.artifacts.design_check import check_loaded_design
 from cwstab.config import Settings, settings_from_mapping
 from cwstab.design.bundle import EstimationMPCDesign
 from cwstab.design.mpc import MPCDesign, blocking_matrix
@@ -26,9 +27,11 @@ from cwstab.design.qp import QPData
 from cwstab.design.review import DesignReview
 from cwstab.errors import CwstabError, ExportError
 from cwstab.estimators.gains import ObserverDesign
-from cwstab.fileio import atomic_write_text
+from cwstab.fileio import atomic_write_text, read_json
+from cwstab.limits import MAX_DELAY_SAMPLES
 from cwstab.model import AugmentedModel, DiscreteRollModel, RollModel
 from cwstab.safety import GateParams
+from cwstab.validate import check_int, check_scalar
 
 FORMAT = "cwstab-design"
 """Value of the document's ``format`` key."""
@@ -201,10 +204,7 @@ def write_design_json(path: Path, doc: dict[str, Any]) -> None:
 def read_design_json(path: Path) -> dict[str, Any]:
     """Read a design.json and check its format and content hash."""
     path = Path(path)
-    try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ExportError(f"{path}: cannot read design.json ({exc})") from None
+    doc = read_json(path, "design.json", ExportError)  # size and nesting depth bounded
     if not isinstance(doc, dict) or doc.get("format") != FORMAT:
         raise ExportError(f"{path}: not a cwstab design.json (format {FORMAT!r} expected)")
     if doc.get("content_hash") != content_hash(doc):
@@ -235,36 +235,46 @@ class LoadedDesign:
 
 
 def _gate_from(g: Any) -> GateParams:
-    def v(k: str) -> Any:
-        return g[k]["value"]
+    def v(k: str) -> float:
+        return _val(g[k], f"gate.{k}")
+
+    def n(k: str) -> int:
+        return check_int(f"gate.{k}", g[k]["value"], low=0, error=ExportError)
 
     return GateParams(
-        theta_bound=float(v("theta_bound")),
-        gate=float(v("gate")),
-        reacquire=int(v("reacquire")),
-        stale=int(v("stale")),
-        fail_samples=int(v("fail_samples")),
-        ramp_step=float(v("ramp_step")),
-        tau_max=float(v("tau_max")),
+        theta_bound=v("theta_bound"),
+        gate=v("gate"),
+        reacquire=n("reacquire"),
+        stale=n("stale"),
+        fail_samples=n("fail_samples"),
+        ramp_step=v("ramp_step"),
+        tau_max=v("tau_max"),
     )
 
 
 def _arr(node: Any, where: str) -> np.ndarray:
     try:
+        if not isinstance(node["value"], list) or not isinstance(node["shape"], list):
+            raise TypeError
         a = np.asarray(node["value"], dtype=float)
         shape = tuple(node["shape"])
     except (KeyError, TypeError, ValueError):
-        raise ExportError(f"{where}: expected {{unit, shape, value}}") from None
+        raise ExportError(f"{where}: expected {{unit, shape, value}} with numeric nested lists") from None
     if a.shape != shape:
         raise ExportError(f"{where}: value has shape {a.shape}, expected {shape}")
+    if not np.all(np.isfinite(a)):
+        raise ExportError(f"{where}: expected finite values")
     return a
 
 
 def _val(node: Any, where: str) -> float:
-    try:
-        return float(node["value"])
-    except (KeyError, TypeError, ValueError):
-        raise ExportError(f"{where}: expected {{unit, value}}") from None
+    if not isinstance(node, dict) or "value" not in node:
+        raise ExportError(f"{where}: expected {{unit, value}}")
+    return check_scalar(where, node["value"], error=ExportError)  # a finite number, not a string or a bool
+
+
+def _num_of(x: Any) -> float:
+    return check_scalar("observer.error_eigenvalues", x, error=ExportError)
 
 
 def _wind_model(o: Any, p: Any, aug: AugmentedModel, settings: Settings) -> np.ndarray | None:
@@ -287,8 +297,9 @@ def _wind_model(o: Any, p: Any, aug: AugmentedModel, settings: Settings) -> np.n
     if "gamma_rate" not in p:
         raise ExportError("mpc.gamma_rate: missing (the ramp wind model needs it)")
     gr = _arr(p["gamma_rate"], "mpc.gamma_rate")
-    if gr.shape != (int(p["Np"]),):
-        raise ExportError(f"mpc.gamma_rate: expected shape ({int(p['Np'])},), got {gr.shape}")
+    Np = check_int("mpc.Np", p["Np"], low=1, error=ExportError)
+    if gr.shape != (Np,):
+        raise ExportError(f"mpc.gamma_rate: expected shape ({Np},), got {gr.shape}")
     beta = _val(o["rate_beta"], "observer.rate_beta")
     if beta != float(aug.A[3, 3]):
         raise ExportError(f"observer.rate_beta: {beta!r}, but augmented.A_a[3][3] is {float(aug.A[3, 3])!r}")
@@ -308,12 +319,14 @@ def design_from_json(doc: dict[str, Any], where: str = "design.json") -> LoadedD
         m, d, a, o, p, q = (doc[k] for k in ("model", "discrete", "augmented", "observer", "mpc", "qp"))
         model = RollModel(J=_val(m["J"], "model.J"), K=_val(m["K"], "model.K"), B=_val(m["B"], "model.B"),
                           Td=_val(m["Td"], "model.Td"))  # fmt: skip
+        kd = check_int("discrete.kd", d["kd"], low=0, high=MAX_DELAY_SAMPLES, error=ExportError)
+        Np = check_int("mpc.Np", p["Np"], low=1, high=2000, error=ExportError)  # the range of mpc.Np
         dm = DiscreteRollModel(
-            model, _val(d["Ts"], "discrete.Ts"), int(d["kd"]), _val(d["frac"], "discrete.frac"),
+            model, _val(d["Ts"], "discrete.Ts"), kd, _val(d["frac"], "discrete.frac"),
             *(_arr(d[k], f"discrete.{k}") for k in ("A", "B0", "B1", "Bw", "C")),
         )  # fmt: skip
         aug = AugmentedModel(*(_arr(a[k], f"augmented.{k}") for k in ("A_a", "B0_a", "B1_a", "C_a")))
-        eig = np.array([complex(z[0], z[1]) for z in o["error_eigenvalues"]])
+        eig = np.array([complex(_num_of(z[0]), _num_of(z[1])) for z in o["error_eigenvalues"]])
         P = None if o.get("P") is None else _arr(o["P"], "observer.P")
         observer = ObserverDesign(L=_arr(o["L"], "observer.L"), method=str(o["method"]), error_eigenvalues=eig, P=P)
         if observer.L.shape != (aug.n,):
@@ -324,8 +337,8 @@ def design_from_json(doc: dict[str, Any], where: str = "design.json") -> LoadedD
         Phi, gamma, G, Qc, Rc, H, K_full, k_first = (_arr(p[k], f"mpc.{k}") for k in keys)
         gamma_rate = _wind_model(o, p, aug, settings)
         mpc = MPCDesign(
-            int(p["Np"]), Phi, gamma, G, Qc, Rc, H, K_full, k_first,
-            T=blocking_matrix(int(p["Np"]), settings.mpc.horizon_blocks),  # move blocking: from the stored settings
+            Np, Phi, gamma, G, Qc, Rc, H, K_full, k_first,
+            T=blocking_matrix(Np, settings.mpc.horizon_blocks),  # move blocking: from the stored settings
             gamma_rate=gamma_rate,
         )  # fmt: skip
         qp = QPData(
@@ -345,14 +358,15 @@ def design_from_json(doc: dict[str, Any], where: str = "design.json") -> LoadedD
             tau_max=_val(c["tau_max"], "controller.tau_max"), wind_alpha=_val(c["wind_alpha"], "controller.wind_alpha"),
             settings_digest=str(doc["settings_digest"]), gate=gate,
         )  # fmt: skip
+        if settings.digest() != design.settings_digest:
+            raise ExportError(f"the stored settings give digest {settings.digest()}, not {design.settings_digest}")
+        check_loaded_design(design, settings)  # the hash proves nothing about the values
     except ExportError as exc:
         raise ExportError(f"{where}: {exc}") from None
     except CwstabError as exc:
         raise ExportError(f"{where}: settings: {exc}") from None
-    except (KeyError, TypeError, ValueError, IndexError) as exc:
+    except (KeyError, TypeError, ValueError, IndexError, AttributeError, OverflowError) as exc:
         raise ExportError(f"{where}: missing or malformed entry ({type(exc).__name__}: {exc})") from None
-    if settings.digest() != design.settings_digest:
-        raise ExportError(f"{where}: the stored settings give digest {settings.digest()}, not {design.settings_digest}")
     return LoadedDesign(design, settings, str(doc["content_hash"]), doc)
 
 

@@ -9,8 +9,11 @@ the counters are the C state's.
 
 from __future__ import annotations
 
+import hashlib
+import re
 import shutil
 import tempfile
+from importlib import resources
 from pathlib import Path
 
 from cwstab.design.bundle import EstimationMPCDesign
@@ -93,6 +96,68 @@ class CompiledController:
         self._c.close()
 
 
+HASH_DEFINE = re.compile(r'^#define CWSTAB_DESIGN_HASH "([^"]*)"', re.MULTILINE)
+"""The line of ``cwstab_gains.h`` that names the design.json the gains come from."""
+
+
+def check_exported_c(design_dir: Path, design: EstimationMPCDesign, content_hash: str) -> None:
+    """Refuse C files in ``design_dir`` that are not the export of this design.
+
+    ``cwstab_gains.h`` must carry design.json's ``content_hash`` as ``CWSTAB_DESIGN_HASH`` and be, byte
+    for byte, the header :func:`cwstab.export.c_header.render_gains_header` writes for ``design`` (a
+    header copied from another design, or edited, is refused); every controller source must be the
+    one this cwstab exports (its SHA-256 equal to the template's).
+
+    Parameters
+    ----------
+    design_dir : Path
+        The design directory (``cwstab design --out``).
+    design : EstimationMPCDesign
+        Its design.json, loaded (and checked) by :func:`cwstab.artifacts.design_json.load_design`.
+    content_hash : str
+        design.json's content hash.
+
+    Raises
+    ------
+    ExportError
+        Naming the file and the mismatch.
+    """
+    from cwstab.export.c_build import SOURCES
+    from cwstab.export.c_header import HEADER_NAME, render_gains_header
+
+    header = Path(design_dir) / HEADER_NAME
+    try:
+        text = header.read_bytes().decode("utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ExportError(f"{header}: cannot read the exported header ({exc})") from None
+    found = HASH_DEFINE.search(text)
+    if found is None:
+        raise ExportError(f"{header}: no CWSTAB_DESIGN_HASH line; not a header written by `cwstab design`")
+    if found.group(1) != content_hash:
+        raise ExportError(
+            f"{header}: CWSTAB_DESIGN_HASH {found.group(1)[:16]}… is not design.json's content_hash "
+            f"{content_hash[:16]}… (the header comes from another design); re-run `cwstab design --out {design_dir}`"
+        )
+    double = "typedef double cwstab_real_t;" in text
+    if text != render_gains_header(design, content_hash, double=double):
+        raise ExportError(
+            f"{header}: differs from the header of design.json's gains (edited after export); "
+            f"re-run `cwstab design --out {design_dir}`"
+        )
+    pkg = resources.files("cwstab.export") / "templates"
+    for name in SOURCES:
+        path = Path(design_dir) / name
+        if not path.is_file():
+            continue  # compile_shared names a missing source
+        got = hashlib.sha256(path.read_bytes()).hexdigest()
+        want = hashlib.sha256((pkg / name).read_bytes()).hexdigest()
+        if got != want:
+            raise ExportError(
+                f"{path}: SHA-256 {got[:16]}… is not that of the source this cwstab exports ({want[:16]}…; "
+                f"edited, or from another version); re-run `cwstab design --out {design_dir}`"
+            )
+
+
 COMPILED_NAMES = {"mpc_unconstrained": False, "mpc_constrained": True}
 """The controllers the C export implements: name → constrained variant."""
 
@@ -103,11 +168,14 @@ def compile_libraries(
     dest: Path,
     *,
     daqp_src: Path | None = None,
+    expect: tuple[EstimationMPCDesign, str] | None = None,
 ) -> dict[str, Path]:
     """Compile the exported C of ``design_dir`` (a copy of it in ``dest``) once per name; name → library.
 
     The design directory is not written to. Names the C does not implement (the PIDs) raise an
-    ExportError; the precision is the header's (float32 unless exported with ``--double``).
+    ExportError; the precision is the header's (float32 unless exported with ``--double``). With
+    ``expect = (design, content_hash)`` (design.json's), the C files are first checked to be that
+    design's export (:func:`check_exported_c`); the copies compiled are the files checked.
     """
     from cwstab.export.c_build import SOURCES, compile_shared, find_daqp_sources, require_daqp_sources
 
@@ -128,6 +196,8 @@ def compile_libraries(
     for f in ("cwstab_gains.h", *SOURCES):
         if (design_dir / f).is_file():
             shutil.copy2(design_dir / f, dest / f)
+    if expect is not None:
+        check_exported_c(dest, *expect)  # the copies: what is compiled is what was checked
     return {n: compile_shared(dest, csrc, double=double, constrained=COMPILED_NAMES[n]) for n in names}
 
 

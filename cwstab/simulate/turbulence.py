@@ -50,6 +50,13 @@ DEFAULT_TURBULENCE: dict[str, Any] = {
 
 FT_M = 0.3048
 """One foot, m."""
+MAX_SPEED_KMH = 1000.0
+"""Largest |mean wind| and advection speed, km/h (as ``wind.ref_speed_kmh``)."""
+MAX_LENGTH_M = 1e4
+"""Largest scale length L_v, m (MIL-F-8785C's largest is 1750 ft = 533 m); beyond, the gust filter's
+stationary covariance is too ill-conditioned to factor (L_v = 1e6 m fails, 1e308 overflows)."""
+MAX_TIME_CONSTANT_S = 1e4
+"""Largest T = L_v/V, s: the same conditioning limit, for a slow advection."""
 KEYS = {"mean_kmh", "sigma_kmh", "length_m", "height_m", "airspeed_kmh", "start_s", "dt_s", "seed"}
 REQUIRED = {"mean_kmh"}
 
@@ -215,15 +222,30 @@ class BatchTurbulence:
 
 def turbulence_from_table(prefix: str, table: Mapping[str, Any]) -> Turbulence:
     """A :class:`Turbulence` from a ``[scenarios.NAME]`` table of kind ``turbulence`` (errors name the key)."""
-    mean = check_scalar(f"{prefix}.mean_kmh", table["mean_kmh"])
+    mean = check_scalar(f"{prefix}.mean_kmh", table["mean_kmh"], low=-MAX_SPEED_KMH, high=MAX_SPEED_KMH)
     height = check_scalar(f"{prefix}.height_m", table.get("height_m", 10.0), low=0.0, low_open=True, high=300.0)
     sigma = check_scalar(
         f"{prefix}.sigma_kmh", table.get("sigma_kmh", low_altitude_sigma(height, mean)), low=0.0, high=200.0
     )
     length = check_scalar(
-        f"{prefix}.length_m", table.get("length_m", low_altitude_length_m(height)), low=0.0, low_open=True
+        f"{prefix}.length_m",
+        table.get("length_m", low_altitude_length_m(height)),
+        low=0.0,
+        low_open=True,
+        high=MAX_LENGTH_M,
     )
-    air = check_scalar(f"{prefix}.airspeed_kmh", table.get("airspeed_kmh", max(abs(mean), 3.6)), low=0.0, low_open=True)
+    air = check_scalar(
+        f"{prefix}.airspeed_kmh",
+        table.get("airspeed_kmh", max(abs(mean), 3.6)),
+        low=0.0,
+        low_open=True,
+        high=MAX_SPEED_KMH,
+    )
+    if length / (air * KMH_MS) > MAX_TIME_CONSTANT_S:
+        raise ConfigError(
+            f"{prefix}.length_m: expected L_v/V <= {MAX_TIME_CONSTANT_S:g} s (V = airspeed_kmh), "
+            f"got {length / (air * KMH_MS):.3g} s; raise airspeed_kmh or shorten length_m"
+        )
     dt = check_scalar(f"{prefix}.dt_s", table.get("dt_s", 0.01), low=1e-4, high=1.0)
     if length / (air * KMH_MS) < 2.0 * dt:
         raise ConfigError(f"{prefix}.dt_s: expected at most half of L_v/V = {length / (air * KMH_MS):.3g} s")

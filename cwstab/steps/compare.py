@@ -133,7 +133,9 @@ def compare_step(
             from cwstab.export.ctypes_controller import COMPILED_NAMES, compile_libraries
 
             c_names = [n for n in ctrl if n in COMPILED_NAMES]
-            libs = compile_libraries(Path(req.design_dir or "."), c_names, Path(tmp))
+            assert design is not None  # --c needs --design (checked above)
+            assert design_hash is not None
+            libs = compile_libraries(Path(req.design_dir or "."), c_names, Path(tmp), expect=(design, design_hash))
         result = run_compare(
             model,
             settings,
