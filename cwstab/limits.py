@@ -8,6 +8,9 @@ settings together, i.e. the relation between the physics and the sample time and
   every matrix of the design that grows with it (the prediction past the delay, the delay chain
   of the closed-loop review, the C arrays) stay small; ``--delay 1e6`` would ask for terabytes,
   ``--delay 30`` for minutes of design review;
+* an LP (``cwstab limit``) of at most :data:`MAX_LP_COEFFICIENTS` dense coefficients (window samples ×
+  (window samples + free commands)): ``mpc.Ts = 1e-4`` or a 10-hour scenario would ask for hundreds of GiB; the refusal
+  states the size the LP would take;
 * ``sqrt(K/J) · Ts <= MAX_OMEGA_TS`` and ``(B/J) · Ts <= MAX_DAMPING_TS`` — the sample time
   must resolve the roll mode; beyond, the discrete model is all rounding (e^{A·Ts} either
   aliases a fast oscillation many times over or is zero to machine precision).
@@ -18,11 +21,15 @@ from __future__ import annotations
 import math
 
 from cwstab.config import Settings
-from cwstab.errors import ModelError
+from cwstab.errors import ConfigError, ModelError
 from cwstab.model import RollModel
 
 MAX_DELAY_SAMPLES = 50
 """The delay may be at most this many controller samples long."""
+MAX_LP_COEFFICIENTS = 20_000_000
+"""Largest dense LP of ``cwstab limit``: window samples × (window samples + free commands), 153 MiB
+of float64 (cvxpy's copies take a few times that); about 440 s of window at Ts = 0.1 s. The default
+scenarios' largest is 1 050 × 1 150."""
 MAX_OMEGA_TS = 100.0
 """Largest natural frequency times sample time, rad."""
 MAX_DAMPING_TS = 1000.0
@@ -69,3 +76,36 @@ def check_model_for_settings(
             f"B/J: expected (B/J)·Ts <= {MAX_DAMPING_TS:g}, got {d_ts:.3g} "
             f"(B = {model.B:g}, J = {model.J:g}, Ts = {Ts:g})"
         )
+
+
+def check_lp_size(what: str, rows: int, cols: int, hint: str) -> None:
+    """Refuse an LP larger than :data:`MAX_LP_COEFFICIENTS`, stating the size it would take.
+
+    Parameters
+    ----------
+    what : str
+        The LP (e.g. ``"limit: scenario 'x', edge at 1 s"``).
+    rows, cols : int
+        Its dense coefficient matrix's shape.
+    hint : str
+        What to change.
+
+    Raises
+    ------
+    ConfigError
+        ``rows × cols`` is above the budget.
+    """
+    n = rows * cols
+    if n > MAX_LP_COEFFICIENTS:
+        raise ConfigError(
+            f"{what}: the LP would have {rows} × {cols} = {n:.3g} coefficients ({_bytes(8 * n)} as float64), "
+            f"more than the budget of {MAX_LP_COEFFICIENTS:.3g} ({_bytes(8 * MAX_LP_COEFFICIENTS)}); {hint}"
+        )
+
+
+def _bytes(n: float) -> str:
+    for unit in ("B", "KiB", "MiB", "GiB", "TiB"):
+        if n < 1024 or unit == "TiB":
+            return f"{n:.3g} {unit}"
+        n /= 1024
+    return f"{n:.3g} TiB"  # pragma: no cover

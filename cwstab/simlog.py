@@ -22,7 +22,7 @@ import numpy as np
 import scipy.linalg
 from numpy.typing import NDArray
 
-from cwstab.errors import ConfigError
+from cwstab.errors import ConfigError, SimulationError
 from cwstab.fileio import atomic_write_text
 from cwstab.logs import RollLog
 from cwstab.model import RollModel
@@ -30,6 +30,20 @@ from cwstab.units import G0, LB_KG
 from cwstab.validate import FloatArray, check_choice, check_int, check_scalar
 
 KINDS = ("weight", "steps", "prbs", "mixed")
+
+
+RANGES: dict[str, tuple[float | None, float]] = {
+    "noise_deg": (0.0, 90.0),
+    "bias_deg": (-90.0, 90.0),
+    "quant_deg": (0.0, 90.0),
+    "quant_mrad": (0.0, 1000.0),
+    "saturation_deg": (0.0, 180.0),
+    "weight_lb": (0.0, 1e6),  # as a scenario's weights_lb
+    "motor_Nm": (0.0, 1e10),  # as a scenario's torques_Nm
+}
+"""Accepted range of each number of :class:`SimLogSettings` (low, high), in its unit."""
+MAX_SAMPLES = 20_000_000
+"""Longest simulated log, samples (``duration_s × rate_hz``; about 1 GiB of arrays)."""
 
 
 @dataclass(frozen=True)
@@ -70,13 +84,18 @@ class SimLogSettings:
         check_choice("kind", self.kind, KINDS)
         check_scalar("duration_s", self.duration_s, low=0.0, low_open=True, high=86400.0)
         check_scalar("rate_hz", self.rate_hz, low=10.0, high=2000.0)
-        names = ("noise_deg", "bias_deg", "quant_deg", "quant_mrad", "saturation_deg", "weight_lb", "motor_Nm")
-        for name in names:
-            check_scalar(name, getattr(self, name), low=None if name == "bias_deg" else 0.0)
-        lo = check_scalar("hold_s[0]", self.hold_s[0], low=0.0, low_open=True)
-        check_scalar("hold_s[1]", self.hold_s[1], low=lo)
-        check_scalar("prbs_bit_s", self.prbs_bit_s, low=0.0, low_open=True)
-        check_int("seed", self.seed, low=0)
+        for name, (low, high) in RANGES.items():
+            check_scalar(name, getattr(self, name), low=low, high=high)
+        lo = check_scalar("hold_s[0]", self.hold_s[0], low=0.0, low_open=True, high=86400.0)
+        check_scalar("hold_s[1]", self.hold_s[1], low=lo, high=86400.0)
+        check_scalar("prbs_bit_s", self.prbs_bit_s, low=0.0, low_open=True, high=86400.0)
+        check_int("seed", self.seed, low=0, high=2**63 - 1)
+        n = self.duration_s * self.rate_hz
+        if n > MAX_SAMPLES:
+            raise ConfigError(
+                f"duration_s × rate_hz: expected at most {MAX_SAMPLES:.3g} samples, got {n:.3g} "
+                f"(about {n * 8 * 6 / 2**30:.3g} GiB of arrays); shorten the log or lower the rate"
+            )
         if self.quant_deg > 0 and self.quant_mrad > 0:
             raise ConfigError("quant_deg / quant_mrad: give one quantisation step, not both")
 
@@ -203,6 +222,12 @@ def simulate_log(model: RollModel, s: SimLogSettings, *, arm_m: float = 5.5, nam
     if s.saturation_deg > 0:
         lim = np.deg2rad(s.saturation_deg)
         meas = np.clip(meas, -lim, lim)
+    if not (np.all(np.isfinite(meas)) and np.all(np.isfinite(th))):
+        bad = int(np.count_nonzero(~np.isfinite(meas)))
+        raise SimulationError(
+            f"simulate-log: {bad} of {n} simulated roll samples are not finite (the plant left the float range); "
+            "lower weight_lb / motor_Nm or shorten the log"
+        )
     return RollLog(path=name, t=t, theta=meas, tau_m=tau_m, tau_d=tau_d, Ts=Ts)
 
 

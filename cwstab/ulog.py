@@ -27,7 +27,7 @@ import numpy as np
 from cwstab.errors import LogError
 from cwstab.fileio import sha256_file
 from cwstab.logs import RollLog
-from cwstab.validate import FloatArray
+from cwstab.validate import FloatArray, check_scalar
 
 ROLL_DEFAULT = "vehicle_attitude"
 TORQUE_DEFAULTS = ("vehicle_torque_setpoint.xyz[0]", "actuator_controls_0.control[0]")
@@ -272,6 +272,11 @@ def load_ulog(
         raise LogError(f"{path}: give --torque-scale: N·m of roll torque per unit of the torque field")
     if not (math.isfinite(torque_scale) and torque_scale > 0):
         raise LogError(f"{path}: --torque-scale: expected a finite number > 0 N·m per unit, got {torque_scale!r}")
+    for opt, bound in (("--from", t_from), ("--to", t_to)):  # NaN compares False: the bound would be dropped
+        if bound is not None:
+            check_scalar(opt, bound, error=LogError)
+    if t_from is not None and t_to is not None and not t_to > t_from:
+        raise LogError(f"{path}: --from/--to: expected --to > --from, got {t_from:g} and {t_to:g} s")
     ulog = _open(path)
     summary = _summary_of(ulog, path)
     try:

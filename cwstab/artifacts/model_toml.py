@@ -24,7 +24,7 @@ import numpy as np
 
 from cwstab.errors import ModelError
 from cwstab.fileio import atomic_write_text, read_toml
-from cwstab.model import RollModel, model_from_mapping
+from cwstab.model import B_MAX, J_RANGE, K_MAX, TD_MAX, RollModel, model_from_mapping
 from cwstab.validate import FloatArray
 
 
@@ -178,6 +178,29 @@ class ModelFile:
     doc: dict[str, Any] = field(default_factory=dict)
 
 
+SIGMA_MAX = {"J": J_RANGE[1], "K": K_MAX, "B": B_MAX, "Td": TD_MAX, "Tm": TD_MAX}
+"""Largest standard deviation accepted per parameter (SI units): the parameter's whole range (cwstab.model);
+a wider spread is not an uncertainty but nonsense (a variance of 1e300 overflows the sweep's draws)."""
+
+
+def check_spread(source: str, names: Sequence[str], cov: FloatArray, table: str = "[covariance].matrix") -> None:
+    """Refuse a covariance (or a diagonal of squared standard errors) wider than :data:`SIGMA_MAX`.
+
+    Raises
+    ------
+    ModelError
+        Naming ``source``, ``table`` and the parameter.
+    """
+    for i, name in enumerate(names):
+        sd = math.sqrt(max(float(cov[i, i]), 0.0))
+        hi = SIGMA_MAX.get(name)
+        if hi is not None and not sd <= hi:
+            raise ModelError(
+                f"{source}: {table}: the standard deviation of {name} is {sd:.3g}, more than its whole range "
+                f"({hi:g} SI); not an uncertainty"
+            )
+
+
 def _read_doc(path: Path) -> dict[str, Any]:
     return read_toml(path, "model file", ModelError)
 
@@ -203,6 +226,7 @@ def _covariance(table: object, source: str) -> tuple[tuple[str, ...], FloatArray
         raise ModelError(f"{source}: [covariance].matrix: not symmetric")
     if p and float(np.min(np.linalg.eigvalsh(0.5 * (cov + cov.T)))) < -1e-9 * scale:
         raise ModelError(f"{source}: [covariance].matrix: not positive semidefinite")
+    check_spread(source, names, cov)
     return tuple(names), 0.5 * (cov + cov.T)
 
 

@@ -14,7 +14,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from cwstab.config import Settings
+from cwstab.errors import SolverError
 from cwstab.limit.problem import MinimaxLP, edge_problem, least_settle_index, polish, window_commands
+from cwstab.limits import check_lp_size
 from cwstab.metrics import SettlingSpec, settling_times
 from cwstab.model import RollModel
 from cwstab.simulate.scenarios import Scenario
@@ -67,13 +69,13 @@ class LimitResult:
 
     @property
     def settling_time_s(self) -> float:
-        """Worst least settling time over the edges, s (NaN without an edge)."""
-        return max((e.settling_time_s for e in self.edges), default=math.nan)
+        """Worst least settling time over the edges, s (NaN without an edge; an edge without a sample is left out)."""
+        return max((e.settling_time_s for e in self.edges if not math.isnan(e.settling_time_s)), default=math.nan)
 
     @property
     def peak_tip_m(self) -> float:
         """Largest least peak over the edges, m (NaN without an edge)."""
-        return max((e.peak_tip_m for e in self.edges), default=math.nan)
+        return max((e.peak_tip_m for e in self.edges if not math.isnan(e.peak_tip_m)), default=math.nan)
 
     def row(self) -> dict[str, str | float]:
         """The ``limit.csv`` row."""
@@ -97,14 +99,30 @@ def edge_limit(
 ) -> EdgeLimit:
     """The least settling time and least peak after the edge at ``t_e`` (window up to ``t_next``), s."""
     spec = spec or SettlingSpec()
+    Ts = settings.mpc.Ts
+    rows = math.ceil(t_next / Ts - 1e-9) - math.floor(t_e / Ts + 1e-9)  # the window's samples (edge_problem)
+    # cvxpy forms the weighted |tip| rows densely (window × window) beside G (window × free commands)
+    check_lp_size(
+        f"limit: scenario {scenario.name!r}, edge at {t_e:g} s",
+        rows,
+        rows + min(rows, max(1, round(horizon_s / Ts))),
+        "raise mpc.Ts or shorten the scenario",
+    )
     p = edge_problem(model, settings, scenario, t_e, t_next, reaction_s, horizon_s)
     sigma_tip = float(np.deg2rad(settings.noise.imu_sigma_deg)) * settings.wing.arm_m
     m = p.t.size
+    if m == 0:  # the next edge comes before the first sample after this one: nothing to settle (as in metrics)
+        empty = np.zeros(0)
+        return EdgeLimit(t_e, math.nan, math.nan, math.nan, empty, empty, empty, empty, empty)
     tip_of = (lambda du: p.free + p.G @ du) if p.G.shape[1] else (lambda du: p.free.copy())
     # least peak
     peak_lp = MinimaxLP(p)
     res = peak_lp.solve(np.ones(m))
-    assert res is not None  # always feasible
+    if res is None:  # the least-peak LP has no constraint but the bounds: feasible unless numerically lost
+        raise SolverError(
+            f"limit: scenario {scenario.name!r}, edge at {t_e:g} s: the least-peak LP was reported infeasible "
+            f"(τmax = {settings.wing.tau_max_Nm:g} N·m); check --tau-max and the model's scale"
+        )
     du_peak = res[1]
     tip_peak = tip_of(du_peak)
     # least settle: band from the peak no admissible torque can avoid, then widened to the solution's peak
@@ -113,7 +131,10 @@ def edge_limit(
     def band_for(peak: float) -> float:
         return max(spec.band_frac * peak, spec.noise_factor * sigma_tip, spec.min_band_m)
 
-    dwell_ok = int(np.flatnonzero(p.t[-1] - p.t >= spec.min_dwell_s - 1e-9)[-1]) if m else 0
+    # the last index that leaves the dwell before the window ends; a window shorter than the dwell (the next
+    # edge too close) settles only if it never leaves the band (metrics.settling_times: 0 s, else inf)
+    dwelling = np.flatnonzero(p.t[-1] - p.t >= spec.min_dwell_s - 1e-9) if m else np.zeros(0, dtype=np.int64)
+    dwell_ok = int(dwelling[-1]) if dwelling.size else 0
     found = least_settle_index(peak_lp, band_for(p_free), dwell_ok)
     du_settle = found[1] if found is not None else du_peak
     if found is not None:

@@ -113,6 +113,22 @@ def edge_problem(
     )
 
 
+MAX_TORQUE_AUTHORITY = 1e8
+"""Largest ratio of the tip one sample of the command unit moves to the larger of the free response and
+1 mm: the LPs' command unit is τmax up to it, less beyond (a τmax of 1e20 N·m on the nominal wing would
+put coefficients of 1e16 next to ones of 1 in the LP, which HiGHS then calls infeasible)."""
+
+
+def lp_scale(p: EdgeProblem) -> float:
+    """The LPs' command unit, N·m: τmax (the largest |bound|), capped by :data:`MAX_TORQUE_AUTHORITY`."""
+    scale = max(float(np.max(np.abs(np.r_[p.lo, p.hi]))), 1.0) if p.G.shape[1] else 1.0
+    g = float(np.max(np.abs(p.G))) if p.G.size else 0.0
+    if g > 0.0:
+        ref = max(float(np.max(np.abs(p.free))) if p.free.size else 0.0, 1e-3)
+        scale = min(scale, max(MAX_TORQUE_AUTHORITY * ref / g, 1.0))
+    return scale
+
+
 class MinimaxLP:
     """``min s  s.t. |w ∘ (free + G du)| <= s``, bounds on du, optionally ``sign·tip_j >= level``.
 
@@ -127,7 +143,7 @@ class MinimaxLP:
 
         m = p.t.size
         self.nu = p.G.shape[1]
-        self.scale = max(float(np.max(np.abs(np.r_[p.lo, p.hi]))), 1.0) if self.nu else 1.0
+        self.scale = lp_scale(p)
         self.w = cp.Parameter(m, nonneg=True)
         self.v = cp.Variable(self.nu) if self.nu else None
         self.s = cp.Variable()
@@ -202,7 +218,7 @@ def polish(p: EdgeProblem, k: int, band: float, floor: tuple[int, float, float] 
 
     if p.G.shape[1] == 0:
         return du
-    scale = max(float(np.max(np.abs(np.r_[p.lo, p.hi]))), 1.0)
+    scale = lp_scale(p)
     unit = MinimaxLP.TIP_UNIT
     v = cp.Variable(p.G.shape[1])
     a = cp.Variable(p.t.size - k)  # a >= |tip| on the settled tail

@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from cwstab.artifacts.model_toml import check_spread
 from cwstab.config import MotorSettings, SweepSettings
 from cwstab.errors import ConfigError, ModelError
 from cwstab.fileio import read_toml
@@ -122,6 +123,7 @@ def covariance_from_doc(doc: dict[str, Any], source: str) -> Covariance | None:
         n = len(names)
         mat = check_array(f"{source}: [covariance].matrix", cov["matrix"], (n, n), error=ModelError)
         mat = check_psd(f"{source}: [covariance].matrix", mat, n, error=ModelError)
+        check_spread(source, names, mat)
         # parameters a sweep does not spread (the motor lag Tm: the batched plant has none) are
         # marginalised out exactly by dropping their rows and columns
         keep = [i for i, name in enumerate(names) if name in PARAMS]
@@ -132,6 +134,7 @@ def covariance_from_doc(doc: dict[str, Any], source: str) -> Covariance | None:
     if isinstance(se, dict) and se:
         names = [k for k in PARAMS if k in se]
         vals = [check_scalar(f"{source}: [stderr].{k}", se[k], low=0.0, error=ModelError) for k in names]
+        check_spread(source, names, np.diag(np.square(vals)), "[stderr]")
         return Covariance(tuple(names), np.diag(np.square(vals)), "stderr")
     return None
 
