@@ -207,7 +207,11 @@ def read_design_json(path: Path) -> dict[str, Any]:
     doc = read_json(path, "design.json", ExportError)  # size and nesting depth bounded
     if not isinstance(doc, dict) or doc.get("format") != FORMAT:
         raise ExportError(f"{path}: not a cwstab design.json (format {FORMAT!r} expected)")
-    if doc.get("content_hash") != content_hash(doc):
+    try:
+        digest = content_hash(doc)
+    except ExportError as exc:  # a NaN or an infinity: not a file cwstab wrote
+        raise ExportError(f"{path}: {exc}") from None
+    if doc.get("content_hash") != digest:
         raise ExportError(f"{path}: content_hash does not match the contents (file edited or damaged)")
     return doc
 

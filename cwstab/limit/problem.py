@@ -113,10 +113,11 @@ def edge_problem(
     )
 
 
-MAX_TORQUE_AUTHORITY = 1e8
+MAX_TORQUE_AUTHORITY = 1e3
 """Largest ratio of the tip one sample of the command unit moves to the larger of the free response and
-1 mm: the LPs' command unit is τmax up to it, less beyond (a τmax of 1e20 N·m on the nominal wing would
-put coefficients of 1e16 next to ones of 1 in the LP, which HiGHS then calls infeasible)."""
+1 mm: the LPs' command unit is τmax up to it (the default wing: 0.2), less beyond (a τmax of 1e20 N·m
+on the nominal wing would put coefficients of 1e16 next to ones of 1 in the LP, which HiGHS then
+calls infeasible)."""
 
 
 def lp_scale(p: EdgeProblem) -> float:
@@ -127,6 +128,19 @@ def lp_scale(p: EdgeProblem) -> float:
         ref = max(float(np.max(np.abs(p.free))) if p.free.size else 0.0, 1e-3)
         scale = min(scale, max(MAX_TORQUE_AUTHORITY * ref / g, 1.0))
     return scale
+
+
+MAX_SCALED_BOUND = 1e6
+"""Bounds of the scaled commands beyond ±this are cut to it: at :data:`MAX_TORQUE_AUTHORITY` per unit
+no LP needs them, and HiGHS solves a bound of 1e12 only inaccurately."""
+
+
+def scaled_bounds(p: EdgeProblem, scale: float) -> tuple[FloatArray, FloatArray]:
+    """The commands' bounds in units of ``scale`` (see :data:`MAX_SCALED_BOUND`)."""
+    return (
+        np.maximum(p.lo / scale, -MAX_SCALED_BOUND),
+        np.minimum(p.hi / scale, MAX_SCALED_BOUND),
+    )
 
 
 class MinimaxLP:
@@ -152,7 +166,8 @@ class MinimaxLP:
             tip = tip + (p.G * (self.scale / self.TIP_UNIT)) @ self.v
         cons = [cp.multiply(self.w, tip) <= self.s, -cp.multiply(self.w, tip) <= self.s]
         if self.v is not None:
-            cons += [self.v >= p.lo / self.scale, self.v <= p.hi / self.scale]
+            lo, hi = scaled_bounds(p, self.scale)
+            cons += [self.v >= lo, self.v <= hi]
             if floor is not None:
                 j, sign, level = floor
                 cons.append(sign * tip[j] >= level / self.TIP_UNIT)
@@ -224,7 +239,8 @@ def polish(p: EdgeProblem, k: int, band: float, floor: tuple[int, float, float] 
     a = cp.Variable(p.t.size - k)  # a >= |tip| on the settled tail
     tail = p.free[k:] / unit + (p.G[k:] * (scale / unit)) @ v
     lim = band * SHRINK / unit
-    cons = [tail <= a, -tail <= a, a <= lim, v >= p.lo / scale, v <= p.hi / scale]
+    lo, hi = scaled_bounds(p, scale)
+    cons = [tail <= a, -tail <= a, a <= lim, v >= lo, v <= hi]
     if floor is not None:
         cons.append(floor[1] * (p.free[floor[0]] / unit + (p.G[floor[0]] * (scale / unit)) @ v) >= floor[2] / unit)
     d = cp.Variable(max(p.G.shape[1] - 1, 0))  # d >= |Δu|: a small price on command changes (no zig-zag)
