@@ -11,6 +11,8 @@ settings together, i.e. the relation between the physics and the sample time and
 * an LP (``cwstab limit``) of at most :data:`MAX_LP_COEFFICIENTS` dense coefficients (window samples ×
   (window samples + free commands)): ``mpc.Ts = 1e-4`` or a 10-hour scenario would ask for hundreds of GiB; the refusal
   states the size the LP would take;
+* a closed-loop run of at most :data:`MAX_RUN_SAMPLES` controller samples and a batch (``sweep``,
+  ``tune``) of at most :data:`MAX_BATCH_ELEMENTS` samples × plants per chunk, refused with the size;
 * ``sqrt(K/J) · Ts <= MAX_OMEGA_TS`` and ``(B/J) · Ts <= MAX_DAMPING_TS`` — the sample time
   must resolve the roll mode; beyond, the discrete model is all rounding (e^{A·Ts} either
   aliases a fast oscillation many times over or is zero to machine precision).
@@ -30,6 +32,12 @@ MAX_LP_COEFFICIENTS = 20_000_000
 """Largest dense LP of ``cwstab limit``: window samples × (window samples + free commands), 153 MiB
 of float64 (cvxpy's copies take a few times that); about 440 s of window at Ts = 0.1 s. The default
 scenarios' largest is 1 050 × 1 150."""
+MAX_RUN_SAMPLES = 10_000_000
+"""Longest closed-loop run, controller samples (10 h at 278 Hz; a run keeps about eight float64
+arrays of this length: 610 MiB)."""
+MAX_BATCH_ELEMENTS = 20_000_000
+"""Largest batched run (a sweep or tune chunk): samples × plants (three float64 arrays of 153 MiB
+each); the default sweep chunk of a 115 s scenario is 1 151 × 250."""
 MAX_OMEGA_TS = 100.0
 """Largest natural frequency times sample time, rad."""
 MAX_DAMPING_TS = 1000.0
@@ -109,3 +117,36 @@ def _bytes(n: float) -> str:
             return f"{n:.3g} {unit}"
         n /= 1024
     return f"{n:.3g} TiB"  # pragma: no cover
+
+
+def check_run_samples(what: str, n: int, Ts: float, rows: int = 1) -> None:
+    """Refuse a closed-loop run of ``n`` samples at ``Ts`` (s) over ``rows`` plants beyond the budgets.
+
+    Parameters
+    ----------
+    what : str
+        The run (controller name).
+    n : int
+        Its samples.
+    Ts : float
+        Its sample time, s.
+    rows : int
+        Plants run together (1: a single run; a batch: :data:`MAX_BATCH_ELEMENTS` applies).
+
+    Raises
+    ------
+    ConfigError
+        Stating the size the run would take and the budget.
+    """
+    if n > MAX_RUN_SAMPLES:
+        raise ConfigError(
+            f"{what}: the run would have {n:.4g} samples of Ts = {Ts:g} s ({_bytes(8.0 * 8 * n)} of trajectories), "
+            f"more than the budget of {MAX_RUN_SAMPLES:.3g} samples; raise the sample time or shorten the scenario"
+        )
+    if rows > 1 and n * rows > MAX_BATCH_ELEMENTS:
+        raise ConfigError(
+            f"{what}: the batch would have {n} samples × {rows} plants = {n * rows:.3g} "
+            f"({_bytes(3 * 8.0 * n * rows)} of trajectories), more than the budget of {MAX_BATCH_ELEMENTS:.3g}; "
+            f"run at most {max(1, MAX_BATCH_ELEMENTS // n)} plants together ([sweep] chunk_size, "
+            "[tune] ensemble_samples) or shorten the scenario"
+        )

@@ -167,3 +167,28 @@ def test_convert_cli_nan_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixtu
     code, _, err = run_cli(argv, capsys)
     _one_line_error(code, err, "--from")
     assert not out.exists()
+
+
+LONG = '[scenarios.long]\nkind = "weight_steps"\nduration_s = 36000.0\ntimes_s = [10.0]\nweights_lb = [15.0]\n'
+
+
+def test_compare_refuses_a_run_beyond_the_sample_budget(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """10 hours at Ts = 1e-4 s: 3.6e8 samples (about 21 GiB of trajectories) refused before any array."""
+    cfg = tmp_path / "c.toml"
+    cfg.write_text("[mpc]\nTs = 1e-4\n\n[pid]\nTs = 1e-4\n\n" + LONG, encoding="utf-8")
+    out = tmp_path / "out"
+    argv = ["compare", "--config", str(cfg), "--scenario", "long", "--controller", "pid", "--out", str(out)]
+    code, _, err = run_cli(argv, capsys)
+    _one_line_error(code, err, "3.6e+08 samples", "GiB", "budget of 1e+07")
+    assert not out.exists()
+
+
+def test_sweep_refuses_a_chunk_beyond_the_batch_budget(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A 10-hour scenario in chunks of 100 plants: 3.6e7 samples × plants, the size stated, a chunk size offered."""
+    cfg = tmp_path / "c.toml"
+    cfg.write_text("[sweep]\nworkers = 1\nchunk_size = 100\n\n" + LONG, encoding="utf-8")
+    out = tmp_path / "out"
+    argv = ["sweep", "--config", str(cfg), "--scenario", "long", "--source", "nominal", "--samples", "100"]
+    code, _, err = run_cli([*argv, "--controller", "pid", "--out", str(out)], capsys)
+    _one_line_error(code, err, "360001 samples × 100 plants", "run at most 55 plants together")
+    assert not out.exists()

@@ -56,6 +56,7 @@ import numpy as np
 from cwstab.config import Settings
 from cwstab.design.bundle import EstimationMPCDesign
 from cwstab.errors import ConfigError
+from cwstab.limits import check_run_samples
 from cwstab.model import RollModel
 from cwstab.simulate.batch_controllers import (
     BATCH_CONTROLLERS,
@@ -163,6 +164,7 @@ def simulate_batch(
     if controller.n != plant.n:
         raise ConfigError(f"controller has {controller.n} rows, plant {plant.n}")
     N = plant.n
+    check_run_samples(controller.name, n, Ts, N)
     controller.reset()
     theta = np.empty((n, N))
     meas = np.empty((n if full else 0, N))

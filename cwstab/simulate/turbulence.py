@@ -32,6 +32,7 @@ import numpy as np
 import scipy.linalg
 
 from cwstab.errors import ConfigError
+from cwstab.limits import check_run_samples
 from cwstab.units import KMH_MS
 from cwstab.validate import FloatArray, check_int, check_scalar
 
@@ -100,6 +101,7 @@ def discretise(A: FloatArray, B: FloatArray, dt: float) -> tuple[FloatArray, Flo
 
 def gust_realisations(dist: Turbulence, seeds: Sequence[int], n_grid: int) -> FloatArray:
     """Gust velocities v_g (m/s) on the grid ``k·dt`` for each seed: (n_grid, len(seeds)), column per seed."""
+    check_run_samples("turbulence grid", n_grid, dist.dt_s, len(seeds))  # before (n_grid, 2, N) is allocated
     A, B, C = dryden_state_space(dist.sigma_kmh * KMH_MS, dist.length_m, dist.advection_ms)
     Ad, Lq, Lp = discretise(A, B, dist.dt_s)
     N = len(seeds)
