@@ -87,7 +87,7 @@ def _apply(doc: dict[str, Any], path: tuple[Any, ...], op: str, value: Any, fact
     elif op == "scale" and isinstance(node[key], int | float) and not isinstance(node[key], bool):
         node[key] = node[key] * factor
     else:
-        node[key] = value
+        node[key] = copy.deepcopy(value)  # sampled_from shares its lists and dicts between examples
 
 
 def _in_range(loaded: Any) -> None:

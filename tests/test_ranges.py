@@ -122,9 +122,9 @@ MODEL = "[model]\nJ = 6374.5\nK = 25489.0\nB = 3000.0\nTd = 1.0\n"
     [
         ('[covariance]\nnames = ["J", "K"]\nmatrix = [[1e300, 0.0], [0.0, 1.0]]\n', "J"),
         ('[covariance]\nnames = ["J", "Td"]\nmatrix = [[1.0, 0.0], [0.0, 1e4]]\n', "Td"),
-        ("[stderr]\nJ = 1.0\nB = 1e150\n", "B"),
+        ("[stderr]\nJ = 1.0\nB = 1e300\n", "B"),
     ],
-    ids=["cov_J_1e300", "cov_Td_100s", "stderr_B_1e150"],
+    ids=["cov_J_1e300", "cov_Td_100s", "stderr_B_1e300"],
 )
 def test_a_spread_wider_than_the_parameter_range_is_refused(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], table: str, name: str

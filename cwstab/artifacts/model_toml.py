@@ -230,6 +230,28 @@ def _covariance(table: object, source: str) -> tuple[tuple[str, ...], FloatArray
     return tuple(names), 0.5 * (cov + cov.T)
 
 
+def _check_stderr(table: object, source: str) -> None:
+    """``[stderr]``: a table of numbers >= 0 within :data:`SIGMA_MAX` (NaN or inf: not estimated)."""
+    if table is None:
+        return
+    if not isinstance(table, dict):
+        raise ModelError(f"{source}: [stderr] must be a table of standard errors")
+    for k, v in table.items():
+        if k not in SIGMA_MAX:
+            continue
+        if isinstance(v, bool) or not isinstance(v, int | float):
+            raise ModelError(f"{source}: [stderr].{k}: expected a number, got {v!r}")
+        if math.isnan(v) or v == math.inf:
+            continue  # identify writes nan/inf for a standard error it could not estimate
+        if v < 0:
+            raise ModelError(f"{source}: [stderr].{k}: expected >= 0, got {v!r}")
+        if v > SIGMA_MAX[k]:  # as check_spread words it (v² may overflow)
+            raise ModelError(
+                f"{source}: [stderr]: the standard deviation of {k} is {v:.3g}, more than its whole range "
+                f"({SIGMA_MAX[k]:g} SI); not an uncertainty"
+            )
+
+
 def read_model_file(path: Path | str) -> ModelFile:
     """Read and validate a whole ``model.toml`` (the model, its covariance and the other tables)."""
     path = Path(path)
@@ -244,6 +266,7 @@ def read_model_file(path: Path | str) -> ModelFile:
             if isinstance(why, str) and why.startswith("not identified"):
                 raise ModelError(f"{path}: [identifiability].{k}: {why}; the model is not usable")
     model = model_from_mapping(table, str(path))
+    _check_stderr(doc.get("stderr"), str(path))
     if "covariance" in doc:
         names, cov = _covariance(doc["covariance"], str(path))
         missing = [n for n in names if n not in table]

@@ -134,8 +134,10 @@ def covariance_from_doc(doc: dict[str, Any], source: str) -> Covariance | None:
     if isinstance(se, dict) and se:
         names = [k for k in PARAMS if k in se]
         vals = [check_scalar(f"{source}: [stderr].{k}", se[k], low=0.0, error=ModelError) for k in names]
-        check_spread(source, names, np.diag(np.square(vals)), "[stderr]")
-        return Covariance(tuple(names), np.diag(np.square(vals)), "stderr")
+        with np.errstate(over="ignore"):  # a standard error of 1e300 squares to inf: refused just below
+            variances = np.diag(np.square(vals))
+        check_spread(source, names, variances, "[stderr]")
+        return Covariance(tuple(names), variances, "stderr")
     return None
 
 
