@@ -52,6 +52,7 @@ import numpy as np
 from cwstab.config import Settings
 from cwstab.controllers.base import Controller
 from cwstab.errors import ConfigError, SolverError
+from cwstab.limits import check_lp_size
 from cwstab.metrics import SettlingSpec, settling_times
 from cwstab.model import RollModel
 from cwstab.simulate.plant import ImuNoise, SimplePlant
@@ -201,6 +202,8 @@ class CausalProblem:
         sigma_tip = self.sigma * arm
         scen = [target, *(sc for sc, _ in bounds)]
         n_max = max(round(sc.duration_s / Ts) + 1 for sc in scen)
+        # every scenario has two dense (samples × taps) convolution matrices, plus the noise one
+        check_lp_size("causal limit", n_max, n_taps * (2 * len(scen) + 1), "raise mpc.Ts or shorten the scenarios")
         self.h = responses(model, settings, None, max(n_max, n_taps))
         self.qs = tmax / 0.01  # one unit of v: τmax per 0.01 rad
         self.v = cp.Variable(n_taps)
