@@ -192,3 +192,21 @@ def test_sweep_refuses_a_chunk_beyond_the_batch_budget(tmp_path: Path, capsys: p
     code, _, err = run_cli([*argv, "--controller", "pid", "--out", str(out)], capsys)
     _one_line_error(code, err, "360001 samples × 100 plants", "run at most 55 plants together")
     assert not out.exists()
+
+
+def test_causal_limit_refuses_its_matrices_beyond_the_budget() -> None:
+    from cwstab.limit.causal import causal_limit
+
+    s = Settings()
+    fine = dataclasses.replace(s, mpc=dataclasses.replace(s.mpc, Ts=1e-3))
+    (sc,) = select_scenarios(fine, ["step_15lb"])
+    with pytest.raises(ConfigError, match=r"causal limit: the LP would have 60001 × 600 .*275 MiB"):
+        causal_limit(RollModel.nominal(), fine, sc, 100.0)
+
+
+def test_turbulence_grid_beyond_the_run_budget_is_refused() -> None:
+    """A 10-hour turbulence at dt_s = 1e-4: 3.6e8 grid points (2^29 after rounding) refused, not allocated."""
+    table = {"kind": "turbulence", "duration_s": 36000.0, "mean_kmh": 8.0, "dt_s": 1e-4}
+    sc = scenario_from_mapping("t", table)
+    with pytest.raises(ConfigError, match=r"turbulence grid: the run would have .* samples"):
+        sc.tau_w(np.array([0.0, 36000.0]), Settings())
