@@ -112,7 +112,7 @@ def _in_range(loaded: Any) -> None:
     assert np.all(np.linalg.eigvalsh(0.5 * (d.qp.Hn + d.qp.Hn.T)) > 0)
 
 
-@budget(40, 6000)
+@budget(40, 3000)
 @given(data=st.data())
 def test_a_mutated_resealed_design_json_loads_in_range_or_fails_cleanly(data: st.DataObject) -> None:
     base = _design_doc()

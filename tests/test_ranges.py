@@ -42,6 +42,7 @@ def _with_tau_max(s: Settings, tau_max: float) -> Settings:
     return dataclasses.replace(s, wing=dataclasses.replace(s.wing, tau_max_Nm=tau_max))
 
 
+@pytest.mark.slow  # two oracle runs (about 7 s each on a busy machine)
 def test_limit_with_tau_max_1e20_solves_like_an_inactive_bound() -> None:
     """AssertionError (oracle.py:107) before: the LP's coefficients spanned 16 decades."""
     s = Settings()
