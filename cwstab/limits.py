@@ -31,7 +31,7 @@ MAX_DELAY_SAMPLES = 50
 MAX_LP_COEFFICIENTS = 20_000_000
 """Largest dense LP of ``cwstab limit``: window samples × (window samples + free commands), 153 MiB
 of float64 (cvxpy's copies take a few times that); about 440 s of window at Ts = 0.1 s. The default
-scenarios' largest is 1 050 × 1 150."""
+scenarios' largest is 500 × 600 (step_15lb)."""
 MAX_RUN_SAMPLES = 10_000_000
 """Longest closed-loop run, controller samples (10 h at 278 Hz; a run keeps about eight float64
 arrays of this length: 610 MiB)."""
