@@ -299,7 +299,7 @@ def sha256_file(path: Path) -> str:
 
 
 MAX_INPUT_BYTES = 512 * 1024 * 1024
-"""Largest TOML or JSON input cwstab parses, bytes (a design.json at mpc.Np = 2000 is about 150 MB)."""
+"""Largest TOML or JSON input cwstab parses, bytes (the arrays of a design.json at mpc.Np = 2000: 135 MiB)."""
 MAX_INPUT_DEPTH = 32
 """Deepest nesting of tables and arrays accepted in a TOML or JSON input (cwstab writes at most 8)."""
 
