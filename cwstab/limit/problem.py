@@ -113,6 +113,36 @@ def edge_problem(
     )
 
 
+MAX_TORQUE_AUTHORITY = 1e3
+"""Largest ratio of the tip one sample of the command unit moves to the larger of the free response and
+1 mm: the LPs' command unit is τmax up to it (the default wing: 0.2), less beyond (a τmax of 1e20 N·m
+on the nominal wing would put coefficients of 1e16 next to ones of 1 in the LP, which HiGHS then
+calls infeasible)."""
+
+
+def lp_scale(p: EdgeProblem) -> float:
+    """The LPs' command unit, N·m: τmax (the largest |bound|), capped by :data:`MAX_TORQUE_AUTHORITY`."""
+    scale = max(float(np.max(np.abs(np.r_[p.lo, p.hi]))), 1.0) if p.G.shape[1] else 1.0
+    g = float(np.max(np.abs(p.G))) if p.G.size else 0.0
+    if g > 0.0:
+        ref = max(float(np.max(np.abs(p.free))) if p.free.size else 0.0, 1e-3)
+        scale = min(scale, max(MAX_TORQUE_AUTHORITY * ref / g, 1.0))
+    return scale
+
+
+MAX_SCALED_BOUND = 1e6
+"""Bounds of the scaled commands beyond ±this are cut to it: at :data:`MAX_TORQUE_AUTHORITY` per unit
+no LP needs them, and HiGHS solves a bound of 1e12 only inaccurately."""
+
+
+def scaled_bounds(p: EdgeProblem, scale: float) -> tuple[FloatArray, FloatArray]:
+    """The commands' bounds in units of ``scale`` (see :data:`MAX_SCALED_BOUND`)."""
+    return (
+        np.maximum(p.lo / scale, -MAX_SCALED_BOUND),
+        np.minimum(p.hi / scale, MAX_SCALED_BOUND),
+    )
+
+
 class MinimaxLP:
     """``min s  s.t. |w ∘ (free + G du)| <= s``, bounds on du, optionally ``sign·tip_j >= level``.
 
@@ -127,7 +157,7 @@ class MinimaxLP:
 
         m = p.t.size
         self.nu = p.G.shape[1]
-        self.scale = max(float(np.max(np.abs(np.r_[p.lo, p.hi]))), 1.0) if self.nu else 1.0
+        self.scale = lp_scale(p)
         self.w = cp.Parameter(m, nonneg=True)
         self.v = cp.Variable(self.nu) if self.nu else None
         self.s = cp.Variable()
@@ -136,7 +166,8 @@ class MinimaxLP:
             tip = tip + (p.G * (self.scale / self.TIP_UNIT)) @ self.v
         cons = [cp.multiply(self.w, tip) <= self.s, -cp.multiply(self.w, tip) <= self.s]
         if self.v is not None:
-            cons += [self.v >= p.lo / self.scale, self.v <= p.hi / self.scale]
+            lo, hi = scaled_bounds(p, self.scale)
+            cons += [self.v >= lo, self.v <= hi]
             if floor is not None:
                 j, sign, level = floor
                 cons.append(sign * tip[j] >= level / self.TIP_UNIT)
@@ -202,13 +233,14 @@ def polish(p: EdgeProblem, k: int, band: float, floor: tuple[int, float, float] 
 
     if p.G.shape[1] == 0:
         return du
-    scale = max(float(np.max(np.abs(np.r_[p.lo, p.hi]))), 1.0)
+    scale = lp_scale(p)
     unit = MinimaxLP.TIP_UNIT
     v = cp.Variable(p.G.shape[1])
     a = cp.Variable(p.t.size - k)  # a >= |tip| on the settled tail
     tail = p.free[k:] / unit + (p.G[k:] * (scale / unit)) @ v
     lim = band * SHRINK / unit
-    cons = [tail <= a, -tail <= a, a <= lim, v >= p.lo / scale, v <= p.hi / scale]
+    lo, hi = scaled_bounds(p, scale)
+    cons = [tail <= a, -tail <= a, a <= lim, v >= lo, v <= hi]
     if floor is not None:
         cons.append(floor[1] * (p.free[floor[0]] / unit + (p.G[floor[0]] * (scale / unit)) @ v) >= floor[2] / unit)
     d = cp.Variable(max(p.G.shape[1] - 1, 0))  # d >= |Δu|: a small price on command changes (no zig-zag)
