@@ -126,7 +126,7 @@ def test_huge_delays_are_refused_fast(
     ("argv", "needle"),
     [
         (["compare", "--bogus"], "compare: No such option: --bogus"),
-        (["design"], "design: Missing option '--out'"),
+        (["tune"], "tune: Missing option '--storage'"),  # a bare design runs (issue 20); tune needs a storage
         (["compare", "--delay", "abc"], "Invalid value for '--delay'"),
         (["report", "--model", "m.toml"], "report: Missing option"),
         (["nosuchcommand"], "No such command"),

@@ -13,26 +13,75 @@ from __future__ import annotations
 
 import sys
 import warnings
+from typing import Annotated, Any
 
 import typer
 
 # typer bundles click; its exception classes are only exported from the bundled module
+from typer._click.core import Context
 from typer._click.exceptions import ClickException, NoArgsIsHelpError, UsageError
 
 from cwstab.errors import CwstabError
 
 
+class _Group(typer.core.TyperGroup):
+    """Typer's command group, whose own ``--help`` flag skips typer's pydantic coercion when not given.
+
+    Typer builds a pydantic adapter to coerce the group's unset ``--help`` (None) on the way to any
+    subcommand: 0.5 s of imports for ``cwstab <cmd> --help``. A flag needs no coercion: its runtime
+    parameter is typer's pass-through one (typer is pinned by uv.lock; ``bench/bench_cli.py`` and
+    tests/test_cli_imports.py notice if this stops working).
+    """
+
+    def get_help_option(self, ctx: Context) -> Any:
+        opt = super().get_help_option(ctx)
+        if opt is not None and getattr(opt, "_runtime_param", False) is None:
+            from typer._coercion import PassThroughRuntimeParam
+
+            td = opt.type_descriptor
+            opt._runtime_param = PassThroughRuntimeParam(annotation=td.annotation, parameter_info=td.parameter_info)
+        return opt
+
+
+def _version(value: bool) -> None:
+    """``--version``: print ``cwstab <version>`` and exit."""
+    if value:
+        from cwstab import __version__
+
+        typer.echo(f"cwstab {__version__}")
+        raise typer.Exit()
+
+
 def build_app() -> typer.Typer:
-    """Create the Typer application with every subcommand registered."""
+    """Create the Typer application with every subcommand registered.
+
+    The command modules import only typer at module level (their work is imported inside the command
+    functions), so building the app, ``--help`` and ``--version`` cost little more than typer itself.
+    The help is click's plain text (``rich_markup_mode=None``): option texts quote ``[section]`` tables
+    and ``[a, b]`` intervals, which Rich markup would swallow.
+    """
     from cwstab.cli import compare, convert, design, identify, limit, report, simulate_log, sweep, tune
 
     app = typer.Typer(
         name="cwstab",
         help="Crosswind roll stabilisation: identify, design, compare and export estimation-based MPC.",
+        epilog="Run `cwstab COMMAND --help` for a command's options and examples (docs/cli.md).",
         no_args_is_help=True,
         add_completion=False,
         pretty_exceptions_enable=False,
+        rich_markup_mode=None,
+        cls=_Group,
     )
+
+    @app.callback()
+    def _root(
+        version: Annotated[
+            bool,
+            typer.Option("--version", help="Print `cwstab <version>` and exit.", callback=_version, is_eager=True),
+        ] = False,
+    ) -> None:
+        """Crosswind roll stabilisation: identify, design, compare and export estimation-based MPC."""
+
     for module in (identify, simulate_log, convert, design, compare, report, sweep, limit, tune):
         module.register(app)
     return app

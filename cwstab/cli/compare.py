@@ -6,50 +6,63 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
 
 import typer
-from rich.console import Console
-from rich.table import Table
 
-from cwstab.cli.options import ConfigOpt, DelayOpt
-from cwstab.cli.progress import StepBar
-from cwstab.compare.table import metrics_table
-from cwstab.controllers.registry import CONTROLLER_NAMES
+from cwstab.cli.options import ConfigOpt, DelayOpt, TauMaxOpt, cfg_default, examples, model_option
 from cwstab.registry import PLANTS, help_list
 
 if TYPE_CHECKING:
+    from rich.table import Table
+
     from cwstab.compare.run import CompareResult
 
-ModelOpt = Annotated[
-    Path | None,
-    typer.Option("--model", help="model.toml with the [model] J, K, B, Td (default: nominal wing)."),
-]
+CONTROLLERS_HELP = ("pid", "pid_ff", "mpc_unconstrained", "mpc_constrained")
+"""The names of :data:`cwstab.controllers.registry.CONTROLLER_NAMES`, written out so that ``--help`` imports
+no controller (a test checks they match)."""
+
+ModelOpt = Annotated[Path | None, model_option("with the design model's J, K, B, Td (from `cwstab identify`)")]
 ScenarioOpt = Annotated[
-    list[str] | None, typer.Option("--scenario", help="Scenario to run (repeatable; default: all).")
+    list[str] | None,
+    typer.Option("--scenario", help="Scenario to run (repeatable; default: all).", show_default=False),
 ]
 ControllerOpt = Annotated[
     list[str] | None,
     typer.Option(
         "--controller",
-        help=f"Controller to run (repeatable; one of {', '.join(CONTROLLER_NAMES)}; default: all).",
+        help=f"Controller to run (repeatable; one of {', '.join(CONTROLLERS_HELP)}; default: all).",
+        show_default=False,
     ),
 ]
 OutOpt = Annotated[
     Path | None,
-    typer.Option("--out", help="Write metrics.csv, trajectories.csv, figures and compare.md here."),
+    typer.Option(
+        "--out",
+        help="Write metrics.csv, trajectories.csv, figures and compare.md here (default: print only).",
+        show_default=False,
+    ),
 ]
-PlantOpt = Annotated[str | None, typer.Option("--plant", help=f"Plant: {help_list(PLANTS)}.")]
+PlantOpt = Annotated[
+    str | None,
+    typer.Option("--plant", help=f"Plant: {help_list(PLANTS)} ({cfg_default('sim.plant')}).", show_default=False),
+]
 PlantModelOpt = Annotated[
     Path | None,
-    typer.Option("--plant-model", help="model.toml whose [model] is the simulated plant (default: the design model)."),
+    typer.Option(
+        "--plant-model",
+        help="model.toml whose [model] is the simulated plant (default: the design model).",
+        show_default=False,
+    ),
 ]
 LimitOpt = Annotated[
     bool, typer.Option("--limit", help="Also compute the physical limit (cwstab limit) and each ratio to it.")
 ]
 DesignOpt = Annotated[
     Path | None,
-    typer.Option("--design", help="Output directory of `cwstab design`: simulate exactly its design.json gains."),
+    typer.Option(
+        "--design",
+        help="Output directory of `cwstab design`: simulate exactly its design.json gains (default: design anew).",
+        show_default=False,
+    ),
 ]
-
-
 CompiledOpt = Annotated[
     bool,
     typer.Option(
@@ -57,9 +70,20 @@ CompiledOpt = Annotated[
     ),
 ]
 
+EPILOG = examples(
+    "cwstab compare",
+    "cwstab compare --scenario step_15lb --controller pid --controller mpc_constrained",
+    "cwstab compare --model model.toml --tau-max 600 --out cmp",
+    "cwstab compare --design design --c --limit --out cmp",
+)
+
 
 def rich_table(result: CompareResult) -> Table:
     """The metrics table (:mod:`cwstab.compare.table`) as a rich table, in run order."""
+    from rich.table import Table
+
+    from cwstab.compare.table import metrics_table
+
     t = metrics_table(result.records(), sort=False, short=True, ratios=result.ratios())
     table = Table(title=f"cwstab compare (plant: {result.plant})", header_style="bold")
     for i, h in enumerate(t.headers):
@@ -72,7 +96,7 @@ def rich_table(result: CompareResult) -> Table:
 def register(app: typer.Typer) -> None:
     """Register ``compare`` on ``app``."""
 
-    @app.command("compare")
+    @app.command("compare", epilog=EPILOG)
     def compare_cmd(
         model: ModelOpt = None,
         config: ConfigOpt = None,
@@ -85,14 +109,18 @@ def register(app: typer.Typer) -> None:
         plant_model: PlantModelOpt = None,
         limit: LimitOpt = False,
         compiled: CompiledOpt = False,
+        tau_max: TauMaxOpt = None,
     ) -> None:
         """Run the controllers (PID, PID + wind feed-forward, both MPCs) on the scenarios and print the metrics."""
         from dataclasses import replace
 
+        from rich.console import Console
+
+        from cwstab.cli.progress import StepBar
         from cwstab.steps.compare import CompareRequest, compare_step  # matplotlib & co. only when running
 
         req = CompareRequest(model, config, delay, scenario, controller, plant, design, out)
-        req = replace(req, plant_model=plant_model, limit=limit, compiled=compiled)
+        req = replace(req, plant_model=plant_model, limit=limit, compiled=compiled, tau_max=tau_max)
         with StepBar("simulating") as bar:
             run = compare_step(req, progress=bar.advance, on_total=bar.start)
         console = Console() if Console().is_terminal else Console(width=160)  # piped: do not squeeze to 80

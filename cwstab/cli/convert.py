@@ -6,12 +6,9 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
-from rich.console import Console
 
-from cwstab.cli.identify import FromOpt, RollSigOpt, ToOpt, TorqueScaleOpt, TorqueSigOpt
-from cwstab.errors import LogError
-from cwstab.fileio import atomic_write_text
-from cwstab.ulog import ROLL_DEFAULT, load_ulog, summarize, summary_lines
+from cwstab.cli.identify import ROLL_DEFAULT, FromOpt, RollSigOpt, ToOpt, TorqueScaleOpt, TorqueSigOpt
+from cwstab.cli.options import examples
 
 InArg = Annotated[Path, typer.Argument(help="PX4 ULog (.ulg).")]
 OutOpt = Annotated[Path, typer.Option("--out", help="CSV to write (time_s, roll_rad, motor_torque_Nm, armed).")]
@@ -19,6 +16,8 @@ OutOpt = Annotated[Path, typer.Option("--out", help="CSV to write (time_s, roll_
 
 def csv_text(path: Path, **kw: object) -> tuple[str, int, float]:
     """The CSV text of a ULog's selected signals, its row count and sample time (s)."""
+    from cwstab.ulog import load_ulog
+
     lg = load_ulog(path, require_armed=False, **kw)  # type: ignore[arg-type]
     armed = lg.armed if lg.armed is not None else [True] * lg.n
     lines = ["time_s,roll_rad,motor_torque_Nm,armed"]
@@ -26,10 +25,17 @@ def csv_text(path: Path, **kw: object) -> tuple[str, int, float]:
     return "\n".join(lines) + "\n", lg.n, lg.Ts
 
 
+EPILOG = examples(
+    "cwstab convert flight.ulg --out flight.csv",
+    "cwstab convert flight.ulg --out span.csv --from 120 --to 300",
+    "cwstab convert flight.ulg --out flight.csv --torque actuator_controls_0.control[0] --torque-scale 800",
+)
+
+
 def register(app: typer.Typer) -> None:
     """Register the command on ``app``."""
 
-    @app.command("convert")
+    @app.command("convert", epilog=EPILOG)
     def convert_cmd(
         ulg: InArg,
         out: OutOpt,
@@ -39,7 +45,13 @@ def register(app: typer.Typer) -> None:
         t_from: FromOpt = None,
         t_to: ToOpt = None,
     ) -> None:
-        """Convert a PX4 ULog to a CSV log that ``cwstab identify`` reads (topics aligned on the torque clock)."""
+        """Convert a PX4 ULog to a CSV log that `cwstab identify` reads (topics aligned on the torque clock)."""
+        from rich.console import Console
+
+        from cwstab.errors import LogError
+        from cwstab.fileio import atomic_write_text
+        from cwstab.ulog import summarize, summary_lines
+
         if out.is_dir():
             raise LogError(f"--out {out}: is a directory (expected a CSV path)")
         if out.exists() and ulg.exists() and out.resolve() == ulg.resolve():

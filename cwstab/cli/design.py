@@ -9,46 +9,104 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
-from cwstab.cli.options import ConfigOpt, DelayOpt
-from cwstab.design.review_text import summary_lines
+from cwstab.cli.options import ConfigOpt, DelayOpt, TauMaxOpt, examples, model_option
 from cwstab.registry import EXPORT_TARGETS, help_list
-from cwstab.steps.design import design_step
+
+if TYPE_CHECKING:
+    from cwstab.steps.design import DesignRun
 
 ModelArg = Annotated[
     Path | None,
-    typer.Argument(help="model.toml from `cwstab identify` (default: the nominal wing).", show_default=False),
+    typer.Argument(help="Same as --model (kept for older scripts).", show_default=False, metavar="MODEL"),
 ]
-OutOpt = Annotated[Path, typer.Option("--out", help="Directory for design.json, design.md, cwstab_gains.h, C files.")]
+ModelOpt = Annotated[Path | None, model_option("from `cwstab identify`: the model to design for")]
+OutOpt = Annotated[
+    Path | None,
+    typer.Option(
+        "--out",
+        help="Directory for design.json, design.md, cwstab_gains.h and the C files "
+        "(default: none; the review is printed and nothing is written).",
+        show_default=False,
+    ),
+]
 DoubleOpt = Annotated[bool, typer.Option("--double", help="Export double-precision arrays instead of float32.")]
 TargetOpt = Annotated[
     str | None,
-    typer.Option("--target", help=f"Also cross-compile the exported controller ({help_list(EXPORT_TARGETS)})."),
+    typer.Option(
+        "--target",
+        help=f"Also cross-compile the exported controller ({help_list(EXPORT_TARGETS)}; needs --out; default: none).",
+        show_default=False,
+    ),
 ]
+
+EPILOG = examples(
+    "cwstab design",
+    "cwstab design --model model.toml --out design",
+    "cwstab design --model model.toml --tau-max 600 --config wing.toml --out design",
+    "cwstab design --out design --target cortex-m4",
+)
+
+
+def run_design(
+    model: Path | None, out: Path | None, config: Path | None, delay: float | None, tau_max: float | None, **kw: Any
+) -> DesignRun:
+    """The design step with the CLI's defaults: without ``out`` it runs in a temporary directory (nothing kept)."""
+    import tempfile
+
+    from cwstab.cli.options import settings_with
+    from cwstab.errors import ConfigError
+    from cwstab.simulate.scenarios import all_scenarios
+    from cwstab.steps.design import check_target, design_step
+
+    check_target(kw.get("target"))
+    if kw.get("target") is not None and out is None:
+        raise ConfigError("--target: the cross build needs --out DIR")
+    settings = settings_with(config, tau_max)
+    all_scenarios(settings)  # a [scenarios.NAME] with an unknown kind or key is an error here too
+    with tempfile.TemporaryDirectory(prefix="cwstab-design-") as tmp:
+        dest = out if out is not None else Path(tmp) / "design"
+        return design_step(model, None, delay, dest, settings=settings, **kw)
+
+
+def print_design(run: DesignRun, out: Path | None) -> None:
+    """The review on stdout, its warnings on stderr, then what was written."""
+    from cwstab.design.review_text import summary_lines
+
+    for line in summary_lines(run.review):
+        if not line.startswith("warning: "):
+            typer.echo(line)
+    for msg in run.review.warnings:
+        print(f"cwstab: warning: {msg}", file=sys.stderr)
+    if out is None:
+        typer.echo(f"design {run.content_hash[:16]}: nothing written (--out DIR writes design.json and the C files)")
+    else:
+        typer.echo(f"design {run.content_hash[:16]}: wrote {', '.join(p.name for p in run.files)} to {out}")
+    if run.target_summary is not None:
+        typer.echo(run.target_summary)
 
 
 def register(app: typer.Typer) -> None:
     """Register ``design`` on ``app``."""
 
-    @app.command("design")
+    @app.command("design", epilog=EPILOG)
     def design_cmd(
-        out: OutOpt,
-        model: ModelArg = None,
+        model_arg: ModelArg = None,
+        model: ModelOpt = None,
+        out: OutOpt = None,
         config: ConfigOpt = None,
         delay: DelayOpt = None,
+        tau_max: TauMaxOpt = None,
         double: DoubleOpt = False,
         target: TargetOpt = None,
     ) -> None:
         """Design observer + MPC from a model, print the design review, export design.json and the C header."""
-        run = design_step(model, config, delay, out, double=double, target=target)
-        for line in summary_lines(run.review):
-            if not line.startswith("warning: "):
-                typer.echo(line)
-        for msg in run.review.warnings:
-            print(f"cwstab: warning: {msg}", file=sys.stderr)
-        typer.echo(f"design {run.content_hash[:16]}: wrote {', '.join(p.name for p in run.files)} to {out}")
-        if run.target_summary is not None:
-            typer.echo(run.target_summary)
+        from cwstab.errors import ConfigError
+
+        if model_arg is not None and model is not None and model_arg != model:
+            raise ConfigError(f"MODEL {model_arg} and --model {model}: two different models (give one)")
+        run = run_design(model or model_arg, out, config, delay, tau_max, double=double, target=target)
+        print_design(run, out)

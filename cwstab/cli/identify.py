@@ -3,18 +3,24 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
-from rich.console import Console
-from rich.table import Table
 
-from cwstab.cli.options import ConfigOpt
-from cwstab.config import load_settings
-from cwstab.identify import IdentResult, IdentSettings
-from cwstab.logs import parse_columns
-from cwstab.steps.identify import identify_step
-from cwstab.ulog import ROLL_DEFAULT, UlogOptions, is_ulog, summarize, summary_lines
+from cwstab.cli.options import ConfigOpt, examples
+
+if TYPE_CHECKING:
+    from rich.table import Table
+
+    from cwstab.identify import IdentResult
+
+ROLL_DEFAULT = "vehicle_attitude"
+"""The ``--roll`` default: :data:`cwstab.ulog.ROLL_DEFAULT` (a test checks they match; no pyulog for --help)."""
+EPILOG = examples(
+    "cwstab identify weights.csv motor.csv --out model.toml",
+    "cwstab identify weights.csv --validate held_out.csv --bootstrap 200 --report identify",
+    "cwstab identify flight.ulg --from 120 --to 300 --method inverse-dynamics --out model.toml",
+)
 
 LogsArg = Annotated[
     list[Path], typer.Argument(help="Estimation logs: CSV (weight and/or motor tests) or PX4 ULog (.ulg).")
@@ -29,22 +35,56 @@ TorqueSigOpt = Annotated[
     ),
 ]
 TorqueScaleOpt = Annotated[
-    float | None, typer.Option("--torque-scale", help="ULog: N·m of roll torque per unit of the torque field.")
+    float | None,
+    typer.Option(
+        "--torque-scale",
+        help="ULog: N·m of roll torque per unit of the torque field (required for a ULog; no default).",
+        show_default=False,
+    ),
 ]
-FromOpt = Annotated[float | None, typer.Option("--from", help="ULog: start of the span, s from the log start.")]
-ToOpt = Annotated[float | None, typer.Option("--to", help="ULog: end of the span, s from the log start.")]
-OutOpt = Annotated[Path | None, typer.Option("--out", help="Write model.toml here.")]
-ReportOpt = Annotated[Path | None, typer.Option("--report", help="Write identify.md and plots into this directory.")]
-ValidateOpt = Annotated[list[Path] | None, typer.Option("--validate", help="Held-out validation log (repeatable).")]
+FromOpt = Annotated[
+    float | None,
+    typer.Option(
+        "--from",
+        help="ULog: start of the span, s from the log start (default: the start of the logged signals).",
+        show_default=False,
+    ),
+]
+ToOpt = Annotated[
+    float | None,
+    typer.Option(
+        "--to",
+        help="ULog: end of the span, s from the log start (default: the end of the logged signals).",
+        show_default=False,
+    ),
+]
+OutOpt = Annotated[
+    Path | None, typer.Option("--out", help="Write model.toml here (default: print only).", show_default=False)
+]
+ReportOpt = Annotated[
+    Path | None,
+    typer.Option(
+        "--report", help="Write identify.md and plots into this directory (default: none).", show_default=False
+    ),
+]
+ValidateOpt = Annotated[
+    list[Path] | None,
+    typer.Option("--validate", help="Held-out validation log (repeatable; default: none).", show_default=False),
+]
 ColumnsOpt = Annotated[
     str | None,
     typer.Option(
         "--columns",
         help="Column mapping, e.g. roll=IMU_roll,motor=cmd,time=t (keys: time, roll, "
-        "roll_deg, motor, disturbance, weight_lb, weight_kg).",
+        "roll_deg, motor, disturbance, weight_lb, weight_kg; default: the columns named as these keys).",
     ),
 ]
-DelayOpt = Annotated[float | None, typer.Option("--delay", help="Fix the input delay Td, s, instead of fitting it.")]
+DelayOpt = Annotated[
+    float | None,
+    typer.Option(
+        "--delay", help="Fix the input delay Td, s, instead of fitting it (default: fitted).", show_default=False
+    ),
+]
 BootOpt = Annotated[int, typer.Option("--bootstrap", help="Residual-bootstrap replicates (0 = none).")]
 SeedOpt = Annotated[int, typer.Option("--seed", help="Bootstrap seed.")]
 MethodOpt = Annotated[
@@ -56,7 +96,14 @@ CoulombOpt = Annotated[
 StiffOpt = Annotated[
     bool, typer.Option("--stiffness/--no-stiffness", help="Inverse dynamics: estimate K (or fix K = 0).")
 ]
-CutoffOpt = Annotated[float | None, typer.Option("--id-cutoff", help="Inverse-dynamics low-pass cut-off, Hz.")]
+CutoffOpt = Annotated[
+    float | None,
+    typer.Option(
+        "--id-cutoff",
+        help="Inverse-dynamics low-pass cut-off, Hz (default: the lesser of 0.1 × the sample rate and 20 Hz).",
+        show_default=False,
+    ),
+]
 MaxDelayOpt = Annotated[float, typer.Option("--max-delay", help="Largest delay searched, s.")]
 InitialOpt = Annotated[
     str,
@@ -81,6 +128,8 @@ ResampleOpt = Annotated[
 
 def summary_table(res: IdentResult) -> Table:
     """Parameters and fit per log as a rich table."""
+    from rich.table import Table
+
     table = Table(title=f"cwstab identify ({res.method}, {res.elapsed_s:.2f} s)", header_style="bold")
     for h in ("parameter", "value", "std. error", "95 % interval", "unit"):
         table.add_column(h, justify="left" if h in ("parameter", "unit") else "right")
@@ -96,7 +145,7 @@ def summary_table(res: IdentResult) -> Table:
 def register(app: typer.Typer) -> None:
     """Register the command on ``app``."""
 
-    @app.command("identify")
+    @app.command("identify", epilog=EPILOG)
     def identify_cmd(
         logs: LogsArg,
         out: OutOpt = None,
@@ -124,6 +173,14 @@ def register(app: typer.Typer) -> None:
         config: ConfigOpt = None,
     ) -> None:
         """Fit J, K, B and the delay Td (where identifiable) to test logs, with uncertainty."""
+        from rich.console import Console
+
+        from cwstab.config import load_settings
+        from cwstab.identify import IdentSettings
+        from cwstab.logs import parse_columns
+        from cwstab.steps.identify import identify_step
+        from cwstab.ulog import UlogOptions, is_ulog, summarize, summary_lines
+
         arm = load_settings(config).wing.arm_m
         settings = IdentSettings(
             method=method,

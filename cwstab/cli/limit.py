@@ -4,65 +4,72 @@
 
 from __future__ import annotations
 
-import dataclasses
 from pathlib import Path
 from typing import Annotated
 
 import typer
 
-from cwstab.cli.options import ConfigOpt, DelayOpt, load_cli_model
-from cwstab.config import load_settings
-from cwstab.errors import ExportError
-from cwstab.limit import (
-    DEFAULT_NOISE_MARGIN,
-    causal_limit,
-    causal_markdown,
-    limit_markdown,
-    scenario_limit,
-    settle_text,
-)
-from cwstab.simulate.scenarios import select_scenarios
-from cwstab.validate import check_scalar
+from cwstab.cli.options import ConfigOpt, DelayOpt, TauMaxOpt, examples, model_option
 
 DEFAULT_SCENARIOS = ("step_15lb", "step_25lb", "step_30lb")
 """Scenarios ``cwstab limit`` computes when none is named."""
+DEFAULT_NOISE_MARGIN = 3.0
+"""The ``--noise-margin`` default: :data:`cwstab.limit.causal.DEFAULT_NOISE_MARGIN` (a test checks they match)."""
 
-ModelOpt = Annotated[
-    Path | None, typer.Option("--model", help="model.toml with the plant's J, K, B, Td (default: nominal wing).")
-]
+ModelOpt = Annotated[Path | None, model_option("with the plant's J, K, B, Td")]
 ScenarioOpt = Annotated[
     list[str] | None,
-    typer.Option("--scenario", help="Scenario (repeatable; default: step_15lb, step_25lb, step_30lb)."),
+    typer.Option(
+        "--scenario",
+        help=f"Scenario (repeatable; default: {', '.join(DEFAULT_SCENARIOS)}).",
+        show_default=False,
+    ),
 ]
 ReactionOpt = Annotated[
     list[float] | None,
-    typer.Option("--reaction", help="Reaction time after each edge, s (repeatable; 0 = oracle; default: 0 and 0.1)."),
+    typer.Option(
+        "--reaction",
+        help="Reaction time after each edge, s (repeatable; 0 = oracle; default: 0 and 0.1 s).",
+        show_default=False,
+    ),
 ]
-TauMaxOpt = Annotated[float | None, typer.Option("--tau-max", help="Torque limit τmax, N·m (default: [wing]).")]
 CausalOpt = Annotated[
     float | None,
     typer.Option(
         "--causal-chatter",
         help="Also the causal limit: the least settle any linear controller seeing the noisy IMU reaches "
-        "with at most this torque chatter (steady-state RMS from the noise), N·m.",
+        "with at most this torque chatter (steady-state RMS from the noise), N·m (default: not computed).",
+        show_default=False,
     ),
 ]
 MarginOpt = Annotated[
     float,
     typer.Option(
         "--noise-margin",
-        help="Causal limit: tighten the band by this many tip-noise RMS (0 = the mean response alone).",
+        help="Causal limit: tighten the band by this many tip-noise RMS, dimensionless (0 = the mean response alone).",
     ),
 ]
 OutOpt = Annotated[
-    Path | None, typer.Option("--out", help="Write limit.csv, limit_trajectories.csv and limit.md here.")
+    Path | None,
+    typer.Option(
+        "--out",
+        help="Write limit.csv, limit_trajectories.csv and limit.md here (default: print only).",
+        show_default=False,
+    ),
 ]
+
+EPILOG = examples(
+    "cwstab limit",
+    "cwstab limit --model model.toml --tau-max 600 --scenario step_30lb",
+    "cwstab limit --reaction 0 --reaction 0.5 --out limit",
+    "cwstab limit --causal-chatter 20 --scenario step_15lb",
+)
 
 
 def register(app: typer.Typer) -> None:
     """Register ``limit`` on ``app``."""
 
-    @app.command("limit")
+    @app.command("limit", epilog=EPILOG)
     def limit_cmd(
         model: ModelOpt = None,
         config: ConfigOpt = None,
@@ -76,13 +83,15 @@ def register(app: typer.Typer) -> None:
     ) -> None:
         """Least settling time and least peak wingtip displacement of an oracle that waits out the delay."""
         from cwstab.artifacts.limit_csv import write_limit_dir
+        from cwstab.cli.options import load_cli_model, settings_with
+        from cwstab.errors import ExportError
+        from cwstab.limit import causal_limit, causal_markdown, limit_markdown, scenario_limit, settle_text
+        from cwstab.simulate.scenarios import select_scenarios
+        from cwstab.validate import check_scalar
 
         if out is not None and out.exists() and not out.is_dir():
             raise ExportError(f"{out}: --out must be a directory")
-        settings = load_settings(config)
-        if tau_max is not None:
-            tm = check_scalar("--tau-max", tau_max, low=0.0, low_open=True)
-            settings = dataclasses.replace(settings, wing=dataclasses.replace(settings.wing, tau_max_Nm=tm))
+        settings = settings_with(config, tau_max)
         roll, _ = load_cli_model(model, delay)
         chosen = select_scenarios(settings, scenario or list(DEFAULT_SCENARIOS))
         reactions = [check_scalar("--reaction", r, low=0.0) for r in (reaction or [0.0, 0.1])]

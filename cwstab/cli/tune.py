@@ -7,21 +7,25 @@ from typing import Annotated
 
 import typer
 
-from cwstab.cli.options import ConfigOpt, DelayOpt, load_cli_model
-from cwstab.config import load_settings
-from cwstab.errors import ExportError
+from cwstab.cli.options import ConfigOpt, DelayOpt, TauMaxOpt, examples, model_option
 
-ModelOpt = Annotated[
-    Path | None, typer.Option("--model", help="model.toml (its [stderr] widens the grid; default: nominal wing).")
-]
+ModelOpt = Annotated[Path | None, model_option("to tune for (its [stderr] widens the robustness grid)")]
 StorageOpt = Annotated[str, typer.Option("--storage", help="Optuna storage of the study, sqlite:///PATH.")]
 StudyOpt = Annotated[str, typer.Option("--study", help="Study name inside the storage.")]
 ResumeOpt = Annotated[bool, typer.Option("--resume", help="Continue the study already in the storage.")]
 TrialsOpt = Annotated[int, typer.Option("--trials", help="Finished trials the study should hold in total.")]
-TimeoutOpt = Annotated[float | None, typer.Option("--timeout", help="Wall-time budget per worker, s.")]
+TimeoutOpt = Annotated[
+    float | None,
+    typer.Option("--timeout", help="Wall-time budget per worker, s (default: none, run --trials).", show_default=False),
+]
 WorkersOpt = Annotated[int, typer.Option("--workers", help="Processes evaluating trials against the storage.")]
 SchedulerOpt = Annotated[
-    str | None, typer.Option("--scheduler", help="Dask scheduler address: run the workers as Dask tasks.")
+    str | None,
+    typer.Option(
+        "--scheduler",
+        help="Dask scheduler address: run the workers as Dask tasks (default: local processes).",
+        show_default=False,
+    ),
 ]
 OutOpt = Annotated[
     Path, typer.Option("--out", help="Directory for pareto.csv, trials.csv, pareto.png, chosen.toml, tune.md.")
@@ -30,11 +34,17 @@ CheckOpt = Annotated[
     int, typer.Option("--check-samples", help="Ensemble size of the final re-check of the chosen and default designs.")
 ]
 
+EPILOG = examples(
+    "cwstab tune --storage sqlite:///tune.db --out tune --trials 20",
+    "cwstab tune --model model.toml --tau-max 600 --storage sqlite:///tune.db --out tune",
+    "cwstab tune --storage sqlite:///tune.db --resume --trials 100 --workers 2 --out tune",
+)
+
 
 def register(app: typer.Typer) -> None:
     """Register ``tune`` on ``app``."""
 
-    @app.command("tune")
+    @app.command("tune", epilog=EPILOG)
     def tune_cmd(
         storage: StorageOpt,
         out: OutOpt,
@@ -48,8 +58,11 @@ def register(app: typer.Typer) -> None:
         workers: WorkersOpt = 1,
         scheduler: SchedulerOpt = None,
         check_samples: CheckOpt = 2000,
+        tau_max: TauMaxOpt = None,
     ) -> None:
         """Search Np, weights, observer and wind filter for robust designs (optuna, multi-objective)."""
+        from cwstab.cli.options import load_cli_model, settings_with
+        from cwstab.errors import ExportError
         from cwstab.tune.evaluate import Evaluator, read_stderr
         from cwstab.tune.outputs import summarise, write_tune_dir
         from cwstab.tune.study import run_study
@@ -58,7 +71,7 @@ def register(app: typer.Typer) -> None:
         if out.exists() and not out.is_dir():
             raise ExportError(f"{out}: --out must be a directory")
         check_samples = check_int("--check-samples", check_samples, low=0, high=10_000_000)
-        settings = load_settings(config)
+        settings = settings_with(config, tau_max)
         roll, source = load_cli_model(model, delay)
         stderr = read_stderr(model)
         evaluator = Evaluator(roll, settings, stderr)  # validates the scenarios before anything is written

@@ -15,7 +15,7 @@ Import them from here.
 from __future__ import annotations
 
 from cwstab.config.control import MPCSettings, ObserverSettings, PIDSettings, SafetySettings
-from cwstab.config.loading import load_settings, section_from_mapping, settings_from_mapping
+from cwstab.config.loading import load_settings, section_from_mapping, settings_from_mapping, with_tau_max
 from cwstab.config.plant import MotorSettings, NoiseSettings, SimSettings, WindSettings, WingSettings
 from cwstab.config.settings import Settings
 from cwstab.config.studies import SweepSettings, TuneSettings
@@ -36,4 +36,5 @@ __all__ = [
     "load_settings",
     "section_from_mapping",
     "settings_from_mapping",
+    "with_tau_max",
 ]

@@ -6,6 +6,7 @@ Precedence is CLI option > config file > the defaults of the section dataclasses
 
 from __future__ import annotations
 
+import dataclasses
 import types
 import typing
 from dataclasses import fields
@@ -87,3 +88,14 @@ def load_settings(path: Path | str | None) -> Settings:
         return settings_from_mapping(doc)
     except ConfigError as exc:
         raise ConfigError(f"{path}: {exc}") from None
+
+
+def with_tau_max(settings: Settings, tau_max: float | None) -> Settings:
+    """``settings`` with the motor torque limit ``[wing] tau_max_Nm`` replaced (a ``--tau-max`` option, N·m).
+
+    ``None`` keeps the settings; a value must be finite and > 0 (ConfigError naming ``--tau-max``).
+    """
+    if tau_max is None:
+        return settings
+    tm = check_scalar("--tau-max", tau_max, low=0.0, low_open=True)
+    return dataclasses.replace(settings, wing=dataclasses.replace(settings.wing, tau_max_Nm=tm))

@@ -12,7 +12,7 @@ from cwstab.artifacts.design_json import load_design
 from cwstab.artifacts.model_toml import read_model_toml
 from cwstab.compare.outputs import write_compare_outputs
 from cwstab.compare.run import CompareResult, ProgressFn, run_compare, total_sim_seconds
-from cwstab.config import Settings, load_settings
+from cwstab.config import Settings, load_settings, with_tau_max
 from cwstab.controllers.factory import check_controller_names
 from cwstab.design.bundle import EstimationMPCDesign
 from cwstab.errors import ConfigError, ExportError
@@ -53,6 +53,8 @@ class CompareRequest:
     compiled : bool
         With ``design_dir``: the MPCs run as the design's exported C, compiled and loaded through
         ctypes (:mod:`cwstab.export.ctypes_controller`); the PIDs stay Python (not exported to C).
+    tau_max : float or None
+        Override of the motor torque limit ``[wing] tau_max_Nm``, N·m; not with ``design_dir``.
     """
 
     model_path: Path | None = None
@@ -67,6 +69,7 @@ class CompareRequest:
     plant_model: Path | None = None
     limit: bool = False
     compiled: bool = False
+    tau_max: float | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -118,7 +121,10 @@ def compare_step(
         raise ConfigError("--c: runs the exported C of a design directory; give --design DIR")
     if req.out is not None and req.out.exists() and not req.out.is_dir():
         raise ExportError(f"{req.out}: --out must be a directory")
+    if req.tau_max is not None and req.design_dir is not None:
+        raise ConfigError("--tau-max: not with --design (the design holds its τmax; give it to cwstab design)")
     model, settings, design, design_hash = _inputs(req)
+    settings = with_tau_max(settings, req.tau_max)
     if req.plant is not None:
         plant = check_choice("--plant", req.plant, names(PLANTS))
         settings = dataclasses.replace(settings, sim=dataclasses.replace(settings.sim, plant=plant))

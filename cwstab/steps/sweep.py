@@ -7,8 +7,9 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from cwstab.config import Settings, load_settings
+from cwstab.config import Settings, load_settings, with_tau_max
 from cwstab.errors import ConfigError, ExportError
+from cwstab.model import RollModel
 from cwstab.registry import PLANTS, names
 from cwstab.steps.inputs import load_model
 from cwstab.sweep.ensemble import read_covariance
@@ -22,7 +23,7 @@ from cwstab.validate import check_choice, check_scalar
 class SweepRequest:
     """The options of ``cwstab sweep`` (None = the ``[sweep]`` / config value)."""
 
-    out: Path
+    out: Path | None
     model_path: Path | None = None
     config: Path | None = None
     delay: float | None = None
@@ -36,6 +37,13 @@ class SweepRequest:
     chunk_size: int | None = None
     workers: int | None = None
     scheduler: str | None = None
+    tau_max: float | None = None
+
+
+NOMINAL_SPREAD_REL = 0.10
+"""The spread a sweep of the nominal wing samples when no model.toml gives one (``source = "covariance"``):
+J, K and B each ``normal(nominal, 10 % of nominal)``, Td held, so the design review's robustness grid
+(J, K, B × 0.7 … 1.3) spans ±3 σ."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -66,10 +74,21 @@ def request_settings(req: SweepRequest) -> Settings:
     if req.plant is not None:
         plant = check_choice("--plant", req.plant, names(PLANTS))
         settings = dataclasses.replace(settings, sim=dataclasses.replace(settings.sim, plant=plant))
+    settings = with_tau_max(settings, req.tau_max)
     if req.imu_sigma_deg is not None:
         sigma = check_scalar("--imu-sigma-deg", req.imu_sigma_deg, low=0.0)
         settings = dataclasses.replace(settings, noise=dataclasses.replace(settings.noise, imu_sigma_deg=sigma))
     return settings
+
+
+def nominal_spread(settings: Settings, model: RollModel) -> Settings:
+    """``settings`` with :data:`NOMINAL_SPREAD_REL` as the distribution of each of J, K, B not stated."""
+    sw = settings.sweep
+    if sw.source != "covariance":
+        return settings
+    nominal = {"J": model.J, "K": model.K, "B": model.B}
+    dist = {p: f"normal({v:.17g}, {NOMINAL_SPREAD_REL * v:.17g})" for p, v in nominal.items()}
+    return with_sweep(settings, **{p: d for p, d in dist.items() if not getattr(sw, p)})
 
 
 def sweep_step(
@@ -79,13 +98,16 @@ def sweep_step(
 
     ``on_total`` is called once with the closed-loop steps the sweep will run, after validation.
     """
-    if req.out.exists() and not req.out.is_dir():
+    if req.out is not None and req.out.exists() and not req.out.is_dir():
         raise ExportError(f"{req.out}: --out must be a directory")
     settings = request_settings(req)
     model, _ = load_model(req.model_path, req.delay)
+    if req.model_path is None:  # the nominal wing has no identified covariance: the documented default spread
+        settings = nominal_spread(settings, model)
     cov = read_covariance(req.model_path) if req.model_path is not None else None
     spec = build_spec(model, settings, cov)  # distributions, covariance, scenarios, controllers
     if on_total is not None:
         on_total(spec.steps(spec.ensemble.n))
     result = sweep(model, settings, req.model_path, progress=progress)
-    return SweepRun(result, tuple(write_sweep_outputs(result, req.out)))
+    files = tuple(write_sweep_outputs(result, req.out)) if req.out is not None else ()
+    return SweepRun(result, files)
