@@ -21,7 +21,9 @@ if TYPE_CHECKING:
 
 ModelArg = Annotated[
     Path | None,
-    typer.Argument(help="Same as --model (kept for older scripts).", show_default=False, metavar="MODEL"),
+    typer.Argument(
+        help="Same as --model (kept for older scripts; default: the nominal wing).", show_default=False, metavar="MODEL"
+    ),
 ]
 ModelOpt = Annotated[Path | None, model_option("from `cwstab identify`: the model to design for")]
 OutOpt = Annotated[

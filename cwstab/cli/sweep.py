@@ -14,7 +14,7 @@ ModelOpt = Annotated[
     typer.Option(
         "--model",
         help="model.toml: the design model and its [covariance] or [stderr], the spread sampled "
-        "(default: the nominal wing with the default spread: σ = 10 % on J, K and B, docs/sweep.md).",
+        "(default: the nominal wing and a spread of σ = 10 % on J, K, B and 2/3 sample on Td, docs/sweep.md).",
         show_default=False,
     ),
 ]
@@ -137,7 +137,10 @@ def register(app: typer.Typer) -> None:
         req = replace(req, tau_max=tau_max)
         with StepBar("sweep", eta=True) as bar:
             run = sweep_step(req, progress=bar.update, on_total=bar.start)
-        for line in summary_lines(run.result):
+        lines = summary_lines(run.result)
+        typer.echo(lines[0])
+        typer.echo(f"plants: {run.result.run.spec.ensemble.source}")  # e.g. the nominal wing's default spread
+        for line in lines[1:]:
             typer.echo(line)
         if out is None:
             typer.echo("nothing written (give --out DIR for sweep.parquet, summary.csv, figures and sweep.md)")

@@ -41,9 +41,10 @@ class SweepRequest:
 
 
 NOMINAL_SPREAD_REL = 0.10
-"""The spread a sweep of the nominal wing samples when no model.toml gives one (``source = "covariance"``):
-J, K and B each ``normal(nominal, 10 % of nominal)``, Td held, so the design review's robustness grid
-(J, K, B × 0.7 … 1.3) spans ±3 σ."""
+"""Relative σ of J, K and B a sweep of the nominal wing samples when no model.toml gives a covariance."""
+NOMINAL_SPREAD_TD_SAMPLES = 2.0 / 3.0
+"""σ of Td in that case, MPC samples (``[mpc] Ts``): with :data:`NOMINAL_SPREAD_REL`, ±3 σ is the design
+review's robustness grid (J, K, B × 0.7 … 1.3, Td ± 2 samples, :mod:`cwstab.design.margins`)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -82,13 +83,20 @@ def request_settings(req: SweepRequest) -> Settings:
 
 
 def nominal_spread(settings: Settings, model: RollModel) -> Settings:
-    """``settings`` with :data:`NOMINAL_SPREAD_REL` as the distribution of each of J, K, B not stated."""
+    """``settings`` with the default spread of the nominal wing for each of J, K, B, Td without a distribution.
+
+    Only with ``[sweep] source = "covariance"`` (the default), which a model without a model.toml cannot
+    give: J, K, B ``normal(value, 10 % of it)``, Td ``normal(Td, 2/3 sample)`` (see
+    :data:`NOMINAL_SPREAD_TD_SAMPLES`); the sweep's summary states the distributions.
+    """
     sw = settings.sweep
     if sw.source != "covariance":
         return settings
-    nominal = {"J": model.J, "K": model.K, "B": model.B}
-    dist = {p: f"normal({v:.17g}, {NOMINAL_SPREAD_REL * v:.17g})" for p, v in nominal.items()}
-    return with_sweep(settings, **{p: d for p, d in dist.items() if not getattr(sw, p)})
+    sigma = {"J": NOMINAL_SPREAD_REL * model.J, "K": NOMINAL_SPREAD_REL * model.K, "B": NOMINAL_SPREAD_REL * model.B}
+    sigma["Td"] = NOMINAL_SPREAD_TD_SAMPLES * settings.mpc.Ts
+    value = {"J": model.J, "K": model.K, "B": model.B, "Td": model.delay}
+    dist = {p: f"normal({value[p]:.6g}, {sigma[p]:.6g})" for p in sigma if not getattr(sw, p)}
+    return with_sweep(settings, **dist)
 
 
 def sweep_step(
