@@ -110,9 +110,14 @@ def test_bare_limit(cwd: Path, capsys: pytest.CaptureFixture[str]) -> None:
 
 @pytest.mark.slow
 def test_bare_compare(cwd: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from cwstab.controllers.registry import CONTROLLER_NAMES
+    from cwstab.simulate.scenarios import builtin_scenarios
+
     code, out, err = run_cli(["compare"], capsys)
     assert code == 0, err
-    assert "mpc_constrained" in out
+    assert "cwstab compare (plant: simple)" in out
+    rows = [ln for ln in out.splitlines() if ln.startswith("│")]  # a wrapped cell adds lines, never fewer
+    assert len(rows) >= len(builtin_scenarios()) * len(CONTROLLER_NAMES)
     assert list(cwd.iterdir()) == []
 
 
