@@ -7,6 +7,7 @@ command line) so a change of machine load hits all of them alike; the load avera
 
 from __future__ import annotations
 
+import math
 import os
 import statistics
 import subprocess
@@ -30,14 +31,14 @@ CLI = "import sys; from cwstab.cli import main; sys.argv[0] = 'cwstab'; main(sys
 
 
 def wall(argv: list[str]) -> float:
-    """Wall time of one run of ``argv``, s (output discarded; a failing run is an error)."""
+    """Wall time of one run of ``argv``, s (output discarded); NaN when it exits non-zero."""
     t0 = time.perf_counter()
-    subprocess.run(argv, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env={**os.environ})
-    return time.perf_counter() - t0
+    res = subprocess.run(argv, check=False, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    return time.perf_counter() - t0 if res.returncode == 0 else float("nan")
 
 
 def main() -> int:
-    """Print the medians; exit 1 when a help misses the target."""
+    """Print the medians; exit 1 when a help misses the target or fails."""
     runs: dict[str, list[float]] = {"import typer": []}
     for _ in range(RUNS):
         runs["import typer"].append(wall([sys.executable, "-c", "import typer"]))
@@ -49,6 +50,10 @@ def main() -> int:
     print(f"{'command':<26} {'median s':>9} {'- typer s':>10}")
     failed = []
     for name, times in runs.items():
+        if any(math.isnan(t) for t in times):
+            print(f"{name:<26} {'failed':>9}")
+            failed.append(f"{name} (exit != 0)")
+            continue
         med = statistics.median(times)
         print(f"{name:<26} {med:>9.3f} {med - base:>10.3f}")
         if name != "import typer" and med - base > TARGET_S:
