@@ -9,8 +9,6 @@ an error only the error line is printed; after success each distinct warning is 
 as ``cwstab: warning: ...``, after the command's output.
 """
 
-from __future__ import annotations
-
 import sys
 import warnings
 from typing import Annotated, Any

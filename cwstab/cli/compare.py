@@ -1,7 +1,5 @@
 """``cwstab compare``: run the controllers on the scenarios, print the metrics, optionally write outputs."""
 
-from __future__ import annotations
-
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
 
@@ -78,7 +76,7 @@ EPILOG = examples(
 )
 
 
-def rich_table(result: CompareResult) -> Table:
+def rich_table(result: "CompareResult") -> "Table":
     """The metrics table (:mod:`cwstab.compare.table`) as a rich table, in run order."""
     from rich.table import Table
 

@@ -1,7 +1,5 @@
 """``cwstab convert``: a PX4 ULog flight log to cwstab's CSV (roll, torque, armed), with what the log holds."""
 
-from __future__ import annotations
-
 from pathlib import Path
 from typing import Annotated
 

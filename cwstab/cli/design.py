@@ -5,8 +5,6 @@ Writes ``design.json`` (every matrix with units, sources, content hash), ``desig
 file is complete (:func:`cwstab.steps.design.design_step`).
 """
 
-from __future__ import annotations
-
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
@@ -55,7 +53,7 @@ EPILOG = examples(
 
 def run_design(
     model: Path | None, out: Path | None, config: Path | None, delay: float | None, tau_max: float | None, **kw: Any
-) -> DesignRun:
+) -> "DesignRun":
     """The design step with the CLI's defaults: without ``out`` it runs in a temporary directory (nothing kept)."""
     import tempfile
 
@@ -74,7 +72,7 @@ def run_design(
         return design_step(model, None, delay, dest, settings=settings, **kw)
 
 
-def print_design(run: DesignRun, out: Path | None) -> None:
+def print_design(run: "DesignRun", out: Path | None) -> None:
     """The review on stdout, its warnings on stderr, then what was written."""
     from cwstab.design.review_text import summary_lines
 

@@ -1,7 +1,5 @@
 """``cwstab identify``: fit J, K, B and the delay from test logs; write model.toml and a report."""
 
-from __future__ import annotations
-
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
 
@@ -126,7 +124,7 @@ ResampleOpt = Annotated[
 ]
 
 
-def summary_table(res: IdentResult) -> Table:
+def summary_table(res: "IdentResult") -> "Table":
     """Parameters and fit per log as a rich table."""
     from rich.table import Table
 

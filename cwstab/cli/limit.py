@@ -2,8 +2,6 @@
 ``--causal-chatter`` the least settling time of any linear controller that sees the wind through the noisy IMU
 (an SOCP over the Youla parameter, :mod:`cwstab.limit.causal`)."""
 
-from __future__ import annotations
-
 from pathlib import Path
 from typing import Annotated
 

@@ -6,8 +6,6 @@ is imported inside the command functions only. The config defaults quoted in hel
 :data:`CONFIG_DEFAULTS` (a test checks them against :class:`cwstab.config.Settings`).
 """
 
-from __future__ import annotations
-
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
@@ -98,14 +96,14 @@ def model_option(what: str) -> Any:
     return typer.Option("--model", help=f"model.toml {what} (default: the nominal wing).", show_default=False)
 
 
-def load_cli_model(model_path: Path | None, delay: float | None) -> tuple[RollModel, str]:
+def load_cli_model(model_path: Path | None, delay: float | None) -> "tuple[RollModel, str]":
     """The design model and its source description (:func:`cwstab.steps.inputs.load_model`)."""
     from cwstab.steps.inputs import load_model
 
     return load_model(model_path, delay)
 
 
-def settings_with(config: Path | None, tau_max: float | None = None) -> Settings:
+def settings_with(config: Path | None, tau_max: float | None = None) -> "Settings":
     """The settings of ``--config`` with a ``--tau-max`` override applied (validated)."""
     from cwstab.config import load_settings, with_tau_max
 

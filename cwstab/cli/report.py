@@ -1,7 +1,5 @@
 """``cwstab report``: assemble report.md + report.pdf + figures from the outputs of identify, design, compare."""
 
-from __future__ import annotations
-
 from pathlib import Path
 from typing import Annotated
 

@@ -1,7 +1,5 @@
 """``cwstab simulate-log``: write a realistic test log from a chosen model (rehearse a test plan)."""
 
-from __future__ import annotations
-
 from pathlib import Path
 from typing import Annotated
 

@@ -1,7 +1,5 @@
 """``cwstab sweep``: Monte Carlo over the identified uncertainty, IMU noise and turbulence (batched, Dask)."""
 
-from __future__ import annotations
-
 from pathlib import Path
 from typing import Annotated
 

@@ -1,7 +1,5 @@
 """``cwstab tune``: optuna over the design settings; writes the Pareto front and the chosen design's config."""
 
-from __future__ import annotations
-
 from pathlib import Path
 from typing import Annotated
 
