@@ -91,6 +91,20 @@ SchedulerOpt = Annotated[
         show_default=False,
     ),
 ]
+ConnectTimeoutOpt = Annotated[
+    float | None,
+    typer.Option(
+        "--connect-timeout", help="Time for each step of reaching the scheduler, s (default: 5 s).", show_default=False
+    ),
+]
+FallbackOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--fallback",
+        help="Scheduler lost mid-sweep: none (exit 2, keep the chunks done) or local (default: none).",
+        show_default=False,
+    ),
+]
 
 EPILOG = examples(
     "cwstab sweep --samples 200",
@@ -120,6 +134,8 @@ def register(app: typer.Typer) -> None:
         scheduler: SchedulerOpt = None,
         delay: DelayOpt = None,
         tau_max: TauMaxOpt = None,
+        connect_timeout: ConnectTimeoutOpt = None,
+        fallback: FallbackOpt = None,
     ) -> None:
         """Run the controllers over an ensemble of plants, noise and turbulence; write the distribution."""
         from dataclasses import replace
@@ -130,7 +146,7 @@ def register(app: typer.Typer) -> None:
 
         req = SweepRequest(
             out, model, config, delay, samples, seed, source, scenario, controller, plant, imu_sigma_deg,
-            chunk_size, workers, scheduler,
+            chunk_size, workers, scheduler, connect_timeout, fallback,
         )  # fmt: skip
         req = replace(req, tau_max=tau_max)
         with StepBar("sweep", eta=True) as bar:
