@@ -99,7 +99,7 @@ def test_installed_version_and_location(installed: tuple[Path, Path]) -> None:
 def test_installed_compare_identify_design(installed: tuple[Path, Path], daqp_src: Path) -> None:
     bindir, work = installed
     cw = str(bindir / "cwstab")
-    out = _run([cw, "compare", "--scenario", "step_15lb", "--controller", "mpc"], work)
+    out = _run([cw, "compare", "--scenario", "step_15lb", "--controller", "mpc_constrained"], work)
     assert "step_15lb" in out
     shutil.copy(ROOT / "data" / "weight_test.csv", work / "weight_test.csv")
     _run([cw, "identify", "weight_test.csv", str(ROOT / "data" / "motor_steps.csv"), "--out", "model.toml"], work)
