@@ -27,6 +27,65 @@ def as_reading(y: object) -> float:
         return math.nan
 
 
+STALE_FALSE_REJECT = 1e-9
+"""Largest accepted probability, per sample, that a sensor at rest repeats itself long enough to be rejected."""
+STALE_MAX_SAMPLES = 10
+"""Longest derived stale run (samples); a sensor needing more cannot be told from one at rest: detection off."""
+
+
+def repeat_probability(sigma: float, quantum: float, k: int) -> float:
+    """Probability that ``k + 1`` consecutive readings of a sensor at rest are bit-identical.
+
+    The reading is a constant true angle plus white Gaussian noise σ, rounded to the quantum q: the
+    bin j is hit with probability ``P_j``, so ``k + 1`` equal readings in a row have probability
+    ``Σ_j P_j^(k+1)``. The worst offset of the true angle within a bin is taken (its centre or its
+    edge, the larger).
+
+    Parameters
+    ----------
+    sigma : float
+        Noise standard deviation, rad (> 0).
+    quantum : float
+        Quantisation step of the reading, rad (> 0).
+    k : int
+        Repeats (k + 1 identical readings), >= 1.
+    """
+    nb = math.ceil(8.0 * sigma / quantum) + 2
+    worst = 0.0
+    for c in (0.0, 0.5 * quantum):
+        total = 0.0
+        for j in range(-nb, nb + 1):
+            lo = ((j - 0.5) * quantum - c) / (sigma * math.sqrt(2.0))
+            hi = ((j + 0.5) * quantum - c) / (sigma * math.sqrt(2.0))
+            pj = 0.5 * (math.erf(hi) - math.erf(lo))
+            total += pj ** (k + 1)
+        worst = max(worst, total)
+    return worst
+
+
+def stale_run_length(sigma: float, quantum: float) -> int:
+    """The derived ``stale_samples``: repeats in a row that reject a reading, 0 = detection off.
+
+    The rule (docs/safety.md): the smallest S >= 1 with ``repeat_probability(σ, q, S) <=``
+    :data:`STALE_FALSE_REJECT` (a sensor at rest is wrongly rejected at most once per 1e9 samples);
+    off (0) when σ = 0 (a noise-free reading repeats exactly) or when S would exceed
+    :data:`STALE_MAX_SAMPLES` (σ ≲ q: a frozen sensor cannot be told from one at rest).
+
+    Parameters
+    ----------
+    sigma : float
+        Noise σ of the reading, rad.
+    quantum : float
+        Quantisation step of the reading, rad.
+    """
+    if not (sigma > 0.0 and quantum > 0.0 and math.isfinite(sigma) and math.isfinite(quantum)):
+        return 0
+    for k in range(1, STALE_MAX_SAMPLES + 1):
+        if repeat_probability(sigma, quantum, k) <= STALE_FALSE_REJECT:
+            return k
+    return 0
+
+
 @dataclass(frozen=True)
 class GateParams:
     """The numbers of one controller's gate (what design.json and the C header carry).
@@ -34,7 +93,8 @@ class GateParams:
     Attributes
     ----------
     theta_bound : float
-        Readings with ``|y| > theta_bound`` are rejected, rad.
+        Readings with ``|y| >= theta_bound`` are rejected, rad (a reading at the bound is a sensor
+        at its rail).
     gate : float
         Innovation gate, rad; 0 = none.
     reacquire : int
@@ -64,11 +124,18 @@ class GateParams:
             theta_bound=float(safety.theta_bound_rad),
             gate=float(safety.gate_rad(imu_sigma_rad)),
             reacquire=int(safety.reacquire_samples),
-            stale=int(safety.stale_samples),
+            stale=resolved_stale_samples(safety, imu_sigma_rad),
             fail_samples=max(1, math.ceil(safety.failure_after_s / Ts - 1e-9)),
             ramp_step=float(tau_max) * Ts / safety.failure_ramp_s,
             tau_max=float(tau_max),
         )
+
+
+def resolved_stale_samples(safety: SafetySettings, imu_sigma_rad: float) -> int:
+    """``safety.stale_samples``, or (−1) :func:`stale_run_length` of σ (rad) and ``reading_quantum_rad``."""
+    if safety.stale_samples >= 0:
+        return int(safety.stale_samples)
+    return stale_run_length(float(imu_sigma_rad), float(safety.reading_quantum_rad))
 
 
 class SensorGate:
@@ -114,7 +181,7 @@ class SensorGate:
         Updates the counters; a False answer means: predict without a measurement update.
         """
         p = self.params
-        ok = math.isfinite(y) and abs(y) <= p.theta_bound
+        ok = math.isfinite(y) and abs(y) < p.theta_bound
         if ok and p.stale > 0:
             self._same = self._same + 1 if y == self._last_y else 0
             self._last_y = y

@@ -217,14 +217,14 @@ def test_any_bits_give_a_bounded_command(
                 out.append(c.step_bits(b))
             for b in rng.integers(0, 2**width - 1, size=300, dtype=np.uint64, endpoint=True):
                 out.append(c.step_bits(int(b)))
-            for _ in range(50):
-                out.append(c.step(0.01))
+            for _ in range(50):  # noisy: a constant reading is a frozen sensor to the default stale rule
+                out.append(c.step(0.01 + 1e-4 * float(rng.standard_normal())))
         out_arr = np.array(out)
         assert np.all(np.isfinite(out_arr))
         assert np.max(np.abs(out_arr)) <= tau_max
         assert c.rejected_samples > 20 * 100  # about half the random patterns are small finite numbers
         # good readings again: the controller re-acquires and regulates (pushes back against +10 mrad)
-        tail = [c.step(0.01) for _ in range(200)]
+        tail = [c.step(0.01 + 1e-4 * float(rng.standard_normal())) for _ in range(200)]
         assert np.all(np.isfinite(tail))
         assert tail[-1] < 0.0
     finally:
@@ -242,7 +242,8 @@ def test_init_twice_does_not_leak(
         exe = compile_harness(
             out, daqp_src, HARNESS, double=double, constrained=constrained, sanitize=True, daqp_cache=tmp_path
         )
-        text = "\n".join(["0.01"] * 20 + ["nan", "inf", "-inf", "1e30", "1e35"] + ["0.01"] * 20) + "\n"
+        good = [f"{0.01 + 1e-4 * i:.4f}" for i in range(20)]  # distinct: not a frozen sensor (stale rule)
+        text = "\n".join([*good, "nan", "inf", "-inf", "1e30", "1e35", *good[::-1]]) + "\n"
         p = subprocess.run(
             [str(exe), "--init-twice"], input=text, capture_output=True, text=True, env=env, timeout=120, check=False
         )

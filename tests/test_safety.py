@@ -27,7 +27,9 @@ BAD = (math.nan, math.inf, -math.inf, 1e30, -1e300, 5.0)
 
 def _controllers(backend: str = "daqp") -> dict[str, Controller]:
     s = Settings()
-    s = dataclasses.replace(s, mpc=dataclasses.replace(s.mpc, qp_backend=backend))
+    # the readings here are constant (noise-free): to the default stale rule a frozen sensor, so off
+    mpc = dataclasses.replace(s.mpc, qp_backend=backend)
+    s = dataclasses.replace(s, mpc=mpc, safety=SafetySettings(stale_samples=0))
     return build_controllers(RollModel(), s)
 
 

@@ -147,8 +147,9 @@ class PIDSettings:
 class SafetySettings:
     """Sensor-fault handling shared by every controller, Python and C alike (docs/safety.md).
 
-    A roll reading is *rejected* when it is not finite, when ``|y| > theta_bound_rad``, when it
-    repeats the previous reading bit for bit ``stale_samples`` times (0 = off), or when its
+    A roll reading is *rejected* when it is not finite, when ``|y| >= theta_bound_rad``, when it
+    repeats the previous reading bit for bit ``stale_samples`` times (0 = off; −1, the default: the
+    run length derived from ``[noise] imu_sigma_deg`` and ``reading_quantum_rad``, docs/safety.md), or when its
     innovation ``|y − ŷ|`` exceeds the gate while fewer than ``reacquire_samples`` readings in a
     row were rejected. A rejected sample is not used: the estimator predicts without its
     measurement update. A run of rejections lasting ``failure_after_s`` is a declared sensor
@@ -164,8 +165,12 @@ class SafetySettings:
     """Smallest innovation gate, rad (for a noise-free or very quiet sensor)."""
     reacquire_samples: int = 5
     """After this many rejected readings in a row the innovation gate opens for the next reading."""
-    stale_samples: int = 0
-    """A reading equal to the previous one this many times in a row is rejected (0 = off)."""
+    stale_samples: int = -1
+    """A reading equal to the previous one this many times in a row is rejected (0 = off; −1 = derived:
+    :func:`cwstab.safety.stale_run_length` of the IMU σ and ``reading_quantum_rad``)."""
+    reading_quantum_rad: float = 1.7453292519943295e-4
+    """Resolution of the roll reading, rad (0.01°: the bundled logs' ``roll_deg`` resolution); only the
+    derived ``stale_samples`` uses it."""
     failure_after_s: float = 2.0
     """A run of rejected readings this long is a declared sensor failure, s."""
     failure_ramp_s: float = 5.0
@@ -176,7 +181,8 @@ class SafetySettings:
         check_scalar("safety.innovation_gate_sigma", self.innovation_gate_sigma, low=0.0, high=1e6)
         check_scalar("safety.innovation_gate_floor_rad", self.innovation_gate_floor_rad, low=0.0, high=10.0)
         check_int("safety.reacquire_samples", self.reacquire_samples, low=1, high=1_000_000)
-        check_int("safety.stale_samples", self.stale_samples, low=0, high=1_000_000)
+        check_int("safety.stale_samples", self.stale_samples, low=-1, high=1_000_000)
+        check_scalar("safety.reading_quantum_rad", self.reading_quantum_rad, low=0.0, low_open=True, high=1.0)
         check_scalar("safety.failure_after_s", self.failure_after_s, low=0.0, low_open=True, high=1e6)
         check_scalar("safety.failure_ramp_s", self.failure_ramp_s, low=0.0, low_open=True, high=1e6)
 

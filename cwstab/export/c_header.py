@@ -57,7 +57,7 @@ ARRAY_DOC = """\
  *   CWSTAB_GATE_STALE         bit-identical repeats that reject a reading; 0 = off
  *   CWSTAB_GATE_FAIL_SAMPLES  rejections in a row that declare a sensor failure
  *   CWSTAB_GATE_RUN_CAP       max of the two above: the run counter saturates there
- *   cwstab_gate_theta_bound   readings with |y| > bound are rejected, rad
+ *   cwstab_gate_theta_bound   readings with |y| >= bound are rejected, rad
  *   cwstab_gate_innov         innovation gate, rad; 0 = none
  *   cwstab_gate_ramp_step     command change per sample towards zero in a sensor failure, N*m
  * Per step (as cwstab.controllers.mpc.EstimationMPC.step):
@@ -93,6 +93,23 @@ def _array(name: str, values: np.ndarray, *, double: bool, unit: str) -> str:
         rows = ("    {" + ", ".join(format_real(v, double=double) for v in row) + "}" for row in a)
         body = "{\n" + ",\n".join(rows) + "\n}"
     return f"/* {unit} */\nstatic const cwstab_real_t {name}{dims} = {body};\n"
+
+
+def gate_bound_literal(bound: float, *, double: bool) -> float:
+    """The reading bound as the C compares it: ``bound`` itself (double), else the smallest float32 >= it.
+
+    The C gate rejects ``|y| >= bound`` on the reading in the precision it arrives in; Python rejects
+    ``|y| >= bound`` in double. For every float32 reading y the two decisions are the same exactly
+    when the float32 bound is ``bound`` rounded up: ``y < bound`` ⇔ ``y < ceil32(bound)``. Rounding to
+    nearest (what :func:`format_real` does) gave ``float32(π/2) > π/2``, so the float C accepted the
+    reading ``float32(π/2)`` that Python rejects (issue 19).
+    """
+    if double:
+        return float(bound)
+    b32 = np.float32(bound)
+    if float(b32) < bound:
+        b32 = np.nextafter(b32, np.float32(np.inf))
+    return float(b32)
 
 
 def _scalar(name: str, value: float, *, double: bool, unit: str) -> str:
@@ -215,7 +232,12 @@ def render_gains_header(design: EstimationMPCDesign, digest: str, *, double: boo
         _array("cwstab_v_scale", qp.scale, double=double, unit="move scaling: QP variable = v / v_scale, -"),
         _scalar("cwstab_theta_max", qp.theta_max, double=double, unit="soft output bound, rad"),
         _scalar("cwstab_rho", qp.rho, double=double, unit="slack penalty, -"),
-        _scalar("cwstab_gate_theta_bound", gate.theta_bound, double=double, unit="sensor gate: reading bound, rad"),
+        _scalar(
+            "cwstab_gate_theta_bound",
+            gate_bound_literal(gate.theta_bound, double=double),
+            double=double,
+            unit="sensor gate: |y| >= bound is rejected, rad (float: rounded up, gate_bound_literal)",
+        ),
         _scalar("cwstab_gate_innov", gate.gate, double=double, unit="sensor gate: innovation gate (0 = none), rad"),
         _scalar("cwstab_gate_ramp_step", gate.ramp_step, double=double, unit="failure ramp per sample, N*m"),
     ]

@@ -42,7 +42,7 @@ class BatchGate:
     def accept(self, y: FloatArray, y_pred: FloatArray) -> BoolArray:
         """Which readings may be used (rad; predicted readings rad); updates the counters."""
         p = self.params
-        ok = np.isfinite(y) & (np.abs(y) <= p.theta_bound)
+        ok = np.isfinite(y) & (np.abs(y) < p.theta_bound)
         if p.stale > 0:
             same = np.where(y == self._last_y, self._same + 1, 0)
             self._same = np.where(ok, same, self._same)

@@ -226,7 +226,8 @@ void cwstab_free(cwstab_state_t *st) {
 
 /* The sensor gate (cwstab.safety.SensorGate.accept): 1 when reading y may update the observer. */
 static int cwstab_gate_accept(cwstab_state_t *st, cwstab_real_t y, cwstab_real_t y_pred) {
-    int ok = CWSTAB_FINITE(y) && y <= cwstab_gate_theta_bound && y >= -cwstab_gate_theta_bound;
+    /* in the reading's own precision; the bound is the float32 rounded up in a float build (c_header.py) */
+    int ok = CWSTAB_FINITE(y) && y < cwstab_gate_theta_bound && y > -cwstab_gate_theta_bound;
 #if CWSTAB_GATE_STALE > 0
     if (ok) {
         st->same = (st->have_y && y == st->last_y) ? st->same + 1 : 0;

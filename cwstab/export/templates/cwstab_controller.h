@@ -13,7 +13,7 @@
  *                            never in cwstab_step.
  *
  * Per sample (identical to cwstab.controllers.mpc.EstimationMPC.step; docs/safety.md):
- *   0. accepted = gate(y, xh[0])                        non-finite, |y| > bound or innovation beyond
+ *   0. accepted = gate(y, xh[0])                        non-finite, |y| >= bound, stale, or innovation beyond
  *                                                       the gate: rejected (counted in `rejected`)
  *   1. tau_f += alpha*(tau_w_hat - tau_f)              wind-estimate low-pass
  *   2. F = Phi_x xh[0..1] + Phi_b buf + gamma tau_f     free response past the delay, rad, i.e.
