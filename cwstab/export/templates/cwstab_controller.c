@@ -69,9 +69,52 @@ static int cwstab_qp_update(cwstab_state_t *st) {
     return 0;
 }
 
+#if defined(DAQP_SINGLE_PRECISION) && !defined(CWSTAB_QP_LDP_FILE)
+/* Float only, and not in the precomputed-LDP (Cortex-M4F) image, where its 616 B of flash would pass
+ * the 16 kB limit by 192 B (docs/export.md): one step of iterative refinement of the stationarity of x on DAQP's working set, in x.
+ * DAQP recovers x = Rinv (u - v) from the LDP, where |v| ~ rho sqrt(NC) (the slack's linear term puts
+ * the unconstrained optimum at sigma = -rho): in float that cancellation leaves x with an error of
+ * ~eps rho |Rinv| (up to 1.4e-3 tau_max on the first move, issue 19), which daqp_refine_primal (the
+ * active constraints only) does not remove. Here the residual g = H x + f + A_W' lam is formed in x,
+ * where it involves only O(1) numbers for the moves, x -= H^-1 g (H^-1 = Rinv Rinv' from DAQP's
+ * factor), and daqp_refine_primal projects back onto the working set: a Newton step on the KKT
+ * system of the working set. The active set is DAQP's; only the float rounding of x changes. */
+static void cwstab_refine_stationarity(cwstab_state_t *st) {
+    DAQPWorkspace *w = &st->work;
+    const int nv = CWSTAB_NV, nq = CWSTAB_QP_N;
+    c_float g[CWSTAB_QP_N], t[CWSTAB_QP_N];
+    int i, j, k, disp;
+    if (w->n_active == 0 || w->sing_ind != DAQP_EMPTY_IND || w->Rinv == NULL || w->scaling == NULL) return;
+    for (i = 0; i < nq; ++i) g[i] = st->f[i];
+    for (i = 0; i < nv; ++i)
+        for (j = 0; j < nv; ++j) g[i] += cwstab_Hn[i][j] * w->x[j];
+    for (i = nv; i < nq; ++i) g[i] += w->x[i]; /* the slacks' Hessian is I */
+    for (k = 0; k < w->n_active; ++k) {
+        const int id = w->WS[k];
+        const c_float lam = w->lam_star[k];
+        if (id < nq) {
+            g[id] += lam;
+        } else {
+            const c_float *a = st->A + (id - nq) * nq;
+            for (j = 0; j < nq; ++j) g[j] += lam * a[j];
+        }
+    }
+    for (j = 0; j < nq; ++j) t[j] = CWSTAB_ZERO;
+    /* t = Rinv' g; DAQP stores Rinv with row i scaled by scaling[i] (DAQP_STATE_RINV_NORMALIZED) */
+    for (i = 0, disp = 0; i < nq; ++i) {
+        const c_float gi = g[i] / w->scaling[i];
+        for (j = i; j < nq; ++j) t[j] += w->Rinv[disp++] * gi;
+    }
+    daqp_apply_Rinv(w, t); /* t = Rinv Rinv' g = H^-1 g */
+    for (i = 0; i < nq; ++i) w->x[i] -= t[i];
+    daqp_refine_primal(w);
+}
+#endif
+
 /* daqp_solve for this QP (the dual active-set LDP solver, the primal solution and its refinement),
  * the same calls in the same order, without daqp_solve's branches to the optional modules. */
-static void cwstab_daqp_solve(DAQPResult *res, DAQPWorkspace *w) {
+static void cwstab_daqp_solve(DAQPResult *res, cwstab_state_t *st) {
+    DAQPWorkspace *w = &st->work;
     w->outer_iter = 1;
     if (!(w->state & DAQP_STATE_UNCONSTRAINED)) {
         if (w->n_prox == 0) {
@@ -79,6 +122,9 @@ static void cwstab_daqp_solve(DAQPResult *res, DAQPWorkspace *w) {
             if (res->exitflag > 0) {
                 ldp2qp_solution(w);
                 daqp_refine_primal(w);
+#if defined(DAQP_SINGLE_PRECISION) && !defined(CWSTAB_QP_LDP_FILE)
+                cwstab_refine_stationarity(st);
+#endif
                 if ((w->state & DAQP_STATE_NOISE_FLOOR) && daqp_violates_hard(w))
                     res->exitflag = DAQP_EXIT_OPTIMAL_INEXACT;
             }
@@ -136,6 +182,13 @@ static int cwstab_qp_setup(cwstab_state_t *st) {
      * constraints), then the LDP formed as setup_daqp_ldp forms it. */
     daqp_default_settings(&st->settings);
     st->settings.iter_limit = CWSTAB_QP_ITER_CAP;
+#ifdef DAQP_SINGLE_PRECISION
+    /* DAQP's default singularity tolerance is a double-precision value (DBL_EPSILON^(2/3) = 3.7e-11):
+     * in float an LDL pivot that small is rounding noise, a near-singular working set passed as
+     * regular, and its dual step accepted a wrong active set (issue 19: up to 0.34 tau_max from the
+     * double solution). CWSTAB_QP_SING_TOL_F: docs/export.md "DAQP in float". */
+    st->settings.sing_tol = CWSTAB_QP_SING_TOL_F;
+#endif
     w->settings = &st->settings;
     w->n = nq;
     w->lam = st->dq_lam;
@@ -191,7 +244,7 @@ static int cwstab_qp_solve(cwstab_state_t *st, cwstab_real_t *u0) {
     }
     res.x = st->x;
     res.lam = st->lam;
-    cwstab_daqp_solve(&res, &st->work);
+    cwstab_daqp_solve(&res, st);
     st->last_exitflag = res.exitflag;
     st->last_iterations = st->work.iterations;
     if (res.exitflag == DAQP_EXIT_ITERLIMIT) st->qp_iter_cap_hits += 1UL;
@@ -351,6 +404,19 @@ unsigned long cwstab_qp_iter_cap_hits(const cwstab_state_t *st) {
 #else
     (void)st;
     return 0UL;
+#endif
+}
+
+int cwstab_qp_multipliers(const cwstab_state_t *st, cwstab_real_t *lam, int cap) {
+#if CWSTAB_CONSTRAINED
+    int i;
+    for (i = 0; i < CWSTAB_QP_M && i < cap; ++i) lam[i] = st->lam[i];
+    return CWSTAB_QP_M;
+#else
+    (void)st;
+    (void)lam;
+    (void)cap;
+    return 0;
 #endif
 }
 

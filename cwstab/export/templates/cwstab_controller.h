@@ -49,6 +49,9 @@
 #include "api.h" /* DAQP */
 #define CWSTAB_QP_N (CWSTAB_NV + CWSTAB_NC)     /* QP variables (v, sigma) */
 #define CWSTAB_QP_M (CWSTAB_QP_N + 2 * CWSTAB_NC) /* simple bounds + 2 NC general rows */
+#ifndef CWSTAB_QP_SING_TOL_F
+#define CWSTAB_QP_SING_TOL_F 1e-4f    /* DAQP's sing_tol in a float build (measured, docs/export.md) */
+#endif
 #ifndef CWSTAB_QP_ITER_CAP
 #define CWSTAB_QP_ITER_CAP 10000      /* DAQP's default; cwstab_gains.h sets the measured cap */
 #endif
@@ -126,6 +129,10 @@ unsigned long cwstab_qp_fallbacks(const cwstab_state_t *st);
 
 /** QP solves stopped at the iteration cap CWSTAB_QP_ITER_CAP (each one also counts as a fallback). */
 unsigned long cwstab_qp_iter_cap_hits(const cwstab_state_t *st);
+
+/** The QP multipliers of the last solve (nonzero = active; the bound order of cwstab.controllers.qp_daqp):
+ * the first min(cap, M) into lam; returns M (0 in the unconstrained variant). For the equivalence tests. */
+int cwstab_qp_multipliers(const cwstab_state_t *st, cwstab_real_t *lam, int cap);
 
 /** Roll readings the sensor gate rejected since cwstab_init. */
 unsigned long cwstab_rejected(const cwstab_state_t *st);
