@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from fuzz_support import LONG, record
 
 from cwstab.config import Settings
 from cwstab.controllers.mpc import EstimationMPC
@@ -26,7 +27,6 @@ from cwstab.export.c_controller import write_controller_sources
 from cwstab.export.c_header import HEADER_NAME, render_gains_header
 from cwstab.export.ctypes_controller import CompiledController
 from cwstab.model import RollModel
-from fuzz_support import LONG, record
 
 pytestmark = [pytest.mark.c, pytest.mark.slow]
 
