@@ -192,6 +192,8 @@ class SensorGate:
             # a non-finite prediction cannot gate: the reading is the better information
             if math.isfinite(r) and abs(r) > p.gate:
                 ok = False
+        elif ok and p.gate > 0.0 and p.stale > 0 and self._same > 0:
+            ok = False  # the gate re-opens only for a fresh reading, not a repeat of a rejected one
         if ok:
             self._run = 0
             self.failed = False

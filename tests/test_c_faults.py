@@ -243,7 +243,8 @@ def test_init_twice_does_not_leak(
             out, daqp_src, HARNESS, double=double, constrained=constrained, sanitize=True, daqp_cache=tmp_path
         )
         good = [f"{0.01 + 1e-4 * i:.4f}" for i in range(20)]  # distinct: not a frozen sensor (stale rule)
-        text = "\n".join([*good, "nan", "inf", "-inf", "1e30", "1e35", *good[::-1]]) + "\n"
+        after = [f"{0.0125 - 1e-4 * i:.4f}" for i in range(20)]  # fresh after the fault
+        text = "\n".join([*good, "nan", "inf", "-inf", "1e30", "1e35", *after]) + "\n"
         p = subprocess.run(
             [str(exe), "--init-twice"], input=text, capture_output=True, text=True, env=env, timeout=120, check=False
         )
@@ -267,5 +268,34 @@ def test_faults_change_nothing_when_absent(libs: dict[tuple[bool, bool], Path], 
         assert c.rejected_samples == 0
         assert c.sensor_failures == 0
         assert math.isfinite(compute_metrics(r).settling_time_s)
+    finally:
+        c.close()
+
+
+@pytest.mark.parametrize("double", [False, True], ids=["float32", "double"])
+@pytest.mark.parametrize("constrained", [False, True], ids=["unconstrained", "constrained"])
+def test_frozen_offset_and_pinned_readings_c_equals_python(
+    libs: dict[tuple[bool, bool], Path], design: EstimationMPCDesign, constrained: bool, double: bool
+) -> None:
+    """Stale detection (default: 7 repeats) and the fresh-reading rule of the re-opened gate, C = Python."""
+    assert design.gate.stale == 7
+    rng = np.random.default_rng(5)
+
+    def noisy(n: int) -> list[float]:
+        v = rng.normal(0.0, 0.002, n)
+        return [float(np.float32(x)) if not double else float(x) for x in v]
+
+    frozen = noisy(1) * 50
+    ys = noisy(30) + frozen + noisy(30) + [0.1] * 50 + noisy(30) + [math.pi / 2] * 50 + noisy(60)
+    py = EstimationMPC(design, DaqpQP(design.qp) if constrained else None)
+    c = CompiledController(libs[(constrained, double)], design)
+    try:
+        c.reset()
+        for k, y in enumerate(ys):
+            t_py, t_c = py.step(y), c.step(y)
+            assert abs(t_py - t_c) < TOL[double] * design.tau_max, (k, t_py, t_c)
+            assert py.rejected_samples == c.rejected_samples, k
+        assert py.sensor_failures == c.sensor_failures == 3  # each 5 s fault is a declared failure
+        assert py.rejected_samples == 43 + 50 + 50  # frozen: 7 repeats accepted; offset, pinned: none
     finally:
         c.close()

@@ -71,7 +71,7 @@ def test_bundled_logs_repeat_as_predicted_and_never_reach_the_run_length(log: st
 
 def test_frozen_or_pinned_reading_does_not_hold_the_mpc_at_the_limit() -> None:
     b = _bench()
-    rows = b.table(["mpc_unconstrained"], ["stuck 5s", "pinned pi/2 5s", "nan 10s"])
+    rows = b.table(["mpc_unconstrained"], ["stuck 5s", "stuck 0.1 rad 5s", "pinned pi/2 5s", "nan 10s"])
     for row in rows:
         assert row["reacq"] is not None, row
         assert row["reacq"] <= 40, row

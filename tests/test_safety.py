@@ -108,10 +108,24 @@ def test_innovation_gate_rejects_an_in_bound_spike_and_reopens() -> None:
     g = SensorGate(p)
     assert g.accept(0.0, 0.0)
     assert not g.accept(0.5, 0.0)  # within ±π/2 but 0.5 rad off the prediction
-    for _ in range(p.reacquire - 1):
-        assert not g.accept(0.5, 0.0)
-    assert g.accept(0.5, 0.0)  # after reacquire rejections the gate opens: a real change is followed
+    for k in range(p.reacquire - 1):
+        assert not g.accept(0.5 + 1e-4 * (k + 1), 0.0)  # a real change: noisy, not bit-identical
+    assert g.accept(0.5 + 1e-4 * p.reacquire, 0.0)  # after reacquire rejections the gate opens
     assert g.rejected == p.reacquire
+
+
+def test_reopened_gate_needs_a_fresh_reading() -> None:
+    """A reading stuck at an offset is not let through the re-opened gate (issue 19: 44 samples at τmax)."""
+    p = GateParams.from_settings(SafetySettings(), math.radians(0.1), 0.1, TAU_MAX)
+    assert p.stale == 7
+    g = SensorGate(p)
+    assert g.accept(0.0, 0.0)
+    assert not any(g.accept(0.1, 0.0) for _ in range(50))  # stuck at 0.1 rad: never accepted
+    assert g.failed
+    assert g.accept(0.1001, 0.0)  # a fresh reading re-acquires
+    off = SensorGate(GateParams.from_settings(SafetySettings(stale_samples=0), math.radians(0.1), 0.1, TAU_MAX))
+    assert off.accept(0.0, 0.0)
+    assert [off.accept(0.1, 0.0) for _ in range(6)] == [False] * 5 + [True]  # without stale detection
 
 
 def test_stale_readings_are_rejected_when_configured() -> None:

@@ -51,6 +51,8 @@ class BatchGate:
         if p.gate > 0.0:
             r = y - y_pred
             ok &= ~((self.run < p.reacquire) & np.isfinite(r) & (np.abs(r) > p.gate))
+            if p.stale > 0:  # the gate re-opens only for a fresh reading
+                ok &= ~((self.run >= p.reacquire) & (self._same > 0))
         rej = ~ok
         self.run = np.where(ok, 0, self.run + 1)
         self.rejected += rej

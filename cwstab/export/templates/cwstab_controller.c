@@ -294,6 +294,11 @@ static int cwstab_gate_accept(cwstab_state_t *st, cwstab_real_t y, cwstab_real_t
         /* a non-finite prediction cannot gate: the reading is the better information */
         if (CWSTAB_FINITE(r) && (r > cwstab_gate_innov || r < -cwstab_gate_innov)) ok = 0;
     }
+#if CWSTAB_GATE_STALE > 0
+    else if (ok && cwstab_gate_innov > CWSTAB_ZERO && st->same > 0) {
+        ok = 0; /* the gate re-opens only for a fresh reading, not a repeat of a rejected one */
+    }
+#endif
     if (ok) {
         st->run = 0;
         st->failed = 0;
