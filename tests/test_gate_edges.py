@@ -3,7 +3,8 @@
 Readings across ±π/2 ± a few ulps (in the precision of the build: float32 values for the float
 header, doubles for --double), NaN payloads, ±0, subnormals and ±inf. Each is fed between noisy good
 readings to the Python controller (the reading as a double) and to the compiled C (the same bits);
-the rejection counters must agree reading by reading and the commands within 1e-3·τmax. Before the
+the rejection counters must agree reading by reading and the commands within 1e-3·τmax — on the host
+(float and double) and on the Cortex-M4F PIL image in QEMU (float32, ``pil``). Before the
 fix the float C accepted float32(π/2) > π/2, which Python rejects (1.39·τmax apart).
 """
 
@@ -138,3 +139,48 @@ def test_edge_readings_same_decision_and_command(
         assert py.sensor_failures == c.sensor_failures
     finally:
         c.close()
+
+
+@pytest.mark.pil
+@pytest.mark.parametrize("constrained", [False, True], ids=["unconstrained", "constrained"])
+def test_edge_readings_on_the_target(
+    tmp_path: Path, design: EstimationMPCDesign, daqp_src: Path, constrained: bool
+) -> None:
+    """The same sweep on the Cortex-M4F in QEMU (float32, the PIL image): same decisions as Python."""
+    import shutil
+
+    from cwstab.export.pil import QEMU, PilController, StepRecord, build_pil_image, export_design
+
+    if shutil.which(QEMU) is None or shutil.which("arm-none-eabi-gcc") is None:
+        pytest.fail(f"{QEMU} or arm-none-eabi-gcc not found (mk/pil.mk installs them)")
+    elf = build_pil_image(export_design(design, tmp_path / "export"), daqp_src, constrained=constrained)
+    target = PilController(elf, design.Ts, "edge")
+
+    def step_bits(bits: int) -> float:  # the reading's exact bits (struct.pack("<f", nan) would canonicalise)
+        assert target._proc is not None
+        assert target._proc.stdin is not None
+        target._proc.stdin.write(struct.pack("<I", bits))
+        target._proc.stdin.flush()
+        tau, _ticks, _it, _fb, rej, fail, _caps, _stack = struct.unpack("<f7I", target._read(32))
+        target.records.append(StepRecord(float(tau), 0, 0, 0, rej, fail, 0, 0))
+        return float(tau)
+
+    rng = np.random.default_rng(11)
+    py = EstimationMPC(design, DaqpQP(design.qp) if constrained else None)
+    try:
+        target.reset()
+        py.reset()
+        first = target.step(0.0)
+        assert abs(first - py.step(0.0)) < 1e-3 * design.tau_max
+        for value, bits in _edge_readings(double=False):
+            for y in rng.normal(0.0, 0.002, 4).astype(np.float32).astype(float):
+                assert abs(target.step(float(y)) - py.step(float(y))) < 1e-3 * design.tau_max
+            before = py.rejected_samples
+            t_c = step_bits(bits)
+            t_py = py.step(value)
+            new_c = target.records[-1].rejected - target.records[-2].rejected
+            assert new_c == py.rejected_samples - before, (value, hex(bits))
+            assert abs(t_c - t_py) < 1e-3 * design.tau_max, (value, hex(bits), t_py, t_c)
+        assert target.rejected_samples == py.rejected_samples > 0
+    finally:
+        target.close()
