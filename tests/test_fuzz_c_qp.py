@@ -31,6 +31,7 @@ from cwstab.model import RollModel
 pytestmark = [pytest.mark.c, pytest.mark.slow]
 
 N_SEQ = 300 if LONG else 10
+LONG_SEED = 19  # the long profile's stream (fixed: a failure is a sequence index to reproduce)
 N_STEPS = 200
 TOL = 1e-3  # × τmax
 
@@ -150,7 +151,7 @@ def test_sequences_the_fuzz_found(libs: dict[bool, Path], design: EstimationMPCD
 
 @pytest.mark.parametrize("double", [False, True], ids=["float32", "double"])
 def test_random_reading_sequences(libs: dict[bool, Path], design: EstimationMPCDesign, double: bool) -> None:
-    rng = np.random.default_rng(2 if not LONG else None)
+    rng = np.random.default_rng(LONG_SEED if LONG else 2)
     worst = 0.0
     for i in range(N_SEQ):
         ys = sequence(rng, i % 5)
