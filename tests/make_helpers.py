@@ -12,10 +12,11 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 def copy_project(root: Path) -> None:
-    """Copy the Makefile, mk/, pyproject.toml and the cwstab sources (with their mtimes) into ``root``; mark the
+    """Copy the Makefile, mk/, pyproject.toml, uv.lock and the cwstab sources (with their mtimes) into ``root``; mark the
     venv as installed (``.stamp``: the commands come from the venv running the tests)."""
     shutil.copy2(REPO / "Makefile", root / "Makefile")
     shutil.copy2(REPO / "pyproject.toml", root / "pyproject.toml")
+    shutil.copy2(REPO / "uv.lock", root / "uv.lock")
     shutil.copytree(REPO / "mk", root / "mk")
     shutil.copytree(REPO / "cwstab", root / "cwstab", ignore=shutil.ignore_patterns("__pycache__"))
     (root / ".stamp").touch()
@@ -33,6 +34,7 @@ def run_make(root: Path, *args: str, extra_env: dict[str, str] | None = None) ->
         str(root),
         f"BIN={Path(sys.executable).parent}",
         f"STAMP={root / '.stamp'}",
+        f"UV={Path(sys.executable).parent / 'uv'}",  # the venv's (locked) uv: nothing to bootstrap in the copy
         "LOGS=logs",
         "FIRMWARE_ARG=",  # no cross-compilation here, even where arm-none-eabi-gcc is installed
         *args,
