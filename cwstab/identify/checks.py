@@ -68,17 +68,18 @@ def saturation_mask(log: RollLog) -> tuple[BoolArray, str | None]:
     return ~bad, msg + "; they are left out of the fit"
 
 
-MIN_DURATION_S = 2.0
-"""Shortest estimation log accepted before any fit, s (the start grid works on 0.1 s blocks)."""
+MIN_FIT_SAMPLES = 120
+"""Fewest samples of the longest estimation log accepted before any fit (scale-free: the ARX start needs two
+levels of at least 60 blocks)."""
 
 
 def check_min_length(logs: Sequence[RollLog]) -> None:
-    """Raise "log too short" before any fitting when no log lasts :data:`MIN_DURATION_S`."""
-    longest = max(logs, key=lambda lg: lg.duration)
-    if longest.duration < MIN_DURATION_S:
+    """Raise "log too short" before any fitting when no log has :data:`MIN_FIT_SAMPLES` samples."""
+    longest = max(logs, key=lambda lg: lg.n)
+    if longest.n < MIN_FIT_SAMPLES:
         raise IdentificationError(
             f"{longest.path}: log too short: {longest.duration:.3g} s ({longest.n} rows); identification needs at "
-            f"least {MIN_DURATION_S:g} s, and in practice two time constants of the slowest mode plus the delay"
+            f"least {MIN_FIT_SAMPLES} samples, and in practice two time constants of the slowest mode plus the delay"
         )
 
 
@@ -119,12 +120,20 @@ def delay_identifiable(logs: Sequence[RollLog], rest: Sequence[bool] | None = No
 
 
 def check_duration(
-    logs: Sequence[RollLog], K: float, J: float, B: float, Td: float, *, integrating: bool = False
-) -> None:
+    logs: Sequence[RollLog],
+    K: float,
+    J: float,
+    B: float,
+    Td: float,
+    *,
+    integrating: bool = False,
+    allow_short: bool = False,
+) -> str | None:
     """Raise when the longest log is shorter than two time constants of the slowest mode (plus Td).
 
     ``integrating`` (K indistinguishable from 0) takes the velocity time constant J/B instead of
-    the near-zero pole's: a free axis has no position mode to wait for.
+    the near-zero pole's: a free axis has no position mode to wait for. With ``allow_short``
+    (``--allow-short``) the refusal is returned as a note instead (None when the log is long enough).
     """
     a, b = K / J, B / J
     disc = b * b - 4 * a
@@ -139,22 +148,45 @@ def check_duration(
     hint = "; if it is an integrating axis logged in closed loop, try --method inverse-dynamics" * (slow > longest)
     if longest < need:
         name = max(logs, key=lambda lg: lg.duration).path
-        raise IdentificationError(
+        msg = (
             f"{name}: log too short for the dynamics: {longest:.3g} s, the slowest mode has a "
             f"{slow:.3g} s time constant (delay {Td:.3g} s): record at least {need:.3g} s{hint}"
         )
+        if allow_short:
+            return msg + " (accepted with --allow-short: the intervals show what the log can tell)"
+        raise IdentificationError(msg + " (or pass --allow-short)")
+    return None
 
 
-def check_snr(names: Sequence[str], forced: Sequence[FloatArray], resid: Sequence[FloatArray]) -> float:
-    """Raise when the inputs move the roll less than twice the residual noise in every log; return best SNR."""
+def check_snr(
+    names: Sequence[str],
+    forced: Sequence[FloatArray],
+    resid: Sequence[FloatArray],
+    *,
+    data_ratio: float | None = None,
+) -> float:
+    """Raise when the inputs move the roll less than twice the residual noise in every log; return best SNR.
+
+    ``data_ratio`` is the same ratio of the least-squares start (:func:`cwstab.identify.start.start_ratio`): when
+    the data show the torques move the roll (``>= 2``) but the final fit does not, the fit did not converge, and
+    the message says so instead of blaming the excitation.
+    """
     best = 0.0
     for f, r in zip(forced, resid, strict=True):
         noise = float(np.std(r))
         best = max(best, float(np.std(f)) / max(noise, 1e-300))
     if best < 2.0:
+        if data_ratio is not None and data_ratio >= 2.0:
+            raise IdentificationError(
+                f"{names[0]}: the fit did not converge: the least-squares start from the data moves the roll by "
+                f"{data_ratio:.3g}× what it leaves, the final fit only by {best:.2g}×; try --initial free, "
+                "--delay, or crop the log with --from/--to"
+            )
+        shown = max(best, data_ratio or 0.0)
         raise IdentificationError(
-            f"{names[0]}: too little excitation: the known torques move the roll by at most {best:.2g}× "
-            "the noise (need >= 2); use larger weights or motor steps"
+            f"{names[0]}: too little excitation: the known torques move the roll by at most {shown:.2g}× "
+            "the rest of the signal (the least-squares response from the data; need >= 2); use larger weights "
+            "or motor steps"
         )
     return best
 
@@ -177,19 +209,17 @@ def noise_sigma(y: FloatArray) -> float:
     return max(sigma, quantum / math.sqrt(12.0))
 
 
-def initial_decision(log: RollLog, mode: str) -> tuple[bool, str]:
-    """Whether ``log`` is fitted from rest (True) or with a free initial state, and the evidence.
+QUIET_RATIO = 0.5
+"""A start window counts as at rest only if its spread is at most this fraction of the whole log's."""
+SWITCH_ON_SAMPLES = 10
+"""Window of the switch-on test of ``--initial auto`` (torque on at the first sample), samples."""
+SWITCH_ON_QUIET = 0.2
+"""Spread of that window against the whole log's, at most (a switch-on step has not moved the roll yet)."""
 
-    ``auto``: rest when the first samples are flat within the noise: a line fitted to the first
-    ``min(0.5 s, 10 % of the log)`` changes by less than the noise σ (or by less than 3 of its standard
-    errors); free otherwise.
-    """
-    if mode == "rest":
-        return True, "rest (--initial rest): at rest with no torque before the first sample"
-    if mode == "free":
-        return False, "free (--initial free): initial angle, rate and offset fitted"
-    n = max(10, min(round(FLAT_WINDOW_S / log.Ts), log.n // 10))
-    n = min(n, log.n)
+
+def _flat(log: RollLog, n: int) -> tuple[bool, float, float, float, int]:
+    """Line fit to the first ``n`` samples: (flat, change, noise σ, window, n); flat = change within the noise."""
+    n = min(max(n, 3), log.n)
     y = log.theta[:n]
     tt = log.t[:n] - log.t[:n].mean()
     W = float(log.t[n - 1] - log.t[0])
@@ -200,11 +230,77 @@ def initial_decision(log: RollLog, mode: str) -> tuple[bool, str]:
     sigma = max(noise_sigma(log.theta), s_win)
     se = s_win / math.sqrt(max(float(tt @ tt), 1e-300)) * W
     change = abs(float(coef[1]) * W)
-    flat = change <= max(sigma, 3.0 * se)
+    return change <= max(sigma, 3.0 * se), change, sigma, W, n
+
+
+def _quiet(log: RollLog, n: int, ratio: float) -> bool:
+    """The first ``n`` samples spread by at most ``ratio`` × the whole log's spread (the start is quieter)."""
+    return float(np.std(log.theta[:n])) <= ratio * float(np.std(log.theta))
+
+
+def initial_decision(log: RollLog, mode: str) -> tuple[bool, str]:
+    """Whether ``log`` is fitted from rest (True) or with a free initial state, and the evidence.
+
+    ``auto``: rest when the first samples are flat within the noise: a line fitted to the first
+    ``min(0.5 s, 10 % of the log)`` (at least 10 samples) changes by less than the noise σ (or by less than 3
+    of its standard errors) and that window spreads by at most :data:`QUIET_RATIO` of the whole log (an
+    oscillation already running is not rest). A **switch-on step** — the torque already on at the first sample —
+    is rest when the first :data:`SWITCH_ON_SAMPLES` samples are flat and spread by at most
+    :data:`SWITCH_ON_QUIET` of the log (the roll has not moved yet). Free otherwise.
+    """
+    if mode == "rest":
+        return True, "rest (--initial rest): at rest with no torque before the first sample"
+    if mode == "free":
+        return False, "free (--initial free): initial angle, rate and offset fitted"
+    n0 = max(10, min(round(FLAT_WINDOW_S / log.Ts), log.n // 10))
+    flat, change, sigma, W, n = _flat(log, n0)
     what = f"the first {W:.3g} s ({n} samples) change by {1e3 * change:.3g} mrad, noise σ {1e3 * sigma:.3g} mrad"
-    if flat:
+    if flat and _quiet(log, n, QUIET_RATIO):
         return True, f"rest (auto: {what}: flat within the noise)"
+    if starts_at_step(log):
+        flat_s, change_s, sigma_s, W_s, n_s = _flat(log, SWITCH_ON_SAMPLES)
+        if flat_s and _quiet(log, n_s, SWITCH_ON_QUIET):
+            return True, (
+                f"rest (auto: a switch-on step: the torque is on at the first sample and the first {W_s:.3g} s "
+                f"({n_s} samples) change by {1e3 * change_s:.3g} mrad, noise σ {1e3 * sigma_s:.3g} mrad: at rest, "
+                "fitted from rest with no torque before the log)"
+            )
+    if flat:
+        return False, f"free (auto: {what}, but the window spreads like the rest of the log: not at rest)"
     return False, f"free (auto: {what}: the log does not start at rest)"
+
+
+OFFSET_MODES = ("auto", "free", "zero")
+
+
+def offset_decision(log: RollLog, mode: str, initial: str, rest: bool) -> tuple[bool, str]:
+    """Whether a constant sensor offset is fitted for ``log`` (True) and why (``--offset``).
+
+    ``free``: fitted. ``zero``: the sensor reads 0 at the rig's rest (an encoder zeroed at rest); that claim is
+    about the rest position at the first sample, so it needs the log to start at rest (an error otherwise).
+    ``auto`` (default): ``zero`` with an explicit ``--initial rest`` when the first samples read 0 within the noise
+    (``|mean| <= 3 σ/√n`` over the start window), else ``free`` (an IMU's bias: the wing's logs).
+    """
+    if mode == "free":
+        return True, "free (--offset free): a constant sensor offset fitted"
+    if mode == "zero":
+        if not rest:
+            raise IdentificationError(
+                f"{log.path}: --offset zero: the log does not start at rest (--initial {initial} decided free); "
+                "the zero of the sensor is the rest position at the first sample: use --initial rest or --offset free"
+            )
+        return False, "zero (--offset zero): the sensor reads 0 at rest"
+    if initial == "rest":
+        n = max(10, min(round(FLAT_WINDOW_S / log.Ts), log.n // 10))
+        m = float(np.mean(log.theta[:n]))
+        bound = 3.0 * noise_sigma(log.theta) / math.sqrt(n)
+        if abs(m) <= bound:
+            return False, (
+                f"zero (auto: --initial rest and the first {n} samples read {1e3 * m:.3g} mrad, within "
+                f"{1e3 * bound:.3g} mrad of 0: a sensor zeroed at rest)"
+            )
+        return True, f"free (auto: the first {n} samples read {1e3 * m:.3g} mrad, not 0: an offset is fitted)"
+    return True, f"free (auto with --initial {initial}: a constant sensor offset fitted)"
 
 
 def starts_at_step(log: RollLog) -> bool:

@@ -17,6 +17,7 @@ Stages (see ``docs/identify.md`` for the reasoning):
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -25,7 +26,6 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import least_squares
 
-from cwstab.errors import IdentificationError
 from cwstab.identify.sim import unit_responses
 from cwstab.validate import FloatArray
 
@@ -61,11 +61,22 @@ class FitData:
     """Block length, samples of ``Ts``."""
     rest: bool = False
     """The log starts at rest with no torque before it (no free initial state; see ``--initial``)."""
+    offset: bool = True
+    """Fit a constant sensor offset (``--offset free``); ``False``: the sensor reads 0 at rest (``zero``)."""
 
     @property
     def n_lin(self) -> int:
-        """Linear nuisance parameters of the log: the offset, and (θ0, θ'0) unless it starts at rest."""
-        return 1 if self.rest else 3
+        """Linear nuisance parameters of the log: the offset (unless zero), and (θ0, θ'0) unless at rest."""
+        return (0 if self.rest else 2) + int(self.offset)
+
+    def lin_names(self) -> list[str]:
+        """Names of the linear nuisance parameters, in column order."""
+        return [*([] if self.rest else ["theta0", "omega0"]), *(["offset"] if self.offset else [])]
+
+    def state(self, lin: FloatArray) -> tuple[float, float, float]:
+        """``(θ0, θ'0, offset)`` from the log's linear parameters (zeros for those not fitted)."""
+        v = dict(zip(self.lin_names(), (float(x) for x in lin), strict=True))
+        return v.get("theta0", 0.0), v.get("omega0", 0.0), v.get("offset", 0.0)
 
     def decimated(self, target_Ts: float) -> FitData:
         """Block averages of measurement *and* inputs at about ``target_Ts`` (a start-stage approximation)."""
@@ -78,7 +89,7 @@ class FitData:
         y = block_mean(self.y, q2)[:nb]
         m = np.asarray(self.mask[: nb * q2].reshape(-1, q2).all(axis=1), dtype=bool) if q2 > 1 else self.mask[:nb]
         u, d = block_mean(self.u, qq)[:nb], block_mean(self.d, qq)[:nb]
-        return FitData(self.name, self.Ts * qq, y, u, d, m, 1, self.rest)
+        return FitData(self.name, self.Ts * qq, y, u, d, m, 1, self.rest, self.offset)
 
     def responses(self, a: float, b: float, Td: float, Tm: float) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Block means of :func:`unit_responses` (forced, free0, free1) for this log."""
@@ -87,9 +98,9 @@ class FitData:
         return block_mean(forced, self.q)[:nb], block_mean(f0, self.q)[:nb], block_mean(f1, self.q)[:nb]
 
     def free_columns(self, f0: FloatArray, f1: FloatArray) -> FloatArray:
-        """Columns of the linear nuisance parameters: (θ0, θ'0, offset), or the offset alone at rest."""
-        ones = np.ones_like(f0)
-        return ones[:, None] if self.rest else np.column_stack((f0, f1, ones))
+        """Columns of the linear nuisance parameters: (θ0, θ'0, offset) without those not fitted."""
+        cols = [*([] if self.rest else [f0, f1]), *([np.ones_like(f0)] if self.offset else [])]
+        return np.column_stack(cols) if cols else np.zeros((f0.size, 0))
 
 
 @dataclass(frozen=True, eq=False)
@@ -120,6 +131,8 @@ class OEFit:
     tm_free: bool = False
     at_bound: tuple[str, ...] = ()
     """Physical parameters that ended on a search bound (``"Td"`` at ``max_delay``, ``"Tm"`` at ``max_lag``)."""
+    lag_free: tuple[float, float, float, float] | None = None
+    """``(J, K, B, Td)`` of the converged lag-free fit that started the lag fit (the start of its refit)."""
 
 
 def _project(
@@ -153,60 +166,24 @@ def _project(
     return (rss if math.isfinite(rss) else math.inf), float(coef[0]), coef[1:]
 
 
-def start_estimate(
-    data: Sequence[FitData], td_grid: Sequence[float], *, fixed_td: float | None
-) -> tuple[float, float, float, float]:
-    """Stages 1–2: grid over (K/J, B/J[, Td]) with variable projection; returns (J, K, B, Td)."""
-    coarse = [dd.decimated(0.1) for dd in data]
-    medium = [dd.decimated(0.05) for dd in data]
-    a_grid = np.concatenate(([0.0], np.logspace(-2, 2.4, 18)))  # ωn from 0 to 16 rad/s
-    b_grid = np.logspace(-2.5, 1.5, 13)
-    if fixed_td is not None:
-        td_coarse: list[float] = [fixed_td]
-    else:
-        td_coarse = sorted({min(td_grid, key=lambda v: abs(v - c)) for c in (0.0, 0.7, 1.5, 2.5)})
-    best = (math.inf, 1.0, 1.0, 0.0)
-    for a in a_grid:
-        for b in b_grid:
-            for td in td_coarse:
-                rss, g, _ = _project(coarse, float(a), float(b), td)
-                if g > 0 and rss < best[0]:
-                    best = (rss, float(a), float(b), td)
-    if not math.isfinite(best[0]):
-        raise IdentificationError(
-            f"{data[0].name}: no model with a positive inertia explains the logs (the roll does not follow the torque)"
-        )
-    _, a, b, td = best
-    if fixed_td is None:
-        rss_td = [(r, t) for r, g, t in ((*_project(medium, a, b, t)[:2], t) for t in td_grid) if g > 0]
-        td = min(rss_td)[1] if rss_td else td
-    # refine (a, b) once more at that delay on a local grid (positive inertia only)
-    loc = [(math.inf, a, b)]
-    for fa in (0.7, 0.85, 1.0, 1.18, 1.4):
-        for fb in (0.6, 0.8, 1.0, 1.25, 1.6):
-            rss, g, _ = _project(medium, a * fa, b * fb, td)
-            if g > 0:
-                loc.append((rss, a * fa, b * fb))
-    _, a, b = min(loc)
-    g = _project(data, a, b, td)[1]
-    if g <= 0:
-        g = _project(coarse, a, b, td)[1]
-    if g <= 0:
-        raise IdentificationError(
-            f"{data[0].name}: the start estimate has a non-positive inertia (no usable excitation)"
-        )
-    J = 1.0 / g
-    return J, a * J, b * J, td
+def lag_scale(J: float, K: float, B: float, Td: float) -> float:
+    """Time scale of the lag search, s: ``max(Td, 1/ωn)`` (``J/B`` for an axis without stiffness).
+
+    The wing (Td ≈ 1 s, ωn ≈ 2 rad/s) gets 1 s: the grid of the previous, absolute version."""
+    slow = math.sqrt(J / K) if K > 0 else J / max(B, 1e-300)
+    return max(Td, slow)
 
 
 def lag_start(
     data: Sequence[FitData], J: float, K: float, B: float, Td: float, *, td_free: bool = True
 ) -> tuple[float, float]:
     """Start of (Td, Tm) from a converged lag-free fit: its delay is about ``Td + Tm``, so the lag is
-    searched on a grid with the sum kept (at ~100 Hz block means)."""
-    fine = [dd.decimated(0.01) for dd in data]
-    best = (math.inf, Td, 0.02)
-    for tm in (0.005, 0.01, 0.02, 0.035, 0.05, 0.07, 0.1, 0.15, 0.2, 0.3):
+    searched on a grid with the sum kept (at block means of 1 % of :func:`lag_scale`)."""
+    T = lag_scale(J, K, B, Td)
+    fine = [dd.decimated(0.01 * T) for dd in data]
+    best = (math.inf, Td, 0.02 * T)
+    for f in (0.005, 0.01, 0.02, 0.035, 0.05, 0.07, 0.1, 0.15, 0.2, 0.3):
+        tm = f * T
         td = max(Td - tm, 0.0) if td_free else Td
         rss, g, _ = _project(fine, K / J, B / J, td, tm)
         if g > 0 and rss < best[0]:
@@ -238,7 +215,7 @@ def refine(
     w = np.ones(len(data)) if weights is None else weights
     names = ["logJ", "K/scale", "logB", *(["Td"] if td_free else []), *(["Tm"] if tm_free else [])]
     for dd in data:
-        names += [f"{dd.name}:offset"] if dd.rest else [f"{dd.name}:theta0", f"{dd.name}:omega0", f"{dd.name}:offset"]
+        names += [f"{dd.name}:{n}" for n in dd.lin_names()]
     npar = 3 + int(td_free) + int(tm_free)
     i_td, i_tm = 3, 3 + int(td_free)
     offs = np.cumsum([npar, *(dd.n_lin for dd in data)])
@@ -307,7 +284,7 @@ def refine(
     states = []
     for i, dd in enumerate(data):
         lin = res.x[offs[i] : offs[i + 1]]
-        states.append((0.0, 0.0, float(lin[0])) if dd.rest else (float(lin[0]), float(lin[1]), float(lin[2])))
+        states.append(dd.state(lin))
     at_bound = []
     if (td_free and Td >= max_delay * (1 - 1e-6) - 1e-9) or (sum_par and res.x[i_td] >= hi[i_td] - 1e-9):
         at_bound.append("Td")
@@ -343,15 +320,22 @@ def fit_output_error(
     max_delay: float,
     tm_free: bool = False,
     max_lag: float = 0.5,
+    start: tuple[float, float, float, float] | None = None,
 ) -> OEFit:
-    """Stages 1–3 with one reweighting pass (per-log σ); with ``tm_free`` the motor lag is fitted too."""
-    step = 0.02  # the grid only brackets Td; the refinement makes it continuous
-    td_grid = list(np.arange(0.0, max_delay + 1e-9, step))
-    start = start_estimate(data, td_grid, fixed_td=None if td_free else fixed_td)
+    """Stages 1–3 with one reweighting pass (per-log σ); with ``tm_free`` the motor lag is fitted too.
+
+    ``start`` ``(J, K, B, Td)``: the scale-free start of :mod:`cwstab.identify.start` (computed here when
+    not given)."""
+    if start is None:
+        from cwstab.identify.start import start_estimate
+
+        start = start_estimate(data, max_delay=max_delay, fixed_td=None if td_free else fixed_td)[0]
     if not td_free:
         start = (*start[:3], fixed_td)
     first = refine(data, start, td_free=td_free, max_delay=max_delay)
+    lag_free = None
     if tm_free:  # from the converged lag-free fit, whose delay is about Td + Tm
+        lag_free = (first.J, first.K, first.B, first.Td)
         td0, Tm = lag_start(data, first.J, first.K, first.B, first.Td, td_free=td_free)
         first = refine(
             data,
@@ -363,10 +347,10 @@ def fit_output_error(
             max_lag=max_lag,
         )
     if len(data) == 1:
-        return first
+        return dataclasses.replace(first, lag_free=lag_free)
     sig = np.array([max(float(np.std(r[dd.mask])), 1e-15) for r, dd in zip(first.resid, data, strict=True)])
     w = sig.min() / sig
-    return refine(
+    final = refine(
         data,
         (first.J, first.K, first.B, first.Td),
         td_free=td_free,
@@ -376,3 +360,4 @@ def fit_output_error(
         tm_free=tm_free,
         max_lag=max_lag,
     )
+    return dataclasses.replace(final, lag_free=lag_free)

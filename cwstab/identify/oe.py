@@ -12,6 +12,7 @@ from cwstab.errors import IdentificationError
 from cwstab.identify import checks
 from cwstab.identify.fit import FitData, OEFit, block_mean, fit_output_error, refine
 from cwstab.identify.result import IdentResult, IdentSettings, LogFit, Trace
+from cwstab.identify.start import start_estimate, start_ratio
 from cwstab.identify.uncertainty import CorrTest, corr_test, covariance, nrmse_fit
 from cwstab.identify.verdicts import (
     TD_MAX_STDERR,
@@ -28,25 +29,47 @@ from cwstab.model import RollModel
 from cwstab.validate import FloatArray
 
 
+def _fast_time_constant(J: float, K: float, B: float) -> float:
+    """The faster mechanical time constant, s: ``1/ωn`` when underdamped, else ``1/|fast pole|``."""
+    a, b = K / J, B / J
+    disc = b * b - 4.0 * a
+    if disc < 0:
+        return 1.0 / math.sqrt(a)
+    return 2.0 / max(b + math.sqrt(disc), 1e-300)
+
+
 def block_factor(Ts: float, block_hz: float) -> int:
     """Samples per block for the residual of a log sampled at ``Ts`` (1 up to ``block_hz``)."""
     return max(1, math.floor(1.0 / (Ts * block_hz) + 1e-9))
 
 
-def _fit_data(logs: Sequence[RollLog], s: IdentSettings) -> tuple[list[FitData], list[str], dict[str, str]]:
+def _fit_data(
+    logs: Sequence[RollLog], s: IdentSettings, qs: Sequence[int] | None = None
+) -> tuple[list[FitData], list[str], dict[str, str]]:
+    """FitData per log with block length ``qs[i]`` (default 1), the saturation notes and the initial decisions."""
     data, notes, initial = [], [], {}
-    for lg in logs:
+    for i, lg in enumerate(logs):
         mask, note = checks.saturation_mask(lg)
         if note:
             notes.append(note)
         rest, evidence = checks.initial_decision(lg, s.initial)
+        offset, why = checks.offset_decision(lg, s.offset, s.initial, rest)
         initial[f"initial:{lg.name}"] = evidence
-        q = block_factor(lg.Ts, s.block_hz)
+        initial[f"offset:{lg.name}"] = why
+        q = qs[i] if qs is not None else 1
         nb = lg.n // q
         m = mask[: nb * q].reshape(-1, q).all(axis=1) if q > 1 else mask
         y = block_mean(lg.theta, q)[:nb]
-        data.append(FitData(lg.name, lg.Ts, y, lg.tau_m, lg.tau_d, np.asarray(m, dtype=bool), q, rest))
+        data.append(FitData(lg.name, lg.Ts, y, lg.tau_m, lg.tau_d, np.asarray(m, dtype=bool), q, rest, offset))
     return data, notes, initial
+
+
+def residual_blocks(Ts: float, block_hz: float, J: float, K: float, B: float) -> int:
+    """Block length of the residual: at most ``block_hz`` blocks per second (a cost cap) and never fewer than
+    200 blocks per natural period ``2π√(J/K)`` (or per ``J/B`` without stiffness), so that the block means keep
+    the plant's dynamics whatever its time scale."""
+    slow = 2.0 * math.pi * math.sqrt(J / K) if K > 0 else J / max(B, 1e-300)
+    return max(1, min(block_factor(Ts, block_hz), math.floor(slow / (200.0 * Ts) + 1e-9)))
 
 
 def _tests(e: FloatArray, lg: RollLog, lags: int, q: int = 1) -> tuple[CorrTest, CorrTest | None]:
@@ -58,15 +81,17 @@ def _tests(e: FloatArray, lg: RollLog, lags: int, q: int = 1) -> tuple[CorrTest,
 
 
 def _validate_oe(
-    model: RollModel, lg: RollLog, Td: float, rest: bool, q: int
+    model: RollModel, lg: RollLog, Td: float, rest: bool, q: int, offset: bool = True
 ) -> tuple[FloatArray, FloatArray, tuple[float, float, float]]:
     """Simulate a validation log; fit only its initial state and offset. Returns (y, ŷ, state) at block level."""
-    dd = FitData(lg.name, lg.Ts, block_mean(lg.theta, q)[: lg.n // q], lg.tau_m, lg.tau_d, np.ones(1, bool), q, rest)
+    dd = FitData(
+        lg.name, lg.Ts, block_mean(lg.theta, q)[: lg.n // q], lg.tau_m, lg.tau_d, np.ones(1, bool), q, rest, offset
+    )
     forced, f0, f1 = dd.responses(model.K / model.J, model.B / model.J, Td, model.Tm)
     X = dd.free_columns(f0, f1)
-    coef, *_ = np.linalg.lstsq(X, dd.y - forced / model.J, rcond=None)
-    st = (0.0, 0.0, float(coef[0])) if rest else (float(coef[0]), float(coef[1]), float(coef[2]))
-    return dd.y, forced / model.J + X @ coef, st
+    r0 = dd.y - forced / model.J
+    coef = np.asarray(np.linalg.lstsq(X, r0, rcond=None)[0] if X.shape[1] else np.zeros(0), dtype=float)
+    return dd.y, forced / model.J + X @ coef, dd.state(coef)
 
 
 def _bootstrap(data: list[FitData], fit: OEFit, s: IdentSettings, max_delay: float) -> dict[str, FloatArray]:
@@ -112,11 +137,20 @@ def _identify_oe(logs: Sequence[RollLog], s: IdentSettings, validation: Sequence
     tm_free = s.lag == "auto" and td_free
     free_at_step = [lg.path for lg, dd in zip(logs, data, strict=True) if not dd.rest and checks.starts_at_step(lg)]
     try:
+        start, _ = start_estimate(data, max_delay=s.max_delay_s, fixed_td=None if td_free else fixed_td)
+        qs = [residual_blocks(lg.Ts, s.block_hz, *start[:3]) for lg in logs]
+        data, _, _ = _fit_data(logs, s, qs)
         fit = fit_output_error(
-            data, td_free=td_free, fixed_td=fixed_td, max_delay=s.max_delay_s, tm_free=tm_free, max_lag=s.max_lag_s
+            data,
+            td_free=td_free,
+            fixed_td=fixed_td,
+            max_delay=s.max_delay_s,
+            tm_free=tm_free,
+            max_lag=s.max_lag_s,
+            start=start,
         )
         resid = [r[d.mask] for r, d in zip(fit.resid, data, strict=True)]
-        checks.check_snr([lg.path for lg in logs], fit.forced, resid)
+        checks.check_snr([lg.path for lg in logs], fit.forced, resid, data_ratio=start_ratio(data, start))
     except IdentificationError:
         if free_at_step:
             raise IdentificationError(f"{free_at_step[0]}: {checks.STEP_AT_START}") from None
@@ -133,13 +167,22 @@ def _identify_oe(logs: Sequence[RollLog], s: IdentSettings, validation: Sequence
         names, pcov = _physical_cov(fit, cov)
         nolag = refine(
             data,
-            (fit.J, fit.K, fit.B, fit.Td + fit.Tm),
+            fit.lag_free or (fit.J, fit.K, fit.B, fit.Td + fit.Tm),
             td_free=td_free,
             max_delay=s.max_delay_s,
             weights=fit.weights,
             k_scale=fit.k_scale,
         )
         ok, why = _lag_verdict(fit, names, pcov, s.max_lag_s, _lr_stat(fit, nolag, data))
+        fast = _fast_time_constant(fit.J, fit.K, fit.B)
+        if ok and fit.Tm >= fast:
+            ok, why = (
+                False,
+                (
+                    f"not identified: Tm = {fit.Tm:.4g} s is not faster than the plant's own fastest time constant "
+                    f"{fast:.3g} s, so the lag and the mechanics can swap roles; it is fitted as part of Td"
+                ),
+            )
         ident["Tm"] = why
         if not ok:  # without the lag Td carries it (the design uses Td + Tm anyway)
             fit = nolag
@@ -153,7 +196,11 @@ def _identify_oe(logs: Sequence[RollLog], s: IdentSettings, validation: Sequence
     names_cov, cov_si = _physical_cov(fit, cov)
     se = np.sqrt(np.maximum(np.diag(cov_si), 0.0))
     integrating = fit.K - Z95 * se[1] <= 0.0
-    checks.check_duration(logs, fit.K, fit.J, fit.B, fit.Td if td_free else 0.0, integrating=integrating)
+    short = checks.check_duration(
+        logs, fit.K, fit.J, fit.B, fit.Td if td_free else 0.0, integrating=integrating, allow_short=s.allow_short
+    )
+    if short:
+        notes.append(short)
     params = [
         _interval("J", fit.J, se[0], True),
         _interval("K", fit.K, se[1], False),
@@ -234,9 +281,11 @@ def _identify_oe(logs: Sequence[RollLog], s: IdentSettings, validation: Sequence
         if Td is None and checks.varies(lg.tau_m):
             notes.append(f"{lg.path}: validated with Td = 0 s (the delay was not identified)")
         rest, evidence = checks.initial_decision(lg, s.initial)
+        offset, why = checks.offset_decision(lg, s.offset, s.initial, rest)
         initial[f"initial:{lg.name}"] = evidence
-        q = block_factor(lg.Ts, s.block_hz)
-        yv, yhat, st = _validate_oe(model, lg, Td or 0.0, rest, q)
+        initial[f"offset:{lg.name}"] = why
+        q = residual_blocks(lg.Ts, s.block_hz, fit.J, fit.K, fit.B)
+        yv, yhat, st = _validate_oe(model, lg, Td or 0.0, rest, q, offset)
         e = yv - yhat
         wt, ind = _tests(e, lg, s.lags, q)
         fits.append(

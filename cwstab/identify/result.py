@@ -48,6 +48,12 @@ class IdentSettings:
     """Largest motor lag searched, s."""
     block_hz: float = 200.0
     """Residual rate of high-rate logs, Hz: logs faster than this are compared on block means."""
+    offset: str = "auto"
+    """Sensor offset per log: ``"free"`` (fitted), ``"zero"`` (the sensor reads 0 at rest: needs a start at rest)
+    or ``"auto"`` (zero with an explicit ``--initial rest`` when the first samples read 0, else free)."""
+    allow_short: bool = False
+    """Accept a log shorter than two time constants of the slowest mode plus Td (``--allow-short``): the
+    "too short for the dynamics" refusal becomes a note (the intervals then show what the log can tell)."""
     unit_check: bool = True
     """Refuse a fit whose J, K, B are all about 57.3× off :attr:`reference` (a degree/radian mix-up)."""
     reference: RollModel = field(default_factory=RollModel.nominal)
@@ -60,6 +66,14 @@ class IdentSettings:
         check_scalar("max_delay_s", self.max_delay_s, low=0.0, low_open=True, high=60.0)
         check_choice("initial", self.initial, INITIAL_MODES)
         check_choice("lag", self.lag, ("auto", "off"))
+        check_choice("offset", self.offset, ("auto", "free", "zero"))
+        if self.offset == "zero" and self.initial == "free":
+            raise ConfigError(
+                "--offset zero conflicts with --initial free: the sensor's zero is the rest position at the first "
+                "sample; use --initial rest (or auto) with --offset zero, or --offset free"
+            )
+        if self.offset == "zero" and self.method == "inverse-dynamics":
+            raise ConfigError("--offset: only with method 'output-error' (inverse dynamics fits no roll offset)")
         check_scalar("max_lag_s", self.max_lag_s, low=0.0, low_open=True, high=10.0)
         check_scalar("block_hz", self.block_hz, low=10.0, high=1e5)
         if self.id_cutoff_hz is not None:
