@@ -324,3 +324,46 @@ def load_log(
         roll_column=roll_col,
         roll_unit=roll_unit,
     )
+
+
+def crop_log(log: RollLog, t_from: float | None, t_to: float | None, *, min_samples: int = MIN_SAMPLES) -> RollLog:
+    """The part of ``log`` between ``t_from`` and ``t_to`` (s from the log's first sample; ``--from/--to``).
+
+    Time restarts at 0 at the first kept sample. Raises :class:`LogError` (one line naming the file) when the
+    span is empty, reversed, starts past the log's end, or keeps fewer than ``min_samples`` rows.
+    """
+    if t_from is None and t_to is None:
+        return log
+    dur = log.duration
+    lo = 0.0 if t_from is None else t_from
+    hi = dur if t_to is None else t_to
+    if not (math.isfinite(lo) and math.isfinite(hi)) or lo < 0.0 or hi <= lo:
+        raise LogError(
+            f"{log.path}: --from {lo:g} s --to {hi:g} s: expected 0 <= --from < --to (s from the log's start)"
+        )
+    if lo >= dur:
+        raise LogError(f"{log.path}: --from {lo:g} s: past the end of the log ({dur:.6g} s long)")
+    rel = log.t - log.t[0]
+    keep = (rel >= lo - 1e-9 * log.Ts) & (rel <= hi + 1e-9 * log.Ts)
+    n = int(keep.sum())
+    if n < min_samples:
+        raise LogError(
+            f"{log.path}: --from {lo:g} s --to {hi:g} s keeps {n} rows (expected at least {min_samples}); "
+            "widen the span"
+        )
+    t = log.t[keep]
+    note = f"{log.path}: cropped to {lo:g}–{min(hi, dur):.6g} s of {dur:.6g} s ({n} of {log.n} samples, --from/--to)"
+    return RollLog(
+        path=log.path,
+        t=t - t[0],
+        theta=log.theta[keep],
+        tau_m=log.tau_m[keep],
+        tau_d=log.tau_d[keep],
+        Ts=log.Ts,
+        sha256=log.sha256,
+        notes=(*log.notes, note),
+        roll_column=log.roll_column,
+        roll_unit=log.roll_unit,
+        source={**log.source, "span_s": [lo, min(hi, dur)]},
+        armed=None if log.armed is None else log.armed[keep],
+    )

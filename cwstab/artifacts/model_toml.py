@@ -123,6 +123,9 @@ def model_toml_text(res: IdentResultLike) -> str:
     if res.extra:
         out += ["", "[extra]", *(f"{p.name} = {_v(p.value)}" for p in res.extra)]
         out += [*(f"{p.name}_stderr = {_v(p.stderr)}" for p in res.extra)]
+    unc = getattr(res, "uncertainty", None)  # which covariance the intervals use, and why (identify)
+    if unc:
+        out += _table_lines("uncertainty", dict(unc))
     out += ["", "[fit]", f"method = {_v(res.method)}", f"residual_sigma = {_v(res.residual_sigma)}"]
     for f in res.fits:
         out += [

@@ -74,6 +74,22 @@ UnitCheckOpt = Annotated[
         "--unit-check/--no-unit-check", help="Refuse J, K, B all ~57.3x off the nominal wing (a deg/rad mix-up)."
     ),
 ]
+OffsetOpt = Annotated[
+    str,
+    typer.Option(
+        "--offset",
+        help="Sensor offset: free (fitted), zero (the sensor reads 0 at rest; needs a start at rest) or auto "
+        "(zero with --initial rest when the first samples read 0, else free).",
+    ),
+]
+AllowShortOpt = Annotated[
+    bool,
+    typer.Option(
+        "--allow-short",
+        help="Accept a log shorter than two time constants of the slowest mode plus Td (a note instead of the "
+        "'too short for the dynamics' error).",
+    ),
+]
 ResampleOpt = Annotated[
     bool, typer.Option("--resample", help="Resample irregular timestamps onto a uniform grid (with a warning).")
 ]
@@ -116,6 +132,8 @@ def register(app: typer.Typer) -> None:
         lag: LagOpt = "auto",
         max_lag: MaxLagOpt = 0.5,
         unit_check: UnitCheckOpt = True,
+        offset: OffsetOpt = "auto",
+        allow_short: AllowShortOpt = False,
         roll: RollSigOpt = ROLL_DEFAULT,
         torque: TorqueSigOpt = None,
         torque_scale: TorqueScaleOpt = None,
@@ -139,6 +157,8 @@ def register(app: typer.Typer) -> None:
             lag=lag,
             max_lag_s=max_lag,
             unit_check=unit_check,
+            offset=offset,
+            allow_short=allow_short,
         )
         res = identify_step(
             logs,

@@ -10,7 +10,7 @@ from pathlib import Path
 from cwstab.errors import IdentificationError
 from cwstab.identify.core import identify
 from cwstab.identify.result import IdentResult, IdentSettings
-from cwstab.logs import LogWarning, RollLog, load_log
+from cwstab.logs import LogWarning, RollLog, crop_log, load_log
 from cwstab.ulog import UlogOptions, is_ulog, load_ulog
 
 
@@ -66,7 +66,8 @@ def identify_files(
                     p, roll=o.roll, torque=o.torque, torque_scale=o.torque_scale, t_from=o.t_from, t_to=o.t_to
                 )
             else:
-                lg = load_log(p, columns, arm_m=s.arm_m, resample=resample)
+                o = ulog or UlogOptions()
+                lg = crop_log(load_log(p, columns, arm_m=s.arm_m, resample=resample), o.t_from, o.t_to)
         load_notes.extend(lg.notes)
         return lg
 

@@ -13,7 +13,7 @@ from cwstab.identify import checks
 from cwstab.identify.fit import FitData, OEFit, block_mean, fit_output_error, refine
 from cwstab.identify.result import IdentResult, IdentSettings, LogFit, Trace
 from cwstab.identify.start import start_estimate, start_ratio
-from cwstab.identify.uncertainty import CorrTest, corr_test, covariance, nrmse_fit
+from cwstab.identify.uncertainty import CorrTest, ar_covariance, corr_test, covariance, hac_covariance, nrmse_fit
 from cwstab.identify.verdicts import (
     TD_MAX_STDERR,
     Z95,
@@ -158,9 +158,40 @@ def _identify_oe(logs: Sequence[RollLog], s: IdentSettings, validation: Sequence
     for path in free_at_step:
         notes.append(f"{path}: the torque is already on at the first sample; it is taken as held before the log")
 
+    unc: dict[str, object] = {}
+
     def cov_of(f: OEFit) -> tuple[FloatArray, float]:
         wres = np.concatenate([w * r[d.mask] for w, r, d in zip(f.weights, f.resid, data, strict=True)])
-        return covariance(f.jac, wres)
+        cov_iid, s2_ = covariance(f.jac, wres)
+        coloured = [d.name for r, d in zip(f.resid, data, strict=True) if not corr_test(r[d.mask], lags=s.lags).passed]
+        unc.clear()
+        if not coloured or s.covariance == "iid":
+            unc.update(method="iid", reason=("residuals white" if not coloured else "--covariance iid"))
+            return cov_iid, s2_
+        segs = [int(d.mask.sum()) for d in data]
+        cov_ar, orders = ar_covariance(f.jac, wres, segs)
+        cov_nw, bands = hac_covariance(f.jac, wres, segs)
+        if s.covariance == "newey-west":
+            cov_c, how = cov_nw, "the Newey-West (Bartlett HAC, prewhitened) sandwich covariance"
+        else:
+            # per parameter the largest variance of the three, keeping the AR model's correlations
+            var = np.maximum(np.maximum(np.diag(cov_ar), np.diag(cov_nw)), np.diag(cov_iid))
+            d = np.sqrt(var / np.maximum(np.diag(cov_ar), 1e-300))
+            cov_c = cov_ar * np.outer(d, d)
+            how = (
+                "the coloured-noise output-error covariance (residuals' AR model, Ljung 1999 §9.3), each variance "
+                "at least the Newey-West (Newey & West 1987) and the i.i.d. one"
+            )
+        unc.update(
+            method="coloured-ar" if s.covariance == "auto" else "newey-west",
+            reason=(
+                f"residuals NOT white in {', '.join(coloured)}: the i.i.d. covariance s²(JᵀJ)⁻¹ would understate "
+                f"the uncertainty; the intervals use {how}"
+            ),
+            ar_order=orders,
+            bandwidth=bands,
+        )
+        return cov_c, s2_
 
     cov, s2 = cov_of(fit)
     if tm_free:
@@ -318,4 +349,5 @@ def _identify_oe(logs: Sequence[RollLog], s: IdentSettings, validation: Sequence
         residual_sigma=math.sqrt(s2),
         settings=s,
         covariance=(tuple(names_cov), cov_si),
+        uncertainty=dict(unc),
     )

@@ -54,6 +54,9 @@ class IdentSettings:
     allow_short: bool = False
     """Accept a log shorter than two time constants of the slowest mode plus Td (``--allow-short``): the
     "too short for the dynamics" refusal becomes a note (the intervals then show what the log can tell)."""
+    covariance: str = "auto"
+    """Parameter covariance: ``"auto"`` (i.i.d. when the residuals are white, else the Newey–West HAC sandwich)
+    or ``"iid"`` (always ``s²(JᵀJ)⁻¹``)."""
     unit_check: bool = True
     """Refuse a fit whose J, K, B are all about 57.3× off :attr:`reference` (a degree/radian mix-up)."""
     reference: RollModel = field(default_factory=RollModel.nominal)
@@ -67,6 +70,7 @@ class IdentSettings:
         check_choice("initial", self.initial, INITIAL_MODES)
         check_choice("lag", self.lag, ("auto", "off"))
         check_choice("offset", self.offset, ("auto", "free", "zero"))
+        check_choice("covariance", self.covariance, ("auto", "iid", "newey-west"))
         if self.offset == "zero" and self.initial == "free":
             raise ConfigError(
                 "--offset zero conflicts with --initial free: the sensor's zero is the rest position at the first "
@@ -161,6 +165,8 @@ class IdentResult:
     """Joint covariance of the identified physical parameters ``(names, matrix)``, SI units, names in the
     order J, K, B, Td, Tm (only those identified); written to ``[covariance]`` of model.toml."""
     sources: dict[str, dict[str, object]] = field(default_factory=dict)
+    uncertainty: dict[str, object] = field(default_factory=dict)
+    """Which covariance the intervals use and why (``method``, ``reason``, ``bandwidth``): ``[uncertainty]``."""
     """Per log path: what the import found (flight logs: topics, rates, armed spans, parameters)."""
 
     @property

@@ -99,3 +99,72 @@ def make_log(theta: FloatArray, u: FloatArray, Ts: float, name: str = "truth.csv
     y = np.round(theta / quant) * quant if quant > 0 else theta
     t = Ts * np.arange(u.size, dtype=float)
     return RollLog(name, t, np.asarray(y, dtype=float), u, np.zeros(u.size), Ts)
+
+
+STRENGTHS: dict[str, tuple[float, float, float]] = {
+    "coulomb": (0.05, 0.1, 0.2),
+    "third_pole": (0.01, 0.03, 0.06),
+    "sin": (0.5, 1.0, 2.0),
+    "coloured": (0.9, 0.97, 0.99),
+}
+"""Per model error, three strengths: Coulomb friction as a fraction of the step torque; the sensor pole's time
+constant, s; the ``G sin θ`` coefficient as a multiple of K; the AR(1) lag-one correlation of the noise."""
+
+
+@dataclass(frozen=True)
+class CoverageCase:
+    """One model error at one strength on the simulated rig (J 0.02, K 0.09, B 0.006, Td 46 ms), 200 Hz, 40 s."""
+
+    kind: str
+    strength: float
+    rate_hz: float = 200.0
+    duration_s: float = 40.0
+    amp: float = 0.027
+    """Step torque, N·m (static deflection 0.3 rad)."""
+    sigma: float = 1e-3
+    """Measurement noise σ, rad."""
+
+    def truth(self) -> Truth:
+        """The plant of this case."""
+        if self.kind == "coulomb":
+            return Truth(Fc=self.strength * self.amp)
+        if self.kind == "third_pole":
+            return Truth(tau_s=self.strength)
+        if self.kind == "sin":
+            return Truth(G=self.strength * Truth().K)
+        return Truth()
+
+    def noise_free(self) -> tuple[FloatArray, FloatArray, float]:
+        """``(θ, u, Ts)``: the noise-free roll and the torque (the same input for every seed)."""
+        Ts = 1.0 / self.rate_hz
+        n = round(self.duration_s * self.rate_hz) + 1
+        u = step_input(n, Ts, self.amp, 6.0, seed=7)
+        return simulate(self.truth(), u, Ts), u, Ts
+
+    def log(self, theta: FloatArray, u: FloatArray, Ts: float, seed: int) -> RollLog:
+        """A noisy log of this case (white, or AR(1) for ``coloured``)."""
+        rng = np.random.default_rng(seed)
+        rho = self.strength if self.kind == "coloured" else 0.0
+        return make_log(theta + noise(u.size, self.sigma, rho, rng), u, Ts, name=f"{self.kind}_{seed}.csv")
+
+
+def coverage(case: CoverageCase, seeds: range) -> dict[str, object]:
+    """Fit the noise-free log (the best linear fit: the target) and every seed's noisy log; count how often the
+    95 % intervals of J and K hold the target. Returns the counts, the target and the mean interval widths."""
+    from cwstab.identify import IdentSettings, identify
+
+    theta, u, Ts = case.noise_free()
+    s = IdentSettings(lag="off")
+    best = identify([make_log(theta, u, Ts, name="noise_free.csv")], s).model
+    hits = {"J": 0, "K": 0}
+    width = {"J": 0.0, "K": 0.0}
+    methods: set[str] = set()
+    for seed in seeds:
+        r = identify([case.log(theta, u, Ts, seed)], s)
+        methods.add(str(r.uncertainty.get("method", "")))
+        for name in ("J", "K"):
+            p = r.param(name)
+            target = float(getattr(best, name))
+            hits[name] += int(p.low <= target <= p.high)
+            width[name] += (p.high - p.low) / max(abs(target), 1e-300) / len(seeds)
+    return {"hits": hits, "n": len(seeds), "best": best, "width": width, "methods": sorted(methods)}

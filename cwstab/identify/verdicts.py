@@ -9,7 +9,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from cwstab.identify.fit import FitData, OEFit
-from cwstab.identify.result import ParamEstimate
+from cwstab.identify.result import IdentResult, ParamEstimate
 from cwstab.validate import FloatArray
 
 Z95 = 1.959963984540054
@@ -118,3 +118,47 @@ def _width_verdict(p: ParamEstimate) -> str | None:
         f"not identified: its 95 % interval [{p.low:.4g}, {p.high:.4g}] {p.unit} spans a factor "
         f"{p.high / p.low:.3g} > {CI_MAX_RATIO:g}"
     )
+
+
+MIN_FIT_PCT = 10.0
+"""Best estimation fit % below which the model is refused (it explains almost nothing of the logs)."""
+
+
+def refusals(res: IdentResult) -> IdentResult:
+    """The refusals every method path shares, applied to a finished result (J, K, B marked "not identified").
+
+    - a negative fit % on any estimation log (the model is worse than the log's mean), or a best estimation
+      fit % below :data:`MIN_FIT_PCT`;
+    - a 95 % interval of J, K or B wider than a factor :data:`CI_MAX_RATIO` (or reaching 0 for J and B): the
+      output-error path decides this itself (with the integrating-axis wording for K), so it is applied here
+      to the other paths.
+    """
+    ident = dict(res.identifiability)
+    est = [f for f in res.fits if f.role == "estimation" and math.isfinite(f.fit_pct)]
+    reason = None
+    if est:
+        worst = min(est, key=lambda f: f.fit_pct)
+        best = max(f.fit_pct for f in est)
+        what = "torque" if worst.quantity == "torque" else "roll"
+        if worst.fit_pct < 0.0:
+            reason = (
+                f"not identified: the model's {what} fits {worst.name} by {worst.fit_pct:.4g} % (worse than the "
+                "log's mean): wrong method, delay or units; check the log and the method"
+            )
+        elif best < MIN_FIT_PCT:
+            reason = (
+                f"not identified: the model explains only {best:.3g} % of the {what} at best (fit % below "
+                f"{MIN_FIT_PCT:g}): too little signal against the noise, or a wrong model"
+            )
+    for p in res.params:
+        if p.name not in ("J", "K", "B") or not ident.get(p.name, "").startswith("identified"):
+            continue
+        if reason is not None:
+            ident[p.name] = reason
+        elif res.method != "output-error":
+            wide = _width_verdict(p)
+            if wide is not None:
+                ident[p.name] = wide
+    if ident == res.identifiability:
+        return res
+    return dataclasses.replace(res, identifiability=ident)
