@@ -337,12 +337,12 @@ def crop_log(log: RollLog, t_from: float | None, t_to: float | None, *, min_samp
     dur = log.duration
     lo = 0.0 if t_from is None else t_from
     hi = dur if t_to is None else t_to
+    if math.isfinite(lo) and lo >= dur:
+        raise LogError(f"{log.path}: --from {lo:g} s: past the end of the log ({dur:.6g} s long)")
     if not (math.isfinite(lo) and math.isfinite(hi)) or lo < 0.0 or hi <= lo:
         raise LogError(
             f"{log.path}: --from {lo:g} s --to {hi:g} s: expected 0 <= --from < --to (s from the log's start)"
         )
-    if lo >= dur:
-        raise LogError(f"{log.path}: --from {lo:g} s: past the end of the log ({dur:.6g} s long)")
     rel = log.t - log.t[0]
     keep = (rel >= lo - 1e-9 * log.Ts) & (rel <= hi + 1e-9 * log.Ts)
     n = int(keep.sum())

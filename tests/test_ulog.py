@@ -57,8 +57,14 @@ def test_real_flight_spans_get_specific_answers() -> None:
         identify_files([DISARMED], ulog=UlogOptions(torque_scale=10.0))
     with pytest.raises(LogError, match="--torque-scale"):
         load_ulog(SMALL)
-    with pytest.raises(IdentificationError, match="inverse-dynamics"):  # a multirotor's roll: integrating, closed loop
-        identify_files([SMALL], ulog=UlogOptions(torque_scale=50.0, t_from=0.2, t_to=5.5))
+    # a multirotor's roll: integrating, closed loop; refused, or K flagged, with the pointer to inverse dynamics
+    try:
+        res = identify_files([SMALL], ulog=UlogOptions(torque_scale=50.0, t_from=0.2, t_to=5.5))
+    except IdentificationError as exc:
+        assert "inverse-dynamics" in str(exc)
+    else:
+        assert "integrating" in res.identifiability["K"]
+        assert "--method inverse-dynamics" in res.identifiability["K"]
 
 
 def test_bad_selections_and_files_are_one_line_errors(tmp_path: Path) -> None:

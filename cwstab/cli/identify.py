@@ -57,7 +57,9 @@ StiffOpt = Annotated[
     bool, typer.Option("--stiffness/--no-stiffness", help="Inverse dynamics: estimate K (or fix K = 0).")
 ]
 CutoffOpt = Annotated[float | None, typer.Option("--id-cutoff", help="Inverse-dynamics low-pass cut-off, Hz.")]
-MaxDelayOpt = Annotated[float, typer.Option("--max-delay", help="Largest delay searched, s.")]
+MaxDelayOpt = Annotated[
+    float | None, typer.Option("--max-delay", help="Largest delay searched, s (default: a third of the longest log).")
+]
 InitialOpt = Annotated[
     str,
     typer.Option(
@@ -67,7 +69,9 @@ InitialOpt = Annotated[
     ),
 ]
 LagOpt = Annotated[str, typer.Option("--lag", help="Motor lag Tm: auto (fitted with Td, kept if identified) or off.")]
-MaxLagOpt = Annotated[float, typer.Option("--max-lag", help="Largest motor lag searched, s.")]
+MaxLagOpt = Annotated[
+    float | None, typer.Option("--max-lag", help="Largest motor lag searched, s (default: half of max(Td, 1/ωn)).")
+]
 UnitCheckOpt = Annotated[
     bool,
     typer.Option(
@@ -88,6 +92,14 @@ AllowShortOpt = Annotated[
         "--allow-short",
         help="Accept a log shorter than two time constants of the slowest mode plus Td (a note instead of the "
         "'too short for the dynamics' error).",
+    ),
+]
+CovarianceOpt = Annotated[
+    str,
+    typer.Option(
+        "--covariance",
+        help="Parameter covariance: auto (i.i.d. when the residuals are white, else widened for their "
+        "correlation), iid, or newey-west.",
     ),
 ]
 ResampleOpt = Annotated[
@@ -126,14 +138,15 @@ def register(app: typer.Typer) -> None:
         coulomb: CoulombOpt = False,
         stiffness: StiffOpt = True,
         id_cutoff: CutoffOpt = None,
-        max_delay: MaxDelayOpt = 3.0,
+        max_delay: MaxDelayOpt = None,
         resample: ResampleOpt = False,
         initial: InitialOpt = "auto",
         lag: LagOpt = "auto",
-        max_lag: MaxLagOpt = 0.5,
+        max_lag: MaxLagOpt = None,
         unit_check: UnitCheckOpt = True,
         offset: OffsetOpt = "auto",
         allow_short: AllowShortOpt = False,
+        covariance: CovarianceOpt = "auto",
         roll: RollSigOpt = ROLL_DEFAULT,
         torque: TorqueSigOpt = None,
         torque_scale: TorqueScaleOpt = None,
@@ -159,6 +172,7 @@ def register(app: typer.Typer) -> None:
             unit_check=unit_check,
             offset=offset,
             allow_short=allow_short,
+            covariance=covariance,
         )
         res = identify_step(
             logs,

@@ -238,11 +238,19 @@ def _quiet(log: RollLog, n: int, ratio: float) -> bool:
     return float(np.std(log.theta[:n])) <= ratio * float(np.std(log.theta))
 
 
-def initial_decision(log: RollLog, mode: str) -> tuple[bool, str]:
+def start_window(log: RollLog, window_s: float | None = None) -> int:
+    """Samples of the start window: ``window_s`` (the plant's ``1/ωn`` in the fit; :data:`FLAT_WINDOW_S` before
+    any fit), at most a tenth of the log, at least 10 samples."""
+    w = FLAT_WINDOW_S if window_s is None else window_s
+    return max(10, min(round(w / log.Ts), log.n // 10))
+
+
+def initial_decision(log: RollLog, mode: str, window_s: float | None = None) -> tuple[bool, str]:
     """Whether ``log`` is fitted from rest (True) or with a free initial state, and the evidence.
 
     ``auto``: rest when the first samples are flat within the noise: a line fitted to the first
-    ``min(0.5 s, 10 % of the log)`` (at least 10 samples) changes by less than the noise σ (or by less than 3
+    ``min(window_s, 10 % of the log)`` (at least 10 samples; ``window_s`` is the plant's ``1/ωn`` from the fit,
+    0.5 s before it) changes by less than the noise σ (or by less than 3
     of its standard errors) and that window spreads by at most :data:`QUIET_RATIO` of the whole log (an
     oscillation already running is not rest). A **switch-on step** — the torque already on at the first sample —
     is rest when the first :data:`SWITCH_ON_SAMPLES` samples are flat and spread by at most
@@ -252,7 +260,7 @@ def initial_decision(log: RollLog, mode: str) -> tuple[bool, str]:
         return True, "rest (--initial rest): at rest with no torque before the first sample"
     if mode == "free":
         return False, "free (--initial free): initial angle, rate and offset fitted"
-    n0 = max(10, min(round(FLAT_WINDOW_S / log.Ts), log.n // 10))
+    n0 = start_window(log, window_s)
     flat, change, sigma, W, n = _flat(log, n0)
     what = f"the first {W:.3g} s ({n} samples) change by {1e3 * change:.3g} mrad, noise σ {1e3 * sigma:.3g} mrad"
     if flat and _quiet(log, n, QUIET_RATIO):
@@ -273,7 +281,9 @@ def initial_decision(log: RollLog, mode: str) -> tuple[bool, str]:
 OFFSET_MODES = ("auto", "free", "zero")
 
 
-def offset_decision(log: RollLog, mode: str, initial: str, rest: bool) -> tuple[bool, str]:
+def offset_decision(
+    log: RollLog, mode: str, initial: str, rest: bool, window_s: float | None = None
+) -> tuple[bool, str]:
     """Whether a constant sensor offset is fitted for ``log`` (True) and why (``--offset``).
 
     ``free``: fitted. ``zero``: the sensor reads 0 at the rig's rest (an encoder zeroed at rest); that claim is
@@ -291,7 +301,7 @@ def offset_decision(log: RollLog, mode: str, initial: str, rest: bool) -> tuple[
             )
         return False, "zero (--offset zero): the sensor reads 0 at rest"
     if initial == "rest":
-        n = max(10, min(round(FLAT_WINDOW_S / log.Ts), log.n // 10))
+        n = start_window(log, window_s)
         m = float(np.mean(log.theta[:n]))
         bound = 3.0 * noise_sigma(log.theta) / math.sqrt(n)
         if abs(m) <= bound:

@@ -167,11 +167,16 @@ def _project(
 
 
 def lag_scale(J: float, K: float, B: float, Td: float) -> float:
-    """Time scale of the lag search, s: ``max(Td, 1/ωn)`` (``J/B`` for an axis without stiffness).
+    """Time scale of the lag search, s: ``max(Td, time_scale)`` (:func:`time_scale`).
 
     The wing (Td ≈ 1 s, ωn ≈ 2 rad/s) gets 1 s: the grid of the previous, absolute version."""
-    slow = math.sqrt(J / K) if K > 0 else J / max(B, 1e-300)
-    return max(Td, slow)
+    return max(Td, time_scale(J, K, B))
+
+
+def time_scale(J: float, K: float, B: float) -> float:
+    """The plant's own time, s: the shorter of ``1/ωn = √(J/K)`` and ``J/B`` (``J/B`` without stiffness)."""
+    vel = J / max(B, 1e-300)
+    return min(math.sqrt(J / K), vel) if K > 0 else vel
 
 
 def lag_start(

@@ -24,6 +24,7 @@ import numpy as np
 from scipy.signal import butter, filtfilt
 
 from cwstab.errors import IdentificationError
+from cwstab.identify.uncertainty import ar_covariance, corr_test
 from cwstab.logs import RollLog
 from cwstab.validate import FloatArray
 
@@ -110,6 +111,12 @@ def fit_inverse_dynamics(
     r = y - X @ coef
     s2 = float(r @ r) / max(y.size - len(names), 1)
     cov = np.asarray(s2 * np.linalg.pinv(X.T @ X), dtype=float)
+    segs = [p[1].size for p in parts]
+    if any(not corr_test(r[a : a + n]).passed for a, n in zip(np.cumsum([0, *segs[:-1]]), segs, strict=True)):
+        # coloured equation errors: the AR-noise sandwich, each variance at least the i.i.d. one (docs/identify.md)
+        cov_ar, _ = ar_covariance(X, r, segs)
+        d = np.sqrt(np.maximum(np.diag(cov_ar), np.diag(cov)) / np.maximum(np.diag(cov_ar), 1e-300))
+        cov = np.asarray(cov_ar * np.outer(d, d), dtype=float)
     if coef[0] <= 0:
         raise IdentificationError(
             f"{logs[0].path}: inverse dynamics gives a non-positive inertia {coef[0]:.3g}: too little acceleration "

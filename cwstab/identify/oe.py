@@ -5,12 +5,13 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
 from cwstab.errors import IdentificationError
 from cwstab.identify import checks
-from cwstab.identify.fit import FitData, OEFit, block_mean, fit_output_error, refine
+from cwstab.identify.fit import FitData, OEFit, block_mean, fit_output_error, lag_scale, refine, time_scale
 from cwstab.identify.result import IdentResult, IdentSettings, LogFit, Trace
 from cwstab.identify.start import start_estimate, start_ratio
 from cwstab.identify.uncertainty import CorrTest, ar_covariance, corr_test, covariance, hac_covariance, nrmse_fit
@@ -44,16 +45,17 @@ def block_factor(Ts: float, block_hz: float) -> int:
 
 
 def _fit_data(
-    logs: Sequence[RollLog], s: IdentSettings, qs: Sequence[int] | None = None
+    logs: Sequence[RollLog], s: IdentSettings, qs: Sequence[int] | None = None, *, window_s: float | None = None
 ) -> tuple[list[FitData], list[str], dict[str, str]]:
-    """FitData per log with block length ``qs[i]`` (default 1), the saturation notes and the initial decisions."""
+    """FitData per log with block length ``qs[i]`` (default 1), the saturation notes and the initial decisions
+    (start window ``window_s``, s: see :func:`cwstab.identify.checks.initial_decision`)."""
     data, notes, initial = [], [], {}
     for i, lg in enumerate(logs):
         mask, note = checks.saturation_mask(lg)
         if note:
             notes.append(note)
-        rest, evidence = checks.initial_decision(lg, s.initial)
-        offset, why = checks.offset_decision(lg, s.offset, s.initial, rest)
+        rest, evidence = checks.initial_decision(lg, s.initial, window_s)
+        offset, why = checks.offset_decision(lg, s.offset, s.initial, rest, window_s)
         initial[f"initial:{lg.name}"] = evidence
         initial[f"offset:{lg.name}"] = why
         q = qs[i] if qs is not None else 1
@@ -115,46 +117,109 @@ def _bootstrap(data: list[FitData], fit: OEFit, s: IdentSettings, max_delay: flo
             k_scale=fit.k_scale,
             Tm=fit.Tm,
             tm_free=fit.tm_free,
-            max_lag=s.max_lag_s,
+            max_lag=_ml(s),
         )
         for k, v in (("J", f.J), ("K", f.K), ("B", f.B), ("Td", f.Td), ("Tm", f.Tm)):
             draws[k].append(v)
     return {k: np.array(v) for k, v in draws.items()}
 
 
+def _md(s: IdentSettings) -> float:
+    """The resolved ``max_delay_s`` (set at the top of :func:`_identify_oe`)."""
+    return float(s.max_delay_s) if s.max_delay_s is not None else 3.0
+
+
+def _ml(s: IdentSettings) -> float:
+    """The resolved ``max_lag_s`` (set after the start in :func:`_identify_oe`)."""
+    return float(s.max_lag_s) if s.max_lag_s is not None else 0.5
+
+
+@dataclass(frozen=True, eq=False)
+class _Plan:
+    """The per-log decisions of one start window: data (block 1), notes, evidence, the delay and lag choice."""
+
+    data: list[FitData]
+    notes: list[str]
+    initial: dict[str, str]
+    td_free: bool
+    fixed_td: float
+    td_why: str
+    tm_free: bool
+    free_at_step: list[str]
+    window_s: float | None
+
+    @property
+    def flags(self) -> tuple[tuple[bool, bool], ...]:
+        return tuple((dd.rest, dd.offset) for dd in self.data)
+
+    @property
+    def fixed_or_none(self) -> float | None:
+        return None if self.td_free else self.fixed_td
+
+
+def _plan(logs: Sequence[RollLog], s: IdentSettings, window_s: float | None) -> _Plan:
+    data, notes, initial = _fit_data(logs, s, window_s=window_s)
+    if s.delay is not None:
+        td_free, fixed_td, why = False, s.delay, f"fixed at {s.delay:g} s by --delay"
+    else:
+        td_free, why0 = checks.delay_identifiable(logs, [dd.rest for dd in data])
+        fixed_td, why = 0.0, (f"identified ({why0})" if td_free else why0)
+    free_at_step = [lg.path for lg, dd in zip(logs, data, strict=True) if not dd.rest and checks.starts_at_step(lg)]
+    return _Plan(data, notes, initial, td_free, fixed_td, why, s.lag == "auto" and td_free, free_at_step, window_s)
+
+
+def _start(plan: _Plan, s: IdentSettings) -> tuple[float, float, float, float]:
+    return start_estimate(plan.data, max_delay=_md(s), fixed_td=plan.fixed_or_none)[0]
+
+
+def _fit(
+    logs: Sequence[RollLog], s: IdentSettings, plan: _Plan, start: tuple[float, float, float, float]
+) -> tuple[list[FitData], OEFit]:
+    qs = [residual_blocks(lg.Ts, s.block_hz, *start[:3]) for lg in logs]
+    data, _, _ = _fit_data(logs, s, qs, window_s=plan.window_s)
+    fit = fit_output_error(
+        data,
+        td_free=plan.td_free,
+        fixed_td=plan.fixed_td,
+        max_delay=_md(s),
+        tm_free=plan.tm_free,
+        max_lag=_ml(s),
+        start=start,
+    )
+    return data, fit
+
+
 def _identify_oe(logs: Sequence[RollLog], s: IdentSettings, validation: Sequence[RollLog]) -> IdentResult:
     for lg in (*logs, *validation):
         checks.check_roll_range(lg)
-    data, notes, initial = _fit_data(logs, s)
     ident: dict[str, str] = {"J": "identified", "K": "identified", "B": "identified"}
-    if s.delay is not None:
-        td_free, fixed_td = False, s.delay
-        ident["Td"] = f"fixed at {s.delay:g} s by --delay"
-    else:
-        td_free, why = checks.delay_identifiable(logs, [dd.rest for dd in data])
-        fixed_td = 0.0
-        ident["Td"] = f"identified ({why})" if td_free else why
-    tm_free = s.lag == "auto" and td_free
-    free_at_step = [lg.path for lg, dd in zip(logs, data, strict=True) if not dd.rest and checks.starts_at_step(lg)]
+    if s.max_delay_s is None:  # scale-free default bound of the delay
+        s = dataclasses.replace(s, max_delay_s=max(lg.duration for lg in logs) / 3.0)
+    plan = _plan(logs, s, None)  # provisional decisions (absolute start window) for the first start
     try:
-        start, _ = start_estimate(data, max_delay=s.max_delay_s, fixed_td=None if td_free else fixed_td)
-        qs = [residual_blocks(lg.Ts, s.block_hz, *start[:3]) for lg in logs]
-        data, _, _ = _fit_data(logs, s, qs)
-        fit = fit_output_error(
-            data,
-            td_free=td_free,
-            fixed_td=fixed_td,
-            max_delay=s.max_delay_s,
-            tm_free=tm_free,
-            max_lag=s.max_lag_s,
-            start=start,
-        )
+        start = _start(plan, s)
+        if s.max_lag_s is None:  # scale-free default bound of the motor lag
+            s = dataclasses.replace(s, max_lag_s=0.5 * lag_scale(*start))
+        # the start window of --initial/--offset auto in the plant's own time (1/ωn), confirmed on the fit
+        new = _plan(logs, s, time_scale(*start[:3]))
+        if new.flags != plan.flags:
+            start = _start(new, s)
+        plan = new
+        data, fit = _fit(logs, s, plan, start)
+        new = _plan(logs, s, time_scale(fit.J, fit.K, fit.B))
+        if new.flags != plan.flags:
+            start = _start(new, s)
+            data, fit = _fit(logs, s, new, start)
+        plan = new
         resid = [r[d.mask] for r, d in zip(fit.resid, data, strict=True)]
         checks.check_snr([lg.path for lg in logs], fit.forced, resid, data_ratio=start_ratio(data, start))
     except IdentificationError:
-        if free_at_step:
-            raise IdentificationError(f"{free_at_step[0]}: {checks.STEP_AT_START}") from None
+        if plan.free_at_step:
+            raise IdentificationError(f"{plan.free_at_step[0]}: {checks.STEP_AT_START}") from None
         raise
+    notes, initial, free_at_step = plan.notes, plan.initial, plan.free_at_step
+    td_free, fixed_td, tm_free = plan.td_free, plan.fixed_td, plan.tm_free
+    ident["Td"] = plan.td_why
     for path in free_at_step:
         notes.append(f"{path}: the torque is already on at the first sample; it is taken as held before the log")
 
@@ -200,11 +265,11 @@ def _identify_oe(logs: Sequence[RollLog], s: IdentSettings, validation: Sequence
             data,
             fit.lag_free or (fit.J, fit.K, fit.B, fit.Td + fit.Tm),
             td_free=td_free,
-            max_delay=s.max_delay_s,
+            max_delay=_md(s),
             weights=fit.weights,
             k_scale=fit.k_scale,
         )
-        ok, why = _lag_verdict(fit, names, pcov, s.max_lag_s, _lr_stat(fit, nolag, data))
+        ok, why = _lag_verdict(fit, names, pcov, _ml(s), _lr_stat(fit, nolag, data))
         fast = _fast_time_constant(fit.J, fit.K, fit.B)
         if ok and fit.Tm >= fast:
             ok, why = (
@@ -242,7 +307,7 @@ def _identify_oe(logs: Sequence[RollLog], s: IdentSettings, validation: Sequence
         td_est = _interval("Td", fit.Td, float(se[3]), False)
         if "Td" in fit.at_bound:
             bound = (
-                f"not identified: Td reached the search bound --max-delay {s.max_delay_s:g} s (the true delay may "
+                f"not identified: Td reached the search bound --max-delay {_md(s):g} s (the true delay may "
                 "be longer); widen --max-delay"
             )
             ident["Td"] = bound
@@ -284,7 +349,7 @@ def _identify_oe(logs: Sequence[RollLog], s: IdentSettings, validation: Sequence
     names_cov = [names_cov[i] for i in keep]
     cov_si = cov_si[np.ix_(keep, keep)]
     if s.bootstrap:
-        draws = _bootstrap(data, fit, s, s.max_delay_s)
+        draws = _bootstrap(data, fit, s, _md(s))
         params = [_with_bootstrap(p, draws[p.name]) for p in params]
     model = RollModel(fit.J, fit.K, fit.B, Td, Tm)
     fits, traces = [], []
@@ -311,8 +376,9 @@ def _identify_oe(logs: Sequence[RollLog], s: IdentSettings, validation: Sequence
     for lg in validation:
         if Td is None and checks.varies(lg.tau_m):
             notes.append(f"{lg.path}: validated with Td = 0 s (the delay was not identified)")
-        rest, evidence = checks.initial_decision(lg, s.initial)
-        offset, why = checks.offset_decision(lg, s.offset, s.initial, rest)
+        window = time_scale(fit.J, fit.K, fit.B)
+        rest, evidence = checks.initial_decision(lg, s.initial, window)
+        offset, why = checks.offset_decision(lg, s.offset, s.initial, rest, window)
         initial[f"initial:{lg.name}"] = evidence
         initial[f"offset:{lg.name}"] = why
         q = residual_blocks(lg.Ts, s.block_hz, fit.J, fit.K, fit.B)

@@ -22,8 +22,8 @@ class IdentSettings:
     (fit the equation of motion; for integrating axes logged in closed loop)."""
     delay: float | None = None
     """Fixed input delay Td, s, instead of fitting it (``--delay``)."""
-    max_delay_s: float = 3.0
-    """Largest delay searched, s."""
+    max_delay_s: float | None = None
+    """Largest delay searched, s (``None``: a third of the longest estimation log, scale-free)."""
     coulomb: bool = False
     """Add Coulomb friction ``Fc·sign(θ')`` and a constant torque offset (inverse dynamics only)."""
     stiffness: bool = True
@@ -44,8 +44,8 @@ class IdentSettings:
     are flat within the noise)."""
     lag: str = "auto"
     """Motor lag Tm: ``"auto"`` (fitted with Td when a motor command changes; kept only if identified) or ``"off"``."""
-    max_lag_s: float = 0.5
-    """Largest motor lag searched, s."""
+    max_lag_s: float | None = None
+    """Largest motor lag searched, s (``None``: half of ``max(Td, 1/ωn)`` of the start, 0.5 s on the wing)."""
     block_hz: float = 200.0
     """Residual rate of high-rate logs, Hz: logs faster than this are compared on block means."""
     offset: str = "auto"
@@ -66,7 +66,8 @@ class IdentSettings:
         check_choice("method", self.method, METHODS)
         if self.delay is not None:
             check_scalar("delay", self.delay, low=0.0, high=60.0)
-        check_scalar("max_delay_s", self.max_delay_s, low=0.0, low_open=True, high=60.0)
+        if self.max_delay_s is not None:
+            check_scalar("max_delay_s", self.max_delay_s, low=0.0, low_open=True, high=1e6)
         check_choice("initial", self.initial, INITIAL_MODES)
         check_choice("lag", self.lag, ("auto", "off"))
         check_choice("offset", self.offset, ("auto", "free", "zero"))
@@ -78,7 +79,8 @@ class IdentSettings:
             )
         if self.offset == "zero" and self.method == "inverse-dynamics":
             raise ConfigError("--offset: only with method 'output-error' (inverse dynamics fits no roll offset)")
-        check_scalar("max_lag_s", self.max_lag_s, low=0.0, low_open=True, high=10.0)
+        if self.max_lag_s is not None:
+            check_scalar("max_lag_s", self.max_lag_s, low=0.0, low_open=True, high=1e6)
         check_scalar("block_hz", self.block_hz, low=10.0, high=1e5)
         if self.id_cutoff_hz is not None:
             check_scalar("id_cutoff_hz", self.id_cutoff_hz, low=0.0, low_open=True)
