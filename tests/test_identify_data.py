@@ -68,7 +68,8 @@ def test_bundled_wing_unchanged_and_scale_invariant() -> None:
         assert pytest.approx(m.J * fu * ft**2, rel=1e-4) == r.J
         assert pytest.approx(m.K * fu, rel=1e-4) == r.K
         assert pytest.approx(m.B * fu * ft, rel=1e-4) == r.B
-        assert r.Td is not None and m.Td is not None
+        assert r.Td is not None
+        assert m.Td is not None
         assert r.Td == pytest.approx(m.Td * ft, rel=1e-4)
 
 
@@ -77,7 +78,9 @@ def test_crop_offset_and_allow_short_from_the_command_line(tmp_path: Path, capsy
     out = tmp_path / "model.toml"
     argv = ["identify", str(log), "--initial", "rest", "--offset", "zero", "--from", "0", "--to", "12"]
     code, _, err = run_cli([*argv, "--out", str(out)], capsys)
-    assert code == 2 and "too short for the dynamics" in err and "--allow-short" in err, err
+    assert code == 2
+    assert "too short for the dynamics" in err, err
+    assert "--allow-short" in err
     assert not out.exists()
     code, _, err = run_cli([*argv, "--allow-short", "--out", str(out)], capsys)
     assert code == 0, err
@@ -106,7 +109,8 @@ def test_bad_spans_and_options_are_one_line_errors(
     out = tmp_path / "model.toml"
     code, _, err = run_cli(["identify", str(log), *extra, "--out", str(out)], capsys)
     assert code == 2
-    assert err.startswith("cwstab: error: ") and err.count("\n") == 1, err
+    assert err.startswith("cwstab: error: "), err
+    assert err.count("\n") == 1, err
     assert re.search(pattern, err), err
     assert not out.exists()
     assert not list(tmp_path.glob(".model.toml*"))

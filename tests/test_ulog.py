@@ -60,11 +60,11 @@ def test_real_flight_spans_get_specific_answers() -> None:
     # a multirotor's roll: integrating, closed loop; refused, or K flagged, with the pointer to inverse dynamics
     try:
         res = identify_files([SMALL], ulog=UlogOptions(torque_scale=50.0, t_from=0.2, t_to=5.5))
+        said = res.identifiability["K"]
     except IdentificationError as exc:
-        assert "inverse-dynamics" in str(exc)
-    else:
-        assert "integrating" in res.identifiability["K"]
-        assert "--method inverse-dynamics" in res.identifiability["K"]
+        said = str(exc)
+    assert "integrating" in said or "too short" in said, said
+    assert "inverse-dynamics" in said, said
 
 
 def test_bad_selections_and_files_are_one_line_errors(tmp_path: Path) -> None:

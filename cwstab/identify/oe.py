@@ -218,7 +218,7 @@ def _identify_oe(logs: Sequence[RollLog], s: IdentSettings, validation: Sequence
             raise IdentificationError(f"{plan.free_at_step[0]}: {checks.STEP_AT_START}") from None
         raise
     notes, initial, free_at_step = plan.notes, plan.initial, plan.free_at_step
-    td_free, fixed_td, tm_free = plan.td_free, plan.fixed_td, plan.tm_free
+    td_free, tm_free = plan.td_free, plan.tm_free
     ident["Td"] = plan.td_why
     for path in free_at_step:
         notes.append(f"{path}: the torque is already on at the first sample; it is taken as held before the log")
