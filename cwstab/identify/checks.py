@@ -289,7 +289,8 @@ def offset_decision(
     ``free``: fitted. ``zero``: the sensor reads 0 at the rig's rest (an encoder zeroed at rest); that claim is
     about the rest position at the first sample, so it needs the log to start at rest (an error otherwise).
     ``auto`` (default): ``zero`` with an explicit ``--initial rest`` when the first samples read 0 within the noise
-    (``|mean| <= 3 σ/√n`` over the start window), else ``free`` (an IMU's bias: the wing's logs).
+    (``|mean| <= 3 σ/√n`` over the start window, or over the first :data:`SWITCH_ON_SAMPLES` of a log whose torque
+    is on at its first sample), else ``free`` (an IMU's bias: the wing's logs).
     """
     if mode == "free":
         return True, "free (--offset free): a constant sensor offset fitted"
@@ -301,7 +302,8 @@ def offset_decision(
             )
         return False, "zero (--offset zero): the sensor reads 0 at rest"
     if initial == "rest":
-        n = start_window(log, window_s)
+        # a log that starts at a step moves after its first samples: only those read the rest position
+        n = min(SWITCH_ON_SAMPLES, log.n) if starts_at_step(log) else start_window(log, window_s)
         m = float(np.mean(log.theta[:n]))
         bound = 3.0 * noise_sigma(log.theta) / math.sqrt(n)
         if abs(m) <= bound:
