@@ -2,12 +2,8 @@
 
 Stages (see ``docs/identify.md`` for the reasoning):
 
-1. **Start by grid + variable projection** on block-averaged data at about 20 Hz: for
-   ``a = K/J`` and ``b = B/J`` on a log grid (and a few delays), the simulated output is linear
-   in ``1/J`` and in each log's initial state and offset, so one least-squares solve per grid
-   point gives its best residual. No ARX bias from the IMU noise, no local minimum of the phase.
-2. **Delay search**: with ``(a, b)`` from stage 1, a line search over Td on a grid of
-   ``min(Ts, 50 ms)`` steps.
+1.–2. **The start** is in :mod:`cwstab.identify.start` (scale-free: ARX with the delay scanned, ranked by
+   variable projection, :func:`_project` here).
 3. **Joint refinement** at the full sample rate with :func:`scipy.optimize.least_squares`
    over ``log J``, ``K`` (scaled, bounded below by 0 so that K = 0 — a free, integrating
    axis — is reachable; a log would not allow it), ``log B``, ``Td`` (continuous) and per log
@@ -325,16 +321,10 @@ def fit_output_error(
     max_delay: float,
     tm_free: bool = False,
     max_lag: float = 0.5,
-    start: tuple[float, float, float, float] | None = None,
+    start: tuple[float, float, float, float],
 ) -> OEFit:
-    """Stages 1–3 with one reweighting pass (per-log σ); with ``tm_free`` the motor lag is fitted too.
-
-    ``start`` ``(J, K, B, Td)``: the scale-free start of :mod:`cwstab.identify.start` (computed here when
-    not given)."""
-    if start is None:
-        from cwstab.identify.start import start_estimate
-
-        start = start_estimate(data, max_delay=max_delay, fixed_td=None if td_free else fixed_td)[0]
+    """Stage 3 from ``start`` ``(J, K, B, Td)`` (the scale-free start of :mod:`cwstab.identify.start`) with one
+    reweighting pass (per-log σ); with ``tm_free`` the motor lag is fitted too."""
     if not td_free:
         start = (*start[:3], fixed_td)
     first = refine(data, start, td_free=td_free, max_delay=max_delay)

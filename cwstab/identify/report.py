@@ -85,6 +85,11 @@ def report_markdown(res: IdentResult, figures: dict[str, str]) -> str:
         for p in res.params:
             if p.boot_stderr is not None:
                 lines.append(f"| {p.name} | {p.boot_stderr:.3g} | [{p.boot_low:.6g}, {p.boot_high:.6g}] |")
+    if res.uncertainty:
+        lines += [
+            "",
+            f"Intervals: **{res.uncertainty.get('method', '')}** covariance — {res.uncertainty.get('reason', '')}.",
+        ]
     lines += ["", "## Identifiability", ""]
     lines += [f"- **{k}**: {v}" for k, v in res.identifiability.items()]
     lines += [f"- {n}" for n in res.notes]
