@@ -126,3 +126,19 @@ def test_intervals_cover_the_best_linear_fit_under_model_error() -> None:
         hits += sum(r["hits"].values())  # type: ignore[attr-defined]
         total += 2 * int(r["n"])  # type: ignore[call-overload]
     assert hits >= 0.85 * total, (hits, total)
+
+
+def test_single_switch_on_step_is_excitation_for_every_method() -> None:
+    """One step from switch-on, the torque constant after it: auto decides rest, and inverse dynamics does not
+    repeat the "pass --initial rest" hint (it used to, even after the option was given)."""
+    Ts = 0.005
+    u = np.full(4001, 0.018)
+    log = make_log(simulate(RIG, u, Ts), u, Ts, name="step.csv", quant=3e-3)
+    res = identify([log])
+    assert "switch-on step" in res.identifiability["initial:step.csv"]
+    assert pytest.approx(RIG.K, rel=0.02) == res.model.K
+    for initial in ("auto", "rest"):
+        try:
+            identify([log], IdentSettings(method="inverse-dynamics", initial=initial))
+        except Exception as exc:  # a refusal may be right for this log; the wrong hint is not
+            assert "--initial rest" not in str(exc), str(exc)  # noqa: PT017
