@@ -24,7 +24,7 @@ import numpy as np
 
 from cwstab.errors import ModelError
 from cwstab.fileio import atomic_write_text, read_toml
-from cwstab.model import RollModel, model_from_mapping
+from cwstab.model import B_MAX, J_RANGE, K_MAX, TD_MAX, RollModel, model_from_mapping
 from cwstab.validate import FloatArray
 
 
@@ -181,6 +181,29 @@ class ModelFile:
     doc: dict[str, Any] = field(default_factory=dict)
 
 
+SIGMA_MAX = {"J": J_RANGE[1], "K": K_MAX, "B": B_MAX, "Td": TD_MAX, "Tm": TD_MAX}
+"""Largest standard deviation accepted per parameter (SI units): the parameter's whole range (cwstab.model);
+a wider spread is not an uncertainty but nonsense (a variance of 1e300 overflows the sweep's draws)."""
+
+
+def check_spread(source: str, names: Sequence[str], cov: FloatArray, table: str = "[covariance].matrix") -> None:
+    """Refuse a covariance (or a diagonal of squared standard errors) wider than :data:`SIGMA_MAX`.
+
+    Raises
+    ------
+    ModelError
+        Naming ``source``, ``table`` and the parameter.
+    """
+    for i, name in enumerate(names):
+        sd = math.sqrt(max(float(cov[i, i]), 0.0))
+        hi = SIGMA_MAX.get(name)
+        if hi is not None and not sd <= hi:
+            raise ModelError(
+                f"{source}: {table}: the standard deviation of {name} is {sd:.3g}, more than its whole range "
+                f"({hi:g} SI); not an uncertainty"
+            )
+
+
 def _read_doc(path: Path) -> dict[str, Any]:
     return read_toml(path, "model file", ModelError)
 
@@ -206,7 +229,30 @@ def _covariance(table: object, source: str) -> tuple[tuple[str, ...], FloatArray
         raise ModelError(f"{source}: [covariance].matrix: not symmetric")
     if p and float(np.min(np.linalg.eigvalsh(0.5 * (cov + cov.T)))) < -1e-9 * scale:
         raise ModelError(f"{source}: [covariance].matrix: not positive semidefinite")
+    check_spread(source, names, cov)
     return tuple(names), 0.5 * (cov + cov.T)
+
+
+def _check_stderr(table: object, source: str) -> None:
+    """``[stderr]``: a table of numbers >= 0 within :data:`SIGMA_MAX` (NaN or inf: not estimated)."""
+    if table is None:
+        return
+    if not isinstance(table, dict):
+        raise ModelError(f"{source}: [stderr] must be a table of standard errors")
+    for k, v in table.items():
+        if k not in SIGMA_MAX:
+            continue
+        if isinstance(v, bool) or not isinstance(v, int | float):
+            raise ModelError(f"{source}: [stderr].{k}: expected a number, got {v!r}")
+        if math.isnan(v) or v == math.inf:
+            continue  # identify writes nan/inf for a standard error it could not estimate
+        if v < 0:
+            raise ModelError(f"{source}: [stderr].{k}: expected >= 0, got {v!r}")
+        if v > SIGMA_MAX[k]:  # as check_spread words it (v² may overflow)
+            raise ModelError(
+                f"{source}: [stderr]: the standard deviation of {k} is {v:.3g}, more than its whole range "
+                f"({SIGMA_MAX[k]:g} SI); not an uncertainty"
+            )
 
 
 def read_model_file(path: Path | str) -> ModelFile:
@@ -223,6 +269,7 @@ def read_model_file(path: Path | str) -> ModelFile:
             if isinstance(why, str) and why.startswith("not identified"):
                 raise ModelError(f"{path}: [identifiability].{k}: {why}; the model is not usable")
     model = model_from_mapping(table, str(path))
+    _check_stderr(doc.get("stderr"), str(path))
     if "covariance" in doc:
         names, cov = _covariance(doc["covariance"], str(path))
         missing = [n for n in names if n not in table]
