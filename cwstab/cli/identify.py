@@ -44,7 +44,7 @@ FromOpt = Annotated[
     float | None,
     typer.Option(
         "--from",
-        help="ULog: start of the span, s from the log start (default: the start of the logged signals).",
+        help="Start of the span, s from the log start, on CSV and ULog logs (default: the start of the log).",
         show_default=False,
     ),
 ]
@@ -52,7 +52,7 @@ ToOpt = Annotated[
     float | None,
     typer.Option(
         "--to",
-        help="ULog: end of the span, s from the log start (default: the end of the logged signals).",
+        help="End of the span, s from the log start, on CSV and ULog logs (default: the end of the log).",
         show_default=False,
     ),
 ]
@@ -102,7 +102,9 @@ CutoffOpt = Annotated[
         show_default=False,
     ),
 ]
-MaxDelayOpt = Annotated[float, typer.Option("--max-delay", help="Largest delay searched, s.")]
+MaxDelayOpt = Annotated[
+    float | None, typer.Option("--max-delay", help="Largest delay searched, s (default: a third of the longest log).")
+]
 InitialOpt = Annotated[
     str,
     typer.Option(
@@ -112,11 +114,37 @@ InitialOpt = Annotated[
     ),
 ]
 LagOpt = Annotated[str, typer.Option("--lag", help="Motor lag Tm: auto (fitted with Td, kept if identified) or off.")]
-MaxLagOpt = Annotated[float, typer.Option("--max-lag", help="Largest motor lag searched, s.")]
+MaxLagOpt = Annotated[
+    float | None, typer.Option("--max-lag", help="Largest motor lag searched, s (default: half of max(Td, 1/ωn)).")
+]
 UnitCheckOpt = Annotated[
     bool,
     typer.Option(
         "--unit-check/--no-unit-check", help="Refuse J, K, B all ~57.3x off the nominal wing (a deg/rad mix-up)."
+    ),
+]
+OffsetOpt = Annotated[
+    str,
+    typer.Option(
+        "--offset",
+        help="Sensor offset: free (fitted), zero (the sensor reads 0 at rest; needs a start at rest) or auto "
+        "(zero with --initial rest when the first samples read 0, else free).",
+    ),
+]
+AllowShortOpt = Annotated[
+    bool,
+    typer.Option(
+        "--allow-short",
+        help="Accept a log shorter than two time constants of the slowest mode plus Td (a note instead of the "
+        "'too short for the dynamics' error).",
+    ),
+]
+CovarianceOpt = Annotated[
+    str,
+    typer.Option(
+        "--covariance",
+        help="Parameter covariance: auto (i.i.d. when the residuals are white, else widened for their "
+        "correlation), iid, or newey-west.",
     ),
 ]
 ResampleOpt = Annotated[
@@ -157,12 +185,15 @@ def register(app: typer.Typer) -> None:
         coulomb: CoulombOpt = False,
         stiffness: StiffOpt = True,
         id_cutoff: CutoffOpt = None,
-        max_delay: MaxDelayOpt = 3.0,
+        max_delay: MaxDelayOpt = None,
         resample: ResampleOpt = False,
         initial: InitialOpt = "auto",
         lag: LagOpt = "auto",
-        max_lag: MaxLagOpt = 0.5,
+        max_lag: MaxLagOpt = None,
         unit_check: UnitCheckOpt = True,
+        offset: OffsetOpt = "auto",
+        allow_short: AllowShortOpt = False,
+        covariance: CovarianceOpt = "auto",
         roll: RollSigOpt = ROLL_DEFAULT,
         torque: TorqueSigOpt = None,
         torque_scale: TorqueScaleOpt = None,
@@ -194,6 +225,9 @@ def register(app: typer.Typer) -> None:
             lag=lag,
             max_lag_s=max_lag,
             unit_check=unit_check,
+            offset=offset,
+            allow_short=allow_short,
+            covariance=covariance,
         )
         res = identify_step(
             logs,
