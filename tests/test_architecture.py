@@ -108,20 +108,6 @@ FLOORS = {
 """The floors of docs/architecture.md (a new top-level module or package gets its floor here and there)."""
 
 
-ALIASES = {("cwstab.identify", "cwstab.artifacts")}
-"""Upward edges of import aliases kept for old imports: identify/io.py re-exports artifacts/model_toml.py,
-which itself imports only floors 0–2 (checked below)."""
-
-
-def test_aliased_formats_stay_low() -> None:
-    assert _imports(ROOT / "artifacts" / "model_toml.py") <= {
-        "cwstab.errors",
-        "cwstab.fileio",
-        "cwstab.model",
-        "cwstab.validate",
-    }
-
-
 def _floor(mod: str) -> int:
     name = mod.split(".")[1] if "." in mod else "cwstab"
     assert name in FLOORS, f"{mod}: not on a floor; add it to FLOORS here and to docs/architecture.md"
@@ -131,7 +117,7 @@ def _floor(mod: str) -> int:
 def test_floors_only_import_downwards() -> None:
     """Every import goes to the same floor or below; nothing imports the CLI, only the CLI imports the steps."""
     g = _graph(1)
-    up = [(s, d) for s, ds in g.items() for d in ds if _floor(d) > _floor(s) and (s, d) not in ALIASES]
+    up = [(s, d) for s, ds in g.items() for d in ds if _floor(d) > _floor(s)]
     assert not up, f"imports up a floor: {up}"
     for src, dst in g.items():
         if src != "cwstab.cli":

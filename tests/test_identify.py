@@ -8,10 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cwstab.artifacts.model_toml import read_model_toml
+from cwstab.artifacts.model_toml import model_toml_text, read_model_toml, write_model_toml
 from cwstab.errors import ConfigError, IdentificationError
 from cwstab.identify import IdentSettings, identify
-from cwstab.identify.io import model_toml_text, write_model_toml
 from cwstab.identify.report import write_report
 from cwstab.logs import RollLog
 from cwstab.model import RollModel

@@ -18,6 +18,7 @@ from cwstab.identify.verdicts import _width_verdict
 from cwstab.logs import RollLog, load_log
 from cwstab.model import RollModel
 from cwstab.simlog import SimLogSettings, simulate_log, write_log
+from cwstab.steps.identify import identify_step
 
 NOMINAL = RollModel(6374.5, 25489.0, 3000.0, 1.0)
 LAGGED = RollModel(6374.5, 25489.0, 3000.0, 1.0, 0.05)
@@ -94,7 +95,7 @@ def test_delay_beyond_the_search_bound_is_not_identified_and_names_the_bound(tmp
     csv, out = tmp_path / "far.csv", tmp_path / "far.toml"
     write_log(log, csv)
     with pytest.raises(IdentificationError, match="max-delay"):
-        identify_files([csv], IdentSettings(max_delay_s=3.0, lag="off"), out=out)
+        identify_step([csv], IdentSettings(max_delay_s=3.0, lag="off"), out=out)
     doc = tomllib.loads(out.read_text(encoding="utf-8"))
     assert "search bound" in doc["identifiability"]["J"]
     with pytest.raises(ModelError, match="not usable"):
@@ -190,9 +191,9 @@ def test_out_same_as_input_is_refused_and_the_log_kept(tmp_path: Path) -> None:
     write_log(log, p)
     before = p.read_bytes()
     with pytest.raises(IdentificationError, match="same path as an input"):
-        identify_files([p], out=p)
+        identify_step([p], out=p)
     with pytest.raises(IdentificationError, match="is a directory"):
-        identify_files([p], out=tmp_path)
+        identify_step([p], out=tmp_path)
     assert p.read_bytes() == before
 
 

@@ -13,6 +13,7 @@ import pandas as pd
 import pytest
 from cli_helpers import run_cli
 
+from cwstab.artifacts.model_toml import Covariance, model_file_from_doc
 from cwstab.artifacts.sweep import read_sweep
 from cwstab.config import Settings
 from cwstab.controllers.factory import build_controllers
@@ -28,12 +29,20 @@ from cwstab.simulate.turbulence import (
     dryden_state_space,
     gust_realisations,
 )
-from cwstab.sweep.ensemble import build_ensemble, covariance_from_doc, parse_distribution
+from cwstab.sweep.ensemble import PARAMS, build_ensemble, parse_distribution
 from cwstab.sweep.outputs import write_sweep_outputs
 from cwstab.sweep.run import run_sweep, wilson
 from cwstab.sweep.spec import build_spec, sweep, with_sweep
 
 NOMINAL = RollModel.nominal()
+
+
+def sweep_spread(doc: dict[str, object], source: str) -> Covariance | None:
+    """What a sweep draws from a model.toml holding ``doc`` and the nominal [model] (with a motor lag Tm)."""
+    model = {"J": NOMINAL.J, "K": NOMINAL.K, "B": NOMINAL.B, "Td": NOMINAL.delay, "Tm": 0.05}
+    return model_file_from_doc({"model": model, **doc}, source).spread(PARAMS)
+
+
 SHORT = {
     "step_short": {"kind": "weight_steps", "duration_s": 15.0, "times_s": [2.0], "weights_lb": [30.0]},
     "turb_short": {"kind": "turbulence", "duration_s": 15.0, "mean_kmh": 10.0, "start_s": 2.0},
@@ -84,7 +93,7 @@ def test_turbulence_batch_run_equals_the_single_run() -> None:
 
 
 def test_ensemble_from_the_covariance_and_the_stderr_fallback() -> None:
-    cov = covariance_from_doc(COV_DOC, "model.toml")
+    cov = sweep_spread(COV_DOC, "model.toml")
     assert cov is not None
     assert cov.origin == "covariance"
     ens = build_ensemble(NOMINAL, with_sweep(Settings(), samples=4000, seed=7).sweep, cov)
@@ -93,7 +102,7 @@ def test_ensemble_from_the_covariance_and_the_stderr_fallback() -> None:
     emp = np.cov(X.T)
     assert emp[0, 1] / math.sqrt(emp[0, 0] * emp[1, 1]) == pytest.approx(0.5, abs=0.05)
     assert math.sqrt(emp[3, 3]) == pytest.approx(0.03, rel=0.05)
-    diag = covariance_from_doc({"stderr": {"J": 100.0, "K": 50.0}}, "m")
+    diag = sweep_spread({"stderr": {"J": 100.0, "K": 50.0}}, "m")
     assert diag is not None
     assert diag.origin == "stderr"
     assert diag.names == ("J", "K")
@@ -265,7 +274,7 @@ def test_library_errors_derive_from_cwstab_error() -> None:
     with pytest.raises(ConfigError, match=r"sweep\.samples"):
         with_sweep(Settings(), samples=0)
     with pytest.raises(ModelError, match=r"positive semidefinite"):
-        covariance_from_doc({"covariance": {"names": ["J"], "matrix": [[-1.0]]}}, "m")
+        sweep_spread({"covariance": {"names": ["J"], "matrix": [[-1.0]]}}, "m")
 
 
 def test_report_robustness_section(small_sweep: tuple[Path, Path], tmp_path: Path) -> None:
@@ -390,9 +399,9 @@ def test_a_fitted_motor_lag_in_the_covariance_is_marginalised_out() -> None:
             "matrix": [[4.0, 1.0, 0.01], [1.0, 9.0, 0.002], [0.01, 0.002, 1e-4]],
         }
     }
-    cov = covariance_from_doc(doc, "model.toml")
+    cov = sweep_spread(doc, "model.toml")
     assert cov is not None
     assert cov.names == ("J", "K")
     np.testing.assert_array_equal(cov.matrix, [[4.0, 1.0], [1.0, 9.0]])
     with pytest.raises(ModelError, match="Tm"):
-        covariance_from_doc({"covariance": {"names": ["J", "Tq"], "matrix": [[1.0, 0], [0, 1.0]]}}, "m")
+        sweep_spread({"covariance": {"names": ["J", "Tq"], "matrix": [[1.0, 0], [0, 1.0]]}}, "m")

@@ -12,6 +12,7 @@ from cwstab.identify import IdentSettings, identify, identify_files
 from cwstab.logs import RollLog, load_log
 from cwstab.model import RollModel
 from cwstab.simlog import SimLogSettings, make_inputs, simulate_roll
+from cwstab.steps.identify import identify_step
 from cwstab.ulog import UlogOptions, load_ulog, quaternion_roll, summarize
 
 DATA = Path(__file__).resolve().parent / "data" / "px4"
@@ -160,7 +161,7 @@ def test_ulog_identify_writes_source_with_parameters_and_hardware(tmp_path: Path
     path = tmp_path / "sim_flight.ulg"
     _write_simulated_ulog(path, NOMINAL, scale=400.0, seed=12)
     out = tmp_path / "model.toml"
-    identify_files([path], ulog=UlogOptions(torque_scale=400.0, t_from=1.0), out=out)
+    identify_step([path], ulog=UlogOptions(torque_scale=400.0, t_from=1.0), out=out)
     doc = tomllib.loads(out.read_text(encoding="utf-8"))
     src = doc["source"]["logs"][0]
     assert src["hw_ver_hw"] == "CUBEPILOT_CUBEORANGE"

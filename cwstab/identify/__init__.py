@@ -1,6 +1,6 @@
 """Identification of the roll model (J, K, B, Td) from test logs, with uncertainty.
 
-Entry point: :func:`identify`; output file: :func:`cwstab.identify.io.write_model_toml`;
+Entry point: :func:`identify`; output file: :func:`cwstab.artifacts.model_toml.write_model_toml` (the identify step);
 Markdown report: :func:`cwstab.identify.report.write_report`.
 """
 

@@ -34,27 +34,25 @@ def check_outputs(inputs: Sequence[Path | str], out: Path | str | None, report: 
         raise IdentificationError(f"--report {report}: exists and is not a directory")
 
 
-def identify_files(
+def identify_logs(
     paths: Sequence[Path | str],
     settings: IdentSettings | None = None,
     *,
     validate: Sequence[Path | str] = (),
     columns: Mapping[str, str] | None = None,
     resample: bool = False,
-    out: Path | str | None = None,
     report: Path | str | None = None,
     ulog: UlogOptions | None = None,
 ) -> IdentResult:
-    """Load the logs, identify, and write ``model.toml`` / the report (only if everything succeeded).
+    """Load the logs, identify, and write the report; the result even when it is not usable.
 
     The loader's repair notes (``--resample``) are added to the result's notes. ``.ulg`` files are read
-    as PX4 flight logs with ``ulog`` (signals, scale and span; see :mod:`cwstab.ulog`).
+    as PX4 flight logs with ``ulog`` (signals, scale and span; see :mod:`cwstab.ulog`). The model.toml is
+    written by the identify step (:func:`cwstab.steps.identify.identify_step`), then :func:`check_usable`.
     """
-    from cwstab.identify.io import write_model_toml
     from cwstab.identify.report import write_report
 
     s = settings or IdentSettings()
-    check_outputs([*paths, *validate], out, report)
     load_notes: list[str] = []
 
     def load(p: Path | str) -> RollLog:
@@ -81,10 +79,37 @@ def identify_files(
     res = dataclasses.replace(res, notes=(*load_notes, *res.notes, *numeric))
     if report is not None:
         write_report(res, report)
-    if out is not None:
-        write_model_toml(res, out)
+    return res
+
+
+def check_usable(res: IdentResult, first_log: Path | str, out: Path | str | None = None) -> IdentResult:
+    """``res`` when J, K and B were identified, else an :class:`IdentificationError` naming ``first_log``.
+
+    ``out``: where the model.toml was written anyway (for the record), said in the message.
+    """
     if not res.usable:
         bad = next(k for k in ("J", "K", "B") if res.identifiability[k].startswith("not identified"))
         where = f" (written to {out} for the record; design refuses it)" if out is not None else ""
-        raise IdentificationError(f"{logs[0].path}: {bad} {res.identifiability[bad]}{where}")
+        raise IdentificationError(f"{first_log}: {bad} {res.identifiability[bad]}{where}")
     return res
+
+
+def identify_files(
+    paths: Sequence[Path | str],
+    settings: IdentSettings | None = None,
+    *,
+    validate: Sequence[Path | str] = (),
+    columns: Mapping[str, str] | None = None,
+    resample: bool = False,
+    report: Path | str | None = None,
+    ulog: UlogOptions | None = None,
+) -> IdentResult:
+    """Load the logs, identify, and write the report (:func:`identify_logs`); an error when not usable.
+
+    No model.toml: that is the identify step's (:func:`cwstab.steps.identify.identify_step`, ``--out``).
+    """
+    check_outputs([*paths, *validate], None, report)
+    res = identify_logs(
+        paths, settings, validate=validate, columns=columns, resample=resample, report=report, ulog=ulog
+    )
+    return check_usable(res, paths[0])

@@ -20,7 +20,6 @@ import re
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -28,7 +27,7 @@ from cwstab import __version__
 from cwstab.artifacts import metrics_csv, torque_study_csv, trajectories_csv
 from cwstab.artifacts.design_dir import DesignSummary, read_design_dir
 from cwstab.artifacts.metrics_csv import MetricsRecord, read_metrics
-from cwstab.artifacts.model_toml import read_model_file
+from cwstab.artifacts.model_toml import LogFitEntry, ParamEntry, read_model_file
 from cwstab.artifacts.torque_study_csv import StudyRow, read_study
 from cwstab.artifacts.trajectories_csv import Trajectory, read_trajectories
 from cwstab.config import Settings
@@ -43,43 +42,13 @@ PAPER_FIGURE_SCENARIOS = ("step_15lb", "square_gust_15lb", "wind_profile")
 
 
 @dataclass(frozen=True)
-class ParamRow:
-    """An identified parameter with its standard error and 95 % interval (SI)."""
-
-    name: str
-    value: float
-    stderr: float | None
-    low: float | None
-    high: float | None
-    unit: str
-
-
-@dataclass(frozen=True)
-class LogFitRow:
-    """Fit quality on one log."""
-
-    name: str
-    role: str
-    quantity: str
-    fit_pct: float
-    samples: int | None
-    Ts: float | None
-    whiteness_passed: bool | None
-    independence_passed: bool | None
-    whiteness_stat: tuple[float, float] | None = None
-    """Portmanteau statistic N·Σρ² and its 99 % χ² threshold."""
-    independence_stat: tuple[float, float] | None = None
-    """The same for the residual–input cross-correlation."""
-
-
-@dataclass(frozen=True)
 class Identification:
     """What ``model.toml`` (and the identify report) say."""
 
     path: Path
     model: RollModel
-    params: tuple[ParamRow, ...]
-    fits: tuple[LogFitRow, ...]
+    params: tuple[ParamEntry, ...]
+    fits: tuple[LogFitEntry, ...]
     sources: tuple[tuple[str, str, str], ...]
     """(path, sha256, role) of each log."""
     identifiability: tuple[tuple[str, str], ...]
@@ -123,73 +92,14 @@ class Report:
     verdict: tuple[str, ...]
 
 
-UNITS = {"J": "kg·m²", "K": "N·m/rad", "B": "N·m·s/rad", "Td": "s", "Tm": "s"}
-
-
-def _num(v: Any, where: str) -> float:
-    if isinstance(v, bool) or not isinstance(v, int | float):
-        raise ReportError(f"{where}: expected a number, got {v!r}")
-    return float(v)
-
-
 def read_identification(model_path: Path, identify_dir: Path | None = None) -> Identification:
-    """Read ``model.toml`` (and the PNGs of the identify report directory, when given)."""
+    """Read ``model.toml`` (:func:`cwstab.artifacts.model_toml.read_model_file`) and the PNGs of the identify report
+    directory, when given."""
     mf = read_model_file(model_path)
-    model, doc = mf.model, mf.doc
-    stderr, ci = doc.get("stderr", {}), doc.get("ci95", {})
-    params = []
-    for name in ("J", "K", "B", "Td", "Tm"):
-        if name not in doc["model"]:
-            continue
-        se = stderr.get(name)
-        lo_hi = ci.get(name)
-        if lo_hi is not None and (not isinstance(lo_hi, list) or len(lo_hi) != 2):
-            raise ReportError(f"{model_path}: ci95.{name}: expected [low, high], got {lo_hi!r}")
-        params.append(
-            ParamRow(
-                name=name,
-                value=_num(doc["model"][name], f"{model_path}: model.{name}"),
-                stderr=None if se is None else _num(se, f"{model_path}: stderr.{name}"),
-                low=None if lo_hi is None else _num(lo_hi[0], f"{model_path}: ci95.{name}[0]"),
-                high=None if lo_hi is None else _num(lo_hi[1], f"{model_path}: ci95.{name}[1]"),
-                unit=UNITS[name],
-            )
-        )
-    fits = []
-    for name, f in doc.get("fit", {}).get("logs", {}).items():
-        if not isinstance(f, dict) or "fit_pct" not in f:
-            raise ReportError(f"{model_path}: fit.logs.{name}: expected a table with fit_pct")
-        fits.append(
-            LogFitRow(
-                name=str(name),
-                role=str(f.get("role", "")),
-                quantity=str(f.get("quantity", "roll")),
-                fit_pct=_num(f["fit_pct"], f"{model_path}: fit.logs.{name}.fit_pct"),
-                samples=f.get("samples"),
-                Ts=f.get("Ts"),
-                whiteness_passed=f.get("whiteness_passed"),
-                independence_passed=f.get("independence_passed"),
-                whiteness_stat=_stat(f, "whiteness"),
-                independence_stat=_stat(f, "independence"),
-            )
-        )
-    sources = tuple(
-        (str(s.get("path", "")), str(s.get("sha256", "")), str(s.get("role", "")))
-        for s in doc.get("source", {}).get("logs", [])
-        if isinstance(s, dict)
-    )
-    ident = tuple((str(k), str(v)) for k, v in doc.get("identifiability", {}).items() if isinstance(v, str))
     figures: tuple[tuple[Path, str], ...] = ()
     if identify_dir is not None:
         figures = _identify_figures(Path(identify_dir))
-    return Identification(Path(model_path), model, tuple(params), tuple(fits), sources, ident, figures)
-
-
-def _stat(f: dict[str, Any], prefix: str) -> tuple[float, float] | None:
-    stat, thr = f.get(f"{prefix}_stat"), f.get(f"{prefix}_threshold99")
-    if isinstance(stat, int | float) and isinstance(thr, int | float):
-        return (float(stat), float(thr))
-    return None
+    return Identification(Path(model_path), mf.model, mf.params, mf.fits, mf.sources, mf.identifiability, figures)
 
 
 _IMG = re.compile(r"!\[([^\]]*)\]\(([^)\s]+)\)")

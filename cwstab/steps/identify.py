@@ -1,12 +1,44 @@
 """The identify step: test logs → model.toml (+ the identify report directory).
 
-:func:`identify_step` *is* :func:`cwstab.identify.identify_files` (load, identify, write only if everything
-succeeded): one signature, so the step cannot drift from the library (it once lacked the ULog options).
-``cwstab identify`` calls it.
+:func:`identify_step` checks the outputs, runs :func:`cwstab.identify.files.identify_logs` (load, identify,
+report) and writes ``model.toml`` with :func:`cwstab.artifacts.model_toml.write_model_toml` (also when the
+model is not usable, for the record), then refuses an unusable model. ``cwstab identify`` calls it.
 """
 
 from __future__ import annotations
 
-from cwstab.identify import identify_files as identify_step
+from collections.abc import Mapping, Sequence
+from pathlib import Path
 
-__all__ = ["identify_step"]
+from cwstab.artifacts.model_toml import write_model_toml
+from cwstab.identify.files import check_outputs, check_usable, identify_logs
+from cwstab.identify.result import IdentResult, IdentSettings
+from cwstab.ulog import UlogOptions
+
+
+def identify_step(
+    paths: Sequence[Path | str],
+    settings: IdentSettings | None = None,
+    *,
+    validate: Sequence[Path | str] = (),
+    columns: Mapping[str, str] | None = None,
+    resample: bool = False,
+    out: Path | str | None = None,
+    report: Path | str | None = None,
+    ulog: UlogOptions | None = None,
+) -> IdentResult:
+    """Identify from files and write ``out`` (model.toml) and ``report`` (only if the logs loaded and fitted).
+
+    Raises
+    ------
+    IdentificationError
+        Bad outputs (``out`` a directory or an input), bad logs, or J, K or B not identified (``out``
+        written then, for the record).
+    """
+    check_outputs([*paths, *validate], out, report)
+    res = identify_logs(
+        paths, settings, validate=validate, columns=columns, resample=resample, report=report, ulog=ulog
+    )
+    if out is not None:
+        write_model_toml(res, out)
+    return check_usable(res, paths[0], out)

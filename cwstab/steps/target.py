@@ -18,6 +18,8 @@ from cwstab.design.bundle import EstimationMPCDesign
 from cwstab.errors import ConfigError, ModelError
 from cwstab.export.on_target import TargetRun, measure_on_target
 from cwstab.export.qp_bound import EnsembleSpec
+from cwstab.model import RollModel
+from cwstab.steps.inputs import load_model
 from cwstab.sweep.ensemble import read_covariance
 from cwstab.sweep.spec import build_spec
 
@@ -75,6 +77,17 @@ def measure_target(
     )
 
 
+def target_design_model(model_path: Path | None) -> RollModel:
+    """The model ``main`` designs on: the nominal wing, or the model.toml's design model (Td_eff = Td + Tm).
+
+    Raises
+    ------
+    ModelError
+        A bad model.toml, or one without Td.
+    """
+    return load_model(model_path, None)[0]
+
+
 def main(argv: list[str] | None = None) -> int:
     """``python -m cwstab.steps.target OUT [--model MODEL.toml] [--config CONFIG.toml]`` (``make pil``).
 
@@ -86,13 +99,11 @@ def main(argv: list[str] | None = None) -> int:
     import argparse
     import sys
 
-    from cwstab.artifacts.model_toml import read_model_toml
     from cwstab.config import load_settings
     from cwstab.design.bundle import design_estimation_mpc
     from cwstab.errors import CwstabError
     from cwstab.export.pil import export_design
     from cwstab.fileio import atomic_write_text
-    from cwstab.model import RollModel
     from cwstab.report.target_section import section_markdown, target_section
 
     ap = argparse.ArgumentParser(prog="python -m cwstab.steps.target")
@@ -102,7 +113,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(sys.argv[1:] if argv is None else argv)
     try:
         settings = load_settings(args.config)
-        model = RollModel.nominal() if args.model is None else read_model_toml(args.model)
+        model = target_design_model(args.model)
         design = design_estimation_mpc(model, settings)
         export = export_design(design, Path(args.out) / "export", "pil")
         run = measure_target(

@@ -9,8 +9,8 @@ Plant sources
 ``covariance``
     Joint normal around the identified model with the covariance of ``model.toml``: the ``[covariance]`` table
     (``names = ["J", "K", "B", "Td"]``, the identified ones, SI; ``matrix = [[...]]``) when present, else the
-    diagonal of the ``[stderr]`` squares (no correlation known). Parameters the table does not name are held
-    at the model's value.
+    diagonal of the known (finite) ``[stderr]`` squares (no correlation known). Parameters the table does not
+    name are held at the model's value (:meth:`cwstab.artifacts.model_toml.ModelFile.spread`).
 ``nominal``
     No parameter spread (the noise and the turbulence still vary per sample).
 
@@ -25,22 +25,18 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass, fields
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
-from cwstab.artifacts.model_toml import check_spread
+from cwstab.artifacts.model_toml import Covariance, read_model_file
 from cwstab.config import MotorSettings, SweepSettings
-from cwstab.errors import ConfigError, ModelError
-from cwstab.fileio import read_toml
+from cwstab.errors import ConfigError
 from cwstab.model import RollModel
 from cwstab.simulate.batch import IntArray, PlantBatch
-from cwstab.validate import FloatArray, check_array, check_psd, check_scalar
+from cwstab.validate import FloatArray, check_scalar
 
 PARAMS = ("J", "K", "B", "Td")
 """The roll-model parameters a sweep may spread."""
-_COV_NAMES = (*PARAMS, "Tm")
-"""Names a model.toml ``[covariance]`` may hold (identify appends Tm when it fitted a motor lag)."""
 DISTRIBUTIONS = ("normal", "uniform", "lognormal")
 """The per-parameter distributions."""
 MOTOR_PARAMS = tuple(f.name for f in fields(MotorSettings))
@@ -89,56 +85,13 @@ def parse_distribution(name: str, text: str) -> Distribution:
     return Distribution(kind, a, b)
 
 
-@dataclass(frozen=True)
-class Covariance:
-    """A joint covariance of some of J, K, B, Td (SI), and where it came from."""
-
-    names: tuple[str, ...]
-    matrix: FloatArray
-    origin: str
-    """``"covariance"`` (the model.toml table) or ``"stderr"`` (a diagonal fallback)."""
-
-
 def read_covariance(path: Path | str) -> Covariance | None:
-    """The ``[covariance]`` of a model.toml, else a diagonal from ``[stderr]``, else None."""
-    path = Path(path)
-    doc = read_toml(path, "model file", ModelError)
-    return covariance_from_doc(doc, str(path))
+    """The spread of J, K, B, Td a sweep draws from a model.toml (:meth:`ModelFile.spread`).
 
-
-def covariance_from_doc(doc: dict[str, Any], source: str) -> Covariance | None:
-    """See :func:`read_covariance`; errors name ``source`` and the key."""
-    cov = doc.get("covariance")
-    if cov is not None:
-        if not isinstance(cov, dict) or "names" not in cov or "matrix" not in cov:
-            raise ModelError(f"{source}: [covariance]: expected names = [...] and matrix = [[...]]")
-        names = cov["names"]
-        if (
-            not isinstance(names, list)
-            or not names
-            or any(n not in _COV_NAMES for n in names)
-            or len(set(names)) != len(names)
-        ):
-            raise ModelError(f"{source}: [covariance].names: expected distinct names among {', '.join(_COV_NAMES)}")
-        n = len(names)
-        mat = check_array(f"{source}: [covariance].matrix", cov["matrix"], (n, n), error=ModelError)
-        mat = check_psd(f"{source}: [covariance].matrix", mat, n, error=ModelError)
-        check_spread(source, names, mat)
-        # parameters a sweep does not spread (the motor lag Tm: the batched plant has none) are
-        # marginalised out exactly by dropping their rows and columns
-        keep = [i for i, name in enumerate(names) if name in PARAMS]
-        if not keep:
-            return None
-        return Covariance(tuple(names[i] for i in keep), mat[np.ix_(keep, keep)], "covariance")
-    se = doc.get("stderr")
-    if isinstance(se, dict) and se:
-        names = [k for k in PARAMS if k in se]
-        vals = [check_scalar(f"{source}: [stderr].{k}", se[k], low=0.0, error=ModelError) for k in names]
-        with np.errstate(over="ignore"):  # a standard error of 1e300 squares to inf: refused just below
-            variances = np.diag(np.square(vals))
-        check_spread(source, names, variances, "[stderr]")
-        return Covariance(tuple(names), variances, "stderr")
-    return None
+    The ``[covariance]`` table, a fitted motor lag Tm marginalised out (the batched plant has none),
+    else a diagonal from the known ``[stderr]``, else None. A bad file raises :class:`ModelError`.
+    """
+    return read_model_file(path).spread(PARAMS)
 
 
 @dataclass(frozen=True, eq=False)

@@ -15,13 +15,14 @@ from typing import Any
 
 import pandas as pd
 
+from cwstab.artifacts.model_toml import Covariance
 from cwstab.config import Settings
 from cwstab.errors import ConfigError
 from cwstab.model import RollModel
 from cwstab.simulate.batch import BATCH_CONTROLLERS
 from cwstab.simulate.scenarios import Scenario, all_scenarios, scenario_from_mapping
 from cwstab.simulate.turbulence import DEFAULT_TURBULENCE
-from cwstab.sweep.ensemble import Covariance, build_ensemble, read_covariance
+from cwstab.sweep.ensemble import build_ensemble, read_covariance
 from cwstab.sweep.run import ProgressFn, SweepRun, SweepSpec, run_sweep
 from cwstab.sweep.scheduler import CONNECT_TIMEOUT_S
 

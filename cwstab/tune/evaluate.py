@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -34,6 +33,7 @@ from typing import Any
 import numpy as np
 import scipy.linalg
 
+from cwstab.artifacts.model_toml import read_model_file
 from cwstab.config import Settings, TuneSettings
 from cwstab.controllers.mpc import EstimationMPC
 from cwstab.design.bundle import EstimationMPCDesign, design_estimation_mpc
@@ -78,15 +78,12 @@ class TuningGrid:
 
 
 def read_stderr(model_path: Path | str | None) -> dict[str, float]:
-    """The ``[stderr]`` table of a model.toml (empty when there is none or no path)."""
-    if model_path is None:
-        return {}
-    try:
-        doc = tomllib.loads(Path(model_path).read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
-        return {}  # read_model_toml has already reported a bad file
-    table = doc.get("stderr", {})
-    return {k: float(v) for k, v in table.items() if isinstance(v, int | float)} if isinstance(table, dict) else {}
+    """The known (finite) standard errors of a model.toml's ``[stderr]`` (SI; empty without a path).
+
+    A NaN or inf standard error (identify could not estimate it) is left out: the grid then uses the
+    stated least width for that parameter. A bad file raises :class:`cwstab.errors.ModelError`.
+    """
+    return {} if model_path is None else read_model_file(model_path).known_stderr()
 
 
 def tuning_grid(model: RollModel, Ts: float, tune: TuneSettings, stderr: dict[str, float] | None = None) -> TuningGrid:
