@@ -28,13 +28,13 @@ NOMINAL_B = 3000.0
 NOMINAL_TD = 1.0
 """Nominal input delay, s."""
 J_RANGE = (1e-6, 1e9)
-"""Accepted roll inertia, kg·m² (docs/limits.md; beyond, the numerics are meaningless)."""
+"""Accepted roll inertia, kg·m² (docs/ranges.md; beyond, the numerics are meaningless)."""
 K_MAX = 1e10
 """Largest accepted roll stiffness, N·m/rad."""
 B_MAX = 1e10
 """Largest accepted roll damping, N·m·s/rad."""
 TD_MAX = 60.0
-"""Longest accepted input delay, s (the design also needs Td <= Np·Ts: cwstab.limits)."""
+"""Longest accepted input delay, s (the design also needs Td <= Np·Ts: cwstab.ranges)."""
 
 
 @dataclass(frozen=True)

@@ -174,7 +174,7 @@ def test_unwritable_output_directory(tmp_path: Path, capsys: pytest.CaptureFixtu
 
 
 def test_failure_while_exporting_leaves_previous_outputs(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    """A limit float32 cannot hold is refused (wing.tau_max_Nm <= 1e38, docs/limits.md): nothing of it lands.
+    """A limit float32 cannot hold is refused (wing.tau_max_Nm <= 1e38, docs/ranges.md): nothing of it lands.
 
     (It used to fail in the float32 header after design.json was staged; a failure after staging is
     tested on the stage itself in tests/test_outputs.py.)

@@ -20,9 +20,9 @@ from cwstab.artifacts.model_toml import read_model_file
 from cwstab.config import Settings, load_settings
 from cwstab.errors import ConfigError, LogError, ModelError
 from cwstab.limit.oracle import scenario_limit
-from cwstab.limits import MAX_LP_COEFFICIENTS
 from cwstab.metrics import settling_times
 from cwstab.model import RollModel
+from cwstab.ranges import MAX_LP_COEFFICIENTS
 from cwstab.simulate.scenarios import scenario_from_mapping, select_scenarios
 from cwstab.sweep.ensemble import read_covariance
 from cwstab.ulog import load_ulog

@@ -5,7 +5,7 @@ values. :func:`check_loaded_design` therefore checks every number of the loaded 
 
 * finite, and of the shape the stored settings give (horizon ``mpc.Np``, observer states, delay buffer);
 * in the same ranges as the settings (``wing.tau_max_Nm``, ``safety.*``, the model's ranges and
-  :func:`cwstab.limits.check_model_for_settings`);
+  :func:`cwstab.ranges.check_model_for_settings`);
 * every matrix that is physics or bookkeeping — the discretised plant, the augmented model, the
   prediction matrices, the weights, the QP data, the gate and the scalars — equal to what
   :func:`cwstab.design.bundle.design_estimation_mpc` gives for the stored model and settings, within
@@ -29,7 +29,7 @@ import numpy as np
 from cwstab.config import Settings
 from cwstab.design.bundle import EstimationMPCDesign, design_estimation_mpc
 from cwstab.errors import CwstabError, ExportError
-from cwstab.limits import MAX_DELAY_SAMPLES, check_model_for_settings
+from cwstab.ranges import MAX_DELAY_SAMPLES, check_model_for_settings
 from cwstab.validate import check_int, check_scalar
 
 GAINS = ("observer.L", "observer.P", "observer.error_eigenvalues", "mpc.K_full", "mpc.k_first")

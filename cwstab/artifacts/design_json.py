@@ -28,8 +28,8 @@ from cwstab.design.review import DesignReview
 from cwstab.errors import CwstabError, ExportError
 from cwstab.estimators.gains import ObserverDesign
 from cwstab.fileio import atomic_write_text, read_json
-from cwstab.limits import MAX_DELAY_SAMPLES
 from cwstab.model import AugmentedModel, DiscreteRollModel, RollModel
+from cwstab.ranges import MAX_DELAY_SAMPLES
 from cwstab.safety import GateParams
 from cwstab.validate import check_int, check_scalar
 

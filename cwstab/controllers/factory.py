@@ -11,8 +11,8 @@ from cwstab.controllers.context import BuildContext
 from cwstab.controllers.registry import CONTROLLER_NAMES, controller_spec, make_qp_solver
 from cwstab.design.bundle import EstimationMPCDesign
 from cwstab.errors import ConfigError
-from cwstab.limits import check_model_for_settings
 from cwstab.model import RollModel
+from cwstab.ranges import check_model_for_settings
 
 __all__ = [
     "CONTROLLER_NAMES",
@@ -35,7 +35,7 @@ def check_controller_names(names: Sequence[str] | None, what: str = "controller"
 def _build(ctx: BuildContext, names: Sequence[str] | None) -> dict[str, Controller]:
     wanted = check_controller_names(names)
     s = ctx.settings
-    # the model must make sense at the controllers' sample times before anything is designed (cwstab.limits)
+    # the model must make sense at the controllers' sample times before anything is designed (cwstab.ranges)
     check_model_for_settings(ctx.model, s, Ts=min(s.mpc.Ts, s.pid.Ts), delay=any(n != "pid" for n in wanted))
     out: dict[str, Controller] = {}
     for n in wanted:

@@ -12,8 +12,8 @@ from cwstab.design.mpc import MPCDesign, design_mpc
 from cwstab.design.qp import QPData, build_qp
 from cwstab.estimators.design import EstimatorDesign, design_estimator, gate_params
 from cwstab.estimators.gains import ObserverDesign
-from cwstab.limits import check_model_for_settings
 from cwstab.model import AugmentedModel, DiscreteRollModel, RollModel
+from cwstab.ranges import check_model_for_settings
 from cwstab.safety import GateParams
 
 
@@ -89,7 +89,7 @@ def design_estimation_mpc(model: RollModel, settings: Settings) -> EstimationMPC
     Raises
     ------
     ModelError
-        The model has no delay, is not observable, or lies outside the ranges of cwstab.limits.
+        The model has no delay, is not observable, or lies outside the ranges of cwstab.ranges.
     DesignError
         Invalid poles, Q, R or an MPC that cannot be built.
     """

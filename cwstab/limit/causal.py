@@ -52,9 +52,9 @@ import numpy as np
 from cwstab.config import Settings
 from cwstab.controllers.base import Controller
 from cwstab.errors import ConfigError, SolverError
-from cwstab.limits import check_lp_size
 from cwstab.metrics import SettlingSpec, settling_times
 from cwstab.model import RollModel
+from cwstab.ranges import check_lp_size
 from cwstab.simulate.plant import ImuNoise, SimplePlant
 from cwstab.simulate.scenarios import Scenario
 from cwstab.validate import FloatArray, check_scalar

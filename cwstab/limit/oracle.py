@@ -16,9 +16,9 @@ import numpy as np
 from cwstab.config import Settings
 from cwstab.errors import SolverError
 from cwstab.limit.problem import MinimaxLP, edge_problem, least_settle_index, polish, window_commands
-from cwstab.limits import check_lp_size
 from cwstab.metrics import SettlingSpec, settling_times
 from cwstab.model import RollModel
+from cwstab.ranges import check_lp_size
 from cwstab.simulate.scenarios import Scenario
 from cwstab.validate import FloatArray, check_scalar
 

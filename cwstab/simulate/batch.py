@@ -56,8 +56,8 @@ import numpy as np
 from cwstab.config import Settings
 from cwstab.design.bundle import EstimationMPCDesign
 from cwstab.errors import ConfigError
-from cwstab.limits import check_run_samples
 from cwstab.model import RollModel
+from cwstab.ranges import check_run_samples
 from cwstab.simulate.batch_controllers import (
     BATCH_CONTROLLERS,
     BatchController,

@@ -16,8 +16,8 @@ import numpy as np
 from cwstab.config import Settings
 from cwstab.controllers.base import Controller
 from cwstab.errors import ConfigError, SimulationError
-from cwstab.limits import check_model_for_settings, check_run_samples
 from cwstab.model import RollModel
+from cwstab.ranges import check_model_for_settings, check_run_samples
 from cwstab.simulate.faults import FaultChannel
 from cwstab.simulate.motors import MotorPlant
 from cwstab.simulate.plant import ImuNoise, Plant, SimplePlant
@@ -128,12 +128,12 @@ def loop_samples(name: str, Ts: float, plant_Ts: float, duration_s: float) -> tu
     ------
     ConfigError
         The plant's sample time ``plant_Ts`` (s) is not the controller's, or the run is longer than
-        :data:`cwstab.limits.MAX_RUN_SAMPLES`.
+        :data:`cwstab.ranges.MAX_RUN_SAMPLES`.
     """
     if abs(plant_Ts - Ts) > 1e-12 * Ts:
         raise ConfigError(f"plant Ts {plant_Ts} differs from the controller {name!r} Ts {Ts}")
     n = round(duration_s / Ts) + 1
-    check_run_samples(name, n, Ts)  # the budget of cwstab.limits, before any array is allocated
+    check_run_samples(name, n, Ts)  # the budget of cwstab.ranges, before any array is allocated
     return Ts, n
 
 

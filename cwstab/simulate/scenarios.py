@@ -45,7 +45,7 @@ from cwstab.validate import FloatArray, check_array, check_choice, check_scalar
 MAX_DURATION_S = 36000.0
 """Longest scenario accepted, s (10 h at 10 Hz is 360 000 samples per run)."""
 VALUE_LIMITS = {"weights_lb": 1e6, "torques_Nm": 1e10, "speeds_kmh": 1000.0}
-"""Largest magnitude accepted per breakpoint-value key (docs/limits.md)."""
+"""Largest magnitude accepted per breakpoint-value key (docs/ranges.md)."""
 
 
 def _breakpoints(name: str, times: Any, values: Any, vname: str) -> tuple[FloatArray, FloatArray]:

@@ -32,7 +32,7 @@ import numpy as np
 import scipy.linalg
 
 from cwstab.errors import ConfigError
-from cwstab.limits import check_run_samples
+from cwstab.ranges import check_run_samples
 from cwstab.units import KMH_MS
 from cwstab.validate import FloatArray, check_int, check_scalar
 

@@ -1,7 +1,7 @@
 """The ranges in which cwstab's numerics mean something, checked before any computation.
 
 Every setting and model parameter has a range in its own check (config/, model.py,
-scenarios.py, docs/limits.md); this module holds the checks that need the model *and* the
+scenarios.py, docs/ranges.md); this module holds the checks that need the model *and* the
 settings together, i.e. the relation between the physics and the sample time and horizon:
 
 * ``Td / mpc.Ts <= MAX_DELAY_SAMPLES`` (5 s at the default Ts = 0.1 s) — the delay buffer and
