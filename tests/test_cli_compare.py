@@ -34,7 +34,7 @@ def test_compare_writes_outputs(tmp_path: Path, cfg: Path, capsys: pytest.Captur
     assert "tiny" in stdout
     assert "mpc_unconstrained" in stdout
     assert sorted(p.name for p in out.iterdir()) == [
-        "compare.md", "compare_tiny.png", "metrics.csv", "trajectories.csv",
+        ".cwstab-manifest.json", "compare.md", "compare_tiny.png", "metrics.csv", "trajectories.csv",
     ]  # fmt: skip
     assert len((out / "metrics.csv").read_text(encoding="utf-8").splitlines()) == 3
 

@@ -106,7 +106,8 @@ def test_outputs_have_the_exact_columns(tmp_path: Path, result_simple) -> None: 
     assert names == sorted(
         ["metrics.csv", "trajectories.csv", "compare.md", "compare_short_step.png", "compare_step_25lb.png"]
     )
-    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == names  # nothing else (no stage left)
+    listed = sorted(p.name for p in (tmp_path / "out").iterdir())
+    assert listed == [".cwstab-manifest.json", *names]  # nothing else (no stage left)
     with open(tmp_path / "out" / "metrics.csv", encoding="utf-8") as fh:
         rows = list(csv.reader(fh))
     assert tuple(rows[0]) == METRICS_HEADER == (

@@ -31,8 +31,9 @@ def _dead_pid() -> int:
 
 def test_swap_keeps_what_is_not_replaced_and_leaves_no_sibling(tmp_path: Path) -> None:
     out = tmp_path / "out"
+    with staged_dir(out) as stage:  # a.txt is cwstab's (in the manifest); keep.txt and sub/ are not
+        (stage / "a.txt").write_text("old a")
     (out / "sub").mkdir(parents=True)
-    (out / "a.txt").write_text("old a")
     (out / "keep.txt").write_text("keep")
     (out / "sub" / "x").write_text("x")
     with staged_dir(out) as stage:

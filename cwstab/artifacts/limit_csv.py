@@ -143,7 +143,7 @@ def write_limit_dir(
     files = {LIMIT_FILE: limit_csv(results), LIMIT_TRAJ_FILE: limit_trajectories_csv(results), "limit.md": markdown}
     if causal:
         files[CAUSAL_FILE] = causal_csv(causal)
-    with staged_dir(out) as stage:
+    with staged_dir(out, "limit") as stage:
         for name, text in files.items():
             (stage / name).write_text(text, encoding="utf-8")
     return [out / n for n in files]

@@ -10,7 +10,7 @@ from rich.console import Console
 
 from cwstab.cli.identify import FromOpt, RollSigOpt, ToOpt, TorqueScaleOpt, TorqueSigOpt
 from cwstab.errors import LogError
-from cwstab.fileio import atomic_write_text
+from cwstab.fileio import atomic_write_text, check_output_path
 from cwstab.ulog import ROLL_DEFAULT, load_ulog, summarize, summary_lines
 
 InArg = Annotated[Path, typer.Argument(help="PX4 ULog (.ulg).")]
@@ -42,8 +42,7 @@ def register(app: typer.Typer) -> None:
         """Convert a PX4 ULog to a CSV log that ``cwstab identify`` reads (topics aligned on the torque clock)."""
         if out.is_dir():
             raise LogError(f"--out {out}: is a directory (expected a CSV path)")
-        if out.exists() and ulg.exists() and out.resolve() == ulg.resolve():
-            raise LogError(f"--out {out}: the same path as the input")
+        check_output_path("--out", out, [ulg], directory=False, error=LogError)
         text, n, Ts = csv_text(ulg, roll=roll, torque=torque, torque_scale=torque_scale, t_from=t_from, t_to=t_to)
         atomic_write_text(out, text)
         console = Console()

@@ -10,6 +10,7 @@ from rich.console import Console
 
 from cwstab.artifacts.model_toml import read_model_toml
 from cwstab.config import load_settings
+from cwstab.fileio import check_output_path
 from cwstab.model import RollModel
 from cwstab.simlog import KINDS, SimLogSettings, simulate_log, write_log
 
@@ -55,6 +56,7 @@ def register(app: typer.Typer) -> None:
         config: Annotated[Path | None, typer.Option("--config", help="Settings TOML ([wing] span_m).")] = None,
     ) -> None:
         """Simulate a roll test log (open loop, exact ZOH with the true fractional delay)."""
+        check_output_path("OUT", out, [model, config], directory=False)
         arm = load_settings(config).wing.arm_m
         base = read_model_toml(model) if model is not None else RollModel.nominal()
         m = RollModel(

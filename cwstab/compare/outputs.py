@@ -19,7 +19,7 @@ def write_compare_outputs(result: CompareResult, out_dir: Path | str) -> list[Pa
     """
     out = Path(out_dir)
     names = [metrics_csv.FILE_NAME, trajectories_csv.FILE_NAME]
-    with staged_dir(out) as stage:
+    with staged_dir(out, "compare") as stage:
         metrics_csv.write_metrics(stage / metrics_csv.FILE_NAME, result.rows())
         trajectories_csv.write_trajectories(stage / trajectories_csv.FILE_NAME, result.runs)
         for sc in result.scenarios:

@@ -8,17 +8,11 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 from cwstab.errors import IdentificationError
+from cwstab.fileio import check_output_path
 from cwstab.identify.core import identify
 from cwstab.identify.result import IdentResult, IdentSettings
 from cwstab.logs import LogWarning, RollLog, load_log
 from cwstab.ulog import UlogOptions, is_ulog, load_ulog
-
-
-def _same_file(a: Path, b: Path) -> bool:
-    try:
-        return a.resolve() == b.resolve() or (a.exists() and b.exists() and a.samefile(b))
-    except OSError:
-        return False
 
 
 def check_outputs(inputs: Sequence[Path | str], out: Path | str | None, report: Path | str | None) -> None:
@@ -27,11 +21,11 @@ def check_outputs(inputs: Sequence[Path | str], out: Path | str | None, report: 
         o = Path(out)
         if o.is_dir():
             raise IdentificationError(f"--out {o}: is a directory (expected the path of model.toml)")
-        for p in inputs:
-            if _same_file(o, Path(p)):
-                raise IdentificationError(f"--out {o}: the same path as an input log; the log would be overwritten")
-    if report is not None and Path(report).exists() and not Path(report).is_dir():
-        raise IdentificationError(f"--report {report}: exists and is not a directory")
+        check_output_path("--out", o, inputs, directory=False, error=IdentificationError)
+    if report is not None:
+        if Path(report).exists() and not Path(report).is_dir():
+            raise IdentificationError(f"--report {report}: exists and is not a directory")
+        check_output_path("--report", Path(report), inputs, directory=True, error=IdentificationError)
 
 
 def identify_files(

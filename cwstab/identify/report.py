@@ -117,7 +117,7 @@ def report_markdown(res: IdentResult, figures: dict[str, str]) -> str:
 def write_report(res: IdentResult, out: Path | str) -> Path:
     """Write ``identify.md`` and one PNG per log into ``out``; returns the Markdown path."""
     out = Path(out)
-    with staged_dir(out) as stage:
+    with staged_dir(out, "identify-report") as stage:
         figures: dict[str, str] = {}
         for i, tr in enumerate(res.traces):
             fname = f"identify_{i:02d}_{Path(tr.name).stem}.png"

@@ -15,7 +15,8 @@ from cwstab.compare.run import CompareResult, ProgressFn, run_compare, total_sim
 from cwstab.config import Settings, load_settings
 from cwstab.controllers.factory import check_controller_names
 from cwstab.design.bundle import EstimationMPCDesign
-from cwstab.errors import ConfigError, ExportError
+from cwstab.errors import ConfigError
+from cwstab.fileio import check_output_path
 from cwstab.model import RollModel
 from cwstab.registry import PLANTS, names
 from cwstab.simulate.scenarios import select_scenarios
@@ -116,8 +117,9 @@ def compare_step(
     """
     if req.compiled and req.design_dir is None:
         raise ConfigError("--c: runs the exported C of a design directory; give --design DIR")
-    if req.out is not None and req.out.exists() and not req.out.is_dir():
-        raise ExportError(f"{req.out}: --out must be a directory")
+    if req.out is not None:
+        inputs = [req.model_path, req.config, req.design_dir, req.plant_model]
+        check_output_path("--out", req.out, inputs, directory=True)
     model, settings, design, design_hash = _inputs(req)
     if req.plant is not None:
         plant = check_choice("--plant", req.plant, names(PLANTS))

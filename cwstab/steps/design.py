@@ -8,7 +8,6 @@ report shows, :mod:`cwstab.report.target_section`).
 
 from __future__ import annotations
 
-import shutil
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,9 +21,9 @@ from cwstab.design.review import DesignReview, review_design
 from cwstab.design.review_text import review_markdown
 from cwstab.export.c_controller import write_controller_sources
 from cwstab.export.c_header import HEADER_NAME, render_gains_header
-from cwstab.export.on_target import PIL_DIR, TargetRun
+from cwstab.export.on_target import TargetRun
 from cwstab.export.qp_bound import design_md_section
-from cwstab.fileio import atomic_write_text, staged_dir
+from cwstab.fileio import atomic_write_text, check_output_path, staged_dir
 from cwstab.registry import EXPORT_TARGETS, names
 from cwstab.report.target_section import section_markdown, target_section
 from cwstab.steps.inputs import load_model
@@ -107,6 +106,7 @@ def design_step(
         Bad settings, model, an unstable design or an output directory that cannot be written.
     """
     check_target(target)
+    check_output_path("--out", out, [model_path, config], directory=True)
     settings = load_settings(config) if settings is None else settings
     model, source = load_model(model_path, delay)
     design = design_estimation_mpc(model, settings)
@@ -115,7 +115,7 @@ def design_step(
     digest = str(doc["content_hash"])
     names_: list[str] = []
     run: TargetRun | None = None
-    with staged_dir(out) as stage:
+    with staged_dir(out, "design") as stage:
         atomic_write_text(stage / DESIGN_JSON, dumps_design(doc))
         atomic_write_text(stage / HEADER_NAME, render_gains_header(design, digest, double=double))
         names_ += [DESIGN_JSON, DESIGN_MD, HEADER_NAME]
@@ -130,11 +130,7 @@ def design_step(
         if run is not None:
             qp_md += "\n" + "\n".join(section_markdown(target_section(run.embedded))) + "\n"
         atomic_write_text(stage / DESIGN_MD, review_markdown(review, title=title) + "\n" + qp_md)
-    if run is None:  # figures measured for an earlier design would be stale
-        (Path(out) / FOOTPRINT_FILE).unlink(missing_ok=True)
-        (Path(out) / EMBEDDED_FILE).unlink(missing_ok=True)
-    for stale, keep in ((FIRMWARE_DIR, run is not None), (PIL_DIR, run is not None and bool(run.embedded.pil))):
-        if not keep:  # builds of an earlier design (staged_dir keeps what the new set does not replace)
-            shutil.rmtree(Path(out) / stale, ignore_errors=True)
+    # figures and builds of an earlier design (footprint.json, firmware/, ...) that this set does not
+    # write are removed by staged_dir: they are the "design" set's entries in the manifest
     summary = None if run is None else "\n".join(run.lines)
     return DesignRun(design, review, digest, tuple(Path(out) / n for n in names_), summary)

@@ -48,7 +48,7 @@ def report_step(
         )
     if tune is not None and not tune.is_dir():
         raise ReportError(f"{tune}: tuning directory not found")
-    with staged_dir(out) as stage:
+    with staged_dir(out, "report") as stage:
         figs = render_figures(report, stage)
         md = render_markdown(report, figs)
         rob = read_robustness(sweep, stage) if sweep is not None else None

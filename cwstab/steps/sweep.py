@@ -8,7 +8,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from cwstab.config import Settings, load_settings
-from cwstab.errors import ConfigError, ExportError
+from cwstab.errors import ConfigError
+from cwstab.fileio import check_output_path
 from cwstab.registry import PLANTS, names
 from cwstab.steps.inputs import load_model
 from cwstab.sweep.ensemble import read_covariance
@@ -79,8 +80,7 @@ def sweep_step(
 
     ``on_total`` is called once with the closed-loop steps the sweep will run, after validation.
     """
-    if req.out.exists() and not req.out.is_dir():
-        raise ExportError(f"{req.out}: --out must be a directory")
+    check_output_path("--out", req.out, [req.model_path, req.config], directory=True)
     settings = request_settings(req)
     model, _ = load_model(req.model_path, req.delay)
     cov = read_covariance(req.model_path) if req.model_path is not None else None

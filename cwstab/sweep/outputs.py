@@ -19,7 +19,7 @@ def write_sweep_outputs(result: Any, out_dir: Path | str) -> list[Path]:
     table = result.table
     meta = meta_dict(result)
     worst = worst_rows(table)
-    with staged_dir(out) as stage:
+    with staged_dir(out, "sweep") as stage:
         write_sweep_files(stage, table, result.summary, meta, worst)
         figs: list[str] = []
         for sc in meta["scenarios"]:

@@ -267,7 +267,7 @@ def write_tune_dir(summary: TuneSummary, settings: Settings, out: Path | str, he
     """Write every tuning output into ``out`` (staged: all or nothing)."""
     out = Path(out)
     names = [PARETO_FILE, TRIALS_FILE, CHOSEN_FILE, FIGURE_FILE, TUNE_MD]
-    with staged_dir(out) as stage:
+    with staged_dir(out, "tune") as stage:
         (stage / PARETO_FILE).write_text(rows_csv([row(t, summary.limits) for t in summary.front]), encoding="utf-8")
         (stage / TRIALS_FILE).write_text(rows_csv([row(t, summary.limits) for t in summary.trials]), encoding="utf-8")
         (stage / CHOSEN_FILE).write_text(chosen_toml(summary.chosen_settings, header), encoding="utf-8")
