@@ -44,6 +44,23 @@ _TRASH = ".cwstab-trash"
 _TX = re.compile(r"^\.cwstab-tx-(?P<pid>\d+)-[0-9a-f]{8}$")
 _SIBLING = re.compile(r"^\.(?P<name>.+)\.(?P<what>stage|old)-(?P<pid>\d+)-[0-9a-f]+$")  # earlier versions
 _SIGNALS = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n))
+_FATAL = tuple(
+    getattr(signal, n)
+    for n in (
+        "SIGQUIT",
+        "SIGUSR1",
+        "SIGUSR2",
+        "SIGALRM",
+        "SIGVTALRM",
+        "SIGPROF",
+        "SIGXCPU",
+        "SIGXFSZ",
+        "SIGIO",
+        "SIGPWR",
+    )
+    if hasattr(signal, n)
+)
+"""Asynchronous signals whose default action ends the process: cleaned up after too while they keep it."""
 _RESERVED = (MANIFEST, JOURNAL, _TRASH)
 
 
@@ -289,7 +306,8 @@ def _locked(out: Path) -> Iterator[None]:
 
 @contextlib.contextmanager
 def _signals_raise() -> Iterator[None]:
-    """While staging, SIGINT/SIGTERM/SIGHUP raise :class:`_Interrupted` (main thread only)."""
+    """While staging, SIGINT/SIGTERM/SIGHUP (and the other fatal ones left at their default) raise
+    :class:`_Interrupted` (main thread only)."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
@@ -297,7 +315,8 @@ def _signals_raise() -> Iterator[None]:
     def handler(signum: int, _frame: object) -> None:
         raise _Interrupted(signum)
 
-    previous = {s: signal.signal(s, handler) for s in _SIGNALS}
+    fatal = [s for s in _FATAL if signal.getsignal(s) == signal.SIG_DFL]  # a program's own handlers stay
+    previous = {s: signal.signal(s, handler) for s in (*_SIGNALS, *fatal)}
     try:
         yield
     finally:
@@ -307,12 +326,12 @@ def _signals_raise() -> Iterator[None]:
 
 @contextlib.contextmanager
 def _signals_blocked() -> Iterator[None]:
-    blocked = set(_SIGNALS)
-    signal.pthread_sigmask(signal.SIG_BLOCK, blocked)
+    """Every signal that can be blocked waits (SIGQUIT, SIGUSR1, ... too): a commit is never cut by one."""
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, signal.valid_signals())
     try:
         yield
     finally:
-        signal.pthread_sigmask(signal.SIG_UNBLOCK, blocked)
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
 
 
 def _mount_points() -> set[str]:
