@@ -119,7 +119,7 @@ def test_sigterm_while_staging_removes_the_stage(tmp_path: Path) -> None:
 
 def _complete(d: Path, ref: Path) -> bool:
     """``d`` holds exactly a complete compare set (the trajectories as the reference run's)."""
-    if sorted(p.name for p in d.iterdir()) != FILES:
+    if sorted(p.name for p in d.iterdir()) != [".cwstab-manifest.json", *FILES]:
         return False
     png = (d / "compare_short.png").read_bytes()
     metrics = (d / "metrics.csv").read_text().splitlines()
