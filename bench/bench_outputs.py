@@ -12,6 +12,7 @@ leaves one complete set with the user's file and the directory's inode unchanged
 
 from __future__ import annotations
 
+import importlib
 import json
 import os
 import random
@@ -22,11 +23,11 @@ import tempfile
 import time
 from pathlib import Path
 
+from cwstab.staging import _journal, sweep_stale_stages
+
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
-from test_fuzz_outputs import WRITER
-
-from cwstab.staging import _journal, sweep_stale_stages
+WRITER: str = vars(importlib.import_module("test_fuzz_outputs"))["WRITER"]  # the property test's writer
 
 NAMES = ["compare.md", "fig.png", "figures", "metrics.csv"]
 
