@@ -232,7 +232,7 @@ def sweep_stale_stages(out: Path) -> list[Path]:
     and old sets ``.NAME.old-PID-*`` of earlier versions are removed (an old set is renamed back to
     ``out`` when ``out`` is missing), and so are their ``.cwstab-stage-*`` stages inside ``out``.
     """
-    out = Path(out)
+    out = Path(os.path.realpath(out))
     done: list[Path] = []
     here = os.stat(out) if out.is_dir() else None
     for d in (out.parent, out) if here is not None else (out.parent,):
