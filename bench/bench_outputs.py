@@ -23,7 +23,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from cwstab.staging import _journal, sweep_stale_stages
+from cwstab.staging import _journal, staged_dir, sweep_stale_stages
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
@@ -79,5 +79,28 @@ def main(kills: int = 200, seed: int = 19) -> dict[str, int]:
     return counts
 
 
+def commit_ms(rounds: int = 20) -> tuple[float, float]:
+    """Median and largest wall time (ms) of the commit of a compare-sized set (4 files, 80 kB) into an existing DIR."""
+    blobs = {"compare.md": 800, "compare_tiny.png": 72_000, "metrics.csv": 250, "trajectories.csv": 1_700}
+    times = []
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "out"
+        for i in range(rounds + 1):
+            cm = staged_dir(out, "compare")
+            stage = cm.__enter__()
+            for name, size in blobs.items():
+                (stage / name).write_bytes(bytes([i % 256]) * size)
+            t0 = time.perf_counter()
+            cm.__exit__(None, None, None)
+            times.append(1e3 * (time.perf_counter() - t0))
+    rest = sorted(times[1:])  # the first commit makes DIR
+    print(
+        f"commit of a 4-file, 80 kB set into an existing directory: median {rest[len(rest) // 2]:.1f} ms, "
+        f"max {rest[-1]:.1f} ms over {len(rest)}"
+    )
+    return rest[len(rest) // 2], rest[-1]
+
+
 if __name__ == "__main__":
     main(int(sys.argv[1]) if len(sys.argv) > 1 else 200)
+    commit_ms()

@@ -1,14 +1,14 @@
 """Outputs as a set that touch only their own files (``staged_dir``; docs/safety.md, "Outputs as a set").
 
-A command's files are written into a stage, a directory ``.cwstab-tx-PID-RANDOM`` beside the output
-directory DIR (inside DIR when DIR is a mount point or its parent cannot be written), and enter DIR
-only when every one is complete. A new DIR is the stage renamed (it gets the umask's mode). An
-existing DIR is never replaced: it keeps its inode, mode, sticky/setgid bits and owner; only the
-entries cwstab owns are replaced, as recorded in DIR's manifest ``.cwstab-manifest.json`` (per set
-kind — ``compare``, ``design``, ... — each entry with the SHA-256 of every file it holds). A name
-of the new set that DIR already holds and the manifest does not record unchanged is refused
-before anything moves. The commit (renames only, signals blocked) follows a journal written into
-the complete stage, so a process killed during it is completed by the next run into DIR.
+A command's files are written into a stage, a directory ``.cwstab-tx-PID-RANDOM`` inside the
+output directory DIR (beside it when DIR is new), and enter DIR only when every one is complete.
+A new DIR is the stage renamed (it gets the umask's mode). An existing DIR is never replaced: it
+keeps its inode, mode, sticky/setgid bits and owner; only the entries cwstab owns are replaced, as
+recorded in DIR's manifest ``.cwstab-manifest.json`` (per set kind — ``compare``, ``design``, ...
+— each entry with the SHA-256 of every file it holds). A name of the new set that DIR already
+holds and the manifest does not record unchanged is refused before anything moves. The commit
+(renames only, signals blocked) follows a journal written into the complete stage, so a process
+killed during it is completed by the next run into DIR.
 """
 
 from __future__ import annotations
@@ -334,20 +334,6 @@ def _signals_blocked() -> Iterator[None]:
         signal.pthread_sigmask(signal.SIG_SETMASK, previous)
 
 
-def _mount_points() -> set[str]:
-    try:
-        lines = Path("/proc/self/mountinfo").read_text(encoding="utf-8").splitlines()
-    except OSError:
-        return set()
-    unescape = re.compile(r"\\([0-7]{3})")
-    return {unescape.sub(lambda m: chr(int(m[1], 8)), ln.split()[4]) for ln in lines if len(ln.split()) > 4}
-
-
-def _is_mount(path: Path) -> bool:
-    """``path`` is a mount point (bind mounts included): a rename from its parent would fail (EXDEV)."""
-    return os.path.ismount(path) or str(path) in _mount_points()
-
-
 def _prepare(out: Path) -> tuple[Path, bool]:
     """Check ``out`` and create its parents; returns the stage's directory and whether ``out`` exists."""
     if os.path.lexists(out) and not out.is_dir():
@@ -356,9 +342,8 @@ def _prepare(out: Path) -> tuple[Path, bool]:
     if exists:
         if not os.access(out, os.W_OK | os.X_OK):
             raise ExportError(f"{out}: output directory is not writable")
-        parent = out.parent
-        beside = parent != out and os.access(parent, os.W_OK | os.X_OK) and not _is_mount(out)
-        return (parent if beside else out), True
+        # inside: its files get DIR's group (setgid) and default ACL, and no rename crosses a device
+        return out, True
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
     except OSError as exc:

@@ -54,7 +54,8 @@ def _snapshot(root: Path, skip: set[str]) -> dict[str, tuple[bytes | None, int]]
     out: dict[str, tuple[bytes | None, int]] = {}
     for p in sorted(root.rglob("*")):
         rel = p.relative_to(root).as_posix()
-        if rel.split("/")[0] in skip:
+        top = rel.split("/")[0]
+        if top in skip or top.startswith(".cwstab-tx-"):  # cwstab's own: its set, its manifest, a killed stage
             continue
         out[rel] = (None if p.is_dir() else p.read_bytes(), stat.S_IMODE(os.lstat(p).st_mode))
     return out

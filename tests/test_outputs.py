@@ -37,7 +37,7 @@ def test_swap_keeps_what_is_not_replaced_and_leaves_no_sibling(tmp_path: Path) -
     (out / "keep.txt").write_text("keep")
     (out / "sub" / "x").write_text("x")
     with staged_dir(out) as stage:
-        assert stage.parent == tmp_path
+        assert stage.parent == out  # inside the existing directory: its group, ACL and device
         (stage / "a.txt").write_text("new a")
     assert (out / "a.txt").read_text() == "new a"
     assert (out / "keep.txt").read_text() == "keep"

@@ -178,6 +178,8 @@ def test_an_existing_directory_keeps_its_mode_bits_and_owner(tmp_path: Path, res
         write_compare_outputs(result, p)
         assert _dir_id(p) == before
         assert stat.S_IMODE(os.stat(p).st_mode) == mode
+    if mode & stat.S_ISGID:  # the files get the directory's group, as files made in it do
+        assert {os.stat(p / n).st_gid for n in SET} == {os.stat(p).st_gid}
     _no_stage(tmp_path, p)
 
 
