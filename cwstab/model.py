@@ -27,8 +27,9 @@ NOMINAL_B = 3000.0
 """Nominal roll damping, N·m·s/rad."""
 NOMINAL_TD = 1.0
 """Nominal input delay, s."""
-J_RANGE = (1e-6, 1e9)
-"""Accepted roll inertia, kg·m² (docs/limits.md; beyond, the numerics are meaningless)."""
+J_RANGE = (1e-12, 1e12)
+"""Accepted roll inertia, kg·m² (docs/limits.md): any plant from a MEMS axis to a ship; what the numerics need
+is checked on the ratios (ωn·Ts, (B/J)·Ts), not on J alone."""
 K_MAX = 1e10
 """Largest accepted roll stiffness, N·m/rad."""
 B_MAX = 1e10

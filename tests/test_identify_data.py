@@ -62,8 +62,8 @@ def test_bundled_wing_unchanged_and_scale_invariant() -> None:
     m = identify(est, validation=val).model
     for k, v in WING.items():
         assert getattr(m, k) == pytest.approx(v, rel=1e-6), k
-    # time x0.01 and torque x1e-4 (torque x1e-6 would put J below RollModel's 1e-6 kg·m² floor), then x10 / x1e3
-    for ft, fu in ((0.01, 1e-4), (10.0, 1e3)):
+    # time x0.01 and torque x1e-6 (the rescaling), then x10 / x1e3
+    for ft, fu in ((0.01, 1e-6), (10.0, 1e3)):
         r = identify([_scaled(lg, ft, fu) for lg in est], validation=[_scaled(lg, ft, fu) for lg in val]).model
         assert pytest.approx(m.J * fu * ft**2, rel=1e-4) == r.J
         assert pytest.approx(m.K * fu, rel=1e-4) == r.K
