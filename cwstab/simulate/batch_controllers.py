@@ -42,7 +42,7 @@ class BatchGate:
     def accept(self, y: FloatArray, y_pred: FloatArray) -> BoolArray:
         """Which readings may be used (rad; predicted readings rad); updates the counters."""
         p = self.params
-        ok = np.isfinite(y) & (np.abs(y) <= p.theta_bound)
+        ok = np.isfinite(y) & (np.abs(y) < p.theta_bound)
         if p.stale > 0:
             same = np.where(y == self._last_y, self._same + 1, 0)
             self._same = np.where(ok, same, self._same)
@@ -51,6 +51,8 @@ class BatchGate:
         if p.gate > 0.0:
             r = y - y_pred
             ok &= ~((self.run < p.reacquire) & np.isfinite(r) & (np.abs(r) > p.gate))
+            if p.stale > 0:  # the gate re-opens only for a fresh reading
+                ok &= ~((self.run >= p.reacquire) & (self._same > 0))
         rej = ~ok
         self.run = np.where(ok, 0, self.run + 1)
         self.rejected += rej

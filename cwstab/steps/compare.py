@@ -12,7 +12,7 @@ from cwstab.artifacts.design_json import load_design
 from cwstab.artifacts.model_toml import read_model_toml
 from cwstab.compare.outputs import write_compare_outputs
 from cwstab.compare.run import CompareResult, ProgressFn, run_compare, total_sim_seconds
-from cwstab.config import Settings, load_settings
+from cwstab.config import Settings, load_settings, with_tau_max
 from cwstab.controllers.factory import check_controller_names
 from cwstab.design.bundle import EstimationMPCDesign
 from cwstab.errors import ConfigError
@@ -54,6 +54,8 @@ class CompareRequest:
     compiled : bool
         With ``design_dir``: the MPCs run as the design's exported C, compiled and loaded through
         ctypes (:mod:`cwstab.export.ctypes_controller`); the PIDs stay Python (not exported to C).
+    tau_max : float or None
+        Override of the motor torque limit ``[wing] tau_max_Nm``, N·m; not with ``design_dir``.
     """
 
     model_path: Path | None = None
@@ -68,6 +70,7 @@ class CompareRequest:
     plant_model: Path | None = None
     limit: bool = False
     compiled: bool = False
+    tau_max: float | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -120,7 +123,10 @@ def compare_step(
     if req.out is not None:
         inputs = [req.model_path, req.config, req.design_dir, req.plant_model]
         check_output_path("--out", req.out, inputs, directory=True)
+    if req.tau_max is not None and req.design_dir is not None:
+        raise ConfigError("--tau-max: not with --design (the design holds its τmax; give it to cwstab design)")
     model, settings, design, design_hash = _inputs(req)
+    settings = with_tau_max(settings, req.tau_max)
     if req.plant is not None:
         plant = check_choice("--plant", req.plant, names(PLANTS))
         settings = dataclasses.replace(settings, sim=dataclasses.replace(settings.sim, plant=plant))
@@ -135,7 +141,9 @@ def compare_step(
             from cwstab.export.ctypes_controller import COMPILED_NAMES, compile_libraries
 
             c_names = [n for n in ctrl if n in COMPILED_NAMES]
-            libs = compile_libraries(Path(req.design_dir or "."), c_names, Path(tmp))
+            assert design is not None  # --c needs --design (checked above)
+            assert design_hash is not None
+            libs = compile_libraries(Path(req.design_dir or "."), c_names, Path(tmp), expect=(design, design_hash))
         result = run_compare(
             model,
             settings,
