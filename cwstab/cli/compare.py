@@ -48,6 +48,10 @@ DesignOpt = Annotated[
     Path | None,
     typer.Option("--design", help="Output directory of `cwstab design`: simulate exactly its design.json gains."),
 ]
+WorkersOpt = Annotated[
+    int | None,
+    typer.Option("--workers", help="Processes the runs are spread over (1: serial; default: the CPUs, at most 4)."),
+]
 
 
 CompiledOpt = Annotated[
@@ -85,6 +89,7 @@ def register(app: typer.Typer) -> None:
         plant_model: PlantModelOpt = None,
         limit: LimitOpt = False,
         compiled: CompiledOpt = False,
+        workers: WorkersOpt = None,
     ) -> None:
         """Run the controllers (PID, PID + wind feed-forward, both MPCs) on the scenarios and print the metrics."""
         from dataclasses import replace
@@ -92,7 +97,7 @@ def register(app: typer.Typer) -> None:
         from cwstab.steps.compare import CompareRequest, compare_step  # matplotlib & co. only when running
 
         req = CompareRequest(model, config, delay, scenario, controller, plant, design, out)
-        req = replace(req, plant_model=plant_model, limit=limit, compiled=compiled)
+        req = replace(req, plant_model=plant_model, limit=limit, compiled=compiled, workers=workers)
         with StepBar("simulating") as bar:
             run = compare_step(req, progress=bar.advance, on_total=bar.start)
         console = Console() if Console().is_terminal else Console(width=160)  # piped: do not squeeze to 80

@@ -6,16 +6,14 @@ written by :mod:`cwstab.compare.outputs`, the Markdown page by :mod:`cwstab.comp
 
 from __future__ import annotations
 
-import concurrent.futures
 import math
-import multiprocessing
 import os
-import sys
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from cwstab.artifacts.metrics_csv import MetricsRecord
+from cwstab.compare.pool import run_in_pool
 from cwstab.config import Settings
 from cwstab.controllers.base import Controller
 from cwstab.controllers.factory import build_controllers, check_controller_names, controllers_from_design
@@ -123,8 +121,10 @@ def run_compare(
         Settling-band parameters.
     workers : int, optional
         Processes the independent runs are spread over; default: the CPUs this process may use
-        (at most 4). 1 runs everything in this process. Each run is timed in its own process, so
-        the per-step compute times are those of one core.
+        (at most 4). 1 runs everything in this process. The runs are submitted longest first
+        (:mod:`cwstab.compare.pool`), each worker uses one BLAS thread, and the results are the same
+        bit for bit whatever the number (the per-step wall times aside). Each run is timed in its own
+        process, so the per-step compute times are those of one core.
     design : EstimationMPCDesign, optional
         Run exactly these gains (read from a design.json) instead of designing from ``model``;
         ``model`` is then the design's model. The torque-limit study's other input weights are
@@ -143,7 +143,6 @@ def run_compare(
     names = check_controller_names(controllers)
     given = None if design is None else (design, design_dir)
     libs = tuple(sorted((k, str(v)) for k, v in (c_libs or {}).items())) or None
-    _controllers(model, settings, given, names, libs)  # validate the design before any work
     pm = plant_model or model
     tasks: list[_Task] = [(model, settings, sc, name, pm, settling, given, libs) for sc in chosen for name in names]
     sc_study = next((sc for sc in chosen if sc.name == STUDY_SCENARIO), None)
@@ -151,6 +150,8 @@ def run_compare(
     if sc_study is not None and all(c in names for c in MPC_NAMES):
         study_variants = study_settings(settings)
         tasks += [(model, s, sc_study, name, pm, settling, None, None) for _, s in study_variants for name in MPC_NAMES]
+    for t in tasks:  # validate the design before any work; forked workers inherit the built controllers
+        _controller(t)
     results = _execute(tasks, progress, workers)
     runs: dict[tuple[str, str], SimResult] = {}
     metrics: dict[tuple[str, str], Metrics] = {}
@@ -204,38 +205,61 @@ def _controllers(
     return out
 
 
-def _run_task(task: _Task, progress: Callable[[int], None] | None = None) -> tuple[SimResult, Metrics]:
-    """One (scenario, controller) run; controllers are built once per process and settings (or design)."""
-    model, settings, sc, name, pm, settling, given, libs = task
+def _controller(task: _Task) -> Controller:
+    """The task's controller, built once per process and (model, settings or design, name)."""
+    model, settings, _, name, pm, _, given, libs = task
     key = (model, pm, settings.digest(), name, None if given is None else (given[0].fingerprint(), given[1]), libs)
     ctrl = _CACHE.get(key)
     if ctrl is None:
         ctrl = _CACHE[key] = _controllers(model, settings, given, [name], libs)[name]
+    return ctrl
+
+
+def _run_task(task: _Task, progress: Callable[[int], None] | None = None) -> tuple[SimResult, Metrics]:
+    """One (scenario, controller) run (the controller from :func:`_controller`)."""
+    _, settings, sc, _, pm, settling, _, _ = task
+    ctrl = _controller(task)
     res = simulate(ctrl, make_plant(pm, settings, ctrl.Ts), sc, settings, progress=progress)
     return res, compute_metrics(res, settling)
 
 
 def _execute(tasks: list[_Task], progress: ProgressFn | None, workers: int | None) -> list[tuple[SimResult, Metrics]]:
-    """Run the tasks, in order, in this process or spread over a process pool."""
+    """Run the tasks, in this process or spread over a process pool; results in task order either way.
+
+    Both ways run BLAS on one thread (threadpoolctl), so the results are the same bit for bit.
+    """
+    from threadpoolctl import threadpool_limits
+
     n = workers if workers is not None else min(4, len(os.sched_getaffinity(0)))
     n = max(1, min(n, len(tasks)))
     if n == 1:
         out = []
-        for t in tasks:
-            _, _, sc, name, _, _, _, _ = t
-            cb = _seconds_callback(progress, f"{sc.name} · {name}", t[1].mpc.Ts, sc.duration_s) if progress else None
-            out.append(_run_task(t, cb))
+        with threadpool_limits(limits=1):
+            for t in tasks:
+                _, settings, sc, name, _, _, _, _ = t
+                label = f"{sc.name} · {name}"
+                cb = _seconds_callback(progress, label, settings.mpc.Ts, sc.duration_s) if progress else None
+                out.append(_run_task(t, cb))
         return out
-    # fork: the workers inherit the imported modules (a spawned worker would re-import cvxpy); Python 3.12+
-    # warns about fork in a threaded process, so there the fork server is used
-    ctx = multiprocessing.get_context("fork" if sys.version_info < (3, 12) else "forkserver")
-    with concurrent.futures.ProcessPoolExecutor(max_workers=n, mp_context=ctx) as pool:
-        futures = [pool.submit(_run_task, t) for t in tasks]
+
+    def done(i: int) -> None:
         if progress is not None:
-            for t, fut in zip(tasks, futures, strict=True):
-                fut.result()
-                progress(t[2].duration_s, f"{t[2].name} · {t[3]}")
-        return [f.result() for f in futures]
+            progress(tasks[i][2].duration_s, f"{tasks[i][2].name} · {tasks[i][3]}")
+
+    return run_in_pool(_run_task, tasks, n, _task_cost, done)
+
+
+def _task_cost(task: _Task) -> float:
+    """Estimated cost of a run (simulated seconds × a per-controller factor), to submit the longest first.
+
+    Only the order matters. The constrained MPC solves a QP each step: through cvxpy (the reference
+    path) a default-compare run took 1.4–3.2 s CPU against at most 0.05 s for the other controllers
+    (measured serially on the 2-core machine), hence the factor 40; DAQP is much faster (factor 3, a guess).
+    """
+    _, settings, sc, name, _, _, _, _ = task
+    if name != "mpc_constrained":
+        return sc.duration_s
+    return sc.duration_s * (40.0 if settings.mpc.qp_backend == "cvxpy" else 3.0)
 
 
 def _seconds_callback(progress: ProgressFn, label: str, Ts: float, duration: float) -> Callable[[int], None]:

@@ -21,7 +21,10 @@ from cwstab.registry import PLANTS, names
 from cwstab.simulate.scenarios import select_scenarios
 from cwstab.steps.design import DESIGN_JSON
 from cwstab.steps.inputs import load_model
-from cwstab.validate import check_choice
+from cwstab.validate import check_choice, check_int
+
+MAX_WORKERS = 64
+"""Largest ``--workers`` of ``cwstab compare`` (processes)."""
 
 
 @dataclass(frozen=True)
@@ -116,6 +119,8 @@ def compare_step(
     """
     if req.compiled and req.design_dir is None:
         raise ConfigError("--c: runs the exported C of a design directory; give --design DIR")
+    if req.workers is not None:
+        check_int("--workers", req.workers, low=1, high=MAX_WORKERS)
     if req.out is not None and req.out.exists() and not req.out.is_dir():
         raise ExportError(f"{req.out}: --out must be a directory")
     model, settings, design, design_hash = _inputs(req)
