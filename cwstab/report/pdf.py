@@ -113,18 +113,73 @@ def _heading(pdf: _Doc, text: str, level: int = 0) -> None:
     pdf.ln(2)
 
 
+PADDING_MM = 0.8
+"""Cell padding of the tables (each side), mm."""
+MIN_TABLE_PT = 5.0
+"""Smallest font a table is shrunk to so that its words fit their columns, pt."""
+
+
+def _longest_words(pdf: _Doc, cells: Sequence[str], style: str, size: float) -> float:
+    """Width of the longest word of ``cells`` in the table font, mm (0 for empty cells)."""
+    pdf.set_font(FONT, style, size)
+    return max((pdf.get_string_width(w) for c in cells for w in _plain(c).split()), default=0.0)
+
+
+def _fit_widths(weights: Sequence[float], minimum: Sequence[float], total: float) -> tuple[float, ...] | None:
+    """Widths proportional to ``weights`` summing to ``total``, none below its ``minimum``; None if impossible.
+
+    Columns whose share is below their minimum get the minimum; the rest is shared by the others in
+    proportion to their weights, until no column is short.
+    """
+    if sum(minimum) > total:
+        return None
+    fixed: dict[int, float] = {}
+    while True:
+        free = [j for j in range(len(weights)) if j not in fixed]
+        room = total - sum(fixed.values())
+        scale = room / sum(weights[j] for j in free) if free else 0.0
+        short = [j for j in free if weights[j] * scale < minimum[j]]
+        if not short:
+            return tuple(fixed.get(j, weights[j] * scale) for j in range(len(weights)))
+        fixed.update({j: minimum[j] for j in short})
+
+
+def table_layout(pdf: _Doc, t: TextTable, size: float) -> tuple[float, tuple[float, ...]]:
+    """Font size (pt) and column widths (mm) so that no word breaks inside a column.
+
+    Each column gets its relative width (``t.widths``) unless its longest word needs more. The first
+    font size from ``size`` down to :data:`MIN_TABLE_PT` (0.5 pt steps) at which every word of the
+    headers (bold) and of the cells fits is used; failing that, the first at which the headers' words
+    fit (a long cell word may then break); failing that, the relative widths at ``size``.
+    """
+    weights = t.widths or tuple(1.0 for _ in t.headers)
+    pad = 2 * PADDING_MM + 0.4  # both paddings and a little room for the cell borders
+    sizes = [size]
+    while sizes[-1] > MIN_TABLE_PT:
+        sizes.append(max(MIN_TABLE_PT, sizes[-1] - 0.5))
+    for with_cells in (True, False):
+        for pt in sizes:
+            minimum = [_longest_words(pdf, [h], "B", pt) + pad for h in t.headers]
+            if with_cells:
+                cols = [[row[j] for row in t.rows if j < len(row)] for j in range(len(minimum))]
+                minimum = [max(m, _longest_words(pdf, c, "", pt) + pad) for m, c in zip(minimum, cols, strict=True)]
+            widths = _fit_widths(weights, minimum, TEXT_W_MM)
+            if widths is not None:
+                return pt, widths
+    return size, tuple(w * TEXT_W_MM / sum(weights) for w in weights)
+
+
 def _table(pdf: _Doc, t: TextTable, size: float = 7.5) -> None:
     if not t.rows:
         return
+    size, widths = table_layout(pdf, t, size)
     pdf.set_font(FONT, "", size)
-    widths = t.widths or tuple(1.0 for _ in t.headers)
-    scale = TEXT_W_MM / sum(widths)
     with pdf.table(
-        col_widths=tuple(w * scale for w in widths),
+        col_widths=widths,
         width=TEXT_W_MM,
         text_align="LEFT",
         line_height=size * 0.5,
-        padding=0.8,
+        padding=PADDING_MM,
         headings_style=FontFace(family=FONT, emphasis="BOLD", size_pt=size, fill_color=(225, 228, 235)),
         first_row_as_headings=True,
         repeat_headings=1,
