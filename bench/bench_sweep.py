@@ -118,6 +118,49 @@ def big_sweeps() -> None:
             )
 
 
+CHUNK_SIZES = (250, 500, 1000, 2500, 5000, 10_000)
+"""The ``[sweep] chunk_size`` values :func:`chunk_scan` measures."""
+
+
+def chunk_scan(samples: int = 10_000) -> None:
+    """Steps/s of the unconstrained-MPC sweep over :data:`CHUNK_SIZES`: this process, then 2 local Dask workers.
+
+    The same 10 000 samples × 600 steps as :func:`big_sweeps`; in this process the rate per CPU second
+    is printed too (the rate a core of its own gives, little affected by other jobs' load); on Dask the
+    workers are warmed by one run first. With 2 workers a chunk of all the samples runs on one of them.
+    """
+    import logging
+    import os
+
+    from distributed import LocalCluster
+
+    def spec(size: int) -> SweepSpec:
+        base = big_spec()
+        return dataclasses.replace(base, settings=with_sweep(base.settings, chunk_size=size, samples=samples))
+
+    print(f"chunk_size scan, {samples} samples x 600 steps, unconstrained MPC (load {os.getloadavg()[0]:.1f}):")
+    print(f"{'chunk_size':>10} {'1 process wall':>16} {'(per CPU s)':>14} {'2 Dask workers':>16}")
+    local: dict[int, tuple[float, float]] = {}
+    for size in CHUNK_SIZES:
+        c0 = time.process_time()
+        run = run_sweep(spec(size), workers=1)
+        local[size] = (run.steps / run.seconds, run.steps / (time.process_time() - c0))
+    with LocalCluster(
+        n_workers=2,
+        threads_per_worker=1,
+        processes=True,
+        host="127.0.0.1",
+        dashboard_address="127.0.0.1:0",
+        silence_logs=logging.ERROR,
+    ) as cluster:
+        run_sweep(spec(CHUNK_SIZES[0]), scheduler=cluster.scheduler_address)  # warm the workers
+        for size in CHUNK_SIZES:
+            run = run_sweep(spec(size), scheduler=cluster.scheduler_address)
+            wall, cpu = local[size]
+            print(f"{size:>10} {wall:>16,.0f} {cpu:>14,.0f} {run.steps / run.seconds:>16,.0f}")
+    print(f"  (load after: {os.getloadavg()[0]:.1f}; default [sweep] chunk_size = {Settings().sweep.chunk_size})")
+
+
 def identified_model() -> Path:
     """``build/model.toml``, identified from the bundled logs if missing."""
     path = Path("build/model.toml")
@@ -139,6 +182,9 @@ def main() -> None:
     import os
 
     load = os.getloadavg()
+    if "chunks" in sys.argv[1:]:  # bench/bench_sweep.py chunks: the chunk_size scan only
+        chunk_scan()
+        return
     print(f"machine: {len(os.sched_getaffinity(0))} CPUs, load average {load[0]:.1f} (other processes share them)")
     with threadpool_limits(limits=1):
         print("closed-loop steps/s, wall (and per CPU second of this process, the rate a core of its own gives):")
@@ -154,6 +200,7 @@ def main() -> None:
                 f"{rate / base:>5.0f}x  {tgt}: {'OK' if ok else 'MISSED'}{extra}"
             )
     big_sweeps()
+    chunk_scan()
     path = identified_model()
     model = read_model_toml(path)
     cov = read_covariance(path)

@@ -47,14 +47,15 @@ class CompareInterrupted(CwstabError, RuntimeError):
         super().__init__(f"compare: stopped by {signal.Signals(signum).name}; its worker processes were ended")
 
 
-def die_with_parent(parent_pid: int) -> bool:
+def die_with_parent(parent_pid: int | None) -> bool:
     """Ask the kernel to SIGKILL this process when its parent ends (Linux); end now if it already has.
 
     Parameters
     ----------
-    parent_pid : int
-        The pid the parent had before the fork (a parent that died before the request was made
-        is detected by ``getppid()`` no longer being it).
+    parent_pid : int or None
+        The pid of the parent that forked this process (a parent that died before the request was
+        made is detected by ``getppid()`` no longer being it); None: not checked (a fork-server
+        child, whose parent is the fork server, itself ended when cwstab ends).
 
     Returns
     -------
@@ -68,12 +69,12 @@ def die_with_parent(parent_pid: int) -> bool:
         ok = libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0) == 0
     except (OSError, AttributeError):
         return False
-    if os.getppid() != parent_pid:  # the parent died between the fork and the request
+    if parent_pid is not None and os.getppid() != parent_pid:  # the parent died between fork and request
         os._exit(1)
     return bool(ok)
 
 
-def worker_init(parent_pid: int) -> None:
+def worker_init(parent_pid: int | None) -> None:
     """Initializer of each pool worker: die with the parent, default stop signals, one BLAS thread.
 
     SIGINT is ignored in the worker: a Ctrl-C reaches the whole foreground process group, and the
@@ -160,11 +161,13 @@ def run_in_pool(
     # fork: the workers inherit the imported modules and the controllers already built (a spawned
     # worker would re-import cvxpy); Python 3.12+ warns about fork in a threaded process, so there
     # the fork server is used
-    ctx = multiprocessing.get_context("fork" if sys.version_info < (3, 12) else "forkserver")
+    method = "fork" if sys.version_info < (3, 12) else "forkserver"
+    ctx = multiprocessing.get_context(method)
     order = sorted(range(len(tasks)), key=lambda i: -cost(tasks[i]))
     results: list[R | None] = [None] * len(tasks)
+    parent = os.getpid() if method == "fork" else None
     pool = concurrent.futures.ProcessPoolExecutor(
-        max_workers=workers, mp_context=ctx, initializer=worker_init, initargs=(os.getpid(),)
+        max_workers=workers, mp_context=ctx, initializer=worker_init, initargs=(parent,)
     )
     try:
         with _stop_signals_raise():

@@ -41,8 +41,9 @@ class SweepSettings:
     """Controllers of the sweep."""
     motor_spread: float = 0.0
     """Motors plant: relative (log-normal σ) spread of every [motors] parameter, per sample."""
-    chunk_size: int = 250
-    """Samples per task (the unit of work and of retry on a cluster)."""
+    chunk_size: int = 2500
+    """Samples per task (the unit of work and of retry on a cluster); 2500 measured near the best in one
+    process and on 2 Dask workers (docs/sweep.md, ``bench/bench_sweep.py chunks``)."""
     scheduler: str = ""
     """Dask scheduler address (``tcp://host:port``); empty = local."""
     workers: int = 0
