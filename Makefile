@@ -31,14 +31,17 @@ $(UV): mk/uv-requirements.txt
 	touch $@
 
 # The lock is what gets installed: `uv sync --locked` refuses a uv.lock that no longer matches
-# pyproject.toml (run `make lock`) and removes whatever the lock does not list.
+# pyproject.toml (run `make lock`) and removes whatever the lock does not list. --compile-bytecode: uv
+# writes no .pyc by default and with PYTHONDONTWRITEBYTECODE=1 Python writes none either, so every
+# start compiled all its imports again (`cwstab compare --scenario cosine_gust --controller pid`: 6.1 s
+# of CPU without the .pyc files, 2.9 s with them, measured 2026-12-19).
 $(STAMP): pyproject.toml uv.lock | $(UV)
 ifeq ($(LATEST),1)
 	rm -rf $(VENV)
 	$(UV) venv --quiet --python $(PYTHON) $(VENV)
 	VIRTUAL_ENV=$(abspath $(VENV)) $(UV) pip install --quiet --upgrade --resolution highest -e '.[dev]'
 else
-	UV_PROJECT_ENVIRONMENT=$(VENV) $(UV) sync --quiet --locked --extra dev --python $(PYTHON)
+	UV_PROJECT_ENVIRONMENT=$(VENV) $(UV) sync --quiet --locked --compile-bytecode --extra dev --python $(PYTHON)
 endif
 	touch $(STAMP)
 
