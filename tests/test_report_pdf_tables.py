@@ -41,7 +41,7 @@ def _pdf_text(t: TextTable, size: float) -> str:
     pdf = _Doc("tables")
     pdf.add_page()
     _table(pdf, t, size)
-    reader = PdfReader(io.BytesIO(bytes(pdf.output())))
+    reader = PdfReader(io.BytesIO(pdf.finish()))
     return "\n".join(p.extract_text() for p in reader.pages)
 
 
@@ -70,3 +70,4 @@ def test_layout_keeps_the_widths_when_words_fit_and_shrinks_when_they_do_not() -
     assert MIN_TABLE_PT <= size < 9.0
     pdf.set_font(FONT, "B", size)
     assert all(w >= pdf.get_string_width(h) for w, h in zip(widths, wide.headers, strict=True))
+    pdf.finish()

@@ -69,6 +69,15 @@ class _Doc(FPDF):
         self.set_title(title)
         self.set_creator("cwstab")
 
+    def finish(self) -> bytes:
+        """The PDF bytes; closes the font files fpdf2 (fontTools) keeps open (a ResourceWarning otherwise)."""
+        data = bytes(self.output())
+        for font in self.fonts.values():
+            tt = getattr(font, "ttfont", None)
+            if tt is not None:
+                tt.close()
+        return data
+
     def header(self) -> None:
         if self.page_no() == 1:
             return
@@ -326,4 +335,4 @@ def render_pdf(
         for file, caption in sec.figures:
             n[0] += 1
             _figure(pdf, root, FigureRef(sec.key, file, caption), n[0])
-    return bytes(pdf.output())
+    return pdf.finish()
