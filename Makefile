@@ -15,6 +15,10 @@ UV_VENV := build/uv
 UV := $(UV_VENV)/bin/uv
 # Never download a Python: the machine's $(PYTHON) is the interpreter of every venv.
 export UV_PYTHON_DOWNLOADS := never
+# cwstab's own modules get their .pyc files too (the venv's come from uv --compile-bytecode): a machine
+# with PYTHONDONTWRITEBYTECODE=1 would otherwise compile them again in each of the suite's hundreds of
+# `cwstab` subprocesses.
+unexport PYTHONDONTWRITEBYTECODE
 # Extra prerequisites of the test run (e.g. third-party C sources), appended by mk/*.mk.
 TEST_PREREQS :=
 # pytest's worker count: both cores by default (`make test PYTEST_WORKERS=0` runs serially).
@@ -39,7 +43,7 @@ $(STAMP): pyproject.toml uv.lock | $(UV)
 ifeq ($(LATEST),1)
 	rm -rf $(VENV)
 	$(UV) venv --quiet --python $(PYTHON) $(VENV)
-	VIRTUAL_ENV=$(abspath $(VENV)) $(UV) pip install --quiet --upgrade --resolution highest -e '.[dev]'
+	VIRTUAL_ENV=$(abspath $(VENV)) $(UV) pip install --quiet --upgrade --resolution highest --compile-bytecode -e '.[dev]'
 else
 	UV_PROJECT_ENVIRONMENT=$(VENV) $(UV) sync --quiet --locked --compile-bytecode --extra dev --python $(PYTHON)
 endif
