@@ -12,8 +12,8 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 def copy_project(root: Path) -> None:
-    """Copy the Makefile, mk/, pyproject.toml, uv.lock and the cwstab sources (with their mtimes) into ``root``; mark the
-    venv as installed (``.stamp``: the commands come from the venv running the tests)."""
+    """Copy the Makefile, mk/, pyproject.toml, uv.lock and the cwstab sources (with their mtimes) into ``root``;
+    mark the venv as installed (``.stamp``: the commands come from the venv running the tests)."""
     shutil.copy2(REPO / "Makefile", root / "Makefile")
     shutil.copy2(REPO / "pyproject.toml", root / "pyproject.toml")
     shutil.copy2(REPO / "uv.lock", root / "uv.lock")
