@@ -108,6 +108,27 @@ def test_bad_inputs() -> None:
         causal_limit(dataclasses.replace(NOMINAL, B=0.0), SETTINGS, GUST, 30.0, n_taps=TAPS)
     with pytest.raises(ConfigError, match="noise_margin"):
         causal_limit(NOMINAL, SETTINGS, GUST, 30.0, n_taps=TAPS, noise_margin=-1.0)
+    # an RMS torque above τmax caps nothing; a margin of 1e3 noise standard deviations leaves no band
+    with pytest.raises(ConfigError, match="chatter cap"):
+        causal_limit(NOMINAL, SETTINGS, GUST, 2 * SETTINGS.wing.tau_max_Nm, n_taps=TAPS)
+    with pytest.raises(ConfigError, match="noise_margin"):
+        causal_limit(NOMINAL, SETTINGS, GUST, 30.0, n_taps=TAPS, noise_margin=1e3)
+
+
+@pytest.mark.parametrize(
+    ("args", "named"),
+    [(["--causal-chatter", "1e9"], "--causal-chatter"), (["--noise-margin", "1e9"], "--noise-margin")],
+)
+def test_cli_numbers_beyond_their_range_are_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], args: list[str], named: str
+) -> None:
+    out = tmp_path / "x"
+    code, _, err = run_cli(["limit", "--scenario", "step_15lb", *args, "--out", str(out)], capsys)
+    assert code == 2
+    assert err.count("\n") == 1
+    assert named in err
+    assert "Traceback" not in err
+    assert not out.exists()
 
 
 def test_cli_writes_the_causal_table(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -93,10 +93,15 @@ def register(app: typer.Typer) -> None:
         roll, _ = load_cli_model(model, delay)
         chosen = select_scenarios(settings, scenario or list(DEFAULT_SCENARIOS))
         reactions = [check_scalar("--reaction", r, low=0.0) for r in (reaction or [0.0, 0.1])]
+        from cwstab.limit.causal import MAX_NOISE_MARGIN
+
+        tmax = settings.wing.tau_max_Nm  # an RMS torque above τmax caps nothing: the motors clip there
         cap = (
-            None if causal_chatter is None else check_scalar("--causal-chatter", causal_chatter, low=0.0, low_open=True)
+            None
+            if causal_chatter is None
+            else check_scalar("--causal-chatter", causal_chatter, low=0.0, low_open=True, high=tmax)
         )
-        margin = check_scalar("--noise-margin", noise_margin, low=0.0)
+        margin = check_scalar("--noise-margin", noise_margin, low=0.0, high=MAX_NOISE_MARGIN)
         results = [scenario_limit(roll, settings, sc, r) for sc in chosen for r in reactions]
         typer.echo(f"{'scenario':<20} {'reaction s':>10} {'settle s':>9} {'peak m':>8}")
         for r in results:

@@ -172,6 +172,10 @@ class _Window:
     """Largest settle offset (samples) that still leaves ``min_dwell_s`` in the window."""
 
 
+MAX_NOISE_MARGIN = 10.0
+"""Largest accepted noise margin κ (tip-noise standard deviations inside the band)."""
+
+
 class CausalProblem:
     """The SOCP of :func:`causal_limit`, built once; :meth:`feasible` tests one settling offset.
 
@@ -208,8 +212,11 @@ class CausalProblem:
         self.qs = tmax / 0.01  # one unit of v: τmax per 0.01 rad
         self.v = cp.Variable(n_taps)
         v = self.v
+        # the chatter is an RMS torque: above τmax it is no cap (the motors clip there); κ is a count of
+        # tip-noise standard deviations, beyond MAX_NOISE_MARGIN no band is left to settle in
+        check_scalar("chatter cap (--causal-chatter, N·m)", chatter_cap_Nm, low=0.0, low_open=True, high=tmax)
         cons = [self.sigma * self.qs * cp.norm(v) <= chatter_cap_Nm * SHRINK]
-        kappa = check_scalar("noise_margin", noise_margin, low=0.0)
+        kappa = check_scalar("noise_margin", noise_margin, low=0.0, high=MAX_NOISE_MARGIN)
         hq = _toeplitz(self.h, n_taps)
         self._tip_noise = hq * (sigma_tip * self.qs)
         tipn = kappa * cp.norm(self._tip_noise @ v) / TIP_UNIT if kappa > 0 else 0.0
