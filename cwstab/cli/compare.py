@@ -61,6 +61,14 @@ DesignOpt = Annotated[
         show_default=False,
     ),
 ]
+WorkersOpt = Annotated[
+    int | None,
+    typer.Option(
+        "--workers",
+        help="Processes the runs are spread over, 1 to 64 (1: in this process; default: the CPUs, at most 4).",
+        show_default=False,
+    ),
+]
 CompiledOpt = Annotated[
     bool,
     typer.Option(
@@ -108,6 +116,7 @@ def register(app: typer.Typer) -> None:
         limit: LimitOpt = False,
         compiled: CompiledOpt = False,
         tau_max: TauMaxOpt = None,
+        workers: WorkersOpt = None,
     ) -> None:
         """Run the controllers (PID, PID + wind feed-forward, both MPCs) on the scenarios and print the metrics."""
         from dataclasses import replace
@@ -118,7 +127,7 @@ def register(app: typer.Typer) -> None:
         from cwstab.steps.compare import CompareRequest, compare_step  # matplotlib & co. only when running
 
         req = CompareRequest(model, config, delay, scenario, controller, plant, design, out)
-        req = replace(req, plant_model=plant_model, limit=limit, compiled=compiled, tau_max=tau_max)
+        req = replace(req, plant_model=plant_model, limit=limit, compiled=compiled, tau_max=tau_max, workers=workers)
         with StepBar("simulating") as bar:
             run = compare_step(req, progress=bar.advance, on_total=bar.start)
         console = Console() if Console().is_terminal else Console(width=160)  # piped: do not squeeze to 80
