@@ -132,7 +132,7 @@ UNOBSERVABLE_MODEL = f"[model]\nJ = 1.0\nK = {math.pi**2!r}\nB = 0.0\nTd = 2.0\n
         ),
         ("", None, ["--delay", "-1"], "--delay: expected >= 0"),
         ("", None, ["--target", "avr"], "--target: expected one of"),
-        ("", "[model]\nJ = -1.0\nK = 1.0\nB = 1.0\nTd = 1.0\n", [], "[model].J: expected >= 1e-06"),
+        ("", "[model]\nJ = -1.0\nK = 1.0\nB = 1.0\nTd = 1.0\n", [], "[model].J: expected >= 1e-12"),
         ("", "[model]\nJ = 1.0\nK = 1.0\nB = 1.0\nTd = 1.0\nfoo = 2\n", [], "unknown key [model].foo"),
         # the ramp wind model: 4 observer states, so 4 poles (or 4 Kalman Q values)
         ('[observer]\ndisturbance = "ramp"\n', None, [], "expected 4 poles (one per observer state: the ramp"),

@@ -34,7 +34,7 @@ def _one_line(code: int, err: str, *needles: str) -> None:
     ("model", "needles"),
     [
         ("J = 6374.5\nK = 1e308\nB = 3000.0\nTd = 1.0\n", ("[model].K", "<= 1e+10")),
-        ("J = 1e-300\nK = 25489.0\nB = 3000.0\nTd = 1.0\n", ("[model].J", ">= 1e-06")),
+        ("J = 1e-300\nK = 25489.0\nB = 3000.0\nTd = 1.0\n", ("[model].J", ">= 1e-12")),
         ("J = 6374.5\nK = 25489.0\nB = 1e300\nTd = 1.0\n", ("[model].B",)),
         ("J = 1e-6\nK = 1e10\nB = 0.0\nTd = 1.0\n", ("K/J", "sqrt(K/J)·Ts <= 100")),
     ],
