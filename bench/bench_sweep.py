@@ -17,6 +17,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from threadpoolctl import threadpool_limits
@@ -78,6 +79,22 @@ def batch_rate(name: str, n: int) -> tuple[float, float, int]:
     return steps / (time.perf_counter() - t0), steps / (time.process_time() - c0), res.qp_solves
 
 
+def _two_workers() -> Any:
+    """A local Dask cluster of two single-threaded worker processes on 127.0.0.1 (no dashboard port taken)."""
+    import logging
+
+    from distributed import LocalCluster
+
+    return LocalCluster(
+        n_workers=2,
+        threads_per_worker=1,
+        processes=True,
+        host="127.0.0.1",
+        dashboard_address="127.0.0.1:0",
+        silence_logs=logging.ERROR,
+    )
+
+
 def big_spec() -> SweepSpec:
     """10 000 samples × 600 steps of the unconstrained MPC (chunks of 2 500)."""
     s = with_sweep(SETTINGS, samples=10_000, chunk_size=2500, source="nominal")
@@ -87,10 +104,6 @@ def big_spec() -> SweepSpec:
 
 def big_sweeps() -> None:
     """Wall time of the 10 000-sample sweep in this process and on a local 2-process Dask cluster."""
-    import logging
-
-    from distributed import LocalCluster
-
     spec = big_spec()
     c0 = time.process_time()
     run = run_sweep(spec, workers=1)
@@ -101,14 +114,7 @@ def big_sweeps() -> None:
         f"({run.steps / run.seconds:,.0f} steps/s) [target < 5 s: {verdict}]"
     )
     t0 = time.perf_counter()
-    with LocalCluster(
-        n_workers=2,
-        threads_per_worker=1,
-        processes=True,
-        host="127.0.0.1",
-        dashboard_address="127.0.0.1:0",
-        silence_logs=logging.ERROR,
-    ) as cluster:
+    with _two_workers() as cluster:
         start = time.perf_counter() - t0
         for label in ("cold workers (imports included)", "warm workers"):
             run = run_sweep(spec, scheduler=cluster.scheduler_address)
@@ -129,10 +135,7 @@ def chunk_scan(samples: int = 10_000) -> None:
     is printed too (the rate a core of its own gives, little affected by other jobs' load); on Dask the
     workers are warmed by one run first. With 2 workers a chunk of all the samples runs on one of them.
     """
-    import logging
     import os
-
-    from distributed import LocalCluster
 
     def spec(size: int) -> SweepSpec:
         base = big_spec()
@@ -145,14 +148,7 @@ def chunk_scan(samples: int = 10_000) -> None:
         c0 = time.process_time()
         run = run_sweep(spec(size), workers=1)
         local[size] = (run.steps / run.seconds, run.steps / (time.process_time() - c0))
-    with LocalCluster(
-        n_workers=2,
-        threads_per_worker=1,
-        processes=True,
-        host="127.0.0.1",
-        dashboard_address="127.0.0.1:0",
-        silence_logs=logging.ERROR,
-    ) as cluster:
+    with _two_workers() as cluster:
         run_sweep(spec(CHUNK_SIZES[0]), scheduler=cluster.scheduler_address)  # warm the workers
         for size in CHUNK_SIZES:
             run = run_sweep(spec(size), scheduler=cluster.scheduler_address)

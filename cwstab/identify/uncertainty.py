@@ -12,7 +12,7 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -111,6 +111,14 @@ def nrmse_fit(y: FloatArray, yhat: FloatArray) -> float:
     return 100.0 * (1.0 - float(np.linalg.norm(y - yhat)) / den)
 
 
+def _per_log(jac: FloatArray, resid: FloatArray, segments: Sequence[int]) -> Iterator[tuple[FloatArray, FloatArray]]:
+    """The Jacobian rows and residuals of each log in turn (``segments``: the logs' sample counts, in order)."""
+    start = 0
+    for n in segments:
+        yield jac[start : start + n], resid[start : start + n]
+        start += n
+
+
 def hac_bandwidth(e: FloatArray) -> int:
     """Bartlett-kernel bandwidth (lags) from the residuals' lag-one correlation ρ: Andrews' (1991) AR(1) plug-in
     ``1.1447 (α n)^{1/3}``, ``α = 4ρ² / ((1 − ρ)² (1 + ρ)²)``, between 1 and n/4."""
@@ -141,11 +149,8 @@ def hac_covariance(
     p = jac.shape[1]
     S = np.zeros((p, p))
     bands = []
-    start = 0
-    for n in segments:
-        J = jac[start : start + n]
-        r = resid_weighted[start : start + n]
-        start += n
+    for J, r in _per_log(jac, resid_weighted, segments):
+        n = r.size
         if n == 0:
             bands.append(0)
             continue
@@ -217,12 +222,8 @@ def ar_covariance(jac: FloatArray, resid_weighted: FloatArray, segments: Sequenc
     p = jac.shape[1]
     M = np.zeros((p, p))
     orders = []
-    start = 0
-    for n in segments:
-        J = jac[start : start + n]
-        r = resid_weighted[start : start + n]
-        start += n
-        if n == 0:
+    for J, r in _per_log(jac, resid_weighted, segments):
+        if r.size == 0:
             orders.append(0)
             continue
         A, var = ar_model(r)
