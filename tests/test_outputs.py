@@ -31,12 +31,13 @@ def _dead_pid() -> int:
 
 def test_swap_keeps_what_is_not_replaced_and_leaves_no_sibling(tmp_path: Path) -> None:
     out = tmp_path / "out"
+    with staged_dir(out) as stage:  # a.txt is cwstab's (in the manifest); keep.txt and sub/ are not
+        (stage / "a.txt").write_text("old a")
     (out / "sub").mkdir(parents=True)
-    (out / "a.txt").write_text("old a")
     (out / "keep.txt").write_text("keep")
     (out / "sub" / "x").write_text("x")
     with staged_dir(out) as stage:
-        assert stage.parent == tmp_path
+        assert stage.parent == out  # inside the existing directory: its group, ACL and device
         (stage / "a.txt").write_text("new a")
     assert (out / "a.txt").read_text() == "new a"
     assert (out / "keep.txt").read_text() == "keep"
@@ -118,7 +119,7 @@ def test_sigterm_while_staging_removes_the_stage(tmp_path: Path) -> None:
 
 def _complete(d: Path, ref: Path) -> bool:
     """``d`` holds exactly a complete compare set (the trajectories as the reference run's)."""
-    if sorted(p.name for p in d.iterdir()) != FILES:
+    if sorted(p.name for p in d.iterdir()) != [".cwstab-manifest.json", *FILES]:
         return False
     png = (d / "compare_short.png").read_bytes()
     metrics = (d / "metrics.csv").read_text().splitlines()

@@ -35,7 +35,7 @@ CONFIG_DEFAULTS: dict[str, object] = {
     "sweep.samples": 1000,
     "sweep.seed": 0,
     "sweep.source": "covariance",
-    "sweep.chunk_size": 250,
+    "sweep.chunk_size": 2500,
     "sweep.workers": 0,
     "sweep.scenarios": ("step_15lb", "step_30lb", "turbulence"),
     "sweep.controllers": ("pid", "mpc_unconstrained", "mpc_constrained"),

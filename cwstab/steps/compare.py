@@ -15,13 +15,17 @@ from cwstab.compare.run import CompareResult, ProgressFn, run_compare, total_sim
 from cwstab.config import Settings, load_settings, with_tau_max
 from cwstab.controllers.factory import check_controller_names
 from cwstab.design.bundle import EstimationMPCDesign
-from cwstab.errors import ConfigError, ExportError
+from cwstab.errors import ConfigError
+from cwstab.fileio import check_output_path
 from cwstab.model import RollModel
 from cwstab.registry import PLANTS, names
 from cwstab.simulate.scenarios import select_scenarios
 from cwstab.steps.design import DESIGN_JSON
 from cwstab.steps.inputs import load_model
-from cwstab.validate import check_choice
+from cwstab.validate import check_choice, check_int
+
+MAX_WORKERS = 64
+"""Largest ``--workers`` of ``cwstab compare`` (processes)."""
 
 
 @dataclass(frozen=True)
@@ -119,8 +123,11 @@ def compare_step(
     """
     if req.compiled and req.design_dir is None:
         raise ConfigError("--c: runs the exported C of a design directory; give --design DIR")
-    if req.out is not None and req.out.exists() and not req.out.is_dir():
-        raise ExportError(f"{req.out}: --out must be a directory")
+    if req.workers is not None:
+        check_int("--workers", req.workers, low=1, high=MAX_WORKERS)
+    if req.out is not None:
+        inputs = [req.model_path, req.config, req.design_dir, req.plant_model]
+        check_output_path("--out", req.out, inputs, directory=True)
     if req.tau_max is not None and req.design_dir is not None:
         raise ConfigError("--tau-max: not with --design (the design holds its τmax; give it to cwstab design)")
     model, settings, design, design_hash = _inputs(req)
