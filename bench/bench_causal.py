@@ -42,8 +42,11 @@ def main() -> None:
     scen = builtin_scenarios()
     Ts, arm = settings.mpc.Ts, settings.wing.arm_m
     sigma = math.radians(settings.noise.imu_sigma_deg)
+    probe = dataclasses.replace(settings, safety=dataclasses.replace(settings.safety, stale_samples=0))
     design = design_estimation_mpc(model, settings)
-    q_def = noise_to_torque(EstimationMPC(design, None, name="mpc_unconstrained"), model, settings, 1200)
+    q_def = noise_to_torque(
+        EstimationMPC(design_estimation_mpc(model, probe), None, name="mpc_unconstrained"), model, probe, 1200
+    )
     lyap = chatter_rms(design, sigma)
     cap = 1.5 * lyap
     print(f"default Q: chatter σ‖q‖ = {sigma * np.linalg.norm(q_def):.3f} N·m, tuner's Lyapunov {lyap:.3f} N·m")

@@ -36,8 +36,16 @@ TAPS = 120
 
 @pytest.fixture(scope="module")
 def default_q() -> np.ndarray:
-    design = design_estimation_mpc(NOMINAL, SETTINGS)
-    return noise_to_torque(EstimationMPC(design, None, name="mpc_unconstrained"), NOMINAL, SETTINGS, 600)
+    # the probe's noise-free readings repeat while the delayed plant is still: no frozen-IMU check on them
+    probe = dataclasses.replace(SETTINGS, safety=dataclasses.replace(SETTINGS.safety, stale_samples=0))
+    design = design_estimation_mpc(NOMINAL, probe)
+    return noise_to_torque(EstimationMPC(design, None, name="mpc_unconstrained"), NOMINAL, probe, 600)
+
+
+def test_a_probe_the_gate_rejects_is_an_error() -> None:
+    design = design_estimation_mpc(NOMINAL, SETTINGS)  # stale detection on: the still plant's 0.0 repeats
+    with pytest.raises(ConfigError, match=r"rejected \d+ probe readings"):
+        noise_to_torque(EstimationMPC(design, None, name="mpc_unconstrained"), NOMINAL, SETTINGS, 60)
 
 
 def test_chatter_is_the_tuners(default_q: np.ndarray) -> None:

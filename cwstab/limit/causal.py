@@ -404,7 +404,9 @@ def noise_to_torque(controller: Controller, model: RollModel, settings: Settings
     ----------
     controller : Controller
         Reset here. The pulse (1e-5 rad) stays far inside its sensor gate, so for a linear controller the
-        result is its Q exactly (σ‖q‖ is then its steady-state torque chatter, N·m).
+        result is its Q exactly (σ‖q‖ is then its steady-state torque chatter, N·m). Build it with stale-reading
+        detection off (``[safety] stale_samples = 0``): the noise-free probe repeats 0.0 while the delayed
+        plant is still, which a frozen-IMU check would reject; a probe with any reading rejected is an error.
     model : RollModel
         The plant it runs against (noise-free).
     settings : Settings
@@ -420,4 +422,9 @@ def noise_to_torque(controller: Controller, model: RollModel, settings: Settings
     for k in range(n):
         u[k] = controller.step(plant.theta + (eps if k == 0 else 0.0))
         plant.advance(u[k])
+    if controller.rejected_samples:
+        raise ConfigError(
+            f"noise_to_torque: the sensor gate rejected {controller.rejected_samples} probe readings, so the "
+            "result is not the controller's Q; build it with [safety] stale_samples = 0"
+        )
     return np.asarray(u / eps, dtype=float)
