@@ -2,10 +2,13 @@
 
 ``load_ulog`` picks the roll from ``vehicle_attitude`` (quaternion → roll) or any ``topic.field`` in rad, and
 the roll torque from ``vehicle_torque_setpoint.xyz[0]`` (newer PX4) or ``actuator_controls_0.control[0]``
-(older PX4), scaled by ``torque_scale`` N·m per unit. The topics come at different rates; they are aligned on
-the **controller's clock**: a uniform grid at the torque topic's median rate, the command held (ZOH, as the
-autopilot holds it) and the roll linearly interpolated. Logging dropouts and topic gaps are reported; a gap
-longer than :data:`MAX_GAP_S` (or three steps) inside the span is an error (never bridged), as in the CSV loader.
+(older PX4), scaled by ``torque_scale`` N·m per unit (without it: normalised units, said in ``[source]``).
+By default the span is the longest armed one without a topic gap (:func:`choose_span`, its choice stated in a
+note and in ``[source] span_choice``); ``--from/--to`` override it. The topics come at different rates; they
+are aligned on the **controller's clock**: a uniform grid at the torque topic's median rate, the command held
+(ZOH, as the autopilot holds it) and the roll linearly interpolated. Logging dropouts and topic gaps are
+reported; a gap longer than :data:`MAX_GAP_S` (and three steps) inside a given span is an error (never
+bridged), as in the CSV loader.
 Armed spans come from ``vehicle_status.arming_state`` (2 = armed) or ``actuator_armed.armed``: while
 disarmed the command does not reach the motors, so a span that is not armed throughout is refused.
 """
@@ -35,6 +38,10 @@ TORQUE_DEFAULTS = ("vehicle_torque_setpoint.xyz[0]", "actuator_controls_0.contro
 ARMING_STATE_ARMED = 2
 MAX_GAP_S = 0.05
 """A topic gap longer than this (and than three of its median steps) inside the span is an error, s."""
+GAP_RULE = f"no topic gap > {1e3 * MAX_GAP_S:.0f} ms or 3 median steps"
+NORMALISED = "normalised command (the torque field as logged, PX4: -1..1)"
+"""``[source] torque_unit`` of a ULog read without ``--torque-scale``."""
+NORMALISED_UNITS = "J in u·s²/rad, K in u/rad, B in u·s/rad, u = one unit of the normalised command"
 HARDWARE_KEYS = ("sys_name", "ver_hw", "ver_hw_subtype", "ver_sw", "ver_sw_release", "sys_os_name", "sys_uuid")
 
 
@@ -255,22 +262,23 @@ def load_ulog(
         ``TOPIC`` with a quaternion ``q[0..3]`` (roll computed from it) or ``TOPIC.FIELD`` in rad.
     torque : str, optional
         ``TOPIC.FIELD`` of the roll-torque command (default: the first of :data:`TORQUE_DEFAULTS` present).
-    torque_scale : float
-        N·m per unit of the torque field (PX4's are normalised to ±1); required.
+    torque_scale : float, optional
+        N·m per unit of the torque field (PX4's are normalised to ±1). Without it the torque is kept as
+        logged and the model is in normalised units (:data:`NORMALISED_UNITS`; a note says so).
     t_from, t_to : float, optional
-        Span, s from the log start (default: where both signals exist).
+        Span, s from the log start. Either given: that span, and a gap or (``require_armed``) a disarmed
+        sample inside it is an error. Neither: :func:`choose_span` picks the longest armed span without a
+        topic gap and a note says which and why.
     require_armed : bool
         Refuse a span that is not armed throughout (``cwstab convert`` passes False and writes an armed column).
 
     Raises
     ------
     LogError
-        Unreadable file, missing topic/field, no scale, empty or disarmed span, a gap or dropout inside the span.
+        Unreadable file, missing topic/field, bad scale, empty or disarmed span, a gap inside a given span.
     """
     path = Path(path)
-    if torque_scale is None:
-        raise LogError(f"{path}: give --torque-scale: N·m of roll torque per unit of the torque field")
-    if not (math.isfinite(torque_scale) and torque_scale > 0):
+    if torque_scale is not None and not (math.isfinite(torque_scale) and torque_scale > 0):
         raise LogError(f"{path}: --torque-scale: expected a finite number > 0 N·m per unit, got {torque_scale!r}")
     for opt, bound in (("--from", t_from), ("--to", t_to)):  # NaN compares False: the bound would be dropped
         if bound is not None:
@@ -290,6 +298,7 @@ def load_ulog(
         bad = np.flatnonzero(~np.isfinite(v))
         if bad.size:
             raise LogError(f"{path}: {name}: sample {int(bad[0])} at {t[bad[0]]:.3f} s is not finite")
+    explicit = t_from is not None or t_to is not None
     lo = max(tr[0], tu[0], t_from if t_from is not None else -math.inf)
     hi = min(tr[-1], tu[-1], t_to if t_to is not None else math.inf)
     if not hi > lo:
@@ -297,31 +306,42 @@ def load_ulog(
             f"{path}: --from/--to: no time where both {roll_name} ({tr[0]:.3g}–{tr[-1]:.3g} s) and {torque_name} "
             f"({tu[0]:.3g}–{tu[-1]:.3g} s) are logged"
         )
+    signals = ((roll_name, tr), (torque_name, tu))
+    if require_armed and summary.armed_source and not _armed_mask(summary, tu[(tu >= lo) & (tu <= hi)]).any():
+        raise LogError(
+            f"{path}: disarmed throughout {lo:.3g}–{hi:.3g} s ({summary.armed_source}): the commanded torque "
+            "never reaches the motors, so there is no motor excitation to identify from"
+            + (f"; armed spans: {_spans(summary.armed_spans)}" if summary.armed_spans else "")
+        )
+    if explicit:
+        choice = f"--from/--to: {lo:.3f}–{hi:.3f} s as given"
+    else:
+        lo, hi, choice = choose_span(path, summary, signals, lo, hi)
     sel = tu[(tu >= lo) & (tu <= hi)]
     if sel.size < 3:
         raise LogError(f"{path}: {lo:.3g}–{hi:.3g} s holds {sel.size} samples of {torque_name}")
     Ts = float(np.median(np.diff(sel)))
-    notes: list[str] = []
+    notes: list[str] = [f"{path}: span {choice}"] if not explicit else []
     n = math.floor((hi - lo) / Ts + 1e-9) + 1
     grid = lo + Ts * np.arange(n)
     # the command published at t acts from t; ULog stamps are whole µs, so half a µs absorbs the grid's rounding
     k = np.clip(np.searchsorted(tu, grid + 5e-7, side="right") - 1, 0, tu.size - 1)
-    tau = torque_scale * u[k]
+    scale = 1.0 if torque_scale is None else float(torque_scale)
+    tau = scale * u[k]
     th = np.interp(grid, tr, theta)
     armed = _armed_mask(summary, grid)
-    if require_armed and summary.armed_source:
-        if not armed.any():
-            raise LogError(
-                f"{path}: disarmed throughout {lo:.3g}–{hi:.3g} s ({summary.armed_source}): the commanded torque "
-                "never reaches the motors, so there is no motor excitation to identify from"
-                + (f"; armed spans: {_spans(summary.armed_spans)}" if summary.armed_spans else "")
-            )
-        if not armed.all():
-            i = int(np.flatnonzero(~armed)[0])
-            raise LogError(
-                f"{path}: disarmed at {grid[i]:.3f} s inside {lo:.3g}–{hi:.3g} s ({summary.armed_source}); choose "
-                f"--from/--to inside an armed span: {_spans(summary.armed_spans)}"
-            )
+    if summary.armed_source and not armed.any() and (require_armed or summary.armed_spans):
+        raise LogError(
+            f"{path}: disarmed throughout {lo:.3g}–{hi:.3g} s ({summary.armed_source}): the commanded torque "
+            "never reaches the motors; choose --from/--to inside an armed span: "
+            f"{_spans(summary.armed_spans)}"
+        )
+    if require_armed and summary.armed_source and not armed.all():
+        i = int(np.flatnonzero(~armed)[0])
+        raise LogError(
+            f"{path}: disarmed at {grid[i]:.3f} s inside {lo:.3g}–{hi:.3g} s ({summary.armed_source}); choose "
+            f"--from/--to inside an armed span: {_spans(summary.armed_spans)}"
+        )
     drops = [(t0, d) for t0, d in summary.dropouts if lo <= t0 <= hi]
     gaps = [(name, g) for name, t in ((roll_name, tr), (torque_name, tu)) for g in _gaps(t, lo, hi)]
     if gaps:
@@ -340,12 +360,24 @@ def load_ulog(
         notes.append(f"{path}: no vehicle_status / actuator_armed topic: armed state unknown")
     if getattr(ulog, "cwstab_corrupt", False):
         notes.append(f"{path}: pyulog reports file corruption (it skipped damaged messages)")
+    if torque_scale is None:
+        hint = torque_scale_hint(summary.parameters)
+        notes.append(
+            f"{path}: no --torque-scale: {torque_name} is used as logged, so J, K, B are per unit of the "
+            f"normalised command ({NORMALISED_UNITS}), not N·m"
+            + (f"; {hint}" if hint else "; give --torque-scale N·m per unit for a physical model")
+        )
     source: dict[str, object] = {
         "format": "PX4 ULog",
         "roll_signal": roll_name,
         "torque_signal": torque_name,
-        "torque_scale_Nm": float(torque_scale),
+        **(
+            {"torque_scale_Nm": float(torque_scale), "torque_unit": "N·m"}
+            if torque_scale is not None
+            else {"torque_unit": NORMALISED, "parameter_units": NORMALISED_UNITS}
+        ),
         "span_s": [float(lo), float(grid[-1])],
+        "span_choice": choice,
         "clock": f"{torque_name} timestamps, uniform grid at {1.0 / Ts:.4g} Hz",
         "armed_spans_s": [list(s) for s in summary.armed_spans],
         "dropouts_s": [list(d) for d in summary.dropouts],
@@ -367,6 +399,84 @@ def load_ulog(
         roll_unit="rad",
         source=source,
         armed=armed,
+    )
+
+
+def choose_span(
+    path: Path, summary: UlogSummary, signals: Sequence[tuple[str, FloatArray]], lo: float, hi: float
+) -> tuple[float, float, str]:
+    """The longest usable span of ``lo``–``hi`` s: armed (when the log was ever armed) and without topic gaps.
+
+    A gap is what :func:`_gaps` reports (longer than :data:`MAX_GAP_S` and three median steps of its topic);
+    the span between gaps is re-checked with its own median step until no gap is left.
+
+    Returns
+    -------
+    lo, hi : float
+        The chosen span, s from the log start.
+    why : str
+        Which span and why (written to the notes and to ``[source] span_choice``).
+    """
+    armed = summary.armed_spans if summary.armed_source and summary.armed_spans else ((lo, hi),)
+    left_out: list[str] = []
+    if summary.armed_source and not summary.armed_spans:
+        left_out.append("never armed: span chosen without arming")
+    pieces = [(max(a, lo), min(b, hi)) for a, b in armed if min(b, hi) > max(a, lo)]
+    for (_a, b), (c, _) in zip(pieces, [*pieces[1:], (hi, hi)], strict=True):
+        if c > b + 1e-9:
+            left_out.append(f"disarmed {b:.3f}–{c:.3f} s")
+    if pieces and pieces[0][0] > lo + 1e-9:
+        left_out.insert(0, f"disarmed {lo:.3f}–{pieces[0][0]:.3f} s")
+    for _ in range(6):  # a piece's own median step may reveal a gap the wider median hid
+        split: list[tuple[float, float]] = []
+        for a, b in pieces:
+            cuts = sorted((t0, t0 + d, name) for name, t in signals for t0, d in _gaps(t, a, b))
+            start = a
+            for t0, t1, name in cuts:
+                left_out.append(f"{name} gap of {1e3 * (t1 - t0):.0f} ms at {t0:.3f} s")
+                if t0 > start:
+                    split.append((start, t0))
+                start = max(start, t1)
+            if b > start:
+                split.append((start, b))
+        if split == pieces:
+            break
+        pieces = split
+    usable = [(a, b) for a, b in pieces if all(np.count_nonzero((t >= a) & (t <= b)) >= 3 for _, t in signals)]
+    if not usable:
+        raise LogError(
+            f"{path}: no usable span ({'armed, ' if summary.armed_spans else ''}{GAP_RULE}, 3 samples of each "
+            f"topic) in {lo:.3g}–{hi:.3g} s: {'; '.join(dict.fromkeys(left_out)) or 'too few samples'}"
+        )
+    a, b = max(usable, key=lambda p: p[1] - p[0])
+    skipped = list(dict.fromkeys(left_out))
+    more = f" and {len(skipped) - 3} more" if len(skipped) > 3 else ""
+    why = (
+        f"{a:.3f}–{b:.3f} s chosen ({b - a:.3g} s of {hi - lo:.3g} s): the longest of {len(usable)} usable spans "
+        f"({'armed, ' if summary.armed_spans else ''}{GAP_RULE}); --from/--to override"
+        + (f"; left out: {', '.join(skipped[:3])}{more}" if skipped else "")
+    )
+    return a, b, why
+
+
+def torque_scale_hint(params: dict[str, float]) -> str:
+    """An estimate of the roll torque per unit of normalised command from logged ``CA_ROTOR*`` parameters.
+
+    For rotors with thrust coefficient ``CA_ROTORi_CT`` (N at full command) at lateral arm ``CA_ROTORi_PY`` (m),
+    the largest roll torque is one side at full thrust and the other at none, ``Σ_{PY>0} CT·PY`` (N·m). PX4's
+    allocation maps its normalised roll command of 1 to roughly that; treat it as an estimate to confirm.
+    Empty when the parameters are not logged (older PX4).
+    """
+    count = int(params.get("CA_ROTOR_COUNT", 0))
+    rotors = [(params.get(f"CA_ROTOR{i}_CT"), params.get(f"CA_ROTOR{i}_PY")) for i in range(count)]
+    if not rotors or any(ct is None or py is None for ct, py in rotors):
+        return ""
+    side = sum(float(ct) * float(py) for ct, py in rotors if ct is not None and py is not None and py > 0)
+    if not (math.isfinite(side) and side > 0):
+        return ""
+    return (
+        f"the logged CA_ROTOR*_CT/_PY ({count} rotors) give at most {side:.3g} N·m of roll torque "
+        f"(one side at full thrust): try --torque-scale {side:.3g} and confirm it (docs/identify.md)"
     )
 
 

@@ -52,11 +52,11 @@ def test_real_log_roll_from_quaternion_aligned_on_the_controller_clock() -> None
 
 def test_real_flight_spans_get_specific_answers() -> None:
     with pytest.raises(LogError, match=r"disarmed at .* choose --from/--to inside an armed span: 0\.000–5\.5"):
-        load_ulog(SMALL, torque_scale=50.0)
+        load_ulog(SMALL, torque_scale=50.0, t_from=1.0)  # an explicit span wins, and must be armed
     with pytest.raises(LogError, match=r"disarmed throughout .* no motor excitation"):
         identify_files([DISARMED], ulog=UlogOptions(torque_scale=10.0))
     with pytest.raises(LogError, match="--torque-scale"):
-        load_ulog(SMALL)
+        load_ulog(SMALL, torque_scale=-1.0)
     with pytest.raises(IdentificationError, match="inverse-dynamics"):  # a multirotor's roll: integrating, closed loop
         identify_files([SMALL], ulog=UlogOptions(torque_scale=50.0, t_from=0.2, t_to=5.5))
 
@@ -162,6 +162,28 @@ def test_ulog_identify_writes_source_with_parameters_and_hardware(tmp_path: Path
     assert src["parameter_count"] == 980
     assert len(src["parameters"]) == 980
     assert src["armed_spans_s"]
+    assert src["torque_unit"] == "N·m"
+    assert src["span_choice"].startswith("--from/--to: 1.000–")
+
+
+def test_without_torque_scale_the_model_is_in_normalised_units(tmp_path: Path) -> None:
+    import tomllib
+
+    from cwstab.ulog import NORMALISED, NORMALISED_UNITS
+
+    path = tmp_path / "sim_flight.ulg"
+    _write_simulated_ulog(path, NOMINAL, scale=400.0, seed=12)
+    out = tmp_path / "model.toml"
+    res = identify_files([path], ulog=UlogOptions(), out=out)  # no scale, no span: the default path
+    for name in ("J", "K", "B"):  # per unit of the normalised command: the N·m model divided by the scale
+        assert getattr(res.model, name) == pytest.approx(getattr(NOMINAL, name) / 400.0, rel=0.03), name
+    doc = tomllib.loads(out.read_text(encoding="utf-8"))
+    src = doc["source"]["logs"][0]
+    assert src["torque_unit"] == NORMALISED
+    assert src["parameter_units"] == NORMALISED_UNITS
+    assert "torque_scale_Nm" not in src
+    assert "chosen" in src["span_choice"]
+    assert any("normalised command" in n and "not N·m" in n for n in doc["identifiability"]["notes"])
 
 
 def test_cli_identify_ulog_one_line_error(capsys: pytest.CaptureFixture[str]) -> None:

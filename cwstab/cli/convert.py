@@ -12,15 +12,15 @@ InArg = Annotated[Path, typer.Argument(help="PX4 ULog (.ulg).")]
 OutOpt = Annotated[Path, typer.Option("--out", help="CSV to write (time_s, roll_rad, motor_torque_Nm, armed).")]
 
 
-def csv_text(path: Path, **kw: object) -> tuple[str, int, float]:
-    """The CSV text of a ULog's selected signals, its row count and sample time (s)."""
+def csv_text(path: Path, **kw: object) -> tuple[str, int, float, tuple[str, ...]]:
+    """The CSV text of a ULog's selected signals, its row count, sample time (s) and the loader's notes."""
     from cwstab.ulog import load_ulog
 
     lg = load_ulog(path, require_armed=False, **kw)  # type: ignore[arg-type]
     armed = lg.armed if lg.armed is not None else [True] * lg.n
     lines = ["time_s,roll_rad,motor_torque_Nm,armed"]
     lines += [f"{t:.9g},{r:.9g},{m:.9g},{int(a)}" for t, r, m, a in zip(lg.t, lg.theta, lg.tau_m, armed, strict=True)]
-    return "\n".join(lines) + "\n", lg.n, lg.Ts
+    return "\n".join(lines) + "\n", lg.n, lg.Ts, lg.notes
 
 
 EPILOG = examples(
@@ -54,9 +54,13 @@ def register(app: typer.Typer) -> None:
             raise LogError(f"--out {out}: is a directory (expected a CSV path)")
         if out.exists() and ulg.exists() and out.resolve() == ulg.resolve():
             raise LogError(f"--out {out}: the same path as the input")
-        text, n, Ts = csv_text(ulg, roll=roll, torque=torque, torque_scale=torque_scale, t_from=t_from, t_to=t_to)
+        text, n, Ts, notes = csv_text(
+            ulg, roll=roll, torque=torque, torque_scale=torque_scale, t_from=t_from, t_to=t_to
+        )
         atomic_write_text(out, text)
         console = Console()
         for line in summary_lines(summarize(ulg), topics=("vehicle_attitude", "actuator_controls_0")):
             console.print(line, markup=False, highlight=False)
+        for note in notes:  # the span chosen and why; normalised units without --torque-scale
+            console.print(note, markup=False, highlight=False, soft_wrap=True)
         console.print(f"wrote {out}: {n} rows at {1.0 / Ts:.4g} Hz", markup=False, highlight=False)

@@ -36,7 +36,8 @@ TorqueScaleOpt = Annotated[
     float | None,
     typer.Option(
         "--torque-scale",
-        help="ULog: N·m of roll torque per unit of the torque field (required for a ULog; no default).",
+        help="ULog: N·m of roll torque per unit of the normalised torque field (default: none, the model is then "
+        "in normalised units and says so; how to choose it: docs/identify.md).",
         show_default=False,
     ),
 ]
@@ -44,7 +45,8 @@ FromOpt = Annotated[
     float | None,
     typer.Option(
         "--from",
-        help="ULog: start of the span, s from the log start (default: the start of the logged signals).",
+        help="ULog: start of the span, s from the log start (default: the longest armed span without a topic "
+        "gap, stated in the output and in [source]).",
         show_default=False,
     ),
 ]
@@ -52,7 +54,7 @@ ToOpt = Annotated[
     float | None,
     typer.Option(
         "--to",
-        help="ULog: end of the span, s from the log start (default: the end of the logged signals).",
+        help="ULog: end of the span, s from the log start (default: the longest armed span without a topic gap).",
         show_default=False,
     ),
 ]

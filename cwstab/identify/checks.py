@@ -118,6 +118,10 @@ def delay_identifiable(logs: Sequence[RollLog], rest: Sequence[bool] | None = No
     )
 
 
+NO_RESPONSE_FACTOR = 10.0
+"""A slowest time constant beyond this many log lengths is no response at all, not a "record longer" answer."""
+
+
 def check_duration(
     logs: Sequence[RollLog], K: float, J: float, B: float, Td: float, *, integrating: bool = False
 ) -> None:
@@ -138,9 +142,15 @@ def check_duration(
     need = 2.0 * slow + Td
     hint = "; if it is an integrating axis logged in closed loop, try --method inverse-dynamics" * (slow > longest)
     if longest < need:
-        name = max(logs, key=lambda lg: lg.duration).path
+        lg = max(logs, key=lambda lg: lg.duration)
+        if slow > NO_RESPONSE_FACTOR * longest:  # a degenerate fit: its time constant says nothing to record
+            raise IdentificationError(
+                f"{lg.path}: the roll does not respond to the torque within the log ({longest:.3g} s at "
+                f"{1.0 / lg.Ts:.4g} Hz): the fit finds no mode that settles within {NO_RESPONSE_FACTOR:g}× the "
+                f"log's length, so the log shows no torque → roll dynamics to identify{hint}"
+            )
         raise IdentificationError(
-            f"{name}: log too short for the dynamics: {longest:.3g} s, the slowest mode has a "
+            f"{lg.path}: log too short for the dynamics: {longest:.3g} s, the slowest mode has a "
             f"{slow:.3g} s time constant (delay {Td:.3g} s): record at least {need:.3g} s{hint}"
         )
 
