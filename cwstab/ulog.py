@@ -20,7 +20,7 @@ import hashlib
 import io
 import math
 import re
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -40,8 +40,21 @@ MAX_GAP_S = 0.05
 """A topic gap longer than this (and than three of its median steps) inside the span is an error, s."""
 GAP_RULE = f"no topic gap > {1e3 * MAX_GAP_S:.0f} ms or 3 median steps"
 NORMALISED = "normalised command (the torque field as logged, PX4: -1..1)"
-"""``[source] torque_unit`` of a ULog read without ``--torque-scale``."""
+"""``[source] torque_unit`` of a ULog read without ``--torque-scale`` (model.toml's header keys on "normalised")."""
 NORMALISED_UNITS = "J in u·s²/rad, K in u/rad, B in u·s/rad, u = one unit of the normalised command"
+_SI_TO_NORMALISED = {"kg·m²": "u·s²/rad", "N·m/rad": "u/rad", "N·m·s/rad": "u·s/rad", "N·m": "u"}
+
+
+def is_normalised(sources: Mapping[str, Mapping[str, object]]) -> bool:
+    """True when any log's ``[source]`` says its torque is the normalised command (no ``--torque-scale``)."""
+    return any(s.get("torque_unit") == NORMALISED for s in sources.values())
+
+
+def normalised_unit(unit: str) -> str:
+    """The unit of a parameter identified from a normalised torque (``kg·m²`` → ``u·s²/rad``, ``s`` stays)."""
+    return _SI_TO_NORMALISED.get(unit, unit)
+
+
 HARDWARE_KEYS = ("sys_name", "ver_hw", "ver_hw_subtype", "ver_sw", "ver_sw_release", "sys_os_name", "sys_uuid")
 
 

@@ -184,6 +184,17 @@ def test_without_torque_scale_the_model_is_in_normalised_units(tmp_path: Path) -
     assert "torque_scale_Nm" not in src
     assert "chosen" in src["span_choice"]
     assert any("normalised command" in n and "not N·m" in n for n in doc["identifiability"]["notes"])
+    assert "not SI (J u·s²/rad, K u/rad, B u·s/rad" in out.read_text(encoding="utf-8").splitlines()[0]
+    from rich.console import Console
+
+    from cwstab.cli.identify import summary_table
+
+    console = Console(record=True, width=200)
+    console.print(summary_table(res))
+    table = console.export_text()
+    assert "u·s²/rad" in table
+    assert "kg·m²" not in table
+    assert "N·m" not in table
 
 
 def test_cli_identify_ulog_one_line_error(capsys: pytest.CaptureFixture[str]) -> None:

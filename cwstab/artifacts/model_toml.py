@@ -100,7 +100,11 @@ def _table_lines(name: str, items: dict[str, Any]) -> list[str]:
 def model_toml_text(res: IdentResultLike) -> str:
     """The text of ``model.toml`` for an identification result."""
     m = res.model
-    out = [f"# cwstab identify, method {res.method}; units SI (J kg·m², K N·m/rad, B N·m·s/rad, Td s, Tm s)", ""]
+    units = "units SI (J kg·m², K N·m/rad, B N·m·s/rad, Td s, Tm s)"
+    if any(str(s.get("torque_unit", "")).startswith("normalised") for s in res.sources.values()):
+        # a ULog read without --torque-scale (cwstab.ulog.NORMALISED): [source.logs] torque_unit says so
+        units = "units per u = one unit of the normalised command, not SI (J u·s²/rad, K u/rad, B u·s/rad, Td s, Tm s)"
+    out = [f"# cwstab identify, method {res.method}; {units}", ""]
     out += ["[model]", f"J = {_v(m.J)}", f"K = {_v(m.K)}", f"B = {_v(m.B)}"]
     if m.Td is not None:
         out.append(f"Td = {_v(float(m.Td))}")

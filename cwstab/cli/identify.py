@@ -130,11 +130,14 @@ def summary_table(res: "IdentResult") -> "Table":
     """Parameters and fit per log as a rich table."""
     from rich.table import Table
 
+    from cwstab.ulog import is_normalised, normalised_unit
+
+    unit = normalised_unit if is_normalised(res.sources) else str  # no --torque-scale: per unit of command
     table = Table(title=f"cwstab identify ({res.method}, {res.elapsed_s:.2f} s)", header_style="bold")
     for h in ("parameter", "value", "std. error", "95 % interval", "unit"):
         table.add_column(h, justify="left" if h in ("parameter", "unit") else "right")
     for p in (*res.params, *res.extra):
-        table.add_row(p.name, f"{p.value:.6g}", f"{p.stderr:.3g}", f"[{p.low:.6g}, {p.high:.6g}]", p.unit)
+        table.add_row(p.name, f"{p.value:.6g}", f"{p.stderr:.3g}", f"[{p.low:.6g}, {p.high:.6g}]", unit(p.unit))
     table.add_section()
     for f in res.fits:
         white = "white" if f.whiteness.passed else "NOT white"
