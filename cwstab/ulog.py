@@ -378,7 +378,7 @@ def load_ulog(
         notes.append(
             f"{path}: no --torque-scale: {torque_name} is used as logged, so J, K, B are per unit of the "
             f"normalised command ({NORMALISED_UNITS}), not N·m"
-            + (f"; {hint}" if hint else "; give --torque-scale N·m per unit for a physical model")
+            + (f"; {hint}" if hint else "; give --torque-scale N·m per unit for a physical model (docs/identify.md)")
         )
     source: dict[str, object] = {
         "format": "PX4 ULog",

@@ -56,6 +56,8 @@ def test_convert_chooses_and_states_the_longest_usable_span(
     lo, hi = float(m[1]), float(m[2])
     assert "normalised command" in text  # no --torque-scale: said, not pretended N·m
     rows = out.read_text(encoding="utf-8").splitlines()
+    assert rows[0] == "time_s,roll_rad,motor_command_norm,armed"  # not labelled N·m
+    assert "--columns motor=motor_command_norm" in text
     t = [float(r.split(",")[0]) for r in rows[1:]]
     assert t[0] == pytest.approx(lo, abs=1e-3)
     assert t[-1] <= hi + 1e-6

@@ -8,8 +8,17 @@ import typer
 from cwstab.cli.identify import ROLL_DEFAULT, FromOpt, RollSigOpt, ToOpt, TorqueScaleOpt, TorqueSigOpt
 from cwstab.cli.options import examples
 
+NORM_COLUMN = "motor_command_norm"
+"""The torque column of a CSV converted without ``--torque-scale``: the normalised command, not N·m."""
 InArg = Annotated[Path, typer.Argument(help="PX4 ULog (.ulg).")]
-OutOpt = Annotated[Path, typer.Option("--out", help="CSV to write (time_s, roll_rad, motor_torque_Nm, armed).")]
+OutOpt = Annotated[
+    Path,
+    typer.Option(
+        "--out",
+        help="CSV to write (time_s, roll_rad, motor_torque_Nm, armed; without --torque-scale the torque column is "
+        "motor_command_norm, the normalised command).",
+    ),
+]
 
 
 def csv_text(path: Path, **kw: object) -> tuple[str, int, float, tuple[str, ...]]:
@@ -18,7 +27,9 @@ def csv_text(path: Path, **kw: object) -> tuple[str, int, float, tuple[str, ...]
 
     lg = load_ulog(path, require_armed=False, **kw)  # type: ignore[arg-type]
     armed = lg.armed if lg.armed is not None else [True] * lg.n
-    lines = ["time_s,roll_rad,motor_torque_Nm,armed"]
+    # without --torque-scale the command is not N·m: its column says so (identify: --columns motor=NORM_COLUMN)
+    motor = "motor_torque_Nm" if "torque_scale_Nm" in lg.source else NORM_COLUMN
+    lines = [f"time_s,roll_rad,{motor},armed"]
     lines += [f"{t:.9g},{r:.9g},{m:.9g},{int(a)}" for t, r, m, a in zip(lg.t, lg.theta, lg.tau_m, armed, strict=True)]
     return "\n".join(lines) + "\n", lg.n, lg.Ts, lg.notes
 
@@ -63,4 +74,8 @@ def register(app: typer.Typer) -> None:
             console.print(line, markup=False, highlight=False)
         for note in notes:  # the span chosen and why; normalised units without --torque-scale
             console.print(note, markup=False, highlight=False, soft_wrap=True)
+        if text.startswith(f"time_s,roll_rad,{NORM_COLUMN},"):
+            why = f"column {NORM_COLUMN}: the normalised command, not N·m; identify reads it with --columns "
+            why += f"motor={NORM_COLUMN} (J, K, B then per unit of command)"
+            console.print(why, markup=False, highlight=False, soft_wrap=True)
         console.print(f"wrote {out}: {n} rows at {1.0 / Ts:.4g} Hz", markup=False, highlight=False)
