@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -166,18 +167,28 @@ def test_ulog_identify_writes_source_with_parameters_and_hardware(tmp_path: Path
     assert src["span_choice"].startswith("--from/--to: 1.000–")
 
 
-def test_without_torque_scale_the_model_is_in_normalised_units(tmp_path: Path) -> None:
+def test_without_torque_scale_the_model_is_in_normalised_units(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     import tomllib
 
+    from cwstab.cli import main
     from cwstab.ulog import NORMALISED, NORMALISED_UNITS
 
     path = tmp_path / "sim_flight.ulg"
     _write_simulated_ulog(path, NOMINAL, scale=400.0, seed=12)
     out = tmp_path / "model.toml"
-    res = identify_files([path], ulog=UlogOptions(), out=out)  # no scale, no span: the default path
-    for name in ("J", "K", "B"):  # per unit of the normalised command: the N·m model divided by the scale
-        assert getattr(res.model, name) == pytest.approx(getattr(NOMINAL, name) / 400.0, rel=0.03), name
+    with pytest.raises(SystemExit) as info:  # no scale, no span: the default path
+        main(["identify", str(path), "--out", str(out)])
+    assert not info.value.code
+    cap = capsys.readouterr()
+    assert re.search(r": span \d+\.\d+–\d+\.\d+ s chosen .*longest of 1 usable spans \(armed", cap.out)
+    assert "u·s²/rad" in cap.out  # the summary table's units
+    assert "kg·m²" not in cap.out
+    assert "normalised command" in cap.err  # and a warning
     doc = tomllib.loads(out.read_text(encoding="utf-8"))
+    for name in ("J", "K", "B"):  # per unit of the normalised command: the N·m model divided by the scale
+        assert doc["model"][name] == pytest.approx(getattr(NOMINAL, name) / 400.0, rel=0.03), name
     src = doc["source"]["logs"][0]
     assert src["torque_unit"] == NORMALISED
     assert src["parameter_units"] == NORMALISED_UNITS
@@ -185,16 +196,6 @@ def test_without_torque_scale_the_model_is_in_normalised_units(tmp_path: Path) -
     assert "chosen" in src["span_choice"]
     assert any("normalised command" in n and "not N·m" in n for n in doc["identifiability"]["notes"])
     assert "not SI (J u·s²/rad, K u/rad, B u·s/rad" in out.read_text(encoding="utf-8").splitlines()[0]
-    from rich.console import Console
-
-    from cwstab.cli.identify import summary_table
-
-    console = Console(record=True, width=200)
-    console.print(summary_table(res))
-    table = console.export_text()
-    assert "u·s²/rad" in table
-    assert "kg·m²" not in table
-    assert "N·m" not in table
 
 
 def test_cli_identify_ulog_one_line_error(capsys: pytest.CaptureFixture[str]) -> None:

@@ -1,5 +1,6 @@
 """``cwstab identify``: fit J, K, B and the delay from test logs; write model.toml and a report."""
 
+import re
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
 
@@ -32,6 +33,8 @@ TorqueSigOpt = Annotated[
         "else actuator_controls_0.control[0]).",
     ),
 ]
+SPAN_NOTE = re.compile(r": span \d+\.\d+–\d+\.\d+ s chosen ")
+"""The note of :func:`cwstab.ulog.choose_span` (printed with the summary, not as a warning)."""
 TorqueScaleOpt = Annotated[
     float | None,
     typer.Option(
@@ -213,7 +216,10 @@ def register(app: typer.Typer) -> None:
         console = Console()
         err = Console(stderr=True)
         for note in res.notes:
-            err.print(f"cwstab: warning: {note}", markup=False, highlight=False)
+            if SPAN_NOTE.search(note):  # a flight log's chosen span: part of the summary, not a warning
+                console.print(note, markup=False, highlight=False, soft_wrap=True)
+            else:
+                err.print(f"cwstab: warning: {note}", markup=False, highlight=False)
         for path in (*logs, *(validate or [])):
             if is_ulog(path):  # what the flight log holds: rates, armed spans, dropouts
                 for line in summary_lines(
