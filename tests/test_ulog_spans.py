@@ -82,23 +82,31 @@ def test_identify_fits_or_names_the_reason_in_plant_terms(
     if code == 0:
         doc = tomllib.loads(out.read_text(encoding="utf-8"))
         assert "chosen" in doc["source"]["logs"][0]["span_choice"]
-        assert "chosen" in err + text
+        assert "chosen" in text
+        assert "u·s²/rad" in text  # normalised units, stated
+        if path == SMALL:  # a hover roll under PX4's rate loop: θ' ∝ command, J/B below a sample
+            assert "J is not resolved by the data" in " ".join(err.split())
     else:
         assert code == 2
         _one_line_reason(path, err)
         assert not out.exists()
 
 
-def test_a_degenerate_fit_says_the_roll_does_not_respond(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    """The span and scale that used to ask to "record at least 5.06e+10 s"."""
-    out = tmp_path / "model.toml"
-    args = ["identify", str(SMALL), "--torque-scale", "50", "--from", "0.2", "--to", "5.5", "--out", str(out)]
-    code, _, err = _run(args, capsys)
-    assert code == 2
-    _one_line_reason(SMALL, err)
-    assert "the roll does not respond to the torque within the log" in err
-    assert "inverse-dynamics" in err
-    assert not out.exists()
+def test_a_degenerate_fit_says_the_roll_does_not_respond() -> None:
+    """A slowest mode of 2e6 s on a 5.3 s log (main at 600f24a asked to "record at least 2.24e+11 s")."""
+    from cwstab.errors import IdentificationError
+    from cwstab.identify import checks
+
+    lg = load_ulog(SMALL, torque_scale=50.0, t_from=0.2, t_to=5.5)
+    with pytest.raises(IdentificationError) as info:  # J 1, K 1e-10, B 1e-6: under-damped, 2/b = 2e6 s
+        checks.check_duration([lg], 1e-10, 1.0, 1e-6, 0.3, allow_short=True)  # not "short": refused anyway
+    msg = str(info.value)
+    assert msg.startswith(f"{SMALL}: the roll does not respond to the torque within the log (5.3 s at 403.9 Hz)")
+    assert all(float(x) <= 1e4 for x in DURATION.findall(msg)), msg
+    assert "record" not in msg
+    assert checks.check_duration([lg], 0.25, 1.0, 1.0, 0.3) is None  # a 2 s mode: 4.3 s < 5.3 s, long enough
+    with pytest.raises(IdentificationError, match=r"too short .* 24\s? s time constant .* record at least 48\.2 s"):
+        checks.check_duration([lg], 0.04, 1.0, 1.0, 0.3)  # a 24 s mode (within 10 log lengths): a real request
 
 
 @pytest.mark.parametrize(

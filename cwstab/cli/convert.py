@@ -58,13 +58,12 @@ def register(app: typer.Typer) -> None:
         from rich.console import Console
 
         from cwstab.errors import LogError
-        from cwstab.fileio import atomic_write_text
+        from cwstab.fileio import atomic_write_text, check_output_path
         from cwstab.ulog import summarize, summary_lines
 
         if out.is_dir():
             raise LogError(f"--out {out}: is a directory (expected a CSV path)")
-        if out.exists() and ulg.exists() and out.resolve() == ulg.resolve():
-            raise LogError(f"--out {out}: the same path as the input")
+        check_output_path("--out", out, [ulg], directory=False, error=LogError)
         text, n, Ts, notes = csv_text(
             ulg, roll=roll, torque=torque, torque_scale=torque_scale, t_from=t_from, t_to=t_to
         )

@@ -79,12 +79,14 @@ def register(app: typer.Typer) -> None:
 
         from cwstab.artifacts.model_toml import read_model_toml
         from cwstab.config import load_settings
+        from cwstab.fileio import check_output_path
         from cwstab.model import RollModel
         from cwstab.simlog import SimLogSettings, simulate_log, write_log
 
         if noise_deg is not None:
             deprecated("--noise-deg", "--imu-sigma-deg")
             imu_sigma_deg = noise_deg
+        check_output_path("OUT", out, [model, config], directory=False)
         arm = load_settings(config).wing.arm_m
         base = read_model_toml(model) if model is not None else RollModel.nominal()
         m = RollModel(

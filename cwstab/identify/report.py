@@ -85,6 +85,11 @@ def report_markdown(res: IdentResult, figures: dict[str, str]) -> str:
         for p in res.params:
             if p.boot_stderr is not None:
                 lines.append(f"| {p.name} | {p.boot_stderr:.3g} | [{p.boot_low:.6g}, {p.boot_high:.6g}] |")
+    if res.uncertainty:
+        lines += [
+            "",
+            f"Intervals: **{res.uncertainty.get('method', '')}** covariance — {res.uncertainty.get('reason', '')}.",
+        ]
     lines += ["", "## Identifiability", ""]
     lines += [f"- **{k}**: {v}" for k, v in res.identifiability.items()]
     lines += [f"- {n}" for n in res.notes]
@@ -117,7 +122,7 @@ def report_markdown(res: IdentResult, figures: dict[str, str]) -> str:
 def write_report(res: IdentResult, out: Path | str) -> Path:
     """Write ``identify.md`` and one PNG per log into ``out``; returns the Markdown path."""
     out = Path(out)
-    with staged_dir(out) as stage:
+    with staged_dir(out, "identify-report") as stage:
         figures: dict[str, str] = {}
         for i, tr in enumerate(res.traces):
             fname = f"identify_{i:02d}_{Path(tr.name).stem}.png"

@@ -22,8 +22,8 @@ class IdentSettings:
     (fit the equation of motion; for integrating axes logged in closed loop)."""
     delay: float | None = None
     """Fixed input delay Td, s, instead of fitting it (``--delay``)."""
-    max_delay_s: float = 3.0
-    """Largest delay searched, s."""
+    max_delay_s: float | None = None
+    """Largest delay searched, s (``None``: a third of the longest estimation log, scale-free)."""
     coulomb: bool = False
     """Add Coulomb friction ``Fc·sign(θ')`` and a constant torque offset (inverse dynamics only)."""
     stiffness: bool = True
@@ -44,10 +44,19 @@ class IdentSettings:
     are flat within the noise)."""
     lag: str = "auto"
     """Motor lag Tm: ``"auto"`` (fitted with Td when a motor command changes; kept only if identified) or ``"off"``."""
-    max_lag_s: float = 0.5
-    """Largest motor lag searched, s."""
+    max_lag_s: float | None = None
+    """Largest motor lag searched, s (``None``: half of ``max(Td, 1/ωn)`` of the start, 0.5 s on the wing)."""
     block_hz: float = 200.0
     """Residual rate of high-rate logs, Hz: logs faster than this are compared on block means."""
+    offset: str = "auto"
+    """Sensor offset per log: ``"free"`` (fitted), ``"zero"`` (the sensor reads 0 at rest: needs a start at rest)
+    or ``"auto"`` (zero with an explicit ``--initial rest`` when the first samples read 0, else free)."""
+    allow_short: bool = False
+    """Accept a log shorter than two time constants of the slowest mode plus Td (``--allow-short``): the
+    "too short for the dynamics" refusal becomes a note (the intervals then show what the log can tell)."""
+    covariance: str = "auto"
+    """Parameter covariance: ``"auto"`` (i.i.d. when the residuals are white, else the Newey–West HAC sandwich)
+    or ``"iid"`` (always ``s²(JᵀJ)⁻¹``)."""
     unit_check: bool = True
     """Refuse a fit whose J, K, B are all about 57.3× off :attr:`reference` (a degree/radian mix-up)."""
     reference: RollModel = field(default_factory=RollModel.nominal)
@@ -57,10 +66,21 @@ class IdentSettings:
         check_choice("method", self.method, METHODS)
         if self.delay is not None:
             check_scalar("delay", self.delay, low=0.0, high=60.0)
-        check_scalar("max_delay_s", self.max_delay_s, low=0.0, low_open=True, high=60.0)
+        if self.max_delay_s is not None:
+            check_scalar("max_delay_s", self.max_delay_s, low=0.0, low_open=True, high=1e6)
         check_choice("initial", self.initial, INITIAL_MODES)
         check_choice("lag", self.lag, ("auto", "off"))
-        check_scalar("max_lag_s", self.max_lag_s, low=0.0, low_open=True, high=10.0)
+        check_choice("offset", self.offset, ("auto", "free", "zero"))
+        check_choice("covariance", self.covariance, ("auto", "iid", "newey-west"))
+        if self.offset == "zero" and self.initial == "free":
+            raise ConfigError(
+                "--offset zero conflicts with --initial free: the sensor's zero is the rest position at the first "
+                "sample; use --initial rest (or auto) with --offset zero, or --offset free"
+            )
+        if self.offset == "zero" and self.method == "inverse-dynamics":
+            raise ConfigError("--offset: only with method 'output-error' (inverse dynamics fits no roll offset)")
+        if self.max_lag_s is not None:
+            check_scalar("max_lag_s", self.max_lag_s, low=0.0, low_open=True, high=1e6)
         check_scalar("block_hz", self.block_hz, low=10.0, high=1e5)
         if self.id_cutoff_hz is not None:
             check_scalar("id_cutoff_hz", self.id_cutoff_hz, low=0.0, low_open=True)
@@ -147,6 +167,8 @@ class IdentResult:
     """Joint covariance of the identified physical parameters ``(names, matrix)``, SI units, names in the
     order J, K, B, Td, Tm (only those identified); written to ``[covariance]`` of model.toml."""
     sources: dict[str, dict[str, object]] = field(default_factory=dict)
+    uncertainty: dict[str, object] = field(default_factory=dict)
+    """Which covariance the intervals use and why (``method``, ``reason``, ``bandwidth``): ``[uncertainty]``."""
     """Per log path: what the import found (flight logs: topics, rates, armed spans, parameters)."""
 
     @property

@@ -10,7 +10,8 @@ from pathlib import Path
 from typing import Any
 
 from cwstab.config import Settings, load_settings, with_tau_max
-from cwstab.errors import ConfigError, ExportError
+from cwstab.errors import ConfigError
+from cwstab.fileio import check_output_path
 from cwstab.model import RollModel
 from cwstab.registry import PLANTS, names
 from cwstab.steps.inputs import load_model
@@ -119,8 +120,8 @@ def sweep_step(
     ``on_total`` is called once with the closed-loop steps the sweep will run, after validation; ``on_chunk``
     as in :func:`cwstab.sweep.run.run_sweep`.
     """
-    if req.out is not None and req.out.exists() and not req.out.is_dir():
-        raise ExportError(f"{req.out}: --out must be a directory")
+    if req.out is not None:
+        check_output_path("--out", req.out, [req.model_path, req.config], directory=True)
     timeout = check_timeout(req.connect_timeout) if req.connect_timeout is not None else CONNECT_TIMEOUT_S
     fallback = check_choice("--fallback", req.fallback or "none", FALLBACKS)
     settings = request_settings(req)
