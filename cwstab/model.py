@@ -28,14 +28,14 @@ NOMINAL_B = 3000.0
 NOMINAL_TD = 1.0
 """Nominal input delay, s."""
 J_RANGE = (1e-12, 1e12)
-"""Accepted roll inertia, kg·m² (docs/limits.md): any plant from a MEMS axis to a ship; what the numerics need
+"""Accepted roll inertia, kg·m² (docs/ranges.md): any plant from a MEMS axis to a ship; what the numerics need
 is checked on the ratios (ωn·Ts, (B/J)·Ts), not on J alone."""
 K_MAX = 1e10
 """Largest accepted roll stiffness, N·m/rad."""
 B_MAX = 1e10
 """Largest accepted roll damping, N·m·s/rad."""
 TD_MAX = 60.0
-"""Longest accepted input delay, s (the design also needs Td <= Np·Ts: cwstab.limits)."""
+"""Longest accepted input delay, s (the design also needs Td <= Np·Ts: cwstab.ranges)."""
 
 
 @dataclass(frozen=True)
