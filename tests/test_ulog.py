@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -53,18 +54,18 @@ def test_real_log_roll_from_quaternion_aligned_on_the_controller_clock() -> None
 
 def test_real_flight_spans_get_specific_answers() -> None:
     with pytest.raises(LogError, match=r"disarmed at .* choose --from/--to inside an armed span: 0\.000–5\.5"):
-        load_ulog(SMALL, torque_scale=50.0)
+        load_ulog(SMALL, torque_scale=50.0, t_from=1.0)  # an explicit span wins, and must be armed
     with pytest.raises(LogError, match=r"disarmed throughout .* no motor excitation"):
         identify_files([DISARMED], ulog=UlogOptions(torque_scale=10.0))
     with pytest.raises(LogError, match="--torque-scale"):
-        load_ulog(SMALL)
+        load_ulog(SMALL, torque_scale=-1.0)
     # a multirotor's roll: integrating, closed loop; refused, or K flagged, with the pointer to inverse dynamics
     try:
         res = identify_files([SMALL], ulog=UlogOptions(torque_scale=50.0, t_from=0.2, t_to=5.5))
         said = res.identifiability["K"]
     except IdentificationError as exc:
         said = str(exc)
-    assert "integrating" in said or "too short" in said, said
+    assert "integrating" in said or "too short" in said or "does not respond" in said, said
     assert "inverse-dynamics" in said, said
 
 
@@ -169,6 +170,39 @@ def test_ulog_identify_writes_source_with_parameters_and_hardware(tmp_path: Path
     assert src["parameter_count"] == 980
     assert len(src["parameters"]) == 980
     assert src["armed_spans_s"]
+    assert src["torque_unit"] == "N·m"
+    assert src["span_choice"].startswith("--from/--to: 1.000–")
+
+
+def test_without_torque_scale_the_model_is_in_normalised_units(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import tomllib
+
+    from cwstab.cli import main
+    from cwstab.ulog import NORMALISED, NORMALISED_UNITS
+
+    path = tmp_path / "sim_flight.ulg"
+    _write_simulated_ulog(path, NOMINAL, scale=400.0, seed=12)
+    out = tmp_path / "model.toml"
+    with pytest.raises(SystemExit) as info:  # no scale, no span: the default path
+        main(["identify", str(path), "--out", str(out)])
+    assert not info.value.code
+    cap = capsys.readouterr()
+    assert re.search(r": span \d+\.\d+–\d+\.\d+ s chosen .*longest of 1 usable spans \(armed", cap.out)
+    assert "u·s²/rad" in cap.out  # the summary table's units
+    assert "kg·m²" not in cap.out
+    assert "normalised command" in cap.err  # and a warning
+    doc = tomllib.loads(out.read_text(encoding="utf-8"))
+    for name in ("J", "K", "B"):  # per unit of the normalised command: the N·m model divided by the scale
+        assert doc["model"][name] == pytest.approx(getattr(NOMINAL, name) / 400.0, rel=0.03), name
+    src = doc["source"]["logs"][0]
+    assert src["torque_unit"] == NORMALISED
+    assert src["parameter_units"] == NORMALISED_UNITS
+    assert "torque_scale_Nm" not in src
+    assert "chosen" in src["span_choice"]
+    assert any("normalised command" in n and "not N·m" in n for n in doc["identifiability"]["notes"])
+    assert "not SI (J u·s²/rad, K u/rad, B u·s/rad" in out.read_text(encoding="utf-8").splitlines()[0]
 
 
 def test_cli_identify_ulog_one_line_error(capsys: pytest.CaptureFixture[str]) -> None:

@@ -1,5 +1,6 @@
 """``cwstab identify``: fit J, K, B and the delay from test logs; write model.toml and a report."""
 
+import re
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
 
@@ -32,11 +33,14 @@ TorqueSigOpt = Annotated[
         "else actuator_controls_0.control[0]).",
     ),
 ]
+SPAN_NOTE = re.compile(r": span \d+\.\d+–\d+\.\d+ s chosen ")
+"""The note of :func:`cwstab.ulog.choose_span` (printed with the summary, not as a warning)."""
 TorqueScaleOpt = Annotated[
     float | None,
     typer.Option(
         "--torque-scale",
-        help="ULog: N·m of roll torque per unit of the torque field (required for a ULog; no default).",
+        help="ULog: N·m of roll torque per unit of the normalised torque field (default: none, the model is then "
+        "in normalised units and says so; how to choose it: docs/identify.md).",
         show_default=False,
     ),
 ]
@@ -44,7 +48,8 @@ FromOpt = Annotated[
     float | None,
     typer.Option(
         "--from",
-        help="Start of the span, s from the log start, on CSV and ULog logs (default: the start of the log).",
+        help="Start of the span, s from the log start, on CSV and ULog logs (default: the start of the log; a "
+        "ULog: the longest armed span without a topic gap, stated).",
         show_default=False,
     ),
 ]
@@ -52,7 +57,8 @@ ToOpt = Annotated[
     float | None,
     typer.Option(
         "--to",
-        help="End of the span, s from the log start, on CSV and ULog logs (default: the end of the log).",
+        help="End of the span, s from the log start, on CSV and ULog logs (default: the end of the log; a ULog: "
+        "the longest armed span without a topic gap).",
         show_default=False,
     ),
 ]
@@ -156,11 +162,14 @@ def summary_table(res: "IdentResult") -> "Table":
     """Parameters and fit per log as a rich table."""
     from rich.table import Table
 
+    from cwstab.ulog import is_normalised, normalised_unit
+
+    unit = normalised_unit if is_normalised(res.sources) else str  # no --torque-scale: per unit of command
     table = Table(title=f"cwstab identify ({res.method}, {res.elapsed_s:.2f} s)", header_style="bold")
     for h in ("parameter", "value", "std. error", "95 % interval", "unit"):
         table.add_column(h, justify="left" if h in ("parameter", "unit") else "right")
     for p in (*res.params, *res.extra):
-        table.add_row(p.name, f"{p.value:.6g}", f"{p.stderr:.3g}", f"[{p.low:.6g}, {p.high:.6g}]", p.unit)
+        table.add_row(p.name, f"{p.value:.6g}", f"{p.stderr:.3g}", f"[{p.low:.6g}, {p.high:.6g}]", unit(p.unit))
     table.add_section()
     for f in res.fits:
         white = "white" if f.whiteness.passed else "NOT white"
@@ -242,7 +251,10 @@ def register(app: typer.Typer) -> None:
         console = Console()
         err = Console(stderr=True)
         for note in res.notes:
-            err.print(f"cwstab: warning: {note}", markup=False, highlight=False)
+            if SPAN_NOTE.search(note):  # a flight log's chosen span: part of the summary, not a warning
+                console.print(note, markup=False, highlight=False, soft_wrap=True)
+            else:
+                err.print(f"cwstab: warning: {note}", markup=False, highlight=False)
         for path in (*logs, *(validate or [])):
             if is_ulog(path):  # what the flight log holds: rates, armed spans, dropouts
                 for line in summary_lines(

@@ -119,6 +119,10 @@ def delay_identifiable(logs: Sequence[RollLog], rest: Sequence[bool] | None = No
     )
 
 
+NO_RESPONSE_FACTOR = 10.0
+"""A slowest time constant beyond this many log lengths is no response at all, not a "record longer" answer."""
+
+
 def check_duration(
     logs: Sequence[RollLog],
     K: float,
@@ -134,6 +138,8 @@ def check_duration(
     ``integrating`` (K indistinguishable from 0) takes the velocity time constant J/B instead of
     the near-zero pole's: a free axis has no position mode to wait for. With ``allow_short``
     (``--allow-short``) the refusal is returned as a note instead (None when the log is long enough).
+    A slowest time constant beyond :data:`NO_RESPONSE_FACTOR` log lengths is refused as no response (never
+    "record 1e11 s"); a velocity time constant J/B shorter than a sample is returned as a note (J unresolved).
     """
     a, b = K / J, B / J
     disc = b * b - 4 * a
@@ -147,14 +153,28 @@ def check_duration(
     need = 2.0 * slow + Td
     hint = "; if it is an integrating axis logged in closed loop, try --method inverse-dynamics" * (slow > longest)
     if longest < need:
-        name = max(logs, key=lambda lg: lg.duration).path
+        lg = max(logs, key=lambda lg: lg.duration)
+        if slow > NO_RESPONSE_FACTOR * longest:  # a degenerate fit: its time constant says nothing to record
+            raise IdentificationError(  # not a short log either: --allow-short does not accept it
+                f"{lg.path}: the roll does not respond to the torque within the log ({longest:.3g} s at "
+                f"{1.0 / lg.Ts:.4g} Hz): the fit finds no mode that settles within {NO_RESPONSE_FACTOR:g}× the "
+                f"log's length, so the log shows no torque → roll dynamics to identify{hint}"
+            )
         msg = (
-            f"{name}: log too short for the dynamics: {longest:.3g} s, the slowest mode has a "
+            f"{lg.path}: log too short for the dynamics: {longest:.3g} s, the slowest mode has a "
             f"{slow:.3g} s time constant (delay {Td:.3g} s): record at least {need:.3g} s{hint}"
         )
         if allow_short:
             return msg + " (accepted with --allow-short: the intervals show what the log can tell)"
         raise IdentificationError(msg + " (or pass --allow-short)")
+    Ts = min(lg.Ts for lg in logs)
+    if (integrating or a <= 1e-6 * max(b * b, 1e-12)) and slow < Ts:  # J/B below a sample: J is not seen
+        lg = min(logs, key=lambda lg: lg.Ts)
+        return (
+            f"{lg.path}: J is not resolved by the data: the velocity time constant J/B = {slow:.3g} s is shorter "
+            f"than a sample ({Ts:.3g} s), so the log shows only roll rate ∝ torque (θ' ≈ τ/B, as under a rate "
+            "controller); J and its interval say nothing about the inertia — log faster or excite open loop"
+        )
     return None
 
 
