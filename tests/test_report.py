@@ -341,3 +341,29 @@ def test_delay_chain_zeros_are_one_row_not_rounding_noise(built: Path, inputs: d
     md = (built / "report.md").read_text()
     assert "10 at exactly 0 (the delay chain" in md
     assert "10 at exactly 0" in "\n".join(p.extract_text() for p in PdfReader(built / "report.pdf").pages)
+
+
+def test_paper_claims_only_when_the_run_has_the_papers_scenarios(
+    built: Path, inputs: dict[str, Path], tmp_path: Path
+) -> None:
+    """A run on a plant's own scenarios gets no paper-claims section and no "0 of 9" verdict (issue 22)."""
+    md = (built / "report.md").read_text()
+    assert f"## {SECTIONS[4]}" in md
+    assert re.search(r"Paper claims met: \d+ of \d+ judged", md)
+    own = dict(inputs)
+    own["compare"] = tmp_path / "compare"
+    own["compare"].mkdir()
+    for name in ("metrics.csv", "trajectories.csv"):
+        text = (inputs["compare"] / name).read_text()
+        for sc in SCEN:
+            text = text.replace(f"{sc},", f"rig_{sc},")
+        (own["compare"] / name).write_text(text)
+    out = tmp_path / "out"
+    with pytest.raises(SystemExit) as exc:
+        main([*_argv(own, out)])
+    assert exc.value.code in (0, None)
+    md = (out / "report.md").read_text()
+    assert f"## {SECTIONS[4]}" not in md
+    assert "Paper claims met" not in md
+    assert "rig_" in md
+    assert SECTIONS[4] not in "".join(p.extract_text() for p in PdfReader(out / "report.pdf").pages)

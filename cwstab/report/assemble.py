@@ -91,6 +91,12 @@ class Report:
     claims: tuple[Claim, ...]
     verdict: tuple[str, ...]
 
+    @property
+    def shows_claims(self) -> bool:
+        """Whether the paper-claims section is shown: only when the run has data for at least one claim (the
+        paper's scenarios and controllers); a run on another plant's own scenarios gets no "0 of 9"."""
+        return any(c.met is not None for c in self.claims)
+
 
 def read_identification(model_path: Path, identify_dir: Path | None = None) -> Identification:
     """Read ``model.toml`` (:func:`cwstab.artifacts.model_toml.read_model_file`) and the PNGs of the identify report
@@ -187,8 +193,15 @@ def _verdict(design: DesignSummary, comp: Comparison, claims: tuple[Claim, ...])
                 f"Settling after a 15 lb weight: constrained MPC {mpc.settling_time_s:.1f} s; PID "
                 + ("did not settle." if math.isinf(pid.settling_time_s) else f"{pid.settling_time_s:.1f} s.")
             )
-    n_met = sum(c.met is True for c in claims)
-    lines.append(f"Paper claims met: {n_met} of {len(claims)} (see the paper-claims table).")
+    judged = [c for c in claims if c.met is not None]
+    if judged:  # no verdict on the paper from a run without its scenarios
+        n_met = sum(c.met is True for c in judged)
+        missing = len(claims) - len(judged)
+        lines.append(
+            f"Paper claims met: {n_met} of {len(judged)} judged"
+            + (f" ({missing} without data in this run)" if missing else "")
+            + " (see the paper-claims table)."
+        )
     return tuple(lines)
 
 

@@ -266,7 +266,8 @@ def render_markdown(r: Report, figs: tuple[FigureRef, ...]) -> str:
     if r.compare.study:
         out += [STUDY_NOTE, "", *md_table(study_table(r))]
     out += _figs(figs, "comparison")
-    out += [f"## {SECTIONS[4]}", ""]
-    out += ["Each claim of the paper next to what this run measured; the verdict is computed from the data.", ""]
-    out += md_table(claims_table(r))
+    if r.shows_claims:
+        out += [f"## {SECTIONS[4]}", ""]
+        out += ["Each claim of the paper next to what this run measured; the verdict is computed from the data.", ""]
+        out += md_table(claims_table(r))
     return "\n".join(out)

@@ -312,10 +312,11 @@ def render_pdf(
         _table(pdf, study_table(r), 7)
     figures("comparison")
 
-    pdf.add_page()
-    _heading(pdf, SECTIONS[4])
-    _para(pdf, "Each claim of the paper next to what this run measured; the verdict is computed from the data.", 9)
-    _table(pdf, claims_table(r), 7)
+    if r.shows_claims:
+        pdf.add_page()
+        _heading(pdf, SECTIONS[4])
+        _para(pdf, "Each claim of the paper next to what this run measured; the verdict is computed from the data.", 9)
+        _table(pdf, claims_table(r), 7)
     if robustness is not None:
         pdf.add_page()
         _heading(pdf, ROBUSTNESS_TITLE)
