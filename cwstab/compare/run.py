@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import os
+import warnings
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -22,7 +23,7 @@ from cwstab.limit import LimitResult, limit_ratios, scenario_limit
 from cwstab.metrics import Metrics, SettlingSpec, compute_metrics
 from cwstab.model import RollModel
 from cwstab.simulate.closed_loop import SimResult, make_plant, simulate
-from cwstab.simulate.scenarios import Scenario, select_scenarios
+from cwstab.simulate.scenarios import NO_FAULTS, Scenario, select_scenarios
 from cwstab.torque_study import MPC_NAMES, STUDY_R_TORQUE, STUDY_SCENARIO, TorqueStudy, study_settings
 
 ProgressFn = Callable[[float, str], None]
@@ -159,6 +160,7 @@ def run_compare(
     for (_, _, sc, name, _, _, _, _), (res, met) in zip(tasks[:n_main], results[:n_main], strict=True):
         runs[(sc.name, name)] = res
         metrics[(sc.name, name)] = met
+    _warn_beyond_sense(chosen, metrics, settings)
     study = None
     if sc_study is not None and all(c in names for c in MPC_NAMES):
         extra = iter(results[n_main:])
@@ -180,6 +182,32 @@ def run_compare(
         design_hash=design_hash,
         limits=tuple(scenario_limit(pm, settings, sc, 0.0, settling) for sc in chosen) if limit else (),
     )
+
+
+def _warn_beyond_sense(chosen: Sequence[Scenario], metrics: Mapping[tuple[str, str], Metrics], s: Settings) -> None:
+    """Warn (one line each, the CLI prints them) of results no plant can mean: a tip peak beyond a 90° roll of
+    the wing (arm·π/2; the small-angle model is meaningless there), and true readings that the sensor gate
+    rejected in a run whose scenario injects no sensor fault (its bounds are too tight for this plant)."""
+    far = s.wing.arm_m * math.pi / 2
+    for sc in chosen:
+        for (name_sc, ctrl), m in metrics.items():
+            if name_sc != sc.name:
+                continue
+            if math.isfinite(m.peak_tip_m) and m.peak_tip_m > far:
+                warnings.warn(
+                    f"{sc.name} · {ctrl}: peak tip {m.peak_tip_m:.3g} m is beyond a 90° roll (arm·π/2 = {far:.3g} m): "
+                    "the small-angle model says nothing there; the scenario is too strong for this plant and τmax",
+                    RuntimeWarning,
+                    stacklevel=3,
+                )
+            if sc.sensor == NO_FAULTS and m.rejected_samples > 0:
+                warnings.warn(
+                    f"{sc.name} · {ctrl}: the sensor gate rejected {m.rejected_samples} readings of a run without "
+                    "sensor faults: its bounds are too tight for this plant (raise [safety] innovation_gate_floor_rad "
+                    "or innovation_gate_sigma, or check [noise] imu_sigma_deg against the identified noise)",
+                    RuntimeWarning,
+                    stacklevel=3,
+                )
 
 
 _Given = tuple[EstimationMPCDesign, Path | None] | None
