@@ -9,7 +9,7 @@ task order. Three things make it pay off on a small machine and keep it safe:
   constrained MPC through cvxpy) do not end up at the tail behind one busy worker;
 * the workers die with their parent whatever ends it: each asks the kernel for SIGKILL when its
   parent dies (``prctl(PR_SET_PDEATHSIG)`` on Linux), and while the pool runs, SIGTERM and SIGHUP
-  in the parent raise :class:`CompareInterrupted`, which ends the workers before it propagates
+  in the parent raise :class:`cwstab.procs.Stopped`, which ends the workers before it propagates
   (the CLI prints one line and exits 2). SIGINT ends the workers the same way, then raises
   ``KeyboardInterrupt`` as usual.
 """
@@ -18,60 +18,20 @@ from __future__ import annotations
 
 import concurrent.futures
 import contextlib
-import ctypes
 import multiprocessing
 import os
 import signal
 import sys
-import threading
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Sequence
 from typing import Any, TypeVar, cast
 
-from cwstab.errors import CwstabError
+from cwstab.procs import STOP_SIGNALS, die_with_parent, stop_signals_raise
 
 T = TypeVar("T")
 R = TypeVar("R")
 
-_PR_SET_PDEATHSIG = 1
-"""``prctl`` option: the signal the calling process gets when its parent thread ends (linux/prctl.h)."""
-_STOP_SIGNALS = (signal.SIGTERM, signal.SIGHUP)
 _LIMITER: list[object] = []
 """The worker's threadpoolctl limiter, kept alive for the worker's life."""
-
-
-class CompareInterrupted(CwstabError, RuntimeError):
-    """SIGTERM or SIGHUP arrived while the comparison ran; its worker processes were ended."""
-
-    def __init__(self, signum: int) -> None:
-        self.signum = signum
-        super().__init__(f"compare: stopped by {signal.Signals(signum).name}; its worker processes were ended")
-
-
-def die_with_parent(parent_pid: int | None) -> bool:
-    """Ask the kernel to SIGKILL this process when its parent ends (Linux); end now if it already has.
-
-    Parameters
-    ----------
-    parent_pid : int or None
-        The pid of the parent that forked this process (a parent that died before the request was
-        made is detected by ``getppid()`` no longer being it); None: not checked (a fork-server
-        child, whose parent is the fork server, itself ended when cwstab ends).
-
-    Returns
-    -------
-    bool
-        True when the request was accepted (False off Linux or without libc's ``prctl``).
-    """
-    if not sys.platform.startswith("linux"):
-        return False
-    try:
-        libc = ctypes.CDLL(None, use_errno=True)
-        ok = libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0) == 0
-    except (OSError, AttributeError):
-        return False
-    if parent_pid is not None and os.getppid() != parent_pid:  # the parent died between fork and request
-        os._exit(1)
-    return bool(ok)
 
 
 def worker_init(parent_pid: int | None) -> None:
@@ -81,7 +41,7 @@ def worker_init(parent_pid: int | None) -> None:
     parent ends the workers itself (no KeyboardInterrupt traceback from each worker).
     """
     die_with_parent(parent_pid)
-    for s in _STOP_SIGNALS:
+    for s in STOP_SIGNALS:
         signal.signal(s, signal.SIG_DFL)  # not the parent's handler, inherited through fork
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     from threadpoolctl import threadpool_limits
@@ -94,24 +54,6 @@ def blas_threads() -> int:
     from threadpoolctl import threadpool_info
 
     return max((int(p.get("num_threads", 1)) for p in threadpool_info()), default=1)
-
-
-@contextlib.contextmanager
-def _stop_signals_raise() -> Iterator[None]:
-    """While inside, SIGTERM and SIGHUP raise :class:`CompareInterrupted` (main thread only)."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-
-    def handler(signum: int, _frame: object) -> None:
-        raise CompareInterrupted(signum)
-
-    previous = {s: signal.signal(s, handler) for s in _STOP_SIGNALS}
-    try:
-        yield
-    finally:
-        for s, h in previous.items():
-            signal.signal(s, h)
 
 
 def _end_workers(pool: concurrent.futures.ProcessPoolExecutor) -> None:
@@ -155,7 +97,7 @@ def run_in_pool(
 
     Raises
     ------
-    CompareInterrupted
+    cwstab.procs.Stopped
         SIGTERM or SIGHUP arrived; the workers were ended first.
     """
     # fork: the workers inherit the imported modules and the controllers already built (a spawned
@@ -170,7 +112,7 @@ def run_in_pool(
         max_workers=workers, mp_context=ctx, initializer=worker_init, initargs=(parent,)
     )
     try:
-        with _stop_signals_raise():
+        with stop_signals_raise("compare", "its worker processes were ended"):
             futures = {pool.submit(fn, tasks[i]): i for i in order}
             for fut in concurrent.futures.as_completed(futures):
                 i = futures[fut]

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from cwstab.errors import ConfigError, CwstabError
+from cwstab.procs import Stopped, stop_signals_raise
 from cwstab.sweep.scheduler import close, connect, quiet_logs
 
 
@@ -62,18 +63,20 @@ def run_on_dask(
     from distributed import Client, LocalCluster
 
     cluster = None
-    with quiet_logs():
+    with quiet_logs(), contextlib.ExitStack() as guard:
         if scheduler:
             client = connect(scheduler, connect_timeout_s)
             where = f"Dask cluster {scheduler}"
         else:
+            # SIGTERM/SIGHUP: one line and exit 2, the cluster and its worker processes shut down below
+            guard.enter_context(stop_signals_raise("sweep", "its local Dask workers were ended"))
             cluster = LocalCluster(
                 n_workers=n_workers,
                 threads_per_worker=1,
                 processes=True,
                 host="127.0.0.1",
                 dashboard_address="127.0.0.1:0",
-                silence_logs=logging.ERROR,
+                silence_logs=logging.CRITICAL,  # worker errors reach us as task exceptions; no log noise on shutdown
             )
             client = Client(cluster, set_as_default=False)
             where = f"local Dask cluster ({n_workers} processes)"
@@ -84,6 +87,12 @@ def run_on_dask(
             lost = _collect(client, chunk_fn, spec, chunks, results, progress, on_chunk, total)
         except _lost_errors() as exc:
             lost = _why(scheduler or "local", exc)
+        except Stopped:
+            # cwstab ends now: what the in-process scheduler's event loop still reports while the cluster is
+            # torn down mid-chunk ("Task exception was never retrieved") is not the user's business
+            for name in ("asyncio", "distributed", "tornado"):
+                logging.getLogger(name).setLevel(logging.CRITICAL + 1)
+            raise
         finally:
             close(client, connect_timeout_s)
             if cluster is not None:
