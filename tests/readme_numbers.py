@@ -5,7 +5,7 @@ model of the bundled logs, exactly as :func:`render` writes them from a pipeline
 ``data/*.csv`` with ``validation*.csv`` held out → ``design`` → ``compare --design`` on the table's scenarios,
 every controller): ``tests/test_readme_numbers.py`` runs that pipeline and fails when the README differs, and
 ``python tests/readme_numbers.py --update`` rewrites the block from a fresh run. The test count in the README
-is checked against ``pytest --collect-only`` the same way.
+is checked against the tests the session collected the same way.
 """
 
 from __future__ import annotations
@@ -32,7 +32,6 @@ ROWS = (
 """(scenario, the README's row label): the scenarios of the table, in its order."""
 COLUMNS = ("pid", "pid_ff", "mpc_unconstrained", "mpc_constrained")
 HEADER = "| | PID | PID + wind feed-forward | unconstrained MPC | constrained MPC |"
-TEST_COUNT = re.compile(r"\b(\d+) tests collected\b")
 README_COUNT = re.compile(r"the whole test suite on both cores \((\d+) tests\b")
 
 

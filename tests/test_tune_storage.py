@@ -46,7 +46,8 @@ def _one_line(code: int, err: str, needle: str) -> None:
 
 
 def _states(db: Path) -> list[str]:
-    with contextlib.closing(sqlite3.connect(f"file:{db}?mode=ro", uri=True, timeout=30)) as con:
+    # a read-write connection: after a SIGKILL the journal may need the rollback a read-only one cannot do
+    with contextlib.closing(sqlite3.connect(db, timeout=30)) as con:
         return [r[0] for r in con.execute("SELECT state FROM trials ORDER BY number")]
 
 
