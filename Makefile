@@ -69,14 +69,21 @@ lint: $(STAMP)
 typecheck: $(STAMP)
 	$(BIN)/mypy
 
-pytest: $(STAMP) $(TEST_PREREQS)
-	$(BIN)/pytest -q -n $(PYTEST_WORKERS)
+# worksteal: a worker that runs out of tests takes queued ones from the other, so the suite's few long tests
+# do not leave one core idle at the end.
+PYTEST_DIST = $(if $(filter 0,$(PYTEST_WORKERS)),,--dist worksteal)
 
-test: lint typecheck pytest
+pytest: $(STAMP) $(TEST_PREREQS)
+	$(BIN)/pytest -q -n $(PYTEST_WORKERS) $(PYTEST_DIST)
+
+# lint and types run beside the suite (each target's output is printed whole when it ends; the suite's
+# closing line comes last); any failure fails make test.
+test: | $(STAMP)
+	@$(MAKE) --no-print-directory --output-sync=target -j3 lint typecheck pytest
 
 # The edit-test loop (< 1 min): lint, types and the unit tests that are neither slow nor build C.
 check: lint typecheck
-	$(BIN)/pytest -q -n $(PYTEST_WORKERS) -m "not slow and not c and not pil and not dask"
+	$(BIN)/pytest -q -n $(PYTEST_WORKERS) $(PYTEST_DIST) -m "not slow and not c and not pil and not dask"
 
 bench: $(STAMP) $(TEST_PREREQS)
 	$(BIN)/python bench/run_all.py
