@@ -46,6 +46,7 @@ def logs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     return made
 
 
+@pytest.mark.slow
 def test_simulate_log_then_identify_writes_model_and_report(
     logs: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -200,6 +201,7 @@ def test_help_texts(capsys: pytest.CaptureFixture[str]) -> None:
         assert "--" in out
 
 
+@pytest.mark.slow
 def test_console_script_error_has_no_traceback(tmp_path: Path) -> None:
     p = tmp_path / "empty.csv"
     p.write_text("", encoding="utf-8")
@@ -229,6 +231,7 @@ def test_bundled_data_logs_are_valid_and_identify(capsys: pytest.CaptureFixture[
     assert m.Td == pytest.approx(1.0, abs=0.02)
 
 
+@pytest.mark.slow
 def test_cli_rig_log_that_starts_at_the_step_with_lag(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     import tomllib
 

@@ -43,6 +43,7 @@ def test_emps_without_coulomb_friction_misattributes_it_to_viscous_damping() -> 
     assert res.fits[0].fit_pct < 90.0
 
 
+@pytest.mark.slow
 def test_emps_from_the_command_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     from cwstab.artifacts.model_toml import read_model_toml
     from cwstab.cli import main

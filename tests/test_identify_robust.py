@@ -32,6 +32,7 @@ def acceptance_log(seed: int = 0, **kw: object) -> RollLog:
     return simulate_log(LAGGED, s, name="rig_steps_1kHz.csv")
 
 
+@pytest.mark.slow
 def test_log_that_starts_at_the_step_at_1khz_with_lag_and_quantisation() -> None:
     res = identify([acceptance_log()], IdentSettings(initial="auto"))
     m = res.model

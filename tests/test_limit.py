@@ -18,6 +18,8 @@ from cwstab.model import RollModel
 from cwstab.simulate.plant import ImuNoise, SimplePlant
 from cwstab.simulate.scenarios import builtin_scenarios
 
+pytestmark = pytest.mark.slow  # the limit LPs on every scenario: make test, not make check
+
 SETTINGS = Settings()
 NOMINAL = RollModel.nominal()
 SCEN = builtin_scenarios()

@@ -24,6 +24,8 @@ from cwstab.simulate.closed_loop import make_plant, simulate
 from cwstab.simulate.scenarios import scenario_from_mapping
 from cwstab.tune.evaluate import chatter_rms
 
+pytestmark = pytest.mark.slow  # SOCPs of the causal limit (seconds each): make test, not make check
+
 SETTINGS = Settings()
 NOMINAL = RollModel.nominal()
 SIGMA = math.radians(SETTINGS.noise.imu_sigma_deg)

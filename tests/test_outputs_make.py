@@ -12,6 +12,8 @@ from make_helpers import copy_project, run_make
 from cwstab.model import RollModel
 from cwstab.simlog import SimLogSettings, simulate_log, write_log
 
+pytestmark = pytest.mark.slow  # make on a copy of the project: make test, not make check
+
 EVIL_LOGS = ("$(touch${IFS}PWNED1).csv", "q'u`touch${IFS}PWNED2`ote.csv", 'd"q>y&z.csv')
 BUILD = "b'x$(touch${IFS}PWNED3)"
 CONFIG = "c'`touch${IFS}PWNED4`.toml"

@@ -213,6 +213,7 @@ def test_figures_have_labelled_axes(inputs: dict[str, Path]) -> None:
         assert fig.axes[0].get_legend() is not None
 
 
+@pytest.mark.slow
 def test_bad_metrics_row_keeps_previous_report(
     inputs: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -280,6 +281,7 @@ def test_bad_inputs_one_line_error(
     assert not (out / "report.pdf").exists()
 
 
+@pytest.mark.slow
 def test_torque_study_is_reported_when_the_comparison_ran_it(inputs: dict[str, Path], tmp_path: Path) -> None:
     comp = tmp_path / "compare"
     shutil.copytree(inputs["compare"], comp)
@@ -303,6 +305,7 @@ def test_torque_study_is_reported_when_the_comparison_ran_it(inputs: dict[str, P
     assert "+13.4 %" in text
 
 
+@pytest.mark.slow
 def test_mcu_footprint_is_reported_when_the_firmware_build_ran(inputs: dict[str, Path], tmp_path: Path) -> None:
     design = tmp_path / "design"
     shutil.copytree(inputs["design"], design)

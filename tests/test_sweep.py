@@ -324,6 +324,7 @@ def test_motors_plant_with_its_spread_reruns_the_same() -> None:
     assert m.peak_tip_m == pytest.approx(float(t.peak_tip_m.iloc[1]), rel=1e-12)
 
 
+@pytest.mark.slow
 def test_cwstab_report_with_a_sweep_has_the_section_in_md_and_pdf(
     small_sweep: tuple[Path, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

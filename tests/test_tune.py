@@ -17,6 +17,8 @@ from cwstab.tune.evaluate import Evaluator, chatter_rms
 from cwstab.tune.space import search_space
 from cwstab.tune.study import pareto_front, read_trials, run_study
 
+pytestmark = pytest.mark.slow  # optuna studies in processes: make test, not make check
+
 TINY = TuneSettings(scenarios=("step_15lb",), ensemble_samples=16, grid_points=2, Np=(15.0, 40.0))
 NOMINAL = RollModel.nominal()
 

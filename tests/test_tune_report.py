@@ -11,6 +11,8 @@ from pypdf import PdfReader
 
 from cwstab.artifacts.limit_csv import read_limit_csv
 
+pytestmark = pytest.mark.slow  # a tuning study and its report: make test, not make check
+
 
 def test_compare_limit_and_report_sections(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     model = tmp_path / "model.toml"

@@ -22,6 +22,8 @@ from cwstab.errors import ConfigError
 from cwstab.model import RollModel
 from cwstab.tune.study import read_trials, run_study
 
+pytestmark = pytest.mark.slow  # optuna studies, killed and resumed: make test, not make check
+
 TINY = TuneSettings(scenarios=("step_15lb",), ensemble_samples=16, grid_points=2, Np=(15.0, 40.0))
 NOMINAL = RollModel.nominal()
 CONFIG = '[tune]\nscenarios = ["step_15lb"]\nensemble_samples = {n}\ngrid_points = 2\nNp = [15, 40]\n'
