@@ -230,3 +230,13 @@ def test_plant_motor_lag_matches_the_log_generator_and_zero_lag_is_unchanged() -
             theta.append(plant.theta)
         ref = simulate_roll(model, 0.1, u, zero, pre=0.0)
         np.testing.assert_allclose(theta, ref, atol=1e-12)
+
+
+def test_log_parameters_on_their_search_bound_are_flagged() -> None:
+    from cwstab.identify.fit import log_bound_hits
+
+    lo = np.array([-20.0, 0.0, -5.0, 0.0])
+    hi = np.array([30.0, np.inf, 45.0, 3.0])
+    assert log_bound_hits(np.array([5.0, 0.0, 20.0, 3.0]), lo, hi) == []  # K at 0 and Td at its bound: not J/B
+    assert log_bound_hits(np.array([30.0, 1.0, 20.0, 1.0]), lo, hi) == ["J"]
+    assert log_bound_hits(np.array([-20.0 + 1e-9, 1.0, -5.0, 1.0]), lo, hi) == ["J", "B"]

@@ -126,7 +126,8 @@ class OEFit:
     Tm: float = 0.0
     tm_free: bool = False
     at_bound: tuple[str, ...] = ()
-    """Physical parameters that ended on a search bound (``"Td"`` at ``max_delay``, ``"Tm"`` at ``max_lag``)."""
+    """Physical parameters that ended on a search bound (``"Td"`` at ``max_delay``, ``"Tm"`` at ``max_lag``,
+    ``"J"`` or ``"B"`` at e^±25 times their start: the fit ran away from the data's own scale)."""
     lag_free: tuple[float, float, float, float] | None = None
     """``(J, K, B, Td)`` of the converged lag-free fit that started the lag fit (the start of its refit)."""
 
@@ -291,6 +292,7 @@ def refine(
         at_bound.append("Td")
     if tm_free and tm >= max_lag * (1 - 1e-6) - 1e-9:
         at_bound.append("Tm")
+    at_bound += log_bound_hits(res.x, lo, hi)
     return OEFit(
         J=J,
         K=K,
@@ -311,6 +313,12 @@ def refine(
         tm_free=tm_free,
         at_bound=tuple(at_bound),
     )
+
+
+def log_bound_hits(x: FloatArray, lo: FloatArray, hi: FloatArray) -> list[str]:
+    """``"J"`` and/or ``"B"`` when ``log J`` (``x[0]``) or ``log B`` (``x[2]``) ended within 1e-6 of its search
+    bound (e^±25 around the start): a run-away fit, refused by the output-error verdicts."""
+    return [name for i, name in ((0, "J"), (2, "B")) if min(x[i] - lo[i], hi[i] - x[i]) < 1e-6]
 
 
 def fit_output_error(

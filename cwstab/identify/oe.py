@@ -326,6 +326,12 @@ def _identify_oe(logs: Sequence[RollLog], s: IdentSettings, validation: Sequence
     if fit.tm_free:
         Tm = fit.Tm
         params.append(_interval("Tm", fit.Tm, float(se[3 + int(td_free)]), True))
+    for k in ("J", "B"):
+        if k in fit.at_bound:
+            ident[k] = (
+                f"not identified: {k} reached its search bound (a factor e^25 from the data's start value): the "
+                "fit ran away; check the torque units, the delay and the sign of the torque column"
+            )
     jb_ok = all(_width_verdict(q) is None for q in (params[0], params[2]))
     hint = "; the axis looks integrating (K reaches 0): try --method inverse-dynamics" if integrating else ""
     for est in params[:3]:
