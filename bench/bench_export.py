@@ -6,7 +6,7 @@
    footprint of both builds for the default design, for the design without move blocking (all 30
    moves, every output constrained: what the default replaced) and, when present, for the
    identified model of ``make report`` (``build/model.toml``); the PIL suite's per-step instruction
-   counts; the DAQP iteration counts over 1e5 sampled states (:mod:`cwstab.export.qp_bound`).
+   counts; the DAQP iteration counts over 1e5 sampled states (:mod:`cwstab.verify.qp_bound`).
 3. The closed loop of the six scenarios with the default move blocking vs none (settling, IAE).
 Run: ``make bench`` or ``.venv/bin/python bench/run_all.py export``.
 """
@@ -96,10 +96,10 @@ def _target(settings: Settings) -> None:
 
     from cwstab.artifacts.model_toml import read_model_toml
     from cwstab.export.firmware import build_firmware
-    from cwstab.export.pil import export_design, format_run, run_pil_suite
-    from cwstab.export.qp_bound import iteration_bound
     from cwstab.metrics import compute_metrics
     from cwstab.steps.target import ensemble_spec
+    from cwstab.verify.pil import export_design, format_run, run_pil_suite
+    from cwstab.verify.qp_bound import iteration_bound
 
     if shutil.which("arm-none-eabi-gcc") is None or shutil.which("qemu-system-arm") is None:
         print("target: skipped (arm-none-eabi-gcc / qemu-system-arm missing: `make pil-tools`)")

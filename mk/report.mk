@@ -101,7 +101,7 @@ $(MODEL_TOML): $(PREREQ_LOGS) $(CONFIG_ID_FILE) $(PY_MODEL) | $(STAMP)
 		--report $(call sq,$(IDENT_DIR))
 
 # With a cross compiler on the machine (`make firmware` or `make pil-tools` installs one) the design step
-# also measures the design on the Cortex-M4F (cwstab/export/on_target.py): the footprint of both builds,
+# also measures the design on the Cortex-M4F (cwstab/verify/on_target.py): the footprint of both builds,
 # the DAQP iteration bound over the scenario, sweep-ensemble and box states, and — when qemu-system-arm
 # is installed too — the processor-in-the-loop suite of both builds; design.md and the report's "On the
 # target" section state them (docs/pil.md). That adds ≈ 12 s to the design step (≈ 20 s in all); without

@@ -100,7 +100,7 @@ FLOORS = {
     "controllers": 5,
     **dict.fromkeys(("simulate", "metrics", "metrics_batch", "torque_study", "limit"), 6),
     **dict.fromkeys(("artifacts", "plotting", "export"), 7),
-    **dict.fromkeys(("compare", "sweep", "tune"), 8),
+    **dict.fromkeys(("compare", "sweep", "tune", "verify"), 8),
     "report": 9,
     "steps": 10,
     "cli": 11,
@@ -128,6 +128,21 @@ def test_floors_only_import_downwards() -> None:
             assert "cwstab.report" not in dst, src
     assert "cwstab.compare" not in g["cwstab.artifacts"]
     assert "cwstab.report" not in g["cwstab.artifacts"]
+
+
+EXPORT_MAY_IMPORT = frozenset({"design", "artifacts", "export"} | {n for n, f in FLOORS.items() if f <= 2})
+"""export/ generates code from a design and nothing else: design/, artifacts/ and the base floors 0-2."""
+
+
+def test_export_generates_code_only_verify_runs_it() -> None:
+    """export/ never imports simulate/, controllers/ (or verify/); verify/ is the floor above that runs the C."""
+    g = _graph(1)
+    export = {d.split(".")[1] if "." in d else "cwstab" for d in g["cwstab.export"]}
+    assert "design" in export
+    assert not export & {"simulate", "controllers", "verify"}, sorted(export)
+    assert export <= EXPORT_MAY_IMPORT, sorted(export - EXPORT_MAY_IMPORT)
+    assert {"cwstab.export", "cwstab.simulate", "cwstab.controllers"} <= g["cwstab.verify"]
+    assert FLOORS["verify"] > max(FLOORS["export"], FLOORS["simulate"], FLOORS["controllers"])
 
 
 def _command_bodies() -> dict[str, int]:

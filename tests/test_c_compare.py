@@ -1,7 +1,7 @@
 """The compiled C behind the Controller protocol (the ``--c`` variant of ``compare --design``).
 
 The exported files of a design are compiled and loaded by
-:func:`cwstab.export.ctypes_controller.compiled_controllers`; ``simulate`` runs them exactly as it
+:func:`cwstab.verify.ctypes_controller.compiled_controllers`; ``simulate`` runs them exactly as it
 runs the Python controllers, and the closed loops agree to the equivalence tolerance.
 """
 
@@ -22,11 +22,11 @@ from cwstab.errors import ConfigError, ExportError
 from cwstab.export.c_build import find_daqp_sources
 from cwstab.export.c_controller import write_controller_sources
 from cwstab.export.c_header import HEADER_NAME, render_gains_header
-from cwstab.export.ctypes_controller import compiled_controllers
 from cwstab.metrics import compute_metrics
 from cwstab.model import RollModel
 from cwstab.simulate.closed_loop import make_plant, simulate
 from cwstab.simulate.scenarios import select_scenarios
+from cwstab.verify.ctypes_controller import compiled_controllers
 
 pytestmark = [pytest.mark.slow, pytest.mark.c]  # compiles and runs C (> 5 s)
 

@@ -31,11 +31,11 @@ from cwstab.design.bundle import EstimationMPCDesign, design_estimation_mpc
 from cwstab.export.c_build import compile_harness, compile_shared
 from cwstab.export.c_controller import write_controller_sources
 from cwstab.export.c_header import HEADER_NAME, render_gains_header
-from cwstab.export.ctypes_controller import CompiledController
 from cwstab.metrics import compute_metrics
 from cwstab.model import RollModel
 from cwstab.simulate.closed_loop import SimResult, make_plant, simulate
 from cwstab.simulate.scenarios import select_scenarios
+from cwstab.verify.ctypes_controller import CompiledController
 
 TOL = {False: 1e-3, True: 1e-9}  # × τmax, float32 / double (as tests/test_c_equivalence.py)
 HARNESS = Path(__file__).with_name("c_harness.c")

@@ -25,9 +25,9 @@ from cwstab.design.bundle import EstimationMPCDesign, design_estimation_mpc
 from cwstab.export.c_build import compile_shared
 from cwstab.export.c_controller import write_controller_sources
 from cwstab.export.c_header import HEADER_NAME, render_gains_header
-from cwstab.export.ctypes_controller import CompiledController
-from cwstab.export.qp_bound import CAP_MARGIN, iteration_bound
 from cwstab.model import RollModel
+from cwstab.verify.ctypes_controller import CompiledController
+from cwstab.verify.qp_bound import CAP_MARGIN, iteration_bound
 
 READINGS = [0.0] * 5 + [0.04] * 10 + [-0.04] * 10 + [0.0] * 10  # rad: hard steps the QP must work for
 
@@ -88,8 +88,8 @@ def test_c_reaches_cap_and_falls_back(tmp_path: Path, daqp_src: Path, double: bo
 
 def test_design_md_states_the_qp_and_its_cap(tmp_path: Path) -> None:
     """design.md carries the QP's size and cap (and the sampled bound when ``--target`` builds the firmware)."""
-    from cwstab.export.qp_bound import design_md_section
     from cwstab.steps.design import design_step
+    from cwstab.verify.qp_bound import design_md_section
 
     s = Settings()
     design = design_estimation_mpc(RollModel.nominal(), s)

@@ -202,7 +202,7 @@ def test_design_with_the_ramp_wind_model_end_to_end(tmp_path: Path, capsys: pyte
     """``cwstab design`` on a ramp config: design.json, design.md and a 4-state C that compiles and runs."""
     from cwstab.artifacts.design_json import load_design
     from cwstab.controllers.mpc import EstimationMPC
-    from cwstab.export.ctypes_controller import compiled_controllers
+    from cwstab.verify.ctypes_controller import compiled_controllers
 
     cfg = _write(tmp_path / "ramp.toml", RAMP_CFG)
     out = tmp_path / "out"

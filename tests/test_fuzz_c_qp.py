@@ -25,8 +25,8 @@ from cwstab.design.bundle import EstimationMPCDesign, design_estimation_mpc
 from cwstab.export.c_build import compile_shared
 from cwstab.export.c_controller import write_controller_sources
 from cwstab.export.c_header import HEADER_NAME, render_gains_header
-from cwstab.export.ctypes_controller import CompiledController
 from cwstab.model import RollModel
+from cwstab.verify.ctypes_controller import CompiledController
 
 pytestmark = [pytest.mark.c, pytest.mark.slow]
 

@@ -25,9 +25,9 @@ from cwstab.design.bundle import EstimationMPCDesign, design_estimation_mpc
 from cwstab.export.c_build import compile_shared
 from cwstab.export.c_controller import write_controller_sources
 from cwstab.export.c_header import HEADER_NAME, gate_bound_literal, render_gains_header
-from cwstab.export.ctypes_controller import CompiledController
 from cwstab.model import RollModel
 from cwstab.safety import GateParams, SensorGate
+from cwstab.verify.ctypes_controller import CompiledController
 
 pytestmark = [pytest.mark.c, pytest.mark.slow]
 
@@ -149,7 +149,7 @@ def test_edge_readings_on_the_target(
     """The same sweep on the Cortex-M4F in QEMU (float32, the PIL image): same decisions as Python."""
     import shutil
 
-    from cwstab.export.pil import QEMU, PilController, StepRecord, build_pil_image, export_design
+    from cwstab.verify.pil import QEMU, PilController, StepRecord, build_pil_image, export_design
 
     if shutil.which(QEMU) is None or shutil.which("arm-none-eabi-gcc") is None:
         pytest.fail(f"{QEMU} or arm-none-eabi-gcc not found (mk/pil.mk installs them)")

@@ -24,9 +24,9 @@ from cwstab.design.review import review_design
 from cwstab.errors import ExportError, ModelError
 from cwstab.export.c_controller import write_controller_sources
 from cwstab.export.c_header import HEADER_NAME, render_gains_header
-from cwstab.export.ctypes_controller import check_exported_c
 from cwstab.fileio import MAX_INPUT_DEPTH, read_json, read_toml
 from cwstab.model import RollModel
+from cwstab.verify.ctypes_controller import check_exported_c
 
 CFG = """
 [mpc]

@@ -21,9 +21,9 @@ from cwstab.config import Settings
 from cwstab.design.bundle import EstimationMPCDesign, design_estimation_mpc
 from cwstab.export.c_build import find_daqp_sources
 from cwstab.export.firmware import APT_PACKAGES, build_firmware
-from cwstab.export.pil import QEMU, SUITE, PilRun, build_pil_image, export_design, run_pil
 from cwstab.model import RollModel
 from cwstab.simulate.scenarios import select_scenarios
+from cwstab.verify.pil import QEMU, SUITE, PilRun, build_pil_image, export_design, run_pil
 
 LIMITS = {"mpc_unconstrained": (4096, 1024), "mpc_constrained": (16384, 8192)}
 """(flash, RAM) limits of issue 13, bytes; RAM = data + bss + the stack the PIL run measured."""

@@ -14,9 +14,9 @@ import numpy as np
 
 from cwstab.config import Settings
 from cwstab.design.bundle import design_estimation_mpc
-from cwstab.export.qp_bound import EnsembleSpec, cold_iterations, ensemble_states, iteration_bound
 from cwstab.model import RollModel
 from cwstab.steps.target import ensemble_spec
+from cwstab.verify.qp_bound import EnsembleSpec, cold_iterations, ensemble_states, iteration_bound
 
 MODEL = """\
 [model]

@@ -21,9 +21,9 @@ from cwstab.artifacts.embedded_json import EMBEDDED_FILE, Embedded, read_embedde
 from cwstab.artifacts.footprint_json import FOOTPRINT_FILE
 from cwstab.cli import main
 from cwstab.export.firmware import APT_PACKAGES
-from cwstab.export.pil import QEMU
 from cwstab.report.target_section import NOT_MEASURED
 from cwstab.steps.design import design_step
+from cwstab.verify.pil import QEMU
 
 pytestmark = [pytest.mark.slow, pytest.mark.c, pytest.mark.pil]  # cross-compiles, 1e5 QPs, QEMU (≈ 20 s)
 

@@ -11,9 +11,9 @@ section. Layout (JSON object):
     :meth:`cwstab.export.firmware.FirmwareFootprint.to_dict` (flash = text + data, static RAM =
     data + bss, ``heap_bytes`` 0 when the image links no allocator, ``allocator_symbols``).
 ``qp_iterations``
-    :meth:`cwstab.export.qp_bound.IterationBound.to_dict` (per source: scenarios, ensemble, box).
+    :meth:`cwstab.verify.qp_bound.IterationBound.to_dict` (per source: scenarios, ensemble, box).
 ``pil``
-    The PIL run (:func:`cwstab.export.pil.run_pil_suite`): target, assumed clock and CPI, one
+    The PIL run (:func:`cwstab.verify.pil.run_pil_suite`): target, assumed clock and CPI, one
     summary per (build, scenario), the instructions-per-iteration fit; or null, with
 ``pil_not_measured``
     why (e.g. no qemu-system-arm) and how to get it.

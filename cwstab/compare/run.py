@@ -138,7 +138,7 @@ def run_compare(
         The design directory ``design`` was read from (passed to the controller builders).
     c_libs : mapping of str to Path, optional
         With ``design``: these controllers run as the compiled C of the design directory (libraries
-        from :func:`cwstab.export.ctypes_controller.compile_libraries`, loaded in each process).
+        from :func:`cwstab.verify.ctypes_controller.compile_libraries`, loaded in each process).
     """
     chosen = select_scenarios(settings, list(scenarios) if scenarios else None)
     names = check_controller_names(controllers)
@@ -227,7 +227,7 @@ def _controllers(
     out = controllers_from_design(design, settings, names, design_dir)
     for name, lib in libs or ():
         if name in out:  # the exported C of the design directory, through ctypes
-            from cwstab.export.ctypes_controller import CompiledController
+            from cwstab.verify.ctypes_controller import CompiledController
 
             out[name] = CompiledController(Path(lib), design, name=name)
     return out

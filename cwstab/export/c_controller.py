@@ -3,7 +3,7 @@
 The controller sources are static files (``templates/cwstab_controller.{h,c}``); every number comes
 from ``cwstab_gains.h`` (:mod:`cwstab.export.c_header`). Compiling them (host and tests), DAQP's
 C sources and the ctypes loader are in :mod:`cwstab.export.c_build`; the cross build in
-:mod:`cwstab.export.firmware` and :mod:`cwstab.export.pil`.
+:mod:`cwstab.export.firmware` and :mod:`cwstab.verify.pil`.
 """
 
 from __future__ import annotations

@@ -5,7 +5,7 @@ Both variants are built with Debian's ``gcc-arm-none-eabi`` (``-mcpu=cortex-m4 -
 (``target/startup.c``: vector table, .data/.bss set-up, FPU enable; no C-library start-up) and
 linker script (``target/mps2_an386.ld``, the memory map of QEMU's ``mps2-an386`` board). The
 footprint image (``target/size_main.c``) initialises the controller and steps it forever; the
-processor-in-the-loop image (``target/pil_main.c``, :mod:`cwstab.export.pil`) adds a UART loop.
+processor-in-the-loop image (``target/pil_main.c``, :mod:`cwstab.verify.pil`) adds a UART loop.
 ``arm-none-eabi-size`` gives text/data/bss: flash = text + data, static RAM = data + bss (the
 stack comes on top; the PIL run measures its peak). There is no heap: the link wraps
 ``malloc``/``calloc``/``realloc``/``free`` to stubs (:data:`~cwstab.export.c_build.NO_HEAP_WRAP`)

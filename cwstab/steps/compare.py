@@ -56,7 +56,7 @@ class CompareRequest:
         Also compute the physical limit per scenario (cwstab.limit) and the ratios to it; writes limit.csv.
     compiled : bool
         With ``design_dir``: the MPCs run as the design's exported C, compiled and loaded through
-        ctypes (:mod:`cwstab.export.ctypes_controller`); the PIDs stay Python (not exported to C).
+        ctypes (:mod:`cwstab.verify.ctypes_controller`); the PIDs stay Python (not exported to C).
     tau_max : float or None
         Override of the motor torque limit ``[wing] tau_max_Nm``, N·m; not with ``design_dir``.
     """
@@ -143,7 +143,7 @@ def compare_step(
     with tempfile.TemporaryDirectory(prefix="cwstab-c-") as tmp:
         libs = None
         if req.compiled:
-            from cwstab.export.ctypes_controller import COMPILED_NAMES, compile_libraries
+            from cwstab.verify.ctypes_controller import COMPILED_NAMES, compile_libraries
 
             c_names = [n for n in ctrl if n in COMPILED_NAMES]
             assert design is not None  # --c needs --design (checked above)

@@ -21,14 +21,14 @@ from cwstab.design.review import DesignReview, review_design
 from cwstab.design.review_text import review_markdown
 from cwstab.export.c_controller import write_controller_sources
 from cwstab.export.c_header import HEADER_NAME, render_gains_header
-from cwstab.export.on_target import TargetRun
-from cwstab.export.qp_bound import design_md_section
 from cwstab.fileio import atomic_write_text, check_output_path, staged_dir
 from cwstab.registry import EXPORT_TARGETS, names
 from cwstab.report.target_section import section_markdown, target_section
 from cwstab.steps.inputs import load_model
 from cwstab.steps.target import measure_target
 from cwstab.validate import check_choice
+from cwstab.verify.on_target import TargetRun
+from cwstab.verify.qp_bound import design_md_section
 
 DESIGN_JSON = "design.json"
 DESIGN_MD = "design.md"

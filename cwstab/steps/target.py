@@ -2,7 +2,7 @@
 
 :func:`measure_target` draws the sweep ensemble the iteration bound samples (:func:`ensemble_spec`:
 what ``cwstab sweep --model MODEL`` would draw with the same settings) and runs
-:func:`cwstab.export.on_target.measure_on_target` (footprint, iteration bound, PIL → embedded.json).
+:func:`cwstab.verify.on_target.measure_on_target` (footprint, iteration bound, PIL → embedded.json).
 ``python -m cwstab.steps.target OUT [--model M] [--config C]`` is ``make pil`` (docs/pil.md).
 """
 
@@ -16,12 +16,12 @@ import numpy as np
 from cwstab.config import Settings
 from cwstab.design.bundle import EstimationMPCDesign
 from cwstab.errors import ConfigError, ModelError
-from cwstab.export.on_target import TargetRun, measure_on_target
-from cwstab.export.qp_bound import EnsembleSpec
 from cwstab.model import RollModel
 from cwstab.steps.inputs import load_model
 from cwstab.sweep.ensemble import read_covariance
 from cwstab.sweep.spec import build_spec
+from cwstab.verify.on_target import TargetRun, measure_on_target
+from cwstab.verify.qp_bound import EnsembleSpec
 
 ENSEMBLE_PLANTS = 200
 """Plants of the sweep ensemble simulated for the iteration bound (the first ones drawn; 200 = `make sweep`)."""
@@ -102,9 +102,9 @@ def main(argv: list[str] | None = None) -> int:
     from cwstab.config import load_settings
     from cwstab.design.bundle import design_estimation_mpc
     from cwstab.errors import CwstabError
-    from cwstab.export.pil import export_design
     from cwstab.fileio import atomic_write_text
     from cwstab.report.target_section import section_markdown, target_section
+    from cwstab.verify.pil import export_design
 
     ap = argparse.ArgumentParser(prog="python -m cwstab.steps.target")
     ap.add_argument("out", type=Path)

@@ -4,8 +4,8 @@
 when arm-none-eabi-gcc is installed) and what ``make pil`` runs (both through :mod:`cwstab.steps.target`,
 which draws the sweep ensemble): the cross-built footprint of both
 builds (:func:`cwstab.export.firmware.build_firmware`), the cold-start iteration counts over the
-scenario, sweep-ensemble and box states (:func:`cwstab.export.qp_bound.iteration_bound`), and, when
-``qemu-system-arm`` is installed, the PIL suite of both builds (:func:`cwstab.export.pil.run_pil_suite`).
+scenario, sweep-ensemble and box states (:func:`cwstab.verify.qp_bound.iteration_bound`), and, when
+``qemu-system-arm`` is installed, the PIL suite of both builds (:func:`cwstab.verify.pil.run_pil_suite`).
 Measured on this 2-core machine: ≈ 15–20 s in all (docs/pil.md).
 """
 
@@ -22,8 +22,8 @@ from cwstab.config import Settings
 from cwstab.design.bundle import EstimationMPCDesign
 from cwstab.export.c_build import fetch_daqp_sources, find_daqp_sources
 from cwstab.export.firmware import build_firmware
-from cwstab.export.pil import PIL_FILE, QEMU, QEMU_APT, format_run, iteration_fit, run_pil_suite
-from cwstab.export.qp_bound import EnsembleSpec, iteration_bound
+from cwstab.verify.pil import PIL_FILE, QEMU, QEMU_APT, format_run, iteration_fit, run_pil_suite
+from cwstab.verify.qp_bound import EnsembleSpec, iteration_bound
 
 PIL_DIR = "pil"
 """Sub-directory of the design directory with the PIL's float32 export, images and pil.json."""
