@@ -1,8 +1,9 @@
-# Processor-in-the-loop (docs/pil.md). `make pil`: the nominal design's controller cross-compiled
-# for a Cortex-M4F (-Os, hard float), run in QEMU's mps2-an386 in closed loop with the Python
-# plant on step_15lb, step_30lb and step_15lb_faults (NaN burst + 1e30 spike), both builds (float32);
-# prints the equivalence to the Python controller and the per-step instruction counts, and writes
-# build/pil/pil.json. `make test` runs the same check (tests/test_pil.py) after PIL_TOOLS.
+# Processor-in-the-loop (docs/pil.md). `make pil` is `cwstab design --out build/pil --target cortex-m4`:
+# the nominal design's controller cross-compiled for a Cortex-M4F (-Os, hard float), run in QEMU's
+# mps2-an386 in closed loop with the Python plant on step_15lb, step_30lb and step_15lb_faults (NaN
+# burst + 1e30 spike), both builds (float32); prints the equivalence to the Python controller and the
+# per-step instruction counts (exit 1 beyond 1e-3 tau_max), and writes build/pil/embedded.json,
+# build/pil/pil/pil.json and design.md. `make test` runs the same check (tests/test_pil.py) after PIL_TOOLS.
 #
 # PIL_TOOLS installs the Debian packages when they are missing (as `make firmware` does; needs root
 # and apt-get). Without them and without apt it says so in one line and the PIL tests fail with the
@@ -29,4 +30,5 @@ $(PIL_TOOLS):
 	fi
 
 pil: $(STAMP) $(DAQP_STAMP) $(PIL_TOOLS)
-	$(BIN)/python -m cwstab.steps.target $(PIL_OUT)
+	@command -v qemu-system-arm >/dev/null || { echo "cwstab: error: qemu-system-arm not found: install $(PIL_APT)" >&2; exit 2; }
+	$(BIN)/cwstab design --out $(PIL_OUT) --target cortex-m4

@@ -78,7 +78,7 @@ REPORT_PDF := $(OUT)/report.pdf
 # The cwstab sources each step runs (by package; the shared core is in every step).
 PY_CORE = $(wildcard cwstab/*.py cwstab/cli/__init__.py cwstab/cli/options.py cwstab/steps/*.py cwstab/artifacts/*.py)
 PY_MODEL = $(PY_CORE) $(wildcard cwstab/identify/*.py cwstab/cli/identify.py)
-PY_DESIGN = $(PY_CORE) $(wildcard cwstab/design/*.py cwstab/estimators/*.py cwstab/export/*.py \
+PY_DESIGN = $(PY_CORE) $(wildcard cwstab/design/*.py cwstab/estimators/*.py cwstab/export/*.py cwstab/verify/*.py \
 	cwstab/export/templates/* cwstab/export/target/* cwstab/controllers/*.py cwstab/cli/design.py \
 	cwstab/report/target_section.py $(if $(FIRMWARE_ARG),cwstab/simulate/*.py cwstab/sweep/*.py))
 PY_COMPARE = $(PY_CORE) $(wildcard cwstab/design/*.py cwstab/estimators/*.py cwstab/controllers/*.py \

@@ -149,3 +149,36 @@ def test_a_design_without_target_leaves_no_stale_target_figures(measured: dict[s
     left = {p.name for p in design.iterdir()}
     assert not left & {EMBEDDED_FILE, FOOTPRINT_FILE, "firmware", "pil"}, left
     assert "On the target" not in (design / "design.md").read_text()
+
+
+def test_a_pil_beyond_the_tolerance_fails_design_target(
+    measured: dict[str, Path], capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``make pil`` is ``cwstab design --target``: exit 1 when the target differs from Python by > 1e-3 τmax."""
+    from dataclasses import replace
+
+    from cwstab.cli.design import print_design
+    from cwstab.config import Settings
+    from cwstab.design.bundle import design_estimation_mpc
+    from cwstab.design.review import review_design
+    from cwstab.model import RollModel
+    from cwstab.steps.design import DesignRun
+    from cwstab.steps.target import PIL_TOLERANCE, pil_line, target_failure
+    from cwstab.verify.on_target import TargetRun
+
+    e = _emb(measured)
+    worst = max(r.err_per_tau_max for r in e.pil)
+    run = TargetRun(e, ("footprint",), worst)
+    assert target_failure(run) is None
+    assert f"{worst:.2e} tau_max (required <= 0.001)" in str(pil_line(run))
+    assert pil_line(replace(run, worst_pil_error=None)) is None
+    bad = replace(run, worst_pil_error=2 * PIL_TOLERANCE)
+    assert "2.00e-03 tau_max (> 0.001)" in str(target_failure(bad))
+    s = Settings()
+    design = design_estimation_mpc(RollModel.nominal(), s)
+    ok = DesignRun(design, review_design(design, s), "0" * 64, (), "footprint", target_failure(run))
+    print_design(ok, measured["design"])
+    with pytest.raises(SystemExit) as exc:
+        print_design(replace(ok, target_failure=target_failure(bad)), measured["design"])
+    assert exc.value.code == 1
+    assert "cwstab: error: on the target: the PIL differs from Python by 2.00e-03" in capsys.readouterr().err

@@ -87,6 +87,9 @@ def print_design(run: "DesignRun", out: Path | None) -> None:
         typer.echo(f"design {run.content_hash[:16]}: wrote {', '.join(p.name for p in run.files)} to {out}")
     if run.target_summary is not None:
         typer.echo(run.target_summary)
+    if run.target_failure is not None:  # the outputs are complete; the check on the target failed
+        print(f"cwstab: error: {run.target_failure}", file=sys.stderr)
+        raise SystemExit(1)
 
 
 def register(app: typer.Typer) -> None:

@@ -25,7 +25,7 @@ from cwstab.fileio import atomic_write_text, check_output_path, staged_dir
 from cwstab.registry import EXPORT_TARGETS, names
 from cwstab.report.target_section import section_markdown, target_section
 from cwstab.steps.inputs import load_model
-from cwstab.steps.target import measure_target
+from cwstab.steps.target import measure_target, pil_line, target_failure
 from cwstab.validate import check_choice
 from cwstab.verify.on_target import TargetRun
 from cwstab.verify.qp_bound import design_md_section
@@ -55,6 +55,8 @@ class DesignRun:
         The files written (in the output directory).
     target_summary : str or None
         The target measurement's summary (flash, RAM, iterations, PIL) when a target was asked for.
+    target_failure : str or None
+        Why the target measurement fails its check (:func:`cwstab.steps.target.target_failure`), or None.
     """
 
     design: EstimationMPCDesign
@@ -62,6 +64,7 @@ class DesignRun:
     content_hash: str
     files: tuple[Path, ...]
     target_summary: str | None = None
+    target_failure: str | None = None
 
 
 def check_target(target: str | None) -> str | None:
@@ -132,5 +135,7 @@ def design_step(
         atomic_write_text(stage / DESIGN_MD, review_markdown(review, title=title) + "\n" + qp_md)
     # figures and builds of an earlier design (footprint.json, firmware/, ...) that this set does not
     # write are removed by staged_dir: they are the "design" set's entries in the manifest
-    summary = None if run is None else "\n".join(run.lines)
-    return DesignRun(design, review, digest, tuple(Path(out) / n for n in names_), summary)
+    if run is None:
+        return DesignRun(design, review, digest, tuple(Path(out) / n for n in names_))
+    summary = "\n".join([*run.lines, *filter(None, [pil_line(run)])])
+    return DesignRun(design, review, digest, tuple(Path(out) / n for n in names_), summary, target_failure(run))

@@ -3,7 +3,8 @@
 :func:`measure_target` draws the sweep ensemble the iteration bound samples (:func:`ensemble_spec`:
 what ``cwstab sweep --model MODEL`` would draw with the same settings) and runs
 :func:`cwstab.verify.on_target.measure_on_target` (footprint, iteration bound, PIL → embedded.json).
-``python -m cwstab.steps.target OUT [--model M] [--config C]`` is ``make pil`` (docs/pil.md).
+``make pil`` is ``cwstab design --out build/pil --target cortex-m4`` (docs/pil.md); :func:`target_failure`
+is its check (the exit status 1 of ``cwstab design --target``).
 """
 
 from __future__ import annotations
@@ -25,6 +26,9 @@ from cwstab.verify.qp_bound import EnsembleSpec
 
 ENSEMBLE_PLANTS = 200
 """Plants of the sweep ensemble simulated for the iteration bound (the first ones drawn; 200 = `make sweep`)."""
+
+PIL_TOLERANCE = 1e-3
+"""Largest |τ_target − τ_Python| / τmax the PIL suite may show (tests/test_pil.py asserts the same)."""
 
 
 def ensemble_spec(
@@ -88,57 +92,24 @@ def target_design_model(model_path: Path | None) -> RollModel:
     return load_model(model_path, None)[0]
 
 
-def main(argv: list[str] | None = None) -> int:
-    """``python -m cwstab.steps.target OUT [--model MODEL.toml] [--config CONFIG.toml]`` (``make pil``).
-
-    Designs the controller (nominal wing unless ``--model``), exports it (float32) to ``OUT/export``
-    and measures it on the target; writes ``OUT/embedded.json`` and ``OUT/embedded.md`` (the section
-    design.md and the report show). Exit 1 when the PIL equivalence (1e-3 τmax) or the cap fails,
-    2 on bad input or when the PIL could not run.
-    """
-    import argparse
-    import sys
-
-    from cwstab.config import load_settings
-    from cwstab.design.bundle import design_estimation_mpc
-    from cwstab.errors import CwstabError
-    from cwstab.fileio import atomic_write_text
-    from cwstab.report.target_section import section_markdown, target_section
-    from cwstab.verify.pil import export_design
-
-    ap = argparse.ArgumentParser(prog="python -m cwstab.steps.target")
-    ap.add_argument("out", type=Path)
-    ap.add_argument("--model", type=Path, default=None)
-    ap.add_argument("--config", type=Path, default=None)
-    args = ap.parse_args(sys.argv[1:] if argv is None else argv)
-    try:
-        settings = load_settings(args.config)
-        model = target_design_model(args.model)
-        design = design_estimation_mpc(model, settings)
-        export = export_design(design, Path(args.out) / "export", "pil")
-        run = measure_target(
-            design,
-            settings,
-            export,
-            model_path=args.model,
-            model_label="nominal" if args.model is None else str(args.model),
-            design_hash="pil",
-            install=False,
-            out=Path(args.out),
-            progress=print,
-        )
-    except CwstabError as exc:
-        print(f"cwstab: error: {exc}", file=sys.stderr)
-        return 2
-    md = "\n".join(section_markdown(target_section(run.embedded))) + "\n"
-    atomic_write_text(Path(args.out) / "embedded.md", md)
-    print(md)
+def pil_line(run: TargetRun) -> str | None:
+    """The PIL verdict line (None when the PIL did not run)."""
     if run.worst_pil_error is None:
-        print(f"cwstab: error: the PIL did not run ({run.embedded.pil_not_measured})", file=sys.stderr)
-        return 2
-    print(f"largest |tau_target - tau_python| over the suite: {run.worst_pil_error:.2e} tau_max (required <= 1e-3)")
-    return 0 if run.worst_pil_error <= 1e-3 and run.embedded.cap_ok else 1
+        return None
+    return (
+        f"largest |tau_target - tau_python| over the suite: {run.worst_pil_error:.2e} tau_max "
+        f"(required <= {PIL_TOLERANCE:g})"
+    )
 
 
-if __name__ == "__main__":
-    raise SystemExit(main())
+def target_failure(run: TargetRun) -> str | None:
+    """Why ``run`` fails the target check, or None.
+
+    It fails when the PIL ran and the target's commands differ from Python's by more than
+    :data:`PIL_TOLERANCE` τmax (the exported C then computes another controller). A PIL that did not
+    run (no QEMU) and an iteration cap short of its margin are no failure here: embedded.json and
+    design.md's "On the target" section state them.
+    """
+    if run.worst_pil_error is not None and run.worst_pil_error > PIL_TOLERANCE:
+        return f"on the target: the PIL differs from Python by {run.worst_pil_error:.2e} tau_max (> {PIL_TOLERANCE:g})"
+    return None
