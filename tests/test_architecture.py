@@ -104,6 +104,7 @@ FLOORS = {
     "report": 9,
     "steps": 10,
     "cli": 11,
+    "api": 12,
 }
 """The floors of docs/architecture.md (a new top-level module or package gets its floor here and there)."""
 
@@ -115,14 +116,15 @@ def _floor(mod: str) -> int:
 
 
 def test_floors_only_import_downwards() -> None:
-    """Every import goes to the same floor or below; nothing imports the CLI, only the CLI imports the steps."""
+    """Every import goes to the same floor or below; nothing imports the CLI, only the CLI and the front door
+    (``cwstab.api``, which the package root reaches by name only, when first used) import the steps."""
     g = _graph(1)
     up = [(s, d) for s, ds in g.items() for d in ds if _floor(d) > _floor(s)]
     assert not up, f"imports up a floor: {up}"
     for src, dst in g.items():
         if src != "cwstab.cli":
             assert "cwstab.cli" not in dst, src
-        if src not in ("cwstab.cli", "cwstab.steps"):
+        if src not in ("cwstab.cli", "cwstab.steps", "cwstab.api"):
             assert "cwstab.steps" not in dst, src
         if src.startswith(("cwstab.artifacts", "cwstab.compare")):
             assert "cwstab.report" not in dst, src
