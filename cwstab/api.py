@@ -25,12 +25,13 @@ here (``from cwstab.api import design`` is the same function, for a type checker
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import control
+from matplotlib.figure import Figure
 
 from cwstab.artifacts.design_json import design_to_json
 from cwstab.artifacts.design_json import load_design as _load_design_json
@@ -50,6 +51,7 @@ from cwstab.simulate.closed_loop import SimResult
 from cwstab.steps.design import DESIGN_JSON, design_step
 from cwstab.steps.identify import identify_step
 from cwstab.steps.inputs import load_model
+from cwstab.ulog import UlogOptions
 
 __all__ = [
     "CompareResult",
@@ -203,7 +205,9 @@ def identify(
     settings: IdentSettings | None = None,
     out: Path | str | None = None,
     report: Path | str | None = None,
-    **options: Any,
+    columns: Mapping[str, str] | None = None,
+    resample: bool = False,
+    ulog: UlogOptions | None = None,
 ) -> IdentResult:
     """Identify J, K, B and Td (and the motor lag Tm where the data supports it) from test logs.
 
@@ -223,9 +227,13 @@ def identify(
         Write model.toml here (also when the model is refused, for the record).
     report : path, optional
         Write the identification report (figures, identify.md) into this directory.
-    **options
-        ``columns`` (mapping of role → column name), ``resample`` (bool), ``ulog``
-        (:class:`cwstab.ulog.UlogOptions`), as for the step.
+    columns : mapping of str to str, optional
+        Column names of the logs by role, e.g. ``{"roll_deg": "IMU_roll", "motor": "cmd"}`` (``--columns``).
+    resample : bool
+        Resample irregular timestamps onto a uniform grid instead of refusing them (``--resample``;
+        stated in the notes; gaps are never interpolated).
+    ulog : UlogOptions, optional
+        Signals, torque scale and span of PX4 ``.ulg`` logs (:class:`cwstab.ulog.UlogOptions`).
 
     Returns
     -------
@@ -247,7 +255,9 @@ def identify(
     (6380.0, 25500.0, 3020.0, 1.0)
     """
     paths = [logs] if isinstance(logs, Path | str) else list(logs)
-    return identify_step(paths, settings, validate=validate, out=out, report=report, **options)
+    return identify_step(
+        paths, settings, validate=validate, columns=columns, resample=resample, out=out, report=report, ulog=ulog
+    )
 
 
 def design(
@@ -476,7 +486,7 @@ def compare(
     return result
 
 
-def compare_figure(result: CompareResult, scenario: str | None = None) -> Any:
+def compare_figure(result: CompareResult, scenario: str | None = None) -> Figure:
     """The comparison figure of one scenario: wingtip displacement, motor torque, wind torque and its estimates.
 
     Parameters
