@@ -82,13 +82,13 @@ def register(app: typer.Typer) -> None:
         """Least settling time and least peak wingtip displacement of an oracle that waits out the delay."""
         from cwstab.artifacts.limit_csv import write_limit_dir
         from cwstab.cli.options import load_cli_model, settings_with
-        from cwstab.errors import ExportError
+        from cwstab.fileio import check_output_path
         from cwstab.limit import causal_limit, causal_markdown, limit_markdown, scenario_limit, settle_text
         from cwstab.simulate.scenarios import select_scenarios
         from cwstab.validate import check_scalar
 
-        if out is not None and out.exists() and not out.is_dir():
-            raise ExportError(f"{out}: --out must be a directory")
+        if out is not None:  # before any work: never an input, never a loop (docs/safety.md)
+            check_output_path("--out", out, [model, config], directory=True)
         settings = settings_with(config, tau_max)
         roll, _ = load_cli_model(model, delay)
         chosen = select_scenarios(settings, scenario or list(DEFAULT_SCENARIOS))

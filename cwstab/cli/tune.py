@@ -60,14 +60,15 @@ def register(app: typer.Typer) -> None:
     ) -> None:
         """Search Np, weights, observer and wind filter for robust designs (optuna, multi-objective)."""
         from cwstab.cli.options import load_cli_model, settings_with
-        from cwstab.errors import ExportError
+        from cwstab.fileio import check_output_path
         from cwstab.tune.evaluate import Evaluator, read_stderr
         from cwstab.tune.outputs import summarise, write_tune_dir
+        from cwstab.tune.storage import sqlite_path
         from cwstab.tune.study import run_study
         from cwstab.validate import check_int
 
-        if out.exists() and not out.is_dir():
-            raise ExportError(f"{out}: --out must be a directory")
+        # before any work or any storage is opened: never an input, never a loop (docs/safety.md)
+        check_output_path("--out", out, [model, config, sqlite_path(storage)], directory=True)
         check_samples = check_int("--check-samples", check_samples, low=0, high=10_000_000)
         settings = settings_with(config, tau_max)
         roll, source = load_cli_model(model, delay)
