@@ -1,11 +1,11 @@
 """Re-acquisition after sensor faults, per controller and fault kind: the table docs/safety.md states.
 
 Run: ``.venv/bin/python bench/bench_recovery.py`` (or ``make bench``). Every controller (PID,
-PID+FF, unconstrained MPC, constrained MPC with DAQP) on ``step_15lb`` lengthened to 100 s
+PID+FF, unconstrained MPC, constrained MPC with DAQP) on ``step_15lb`` lengthened to 200 s
 (nominal wing, default settings and noise, the same noise sequence in every run), one fault from
 t = 12 s (in the transient of the 15 lb step at 10 s):
 
-* ``nan 1s`` / ``nan 10s``: NaN readings for 1 s / 10 s;
+* ``nan 1s`` / ``nan 10s`` / ``nan 30s`` / ``nan 60s``: NaN readings for 1 s / 10 s / 30 s / 60 s;
 * ``stuck 5s``: the reading frozen at its last value for 5 s (a frozen IMU);
 * ``stuck 0.1 rad 5s``: the reading held at 0.1 rad for 5 s (stuck at an offset);
 * ``pinned pi/2 5s``: the reading held at exactly +π/2 for 5 s (a sensor at its rail).
@@ -32,10 +32,12 @@ from cwstab.simulate.scenarios import BUILTIN_TABLES, Scenario, scenario_from_ma
 
 CONTROLLERS = ("pid", "pid_ff", "mpc_unconstrained", "mpc_constrained")
 FAULT_AT = 12.0  # s
-DURATION = 100.0  # s
+DURATION = 200.0  # s: a 60 s outage from 12 s and the PID's slow re-acquisition after it
 FAULTS: dict[str, tuple[dict[str, object], float]] = {
     "nan 1s": ({"nan_bursts": {"times_s": [FAULT_AT], "durations_s": [1.0]}}, 1.0),
     "nan 10s": ({"nan_bursts": {"times_s": [FAULT_AT], "durations_s": [10.0]}}, 10.0),
+    "nan 30s": ({"nan_bursts": {"times_s": [FAULT_AT], "durations_s": [30.0]}}, 30.0),
+    "nan 60s": ({"nan_bursts": {"times_s": [FAULT_AT], "durations_s": [60.0]}}, 60.0),
     "stuck 5s": ({"stuck": {"times_s": [FAULT_AT], "durations_s": [5.0]}}, 5.0),
     "stuck 0.1 rad 5s": ({"stuck": {"times_s": [FAULT_AT], "durations_s": [5.0], "values_rad": [0.1]}}, 5.0),
     "pinned pi/2 5s": ({"stuck": {"times_s": [FAULT_AT], "durations_s": [5.0], "values_rad": [math.pi / 2]}}, 5.0),

@@ -26,7 +26,11 @@ class PID(ControllerBase):
     fault-free PID would on a reading held over it: the filter applies ``1 − (1 − α)^g``, the
     integral adds ``g·Ts·e`` and the Euler difference is taken over ``g·Ts`` — so a rejected
     spike does not turn into a doubled derivative kick, and the re-acquisition is short
-    (docs/safety.md).
+    (docs/safety.md). Once a sensor failure is declared the PID no longer flies (the guard ramps
+    the command to zero), and its integral stops: the bridge adds ``gi·Ts·e`` with gi the samples
+    up to the declaration (``fail_samples``), not the whole gap — so an outage of any length
+    cannot wind the integral up to its clamp (before: a 60 s outage re-acquired with 16 samples at
+    −τmax and 901 samples late). Without a declared failure gi = g: fault-free runs are unchanged.
 
     Parameters
     ----------
@@ -60,7 +64,12 @@ class PID(ControllerBase):
         self._de: deque[float] = deque(maxlen=3)
         self._co = 0.0
         self._gap = 1  # samples since the last accepted reading
+        self._igap = 1  # of those, the samples before a declared failure (the integral's bridge)
         self.gate.reset()
+
+    def restart_integral(self) -> None:
+        """Zero the integral (``pid_ff`` after a declared sensor failure); filter and derivative history kept."""
+        self._integral = 0.0
 
     @property
     def rejected_samples(self) -> int:
@@ -78,14 +87,16 @@ class PID(ControllerBase):
         pred = y if self._theta_f is None else self._theta_f
         if not self.gate.accept(y, pred):
             self._gap += 1
+            if not self.gate.failed:
+                self._igap += 1
             return self.gate.guard(self._co)
         s = self.settings
-        g = self._gap
-        self._gap = 1
+        g, gi = self._gap, self._igap
+        self._gap = self._igap = 1
         alpha = self._alpha if g == 1 else 1.0 - (1.0 - self._alpha) ** g
         self._theta_f = y if self._theta_f is None else self._theta_f + alpha * (y - self._theta_f)
         e = -self._theta_f
-        self._integral = min(max(self._integral + g * self.Ts * e, -self._i_max), self._i_max)
+        self._integral = min(max(self._integral + gi * self.Ts * e, -self._i_max), self._i_max)
         self._de.append(0.0 if self._e_prev is None else (e - self._e_prev) / (g * self.Ts))
         self._e_prev = e
         d_avg = sum(self._de) / len(self._de)

@@ -7,7 +7,11 @@ design model), and is subtracted from the PID's output exactly as the MPC subtra
 plan. The observer's sensor gate is this controller's gate: a rejected reading leaves the PID's
 state untouched and holds its previous output (the feed-forward keeps following the observer's
 prediction); the command is guarded (finite, ±τmax, ramp to zero in a declared failure) as for
-every controller (docs/safety.md). Python only: the C export carries the MPC (docs/architecture.md).
+every controller (docs/safety.md). The first accepted reading after a declared sensor failure
+restarts the PID's integral from zero: with the feed-forward carrying the wind, the integral's
+steady state is zero, and what it held is stale after an outage the command was ramped out of
+(measured: re-acquisition after a 10 s outage 180 samples instead of 314, after 60 s 278 instead of
+411; bench/bench_recovery.py). Python only: the C export carries the MPC (docs/architecture.md).
 """
 
 from __future__ import annotations
@@ -45,10 +49,15 @@ class PIDFeedForward(EstimatorController):
         super().reset()
         self.pid.reset()
         self._co = 0.0
+        self._failures_seen = 0  # declared failures up to the last accepted reading
 
     def law(self, y: float, accepted: bool) -> float:
-        """The PID's output on an accepted reading; its last output otherwise, N·m."""
+        """The PID's output on an accepted reading (its integral restarted after a failure); else its last, N·m."""
         if accepted:
+            failures = self.estimator.gate.failures
+            if failures > self._failures_seen:
+                self._failures_seen = failures
+                self.pid.restart_integral()
             self._co = self.pid.step(y)
         return self._co
 

@@ -96,9 +96,9 @@ class BatchPID(_GateCounters):
     """:class:`cwstab.controllers.pid.PID` for N rows (same gains, one state per row).
 
     As the scalar PID, the first accepted reading after g samples bridges the gap (filter
-    ``1 − (1 − α)^g``, integral ``+ g·Ts·e``, Euler difference over ``g·Ts``) — except when the
-    accept decision comes from outside (``pid_ff``), where the scalar PID never sees the rejected
-    samples either.
+    ``1 − (1 − α)^g``, integral ``+ gi·Ts·e`` with gi the samples up to a declared failure,
+    Euler difference over ``g·Ts``) — except when the accept decision comes from outside
+    (``pid_ff``), where the scalar PID never sees the rejected samples either.
     """
 
     name = "pid"
@@ -126,6 +126,7 @@ class BatchPID(_GateCounters):
         self._count = np.zeros(n, dtype=np.int64)
         self._co = np.zeros(n)
         self._gap = np.ones(n)  # samples since the last accepted reading (own gate only)
+        self._igap = np.ones(n)  # of those, the samples before a declared failure (the integral's bridge)
         self._gapped = False
         self._steady = False
         self.gate.reset()
@@ -165,7 +166,8 @@ class BatchPID(_GateCounters):
         tf_new = np.where(self._started, self._theta_f + alpha * (y - self._theta_f), y)
         e = -tf_new
         gts = g * self.Ts if self._gapped else self.Ts
-        integ = np.minimum(np.maximum(self._integral + gts * e, -self._i_max), self._i_max)
+        igts = self._igap * self.Ts if self._gapped else self.Ts
+        integ = np.minimum(np.maximum(self._integral + igts * e, -self._i_max), self._i_max)
         de = np.where(self._has_prev, (e - self._e_prev) / gts, 0.0)
         c = self._count
         d0, d1, d2 = self._d
@@ -185,6 +187,7 @@ class BatchPID(_GateCounters):
         self._count = np.where(acc, cnt, c)
         if accept is None:
             self._gap = np.where(acc, 1.0, g + 1.0)
+            self._igap = np.where(acc, 1.0, np.where(self.gate.failed, self._igap, self._igap + 1.0))
             self._gapped = bool(np.any(self._gap > 1.0))
         self._steady = bool(np.all(self._count >= 3) and self._has_prev.all() and self._started.all())
         out = self.gate.guard(np.where(acc, co, self._co))
@@ -365,8 +368,14 @@ class BatchPIDFF(BatchMPC):
         """Observer and PID state zeroed, gate cleared."""
         super().reset()
         self.pid.reset()
+        self._failures_seen = np.zeros(self.n, dtype=np.int64)
 
     def _law(self, y: FloatArray, acc: BoolArray) -> FloatArray:
+        # the first accepted reading after a declared failure restarts the PID's integral (as the scalar pid_ff)
+        fresh = acc & (self.gate.failures > self._failures_seen)
+        if fresh.any():
+            self.pid._integral = np.where(fresh, 0.0, self.pid._integral)
+            self._failures_seen = np.where(acc, self.gate.failures, self._failures_seen)
         return self.pid.step(y, accept=acc)
 
 
