@@ -10,7 +10,8 @@ covariance of the identified parameters (``names`` in the order J, K, B, Td, Tm;
 positive semi-definite, SI units: kg·m², N·m/rad, N·m·s/rad, s, s); ``[bootstrap]`` when run;
 ``[extra]`` further estimates (Coulomb friction, torque offset); ``[fit]`` with one
 ``[fit.logs."NAME"]`` table per log (fit %, residual tests); ``[[source.logs]]`` path, SHA-256 and
-role of every log (and, for flight logs, what the import found); ``[identifiability]`` one
+role of every log (and, for flight logs, what the import found); ``[noise]`` the sensor noise identified from
+the logs (:class:`NoiseEntry`; absent in files written before it, which still load); ``[identifiability]`` one
 statement per parameter, the initial-condition decision and its evidence. No timestamps: the same
 fit writes the same bytes.
 """
@@ -105,6 +106,8 @@ class ModelFile:
         The ``[identifiability]`` statements.
     uncertainty : dict
         The ``[uncertainty]`` table (which covariance the intervals use, and why).
+    noise : NoiseEntry or None
+        The ``[noise]`` table: the sensor noise identified from the logs.
     doc : dict
         The whole parsed document.
     """
@@ -120,6 +123,8 @@ class ModelFile:
     identifiability: tuple[tuple[str, str], ...] = ()
     uncertainty: dict[str, Any] = field(default_factory=dict)
     doc: dict[str, Any] = field(default_factory=dict)
+    noise: NoiseEntry | None = None
+    """The ``[noise]`` table (None in files without one)."""
 
     def known_stderr(self) -> dict[str, float]:
         """The finite standard errors (SI); a NaN or inf one (not estimated) is left out."""
@@ -144,6 +149,84 @@ class ModelFile:
         se = self.known_stderr()
         names = tuple(k for k in params if k in se)
         return Covariance(names, np.diag(np.square([se[k] for k in names])).reshape(len(names), len(names)), "stderr")
+
+
+NOISE_MAX = {"angle": math.pi / 2, "rate": 100.0, "bias": 100.0, "bias_instability": 100.0}
+"""Largest value of each ``[noise]`` quantity (rad, rad/s): beyond, not a sensor's noise."""
+
+
+@dataclass(frozen=True)
+class NoiseValue:
+    """One ``[noise]`` quantity: the value and its 95 % interval (rad or rad/s)."""
+
+    value: float
+    low: float
+    high: float
+
+    def contains(self, x: float) -> bool:
+        """Whether ``x`` lies in the 95 % interval."""
+        return self.low <= x <= self.high
+
+
+@dataclass(frozen=True)
+class NoiseEntry:
+    """The ``[noise]`` table of a model.toml (SI: rad, rad/s, s); None where it names no such quantity."""
+
+    angle_sigma: NoiseValue | None = None
+    """White σ of the roll angle per sample, rad."""
+    angle_quantum: float | None = None
+    rate_sigma: NoiseValue | None = None
+    """White σ of the gyro (roll rate) per sample, rad/s."""
+    rate_Ts: float | None = None
+    bias: NoiseValue | None = None
+    bias_instability: NoiseValue | None = None
+    method: str = ""
+
+
+def _noise_value(t: Mapping[str, Any], key: str, ci: str, kind: str, source: str) -> NoiseValue | None:
+    if key not in t:
+        return None
+    v = _num(t[key], f"{source}: noise.{key}")
+    hi_max = NOISE_MAX[kind]
+    signed = kind == "bias"
+    if not math.isfinite(v) or abs(v) > hi_max or (not signed and not v > 0):
+        want = f"a finite number within ±{hi_max:g}" if signed else f"a finite number in (0, {hi_max:g}]"
+        raise ModelError(f"{source}: noise.{key}: expected {want}, got {v!r}")
+    pair = t.get(ci)
+    if pair is None:
+        return NoiseValue(v, v, v)
+    if not isinstance(pair, list) or len(pair) != 2:
+        raise ModelError(f"{source}: noise.{ci}: expected [low, high], got {pair!r}")
+    lo, hi = (_num(x, f"{source}: noise.{ci}") for x in pair)
+    if not (math.isfinite(lo) and math.isfinite(hi) and lo <= v <= hi and (signed or lo >= 0.0)):
+        raise ModelError(f"{source}: noise.{ci}: expected finite [low, high] around {key} = {v!r}, got {pair!r}")
+    return NoiseValue(v, lo, hi)
+
+
+def _noise(doc: Mapping[str, Any], source: str) -> NoiseEntry | None:
+    """``[noise]`` validated (None when the file has none)."""
+    if "noise" not in doc:
+        return None
+    t = _table(doc, "noise", source)
+    quantum = t.get("angle_quantum_rad")
+    if quantum is not None:
+        quantum = _num(quantum, f"{source}: noise.angle_quantum_rad")
+        if not (math.isfinite(quantum) and 0.0 < quantum <= math.pi):
+            raise ModelError(f"{source}: noise.angle_quantum_rad: expected a number in (0, π], got {quantum!r}")
+    rate_ts = t.get("rate_Ts")
+    if rate_ts is not None:
+        rate_ts = _num(rate_ts, f"{source}: noise.rate_Ts")
+        if not (math.isfinite(rate_ts) and rate_ts > 0.0):
+            raise ModelError(f"{source}: noise.rate_Ts: expected a finite sample time > 0 s, got {rate_ts!r}")
+    return NoiseEntry(
+        angle_sigma=_noise_value(t, "angle_sigma_rad", "angle_ci95", "angle", source),
+        angle_quantum=quantum,
+        rate_sigma=_noise_value(t, "rate_sigma_rad_s", "rate_ci95", "rate", source),
+        rate_Ts=rate_ts,
+        bias=_noise_value(t, "bias_rad_s", "bias_ci95", "bias", source),
+        bias_instability=_noise_value(t, "bias_instability_rad_s", "bias_instability_ci95", "bias_instability", source),
+        method=str(t.get("angle_method", "")),
+    )
 
 
 SIGMA_MAX = {"J": J_RANGE[1], "K": K_MAX, "B": B_MAX, "Td": TD_MAX, "Tm": TD_MAX}
@@ -330,6 +413,7 @@ def model_file_from_doc(doc: dict[str, Any], source: str) -> ModelFile:
         identifiability=tuple((str(k), str(v)) for k, v in ident.items() if isinstance(v, str)),
         uncertainty=dict(_table(doc, "uncertainty", source)),
         doc=doc,
+        noise=_noise(doc, source),
     )
 
 

@@ -88,6 +88,58 @@ def _table_lines(name: str, items: dict[str, Any]) -> list[str]:
     return ["", f"[{name}]", *(f"{_key(k)} = {_v(v)}" for k, v in items.items())]
 
 
+ANGLE_METHOD = (
+    "white σ from the second differences of each estimation log's output-error residual (Gasser, Sroka & "
+    "Jennen-Steinmetz 1986), pooled over the logs; 95 % χ² interval with Satterthwaite's effective degrees of "
+    "freedom (docs/identify.md)"
+)
+RATE_METHOD = (
+    "rest segments found in the gyro record; white σ by second differences, bias the rest mean (block-means t "
+    "interval), bias instability min σ_A / 0.664 of the overlapping Allan deviation (IEEE Std 952-1997) with a "
+    "χ²(N/m − 1) interval (docs/identify.md)"
+)
+
+
+def _ci(e: Any) -> list[float]:
+    return [float(e.low), float(e.high)]
+
+
+def noise_lines(nz: Any) -> list[str]:
+    """The ``[noise]`` table of an identification's :class:`cwstab.identify.noise_logs.NoiseResult` (none: [])."""
+    if nz is None or (nz.angle is None and nz.gyro is None):
+        return []
+    out = ["", "[noise]"]
+    a = nz.angle
+    if a is not None:
+        out += [f"angle_method = {_v(ANGLE_METHOD)}", f"angle_sigma_rad = {_v(a.value)}", f"angle_ci95 = {_v(_ci(a))}"]
+        out += [f"angle_dof = {_v(float(a.dof))}", f"angle_samples = {a.n}", f"angle_white = {_v(a.white)}"]
+    if nz.angle_rest is not None:
+        r = nz.angle_rest
+        out += [f"angle_rest_sigma_rad = {_v(r.value)}", f"angle_rest_ci95 = {_v(_ci(r))}"]
+    if nz.angle_quantum is not None:
+        out.append(f"angle_quantum_rad = {_v(float(nz.angle_quantum))}")
+    g = nz.gyro
+    if g is not None:
+        out += [f"rate_method = {_v(RATE_METHOD)}", f"rate_signal = {_v(nz.gyro_signal)}", f"rate_Ts = {_v(g.Ts)}"]
+        out += [f"rate_sigma_rad_s = {_v(g.sigma.value)}", f"rate_ci95 = {_v(_ci(g.sigma))}"]
+        out += [f"rate_white = {_v(g.sigma.white)}", f"rate_rest_s = {_v(g.rest_s)}"]
+        if g.sigma_avg is not None:
+            out += [f"rate_avg_s = {_v(g.avg_s)}", f"rate_avg_sigma_rad_s = {_v(g.sigma_avg.value)}"]
+            out += [f"rate_avg_ci95 = {_v(_ci(g.sigma_avg))}"]
+        if g.bias is not None:
+            out += [f"bias_rad_s = {_v(g.bias)}", f"bias_ci95 = {_v([g.bias_low, g.bias_high])}"]
+            out += [f"bias_instability_rad_s = {_v(g.bias_instability)}"]
+            out += [f"bias_instability_ci95 = {_v([g.bias_instability_low, g.bias_instability_high])}"]
+            out += [f"bias_instability_tau_s = {_v(g.bias_instability_tau_s)}"]
+            out += [f"bias_instability_floor_reached = {_v(g.floor_reached)}"]
+    if nz.notes:
+        out.append(f"notes = {_v(list(nz.notes))}")
+    for name, e, what in nz.angle_logs:
+        out += ["", f"[noise.logs.{_key(name)}]", f"angle_sigma_rad = {_v(e.value)}", f"angle_ci95 = {_v(_ci(e))}"]
+        out += [f"angle_from = {_v(what)}", f"angle_white = {_v(e.white)}"]
+    return out
+
+
 def model_toml_text(res: IdentResultLike) -> str:
     """The text of ``model.toml`` for an identification result."""
     m = res.model
@@ -121,6 +173,7 @@ def model_toml_text(res: IdentResultLike) -> str:
     unc = getattr(res, "uncertainty", None)  # which covariance the intervals use, and why (identify)
     if unc:
         out += _table_lines("uncertainty", dict(unc))
+    out += noise_lines(getattr(res, "noise", None))
     out += ["", "[fit]", f"method = {_v(res.method)}", f"residual_sigma = {_v(res.residual_sigma)}"]
     for f in res.fits:
         out += [

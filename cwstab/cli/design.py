@@ -15,6 +15,7 @@ from cwstab.cli.options import ConfigOpt, DelayOpt, TauMaxOpt, examples, model_o
 from cwstab.registry import EXPORT_TARGETS, help_list
 
 if TYPE_CHECKING:
+    from cwstab.config import Settings
     from cwstab.steps.design import DesignRun
 
 ModelArg = Annotated[
@@ -43,10 +44,28 @@ TargetOpt = Annotated[
     ),
 ]
 
+NoiseOpt = Annotated[
+    str,
+    typer.Option(
+        "--noise",
+        help="IMU σ of the design: auto (the σ identified in model.toml [noise], unless σ is set by the user or the "
+        "configured σ lies inside the identified interval), identified, or config (docs/design.md).",
+    ),
+]
+SigmaOpt = Annotated[
+    float | None,
+    typer.Option(
+        "--imu-sigma-deg",
+        help="IMU white noise σ on the roll angle, deg (sets noise.imu_sigma_deg; default: the config's, 0.1).",
+        show_default=False,
+    ),
+]
+
 EPILOG = examples(
     "cwstab design",
     "cwstab design --model model.toml --out design",
     "cwstab design --model model.toml --tau-max 600 --config wing.toml --out design",
+    "cwstab design --model model.toml --noise identified --out design",
     "cwstab design --out design --target cortex-m4",
 )
 
@@ -61,15 +80,33 @@ def run_design(
     from cwstab.errors import ConfigError
     from cwstab.simulate.scenarios import all_scenarios
     from cwstab.steps.design import check_target, design_step
+    from cwstab.steps.design_noise import config_sets_sigma
 
     check_target(kw.get("target"))
     if kw.get("target") is not None and out is None:
         raise ConfigError("--target: the cross build needs --out DIR")
     settings = settings_with(config, tau_max)
+    sigma = kw.pop("imu_sigma_deg", None)
+    if sigma is not None:
+        if kw.get("noise") == "identified":
+            raise ConfigError("--imu-sigma-deg conflicts with --noise identified (give one)")
+        settings = replace_sigma(settings, sigma)
+    kw["sigma_explicit"] = sigma is not None or config_sets_sigma(config)
     all_scenarios(settings)  # a [scenarios.NAME] with an unknown kind or key is an error here too
     with tempfile.TemporaryDirectory(prefix="cwstab-design-") as tmp:
         dest = out if out is not None else Path(tmp) / "design"
         return design_step(model, None, delay, dest, settings=settings, **kw)
+
+
+def replace_sigma(settings: "Settings", sigma_deg: float) -> "Settings":
+    """``settings`` with ``noise.imu_sigma_deg`` replaced (validated: ConfigError naming --imu-sigma-deg)."""
+    import dataclasses
+
+    from cwstab.errors import ConfigError
+    from cwstab.validate import check_scalar
+
+    s = check_scalar("--imu-sigma-deg", sigma_deg, low=0.0, low_open=True, high=90.0, error=ConfigError)
+    return dataclasses.replace(settings, noise=dataclasses.replace(settings.noise, imu_sigma_deg=s))
 
 
 def print_design(run: "DesignRun", out: Path | None) -> None:
@@ -102,11 +139,23 @@ def register(app: typer.Typer) -> None:
         tau_max: TauMaxOpt = None,
         double: DoubleOpt = False,
         target: TargetOpt = None,
+        noise: NoiseOpt = "auto",
+        imu_sigma_deg: SigmaOpt = None,
     ) -> None:
         """Design observer + MPC from a model, print the design review, export design.json and the C header."""
         from cwstab.errors import ConfigError
 
         if model_arg is not None and model is not None and model_arg != model:
             raise ConfigError(f"MODEL {model_arg} and --model {model}: two different models (give one)")
-        run = run_design(model or model_arg, out, config, delay, tau_max, double=double, target=target)
+        run = run_design(
+            model or model_arg,
+            out,
+            config,
+            delay,
+            tau_max,
+            double=double,
+            target=target,
+            noise=noise,
+            imu_sigma_deg=imu_sigma_deg,
+        )
         print_design(run, out)

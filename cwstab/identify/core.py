@@ -12,6 +12,7 @@ from cwstab.errors import IdentificationError
 from cwstab.identify import checks
 from cwstab.identify.diagnose import diagnose
 from cwstab.identify.id_path import _identify_id
+from cwstab.identify.noise_logs import identify_noise
 from cwstab.identify.oe import _identify_oe
 from cwstab.identify.result import IdentResult, IdentSettings
 from cwstab.identify.verdicts import refusals
@@ -51,4 +52,5 @@ def identify(
         result = run(logs, s, validation)
     sources = {lg.path: dict(lg.source) for lg in (*logs, *validation) if lg.source}
     result = diagnose(refusals(result))
-    return dataclasses.replace(result, elapsed_s=time.perf_counter() - t0, sources=sources)
+    noise = identify_noise(logs, result.traces)
+    return dataclasses.replace(result, elapsed_s=time.perf_counter() - t0, sources=sources, noise=noise)

@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from cwstab.errors import ConfigError
+from cwstab.identify.noise_logs import NoiseResult
 from cwstab.identify.uncertainty import CorrTest
 from cwstab.model import RollModel
 from cwstab.validate import FloatArray, check_choice, check_int, check_scalar
@@ -170,6 +171,8 @@ class IdentResult:
     uncertainty: dict[str, object] = field(default_factory=dict)
     """Which covariance the intervals use and why (``method``, ``reason``, ``bandwidth``): ``[uncertainty]``."""
     """Per log path: what the import found (flight logs: topics, rates, armed spans, parameters)."""
+    noise: NoiseResult | None = None
+    """The sensor noise identified from the estimation logs (:mod:`cwstab.identify.noise_logs`): ``[noise]``."""
 
     @property
     def usable(self) -> bool:

@@ -26,6 +26,7 @@ from cwstab.export.qp_bound import design_md_section
 from cwstab.fileio import atomic_write_text, check_output_path, staged_dir
 from cwstab.registry import EXPORT_TARGETS, names
 from cwstab.report.target_section import section_markdown, target_section
+from cwstab.steps.design_noise import choose_noise, config_sets_sigma, model_noise, noise_markdown
 from cwstab.steps.inputs import load_model
 from cwstab.steps.target import measure_target
 from cwstab.validate import check_choice
@@ -78,6 +79,8 @@ def design_step(
     double: bool = False,
     settings: Settings | None = None,
     target: str | None = None,
+    noise: str = "auto",
+    sigma_explicit: bool = False,
 ) -> DesignRun:
     """Design, review and export; every file lands in ``out`` only when all of them are complete.
 
@@ -99,6 +102,12 @@ def design_step(
         Also measure the design on this target of :data:`cwstab.registry.EXPORT_TARGETS`
         (footprint.json, embedded.json and the builds land in ``out``; design.md states the
         figures); without one a stale footprint.json / embedded.json is removed.
+    noise : str
+        Which IMU σ to design with (:data:`cwstab.steps.design_noise.NOISE_MODES`): ``"auto"`` (the identified
+        σ of model.toml's ``[noise]`` unless the user set σ or the configured σ lies inside the identified
+        interval), ``"identified"`` or ``"config"``; design.md says which and why.
+    sigma_explicit : bool
+        The user set ``noise.imu_sigma_deg`` (``--imu-sigma-deg``; a ``config`` file setting it counts too).
 
     Raises
     ------
@@ -108,7 +117,11 @@ def design_step(
     check_target(target)
     check_output_path("--out", out, [model_path, config], directory=True)
     settings = load_settings(config) if settings is None else settings
+    explicit = sigma_explicit or config_sets_sigma(config)
+    settings, noise_choice = choose_noise(settings, model_noise(model_path), noise, explicit=explicit)
     model, source = load_model(model_path, delay)
+    if noise_choice.origin == "identified":
+        source += f"; IMU σ {noise_choice.sigma_deg:.6g}° identified (model.toml [noise], --noise {noise})"
     design = design_estimation_mpc(model, settings)
     review = review_design(design, settings)
     doc = design_to_json(design, review, settings, source)
@@ -129,6 +142,7 @@ def design_step(
         qp_md = design_md_section(design, settings, sample=False)  # the QP's size and cap (issue 13)
         if run is not None:
             qp_md += "\n" + "\n".join(section_markdown(target_section(run.embedded))) + "\n"
+        qp_md += "\n" + noise_markdown(noise_choice)
         atomic_write_text(stage / DESIGN_MD, review_markdown(review, title=title) + "\n" + qp_md)
     # figures and builds of an earlier design (footprint.json, firmware/, ...) that this set does not
     # write are removed by staged_dir: they are the "design" set's entries in the manifest
