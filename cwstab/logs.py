@@ -6,7 +6,8 @@ A log is a CSV file with a header row. The canonical columns (``../shared/DESIGN
 - ``roll_rad`` or ``roll_deg`` — measured roll angle;
 - ``motor_torque_Nm`` — commanded total motor torque, N·m;
 - ``disturbance_torque_Nm`` — known applied torque (weights), N·m, optional;
-- ``weight_lb`` / ``weight_kg`` — a wingtip weight, optional, converted to torque ``m·g·arm``.
+- ``weight_lb`` / ``weight_kg`` — a wingtip weight, optional, converted to torque ``m·g·arm``;
+- ``roll_rate_rad_s`` or ``roll_rate_deg_s`` — a gyro's measured roll rate, optional (its noise is identified).
 
 Other header names are mapped with ``columns={"roll": "IMU_roll", ...}`` (the CLI's
 ``--columns roll=IMU_roll,...``). Every problem raises :class:`cwstab.errors.LogError` with one
@@ -40,6 +41,8 @@ CANONICAL = {
     "disturbance": "disturbance_torque_Nm",
     "weight_lb": "weight_lb",
     "weight_kg": "weight_kg",
+    "rate": "roll_rate_rad_s",
+    "rate_deg": "roll_rate_deg_s",
 }
 """Keys accepted by the column mapping and the canonical column each one names."""
 
@@ -91,6 +94,8 @@ class RollLog:
     """What the import found, for ``[[source.logs]]`` of model.toml (flight logs: topics, armed spans, ...)."""
     armed: NDArray[np.bool_] | None = None
     """Per sample, whether the vehicle was armed (flight logs; ``None`` when unknown)."""
+    rate: FloatArray | None = None
+    """Measured roll rate (a gyro), rad/s, per sample; ``None`` when the log has no rate column."""
 
     @property
     def n(self) -> int:
@@ -140,6 +145,8 @@ def _header_names(columns: Mapping[str, str] | None) -> dict[str, str]:
         names[canon] = header
         if canon in ("roll_rad", "roll_deg"):  # a mapped roll column replaces both defaults
             names["roll_deg" if canon == "roll_rad" else "roll_rad"] = ""
+        if canon in ("roll_rate_rad_s", "roll_rate_deg_s"):
+            names["roll_rate_deg_s" if canon == "roll_rate_rad_s" else "roll_rate_rad_s"] = ""
     return names
 
 
@@ -270,6 +277,10 @@ def load_log(
         w = optional(canon)
         if w is not None:
             tau_d = tau_d + w * kg_per_unit * G0 * arm_m
+    rate = optional("roll_rate_rad_s")
+    rate_deg = optional("roll_rate_deg_s")
+    if rate is None and rate_deg is not None:
+        rate = np.deg2rad(rate_deg)
     if t.size < min_samples:
         raise LogError(f"{path}: too short, {t.size} data rows (expected at least {min_samples})")
 
@@ -303,6 +314,7 @@ def load_log(
         n = math.floor((t[-1] - t[0]) / Ts + 1e-9) + 1
         grid = t[0] + Ts * np.arange(n)
         theta, tau_m, tau_d = (np.interp(grid, t, v) for v in (theta, tau_m, tau_d))
+        rate = None if rate is None else np.interp(grid, t, rate)
         note = (
             f"{path}: resampled {irregular.size} irregular steps onto a uniform {Ts:.6g} s grid (first at row {i + 1})"
         )
@@ -323,6 +335,7 @@ def load_log(
         notes=notes,
         roll_column=roll_col,
         roll_unit=roll_unit,
+        rate=rate,
     )
 
 
@@ -366,4 +379,5 @@ def crop_log(log: RollLog, t_from: float | None, t_to: float | None, *, min_samp
         roll_unit=log.roll_unit,
         source={**log.source, "span_s": [lo, min(hi, dur)]},
         armed=None if log.armed is None else log.armed[keep],
+        rate=None if log.rate is None else log.rate[keep],
     )

@@ -175,6 +175,8 @@ class NoiseEntry:
     angle_sigma: NoiseValue | None = None
     """White σ of the roll angle per sample, rad."""
     angle_quantum: float | None = None
+    angle_white: bool = True
+    """False when identify found the angle noise correlated over a few samples (its white σ then understates)."""
     rate_sigma: NoiseValue | None = None
     """White σ of the gyro (roll rate) per sample, rad/s."""
     rate_Ts: float | None = None
@@ -218,9 +220,13 @@ def _noise(doc: Mapping[str, Any], source: str) -> NoiseEntry | None:
         rate_ts = _num(rate_ts, f"{source}: noise.rate_Ts")
         if not (math.isfinite(rate_ts) and rate_ts > 0.0):
             raise ModelError(f"{source}: noise.rate_Ts: expected a finite sample time > 0 s, got {rate_ts!r}")
+    white = t.get("angle_white", True)
+    if not isinstance(white, bool):
+        raise ModelError(f"{source}: noise.angle_white: expected true or false, got {white!r}")
     return NoiseEntry(
         angle_sigma=_noise_value(t, "angle_sigma_rad", "angle_ci95", "angle", source),
         angle_quantum=quantum,
+        angle_white=white,
         rate_sigma=_noise_value(t, "rate_sigma_rad_s", "rate_ci95", "rate", source),
         rate_Ts=rate_ts,
         bias=_noise_value(t, "bias_rad_s", "bias_ci95", "bias", source),

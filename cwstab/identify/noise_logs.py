@@ -75,9 +75,8 @@ def ulog_gyro(path: str, span: Sequence[float] | None) -> tuple[FloatArray, floa
 
 
 def _gyro_of(lg: RollLog) -> tuple[FloatArray, float, str] | None:
-    rate: Any = getattr(lg, "rate", None)
-    if rate is not None:
-        return np.asarray(rate, dtype=float), lg.Ts, "rate column"
+    if lg.rate is not None:
+        return np.asarray(lg.rate, dtype=float), lg.Ts, "roll rate column"
     if lg.source.get("format") == "PX4 ULog":
         span = lg.source.get("span_s")
         return ulog_gyro(lg.path, span if isinstance(span, list | tuple) else None)

@@ -84,6 +84,21 @@ class CompareRun:
     files: tuple[Path, ...]
 
 
+def _same_settings(config: Path, designed: Settings) -> bool:
+    """Whether ``config`` gives the settings a design was made with: equal, or equal but for the IMU σ that the
+    design took from its model's identified ``[noise]`` when the config leaves σ at its default (docs/design.md)."""
+    from cwstab.steps.design_noise import config_sets_sigma
+
+    cfg = load_settings(config)
+    if cfg.digest() == designed.digest():
+        return True
+    if config_sets_sigma(config):
+        return False
+    sigma = designed.noise.imu_sigma_deg
+    same = dataclasses.replace(cfg, noise=dataclasses.replace(cfg.noise, imu_sigma_deg=sigma))
+    return same.digest() == designed.digest()
+
+
 def _inputs(req: CompareRequest) -> tuple[RollModel, Settings, EstimationMPCDesign | None, str | None]:
     """Design model, settings, the given design and its content hash (from the design dir or the options)."""
     if req.design_dir is None:
@@ -92,7 +107,7 @@ def _inputs(req: CompareRequest) -> tuple[RollModel, Settings, EstimationMPCDesi
     if req.model_path is not None or req.delay is not None:
         raise ConfigError("--design: the design directory fixes the model; drop --model/--delay")
     loaded = load_design(Path(req.design_dir) / DESIGN_JSON)
-    if req.config is not None and load_settings(req.config).digest() != loaded.settings.digest():
+    if req.config is not None and not _same_settings(req.config, loaded.settings):
         raise ConfigError(
             f"{req.config}: settings differ from those {req.design_dir} was designed with "
             f"({loaded.settings.digest()}); drop --config or re-run cwstab design with it"

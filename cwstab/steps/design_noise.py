@@ -7,7 +7,8 @@ The choice (``cwstab design --noise``, docs/design.md "Measurement noise"):
 - ``auto`` (default): the configured σ when the user set it (``--imu-sigma-deg`` or ``[noise] imu_sigma_deg``
   in the config file), when the model has no identified σ, or when the configured σ lies inside the identified
   95 % interval (the data agree with it: nothing to change, so a design of the paper's wing from its logs is
-  the design of today); otherwise the identified σ.
+  the design of today), or when identify found the angle noise not white at the log's rate (a filtered or
+  interpolated attitude, whose white σ understates what the controller sees); otherwise the identified σ.
 
 The override replaces ``settings.noise.imu_sigma_deg`` before the design, so everything derived from that one
 setting (the Kalman R where it is derived from σ, the innovation gate, the stale-reading rule, the simulated
@@ -84,6 +85,13 @@ def choose_noise(
         return settings, NoiseChoice(cfg, "config", f"σ = {cfg:g}° configured (--noise config; identified {interval})")
     if mode == "auto" and explicit:
         return settings, NoiseChoice(cfg, "config", f"σ = {cfg:g}° as set by the user (identified {interval})")
+    if mode == "auto" and noise is not None and not noise.angle_white:
+        return settings, NoiseChoice(
+            cfg,
+            "config",
+            f"σ = {cfg:g}° configured: the identified white σ {interval} is not white at the log's rate (a filtered "
+            "or interpolated attitude), so it would understate the noise; --noise identified uses it anyway",
+        )
     if mode == "auto" and sig.contains(math.radians(cfg)):
         return settings, NoiseChoice(
             cfg, "config", f"σ = {cfg:g}° configured: inside the identified {interval}, so kept (--noise auto)"
