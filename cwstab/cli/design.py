@@ -63,7 +63,6 @@ SigmaOpt = Annotated[
 
 EPILOG = examples(
     "cwstab design",
-    "cwstab design --model model.toml --out design",
     "cwstab design --model model.toml --tau-max 600 --config wing.toml --out design",
     "cwstab design --model model.toml --noise identified --out design",
     "cwstab design --out design --target cortex-m4",

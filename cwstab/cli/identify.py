@@ -262,6 +262,10 @@ def register(app: typer.Typer) -> None:
                 ):
                     console.print(line, markup=False, highlight=False)
         console.print(summary_table(res))
+        from cwstab.identify.noise_logs import noise_summary
+
+        for line in noise_summary(res.noise):
+            console.print(line, markup=False, highlight=False, soft_wrap=True)
         for key, why in res.identifiability.items():
             if "--method" in why:
                 err.print(f"cwstab: warning: {key}: {why}", markup=False, highlight=False, soft_wrap=True)

@@ -131,3 +131,40 @@ def identify_noise(logs: Sequence[RollLog], traces: Sequence[Any] = ()) -> Noise
                     notes.append(f"{signal}: no rest segment of 2 s: bias and bias instability not identified")
                 break
     return NoiseResult(angle, tuple(per_log), rest, q0, gyro, signal, tuple(notes))
+
+
+def _deg(e: SigmaEstimate, unit: str) -> str:
+    return f"{math.degrees(e.value):.4g} {unit} [{math.degrees(e.low):.4g}, {math.degrees(e.high):.4g}]"
+
+
+def noise_summary(nz: NoiseResult | None) -> list[str]:
+    """One line per identified quantity, in degrees, with the 95 % intervals (the CLI and identify.md)."""
+    if nz is None:
+        return []
+    out: list[str] = []
+    if nz.angle is not None:
+        white = "" if nz.angle.white else "; NOT white at the log's rate"
+        out.append(f"noise: angle σ {_deg(nz.angle, '°')} (white, per sample, {nz.angle.n} samples{white})")
+    if nz.angle_rest is not None:
+        out.append(f"noise: angle σ at rest {_deg(nz.angle_rest, '°')} (leading rest segments, a cross-check)")
+    if nz.angle_quantum is not None:
+        out.append(f"noise: angle quantisation {math.degrees(nz.angle_quantum):.4g}°")
+    g = nz.gyro
+    if g is not None:
+        out.append(f"noise: gyro {nz.gyro_signal} at {1.0 / g.Ts:.4g} Hz: white σ {_deg(g.sigma, '°/s')}")
+        if g.sigma_avg is not None:
+            out.append(f"noise: gyro averaged over {g.avg_s:g} s: σ {_deg(g.sigma_avg, '°/s')}")
+        if g.bias is not None and g.bias_low is not None and g.bias_high is not None:
+            out.append(
+                f"noise: gyro bias {math.degrees(g.bias):.4g} °/s [{math.degrees(g.bias_low):.4g}, "
+                f"{math.degrees(g.bias_high):.4g}] over {g.rest_s:.3g} s of rest"
+            )
+        bi, lo, hi = g.bias_instability, g.bias_instability_low, g.bias_instability_high
+        if bi is not None and lo is not None and hi is not None:
+            bound = "" if g.floor_reached else " (an upper bound: σ_A still falling at the longest τ)"
+            out.append(
+                f"noise: gyro bias instability {math.degrees(bi):.3g} °/s [{math.degrees(lo):.3g}, "
+                f"{math.degrees(hi):.3g}] at τ = {g.bias_instability_tau_s:.3g} s{bound}"
+            )
+    out += [f"noise: {n}" for n in nz.notes]
+    return out

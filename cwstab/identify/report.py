@@ -90,6 +90,12 @@ def report_markdown(res: IdentResult, figures: dict[str, str]) -> str:
             "",
             f"Intervals: **{res.uncertainty.get('method', '')}** covariance — {res.uncertainty.get('reason', '')}.",
         ]
+    from cwstab.identify.noise_logs import noise_summary
+
+    noise = noise_summary(res.noise)
+    if noise:
+        lines += ["", "## Sensor noise (model.toml [noise]; method: docs/identify.md)", ""]
+        lines += [f"- {line.removeprefix('noise: ')}" for line in noise]
     lines += ["", "## Identifiability", ""]
     lines += [f"- **{k}**: {v}" for k, v in res.identifiability.items()]
     lines += [f"- {n}" for n in res.notes]
