@@ -152,7 +152,11 @@ def test_identify_writes_the_noise_of_simulated_logs(tmp_path: Path, seed: int) 
     log = tmp_path / "steps.csv"
     _write_log(log, seed, 0.15, 0.1, 0.3)
     out = tmp_path / "model.toml"
-    identify_step([log], out=out)
+    identify_step([log], out=out, report=tmp_path / "report" if seed == 1 else None)
+    if seed == 1:
+        md = (tmp_path / "report" / "identify.md").read_text(encoding="utf-8")
+        assert "## Sensor noise" in md
+        assert "gyro bias" in md
     nz = read_model_file(out).noise
     assert nz is not None
     assert nz.angle_sigma is not None
@@ -272,3 +276,38 @@ def test_design_uses_the_identified_sigma(tmp_path: Path, capsys: pytest.Capture
         assert err.startswith("cwstab: error: ")
         assert err.count("\n") == 1
         assert not (tmp_path / "bad").exists()
+
+
+@pytest.mark.slow
+def test_identify_px4_log_writes_gyro_noise_and_design_keeps_a_non_white_angle(tmp_path: Path) -> None:
+    """sample_log_small.ulg: [noise] has the gyro (0.146 °/s, docs/identify.md); its filtered attitude is not white,
+    so design --noise auto keeps the configured σ."""
+    out = tmp_path / "model.toml"
+    identify_step([PX4 / "sample_log_small.ulg"], out=out)
+    nz = read_model_file(out).noise
+    assert nz is not None
+    assert nz.rate_sigma is not None
+    assert nz.bias is not None
+    assert nz.rate_sigma.low < math.radians(0.146) < nz.rate_sigma.high
+    assert math.degrees(nz.bias.value) == pytest.approx(0.258, abs=0.005)
+    assert not nz.angle_white
+    settings, choice = choose_noise(Settings(), nz)
+    assert choice.origin == "config"
+    assert settings.noise.imu_sigma_deg == 0.1
+    assert "not white" in choice.reason
+
+
+def test_log_reads_a_rate_column(tmp_path: Path) -> None:
+    """roll_rate_deg_s (or a --columns rate=... mapping) is read in rad/s and cropped with the log."""
+    from cwstab.logs import crop_log, load_log
+
+    rows = ["time_s,roll_deg,gyro_x,motor_torque_Nm"] + [f"{0.02 * i:.2f},0,{i % 3},0" for i in range(100)]
+    p = tmp_path / "g.csv"
+    p.write_text("\n".join(rows) + "\n", encoding="utf-8")
+    assert load_log(p).rate is None
+    lg = load_log(p, {"rate_deg": "gyro_x"})
+    assert lg.rate is not None
+    assert lg.rate[:3] == pytest.approx(np.radians([0.0, 1.0, 2.0]))
+    cropped = crop_log(lg, 1.0, None)
+    assert cropped.rate is not None
+    assert cropped.rate.size == cropped.n

@@ -106,19 +106,21 @@ def _ci(e: Any) -> list[float]:
 
 def noise_lines(nz: Any) -> list[str]:
     """The ``[noise]`` table of an identification's :class:`cwstab.identify.noise_logs.NoiseResult` (none: [])."""
-    if nz is None or (nz.angle is None and nz.gyro is None):
+    if nz is None:
+        return []
+    a = nz.angle if nz.angle is not None and nz.angle.value > 0 else None  # a σ of 0: no noise seen, none written
+    g = nz.gyro if nz.gyro is not None and nz.gyro.sigma.value > 0 else None
+    if a is None and g is None:
         return []
     out = ["", "[noise]"]
-    a = nz.angle
     if a is not None:
         out += [f"angle_method = {_v(ANGLE_METHOD)}", f"angle_sigma_rad = {_v(a.value)}", f"angle_ci95 = {_v(_ci(a))}"]
         out += [f"angle_dof = {_v(float(a.dof))}", f"angle_samples = {a.n}", f"angle_white = {_v(a.white)}"]
-    if nz.angle_rest is not None:
+    if nz.angle_rest is not None and nz.angle_rest.value > 0:
         r = nz.angle_rest
         out += [f"angle_rest_sigma_rad = {_v(r.value)}", f"angle_rest_ci95 = {_v(_ci(r))}"]
     if nz.angle_quantum is not None:
         out.append(f"angle_quantum_rad = {_v(float(nz.angle_quantum))}")
-    g = nz.gyro
     if g is not None:
         out += [f"rate_method = {_v(RATE_METHOD)}", f"rate_signal = {_v(nz.gyro_signal)}", f"rate_Ts = {_v(g.Ts)}"]
         out += [f"rate_sigma_rad_s = {_v(g.sigma.value)}", f"rate_ci95 = {_v(_ci(g.sigma))}"]
@@ -135,6 +137,8 @@ def noise_lines(nz: Any) -> list[str]:
     if nz.notes:
         out.append(f"notes = {_v(list(nz.notes))}")
     for name, e, what in nz.angle_logs:
+        if not e.value > 0:
+            continue
         out += ["", f"[noise.logs.{_key(name)}]", f"angle_sigma_rad = {_v(e.value)}", f"angle_ci95 = {_v(_ci(e))}"]
         out += [f"angle_from = {_v(what)}", f"angle_white = {_v(e.white)}"]
     return out
