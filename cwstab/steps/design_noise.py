@@ -11,8 +11,9 @@ The choice (``cwstab design --noise``, docs/design.md "Measurement noise"):
   interpolated attitude, whose white σ understates what the controller sees); otherwise the identified σ.
 
 The override replaces ``settings.noise.imu_sigma_deg`` before the design, so everything derived from that one
-setting (the Kalman R where it is derived from σ, the innovation gate, the stale-reading rule, the simulated
-noise of ``compare --design``) follows it; the settings stored in design.json carry the σ used.
+setting follows it (the innovation gate, the stale-reading rule, the simulated noise of ``compare --design``, and
+the Kalman R and other defaults where they are derived from σ); the settings stored in design.json carry the σ
+used.
 """
 
 from __future__ import annotations
