@@ -78,8 +78,14 @@ def _gyro_of(lg: RollLog) -> tuple[FloatArray, float, str] | None:
     if lg.rate is not None:
         return np.asarray(lg.rate, dtype=float), lg.Ts, "roll rate column"
     if lg.source.get("format") == "PX4 ULog":
+        from cwstab.errors import LogError
+        from cwstab.ulog import CORRUPT
+
         span = lg.source.get("span_s")
-        return ulog_gyro(lg.path, span if isinstance(span, list | tuple) else None)
+        try:
+            return ulog_gyro(lg.path, span if isinstance(span, list | tuple) else None)
+        except (LogError, *CORRUPT):  # the fit stands without the gyro; a damaged rate topic is no reason to fail
+            return None
     return None
 
 
