@@ -11,5 +11,5 @@ daqp: $(DAQP_STAMP)
 
 $(DAQP_STAMP): | $(STAMP)
 	rm -rf $(DAQP_SRC)
-	$(BIN)/python -m cwstab.export.c_build fetch-daqp $(DAQP_SRC)
+	$(BIN)/cwstab fetch-daqp $(DAQP_SRC)
 	touch $@

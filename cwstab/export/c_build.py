@@ -3,7 +3,7 @@
 Used by the tests, ``make firmware``/``make pil`` (through :mod:`cwstab.export.firmware`) and the
 benchmarks. The constrained variant (``-DCWSTAB_CONSTRAINED=1``) solves the condensed QP with
 DAQP, whose C sources are a dependency taken from the pinned ``daqp`` source distribution on PyPI,
-never committed (:func:`fetch_daqp_sources`; ``make daqp`` runs it into ``build/daqp-src``).
+never committed (:func:`fetch_daqp_sources`; ``make daqp`` runs it as ``cwstab fetch-daqp build/daqp-src``).
 """
 
 from __future__ import annotations
@@ -386,21 +386,3 @@ class CController:
         if self._live:
             self.lib.cwstab_free(self._state)
             self._live = False
-
-
-def main(argv: list[str] | None = None) -> int:
-    """``python -m cwstab.export.c_build fetch-daqp DEST`` (used by ``make daqp``)."""
-    args = sys.argv[1:] if argv is None else argv
-    if len(args) != 2 or args[0] != "fetch-daqp":
-        print("usage: python -m cwstab.export.c_build fetch-daqp DEST", file=sys.stderr)
-        return 2
-    try:
-        print(fetch_daqp_sources(Path(args[1])))
-    except ExportError as exc:
-        print(f"cwstab: error: {exc}", file=sys.stderr)
-        return 2
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
