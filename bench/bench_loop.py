@@ -1,7 +1,7 @@
 """Time the linear-loop verdicts: the sweep's spectral radii per controller and the design review's parts.
 
 ``python bench/bench_loop.py`` (run from a checkout; ``PYTHONPATH=<other checkout>`` times another one
-with the same script, for a side-by-side before/after). Medians of repeated runs, one thread.
+with the same script, for a side-by-side before/after). Medians of the CPU time of repeated runs, one thread.
 """
 
 from __future__ import annotations
@@ -25,16 +25,17 @@ N_PLANTS = 2000
 
 
 def _median_s(fn: Callable[[], object], repeat: int) -> float:
+    """Median CPU time of this process (one thread), s: on a shared machine the wall time measures the others."""
     times = []
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         fn()
-        times.append(time.perf_counter() - t0)
+        times.append(time.process_time() - t0)
     return statistics.median(times)
 
 
 def main() -> None:
-    """Print the median wall time of each verdict (nominal wing, default settings)."""
+    """Print the median CPU time of each verdict (nominal wing, default settings)."""
     import cwstab
 
     print(f"cwstab from {cwstab.__file__}")
@@ -44,10 +45,13 @@ def main() -> None:
     rng = np.random.default_rng(0)
     f = rng.uniform(0.7, 1.3, size=(4, N_PLANTS))
     plants = PlantBatch(model.J * f[0], model.K * f[1], model.B * f[2], model.delay * f[3])
-    rows = [
-        (f"sweep radius {name} ({N_PLANTS} plants)", _median_s(lambda n=name: linear_radius(n, design, s, plants), 7))
-        for name in ("pid", "pid_ff", "mpc_unconstrained")
-    ]
+    rows = []
+    for name in ("pid", "pid_ff", "mpc_unconstrained"):
+
+        def radius(n: str = name) -> object:
+            return linear_radius(n, design, s, plants)
+
+        rows.append((f"sweep radius {name} ({N_PLANTS} plants)", _median_s(radius, 7)))
     rows += [
         ("gain margins (scan + bisection)", _median_s(lambda: gain_margins(design), 7)),
         ("delay margin (scan + bisection)", _median_s(lambda: delay_margin(design), 7)),
@@ -56,7 +60,7 @@ def main() -> None:
     ]
     width = max(len(r[0]) for r in rows)
     for label, sec in rows:
-        print(f"{label:<{width}}  {sec * 1e3:9.1f} ms")
+        print(f"{label:<{width}}  {sec * 1e3:9.1f} ms CPU")
 
 
 if __name__ == "__main__":

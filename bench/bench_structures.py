@@ -405,19 +405,18 @@ class _GustMPC(EstimationMPC):
         return np.asarray(super().free_response() + self._gx @ self.estimator.x_hat[3:], dtype=float)
 
 
-def _gust_loop(d: EstimationMPCDesign, gx: np.ndarray, plants: Any) -> tuple[Any, np.ndarray]:
-    """The review loop of the gust prototype: the library's loop with ``k·gx`` on x̂[3:] in the command row."""
-    from cwstab.design.loop import loop_matrices, loop_structure
+def _gust_loop(d: EstimationMPCDesign, gx: np.ndarray, plants: Any) -> Any:
+    """The review loop of the gust prototype: the library's MPC realisation with ``k·gx`` on x̂[3:] in its output.
 
-    ls = loop_structure(d, max(plants.n, d.dm.n_buffer))
-    xh = 2 + ls.n
-    r = ls.r.copy()
-    r[xh + 3 : xh + 5] += d.mpc.k_first @ gx
-    base = ls.base.copy()
-    if ls.n:
-        base[2] = r
-    ls = dataclasses.replace(ls, base=base, r=r)
-    return ls, loop_matrices(ls, plants)
+    Adding to the output row alone is the gust law exactly when the design delay is >= 1 sample (the observer
+    does not read this sample's command), as on the nominal wing.
+    """
+    from cwstab.design.loop import closed_loop, mpc_realisation
+
+    ctrl = mpc_realisation(d)
+    C = ctrl.C.copy()
+    C[0, 3:5] += d.mpc.k_first @ gx  # the states are (x̂ (5), τf): x̂[3:] are the gust states
+    return closed_loop(dataclasses.replace(ctrl, C=C), plants)
 
 
 def _gust_radius_and_chatter(d: EstimationMPCDesign, gx: np.ndarray, grid: Any, sigma: float) -> tuple[float, float]:
@@ -426,15 +425,15 @@ def _gust_radius_and_chatter(d: EstimationMPCDesign, gx: np.ndarray, grid: Any, 
     from cwstab.design.loop import model_batch, plant_from_discrete, spectral_radii
 
     JJ, KK, BB, OO = np.meshgrid(grid.J, grid.K, grid.B, grid.dTd_s, indexing="ij")
-    radius = float(spectral_radii(_gust_loop(d, gx, model_batch(d.model, d.Ts, J=JJ, K=KK, B=BB, dTd=OO))[1]).max())
-    ls, M = _gust_loop(d, gx, plant_from_discrete(d.dm, max(d.dm.n_buffer, 0)))
-    M0 = M[0]
+    radius = float(spectral_radii(_gust_loop(d, gx, model_batch(d.model, d.Ts, J=JJ, K=KK, B=BB, dTd=OO)).A).max())
+    loop = _gust_loop(d, gx, plant_from_discrete(d.dm))
+    M0 = loop.A[0]
     if radius >= 1.0 or float(np.max(np.abs(np.linalg.eigvals(M0)))) >= 1.0:
         return radius, math.inf
-    Nn = np.zeros(ls.m)
-    Nn[2 + ls.n : 2 + ls.n + 5] = d.observer.L
+    Nn = loop.B[0][:, loop.inputs.index("imu_noise")]
+    r = loop.C[loop.outputs.index("tau_m")]
     P = scipy.linalg.solve_discrete_lyapunov(M0, np.outer(Nn, Nn) * sigma**2)
-    return radius, math.sqrt(max(float(ls.r @ P @ ls.r), 0.0))
+    return radius, math.sqrt(max(float(r @ P @ r), 0.0))
 
 
 def _with_gain(d: EstimationMPCDesign, obs: ObserverDesign) -> EstimationMPCDesign:

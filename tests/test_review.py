@@ -14,13 +14,13 @@ from cwstab.controllers.mpc import EstimationMPC
 from cwstab.design.bundle import EstimationMPCDesign, design_estimation_mpc
 from cwstab.design.loop import (
     PlantBatch,
+    closed_loop,
     discretize_batch,
     expm_batch,
     loop_matrices,
-    loop_structure,
     model_batch,
+    mpc_realisation,
     spectral_radii,
-    wind_input,
 )
 from cwstab.design.review import review_design, robustness_grid
 from cwstab.design.review_text import review_markdown
@@ -41,7 +41,7 @@ def _plant_batch(dm: DiscreteRollModel, n: int) -> PlantBatch:
     W[0, dm.kd] += dm.B0
     if dm.frac > 0:
         W[0, dm.kd + 1] += dm.B1
-    return PlantBatch(A=dm.A[None], W=W, Bw=dm.Bw[None])
+    return PlantBatch(A=dm.A[None], W=W, Bw=dm.Bw[None], Ts=dm.Ts)
 
 
 def _time_domain(
@@ -96,17 +96,16 @@ def test_loop_matrix_reproduces_the_controller_in_closed_loop(
     design = _design(design_model, dataclasses.replace(UNSATURATED, observer=observer))
     plant = plant_model.discretize(design.Ts)
     n = max(design.dm.n_buffer, plant.n_buffer)
-    ls = loop_structure(design, n)
-    pb = _plant_batch(plant, n)
-    M, E = loop_matrices(ls, pb)[0], wind_input(ls, pb)[0]
+    loop = closed_loop(mpc_realisation(design), _plant_batch(plant, n))
+    M, E, r = loop.A[0], loop.B[0][:, loop.inputs.index("tau_w")], loop.C[loop.outputs.index("tau_m")]
     theta0, wind, steps = 0.02, 400.0, 150
     thetas, taus = _time_domain(design, plant, theta0, wind, steps)
-    s = np.zeros(ls.m)
+    s = np.zeros(M.shape[0])
     s[0] = theta0
     lin_theta, lin_tau = [], []
     for _ in range(steps):
         lin_theta.append(s[0])
-        lin_tau.append(ls.r @ s)
+        lin_tau.append(r @ s)
         s = M @ s + E * wind
     assert np.max(np.abs(taus)) > 10.0  # the run is not trivially zero
     np.testing.assert_allclose(lin_tau, taus, rtol=0, atol=1e-9 * np.max(np.abs(taus)))
@@ -177,7 +176,7 @@ def test_margins_are_the_stability_boundary() -> None:
     design = _design(RollModel(), AGGRESSIVE)
     review = review_design(design, AGGRESSIVE)
     assert review.stable
-    ls = loop_structure(design)
+    ls = mpc_realisation(design)
     nominal = model_batch(design.model, design.Ts)
 
     def radius_gain(g: float) -> float:
@@ -196,7 +195,7 @@ def test_margins_are_the_stability_boundary() -> None:
     def radius_delay(dt: float) -> float:
         plant = design.model.with_delay(design.model.delay + dt).discretize(design.Ts)
         n = max(plant.n_buffer, design.dm.n_buffer)
-        return float(spectral_radii(loop_matrices(loop_structure(design, n), _plant_batch(plant, n)))[0])
+        return float(spectral_radii(loop_matrices(mpc_realisation(design), _plant_batch(plant, n)))[0])
 
     assert radius_delay(d * (1 - 1e-3)) < 1.0 <= radius_delay(d * (1 + 1e-3))
     m = review.delay_margin_samples
@@ -233,7 +232,7 @@ def test_robustness_grid_points_and_warning() -> None:
             J=grid.J_factors[i], K=grid.K_factors[j], B=grid.B_factors[k], dTd=grid.Td_offsets[t] * design.Ts
         ).discretize(design.Ts)
         n = max(plant.n_buffer, design.dm.n_buffer)
-        r = float(spectral_radii(loop_matrices(loop_structure(design, n), _plant_batch(plant, n)))[0])
+        r = float(spectral_radii(loop_matrices(mpc_realisation(design), _plant_batch(plant, n)))[0])
         assert grid.radius[idx] == pytest.approx(r, abs=1e-5)
     has_warning = any("robustness-grid" in w for w in review.warnings)
     assert has_warning == (grid.n_unstable > 0)

@@ -363,9 +363,9 @@ def test_the_linear_loop_is_the_noise_free_simulation(name: str, wind: str) -> N
     """The stability verdict's loop matrix reproduces the batched simulation (no noise, no saturation)."""
     from cwstab.config import ObserverSettings
     from cwstab.design.bundle import design_estimation_mpc
-    from cwstab.design.loop import discretize_batch, loop_matrices, loop_structure
+    from cwstab.design.loop import discretize_batch
     from cwstab.simulate.scenarios import select_scenarios
-    from cwstab.sweep.stability import pid_loop_matrices, pidff_loop_matrices
+    from cwstab.sweep.stability import loop_matrices_of
 
     s = dataclasses.replace(Settings(), noise=dataclasses.replace(Settings().noise, imu_sigma_deg=0.0))
     if wind == "ramp":
@@ -375,12 +375,7 @@ def test_the_linear_loop_is_the_noise_free_simulation(name: str, wind: str) -> N
     sc = select_scenarios(s, ["step_15lb"])[0]
     br = run_batch(name, NOMINAL, s, plants, sc, np.zeros(1, dtype=np.int64))
     dp = discretize_batch(plants.J, plants.K, plants.B, plants.Td, 0.1)
-    if name == "pid":
-        M = pid_loop_matrices(s.pid, plants)[0]
-    elif name == "pid_ff":
-        M = pidff_loop_matrices(design, s.pid, plants)[0]
-    else:
-        M = loop_matrices(loop_structure(design, max(dp.n, design.dm.n_buffer)), dp)[0]
+    M = loop_matrices_of(name, design, s, plants)[0]
     E = np.zeros(M.shape[0])
     E[:2] = dp.Bw[0]
     x = np.zeros(M.shape[0])

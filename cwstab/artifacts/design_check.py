@@ -164,7 +164,7 @@ def check_loaded_design(design: EstimationMPCDesign, settings: Settings) -> None
 
 def _check_gains(d: EstimationMPCDesign) -> None:
     """The stored gains give the stored observer eigenvalues, inside the unit circle, and a stable loop."""
-    from cwstab.design.loop import loop_matrices, loop_structure, plant_from_discrete
+    from cwstab.design.loop import loop_matrices, mpc_realisation, plant_from_discrete
 
     aug, obs = d.aug, d.observer
     stored = np.sort_complex(np.asarray(obs.error_eigenvalues, dtype=complex))
@@ -177,7 +177,7 @@ def _check_gains(d: EstimationMPCDesign) -> None:
             f"observer.L: the observer is unstable (error eigenvalue of modulus {np.max(np.abs(eig)):.6g})"
         )
     with np.errstate(all="ignore"):
-        M = loop_matrices(loop_structure(d), plant_from_discrete(d.dm))[0]
+        M = loop_matrices(mpc_realisation(d), plant_from_discrete(d.dm))[0]
         ok = bool(np.all(np.isfinite(M)))
         rho = float(np.max(np.abs(np.linalg.eigvals(M)))) if ok else math.inf
     if not rho < 1.0:

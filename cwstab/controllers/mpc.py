@@ -21,7 +21,9 @@ import numpy as np
 
 from cwstab.controllers.base import EstimatorController
 from cwstab.design.bundle import EstimationMPCDesign
+from cwstab.design.loop import mpc_realisation
 from cwstab.estimators.observer import DisturbanceObserver
+from cwstab.realisation import Realisation
 from cwstab.validate import FloatArray
 
 
@@ -108,3 +110,10 @@ class EstimationMPC(EstimatorController):
         if U is None or not np.all(np.isfinite(U)):
             return None
         return U
+
+    def linear_realisation(self) -> Realisation:
+        """The explicit law with the observer (no QP, gate or saturation): :func:`cwstab.design.loop.mpc_realisation`.
+
+        The constrained MPC runs this law while no bound is active.
+        """
+        return mpc_realisation(self.design)

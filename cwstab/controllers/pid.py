@@ -8,6 +8,7 @@ import numpy as np
 
 from cwstab.config import PIDSettings, SafetySettings
 from cwstab.controllers.base import ControllerBase
+from cwstab.realisation import Realisation
 from cwstab.safety import GateParams, SensorGate, as_reading
 
 
@@ -92,3 +93,23 @@ class PID(ControllerBase):
         co = s.Kp * e + s.Ki * self._integral + s.Kd * d_avg
         self._co = self.gate.guard(co)
         return self._co
+
+    def linear_realisation(self, output: str = "tau_m") -> Realisation:
+        """The linear PID (every reading accepted, integral clamp and saturation inactive) as a realisation.
+
+        States ``theta_f`` (rad), ``integral`` (rad·s), ``e[k-1]`` (rad), ``de[k-1]``, ``de[k-2]`` (rad/s); input
+        ``theta`` (rad); output ``output`` (N·m): ``θf⁺ = (1 − a) θf + a θ``, ``e = −θf⁺``, ``I⁺ = I + Ts e``,
+        ``Δe = (e − e(k−1))/Ts``, ``CO = Kp e + Ki I⁺ + Kd (Δe + Δe(k−1) + Δe(k−2))/3`` (the steady state of
+        :meth:`step`'s three-difference average).
+        """
+        s, Ts = self.settings, self.Ts
+        u = np.eye(6)  # (θ, θf, I, e(k−1), Δe(k−1), Δe(k−2)) as unit rows
+        theta_f = (1.0 - self._alpha) * u[1] + self._alpha * u[0]
+        e = -theta_f
+        integ = u[2] + Ts * e
+        de = (e - u[3]) / Ts
+        avg = (de + u[4] + u[5]) / 3.0
+        co = s.Kp * e + s.Ki * integ + s.Kd * avg
+        rows = np.array([theta_f, integ, e, de, u[4]])
+        states = ("theta_f", "integral", "e[k-1]", "de[k-1]", "de[k-2]")
+        return Realisation(rows[:, 1:], rows[:, :1], co[None, 1:], co[None, :1], ("theta",), (output,), states, Ts)

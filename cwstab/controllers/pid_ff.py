@@ -14,11 +14,14 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from cwstab.controllers.base import Controller, EstimatorController
 from cwstab.controllers.context import BuildContext
 from cwstab.controllers.pid import PID
 from cwstab.estimators.design import design_estimator
 from cwstab.estimators.observer import DisturbanceObserver
+from cwstab.realisation import Realisation, interconnect, static_gain
 from cwstab.safety import GateParams
 
 
@@ -51,6 +54,19 @@ class PIDFeedForward(EstimatorController):
         if accepted:
             self._co = self.pid.step(y)
         return self._co
+
+    def linear_realisation(self) -> Realisation:
+        """The linear ``pid_ff``: the PID's realisation and the observer's, ``τm = CO − τf⁺`` (no gate, no saturation).
+
+        States ``(x̂, τf)`` of :func:`~cwstab.estimators.observer.observer_realisation` then the PID's; inputs
+        ``theta`` and the commands the observer reads ``tau_m[k-j]``; output ``tau_m``.
+        """
+        est = self.estimator
+        assert isinstance(est, DisturbanceObserver)  # as built (__init__'s type)
+        obs = est.linear_realisation()
+        law = self.pid.linear_realisation(output="co")
+        ff = static_gain(np.array([[1.0, -1.0]]), ["co", "tau_f"], ["tau_m"], law.dt)
+        return interconnect([obs, law, ff], outputs=["tau_m"])
 
 
 def build_pid_ff(ctx: BuildContext) -> Controller:

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
 
 from cwstab.config import MPCSettings
 from cwstab.controllers.base import Controller
@@ -19,7 +20,9 @@ from cwstab.controllers.mpc import EstimationMPC, QPSolver
 from cwstab.controllers.pid import PID
 from cwstab.controllers.pid_ff import build_pid_ff
 from cwstab.design.bundle import EstimationMPCDesign
+from cwstab.errors import DesignError
 from cwstab.estimators.design import gate_params
+from cwstab.realisation import Realisation
 
 
 def make_qp_solver(design: EstimationMPCDesign, mpc: MPCSettings) -> QPSolver:
@@ -59,6 +62,26 @@ def build_mpc_constrained(ctx: BuildContext) -> Controller:
     return EstimationMPC(ctx.design, make_qp_solver(ctx.design, ctx.settings.mpc), name="mpc_constrained")
 
 
+@runtime_checkable
+class LinearPart(Protocol):
+    """A controller whose law has a linear part (its family's realisation, :mod:`cwstab.realisation`)."""
+
+    def linear_realisation(self) -> Realisation:
+        """Inputs ``theta`` and the commands already sent ``tau_m[k-j]``, output ``tau_m``; no saturation, no gate."""
+
+
+def linear_of(build: Callable[[BuildContext], Controller]) -> Callable[[BuildContext], Realisation]:
+    """``ctx -> build(ctx).linear_realisation()``: the linear part of the controller a builder makes."""
+
+    def realise(ctx: BuildContext) -> Realisation:
+        c = build(ctx)
+        if not isinstance(c, LinearPart):
+            raise DesignError(f"{c.name}: the controller has no linear realisation")
+        return c.linear_realisation()
+
+    return realise
+
+
 @dataclass(frozen=True)
 class ControllerSpec:
     """One registered controller.
@@ -75,6 +98,9 @@ class ControllerSpec:
         ``BuildContext -> Controller``.
     c_export : bool
         Whether ``cwstab design`` exports it as C (docs/export.md).
+    realise : callable or None
+        ``BuildContext -> Realisation``: the linear part of its law (the stability review's and the sweep's loop,
+        :func:`cwstab.design.loop.closed_loop`); None when it has none.
     """
 
     name: str
@@ -83,16 +109,24 @@ class ControllerSpec:
     linestyle: str
     build: Callable[[BuildContext], Controller]
     c_export: bool = False
+    realise: Callable[[BuildContext], Realisation] | None = None
 
 
 CONTROLLERS: tuple[ControllerSpec, ...] = (
-    ControllerSpec("pid", "PID", "tab:blue", "--", build_pid),
-    ControllerSpec("pid_ff", "PID + wind feed-forward", "tab:orange", ":", build_pid_ff),
+    ControllerSpec("pid", "PID", "tab:blue", "--", build_pid, realise=linear_of(build_pid)),
     ControllerSpec(
-        "mpc_unconstrained", "MPC, unconstrained (clipped)", "tab:green", "-.", build_mpc_unconstrained, True
+        "pid_ff", "PID + wind feed-forward", "tab:orange", ":", build_pid_ff, realise=linear_of(build_pid_ff)
     ),
-    ControllerSpec("mpc_constrained", "MPC, constrained", "tab:purple", "-", build_mpc_constrained, True),
-)
+    ControllerSpec(
+        "mpc_unconstrained", "MPC, unconstrained (clipped)", "tab:green", "-.", build_mpc_unconstrained, True,
+        realise=linear_of(build_mpc_unconstrained),
+    ),
+    # its law is the explicit one while no bound is active: the linear part is the unconstrained MPC's
+    ControllerSpec(
+        "mpc_constrained", "MPC, constrained", "tab:purple", "-", build_mpc_constrained, True,
+        realise=linear_of(build_mpc_unconstrained),
+    ),
+)  # fmt: skip
 """Every controller, in report order (the paper: PID dashed blue, constrained MPC solid magenta)."""
 
 CONTROLLER_NAMES: tuple[str, ...] = tuple(c.name for c in CONTROLLERS)
@@ -102,6 +136,14 @@ CONTROLLER_NAMES: tuple[str, ...] = tuple(c.name for c in CONTROLLERS)
 def controller_spec(name: str) -> ControllerSpec | None:
     """The registered controller ``name``, or None."""
     return next((c for c in CONTROLLERS if c.name == name), None)
+
+
+def linear_realisation(name: str, ctx: BuildContext) -> Realisation:
+    """The linear part of registered controller ``name`` built from ``ctx`` (asked of its family's spec)."""
+    spec = controller_spec(name)
+    if spec is None or spec.realise is None:
+        raise DesignError(f"controller {name!r}: no linear realisation is registered")
+    return spec.realise(ctx)
 
 
 def controller_order(found: list[str] | tuple[str, ...]) -> list[str]:

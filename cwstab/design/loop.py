@@ -26,104 +26,84 @@ import numpy as np
 
 from cwstab.design.bundle import EstimationMPCDesign
 from cwstab.errors import DesignError
+from cwstab.estimators.observer import observer_realisation
 from cwstab.model import DiscreteRollModel, RollModel
+from cwstab.realisation import Realisation, command, commands_read, interconnect, static_gain
 from cwstab.validate import FloatArray
 
 
-@dataclass(frozen=True, eq=False)
-class LoopStructure:
-    """The controller's part of the loop matrix, for a buffer of ``n`` sent commands.
+def mpc_realisation(design: EstimationMPCDesign) -> Realisation:
+    """The unconstrained MPC's linear part: the observer's realisation closed with the explicit law.
 
-    Attributes
-    ----------
-    n : int
-        Buffer length (>= the controller's and every plant's ``n_buffer``).
-    base : (m, m) array
-        Loop matrix without the plant rows' dynamics (rows 0–1 zero), m = n + 3 + na.
-    r : (m,) array
-        ``τm(k) = r · s(k)``: the unsaturated command as a function of the loop state, N·m per state unit.
-    na : int
-        Observer states (3 constant wind model, 4 ramp).
+    The law is static, ``τm(k) = k·(Φx x̂₁₂ + Φb b + γ τf⁺ [+ γ_r x̂₄]) − τf⁺``; joined with
+    :func:`cwstab.estimators.observer.observer_realisation` (its ``tau_m`` input, with no delay, is this
+    output). States ``(x̂, τf)``; inputs ``theta`` and ``tau_m[k-1]`` … ``tau_m[k-n]``; output ``tau_m``.
     """
+    k, nb = design.mpc.k_first, design.dm.n_buffer
+    obs = observer_realisation(design.estimator)
+    names = ["x_hat[0]", "x_hat[1]", *(command(j) for j in range(1, nb + 1)), "tau_f"]
+    row = [*(k @ design.mpc.Phi[:, :2]), *(k @ design.mpc.Phi[:, 2:]), float(k @ design.mpc.gamma) - 1.0]
+    if design.mpc.gamma_rate is not None:  # ramp wind model: the predicted rest of the wind
+        names.append("x_hat[3]")
+        row.append(float(k @ design.mpc.gamma_rate))
+    law = static_gain(np.array([row]), names, ["tau_m"], design.Ts)
+    inputs = ["theta", *(command(j) for j in range(1, nb + 1))]
+    return interconnect([obs, law], inputs=inputs, outputs=["tau_m"])
 
-    n: int
-    base: FloatArray
-    r: FloatArray
-    na: int = 3
 
-    @property
-    def m(self) -> int:
-        """Loop state dimension."""
-        return self.n + 3 + self.na
+def plant_realisation(plants: PlantBatch, n: int | None = None, gain: FloatArray | float = 1.0) -> Realisation:
+    """The plants with their input delay, batched: states ``(θ, θ', tau_m[k-1] … tau_m[k-n])``.
 
-
-def loop_structure(design: EstimationMPCDesign, n: int | None = None) -> LoopStructure:
-    """Controller rows of the loop matrix (see the module docstring) with a buffer of ``n`` commands."""
-    nbc = design.dm.n_buffer
-    n = nbc if n is None else n
-    if n < nbc:
-        raise DesignError(f"loop buffer: expected n >= {nbc}, got {n}")
-    na = design.aug.n
-    m = n + 3 + na
-    bi, xh, tf = 2, 2 + n, 2 + n + na
-    k = design.mpc.k_first
-    phi_x, phi_b, gamma = design.mpc.Phi[:, :2], design.mpc.Phi[:, 2:], design.mpc.gamma
-    alpha = design.wind_alpha
-    a_f = np.zeros(m)
-    a_f[tf] = 1.0 - alpha
-    a_f[xh + 2] = alpha
-    r = np.zeros(m)
-    r[xh : xh + 2] = k @ phi_x
-    r[bi : bi + nbc] += k @ phi_b
-    r += (float(k @ gamma) - 1.0) * a_f
-    if design.mpc.gamma_rate is not None:
-        r[xh + 3] += float(k @ design.mpc.gamma_rate)
-    M = np.zeros((m, m))
-    add_observer_rows(M, design, r, bi, xh)
+    Inputs ``tau_m`` (N·m), ``tau_w`` (N·m) and ``imu_noise`` (rad, added to the reading); outputs ``theta`` (the
+    reading, rad) and the commands already sent ``tau_m[k-j]``: ``x⁺ = A x + Σ_j g W_j τm(k−j) + Bw τw``. ``n``
+    (>= the plants' taps) is the buffer length, ``gain`` (scalar or (N,)) the factor ``g`` on the plant input.
+    """
+    n = plants.n if n is None else n
+    if n < plants.n:
+        raise DesignError(f"loop buffer: plants need n >= {plants.n}, got {n}")
+    N = plants.A.shape[0]
+    g = np.broadcast_to(np.asarray(gain, dtype=float), (N,))
+    W = plants.W * g[:, None, None]
+    m = 2 + n
+    A = np.zeros((N, m, m))
+    A[:, :2, :2] = plants.A
+    A[:, :2, 2 : 2 + plants.n] = W[:, 1:, :].transpose(0, 2, 1)
+    A[:, 3:, 2 : m - 1] = np.eye(n - 1) if n > 1 else 0.0
+    B = np.zeros((N, m, 3))
+    B[:, :2, 0] = W[:, 0]
+    B[:, :2, 1] = plants.Bw
     if n:
-        add_buffer_rows(M, r, bi, n)
-    M[tf] = a_f
-    return LoopStructure(n=n, base=M, r=r, na=na)
+        B[:, 2, 0] = 1.0
+    C = np.zeros((1 + n, m))
+    C[0, 0] = 1.0
+    C[1:, 2:] = np.eye(n)
+    D = np.zeros((1 + n, 3))
+    D[0, 2] = 1.0
+    bufs = tuple(command(j) for j in range(1, n + 1))
+    return Realisation(
+        A, B, C, D, ("tau_m", "tau_w", "imu_noise"), ("theta", *bufs), ("theta", "theta_dot", *bufs), plants.Ts
+    )
 
 
-def add_observer_rows(M: FloatArray, design: EstimationMPCDesign, r: FloatArray, bi: int, xh: int) -> None:
-    """Write the observer rows ``x̂⁺ = (A_a − L C_a) x̂ + L θ + B0_a τm(k−kd) + B1_a τm(k−kd−1)`` into ``M``.
+def closed_loop(controller: Realisation, plants: PlantBatch, gain: FloatArray | float = 1.0) -> Realisation:
+    """The controller's realisation on each plant (the one interconnection of the review and the sweep).
 
-    ``r`` is the command row (``τm(k) = r · s``, used when the design's delay is 0 samples), ``bi`` and ``xh``
-    the loop-state indices of the buffer's first command and of the observer's first state; θ is state 0.
+    The plants must be discretised at the controller's sample time. The buffer is as long as the longer of the
+    plants' taps and the commands the controller reads; state ``(θ, θ', τm(k−1) … τm(k−n), controller states)``,
+    inputs ``tau_w`` and ``imu_noise``, outputs ``theta`` and ``tau_m``; batched (N, …).
     """
-    nbc, kdc = design.dm.n_buffer, design.dm.kd
-    aug, L = design.aug, design.observer.L
-    ox = slice(xh, xh + aug.n)
-    M[ox, ox] = aug.A - np.outer(L, aug.C[0])
-    M[ox, 0] += L
-    if kdc == 0:
-        M[ox] += np.outer(aug.B0, r)
-    else:
-        M[ox, bi + kdc - 1] += aug.B0
-    if nbc > kdc:
-        M[ox, bi + kdc] += aug.B1
+    if not math.isclose(plants.Ts, controller.dt, rel_tol=0.0, abs_tol=1e-12):
+        raise DesignError(f"loop: plants at Ts = {plants.Ts} s, controller at {controller.dt} s")
+    n = max(plants.n, commands_read(controller))
+    return interconnect([plant_realisation(plants, n, gain), controller], outputs=["theta", "tau_m"])
 
 
-def add_buffer_rows(M: FloatArray, r: FloatArray, bi: int, n: int) -> None:
-    """Write the command buffer's rows into ``M``: ``b⁺ = (r · s, b₁ … b_{n−1})`` from loop-state index ``bi`` on."""
-    M[bi] = r
-    for i in range(1, n):
-        M[bi + i, bi + i - 1] = 1.0
+def loop_matrices(controller: Realisation, plants: PlantBatch, gain: FloatArray | float = 1.0) -> FloatArray:
+    """Stacked loop matrices ``(N, m, m)`` (``A`` of :func:`closed_loop`) of ``controller`` on each plant.
 
-
-def with_plant_rows(base: FloatArray, r: FloatArray, A: FloatArray, W: FloatArray) -> FloatArray:
-    """``base`` stacked once per plant with the plant rows written: ``x⁺ = A x + W_0 (r · s) + Σ_{j≥1} W_j b_j``.
-
-    ``A`` (N, 2, 2), ``W`` (N, n + 1, 2) the plants' input taps (:class:`PlantBatch`), the buffer ``b`` from
-    loop-state index 2 on; returns (N, m, m).
+    ``gain`` (scalar or (N,)) multiplies the plant input (for the gain margin).
     """
-    n = int(W.shape[1]) - 1
-    M = np.repeat(base[None], A.shape[0], axis=0)
-    M[:, :2, :2] = A
-    M[:, :2, :] += W[:, 0, :, None] * r[None, None, :]
-    M[:, :2, 2 : 2 + n] += W[:, 1:, :].transpose(0, 2, 1)
-    return M
+    return closed_loop(controller, plants, gain).A
 
 
 @dataclass(frozen=True, eq=False)
@@ -137,11 +117,14 @@ class PlantBatch:
         Input taps: ``W[:, j]`` multiplies the command sent ``j`` samples ago, rad (or rad/s) per N·m.
     Bw : (N, 2) array
         Wind-torque input, per N·m.
+    Ts : float
+        Sample time, s.
     """
 
     A: FloatArray
     W: FloatArray
     Bw: FloatArray
+    Ts: float = math.nan
 
     @property
     def n(self) -> int:
@@ -186,7 +169,7 @@ def discretize_batch(J: FloatArray, K: FloatArray, B: FloatArray, Td: FloatArray
     W[idx, kd] += B0
     has1 = frac > 0
     W[idx[has1], kd[has1] + 1] += B1[has1]
-    return PlantBatch(A=full[:, :2, :2].copy(), W=W, Bw=full[:, :2, 2].copy())
+    return PlantBatch(A=full[:, :2, :2].copy(), W=W, Bw=full[:, :2, 2].copy(), Ts=Ts)
 
 
 def expm_batch(M: FloatArray) -> FloatArray:
@@ -210,25 +193,6 @@ def expm_batch(M: FloatArray) -> FloatArray:
     return E
 
 
-def loop_matrices(ls: LoopStructure, plants: PlantBatch, gain: FloatArray | float = 1.0) -> FloatArray:
-    """Stacked loop matrices ``(N, m, m)`` of the controller in ``ls`` on each plant of ``plants``.
-
-    ``gain`` (scalar or (N,)) multiplies the plant input (for the gain margin).
-    """
-    if plants.n > ls.n:
-        raise DesignError(f"loop buffer: plants need n >= {plants.n}, structure has {ls.n}")
-    N = plants.A.shape[0]
-    g = np.broadcast_to(np.asarray(gain, dtype=float), (N,))
-    return with_plant_rows(ls.base, ls.r, plants.A, plants.W * g[:, None, None])
-
-
-def wind_input(ls: LoopStructure, plants: PlantBatch) -> FloatArray:
-    """``E`` of ``s⁺ = M s + E τw`` for each plant, (N, m)."""
-    E = np.zeros((plants.A.shape[0], ls.m))
-    E[:, :2] = plants.Bw
-    return E
-
-
 def spectral_radii(M: FloatArray) -> FloatArray:
     """Largest eigenvalue modulus of each stacked matrix ``(N, m, m) -> (N,)``."""
     return np.asarray(np.max(np.abs(np.linalg.eigvals(M)), axis=-1), dtype=float)
@@ -249,4 +213,4 @@ def plant_from_discrete(dm: DiscreteRollModel, n: int | None = None) -> PlantBat
     W[0, dm.kd] += dm.B0
     if dm.n_buffer > dm.kd:
         W[0, dm.kd + 1] += dm.B1
-    return PlantBatch(A=dm.A[None].copy(), W=W, Bw=dm.Bw[None].copy())
+    return PlantBatch(A=dm.A[None].copy(), W=W, Bw=dm.Bw[None].copy(), Ts=dm.Ts)

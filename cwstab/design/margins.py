@@ -17,14 +17,14 @@ import numpy as np
 
 from cwstab.design.bundle import EstimationMPCDesign
 from cwstab.design.loop import (
-    LoopStructure,
     PlantBatch,
     loop_matrices,
-    loop_structure,
     model_batch,
+    mpc_realisation,
     plant_from_discrete,
     spectral_radii,
 )
+from cwstab.realisation import Realisation
 from cwstab.validate import FloatArray
 
 GRID_FACTORS = (0.7, 0.8, 0.9, 1.0, 1.1, 1.2, 1.3)
@@ -79,13 +79,14 @@ class RobustnessGrid:
         return int(np.count_nonzero(self.radius >= 1.0))
 
 
-def _radius_gain(ls: LoopStructure, nominal: PlantBatch, gains: FloatArray) -> FloatArray:
+def _radius_gain(ctrl: Realisation, nominal: PlantBatch, gains: FloatArray) -> FloatArray:
     plants = PlantBatch(
         A=np.repeat(nominal.A, gains.size, axis=0),
         W=np.repeat(nominal.W, gains.size, axis=0),
         Bw=np.repeat(nominal.Bw, gains.size, axis=0),
+        Ts=nominal.Ts,
     )
-    return spectral_radii(loop_matrices(ls, plants, gains))
+    return spectral_radii(loop_matrices(ctrl, plants, gains))
 
 
 def _first_crossing(radii: FloatArray) -> int | None:
@@ -104,31 +105,37 @@ def _bisect(fn: Any, good: float, bad: float, tol: float) -> float:
     return bad
 
 
-def gain_margins(design: EstimationMPCDesign) -> tuple[float, float]:
-    """(upper, lower) gain margins of the nominal loop: factors on the plant input (see :class:`DesignReview`)."""
-    ls = loop_structure(design)
+def gain_margins(design: EstimationMPCDesign, controller: Realisation | None = None) -> tuple[float, float]:
+    """(upper, lower) gain margins of the nominal loop: factors on the plant input (see :class:`DesignReview`).
+
+    ``controller`` is the realisation reviewed (at the design's sample time); the design's MPC by default.
+    """
+    ctrl = mpc_realisation(design) if controller is None else controller
     nominal = plant_from_discrete(design.dm)
 
     def radius(g: float) -> float:
-        return float(_radius_gain(ls, nominal, np.array([g]))[0])
+        return float(_radius_gain(ctrl, nominal, np.array([g]))[0])
 
     up = np.geomspace(1.0, GAIN_SCAN_MAX, 241)[1:]
-    i = _first_crossing(_radius_gain(ls, nominal, up))
+    i = _first_crossing(_radius_gain(ctrl, nominal, up))
     g_up = math.inf if i is None else _bisect(radius, float(up[i - 1]) if i else 1.0, float(up[i]), 1e-6 * up[i])
     down = np.geomspace(1.0, 1.0 / GAIN_SCAN_MAX, 241)[1:]
-    j = _first_crossing(_radius_gain(ls, nominal, down))
+    j = _first_crossing(_radius_gain(ctrl, nominal, down))
     g_dn = 0.0 if j is None else _bisect(radius, float(down[j - 1]) if j else 1.0, float(down[j]), 1e-6 * down[j])
     return g_up, g_dn
 
 
-def delay_margin(design: EstimationMPCDesign) -> tuple[float, int]:
-    """(seconds, whole samples) of extra plant delay the nominal loop tolerates (see :class:`DesignReview`)."""
-    Ts = design.Ts
+def delay_margin(design: EstimationMPCDesign, controller: Realisation | None = None) -> tuple[float, int]:
+    """(seconds, whole samples) of extra plant delay the nominal loop tolerates (see :class:`DesignReview`).
+
+    ``controller`` is the realisation reviewed; the design's MPC by default.
+    """
+    ctrl = mpc_realisation(design) if controller is None else controller
+    Ts = ctrl.dt
     steps = 20
     extra = np.arange(1, int(DELAY_SCAN_MAX_SAMPLES * steps) + 1) * (Ts / steps)
     plants = model_batch(design.model, Ts, dTd=extra)
-    ls = loop_structure(design, plants.n)
-    radii = spectral_radii(loop_matrices(ls, plants))
+    radii = spectral_radii(loop_matrices(ctrl, plants))
     whole = radii[steps - 1 :: steps]
     bad_whole = np.flatnonzero(whole >= 1.0)
     samples = int(bad_whole[0]) if bad_whole.size else int(DELAY_SCAN_MAX_SAMPLES)
@@ -138,7 +145,7 @@ def delay_margin(design: EstimationMPCDesign) -> tuple[float, int]:
 
     def radius(dt: float) -> float:
         p = model_batch(design.model, Ts, dTd=np.array([dt]))
-        return float(spectral_radii(loop_matrices(ls, p))[0])
+        return float(spectral_radii(loop_matrices(ctrl, p))[0])
 
     return _bisect(radius, float(extra[i - 1]) if i else 0.0, float(extra[i]), 1e-5 * Ts), samples
 
@@ -147,15 +154,19 @@ def robustness_grid(
     design: EstimationMPCDesign,
     factors: tuple[float, ...] = GRID_FACTORS,
     td_offsets: tuple[float, ...] = GRID_TD_OFFSETS,
+    controller: Realisation | None = None,
 ) -> RobustnessGrid:
-    """Spectral radius of the loop with the nominal controller on every plant of the grid."""
-    Ts = design.Ts
+    """Spectral radius of the loop with the nominal controller on every plant of the grid.
+
+    ``controller`` is the realisation reviewed; the design's MPC by default.
+    """
+    ctrl = mpc_realisation(design) if controller is None else controller
+    Ts = ctrl.dt
     offsets = tuple(o for o in td_offsets if design.model.delay + o * Ts >= -1e-12)
     f = np.asarray(factors, dtype=float)
     JJ, KK, BB, OO = np.meshgrid(f, f, f, np.asarray(offsets) * Ts, indexing="ij")
     plants = model_batch(design.model, Ts, J=JJ, K=KK, B=BB, dTd=OO)
-    ls = loop_structure(design, max(plants.n, design.dm.n_buffer))
-    radius = spectral_radii(loop_matrices(ls, plants)).reshape(JJ.shape)
+    radius = spectral_radii(loop_matrices(ctrl, plants)).reshape(JJ.shape)
     return RobustnessGrid(tuple(factors), tuple(factors), tuple(factors), offsets, radius)
 
 

@@ -20,7 +20,7 @@ import numpy as np
 
 from cwstab.config import Settings
 from cwstab.design.bundle import EstimationMPCDesign
-from cwstab.design.loop import loop_matrices, loop_structure, plant_from_discrete
+from cwstab.design.loop import loop_matrices, mpc_realisation, plant_from_discrete
 from cwstab.design.margins import (
     DELAY_SCAN_MAX_SAMPLES,
     GAIN_SCAN_MAX,
@@ -183,8 +183,8 @@ def review_design(design: EstimationMPCDesign, settings: Settings) -> DesignRevi
     DesignError
         The nominal closed loop is not asymptotically stable (the message gives the spectral radius).
     """
-    ls = loop_structure(design)
-    M = loop_matrices(ls, plant_from_discrete(design.dm))[0]
+    ctrl = mpc_realisation(design)
+    M = loop_matrices(ctrl, plant_from_discrete(design.dm))[0]
     eig = np.linalg.eigvals(M)
     eig = eig[np.lexsort((eig.imag, eig.real, -np.abs(eig)))]
     rho = float(np.abs(eig).max())
@@ -194,9 +194,9 @@ def review_design(design: EstimationMPCDesign, settings: Settings) -> DesignRevi
             f"spectral radius {rho:.6g} >= 1 (eigenvalue {complex(eig[0]):.4g}); "
             "change mpc.Np, mpc.q_theta, mpc.r_torque or mpc.terminal_weight"
         )
-    g_up, g_dn = gain_margins(design)
-    dm_s, dm_samples = delay_margin(design)
-    grid = robustness_grid(design)
+    g_up, g_dn = gain_margins(design, ctrl)
+    dm_s, dm_samples = delay_margin(design, ctrl)
+    grid = robustness_grid(design, controller=ctrl)
     warnings = _fragility(g_up, g_dn, dm_s, design.Ts, grid)
     poles = tuple(settings.observer.poles) if design.observer.method == "place" else None
     return DesignReview(

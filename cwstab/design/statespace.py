@@ -14,30 +14,29 @@ import control
 import numpy as np
 
 from cwstab.design.bundle import EstimationMPCDesign
-from cwstab.design.loop import loop_matrices, loop_structure, plant_from_discrete, wind_input
+from cwstab.design.loop import closed_loop as loop_of
+from cwstab.design.loop import mpc_realisation, plant_from_discrete
+from cwstab.realisation import command_buffer, commands_read, interconnect
 
 
 def closed_loop(design: EstimationMPCDesign) -> control.StateSpace:
-    """Nominal closed loop: input τw (N·m); outputs θ (rad) and the command τm (N·m); ``dt = Ts``.
+    """Nominal closed loop: input ``tau_w`` (N·m); outputs ``theta`` (rad) and ``tau_m`` (N·m); ``dt = Ts``.
 
     The state is ``s = (θ, θ', τm(k−1 … k−n), θ̂, θ̂', τ̂w, τf)`` of :mod:`cwstab.design.loop`.
     """
-    ls = loop_structure(design)
-    plants = plant_from_discrete(design.dm, ls.n)
-    M = loop_matrices(ls, plants)[0]
-    E = wind_input(ls, plants)[0]
-    C = np.zeros((2, ls.m))
-    C[0, 0] = 1.0
-    C[1] = ls.r
-    return control.ss(M, E[:, None], C, np.zeros((2, 1)), dt=design.Ts)
+    ctrl = mpc_realisation(design)
+    loop = loop_of(ctrl, plant_from_discrete(design.dm, commands_read(ctrl)))
+    return control.ss(
+        loop.A[0], loop.B[0][:, :1], loop.C, loop.D[:, :1], dt=design.Ts, inputs=["tau_w"],
+        outputs=list(loop.outputs), states=list(loop.states),
+    )  # fmt: skip
 
 
 def controller(design: EstimationMPCDesign) -> control.StateSpace:
     """The unconstrained controller alone: input θ (rad), output τm (N·m); state ``(τm buffer, x̂, τf)``."""
-    ls = loop_structure(design)
-    A = ls.base[2:, 2:]
-    B = ls.base[2:, :1]
-    return control.ss(A, B, ls.r[None, 2:], np.zeros((1, 1)), dt=design.Ts)
+    ctrl = mpc_realisation(design)
+    own = interconnect([command_buffer(commands_read(ctrl), design.Ts), ctrl], inputs=["theta"], outputs=["tau_m"])
+    return own.to_control()
 
 
 def plant(design: EstimationMPCDesign) -> control.StateSpace:

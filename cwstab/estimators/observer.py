@@ -16,6 +16,7 @@ import math
 import numpy as np
 
 from cwstab.estimators.design import EstimatorDesign
+from cwstab.realisation import Realisation, command
 from cwstab.safety import SensorGate, as_reading
 from cwstab.validate import FloatArray
 
@@ -109,3 +110,38 @@ class DisturbanceObserver(ObserverNumbers):
         if self._nb:
             buf[1:] = buf[:-1]
             buf[0] = tau
+
+    def linear_realisation(self) -> Realisation:
+        """This observer's linear part (no gate; every reading accepted): see :func:`observer_realisation`."""
+        return observer_realisation(self.design)
+
+
+def observer_realisation(design: EstimatorDesign) -> Realisation:
+    """The observer and its wind filter as a realisation (python-control's conventions, :mod:`cwstab.realisation`).
+
+    States ``x_hat[0..na-1]`` (θ̂ rad, θ̂' rad/s, τ̂w N·m[, ṙ N·m/s]) and ``tau_f`` (the filtered estimate of the last
+    sample, N·m); inputs ``theta`` (the reading, rad) and the commands it uses (N·m): ``tau_m`` (this sample's, when
+    the delay is 0 samples) or ``tau_m[k-kd]``, and ``tau_m[k-kd-1]`` with a fractional delay; outputs ``x_hat[i]``
+    (x̂(k)) and ``tau_f`` (this sample's fed-forward estimate ``(1 − α) τf + α τ̂w``)::
+
+        x̂⁺ = (A_a − L C_a) x̂ + L θ + B0_a τm(k−kd) + B1_a τm(k−kd−1),   τf⁺ = (1 − α) τf + α τ̂w
+    """
+
+    na, nb, kd = design.aug.n, design.dm.n_buffer, design.dm.kd
+    aug, L, alpha = design.aug, design.observer.L, design.wind_alpha
+    xs = tuple(f"x_hat[{i}]" for i in range(na))
+    uses = [kd] + ([kd + 1] if nb > kd else [])
+    inputs = ("theta", *(command(j) for j in uses))
+    A = np.zeros((na + 1, na + 1))
+    A[:na, :na] = aug.A - np.outer(L, aug.C[0])
+    a_f = np.zeros(na + 1)
+    a_f[na] = 1.0 - alpha
+    a_f[2] = alpha
+    A[na] = a_f
+    B = np.zeros((na + 1, len(inputs)))
+    B[:na, 0] = L
+    B[:na, 1] = aug.B0
+    if nb > kd:
+        B[:na, 2] = aug.B1
+    C = np.vstack([np.eye(na, na + 1), a_f])
+    return Realisation(A, B, C, np.zeros((na + 1, len(inputs))), inputs, (*xs, "tau_f"), (*xs, "tau_f"), design.Ts)

@@ -37,7 +37,14 @@ from cwstab.artifacts.model_toml import read_model_file
 from cwstab.config import Settings, TuneSettings
 from cwstab.controllers.mpc import EstimationMPC
 from cwstab.design.bundle import EstimationMPCDesign, design_estimation_mpc
-from cwstab.design.loop import loop_matrices, loop_structure, model_batch, plant_from_discrete, spectral_radii
+from cwstab.design.loop import (
+    closed_loop,
+    loop_matrices,
+    model_batch,
+    mpc_realisation,
+    plant_from_discrete,
+    spectral_radii,
+)
 from cwstab.errors import CwstabError
 from cwstab.metrics import compute_metrics
 from cwstab.metrics_batch import batch_metrics
@@ -108,21 +115,19 @@ def grid_radii(design: EstimationMPCDesign, grid: TuningGrid) -> np.ndarray:
     """Spectral radius of the loop on every plant of ``grid`` (the controller fixed at its design)."""
     JJ, KK, BB, OO = np.meshgrid(grid.J, grid.K, grid.B, grid.dTd_s, indexing="ij")
     plants = model_batch(design.model, design.Ts, J=JJ, K=KK, B=BB, dTd=OO)
-    ls = loop_structure(design, max(plants.n, design.dm.n_buffer))
-    return spectral_radii(loop_matrices(ls, plants))
+    return spectral_radii(loop_matrices(mpc_realisation(design), plants))
 
 
 def chatter_rms(design: EstimationMPCDesign, sigma_rad: float) -> float:
     """Stationary RMS of the torque command from white IMU noise of σ (rad) on the nominal loop, N·m."""
-    ls = loop_structure(design)
-    M = loop_matrices(ls, plant_from_discrete(design.dm, ls.n))[0]
+    loop = closed_loop(mpc_realisation(design), plant_from_discrete(design.dm))
+    M = loop.A[0]
     if float(np.max(np.abs(np.linalg.eigvals(M)))) >= 1.0:
         return math.inf
-    Nn = np.zeros(ls.m)
-    xh = 2 + ls.n
-    Nn[xh : xh + ls.na] = design.observer.L
+    Nn = loop.B[0][:, loop.inputs.index("imu_noise")]  # the noise enters as the reading does
+    r = loop.C[loop.outputs.index("tau_m")]
     P = scipy.linalg.solve_discrete_lyapunov(M, np.outer(Nn, Nn) * sigma_rad**2)
-    return float(math.sqrt(max(float(ls.r @ P @ ls.r), 0.0)))
+    return float(math.sqrt(max(float(r @ P @ r), 0.0)))
 
 
 @dataclass(frozen=True)

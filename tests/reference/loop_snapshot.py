@@ -78,15 +78,9 @@ def grid_plants(model: RollModel, Ts: float) -> PlantBatch:
 
 def loop_of(name: str, design: EstimationMPCDesign, s: Settings, pb: PlantBatch) -> FloatArray:
     """The stacked loop matrices (N, m, m) of controller ``name`` on the plants ``pb`` (the current code)."""
-    from cwstab.design.loop import discretize_batch, loop_matrices, loop_structure
-    from cwstab.sweep.stability import pid_loop_matrices, pidff_loop_matrices
+    from cwstab.sweep.stability import loop_matrices_of
 
-    if name == "pid":
-        return pid_loop_matrices(s.pid, pb)
-    if name == "pid_ff":
-        return pidff_loop_matrices(design, s.pid, pb)
-    dp = discretize_batch(pb.J, pb.K, pb.B, pb.Td, design.Ts)
-    return loop_matrices(loop_structure(design, max(dp.n, design.dm.n_buffer)), dp)
+    return loop_matrices_of(name, design, s, pb)
 
 
 def fingerprint(M: FloatArray) -> FloatArray:

@@ -1,0 +1,117 @@
+"""The review's and the sweep's loops are the interconnection of the families' realisations, equal to the old rows."""
+
+from __future__ import annotations
+
+import ast
+import dataclasses
+import importlib.util
+import sys
+from pathlib import Path
+from types import ModuleType
+
+import control
+import numpy as np
+import pytest
+
+from cwstab.config import Settings
+from cwstab.controllers.context import BuildContext
+from cwstab.controllers.registry import CONTROLLER_NAMES, CONTROLLERS, linear_realisation
+from cwstab.design.bundle import design_estimation_mpc
+from cwstab.design.loop import closed_loop, mpc_realisation, plant_from_discrete, plant_realisation
+from cwstab.errors import DesignError
+from cwstab.model import RollModel
+from cwstab.realisation import Realisation, interconnect, static_gain
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _snapshot() -> ModuleType:
+    path = ROOT / "tests" / "reference" / "loop_snapshot.py"
+    spec = importlib.util.spec_from_file_location("loop_snapshot", path)
+    assert spec is not None
+    assert spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules.setdefault("loop_snapshot", mod)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.mark.slow
+def test_the_60_comparison_loops_equal_the_hand_built_ones() -> None:
+    """Every loop matrix (fingerprint), spectral radius, grid radius and margin equals the golden to 1e-12."""
+    snap = _snapshot()
+    _, gold = snap.compute()
+    golden = snap.read_golden()
+    assert sum(k.endswith("/Mv") for k in golden) == 60
+    assert snap.compare({k: np.ravel(v) for k, v in gold.items()}, golden) == []
+
+
+def test_the_golden_catches_a_changed_gain() -> None:
+    """The fingerprint of a loop moves when one gain moves by 1e-9 (the comparison is not vacuous)."""
+    snap = _snapshot()
+    s = snap.settings("place")
+    design = design_estimation_mpc(RollModel.nominal(), s)
+    pb = snap.plants(design.model, design.Ts, snap.PLANTS)  # the batch sets the buffer length
+    golden = {"k": snap.read_golden()["place/pid/0/Mv"]}
+    assert snap.compare({"k": snap.fingerprint(snap.loop_of("pid", design, s, pb)[0])}, golden) == []
+    s2 = dataclasses.replace(s, pid=dataclasses.replace(s.pid, Kp=s.pid.Kp * (1 + 1e-9)))
+    assert snap.compare({"k": snap.fingerprint(snap.loop_of("pid", design, s2, pb)[0])}, golden) != []
+
+
+def _string_literals(path: Path) -> set[str]:
+    return {n.value for n in ast.walk(ast.parse(path.read_text(encoding="utf-8"))) if isinstance(n, ast.Constant)}
+
+
+def test_no_per_controller_rows_in_the_loop_modules() -> None:
+    """design/loop.py, sweep/stability.py, design/margins.py and limit/youla.py never match a controller's name."""
+    for rel in ("design/loop.py", "sweep/stability.py", "design/margins.py", "design/review.py", "limit/youla.py"):
+        found = _string_literals(ROOT / "cwstab" / rel) & set(CONTROLLER_NAMES)
+        assert not found, f"{rel}: controller names {found}"
+    assert all(c.realise is not None for c in CONTROLLERS)
+
+
+def test_interconnect_is_python_controls() -> None:
+    """The numpy interconnection of plant and MPC equals ``control.interconnect`` of their StateSpace forms."""
+    design = design_estimation_mpc(RollModel.nominal(), Settings())
+    ctrl = mpc_realisation(design)
+    pb = plant_from_discrete(design.dm)
+    ours = closed_loop(ctrl, pb)
+    plant = plant_realisation(pb, pb.n)
+    sys_p = Realisation(plant.A[0], plant.B[0], plant.C, plant.D, plant.inputs, plant.outputs, plant.states, plant.dt)
+    theirs = control.interconnect(
+        [sys_p.to_control(), ctrl.to_control()], inplist=["tau_w", "imu_noise"], outlist=["theta", "tau_m"]
+    )
+    np.testing.assert_allclose(ours.A[0], theirs.A, rtol=0, atol=1e-12 * np.abs(theirs.A).max())
+    np.testing.assert_allclose(ours.B[0], theirs.B, rtol=0, atol=1e-12 * np.abs(theirs.B).max())
+    np.testing.assert_allclose(ours.C, theirs.C, rtol=0, atol=1e-12 * np.abs(theirs.C).max())
+    assert list(ours.outputs) == ["theta", "tau_m"]
+
+
+@pytest.mark.parametrize("name", CONTROLLER_NAMES)
+def test_each_family_gives_a_named_realisation(name: str) -> None:
+    """Inputs ``theta`` and past commands, output ``tau_m``, at the controller's sample time."""
+    s = Settings()
+    ctx = BuildContext(RollModel.nominal(), s)
+    r = linear_realisation(name, ctx)
+    assert r.outputs == ("tau_m",)
+    assert r.inputs[0] == "theta"
+    assert all(n.startswith("tau_m[k-") for n in r.inputs[1:])
+    assert r.dt == pytest.approx(s.pid.Ts if name.startswith("pid") else s.mpc.Ts)
+    assert r.to_control().nstates == len(r.states)
+
+
+def test_interconnect_refuses_what_it_cannot_join() -> None:
+    a = static_gain(np.array([[2.0]]), ["u"], ["y"], 0.1)
+    b = static_gain(np.array([[3.0]]), ["y"], ["y"], 0.1)
+    with pytest.raises(DesignError, match="unique"):
+        interconnect([a, b])
+    c = static_gain(np.array([[1.0]]), ["y"], ["u"], 0.2)
+    with pytest.raises(DesignError, match="sample time"):
+        interconnect([a, c])
+    with pytest.raises(DesignError, match="singular algebraic loop"):
+        interconnect(
+            [static_gain(np.array([[1.0]]), ["u"], ["y"], 0.1), static_gain(np.array([[1.0]]), ["y"], ["u"], 0.1)]
+        )
+    # a well-posed algebraic loop is solved: y = 2u, u = 0.25 y + w  ->  y = 2w / 0.5 = 4w
+    loop = interconnect([a, static_gain(np.array([[0.25, 1.0]]), ["y", "w"], ["u"], 0.1)], outputs=["y"])
+    assert loop.D[0, 0] == pytest.approx(4.0)
