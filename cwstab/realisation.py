@@ -16,6 +16,8 @@ realisation with a controller's, made here.
 
 from __future__ import annotations
 
+import functools
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -88,6 +90,13 @@ def _block_diag(blocks: list[FloatArray], rows: list[int], cols: list[int]) -> F
     return out
 
 
+def _mm(a: FloatArray, b: FloatArray) -> FloatArray:
+    """``a @ b``; a stack times one matrix as one 2-D product (numpy's stacked matmul is slow on small blocks)."""
+    if b.ndim == 2 and a.ndim > 2:
+        return np.asarray(a.reshape(-1, a.shape[-1]) @ b, dtype=float).reshape(*a.shape[:-1], b.shape[-1])
+    return np.asarray(a @ b, dtype=float)
+
+
 def _loop_inverse(DS: FloatArray) -> FloatArray:
     """``(I − DS)⁻¹``: the finite Neumann sum when the feed-through has no algebraic loop (exact), else solved."""
     n = DS.shape[-1]
@@ -102,6 +111,57 @@ def _loop_inverse(DS: FloatArray) -> FloatArray:
         return np.asarray(np.linalg.inv(eye - DS), dtype=float)
     except np.linalg.LinAlgError:
         raise DesignError("interconnect: the direct feed-through forms a singular algebraic loop") from None
+
+
+@dataclass(frozen=True, eq=False)
+class _Wiring:
+    """What the names, C and D matrices fix: ``u = S K (C x + D T w) + T w``, ``y_kept = P K (C x + D T w)``."""
+
+    ext: tuple[str, ...]
+    keep: tuple[str, ...]
+    nxs: list[int]
+    nus: list[int]
+    nys: list[int]
+    SKC: FloatArray
+    TSKDT: FloatArray
+    PKC: FloatArray
+    PKDT: FloatArray
+
+
+_WIRING: dict[object, _Wiring] = {}
+"""The wiring of recent interconnections by their names, C and D (the margins' bisections repeat one; only the
+plants' A and B change)."""
+
+
+def _wiring(systems: Sequence[Realisation], inputs: Sequence[str] | None, outputs: Sequence[str] | None) -> _Wiring:
+    y_names = [n for s in systems for n in s.outputs]
+    if len(set(y_names)) != len(y_names):
+        raise DesignError(f"interconnect: output names must be unique, got {y_names}")
+    u_names = [n for s in systems for n in s.inputs]
+    free = list(dict.fromkeys(n for n in u_names if n not in y_names))
+    ext = free if inputs is None else list(inputs)
+    bad = [n for n in ext if n not in free]
+    if bad:
+        raise DesignError(f"interconnect: {bad} are not unconnected inputs (those are {free})")
+    keep = y_names if outputs is None else list(outputs)
+    missing = [n for n in keep if n not in y_names]
+    if missing:
+        raise DesignError(f"interconnect: no output named {missing}")
+    nxs, nus, nys = ([len(getattr(s, a)) for s in systems] for a in ("states", "inputs", "outputs"))
+    D = _block_diag([s.D for s in systems], nys, nus)
+    S = np.zeros((len(u_names), len(y_names)))  # u = S y + T w
+    T = np.zeros((len(u_names), len(ext)))
+    for i, n in enumerate(u_names):
+        if n in y_names:
+            S[i, y_names.index(n)] = 1.0
+        elif n in ext:
+            T[i, ext.index(n)] = 1.0
+    K = _loop_inverse(D @ S)  # y = K (C x + D T w)
+    P = np.zeros((len(keep), len(y_names)))
+    P[np.arange(len(keep)), [y_names.index(n) for n in keep]] = 1.0
+    SK, DT = S @ K, D @ T
+    C = _block_diag([s.C for s in systems], nys, nxs)
+    return _Wiring(tuple(ext), tuple(keep), nxs, nus, nys, SK @ C, T + SK @ DT, P @ K @ C, P @ K @ DT)
 
 
 def interconnect(
@@ -125,45 +185,39 @@ def interconnect(
         The closed interconnection (batched when any system is).
     """
     dt = systems[0].dt
-    if any(not np.isclose(s.dt, dt, rtol=0.0, atol=1e-12) for s in systems):
+    if any(not math.isclose(s.dt, dt, rel_tol=0.0, abs_tol=1e-12) for s in systems):
         raise DesignError(f"interconnect: expected one sample time, got {[s.dt for s in systems]}")
-    y_names = [n for s in systems for n in s.outputs]
-    if len(set(y_names)) != len(y_names):
-        raise DesignError(f"interconnect: output names must be unique, got {y_names}")
-    u_names = [n for s in systems for n in s.inputs]
-    free = list(dict.fromkeys(n for n in u_names if n not in y_names))
-    ext = free if inputs is None else list(inputs)
-    bad = [n for n in ext if n not in free]
-    if bad:
-        raise DesignError(f"interconnect: {bad} are not unconnected inputs (those are {free})")
-    keep = y_names if outputs is None else list(outputs)
-    missing = [n for n in keep if n not in y_names]
-    if missing:
-        raise DesignError(f"interconnect: no output named {missing}")
-    nxs, nus, nys = ([len(getattr(s, a)) for s in systems] for a in ("states", "inputs", "outputs"))
-    A = _block_diag([s.A for s in systems], nxs, nxs)
-    B = _block_diag([s.B for s in systems], nxs, nus)
-    C = _block_diag([s.C for s in systems], nys, nxs)
-    D = _block_diag([s.D for s in systems], nys, nus)
-    S = np.zeros((len(u_names), len(y_names)))  # u = S y + T w
-    T = np.zeros((len(u_names), len(ext)))
-    for i, n in enumerate(u_names):
-        if n in y_names:
-            S[i, y_names.index(n)] = 1.0
-        elif n in ext:
-            T[i, ext.index(n)] = 1.0
-    K = _loop_inverse(D @ S)  # y = K (C x + D T w)
-    SK = S @ K
-    P = np.zeros((len(keep), len(y_names)))
-    P[np.arange(len(keep)), [y_names.index(n) for n in keep]] = 1.0
-    DT = D @ T
+    key = (
+        tuple((s.inputs, s.outputs, s.C.shape, s.C.tobytes(), s.D.shape, s.D.tobytes()) for s in systems),
+        None if inputs is None else tuple(inputs),
+        None if outputs is None else tuple(outputs),
+    )
+    w = _WIRING.get(key)
+    if w is None:
+        w = _wiring(systems, inputs, outputs)
+        if len(_WIRING) >= 64:
+            _WIRING.clear()
+        _WIRING[key] = w
+    SKC, TSKDT = w.SKC, w.TSKDT  # u = SKC x + TSKDT w
+    # x⁺ = A x + B u, system by system (its rows of the block-diagonal B only: the products skip the zeros)
+    batch = np.broadcast_shapes(*(b.shape[:-2] for s in systems for b in (s.A, s.B)), SKC.shape[:-2])
+    nx = sum(w.nxs)
+    A = np.zeros((*batch, nx, nx))
+    B = np.zeros((*batch, nx, len(w.ext)))
+    x0 = u0 = 0
+    for s, nxi, nui in zip(systems, w.nxs, w.nus, strict=True):
+        rows, cols = slice(x0, x0 + nxi), slice(u0, u0 + nui)
+        A[..., rows, rows] = s.A
+        A[..., rows, :] += _mm(s.B, SKC[..., cols, :])
+        B[..., rows, :] = _mm(s.B, TSKDT[..., cols, :])
+        x0, u0 = x0 + nxi, u0 + nui
     return Realisation(
-        A=A + B @ (SK @ C),
-        B=B @ T + B @ (SK @ DT),
-        C=P @ K @ C,
-        D=P @ K @ DT,
-        inputs=tuple(ext),
-        outputs=tuple(keep),
+        A=A,
+        B=B,
+        C=w.PKC,
+        D=w.PKDT,
+        inputs=w.ext,
+        outputs=w.keep,
         states=tuple(n for s in systems for n in s.states),
         dt=dt,
     )
@@ -174,15 +228,26 @@ def command(j: int) -> str:
     return "tau_m" if j == 0 else f"tau_m[k-{j}]"
 
 
+@functools.lru_cache(maxsize=64)
+def past_commands(n: int) -> tuple[str, ...]:
+    """The names ``tau_m[k-1]`` … ``tau_m[k-n]``."""
+    return tuple(command(j) for j in range(1, n + 1))
+
+
 def commands_read(r: Realisation) -> int:
     """How many past commands ``r`` reads (the largest ``j`` of its inputs ``tau_m[k-j]``; 0 for none)."""
-    js = [int(n[len("tau_m[k-") : -1]) for n in r.inputs if n.startswith("tau_m[k-") and n.endswith("]")]
+    return _commands_read(r.inputs)
+
+
+@functools.lru_cache(maxsize=64)
+def _commands_read(inputs: tuple[str, ...]) -> int:
+    js = [int(n[len("tau_m[k-") : -1]) for n in inputs if n.startswith("tau_m[k-") and n.endswith("]")]
     return max(js, default=0)
 
 
 def command_buffer(n: int, dt: float) -> Realisation:
     """The commands already sent: input ``tau_m``, states and outputs ``tau_m[k-1]`` … ``tau_m[k-n]`` (a shift)."""
-    names = tuple(command(j) for j in range(1, n + 1))
+    names = past_commands(n)
     A = np.eye(n, k=-1)
     B = np.zeros((n, 1))
     if n:

@@ -19,6 +19,7 @@ from cwstab.controllers.registry import CONTROLLER_NAMES, CONTROLLERS, linear_re
 from cwstab.design.bundle import design_estimation_mpc
 from cwstab.design.loop import closed_loop, mpc_realisation, plant_from_discrete, plant_realisation
 from cwstab.errors import DesignError
+from cwstab.limit.youla import YoulaReplay
 from cwstab.model import RollModel
 from cwstab.realisation import Realisation, interconnect, static_gain
 
@@ -115,3 +116,37 @@ def test_interconnect_refuses_what_it_cannot_join() -> None:
     # a well-posed algebraic loop is solved: y = 2u, u = 0.25 y + w  ->  y = 2w / 0.5 = 4w
     loop = interconnect([a, static_gain(np.array([[0.25, 1.0]]), ["y", "w"], ["u"], 0.1)], outputs=["y"])
     assert loop.D[0, 0] == pytest.approx(4.0)
+
+
+def test_the_youla_recovery_is_the_interconnection() -> None:
+    """The causal limit's Q, recovered as a controller and joined with the model, responds as ``d + h∗(q∗d)``."""
+    model = RollModel.nominal()
+    Ts, n = 0.1, 120
+    pb = plant_from_discrete(model.discretize(Ts))
+    plant = plant_realisation(pb)
+    h = np.zeros(n)  # the model's response to one 1 N·m pulse of one sample
+    d = np.zeros(n)  # ... and to a 1 N·m wind step
+    xh, xd = np.zeros(plant.A.shape[-1]), np.zeros(plant.A.shape[-1])
+    for k in range(n):
+        h[k], d[k] = xh[0], xd[0]
+        xh = plant.A[0] @ xh + plant.B[0][:, 0] * (k == 0)
+        xd = plant.A[0] @ xd + plant.B[0][:, 1]
+    q = -3000.0 * np.exp(-0.25 * np.arange(30)) * np.cos(0.3 * np.arange(30))
+    youla = YoulaReplay(q, h, Ts, np.inf)
+    loop = closed_loop(youla.linear_realisation(), pb)
+    assert float(np.max(np.abs(np.linalg.eigvals(loop.A[0])))) < 1.0
+    s = np.zeros(loop.A.shape[-1])
+    theta, tau = np.zeros(n), np.zeros(n)
+    for k in range(n):
+        theta[k], tau[k] = loop.C @ s
+        s = loop.A[0] @ s + loop.B[0][:, 0]
+    np.testing.assert_allclose(tau, np.convolve(q, d)[:n], rtol=0, atol=1e-9 * np.abs(tau).max())
+    predicted = d + np.convolve(h, np.convolve(q, d)[:n])[:n]
+    np.testing.assert_allclose(theta, predicted, rtol=0, atol=1e-9 * np.abs(predicted).max())
+    assert np.abs(theta - d).max() > 0.1 * np.abs(d).max()  # the controller acts
+    # and the replay itself, stepped on the same discrete plant, runs the same loop
+    xp = np.zeros(plant.A.shape[-1])
+    for k in range(n):
+        u = youla.step(float(xp[0]))
+        assert u == pytest.approx(tau[k], rel=1e-9, abs=1e-9 * np.abs(tau).max())
+        xp = plant.A[0] @ xp + plant.B[0][:, 0] * u + plant.B[0][:, 1]

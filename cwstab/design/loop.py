@@ -1,23 +1,26 @@
-"""The unconstrained estimation-based MPC and a discrete plant as ONE linear loop.
+"""A controller's linear part and discrete plants as ONE linear loop, by interconnecting their realisations.
 
-The unconstrained controller (:class:`cwstab.controllers.mpc.EstimationMPC` without a QP, no
-saturation) and the discrete plant form ``s(k+1) = M s(k) + E τw(k)`` on::
+A controller family gives its linear part (no saturation, no gate) as a :class:`~cwstab.realisation.Realisation`
+with input ``theta`` and the commands already sent ``tau_m[k-1]`` … ``tau_m[k-n]``, output ``tau_m``
+(:func:`mpc_realisation` here for the MPC; ``linear_realisation()`` of the PID, ``pid_ff`` and the Youla replay).
+:func:`plant_realisation` is the plants with their delay line, ``x⁺ = A_p x + Σ_j W_j τm(k−j) + Bw τw`` with
+the plant's own taps ``W`` (``B0_p`` at its ``kd_p``, ``B1_p`` at ``kd_p + 1``); :func:`closed_loop` joins the
+two with :func:`cwstab.realisation.interconnect` (the one routine of the review, its margins and robustness
+grid, the sweep's verdict and the python-control views) into ``s(k+1) = M s(k) + E τw(k)`` on::
 
-    s = (x (2) | b (n) | x̂ (na) | τf (1)),   b = (τm(k−1), …, τm(k−n))
+    s = (x (2) | b (n) | controller states),   b = (τm(k−1), …, τm(k−n))
 
-``x = (θ, θ')`` is the plant state, ``b`` the commands already sent (shared by the plant's delay
-and the controller's buffer), ``x̂`` the observer state (na = 3, or 4 with the ramp wind model) and ``τf``
-the filtered wind estimate. Row by row, from ``EstimationMPC.step``: ``τf⁺ = (1−α) τf + α x̂₃``;
-``τm(k) = k·(Φx x̂₁₂ + Φb b + γ τf⁺ [+ γ_r x̂₄]) − τf⁺``;
-``x̂⁺ = A_a x̂ + B0_a τm(k−kd) + B1_a τm(k−kd−1) + L (θ − x̂₁)``; ``b⁺ = (τm(k), b₁ … b_{n−1})``;
-``x⁺ = A_p x + Σ_j W_j τm(k−j)`` with the plant's own taps ``W`` (``B0_p`` at its ``kd_p``, ``B1_p``
-at ``kd_p + 1``). The plant may differ from the design model (robustness grid, delay margin) while
-the controller keeps its design gains and delay. Many plants are handled at once as stacked
-``(N, m, m)`` arrays.
+``b`` is shared by the plant's delay and the controller's buffer. For the MPC the controller states are the
+observer's ``x̂`` (3, or 4 with the ramp wind model) and the filtered wind estimate ``τf``:
+``τf⁺ = (1−α) τf + α x̂₃``; ``τm(k) = k·(Φx x̂₁₂ + Φb b + γ τf⁺ [+ γ_r x̂₄]) − τf⁺``;
+``x̂⁺ = A_a x̂ + B0_a τm(k−kd) + B1_a τm(k−kd−1) + L (θ − x̂₁)``. The plant may differ from the design model
+(robustness grid, delay margin) while the controller keeps its design gains and delay. Many plants are
+handled at once as stacked ``(N, m, m)`` arrays.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -28,7 +31,7 @@ from cwstab.design.bundle import EstimationMPCDesign
 from cwstab.errors import DesignError
 from cwstab.estimators.observer import observer_realisation
 from cwstab.model import DiscreteRollModel, RollModel
-from cwstab.realisation import Realisation, command, commands_read, interconnect, static_gain
+from cwstab.realisation import Realisation, command, commands_read, interconnect, past_commands, static_gain
 from cwstab.validate import FloatArray
 
 
@@ -62,27 +65,40 @@ def plant_realisation(plants: PlantBatch, n: int | None = None, gain: FloatArray
     if n < plants.n:
         raise DesignError(f"loop buffer: plants need n >= {plants.n}, got {n}")
     N = plants.A.shape[0]
-    g = np.broadcast_to(np.asarray(gain, dtype=float), (N,))
-    W = plants.W * g[:, None, None]
+    W = plants.W if np.ndim(gain) == 0 and gain == 1.0 else plants.W * np.broadcast_to(gain, (N,))[:, None, None]
     m = 2 + n
     A = np.zeros((N, m, m))
     A[:, :2, :2] = plants.A
     A[:, :2, 2 : 2 + plants.n] = W[:, 1:, :].transpose(0, 2, 1)
-    A[:, 3:, 2 : m - 1] = np.eye(n - 1) if n > 1 else 0.0
+    if n > 1:
+        A[:, 3:, 2 : m - 1] = _shift(n - 1)
     B = np.zeros((N, m, 3))
     B[:, :2, 0] = W[:, 0]
     B[:, :2, 1] = plants.Bw
     if n:
         B[:, 2, 0] = 1.0
-    C = np.zeros((1 + n, m))
+    C, D = _plant_output(n)
+    bufs = past_commands(n)
+    return Realisation(
+        A, B, C, D, ("tau_m", "tau_w", "imu_noise"), ("theta", *bufs), ("theta", "theta_dot", *bufs), plants.Ts
+    )
+
+
+@functools.lru_cache(maxsize=64)
+def _shift(n: int) -> FloatArray:
+    return np.eye(n)
+
+
+@functools.lru_cache(maxsize=64)
+def _plant_output(n: int) -> tuple[FloatArray, FloatArray]:
+    """C and D of the plant with ``n`` buffered commands: the reading ``θ + imu_noise`` and the buffer."""
+    C = np.zeros((1 + n, 2 + n))
     C[0, 0] = 1.0
     C[1:, 2:] = np.eye(n)
     D = np.zeros((1 + n, 3))
     D[0, 2] = 1.0
-    bufs = tuple(command(j) for j in range(1, n + 1))
-    return Realisation(
-        A, B, C, D, ("tau_m", "tau_w", "imu_noise"), ("theta", *bufs), ("theta", "theta_dot", *bufs), plants.Ts
-    )
+    C.flags.writeable = D.flags.writeable = False
+    return C, D
 
 
 def closed_loop(controller: Realisation, plants: PlantBatch, gain: FloatArray | float = 1.0) -> Realisation:

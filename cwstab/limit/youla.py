@@ -15,6 +15,7 @@ import math
 import numpy as np
 
 from cwstab.controllers.base import ControllerBase
+from cwstab.realisation import Realisation
 from cwstab.safety import as_reading
 from cwstab.validate import FloatArray
 
@@ -59,3 +60,27 @@ class YoulaReplay(ControllerBase):
         self._u = np.roll(self._u, 1)
         self._u[0] = u
         return u
+
+    def linear_realisation(self) -> Realisation:
+        """The replay without its clip as a realisation (the controller K = Q (1 − P̂ Q)⁻¹ the SOCP's Q recovers).
+
+        States ``r[k-1]`` … ``r[k-nq]`` (the innovations, rad) and ``u[k-1]`` … ``u[k-nh]`` (the commands, N·m); input
+        ``theta`` (rad), output ``tau_m`` (N·m): ``r = θ − Σ_{j>=1} h_j u(k−j)``, ``u = Σ_j q_j r(k−j)``. Joined with a
+        plant by :func:`cwstab.design.loop.closed_loop`, its loop on the model itself gives ``θ = d + h∗(q∗d)``.
+        """
+        q, h = self.q, self.h
+        nq, nh = q.size, h.size
+        m = nq + nh
+        yhat = np.zeros(m)  # ŷ(k) as a row over the state
+        yhat[nq : nq + nh - 1] = h[1:]
+        # the state's unit rows, with θ as column 0: r(k) and u(k) as rows over (θ, state)
+        r = np.r_[1.0, -yhat]
+        u = q[0] * r
+        u[1:nq] += q[1:]
+        rows = np.zeros((m, m + 1))
+        rows[0] = r
+        rows[1:nq, 1:nq] = np.eye(nq - 1)
+        rows[nq] = u
+        rows[nq + 1 :, nq + 1 : m] = np.eye(nh - 1)
+        states = (*(f"r[k-{j}]" for j in range(1, nq + 1)), *(f"u[k-{j}]" for j in range(1, nh + 1)))
+        return Realisation(rows[:, 1:], rows[:, :1], u[None, 1:], u[None, :1], ("theta",), ("tau_m",), states, self.Ts)
