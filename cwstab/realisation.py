@@ -90,11 +90,17 @@ def _block_diag(blocks: list[FloatArray], rows: list[int], cols: list[int]) -> F
     return out
 
 
-def _mm(a: FloatArray, b: FloatArray) -> FloatArray:
-    """``a @ b``; a stack times one matrix as one 2-D product (numpy's stacked matmul is slow on small blocks)."""
-    if b.ndim == 2 and a.ndim > 2:
-        return np.asarray(a.reshape(-1, a.shape[-1]) @ b, dtype=float).reshape(*a.shape[:-1], b.shape[-1])
-    return np.asarray(a @ b, dtype=float)
+def _add_product(out: FloatArray, a: FloatArray, b: FloatArray) -> None:
+    """``out += a @ b`` in place, skipping the rows of an unbatched ``b`` that are zero (inputs not fed back).
+
+    A stack times one matrix: each remaining row of ``b`` is one broadcast multiply-add over the stack, in the
+    order of the rows (numpy's stacked matmul is slow on small blocks, and most of ``b`` is zero).
+    """
+    if b.ndim != 2:
+        out += a @ b
+        return
+    for k in np.flatnonzero(np.any(b != 0.0, axis=1)):
+        out += a[..., :, k, None] * b[k]
 
 
 def _loop_inverse(DS: FloatArray) -> FloatArray:
@@ -207,9 +213,15 @@ def interconnect(
     x0 = u0 = 0
     for s, nxi, nui in zip(systems, w.nxs, w.nus, strict=True):
         rows, cols = slice(x0, x0 + nxi), slice(u0, u0 + nui)
-        A[..., rows, rows] = s.A
-        A[..., rows, :] += _mm(s.B, SKC[..., cols, :])
-        B[..., rows, :] = _mm(s.B, TSKDT[..., cols, :])
+        if s.A.ndim == 2 and s.B.ndim == 2 and SKC.ndim == 2:  # an unbatched system: its rows once, then broadcast
+            block = s.B @ SKC[cols]
+            block[:, rows] += s.A
+            A[..., rows, :] = block
+            B[..., rows, :] = s.B @ TSKDT[cols]
+        else:
+            A[..., rows, rows] = s.A
+            _add_product(A[..., rows, :], s.B, SKC[..., cols, :])
+            _add_product(B[..., rows, :], s.B, TSKDT[..., cols, :])
         x0, u0 = x0 + nxi, u0 + nui
     return Realisation(
         A=A,

@@ -70,8 +70,8 @@ def plant_realisation(plants: PlantBatch, n: int | None = None, gain: FloatArray
     A = np.zeros((N, m, m))
     A[:, :2, :2] = plants.A
     A[:, :2, 2 : 2 + plants.n] = W[:, 1:, :].transpose(0, 2, 1)
-    if n > 1:
-        A[:, 3:, 2 : m - 1] = _shift(n - 1)
+    j = np.arange(1, n)
+    A[:, 2 + j, 1 + j] = 1.0  # b⁺ = (τm(k), b₁ … b_{n−1})
     B = np.zeros((N, m, 3))
     B[:, :2, 0] = W[:, 0]
     B[:, :2, 1] = plants.Bw
@@ -82,11 +82,6 @@ def plant_realisation(plants: PlantBatch, n: int | None = None, gain: FloatArray
     return Realisation(
         A, B, C, D, ("tau_m", "tau_w", "imu_noise"), ("theta", *bufs), ("theta", "theta_dot", *bufs), plants.Ts
     )
-
-
-@functools.lru_cache(maxsize=64)
-def _shift(n: int) -> FloatArray:
-    return np.eye(n)
 
 
 @functools.lru_cache(maxsize=64)
