@@ -1,12 +1,11 @@
 """Time the linear-loop verdicts: the sweep's spectral radii per controller and the design review's parts.
 
 ``python bench/bench_loop.py`` (run from a checkout; ``PYTHONPATH=<other checkout>`` times another one
-with the same script, for a side-by-side before/after). Medians of the CPU time of repeated runs, one thread.
+with the same script, for a side-by-side before/after). The least CPU time of 15 runs each, one thread.
 """
 
 from __future__ import annotations
 
-import statistics
 import time
 from collections.abc import Callable
 
@@ -24,18 +23,22 @@ N_PLANTS = 2000
 """Plants of the sweep's stability verdict (one chunk of the default sweep's size)."""
 
 
-def _median_s(fn: Callable[[], object], repeat: int) -> float:
-    """Median CPU time of this process (one thread), s: on a shared machine the wall time measures the others."""
+def _best_s(fn: Callable[[], object], repeat: int) -> float:
+    """Least CPU time of this process (one thread) over ``repeat`` runs, s.
+
+    On a shared machine the wall time measures the other processes and even the CPU time is inflated by
+    their cache and core contention; the least of many runs is the least disturbed one (as ``timeit`` advises).
+    """
     times = []
     for _ in range(repeat):
         t0 = time.process_time()
         fn()
         times.append(time.process_time() - t0)
-    return statistics.median(times)
+    return min(times)
 
 
 def main() -> None:
-    """Print the median CPU time of each verdict (nominal wing, default settings)."""
+    """Print the least CPU time of each verdict (nominal wing, default settings)."""
     import cwstab
 
     print(f"cwstab from {cwstab.__file__}")
@@ -51,12 +54,12 @@ def main() -> None:
         def radius(n: str = name) -> object:
             return linear_radius(n, design, s, plants)
 
-        rows.append((f"sweep radius {name} ({N_PLANTS} plants)", _median_s(radius, 7)))
+        rows.append((f"sweep radius {name} ({N_PLANTS} plants)", _best_s(radius, 15)))
     rows += [
-        ("gain margins (scan + bisection)", _median_s(lambda: gain_margins(design), 7)),
-        ("delay margin (scan + bisection)", _median_s(lambda: delay_margin(design), 7)),
-        ("robustness grid", _median_s(lambda: robustness_grid(design), 7)),
-        ("full review", _median_s(lambda: review_design(design, s), 7)),
+        ("gain margins (scan + bisection)", _best_s(lambda: gain_margins(design), 15)),
+        ("delay margin (scan + bisection)", _best_s(lambda: delay_margin(design), 15)),
+        ("robustness grid", _best_s(lambda: robustness_grid(design), 15)),
+        ("full review", _best_s(lambda: review_design(design, s), 15)),
     ]
     width = max(len(r[0]) for r in rows)
     for label, sec in rows:

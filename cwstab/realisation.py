@@ -27,6 +27,8 @@ import numpy as np
 from cwstab.errors import DesignError
 from cwstab.validate import FloatArray
 
+IntArray = np.ndarray[tuple[int], np.dtype[np.intp]]
+
 
 @dataclass(frozen=True, eq=False)
 class Realisation:
@@ -90,17 +92,36 @@ def _block_diag(blocks: list[FloatArray], rows: list[int], cols: list[int]) -> F
     return out
 
 
-def _add_product(out: FloatArray, a: FloatArray, b: FloatArray) -> None:
-    """``out += a @ b`` in place, skipping the rows of an unbatched ``b`` that are zero (inputs not fed back).
+def _add_product(out: FloatArray, a: FloatArray, b: FloatArray, rows: IntArray) -> None:
+    """``out += a @ b`` in place, ``rows`` the nonzero rows of an unbatched ``b`` (the inputs fed back).
 
-    A stack times one matrix: each remaining row of ``b`` is one broadcast multiply-add over the stack, in the
+    A stack times one matrix: each nonzero row of ``b`` is one broadcast multiply-add over the stack, in the
     order of the rows (numpy's stacked matmul is slow on small blocks, and most of ``b`` is zero).
     """
     if b.ndim != 2:
         out += a @ b
         return
-    for k in np.flatnonzero(np.any(b != 0.0, axis=1)):
-        out += a[..., :, k, None] * b[k]
+    batch_axes = tuple(range(a.ndim - 2))
+    for k in rows:
+        col = a[..., :, k]
+        hit = np.flatnonzero(np.any(col != 0.0, axis=batch_axes)) if batch_axes else np.flatnonzero(col)
+        if hit.size == col.shape[-1]:
+            out += col[..., None] * b[k]
+        elif hit.size:  # a plant's input reaches a few of its states only
+            out[..., hit, :] += col[..., hit, None] * b[k]
+
+
+def _nonzero_rows(M: FloatArray, nus: list[int]) -> list[IntArray]:
+    """Per system (its ``nus`` rows of ``M`` in turn), the indices of its nonzero rows (all, when ``M`` is batched)."""
+    out: list[IntArray] = []
+    u0 = 0
+    for nu in nus:
+        block = M[..., u0 : u0 + nu, :]
+        out.append(
+            np.flatnonzero(np.any(block != 0.0, axis=tuple(i for i in range(block.ndim) if i != block.ndim - 2)))
+        )
+        u0 += nu
+    return out
 
 
 def _loop_inverse(DS: FloatArray) -> FloatArray:
@@ -132,6 +153,8 @@ class _Wiring:
     TSKDT: FloatArray
     PKC: FloatArray
     PKDT: FloatArray
+    nz_SKC: list[IntArray]
+    nz_TSKDT: list[IntArray]
 
 
 _WIRING: dict[object, _Wiring] = {}
@@ -167,7 +190,11 @@ def _wiring(systems: Sequence[Realisation], inputs: Sequence[str] | None, output
     P[np.arange(len(keep)), [y_names.index(n) for n in keep]] = 1.0
     SK, DT = S @ K, D @ T
     C = _block_diag([s.C for s in systems], nys, nxs)
-    return _Wiring(tuple(ext), tuple(keep), nxs, nus, nys, SK @ C, T + SK @ DT, P @ K @ C, P @ K @ DT)
+    SKC, TSKDT = SK @ C, T + SK @ DT
+    return _Wiring(
+        tuple(ext), tuple(keep), nxs, nus, nys, SKC, TSKDT, P @ K @ C, P @ K @ DT,
+        _nonzero_rows(SKC, nus), _nonzero_rows(TSKDT, nus),
+    )  # fmt: skip
 
 
 def interconnect(
@@ -211,7 +238,7 @@ def interconnect(
     A = np.zeros((*batch, nx, nx))
     B = np.zeros((*batch, nx, len(w.ext)))
     x0 = u0 = 0
-    for s, nxi, nui in zip(systems, w.nxs, w.nus, strict=True):
+    for i, (s, nxi, nui) in enumerate(zip(systems, w.nxs, w.nus, strict=True)):
         rows, cols = slice(x0, x0 + nxi), slice(u0, u0 + nui)
         if s.A.ndim == 2 and s.B.ndim == 2 and SKC.ndim == 2:  # an unbatched system: its rows once, then broadcast
             block = s.B @ SKC[cols]
@@ -220,8 +247,8 @@ def interconnect(
             B[..., rows, :] = s.B @ TSKDT[cols]
         else:
             A[..., rows, rows] = s.A
-            _add_product(A[..., rows, :], s.B, SKC[..., cols, :])
-            _add_product(B[..., rows, :], s.B, TSKDT[..., cols, :])
+            _add_product(A[..., rows, :], s.B, SKC[..., cols, :], w.nz_SKC[i])
+            _add_product(B[..., rows, :], s.B, TSKDT[..., cols, :], w.nz_TSKDT[i])
         x0, u0 = x0 + nxi, u0 + nui
     return Realisation(
         A=A,
