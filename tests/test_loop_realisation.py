@@ -5,6 +5,7 @@ from __future__ import annotations
 import ast
 import dataclasses
 import importlib.util
+import math
 import sys
 from pathlib import Path
 from types import ModuleType
@@ -150,3 +151,28 @@ def test_the_youla_recovery_is_the_interconnection() -> None:
         u = youla.step(float(xp[0]))
         assert u == pytest.approx(tau[k], rel=1e-9, abs=1e-9 * np.abs(tau).max())
         xp = plant.A[0] @ xp + plant.B[0][:, 0] * u + plant.B[0][:, 1]
+
+
+@pytest.mark.parametrize("name", ["pid", "pid_ff"])
+def test_the_margins_review_any_family(name: str) -> None:
+    """The eigenvalue-scan gain margin of another family's realisation is python-control's classical one of −C P."""
+    import warnings
+
+    from cwstab.design import statespace
+    from cwstab.design.margins import gain_margins
+    from cwstab.realisation import command_buffer, commands_read
+
+    s = Settings()
+    design = design_estimation_mpc(RollModel.nominal(), s)
+    ctrl = linear_realisation(name, BuildContext(RollModel.nominal(), s, design))
+    up, _ = gain_margins(design, ctrl)
+    # the controller alone keeps its own copy of the commands it reads (in the loop the plant's delay line does)
+    alone = interconnect([command_buffer(commands_read(ctrl), ctrl.dt), ctrl], inputs=["theta"], outputs=["tau_m"])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        gms, *_ = control.stability_margins(
+            -control.series(statespace.plant(design), alone.to_control()), returnall=True
+        )
+    above = [g for g in np.atleast_1d(gms) if g > 1.0]
+    assert math.isfinite(up)
+    assert min(above) == pytest.approx(up, rel=2e-6)
