@@ -57,6 +57,13 @@ def _qp(doc: dict[str, Any], key: str) -> np.ndarray:
     return np.asarray(doc["qp"][key]["value"], dtype=float)
 
 
+LOW_PARTS: dict[str, Callable[[EstimationMPCDesign], np.ndarray]] = {
+    "cwstab_A_a": lambda d: d.aug.A,
+    "cwstab_B0_a": lambda d: d.aug.B0,
+    "cwstab_B1_a": lambda d: d.aug.B1,
+    "cwstab_L": lambda d: d.observer.L,
+}
+"""Gains whose float32 rounding error the float header carries as ``<name>_lo`` (the double-float observer)."""
 DERIVED: dict[str, Callable[[dict[str, Any]], np.ndarray]] = {
     "cwstab_u_map": lambda doc: np.asarray(doc["mpc"]["k_first"]["value"], dtype=float) @ _phi_z(doc),
     "cwstab_fn_map": lambda doc: _qp(doc, "f_map") @ _phi_z(doc),
@@ -106,7 +113,16 @@ def test_header_parses_back_to_design_json(nominal: tuple[EstimationMPCDesign, d
     design, doc = nominal
     text = render_gains_header(design, doc["content_hash"], double=double)
     decls = parse_header(text)
-    assert set(decls) == set(ARRAYS) | set(GATE_REALS) | set(DERIVED) | {"cwstab_v_scale"}
+    low = set() if double else {f"{name}_lo" for name in LOW_PARTS}
+    assert set(decls) == set(ARRAYS) | set(GATE_REALS) | set(DERIVED) | {"cwstab_v_scale"} | low
+    for name in low:  # the float header's observer gains as float32 + float32: to ~2^-48 relative
+        want = np.ravel(LOW_PARTS[name.removesuffix("_lo")](design))
+        # as the C compiler reads them: each literal to the nearest float32
+        hi = np.array([float(v.removesuffix("f")) for v in decls[name.removesuffix("_lo")][1]], dtype=np.float32)
+        lo = np.array([float(v.removesuffix("f")) for v in decls[name][1]], dtype=np.float32)
+        assert decls[name][0] == decls[name.removesuffix("_lo")][0], name
+        np.testing.assert_allclose(hi.astype(float) + lo, want, rtol=2.0**-46, atol=0, err_msg=name)
+        assert np.all(np.abs(lo) <= np.abs(want) * 2.0**-24), name
     for name, fn in DERIVED.items():
         want_d = fn(doc)
         shape, literals = decls[name]

@@ -4,8 +4,10 @@ Random reading sequences (random walks, held levels with noise, uniform noise, r
 levels, noisy sines — the output bound ±θmax = 0.05 rad active most of the time) go open loop into
 the Python constrained MPC (double DAQP) and the float32 and double exported C; every step the
 commands agree within 1e-3·τmax and the QP's active set (multipliers above 1e-3 of ρ) is the same.
-Before the fix (DAQP's double-precision singularity tolerance in the float build, and x recovered
-through the ρ-sized LDP) the float C was up to 0.34·τmax off. Quick profile in ``make test``; the
+Before the fixes (DAQP's double-precision singularity tolerance in the float build, and x recovered
+through the ρ-sized LDP) the float C was up to 0.34·τmax off; then up to 1.85e-3 τmax, from the
+float observer and free response, whose rounding the law amplifies when the first output bound is
+active (docs/export.md "The observer and the free response in double-float"). Quick profile in ``make test``; the
 long one under ``CWSTAB_FUZZ=long`` (``make fuzz``).
 """
 
@@ -61,8 +63,10 @@ def nth_sequence(seed: int, index: int) -> np.ndarray:
     return sequence(rng, index % 5)
 
 
-FOUND = [(1, 84), (2, 59)]
-"""Sequences the fuzz found before the fix: 1.02e-3 and 1.39e-3 τmax (float32 C vs Python)."""
+FOUND = [(1, 84), (2, 59), (21, 184)]
+"""Sequences the fuzz found: 1.02e-3 and 1.39e-3 τmax (float32 C vs Python) before the QP fixes, and
+1.85e-3 (stream 21) before the double-float observer and free response (2/59 went to 1.7e-3 with
+the observer alone); 9.9e-6, 2.5e-4, 4.8e-4 after."""
 
 
 @pytest.fixture(scope="module")

@@ -112,6 +112,30 @@ def gate_bound_literal(bound: float, *, double: bool) -> float:
     return float(b32)
 
 
+def low_part(values: np.ndarray) -> np.ndarray:
+    """``values − float32(values)``, rounded to float32: with the float32 value, the gain to ≈ 2⁻⁴⁸ relative."""
+    a = np.asarray(values, dtype=float)
+    lo: np.ndarray = (a - a.astype(np.float32).astype(float)).astype(np.float32).astype(float)
+    return lo
+
+
+def observer_low_parts(design: EstimationMPCDesign) -> list[str]:
+    """The float header's ``*_lo`` arrays: the observer gains' float32 rounding errors (issue 19).
+
+    The float C sums the observer update in double-float (``cwstab_observer``): ``A_a = cwstab_A_a +
+    cwstab_A_a_lo`` and so on. The float32 gains alone perturb the observer's dynamics by ≈ 6e-8
+    relative, which moved the constrained command by up to 4.4e-4 τmax from Python's on the fuzz
+    profile (docs/export.md "The observer in float").
+    """
+    aug = design.aug
+    return [
+        _array("cwstab_A_a_lo", low_part(aug.A), double=False, unit="A_a - (float)A_a"),
+        _array("cwstab_B0_a_lo", low_part(aug.B0), double=False, unit="B0_a - (float)B0_a"),
+        _array("cwstab_B1_a_lo", low_part(aug.B1), double=False, unit="B1_a - (float)B1_a"),
+        _array("cwstab_L_lo", low_part(design.observer.L), double=False, unit="L - (float)L"),
+    ]
+
+
 def _scalar(name: str, value: float, *, double: bool, unit: str) -> str:
     return f"/* {unit} */\nstatic const cwstab_real_t {name} = {format_real(value, double=double)};\n"
 
@@ -241,6 +265,8 @@ def render_gains_header(design: EstimationMPCDesign, digest: str, *, double: boo
         _scalar("cwstab_gate_innov", gate.gate, double=double, unit="sensor gate: innovation gate (0 = none), rad"),
         _scalar("cwstab_gate_ramp_step", gate.ramp_step, double=double, unit="failure ramp per sample, N*m"),
     ]
+    if not double:
+        blocks += observer_low_parts(design)
     out.append("\n".join(blocks))
     out.append(f"\n#endif /* {guard} */\n")
     return "".join(out)

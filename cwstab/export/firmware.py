@@ -245,7 +245,9 @@ def cross_build(
     ctrl, main, start = build / "cwstab_controller.o", build / f"{main_c.stem}.o", build / "startup.o"
     _run([*strict, "-c", str(out_dir / SOURCES[1]), "-o", str(ctrl)], f"{build.name}: {SOURCES[1]}")
     _run([*strict, "-c", str(main_c), "-o", str(main)], f"{build.name}: {main_c.name}")
-    _run([cc, *STRICT_FLAGS, *ARCH_FLAGS, "-c", str(tgt["startup.c"]), "-o", str(start)], "startup.c")
+    # startup.c holds memcpy/memmove/memset: their loops must not become calls to themselves
+    no_libcall = "-fno-tree-loop-distribute-patterns"
+    _run([cc, *STRICT_FLAGS, *ARCH_FLAGS, no_libcall, "-c", str(tgt["startup.c"]), "-o", str(start)], "startup.c")
     objs = [start, main, ctrl]
     if constrained:
         assert csrc is not None

@@ -1,6 +1,35 @@
 /* startup.c: vector table and reset handler for a bare-metal Cortex-M4F (no C library start-up).
- * Copies .data, zeroes .bss, enables the FPU (CP10/CP11 full access), calls main. */
+ * Copies .data, zeroes .bss, enables the FPU (CP10/CP11 full access), calls main. Also the three
+ * string.h functions the controller and DAQP need, as plain byte loops: newlib-nano's
+ * speed-optimised ones took 726 B of flash, these 66 B (compile with
+ * -fno-tree-loop-distribute-patterns, or GCC turns the loops back into calls to themselves). */
+#include <stddef.h>
 #include <stdint.h>
+
+void *memcpy(void *dst, const void *src, size_t n);
+void *memmove(void *dst, const void *src, size_t n);
+void *memset(void *dst, int c, size_t n);
+
+void *memcpy(void *dst, const void *src, size_t n) {
+    unsigned char *d = dst;
+    const unsigned char *s = src;
+    while (n--) *d++ = *s++;
+    return dst;
+}
+
+void *memmove(void *dst, const void *src, size_t n) {
+    unsigned char *d = dst;
+    const unsigned char *s = src;
+    if (d <= s) return memcpy(dst, src, n);
+    while (n--) d[n] = s[n];
+    return dst;
+}
+
+void *memset(void *dst, int c, size_t n) {
+    unsigned char *d = dst;
+    while (n--) *d++ = (unsigned char)c;
+    return dst;
+}
 
 extern uint32_t _sidata, _sdata, _edata, _sbss, _ebss, _estack;
 int main(void);

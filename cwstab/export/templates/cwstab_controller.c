@@ -2,6 +2,9 @@
 #include "cwstab_controller.h"
 
 #include <string.h>
+#if !defined(CWSTAB_DOUBLE) && defined(__FP_FAST_FMAF)
+#include <math.h> /* fmaf: one VFMA.F32 on a Cortex-M4F */
+#endif
 
 #if CWSTAB_CONSTRAINED
 #include "auxiliary.h" /* DAQP: daqp_refine_primal, daqp_reactivate_constraints */
@@ -18,30 +21,100 @@
 #define CWSTAB_ONE ((cwstab_real_t)1)
 #define CWSTAB_ZERO ((cwstab_real_t)0)
 
+#ifndef CWSTAB_DOUBLE
+/* Error-free transformations of the float build's double-float sums (see cwstab_observer). */
+/* s + *e == a + b exactly (Knuth's TwoSum) */
+static cwstab_real_t cwstab_two_sum(cwstab_real_t a, cwstab_real_t b, cwstab_real_t *e) {
+    const cwstab_real_t s = a + b, bb = s - a;
+    *e = (a - (s - bb)) + (b - bb);
+    return s;
+}
+
+/* a b - p exactly, for p = fl(a b) (no overflow, no underflow): one fused multiply-add where the
+ * FPU has it (__FP_FAST_FMAF: the Cortex-M4F), else Dekker's product with Veltkamp's split (no libm);
+ * both are exact, so the result is the same bits. */
+#ifdef __FP_FAST_FMAF
+#define cwstab_prod_err(a, b, p) fmaf((a), (b), -(p))
+#else
+static cwstab_real_t cwstab_split(cwstab_real_t a, cwstab_real_t *lo) {
+    const cwstab_real_t c = (cwstab_real_t)4097 * a, hi = c - (c - a); /* 4097 = 2^12 + 1 */
+    *lo = a - hi;
+    return hi;
+}
+static cwstab_real_t cwstab_prod_err(cwstab_real_t a, cwstab_real_t b, cwstab_real_t p) {
+    cwstab_real_t al, bl;
+    const cwstab_real_t ah = cwstab_split(a, &al), bh = cwstab_split(b, &bl);
+    return ((ah * bh - p) + ah * bl + al * bh) + al * bl;
+}
+#endif
+
+/* (hi, lo) += (a + a_lo) b, the product's and the sum's rounding errors kept in lo */
+static void cwstab_dot2(cwstab_real_t *hi, cwstab_real_t *lo, cwstab_real_t a, cwstab_real_t a_lo, cwstab_real_t b) {
+    const cwstab_real_t p = a * b;
+    cwstab_real_t e;
+    *hi = cwstab_two_sum(*hi, p, &e);
+    *lo += e + cwstab_prod_err(a, b, p) + a_lo * b;
+}
+#endif
+
 #if CWSTAB_CONSTRAINED
+#ifndef CWSTAB_DOUBLE
+/* row . (z + the observer's low parts) in double-float: *lo gets what the float result misses.
+ * With an output bound active the QP's first move is F[0]/theta_max times 1/Gn[0][0] (81 for the
+ * default design): a plain float sum of the 13 terms (the buffer's ~5e-3 rad each) moved it by
+ * ~3e-5 tau_max a step, which the law's feedback through the buffer amplified (docs/export.md). */
+static cwstab_real_t cwstab_dot_z(const cwstab_state_t *st, const cwstab_real_t *row, cwstab_real_t *lo) {
+    cwstab_real_t hi = CWSTAB_ZERO, r;
+    int j;
+    *lo = row[0] * st->xl[0] + row[1] * st->xl[1];
+    for (j = 3; j < CWSTAB_NX_AUG; ++j) *lo += row[CWSTAB_NB + j] * st->xl[j];
+    for (j = 0; j < CWSTAB_NZ; ++j) cwstab_dot2(&hi, lo, row[j], CWSTAB_ZERO, st->z[j]);
+    r = cwstab_two_sum(hi, *lo, lo);
+    return r;
+}
+#endif
+
 /* Bounds that depend on the step: v bounds, then the general rows (sigma >= 0 is fixed). */
 static void cwstab_qp_vectors(cwstab_state_t *st) {
     const int nv = CWSTAB_NV, nc = CWSTAB_NC, nq = CWSTAB_QP_N;
     const cwstab_real_t s = st->tau_f / cwstab_tau_max;
     const cwstab_real_t lb = -CWSTAB_ONE + s;
     const cwstab_real_t ub = CWSTAB_ONE + s;
-    int i, j;
+    int i;
+#ifdef CWSTAB_DOUBLE
+    int j;
+#endif
     for (i = 0; i < nv; ++i) {
         cwstab_real_t fn = CWSTAB_ZERO; /* fn = f_map F = fn_map z */
+#ifdef CWSTAB_DOUBLE
         for (j = 0; j < CWSTAB_NZ; ++j) fn += cwstab_fn_map[i][j] * st->z[j];
+#else
+        cwstab_real_t fn_lo;
+        fn = cwstab_dot_z(st, cwstab_fn_map[i], &fn_lo);
+#endif
         st->f[i] = fn;
         st->bupper[i] = ub / cwstab_v_scale[i]; /* the QP variable is v / v_scale */
         st->blower[i] = lb / cwstab_v_scale[i];
     }
     for (i = 0; i < nc; ++i) {
         cwstab_real_t Fi = CWSTAB_ZERO; /* free response of constrained output i = Fc_map z, rad */
-        cwstab_real_t Fn;
+        cwstab_real_t Fn, Fn_lo = CWSTAB_ZERO;
+#ifdef CWSTAB_DOUBLE
         for (j = 0; j < CWSTAB_NZ; ++j) Fi += cwstab_Fc_map[i][j] * st->z[j];
         Fn = Fi / cwstab_theta_max;
-        st->bupper[nq + i] = CWSTAB_ONE - Fn;  /* Gn v - sigma <= 1 - F/theta_max */
+#else
+        cwstab_real_t Fi_lo;
+        Fi = cwstab_dot_z(st, cwstab_Fc_map[i], &Fi_lo);
+        Fn = Fi / cwstab_theta_max;
+        {   /* the quotient's remainder Fi - Fn theta_max, exact: Fn + Fn_lo = (Fi + Fi_lo) / theta_max */
+            const cwstab_real_t p = Fn * cwstab_theta_max;
+            Fn_lo = (((Fi - p) - cwstab_prod_err(Fn, cwstab_theta_max, p)) + Fi_lo) / cwstab_theta_max;
+        }
+#endif
+        st->bupper[nq + i] = (CWSTAB_ONE - Fn) - Fn_lo;  /* Gn v - sigma <= 1 - F/theta_max */
         st->bupper[nq + nc + i] = DAQP_INF;
         st->blower[nq + i] = -DAQP_INF;
-        st->blower[nq + nc + i] = -CWSTAB_ONE - Fn; /* Gn v + sigma >= -1 - F/theta_max */
+        st->blower[nq + nc + i] = (-CWSTAB_ONE - Fn) - Fn_lo; /* Gn v + sigma >= -1 - F/theta_max */
     }
 }
 
@@ -69,7 +142,7 @@ static int cwstab_qp_update(cwstab_state_t *st) {
     return 0;
 }
 
-#if defined(DAQP_SINGLE_PRECISION) && !defined(CWSTAB_QP_LDP_FILE)
+#if defined(DAQP_SINGLE_PRECISION)
 /* Float only, and not in the precomputed-LDP (Cortex-M4F) image, where its 616 B of flash would pass
  * the 16 kB limit by 192 B (docs/export.md): one step of iterative refinement of the stationarity of x on DAQP's working set, in x.
  * DAQP recovers x = Rinv (u - v) from the LDP, where |v| ~ rho sqrt(NC) (the slack's linear term puts
@@ -122,7 +195,7 @@ static void cwstab_daqp_solve(DAQPResult *res, cwstab_state_t *st) {
             if (res->exitflag > 0) {
                 ldp2qp_solution(w);
                 daqp_refine_primal(w);
-#if defined(DAQP_SINGLE_PRECISION) && !defined(CWSTAB_QP_LDP_FILE)
+#if defined(DAQP_SINGLE_PRECISION)
                 cwstab_refine_stationarity(st);
 #endif
                 if ((w->state & DAQP_STATE_NOISE_FLOOR) && daqp_violates_hard(w))
@@ -277,6 +350,41 @@ void cwstab_free(cwstab_state_t *st) {
 /* x is finite (not NaN, not +-inf): x - x is 0 only then. Needs IEEE arithmetic (no -ffast-math). */
 #define CWSTAB_FINITE(x) ((x) - (x) == CWSTAB_ZERO)
 
+#ifndef CWSTAB_DOUBLE
+/* The observer in double-float (float build; issue 19, docs/export.md "The observer in float").
+ * With an output bound active, the QP's first move holds the first constrained output on its bound:
+ * dU0/dF0 = tau_max/(theta_max Gn[0][0]) (81 tau_max per theta_max for the default design), and F0
+ * depends on theta_hat' and on the buffered commands. The rounding of a float observer (theta_hat'
+ * to ~6e-8 rad/s each step, recycled by the recursion) then moved the command by up to 1.9e-3
+ * tau_max from Python's over 200 steps, and the buffer fed that back into F. So the state is kept
+ * as xh + xl (xl below half an ulp of xh) and each row of A_a x + B t + L innov is summed with
+ * error-free transformations (Dot2, Ogita, Rump and Oishi 2005): as accurate as if computed in
+ * twice the float precision, then rounded to (xh, xl). Needs IEEE float arithmetic without
+ * contraction or reassociation: no -ffast-math, -ffp-contract=off (the default under -std=c99). */
+
+/* xn + xnl = A_a (xh + xl) + B0_a t0 [+ B1_a buf[kd]] [+ L innov]; returns 0 if a result is not finite */
+static int cwstab_observer(cwstab_state_t *st, cwstab_real_t t0, int accepted, cwstab_real_t y,
+                           cwstab_real_t *xn, cwstab_real_t *xnl) {
+    const cwstab_real_t innov = (y - st->xh[0]) - st->xl[0];
+    int i, j, finite = 1;
+    for (i = 0; i < CWSTAB_NX_AUG; ++i) {
+        cwstab_real_t hi = CWSTAB_ZERO, lo = CWSTAB_ZERO;
+        for (j = 0; j < CWSTAB_NX_AUG; ++j) {
+            cwstab_dot2(&hi, &lo, cwstab_A_a[i][j], cwstab_A_a_lo[i][j], st->xh[j]);
+            lo += cwstab_A_a[i][j] * st->xl[j];
+        }
+        cwstab_dot2(&hi, &lo, cwstab_B0_a[i], cwstab_B0_a_lo[i], t0);
+#if CWSTAB_HAS_B1
+        cwstab_dot2(&hi, &lo, cwstab_B1_a[i], cwstab_B1_a_lo[i], st->buf[CWSTAB_KD]);
+#endif
+        if (accepted) cwstab_dot2(&hi, &lo, cwstab_L[i], cwstab_L_lo[i], innov);
+        xn[i] = cwstab_two_sum(hi, lo, &xnl[i]);
+        finite = finite && CWSTAB_FINITE(xn[i]) && CWSTAB_FINITE(xnl[i]);
+    }
+    return finite;
+}
+#endif
+
 /* The sensor gate (cwstab.safety.SensorGate.accept): 1 when reading y may update the observer. */
 static int cwstab_gate_accept(cwstab_state_t *st, cwstab_real_t y, cwstab_real_t y_pred) {
     /* in the reading's own precision; the bound is the float32 rounded up in a float build (c_header.py) */
@@ -336,6 +444,9 @@ cwstab_real_t cwstab_step(cwstab_state_t *st, cwstab_real_t measured_roll) {
     cwstab_real_t *xh = st->xh;
     cwstab_real_t u = CWSTAB_ZERO, tau, t0;
     cwstab_real_t xn[CWSTAB_NX_AUG];
+#ifndef CWSTAB_DOUBLE
+    cwstab_real_t xnl[CWSTAB_NX_AUG];
+#endif
     int i, j, accepted, finite_state = 1;
     /* 0. the sensor gate: may this reading update the observer? */
     accepted = cwstab_gate_accept(st, measured_roll, xh[0]);
@@ -372,6 +483,7 @@ cwstab_real_t cwstab_step(cwstab_state_t *st, cwstab_real_t measured_roll) {
 #else
     t0 = st->buf[CWSTAB_KD - 1];
 #endif
+#ifdef CWSTAB_DOUBLE
     for (i = 0; i < CWSTAB_NX_AUG; ++i) {
         cwstab_real_t v = cwstab_A_a[i][0] * xh[0]; /* A_a xh, left to right */
         for (j = 1; j < CWSTAB_NX_AUG; ++j) v += cwstab_A_a[i][j] * xh[j];
@@ -386,11 +498,20 @@ cwstab_real_t cwstab_step(cwstab_state_t *st, cwstab_real_t measured_roll) {
         for (i = 0; i < CWSTAB_NX_AUG; ++i) xn[i] += cwstab_L[i] * innov;
     }
     for (i = 0; i < CWSTAB_NX_AUG; ++i) finite_state = finite_state && CWSTAB_FINITE(xn[i]);
+#else
+    finite_state = cwstab_observer(st, t0, accepted, measured_roll, xn, xnl);
+#endif
     if (finite_state) {
         for (i = 0; i < CWSTAB_NX_AUG; ++i) xh[i] = xn[i];
+#ifndef CWSTAB_DOUBLE
+        for (i = 0; i < CWSTAB_NX_AUG; ++i) st->xl[i] = xnl[i];
+#endif
     } else {
         /* cannot happen with finite gains and guarded inputs; if it ever does, start over from rest */
         for (i = 0; i < CWSTAB_NX_AUG; ++i) xh[i] = CWSTAB_ZERO;
+#ifndef CWSTAB_DOUBLE
+        for (i = 0; i < CWSTAB_NX_AUG; ++i) st->xl[i] = CWSTAB_ZERO;
+#endif
         st->tau_f = CWSTAB_ZERO;
     }
     /* 6. push the command sent */

@@ -67,6 +67,9 @@ typedef struct {
     cwstab_real_t buf[CWSTAB_NB_ALLOC];  /* commands sent: tau_m(k-1) .. tau_m(k-NB), N*m */
     cwstab_real_t tau_f;                 /* filtered wind estimate fed forward, N*m */
     cwstab_real_t z[CWSTAB_NZ];          /* (theta_hat, theta_hat', buf, tau_f[, rate]) of the last step: F = Phi z */
+#ifndef CWSTAB_DOUBLE
+    cwstab_real_t xl[CWSTAB_NX_AUG];     /* float build: the observer state's low part, the state is xh + xl */
+#endif
     unsigned long qp_fallbacks;          /* steps where the QP failed and the explicit law was used */
     unsigned long rejected;              /* roll readings the sensor gate rejected */
     unsigned long failures;              /* declared sensor failures (a run of CWSTAB_GATE_FAIL_SAMPLES rejections) */
