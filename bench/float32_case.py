@@ -4,6 +4,13 @@ Run: ``.venv/bin/python bench/float32_case.py`` (needs ``make daqp``; ≈ 15 s).
 of before (``[mpc] slack_penalty = 1e4``) and the default now, on ``wind_profile`` (noise seeds 0,
 1): the largest |τ_C − τ_Py| and where; the sensitivity of the double QP at that step to
 float32-sized perturbations of its data; the active set and the multipliers there.
+
+``.venv/bin/python bench/float32_case.py fuzz SEED INDEX ...`` (≈ 5 s a sequence): a reading
+sequence of ``tests/test_fuzz_c_qp.py`` (stream SEED, sequence INDEX), default design: the float32
+C's largest |τ_C − τ_Py|; at that step, the double QP solved on the C's own data (its state's z),
+which splits the error into the QP data's and the float solve's; and how far Python's own command
+moves when its readings are rounded to float32 or perturbed by 1e-10 and 1e-9 relative — the
+float32 limit of the law on that sequence (docs/export.md).
 """
 
 from __future__ import annotations
@@ -137,5 +144,69 @@ def case(s0: Settings) -> None:
     c.close()
 
 
+def fuzz_case(seed: int, index: int, lib: Path) -> None:
+    """Where the float32 C and Python part on fuzz sequence ``index`` of stream ``seed``, and why."""
+    import ctypes
+    import sys
+
+    sys.path.insert(0, str(HERE.parent / "tests"))
+    from test_fuzz_c_qp import nth_sequence
+
+    d = design_estimation_mpc(RollModel.nominal(), Settings())
+    ys = nth_sequence(seed, index)
+    c = CController(lib)
+    nz = d.mpc.Phi.shape[1] + 1  # z = (θ̂, θ̂', buffer, τf): the default design's constant wind model
+    nx, nb = 3, d.mpc.Phi.shape[1] - 2
+    z_at = nx + nb + 1  # the state's first fields: xh[3], buf[NB], tau_f, z[NZ] (cwstab_controller.h)
+    real = ctypes.cast(c._state, ctypes.POINTER(ctypes.c_float))
+    py, tau_c, tau_py, zs = EstimationMPC(d, DaqpQP(d.qp)), [], [], []
+    c.reset()
+    for y in ys:
+        tau_py.append(py.step(float(y)))
+        tau_c.append(c.step(float(y)))
+        zs.append(np.array([real[z_at + j] for j in range(nz)], dtype=float))
+    e = np.abs(np.array(tau_c) - np.array(tau_py)) / d.tau_max
+    k = int(np.argmax(e))
+    z = zs[k]
+    F = d.mpc.Phi @ z[:-1] + d.mpc.gamma * z[-1]
+    U = DaqpQP(d.qp).solve(F, float(z[-1]))
+    assert U is not None
+    qp_err = abs(U[0] - z[-1] - tau_c[k]) / d.tau_max
+    first = np.flatnonzero(e > 1e-4)[:1].tolist()
+    print(f"stream {seed} sequence {index}: max |tau_C - tau_Py| {e.max():.3g} tau_max at step {k} (> 1e-4: {first})")
+    print(f"  the double QP on the C's own data at that step: {qp_err:.2g} tau_max from the C's command")
+    gain = 1 / (d.qp.theta_max * d.qp.Gn[0, 0])
+    print(f"  dU0/dF0 with the first output bound active: 1/(theta_max Gn[0][0]) = {gain:.0f} tau_max/rad")
+
+    def run(y: np.ndarray) -> np.ndarray:
+        ctrl = EstimationMPC(d, DaqpQP(d.qp))
+        return np.array([ctrl.step(float(v)) for v in y])
+
+    base = run(ys)
+    d32 = np.max(np.abs(run(ys.astype(np.float32).astype(float)) - base)) / d.tau_max
+    rng = np.random.default_rng(0)
+
+    def moved(r: float) -> float:
+        return max(float(np.max(np.abs(run(ys * (1 + rng.normal(0, r, ys.size))) - base))) for _ in range(5))
+
+    rel = {r: moved(r) for r in (1e-10, 1e-9)}
+    print(
+        f"  Python's own command, readings rounded to float32: moves by {d32:.3g} tau_max; x (1 + N(0, 1e-10)): "
+        f"{rel[1e-10] / d.tau_max:.3g}; x (1 + N(0, 1e-9)): {rel[1e-9] / d.tau_max:.3g} (max of 5 draws)"
+    )
+    c.close()
+
+
 if __name__ == "__main__":
-    main()
+    import sys
+
+    if sys.argv[1:2] == ["fuzz"]:
+        out = Path(tempfile.mkdtemp())
+        design = design_estimation_mpc(RollModel.nominal(), Settings())
+        (out / HEADER_NAME).write_text(render_gains_header(design, "x", double=False))
+        write_controller_sources(out, double=False)
+        so = compile_shared(out, require_daqp_sources(None), double=False, constrained=True)
+        for s, i in zip(sys.argv[2::2], sys.argv[3::2], strict=True):
+            fuzz_case(int(s), int(i), so)
+    else:
+        main()

@@ -19,7 +19,7 @@ import pytest
 
 from cwstab.config import Settings
 from cwstab.design.bundle import EstimationMPCDesign, design_estimation_mpc
-from cwstab.export.c_build import find_daqp_sources
+from cwstab.export.c_build import CController, compile_shared, find_daqp_sources
 from cwstab.export.firmware import APT_PACKAGES, build_firmware
 from cwstab.export.pil import QEMU, SUITE, PilRun, build_pil_image, export_design, run_pil
 from cwstab.model import RollModel
@@ -93,6 +93,29 @@ def test_pil_matches_python(runs: dict[tuple[bool, str], PilRun], constrained: b
     if constrained:
         unc = runs[(False, "step_30lb")].instructions
         assert np.median(mine["step_30lb"].instructions) > 3 * np.median(unc)
+
+
+def test_pil_matches_host_c(runs: dict[tuple[bool, str], PilRun], export: Path, csrc: Path, tmp_path: Path) -> None:
+    """The target's commands are the host float32 C's on the same readings, bit for bit.
+
+    Same sources, same DAQP, the same LDP (precomputed on the host for the target), IEEE float
+    arithmetic without contraction on both (-std=c99), the double-float sums exact on both (a fused
+    multiply-add on the Cortex-M4F, Dekker's product on the host): -Os on the target and -O2 on the
+    host must not change a bit.
+    """
+    for constrained in (False, True):
+        d = tmp_path / ("con" if constrained else "unc")
+        shutil.copytree(export, d, ignore=shutil.ignore_patterns("pil", "firmware"))
+        host = CController(compile_shared(d, csrc, double=False, constrained=constrained, daqp_cache=tmp_path / "daqp"))
+        try:
+            for (con, name), run in runs.items():
+                if con is not constrained:
+                    continue
+                host.reset()
+                tau_host = np.array([host.step(float(y)) for y in run.readings])
+                np.testing.assert_array_equal(run.result.tau_cmd, tau_host, err_msg=f"{name} {run.variant}")
+        finally:
+            host.close()
 
 
 def test_pil_fault_run_settles_and_stays_bounded(runs: dict[tuple[bool, str], PilRun]) -> None:

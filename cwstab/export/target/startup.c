@@ -1,7 +1,7 @@
 /* startup.c: vector table and reset handler for a bare-metal Cortex-M4F (no C library start-up).
  * Copies .data, zeroes .bss, enables the FPU (CP10/CP11 full access), calls main. Also the three
  * string.h functions the controller and DAQP need, as plain byte loops: newlib-nano's
- * speed-optimised ones took 726 B of flash, these 66 B (compile with
+ * speed-optimised ones took 724 B of flash, these 80 B (compile with
  * -fno-tree-loop-distribute-patterns, or GCC turns the loops back into calls to themselves). */
 #include <stddef.h>
 #include <stdint.h>

@@ -63,14 +63,12 @@ static void cwstab_dot2(cwstab_real_t *hi, cwstab_real_t *lo, cwstab_real_t a, c
  * With an output bound active the QP's first move is F[0]/theta_max times 1/Gn[0][0] (81 for the
  * default design): a plain float sum of the 13 terms (the buffer's ~5e-3 rad each) moved it by
  * ~3e-5 tau_max a step, which the law's feedback through the buffer amplified (docs/export.md). */
-static cwstab_real_t cwstab_dot_z(const cwstab_state_t *st, const cwstab_real_t *row, cwstab_real_t *lo) {
-    cwstab_real_t hi = CWSTAB_ZERO, r;
+static cwstab_real_t cwstab_dot_z(const cwstab_state_t *st, const cwstab_real_t *row) {
+    cwstab_real_t hi = CWSTAB_ZERO, lo = row[0] * st->xl[0] + row[1] * st->xl[1];
     int j;
-    *lo = row[0] * st->xl[0] + row[1] * st->xl[1];
-    for (j = 3; j < CWSTAB_NX_AUG; ++j) *lo += row[CWSTAB_NB + j] * st->xl[j];
-    for (j = 0; j < CWSTAB_NZ; ++j) cwstab_dot2(&hi, lo, row[j], CWSTAB_ZERO, st->z[j]);
-    r = cwstab_two_sum(hi, *lo, lo);
-    return r;
+    for (j = 3; j < CWSTAB_NX_AUG; ++j) lo += row[CWSTAB_NB + j] * st->xl[j];
+    for (j = 0; j < CWSTAB_NZ; ++j) cwstab_dot2(&hi, &lo, row[j], CWSTAB_ZERO, st->z[j]);
+    return hi + lo;
 }
 #endif
 
@@ -89,8 +87,7 @@ static void cwstab_qp_vectors(cwstab_state_t *st) {
 #ifdef CWSTAB_DOUBLE
         for (j = 0; j < CWSTAB_NZ; ++j) fn += cwstab_fn_map[i][j] * st->z[j];
 #else
-        cwstab_real_t fn_lo;
-        fn = cwstab_dot_z(st, cwstab_fn_map[i], &fn_lo);
+        fn = cwstab_dot_z(st, cwstab_fn_map[i]);
 #endif
         st->f[i] = fn;
         st->bupper[i] = ub / cwstab_v_scale[i]; /* the QP variable is v / v_scale */
@@ -98,23 +95,17 @@ static void cwstab_qp_vectors(cwstab_state_t *st) {
     }
     for (i = 0; i < nc; ++i) {
         cwstab_real_t Fi = CWSTAB_ZERO; /* free response of constrained output i = Fc_map z, rad */
-        cwstab_real_t Fn, Fn_lo = CWSTAB_ZERO;
+        cwstab_real_t Fn;
 #ifdef CWSTAB_DOUBLE
         for (j = 0; j < CWSTAB_NZ; ++j) Fi += cwstab_Fc_map[i][j] * st->z[j];
-        Fn = Fi / cwstab_theta_max;
 #else
-        cwstab_real_t Fi_lo;
-        Fi = cwstab_dot_z(st, cwstab_Fc_map[i], &Fi_lo);
-        Fn = Fi / cwstab_theta_max;
-        {   /* the quotient's remainder Fi - Fn theta_max, exact: Fn + Fn_lo = (Fi + Fi_lo) / theta_max */
-            const cwstab_real_t p = Fn * cwstab_theta_max;
-            Fn_lo = (((Fi - p) - cwstab_prod_err(Fn, cwstab_theta_max, p)) + Fi_lo) / cwstab_theta_max;
-        }
+        Fi = cwstab_dot_z(st, cwstab_Fc_map[i]);
 #endif
-        st->bupper[nq + i] = (CWSTAB_ONE - Fn) - Fn_lo;  /* Gn v - sigma <= 1 - F/theta_max */
+        Fn = Fi / cwstab_theta_max;
+        st->bupper[nq + i] = CWSTAB_ONE - Fn;  /* Gn v - sigma <= 1 - F/theta_max */
         st->bupper[nq + nc + i] = DAQP_INF;
         st->blower[nq + i] = -DAQP_INF;
-        st->blower[nq + nc + i] = (-CWSTAB_ONE - Fn) - Fn_lo; /* Gn v + sigma >= -1 - F/theta_max */
+        st->blower[nq + nc + i] = -CWSTAB_ONE - Fn; /* Gn v + sigma >= -1 - F/theta_max */
     }
 }
 
@@ -143,8 +134,8 @@ static int cwstab_qp_update(cwstab_state_t *st) {
 }
 
 #if defined(DAQP_SINGLE_PRECISION)
-/* Float only, and not in the precomputed-LDP (Cortex-M4F) image, where its 616 B of flash would pass
- * the 16 kB limit by 192 B (docs/export.md): one step of iterative refinement of the stationarity of x on DAQP's working set, in x.
+/* Float only (host and Cortex-M4F image alike; docs/export.md): one step of iterative refinement of
+ * the stationarity of x on DAQP's working set, in x.
  * DAQP recovers x = Rinv (u - v) from the LDP, where |v| ~ rho sqrt(NC) (the slack's linear term puts
  * the unconstrained optimum at sigma = -rho): in float that cancellation leaves x with an error of
  * ~eps rho |Rinv| (up to 1.4e-3 tau_max on the first move, issue 19), which daqp_refine_primal (the
@@ -184,6 +175,24 @@ static void cwstab_refine_stationarity(cwstab_state_t *st) {
 }
 #endif
 
+/* daqp_extract_result for what the controller reads: x, the multipliers (the same rule: a
+ * multiplier of the wrong sign reported as zero) and the iterations. Its objective value and
+ * timing are not used; leaving them out keeps ~230 B of flash (the Cortex-M4F image's 16 kB). */
+static void cwstab_extract_result(DAQPResult *res, const DAQPWorkspace *work) {
+    int i;
+    for (i = 0; i < work->n; ++i) res->x[i] = work->x[i];
+    if (res->exitflag > 0) {
+        for (i = 0; i < work->m; ++i) res->lam[i] = CWSTAB_ZERO;
+        for (i = 0; i < work->n_active; ++i) {
+            const int id = work->WS[i];
+            const c_float lam = work->lam_star[i];
+            const int wrong_sign = DAQP_IS_LOWER(id) ? lam > CWSTAB_ZERO : lam < CWSTAB_ZERO;
+            res->lam[id] = (!DAQP_IS_IMMUTABLE(id) && !DAQP_IS_SOFT(id) && wrong_sign) ? CWSTAB_ZERO : lam;
+        }
+    }
+    res->iter = work->iterations;
+}
+
 /* daqp_solve for this QP (the dual active-set LDP solver, the primal solution and its refinement),
  * the same calls in the same order, without daqp_solve's branches to the optional modules. */
 static void cwstab_daqp_solve(DAQPResult *res, cwstab_state_t *st) {
@@ -210,18 +219,17 @@ static void cwstab_daqp_solve(DAQPResult *res, cwstab_state_t *st) {
         w->soft_slack = CWSTAB_ZERO;
         res->exitflag = DAQP_EXIT_OPTIMAL;
     }
-    daqp_extract_result(res, w);
-    res->solve_time = CWSTAB_ZERO;
+    cwstab_extract_result(res, w);
 }
 
 static int cwstab_qp_setup(cwstab_state_t *st) {
     const int nv = CWSTAB_NV, nc = CWSTAB_NC, nq = CWSTAB_QP_N;
     DAQPWorkspace *w = &st->work;
     int i, j, flag;
-    memset(st->H, 0, sizeof st->H);
     memset(st->A, 0, sizeof st->A);
     memset(st->sense, 0, sizeof st->sense);
 #ifndef CWSTAB_QP_LDP_FILE /* the Hessian is only read by DAQP's set-up (precomputed otherwise) */
+    memset(st->H, 0, sizeof st->H);
     for (i = 0; i < nv; ++i)
         for (j = 0; j < nv; ++j) st->H[i * nq + j] = cwstab_Hn[i][j];
 #endif
@@ -230,7 +238,9 @@ static int cwstab_qp_setup(cwstab_state_t *st) {
             st->A[i * nq + j] = cwstab_Gn[i][j];
             st->A[(nc + i) * nq + j] = cwstab_Gn[i][j];
         }
+#ifndef CWSTAB_QP_LDP_FILE
         st->H[(nv + i) * nq + nv + i] = CWSTAB_ONE;
+#endif
         st->A[i * nq + nv + i] = -CWSTAB_ONE;
         st->A[(nc + i) * nq + nv + i] = CWSTAB_ONE;
         st->f[nv + i] = cwstab_rho;
