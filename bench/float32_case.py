@@ -150,7 +150,7 @@ def fuzz_case(seed: int, index: int, lib: Path) -> None:
     import sys
 
     sys.path.insert(0, str(HERE.parent / "tests"))
-    from test_fuzz_c_qp import nth_sequence
+    from test_fuzz_c_qp import nth_sequence  # type: ignore[import-not-found]  # tests/ is not a package
 
     d = design_estimation_mpc(RollModel.nominal(), Settings())
     ys = nth_sequence(seed, index)
