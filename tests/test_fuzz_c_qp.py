@@ -66,7 +66,7 @@ def nth_sequence(seed: int, index: int) -> np.ndarray:
 FOUND = [(1, 84), (2, 59), (21, 184)]
 """Sequences the fuzz found: 1.02e-3 and 1.39e-3 τmax (float32 C vs Python) before the QP fixes, and
 1.85e-3 (stream 21) before the double-float observer and free response (2/59 went to 1.7e-3 with
-the observer alone); 9.9e-6, 2.5e-4, 4.8e-4 after."""
+the observer alone); 1.2e-5, 2.7e-4, 3.2e-5 after."""
 
 
 @pytest.fixture(scope="module")
