@@ -100,10 +100,11 @@ FLOORS = {
     "controllers": 5,
     **dict.fromkeys(("simulate", "metrics", "metrics_batch", "torque_study", "limit"), 6),
     **dict.fromkeys(("artifacts", "plotting", "export"), 7),
-    **dict.fromkeys(("compare", "sweep", "tune"), 8),
+    **dict.fromkeys(("compare", "sweep", "tune", "verify"), 8),
     "report": 9,
     "steps": 10,
     "cli": 11,
+    "api": 12,
 }
 """The floors of docs/architecture.md (a new top-level module or package gets its floor here and there)."""
 
@@ -115,19 +116,35 @@ def _floor(mod: str) -> int:
 
 
 def test_floors_only_import_downwards() -> None:
-    """Every import goes to the same floor or below; nothing imports the CLI, only the CLI imports the steps."""
+    """Every import goes to the same floor or below; nothing imports the CLI, only the CLI and the front door
+    (``cwstab.api``, which the package root reaches by name only, when first used) import the steps."""
     g = _graph(1)
     up = [(s, d) for s, ds in g.items() for d in ds if _floor(d) > _floor(s)]
     assert not up, f"imports up a floor: {up}"
     for src, dst in g.items():
         if src != "cwstab.cli":
             assert "cwstab.cli" not in dst, src
-        if src not in ("cwstab.cli", "cwstab.steps"):
+        if src not in ("cwstab.cli", "cwstab.steps", "cwstab.api"):
             assert "cwstab.steps" not in dst, src
         if src.startswith(("cwstab.artifacts", "cwstab.compare")):
             assert "cwstab.report" not in dst, src
     assert "cwstab.compare" not in g["cwstab.artifacts"]
     assert "cwstab.report" not in g["cwstab.artifacts"]
+
+
+EXPORT_MAY_IMPORT = frozenset({"design", "artifacts", "export"} | {n for n, f in FLOORS.items() if f <= 2})
+"""export/ generates code from a design and nothing else: design/, artifacts/ and the base floors 0-2."""
+
+
+def test_export_generates_code_only_verify_runs_it() -> None:
+    """export/ never imports simulate/, controllers/ (or verify/); verify/ is the floor above that runs the C."""
+    g = _graph(1)
+    export = {d.split(".")[1] if "." in d else "cwstab" for d in g["cwstab.export"]}
+    assert "design" in export
+    assert not export & {"simulate", "controllers", "verify"}, sorted(export)
+    assert export <= EXPORT_MAY_IMPORT, sorted(export - EXPORT_MAY_IMPORT)
+    assert {"cwstab.export", "cwstab.simulate", "cwstab.controllers"} <= g["cwstab.verify"]
+    assert FLOORS["verify"] > max(FLOORS["export"], FLOORS["simulate"], FLOORS["controllers"])
 
 
 def _command_bodies() -> dict[str, int]:
