@@ -3,6 +3,11 @@
 #   make report [LOGS=dir] [CONFIG=file.toml] [OUT=dir] [BUILD=dir] [COMPARE_ARGS=...] [TUNE=dir]
 #   (each step is its own target too: make model, make design, make compare)
 #
+#   make report PROJECT=rig/cwstab.toml [PROJECT_OUT=dir]
+#   the same pipeline on a project file's own logs, identify options, τmax and scenarios: one
+#   `cwstab run PROJECT` (docs/report.md), staged as a whole into the project's output directory
+#   (PROJECT_OUT, else the file's [project] out, else reports/NAME); LOGS, CONFIG, COMPARE_ARGS do not apply.
+#
 # Each step is one cwstab command that writes atomically (a temporary file or a staged directory,
 # renamed into place only when complete), so a failing step leaves the previous outputs and the
 # previous report untouched and make stops with that command's one-line error.
@@ -27,7 +32,10 @@ COMPARE_ARGS ?=
 # A `cwstab tune` output directory whose Pareto front the report shows (optional).
 TUNE ?=
 
-$(foreach v,LOGS CONFIG OUT BUILD,$(if $(findstring ;,$($(v)))$(findstring :,$($(v))),\
+PROJECT ?=
+PROJECT_OUT ?=
+
+$(foreach v,LOGS CONFIG OUT BUILD PROJECT PROJECT_OUT,$(if $(findstring ;,$($(v)))$(findstring :,$($(v))),\
   $(error cwstab: error: $(v)=$($(v)): a path for make may not contain ';' or ':')))
 # sq: one shell word, single-quoted; sqlist: each make word of a list single-quoted.
 sq = '$(subst ','\'',$(1))'
@@ -59,9 +67,11 @@ COMPARE_ID_FILE := $(BUILD)/.compare-args-id
 # same = T when the two strings are equal; record rewrites file $(1) only when its text is not $(2).
 same = $(if $(subst _$(1),,_$(2))$(subst _$(2),,_$(1)),,T)
 record = $(if $(call same,$(file <$(1)),$(2)),,$(shell mkdir -p $(call sq,$(dir $(1))))$(file >$(1),$(2)))
+ifeq ($(PROJECT),)
 ifneq ($(filter report model design compare all,$(or $(MAKECMDGOALS),all)),)
 $(call record,$(CONFIG_ID_FILE),$(CONFIG) $(if $(CONFIG_FILE),$(firstword $(shell sha256sum -- $(call sq,$(CONFIG_FILE))))))
 $(call record,$(COMPARE_ID_FILE),$(COMPARE_ARGS))
+endif
 endif
 $(CONFIG_ID_FILE) $(COMPARE_ID_FILE):
 	@mkdir -p $(call sq,$(@D)) && touch $(call sq,$@)
@@ -87,7 +97,13 @@ PY_REPORT = $(PY_CORE) $(wildcard cwstab/report/*.py cwstab/compare/*.py cwstab/
 
 .PHONY: report model design compare
 
+ifeq ($(PROJECT),)
 report: $(REPORT_MD) $(REPORT_PDF)
+else
+# a project file: its own pipeline, rerun every time (cwstab run stages the whole output directory)
+report: | $(STAMP)
+	$(CWSTAB) run $(call sq,$(PROJECT)) $(if $(PROJECT_OUT),--out $(call sq,$(PROJECT_OUT)))
+endif
 model: $(MODEL_TOML)
 design: $(DESIGN_JSON)
 compare: $(METRICS_CSV)

@@ -185,7 +185,8 @@ def test_pdf_has_pages_sections_and_metric_numbers(built: Path, inputs: dict[str
 def test_markdown_links_exist_and_tables_are_tables(built: Path) -> None:
     md = (built / "report.md").read_text()
     links = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", md)
-    assert len(links) == 7  # stability map + 3 figures x 2 paper scenarios present
+    # stability map + 3 figures x 2 paper scenarios present + one figure of every other scenario of the run
+    assert len(links) == 1 + 3 * 2 + (len(SCEN) - 2)
     for link in links:
         assert not Path(link).is_absolute()
         assert (built / link).is_file(), link

@@ -20,7 +20,12 @@ no controller (a test checks they match)."""
 ModelOpt = Annotated[Path | None, model_option("with the design model's J, K, B, Td (from `cwstab identify`)")]
 ScenarioOpt = Annotated[
     list[str] | None,
-    typer.Option("--scenario", help="Scenario to run (repeatable; default: all).", show_default=False),
+    typer.Option(
+        "--scenario",
+        help="Scenario to run (repeatable; default: the model's defaults, the paper's lb set on the paper's wing "
+        "and τmax-relative ones on any other plant: docs/simulation.md).",
+        show_default=False,
+    ),
 ]
 ControllerOpt = Annotated[
     list[str] | None,

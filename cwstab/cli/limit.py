@@ -10,7 +10,8 @@ import typer
 from cwstab.cli.options import ConfigOpt, DelayOpt, TauMaxOpt, examples, model_option
 
 DEFAULT_SCENARIOS = ("step_15lb", "step_25lb", "step_30lb")
-"""Scenarios ``cwstab limit`` computes when none is named."""
+"""Scenarios ``cwstab limit`` computes when none is named, on the paper's wing (on another plant:
+``cwstab.simulate.plant_scenarios.LIMIT_SET``, a test checks the wing's against ``WING_LIMIT_SET``)."""
 DEFAULT_NOISE_MARGIN = 3.0
 """The ``--noise-margin`` default: :data:`cwstab.limit.causal.DEFAULT_NOISE_MARGIN` (a test checks they match)."""
 
@@ -19,7 +20,8 @@ ScenarioOpt = Annotated[
     list[str] | None,
     typer.Option(
         "--scenario",
-        help=f"Scenario (repeatable; default: {', '.join(DEFAULT_SCENARIOS)}).",
+        help=f"Scenario (repeatable; default: {', '.join(DEFAULT_SCENARIOS)} on the paper's wing, "
+        "step_50pct and step_90pct on any other plant).",
         show_default=False,
     ),
 ]
@@ -84,6 +86,7 @@ def register(app: typer.Typer) -> None:
         from cwstab.cli.options import load_cli_model, settings_with
         from cwstab.errors import ExportError
         from cwstab.limit import causal_limit, causal_markdown, limit_markdown, scenario_limit, settle_text
+        from cwstab.simulate.plant_scenarios import LIMIT_SET, default_set
         from cwstab.simulate.scenarios import select_scenarios
         from cwstab.validate import check_scalar
 
@@ -91,7 +94,8 @@ def register(app: typer.Typer) -> None:
             raise ExportError(f"{out}: --out must be a directory")
         settings = settings_with(config, tau_max)
         roll, _ = load_cli_model(model, delay)
-        chosen = select_scenarios(settings, scenario or list(DEFAULT_SCENARIOS))
+        default = default_set(roll, DEFAULT_SCENARIOS, LIMIT_SET)
+        chosen = select_scenarios(settings, scenario or list(default), model=roll)
         reactions = [check_scalar("--reaction", r, low=0.0) for r in (reaction or [0.0, 0.1])]
         from cwstab.limit.causal import MAX_NOISE_MARGIN
 

@@ -8,7 +8,7 @@ from cwstab.compare.run import CompareResult
 from cwstab.compare.table import md_table, metrics_table
 from cwstab.torque_study import study_markdown
 
-TORQUE_LIMIT_SCENARIOS = ("step_25lb", "step_30lb")
+TORQUE_LIMIT_SCENARIOS = ("step_25lb", "step_30lb", "step_90pct")
 """The scenarios whose constrained-vs-clipped difference ``compare.md`` spells out."""
 
 

@@ -111,7 +111,8 @@ def run_compare(
     settings : Settings
         All settings (``sim.plant`` selects the plant; ``scenarios`` adds config scenarios).
     scenarios : sequence of str, optional
-        Scenario names; all (built-in + config) by default. Unknown → ConfigError listing the known.
+        Scenario names; by default the model's defaults (the wing's lb set on the paper's wing, else the
+        τmax-relative set: :mod:`cwstab.simulate.plant_scenarios`) + config. Unknown → ConfigError listing the known.
     controllers : sequence of str, optional
         Subset of ``pid, mpc_unconstrained, mpc_constrained``; all by default.
     progress : callable, optional
@@ -140,7 +141,7 @@ def run_compare(
         With ``design``: these controllers run as the compiled C of the design directory (libraries
         from :func:`cwstab.export.ctypes_controller.compile_libraries`, loaded in each process).
     """
-    chosen = select_scenarios(settings, list(scenarios) if scenarios else None)
+    chosen = select_scenarios(settings, list(scenarios) if scenarios else None, model=model)
     names = check_controller_names(controllers)
     given = None if design is None else (design, design_dir)
     libs = tuple(sorted((k, str(v)) for k, v in (c_libs or {}).items())) or None

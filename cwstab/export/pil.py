@@ -39,6 +39,7 @@ from cwstab.export.c_header import HEADER_NAME, render_gains_header
 from cwstab.export.firmware import cross_build, ensure_cross_compiler, target_sources
 from cwstab.fileio import atomic_write_text
 from cwstab.simulate.closed_loop import SimResult, make_plant, simulate
+from cwstab.simulate.plant_scenarios import PIL_SET, default_set
 from cwstab.simulate.scenarios import Scenario, select_scenarios
 from cwstab.validate import FloatArray
 
@@ -306,7 +307,8 @@ def run_pil(
 
 SUITE = ("step_15lb", "step_30lb", "step_15lb_faults")
 """The PIL suite: two weight steps and the hardening issue's sensor-fault scenario (a 1 s NaN burst from
-t = 12 s and a 1e30 rad spike at t = 20 s on the 15 lb step)."""
+t = 12 s and a 1e30 rad spike at t = 20 s on the 15 lb step), on the paper's wing; on any other plant the same
+three as τmax-relative scenarios (``cwstab.simulate.plant_scenarios.PIL_SET``)."""
 
 
 def run_pil_suite(
@@ -328,11 +330,12 @@ def run_pil_suite(
     if csrc is None:
         csrc = require_daqp_sources(None)
     export = export_design(design, Path(out) / "export", digest)
-    scenarios = {sc.name: sc for sc in select_scenarios(settings)}
+    suite = default_set(design.model, SUITE, PIL_SET)  # the plant's own steps when it is not the paper's wing
+    scenarios = {sc.name: sc for sc in select_scenarios(settings, suite, model=design.model)}
     runs = []
     for constrained in (False, True):
         elf = build_pil_image(export, csrc, constrained=constrained)
-        for name in SUITE:
+        for name in suite:
             run = run_pil(design, elf, scenarios[name], settings, constrained=constrained)
             runs.append(run)
             if progress is not None:

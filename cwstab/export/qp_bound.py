@@ -181,7 +181,7 @@ class _RecordingQP:
 def scenario_states(design: EstimationMPCDesign, settings: Settings) -> FloatArray:
     """``(z, τf)`` rows of every QP the constrained controller solved on the compare scenarios (Python plant)."""
     rows: list[FloatArray] = []
-    for sc in select_scenarios(settings):
+    for sc in select_scenarios(settings, model=design.model):
         rec = _RecordingQP(design)
         ctrl = EstimationMPC(design, rec)
         rec.ctrl = ctrl
@@ -368,7 +368,7 @@ def iteration_bound(
     its_en, fail_en = cold_iterations(design, ens_rows)
     its_box, fail_box = cold_iterations(design, box)
     its = np.concatenate([its_sc, its_en, its_box])
-    n_sc = len(select_scenarios(settings))
+    n_sc = len(select_scenarios(settings, model=design.model))
     box_note = f"uniform in the box of the states above, widened by {widen:g}× per side"
     sources = (
         SourceCount.of("scenarios", its_sc, fail_sc, f"every QP state of the {n_sc} compare scenarios (Python MPC)"),

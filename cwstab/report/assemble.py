@@ -35,7 +35,8 @@ from cwstab.errors import ConfigError, ReportError
 from cwstab.fileio import sha256_file
 from cwstab.model import RollModel
 from cwstab.report.claims import Claim, ClaimCriteria, compute_claims
-from cwstab.simulate.scenarios import all_scenarios
+from cwstab.simulate.plant_scenarios import STEP, WING_STEP, is_paper_wing
+from cwstab.simulate.scenarios import known_scenarios
 
 PAPER_FIGURE_SCENARIOS = ("step_15lb", "square_gust_15lb", "wind_profile")
 """Scenarios whose paper figures are recreated (wingtip, motor commands, wind torque)."""
@@ -90,12 +91,15 @@ class Report:
     compare: Comparison
     claims: tuple[Claim, ...]
     verdict: tuple[str, ...]
+    paper_wing: bool = True
+    """Whether the identified model is the paper's wing (:func:`cwstab.simulate.plant_scenarios.is_paper_wing`)."""
 
     @property
     def shows_claims(self) -> bool:
-        """Whether the paper-claims section is shown: only when the run has data for at least one claim (the
-        paper's scenarios and controllers); a run on another plant's own scenarios gets no "0 of 9"."""
-        return any(c.met is not None for c in self.claims)
+        """Whether the paper-claims section is shown: only when the paper's configuration was run, i.e. the model
+        is the paper's wing and the run has data for at least one claim (its scenarios and controllers); a run on
+        another plant, or on the wing's own other scenarios, gets no "0 of 9"."""
+        return self.paper_wing and any(c.met is not None for c in self.claims)
 
 
 def read_identification(model_path: Path, identify_dir: Path | None = None) -> Identification:
@@ -144,11 +148,12 @@ def _identify_figures(d: Path) -> tuple[tuple[Path, str], ...]:
 
 
 def scenario_edges(
-    settings: Settings, trajectories: Mapping[tuple[str, str], Trajectory]
+    settings: Settings, trajectories: Mapping[tuple[str, str], Trajectory], model: RollModel | None = None
 ) -> dict[str, tuple[float, ...]]:
-    """Disturbance edges of each scenario in the run: from its definition, else from jumps of τw."""
+    """Disturbance edges of each scenario in the run: from its definition (``model``'s scenarios and the config's),
+    else from jumps of τw."""
     try:
-        known = all_scenarios(settings)
+        known = known_scenarios(settings, model)
     except ConfigError:
         known = {}
     out: dict[str, tuple[float, ...]] = {}
@@ -164,7 +169,7 @@ def scenario_edges(
     return out
 
 
-def _verdict(design: DesignSummary, comp: Comparison, claims: tuple[Claim, ...]) -> tuple[str, ...]:
+def _verdict(design: DesignSummary, comp: Comparison, claims: tuple[Claim, ...], wing: bool = True) -> tuple[str, ...]:
     lines = []
     if design.stable is not None:
         rho = f" (closed-loop spectral radius {design.spectral_radius:.4f})" if design.spectral_radius else ""
@@ -180,21 +185,22 @@ def _verdict(design: DesignSummary, comp: Comparison, claims: tuple[Claim, ...])
         )
     if design.warnings:
         lines.append(f"Design warnings: {len(design.warnings)} (listed in the design review).")
-    pid, mpc = comp.metric("step_15lb", "pid"), comp.metric("step_15lb", "mpc_constrained")
+    step, what = (WING_STEP, "a 15 lb weight") if wing else (STEP, "a 0.5 τmax torque step")
+    pid, mpc = comp.metric(step, "pid"), comp.metric(step, "mpc_constrained")
     if pid is not None and mpc is not None:
         if math.isfinite(pid.settling_time_s) and math.isfinite(mpc.settling_time_s):
             red = 100.0 * (1.0 - mpc.settling_time_s / pid.settling_time_s)
             lines.append(
-                f"Settling after a 15 lb weight: constrained MPC {mpc.settling_time_s:.1f} s vs PID "
-                f"{pid.settling_time_s:.1f} s ({red:.0f} % shorter)."
+                f"Settling after {what}: constrained MPC {_secs(mpc.settling_time_s)} vs PID "
+                f"{_secs(pid.settling_time_s)} ({red:.0f} % shorter)."
             )
         else:
             lines.append(
-                f"Settling after a 15 lb weight: constrained MPC {mpc.settling_time_s:.1f} s; PID "
-                + ("did not settle." if math.isinf(pid.settling_time_s) else f"{pid.settling_time_s:.1f} s.")
+                f"Settling after {what}: constrained MPC {_secs(mpc.settling_time_s)}; PID "
+                + ("did not settle." if math.isinf(pid.settling_time_s) else f"{_secs(pid.settling_time_s)}.")
             )
     judged = [c for c in claims if c.met is not None]
-    if judged:  # no verdict on the paper from a run without its scenarios
+    if judged and wing:  # no verdict on the paper from a run without its scenarios or on another plant
         n_met = sum(c.met is True for c in judged)
         missing = len(claims) - len(judged)
         lines.append(
@@ -203,6 +209,11 @@ def _verdict(design: DesignSummary, comp: Comparison, claims: tuple[Claim, ...])
             + " (see the paper-claims table)."
         )
     return tuple(lines)
+
+
+def _secs(x: float) -> str:
+    """A settling time as the verdict writes it (``1 decimal s``; ``did not settle`` when infinite)."""
+    return "did not settle" if math.isinf(x) else f"{x:.1f} s"
 
 
 def assemble_report(
@@ -239,7 +250,8 @@ def assemble_report(
     cdir = Path(compare_dir)
     rows = read_metrics(cdir / metrics_csv.FILE_NAME)
     trajs = read_trajectories(cdir / trajectories_csv.FILE_NAME)
-    edges = scenario_edges(settings, trajs)
+    wing = is_paper_wing(ident.model)
+    edges = scenario_edges(settings, trajs, ident.model)
     comp = Comparison(cdir, rows, trajs, edges, read_study(cdir / torque_study_csv.FILE_NAME))
     claims = compute_claims({(r.scenario, r.controller): r for r in rows}, trajs, edges, criteria)
     when = (now or dt.datetime.now(dt.UTC)).strftime("%Y-%m-%d %H:%M UTC")
@@ -253,7 +265,8 @@ def assemble_report(
         design=design,
         compare=comp,
         claims=claims,
-        verdict=_verdict(design, comp, claims),
+        verdict=_verdict(design, comp, claims, wing),
+        paper_wing=wing,
     )
 
 

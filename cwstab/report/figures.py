@@ -1,4 +1,6 @@
-"""The report's figures: the paper's figures recreated from ``trajectories.csv``, the stability map.
+"""The report's figures: the paper's figures recreated from ``trajectories.csv``, one figure for every other
+scenario of the run (:func:`scenario_figure`; on a plant that is not the paper's wing, every scenario), the
+stability map.
 
 Built with :func:`cwstab.report.plots.new_figure` (Agg canvas, no pyplot state) and the same line
 style per controller as the comparison figures; every axis carries its unit. The identify
@@ -99,6 +101,29 @@ def wind_figure(runs: list[Trajectory], edges: tuple[float, ...]) -> Figure:
     return _finish(fig)
 
 
+def scenario_figure(runs: list[Trajectory], edges: tuple[float, ...], tau_max: float) -> Figure:
+    """One scenario on three panels: wingtip displacement, motor torque with ±τmax, true vs estimated τw."""
+    fig = new_figure(5.4)
+    ax_tip, ax_tq, ax_w = fig.subplots(3, 1, sharex=True)
+    for r in runs:
+        st = style(r.controller)
+        ax_tip.plot(r.t, r.tip * 100.0, lw=1.1, **st)
+        ax_tq.plot(r.t, r.tau_applied, lw=1.0, **{**st, "label": None})
+        if np.any(np.isfinite(r.tau_w_hat)):
+            ax_w.plot(r.t, r.tau_w_hat, lw=0.9, alpha=0.85, **{**st, "label": None})
+    if runs:
+        ax_w.plot(runs[0].t, runs[0].tau_w, color="black", lw=1.4, label="true wind torque", zorder=3)
+    ax_tip.axhline(0.0, color="0.5", lw=0.6)
+    for sign in (-1.0, 1.0):
+        ax_tq.axhline(sign * tau_max, color="tab:red", lw=0.8, ls=":", label="±τmax" if sign > 0 else None)
+    for ax in (ax_tip, ax_tq, ax_w):
+        _edges(ax, edges)
+    ax_tip.set_ylabel("wingtip (cm)", fontsize=9)
+    ax_tq.set_ylabel("motor torque (N·m)", fontsize=9)
+    ax_w.set_ylabel("wind torque (N·m)", fontsize=9)
+    return _finish(fig)
+
+
 def stability_map(grid: RobustnessGrid) -> Figure:
     """Worst spectral radius of the closed loop over the ±30 % grid: J × K (worst over B, Td), B × Td offset."""
     fig = new_figure(3.2)
@@ -153,7 +178,7 @@ def render_figures(report: Report, out_dir: Path) -> tuple[FigureRef, ...]:
             "±2 samples; green < 1 is stable.",
         )
     edges: Mapping[str, tuple[float, ...]] = report.compare.edges
-    for sc in PAPER_FIGURE_SCENARIOS:
+    for sc in PAPER_FIGURE_SCENARIOS if report.paper_wing else ():  # the paper's figures, one quantity each
         runs = _runs(report, sc)
         if not runs:
             continue
@@ -166,4 +191,16 @@ def render_figures(report: Report, out_dir: Path) -> tuple[FigureRef, ...]:
             f"{sc}: motor torque applied to the wing (±{report.tau_max_Nm:.0f} N·m limits dotted).",
         )
         save(wind_figure(runs, e), f"{sc}_wind.png", "comparison", f"{sc}: true vs estimated wind torque.")
+    run_order = list(dict.fromkeys(s for s, _c in report.compare.trajectories))
+    for sc in run_order:  # every scenario of the run gets its figure
+        runs = _runs(report, sc)
+        e = edges.get(sc, ())
+        if sc not in PAPER_FIGURE_SCENARIOS or not report.paper_wing:
+            save(
+                scenario_figure(runs, e, report.tau_max_Nm),
+                f"scenario_{sc}.png",
+                "comparison",
+                f"{sc}: wingtip displacement, motor torque (±{report.tau_max_Nm:g} N·m limits dotted) and true vs "
+                "estimated wind torque.",
+            )
     return tuple(refs)

@@ -16,13 +16,15 @@ for an array of times (vectorised):
     before the first time; τw = c·v·|v| with c from :class:`cwstab.config.WindSettings`.
 ``cosine_gust``
     A discrete "1 − cos" gust on top of a steady wind: v(t) = base + (peak − base)/2 ·
-    (1 − cos(2π (t − start)/length)) for start ≤ t ≤ start + length, ``base_kmh`` otherwise.
+    (1 − cos(2π (t − start)/length)) for start ≤ t ≤ start + length, ``base_kmh`` otherwise; or, with
+    ``peak_Nm`` (and ``base_Nm``) instead, the same bump on the torque itself (a plant with no wind model).
 ``turbulence``
     Dryden crosswind turbulence on a mean wind, seeded (:mod:`cwstab.simulate.turbulence`).
 
 Users add or replace scenarios with ``[scenarios.NAME]`` tables in the config file (see
-:func:`scenario_from_mapping` and ``docs/simulation.md``). The built-ins are in
-:func:`builtin_scenarios`.
+:func:`scenario_from_mapping` and ``docs/simulation.md``). The built-ins (the paper's wing, in lb) are in
+:func:`builtin_scenarios`; a model that is not the paper's wing gets the τmax-relative defaults of
+:mod:`cwstab.simulate.plant_scenarios` instead (:func:`all_scenarios`, :func:`select_scenarios` with ``model``).
 """
 
 from __future__ import annotations
@@ -36,9 +38,11 @@ import numpy as np
 
 from cwstab.config import Settings
 from cwstab.errors import ConfigError
+from cwstab.model import RollModel
 from cwstab.registry import SCENARIO_KINDS, names
 from cwstab.simulate import turbulence
 from cwstab.simulate.faults import SensorFaults, faults_from_mapping
+from cwstab.simulate.plant_scenarios import is_paper_wing, plant_tables
 from cwstab.units import KMH_MS, lb_torque
 from cwstab.validate import FloatArray, check_array, check_choice, check_scalar
 
@@ -140,27 +144,40 @@ class WindSpeed:
         return self.times_s.copy()
 
 
+def _cosine(t: FloatArray, start: float, length: float, peak: float, base: float) -> FloatArray:
+    """base + (peak − base)/2 · (1 − cos(2π (t − start)/length)) inside the gust, ``base`` outside."""
+    t = np.asarray(t, dtype=float)
+    s = (t - start) / length
+    inside = (s >= 0.0) & (s <= 1.0)
+    bump = 0.5 * (1.0 - np.cos(2.0 * math.pi * np.clip(s, 0.0, 1.0)))
+    return np.asarray(base + np.where(inside, (peak - base) * bump, 0.0), dtype=float)
+
+
 @dataclass(frozen=True, eq=False)
 class CosineGust:
-    """Discrete 1 − cos gust from ``base_kmh`` to ``peak_kmh`` lasting ``length_s`` from ``start_s``."""
+    """Discrete 1 − cos gust from ``base_kmh`` to ``peak_kmh`` lasting ``length_s`` from ``start_s``.
+
+    Given in N·m instead (``peak_Nm``, ``base_Nm``; a plant with no wind model), the bump is on the torque
+    itself: τw = base + (peak − base)/2 · (1 − cos(…)).
+    """
 
     start_s: float
     length_s: float
     peak_kmh: float
     base_kmh: float = 0.0
+    peak_Nm: float | None = None
+    base_Nm: float = 0.0
     kind = "cosine_gust"
 
     def speed(self, t: FloatArray) -> FloatArray:
-        """Wind speed v(t), m/s."""
-        t = np.asarray(t, dtype=float)
-        s = (t - self.start_s) / self.length_s
-        inside = (s >= 0.0) & (s <= 1.0)
-        bump = 0.5 * (1.0 - np.cos(2.0 * math.pi * np.clip(s, 0.0, 1.0)))
-        v = self.base_kmh + np.where(inside, (self.peak_kmh - self.base_kmh) * bump, 0.0)
+        """Wind speed v(t), m/s (0 for a gust given in N·m)."""
+        v = _cosine(t, self.start_s, self.length_s, self.peak_kmh, self.base_kmh)
         return np.asarray(v * KMH_MS, dtype=float)
 
     def torque(self, t: FloatArray, settings: Settings) -> FloatArray:
         """τw(t), N·m."""
+        if self.peak_Nm is not None:
+            return _cosine(t, self.start_s, self.length_s, self.peak_Nm, self.base_Nm)
         return _wind_torque(self.speed(t), settings)
 
     def edges(self) -> FloatArray:
@@ -216,14 +233,14 @@ _KEYS: dict[str, set[str]] = {
     "weight_steps": {"times_s", "weights_lb"},
     "torque_steps": {"times_s", "torques_Nm"},
     "wind_speed": {"times_s", "speeds_kmh", "interpolation"},
-    "cosine_gust": {"start_s", "length_s", "peak_kmh", "base_kmh"},
+    "cosine_gust": {"start_s", "length_s", "peak_kmh", "base_kmh", "peak_Nm", "base_Nm"},
     "turbulence": turbulence.KEYS,
 }
 _REQUIRED: dict[str, set[str]] = {
     "weight_steps": {"times_s", "weights_lb"},
     "torque_steps": {"times_s", "torques_Nm"},
     "wind_speed": {"times_s", "speeds_kmh"},
-    "cosine_gust": {"start_s", "length_s", "peak_kmh"},
+    "cosine_gust": {"start_s", "length_s"},
     "turbulence": turbulence.REQUIRED,
 }
 
@@ -263,14 +280,32 @@ def scenario_from_mapping(name: str, table: Mapping[str, Any]) -> Scenario:
     elif kind == "turbulence":
         dist = turbulence.turbulence_from_table(p, table)
     else:
-        dist = CosineGust(
-            start_s=check_scalar(f"{p}.start_s", table["start_s"], low=0.0, high=MAX_DURATION_S * 10),
-            length_s=check_scalar(f"{p}.length_s", table["length_s"], low=1e-6, high=MAX_DURATION_S * 10),
-            peak_kmh=check_scalar(f"{p}.peak_kmh", table["peak_kmh"], low=-1000.0, high=1000.0),
-            base_kmh=check_scalar(f"{p}.base_kmh", table.get("base_kmh", 0.0), low=-1000.0, high=1000.0),
-        )
+        dist = _cosine_gust(p, table)
     sensor = faults_from_mapping(f"{p}.sensor", table["sensor"]) if "sensor" in table else NO_FAULTS
     return Scenario(name=name, duration_s=duration, disturbance=dist, description=desc, sensor=sensor)
+
+
+def _cosine_gust(p: str, table: Mapping[str, Any]) -> CosineGust:
+    """A ``cosine_gust`` table: in km/h (``peak_kmh``, ``base_kmh``) or in N·m (``peak_Nm``, ``base_Nm``)."""
+    kmh, nm = "peak_kmh" in table or "base_kmh" in table, "peak_Nm" in table or "base_Nm" in table
+    if kmh and nm:
+        raise ConfigError(f"{p}: give the gust in km/h (peak_kmh, base_kmh) or in N·m (peak_Nm, base_Nm), not both")
+    peak_key = "peak_Nm" if nm else "peak_kmh"
+    if peak_key not in table:
+        raise ConfigError(f"{p}.{peak_key}: missing (required for kind 'cosine_gust')")
+    lim = VALUE_LIMITS["torques_Nm"]
+    start = check_scalar(f"{p}.start_s", table["start_s"], low=0.0, high=MAX_DURATION_S * 10)
+    length = check_scalar(f"{p}.length_s", table["length_s"], low=1e-6, high=MAX_DURATION_S * 10)
+    if nm:
+        peak = check_scalar(f"{p}.peak_Nm", table["peak_Nm"], low=-lim, high=lim)
+        base = check_scalar(f"{p}.base_Nm", table.get("base_Nm", 0.0), low=-lim, high=lim)
+        return CosineGust(start_s=start, length_s=length, peak_kmh=0.0, peak_Nm=peak, base_Nm=base)
+    return CosineGust(
+        start_s=start,
+        length_s=length,
+        peak_kmh=check_scalar(f"{p}.peak_kmh", table["peak_kmh"], low=-1000.0, high=1000.0),
+        base_kmh=check_scalar(f"{p}.base_kmh", table.get("base_kmh", 0.0), low=-1000.0, high=1000.0),
+    )
 
 
 BUILTIN_TABLES: dict[str, dict[str, Any]] = {
@@ -335,23 +370,51 @@ BUILTIN_TABLES: dict[str, dict[str, Any]] = {
 
 
 def builtin_scenarios() -> dict[str, Scenario]:
-    """The built-in scenarios, by name, in report order."""
+    """The built-in (wing) scenarios, by name, in report order."""
     return {name: scenario_from_mapping(name, table) for name, table in BUILTIN_TABLES.items()}
 
 
-def all_scenarios(settings: Settings) -> dict[str, Scenario]:
-    """Built-ins updated with the config's ``[scenarios.NAME]`` tables (same name replaces)."""
-    out = builtin_scenarios()
-    for name, table in settings.scenarios.items():
-        out[name] = scenario_from_mapping(name, table)
-    return out
+def default_tables(settings: Settings, model: RollModel | None = None) -> dict[str, dict[str, Any]]:
+    """The default scenarios of ``model`` as tables: the wing's lb set on the paper's wing (or no model), else
+    the τmax-relative set of :mod:`cwstab.simulate.plant_scenarios` (``settings.wing.tau_max_Nm``)."""
+    if is_paper_wing(model):
+        return dict(BUILTIN_TABLES)
+    assert model is not None  # no model is the wing
+    return plant_tables(model, settings.wing.tau_max_Nm)
 
 
-def select_scenarios(settings: Settings, names: list[str] | tuple[str, ...] | None = None) -> list[Scenario]:
-    """The scenarios named (all when ``names`` is empty), or a ConfigError listing the known ones."""
-    known = all_scenarios(settings)
+def _known(settings: Settings, model: RollModel | None) -> tuple[dict[str, Scenario], list[str]]:
+    """Every scenario known by name (the other set too) and the default names (the plant's set + config's)."""
+    defaults = default_tables(settings, model)
+    wing = is_paper_wing(model)
+    other = plant_tables(model or RollModel.nominal(), settings.wing.tau_max_Nm) if wing else dict(BUILTIN_TABLES)
+    tables = {**defaults, **{k: v for k, v in other.items() if k not in defaults}, **settings.scenarios}
+    known = {name: scenario_from_mapping(name, table) for name, table in tables.items()}
+    return known, [*defaults, *(n for n in settings.scenarios if n not in defaults)]
+
+
+def known_scenarios(settings: Settings, model: RollModel | None = None) -> dict[str, Scenario]:
+    """Every scenario a name may select: ``model``'s defaults, the other set (wing lb / τmax-relative), the config's."""
+    return _known(settings, model)[0]
+
+
+def all_scenarios(settings: Settings, model: RollModel | None = None) -> dict[str, Scenario]:
+    """The default scenarios of ``model`` updated with the config's ``[scenarios.NAME]`` tables (same name
+    replaces), in report order; ``model=None`` is the paper's wing (its lb set)."""
+    known, default = _known(settings, model)
+    return {n: known[n] for n in default}
+
+
+def select_scenarios(
+    settings: Settings, names: list[str] | tuple[str, ...] | None = None, model: RollModel | None = None
+) -> list[Scenario]:
+    """The scenarios named (the plant's defaults when ``names`` is empty), or a ConfigError listing the known ones.
+
+    Both default sets are known by name on any plant (``step_50pct`` on the wing, ``step_15lb`` on a rig).
+    """
+    known, default = _known(settings, model)
     if not names:
-        return list(known.values())
+        return [known[n] for n in default]
     out = []
     for n in names:
         if n not in known:

@@ -135,7 +135,7 @@ def compare_step(
     if req.plant is not None:
         plant = check_choice("--plant", req.plant, names(PLANTS))
         settings = dataclasses.replace(settings, sim=dataclasses.replace(settings.sim, plant=plant))
-    chosen = select_scenarios(settings, list(req.scenarios) if req.scenarios else None)
+    chosen = select_scenarios(settings, list(req.scenarios) if req.scenarios else None, model=model)
     ctrl = check_controller_names(req.controllers, "--controller")
     plant_model = read_model_toml(req.plant_model) if req.plant_model is not None else None
     if on_total is not None:

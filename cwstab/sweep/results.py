@@ -24,6 +24,8 @@ import pandas as pd
 
 from cwstab.artifacts.sweep import SUMMARY_COLUMNS
 from cwstab.config import Settings
+from cwstab.model import RollModel
+from cwstab.simulate.plant_scenarios import plant_tables
 from cwstab.simulate.scenarios import BUILTIN_TABLES
 from cwstab.simulate.turbulence import DEFAULT_TURBULENCE
 from cwstab.sweep.ensemble import MOTOR_PARAMS
@@ -66,13 +68,16 @@ def base_tables(settings: Settings) -> dict[str, dict[str, Any]]:
     return out
 
 
-def scenario_table(settings: Settings, name: str) -> dict[str, Any]:
-    """The description table of scenario ``name`` (config, the sweep's turbulence default, or built-in)."""
+def scenario_table(settings: Settings, name: str, model: RollModel | None = None) -> dict[str, Any]:
+    """The description table of scenario ``name`` (config, the sweep's turbulence default, built-in, or the
+    τmax-relative set of ``model``: cwstab.simulate.plant_scenarios)."""
     if name in settings.scenarios:
         return dict(settings.scenarios[name])
     if name == "turbulence":
         return dict(DEFAULT_TURBULENCE)
-    return dict(BUILTIN_TABLES[name])
+    if name in BUILTIN_TABLES:
+        return dict(BUILTIN_TABLES[name])
+    return dict(plant_tables(model or RollModel.nominal(), settings.wing.tau_max_Nm)[name])
 
 
 def rerun_toml(
@@ -89,7 +94,7 @@ def rerun_toml(
         m = ens.motors(st.motors, i)
         tables["motors"] = {k: getattr(m, k) for k in MOTOR_PARAMS}
         tables.setdefault("sim", {})["plant"] = "motors"
-    sc = scenario_table(st, scenario)
+    sc = scenario_table(st, scenario, run.spec.model)
     if sc.get("kind") == "turbulence":
         sc["seed"] = int(ens.turb_seed[i])
     cmd = (

@@ -20,16 +20,24 @@ from cwstab.config import Settings
 from cwstab.errors import ConfigError
 from cwstab.model import RollModel
 from cwstab.simulate.batch import BATCH_CONTROLLERS
-from cwstab.simulate.scenarios import Scenario, all_scenarios, scenario_from_mapping
+from cwstab.simulate.plant_scenarios import sweep_names
+from cwstab.simulate.scenarios import Scenario, known_scenarios, scenario_from_mapping
 from cwstab.simulate.turbulence import DEFAULT_TURBULENCE
 from cwstab.sweep.ensemble import build_ensemble, read_covariance
 from cwstab.sweep.run import ProgressFn, SweepRun, SweepSpec, run_sweep
 from cwstab.sweep.scheduler import CONNECT_TIMEOUT_S
 
 
-def sweep_scenarios(settings: Settings, names: tuple[str, ...] | list[str]) -> tuple[Scenario, ...]:
-    """The named scenarios (config, built-in, or the sweep's default ``turbulence``)."""
-    known = all_scenarios(settings)
+def sweep_scenarios(
+    settings: Settings, names: tuple[str, ...] | list[str], model: RollModel | None = None
+) -> tuple[Scenario, ...]:
+    """The named scenarios (config, built-in, the plant's, or the sweep's default ``turbulence``).
+
+    The default list (``[sweep] scenarios`` unchanged, the wing's) becomes the plant's own on a model that is
+    not the paper's wing (:func:`cwstab.simulate.plant_scenarios.sweep_names`).
+    """
+    names = sweep_names(tuple(names), model)
+    known = known_scenarios(settings, model)
     if "turbulence" not in known:
         known["turbulence"] = scenario_from_mapping("turbulence", DEFAULT_TURBULENCE)
     if not names:
@@ -54,7 +62,7 @@ def build_spec(
             raise ConfigError(f"sweep.controllers: {c!r} unknown (expected one of {', '.join(BATCH_CONTROLLERS)})")
     if not sw.controllers:
         raise ConfigError("sweep.controllers: expected at least one controller")
-    scenarios = sweep_scenarios(settings, sw.scenarios)
+    scenarios = sweep_scenarios(settings, sw.scenarios, model)
     model.delay  # noqa: B018 - a model without Td cannot be swept (raises ModelError naming it)
     ens = build_ensemble(model, sw, covariance)
     return SweepSpec(
