@@ -114,7 +114,7 @@ def test_make_report_project_on_the_rig_end_to_end(tmp_path: Path) -> None:
     assert " lb" not in md
     assert "0.5 τmax torque step" in md  # the verdict speaks of the plant's step
     assert ".cwstab-tx-" not in md
-    assert f"| Model file | {out / 'model.toml'} |" in md
+    assert "| Model file | out/model.toml |" in md  # the final path (PROJECT_OUT=out), not the stage's
     assert not (root / "build").exists()
     assert not (root / "reports").exists()
     for sub in ("model.toml", "identify", "design/design.json", "compare/limit.csv", "report.pdf"):
