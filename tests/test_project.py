@@ -13,7 +13,7 @@ from cwstab.artifacts.metrics_csv import read_metrics
 from cwstab.artifacts.project_toml import read_project
 from cwstab.cli import main
 from cwstab.errors import ConfigError
-from cwstab.simulate.plant_scenarios import PLANT_SET
+from cwstab.simulate.plant_scenarios import LIMIT_SET, PLANT_SET, SWEEP_SET
 from cwstab.simulate.scenarios import BUILTIN_TABLES
 
 RIG = REPO / "tests" / "data" / "rig"
@@ -119,3 +119,28 @@ def test_make_report_project_on_the_rig_end_to_end(tmp_path: Path) -> None:
     assert not (root / "reports").exists()
     for sub in ("model.toml", "identify", "design/design.json", "compare/limit.csv", "report.pdf"):
         assert (out / sub).exists(), sub
+    # the studies on the identified rig model take the plant's scenarios too, not the wing's lb steps
+    cfg = str(root / "rig" / "rig_config.toml")
+    with pytest.raises(SystemExit) as exc:
+        main(
+            [
+                "limit",
+                "--model",
+                str(out / "model.toml"),
+                "--config",
+                cfg,
+                "--reaction",
+                "0",
+                "--out",
+                str(tmp_path / "lim"),
+            ]
+        )
+    assert exc.value.code == 0
+    assert [r.split(",")[0] for r in (tmp_path / "lim" / "limit.csv").read_text().splitlines()[1:]] == list(LIMIT_SET)
+    argv = ["sweep", "--model", str(out / "model.toml"), "--config", cfg, "--samples", "2", "--workers", "1"]
+    with pytest.raises(SystemExit) as exc:
+        main([*argv, "--controller", "mpc_unconstrained", "--out", str(tmp_path / "sw")])
+    assert exc.value.code == 0
+    summary = (tmp_path / "sw" / "summary.csv").read_text()
+    assert all(sc in summary for sc in SWEEP_SET)
+    assert "step_15lb" not in summary
