@@ -13,6 +13,7 @@ from cwstab.artifacts.metrics_csv import read_metrics
 from cwstab.artifacts.project_toml import read_project
 from cwstab.cli import main
 from cwstab.errors import ConfigError
+from cwstab.report import robustness
 from cwstab.simulate.plant_scenarios import LIMIT_SET, PLANT_SET, SWEEP_SET
 from cwstab.simulate.scenarios import BUILTIN_TABLES
 
@@ -98,6 +99,10 @@ def test_make_report_project_on_the_rig_end_to_end(tmp_path: Path) -> None:
     root.mkdir()
     copy_project(root)
     shutil.copytree(RIG, root / "rig")
+    with (root / "rig" / "cwstab.toml").open("a") as f:  # + a small robustness sweep, in this process
+        f.write("\n[report]\nsweep_samples = 2\n")
+    with (root / "rig" / "rig_config.toml").open("a") as f:
+        f.write("\n[sweep]\nworkers = 1\ncontrollers = ['mpc_unconstrained']\n")
     r = run_make(root, "report", "PROJECT=rig/cwstab.toml", "PROJECT_OUT=out")
     assert r.returncode == 0, r.stderr[-3000:]
     out = root / "out"
@@ -137,10 +142,7 @@ def test_make_report_project_on_the_rig_end_to_end(tmp_path: Path) -> None:
         )
     assert exc.value.code == 0
     assert [r.split(",")[0] for r in (tmp_path / "lim" / "limit.csv").read_text().splitlines()[1:]] == list(LIMIT_SET)
-    argv = ["sweep", "--model", str(out / "model.toml"), "--config", cfg, "--samples", "2", "--workers", "1"]
-    with pytest.raises(SystemExit) as exc:
-        main([*argv, "--controller", "mpc_unconstrained", "--out", str(tmp_path / "sw")])
-    assert exc.value.code == 0
-    summary = (tmp_path / "sw" / "summary.csv").read_text()
+    summary = (out / "sweep" / "summary.csv").read_text()  # the sweep ran the plant's sweep set
     assert all(sc in summary for sc in SWEEP_SET)
     assert "step_15lb" not in summary
+    assert f"## {robustness.TITLE}" in md

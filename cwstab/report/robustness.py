@@ -42,16 +42,17 @@ def _pct(v: float, lo: float, hi: float, digits: int) -> str:
     return f"{100 * v:.{digits}f} % [{100 * lo:.{digits}f}, {100 * hi:.{digits}f}]"
 
 
-def read_robustness(sweep_dir: Path, stage: Path) -> Robustness:
-    """Read the sweep directory; copy its CDF figures into ``stage/figures/``."""
+def read_robustness(sweep_dir: Path, stage: Path, shown_as: Path | None = None) -> Robustness:
+    """Read the sweep directory; copy its CDF figures into ``stage/figures/``; the text names it as ``shown_as``
+    (default: ``sweep_dir``)."""
     data = read_sweep(sweep_dir)
     m = data.meta
     intro = (
         f"{m['samples']} plants drawn from {m['source']}, IMU noise σ = {m['imu_sigma_deg']:g}° with a seed per "
         f"sample, scenarios {', '.join(m['scenarios'])}; plant {m['plant']}; {m['steps']:,} closed-loop steps in "
-        f"{m['seconds']:.1f} s on {m['where']} (cwstab sweep, {sweep_dir}). Unstable = the linear closed loop of "
-        "the controller on that plant has a pole on or outside the unit circle; not settled = infinite settling "
-        "time (under turbulence the rule). Intervals: Wilson 95 %."
+        f"{m['seconds']:.1f} s on {m['where']} (cwstab sweep, {shown_as or sweep_dir}). Unstable = the linear "
+        "closed loop of the controller on that plant has a pole on or outside the unit circle; not settled = "
+        "infinite settling time (under turbulence the rule). Intervals: Wilson 95 %."
     )
     heads: tuple[str, ...] = ("scenario", "controller", "runs", "settle p50 / p95 / max (s)", "peak p95 (m)")
     heads += ("saturated", "unstable [95 % CI]", "not settled [95 % CI]")

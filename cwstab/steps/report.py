@@ -16,11 +16,16 @@ from cwstab.report.pdf import render_pdf
 from cwstab.report.robustness import read_robustness, robustness_markdown
 
 
+def _moved(p: Path, stage: Path, final: Path) -> Path:
+    """``p`` under ``final`` when it lies under ``stage``, else ``p``."""
+    return final / p.relative_to(stage) if p.is_relative_to(stage) else p
+
+
 def _shown_under(report: Report, stage: Path, final: Path) -> Report:
     """``report`` with the model, design and comparison paths under ``stage`` shown under ``final``."""
 
     def moved(p: Path) -> Path:
-        return final / p.relative_to(stage) if p.is_relative_to(stage) else p
+        return _moved(p, stage, final)
 
     return dataclasses.replace(
         report,
@@ -75,7 +80,8 @@ def report_step(
     with staged_dir(out, "report") as stage:
         figs = render_figures(report, stage)
         md = render_markdown(report, figs)
-        rob = read_robustness(sweep, stage) if sweep is not None else None
+        shown = _moved(sweep, *shown_as) if sweep is not None and shown_as is not None else None
+        rob = read_robustness(sweep, stage, shown) if sweep is not None else None
         if rob is not None:
             md += "\n\n" + robustness_markdown(rob)
         extras = extra_sections(compare, tune, stage)  # the limit (compare --limit) and tuning sections, last
