@@ -109,6 +109,8 @@ def test_make_report_project_on_the_rig_end_to_end(tmp_path: Path) -> None:
     md = (out / "report.md").read_text()
     scenarios = list(dict.fromkeys(m.scenario for m in read_metrics(out / "compare" / "metrics.csv")))
     assert scenarios == list(PLANT_SET)  # the plant's own scenarios, none of the wing's
+    rows_at = [md.index(f"| {sc} | ") for sc in PLANT_SET]
+    assert rows_at == sorted(rows_at)  # the metrics table in the set's order, not alphabetical
     for sc in scenarios:
         link = f"figures/scenario_{sc}.png"
         assert f"]({link})" in md, sc

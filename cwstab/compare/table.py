@@ -16,10 +16,11 @@ from dataclasses import dataclass
 from cwstab.artifacts.metrics_csv import COUNT_COLUMNS, MetricsRecord
 from cwstab.controllers.registry import controller_order
 from cwstab.limit import ratio_text
+from cwstab.simulate.plant_scenarios import PLANT_SET
 from cwstab.simulate.scenarios import BUILTIN_TABLES
 
-SCENARIO_ORDER: tuple[str, ...] = tuple(BUILTIN_TABLES)
-"""The built-in scenarios, in the order tables and figures show them."""
+SCENARIO_ORDER: tuple[str, ...] = (*BUILTIN_TABLES, *PLANT_SET)
+"""The built-in scenarios (the wing's, then another plant's τmax-relative set), in the order tables show them."""
 
 
 def fmt(v: float | None, digits: int = 4) -> str:
