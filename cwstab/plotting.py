@@ -70,7 +70,7 @@ def compare_figure(runs: Mapping[str, SimResult], title: str = "") -> Figure:
         for sign in (-1.0, 1.0):
             ax_tau.axhline(sign * tau_max, color="tab:red", lw=0.8, ls=":")
         ax_tau.text(
-            0.995, tau_max, f"±τmax = {tau_max:.0f} N·m", transform=ax_tau.get_yaxis_transform(),
+            0.995, tau_max, f"±τmax = {tau_max:g} N·m", transform=ax_tau.get_yaxis_transform(),
             ha="right", va="bottom", fontsize=7, color="tab:red",
         )  # fmt: skip
     ax_tip.axhline(0.0, color="0.5", lw=0.6)

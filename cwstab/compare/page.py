@@ -38,7 +38,7 @@ def torque_limit_paragraph(result: CompareResult, scenario: str) -> str:
     binds = "binds" if sat > 0 else "does not bind"
     tau_max = result.runs[key_c].tau_max
     return (
-        f"**Torque limit ({scenario}).** The ±{tau_max:.0f} N·m limit {binds} (saturated samples: "
+        f"**Torque limit ({scenario}).** The ±{tau_max:g} N·m limit {binds} (saturated samples: "
         f"constrained {100 * mc.saturated_frac:.1f} %, unconstrained {100 * mu.saturated_frac:.1f} %). "
         "Constrained MPC vs the clipped unconstrained MPC (positive = constrained better): "
         f"peak wingtip displacement {mc.peak_tip_m:.3f} m vs {mu.peak_tip_m:.3f} m "

@@ -188,7 +188,7 @@ def render_figures(report: Report, out_dir: Path) -> tuple[FigureRef, ...]:
             torque_figure(runs, e, report.tau_max_Nm),
             f"{sc}_torque.png",
             "comparison",
-            f"{sc}: motor torque applied to the wing (±{report.tau_max_Nm:.0f} N·m limits dotted).",
+            f"{sc}: motor torque applied to the wing (±{report.tau_max_Nm:g} N·m limits dotted).",
         )
         save(wind_figure(runs, e), f"{sc}_wind.png", "comparison", f"{sc}: true vs estimated wind torque.")
     run_order = list(dict.fromkeys(s for s, _c in report.compare.trajectories))
