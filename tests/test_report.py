@@ -371,3 +371,24 @@ def test_paper_claims_only_when_the_run_has_the_papers_scenarios(
     assert "Paper claims met" not in md
     assert "rig_" in md
     assert SECTIONS[4] not in "".join(p.extract_text() for p in PdfReader(out / "report.pdf").pages)
+
+
+def test_no_paper_claims_on_another_plant_even_with_the_wings_scenarios(
+    inputs: dict[str, Path], tmp_path: Path
+) -> None:
+    """The claims are the paper's wing's: a model that is not the wing gets none, whatever scenarios it ran
+    (issue 22), and every scenario of its run gets the one-figure-per-scenario treatment."""
+    other = dict(inputs)
+    other["model"] = tmp_path / "model.toml"
+    text = inputs["model"].read_text().replace("J = 6379.57", "J = 20000.0", 1)  # 3× the wing's inertia
+    other["model"].write_text(text)
+    out = tmp_path / "out"
+    with pytest.raises(SystemExit) as exc:
+        main([*_argv(other, out)])
+    assert exc.value.code in (0, None)
+    md = (out / "report.md").read_text()
+    assert f"## {SECTIONS[4]}" not in md
+    assert "Paper claims met" not in md
+    for sc in SCEN:
+        assert f"](figures/scenario_{sc}.png)" in md
+    assert "_tip.png" not in md  # the paper's figures are the wing's too
