@@ -115,6 +115,7 @@ def test_make_report_project_on_the_rig_end_to_end(tmp_path: Path) -> None:
         link = f"figures/scenario_{sc}.png"
         assert f"]({link})" in md, sc
         assert (out / link).stat().st_size > 1000
+    assert md.startswith("# tabletop-rig: identified model, design review and comparison (simulated tabletop")
     assert "## Paper claims" not in md
     assert "Paper claims met" not in md
     assert not [n for n in BUILTIN_TABLES if re.search(rf"\b{n}\b", md)]  # no wing scenario (cosine_gust_50pct is not)

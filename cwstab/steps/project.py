@@ -102,6 +102,8 @@ def run_project(project: Project, progress: Callable[[str], None] | None = None)
             sweep=sweep_dir,
             settings=project.settings,
             shown_as=(stage, out),
+            title=f"{project.name}: identified model, design review and comparison"
+            + (f" ({project.description})" if project.description else ""),
         )
         for entry in os.listdir(tmp):  # report.md, report.pdf, figures/ at the top of the output directory
             if entry != MANIFEST:

@@ -46,12 +46,14 @@ def report_step(
     tune: Path | None = None,
     settings: Settings | None = None,
     shown_as: tuple[Path, Path] | None = None,
+    title: str | None = None,
 ) -> list[Path]:
     """Assemble the report and write it into ``out`` (staged: nothing half-written). Returns the paths.
 
     ``settings`` (instead of ``config``; a project's, :mod:`cwstab.steps.project`) must be those the design
     was made with, as a config's must. ``shown_as = (stage, final)``: input paths under ``stage`` are shown
-    under ``final`` (the project pipeline's inputs are in its stage until it commits).
+    under ``final`` (the project pipeline's inputs are in its stage until it commits). ``title`` replaces the
+    report's title (a project's name).
 
     Raises
     ------
@@ -69,6 +71,8 @@ def report_step(
     report = assemble_report(model, design, compare, identify_dir=identify, settings=settings)
     if shown_as is not None:
         report = _shown_under(report, *shown_as)
+    if title is not None:
+        report = dataclasses.replace(report, title=title)
     made_with = report.design.settings_digest
     if (config is not None or given) and made_with is not None and made_with != settings.digest():
         raise ReportError(
