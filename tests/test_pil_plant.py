@@ -11,9 +11,9 @@ import pytest
 from cwstab.config import load_settings
 from cwstab.design.bundle import design_estimation_mpc
 from cwstab.export.c_build import find_daqp_sources
-from cwstab.export.pil import QEMU, run_pil_suite
 from cwstab.model import RollModel
 from cwstab.simulate.plant_scenarios import PIL_SET
+from cwstab.verify.pil import QEMU, run_pil_suite
 
 RIG_CONFIG = Path(__file__).parent / "data" / "rig" / "rig_config.toml"
 

@@ -15,13 +15,15 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+from cwstab.artifacts.design_json import load_design
 from cwstab.artifacts.model_toml import read_model_toml
 from cwstab.artifacts.project_toml import Project
 from cwstab.fileio import check_output_path, staged_dir
 from cwstab.simulate.plant_scenarios import is_paper_wing
 from cwstab.staging import MANIFEST
 from cwstab.steps.compare import CompareRequest, compare_step
-from cwstab.steps.design import design_step
+from cwstab.steps.design import DESIGN_JSON, design_step
+from cwstab.steps.design_noise import config_sets_sigma
 from cwstab.steps.identify import identify_step
 from cwstab.steps.report import report_step
 
@@ -77,7 +79,9 @@ def run_project(project: Project, progress: Callable[[str], None] | None = None)
         fitted = ", ".join(f"{p.name} {p.value:.4g}" for p in res.params)
         say(f"identify: {fitted} ({len(project.estimate)} log(s), {len(project.validate)} held out)")
         wing = is_paper_wing(read_model_toml(model))
-        run = design_step(model, None, None, stage / DESIGN, settings=project.settings)
+        explicit = config_sets_sigma(project.config)  # the project's config setting σ is the user's choice
+        run = design_step(model, None, None, stage / DESIGN, settings=project.settings, sigma_explicit=explicit)
+        designed = load_design(stage / DESIGN / DESIGN_JSON).settings  # with the σ the design chose
         kind = "the paper's wing: its lb scenarios" if wing else "not the paper's wing: τmax-relative scenarios"
         say(f"design: {run.content_hash[:16]} ({kind})")
         req = CompareRequest(
@@ -100,7 +104,7 @@ def run_project(project: Project, progress: Callable[[str], None] | None = None)
             tmp,
             identify=stage / IDENTIFY,
             sweep=sweep_dir,
-            settings=project.settings,
+            settings=designed,
             shown_as=(stage, out),
             title=f"{project.name}: identified model, design review and comparison"
             + (f" ({project.description})" if project.description else ""),
