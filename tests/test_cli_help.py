@@ -25,6 +25,7 @@ COMMANDS = (
     "limit",
     "tune",
     "fetch-daqp",
+    "run",
 )
 TAU_MAX_COMMANDS = ("design", "compare", "sweep", "limit", "tune")
 
