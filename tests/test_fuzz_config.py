@@ -34,7 +34,7 @@ SECTIONS = {
         g.name for g in dataclasses.fields(f.type if isinstance(f.type, type) else type(getattr(Settings(), f.name)))
     ]
     for f in dataclasses.fields(Settings)
-    if f.name != "scenarios"
+    if f.name not in ("scenarios", "scaled")
 }
 DEFAULTS = Settings()
 

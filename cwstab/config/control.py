@@ -1,5 +1,9 @@
 """The settings of the controllers: the wind-torque observer, the MPC, the PID and the sensor-fault rules.
 
+The defaults are the paper's wing. Loaded from a config file (:func:`cwstab.config.load_settings`), every
+setting of :data:`cwstab.config.scale.SCALED_KEYS` the file leaves out scales with the plant instead
+(:func:`cwstab.config.scale.apply_defaults`, docs/design.md): the wing's value on the wing.
+
 ``[observer]``, ``[mpc]``, ``[pid]`` and ``[safety]``: frozen dataclasses with documented defaults, each field
 checked in ``__post_init__`` (the error names the key; choices come from :mod:`cwstab.registry`).
 Re-exported by :mod:`cwstab.config`.
@@ -86,8 +90,8 @@ class MPCSettings:
     def __post_init__(self) -> None:
         check_scalar("mpc.Ts", self.Ts, low=1e-4, high=10.0)
         check_int("mpc.Np", self.Np, low=1, high=2000)
-        check_scalar("mpc.q_theta", self.q_theta, low=0.0, high=1e8)
-        check_scalar("mpc.r_torque", self.r_torque, low=1e-8, high=1e8)
+        check_scalar("mpc.q_theta", self.q_theta, low=0.0, high=1e30)  # per (1 mrad)²: a µrad plant needs 1e6+
+        check_scalar("mpc.r_torque", self.r_torque, low=1e-30, high=1e30)  # per (100 N·m)²: a 1 mN·m rig, 1e10
         check_scalar("mpc.terminal_weight", self.terminal_weight, low=0.0, high=1e6)
         check_scalar("mpc.theta_max_rad", self.theta_max_rad, low=1e-6, high=10.0)
         check_scalar("mpc.slack_penalty", self.slack_penalty, low=1e-6, high=1e10)

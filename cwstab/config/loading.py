@@ -18,7 +18,7 @@ from cwstab.errors import ConfigError
 from cwstab.fileio import read_toml
 from cwstab.validate import check_int, check_scalar
 
-_SECTIONS = {f.name: f for f in fields(Settings) if f.name != "scenarios"}
+_SECTIONS = {f.name: f for f in fields(Settings) if f.name not in ("scenarios", "scaled")}
 T = TypeVar("T")
 
 
@@ -58,8 +58,12 @@ def section_from_mapping(cls: type[T], data: dict[str, Any], prefix: str) -> T:
     return cls(**kwargs)
 
 
-def settings_from_mapping(doc: dict[str, Any]) -> Settings:
-    """Build :class:`Settings` from a parsed TOML document."""
+def settings_from_mapping(doc: dict[str, Any], *, scaled: bool = False) -> Settings:
+    """Build :class:`Settings` from a parsed TOML document.
+
+    With ``scaled``, every key of :data:`cwstab.config.scale.SCALED_KEYS` the document does not set is listed
+    in :attr:`Settings.scaled` (its default then scales with the plant: :func:`cwstab.config.scale.apply_defaults`).
+    """
     parts: dict[str, Any] = {}
     for key, value in doc.items():
         if key == "model":  # a rerun file of `cwstab sweep` is also a --plant-model file (read there)
@@ -75,17 +79,27 @@ def settings_from_mapping(doc: dict[str, Any]) -> Settings:
             raise ConfigError(f"{key}: expected a [{key}] table")
         cls = typing.get_type_hints(Settings)[key]
         parts[key] = section_from_mapping(cls, value, key)
-    return Settings(**parts)
+    if not scaled:
+        return Settings(**parts)
+    from cwstab.config.scale import SCALED_KEYS
+
+    given = {f"{sec}.{k}" for sec, table in doc.items() if sec in _SECTIONS and isinstance(table, dict) for k in table}
+    return Settings(**parts, scaled=tuple(k for k in SCALED_KEYS if k not in given))
 
 
 def load_settings(path: Path | str | None) -> Settings:
-    """Load settings from a TOML file (``None`` gives the defaults); errors name the file and key."""
+    """Load settings from a TOML file (``None`` gives the defaults); errors name the file and key.
+
+    The settings of :data:`cwstab.config.scale.SCALED_KEYS` the file does not set (all of them without a file)
+    hold the paper's wing values and are listed in :attr:`Settings.scaled`: a step that has the model resolves
+    them with :func:`cwstab.config.scale.apply_defaults` (an old config loads as before; its values win).
+    """
     if path is None:
-        return Settings()
+        return settings_from_mapping({}, scaled=True)
     path = Path(path)
     doc = read_toml(path, "config file", ConfigError)
     try:
-        return settings_from_mapping(doc)
+        return settings_from_mapping(doc, scaled=True)
     except ConfigError as exc:
         raise ConfigError(f"{path}: {exc}") from None
 

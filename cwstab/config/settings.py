@@ -18,7 +18,7 @@ from cwstab.config.studies import SweepSettings, TuneSettings
 
 @dataclass(frozen=True)
 class Settings:
-    """All settings of one cwstab run."""
+    """All settings of one cwstab run (one field per section, ``scenarios`` and the list of ``scaled`` keys)."""
 
     wing: WingSettings = field(default_factory=WingSettings)
     noise: NoiseSettings = field(default_factory=NoiseSettings)
@@ -33,10 +33,17 @@ class Settings:
     tune: TuneSettings = field(default_factory=TuneSettings)
     scenarios: dict[str, dict[str, Any]] = field(default_factory=dict)
     """Extra or replaced scenarios, ``name -> description table`` (see cwstab.simulate.scenarios)."""
+    scaled: tuple[str, ...] = field(default=(), compare=False)
+    """The settings (``"section.key"``) that were not set and scale with the plant: :func:`cwstab.config.load_settings`
+    lists every key of :data:`cwstab.config.scale.SCALED_KEYS` its file leaves out, and
+    :func:`cwstab.config.scale.apply_defaults` replaces them for a model (docs/design.md). Empty (every value as
+    given, the paper's wing for the defaults) when built in code. Not a section: left out of :meth:`to_dict`
+    and :meth:`digest`."""
 
     def to_dict(self) -> dict[str, Any]:
         """Plain-data form (JSON/TOML-serialisable; complex poles as [re, im])."""
         out: dict[str, Any] = _jsonable(dataclasses.asdict(self))
+        del out["scaled"]
         return out
 
     def digest(self) -> str:

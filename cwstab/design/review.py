@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from cwstab.config import Settings
+from cwstab.config.scale import GridSpec
 from cwstab.design.bundle import EstimationMPCDesign
 from cwstab.design.loop import loop_matrices, loop_structure, plant_from_discrete
 from cwstab.design.margins import (
@@ -175,8 +176,11 @@ def _fin(v: float) -> float | None:
     return None if math.isinf(v) else v
 
 
-def review_design(design: EstimationMPCDesign, settings: Settings) -> DesignReview:
+def review_design(design: EstimationMPCDesign, settings: Settings, grid: GridSpec | None = None) -> DesignReview:
     """Review ``design``: observer, nominal loop, margins, conditioning and robustness grid.
+
+    ``grid`` gives the robustness grid's factors and delay offsets (:func:`cwstab.config.scale.review_grid`,
+    from the model's identified intervals); default the paper-era ±30 % × Td ±2 samples.
 
     Raises
     ------
@@ -196,8 +200,8 @@ def review_design(design: EstimationMPCDesign, settings: Settings) -> DesignRevi
         )
     g_up, g_dn = gain_margins(design)
     dm_s, dm_samples = delay_margin(design)
-    grid = robustness_grid(design)
-    warnings = _fragility(g_up, g_dn, dm_s, design.Ts, grid)
+    grid_ = robustness_grid(design) if grid is None else robustness_grid(design, grid.factors, grid.td_offsets)
+    warnings = _fragility(g_up, g_dn, dm_s, design.Ts, grid_)
     poles = tuple(settings.observer.poles) if design.observer.method == "place" else None
     return DesignReview(
         observer_method=design.observer.method,
@@ -211,7 +215,7 @@ def review_design(design: EstimationMPCDesign, settings: Settings) -> DesignRevi
         delay_margin_s=dm_s,
         delay_margin_samples=dm_samples,
         cond_H=float(np.linalg.cond(design.mpc.H)),
-        grid=grid,
+        grid=grid_,
         Ts=design.Ts,
         warnings=warnings,
         disturbance="constant" if design.aug.rate_beta is None else "ramp",

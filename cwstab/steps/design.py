@@ -16,6 +16,7 @@ from cwstab.artifacts.design_json import design_to_json, dumps_design
 from cwstab.artifacts.embedded_json import EMBEDDED_FILE
 from cwstab.artifacts.footprint_json import FOOTPRINT_FILE
 from cwstab.config import Settings, load_settings
+from cwstab.config.scale import apply_defaults, defaults_markdown, review_grid
 from cwstab.design.bundle import EstimationMPCDesign, design_estimation_mpc
 from cwstab.design.review import DesignReview, review_design
 from cwstab.design.review_text import review_markdown
@@ -64,6 +65,16 @@ class DesignRun:
     target_summary: str | None = None
 
 
+def _stderr(model_path: Path | None, delay: float | None) -> dict[str, float] | None:
+    """The identified standard errors of model.toml (SI; Td's left out when ``--delay`` replaces it)."""
+    if model_path is None:
+        return None
+    from cwstab.artifacts.model_toml import read_model_file
+
+    se = read_model_file(model_path).known_stderr()
+    return {k: v for k, v in se.items() if not (k == "Td" and delay is not None)}
+
+
 def check_target(target: str | None) -> str | None:
     """``target`` if it is a registered export target (or None); ConfigError otherwise."""
     return None if target is None else check_choice("--target", target, names(EXPORT_TARGETS))
@@ -94,7 +105,8 @@ def design_step(
     double : bool
         Export double-precision arrays.
     settings : Settings, optional
-        Settings object instead of ``config``.
+        Settings object instead of ``config``. Its :attr:`Settings.scaled` keys (a loaded config's unset
+        ones) are resolved for the model (:func:`cwstab.config.scale.apply_defaults`); design.md lists them.
     target : str, optional
         Also measure the design on this target of :data:`cwstab.registry.EXPORT_TARGETS`
         (footprint.json, embedded.json and the builds land in ``out``; design.md states the
@@ -107,10 +119,12 @@ def design_step(
     """
     check_target(target)
     check_output_path("--out", out, [model_path, config], directory=True)
-    settings = load_settings(config) if settings is None else settings
+    given = load_settings(config) if settings is None else settings
     model, source = load_model(model_path, delay)
+    settings = apply_defaults(model, given)  # the defaults that scale with the plant (docs/design.md)
+    grid = review_grid(model, settings.mpc.Ts, _stderr(model_path, delay))
     design = design_estimation_mpc(model, settings)
-    review = review_design(design, settings)
+    review = review_design(design, settings, grid)
     doc = design_to_json(design, review, settings, source)
     digest = str(doc["content_hash"])
     names_: list[str] = []
@@ -129,7 +143,8 @@ def design_step(
         qp_md = design_md_section(design, settings, sample=False)  # the QP's size and cap (issue 13)
         if run is not None:
             qp_md += "\n" + "\n".join(section_markdown(target_section(run.embedded))) + "\n"
-        atomic_write_text(stage / DESIGN_MD, review_markdown(review, title=title) + "\n" + qp_md)
+        defaults_md = defaults_markdown(model, given, grid)
+        atomic_write_text(stage / DESIGN_MD, review_markdown(review, title=title) + "\n" + qp_md + "\n" + defaults_md)
     # figures and builds of an earlier design (footprint.json, firmware/, ...) that this set does not
     # write are removed by staged_dir: they are the "design" set's entries in the manifest
     summary = None if run is None else "\n".join(run.lines)
