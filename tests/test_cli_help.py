@@ -14,7 +14,7 @@ from cli_helpers import run_cli
 import cwstab
 from cwstab.cli import build_app
 
-COMMANDS = ("identify", "simulate-log", "convert", "design", "compare", "report", "sweep", "limit", "tune")
+COMMANDS = ("identify", "simulate-log", "convert", "design", "config", "compare", "report", "sweep", "limit", "tune")
 TAU_MAX_COMMANDS = ("design", "compare", "sweep", "limit", "tune")
 
 

@@ -58,7 +58,7 @@ def build_app() -> typer.Typer:
     The help is click's plain text (``rich_markup_mode=None``): option texts quote ``[section]`` tables
     and ``[a, b]`` intervals, which Rich markup would swallow.
     """
-    from cwstab.cli import compare, convert, design, identify, limit, report, simulate_log, sweep, tune
+    from cwstab.cli import compare, config, convert, design, identify, limit, report, simulate_log, sweep, tune
 
     app = typer.Typer(
         name="cwstab",
@@ -80,7 +80,7 @@ def build_app() -> typer.Typer:
     ) -> None:
         """Crosswind roll stabilisation: identify, design, compare and export estimation-based MPC."""
 
-    for module in (identify, simulate_log, convert, design, compare, report, sweep, limit, tune):
+    for module in (identify, simulate_log, convert, design, config, compare, report, sweep, limit, tune):
         module.register(app)
     return app
 

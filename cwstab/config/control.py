@@ -2,7 +2,7 @@
 
 The defaults are the paper's wing. Loaded from a config file (:func:`cwstab.config.load_settings`), every
 setting of :data:`cwstab.config.scale.SCALED_KEYS` the file leaves out scales with the plant instead
-(:func:`cwstab.config.scale.apply_defaults`, docs/design.md): the wing's value on the wing.
+(:func:`cwstab.design.defaults.apply_defaults`, docs/design.md): the wing's value on the wing.
 
 ``[observer]``, ``[mpc]``, ``[pid]`` and ``[safety]``: frozen dataclasses with documented defaults, each field
 checked in ``__post_init__`` (the error names the key; choices come from :mod:`cwstab.registry`).

@@ -62,7 +62,7 @@ def settings_from_mapping(doc: dict[str, Any], *, scaled: bool = False) -> Setti
     """Build :class:`Settings` from a parsed TOML document.
 
     With ``scaled``, every key of :data:`cwstab.config.scale.SCALED_KEYS` the document does not set is listed
-    in :attr:`Settings.scaled` (its default then scales with the plant: :func:`cwstab.config.scale.apply_defaults`).
+    in :attr:`Settings.scaled` (its default then scales with the plant: :func:`cwstab.design.defaults.apply_defaults`).
     """
     parts: dict[str, Any] = {}
     for key, value in doc.items():
@@ -92,7 +92,7 @@ def load_settings(path: Path | str | None) -> Settings:
 
     The settings of :data:`cwstab.config.scale.SCALED_KEYS` the file does not set (all of them without a file)
     hold the paper's wing values and are listed in :attr:`Settings.scaled`: a step that has the model resolves
-    them with :func:`cwstab.config.scale.apply_defaults` (an old config loads as before; its values win).
+    them with :func:`cwstab.design.defaults.apply_defaults` (an old config loads as before; its values win).
     """
     if path is None:
         return settings_from_mapping({}, scaled=True)

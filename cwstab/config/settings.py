@@ -36,7 +36,7 @@ class Settings:
     scaled: tuple[str, ...] = field(default=(), compare=False)
     """The settings (``"section.key"``) that were not set and scale with the plant: :func:`cwstab.config.load_settings`
     lists every key of :data:`cwstab.config.scale.SCALED_KEYS` its file leaves out, and
-    :func:`cwstab.config.scale.apply_defaults` replaces them for a model (docs/design.md). Empty (every value as
+    :func:`cwstab.design.defaults.apply_defaults` replaces them for a model (docs/design.md). Empty (every value as
     given, the paper's wing for the defaults) when built in code. Not a section: left out of :meth:`to_dict`
     and :meth:`digest`."""
 

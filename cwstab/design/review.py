@@ -19,8 +19,8 @@ from typing import Any
 import numpy as np
 
 from cwstab.config import Settings
-from cwstab.config.scale import GridSpec
 from cwstab.design.bundle import EstimationMPCDesign
+from cwstab.design.defaults import GridSpec
 from cwstab.design.loop import loop_matrices, loop_structure, plant_from_discrete
 from cwstab.design.margins import (
     DELAY_SCAN_MAX_SAMPLES,
@@ -179,7 +179,7 @@ def _fin(v: float) -> float | None:
 def review_design(design: EstimationMPCDesign, settings: Settings, grid: GridSpec | None = None) -> DesignReview:
     """Review ``design``: observer, nominal loop, margins, conditioning and robustness grid.
 
-    ``grid`` gives the robustness grid's factors and delay offsets (:func:`cwstab.config.scale.review_grid`,
+    ``grid`` gives the robustness grid's factors and delay offsets (:func:`cwstab.design.defaults.review_grid`,
     from the model's identified intervals); default the paper-era ±30 % × Td ±2 samples.
 
     Raises

@@ -16,8 +16,8 @@ from cwstab.artifacts.design_json import design_to_json, dumps_design
 from cwstab.artifacts.embedded_json import EMBEDDED_FILE
 from cwstab.artifacts.footprint_json import FOOTPRINT_FILE
 from cwstab.config import Settings, load_settings
-from cwstab.config.scale import apply_defaults, defaults_markdown, review_grid
 from cwstab.design.bundle import EstimationMPCDesign, design_estimation_mpc
+from cwstab.design.defaults import apply_defaults, defaults_markdown, review_grid
 from cwstab.design.review import DesignReview, review_design
 from cwstab.design.review_text import review_markdown
 from cwstab.export.c_controller import write_controller_sources
@@ -106,7 +106,7 @@ def design_step(
         Export double-precision arrays.
     settings : Settings, optional
         Settings object instead of ``config``. Its :attr:`Settings.scaled` keys (a loaded config's unset
-        ones) are resolved for the model (:func:`cwstab.config.scale.apply_defaults`); design.md lists them.
+        ones) are resolved for the model (:func:`cwstab.design.defaults.apply_defaults`); design.md lists them.
     target : str, optional
         Also measure the design on this target of :data:`cwstab.registry.EXPORT_TARGETS`
         (footprint.json, embedded.json and the builds land in ``out``; design.md states the

@@ -1,0 +1,372 @@
+"""Design defaults that scale with the plant: every scaled setting as a rule of the model, τmax and the noise σ.
+
+A setting of :data:`cwstab.config.scale.SCALED_KEYS` that a config file does not set is *scaled*:
+:func:`cwstab.config.load_settings` lists it in :attr:`Settings.scaled`, and :func:`apply_defaults` (the
+design step calls it with the model) replaces it by its rule's value. An explicit value always wins; ``Settings()`` built in code is the paper's
+wing, explicit. Every rule is the wing's value times a power of a ratio of *snapped* plant scales
+(:class:`PlantScales`), so on the paper's wing, and on any model near enough to it (the identified wing:
+±41 % in the time scale, ±12 % in θs and J), each rule gives the wing's value bit for bit: Ts 0.1 s, poles 0.65/0.7/0.75, r_torque 1,
+PID 3200/1200/700, and so on (docs/design.md, "Defaults that scale with the plant").
+
+The scales:
+
+* the time scale ``T``: the plant's fastest own time constant, ``min(1/ωn, J/B)``, at least ``Td/5`` (so the
+  delay stays within :data:`cwstab.ranges.MAX_DELAY_SAMPLES` samples), ``2·Td`` for a pure inertia; snapped to
+  the 1-2-5 series times the wing's 0.5 s, so the sample time ``Ts = T/5`` is a round rate;
+* the angle scale ``θs``: the static deflection ``τmax/K``, or ``τmax·T²/J`` for an integrating plant
+  (``K·T² < 0.1·J``: the angle the full torque moves the inertia in one time scale); taken as the wing's
+  800/25489 rad within ±12 % of it (:func:`snap_near`);
+* the inertia ``J``, taken as the wing's 6374.5 kg·m² within ±12 % of it (the PID rule);
+* τmax (N·m) and the IMU σ (rad, ``[noise] imu_sigma_deg``) as given (not snapped: they are settings).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from typing import Any
+
+from cwstab.config import Settings
+from cwstab.config.scale import SCALED_KEYS
+from cwstab.errors import ConfigError, CwstabError
+from cwstab.model import NOMINAL_J, NOMINAL_K, RollModel
+
+T_REF = 0.5
+"""The wing's time scale, s (1/ωn = 0.50009 s, snapped)."""
+TS_REF = 0.1
+"""The wing's sample time, s (the paper's 10 Hz)."""
+TAU_REF = 800.0
+"""The wing's τmax, N·m."""
+THETA_REF = TAU_REF / NOMINAL_K
+"""The wing's angle scale, rad (its static deflection τmax/K = 0.0314 rad)."""
+SIGMA_REF = math.radians(0.1)
+"""The wing's IMU σ, rad (0.1°)."""
+INTEGRATING = 0.1
+"""A plant with ``K·T² < INTEGRATING·J`` is integrating on its time scale (the angle scale is τmax·T²/J)."""
+NOISE_FREE_SIGMA = 1e-3
+"""A noise-free sensor (σ = 0) is designed as one with σ = this fraction of the angle scale (the Kalman R)."""
+GRID_MIN_HALF = 0.3
+"""Smallest half-width of the review grid's J, K, B factors (the paper-era ±30 %, wider than the ±10 % asked)."""
+GRID_TD_FRAC = 0.2
+"""Smallest half-width of the review grid's delay, as a fraction of Td (the wing's ±2 samples = ±0.2 s)."""
+
+
+
+def snap_125(ratio: float) -> float:
+    """``ratio`` rounded (in log) to the 1-2-5 series (… 0.5, 1, 2, 5, 10 …); exactly 1.0 on [0.71, 1.41)."""
+    k = math.floor(math.log10(ratio))
+    m = ratio / 10.0**k if k >= 0 else ratio * 10.0 ** (-k)
+    c = 1.0 if m < math.sqrt(2.0) else 2.0 if m < math.sqrt(10.0) else 5.0 if m < math.sqrt(50.0) else 10.0
+    return c * 10.0**k if k >= 0 else c / 10.0 ** (-k)
+
+
+NEAR_WING = 0.05
+"""A ratio within ``10^±NEAR_WING`` (±12 %) of the wing's is the wing's (:func:`snap_near`)."""
+
+
+def snap_near(ratio: float) -> float:
+    """``ratio`` itself, or exactly 1.0 within ±12 % of 1 (a re-identified wing keeps the wing's values)."""
+    return 1.0 if abs(math.log10(ratio)) < NEAR_WING else ratio
+
+
+@dataclass(frozen=True)
+class PlantScales:
+    """The scales of one plant the default rules use (module docstring).
+
+    Attributes
+    ----------
+    T_raw : float
+        The plant's time scale before snapping, s.
+    T_from : str
+        Which time constant it is (``"1/ωn"``, ``"J/B"``, ``"Td/5"`` or ``"2·Td"``).
+    s : float
+        The snapped time ratio ``T / T_REF`` (1 on the wing).
+    theta_raw : float
+        The angle scale before snapping, rad.
+    integrating : bool
+        True when the angle scale is τmax·T²/J (``K·T² < 0.1·J``).
+    r_theta : float
+        The angle ratio ``θs / THETA_REF`` (1 within ±12 %, :func:`snap_near`).
+    r_J : float
+        The inertia ratio ``J / NOMINAL_J`` (1 within ±12 %).
+    tau_max : float
+        τmax, N·m.
+    r_tau : float
+        ``τmax / TAU_REF`` (not snapped).
+    sigma : float
+        The IMU σ, rad.
+    r_sigma : float
+        ``σ / SIGMA_REF``; for σ = 0, ``NOISE_FREE_SIGMA·θs / SIGMA_REF``.
+    """
+
+    T_raw: float
+    T_from: str
+    s: float
+    theta_raw: float
+    integrating: bool
+    r_theta: float
+    r_J: float
+    tau_max: float
+    r_tau: float
+    sigma: float
+    r_sigma: float
+
+    @property
+    def T(self) -> float:
+        """The snapped time scale, s."""
+        return T_REF * self.s
+
+    @property
+    def theta(self) -> float:
+        """The snapped angle scale, rad."""
+        return THETA_REF * self.r_theta
+
+
+def plant_scales(model: RollModel, tau_max: float, sigma_rad: float) -> PlantScales:
+    """The :class:`PlantScales` of ``model`` with actuator limit ``tau_max`` (N·m) and IMU σ ``sigma_rad`` (rad).
+
+    Raises
+    ------
+    ConfigError
+        The plant has no time scale (K = B = 0 and no delay): ``mpc.Ts`` must then be given.
+    """
+    cands: list[tuple[float, str]] = []
+    if model.K > 0.0:
+        cands.append((math.sqrt(model.J / model.K), "1/ωn"))
+    if model.B > 0.0:
+        cands.append((model.J / model.B, "J/B"))
+    td = model.effective_delay if model.Td is not None else 0.0
+    if cands:
+        T_raw, T_from = min(cands)
+        if td / 5.0 > T_raw:
+            T_raw, T_from = td / 5.0, "Td/5"
+    elif td > 0.0:
+        T_raw, T_from = 2.0 * td, "2·Td"
+    else:
+        raise ConfigError("mpc.Ts: the model has no time scale (K = B = 0 and no delay); give mpc.Ts in a config")
+    s = snap_125(T_raw / T_REF)
+    T = T_REF * s
+    integrating = model.K * T * T < INTEGRATING * model.J
+    theta_raw = tau_max * T * T / model.J if integrating else tau_max / model.K
+    r_theta = snap_near(theta_raw / THETA_REF)
+    r_sigma = sigma_rad / SIGMA_REF if sigma_rad > 0.0 else NOISE_FREE_SIGMA * THETA_REF * r_theta / SIGMA_REF
+    return PlantScales(
+        T_raw=T_raw,
+        T_from=T_from,
+        s=s,
+        theta_raw=theta_raw,
+        integrating=integrating,
+        r_theta=r_theta,
+        r_J=snap_near(model.J / NOMINAL_J),
+        tau_max=tau_max,
+        r_tau=tau_max / TAU_REF,
+        sigma=sigma_rad,
+        r_sigma=r_sigma,
+    )
+
+
+@dataclass(frozen=True)
+class ScaledDefault:
+    """One resolved default: its setting, value, unit and the rule it came from."""
+
+    key: str
+    value: Any
+    unit: str
+    rule: str
+
+
+def resolve_defaults(
+    model: RollModel, tau_max: float, sigma_rad: float, Ts: float | None = None
+) -> tuple[PlantScales, tuple[ScaledDefault, ...]]:
+    """Every default of :data:`SCALED_KEYS` for ``model``, τmax ``tau_max`` (N·m) and IMU σ ``sigma_rad`` (rad).
+
+    Parameters
+    ----------
+    model : RollModel
+        The design model (its Td, with a motor lag folded in, sets the delay's share of the time scale).
+    tau_max : float
+        Actuator limit, N·m.
+    sigma_rad : float
+        IMU noise σ the design uses (``[noise] imu_sigma_deg``), rad.
+    Ts : float, optional
+        An explicit ``mpc.Ts``, s: the continuous-time rules (poles) are discretised at it; default the scaled Ts.
+
+    Returns
+    -------
+    scales : PlantScales
+    defaults : tuple of ScaledDefault
+        One per key of :data:`SCALED_KEYS`, in that order.
+    """
+    p = plant_scales(model, tau_max, sigma_rad)
+    s, rt, rj, rs = p.s, p.r_theta, p.r_J, p.r_sigma
+    ts = TS_REF * s if Ts is None else Ts
+    expo = (ts / (T_REF * s)) / (TS_REF / T_REF)
+    poles = tuple(complex(z**expo) for z in (0.65, 0.7, 0.75))
+    T = f"T = {p.T:.4g} s"
+    out = (
+        ScaledDefault("mpc.Ts", TS_REF * s, "s", f"T/5 ({T}: {p.T_from} = {p.T_raw:.4g} s snapped to 1-2-5 × 0.5 s)"),
+        ScaledDefault("mpc.q_theta", 1.0 / (rt * rt), "per (1 mrad)²", f"1 × (θ_wing/θs)² (θs = {p.theta:.4g} rad)"),
+        ScaledDefault("mpc.r_torque", 1.0 / (p.r_tau * p.r_tau), "per (100 N·m)²", "1 × (800 N·m / τmax)²"),
+        ScaledDefault("mpc.theta_max_rad", _clip(0.05 * rt, 1e-6, 10.0), "rad", "1.59 θs (the wing's 0.05 rad), ≤ 10"),
+        ScaledDefault(
+            "observer.poles",
+            poles,
+            "per sample",
+            f"exp(−c·Ts/T), c = (0.862, 0.713, 0.575): the wing's 0.65/0.7/0.75 at Ts = 0.1 s, {T}",
+        ),
+        ScaledDefault(
+            "observer.Q",
+            (1e-4 * rs * rs, 0.15 * rs * rs / (s * s), 3e8 * p.r_tau * p.r_tau),
+            "rad², (rad/s)², (N·m)²",
+            "(1e-4 (σ/σ_wing)², 0.15 (σ/σ_wing)² (0.5 s/T)², 3e8 (τmax/800 N·m)²)",
+        ),
+        ScaledDefault("observer.R", 0.01 * rs * rs, "rad²", "0.01 (σ/σ_wing)², σ_wing = 0.1°"),
+        ScaledDefault("observer.wind_filter_tau_s", 0.3 * s, "s", f"0.6 T ({T})"),
+        ScaledDefault("observer.rate_tau_s", 2.0 * s, "s", f"4 T ({T})"),
+        ScaledDefault("pid.Ts", ts, "s", "= mpc.Ts"),
+        ScaledDefault("pid.Kp", 3200.0 * rj / (s * s), "N·m/rad", "3200 (J/J_wing)(0.5 s/T)² (dynamic similarity)"),
+        ScaledDefault("pid.Ki", 1200.0 * rj / (s * s * s), "N·m/(rad·s)", "1200 (J/J_wing)(0.5 s/T)³"),
+        ScaledDefault("pid.Kd", 700.0 * rj / s, "N·m·s/rad", "700 (J/J_wing)(0.5 s/T)"),
+        ScaledDefault("pid.filter_tau_s", 0.2 * s, "s", f"0.4 T ({T})"),
+        ScaledDefault(
+            "safety.innovation_gate_floor_rad", min(0.02 * rt, 10.0), "rad", "0.637 θs (the wing's 0.02 rad), ≤ 10"
+        ),
+        ScaledDefault("safety.failure_after_s", 2.0 * s, "s", f"4 T ({T})"),
+        ScaledDefault("safety.failure_ramp_s", 5.0 * s, "s", f"10 T ({T})"),
+    )
+    return p, out
+
+
+def _clip(v: float, low: float, high: float) -> float:
+    """``v`` within the setting's range (an angle bound beyond 10 rad bounds nothing)."""
+    return min(max(v, low), high)
+
+
+def apply_defaults(model: RollModel, settings: Settings) -> Settings:
+    """``settings`` with each of its :attr:`Settings.scaled` keys set to its rule's value for ``model``.
+
+    Idempotent: the result has no scaled keys left (and equals ``settings`` when it had none). The rules use
+    ``settings.wing.tau_max_Nm``, ``settings.noise.imu_sigma_deg`` and an explicit ``mpc.Ts``.
+
+    Raises
+    ------
+    ConfigError
+        A scaled value outside its setting's range (the message names the setting and the rule), or a plant
+        without a time scale.
+    """
+    if not settings.scaled:
+        return settings
+    explicit_ts = None if "mpc.Ts" in settings.scaled else settings.mpc.Ts
+    _, defaults = resolve_defaults(
+        model, settings.wing.tau_max_Nm, math.radians(settings.noise.imu_sigma_deg), explicit_ts
+    )
+    values = {d.key: d for d in defaults}
+    if "pid.Ts" in settings.scaled and "mpc.Ts" not in settings.scaled:
+        values["pid.Ts"] = replace(values["pid.Ts"], value=settings.mpc.Ts)
+    changes: dict[str, dict[str, Any]] = {}
+    for key in settings.scaled:
+        section, name = key.split(".")
+        changes.setdefault(section, {})[name] = values[key].value
+    parts: dict[str, Any] = {}
+    for section, kw in changes.items():
+        try:
+            parts[section] = replace(getattr(settings, section), **kw)
+        except CwstabError as exc:
+            rules = "; ".join(f"{section}.{k} = {values[f'{section}.{k}'].rule}" for k in kw)
+            raise ConfigError(f"{exc} (a default scaled with the plant: {rules}; set it in a config)") from None
+    return replace(settings, scaled=(), **parts)
+
+
+@dataclass(frozen=True)
+class GridSpec:
+    """The review grid of a design (:func:`cwstab.design.margins.robustness_grid`).
+
+    Attributes
+    ----------
+    factors : tuple of float
+        Factors on J, K and B (7, symmetric about 1).
+    td_offsets : tuple of float
+        Offsets of the plant delay, samples (9, symmetric about 0; fractional ones use the exact model).
+    rule : str
+        Where the half-widths came from.
+    """
+
+    factors: tuple[float, ...]
+    td_offsets: tuple[float, ...]
+    rule: str
+
+
+GRID_FACTORS_WING: tuple[float, ...] = (0.7, 0.8, 0.9, 1.0, 1.1, 1.2, 1.3)
+"""The ±30 % factors (= :data:`cwstab.design.margins.GRID_FACTORS`; a test checks it)."""
+GRID_STEPS = (-1.0, -0.75, -0.5, -0.25, 0.0, 0.25, 0.5, 0.75, 1.0)
+"""The delay offsets as fractions of the delay half-width."""
+
+
+def review_grid(model: RollModel, Ts: float, stderr: dict[str, float] | None = None) -> GridSpec:
+    """The review grid for ``model`` at sample time ``Ts`` (s), from its identified standard errors (SI).
+
+    J, K, B: ±h with h = max(30 %, the largest 95 % half-width 1.96·σ/value of J, K, B), at most 90 %; the
+    delay: ±h_Td seconds with h_Td = max(20 % of Td, 1.96·σ_Td, Ts/10), as 9 offsets in samples. The nominal
+    wing gives the paper-era grid exactly (±30 %, ±2 samples at Ts = 0.1 s).
+    """
+    se = {k: v for k, v in (stderr or {}).items() if math.isfinite(v)}
+    rel = [1.96 * se[k] / abs(v) for k, v in (("J", model.J), ("K", model.K), ("B", model.B)) if k in se and v > 0]
+    h = min(max([GRID_MIN_HALF, *rel]), 0.9)
+    if h == GRID_MIN_HALF:
+        factors = GRID_FACTORS_WING
+        why = "J, K, B ±30 % (the minimum; the 95 % intervals are narrower)"
+    else:
+        factors = tuple(round(1.0 + h * i / 3.0, 12) for i in range(-3, 4))
+        why = f"J, K, B ±{100 * h:.3g} % (the widest identified 95 % interval)"
+    td = model.Td or 0.0
+    cands = [(GRID_TD_FRAC * td, "20 % of Td"), (0.1 * Ts, "Ts/10")]
+    if "Td" in se:
+        cands.append((1.96 * se["Td"], "the identified 95 % interval"))
+    h_td, td_why = max(cands)
+    width = h_td / Ts
+    return GridSpec(factors, tuple(width * f for f in GRID_STEPS), f"{why}; Td ±{h_td:.4g} s ({td_why})")
+
+
+def defaults_markdown(model: RollModel, settings: Settings, grid: GridSpec | None = None) -> str:
+    """design.md's section on the defaults: each scaled setting's resolved value and its rule.
+
+    ``settings`` are the settings *before* :func:`apply_defaults` (their ``scaled`` keys are the ones resolved).
+    """
+    out = ["## Defaults that scale with the plant", ""]
+    if not settings.scaled:
+        out.append("Every setting was given (none scaled with the plant).")
+    else:
+        explicit_ts = None if "mpc.Ts" in settings.scaled else settings.mpc.Ts
+        p, defaults = resolve_defaults(
+            model, settings.wing.tau_max_Nm, math.radians(settings.noise.imu_sigma_deg), explicit_ts
+        )
+        kind = "integrating: τmax·T²/J" if p.integrating else "static deflection τmax/K"
+        scales = (
+            f"Scales (docs/design.md): time scale T = {p.T:.4g} s ({p.T_from} = {p.T_raw:.4g} s, snapped to the "
+            f"1-2-5 series × 0.5 s); angle scale θs = {p.theta:.4g} rad ({kind} = {p.theta_raw:.4g} rad; the wing's "
+            f"0.0314 rad within ±12 %); J/J_wing = {p.r_J:.4g} (1 within ±12 %); τmax = {p.tau_max:.6g} N·m; "
+            f"IMU σ = {p.sigma:.4g} rad. The paper's wing gives every wing value exactly."
+        )
+        out += [
+            scales,
+            "",
+            "| setting | value | unit | rule |",
+            "|---|---|---|---|",
+        ]
+        for d in defaults:
+            if d.key in settings.scaled:
+                out.append(f"| {d.key} | {_fmt(d.value)} | {d.unit} | {d.rule} |")
+        given = [k for k in SCALED_KEYS if k not in settings.scaled]
+        if given:
+            out += ["", f"Given explicitly (not scaled): {', '.join(given)}."]
+    if grid is not None:
+        out += ["", f"Review grid: {grid.rule}."]
+    return "\n".join(out) + "\n"
+
+
+def _fmt(v: Any) -> str:
+    if isinstance(v, tuple):
+        return "(" + ", ".join(_fmt(x) for x in v) + ")"
+    if isinstance(v, complex):
+        return f"{v.real:.6g}" if v.imag == 0 else f"{v.real:.6g}{v.imag:+.6g}j"
+    return f"{v:.6g}"

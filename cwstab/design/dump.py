@@ -1,0 +1,125 @@
+"""``cwstab config --dump``: every setting with its unit, its value and where the value comes from.
+
+A setting is *given* (the config file sets it), *scaled* (a default of :data:`cwstab.config.scale.SCALED_KEYS`,
+resolved for ``--model`` and τmax by :func:`cwstab.design.defaults.resolve_defaults`; the wing's value without a
+model) or *fixed* (a default that does not depend on the plant: dimensionless, in samples, a choice, or a
+physical property of the sensor or the wing).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any
+
+from cwstab.config import Settings
+from cwstab.config.scale import SCALED_KEYS
+from cwstab.model import RollModel
+
+UNITS: dict[str, str] = {
+    "wing.span_m": "m",
+    "wing.tau_max_Nm": "N·m",
+    "noise.imu_sigma_deg": "deg",
+    "observer.poles": "per sample",
+    "observer.Q": "rad², (rad/s)², (N·m)²[, (N·m/s)²]",
+    "observer.R": "rad²",
+    "observer.wind_filter_tau_s": "s",
+    "observer.rate_tau_s": "s",
+    "mpc.Ts": "s",
+    "mpc.Np": "samples",
+    "mpc.q_theta": "per (1 mrad)²",
+    "mpc.r_torque": "per (100 N·m)²",
+    "mpc.theta_max_rad": "rad",
+    "mpc.slack_penalty": "per theta_max",
+    "mpc.blocks": "samples",
+    "mpc.qp_iter_cap": "iterations",
+    "mpc.constraint_horizon": "samples",
+    "pid.Ts": "s",
+    "pid.Kp": "N·m/rad",
+    "pid.Ki": "N·m/(rad·s)",
+    "pid.Kd": "N·m·s/rad",
+    "pid.filter_tau_s": "s",
+    "wind.ref_speed_kmh": "km/h",
+    "wind.ref_weight_lb": "lb",
+    "sim.substeps": "per sample",
+    "motors.thrust_coeff": "N/(rad/s)²",
+    "motors.inertia_kgm2": "kg·m²",
+    "motors.torque_constant": "N·m/A",
+    "motors.viscous_friction": "N·m·s/rad",
+    "motors.drag_coeff": "N·m/(rad/s)²",
+    "motors.resistance_ohm": "Ω",
+    "motors.inductance_H": "H",
+    "motors.v_max": "V",
+    "motors.idle_speed_rad_s": "rad/s",
+    "motors.comm_delay_s": "s",
+    "safety.theta_bound_rad": "rad",
+    "safety.innovation_gate_sigma": "IMU σ",
+    "safety.innovation_gate_floor_rad": "rad",
+    "safety.reacquire_samples": "samples",
+    "safety.stale_samples": "samples",
+    "safety.reading_quantum_rad": "rad",
+    "safety.failure_after_s": "s",
+    "safety.failure_ramp_s": "s",
+    "sweep.J": "kg·m²",
+    "sweep.K": "N·m/rad",
+    "sweep.B": "N·m·s/rad",
+    "sweep.Td": "s",
+    "tune.wind_filter_tau_s": "s",
+    "tune.rate_tau_s": "s",
+    "tune.grid_td_samples": "samples",
+}
+"""The unit of each setting that has one (the others are counts, choices or dimensionless)."""
+
+
+def _value(v: Any) -> str:
+    if isinstance(v, tuple):
+        return "[" + ", ".join(_value(x) for x in v) + "]"
+    if isinstance(v, complex):
+        return f"{v.real:.6g}" if v.imag == 0 else f"[{v.real:.6g}, {v.imag:.6g}]"
+    if isinstance(v, float):
+        return f"{v:.6g}"
+    return repr(v) if isinstance(v, str) else str(v)
+
+
+def dump_rows(settings: Settings, model: RollModel | None = None) -> list[tuple[str, str, str, str]]:
+    """``(setting, value, unit, source)`` for every setting of ``settings`` (scaled ones resolved for ``model``).
+
+    Without ``model`` the scaled settings show the wing's values and their rule; with it, the values the
+    design of that model uses (:func:`cwstab.design.defaults.apply_defaults`).
+
+    Raises
+    ------
+    ConfigError
+        As :func:`cwstab.design.defaults.apply_defaults` (a scaled value outside its range).
+    """
+    from cwstab.design.defaults import apply_defaults, resolve_defaults
+
+    rules: dict[str, str] = {}
+    shown = settings
+    if model is not None:
+        shown = apply_defaults(model, settings)
+        explicit_ts = None if "mpc.Ts" in settings.scaled else settings.mpc.Ts
+        sigma = math.radians(settings.noise.imu_sigma_deg)
+        rules = {d.key: d.rule for d in resolve_defaults(model, settings.wing.tau_max_Nm, sigma, explicit_ts)[1]}
+    rows: list[tuple[str, str, str, str]] = []
+    for f in dataclasses.fields(Settings):
+        if f.name in ("scenarios", "scaled"):
+            continue
+        section = getattr(shown, f.name)
+        for g in dataclasses.fields(section):
+            key = f"{f.name}.{g.name}"
+            if key in settings.scaled:
+                source = "scaled: " + rules.get(key, "the wing's value (give --model for the plant's)")
+            elif key in SCALED_KEYS:
+                source = "given (a scaled default otherwise)"
+            else:
+                source = "fixed"
+            rows.append((key, _value(getattr(section, g.name)), UNITS.get(key, "-"), source))
+    return rows
+
+
+def dump_text(settings: Settings, model: RollModel | None = None) -> str:
+    """:func:`dump_rows` as aligned text lines (one setting a line)."""
+    rows = [("setting", "value", "unit", "source"), *dump_rows(settings, model)]
+    w = [max(len(r[i]) for r in rows) for i in range(3)]
+    return "\n".join(f"{a:<{w[0]}}  {b:<{w[1]}}  {c:<{w[2]}}  {d}".rstrip() for a, b, c, d in rows) + "\n"
