@@ -2,11 +2,12 @@
 
 A setting of :data:`cwstab.config.scale.SCALED_KEYS` that a config file does not set is *scaled*:
 :func:`cwstab.config.load_settings` lists it in :attr:`Settings.scaled`, and :func:`apply_defaults` (the
-design step calls it with the model) replaces it by its rule's value. An explicit value always wins; ``Settings()`` built in code is the paper's
-wing, explicit. Every rule is the wing's value times a power of a ratio of *snapped* plant scales
-(:class:`PlantScales`), so on the paper's wing, and on any model near enough to it (the identified wing:
-±41 % in the time scale, ±12 % in θs and J), each rule gives the wing's value bit for bit: Ts 0.1 s, poles 0.65/0.7/0.75, r_torque 1,
-PID 3200/1200/700, and so on (docs/design.md, "Defaults that scale with the plant").
+design step calls it with the model) replaces it by its rule's value. An explicit value always wins;
+``Settings()`` built in code is the paper's wing, explicit. Every rule is the wing's value times a power of
+a ratio of plant scales (:class:`PlantScales`) that are exactly 1 near the wing, so on the paper's wing and
+on a model near it (the identified wing: ±41 % in the time scale, ±12 % in θs and J) each rule gives the
+wing's value bit for bit: Ts 0.1 s, poles 0.65/0.7/0.75, r_torque 1, PID 3200/1200/700, and so on
+(docs/design.md, "Defaults that scale with the plant").
 
 The scales:
 
@@ -49,7 +50,6 @@ GRID_MIN_HALF = 0.3
 """Smallest half-width of the review grid's J, K, B factors (the paper-era ±30 %, wider than the ±10 % asked)."""
 GRID_TD_FRAC = 0.2
 """Smallest half-width of the review grid's delay, as a fraction of Td (the wing's ±2 samples = ±0.2 s)."""
-
 
 
 def snap_125(ratio: float) -> float:
