@@ -370,3 +370,14 @@ def _fmt(v: Any) -> str:
     if isinstance(v, complex):
         return f"{v.real:.6g}" if v.imag == 0 else f"{v.real:.6g}{v.imag:+.6g}j"
     return f"{v:.6g}"
+
+
+def settling_scales(model: RollModel, settings: Settings) -> dict[str, float]:
+    """The settling band's plant-relative numbers (:class:`cwstab.metrics.SettlingSpec` keyword arguments).
+
+    The band is ``max(5 % of the peak, 1·σ_tip, min_band_m)``: its noise term is the IMU σ already; the
+    floor (for a noise-free run) is the wing's 1 mm times θs/θ_wing, the dwell and the quiet lead-in the
+    wing's 1 s times T/0.5 s. The wing gives metrics.py's defaults exactly.
+    """
+    p = plant_scales(model, settings.wing.tau_max_Nm, math.radians(settings.noise.imu_sigma_deg))
+    return {"min_band_m": 1e-3 * p.r_theta, "min_dwell_s": 1.0 * p.s, "quiet_start_s": 1.0 * p.s}

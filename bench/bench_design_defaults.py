@@ -1,0 +1,138 @@
+"""Defaults that scale with the plant (issue 22 item 4, ``make bench``): ``cwstab design model.toml --tau-max X``
+with no config on four identified plants — the Silverbox, the EMPS axis, a simulated tabletop rig and the wing.
+
+Per plant: the scaled Ts and time scale, the review grid (points, unstable), the nominal margins, and a 50 % τmax
+torque step: the constrained MPC's settling time against the oracle's least settling time (``cwstab limit``,
+reaction 0 and one sample Ts), with the settling band of :func:`cwstab.design.defaults.settling_scales`. The
+claims: every grid point stable (exit 1 otherwise) and MPC / oracle(Ts) at most 2.5 (printed: met on the wing
+only — the wing's tuning is delay-limited, and scaled by the plant's time constants it keeps the wing's
+normalised speed, while on a near delay-free plant the oracle cancels the step within about one T).
+
+τmax: the largest |input| of each real log, rounded (Silverbox 0.1 V, EMPS 150 N), the rig's 0.05 N·m and the
+wing's 800 N·m. The EMPS axis is integrating (K = 0) and its delay is not identifiable by inverse dynamics:
+it is designed with ``--delay 0.001`` (one sample of its 1 kHz log), its angle scale τmax·T²/J.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from cwstab.artifacts.model_toml import read_design_model
+from cwstab.cli import main as cli
+from cwstab.compare.run import run_compare
+from cwstab.config import load_settings, with_tau_max
+from cwstab.design.defaults import apply_defaults, plant_scales, settling_scales
+from cwstab.limit import scenario_limit
+from cwstab.metrics import SettlingSpec
+from cwstab.simulate.scenarios import scenario_from_mapping
+from cwstab.steps.design import design_step
+
+ROOT = Path(__file__).resolve().parent.parent
+DATA = ROOT / "tests" / "data"
+RATIO_MAX = 2.5
+"""The claim: the MPC settles the 50 % τmax step within this factor of the oracle's least settling time."""
+
+
+def _cli(argv: list[str]) -> None:
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()) as err:
+        try:
+            cli(argv)
+        except SystemExit as exc:
+            if exc.code not in (0, None):
+                raise RuntimeError(f"cwstab {' '.join(argv)}: {err.getvalue().strip()}") from None
+
+
+def identified(work: Path) -> list[tuple[str, Path, float, float | None]]:
+    """(name, model.toml, τmax, --delay) of each plant, identified from its log in ``work``."""
+    sb, emps = DATA / "silverbox", DATA / "emps"
+    out: list[tuple[str, Path, float, float | None]] = []
+    _cli(["identify", str(sb / "silverbox_multisine.csv"), "--validate", str(sb / "silverbox_arrow_low.csv"),
+          "--out", str(work / "silverbox.toml")])  # fmt: skip
+    out.append(("silverbox", work / "silverbox.toml", 0.1, None))
+    _cli(["identify", str(emps / "emps_main.csv"), "--validate", str(emps / "emps_pulses.csv"), "--method",
+          "inverse-dynamics", "--coulomb", "--no-stiffness", "--out", str(work / "emps.toml")])  # fmt: skip
+    out.append(("emps (K = 0)", work / "emps.toml", 150.0, 0.001))
+    rig = ["--J", "0.02", "--K", "0.09", "--B", "0.006", "--Td", "0.046"]
+    _cli(["simulate-log", str(work / "rig.csv"), "--kind", "steps", "--motor-nm", "0.018", "--rate", "500",
+          "--duration", "60", "--hold-min", "4", "--hold-max", "8", *rig])  # fmt: skip
+    _cli(["identify", str(work / "rig.csv"), "--out", str(work / "rig.toml")])
+    out.append(("tabletop rig", work / "rig.toml", 0.05, None))
+    logs = sorted((ROOT / "data").glob("*.csv"))
+    fitted = [str(p) for p in logs if not p.name.startswith("validation")]
+    held = [a for p in logs if p.name.startswith("validation") for a in ("--validate", str(p))]
+    _cli(["identify", *fitted, *held, "--out", str(work / "wing.toml")])
+    out.append(("wing", work / "wing.toml", 800.0, None))
+    return out
+
+
+def row(name: str, path: Path, tau_max: float, delay: float | None, work: Path) -> dict[str, object]:
+    """Design with no config, review it, and race its constrained MPC against the oracle on a 50 % τmax step."""
+    given = with_tau_max(load_settings(None), tau_max)
+    run = design_step(path, None, delay, work / f"design-{path.stem}", settings=given)
+    model, _ = read_design_model(path, delay)
+    settings = apply_defaults(model, given)
+    p = plant_scales(model, tau_max, 0.0017453292519943296)
+    t0, span = 4.0 * p.T, 60.0 * p.T
+    table = {"kind": "torque_steps", "times_s": [t0], "torques_Nm": [0.5 * tau_max], "duration_s": t0 + span}
+    sc = scenario_from_mapping("step_half_tau", table)
+    spec = SettlingSpec(**settling_scales(model, settings))
+    settings = type(settings)(**{**settings.__dict__, "scenarios": {"step_half_tau": table}})
+    res = run_compare(model, settings, ["step_half_tau"], ["mpc_constrained"], workers=1, settling=spec)
+    mpc = res.metrics[("step_half_tau", "mpc_constrained")].settling_time_s
+    oracle0 = scenario_limit(model, settings, sc, 0.0, spec).settling_time_s
+    oracle = scenario_limit(model, settings, sc, settings.mpc.Ts, spec).settling_time_s
+    g = run.review.grid
+    return {
+        "plant": name,
+        "J": model.J,
+        "K": model.K,
+        "B": model.B,
+        "Td": model.Td,
+        "tau_max": tau_max,
+        "Ts": settings.mpc.Ts,
+        "T": p.T,
+        "grid": f"{g.radius.size - g.n_unstable}/{g.radius.size}",
+        "unstable": g.n_unstable,
+        "gm": run.review.gain_margin_up,
+        "warnings": len(run.review.warnings),
+        "mpc": mpc,
+        "oracle0": oracle0,
+        "oracle": oracle,
+        "ratio": mpc / oracle if oracle > 0 else float("inf"),
+    }
+
+
+def main() -> None:
+    """Print the table; exit 1 when a claim fails."""
+    t_start = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix="bench-defaults-") as tmp:
+        work = Path(tmp)
+        rows = [row(*case, work) for case in identified(work)]
+    head = f"{'plant':<14} {'J':>9} {'K':>9} {'B':>9} {'Td s':>8} {'τmax':>6} {'Ts s':>7} {'grid stable':>12}"
+    print(head + f" {'GM up':>6} {'warn':>4} {'MPC s':>8} {'oracle0':>8} {'oracleTs':>8} {'ratio':>5}")
+    bad, slow = [], []
+    for r in rows:
+        print(
+            f"{r['plant']:<14} {r['J']:>9.4g} {r['K']:>9.4g} {r['B']:>9.4g} {r['Td']:>8.3g} {r['tau_max']:>6g} "
+            f"{r['Ts']:>7g} {r['grid']:>12} {r['gm']:>6.3g} {r['warnings']:>4} {r['mpc']:>8.4g} "
+            f"{r['oracle0']:>8.4g} {r['oracle']:>8.4g} {r['ratio']:>5.2f}"
+        )
+        if r["unstable"]:
+            bad.append(str(r["plant"]))
+        if not r["ratio"] <= RATIO_MAX:  # type: ignore[operator]
+            slow.append(str(r["plant"]))
+    print(f"claim: stable on the whole review grid: {'FAILED for ' + ', '.join(bad) if bad else 'met'}")
+    verdict = "NOT met for " + ", ".join(slow) if slow else "met"
+    print(f"claim: MPC settle <= {RATIO_MAX:g} × oracle (reaction Ts): {verdict}")
+    print(f"({time.perf_counter() - t_start:.0f} s)")
+    if bad:
+        sys.exit(1)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,150 @@
+"""Issue 22 item 4: design defaults that scale with the plant (cwstab/design/defaults.py, docs/design.md)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import pytest
+from cli_helpers import run_cli
+
+from cwstab.config import MPCSettings, Settings, load_settings, with_tau_max
+from cwstab.config.scale import SCALED_KEYS
+from cwstab.design.bundle import design_estimation_mpc
+from cwstab.design.defaults import apply_defaults, plant_scales, resolve_defaults, review_grid, settling_scales
+from cwstab.design.margins import GRID_FACTORS, GRID_TD_OFFSETS
+from cwstab.errors import ConfigError
+from cwstab.metrics import SettlingSpec
+from cwstab.model import NOMINAL_J, NOMINAL_K, RollModel
+from cwstab.steps.design import design_step
+
+RIG = RollModel(J=0.02, K=0.09, B=0.006, Td=0.046)
+"""The tabletop rig of issue 22 (τmax 0.05 N·m)."""
+IDENTIFIED_WING = RollModel(J=6379.0, K=25503.0, B=3020.0, Td=1.0011)
+"""The README's identified wing (within its bins: every default the wing's)."""
+
+
+def _model_toml(path: Path, m: RollModel) -> Path:
+    path.write_text(f"[model]\nJ = {m.J!r}\nK = {m.K!r}\nB = {m.B!r}\nTd = {m.Td!r}\n", encoding="utf-8")
+    return path
+
+
+@pytest.mark.parametrize("model", [RollModel.nominal(), IDENTIFIED_WING], ids=["nominal", "identified"])
+def test_wing_defaults_are_the_paper_values_bit_for_bit(model: RollModel) -> None:
+    loaded = load_settings(None)
+    assert loaded.scaled == SCALED_KEYS
+    resolved = apply_defaults(model, loaded)
+    assert resolved.scaled == ()
+    assert resolved.to_dict() == Settings().to_dict()  # every value, as floats compare: bit for bit
+    assert resolved.digest() == Settings().digest()
+    a = design_estimation_mpc(model, resolved)
+    b = design_estimation_mpc(model, Settings())
+    assert a.fingerprint() == b.fingerprint()
+    assert resolved.observer.poles == (0.65, 0.7, 0.75)
+    assert resolved.pid.Kp == 3200.0
+
+
+def test_the_rules_reference_the_model_constants_and_the_paper_grid() -> None:
+    from cwstab.design import defaults
+
+    assert (defaults.NOMINAL_J, defaults.NOMINAL_K) == (NOMINAL_J, NOMINAL_K)
+    g = review_grid(RollModel.nominal(), 0.1)
+    assert g.factors == GRID_FACTORS
+    assert g.td_offsets == GRID_TD_OFFSETS
+    assert SettlingSpec(**settling_scales(RollModel.nominal(), Settings())) == SettlingSpec()
+
+
+def test_rig_defaults_scale_with_tau_max_and_the_static_deflection() -> None:
+    s = apply_defaults(RIG, with_tau_max(load_settings(None), 0.05))
+    theta = 0.05 / 0.09  # the rig's static deflection, rad
+    assert s.mpc.r_torque == pytest.approx((800 / 0.05) ** 2)
+    assert s.mpc.q_theta == pytest.approx((800 / NOMINAL_K / theta) ** 2)
+    assert s.mpc.theta_max_rad == pytest.approx(0.05 * theta / (800 / NOMINAL_K))
+    assert s.safety.innovation_gate_floor_rad == pytest.approx(0.02 * theta / (800 / NOMINAL_K))
+    assert s.observer.Q[2] == pytest.approx(3e8 * (0.05 / 800) ** 2)
+    assert s.pid.Kp == pytest.approx(3200 * 0.02 / NOMINAL_J)  # same time scale T = 0.5 s as the wing
+    assert s.mpc.Ts == 0.1
+
+
+def test_time_scale_sets_ts_and_continuous_time_poles() -> None:
+    sb = RollModel(J=5.13e-6, K=1.0176, B=2.31e-4, Td=0.0)  # the identified Silverbox (71 Hz)
+    p = plant_scales(sb, 0.1, math.radians(0.1))
+    assert p.T_from == "1/ωn"
+    assert p.s == 0.005
+    s = apply_defaults(sb, with_tau_max(load_settings(None), 0.1))
+    assert s.mpc.Ts == pytest.approx(5e-4)
+    assert s.pid.Ts == s.mpc.Ts
+    assert s.observer.wind_filter_tau_s == pytest.approx(0.3 * 0.005)
+    # an explicit Ts keeps the poles' continuous-time values: z = 0.65^(Ts / 0.1 s) on the wing
+    given = load_settings(None)
+    given = type(given)(mpc=MPCSettings(Ts=0.05), scaled=tuple(k for k in given.scaled if k != "mpc.Ts"))
+    w = apply_defaults(RollModel.nominal(), given)
+    assert w.mpc.Ts == 0.05
+    assert w.pid.Ts == 0.05
+    assert [complex(z).real for z in w.observer.poles] == pytest.approx([0.65**0.5, 0.7**0.5, 0.75**0.5])
+
+
+def test_integrating_plant_uses_the_stated_angle_scale() -> None:
+    emps = RollModel(J=94.8, K=0.0, B=207.4, Td=0.001)
+    p = plant_scales(emps, 150.0, math.radians(0.1))
+    assert p.integrating
+    assert p.T_from == "J/B"
+    assert p.T == 0.5
+    assert p.theta == pytest.approx(150.0 * 0.25 / 94.8)
+    with pytest.raises(ConfigError, match="no time scale"):
+        plant_scales(RollModel(J=1.0, K=0.0, B=0.0, Td=0.0), 1.0, 0.0)
+
+
+def test_explicit_values_win_and_old_configs_load(tmp_path: Path) -> None:
+    cfg = tmp_path / "c.toml"
+    cfg.write_text("[mpc]\nr_torque = 2.0\nTs = 0.05\n[pid]\nKp = 1.5\n", encoding="utf-8")
+    given = with_tau_max(load_settings(cfg), 0.05)
+    assert "mpc.r_torque" not in given.scaled
+    assert "pid.Kp" not in given.scaled
+    s = apply_defaults(RIG, given)
+    assert (s.mpc.r_torque, s.mpc.Ts, s.pid.Kp, s.pid.Ts) == (2.0, 0.05, 1.5, 0.05)
+    assert s.mpc.q_theta != 1.0  # the rest still scales
+    assert apply_defaults(RIG, Settings()) == Settings()  # settings built in code: explicit, nothing scaled
+
+
+def test_rig_design_with_no_config_is_stable_on_its_whole_grid(tmp_path: Path) -> None:
+    model = _model_toml(tmp_path / "rig.toml", RIG)
+    run = design_step(model, None, None, tmp_path / "d", settings=with_tau_max(load_settings(None), 0.05))
+    g = run.review.grid
+    assert run.review.stable
+    assert g.n_unstable == 0, run.review.warnings
+    assert not run.review.warnings
+    assert max(g.Td_offsets) * run.design.Ts == pytest.approx(max(0.2 * 0.046, 0.1 * 0.1))  # 20 % Td, >= Ts/10
+    md = (tmp_path / "d" / "design.md").read_text(encoding="utf-8")
+    assert "## Defaults that scale with the plant" in md
+    assert "| mpc.r_torque | 2.56e+08 |" in md
+
+
+def test_review_grid_widens_with_the_identified_intervals() -> None:
+    g = review_grid(RIG, 0.1, {"J": 0.02 * 0.25, "Td": 0.01})
+    assert max(g.factors) == pytest.approx(1 + 1.96 * 0.25)
+    assert min(g.factors) == pytest.approx(1 - 1.96 * 0.25)
+    assert max(g.td_offsets) * 0.1 == pytest.approx(1.96 * 0.01)
+    assert "95 %" in g.rule
+
+
+def test_config_dump(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    model = _model_toml(tmp_path / "rig.toml", RIG)
+    code, out, err = run_cli(["config", "--dump", "--model", str(model), "--tau-max", "0.05"], capsys)
+    assert code == 0, err
+    rows = {ln.split()[0]: ln for ln in out.splitlines()[1:]}
+    assert "2.56e+08" in rows["mpc.r_torque"]
+    assert "per (100 N·m)²" in rows["mpc.r_torque"]
+    assert "scaled: 1 × (800 N·m / τmax)²" in rows["mpc.r_torque"]
+    assert rows["mpc.Np"].endswith("fixed")
+    assert len(rows) > 60
+    code, out, err = run_cli(["config"], capsys)
+    assert code == 2
+    assert err.strip().startswith("cwstab: error: config: nothing to do")
+    assert not out
+
+
+def test_resolve_defaults_lists_every_scaled_key_once() -> None:
+    _, defaults = resolve_defaults(RIG, 0.05, math.radians(0.1))
+    assert tuple(d.key for d in defaults) == SCALED_KEYS
+    assert all(d.unit and d.rule for d in defaults)
