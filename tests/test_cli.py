@@ -13,7 +13,7 @@ from cli_helpers import run_cli
 
 from cwstab.cli import build_app
 
-EXPECTED = {"identify", "simulate-log", "design", "compare", "convert", "report", "sweep", "limit", "tune"}
+EXPECTED = {"identify", "simulate-log", "design", "config", "compare", "convert", "report", "sweep", "limit", "tune"}
 
 
 def test_every_command_and_option_has_help() -> None:

@@ -54,7 +54,7 @@ def test_help_and_version_import_no_heavy_library(argv: list[str]) -> None:
 
 
 def test_no_command_help_imports_a_heavy_library() -> None:
-    cmds = ("identify", "simulate-log", "convert", "design", "compare", "report", "sweep", "limit", "tune")
+    cmds = ("identify", "simulate-log", "convert", "design", "config", "compare", "report", "sweep", "limit", "tune")
     _check(_imported(*([c, "--help"] for c in cmds)))
 
 

@@ -36,7 +36,8 @@ def _one_line(code: int, err: str, *needles: str) -> None:
         ("J = 6374.5\nK = 1e308\nB = 3000.0\nTd = 1.0\n", ("[model].K", "<= 1e+10")),
         ("J = 1e-300\nK = 25489.0\nB = 3000.0\nTd = 1.0\n", ("[model].J", ">= 1e-12")),
         ("J = 6374.5\nK = 25489.0\nB = 1e300\nTd = 1.0\n", ("[model].B",)),
-        ("J = 1e-6\nK = 1e10\nB = 0.0\nTd = 1.0\n", ("K/J", "sqrt(K/J)·Ts <= 100")),
+        # a 1e8 rad/s mode: the scaled Ts stops at mpc.Ts's 1e-4 s (a 1 s delay would be refused first, as Td)
+        ("J = 1e-6\nK = 1e10\nB = 0.0\nTd = 0.001\n", ("K/J", "sqrt(K/J)·Ts <= 100")),
     ],
 )
 def test_extreme_model_values_are_refused_by_name(
@@ -54,7 +55,7 @@ def test_extreme_model_values_are_refused_by_name(
     ("cfg", "needles"),
     [
         ("[wing]\ntau_max_Nm = 1e-300\n", ("wing.tau_max_Nm", "accepted range [0.001, 1e+38]")),
-        ("[mpc]\nq_theta = 1e308\n", ("mpc.q_theta", "<= 1e+08")),
+        ("[mpc]\nq_theta = 1e308\n", ("mpc.q_theta", "<= 1e+30")),
         ("[mpc]\nr_torque = 1e308\n", ("mpc.r_torque",)),
         ("[pid]\nKp = 1e308\n", ("pid.Kp",)),
         ("[observer]\nmethod = 'kalman'\nQ = [1e-4, 0.15, 1e308]\n", ("observer.Q[2]",)),

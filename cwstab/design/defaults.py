@@ -11,9 +11,9 @@ wing's value bit for bit: Ts 0.1 s, poles 0.65/0.7/0.75, r_torque 1, PID 3200/12
 
 The scales:
 
-* the time scale ``T``: the plant's fastest own time constant, ``min(1/ωn, J/B)``, at least ``Td/5`` (so the
-  delay stays within :data:`cwstab.ranges.MAX_DELAY_SAMPLES` samples), ``2·Td`` for a pure inertia; snapped to
-  the 1-2-5 series times the wing's 0.5 s, so the sample time ``Ts = T/5`` is a round rate;
+* the time scale ``T``: the plant's fastest own time constant, ``min(1/ωn, J/B)``, ``2·Td`` for a pure inertia;
+  snapped to the 1-2-5 series times the wing's 0.5 s, so the sample time ``Ts = T/5`` is a round rate (a delay
+  beyond :data:`cwstab.ranges.MAX_DELAY_SAMPLES` samples of it, 10 T, is refused there, naming ``mpc.Ts``);
 * the angle scale ``θs``: the static deflection ``τmax/K``, or ``τmax·T²/J`` for an integrating plant
   (``K·T² < 0.1·J``: the angle the full torque moves the inertia in one time scale); taken as the wing's
   800/25489 rad within ±12 % of it (:func:`snap_near`);
@@ -28,7 +28,6 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 from cwstab.config import Settings
-from cwstab.config.scale import SCALED_KEYS
 from cwstab.errors import ConfigError, CwstabError
 from cwstab.model import NOMINAL_J, NOMINAL_K, RollModel
 
@@ -46,6 +45,9 @@ INTEGRATING = 0.1
 """A plant with ``K·T² < INTEGRATING·J`` is integrating on its time scale (the angle scale is τmax·T²/J)."""
 NOISE_FREE_SIGMA = 1e-3
 """A noise-free sensor (σ = 0) is designed as one with σ = this fraction of the angle scale (the Kalman R)."""
+S_MIN, S_MAX = 1e-3, 100.0
+"""The time ratio T/T_REF is kept within these (T in [0.5 ms, 50 s], Ts = T/5 in mpc.Ts's range [1e-4, 10] s):
+a plant faster or slower than that is then refused by :mod:`cwstab.ranges` with the reason."""
 GRID_MIN_HALF = 0.3
 """Smallest half-width of the review grid's J, K, B factors (the paper-era ±30 %, wider than the ±10 % asked)."""
 GRID_TD_FRAC = 0.2
@@ -78,7 +80,7 @@ class PlantScales:
     T_raw : float
         The plant's time scale before snapping, s.
     T_from : str
-        Which time constant it is (``"1/ωn"``, ``"J/B"``, ``"Td/5"`` or ``"2·Td"``).
+        Which time constant it is (``"1/ωn"``, ``"J/B"`` or ``"2·Td"``).
     s : float
         The snapped time ratio ``T / T_REF`` (1 on the wing).
     theta_raw : float
@@ -138,13 +140,11 @@ def plant_scales(model: RollModel, tau_max: float, sigma_rad: float) -> PlantSca
     td = model.effective_delay if model.Td is not None else 0.0
     if cands:
         T_raw, T_from = min(cands)
-        if td / 5.0 > T_raw:
-            T_raw, T_from = td / 5.0, "Td/5"
     elif td > 0.0:
         T_raw, T_from = 2.0 * td, "2·Td"
     else:
         raise ConfigError("mpc.Ts: the model has no time scale (K = B = 0 and no delay); give mpc.Ts in a config")
-    s = snap_125(T_raw / T_REF)
+    s = min(max(snap_125(T_raw / T_REF), S_MIN), S_MAX)
     T = T_REF * s
     integrating = model.K * T * T < INTEGRATING * model.J
     theta_raw = tau_max * T * T / model.J if integrating else tau_max / model.K
@@ -204,7 +204,12 @@ def resolve_defaults(
     poles = tuple(complex(z**expo) for z in (0.65, 0.7, 0.75))
     T = f"T = {p.T:.4g} s"
     out = (
-        ScaledDefault("mpc.Ts", TS_REF * s, "s", f"T/5 ({T}: {p.T_from} = {p.T_raw:.4g} s snapped to 1-2-5 × 0.5 s)"),
+        ScaledDefault(
+            "mpc.Ts",
+            TS_REF * s,
+            "s",
+            f"T/5 ({T}: {p.T_from} = {p.T_raw:.4g} s snapped to 1-2-5 × 0.5 s, within 0.5 ms … 50 s)",
+        ),
         ScaledDefault("mpc.q_theta", 1.0 / (rt * rt), "per (1 mrad)²", f"1 × (θ_wing/θs)² (θs = {p.theta:.4g} rad)"),
         ScaledDefault("mpc.r_torque", 1.0 / (p.r_tau * p.r_tau), "per (100 N·m)²", "1 × (800 N·m / τmax)²"),
         ScaledDefault("mpc.theta_max_rad", _clip(0.05 * rt, 1e-6, 10.0), "rad", "1.59 θs (the wing's 0.05 rad), ≤ 10"),
@@ -325,51 +330,6 @@ def review_grid(model: RollModel, Ts: float, stderr: dict[str, float] | None = N
     h_td, td_why = max(cands)
     width = h_td / Ts
     return GridSpec(factors, tuple(width * f for f in GRID_STEPS), f"{why}; Td ±{h_td:.4g} s ({td_why})")
-
-
-def defaults_markdown(model: RollModel, settings: Settings, grid: GridSpec | None = None) -> str:
-    """design.md's section on the defaults: each scaled setting's resolved value and its rule.
-
-    ``settings`` are the settings *before* :func:`apply_defaults` (their ``scaled`` keys are the ones resolved).
-    """
-    out = ["## Defaults that scale with the plant", ""]
-    if not settings.scaled:
-        out.append("Every setting was given (none scaled with the plant).")
-    else:
-        explicit_ts = None if "mpc.Ts" in settings.scaled else settings.mpc.Ts
-        p, defaults = resolve_defaults(
-            model, settings.wing.tau_max_Nm, math.radians(settings.noise.imu_sigma_deg), explicit_ts
-        )
-        kind = "integrating: τmax·T²/J" if p.integrating else "static deflection τmax/K"
-        scales = (
-            f"Scales (docs/design.md): time scale T = {p.T:.4g} s ({p.T_from} = {p.T_raw:.4g} s, snapped to the "
-            f"1-2-5 series × 0.5 s); angle scale θs = {p.theta:.4g} rad ({kind} = {p.theta_raw:.4g} rad; the wing's "
-            f"0.0314 rad within ±12 %); J/J_wing = {p.r_J:.4g} (1 within ±12 %); τmax = {p.tau_max:.6g} N·m; "
-            f"IMU σ = {p.sigma:.4g} rad. The paper's wing gives every wing value exactly."
-        )
-        out += [
-            scales,
-            "",
-            "| setting | value | unit | rule |",
-            "|---|---|---|---|",
-        ]
-        for d in defaults:
-            if d.key in settings.scaled:
-                out.append(f"| {d.key} | {_fmt(d.value)} | {d.unit} | {d.rule} |")
-        given = [k for k in SCALED_KEYS if k not in settings.scaled]
-        if given:
-            out += ["", f"Given explicitly (not scaled): {', '.join(given)}."]
-    if grid is not None:
-        out += ["", f"Review grid: {grid.rule}."]
-    return "\n".join(out) + "\n"
-
-
-def _fmt(v: Any) -> str:
-    if isinstance(v, tuple):
-        return "(" + ", ".join(_fmt(x) for x in v) + ")"
-    if isinstance(v, complex):
-        return f"{v.real:.6g}" if v.imag == 0 else f"{v.real:.6g}{v.imag:+.6g}j"
-    return f"{v:.6g}"
 
 
 def settling_scales(model: RollModel, settings: Settings) -> dict[str, float]:

@@ -1,4 +1,5 @@
-"""``cwstab config --dump``: every setting with its unit, its value and where the value comes from.
+"""The defaults as text: ``cwstab config --dump`` (every setting with its unit, value and source) and design.md's
+section on the defaults that scale with the plant (:func:`defaults_markdown`).
 
 A setting is *given* (the config file sets it), *scaled* (a default of :data:`cwstab.config.scale.SCALED_KEYS`,
 resolved for ``--model`` and τmax by :func:`cwstab.design.defaults.resolve_defaults`; the wing's value without a
@@ -14,6 +15,7 @@ from typing import Any
 
 from cwstab.config import Settings
 from cwstab.config.scale import SCALED_KEYS
+from cwstab.design.defaults import GridSpec, apply_defaults, resolve_defaults
 from cwstab.model import RollModel
 
 UNITS: dict[str, str] = {
@@ -92,7 +94,6 @@ def dump_rows(settings: Settings, model: RollModel | None = None) -> list[tuple[
     ConfigError
         As :func:`cwstab.design.defaults.apply_defaults` (a scaled value outside its range).
     """
-    from cwstab.design.defaults import apply_defaults, resolve_defaults
 
     rules: dict[str, str] = {}
     shown = settings
@@ -123,3 +124,48 @@ def dump_text(settings: Settings, model: RollModel | None = None) -> str:
     rows = [("setting", "value", "unit", "source"), *dump_rows(settings, model)]
     w = [max(len(r[i]) for r in rows) for i in range(3)]
     return "\n".join(f"{a:<{w[0]}}  {b:<{w[1]}}  {c:<{w[2]}}  {d}".rstrip() for a, b, c, d in rows) + "\n"
+
+
+def defaults_markdown(model: RollModel, settings: Settings, grid: GridSpec | None = None) -> str:
+    """design.md's section on the defaults: each scaled setting's resolved value and its rule.
+
+    ``settings`` are the settings *before* :func:`apply_defaults` (their ``scaled`` keys are the ones resolved).
+    """
+    out = ["## Defaults that scale with the plant", ""]
+    if not settings.scaled:
+        out.append("Every setting was given (none scaled with the plant).")
+    else:
+        explicit_ts = None if "mpc.Ts" in settings.scaled else settings.mpc.Ts
+        p, defaults = resolve_defaults(
+            model, settings.wing.tau_max_Nm, math.radians(settings.noise.imu_sigma_deg), explicit_ts
+        )
+        kind = "integrating: τmax·T²/J" if p.integrating else "static deflection τmax/K"
+        scales = (
+            f"Scales (docs/design.md): time scale T = {p.T:.4g} s ({p.T_from} = {p.T_raw:.4g} s, snapped to the "
+            f"1-2-5 series × 0.5 s); angle scale θs = {p.theta:.4g} rad ({kind} = {p.theta_raw:.4g} rad; the wing's "
+            f"0.0314 rad within ±12 %); J/J_wing = {p.r_J:.4g} (1 within ±12 %); τmax = {p.tau_max:.6g} N·m; "
+            f"IMU σ = {p.sigma:.4g} rad. The paper's wing gives every wing value exactly."
+        )
+        out += [
+            scales,
+            "",
+            "| setting | value | unit | rule |",
+            "|---|---|---|---|",
+        ]
+        for d in defaults:
+            if d.key in settings.scaled:
+                out.append(f"| {d.key} | {_fmt(d.value)} | {d.unit} | {d.rule} |")
+        given = [k for k in SCALED_KEYS if k not in settings.scaled]
+        if given:
+            out += ["", f"Given explicitly (not scaled): {', '.join(given)}."]
+    if grid is not None:
+        out += ["", f"Review grid: {grid.rule}."]
+    return "\n".join(out) + "\n"
+
+
+def _fmt(v: Any) -> str:
+    if isinstance(v, tuple):
+        return "(" + ", ".join(_fmt(x) for x in v) + ")"
+    if isinstance(v, complex):
+        return f"{v.real:.6g}" if v.imag == 0 else f"{v.real:.6g}{v.imag:+.6g}j"
+    return f"{v:.6g}"

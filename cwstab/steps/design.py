@@ -17,7 +17,8 @@ from cwstab.artifacts.embedded_json import EMBEDDED_FILE
 from cwstab.artifacts.footprint_json import FOOTPRINT_FILE
 from cwstab.config import Settings, load_settings
 from cwstab.design.bundle import EstimationMPCDesign, design_estimation_mpc
-from cwstab.design.defaults import apply_defaults, defaults_markdown, review_grid
+from cwstab.design.defaults import apply_defaults, review_grid
+from cwstab.design.dump import defaults_markdown
 from cwstab.design.review import DesignReview, review_design
 from cwstab.design.review_text import review_markdown
 from cwstab.export.c_controller import write_controller_sources
