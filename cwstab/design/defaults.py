@@ -217,7 +217,7 @@ def resolve_defaults(
             "observer.poles",
             poles,
             "per sample",
-            f"exp(−c·Ts/T), c = (0.862, 0.713, 0.575): the wing's 0.65/0.7/0.75 at Ts = 0.1 s, {T}",
+            f"exp(−c·Ts/T), c = (2.154, 1.783, 1.438): the wing's 0.65/0.7/0.75 at Ts = 0.1 s, {T}",
         ),
         ScaledDefault(
             "observer.Q",
