@@ -120,6 +120,21 @@ def test_rig_design_with_no_config_is_stable_on_its_whole_grid(tmp_path: Path) -
     assert "| mpc.r_torque | 2.56e+08 |" in md
 
 
+@pytest.mark.parametrize(
+    ("model", "tau_max"),
+    [
+        (RollModel(J=5.135e-6, K=1.018, B=2.309e-4, Td=0.0), 0.1),  # the identified Silverbox, 71 Hz
+        (RollModel(J=94.79, K=0.0, B=207.4, Td=0.001), 150.0),  # EMPS, integrating, designed with --delay 0.001
+    ],
+    ids=["silverbox", "emps"],
+)
+def test_real_plants_with_no_config_are_stable_on_their_grid(model: RollModel, tau_max: float, tmp_path: Path) -> None:
+    path = _model_toml(tmp_path / "m.toml", model)
+    run = design_step(path, None, None, tmp_path / "d", settings=with_tau_max(load_settings(None), tau_max))
+    assert run.review.grid.n_unstable == 0
+    assert not run.review.warnings
+
+
 def test_review_grid_widens_with_the_identified_intervals() -> None:
     g = review_grid(RIG, 0.1, {"J": 0.02 * 0.25, "Td": 0.01})
     assert max(g.factors) == pytest.approx(1 + 1.96 * 0.25)
