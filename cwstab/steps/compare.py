@@ -84,19 +84,25 @@ class CompareRun:
     files: tuple[Path, ...]
 
 
-def _same_settings(config: Path, designed: Settings) -> bool:
+def _same_settings(config: Path, designed: Settings, model: RollModel | None = None) -> bool:
     """Whether ``config`` gives the settings a design was made with: equal, or equal but for the IMU σ that the
-    design took from its model's identified ``[noise]`` when the config leaves σ at its default (docs/design.md)."""
+    design took from its model's identified ``[noise]`` when the config leaves σ at its default (docs/design.md).
+
+    The config's unset defaults that scale with the plant are resolved for the design's ``model`` first (default
+    the nominal wing), as the design step resolved them (:func:`cwstab.design.defaults.apply_defaults`).
+    """
+    from cwstab.design.defaults import apply_defaults
     from cwstab.steps.design_noise import config_sets_sigma
 
+    plant = RollModel.nominal() if model is None else model
     cfg = load_settings(config)
-    if cfg.digest() == designed.digest():
+    if apply_defaults(plant, cfg).digest() == designed.digest():
         return True
     if config_sets_sigma(config):
         return False
     sigma = designed.noise.imu_sigma_deg
     same = dataclasses.replace(cfg, noise=dataclasses.replace(cfg.noise, imu_sigma_deg=sigma))
-    return same.digest() == designed.digest()
+    return apply_defaults(plant, same).digest() == designed.digest()
 
 
 def _inputs(req: CompareRequest) -> tuple[RollModel, Settings, EstimationMPCDesign | None, str | None]:
@@ -107,7 +113,7 @@ def _inputs(req: CompareRequest) -> tuple[RollModel, Settings, EstimationMPCDesi
     if req.model_path is not None or req.delay is not None:
         raise ConfigError("--design: the design directory fixes the model; drop --model/--delay")
     loaded = load_design(Path(req.design_dir) / DESIGN_JSON)
-    if req.config is not None and not _same_settings(req.config, loaded.settings):
+    if req.config is not None and not _same_settings(req.config, loaded.settings, loaded.design.model):
         raise ConfigError(
             f"{req.config}: settings differ from those {req.design_dir} was designed with "
             f"({loaded.settings.digest()}); drop --config or re-run cwstab design with it"
