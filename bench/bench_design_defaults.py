@@ -17,16 +17,17 @@ from __future__ import annotations
 
 import contextlib
 import io
+import math
 import sys
 import tempfile
 import time
 from pathlib import Path
 
-from cwstab.artifacts.model_toml import read_design_model
+from cwstab.artifacts.design_json import load_design
 from cwstab.cli import main as cli
 from cwstab.compare.run import run_compare
 from cwstab.config import load_settings, with_tau_max
-from cwstab.design.defaults import apply_defaults, plant_scales, settling_scales
+from cwstab.design.defaults import plant_scales, settling_scales
 from cwstab.limit import scenario_limit
 from cwstab.metrics import SettlingSpec
 from cwstab.simulate.scenarios import scenario_from_mapping
@@ -73,10 +74,11 @@ def identified(work: Path) -> list[tuple[str, Path, float, float | None]]:
 def row(name: str, path: Path, tau_max: float, delay: float | None, work: Path) -> dict[str, object]:
     """Design with no config, review it, and race its constrained MPC against the oracle on a 50 % τmax step."""
     given = with_tau_max(load_settings(None), tau_max)
-    run = design_step(path, None, delay, work / f"design-{path.stem}", settings=given)
-    model, _ = read_design_model(path, delay)
-    settings = apply_defaults(model, given)
-    p = plant_scales(model, tau_max, 0.0017453292519943296)
+    out = work / f"design-{path.stem}"
+    run = design_step(path, None, delay, out, settings=given)
+    model = run.design.model
+    settings = load_design(out / "design.json").settings  # as designed: the chosen σ, the resolved defaults
+    p = plant_scales(model, tau_max, math.radians(settings.noise.imu_sigma_deg))
     t0, span = 4.0 * p.T, 60.0 * p.T
     table = {"kind": "torque_steps", "times_s": [t0], "torques_Nm": [0.5 * tau_max], "duration_s": t0 + span}
     sc = scenario_from_mapping("step_half_tau", table)
