@@ -17,6 +17,7 @@ EXPECTED = {
     "identify",
     "simulate-log",
     "design",
+    "config",
     "compare",
     "convert",
     "report",

@@ -19,6 +19,7 @@ COMMANDS = (
     "simulate-log",
     "convert",
     "design",
+    "config",
     "compare",
     "report",
     "sweep",

@@ -60,6 +60,7 @@ def build_app() -> typer.Typer:
     """
     from cwstab.cli import (
         compare,
+        config,
         convert,
         design,
         fetch_daqp,
@@ -92,7 +93,20 @@ def build_app() -> typer.Typer:
     ) -> None:
         """Crosswind roll stabilisation: identify, design, compare and export estimation-based MPC."""
 
-    for module in (identify, simulate_log, convert, design, compare, report, sweep, limit, tune, fetch_daqp, run):
+    for module in (
+        identify,
+        simulate_log,
+        convert,
+        design,
+        config,
+        compare,
+        report,
+        sweep,
+        limit,
+        tune,
+        fetch_daqp,
+        run,
+    ):
         module.register(app)
     return app
 

@@ -17,6 +17,8 @@ from cwstab.artifacts.embedded_json import EMBEDDED_FILE
 from cwstab.artifacts.footprint_json import FOOTPRINT_FILE
 from cwstab.config import Settings, load_settings
 from cwstab.design.bundle import EstimationMPCDesign, design_estimation_mpc
+from cwstab.design.defaults import apply_defaults, review_grid
+from cwstab.design.dump import defaults_markdown
 from cwstab.design.review import DesignReview, review_design
 from cwstab.design.review_text import review_markdown
 from cwstab.export.c_controller import write_controller_sources
@@ -68,6 +70,16 @@ class DesignRun:
     target_failure: str | None = None
 
 
+def _stderr(model_path: Path | None, delay: float | None) -> dict[str, float] | None:
+    """The identified standard errors of model.toml (SI; Td's left out when ``--delay`` replaces it)."""
+    if model_path is None:
+        return None
+    from cwstab.artifacts.model_toml import read_model_file
+
+    se = read_model_file(model_path).known_stderr()
+    return {k: v for k, v in se.items() if not (k == "Td" and delay is not None)}
+
+
 def check_target(target: str | None) -> str | None:
     """``target`` if it is a registered export target (or None); ConfigError otherwise."""
     return None if target is None else check_choice("--target", target, names(EXPORT_TARGETS))
@@ -100,7 +112,8 @@ def design_step(
     double : bool
         Export double-precision arrays.
     settings : Settings, optional
-        Settings object instead of ``config``.
+        Settings object instead of ``config``. Its :attr:`Settings.scaled` keys (a loaded config's unset
+        ones) are resolved for the model (:func:`cwstab.design.defaults.apply_defaults`); design.md lists them.
     target : str, optional
         Also measure the design on this target of :data:`cwstab.registry.EXPORT_TARGETS`
         (footprint.json, embedded.json and the builds land in ``out``; design.md states the
@@ -119,14 +132,16 @@ def design_step(
     """
     check_target(target)
     check_output_path("--out", out, [model_path, config], directory=True)
-    settings = load_settings(config) if settings is None else settings
+    given = load_settings(config) if settings is None else settings
     explicit = sigma_explicit or config_sets_sigma(config)
-    settings, noise_choice = choose_noise(settings, model_noise(model_path), noise, explicit=explicit)
+    given, noise_choice = choose_noise(given, model_noise(model_path), noise, explicit=explicit)
     model, source = load_model(model_path, delay)
     if noise_choice.origin == "identified":
         source += f"; IMU σ {noise_choice.sigma_deg:.6g}° identified (model.toml [noise], --noise {noise})"
+    settings = apply_defaults(model, given)  # the defaults that scale with the plant, from the chosen σ
+    grid = review_grid(model, settings.mpc.Ts, _stderr(model_path, delay))
     design = design_estimation_mpc(model, settings)
-    review = review_design(design, settings)
+    review = review_design(design, settings, grid)
     doc = design_to_json(design, review, settings, source)
     digest = str(doc["content_hash"])
     names_: list[str] = []
@@ -146,7 +161,8 @@ def design_step(
         if run is not None:
             qp_md += "\n" + "\n".join(section_markdown(target_section(run.embedded))) + "\n"
         qp_md += "\n" + noise_markdown(noise_choice)
-        atomic_write_text(stage / DESIGN_MD, review_markdown(review, title=title) + "\n" + qp_md)
+        defaults_md = defaults_markdown(model, given, grid)
+        atomic_write_text(stage / DESIGN_MD, review_markdown(review, title=title) + "\n" + qp_md + "\n" + defaults_md)
     # figures and builds of an earlier design (footprint.json, firmware/, ...) that this set does not
     # write are removed by staged_dir: they are the "design" set's entries in the manifest
     if run is None:
