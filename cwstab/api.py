@@ -25,6 +25,7 @@ here (``from cwstab.api import design`` is the same function, for a type checker
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -41,6 +42,7 @@ from cwstab.compare.run import CompareResult, run_compare
 from cwstab.config import Settings, load_settings
 from cwstab.design import statespace
 from cwstab.design.bundle import EstimationMPCDesign, design_estimation_mpc
+from cwstab.design.defaults import apply_defaults, review_grid
 from cwstab.design.review import DesignReview, review_design
 from cwstab.errors import ConfigError, ModelError
 from cwstab.identify.result import IdentResult, IdentSettings
@@ -48,7 +50,7 @@ from cwstab.metrics import METRIC_COLUMNS
 from cwstab.model import RollModel
 from cwstab.plotting import compare_figure as _compare_figure
 from cwstab.simulate.closed_loop import SimResult
-from cwstab.steps.design import DESIGN_JSON, design_step
+from cwstab.steps.design import DESIGN_JSON, design_inputs, design_step
 from cwstab.steps.identify import identify_step
 from cwstab.steps.inputs import load_model
 from cwstab.ulog import UlogOptions
@@ -314,12 +316,21 @@ def design(
             )
         path = None if model is None else Path(model)
         run = design_step(path, None, delay, Path(out), double=double, settings=s)
-        return Design(run.design, run.review, s, load_model(path, delay)[1], run.content_hash, run.files)
-    rm, source = _design_model(model, delay)
-    bundle = design_estimation_mpc(rm, s)
-    review = review_design(bundle, s)
-    digest = str(design_to_json(bundle, review, s, source)["content_hash"])
-    return Design(bundle, review, s, source, digest)
+        _, source, used, _, _ = design_inputs(path, None, delay, s)
+        return Design(run.design, run.review, used, source, run.content_hash, run.files)
+    if model is None or isinstance(model, Path | str):  # exactly what `cwstab design` makes of the file
+        rm, source, used, _, grid = design_inputs(None if model is None else Path(model), None, delay, s)
+    else:  # in memory: the plant-scaled defaults and the review grid from the fit's intervals
+        rm, source = _design_model(model, delay)
+        used = apply_defaults(rm, s)
+        se = None
+        if isinstance(model, IdentResult):
+            se = {p.name: p.stderr for p in model.params if math.isfinite(p.stderr) and not (p.name == "Td" and delay)}
+        grid = review_grid(rm, used.mpc.Ts, se)
+    bundle = design_estimation_mpc(rm, used)
+    review = review_design(bundle, used, grid)
+    digest = str(design_to_json(bundle, review, used, source)["content_hash"])
+    return Design(bundle, review, used, source, digest)
 
 
 def _describe(what: str, m: RollModel) -> str:

@@ -28,6 +28,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from cwstab.config import Settings
+from cwstab.model import RollModel
 from cwstab.simulate.closed_loop import SimResult
 from cwstab.validate import FloatArray, check_scalar
 
@@ -68,6 +70,14 @@ class SettlingSpec:
         check_scalar("settling.min_band_m", self.min_band_m, low=0.0)
         check_scalar("settling.min_dwell_s", self.min_dwell_s, low=0.0)
         check_scalar("settling.quiet_start_s", self.quiet_start_s, low=0.0)
+
+
+def plant_settling(model: RollModel, settings: Settings) -> SettlingSpec:
+    """The settling band of ``model``'s plant: :class:`SettlingSpec`'s floor, dwell and lead-in scaled with the
+    plant (:func:`cwstab.design.defaults.settling_scales`; on the paper's wing exactly the class defaults)."""
+    from cwstab.design.defaults import settling_scales
+
+    return SettlingSpec(**settling_scales(model, settings))
 
 
 @dataclass(frozen=True)

@@ -54,7 +54,7 @@ def test_extreme_model_values_are_refused_by_name(
 @pytest.mark.parametrize(
     ("cfg", "needles"),
     [
-        ("[wing]\ntau_max_Nm = 1e-300\n", ("wing.tau_max_Nm", "accepted range [0.001, 1e+38]")),
+        ("[wing]\ntau_max_Nm = 1e-300\n", ("wing.tau_max_Nm", "accepted range [1e-09, 1e+38]")),
         ("[mpc]\nq_theta = 1e308\n", ("mpc.q_theta", "<= 1e+30")),
         ("[mpc]\nr_torque = 1e308\n", ("mpc.r_torque",)),
         ("[pid]\nKp = 1e308\n", ("pid.Kp",)),

@@ -75,7 +75,7 @@ def _check_ranges(d: EstimationMPCDesign, settings: Settings) -> None:
     Np = check_int("mpc.Np", d.mpc.Np, low=1, high=2000, error=E)
     if Np != settings.mpc.Np:
         raise E(f"mpc.Np: {Np}, but the stored settings say mpc.Np = {settings.mpc.Np}")
-    tmax = check_scalar("controller.tau_max", d.tau_max, low=1e-3, high=1e38, error=E)  # wing.tau_max_Nm
+    tmax = check_scalar("controller.tau_max", d.tau_max, low=1e-9, high=1e38, error=E)  # wing.tau_max_Nm
     for name, v in (("qp.tau_max", d.qp.tau_max), ("gate.tau_max", d.gate.tau_max)):
         if v != tmax:
             raise E(f"{name}: {v!r} N·m, but controller.tau_max is {tmax!r} N·m")

@@ -88,12 +88,13 @@ def register(app: typer.Typer) -> None:
         from cwstab.limit import causal_limit, causal_markdown, limit_markdown, scenario_limit, settle_text
         from cwstab.simulate.plant_scenarios import LIMIT_SET, default_set
         from cwstab.simulate.scenarios import select_scenarios
+        from cwstab.steps.inputs import plant_settings
         from cwstab.validate import check_scalar
 
         if out is not None:  # before any work: never an input, never a loop (docs/safety.md)
             check_output_path("--out", out, [model, config], directory=True)
-        settings = settings_with(config, tau_max)
         roll, _ = load_cli_model(model, delay)
+        settings, _ = plant_settings(settings_with(config, tau_max), roll, model, config)  # as cwstab design would
         default = default_set(roll, DEFAULT_SCENARIOS, LIMIT_SET)
         chosen = select_scenarios(settings, scenario or list(default), model=roll)
         reactions = [check_scalar("--reaction", r, low=0.0) for r in (reaction or [0.0, 0.1])]

@@ -61,6 +61,7 @@ def register(app: typer.Typer) -> None:
         """Search Np, weights, observer and wind filter for robust designs (optuna, multi-objective)."""
         from cwstab.cli.options import load_cli_model, settings_with
         from cwstab.fileio import check_output_path
+        from cwstab.steps.inputs import plant_settings
         from cwstab.tune.evaluate import Evaluator, read_stderr
         from cwstab.tune.outputs import summarise, write_tune_dir
         from cwstab.tune.storage import sqlite_path
@@ -70,8 +71,8 @@ def register(app: typer.Typer) -> None:
         # before any work or any storage is opened: never an input, never a loop (docs/safety.md)
         check_output_path("--out", out, [model, config, sqlite_path(storage)], directory=True)
         check_samples = check_int("--check-samples", check_samples, low=0, high=10_000_000)
-        settings = settings_with(config, tau_max)
         roll, source = load_cli_model(model, delay)
+        settings, _ = plant_settings(settings_with(config, tau_max), roll, model, config)  # as cwstab design would
         stderr = read_stderr(model)
         evaluator = Evaluator(roll, settings, stderr)  # validates the scenarios before anything is written
         records = run_study(

@@ -20,7 +20,7 @@ from cwstab.controllers.base import Controller
 from cwstab.controllers.factory import build_controllers, check_controller_names, controllers_from_design
 from cwstab.design.bundle import EstimationMPCDesign
 from cwstab.limit import LimitResult, limit_ratios, scenario_limit
-from cwstab.metrics import Metrics, SettlingSpec, compute_metrics
+from cwstab.metrics import Metrics, SettlingSpec, compute_metrics, plant_settling
 from cwstab.model import RollModel
 from cwstab.simulate.closed_loop import SimResult, make_plant, simulate
 from cwstab.simulate.scenarios import NO_FAULTS, Scenario, select_scenarios
@@ -120,7 +120,7 @@ def run_compare(
     plant_model : RollModel, optional
         The plant's parameters (model mismatch); the design model by default.
     settling : SettlingSpec, optional
-        Settling-band parameters.
+        Settling-band parameters; by default scaled with the design model (:func:`cwstab.metrics.plant_settling`).
     workers : int, optional
         Processes the independent runs are spread over; default: the CPUs this process may use
         (at most 4). 1 runs everything in this process. The runs are submitted longest first
@@ -143,6 +143,7 @@ def run_compare(
     """
     chosen = select_scenarios(settings, list(scenarios) if scenarios else None, model=model)
     names = check_controller_names(controllers)
+    settling = settling or plant_settling(model, settings)  # the band of the design model's plant
     given = None if design is None else (design, design_dir)
     libs = tuple(sorted((k, str(v)) for k, v in (c_libs or {}).items())) or None
     pm = plant_model or model

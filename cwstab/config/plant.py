@@ -25,7 +25,7 @@ class WingSettings:
 
     def __post_init__(self) -> None:
         check_scalar("wing.span_m", self.span_m, low=0.0, low_open=True, high=1e4)
-        check_scalar("wing.tau_max_Nm", self.tau_max_Nm, low=1e-3, high=1e38)
+        check_scalar("wing.tau_max_Nm", self.tau_max_Nm, low=1e-9, high=1e38)
 
     @property
     def arm_m(self) -> float:

@@ -39,6 +39,8 @@ TAU_REF = 800.0
 """The wing's τmax, N·m."""
 THETA_REF = TAU_REF / NOMINAL_K
 """The wing's angle scale, rad (its static deflection τmax/K = 0.0314 rad)."""
+ARM_REF = 5.5
+"""The wing's arm (half span), m: the settling band's floor is a tip displacement, 1 mm on the wing."""
 SIGMA_REF = math.radians(0.1)
 """The wing's IMU σ, rad (0.1°)."""
 INTEGRATING = 0.1
@@ -336,8 +338,9 @@ def settling_scales(model: RollModel, settings: Settings) -> dict[str, float]:
     """The settling band's plant-relative numbers (:class:`cwstab.metrics.SettlingSpec` keyword arguments).
 
     The band is ``max(5 % of the peak, 1·σ_tip, min_band_m)``: its noise term is the IMU σ already; the
-    floor (for a noise-free run) is the wing's 1 mm times θs/θ_wing, the dwell and the quiet lead-in the
-    wing's 1 s times T/0.5 s. The wing gives metrics.py's defaults exactly.
+    floor (for a noise-free run) is the wing's 1 mm times θs/θ_wing and arm/5.5 m (a tip displacement), the
+    dwell and the quiet lead-in the wing's 1 s times T/0.5 s. The wing gives metrics.py's defaults exactly.
     """
     p = plant_scales(model, settings.wing.tau_max_Nm, math.radians(settings.noise.imu_sigma_deg))
-    return {"min_band_m": 1e-3 * p.r_theta, "min_dwell_s": 1.0 * p.s, "quiet_start_s": 1.0 * p.s}
+    arm_ratio = settings.wing.arm_m / ARM_REF  # the band is a tip displacement: the angle scale times the arm
+    return {"min_band_m": 1e-3 * p.r_theta * arm_ratio, "min_dwell_s": 1.0 * p.s, "quiet_start_s": 1.0 * p.s}

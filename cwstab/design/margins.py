@@ -57,6 +57,13 @@ class RobustnessGrid:
     Td_offsets: tuple[float, ...]
     radius: FloatArray
 
+    def span_text(self) -> str:
+        """The grid's extent in words, e.g. ``"J, K, B ±30 %, Td −2 … +2 samples"`` (the report's wording)."""
+        half = max(abs(f - 1.0) for f in (*self.J_factors, *self.K_factors, *self.B_factors))
+        lo, hi = min(self.Td_offsets), max(self.Td_offsets)
+        td = f"±{hi:.3g} samples" if math.isclose(-lo, hi) else f"{lo:+.3g} … {hi:+.3g} samples"
+        return f"J, K, B ±{100 * half:.3g} %, Td {td}"
+
     @property
     def worst_radius(self) -> float:
         """Largest spectral radius over the grid."""

@@ -52,7 +52,7 @@ import numpy as np
 from cwstab.config import Settings
 from cwstab.controllers.base import Controller
 from cwstab.errors import ConfigError, SolverError
-from cwstab.metrics import SettlingSpec, settling_times
+from cwstab.metrics import SettlingSpec, plant_settling, settling_times
 from cwstab.model import RollModel
 from cwstab.ranges import check_lp_size
 from cwstab.simulate.plant import ImuNoise, SimplePlant
@@ -342,7 +342,7 @@ def causal_limit(
     peak_factor : float
         Peak cap per window, a multiple (>= 1) of the uncontrolled wing's peak there; it sets the band.
     spec : SettlingSpec, optional
-        metrics.py's band parameters.
+        Band parameters (by default scaled with the plant: :func:`cwstab.metrics.plant_settling`).
 
     Raises
     ------
@@ -351,7 +351,7 @@ def causal_limit(
     SolverError
         The SOCP solver failed.
     """
-    spec = spec or SettlingSpec()
+    spec = spec or plant_settling(model, settings)
     cap = check_scalar("chatter cap", chatter_cap_Nm, low=0.0, low_open=True)
     n_taps = int(check_scalar("n_taps", n_taps, low=10))
     pf = check_scalar("peak_factor", peak_factor, low=1.0)

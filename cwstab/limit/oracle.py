@@ -16,7 +16,7 @@ import numpy as np
 from cwstab.config import Settings
 from cwstab.errors import SolverError
 from cwstab.limit.problem import MinimaxLP, edge_problem, least_settle_index, polish, window_commands
-from cwstab.metrics import SettlingSpec, settling_times
+from cwstab.metrics import SettlingSpec, plant_settling, settling_times
 from cwstab.model import RollModel
 from cwstab.ranges import check_lp_size
 from cwstab.simulate.scenarios import Scenario
@@ -186,12 +186,13 @@ def scenario_limit(
     reaction_s : float
         Reaction time after each edge, s (>= 0).
     spec : SettlingSpec, optional
-        Settling-band parameters (metrics.py's by default).
+        Settling-band parameters (by default scaled with the plant: :func:`cwstab.metrics.plant_settling`).
     horizon_s : float
         Free commands over this long after the reaction, s; later ones cancel the known disturbance as
         it reaches the wing (a restriction that only matters if settling needs longer).
     """
     horizon_s = check_scalar("limit.horizon_s", horizon_s, low=0.0, low_open=True)
+    spec = spec or plant_settling(model, settings)
     reaction_s = check_scalar("--reaction", reaction_s, low=0.0, high=scenario.duration_s)
     edges = [float(e) for e in scenario.edges()]
     bounds = [*edges, scenario.duration_s]

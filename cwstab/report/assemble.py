@@ -180,7 +180,7 @@ def _verdict(design: DesignSummary, comp: Comparison, claims: tuple[Claim, ...],
         n = design.grid.radius.size
         k = int(np.count_nonzero(design.grid.radius < 1.0))
         lines.append(
-            f"Robustness grid (J, K, B ±30 %, Td ±2 samples): {k} of {n} plants stable "
+            f"Robustness grid ({design.grid.span_text()}): {k} of {n} plants stable "
             f"({100 * design.grid_stable_frac:.1f} %)."
         )
     if design.warnings:

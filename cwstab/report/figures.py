@@ -174,8 +174,8 @@ def render_figures(report: Report, out_dir: Path) -> tuple[FigureRef, ...]:
             "stability_map.png",
             "design",
             "Stability map: spectral radius of the closed loop (plant, delay, observer, unconstrained MPC) "
-            "with the controller designed at nominal and the plant's J, K, B scaled ±30 % and its delay shifted "
-            "±2 samples; green < 1 is stable.",
+            "with the controller designed at nominal on the plants of the review grid "
+            f"({report.design.grid.span_text()}); green < 1 is stable.",
         )
     edges: Mapping[str, tuple[float, ...]] = report.compare.edges
     for sc in PAPER_FIGURE_SCENARIOS if report.paper_wing else ():  # the paper's figures, one quantity each

@@ -21,7 +21,7 @@ from cwstab.model import RollModel
 from cwstab.registry import PLANTS, names
 from cwstab.simulate.scenarios import select_scenarios
 from cwstab.steps.design import DESIGN_JSON
-from cwstab.steps.inputs import load_model
+from cwstab.steps.inputs import load_model, plant_settings
 from cwstab.validate import check_choice, check_int
 
 MAX_WORKERS = 64
@@ -107,9 +107,10 @@ def _same_settings(config: Path, designed: Settings, model: RollModel | None = N
 
 def _inputs(req: CompareRequest) -> tuple[RollModel, Settings, EstimationMPCDesign | None, str | None]:
     """Design model, settings, the given design and its content hash (from the design dir or the options)."""
-    if req.design_dir is None:
+    if req.design_dir is None:  # the σ and the plant-scaled defaults, as cwstab design would choose them
         model, _ = load_model(req.model_path, req.delay)
-        return model, load_settings(req.config), None, None
+        given = with_tau_max(load_settings(req.config), req.tau_max)
+        return model, plant_settings(given, model, req.model_path, req.config)[0], None, None
     if req.model_path is not None or req.delay is not None:
         raise ConfigError("--design: the design directory fixes the model; drop --model/--delay")
     loaded = load_design(Path(req.design_dir) / DESIGN_JSON)

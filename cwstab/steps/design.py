@@ -17,17 +17,18 @@ from cwstab.artifacts.embedded_json import EMBEDDED_FILE
 from cwstab.artifacts.footprint_json import FOOTPRINT_FILE
 from cwstab.config import Settings, load_settings
 from cwstab.design.bundle import EstimationMPCDesign, design_estimation_mpc
-from cwstab.design.defaults import apply_defaults, review_grid
+from cwstab.design.defaults import GridSpec, review_grid
 from cwstab.design.dump import defaults_markdown
 from cwstab.design.review import DesignReview, review_design
 from cwstab.design.review_text import review_markdown
 from cwstab.export.c_controller import write_controller_sources
 from cwstab.export.c_header import HEADER_NAME, render_gains_header
 from cwstab.fileio import atomic_write_text, check_output_path, staged_dir
+from cwstab.model import RollModel
 from cwstab.registry import EXPORT_TARGETS, names
 from cwstab.report.target_section import section_markdown, target_section
-from cwstab.steps.design_noise import choose_noise, config_sets_sigma, model_noise, noise_markdown
-from cwstab.steps.inputs import load_model
+from cwstab.steps.design_noise import NoiseChoice, noise_markdown
+from cwstab.steps.inputs import load_model, plant_settings
 from cwstab.steps.target import measure_target, pil_line, target_failure
 from cwstab.validate import check_choice
 from cwstab.verify.on_target import TargetRun
@@ -80,6 +81,30 @@ def _stderr(model_path: Path | None, delay: float | None) -> dict[str, float] | 
     return {k: v for k, v in se.items() if not (k == "Td" and delay is not None)}
 
 
+def design_inputs(
+    model_path: Path | None,
+    config: Path | None,
+    delay: float | None,
+    given: Settings,
+    *,
+    noise: str = "auto",
+    sigma_explicit: bool = False,
+    shown_as: tuple[Path, Path] | None = None,
+) -> tuple[RollModel, str, Settings, NoiseChoice, GridSpec]:
+    """What a design of ``model_path`` is made from: the design model, its source description, the settings
+    (the IMU σ chosen, the plant-scaled defaults resolved), that σ choice and the review grid (from the
+    model's identified intervals). The design step and :func:`cwstab.api.design` share it. ``shown_as``
+    ``(stage, final)``: a model read from a staged directory is named at its final place in the source."""
+    model, source = load_model(model_path, delay)
+    if shown_as is not None:
+        source = source.replace(str(shown_as[0]), str(shown_as[1]), 1)
+    # the IMU σ (identified or configured), then the defaults that scale with the plant, from that σ
+    settings, choice = plant_settings(given, model, model_path, config, noise=noise, sigma_explicit=sigma_explicit)
+    if choice.origin == "identified":
+        source += f"; IMU σ {choice.sigma_deg:.6g}° identified (model.toml [noise], --noise {noise})"
+    return model, source, settings, choice, review_grid(model, settings.mpc.Ts, _stderr(model_path, delay))
+
+
 def check_target(target: str | None) -> str | None:
     """``target`` if it is a registered export target (or None); ConfigError otherwise."""
     return None if target is None else check_choice("--target", target, names(EXPORT_TARGETS))
@@ -96,6 +121,7 @@ def design_step(
     target: str | None = None,
     noise: str = "auto",
     sigma_explicit: bool = False,
+    shown_as: tuple[Path, Path] | None = None,
 ) -> DesignRun:
     """Design, review and export; every file lands in ``out`` only when all of them are complete.
 
@@ -124,6 +150,9 @@ def design_step(
         interval), ``"identified"`` or ``"config"``; design.md says which and why.
     sigma_explicit : bool
         The user set ``noise.imu_sigma_deg`` (``--imu-sigma-deg``; a ``config`` file setting it counts too).
+    shown_as : (Path, Path), optional
+        ``(stage, final)``: the model.toml lies in a stage of ``final`` (``cwstab run``); its source names
+        the final place.
 
     Raises
     ------
@@ -133,13 +162,9 @@ def design_step(
     check_target(target)
     check_output_path("--out", out, [model_path, config], directory=True)
     given = load_settings(config) if settings is None else settings
-    explicit = sigma_explicit or config_sets_sigma(config)
-    given, noise_choice = choose_noise(given, model_noise(model_path), noise, explicit=explicit)
-    model, source = load_model(model_path, delay)
-    if noise_choice.origin == "identified":
-        source += f"; IMU σ {noise_choice.sigma_deg:.6g}° identified (model.toml [noise], --noise {noise})"
-    settings = apply_defaults(model, given)  # the defaults that scale with the plant, from the chosen σ
-    grid = review_grid(model, settings.mpc.Ts, _stderr(model_path, delay))
+    model, source, settings, noise_choice, grid = design_inputs(
+        model_path, config, delay, given, noise=noise, sigma_explicit=sigma_explicit, shown_as=shown_as
+    )
     design = design_estimation_mpc(model, settings)
     review = review_design(design, settings, grid)
     doc = design_to_json(design, review, settings, source)

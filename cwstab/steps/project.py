@@ -80,7 +80,15 @@ def run_project(project: Project, progress: Callable[[str], None] | None = None)
         say(f"identify: {fitted} ({len(project.estimate)} log(s), {len(project.validate)} held out)")
         wing = is_paper_wing(read_model_toml(model))
         explicit = config_sets_sigma(project.config)  # the project's config setting σ is the user's choice
-        run = design_step(model, None, None, stage / DESIGN, settings=project.settings, sigma_explicit=explicit)
+        run = design_step(
+            model,
+            None,
+            None,
+            stage / DESIGN,
+            settings=project.settings,
+            sigma_explicit=explicit,
+            shown_as=(stage, out),
+        )
         designed = load_design(stage / DESIGN / DESIGN_JSON).settings  # with the σ the design chose
         kind = "the paper's wing: its lb scenarios" if wing else "not the paper's wing: τmax-relative scenarios"
         say(f"design: {run.content_hash[:16]} ({kind})")

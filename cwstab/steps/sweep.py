@@ -14,7 +14,7 @@ from cwstab.errors import ConfigError
 from cwstab.fileio import check_output_path
 from cwstab.model import RollModel
 from cwstab.registry import PLANTS, names
-from cwstab.steps.inputs import load_model
+from cwstab.steps.inputs import load_model, plant_settings
 from cwstab.sweep.ensemble import read_covariance
 from cwstab.sweep.outputs import write_sweep_outputs
 from cwstab.sweep.run import FALLBACKS, ProgressFn, SweepLost
@@ -124,8 +124,10 @@ def sweep_step(
         check_output_path("--out", req.out, [req.model_path, req.config], directory=True)
     timeout = check_timeout(req.connect_timeout) if req.connect_timeout is not None else CONNECT_TIMEOUT_S
     fallback = check_choice("--fallback", req.fallback or "none", FALLBACKS)
-    settings = request_settings(req)
     model, _ = load_model(req.model_path, req.delay)
+    settings, _ = plant_settings(  # the σ and the plant-scaled defaults, as cwstab design would choose them
+        request_settings(req), model, req.model_path, req.config, sigma_explicit=req.imu_sigma_deg is not None
+    )
     if req.model_path is None:  # the nominal wing has no identified covariance: the documented default spread
         settings = nominal_spread(settings, model)
     cov = read_covariance(req.model_path) if req.model_path is not None else None

@@ -30,7 +30,7 @@ from threadpoolctl import threadpool_info, threadpool_limits
 from cwstab.config import Settings
 from cwstab.design.bundle import EstimationMPCDesign, design_estimation_mpc
 from cwstab.errors import CwstabError
-from cwstab.metrics import METRIC_COLUMNS, compute_metrics
+from cwstab.metrics import METRIC_COLUMNS, compute_metrics, plant_settling
 from cwstab.metrics_batch import EXTRA_COLUMNS, batch_metrics
 from cwstab.model import RollModel
 from cwstab.simulate.batch import BatchTorqueFn, run_batch
@@ -143,7 +143,7 @@ def _simulate_chunk(spec: SweepSpec, start: int, stop: int) -> dict[str, Any]:
                     tau_w=_tau_w(spec, sc, ens.turb_seed[rows]),
                     design=design,
                 )
-                met = batch_metrics(res)
+                met = batch_metrics(res, plant_settling(spec.model, settings))
             else:
                 met = _motors_metrics(spec, settings, sc, name, rows)
             out["sample"].append(rows)
@@ -169,7 +169,7 @@ def _motors_metrics(spec: SweepSpec, settings: Settings, sc: Scenario, name: str
         s_i = sample_settings(settings, ens, i, plant="motors")
         sc_i = sample_scenario(sc, ens, i)
         res = simulate(ctrl, make_plant(ens.model(i), s_i, ctrl.Ts), sc_i, s_i)
-        row = compute_metrics(res).row()
+        row = compute_metrics(res, plant_settling(spec.model, settings)).row()
         row.setdefault("rejected_samples", ctrl.rejected_samples)
         row.setdefault("sensor_failures", ctrl.sensor_failures)
         row["torque_rms_Nm"] = float(np.sqrt(np.mean(res.tau_applied**2)))

@@ -46,7 +46,7 @@ from cwstab.design.loop import (
     spectral_radii,
 )
 from cwstab.errors import CwstabError
-from cwstab.metrics import compute_metrics
+from cwstab.metrics import compute_metrics, plant_settling
 from cwstab.metrics_batch import batch_metrics
 from cwstab.model import RollModel
 from cwstab.simulate.batch import PlantBatch as SimPlants
@@ -217,7 +217,8 @@ class Evaluator:
                     s_i = dataclasses.replace(
                         settings, noise=dataclasses.replace(settings.noise, seed=settings.noise.seed + i)
                     )
-                met = compute_metrics(simulate(ctrl, make_plant(self.model, s_i, design.Ts), sc, s_i))
+                res = simulate(ctrl, make_plant(self.model, s_i, design.Ts), sc, s_i)
+                met = compute_metrics(res, plant_settling(self.model, settings))
                 if i == 0 or _finite(met.settling_time_s) > _finite(settle[sc.name]):
                     settle[sc.name] = met.settling_time_s
                 peak[sc.name] = max(peak.get(sc.name, 0.0), met.peak_tip_m)
