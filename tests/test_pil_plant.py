@@ -10,6 +10,7 @@ import pytest
 
 from cwstab.config import load_settings
 from cwstab.design.bundle import design_estimation_mpc
+from cwstab.design.defaults import apply_defaults
 from cwstab.export.c_build import find_daqp_sources
 from cwstab.model import RollModel
 from cwstab.simulate.plant_scenarios import PIL_SET
@@ -27,8 +28,9 @@ def test_pil_suite_on_the_rig_runs_the_rigs_steps(tmp_path: Path) -> None:
     csrc = find_daqp_sources()
     if csrc is None:
         pytest.fail("DAQP C sources missing: run `make daqp` (or set CWSTAB_DAQP_SRC)")
-    settings = load_settings(RIG_CONFIG)
-    design = design_estimation_mpc(RollModel(J=0.02, K=0.09, B=0.006, Td=0.046), settings)
+    rig = RollModel(J=0.02, K=0.09, B=0.006, Td=0.046)
+    settings = apply_defaults(rig, load_settings(RIG_CONFIG))  # the design defaults scaled to the rig
+    design = design_estimation_mpc(rig, settings)
     runs = run_pil_suite(design, settings, tmp_path, daqp_src=csrc)
     assert [r.scenario for r in runs] == [*PIL_SET, *PIL_SET]  # both builds, the rig's steps, no lb weight
     tau_max = settings.wing.tau_max_Nm
