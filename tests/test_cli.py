@@ -10,23 +10,11 @@ import pytest
 import typer
 import typer.core
 from cli_helpers import run_cli
+from test_cli_help import COMMANDS
 
 from cwstab.cli import build_app
 
-EXPECTED = {
-    "identify",
-    "simulate-log",
-    "design",
-    "config",
-    "compare",
-    "convert",
-    "report",
-    "sweep",
-    "limit",
-    "tune",
-    "fetch-daqp",
-    "run",
-}
+EXPECTED = set(COMMANDS)  # the one list of the commands: tests/test_cli_help.py
 
 
 def test_every_command_and_option_has_help() -> None:
