@@ -7,7 +7,10 @@ A log is a CSV file with a header row. The canonical columns (``../shared/DESIGN
 - ``motor_torque_Nm`` — commanded total motor torque, N·m;
 - ``disturbance_torque_Nm`` — known applied torque (weights), N·m, optional;
 - ``weight_lb`` / ``weight_kg`` — a wingtip weight, optional, converted to torque ``m·g·arm``;
-- ``roll_rate_rad_s`` or ``roll_rate_deg_s`` — a gyro's measured roll rate, optional (its noise is identified).
+- ``roll_rate_rad_s`` or ``roll_rate_deg_s`` — a gyro's measured roll rate, optional (its noise is identified);
+- ``imuN_roll_rad`` / ``imuN_roll_deg`` and ``imuN_rate_rad_s`` / ``imuN_rate_deg_s`` (N = 0, 1) — the channels of
+  the ``[sensors]`` IMUs (``cwstab simulate-log --config``), optional, read into :attr:`RollLog.sensors`;
+  :func:`check_sensor_columns` requires the configured ones.
 
 Other header names are mapped with ``columns={"roll": "IMU_roll", ...}`` (the CLI's
 ``--columns roll=IMU_roll,...``). Every problem raises :class:`cwstab.errors.LogError` with one
@@ -27,6 +30,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
+from cwstab.config.sensors import SensorSettings, channel_names
 from cwstab.errors import LogError
 from cwstab.fileio import sha256_file
 from cwstab.units import G0, LB_KG
@@ -96,6 +100,8 @@ class RollLog:
     """Per sample, whether the vehicle was armed (flight logs; ``None`` when unknown)."""
     rate: FloatArray | None = None
     """Measured roll rate (a gyro), rad/s, per sample; ``None`` when the log has no rate column."""
+    sensors: Mapping[str, FloatArray] = field(default_factory=dict)
+    """The IMU channels the log holds (``imu0.angle`` rad, ``imu0.rate`` rad/s, ``imu1...``), per sample."""
 
     @property
     def n(self) -> int:
@@ -111,6 +117,50 @@ class RollLog:
     def name(self) -> str:
         """File name without directories."""
         return Path(self.path).name
+
+
+SENSOR_COLUMNS = {"angle": ("roll_rad", "roll_deg"), "rate": ("rate_rad_s", "rate_deg_s")}
+"""Column suffixes of an IMU channel (``imu0_roll_rad`` ...): the SI one first, then the degrees one."""
+
+
+def sensor_columns(channel: str) -> tuple[str, str]:
+    """The two accepted headers of channel ``imuN.kind`` (rad first, deg second)."""
+    imu, kind = channel.split(".")
+    rad, deg = SENSOR_COLUMNS[kind]
+    return f"{imu}_{rad}", f"{imu}_{deg}"
+
+
+def _sensor_arrays(path: Path, rows: list[list[str]], index: Mapping[str, int]) -> dict[str, FloatArray]:
+    """Every ``imuN_*`` channel in the header, in SI units."""
+    out: dict[str, FloatArray] = {}
+    for i in range(2):
+        for kind in SENSOR_COLUMNS:
+            rad, deg = sensor_columns(f"imu{i}.{kind}")
+            if rad in index:
+                out[f"imu{i}.{kind}"] = _column(path, rows, index[rad], rad)
+            elif deg in index:
+                out[f"imu{i}.{kind}"] = np.deg2rad(_column(path, rows, index[deg], deg))
+    return out
+
+
+def check_sensor_columns(log: RollLog, sensors: SensorSettings) -> None:
+    """Require every channel ``sensors`` configures in ``log`` (a one-line :class:`LogError` naming the column).
+
+    The default (no ``[sensors]``) needs only the roll column. ``imu0.angle`` is also satisfied by the roll
+    column and ``imu0.rate`` by ``roll_rate_*``; two IMUs need both IMUs' columns.
+    """
+    if sensors.is_default:
+        return
+    have = set(log.sensors) | {"imu0.angle"} | ({"imu0.rate"} if log.rate is not None else set())
+    if len(sensors.imu) == 2 and not any(c.startswith("imu1.") for c in log.sensors):
+        raise LogError(
+            f"{log.path}: [sensors] declares two IMUs but the log has columns of one only "
+            f"(expected {' and '.join(sensor_columns(c)[0] for c in channel_names(sensors) if c.startswith('imu1.'))})"
+        )
+    for c in channel_names(sensors):
+        if c not in have:
+            rad, deg = sensor_columns(c)
+            raise LogError(f"{log.path}: no column {rad!r} or {deg!r} for the configured channel {c} ([sensors])")
 
 
 def parse_columns(spec: str | None) -> dict[str, str]:
@@ -281,6 +331,7 @@ def load_log(
     rate_deg = optional("roll_rate_deg_s")
     if rate is None and rate_deg is not None:
         rate = np.deg2rad(rate_deg)
+    sensors = _sensor_arrays(path, rows, index)
     if t.size < min_samples:
         raise LogError(f"{path}: too short, {t.size} data rows (expected at least {min_samples})")
 
@@ -315,6 +366,7 @@ def load_log(
         grid = t[0] + Ts * np.arange(n)
         theta, tau_m, tau_d = (np.interp(grid, t, v) for v in (theta, tau_m, tau_d))
         rate = None if rate is None else np.interp(grid, t, rate)
+        sensors = {c: np.interp(grid, t, v) for c, v in sensors.items()}
         note = (
             f"{path}: resampled {irregular.size} irregular steps onto a uniform {Ts:.6g} s grid (first at row {i + 1})"
         )
@@ -336,6 +388,7 @@ def load_log(
         roll_column=roll_col,
         roll_unit=roll_unit,
         rate=rate,
+        sensors=sensors,
     )
 
 
@@ -380,4 +433,5 @@ def crop_log(log: RollLog, t_from: float | None, t_to: float | None, *, min_samp
         source={**log.source, "span_s": [lo, min(hi, dur)]},
         armed=None if log.armed is None else log.armed[keep],
         rate=None if log.rate is None else log.rate[keep],
+        sensors={c: v[keep] for c, v in log.sensors.items()},
     )

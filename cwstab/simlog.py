@@ -14,6 +14,7 @@ sequence on a bit-time grid) and ``mixed`` (weights and PRBS together).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,10 +23,12 @@ import numpy as np
 import scipy.linalg
 from numpy.typing import NDArray
 
+from cwstab.config.sensors import SensorSettings, resolved_imus
 from cwstab.errors import ConfigError, SimulationError
 from cwstab.fileio import atomic_write_text
-from cwstab.logs import RollLog
+from cwstab.logs import RollLog, sensor_columns
 from cwstab.model import RollModel
+from cwstab.simulate.sensors import SensorSuite
 from cwstab.units import G0, LB_KG
 from cwstab.validate import FloatArray, check_choice, check_int, check_scalar
 
@@ -153,7 +156,7 @@ def _lag_taps(model: RollModel, Ts: float) -> tuple[FloatArray, FloatArray, Floa
     return Ad, B_new, A_late @ step(f, bu)[1], Bw, kd
 
 
-def simulate_roll(
+def simulate_roll_states(
     model: RollModel,
     Ts: float,
     tau_m: FloatArray,
@@ -161,8 +164,8 @@ def simulate_roll(
     x0: tuple[float, float] = (0.0, 0.0),
     *,
     pre: float | None = None,
-) -> FloatArray:
-    """Exact sampled roll angle (rad) for held inputs, state ``x0`` at the first sample.
+) -> tuple[FloatArray, FloatArray]:
+    """Exact sampled roll angle (rad) and rate (rad/s) for held inputs, state ``x0`` at the first sample.
 
     Commands before the first sample are ``pre`` (default: equal to the first one, as the fit's free
     initial state assumes); a motor lag ``model.Tm`` starts at its steady state under them.
@@ -179,14 +182,16 @@ def simulate_roll(
         A3, b_new, b_old, bw3, kd = _lag_taps(model, Ts)
         drive = np.outer(delayed(kd), b_new) + np.outer(delayed(kd + 1), b_old) + np.outer(tau_d, bw3)
         th3 = np.empty(n)
+        om3 = np.empty(n)
         x3 = np.array([x0[0], x0[1], first])
         rows = drive.tolist()
         a3 = A3.tolist()
         for k in range(n):
             th3[k] = x3[0]
+            om3[k] = x3[1]
             p, q, r = float(x3[0]), float(x3[1]), float(x3[2])
             x3 = np.array([a3[i][0] * p + a3[i][1] * q + a3[i][2] * r + rows[k][i] for i in range(3)])
-        return th3
+        return th3, om3
     dm = model.discretize(Ts)
     A = dm.A
     a00, a01, a10, a11 = (float(v) for v in A.ravel())
@@ -196,24 +201,50 @@ def simulate_roll(
     v0 = b0[0] * u0 + b1[0] * u1 + bw[0] * tau_d
     v1 = b0[1] * u0 + b1[1] * u1 + bw[1] * tau_d
     th = np.empty(n)
+    om = np.empty(n)
     x, w = float(x0[0]), float(x0[1])
     v0l, v1l = v0.tolist(), v1.tolist()
     for k in range(n):
         th[k] = x
+        om[k] = w
         x, w = a00 * x + a01 * w + v0l[k], a10 * x + a11 * w + v1l[k]
-    return th
+    return th, om
 
 
-def simulate_log(model: RollModel, s: SimLogSettings, *, arm_m: float = 5.5, name: str = "simulated") -> RollLog:
+def simulate_roll(
+    model: RollModel,
+    Ts: float,
+    tau_m: FloatArray,
+    tau_d: FloatArray,
+    x0: tuple[float, float] = (0.0, 0.0),
+    *,
+    pre: float | None = None,
+) -> FloatArray:
+    """Exact sampled roll angle (rad) for held inputs: the angle of :func:`simulate_roll_states`."""
+    return simulate_roll_states(model, Ts, tau_m, tau_d, x0, pre=pre)[0]
+
+
+def simulate_log(
+    model: RollModel,
+    s: SimLogSettings,
+    *,
+    arm_m: float = 5.5,
+    name: str = "simulated",
+    sensors: SensorSettings | None = None,
+    imu_sigma_deg: float = 0.1,
+) -> RollLog:
     """A simulated log (noise-free inputs, IMU-corrupted roll) as a :class:`RollLog`.
 
-    ``arm_m`` is the weights' moment arm, m; ``model.Td`` must be set (the delay is simulated).
+    ``arm_m`` is the weights' moment arm, m; ``model.Td`` must be set (the delay is simulated). A non-default
+    ``sensors`` (``[sensors]``) adds every configured channel to :attr:`RollLog.sensors`, one sample per log row
+    (the log's rate; each channel with its σ, bias, random walk, quantisation and latency,
+    :mod:`cwstab.simulate.sensors`; ``imu_sigma_deg`` is the σ of an angle channel that gives none).
     """
     Ts = 1.0 / s.rate_hz
     n = round(s.duration_s * s.rate_hz) + 1
     t = np.asarray(Ts * np.arange(n), dtype=float)
     tau_m, tau_d = make_inputs(s, t, arm_m)
-    th = simulate_roll(model, Ts, tau_m, tau_d, pre=0.0 if s.start_at_step else None)
+    th, om = simulate_roll_states(model, Ts, tau_m, tau_d, pre=0.0 if s.start_at_step else None)
     rng = np.random.default_rng([s.seed, 2])
     meas = th + np.deg2rad(s.bias_deg) + np.deg2rad(s.noise_deg) * rng.standard_normal(n)
     if s.quant_deg > 0 or s.quant_mrad > 0:
@@ -228,11 +259,26 @@ def simulate_log(model: RollModel, s: SimLogSettings, *, arm_m: float = 5.5, nam
             f"simulate-log: {bad} of {n} simulated roll samples are not finite (the plant left the float range); "
             "lower weight_lb / motor_Nm or shorten the log"
         )
-    return RollLog(path=name, t=t, theta=meas, tau_m=tau_m, tau_d=tau_d, Ts=Ts)
+    channels: dict[str, FloatArray] = {}
+    if sensors is not None and not sensors.is_default:
+        imus = tuple(
+            dataclasses.replace(m, ratio=1, rate_hz=s.rate_hz)
+            for m in resolved_imus(
+                dataclasses.replace(sensors, imu=tuple(dataclasses.replace(i, rate_hz=None) for i in sensors.imu)),
+                Ts,
+                imu_sigma_deg,
+            )
+        )
+        suite = SensorSuite(imus, s.seed, Ts, n)
+        channels = {c: ch.value for c, ch in suite.channels(th, om).items()}
+    return RollLog(path=name, t=t, theta=meas, tau_m=tau_m, tau_d=tau_d, Ts=Ts, sensors=channels)
 
 
 def log_csv_text(log: RollLog, *, roll_unit: str = "deg", weight_arm_m: float | None = None) -> str:
     """CSV text of a log: ``time_s, roll_deg|roll_rad, motor_torque_Nm, disturbance_torque_Nm``.
+
+    Then one column per sensor channel of the log (``imu0_roll_rad``, ``imu0_rate_rad_s``, ``imu1_...``, SI units,
+    in name order); none for a log without (today's four columns).
 
     With ``weight_arm_m`` the disturbance is written as a ``weight_lb`` column instead.
     """
@@ -244,8 +290,14 @@ def log_csv_text(log: RollLog, *, roll_unit: str = "deg", weight_arm_m: float | 
         last, dist = "weight_lb", log.tau_d / (LB_KG * G0 * weight_arm_m)
     else:
         last, dist = "disturbance_torque_Nm", log.tau_d
-    lines = [f"time_s,roll_{roll_unit},motor_torque_Nm,{last}"]
-    lines += [f"{t:.9g},{r:.7g},{m:.6g},{d:.6g}" for t, r, m, d in zip(log.t, roll, log.tau_m, dist, strict=True)]
+    names = sorted(log.sensors)
+    extra = "".join("," + sensor_columns(c)[0] for c in names)
+    lines = [f"time_s,roll_{roll_unit},motor_torque_Nm,{last}{extra}"]
+    cols = [log.sensors[c] for c in names]
+    lines += [
+        f"{t:.9g},{r:.7g},{m:.6g},{d:.6g}" + "".join(f",{c[k]:.9g}" for c in cols)
+        for k, (t, r, m, d) in enumerate(zip(log.t, roll, log.tau_m, dist, strict=True))
+    ]
     return "\n".join(lines) + "\n"
 
 

@@ -355,6 +355,8 @@ def load_ulog(
             f"{path}: disarmed at {grid[i]:.3f} s inside {lo:.3g}–{hi:.3g} s ({summary.armed_source}); choose "
             f"--from/--to inside an armed span: {_spans(summary.armed_spans)}"
         )
+    sensors, _gyro_names = _gyro_channels(ulog, grid, Ts)
+    sensors = {"imu0.angle": th, **sensors}
     drops = [(t0, d) for t0, d in summary.dropouts if lo <= t0 <= hi]
     gaps = [(name, g) for name, t in ((roll_name, tr), (torque_name, tu)) for g in _gaps(t, lo, hi)]
     if gaps:
@@ -412,7 +414,46 @@ def load_ulog(
         roll_unit="rad",
         source=source,
         armed=armed,
+        sensors=sensors,
     )
+
+
+GYRO_MAX_GAP = 3.0
+"""A gyro topic is read only when no step between its samples in the span exceeds this many grid steps."""
+
+
+def _gyro_channels(ulog: Any, grid: FloatArray, Ts: float) -> tuple[dict[str, FloatArray], list[str]]:
+    """The roll-rate channels of the ULog on ``grid`` (s), rad/s: ``imu0.rate``, ``imu1.rate``.
+
+    Each ``sensor_gyro`` instance 0 and 1 (``x``, body roll) that covers the grid densely
+    (:data:`GYRO_MAX_GAP`) is one IMU; without one, ``vehicle_angular_velocity.xyz[0]`` is imu0's rate.
+    Linear interpolation onto the grid.
+    """
+    out: dict[str, FloatArray] = {}
+    names: list[str] = []
+
+    def covered(t: FloatArray) -> bool:
+        inside = t[(t >= grid[0] - GYRO_MAX_GAP * Ts) & (t <= grid[-1] + GYRO_MAX_GAP * Ts)]
+        if inside.size < 2 or inside[0] > grid[0] + GYRO_MAX_GAP * Ts or inside[-1] < grid[-1] - GYRO_MAX_GAP * Ts:
+            return False
+        return bool(np.max(np.diff(inside)) <= GYRO_MAX_GAP * Ts)
+
+    for d in ulog.data_list:
+        if d.name == "sensor_gyro" and d.multi_id in (0, 1) and "x" in d.data:
+            t = _secs(ulog, d.data["timestamp"])
+            v = np.asarray(d.data["x"], dtype=float)
+            if covered(t) and np.all(np.isfinite(v)):
+                out[f"imu{d.multi_id}.rate"] = np.interp(grid, t, v)
+                names.append(f"sensor_gyro:{d.multi_id}.x")
+    if "imu0.rate" not in out:
+        for d in ulog.data_list:
+            if d.name == "vehicle_angular_velocity" and d.multi_id == 0 and "xyz[0]" in d.data:
+                t = _secs(ulog, d.data["timestamp"])
+                v = np.asarray(d.data["xyz[0]"], dtype=float)
+                if covered(t) and np.all(np.isfinite(v)):
+                    out["imu0.rate"] = np.interp(grid, t, v)
+                    names.append("vehicle_angular_velocity.xyz[0]")
+    return out, names
 
 
 def choose_span(

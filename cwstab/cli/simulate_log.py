@@ -70,7 +70,10 @@ def register(app: typer.Typer) -> None:
         config: Annotated[
             Path | None,
             typer.Option(
-                "--config", help="Settings TOML, its [wing] span_m (default: built-in settings).", show_default=False
+                "--config",
+                help="Settings TOML: its [wing] span_m, and its [sensors] IMUs add one column per channel "
+                "(imu0_roll_rad, imu0_rate_rad_s, imu1_...; default: built-in settings).",
+                show_default=False,
             ),
         ] = None,
     ) -> None:
@@ -87,7 +90,8 @@ def register(app: typer.Typer) -> None:
             deprecated("--noise-deg", "--imu-sigma-deg")
             imu_sigma_deg = noise_deg
         check_output_path("OUT", out, [model, config], directory=False)
-        arm = load_settings(config).wing.arm_m
+        settings = load_settings(config)
+        arm = settings.wing.arm_m
         base = read_model_toml(model) if model is not None else RollModel.nominal()
         m = RollModel(
             J if J is not None else base.J,
@@ -112,7 +116,9 @@ def register(app: typer.Typer) -> None:
             prbs_bit_s=prbs_bit,
             seed=seed,
         )
-        log = simulate_log(m, s, arm_m=arm, name=str(out))
+        log = simulate_log(
+            m, s, arm_m=arm, name=str(out), sensors=settings.sensors, imu_sigma_deg=settings.noise.imu_sigma_deg
+        )
         write_log(log, out, roll_unit=roll_unit, weight_arm_m=arm if weight_column else None)
         Console().print(
             f"wrote {out}: {kind}, {log.n} samples at {rate:g} Hz, J={m.J:g} K={m.K:g} B={m.B:g} Td={m.delay:g}"

@@ -13,6 +13,7 @@ from dataclasses import fields
 from pathlib import Path
 from typing import Any, TypeVar
 
+from cwstab.config.sensors import sensors_from_mapping
 from cwstab.config.settings import Settings
 from cwstab.errors import ConfigError
 from cwstab.fileio import read_toml
@@ -77,6 +78,9 @@ def settings_from_mapping(doc: dict[str, Any], *, scaled: bool = False) -> Setti
             raise ConfigError(f"[{key}]: unknown section (expected {', '.join(sorted([*_SECTIONS, 'scenarios']))})")
         if not isinstance(value, dict):
             raise ConfigError(f"{key}: expected a [{key}] table")
+        if key == "sensors":
+            parts[key] = sensors_from_mapping(value)
+            continue
         cls = typing.get_type_hints(Settings)[key]
         parts[key] = section_from_mapping(cls, value, key)
     if not scaled:

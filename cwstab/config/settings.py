@@ -13,6 +13,7 @@ from typing import Any
 
 from cwstab.config.control import MPCSettings, ObserverSettings, PIDSettings, SafetySettings
 from cwstab.config.plant import MotorSettings, NoiseSettings, SimSettings, WindSettings, WingSettings
+from cwstab.config.sensors import SensorSettings, resolved_imus
 from cwstab.config.studies import SweepSettings, TuneSettings
 
 
@@ -31,6 +32,8 @@ class Settings:
     safety: SafetySettings = field(default_factory=SafetySettings)
     sweep: SweepSettings = field(default_factory=SweepSettings)
     tune: TuneSettings = field(default_factory=TuneSettings)
+    sensors: SensorSettings = field(default_factory=SensorSettings)
+    """The IMUs (``[[sensors.imu]]``; none declared = the paper's single angle IMU, cwstab.config.sensors)."""
     scenarios: dict[str, dict[str, Any]] = field(default_factory=dict)
     """Extra or replaced scenarios, ``name -> description table`` (see cwstab.simulate.scenarios)."""
     scaled: tuple[str, ...] = field(default=(), compare=False)
@@ -40,10 +43,21 @@ class Settings:
     given, the paper's wing for the defaults) when built in code. Not a section: left out of :meth:`to_dict`
     and :meth:`digest`."""
 
+    def __post_init__(self) -> None:
+        if not self.sensors.is_default:  # every IMU rate a multiple of the control rate (ConfigError naming it)
+            resolved_imus(self.sensors, self.mpc.Ts, self.noise.imu_sigma_deg)
+
     def to_dict(self) -> dict[str, Any]:
-        """Plain-data form (JSON/TOML-serialisable; complex poles as [re, im])."""
+        """Plain-data form (JSON/TOML-serialisable; complex poles as [re, im]).
+
+        The default ``[sensors]`` (no IMU declared) is left out, so that today's settings keep their digest.
+        """
         out: dict[str, Any] = _jsonable(dataclasses.asdict(self))
         del out["scaled"]
+        if self.sensors.is_default:
+            del out["sensors"]
+        else:
+            out["sensors"] = {"imu": [m.to_dict() for m in self.sensors.imu]}
         return out
 
     def digest(self) -> str:

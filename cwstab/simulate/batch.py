@@ -236,13 +236,37 @@ def run_batch(
         plant,
         tau_w or shared,
         scenario.duration_s,
-        float(np.deg2rad(settings.noise.imu_sigma_deg)),
+        batch_angle_sigma(settings, ctrl.Ts),
         seeds,
         arm_m=settings.wing.arm_m,
         edges=scenario.edges(),
         scenario=scenario.name,
         full=full,
     )
+
+
+def batch_angle_sigma(settings: Settings, Ts: float) -> float:
+    """The σ (rad) of the angle the batched controllers read: ``[noise] imu_sigma_deg``, or ``[sensors]`` imu0's.
+
+    The batched engine measures only the controllers' angle (``imu0.angle``, the seed stream of
+    :mod:`cwstab.simulate.sensors`); the other channels are not consumed by any controller yet.
+
+    Raises
+    ------
+    ConfigError
+        The controllers' angle is not imu0's at the control rate without latency or quantisation.
+    """
+    from cwstab.config.sensors import resolved_imus
+
+    if settings.sensors.is_default:
+        return float(np.deg2rad(settings.noise.imu_sigma_deg))
+    m = resolved_imus(settings.sensors, Ts, settings.noise.imu_sigma_deg)[0]
+    if "angle" not in m.channels or m.ratio != 1 or m.latency_s != 0.0 or m.angle_quant != 0.0:
+        raise ConfigError(
+            "sensors.imu[0]: the batched engine (sweep, tune) reads imu0's angle at the control rate without latency "
+            "or quantisation; give imu0 an 'angle' channel with rate_hz = 1/mpc.Ts, latency_s = 0, angle_quant_deg = 0"
+        )
+    return m.angle_sigma
 
 
 class SharedTorque:

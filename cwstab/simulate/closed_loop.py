@@ -8,12 +8,13 @@ the plant one sample with the command (it reaches the wing after the plant's del
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from cwstab.config import Settings
+from cwstab.config.sensors import resolved_imus
 from cwstab.controllers.base import Controller
 from cwstab.errors import ConfigError, SimulationError
 from cwstab.model import RollModel
@@ -22,6 +23,7 @@ from cwstab.simulate.faults import FaultChannel
 from cwstab.simulate.motors import MotorPlant
 from cwstab.simulate.plant import ImuNoise, Plant, SimplePlant
 from cwstab.simulate.scenarios import Scenario
+from cwstab.simulate.sensors import SensorChannel, SensorSuite, is_plain
 from cwstab.validate import FloatArray
 
 ProgressFn = Callable[[int], None]
@@ -68,6 +70,10 @@ class SimResult:
         Sensor failures the gate declared.
     faulted_samples : int
         Samples the scenario's sensor faults corrupted (``theta_meas`` holds what the controller saw).
+    sensors : mapping of str to SensorChannel
+        Every configured channel (``[sensors]``), time-stamped at its IMU's rate: ``sensors["imu0.rate"].t``
+        (s) and ``.value`` (rad or rad/s; before the scenario's sensor faults). The default is ``imu0.angle``
+        at the control rate (equal to ``theta_meas`` without faults).
     """
 
     scenario: str
@@ -91,6 +97,7 @@ class SimResult:
     rejected_samples: int = 0
     sensor_failures: int = 0
     faulted_samples: int = 0
+    sensors: Mapping[str, SensorChannel] = field(default_factory=dict)
 
 
 def make_plant(model: RollModel, settings: Settings, Ts: float) -> Plant:
@@ -185,9 +192,14 @@ def simulate(
             "(a weight, torque or speed beyond the float range)"
         )
     channel = FaultChannel(scenario.sensor, t) if scenario.sensor else None
+    sigma = float(np.deg2rad(settings.noise.imu_sigma_deg))
+    imus = resolved_imus(settings.sensors, Ts, settings.noise.imu_sigma_deg)
+    suite = None if is_plain(imus, sigma) else SensorSuite(imus, settings.noise.seed, Ts, n)
     controller.reset()
     y = plant.reset(tau_w_fn, n)
     theta = np.empty(n)
+    rate = np.zeros(n)
+    raw = np.empty(n)
     meas = np.empty(n)
     cmd = np.empty(n)
     applied = np.empty(n)
@@ -198,6 +210,10 @@ def simulate(
     last = 0
     for k in range(n):
         theta[k] = plant.theta
+        if suite is not None:  # configured sensors: the controllers' angle from the true motion (sensors.py)
+            rate[k] = _true_rate(plant)
+            y = suite.control_angle(k, theta, rate)
+        raw[k] = y
         if channel is not None:
             y = channel(k, y)
         meas[k] = y
@@ -221,6 +237,7 @@ def simulate(
             f"(roll angle not finite at t = {t[k_bad]:g} s); check the model and the scenario's magnitudes"
         )
     arm = settings.wing.arm_m
+    sensors = {"imu0.angle": SensorChannel(t, raw, "rad")} if suite is None else suite.channels(theta, rate)
     return SimResult(
         scenario=scenario.name,
         controller=controller.name,
@@ -239,8 +256,17 @@ def simulate(
         tau_w_hat=what,
         step_ns=step_ns,
         qp_fallbacks=int(controller.qp_fallbacks),
-        noise_sigma_rad=float(np.deg2rad(settings.noise.imu_sigma_deg)),
+        noise_sigma_rad=sigma if suite is None else suite.control_imu.angle_sigma,
         rejected_samples=int(controller.rejected_samples),
         sensor_failures=int(controller.sensor_failures),
         faulted_samples=channel.corrupted if channel is not None else 0,
+        sensors=sensors,
     )
+
+
+def _true_rate(plant: Plant) -> float:
+    """The plant's true roll rate now, rad/s (``rate``, or the motor plant's ``state[1]``)."""
+    r = getattr(plant, "rate", None)
+    if r is None:
+        return float(plant.state[1])  # type: ignore[attr-defined]
+    return float(r)
