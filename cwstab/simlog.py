@@ -28,7 +28,7 @@ from cwstab.errors import ConfigError, SimulationError
 from cwstab.fileio import atomic_write_text
 from cwstab.logs import RollLog, sensor_columns
 from cwstab.model import RollModel
-from cwstab.simulate.sensors import SensorSuite
+from cwstab.sensors import SensorSuite
 from cwstab.units import G0, LB_KG
 from cwstab.validate import FloatArray, check_choice, check_int, check_scalar
 
@@ -238,7 +238,7 @@ def simulate_log(
     ``arm_m`` is the weights' moment arm, m; ``model.Td`` must be set (the delay is simulated). A non-default
     ``sensors`` (``[sensors]``) adds every configured channel to :attr:`RollLog.sensors`, one sample per log row
     (the log's rate; each channel with its σ, bias, random walk, quantisation and latency,
-    :mod:`cwstab.simulate.sensors`; ``imu_sigma_deg`` is the σ of an angle channel that gives none).
+    :mod:`cwstab.sensors`; ``imu_sigma_deg`` is the σ of an angle channel that gives none).
     """
     Ts = 1.0 / s.rate_hz
     n = round(s.duration_s * s.rate_hz) + 1

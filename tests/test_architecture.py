@@ -94,7 +94,7 @@ def test_no_import_loop(level: int | None) -> None:
 FLOORS = {
     **dict.fromkeys(("cwstab", "errors", "units", "validate", "registry"), 0),
     **dict.fromkeys(("config", "fileio", "outpath", "staging", "procs"), 1),
-    **dict.fromkeys(("model", "realisation", "safety", "logs", "ulog", "ranges"), 2),
+    **dict.fromkeys(("model", "realisation", "safety", "logs", "ulog", "ranges", "sensors"), 2),
     **dict.fromkeys(("estimators", "identify", "simlog"), 3),
     "design": 4,
     "controllers": 5,

@@ -18,11 +18,11 @@ from cwstab.controllers.factory import build_controllers
 from cwstab.errors import ConfigError, LogError
 from cwstab.logs import check_sensor_columns, load_log
 from cwstab.model import RollModel
+from cwstab.sensors import SensorSuite, hermite
 from cwstab.simlog import SimLogSettings, simulate_log, write_log
 from cwstab.simulate.batch import batch_angle_sigma
 from cwstab.simulate.closed_loop import SimResult, make_plant, simulate
 from cwstab.simulate.scenarios import Scenario, builtin_scenarios
-from cwstab.simulate.sensors import SensorSuite, hermite
 
 GYRO = {"channels": ["angle", "rate"], "rate_hz": 100.0, "rate_sigma_deg_s": 0.2}
 
@@ -271,3 +271,20 @@ def test_ulog_import_reads_the_gyro() -> None:
     check_sensor_columns(log, _settings({"channels": ["angle", "rate"]}).sensors)
     with pytest.raises(LogError, match="declares two IMUs"):
         check_sensor_columns(log, _two_imus().sensors)
+
+
+def test_cli_identify_refuses_a_log_without_a_configured_channel(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    log = tmp_path / "plain.csv"
+    write_log(simulate_log(RollModel(), SimLogSettings(duration_s=20.0)), log)
+    cfg = tmp_path / "gyro.toml"
+    cfg.write_text('[[sensors.imu]]\nchannels = ["angle", "rate"]\n')
+    out = tmp_path / "model.toml"
+    code, _, err = run_cli(["identify", str(log), "--config", str(cfg), "--out", str(out)], capsys)
+    lines = err.strip().splitlines()
+    assert code == 2, err
+    assert len(lines) == 1, err
+    assert lines[0].startswith("cwstab: error:")
+    assert "'imu0_rate_rad_s'" in lines[0]
+    assert not out.exists()

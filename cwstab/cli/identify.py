@@ -219,7 +219,8 @@ def register(app: typer.Typer) -> None:
         from cwstab.steps.identify import identify_step
         from cwstab.ulog import UlogOptions, is_ulog, summarize, summary_lines
 
-        arm = load_settings(config).wing.arm_m
+        config_settings = load_settings(config)
+        arm = config_settings.wing.arm_m
         settings = IdentSettings(
             method=method,
             delay=delay,
@@ -247,6 +248,7 @@ def register(app: typer.Typer) -> None:
             out=out,
             report=report,
             ulog=UlogOptions(roll, torque, torque_scale, t_from, t_to),
+            sensors=config_settings.sensors,
         )
         console = Console()
         err = Console(stderr=True)

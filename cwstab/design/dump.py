@@ -106,6 +106,11 @@ def dump_rows(settings: Settings, model: RollModel | None = None) -> list[tuple[
     for f in dataclasses.fields(Settings):
         if f.name in ("scenarios", "scaled"):
             continue
+        if f.name == "sensors":  # one row per declared IMU setting (none: the paper's single angle IMU)
+            for i, imu in enumerate(shown.sensors.imu):
+                for key, v in imu.to_dict().items():
+                    rows.append((f"sensors.imu[{i}].{key}", _value(v), "-", "fixed"))
+            continue
         section = getattr(shown, f.name)
         for g in dataclasses.fields(section):
             key = f"{f.name}.{g.name}"

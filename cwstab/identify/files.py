@@ -7,11 +7,12 @@ import warnings
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
+from cwstab.config.sensors import SensorSettings
 from cwstab.errors import IdentificationError
 from cwstab.fileio import check_output_path
 from cwstab.identify.core import identify
 from cwstab.identify.result import IdentResult, IdentSettings
-from cwstab.logs import LogWarning, RollLog, crop_log, load_log
+from cwstab.logs import LogWarning, RollLog, check_sensor_columns, crop_log, load_log
 from cwstab.ulog import UlogOptions, is_ulog, load_ulog
 
 
@@ -37,8 +38,12 @@ def identify_logs(
     resample: bool = False,
     report: Path | str | None = None,
     ulog: UlogOptions | None = None,
+    sensors: SensorSettings | None = None,
 ) -> IdentResult:
     """Load the logs, identify, and write the report; the result even when it is not usable.
+
+    With ``sensors`` (``[sensors]``), a log without a configured channel is a one-line LogError
+    (:func:`cwstab.logs.check_sensor_columns`), before anything is fitted or written.
 
     The loader's repair notes (``--resample``) are added to the result's notes. ``.ulg`` files are read
     as PX4 flight logs with ``ulog`` (signals, scale and span; see :mod:`cwstab.ulog`). The model.toml is
@@ -60,6 +65,8 @@ def identify_logs(
             else:
                 o = ulog or UlogOptions()
                 lg = crop_log(load_log(p, columns, arm_m=s.arm_m, resample=resample), o.t_from, o.t_to)
+        if sensors is not None:
+            check_sensor_columns(lg, sensors)
         load_notes.extend(lg.notes)
         return lg
 

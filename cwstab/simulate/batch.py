@@ -86,6 +86,7 @@ __all__ = [
     "IntArray",
     "PlantBatch",
     "SharedTorque",
+    "batch_angle_sigma",
     "make_batch_controller",
     "noise_batch",
     "run_batch",
@@ -249,7 +250,7 @@ def batch_angle_sigma(settings: Settings, Ts: float) -> float:
     """The σ (rad) of the angle the batched controllers read: ``[noise] imu_sigma_deg``, or ``[sensors]`` imu0's.
 
     The batched engine measures only the controllers' angle (``imu0.angle``, the seed stream of
-    :mod:`cwstab.simulate.sensors`); the other channels are not consumed by any controller yet.
+    :mod:`cwstab.sensors`); the other channels are not consumed by any controller yet.
 
     Raises
     ------

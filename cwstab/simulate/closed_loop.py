@@ -19,11 +19,11 @@ from cwstab.controllers.base import Controller
 from cwstab.errors import ConfigError, SimulationError
 from cwstab.model import RollModel
 from cwstab.ranges import check_model_for_settings, check_run_samples
+from cwstab.sensors import SensorChannel, SensorSuite, is_plain
 from cwstab.simulate.faults import FaultChannel
 from cwstab.simulate.motors import MotorPlant
 from cwstab.simulate.plant import ImuNoise, Plant, SimplePlant
 from cwstab.simulate.scenarios import Scenario
-from cwstab.simulate.sensors import SensorChannel, SensorSuite, is_plain
 from cwstab.validate import FloatArray
 
 ProgressFn = Callable[[int], None]

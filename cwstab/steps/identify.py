@@ -11,6 +11,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 from cwstab.artifacts.model_toml import write_model_toml
+from cwstab.config.sensors import SensorSettings
 from cwstab.identify.files import check_outputs, check_usable, identify_logs
 from cwstab.identify.result import IdentResult, IdentSettings
 from cwstab.ulog import UlogOptions
@@ -26,8 +27,11 @@ def identify_step(
     out: Path | str | None = None,
     report: Path | str | None = None,
     ulog: UlogOptions | None = None,
+    sensors: SensorSettings | None = None,
 ) -> IdentResult:
     """Identify from files and write ``out`` (model.toml) and ``report`` (only if the logs loaded and fitted).
+
+    ``sensors`` (the config's ``[sensors]``): every log must hold each configured channel (LogError first).
 
     Raises
     ------
@@ -37,7 +41,14 @@ def identify_step(
     """
     check_outputs([*paths, *validate], out, report)
     res = identify_logs(
-        paths, settings, validate=validate, columns=columns, resample=resample, report=report, ulog=ulog
+        paths,
+        settings,
+        validate=validate,
+        columns=columns,
+        resample=resample,
+        report=report,
+        ulog=ulog,
+        sensors=sensors,
     )
     if out is not None:
         write_model_toml(res, out)
