@@ -288,3 +288,54 @@ def test_cli_identify_refuses_a_log_without_a_configured_channel(
     assert lines[0].startswith("cwstab: error:")
     assert "'imu0_rate_rad_s'" in lines[0]
     assert not out.exists()
+
+
+def test_ulog_import_reads_two_gyro_instances_as_two_imus(tmp_path: Path) -> None:
+    """A flight log written with pyulog's writer: sensor_gyro instances 0 and 1 at 200 Hz → imu0.rate, imu1.rate."""
+    from pyulog import ULog
+
+    from cwstab.ulog import load_ulog
+
+    small = Path(__file__).parent / "data" / "px4" / "sample_log_small.ulg"
+    ulog = ULog(str(small), message_name_filter_list=["vehicle_attitude", "actuator_controls_0", "sensor_gyro"])
+    for lst in (ulog.logged_messages, ulog.dropouts, ulog.changed_parameters):
+        lst.clear()
+    ulog.logged_messages_tagged.clear()
+    t50, t100, t200 = (np.arange(int(30 * f) + 1) / f for f in (50.0, 100.0, 200.0))
+    rate_true = 0.05 * np.sin(2 * np.pi * 0.3 * t200)
+    theta = 0.05 / (2 * np.pi * 0.3) * (1 - np.cos(2 * np.pi * 0.3 * t100))
+    signals = {
+        ("vehicle_attitude", 0): (t100, {"q[0]": np.cos(theta / 2), "q[1]": np.sin(theta / 2)}),
+        ("actuator_controls_0", 0): (t50, {"control[0]": 0.1 * np.sign(np.sin(t50))}),
+        ("sensor_gyro", 0): (t200, {"x": rate_true + 0.001}),
+        ("sensor_gyro", 1): (t200, {"x": rate_true - 0.002}),
+        ("sensor_gyro", 2): (t200, {"x": rate_true + 0.5}),  # a third instance: not an IMU of cwstab's
+    }
+    t0 = int(ulog.start_timestamp) + 1_000_000
+    for d in ulog.data_list:
+        t, values = signals[(d.name, d.multi_id)]
+        new = {k: np.zeros(t.size, dtype=v.dtype) for k, v in d.data.items()}
+        new["timestamp"] = (t0 + np.round(t * 1e6)).astype(d.data["timestamp"].dtype)
+        for k, v in values.items():
+            new[k] = np.asarray(v, dtype=d.data[k].dtype)
+        d.data = new
+    path = tmp_path / "two_gyros.ulg"
+    ulog.write_ulog(str(path))
+    log = load_ulog(path, t_from=2.0, t_to=28.0, require_armed=False)
+    assert set(log.sensors) == {"imu0.angle", "imu0.rate", "imu1.rate"}
+    want = 0.05 * np.sin(2 * np.pi * 0.3 * (log.t - 1.0))  # the signals start 1 s after the log
+    np.testing.assert_allclose(log.sensors["imu0.rate"] - 0.001, want, atol=1e-4)  # linear interpolation at 200 Hz
+    np.testing.assert_allclose(log.sensors["imu1.rate"] + 0.002, want, atol=1e-4)
+    check_sensor_columns(log, _settings({"channels": ["angle", "rate"]}, {"channels": ["rate"]}).sensors)
+
+
+def test_motor_plant_measures_the_gyro_too() -> None:
+    s = _settings({"channels": ["angle", "rate"], "angle_sigma_deg": 1e-9, "rate_sigma_deg_s": 1e-9})
+    s = dataclasses.replace(s, sim=dataclasses.replace(s.sim, plant="motors"))
+    r = _run(s, _short(duration=20.0))
+    assert r.plant == "motors"
+    rate = r.sensors["imu0.rate"].value
+    np.testing.assert_allclose(r.sensors["imu0.angle"].value, r.theta, atol=1e-9)
+    slope = np.gradient(r.theta, r.Ts)
+    assert np.max(np.abs(rate)) > 1e-3
+    assert np.max(np.abs(rate[2:-2] - slope[2:-2])) < 0.1 * np.max(np.abs(rate))  # central difference at Ts
