@@ -22,6 +22,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import NDArray
 
 from cwstab.config.sensors import ResolvedImu
 from cwstab.validate import FloatArray
@@ -44,7 +45,7 @@ def hermite(xq: FloatArray, Ts: float, theta: FloatArray, rate: FloatArray) -> t
 
     Cubic Hermite between neighbouring samples (exact at the samples); 0 before t = 0 (rest).
     """
-    n = theta.size
+    n = theta.shape[0]
     xq = np.asarray(xq, dtype=float)
     if n == 1:
         zero = np.zeros_like(xq)
@@ -97,8 +98,7 @@ class SensorSuite:
             for c in m.channels:
                 name = f"{m.prefix}.{c}"
                 if c == "angle":
-                    rng = np.random.default_rng(seed if m.index == 0 else [seed, 1 + m.index, 0])
-                    self._add[name] = m.angle_sigma * rng.standard_normal(N)
+                    self._add[name] = angle_stream(m, seed, N)
                 else:
                     white = m.rate_sigma * np.random.default_rng([seed, 1 + m.index, 1]).standard_normal(N)
                     bias = np.full(N, m.rate_bias)
@@ -118,11 +118,7 @@ class SensorSuite:
 
     def _measure(self, m: ResolvedImu, kind: str, j: FloatArray, theta: FloatArray, rate: FloatArray) -> FloatArray:
         """Samples ``j`` (indices as floats) of channel ``kind`` of IMU ``m``."""
-        th, om = hermite(j / m.ratio - m.latency_s / self.Ts, self.Ts, theta, rate)
-        true = th if kind == "angle" else om
-        v = true + self._add[f"{m.prefix}.{kind}"][j.astype(int)]
-        q = m.angle_quant if kind == "angle" else m.rate_quant
-        return np.asarray(q * np.round(v / q) if q > 0.0 else v, dtype=float)
+        return _sample(m, kind, self.Ts, j, theta, rate, self._add[f"{m.prefix}.{kind}"][j.astype(int)])
 
     def control_angle(self, k: int, theta: FloatArray, rate: FloatArray) -> float:
         """The controllers' angle reading at control sample k, rad (``theta``, ``rate``: the states up to k)."""
@@ -139,6 +135,55 @@ class SensorSuite:
                 v = self._measure(m, c, j, theta, rate)
                 out[f"{m.prefix}.{c}"] = SensorChannel(self._t[m.index], v, UNITS[c])
         return out
+
+
+def _sample(
+    m: ResolvedImu, kind: str, Ts: float, j: FloatArray, theta: FloatArray, rate: FloatArray, add: FloatArray
+) -> FloatArray:
+    """Samples ``j`` of channel ``kind``: the true motion at ``t_j − latency`` + ``add`` (noise, bias), quantised.
+
+    ``theta``, ``rate``: (k,) or (k, rows) states at the control samples (one arithmetic for a run and a batch).
+    """
+    th, om = hermite(j / m.ratio - m.latency_s / Ts, Ts, theta, rate)
+    v = (th if kind == "angle" else om) + add
+    q = m.angle_quant if kind == "angle" else m.rate_quant
+    return np.asarray(q * np.round(v / q) if q > 0.0 else v, dtype=float)
+
+
+def angle_stream(m: ResolvedImu, seed: int, N: int) -> FloatArray:
+    """The white noise of IMU ``m``'s angle channel, ``N`` samples, rad (the stream of :class:`SensorSuite`)."""
+    rng = np.random.default_rng(seed if m.index == 0 else [seed, 1 + m.index, 0])
+    return np.asarray(m.angle_sigma * rng.standard_normal(N), dtype=float)
+
+
+class BatchAngle:
+    """The controllers' angle of ``rows`` runs at once (the batched engine): row i is what
+    :meth:`SensorSuite.control_angle` gives with ``seeds[i]``, bit for bit.
+
+    Parameters
+    ----------
+    imu : ResolvedImu
+        The IMU the controllers read (the first with an angle channel).
+    seeds : (rows,) int array
+        ``[noise] seed`` per row.
+    Ts : float
+        Control sample time, s.
+    n : int
+        Control samples of the run.
+    """
+
+    def __init__(self, imu: ResolvedImu, seeds: NDArray[np.int64], Ts: float, n: int) -> None:
+        self.imu = imu
+        self.Ts = Ts
+        N = (n - 1) * imu.ratio + 1
+        self._add = np.stack([angle_stream(imu, int(s), N)[:: imu.ratio] for s in seeds.tolist()], axis=1)
+
+    def read(self, k: int, theta: FloatArray, rate: FloatArray) -> FloatArray:
+        """The angles at control sample k, (rows,) rad (``theta``, ``rate``: (≥ k+1, rows) states up to k)."""
+        m = self.imu
+        j = np.array([float(k * m.ratio)])
+        v = _sample(m, "angle", self.Ts, j, theta[: k + 1], rate[: k + 1], self._add[k])
+        return np.asarray(v.reshape(-1), dtype=float)
 
 
 def is_plain(imus: tuple[ResolvedImu, ...], sigma_rad: float) -> bool:

@@ -20,7 +20,7 @@ from cwstab.logs import check_sensor_columns, load_log
 from cwstab.model import RollModel
 from cwstab.sensors import SensorSuite, hermite
 from cwstab.simlog import SimLogSettings, simulate_log, write_log
-from cwstab.simulate.batch import batch_angle_sigma
+from cwstab.simulate.batch import PlantBatch, batch_sensor, run_batch
 from cwstab.simulate.closed_loop import SimResult, make_plant, simulate
 from cwstab.simulate.scenarios import Scenario, builtin_scenarios
 
@@ -169,11 +169,30 @@ def test_bad_sensor_tables() -> None:
             settings_from_mapping(doc)
 
 
-def test_batched_engine_reads_imu0s_angle() -> None:
-    assert batch_angle_sigma(Settings(), 0.1) == np.deg2rad(0.1)
-    assert batch_angle_sigma(_settings({"channels": ["angle", "rate"], "angle_sigma_deg": 0.2}), 0.1) == np.deg2rad(0.2)
-    with pytest.raises(ConfigError, match=r"^sensors.imu\[0\]: the batched engine"):
-        batch_angle_sigma(_settings(GYRO), 0.1)
+def test_batched_engine_reads_the_configured_angle_like_the_single_run() -> None:
+    """run_batch (sweep, tune) with a fast, late, quantised imu0 angle equals the single runs row by row."""
+    assert batch_sensor(Settings(), 0.1) == (np.deg2rad(0.1), None)
+    plain = batch_sensor(_settings({"channels": ["angle", "rate"], "angle_sigma_deg": 0.2}), 0.1)
+    assert plain == (np.deg2rad(0.2), None)
+    model = RollModel.nominal()
+    plants = PlantBatch(np.full(3, model.J) * [1.0, 1.2, 0.9], np.full(3, model.K), np.full(3, model.B), np.ones(3))
+    seeds = np.array([4, 5, 6])
+    for imus in (
+        [{**GYRO, "angle_quant_deg": 0.02, "latency_s": 0.03}],
+        [{"channels": ["rate"]}, {"channels": ["angle"], "angle_sigma_deg": 0.2}],  # the controllers read imu1
+    ):
+        s = _settings(*imus)
+        assert batch_sensor(s, 0.1)[1] is not None
+        sc = _short(duration=20.0)
+        br = run_batch("mpc_unconstrained", model, s, plants, sc, seeds, full=True)
+        for i in range(plants.n):
+            si = dataclasses.replace(s, noise=dataclasses.replace(s.noise, seed=int(seeds[i])))
+            c = build_controllers(model, si, ["mpc_unconstrained"])["mpc_unconstrained"]
+            one = simulate(c, make_plant(plants.model(i), si, c.Ts), sc, si)
+            np.testing.assert_allclose(
+                br.theta_meas[:, i], one.theta_meas, rtol=0, atol=1e-12
+            )  # plants agree to ~1e-15
+            np.testing.assert_allclose(br.tau_cmd[:, i], one.tau_cmd, rtol=0, atol=1e-9 * 800)
 
 
 def _two_imus() -> Settings:

@@ -47,6 +47,7 @@ vectorised, with a 1e-9 margin) take the explicit law; only the others are solve
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -54,10 +55,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from cwstab.config import Settings
+from cwstab.config.sensors import ResolvedImu
 from cwstab.design.bundle import EstimationMPCDesign
 from cwstab.errors import ConfigError
 from cwstab.model import RollModel
 from cwstab.ranges import check_run_samples
+from cwstab.sensors import BatchAngle
 from cwstab.simulate.batch_controllers import (
     BATCH_CONTROLLERS,
     BatchController,
@@ -86,7 +89,7 @@ __all__ = [
     "IntArray",
     "PlantBatch",
     "SharedTorque",
-    "batch_angle_sigma",
+    "batch_sensor",
     "make_batch_controller",
     "noise_batch",
     "run_batch",
@@ -135,6 +138,7 @@ def simulate_batch(
     edges: FloatArray | Sequence[float] = (),
     scenario: str = "",
     full: bool = False,
+    sensor: ResolvedImu | None = None,
 ) -> BatchResult:
     """Run N closed loops from rest for ``duration_s`` (n = round(duration/Ts) + 1 samples).
 
@@ -160,6 +164,9 @@ def simulate_batch(
         Name recorded in the result.
     full : bool
         Also record the measured θ and the wind estimates (otherwise they are empty (0, N) arrays).
+    sensor : ResolvedImu, optional
+        The ``[sensors]`` IMU the controllers read when it is not today's angle (:func:`batch_sensor`): its
+        angle from the true motion (:class:`cwstab.sensors.BatchAngle`) replaces the plant's noisy θ.
     """
     Ts, n = loop_samples(controller.name, controller.Ts, plant.Ts, duration_s)
     if controller.n != plant.n:
@@ -174,10 +181,15 @@ def simulate_batch(
     what = np.empty((n if full else 0, N))
     step_ns = np.empty(n)
     clock = time.perf_counter_ns
+    reader = None if sensor is None else BatchAngle(sensor, np.asarray(seeds, dtype=np.int64), Ts, n)
+    rate = np.zeros((n, N) if reader is not None else (0, N))
     with np.errstate(invalid="ignore", over="ignore"):
         y = plant.reset(tau_w, n, sigma_rad, seeds)
         for k in range(n):
             theta[k] = plant.theta
+            if reader is not None:
+                rate[k] = plant.rate
+                y = reader.read(k, theta, rate)
             if full:
                 meas[k] = y
             c0 = clock()
@@ -232,42 +244,40 @@ def run_batch(
     plant = BatchSimplePlant(plants, ctrl.Ts, settings.wing.tau_max_Nm, settings.sim.substeps)
 
     shared = SharedTorque(scenario, settings, ctrl.Ts / settings.sim.substeps)
+    sigma, sensor = batch_sensor(settings, ctrl.Ts)
     return simulate_batch(
         ctrl,
         plant,
         tau_w or shared,
         scenario.duration_s,
-        batch_angle_sigma(settings, ctrl.Ts),
+        sigma,
         seeds,
         arm_m=settings.wing.arm_m,
         edges=scenario.edges(),
         scenario=scenario.name,
         full=full,
+        sensor=sensor,
     )
 
 
-def batch_angle_sigma(settings: Settings, Ts: float) -> float:
-    """The σ (rad) of the angle the batched controllers read: ``[noise] imu_sigma_deg``, or ``[sensors]`` imu0's.
+def batch_sensor(settings: Settings, Ts: float) -> tuple[float, ResolvedImu | None]:
+    """``(σ, imu)`` of the angle the batched controllers read: today's measurement (``imu`` None) with σ rad,
+    or the ``[sensors]`` IMU whose angle they read when it is not today's (fast, late, quantised or not imu0's).
 
-    The batched engine measures only the controllers' angle (``imu0.angle``, the seed stream of
-    :mod:`cwstab.sensors`); the other channels are not consumed by any controller yet.
-
-    Raises
-    ------
-    ConfigError
-        The controllers' angle is not imu0's at the control rate without latency or quantisation.
+    The batched engine measures only the controllers' angle (:class:`cwstab.sensors.BatchAngle`, equal to the
+    single run's); the other channels are not consumed by any controller yet.
     """
     from cwstab.config.sensors import resolved_imus
+    from cwstab.sensors import SensorSuite, is_plain
 
+    sigma = float(np.deg2rad(settings.noise.imu_sigma_deg))
     if settings.sensors.is_default:
-        return float(np.deg2rad(settings.noise.imu_sigma_deg))
-    m = resolved_imus(settings.sensors, Ts, settings.noise.imu_sigma_deg)[0]
-    if "angle" not in m.channels or m.ratio != 1 or m.latency_s != 0.0 or m.angle_quant != 0.0:
-        raise ConfigError(
-            "sensors.imu[0]: the batched engine (sweep, tune) reads imu0's angle at the control rate without latency "
-            "or quantisation; give imu0 an 'angle' channel with rate_hz = 1/mpc.Ts, latency_s = 0, angle_quant_deg = 0"
-        )
-    return m.angle_sigma
+        return sigma, None
+    imus = resolved_imus(settings.sensors, Ts, settings.noise.imu_sigma_deg)
+    m = SensorSuite(imus, 0, Ts, 1).control_imu
+    if m.index == 0 and is_plain((dataclasses.replace(m, channels=("angle",)),), m.angle_sigma):
+        return m.angle_sigma, None
+    return m.angle_sigma, m
 
 
 class SharedTorque:

@@ -295,6 +295,11 @@ class BatchSimplePlant:
         return self._th
 
     @property
+    def rate(self) -> FloatArray:
+        """True roll rates now, rad/s."""
+        return self._om
+
+    @property
     def applied(self) -> FloatArray:
         """Torques applied at the start of the last interval, N·m."""
         return self._applied
