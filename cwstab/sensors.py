@@ -71,6 +71,11 @@ def hermite(xq: FloatArray, Ts: float, theta: FloatArray, rate: FloatArray) -> t
     return np.where(before, 0.0, th), np.where(before, 0.0, dth)
 
 
+def control_imu(imus: tuple[ResolvedImu, ...]) -> ResolvedImu:
+    """The IMU whose angle the controllers read: the first with an angle channel (the config ensures one)."""
+    return next(m for m in imus if "angle" in m.channels)
+
+
 class SensorSuite:
     """The noise, bias and time grid of every configured channel of one run of ``n`` control samples.
 
@@ -107,8 +112,7 @@ class SensorSuite:
                         steps = m.bias_walk * math.sqrt(Ts / m.ratio) * z[:-1]
                         bias = bias + np.concatenate(([0.0], np.cumsum(steps)))
                     self._add[name] = bias + white
-        angle = [m for m in imus if "angle" in m.channels]
-        self.control_imu = angle[0]
+        self.control_imu = control_imu(imus)
         """The IMU whose angle the controllers read (the first with an angle channel)."""
 
     @property

@@ -268,13 +268,13 @@ def batch_sensor(settings: Settings, Ts: float) -> tuple[float, ResolvedImu | No
     single run's); the other channels are not consumed by any controller yet.
     """
     from cwstab.config.sensors import resolved_imus
-    from cwstab.sensors import SensorSuite, is_plain
+    from cwstab.sensors import control_imu, is_plain
 
     sigma = float(np.deg2rad(settings.noise.imu_sigma_deg))
     if settings.sensors.is_default:
         return sigma, None
     imus = resolved_imus(settings.sensors, Ts, settings.noise.imu_sigma_deg)
-    m = SensorSuite(imus, 0, Ts, 1).control_imu
+    m = control_imu(imus)
     if m.index == 0 and is_plain((dataclasses.replace(m, channels=("angle",)),), m.angle_sigma):
         return m.angle_sigma, None
     return m.angle_sigma, m
