@@ -22,8 +22,8 @@ import numpy as np
 
 from cwstab.config import Settings
 from cwstab.controllers.mpc import EstimationMPC
-from cwstab.controllers.qp_cvxpy import CvxpyQP
-from cwstab.controllers.qp_daqp import DaqpQP
+from cwstab.controllers.mpc.qp_cvxpy import CvxpyQP
+from cwstab.controllers.mpc.qp_daqp import DaqpQP
 from cwstab.design.bundle import design_estimation_mpc
 from cwstab.export.c_build import (
     CController,

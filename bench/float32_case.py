@@ -26,7 +26,7 @@ import numpy as np
 
 from cwstab.config import Settings
 from cwstab.controllers.mpc import EstimationMPC
-from cwstab.controllers.qp_daqp import DaqpQP, daqp_matrices, daqp_vectors
+from cwstab.controllers.mpc.qp_daqp import DaqpQP, daqp_matrices, daqp_vectors
 from cwstab.design.bundle import design_estimation_mpc
 from cwstab.export.c_build import CController, compile_shared, require_daqp_sources
 from cwstab.export.c_controller import write_controller_sources

@@ -16,7 +16,7 @@ import pytest
 
 from cwstab.config import ObserverSettings, Settings
 from cwstab.controllers.mpc import EstimationMPC
-from cwstab.controllers.qp_daqp import DaqpQP
+from cwstab.controllers.mpc.qp_daqp import DaqpQP
 from cwstab.design.bundle import design_estimation_mpc
 from cwstab.errors import ConfigError, ExportError
 from cwstab.export.c_build import find_daqp_sources

@@ -26,7 +26,7 @@ import pytest
 
 from cwstab.config import ObserverSettings, Settings
 from cwstab.controllers.mpc import EstimationMPC
-from cwstab.controllers.qp_daqp import DaqpQP
+from cwstab.controllers.mpc.qp_daqp import DaqpQP
 from cwstab.design.bundle import EstimationMPCDesign, design_estimation_mpc
 from cwstab.export.c_build import compile_harness, compile_shared
 from cwstab.export.c_controller import write_controller_sources

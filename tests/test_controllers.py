@@ -10,8 +10,8 @@ import pytest
 from cwstab.config import PIDSettings, SafetySettings, Settings
 from cwstab.controllers.factory import build_controllers
 from cwstab.controllers.mpc import EstimationMPC
+from cwstab.controllers.mpc.qp_cvxpy import CvxpyQP
 from cwstab.controllers.pid import PID
-from cwstab.controllers.qp_cvxpy import CvxpyQP
 from cwstab.design.bundle import design_estimation_mpc
 from cwstab.errors import ConfigError
 from cwstab.model import RollModel

@@ -22,7 +22,7 @@ from fuzz_support import LONG, record
 
 from cwstab.config import Settings
 from cwstab.controllers.mpc import EstimationMPC
-from cwstab.controllers.qp_daqp import DaqpQP, daqp_matrices, daqp_vectors
+from cwstab.controllers.mpc.qp_daqp import DaqpQP, daqp_matrices, daqp_vectors
 from cwstab.design.bundle import EstimationMPCDesign, design_estimation_mpc
 from cwstab.export.c_build import compile_shared
 from cwstab.export.c_controller import write_controller_sources

@@ -10,8 +10,8 @@ import pytest
 from cwstab.config import Settings
 from cwstab.controllers.factory import build_controllers
 from cwstab.controllers.mpc import EstimationMPC
-from cwstab.controllers.qp_cvxpy import CvxpyQP
-from cwstab.controllers.qp_daqp import DAQP_INF, DaqpQP, daqp_matrices, daqp_vectors
+from cwstab.controllers.mpc.qp_cvxpy import CvxpyQP
+from cwstab.controllers.mpc.qp_daqp import DAQP_INF, DaqpQP, daqp_matrices, daqp_vectors
 from cwstab.design.bundle import EstimationMPCDesign, design_estimation_mpc
 from cwstab.model import RollModel
 from cwstab.simulate.closed_loop import make_plant, simulate

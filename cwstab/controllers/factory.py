@@ -36,10 +36,11 @@ def _build(ctx: BuildContext, names: Sequence[str] | None) -> dict[str, Controll
     wanted = check_controller_names(names)
     s = ctx.settings
     # the model must make sense at the controllers' sample times before anything is designed (cwstab.ranges)
-    check_model_for_settings(ctx.model, s, Ts=min(s.mpc.Ts, s.pid.Ts), delay=any(n != "pid" for n in wanted))
+    specs = [controller_spec(n) for n in wanted]
+    delay = any(spec is not None and spec.uses_model for spec in specs)
+    check_model_for_settings(ctx.model, s, Ts=min(s.mpc.Ts, s.pid.Ts), delay=delay)
     out: dict[str, Controller] = {}
-    for n in wanted:
-        spec = controller_spec(n)
+    for n, spec in zip(wanted, specs, strict=True):
         assert spec is not None
         out[n] = spec.build(ctx)
     return out

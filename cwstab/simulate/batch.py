@@ -13,15 +13,15 @@ Public API
 ``BatchSimplePlant(plants, Ts, tau_max, substeps=20)``
     Exact ZOH per plant, fractional delay per plant (the same piece split as ``SimplePlant``),
     ``reset(tau_w, n_samples, sigma_rad, seeds) -> y0``, ``advance(tau) -> y``, ``.theta``, ``.applied``.
-(The plants live in :mod:`cwstab.simulate.batch_plant`, the controllers below in
-:mod:`cwstab.simulate.batch_controllers`; both are re-exported here.)
+(The plants live in :mod:`cwstab.simulate.batch_plant`, the controllers in their families'
+``cwstab/controllers/<family>/batch.py``, the gate in :mod:`cwstab.controllers.batch_gate`; re-exported here.)
 
 ``BatchGate(params, n)``
     :class:`cwstab.safety.SensorGate`, vectorised, same rules in the same order.
 ``BatchPID(settings, tau_max, gate, n)``, ``BatchMPC(design, n, constrained=False)``, ``BatchPIDFF(design, pid, n)``
     ``reset()``, ``step(y) -> tau`` on (N,) arrays; counters ``rejected``, ``failures``, ``qp_fallbacks`` (N,).
 ``make_batch_controller(name, design_model, settings, n)``
-    ``"pid"``, ``"mpc_unconstrained"``, ``"mpc_constrained"`` (DAQP) or ``"pid_ff"``.
+    The batched law of a registered controller (its spec's ``batch``; the constrained MPC solves with DAQP).
 ``simulate_batch(controller, plant, tau_w, duration_s, sigma_rad, seeds, *, edges=(), scenario="")``
     → :class:`BatchResult` (arrays (N, n) at the controller rate).
 ``run_batch(name, design_model, settings, plants, scenario, seeds, tau_w=None)``
@@ -42,7 +42,7 @@ the trajectories equal to the single-run ones to rounding.
 Constrained MPC: the unconstrained optimum ``U* = K_full F`` is the QP's optimum whenever it satisfies every
 input and output bound (σ = 0, no bound active; the QP is strictly convex). Rows where it does (checked
 vectorised, with a 1e-9 margin) take the explicit law; only the others are solved with DAQP (one warm-started
-:class:`~cwstab.controllers.qp_daqp.DaqpQP` workspace per controller), as in flight. ``qp_solves`` counts them.
+:class:`~cwstab.controllers.mpc.qp_daqp.DaqpQP` workspace per controller), as in flight. ``qp_solves`` counts them.
 """
 
 from __future__ import annotations
@@ -54,26 +54,23 @@ from dataclasses import dataclass
 import numpy as np
 
 from cwstab.config import Settings
+from cwstab.controllers.batch_gate import BatchGate
+from cwstab.controllers.context import BuildContext
+from cwstab.controllers.mpc import BatchMPC
+from cwstab.controllers.pid import BatchPID
+from cwstab.controllers.pid_ff import BatchPIDFF
+from cwstab.controllers.registry import BATCH_NAMES, BatchController, batch_controller
 from cwstab.design.bundle import EstimationMPCDesign
 from cwstab.errors import ConfigError
 from cwstab.model import RollModel
 from cwstab.ranges import check_run_samples
-from cwstab.simulate.batch_controllers import (
-    BATCH_CONTROLLERS,
-    BatchController,
-    BatchGate,
-    BatchMPC,
-    BatchPID,
-    BatchPIDFF,
-    make_batch_controller,
-)
 from cwstab.simulate.batch_plant import BatchSimplePlant, BatchTorqueFn, PlantBatch, noise_batch
 from cwstab.simulate.closed_loop import loop_samples
 from cwstab.simulate.scenarios import Scenario
 from cwstab.validate import BoolArray, FloatArray, IntArray
 
 __all__ = [
-    "BATCH_CONTROLLERS",
+    "BATCH_NAMES",
     "BatchController",
     "BatchGate",
     "BatchMPC",
@@ -120,6 +117,17 @@ class BatchResult:
     sensor_failures: IntArray
     qp_solves: int
     noise_sigma_rad: float
+
+
+def make_batch_controller(
+    name: str,
+    model: RollModel,
+    settings: Settings,
+    n: int,
+    design: EstimationMPCDesign | None = None,
+) -> BatchController:
+    """The batched controller ``name`` designed on ``model`` with ``settings`` (or running ``design``), n rows."""
+    return batch_controller(name, BuildContext(model, settings, design), n)
 
 
 def simulate_batch(

@@ -19,7 +19,7 @@ from cwstab.artifacts.model_toml import Covariance
 from cwstab.config import Settings
 from cwstab.errors import ConfigError
 from cwstab.model import RollModel
-from cwstab.simulate.batch import BATCH_CONTROLLERS
+from cwstab.simulate.batch import BATCH_NAMES
 from cwstab.simulate.plant_scenarios import sweep_names
 from cwstab.simulate.scenarios import Scenario, known_scenarios, scenario_from_mapping
 from cwstab.simulate.turbulence import DEFAULT_TURBULENCE
@@ -58,8 +58,8 @@ def build_spec(
     """Validate ``settings.sweep`` and draw the ensemble around ``model``."""
     sw = settings.sweep
     for c in sw.controllers:
-        if c not in BATCH_CONTROLLERS:
-            raise ConfigError(f"sweep.controllers: {c!r} unknown (expected one of {', '.join(BATCH_CONTROLLERS)})")
+        if c not in BATCH_NAMES:
+            raise ConfigError(f"sweep.controllers: {c!r} unknown (expected one of {', '.join(BATCH_NAMES)})")
     if not sw.controllers:
         raise ConfigError("sweep.controllers: expected at least one controller")
     scenarios = sweep_scenarios(settings, sw.scenarios, model)

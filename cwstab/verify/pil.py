@@ -30,7 +30,7 @@ import numpy as np
 
 from cwstab.config import Settings
 from cwstab.controllers.mpc import EstimationMPC
-from cwstab.controllers.qp_daqp import DaqpQP
+from cwstab.controllers.mpc.qp_daqp import DaqpQP
 from cwstab.design.bundle import EstimationMPCDesign
 from cwstab.errors import ExportError
 from cwstab.export.c_build import find_daqp_sources, require_daqp_sources

@@ -30,12 +30,11 @@ import daqp
 import numpy as np
 
 from cwstab.config import Settings
-from cwstab.controllers.mpc import EstimationMPC
-from cwstab.controllers.qp_daqp import DaqpQP, daqp_matrices, daqp_vectors
+from cwstab.controllers.mpc import BatchMPC, EstimationMPC
+from cwstab.controllers.mpc.qp_daqp import DaqpQP, daqp_matrices, daqp_vectors
 from cwstab.design.bundle import EstimationMPCDesign
 from cwstab.errors import ExportError
 from cwstab.simulate.batch import BatchSimplePlant, IntArray, PlantBatch, SharedTorque, simulate_batch
-from cwstab.simulate.batch_controllers import BatchMPC
 from cwstab.simulate.closed_loop import make_plant, simulate
 from cwstab.simulate.scenarios import Scenario, select_scenarios
 from cwstab.simulate.turbulence import BatchTurbulence, Turbulence

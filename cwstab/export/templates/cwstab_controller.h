@@ -133,7 +133,7 @@ unsigned long cwstab_qp_fallbacks(const cwstab_state_t *st);
 /** QP solves stopped at the iteration cap CWSTAB_QP_ITER_CAP (each one also counts as a fallback). */
 unsigned long cwstab_qp_iter_cap_hits(const cwstab_state_t *st);
 
-/** The QP multipliers of the last solve (nonzero = active; the bound order of cwstab.controllers.qp_daqp):
+/** The QP multipliers of the last solve (nonzero = active; the bound order of cwstab.controllers.mpc.qp_daqp):
  * the first min(cap, M) into lam; returns M (0 in the unconstrained variant). For the equivalence tests. */
 int cwstab_qp_multipliers(const cwstab_state_t *st, cwstab_real_t *lam, int cap);
 

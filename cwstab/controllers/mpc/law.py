@@ -42,7 +42,7 @@ class EstimationMPC(EstimatorController):
     design : EstimationMPCDesign
         Model, observer, MPC and QP data.
     qp : QPSolver or None
-        The QP path of the constrained MPC (e.g. :class:`cwstab.controllers.qp_cvxpy.CvxpyQP`).
+        The QP path of the constrained MPC (e.g. :class:`cwstab.controllers.mpc.qp_cvxpy.CvxpyQP`).
     name : str, optional
         Identifier; defaults to ``mpc_unconstrained`` / ``mpc_constrained``.
     """

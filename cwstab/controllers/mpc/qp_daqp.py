@@ -2,7 +2,7 @@
 
 The condensed QP of :mod:`cwstab.design.qp` is handed to DAQP with the slack as explicit
 variables, ``x = (v, σ)`` (``n = nv + nc``: the free moves and one slack per constrained output),
-exactly as the cvxpy problem of :mod:`cwstab.controllers.qp_cvxpy` states it and as the exported
+exactly as the cvxpy problem of :mod:`cwstab.controllers.mpc.qp_cvxpy` states it and as the exported
 C controller sets it up::
 
     minimise    ½ xᵀ blkdiag(Hn, I) x + (fn, ρ·1)ᵀ x
