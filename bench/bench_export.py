@@ -95,6 +95,7 @@ def _target(settings: Settings) -> None:
     from dataclasses import replace
 
     from cwstab.artifacts.model_toml import read_model_toml
+    from cwstab.controllers.registry import c_variants
     from cwstab.export.firmware import build_firmware
     from cwstab.metrics import compute_metrics
     from cwstab.steps.target import ensemble_spec
@@ -113,7 +114,7 @@ def _target(settings: Settings) -> None:
         for label, model, s in designs:
             d = design_estimation_mpc(model, s)
             out = export_design(d, Path(tmp) / label.split()[0])
-            fp = build_firmware(out, install=False)
+            fp = build_firmware(out, variants=c_variants(), install=False)
             print(f"footprint, {label} (nv = {d.qp.n_v}, nc = {d.qp.n_c}):")
             for v in fp.variants:
                 heap = "none" if not v.allocator else v.allocator

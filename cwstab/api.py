@@ -40,6 +40,7 @@ from cwstab.artifacts.model_toml import design_model, read_model_toml
 from cwstab.compare.outputs import write_compare_outputs
 from cwstab.compare.run import CompareResult, run_compare
 from cwstab.config import Settings, load_settings
+from cwstab.controllers.registry import role_name
 from cwstab.design import statespace
 from cwstab.design.bundle import EstimationMPCDesign, design_estimation_mpc
 from cwstab.design.defaults import apply_defaults, review_grid
@@ -391,7 +392,7 @@ def _plant_model(plant_model: ModelLike) -> RollModel | None:
 def simulate(
     design: Design,
     scenario: str = "step_15lb",
-    controller: str = "mpc_constrained",
+    controller: str = role_name("proposed"),
     *,
     plant_model: ModelLike = None,
 ) -> SimResult:

@@ -41,8 +41,8 @@ JOURNAL = ".cwstab-commit.json"
 STAGE_PREFIX = ".cwstab-stage-"
 """Prefix of the in-directory stages of earlier cwstab versions (swept when found)."""
 _TRASH = ".cwstab-trash"
-_TX = re.compile(r"^\.cwstab-tx-(?P<pid>\d+)-[0-9a-f]{8}$")
-_SIBLING = re.compile(r"^\.(?P<name>.+)\.(?P<what>stage|old)-(?P<pid>\d+)-[0-9a-f]+$")  # earlier versions
+_TX = re.compile(r"^\.cwstab-tx-(?P<proc>\d+)-[0-9a-f]{8}$")
+_SIBLING = re.compile(r"^\.(?P<name>.+)\.(?P<what>stage|old)-(?P<proc>\d+)-[0-9a-f]+$")  # earlier versions
 _SIGNALS = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n))
 _FATAL = tuple(
     getattr(signal, n)
@@ -242,7 +242,7 @@ def sweep_stale_stages(out: Path) -> list[Path]:
             continue
         for entry in entries:
             m = _TX.match(entry.name)
-            if m is None or _alive(int(m["pid"])):
+            if m is None or _alive(int(m["proc"])):
                 continue
             j = _journal(entry)
             if j is None:
@@ -254,7 +254,7 @@ def sweep_stale_stages(out: Path) -> list[Path]:
             done.append(entry)
     for entry in sorted(out.parent.iterdir()) if out.parent.is_dir() else ():
         m = _SIBLING.match(entry.name)
-        if m is None or m["name"] != out.name or _alive(int(m["pid"])):
+        if m is None or m["name"] != out.name or _alive(int(m["proc"])):
             continue
         if m["what"] == "old" and not os.path.lexists(out):
             with contextlib.suppress(OSError):

@@ -15,13 +15,14 @@ import math
 from dataclasses import dataclass
 
 from cwstab.config import Settings
+from cwstab.controllers.registry import CONTROLLERS
 from cwstab.metrics import Metrics
 
 STUDY_SCENARIO = "step_30lb"
 """The scenario the study re-runs (30 lb ≈ 734 N·m, 92 % of the default ±800 N·m)."""
 STUDY_R_TORQUE = (0.1, 0.03)
 """Input weights (per (100 N·m)²) tried besides the configured one."""
-MPC_NAMES = ("mpc_unconstrained", "mpc_constrained")
+MPC_NAMES = tuple(c.name for c in CONTROLLERS if c.mpc)
 
 
 @dataclass(frozen=True)

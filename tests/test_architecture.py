@@ -229,3 +229,35 @@ def test_split_modules_keep_their_import_paths(facade: str) -> None:
     assert used, facade
     assert used <= exported, f"{facade}: imported but not in __all__: {sorted(used - exported)}"
     assert all(hasattr(mod, name) for name in exported)
+
+
+NAME_LITERALS_ALLOWED = ("controllers/", "estimators/", "config/")
+"""Where a controller's name may be written: its family folder and the registry, the estimators, the config."""
+
+
+def _name_literals(names: tuple[str, ...]) -> list[str]:
+    """``path:line: 'name'`` of every str constant equal to a registered name outside the allowed folders."""
+    hits = []
+    for path in sorted(ROOT.rglob("*.py")):
+        rel = path.relative_to(ROOT).as_posix()
+        if rel.startswith(NAME_LITERALS_ALLOWED):
+            continue
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.Constant) and isinstance(node.value, str) and node.value in names:
+                hits.append(f"cwstab/{rel}:{node.lineno}: {node.value!r}")
+    return hits
+
+
+def test_no_controller_name_literals_outside_the_families() -> None:
+    """The house asks a family's spec (its builders and flags), it never matches a controller's name."""
+    assert _name_literals(CONTROLLER_NAMES) == []
+    # the walk finds what it looks for: a scenario name is written outside (the front door's default) ...
+    assert any(h.startswith("cwstab/api.py:") for h in _name_literals(("step_15lb",)))
+    # ... and the controllers' names are written in their family folders
+    mpc = ROOT / "controllers" / "mpc" / "__init__.py"
+    found = [
+        n.value
+        for n in ast.walk(ast.parse(mpc.read_text(encoding="utf-8")))
+        if isinstance(n, ast.Constant) and n.value in CONTROLLER_NAMES
+    ]
+    assert sorted(found) == ["mpc_constrained", "mpc_unconstrained"]

@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 
 from cwstab.config import Settings
+from cwstab.controllers.registry import c_variants
 from cwstab.design.bundle import EstimationMPCDesign, design_estimation_mpc
 from cwstab.export.c_build import CController, compile_shared, find_daqp_sources
 from cwstab.export.firmware import APT_PACKAGES, build_firmware
@@ -132,7 +133,7 @@ def test_pil_fault_run_settles_and_stays_bounded(runs: dict[tuple[bool, str], Pi
 def test_footprint_within_limits_and_no_heap(
     export: Path, csrc: Path, runs: dict[tuple[bool, str], PilRun], tmp_path: Path
 ) -> None:
-    fp = build_firmware(export, csrc, install=False)
+    fp = build_firmware(export, csrc, variants=c_variants(), install=False)
     print("\n" + str(fp))
     for v in fp.variants:
         assert v.allocator == (), f"{v.name}: allocator linked: {v.allocator}"

@@ -6,6 +6,7 @@ from typing import TYPE_CHECKING, Annotated
 import typer
 
 from cwstab.cli.options import ConfigOpt, DelayOpt, TauMaxOpt, cfg_default, examples, model_option
+from cwstab.controllers.names import REGISTERED_NAMES
 from cwstab.registry import PLANTS, help_list
 
 if TYPE_CHECKING:
@@ -13,9 +14,9 @@ if TYPE_CHECKING:
 
     from cwstab.compare.run import CompareResult
 
-CONTROLLERS_HELP = ("pid", "pid_ff", "mpc_unconstrained", "mpc_constrained")
-"""The names of :data:`cwstab.controllers.registry.CONTROLLER_NAMES`, written out so that ``--help`` imports
-no controller (a test checks they match)."""
+CONTROLLERS_HELP = REGISTERED_NAMES
+"""The names of :data:`cwstab.controllers.registry.CONTROLLER_NAMES`, from :mod:`cwstab.controllers.names` so that
+``--help`` imports no controller (a test checks they match)."""
 
 ModelOpt = Annotated[Path | None, model_option("with the design model's J, K, B, Td (from `cwstab identify`)")]
 ScenarioOpt = Annotated[

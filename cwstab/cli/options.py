@@ -12,6 +12,8 @@ from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
+from cwstab.controllers.names import SWEEP_DEFAULT
+
 if TYPE_CHECKING:
     from cwstab.config import Settings
     from cwstab.model import RollModel
@@ -38,7 +40,7 @@ CONFIG_DEFAULTS: dict[str, object] = {
     "sweep.chunk_size": 2500,
     "sweep.workers": 0,
     "sweep.scenarios": ("step_15lb", "step_30lb", "turbulence"),
-    "sweep.controllers": ("pid", "mpc_unconstrained", "mpc_constrained"),
+    "sweep.controllers": SWEEP_DEFAULT,
     "sim.plant": "simple",
 }
 """The ``section.key`` defaults of :class:`cwstab.config.Settings` the help texts quote."""

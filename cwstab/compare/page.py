@@ -6,6 +6,7 @@ import math
 
 from cwstab.compare.run import CompareResult
 from cwstab.compare.table import md_table, metrics_table
+from cwstab.controllers.registry import role_name
 from cwstab.torque_study import study_markdown
 
 TORQUE_LIMIT_SCENARIOS = ("step_25lb", "step_30lb", "step_90pct")
@@ -24,7 +25,7 @@ def _md_num(v: float | int, digits: int = 3) -> str:
 
 def torque_limit_paragraph(result: CompareResult, scenario: str) -> str:
     """A short paragraph: by how much the constrained MPC beats the clipped unconstrained one."""
-    key_c, key_u = (scenario, "mpc_constrained"), (scenario, "mpc_unconstrained")
+    key_c, key_u = (scenario, role_name("proposed")), (scenario, role_name("clipped"))
     if key_c not in result.metrics or key_u not in result.metrics:
         return ""
     mc, mu = result.metrics[key_c], result.metrics[key_u]

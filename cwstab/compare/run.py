@@ -18,6 +18,7 @@ from cwstab.compare.pool import run_in_pool
 from cwstab.config import Settings
 from cwstab.controllers.base import Controller
 from cwstab.controllers.factory import build_controllers, check_controller_names, controllers_from_design
+from cwstab.controllers.registry import controller_spec
 from cwstab.design.bundle import EstimationMPCDesign
 from cwstab.limit import LimitResult, limit_ratios, scenario_limit
 from cwstab.metrics import Metrics, SettlingSpec, compute_metrics, plant_settling
@@ -287,7 +288,8 @@ def _task_cost(task: _Task) -> float:
     (measured serially on the 2-core machine), hence the factor 40; DAQP is much faster (factor 3, a guess).
     """
     _, settings, sc, name, _, _, _, _ = task
-    if name != "mpc_constrained":
+    spec = controller_spec(name)
+    if spec is None or not spec.qp:
         return sc.duration_s
     return sc.duration_s * (40.0 if settings.mpc.qp_backend == "cvxpy" else 3.0)
 

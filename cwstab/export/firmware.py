@@ -17,6 +17,7 @@ from __future__ import annotations
 import os
 import shutil
 import subprocess
+from collections.abc import Mapping
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -291,7 +292,9 @@ def precompute_ldp(out_dir: Path, csrc: Path, dump_c: Path, build: Path, *, doub
     return dest
 
 
-def build_firmware(out_dir: Path, daqp_src: Path | None = None, *, install: bool = True) -> FirmwareFootprint:
+def build_firmware(
+    out_dir: Path, daqp_src: Path | None = None, *, variants: Mapping[str, bool], install: bool = True
+) -> FirmwareFootprint:
     """Cross-compile the controller in ``out_dir`` (both variants) into ``out_dir/firmware``.
 
     Parameters
@@ -301,6 +304,9 @@ def build_firmware(out_dir: Path, daqp_src: Path | None = None, *, install: bool
     daqp_src : Path, optional
         DAQP sources; looked up (:func:`cwstab.export.c_build.find_daqp_sources`) or, if not
         found, fetched from PyPI into ``out_dir/firmware/daqp-src``.
+    variants : mapping of str to bool
+        The C variants to build: name (its build folder and footprint entry) → constrained (the QP build)
+        or not; the exported controllers' (:func:`cwstab.controllers.registry.c_variants`).
     install : bool
         Install the cross compiler with apt-get when it is missing.
     """
@@ -315,13 +321,12 @@ def build_firmware(out_dir: Path, daqp_src: Path | None = None, *, install: bool
     cc = ensure_cross_compiler(install=install)
     compiler = _run([cc, "--version"], CC).splitlines()[0]
     tgt = target_sources(build / "target")
-    variants = []
-    for constrained in (False, True):
-        name = "mpc_constrained" if constrained else "mpc_unconstrained"
+    footprints = []
+    for name, constrained in variants.items():
         elf, ctrl = cross_build(out_dir, csrc, tgt["size_main.c"], build / name, constrained=constrained, cc=cc)
         (text, data, bss), (ctext, _, _) = _size([elf, ctrl])
         state = _symbol_size(elf, "cwstab_fw_state")
-        variants.append(
+        footprints.append(
             VariantFootprint(
                 name=name,
                 text=text,
@@ -336,7 +341,7 @@ def build_firmware(out_dir: Path, daqp_src: Path | None = None, *, install: bool
         target=TARGET,
         compiler=compiler,
         precision="double" if double else "float",
-        variants=tuple(variants),
+        variants=tuple(footprints),
         build_dir=build,
     )
     write_footprint(out_dir / FOOTPRINT_FILE, result.to_dict())

@@ -31,6 +31,7 @@ from cwstab.artifacts.model_toml import LogFitEntry, ParamEntry, read_model_file
 from cwstab.artifacts.torque_study_csv import StudyRow, read_study
 from cwstab.artifacts.trajectories_csv import Trajectory, read_trajectories
 from cwstab.config import Settings
+from cwstab.controllers.registry import role_name
 from cwstab.errors import ConfigError, ReportError
 from cwstab.fileio import sha256_file
 from cwstab.model import RollModel
@@ -186,7 +187,7 @@ def _verdict(design: DesignSummary, comp: Comparison, claims: tuple[Claim, ...],
     if design.warnings:
         lines.append(f"Design warnings: {len(design.warnings)} (listed in the design review).")
     step, what = (WING_STEP, "a 15 lb weight") if wing else (STEP, "a 0.5 τmax torque step")
-    pid, mpc = comp.metric(step, "pid"), comp.metric(step, "mpc_constrained")
+    pid, mpc = comp.metric(step, role_name("baseline")), comp.metric(step, role_name("proposed"))
     if pid is not None and mpc is not None:
         if math.isfinite(pid.settling_time_s) and math.isfinite(mpc.settling_time_s):
             red = 100.0 * (1.0 - mpc.settling_time_s / pid.settling_time_s)

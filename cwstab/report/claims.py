@@ -25,6 +25,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from cwstab.controllers.registry import role_name
 from cwstab.metrics import SettlingSpec
 from cwstab.validate import check_scalar
 
@@ -35,7 +36,8 @@ if TYPE_CHECKING:
 Key = tuple[str, str]
 """(scenario, controller)."""
 
-PID, UNC, CON = "pid", "mpc_unconstrained", "mpc_constrained"
+PID, UNC, CON = role_name("baseline"), role_name("clipped"), role_name("proposed")
+"""The paper's PID, its clipped unconstrained MPC and its constrained MPC (by their registry roles)."""
 
 
 @dataclass(frozen=True)

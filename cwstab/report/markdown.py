@@ -10,6 +10,7 @@ from __future__ import annotations
 from cwstab.compare import table
 from cwstab.compare.table import TextTable as TextTable
 from cwstab.compare.table import fmt
+from cwstab.controllers.registry import role_name
 from cwstab.report.assemble import Report
 from cwstab.report.figures import FigureRef
 from cwstab.report.target_section import NOT_MEASURED, section_markdown, target_section
@@ -187,8 +188,8 @@ def study_table(r: Report) -> TextTable:
     by_key = {(s.r_torque, s.controller): s for s in r.compare.study}
     for s in r.compare.study:
         gain = ""
-        u = by_key.get((s.r_torque, "mpc_unconstrained"))
-        if s.controller == "mpc_constrained" and u is not None and u.iae_m_s > 0:
+        u = by_key.get((s.r_torque, role_name("clipped")))
+        if s.controller == role_name("proposed") and u is not None and u.iae_m_s > 0:
             gain = f"{100 * (u.iae_m_s - s.iae_m_s) / u.iae_m_s:+.1f} %"
         rows.append(
             (

@@ -113,7 +113,7 @@ def run_chunk(spec: SweepSpec, start: int, stop: int) -> dict[str, Any]:
     with threadpool_limits(limits=1):
         blas = max((int(p.get("num_threads", 1)) for p in threadpool_info()), default=1)
         cols = _simulate_chunk(spec, start, stop)
-    cols["_meta"] = {"blas_threads": blas, "seconds": time.perf_counter() - t0, "pid": os.getpid()}
+    cols["_meta"] = {"blas_threads": blas, "seconds": time.perf_counter() - t0, "process": os.getpid()}
     return cols
 
 
@@ -338,7 +338,7 @@ def _assemble(
     )
     cols = {k: v[order] for k, v in cols.items()}
     blas = max(int(r["_meta"]["blas_threads"]) for r in results)
-    pids = tuple(sorted({int(r["_meta"]["pid"]) for r in results}))
+    pids = tuple(sorted({int(r["_meta"]["process"]) for r in results}))
     n_samples = sum(int(np.unique(r["sample"]).size) for r in results)
     return SweepRun(cols, spec, seconds, spec.steps(n_samples), workers, where, blas, n_chunks, pids)
 

@@ -35,7 +35,7 @@ import scipy.linalg
 
 from cwstab.artifacts.model_toml import read_model_file
 from cwstab.config import Settings, TuneSettings
-from cwstab.controllers.mpc import EstimationMPC
+from cwstab.controllers.mpc import UNCONSTRAINED, EstimationMPC
 from cwstab.design.bundle import EstimationMPCDesign, design_estimation_mpc
 from cwstab.design.loop import (
     closed_loop,
@@ -209,7 +209,7 @@ class Evaluator:
         chatter = chatter_rms(design, self.sigma)
         settle: dict[str, float] = {}
         peak: dict[str, float] = {}
-        ctrl = EstimationMPC(design, None, name="mpc_unconstrained")
+        ctrl = EstimationMPC(design, None, name=UNCONSTRAINED.name)
         for sc in self.scenarios:
             for i in range(self.tune.noise_seeds):  # the worst over the noise realisations
                 s_i = settings
@@ -243,7 +243,7 @@ class Evaluator:
         rows = slice(0, n if n is not None else self.ensemble.n)
         plants = self.ensemble.take(rows)
         res = run_batch(
-            "mpc_unconstrained", self.model, settings, plants, self.ens_scenario, self.seeds[rows], design=design
+            UNCONSTRAINED.name, self.model, settings, plants, self.ens_scenario, self.seeds[rows], design=design
         )
         st = batch_metrics(res)["settling_time_s"]
         return float(np.mean(~np.isfinite(st)))

@@ -16,6 +16,7 @@ import tempfile
 from importlib import resources
 from pathlib import Path
 
+from cwstab.controllers.registry import c_variants
 from cwstab.design.bundle import EstimationMPCDesign
 from cwstab.errors import ExportError
 from cwstab.export.c_build import CController
@@ -158,7 +159,7 @@ def check_exported_c(design_dir: Path, design: EstimationMPCDesign, content_hash
             )
 
 
-COMPILED_NAMES = {"mpc_unconstrained": False, "mpc_constrained": True}
+COMPILED_NAMES = c_variants()
 """The controllers the C export implements: name → constrained variant."""
 
 

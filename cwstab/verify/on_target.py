@@ -19,6 +19,7 @@ from pathlib import Path
 
 from cwstab.artifacts.embedded_json import EMBEDDED_FILE, Embedded, read_embedded, write_embedded
 from cwstab.config import Settings
+from cwstab.controllers.registry import c_variants
 from cwstab.design.bundle import EstimationMPCDesign
 from cwstab.export.c_build import fetch_daqp_sources, find_daqp_sources
 from cwstab.export.firmware import build_firmware
@@ -81,7 +82,7 @@ def measure_on_target(
     """
     design_dir = Path(design_dir)
     say = progress or (lambda _s: None)
-    fp = build_firmware(design_dir, daqp_src, install=install)
+    fp = build_firmware(design_dir, daqp_src, variants=c_variants(), install=install)
     lines = [str(fp)]
     say(lines[-1])
     bound = iteration_bound(design, settings, ensemble=ensemble)

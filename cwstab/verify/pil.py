@@ -31,6 +31,7 @@ import numpy as np
 from cwstab.config import Settings
 from cwstab.controllers.mpc import EstimationMPC
 from cwstab.controllers.mpc.qp_daqp import DaqpQP
+from cwstab.controllers.registry import c_variant_name
 from cwstab.design.bundle import EstimationMPCDesign
 from cwstab.errors import ExportError
 from cwstab.export.c_build import find_daqp_sources, require_daqp_sources
@@ -206,7 +207,7 @@ def export_design(design: EstimationMPCDesign, out: Path, digest: str = "pil") -
 def build_pil_image(export_dir: Path, csrc: Path | None, *, constrained: bool) -> Path:
     """Cross-compile the PIL image of the controller in ``export_dir``; the ELF's path."""
     cc = ensure_cross_compiler(install=False)
-    build = Path(export_dir) / "pil" / ("mpc_constrained" if constrained else "mpc_unconstrained")
+    build = Path(export_dir) / "pil" / c_variant_name(constrained)
     tgt = target_sources(build / "target")
     elf, _ = cross_build(export_dir, csrc, tgt["pil_main.c"], build, constrained=constrained, cc=cc)
     return elf
@@ -282,7 +283,7 @@ def run_pil(
     The scenario's own sensor faults (``[scenarios.NAME] sensor``, e.g. the built-in ``step_15lb_faults``)
     corrupt the readings the target receives, exactly as in ``cwstab compare``; ``r.theta_meas`` is what it saw.
     """
-    name = "mpc_constrained" if constrained else "mpc_unconstrained"
+    name = c_variant_name(constrained)
     target = PilController(elf, design.Ts, f"pil_{name}")
     try:
         plant = make_plant(design.model, settings, design.Ts)
@@ -366,7 +367,9 @@ def format_run(run: PilRun) -> str:
 
 def iteration_fit(runs: list[PilRun], worst: int, cap: int) -> dict[str, float]:
     """Least-squares instructions ≈ base + per_iteration × iterations over the constrained PIL steps (not the first)."""
-    pts = [(r.iterations, r.instructions) for run in runs if run.variant == "mpc_constrained" for r in run.records[1:]]
+    pts = [
+        (r.iterations, r.instructions) for run in runs if run.variant == c_variant_name(True) for r in run.records[1:]
+    ]
     it = np.array([p[0] for p in pts], dtype=float)
     ins = np.array([p[1] for p in pts], dtype=float)
     per, base = np.polyfit(it, ins, 1) if np.ptp(it) > 0 else (0.0, float(ins.mean()))
