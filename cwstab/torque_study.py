@@ -15,14 +15,15 @@ import math
 from dataclasses import dataclass
 
 from cwstab.config import Settings
-from cwstab.controllers.registry import CONTROLLERS
+from cwstab.controllers.registry import role_name
 from cwstab.metrics import Metrics
 
 STUDY_SCENARIO = "step_30lb"
 """The scenario the study re-runs (30 lb ≈ 734 N·m, 92 % of the default ±800 N·m)."""
 STUDY_R_TORQUE = (0.1, 0.03)
 """Input weights (per (100 N·m)²) tried besides the configured one."""
-MPC_NAMES = tuple(c.name for c in CONTROLLERS if c.mpc)
+MPC_NAMES = (role_name("clipped"), role_name("proposed"))
+"""The two MPCs the study compares: the clipped unconstrained one, then the constrained one (registry roles)."""
 
 
 @dataclass(frozen=True)

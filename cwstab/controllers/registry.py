@@ -14,9 +14,7 @@ from __future__ import annotations
 from cwstab.controllers import mpc, pid, pid_ff
 from cwstab.controllers.context import BuildContext
 from cwstab.controllers.mpc import QP_SOLVERS, make_qp_solver
-from cwstab.controllers.mpc.batch import BatchMPC
-from cwstab.controllers.pid.batch import BatchPID
-from cwstab.controllers.spec import ControllerSpec, LinearPart, linear_of
+from cwstab.controllers.spec import BatchController, ControllerSpec, LinearPart, linear_of
 from cwstab.errors import ConfigError, DesignError
 from cwstab.realisation import Realisation
 
@@ -47,9 +45,6 @@ CONTROLLER_NAMES: tuple[str, ...] = tuple(c.name for c in CONTROLLERS)
 
 BATCH_NAMES: tuple[str, ...] = tuple(c.name for c in CONTROLLERS if c.batch is not None)
 """The controllers the batched engine runs (those whose family has a batched law)."""
-
-BatchController = BatchPID | BatchMPC
-"""A batched law of a family (``controllers/<family>/batch.py``)."""
 
 
 def controller_spec(name: str) -> ControllerSpec | None:

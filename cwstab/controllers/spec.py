@@ -3,25 +3,53 @@
 The rest of the house asks a spec (its builders and flags) instead of matching controller names:
 the comparison builds with :attr:`ControllerSpec.build`, the batched engine with :attr:`ControllerSpec.batch`,
 the stability review and the sweep take :attr:`ControllerSpec.realise`, the C export and its verification
-read :attr:`ControllerSpec.c_export` and :attr:`ControllerSpec.qp`, the report :attr:`ControllerSpec.paper_role`.
+read :attr:`ControllerSpec.c_export` and :attr:`ControllerSpec.qp`, the report and the torque study
+:attr:`ControllerSpec.paper_role`.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Protocol, runtime_checkable
+from typing import Protocol, runtime_checkable
 
 from cwstab.controllers.base import Controller
 from cwstab.controllers.context import BuildContext
 from cwstab.errors import DesignError
 from cwstab.realisation import Realisation
+from cwstab.validate import FloatArray, IntArray
 
-if TYPE_CHECKING:
-    from cwstab.controllers.mpc.batch import BatchMPC
-    from cwstab.controllers.pid.batch import BatchPID
 
-    BatchController = BatchPID | BatchMPC
+class BatchController(Protocol):
+    """A family's batched law (``controllers/<family>/batch.py``): N rows at once, what the batched engine runs."""
+
+    name: str
+    n: int
+    """Rows."""
+    Ts: float
+    """Sample time, s."""
+    qp_fallbacks: IntArray
+    """QP fallbacks per row since reset."""
+    qp_solves: int
+    """QP solves over all rows since reset."""
+
+    @property
+    def rejected(self) -> IntArray:
+        """Readings rejected per row since reset."""
+
+    @property
+    def failures(self) -> IntArray:
+        """Declared sensor failures per row since reset."""
+
+    @property
+    def tau_w_hat(self) -> FloatArray:
+        """The wind-torque estimates fed forward at the last step, N·m (NaN without an estimator)."""
+
+    def reset(self) -> None:
+        """Zero every row's state and counters."""
+
+    def step(self, y: FloatArray) -> FloatArray:
+        """Measured θ (rad, (N,)) → torque commands (N·m, (N,))."""
 
 
 @runtime_checkable
@@ -67,8 +95,6 @@ class ControllerSpec:
         Whether ``cwstab design`` exports it as C (docs/export.md); its C variant is named after it.
     qp : bool
         Whether it solves the constrained QP every step (its C variant is the constrained one).
-    mpc : bool
-        Whether it is an estimation-based MPC (its plan is the MPC design's; the torque-weight study runs it).
     uses_model : bool
         Whether it is designed on the roll model (its delay and sample time are checked before it is built).
     paper_role : str
@@ -85,6 +111,5 @@ class ControllerSpec:
     realise: Callable[[BuildContext], Realisation] | None = None
     c_export: bool = False
     qp: bool = False
-    mpc: bool = False
     uses_model: bool = True
     paper_role: str = ""

@@ -46,7 +46,7 @@ def _batch_constrained(ctx: BuildContext, n: int) -> BatchMPC:
 
 UNCONSTRAINED = ControllerSpec(
     "mpc_unconstrained", "MPC, unconstrained (clipped)", "tab:green", "-.", build_mpc_unconstrained,
-    batch=_batch_unconstrained, realise=linear_of(build_mpc_unconstrained), c_export=True, mpc=True,
+    batch=_batch_unconstrained, realise=linear_of(build_mpc_unconstrained), c_export=True,
     paper_role="clipped",
 )  # fmt: skip
 """The explicit MPC law, clipped to ±τmax (dash-dotted green)."""
@@ -54,7 +54,7 @@ UNCONSTRAINED = ControllerSpec(
 # its law is the explicit one while no bound is active: the linear part is the unconstrained MPC's
 CONSTRAINED = ControllerSpec(
     "mpc_constrained", "MPC, constrained", "tab:purple", "-", build_mpc_constrained,
-    batch=_batch_constrained, realise=linear_of(build_mpc_unconstrained), c_export=True, qp=True, mpc=True,
+    batch=_batch_constrained, realise=linear_of(build_mpc_unconstrained), c_export=True, qp=True,
     paper_role="proposed",
 )  # fmt: skip
 """The MPC with its QP every step: the paper's proposed controller (solid)."""
