@@ -21,6 +21,7 @@ import math
 import sys
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 
 from cwstab.artifacts.design_json import load_design
@@ -35,6 +36,8 @@ from cwstab.steps.design import design_step
 
 ROOT = Path(__file__).resolve().parent.parent
 DATA = ROOT / "tests" / "data"
+T_REF_SAMPLES = 5
+"""The reference oracle samples and reacts at T/5 (the wing's rate in units of its time scale T)."""
 RATIO_MAX = 2.5
 """The claim: the MPC settles the 50 % τmax step within this factor of the oracle's least settling time."""
 
@@ -87,7 +90,13 @@ def row(name: str, path: Path, tau_max: float, delay: float | None, work: Path) 
     res = run_compare(model, settings, ["step_half_tau"], ["mpc_constrained"], workers=1, settling=spec)
     mpc = res.metrics[("step_half_tau", "mpc_constrained")].settling_time_s
     oracle0 = scenario_limit(model, settings, sc, 0.0, spec).settling_time_s
-    oracle = scenario_limit(model, settings, sc, settings.mpc.Ts, spec).settling_time_s
+    # the reference: the oracle sampled at the plant's base rate T/5 and reacting one such sample late, the same
+    # for every design of the plant (at a design's own faster Ts it reacts sooner and on a short-delay plant
+    # never leaves the noise band: a ratio to it measures the sample time, not the controller)
+    base = T_REF_SAMPLES
+    at_base = replace(settings, mpc=replace(settings.mpc, Ts=p.T / base))
+    oracle = scenario_limit(model, at_base, sc, p.T / base, spec).settling_time_s
+    oracle_ts = scenario_limit(model, settings, sc, settings.mpc.Ts, spec).settling_time_s
     g = run.review.grid
     return {
         "plant": name,
@@ -105,6 +114,7 @@ def row(name: str, path: Path, tau_max: float, delay: float | None, work: Path) 
         "mpc": mpc,
         "oracle0": oracle0,
         "oracle": oracle,
+        "oracle_ts": oracle_ts,
         "ratio": mpc / oracle if oracle > 0 else float("inf"),
     }
 
@@ -116,13 +126,13 @@ def main() -> None:
         work = Path(tmp)
         rows = [row(*case, work) for case in identified(work)]
     head = f"{'plant':<14} {'J':>9} {'K':>9} {'B':>9} {'Td s':>8} {'τmax':>6} {'Ts s':>7} {'grid stable':>12}"
-    print(head + f" {'GM up':>6} {'warn':>4} {'MPC s':>8} {'oracle0':>8} {'oracleTs':>8} {'ratio':>5}")
+    print(head + f" {'GM up':>6} {'warn':>4} {'MPC s':>8} {'oracle0':>8} {'orcl T/5':>8} {'orcl Ts':>8} {'ratio':>5}")
     bad, slow = [], []
     for r in rows:
         print(
             f"{r['plant']:<14} {r['J']:>9.4g} {r['K']:>9.4g} {r['B']:>9.4g} {r['Td']:>8.3g} {r['tau_max']:>6g} "
             f"{r['Ts']:>7g} {r['grid']:>12} {r['gm']:>6.3g} {r['warnings']:>4} {r['mpc']:>8.4g} "
-            f"{r['oracle0']:>8.4g} {r['oracle']:>8.4g} {r['ratio']:>5.2f}"
+            f"{r['oracle0']:>8.4g} {r['oracle']:>8.4g} {r['oracle_ts']:>8.4g} {r['ratio']:>5.2f}"
         )
         if r["unstable"]:
             bad.append(str(r["plant"]))
@@ -130,7 +140,7 @@ def main() -> None:
             slow.append(str(r["plant"]))
     print(f"claim: stable on the whole review grid: {'FAILED for ' + ', '.join(bad) if bad else 'met'}")
     verdict = "NOT met for " + ", ".join(slow) if slow else "met"
-    print(f"claim: MPC settle <= {RATIO_MAX:g} × oracle (reaction Ts): {verdict}")
+    print(f"claim: MPC settle <= {RATIO_MAX:g} × oracle (sampled and reacting at T/5): {verdict}")
     print(f"({time.perf_counter() - t_start:.0f} s)")
     if bad:
         sys.exit(1)

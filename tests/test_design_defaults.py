@@ -63,7 +63,10 @@ def test_rig_defaults_scale_with_tau_max_and_the_static_deflection() -> None:
     assert s.safety.innovation_gate_floor_rad == pytest.approx(0.02 * theta / (800 / NOMINAL_K))
     assert s.observer.Q[2] == pytest.approx(3e8 * (0.05 / 800) ** 2)
     assert s.pid.Kp == pytest.approx(3200 * 0.02 / NOMINAL_J)  # same time scale T = 0.5 s as the wing
-    assert s.mpc.Ts == 0.1
+    # a short delay (Td/T = 0.092) and a quiet sensor: T/10 and the observer and wind filter ×1.5 faster
+    assert s.mpc.Ts == 0.05
+    assert [complex(z).real for z in s.observer.poles] == pytest.approx([z**0.75 for z in (0.65, 0.7, 0.75)])
+    assert s.observer.wind_filter_tau_s == pytest.approx(0.3 / 1.5)
 
 
 def test_time_scale_sets_ts_and_continuous_time_poles() -> None:
@@ -114,7 +117,7 @@ def test_rig_design_with_no_config_is_stable_on_its_whole_grid(tmp_path: Path) -
     assert run.review.stable
     assert g.n_unstable == 0, run.review.warnings
     assert not run.review.warnings
-    assert max(g.Td_offsets) * run.design.Ts == pytest.approx(max(0.2 * 0.046, 0.1 * 0.1))  # 20 % Td, >= Ts/10
+    assert max(g.Td_offsets) * run.design.Ts == pytest.approx(max(0.2 * 0.046, 0.1 * 0.05))  # 20 % Td, >= Ts/10
     md = (tmp_path / "d" / "design.md").read_text(encoding="utf-8")
     assert "## Defaults that scale with the plant" in md
     assert "| mpc.r_torque | 2.56e+08 |" in md

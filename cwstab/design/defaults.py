@@ -50,6 +50,41 @@ NOISE_FREE_SIGMA = 1e-3
 S_MIN, S_MAX = 1e-3, 100.0
 """The time ratio T/T_REF is kept within these (T in [0.5 ms, 50 s], Ts = T/5 in mpc.Ts's range [1e-4, 10] s):
 a plant faster or slower than that is then refused by :mod:`cwstab.ranges` with the reason."""
+DELAY_SHORT = 0.5
+"""A plant whose delay ratio ``Td/T`` is below this is *short-delay* (the wing's is 2): sampled at ``Ts = T/10``
+instead of T/5, so that its loop, no longer waiting for a long delay, gets twice the samples per time scale."""
+SPEED_MAX = 1.5
+"""The observer poles' and the wind filter's speed-up on a short-delay plant (``Td/T <= DELAY_FULL``): the
+continuous-time poles ×1.5, the filter's time constant /1.5. Faster cost the gain margin below 2 on the rig."""
+DELAY_FULL, DELAY_NONE = 0.25, 1.0
+"""The speed-up is ``SPEED_MAX`` for ``Td/T <= DELAY_FULL``, 1 for ``Td/T >= DELAY_NONE`` (the wing and every
+plant within its 1-2-5 bin: exactly the wing's values), linear in ``Td/T`` between."""
+
+
+NOISE_FULL, NOISE_NONE = 0.005, 0.01
+"""The speed-up also needs a quiet sensor: full for a noise ratio ``σ/(τmax·T²/J) <= NOISE_FULL``, none from
+``NOISE_NONE`` (the Silverbox: 0.014, its settling is noise-limited and a faster loop never settled), linear
+between. The ratio is the IMU σ against the angle the full torque moves the inertia in one time scale."""
+
+
+def _ramp(x: float, full: float, none: float) -> float:
+    """1 for ``x <= full``, 0 for ``x >= none``, linear between."""
+    return min(max((none - x) / (none - full), 0.0), 1.0)
+
+
+def loop_speed(delay_ratio: float, noise_ratio: float) -> tuple[float, int]:
+    """``(speed-up, T/Ts)`` for a delay ``delay_ratio`` = Td/T and a noise ``noise_ratio`` = σ/(τmax·T²/J).
+
+    The wing's tuning is delay-limited (Td = 2 T); a plant with a short delay and a quiet sensor keeps the
+    wing's weights but gets a faster observer and wind filter (×:data:`SPEED_MAX` at ``Td/T <= DELAY_FULL``
+    and ``σ/(τmax·T²/J) <= NOISE_FULL``) and, with a delay below :data:`DELAY_SHORT` T, twice the sample
+    rate (``Ts = T/10``). Both ratios are dimensionless: the rule is invariant to the units of time and torque.
+    """
+    ramp = _ramp(delay_ratio, DELAY_FULL, DELAY_NONE) * _ramp(noise_ratio, NOISE_FULL, NOISE_NONE)
+    speed = 1.0 + (SPEED_MAX - 1.0) * ramp
+    return speed, 10 if speed > 1.0 and delay_ratio < DELAY_SHORT else 5
+
+
 GRID_MIN_HALF = 0.3
 """Smallest half-width of the review grid's J, K, B factors (the paper-era ±30 %, wider than the ±10 % asked)."""
 GRID_TD_FRAC = 0.2
@@ -101,6 +136,15 @@ class PlantScales:
         The IMU σ, rad.
     r_sigma : float
         ``σ / SIGMA_REF``; for σ = 0, ``NOISE_FREE_SIGMA·θs / SIGMA_REF``.
+    delay_ratio : float
+        ``Td / T`` with the snapped T (2 on the wing; 0 without a delay).
+    noise_ratio : float
+        ``σ / (τmax·T²/J)``: the IMU σ against the angle the full torque moves the inertia in one T (0.056 on
+        the wing).
+    speed : float
+        The observer's and the wind filter's speed-up (:func:`loop_speed`; 1 on the wing).
+    per_T : int
+        Samples per time scale, ``T / Ts`` (5 on the wing, 10 on a short-delay plant).
     """
 
     T_raw: float
@@ -114,6 +158,10 @@ class PlantScales:
     r_tau: float
     sigma: float
     r_sigma: float
+    delay_ratio: float = 2.0
+    noise_ratio: float = 0.056
+    speed: float = 1.0
+    per_T: int = 5
 
     @property
     def T(self) -> float:
@@ -152,6 +200,8 @@ def plant_scales(model: RollModel, tau_max: float, sigma_rad: float) -> PlantSca
     theta_raw = tau_max * T * T / model.J if integrating else tau_max / model.K
     r_theta = snap_near(theta_raw / THETA_REF)
     r_sigma = sigma_rad / SIGMA_REF if sigma_rad > 0.0 else NOISE_FREE_SIGMA * THETA_REF * r_theta / SIGMA_REF
+    noise_ratio = sigma_rad * model.J / (tau_max * T * T)
+    speed, per_T = loop_speed(td / T, noise_ratio)
     return PlantScales(
         T_raw=T_raw,
         T_from=T_from,
@@ -164,6 +214,10 @@ def plant_scales(model: RollModel, tau_max: float, sigma_rad: float) -> PlantSca
         r_tau=tau_max / TAU_REF,
         sigma=sigma_rad,
         r_sigma=r_sigma,
+        delay_ratio=td / T,
+        noise_ratio=noise_ratio,
+        speed=speed,
+        per_T=per_T,
     )
 
 
@@ -201,16 +255,19 @@ def resolve_defaults(
     """
     p = plant_scales(model, tau_max, sigma_rad)
     s, rt, rj, rs = p.s, p.r_theta, p.r_J, p.r_sigma
-    ts = TS_REF * s if Ts is None else Ts
-    expo = (ts / (T_REF * s)) / (TS_REF / T_REF)
+    ts_rule = TS_REF * s if p.per_T == 5 else T_REF * s / p.per_T
+    ts = ts_rule if Ts is None else Ts
+    expo = p.speed * (ts / (T_REF * s)) / (TS_REF / T_REF) if p.speed != 1.0 else (ts / (T_REF * s)) / (TS_REF / T_REF)
     poles = tuple(complex(z**expo) for z in (0.65, 0.7, 0.75))
     T = f"T = {p.T:.4g} s"
+    fast = f", ×{p.speed:.3g} for Td/T = {p.delay_ratio:.3g} (a short delay)" if p.speed != 1.0 else ""
     out = (
         ScaledDefault(
             "mpc.Ts",
-            TS_REF * s,
+            ts_rule,
             "s",
-            f"T/5 ({T}: {p.T_from} = {p.T_raw:.4g} s snapped to 1-2-5 × 0.5 s, within 0.5 ms … 50 s)",
+            f"T/{p.per_T} ({T}: {p.T_from} = {p.T_raw:.4g} s snapped to 1-2-5 × 0.5 s, within 0.5 ms … 50 s"
+            + (f"; T/10 as Td/T = {p.delay_ratio:.3g} < {DELAY_SHORT:g})" if p.per_T != 5 else ")"),
         ),
         ScaledDefault("mpc.q_theta", 1.0 / (rt * rt), "per (1 mrad)²", f"1 × (θ_wing/θs)² (θs = {p.theta:.4g} rad)"),
         ScaledDefault("mpc.r_torque", 1.0 / (p.r_tau * p.r_tau), "per (100 N·m)²", "1 × (800 N·m / τmax)²"),
@@ -219,7 +276,7 @@ def resolve_defaults(
             "observer.poles",
             poles,
             "per sample",
-            f"exp(−c·Ts/T), c = (2.154, 1.783, 1.438): the wing's 0.65/0.7/0.75 at Ts = 0.1 s, {T}",
+            f"exp(−c·Ts/T), c = (2.154, 1.783, 1.438){fast}: the wing's 0.65/0.7/0.75 at Ts = 0.1 s, {T}",
         ),
         ScaledDefault(
             "observer.Q",
@@ -228,7 +285,12 @@ def resolve_defaults(
             "(1e-4 (σ/σ_wing)², 0.15 (σ/σ_wing)² (0.5 s/T)², 3e8 (τmax/800 N·m)²)",
         ),
         ScaledDefault("observer.R", 0.01 * rs * rs, "rad²", "0.01 (σ/σ_wing)², σ_wing = 0.1°"),
-        ScaledDefault("observer.wind_filter_tau_s", 0.3 * s, "s", f"0.6 T ({T})"),
+        ScaledDefault(
+            "observer.wind_filter_tau_s",
+            0.3 * s if p.speed == 1.0 else 0.3 * s / p.speed,
+            "s",
+            f"0.6 T{f' / {p.speed:.3g} (Td/T = {p.delay_ratio:.3g})' if p.speed != 1.0 else ''} ({T})",
+        ),
         ScaledDefault("observer.rate_tau_s", 2.0 * s, "s", f"4 T ({T})"),
         ScaledDefault("pid.Ts", ts, "s", "= mpc.Ts"),
         ScaledDefault("pid.Kp", 3200.0 * rj / (s * s), "N·m/rad", "3200 (J/J_wing)(0.5 s/T)² (dynamic similarity)"),
