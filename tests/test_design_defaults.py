@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -166,3 +167,62 @@ def test_resolve_defaults_lists_every_scaled_key_once() -> None:
     _, defaults = resolve_defaults(RIG, 0.05, math.radians(0.1))
     assert tuple(d.key for d in defaults) == SCALED_KEYS
     assert all(d.unit and d.rule for d in defaults)
+
+
+def test_short_delay_speed_up_is_a_rule_of_dimensionless_ratios() -> None:
+    from cwstab.design.defaults import loop_speed
+
+    sigma = math.radians(0.1)
+    rig = plant_scales(RIG, 0.05, sigma)
+    assert (rig.speed, rig.per_T) == (1.5, 10)
+    assert rig.delay_ratio == pytest.approx(0.046 / 0.5)
+    assert rig.noise_ratio == pytest.approx(sigma * 0.02 / (0.05 * 0.25))
+    a, b = 0.01, 1e-6  # time ×a, torque ×b: the same ratios, so the same rule
+    small_rig = RollModel(J=0.02 * b * a * a, K=0.09 * b, B=0.006 * b * a, Td=0.046 * a)
+    small = plant_scales(small_rig, 0.05 * b, sigma)
+    assert (small.speed, small.per_T) == (1.5, 10)
+    assert small.delay_ratio == pytest.approx(rig.delay_ratio, rel=1e-12)
+    s_small = apply_defaults(small_rig, with_tau_max(load_settings(None), 0.05 * b))
+    s_rig = apply_defaults(RIG, with_tau_max(load_settings(None), 0.05))
+    assert s_small.mpc.Ts == pytest.approx(a * s_rig.mpc.Ts, rel=1e-12)
+    assert s_small.observer.poles == pytest.approx(s_rig.observer.poles, rel=1e-12)
+    for model, tau in (
+        (RollModel.nominal(), 800.0),
+        (IDENTIFIED_WING, 800.0),
+        (RollModel(5.135e-6, 1.018, 2.309e-4, 0.0), 0.1),
+    ):
+        p = plant_scales(model, tau, sigma)  # the wing (Td/T = 2) and the noise-limited Silverbox (0.014): unchanged
+        assert (p.speed, p.per_T) == (1.0, 5)
+    emps = plant_scales(RollModel(J=94.79, K=0.0, B=207.4, Td=0.001), 150.0, sigma)
+    assert (emps.speed, emps.per_T) == (1.5, 10)
+    assert loop_speed(1.0, 0.0) == (1.0, 5)
+    assert loop_speed(0.25, 0.005) == (1.5, 10)
+    assert loop_speed(0.625, 0.0) == (1.25, 5)  # half way along the delay ramp, no faster sampling above Td/T 0.5
+    assert loop_speed(0.0, 0.0075) == (1.25, 10)
+
+
+def test_rig_speed_up_settles_a_half_tau_max_step_faster(monkeypatch: pytest.MonkeyPatch) -> None:
+    from cwstab.compare.run import run_compare
+    from cwstab.design import defaults
+    from cwstab.limit import scenario_limit
+    from cwstab.simulate.scenarios import scenario_from_mapping
+
+    table = {"kind": "torque_steps", "times_s": [2.0], "torques_Nm": [0.025], "duration_s": 32.0}
+    given = with_tau_max(load_settings(None), 0.05)
+
+    def settle(s: Settings) -> float:
+        s = replace(s, scenarios={"half": table})
+        spec = SettlingSpec(**settling_scales(RIG, s))
+        res = run_compare(RIG, s, ["half"], ["mpc_constrained"], workers=1, settling=spec)
+        return res.metrics[("half", "mpc_constrained")].settling_time_s
+
+    fast = apply_defaults(RIG, given)
+    monkeypatch.setattr(defaults, "SPEED_MAX", 1.0)  # the rule without the short-delay speed-up (T/5, wing speed)
+    slow = apply_defaults(RIG, given)
+    assert (fast.mpc.Ts, slow.mpc.Ts) == (0.05, 0.1)
+    t_fast, t_slow = settle(fast), settle(slow)
+    base = replace(slow, scenarios={"half": table})
+    spec = SettlingSpec(**settling_scales(RIG, base))
+    oracle = scenario_limit(RIG, base, scenario_from_mapping("half", table), 0.1, spec).settling_time_s
+    assert t_fast < 0.75 * t_slow, (t_fast, t_slow)
+    assert t_fast <= 3.6 * oracle, (t_fast, oracle)  # measured 1.75 s against 0.5 s (docs/design.md)

@@ -14,6 +14,8 @@ The scales:
 * the time scale ``T``: the plant's fastest own time constant, ``min(1/ωn, J/B)``, ``2·Td`` for a pure inertia;
   snapped to the 1-2-5 series times the wing's 0.5 s, so the sample time ``Ts = T/5`` is a round rate (a delay
   beyond :data:`cwstab.ranges.MAX_DELAY_SAMPLES` samples of it, 10 T, is refused there, naming ``mpc.Ts``);
+  ``T/10`` with a faster observer on a plant with a short delay and a quiet sensor (:func:`loop_speed`, from
+  the dimensionless ``Td/T`` and ``σ/(τmax·T²/J)``: 1 and T/5 on the wing);
 * the angle scale ``θs``: the static deflection ``τmax/K``, or ``τmax·T²/J`` for an integrating plant
   (``K·T² < 0.1·J``: the angle the full torque moves the inertia in one time scale); taken as the wing's
   800/25489 rad within ±12 % of it (:func:`snap_near`);
