@@ -2,11 +2,13 @@
 with no config on four identified plants — the Silverbox, the EMPS axis, a simulated tabletop rig and the wing.
 
 Per plant: the scaled Ts and time scale, the review grid (points, unstable), the nominal margins, and a 50 % τmax
-torque step: the constrained MPC's settling time against the oracle's least settling time (``cwstab limit``,
-reaction 0 and one sample Ts), with the settling band of :func:`cwstab.design.defaults.settling_scales`. The
-claims: every grid point stable (exit 1 otherwise) and MPC / oracle(Ts) at most 2.5 (printed: met on the wing
-only — the wing's tuning is delay-limited, and scaled by the plant's time constants it keeps the wing's
-normalised speed, while on a near delay-free plant the oracle cancels the step within about one T).
+torque step: the constrained MPC's settling time against the oracle's least settling time (``cwstab limit``),
+with the settling band of :func:`cwstab.design.defaults.settling_scales`. The reference oracle is sampled at the
+plant's base rate T/5 and reacts one such sample late, whatever Ts the design chose (the oracle at reaction 0
+and at the design's Ts are printed too: on a short-delay plant they never leave the noise band). The claims:
+every grid point stable (exit 1 otherwise) and MPC / oracle(T/5) at most 2.5 (printed: met on the wing only —
+the short-delay speed-up of :func:`cwstab.design.defaults.loop_speed` is limited by the gain margin, the
+Silverbox by its noise; docs/design.md).
 
 τmax: the largest |input| of each real log, rounded (Silverbox 0.1 V, EMPS 150 N), the rig's 0.05 N·m and the
 wing's 800 N·m. The EMPS axis is integrating (K = 0) and its delay is not identifiable by inverse dynamics:

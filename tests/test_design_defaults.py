@@ -64,10 +64,10 @@ def test_rig_defaults_scale_with_tau_max_and_the_static_deflection() -> None:
     assert s.safety.innovation_gate_floor_rad == pytest.approx(0.02 * theta / (800 / NOMINAL_K))
     assert s.observer.Q[2] == pytest.approx(3e8 * (0.05 / 800) ** 2)
     assert s.pid.Kp == pytest.approx(3200 * 0.02 / NOMINAL_J)  # same time scale T = 0.5 s as the wing
-    # a short delay (Td/T = 0.092) and a quiet sensor: T/10 and the observer and wind filter ×1.5 faster
+    # a short delay (Td/T = 0.092) and a quiet sensor: T/10 and the observer and wind filter ×1.4 faster
     assert s.mpc.Ts == 0.05
-    assert [complex(z).real for z in s.observer.poles] == pytest.approx([z**0.75 for z in (0.65, 0.7, 0.75)])
-    assert s.observer.wind_filter_tau_s == pytest.approx(0.3 / 1.5)
+    assert [complex(z).real for z in s.observer.poles] == pytest.approx([z**0.7 for z in (0.65, 0.7, 0.75)])
+    assert s.observer.wind_filter_tau_s == pytest.approx(0.3 / 1.4)
 
 
 def test_time_scale_sets_ts_and_continuous_time_poles() -> None:
@@ -174,13 +174,13 @@ def test_short_delay_speed_up_is_a_rule_of_dimensionless_ratios() -> None:
 
     sigma = math.radians(0.1)
     rig = plant_scales(RIG, 0.05, sigma)
-    assert (rig.speed, rig.per_T) == (1.5, 10)
+    assert (rig.speed, rig.per_T) == (1.4, 10)
     assert rig.delay_ratio == pytest.approx(0.046 / 0.5)
     assert rig.noise_ratio == pytest.approx(sigma * 0.02 / (0.05 * 0.25))
     a, b = 0.01, 1e-6  # time ×a, torque ×b: the same ratios, so the same rule
     small_rig = RollModel(J=0.02 * b * a * a, K=0.09 * b, B=0.006 * b * a, Td=0.046 * a)
     small = plant_scales(small_rig, 0.05 * b, sigma)
-    assert (small.speed, small.per_T) == (1.5, 10)
+    assert (small.speed, small.per_T) == (1.4, 10)
     assert small.delay_ratio == pytest.approx(rig.delay_ratio, rel=1e-12)
     s_small = apply_defaults(small_rig, with_tau_max(load_settings(None), 0.05 * b))
     s_rig = apply_defaults(RIG, with_tau_max(load_settings(None), 0.05))
@@ -194,11 +194,11 @@ def test_short_delay_speed_up_is_a_rule_of_dimensionless_ratios() -> None:
         p = plant_scales(model, tau, sigma)  # the wing (Td/T = 2) and the noise-limited Silverbox (0.014): unchanged
         assert (p.speed, p.per_T) == (1.0, 5)
     emps = plant_scales(RollModel(J=94.79, K=0.0, B=207.4, Td=0.001), 150.0, sigma)
-    assert (emps.speed, emps.per_T) == (1.5, 10)
+    assert (emps.speed, emps.per_T) == (1.4, 10)
     assert loop_speed(1.0, 0.0) == (1.0, 5)
-    assert loop_speed(0.25, 0.005) == (1.5, 10)
-    assert loop_speed(0.625, 0.0) == (1.25, 5)  # half way along the delay ramp, no faster sampling above Td/T 0.5
-    assert loop_speed(0.0, 0.0075) == (1.25, 10)
+    assert loop_speed(0.25, 0.005) == (1.4, 10)
+    assert loop_speed(0.625, 0.0) == (pytest.approx(1.2), 5)  # half way along the ramp; T/5 above Td/T = 0.5
+    assert loop_speed(0.0, 0.0075) == (pytest.approx(1.2), 10)
 
 
 def test_rig_speed_up_settles_a_half_tau_max_step_faster(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -225,4 +225,4 @@ def test_rig_speed_up_settles_a_half_tau_max_step_faster(monkeypatch: pytest.Mon
     spec = SettlingSpec(**settling_scales(RIG, base))
     oracle = scenario_limit(RIG, base, scenario_from_mapping("half", table), 0.1, spec).settling_time_s
     assert t_fast < 0.75 * t_slow, (t_fast, t_slow)
-    assert t_fast <= 3.6 * oracle, (t_fast, oracle)  # measured 1.75 s against 0.5 s (docs/design.md)
+    assert t_fast <= 3.8 * oracle, (t_fast, oracle)  # measured 1.85 s against 0.5 s (docs/design.md)

@@ -55,9 +55,10 @@ a plant faster or slower than that is then refused by :mod:`cwstab.ranges` with 
 DELAY_SHORT = 0.5
 """A plant whose delay ratio ``Td/T`` is below this is *short-delay* (the wing's is 2): sampled at ``Ts = T/10``
 instead of T/5, so that its loop, no longer waiting for a long delay, gets twice the samples per time scale."""
-SPEED_MAX = 1.5
+SPEED_MAX = 1.4
 """The observer poles' and the wind filter's speed-up on a short-delay plant (``Td/T <= DELAY_FULL``): the
-continuous-time poles ×1.5, the filter's time constant /1.5. Faster cost the gain margin below 2 on the rig."""
+continuous-time poles ×1.4, the filter's time constant /1.4. The rig's upper gain margin is then 2.05 (×1.5:
+2.02, 0.1 s faster; ×2: 1.91, below the review's 2): faster costs the margin (docs/design.md)."""
 DELAY_FULL, DELAY_NONE = 0.25, 1.0
 """The speed-up is ``SPEED_MAX`` for ``Td/T <= DELAY_FULL``, 1 for ``Td/T >= DELAY_NONE`` (the wing and every
 plant within its 1-2-5 bin: exactly the wing's values), linear in ``Td/T`` between."""
