@@ -263,14 +263,15 @@ def resolve_defaults(
     expo = p.speed * (ts / (T_REF * s)) / (TS_REF / T_REF) if p.speed != 1.0 else (ts / (T_REF * s)) / (TS_REF / T_REF)
     poles = tuple(complex(z**expo) for z in (0.65, 0.7, 0.75))
     T = f"T = {p.T:.4g} s"
-    fast = f", ×{p.speed:.3g} for Td/T = {p.delay_ratio:.3g} (a short delay)" if p.speed != 1.0 else ""
+    why = f"Td/T = {p.delay_ratio:.3g}, σ/(τmax·T²/J) = {p.noise_ratio:.3g}: loop_speed"
+    fast = f", ×{p.speed:.3g} ({why})" if p.speed != 1.0 else ""
     out = (
         ScaledDefault(
             "mpc.Ts",
             ts_rule,
             "s",
             f"T/{p.per_T} ({T}: {p.T_from} = {p.T_raw:.4g} s snapped to 1-2-5 × 0.5 s, within 0.5 ms … 50 s"
-            + (f"; T/10 as Td/T = {p.delay_ratio:.3g} < {DELAY_SHORT:g})" if p.per_T != 5 else ")"),
+            + (f"; T/10: Td/T = {p.delay_ratio:.3g} < {DELAY_SHORT:g}, the observer sped up)" if p.per_T != 5 else ")"),
         ),
         ScaledDefault("mpc.q_theta", 1.0 / (rt * rt), "per (1 mrad)²", f"1 × (θ_wing/θs)² (θs = {p.theta:.4g} rad)"),
         ScaledDefault("mpc.r_torque", 1.0 / (p.r_tau * p.r_tau), "per (100 N·m)²", "1 × (800 N·m / τmax)²"),
@@ -292,7 +293,7 @@ def resolve_defaults(
             "observer.wind_filter_tau_s",
             0.3 * s if p.speed == 1.0 else 0.3 * s / p.speed,
             "s",
-            f"0.6 T{f' / {p.speed:.3g} (Td/T = {p.delay_ratio:.3g})' if p.speed != 1.0 else ''} ({T})",
+            f"0.6 T{f' / {p.speed:.3g} ({why})' if p.speed != 1.0 else ''} ({T})",
         ),
         ScaledDefault("observer.rate_tau_s", 2.0 * s, "s", f"4 T ({T})"),
         ScaledDefault("pid.Ts", ts, "s", "= mpc.Ts"),
