@@ -73,10 +73,11 @@ typecheck: $(STAMP)
 # do not leave one core idle at the end.
 PYTEST_DIST = $(if $(filter 0,$(PYTEST_WORKERS)),,--dist worksteal)
 
-# --nbmake tests examples: the suite plus examples/*.ipynb, each notebook one pytest item (run by nbmake in a
-# fresh kernel; tests/test_examples.py refuses a committed notebook with outputs).
+# --nbmake over the testpaths (tests, examples): the suite plus examples/*.ipynb, each notebook one pytest item
+# (run by nbmake in a fresh kernel; tests/test_examples.py refuses a committed notebook with outputs). No path
+# arguments, so tests/test_readme_numbers.py knows the session is the whole suite the README counts.
 pytest: $(STAMP) $(TEST_PREREQS)
-	$(BIN)/pytest -q -n $(PYTEST_WORKERS) $(PYTEST_DIST) --nbmake tests examples
+	$(BIN)/pytest -q -n $(PYTEST_WORKERS) $(PYTEST_DIST) --nbmake
 
 # lint and types run beside the suite (each target's output is printed whole when it ends; the suite's
 # closing line comes last); any failure fails make test.
