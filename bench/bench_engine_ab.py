@@ -1,0 +1,93 @@
+"""The batched engine's throughput of this tree against another cwstab source tree, measured side by side.
+
+Run: ``.venv/bin/python bench/bench_engine_ab.py --before DIR`` where DIR holds an older ``cwstab/`` (e.g.
+``mkdir /tmp/old && git archive 645c0e1 cwstab | tar -x -C /tmp/old``). Each side runs in its own process
+(``PYTHONPATH`` selects the tree), alternated ``--rounds`` times: the PID and the unconstrained MPC on 2 000
+plants, the constrained MPC (DAQP) on 200, ``step_15lb`` on the nominal wing ±10 %, BLAS limited to one thread.
+The figure is closed-loop steps per second of the process's own CPU time (best of 3 within a run, best over
+the rounds), which a second job on the machine disturbs far less than wall time. Without ``--before`` only
+this tree is measured. (Issue 18: "no slower" after the controller families moved into their folders.)
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+CASES = (("pid", 2000), ("mpc_unconstrained", 2000), ("mpc_constrained", 200))
+"""(controller, plants) measured."""
+
+
+def measure() -> dict[str, float]:
+    """Closed-loop steps per CPU second of each case in this process's cwstab."""
+    import numpy as np
+    from threadpoolctl import threadpool_limits
+
+    from cwstab.config import Settings
+    from cwstab.design.bundle import design_estimation_mpc
+    from cwstab.model import RollModel
+    from cwstab.simulate.batch import PlantBatch, run_batch
+    from cwstab.simulate.scenarios import select_scenarios
+
+    base = Settings()
+    s = dataclasses.replace(base, mpc=dataclasses.replace(base.mpc, qp_backend="daqp"))
+    m = RollModel.nominal()
+    design = design_estimation_mpc(m, s)
+    sc = select_scenarios(s, ["step_15lb"])[0]
+    rng = np.random.default_rng(0)
+    out: dict[str, float] = {}
+    for name, n in CASES:
+        f = 1 + 0.1 * rng.standard_normal((n, 3))
+        kw = {"Ts": s.mpc.Ts} if "Ts" in PlantBatch.__dataclass_fields__ else {}
+        plants = PlantBatch(J=m.J * f[:, 0], K=m.K * f[:, 1], B=m.B * f[:, 2], Td=np.full(n, m.delay), **kw)
+        best = float("inf")
+        with threadpool_limits(1):
+            for _ in range(3):
+                t0 = time.process_time()
+                res = run_batch(name, m, s, plants, sc, np.arange(n), design=design)
+                best = min(best, time.process_time() - t0)
+        out[name] = n * res.t.size / best
+    return out
+
+
+def run_side(tree: Path | None) -> dict[str, float]:
+    """:func:`measure` in a fresh process on ``tree`` (None: this checkout's cwstab)."""
+    env = dict(os.environ)
+    if tree is not None:
+        env["PYTHONPATH"] = str(tree)
+    code = "import json, sys; sys.path.insert(0, %r); from bench_engine_ab import measure; print(json.dumps(measure()))"
+    proc = subprocess.run(
+        [sys.executable, "-c", code % str(Path(__file__).parent)], env=env, capture_output=True, text=True, check=True
+    )
+    result: dict[str, float] = json.loads(proc.stdout.strip().splitlines()[-1])
+    return result
+
+
+def main() -> None:
+    """Print the best steps/s of each side and their ratio."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--before", type=Path, help="a directory holding the older cwstab/ package")
+    ap.add_argument("--rounds", type=int, default=3)
+    args = ap.parse_args()
+    sides: dict[str, Path | None] = {"after": None}
+    if args.before is not None:
+        sides = {"before": args.before, "after": None}
+    best: dict[str, dict[str, float]] = {k: {} for k in sides}
+    for _ in range(args.rounds):
+        for key, tree in sides.items():
+            for name, v in run_side(tree).items():
+                best[key][name] = max(best[key].get(name, 0.0), v)
+    for name, _ in CASES:
+        row = "  ".join(f"{key} {best[key][name] / 1e6:.3g} M" for key in sides)
+        ratio = f"  after/before {best['after'][name] / best['before'][name]:.3f}" if "before" in best else ""
+        print(f"{name:<18} {row} steps per CPU s{ratio}")
+
+
+if __name__ == "__main__":
+    main()
