@@ -176,31 +176,6 @@ class DiscreteRollModel:
         """Number of past commands ``τm(k−1) … τm(k−n)`` the delay needs to be remembered."""
         return self.kd + (1 if self.frac > 0.0 else 0)
 
-    def augmented(self, rate_beta: float | None = None) -> AugmentedModel:
-        """Disturbance-augmented model.
-
-        Parameters
-        ----------
-        rate_beta : float or None
-            None: the constant wind model, ``x_a = (θ, θ', τw)``, ``τw(k+1) = τw(k)``. A value β in
-            (0, 1]: the ramp model, ``x_a = (θ, θ', τw, ṙ)`` with ``τw(k+1) = τw + Ts·ṙ`` and
-            ``ṙ(k+1) = β ṙ`` (ṙ in N·m/s).
-        """
-        n = 3 if rate_beta is None else 4
-        Aa = np.zeros((n, n))
-        Aa[:2, :2] = self.A
-        Aa[:2, 2] = self.Bw
-        Aa[2, 2] = 1.0
-        if rate_beta is not None:
-            Aa[2, 3] = self.Ts
-            Aa[3, 3] = rate_beta
-        pad = np.zeros(n - 2)
-        B0a = np.r_[self.B0, pad]
-        B1a = np.r_[self.B1, pad]
-        Ca = np.zeros((1, n))
-        Ca[0, 0] = 1.0
-        return AugmentedModel(Aa, B0a, B1a, Ca)
-
     def delay_chain(self) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
         """Delay-free realisation ``z(k+1) = Az z + Bz τm(k) + Ez τw``, ``y = Cz z``.
 

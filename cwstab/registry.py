@@ -52,7 +52,8 @@ DISTURBANCE_MODELS: tuple[Choice, ...] = (
     Choice("ramp", "a persistent rate: τw(k+1) = τw + Ts·ṙ, ṙ(k+1) = β ṙ (4 observer states; observer.rate_tau_s)"),
 )
 """Wind-torque models of the observer and the prediction (``[observer] disturbance``;
-:meth:`cwstab.model.DiscreteRollModel.augmented`)."""
+:data:`cwstab.estimators.registry.STRUCTURES`, whose specs
+these names and descriptions are: a test checks they are equal)."""
 
 QP_BACKENDS: tuple[Choice, ...] = (
     Choice("cvxpy", "the reference: a parametrised DPP problem through cvxpy"),

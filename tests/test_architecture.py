@@ -14,10 +14,20 @@ from cwstab.config import MPCSettings, ObserverSettings, Settings, SimSettings
 from cwstab.controllers.registry import CONTROLLER_NAMES, CONTROLLERS, QP_SOLVERS, controller_order
 from cwstab.errors import ConfigError
 from cwstab.estimators.gains import OBSERVER_DESIGNS
+from cwstab.estimators.registry import STRUCTURE_NAMES, STRUCTURES, structure, structure_of
 from cwstab.metrics import METRIC_COLUMNS, Metrics
 from cwstab.model import RollModel
 from cwstab.plotting import style
-from cwstab.registry import EXPORT_TARGETS, OBSERVERS, PLANTS, QP_BACKENDS, SCENARIO_KINDS, names
+from cwstab.registry import (
+    DISTURBANCE_MODELS,
+    EXPORT_TARGETS,
+    OBSERVERS,
+    PLANTS,
+    QP_BACKENDS,
+    SCENARIO_KINDS,
+    Choice,
+    names,
+)
 from cwstab.simulate.closed_loop import make_plant
 from cwstab.simulate.scenarios import KINDS
 from cwstab.steps.design import TARGET_BUILDS
@@ -261,3 +271,40 @@ def test_no_controller_name_literals_outside_the_families() -> None:
         if isinstance(n, ast.Constant) and n.value in CONTROLLER_NAMES
     ]
     assert sorted(found) == ["mpc_constrained", "mpc_unconstrained"]
+
+
+STRUCTURE_LITERALS_ALLOWED = ("registry.py",)
+"""Outside the allowed folders, where a wind-torque structure's name may still be written: ``cwstab/registry.py``
+(floor 0) writes the names out for the config's validation, which must not import the estimators; a test below
+checks they equal the specs'."""
+
+
+def test_disturbance_models_are_the_registered_structures() -> None:
+    """``[observer] disturbance`` validates against exactly the structures of estimators/registry.py."""
+    assert tuple(Choice(s.name, s.description) for s in STRUCTURES) == DISTURBANCE_MODELS
+    assert names(DISTURBANCE_MODELS) == STRUCTURE_NAMES
+    assert len(set(STRUCTURE_NAMES)) == len(STRUCTURE_NAMES)
+    assert ObserverSettings().disturbance == STRUCTURES[0].name
+    dm = RollModel.nominal().discretize(0.1)
+    for s in STRUCTURES:
+        aug = s.augment(dm)
+        assert aug.n == s.n_states
+        assert structure_of(aug) is s
+        assert structure(s.name) is s
+        assert (s.rate_beta(0.1, ObserverSettings()) is not None) == s.has_rate
+
+
+def test_no_structure_name_literals_outside_the_estimators() -> None:
+    """The house asks a structure's spec (``structure_of(aug)``, ``structure(name)``), it never matches its name."""
+    hits = [
+        h
+        for h in _name_literals(STRUCTURE_NAMES)
+        if not h.startswith(tuple(f"cwstab/{a}:" for a in STRUCTURE_LITERALS_ALLOWED))
+    ]
+    assert hits == []
+    # the walk finds them where they are written: in their folders (skipped) and in the floor-0 list (allowed)
+    assert {h.split(":")[0] for h in _name_literals(STRUCTURE_NAMES)} == {"cwstab/registry.py"}
+    for s in STRUCTURES:
+        init = ROOT / "estimators" / s.name / "__init__.py"
+        found = [n.value for n in ast.walk(ast.parse(init.read_text(encoding="utf-8"))) if isinstance(n, ast.Constant)]
+        assert s.name in found

@@ -14,6 +14,7 @@ from cwstab.config import MPCSettings, ObserverSettings, Settings
 from cwstab.design.mpc import design_mpc
 from cwstab.design.observer import dare_residual, design_observer, kalman_observer, place_observer
 from cwstab.errors import DesignError, ModelError
+from cwstab.estimators.constant import SPEC as CONSTANT
 from cwstab.model import AugmentedModel, RollModel, zoh
 
 NOMINAL = RollModel()
@@ -64,7 +65,7 @@ def test_model_validation_names_parameter() -> None:
 
 @pytest.mark.parametrize("poles", [(0.65, 0.7, 0.75), (0.5, 0.5, 0.5), (0.6, 0.3 + 0.2j, 0.3 - 0.2j), (0.0, 0.1, -0.2)])
 def test_pole_placement_gives_requested_eigenvalues(poles: tuple[complex, ...]) -> None:
-    aug = NOMINAL.discretize(0.1).augmented()
+    aug = CONSTANT.augment(NOMINAL.discretize(0.1))
     obs = place_observer(aug, poles)
     closed = aug.A - np.outer(obs.L, aug.C[0])
     # compare characteristic polynomials: eigenvalues of a repeated pole are ill-conditioned
@@ -83,13 +84,13 @@ def test_pole_placement_gives_requested_eigenvalues(poles: tuple[complex, ...]) 
     ],
 )
 def test_bad_poles_are_rejected(poles: tuple[complex, ...], msg: str) -> None:
-    aug = NOMINAL.discretize(0.1).augmented()
+    aug = CONSTANT.augment(NOMINAL.discretize(0.1))
     with pytest.raises(DesignError, match=msg):
         place_observer(aug, poles)
 
 
 def test_kalman_gain_equals_python_control_dlqe_and_solves_dare() -> None:
-    aug = NOMINAL.discretize(0.1).augmented()
+    aug = CONSTANT.augment(NOMINAL.discretize(0.1))
     Q = np.diag([1e-4, 0.15, 3e8])
     obs = kalman_observer(aug, Q, 0.01)
     L_ref, _P_ref, _ = control.dlqe(aug.A, np.eye(3), aug.C, Q, np.array([[0.01]]))
@@ -100,7 +101,7 @@ def test_kalman_gain_equals_python_control_dlqe_and_solves_dare() -> None:
 
 
 def test_kalman_rejects_bad_covariances() -> None:
-    aug = NOMINAL.discretize(0.1).augmented()
+    aug = CONSTANT.augment(NOMINAL.discretize(0.1))
     with pytest.raises(DesignError, match=r"observer\.Q.*semidefinite"):
         kalman_observer(aug, np.diag([1.0, -1.0, 1.0]), 0.01)
     with pytest.raises(DesignError, match=r"observer\.R"):
@@ -108,7 +109,7 @@ def test_kalman_rejects_bad_covariances() -> None:
 
 
 def test_design_observer_dispatches_on_method() -> None:
-    aug = NOMINAL.discretize(0.1).augmented()
+    aug = CONSTANT.augment(NOMINAL.discretize(0.1))
     assert design_observer(aug, ObserverSettings(method="kalman")).method == "kalman"
     assert design_observer(aug, ObserverSettings(method="place")).method == "place"
 
@@ -171,7 +172,7 @@ def test_settings_with_integer_ts_mismatch_is_an_error() -> None:
 
 def test_unobservable_pair_is_reported() -> None:
     # every RollModel is observable from θ; a wind that does not enter the dynamics is not
-    aug = NOMINAL.discretize(0.1).augmented()
+    aug = CONSTANT.augment(NOMINAL.discretize(0.1))
     A = aug.A.copy()
     A[:2, 2] = 0.0
     blind = AugmentedModel(A, aug.B0, aug.B1, aug.C)

@@ -12,6 +12,7 @@ from cwstab.config import ObserverSettings, Settings, WingSettings
 from cwstab.controllers.mpc import EstimationMPC
 from cwstab.design.bundle import design_estimation_mpc
 from cwstab.errors import ConfigError, DesignError
+from cwstab.estimators.registry import structure, structure_of
 from cwstab.model import RollModel
 
 RAMP = ObserverSettings(disturbance="ramp", poles=(0.7, 0.75, 0.8, 0.85), rate_tau_s=1e5, wind_filter_tau_s=0.0)
@@ -20,14 +21,15 @@ UNSATURATED = Settings(wing=WingSettings(tau_max_Nm=1e12))
 
 def test_ramp_model_has_four_states_and_the_rate_persistence() -> None:
     dm = RollModel().discretize(0.1)
-    aug = dm.augmented(rate_beta=math.exp(-0.1 / 2.0))
+    aug = structure("ramp").augment(dm, ObserverSettings(disturbance="ramp", rate_tau_s=2.0))
     assert aug.n == 4
     assert aug.A.shape == (4, 4)
     assert aug.A[2, 3] == pytest.approx(0.1)
     assert aug.A[3, 3] == pytest.approx(math.exp(-0.05))
     assert aug.rate_beta == pytest.approx(math.exp(-0.05))
-    assert dm.augmented().n == 3
-    assert dm.augmented().rate_beta is None
+    assert structure("constant").augment(dm).n == 3
+    assert structure("constant").augment(dm).rate_beta is None
+    assert structure_of(aug) is structure("ramp")
     aug.check_observable()
 
 

@@ -27,6 +27,7 @@ from cwstab.design.qp import QPData
 from cwstab.design.review import DesignReview
 from cwstab.errors import CwstabError, ExportError
 from cwstab.estimators.gains import ObserverDesign
+from cwstab.estimators.registry import STRUCTURE_NAMES, structure, structure_of
 from cwstab.fileio import atomic_write_text, read_json
 from cwstab.model import AugmentedModel, DiscreteRollModel, RollModel
 from cwstab.ranges import MAX_DELAY_SAMPLES
@@ -80,8 +81,9 @@ def design_to_json(
     """
     dm, aug, obs, mpc, qp, m = design.dm, design.aug, design.observer, design.mpc, design.qp, design.model
     x_unit = "rows (rad, rad/s)"
-    beta = aug.rate_beta  # the ramp wind model's rate persistence; None: the constant model
-    r_x, r_u, r_l = (", N*m/s", ", -", ", N*m/(rad*s)") if beta is not None else ("", "", "")
+    kind = structure_of(aug)
+    beta = aug.rate_beta  # the torque rate's persistence; None: a structure without a rate state
+    r_x, r_u, r_l = (", N*m/s", ", -", ", N*m/(rad*s)") if kind.has_rate else ("", "", "")
     doc: dict[str, Any] = {
         "format": FORMAT,
         "version": VERSION,
@@ -113,7 +115,7 @@ def design_to_json(
         },
         "observer": {
             "method": obs.method,
-            "disturbance": "constant" if beta is None else "ramp",
+            "disturbance": kind.name,
             "L": _mat(obs.L, f"(1, 1/s, N*m/rad{r_l})"),
             "error_eigenvalues": [[float(z.real), float(z.imag)] for z in np.asarray(obs.error_eigenvalues)],
             "P": None if obs.P is None else _mat(obs.P, f"covariance of (rad, rad/s, N*m{r_x})"),
@@ -149,7 +151,8 @@ def design_to_json(
         "gate": _gate(design.gate),
         "review": review.to_dict(),
     }
-    if beta is not None:
+    if kind.has_rate:
+        assert beta is not None
         doc["observer"]["rate_tau_s"] = _num(settings.observer.rate_tau_s, "s")
         doc["observer"]["rate_beta"] = _num(beta, "- per sample (rate(k+1) = beta rate(k))")
         assert mpc.gamma_rate is not None
@@ -286,20 +289,20 @@ def _wind_model(o: Any, p: Any, aug: AugmentedModel, settings: Settings) -> np.n
 
     A file without ``observer.disturbance`` (written before the ramp model existed) is a constant design.
     """
-    kind = o.get("disturbance", "constant")
+    kind = o.get("disturbance", STRUCTURE_NAMES[0])
     if kind != settings.observer.disturbance:
         raise ExportError(
             f"observer.disturbance: {kind!r}, but the stored settings say {settings.observer.disturbance!r}"
         )
-    n = 4 if kind == "ramp" else 3
+    n = structure(kind).n_states
     if aug.A.shape != (n, n) or aug.B0.shape != (n,) or aug.B1.shape != (n,) or aug.C.shape != (1, n):
         raise ExportError(f"augmented: expected {n} observer states for the {kind} wind model, got A_a {aug.A.shape}")
-    if kind != "ramp":
+    if not structure(kind).has_rate:
         if "gamma_rate" in p:
-            raise ExportError("mpc.gamma_rate: present, but the wind model is constant")
+            raise ExportError(f"mpc.gamma_rate: present, but the wind model is {kind}")
         return None
     if "gamma_rate" not in p:
-        raise ExportError("mpc.gamma_rate: missing (the ramp wind model needs it)")
+        raise ExportError(f"mpc.gamma_rate: missing (the {kind} wind model needs it)")
     gr = _arr(p["gamma_rate"], "mpc.gamma_rate")
     Np = check_int("mpc.Np", p["Np"], low=1, error=ExportError)
     if gr.shape != (Np,):

@@ -34,6 +34,7 @@ from cwstab.design.margins import (
     zero_eigenvalue_count,
 )
 from cwstab.errors import DesignError
+from cwstab.estimators.registry import STRUCTURE_NAMES, structure_of
 
 __all__ = [
     "DELAY_MARGIN_MIN_SAMPLES",
@@ -116,7 +117,7 @@ class DesignReview:
     grid: RobustnessGrid
     Ts: float
     warnings: tuple[str, ...] = field(default=())
-    disturbance: str = "constant"
+    disturbance: str = STRUCTURE_NAMES[0]
     rate_tau_s: float | None = None
     loop_zero_eigenvalues: int = 0
 
@@ -222,8 +223,8 @@ def review_design(design: EstimationMPCDesign, settings: Settings, grid: GridSpe
         grid=grid_,
         Ts=design.Ts,
         warnings=warnings,
-        disturbance="constant" if design.aug.rate_beta is None else "ramp",
-        rate_tau_s=None if design.aug.rate_beta is None else settings.observer.rate_tau_s,
+        disturbance=structure_of(design.aug).name,
+        rate_tau_s=structure_of(design.aug).rate_tau_s(settings.observer),
     )
 
 

@@ -8,6 +8,7 @@ import numpy as np
 
 from cwstab.design.margins import DELAY_SCAN_MAX_SAMPLES, GAIN_SCAN_MAX
 from cwstab.design.review import DELAY_MARGIN_MIN_SAMPLES, GAIN_MARGIN_DOWN_MAX, GAIN_MARGIN_MIN, DesignReview
+from cwstab.estimators.registry import structure
 
 
 def _db(g: float) -> str:
@@ -23,9 +24,7 @@ def _z(z: complex) -> str:
 
 
 def _wind_model(r: DesignReview) -> str:
-    if r.disturbance == "ramp":
-        return f"ramp wind model, {len(r.observer_eigenvalues)} states, rate persistence {r.rate_tau_s:g} s"
-    return f"{r.disturbance} wind model, {len(r.observer_eigenvalues)} states"
+    return structure(r.disturbance).describe(len(r.observer_eigenvalues), r.rate_tau_s)
 
 
 def summary_lines(review: DesignReview) -> list[str]:
@@ -62,10 +61,8 @@ def review_markdown(review: DesignReview, *, title: str = "Design review") -> st
     r, g = review, review.grid
     out = [f"# {title}", "", *(f"- {ln}" for ln in summary_lines(r)), ""]
     out += ["## Observer", "", f"Method: {r.observer_method}; {_wind_model(r)}."]
-    if r.disturbance == "ramp":
-        out.append(
-            "State (θ, θ', τw, ṙ): τw(k+1) = τw + Ts·ṙ, ṙ(k+1) = β ṙ; the MPC prediction adds γ_r ṙ̂ (docs/control.md)."
-        )
+    if state := structure(r.disturbance).state_text:
+        out.append(state)
     if r.observer_poles is not None:
         out.append(f"Requested poles: {', '.join(_z(complex(p)) for p in r.observer_poles)}.")
     out += ["", "| eigenvalue of A_a − L C_a | modulus |", "|---|---|"]

@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from cwstab.config import Settings
 from cwstab.estimators.gains import ObserverDesign, design_observer
+from cwstab.estimators.registry import structure
 from cwstab.model import AugmentedModel, DiscreteRollModel, RollModel
 from cwstab.safety import GateParams
 
@@ -50,9 +50,9 @@ def wind_alpha(settings: Settings, Ts: float) -> float:
 
 
 def rate_beta(settings: Settings, Ts: float) -> float | None:
-    """β of the ramp wind model at sample time ``Ts`` (s), ``exp(−Ts/rate_tau_s)``; None for the constant model."""
+    """β of the configured structure's torque rate at sample time ``Ts`` (s); None when it has no rate state."""
     obs = settings.observer
-    return math.exp(-Ts / obs.rate_tau_s) if obs.disturbance == "ramp" else None
+    return structure(obs.disturbance).rate_beta(Ts, obs)
 
 
 def gate_params(settings: Settings, Ts: float) -> GateParams:
@@ -72,7 +72,7 @@ def design_estimator(model: RollModel, settings: Settings, Ts: float) -> Estimat
         Invalid poles, Q or R.
     """
     dm = model.discretize(Ts)
-    aug = dm.augmented(rate_beta(settings, Ts))
+    aug = structure(settings.observer.disturbance).augment(dm, settings.observer)
     return EstimatorDesign(
         dm=dm,
         aug=aug,

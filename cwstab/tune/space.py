@@ -14,6 +14,7 @@ from typing import Any
 
 from cwstab.config import Settings, TuneSettings
 from cwstab.errors import ConfigError
+from cwstab.estimators.registry import STRUCTURE_NAMES, rate_structure, structure
 
 
 @dataclass(frozen=True)
@@ -88,7 +89,8 @@ def search_space(tune: TuneSettings) -> tuple[Param, ...]:
             ("kalman_q_tau", tune.kalman_q_tau, True, False, True, "kalman"),
             ("kalman_r", tune.kalman_r, True, False, True, "kalman"),
         ]
-    ramp = tune.disturbance in ("ramp", "both")
+    rate = rate_structure().name  # the structure whose torque rate (rate_tau_s, 4th pole, Q_rate) is tuned
+    ramp = tune.disturbance in (rate, "both")
     ramp_names = {"pole_4", "rate_tau_s", "kalman_q_rate"}
     if ramp:
         spec.append(("rate_tau_s", tune.rate_tau_s, True, False, True, None))
@@ -105,7 +107,7 @@ def search_space(tune: TuneSettings) -> tuple[Param, ...]:
             raise ConfigError(f"tune.poles: every pole must lie inside the unit disc, got {rng[1]:g}")
         if integer and (rng[0] < 1 or rng[0] != int(rng[0]) or rng[1] != int(rng[1])):
             raise ConfigError(f"tune.{name}: expected whole numbers >= 1, got [{rng[0]:g}, {rng[1]:g}]")
-        dist = "ramp" if name in ramp_names else None
+        dist = rate if name in ramp_names else None
         out.append(Param(name, rng[0], rng[1], log=log, integer=integer, observer=obs, disturbance=dist))
     searched = [p for p in out if not p.fixed]
     if not searched and tune.observer != "both" and tune.disturbance != "both":
@@ -121,7 +123,7 @@ def suggest(trial: Any, space: tuple[Param, ...], tune: TuneSettings) -> dict[st
     else:
         params["observer"] = tune.observer
     if tune.disturbance == "both":
-        params["disturbance"] = trial.suggest_categorical("disturbance", ["constant", "ramp"])
+        params["disturbance"] = trial.suggest_categorical("disturbance", list(STRUCTURE_NAMES))
     else:
         params["disturbance"] = tune.disturbance
     for p in space:
@@ -150,7 +152,7 @@ def apply_params(base: Settings, params: Mapping[str, float | str]) -> Settings:
     obs = base.observer
     method = str(params.get("observer", obs.method))
     disturbance = str(params.get("disturbance", obs.disturbance))
-    n = 4 if disturbance == "ramp" else 3
+    n = structure(disturbance).n_states
     poles = obs.poles
     if method == "place" and all(f"pole_{i}" in params for i in range(1, n + 1)):
         poles = tuple(complex(float(params[f"pole_{i}"])) for i in range(1, n + 1))
