@@ -30,7 +30,7 @@ __version__ = "0.2.0"
 _VERBS = ("identify", "design", "simulate", "compare")
 """Names that are both a subpackage and a function of :mod:`cwstab.api`."""
 _API: tuple[str, ...] = ("CompareResult", "Design", "IdentSettings", "IdentifiedModel", "RollModel", "Settings")
-_API += ("SimResult", "compare_figure", "load_design", "metrics_table")
+_API += ("SimResult", "compare_figure", "controller_name", "load_design", "metrics_table")
 _FRONT = "cwstab.api"  # imported by name only, when first used (the floor plan's root stays on floor 0)
 
 __all__ = ["__version__", *_VERBS, *_API]

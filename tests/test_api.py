@@ -18,6 +18,7 @@ import pytest
 
 import cwstab
 import cwstab.api as api
+import cwstab.api.designs as designs
 from cwstab.config import ObserverSettings, Settings
 from cwstab.errors import ConfigError, CwstabError, ModelError
 from cwstab.identify.result import IdentSettings
@@ -26,12 +27,16 @@ ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "data"
 HEAVY = ("cvxpy", "dask", "distributed", "control", "numpy", "scipy", "pandas", "matplotlib", "optuna")
 
-_DOCTESTS = [t for t in doctest.DocTestFinder().find(api, "cwstab.api") if t.examples]
+_DOCTESTS = [
+    t for m in (api, designs) for t in doctest.DocTestFinder().find(m, m.__name__) if t.examples
+]  # cwstab/api/__init__.py and cwstab/api/designs.py
 
 
 def test_every_public_function_has_an_example() -> None:
     with_examples = {t.name.rpartition(".")[2] for t in _DOCTESTS}
-    functions = {n for n in api.__all__ if callable(getattr(api, n)) and getattr(api, n).__module__ == "cwstab.api"}
+    functions = {
+        n for n in api.__all__ if callable(getattr(api, n)) and getattr(api, n).__module__.startswith("cwstab.api")
+    }
     assert functions - {"Design"} <= with_examples, functions - with_examples
     assert {"closed_loop", "identify", "design", "simulate", "compare"} <= with_examples
 

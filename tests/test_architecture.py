@@ -262,7 +262,7 @@ def test_no_controller_name_literals_outside_the_families() -> None:
     """The house asks a family's spec (its builders and flags), it never matches a controller's name."""
     assert _name_literals(CONTROLLER_NAMES) == []
     # the walk finds what it looks for: a scenario name is written outside (the front door's default) ...
-    assert any(h.startswith("cwstab/api.py:") for h in _name_literals(("step_15lb",)))
+    assert any(h.startswith("cwstab/api/__init__.py:") for h in _name_literals(("step_15lb",)))
     # ... and the controllers' names are written in their family folders
     mpc = ROOT / "controllers" / "mpc" / "__init__.py"
     found = [

@@ -19,13 +19,16 @@ fit writes the same bytes.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from cwstab.artifacts.model_toml_noise import NoiseEntry as NoiseEntry  # the [noise] section, re-exported
+from cwstab.artifacts.model_toml_noise import NoiseValue as NoiseValue
+from cwstab.artifacts.model_toml_noise import read_noise, toml_number, toml_table
 from cwstab.artifacts.model_toml_write import COV_ORDER as COV_ORDER  # the writer, re-exported: one import path
 from cwstab.artifacts.model_toml_write import IdentResultLike as IdentResultLike
 from cwstab.artifacts.model_toml_write import model_toml_text as model_toml_text
@@ -151,90 +154,6 @@ class ModelFile:
         return Covariance(names, np.diag(np.square([se[k] for k in names])).reshape(len(names), len(names)), "stderr")
 
 
-NOISE_MAX = {"angle": math.pi / 2, "rate": 100.0, "bias": 100.0, "bias_instability": 100.0}
-"""Largest value of each ``[noise]`` quantity (rad, rad/s): beyond, not a sensor's noise."""
-
-
-@dataclass(frozen=True)
-class NoiseValue:
-    """One ``[noise]`` quantity: the value and its 95 % interval (rad or rad/s)."""
-
-    value: float
-    low: float
-    high: float
-
-    def contains(self, x: float) -> bool:
-        """Whether ``x`` lies in the 95 % interval."""
-        return self.low <= x <= self.high
-
-
-@dataclass(frozen=True)
-class NoiseEntry:
-    """The ``[noise]`` table of a model.toml (SI: rad, rad/s, s); None where it names no such quantity."""
-
-    angle_sigma: NoiseValue | None = None
-    """White σ of the roll angle per sample, rad."""
-    angle_quantum: float | None = None
-    angle_white: bool = True
-    """False when identify found the angle noise correlated over a few samples (its white σ then understates)."""
-    rate_sigma: NoiseValue | None = None
-    """White σ of the gyro (roll rate) per sample, rad/s."""
-    rate_Ts: float | None = None
-    bias: NoiseValue | None = None
-    bias_instability: NoiseValue | None = None
-    method: str = ""
-
-
-def _noise_value(t: Mapping[str, Any], key: str, ci: str, kind: str, source: str) -> NoiseValue | None:
-    if key not in t:
-        return None
-    v = _num(t[key], f"{source}: noise.{key}")
-    hi_max = NOISE_MAX[kind]
-    signed = kind == "bias"
-    if not math.isfinite(v) or abs(v) > hi_max or (not signed and not v > 0):
-        want = f"a finite number within ±{hi_max:g}" if signed else f"a finite number in (0, {hi_max:g}]"
-        raise ModelError(f"{source}: noise.{key}: expected {want}, got {v!r}")
-    pair = t.get(ci)
-    if pair is None:
-        return NoiseValue(v, v, v)
-    if not isinstance(pair, list) or len(pair) != 2:
-        raise ModelError(f"{source}: noise.{ci}: expected [low, high], got {pair!r}")
-    lo, hi = (_num(x, f"{source}: noise.{ci}") for x in pair)
-    if not (math.isfinite(lo) and math.isfinite(hi) and lo <= v <= hi and (signed or lo >= 0.0)):
-        raise ModelError(f"{source}: noise.{ci}: expected finite [low, high] around {key} = {v!r}, got {pair!r}")
-    return NoiseValue(v, lo, hi)
-
-
-def _noise(doc: Mapping[str, Any], source: str) -> NoiseEntry | None:
-    """``[noise]`` validated (None when the file has none)."""
-    if "noise" not in doc:
-        return None
-    t = _table(doc, "noise", source)
-    quantum = t.get("angle_quantum_rad")
-    if quantum is not None:
-        quantum = _num(quantum, f"{source}: noise.angle_quantum_rad")
-        if not (math.isfinite(quantum) and 0.0 < quantum <= math.pi):
-            raise ModelError(f"{source}: noise.angle_quantum_rad: expected a number in (0, π], got {quantum!r}")
-    rate_ts = t.get("rate_Ts")
-    if rate_ts is not None:
-        rate_ts = _num(rate_ts, f"{source}: noise.rate_Ts")
-        if not (math.isfinite(rate_ts) and rate_ts > 0.0):
-            raise ModelError(f"{source}: noise.rate_Ts: expected a finite sample time > 0 s, got {rate_ts!r}")
-    white = t.get("angle_white", True)
-    if not isinstance(white, bool):
-        raise ModelError(f"{source}: noise.angle_white: expected true or false, got {white!r}")
-    return NoiseEntry(
-        angle_sigma=_noise_value(t, "angle_sigma_rad", "angle_ci95", "angle", source),
-        angle_quantum=quantum,
-        angle_white=white,
-        rate_sigma=_noise_value(t, "rate_sigma_rad_s", "rate_ci95", "rate", source),
-        rate_Ts=rate_ts,
-        bias=_noise_value(t, "bias_rad_s", "bias_ci95", "bias", source),
-        bias_instability=_noise_value(t, "bias_instability_rad_s", "bias_instability_ci95", "bias_instability", source),
-        method=str(t.get("angle_method", "")),
-    )
-
-
 SIGMA_MAX = {"J": J_RANGE[1], "K": K_MAX, "B": B_MAX, "Td": TD_MAX, "Tm": TD_MAX}
 """Largest standard deviation accepted per parameter (SI units): the parameter's whole range (cwstab.model);
 a wider spread is not an uncertainty but nonsense (a variance of 1e300 overflows the sweep's draws)."""
@@ -312,21 +231,8 @@ def _check_stderr(table: object, source: str) -> dict[str, float]:
     return out
 
 
-def _num(v: object, where: str) -> float:
-    if isinstance(v, bool) or not isinstance(v, int | float):
-        raise ModelError(f"{where}: expected a number, got {v!r}")
-    return float(v)
-
-
-def _table(doc: Mapping[str, Any], key: str, source: str) -> dict[str, Any]:
-    t = doc.get(key, {})
-    if not isinstance(t, dict):
-        raise ModelError(f"{source}: [{key}] must be a table")
-    return t
-
-
 def _params(table: dict[str, Any], stderr: dict[str, float], doc: dict[str, Any], source: str) -> list[ParamEntry]:
-    ci = _table(doc, "ci95", source)
+    ci = toml_table(doc, "ci95", source)
     out = []
     for name in COV_ORDER:
         if name not in table:
@@ -337,10 +243,10 @@ def _params(table: dict[str, Any], stderr: dict[str, float], doc: dict[str, Any]
         out.append(
             ParamEntry(
                 name=name,
-                value=_num(table[name], f"{source}: model.{name}"),
+                value=toml_number(table[name], f"{source}: model.{name}"),
                 stderr=stderr.get(name),
-                low=None if lo_hi is None else _num(lo_hi[0], f"{source}: ci95.{name}[0]"),
-                high=None if lo_hi is None else _num(lo_hi[1], f"{source}: ci95.{name}[1]"),
+                low=None if lo_hi is None else toml_number(lo_hi[0], f"{source}: ci95.{name}[0]"),
+                high=None if lo_hi is None else toml_number(lo_hi[1], f"{source}: ci95.{name}[1]"),
                 unit=UNITS[name],
             )
         )
@@ -355,7 +261,7 @@ def _stat(f: dict[str, Any], prefix: str) -> tuple[float, float] | None:
 
 
 def _fits(doc: dict[str, Any], source: str) -> list[LogFitEntry]:
-    logs = _table(doc, "fit", source).get("logs", {})
+    logs = toml_table(doc, "fit", source).get("logs", {})
     if not isinstance(logs, dict):
         raise ModelError(f"{source}: [fit.logs] must be a table of logs")
     out = []
@@ -367,7 +273,7 @@ def _fits(doc: dict[str, Any], source: str) -> list[LogFitEntry]:
                 name=str(name),
                 role=str(f.get("role", "")),
                 quantity=str(f.get("quantity", "roll")),
-                fit_pct=_num(f["fit_pct"], f"{source}: fit.logs.{name}.fit_pct"),
+                fit_pct=toml_number(f["fit_pct"], f"{source}: fit.logs.{name}.fit_pct"),
                 samples=f.get("samples"),
                 Ts=f.get("Ts"),
                 whiteness_passed=f.get("whiteness_passed"),
@@ -380,7 +286,7 @@ def _fits(doc: dict[str, Any], source: str) -> list[LogFitEntry]:
 
 
 def _sources(doc: dict[str, Any], source: str) -> tuple[tuple[str, str, str], ...]:
-    logs = _table(doc, "source", source).get("logs", [])
+    logs = toml_table(doc, "source", source).get("logs", [])
     if not isinstance(logs, list):
         raise ModelError(f"{source}: [[source.logs]] must be an array of tables")
     return tuple(
@@ -393,7 +299,7 @@ def model_file_from_doc(doc: dict[str, Any], source: str) -> ModelFile:
     table = doc.get("model")
     if not isinstance(table, dict):
         raise ModelError(f"{source}: has no [model] table with J, K, B, Td")
-    ident = _table(doc, "identifiability", source)
+    ident = toml_table(doc, "identifiability", source)
     for k in ("J", "K", "B"):
         why = ident.get(k)
         if isinstance(why, str) and why.startswith("not identified"):
@@ -417,9 +323,9 @@ def model_file_from_doc(doc: dict[str, Any], source: str) -> ModelFile:
         fits=tuple(_fits(doc, source)),
         sources=_sources(doc, source),
         identifiability=tuple((str(k), str(v)) for k, v in ident.items() if isinstance(v, str)),
-        uncertainty=dict(_table(doc, "uncertainty", source)),
+        uncertainty=dict(toml_table(doc, "uncertainty", source)),
         doc=doc,
-        noise=_noise(doc, source),
+        noise=read_noise(doc, source),
     )
 
 
