@@ -130,6 +130,23 @@ class SensorSuite:
         j = np.array([float(k * m.ratio)])
         return float(self._measure(m, "angle", j, theta[: k + 1], rate[: k + 1])[0])
 
+    def block(self, k: int, names: tuple[str, ...], theta: FloatArray, rate: FloatArray) -> FloatArray:
+        """The samples of channels ``names`` in ``(t_{k−1}, t_k]``, ``(ratio, len(names))`` (rad, rad/s).
+
+        Every named channel's IMU samples ``ratio`` times per control period (one rate; the IMU estimator's
+        design checks it); the last row is at t_k; rows before t = 0 are NaN. ``theta``, ``rate``: the states up
+        to k.
+        """
+        by_name = {f"{m.prefix}.{c}": (m, c) for m in self.imus for c in m.channels}
+        r = by_name[names[0]][0].ratio
+        j = np.arange((k - 1) * r + 1, k * r + 1, dtype=float)
+        ok = j >= 0
+        out = np.full((r, len(names)), np.nan)
+        for col, name in enumerate(names):
+            m, c = by_name[name]
+            out[ok, col] = self._measure(m, c, j[ok], theta[: k + 1], rate[: k + 1])
+        return out
+
     def channels(self, theta: FloatArray, rate: FloatArray) -> dict[str, SensorChannel]:
         """Every channel over the whole run from the true states at the control samples (rad, rad/s)."""
         out = {}

@@ -79,7 +79,11 @@ def test_interconnect_is_python_controls() -> None:
     pb = plant_from_discrete(design.dm)
     ours = closed_loop(ctrl, pb)
     plant = plant_realisation(pb, pb.n)
-    sys_p = Realisation(plant.A[0], plant.B[0], plant.C, plant.D, plant.inputs, plant.outputs, plant.states, plant.dt)
+    keep = [i for i, name in enumerate(plant.outputs) if name != "rate"]  # the gyro's signal: no angle MPC reads it
+    outs = tuple(plant.outputs[i] for i in keep)
+    sys_p = Realisation(
+        plant.A[0], plant.B[0], plant.C[keep], plant.D[keep], plant.inputs, outs, plant.states, plant.dt
+    )
     theirs = control.interconnect(
         [sys_p.to_control(), ctrl.to_control()], inplist=["tau_w", "imu_noise"], outlist=["theta", "tau_m"]
     )

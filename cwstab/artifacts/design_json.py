@@ -27,6 +27,7 @@ from cwstab.design.qp import QPData
 from cwstab.design.review import DesignReview
 from cwstab.errors import CwstabError, ExportError
 from cwstab.estimators.gains import ObserverDesign
+from cwstab.estimators.imu.design import design_imu_estimator
 from cwstab.estimators.registry import STRUCTURE_NAMES, structure, structure_of
 from cwstab.fileio import atomic_write_text, read_json
 from cwstab.model import AugmentedModel, DiscreteRollModel, RollModel
@@ -364,6 +365,8 @@ def design_from_json(doc: dict[str, Any], where: str = "design.json") -> LoadedD
             model=model, dm=dm, aug=aug, observer=observer, mpc=mpc, qp=qp,
             tau_max=_val(c["tau_max"], "controller.tau_max"), wind_alpha=_val(c["wind_alpha"], "controller.wind_alpha"),
             settings_digest=str(doc["settings_digest"]), gate=gate,
+            # the IMU estimator is a pure function of the model and the stored settings: designed again here
+            sensing=None if settings.observer.sensors == "angle" else design_imu_estimator(model, settings, dm.Ts),
         )  # fmt: skip
         if settings.digest() != design.settings_digest:
             raise ExportError(f"the stored settings give digest {settings.digest()}, not {design.settings_digest}")

@@ -37,11 +37,19 @@ class ObserverSettings:
     (a fourth state, the torque rate ṙ, which persists with time constant ``rate_tau_s``; docs/control.md)."""
     rate_tau_s: float = 2.0
     """Persistence of the estimated torque rate (ramp model): ``ṙ(k+1) = exp(−Ts/rate_tau_s) ṙ(k)``, s."""
+    sensors: str = "angle"
+    """What the observer reads: ``"angle"`` (the paper's: the control IMU's angle once per control period) or
+    ``"all"`` (every ``[sensors]`` channel at the IMU rate, a gyro bias state per gyro; needs ``method =
+    "kalman"``; :mod:`cwstab.estimators.imu`, docs/control.md)."""
+    bias_tau_s: float = 0.0
+    """Time constant the IMU filter tracks a gyro bias with, s (``sensors = "all"``; 0: 100 control samples)."""
 
     def __post_init__(self) -> None:
         check_choice("observer.method", self.method, names(OBSERVERS))
         check_choice("observer.disturbance", self.disturbance, names(DISTURBANCE_MODELS))
         check_scalar("observer.rate_tau_s", self.rate_tau_s, low=1e-3, high=1e6)
+        check_choice("observer.sensors", self.sensors, ("angle", "all"))
+        check_scalar("observer.bias_tau_s", self.bias_tau_s, low=0.0, high=1e9)
         check_scalar("observer.wind_filter_tau_s", self.wind_filter_tau_s, low=0.0, high=1e4)
         for i, q in enumerate(self.Q):  # the sign is checked with the matrix (positive semidefinite)
             check_scalar(f"observer.Q[{i}]", q, low=-1e20, high=1e20)

@@ -78,6 +78,12 @@ class ControllerBase:
 
     name: str = "controller"
     Ts: float = 0.1
+    channels: tuple[str, ...] = ()
+    """The IMU channels it reads each sample through :meth:`sense` (``imu0.angle`` ...); empty: the angle of
+    :meth:`step` alone."""
+
+    def sense(self, block: object) -> None:
+        """Take the IMU samples of the last control period (``(ratio, len(channels))``); ignored without channels."""
 
     @property
     def tau_w_hat(self) -> float:
@@ -119,6 +125,12 @@ class EstimatorController(ControllerBase):
     def __init__(self, estimator: Estimator) -> None:
         self.estimator = estimator
         self.Ts = estimator.Ts
+        self.channels = tuple(getattr(estimator, "channels", ()))
+
+    def sense(self, block: object) -> None:
+        """Hand the IMU samples of the last control period to the estimator (when it reads channels)."""
+        if self.channels:
+            self.estimator.sense(block)  # type: ignore[attr-defined]
 
     def reset(self) -> None:
         """Reset the estimator (the law's own state: override and call this)."""

@@ -12,6 +12,7 @@ from cwstab.design.mpc import MPCDesign, design_mpc
 from cwstab.design.qp import QPData, build_qp
 from cwstab.estimators.design import EstimatorDesign, design_estimator, gate_params
 from cwstab.estimators.gains import ObserverDesign
+from cwstab.estimators.imu.design import ImuEstimatorDesign, design_imu_estimator
 from cwstab.model import AugmentedModel, DiscreteRollModel, RollModel
 from cwstab.ranges import check_model_for_settings
 from cwstab.safety import GateParams
@@ -43,6 +44,9 @@ class EstimationMPCDesign:
         Hash of the settings the design came from.
     gate : GateParams
         The sensor gate's numbers (cwstab.safety).
+    sensing : ImuEstimatorDesign or None
+        The IMU estimator the controllers run instead of the angle observer (``[observer] sensors = "all"``);
+        None: the paper's angle observer (``aug``, ``observer``, ``gate``).
     """
 
     model: RollModel
@@ -55,6 +59,7 @@ class EstimationMPCDesign:
     wind_alpha: float
     settings_digest: str
     gate: GateParams
+    sensing: ImuEstimatorDesign | None = None
 
     @property
     def Ts(self) -> float:
@@ -68,6 +73,9 @@ class EstimationMPCDesign:
         arrays += [self.mpc.Phi, self.mpc.gamma, self.mpc.k_first, self.qp.Hn, self.qp.f_map, self.qp.Gn]
         if self.mpc.gamma_rate is not None:
             arrays.append(self.mpc.gamma_rate)
+        if self.sensing is not None:
+            arrays += [self.sensing.aug.A, self.sensing.aug.C, self.sensing.Q, self.sensing.R]
+            arrays += [self.sensing.gains[k] for k in sorted(self.sensing.gains)]
         for a in arrays:
             h.update(np.ascontiguousarray(a, dtype=float).tobytes())
         q = self.qp
@@ -108,6 +116,7 @@ def design_estimation_mpc(model: RollModel, settings: Settings) -> EstimationMPC
         wind_alpha=est.wind_alpha,
         settings_digest=settings.digest(),
         gate=est.gate,
+        sensing=design_imu_estimator(model, settings, settings.mpc.Ts) if settings.observer.sensors == "all" else None,
     )
 
 

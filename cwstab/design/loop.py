@@ -29,6 +29,7 @@ import numpy as np
 
 from cwstab.design.bundle import EstimationMPCDesign
 from cwstab.errors import DesignError
+from cwstab.estimators.imu.realisation import imu_realisation
 from cwstab.estimators.observer import observer_realisation
 from cwstab.model import DiscreteRollModel, RollModel
 from cwstab.realisation import Realisation, command, commands_read, interconnect, past_commands, static_gain
@@ -43,14 +44,14 @@ def mpc_realisation(design: EstimationMPCDesign) -> Realisation:
     output). States ``(x̂, τf)``; inputs ``theta`` and ``tau_m[k-1]`` … ``tau_m[k-n]``; output ``tau_m``.
     """
     k, nb = design.mpc.k_first, design.dm.n_buffer
-    obs = observer_realisation(design.estimator)
+    obs = observer_realisation(design.estimator) if design.sensing is None else imu_realisation(design.sensing)
     names = ["x_hat[0]", "x_hat[1]", *(command(j) for j in range(1, nb + 1)), "tau_f"]
     row = [*(k @ design.mpc.Phi[:, :2]), *(k @ design.mpc.Phi[:, 2:]), float(k @ design.mpc.gamma) - 1.0]
     if design.mpc.gamma_rate is not None:  # ramp wind model: the predicted rest of the wind
         names.append("x_hat[3]")
         row.append(float(k @ design.mpc.gamma_rate))
     law = static_gain(np.array([row]), names, ["tau_m"], design.Ts)
-    inputs = ["theta", *(command(j) for j in range(1, nb + 1))]
+    inputs = [*(i for i in ("theta", "rate") if i in obs.inputs), *(command(j) for j in range(1, nb + 1))]
     return interconnect([obs, law], inputs=inputs, outputs=["tau_m"])
 
 
@@ -58,7 +59,8 @@ def plant_realisation(plants: PlantBatch, n: int | None = None, gain: FloatArray
     """The plants with their input delay, batched: states ``(θ, θ', tau_m[k-1] … tau_m[k-n])``.
 
     Inputs ``tau_m`` (N·m), ``tau_w`` (N·m) and ``imu_noise`` (rad, added to the reading); outputs ``theta`` (the
-    reading, rad) and the commands already sent ``tau_m[k-j]``: ``x⁺ = A x + Σ_j g W_j τm(k−j) + Bw τw``. ``n``
+    reading, rad), ``rate`` (θ', rad/s: the gyro's signal) and the commands already sent ``tau_m[k-j]``:
+    ``x⁺ = A x + Σ_j g W_j τm(k−j) + Bw τw``. ``n``
     (>= the plants' taps) is the buffer length, ``gain`` (scalar or (N,)) the factor ``g`` on the plant input.
     """
     n = plants.n if n is None else n
@@ -80,17 +82,18 @@ def plant_realisation(plants: PlantBatch, n: int | None = None, gain: FloatArray
     C, D = _plant_output(n)
     bufs = past_commands(n)
     return Realisation(
-        A, B, C, D, ("tau_m", "tau_w", "imu_noise"), ("theta", *bufs), ("theta", "theta_dot", *bufs), plants.Ts
+        A, B, C, D, ("tau_m", "tau_w", "imu_noise"), ("theta", "rate", *bufs), ("theta", "theta_dot", *bufs), plants.Ts
     )
 
 
 @functools.lru_cache(maxsize=64)
 def _plant_output(n: int) -> tuple[FloatArray, FloatArray]:
-    """C and D of the plant with ``n`` buffered commands: the reading ``θ + imu_noise`` and the buffer."""
-    C = np.zeros((1 + n, 2 + n))
+    """C and D of the plant with ``n`` buffered commands: the reading ``θ + imu_noise``, the rate θ' and the buffer."""
+    C = np.zeros((2 + n, 2 + n))
     C[0, 0] = 1.0
-    C[1:, 2:] = np.eye(n)
-    D = np.zeros((1 + n, 3))
+    C[1, 1] = 1.0
+    C[2:, 2:] = np.eye(n)
+    D = np.zeros((2 + n, 3))
     D[0, 2] = 1.0
     C.flags.writeable = D.flags.writeable = False
     return C, D

@@ -158,6 +158,11 @@ def phi_z_matrix(design: EstimationMPCDesign) -> np.ndarray:
 
 def check_observer_dimensions(design: EstimationMPCDesign) -> int:
     """The number of observer states (3 or 4); an ExportError when the arrays disagree with it."""
+    if design.sensing is not None:
+        raise ExportError(
+            f"{HEADER_NAME}: observer.sensors = 'all' (the IMU estimator) has no C variant yet; export a design "
+            "with observer.sensors = 'angle'"
+        )
     na = design.aug.n
     ramp = design.mpc.gamma_rate is not None
     if na not in (3, 4) or ramp != (na == 4) or design.observer.L.shape != (na,):

@@ -194,7 +194,9 @@ def simulate(
     channel = FaultChannel(scenario.sensor, t) if scenario.sensor else None
     sigma = float(np.deg2rad(settings.noise.imu_sigma_deg))
     imus = resolved_imus(settings.sensors, Ts, settings.noise.imu_sigma_deg)
-    suite = None if is_plain(imus, sigma) else SensorSuite(imus, settings.noise.seed, Ts, n)
+    names = tuple(getattr(controller, "channels", ()))  # an estimator that reads the IMU channels itself
+    suite = None if is_plain(imus, sigma) and not names else SensorSuite(imus, settings.noise.seed, Ts, n)
+    fast = _FastFaults(scenario, suite, names, n) if names and suite is not None and scenario.sensor else None
     controller.reset()
     y = plant.reset(tau_w_fn, n)
     theta = np.empty(n)
@@ -216,8 +218,15 @@ def simulate(
         raw[k] = y
         if channel is not None:
             y = channel(k, y)
+        if names:
+            assert suite is not None
+            block = suite.block(k, names, theta, rate)
+            if fast is not None:
+                y = fast(k, block)
         meas[k] = y
         c0 = clock()
+        if names:
+            controller.sense(block)  # type: ignore[attr-defined]
         u = step(y)
         step_ns[k] = clock() - c0
         cmd[k] = u
@@ -262,6 +271,28 @@ def simulate(
         faulted_samples=channel.corrupted if channel is not None else 0,
         sensors=sensors,
     )
+
+
+class _FastFaults:
+    """The scenario's sensor faults on the control IMU's angle at the IMU rate (a block per control sample)."""
+
+    def __init__(self, scenario: Scenario, suite: SensorSuite, names: tuple[str, ...], n: int) -> None:
+        m = suite.control_imu
+        self.col = names.index(f"{m.prefix}.angle")
+        self.r = m.ratio
+        assert scenario.sensor is not None
+        self.channel = FaultChannel(
+            scenario.sensor, np.arange((n - 1) * m.ratio + 1, dtype=float) * (suite.Ts / m.ratio)
+        )
+
+    def __call__(self, k: int, block: FloatArray) -> float:
+        """Corrupt ``block``'s angle column in place (its samples in time order); the reading at t_k."""
+        r = self.r
+        for i in range(r):
+            j = (k - 1) * r + 1 + i
+            if j >= 0:
+                block[i, self.col] = self.channel(j, float(block[i, self.col]))
+        return float(block[r - 1, self.col])
 
 
 def _true_rate(plant: Plant) -> float:

@@ -7,6 +7,7 @@ import numpy as np
 
 from cwstab.controllers.batch_gate import BatchGate, GateCounters
 from cwstab.design.bundle import EstimationMPCDesign
+from cwstab.errors import DesignError
 from cwstab.estimators.observer import ObserverNumbers
 from cwstab.validate import BoolArray, FloatArray
 
@@ -25,6 +26,11 @@ class BatchMPC(GateCounters, ObserverNumbers):
     """
 
     def __init__(self, design: EstimationMPCDesign, n: int, constrained: bool = False) -> None:
+        if design.sensing is not None:
+            raise DesignError(
+                "observer.sensors: the batched engine runs the angle observer only; the IMU estimator "
+                "('all') runs in the per-run simulator (cwstab compare)"
+            )
         self.design = design
         self.n = n
         self.name = "mpc_constrained" if constrained else "mpc_unconstrained"

@@ -15,13 +15,15 @@ x̂(k) = (θ̂, θ̂', τ̂w) (predictor form, from y up to k−1):
 from __future__ import annotations
 
 import math
-from typing import Protocol
+from typing import Protocol, cast
 
 import numpy as np
 
 from cwstab.controllers.base import EstimatorController
 from cwstab.design.bundle import EstimationMPCDesign
 from cwstab.design.loop import mpc_realisation
+from cwstab.estimators.base import Estimator
+from cwstab.estimators.imu.observer import ImuObserver
 from cwstab.estimators.observer import DisturbanceObserver
 from cwstab.realisation import Realisation
 from cwstab.validate import FloatArray
@@ -48,7 +50,12 @@ class EstimationMPC(EstimatorController):
     """
 
     def __init__(self, design: EstimationMPCDesign, qp: QPSolver | None = None, name: str | None = None) -> None:
-        super().__init__(DisturbanceObserver(design.estimator))
+        # the IMU estimator's gate is a GateSet (one gate per channel) with the SensorGate interface the
+        # controller reads (rejected, failures, guard): an Estimator by duck typing
+        est = cast(
+            Estimator, DisturbanceObserver(design.estimator) if design.sensing is None else ImuObserver(design.sensing)
+        )
+        super().__init__(est)
         self.design = design
         self.qp = qp
         self.name = name or ("mpc_constrained" if qp is not None else "mpc_unconstrained")
