@@ -64,6 +64,7 @@ def register(app: typer.Typer) -> None:
         from cwstab.steps.inputs import plant_settings
         from cwstab.tune.evaluate import Evaluator, read_stderr
         from cwstab.tune.outputs import summarise, write_tune_dir
+        from cwstab.tune.scale import plant_tune, space_lines, tune_keys_given
         from cwstab.tune.storage import sqlite_path
         from cwstab.tune.study import run_study
         from cwstab.validate import check_int
@@ -73,6 +74,8 @@ def register(app: typer.Typer) -> None:
         check_samples = check_int("--check-samples", check_samples, low=0, high=10_000_000)
         roll, source = load_cli_model(model, delay)
         settings, _ = plant_settings(settings_with(config, tau_max), roll, model, config)  # as cwstab design would
+        given = tune_keys_given(config)
+        settings = plant_tune(roll, settings, given)  # the [tune] ranges the config leaves out, in the plant's scale
         stderr = read_stderr(model)
         evaluator = Evaluator(roll, settings, stderr)  # validates the scenarios before anything is written
         records = run_study(
@@ -89,6 +92,8 @@ def register(app: typer.Typer) -> None:
         )
         summary = summarise(records, roll, settings, evaluator, check_samples=check_samples)
         header = [f"cwstab tune: model {source}; study {study!r} in {storage}; {len(records)} trials."]
+        header += ["", "Search space (docs/tune.md, the space scales with the plant):"]
+        header += space_lines(roll, settings, given)
         paths = write_tune_dir(summary, settings, out, header)
         c, d = summary.chosen, summary.default
         typer.echo(f"{len(records)} trials, {len(summary.front)} on the Pareto front")

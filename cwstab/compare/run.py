@@ -25,7 +25,7 @@ from cwstab.metrics import Metrics, SettlingSpec, compute_metrics, plant_settlin
 from cwstab.model import RollModel
 from cwstab.simulate.closed_loop import SimResult, make_plant, simulate
 from cwstab.simulate.scenarios import NO_FAULTS, Scenario, select_scenarios
-from cwstab.torque_study import MPC_NAMES, STUDY_R_TORQUE, STUDY_SCENARIO, TorqueStudy, study_settings
+from cwstab.torque_study import MPC_NAMES, TorqueStudy, reference_weight, study_scenario, study_settings
 
 ProgressFn = Callable[[float, str], None]
 """Progress callback: (simulated seconds just completed, label of the current run)."""
@@ -78,13 +78,14 @@ class CompareResult:
         return [MetricsRecord.from_metrics(sc, c, m) for sc, c, m in self.rows()]
 
 
-def total_sim_seconds(scenarios: Sequence[Scenario], controllers: Sequence[str], settings: Settings) -> float:
-    """Simulated seconds a comparison runs, the torque-limit study included (the progress bar's total)."""
+def total_sim_seconds(
+    scenarios: Sequence[Scenario], controllers: Sequence[str], settings: Settings, model: RollModel | None = None
+) -> float:
+    """Simulated seconds a comparison runs, the torque-limit study of ``model`` included (the progress bar's total)."""
     total = len(controllers) * sum(sc.duration_s for sc in scenarios)
-    study = next((sc for sc in scenarios if sc.name == STUDY_SCENARIO), None)
+    study = next((sc for sc in scenarios if sc.name == study_scenario(model)), None)
     if study is not None and all(c in controllers for c in MPC_NAMES):
-        extra = [r for r in STUDY_R_TORQUE if not math.isclose(r, settings.mpc.r_torque)]
-        total += len(extra) * len(MPC_NAMES) * study.duration_s
+        total += len(study_settings(settings, model)) * len(MPC_NAMES) * study.duration_s
     return total
 
 
@@ -149,10 +150,10 @@ def run_compare(
     libs = tuple(sorted((k, str(v)) for k, v in (c_libs or {}).items())) or None
     pm = plant_model or model
     tasks: list[_Task] = [(model, settings, sc, name, pm, settling, given, libs) for sc in chosen for name in names]
-    sc_study = next((sc for sc in chosen if sc.name == STUDY_SCENARIO), None)
+    sc_study = next((sc for sc in chosen if sc.name == study_scenario(model)), None)
     study_variants: list[tuple[float, Settings]] = []
     if sc_study is not None and all(c in names for c in MPC_NAMES):
-        study_variants = study_settings(settings)
+        study_variants = study_settings(settings, model)
         tasks += [(model, s, sc_study, name, pm, settling, None, None) for _, s in study_variants for name in MPC_NAMES]
     for t in tasks:  # validate the design before any work; forked workers inherit the built controllers
         _controller(t)
@@ -172,7 +173,8 @@ def run_compare(
             for c in MPC_NAMES:
                 study_metrics[(r, c)] = next(extra)[1]
         r_values = (settings.mpc.r_torque, *(r for r, _ in study_variants))
-        study = TorqueStudy(scenario=sc_study.name, r_values=r_values, metrics=study_metrics)
+        ref = reference_weight(model, settings)
+        study = TorqueStudy(sc_study.name, r_values, study_metrics, r_ref=ref, tau_max_Nm=settings.wing.tau_max_Nm)
     return CompareResult(
         scenarios=tuple(chosen),
         controllers=tuple(names),

@@ -7,6 +7,7 @@ metrics table is the one of :mod:`cwstab.compare.table` (also in ``compare.md`` 
 
 from __future__ import annotations
 
+from cwstab import torque_study
 from cwstab.compare import table
 from cwstab.compare.table import TextTable as TextTable
 from cwstab.compare.table import fmt
@@ -165,11 +166,9 @@ def metrics_table(r: Report) -> TextTable:
     return table.metrics_table(r.compare.rows)
 
 
-STUDY_NOTE = (
-    "Torque-limit study: the heaviest weight step re-run with both MPCs at more aggressive input weights "
-    "(`mpc.r_torque`, the configured one first), where the ±τmax limit binds; IAE gain is the constrained MPC's "
-    "improvement over the clipped unconstrained one (positive = constrained better)."
-)
+def study_note(r: Report) -> str:
+    """What the torque-limit study ran, for the plant at hand (:func:`cwstab.torque_study.study_note`)."""
+    return torque_study.study_note(r.compare.study[0].scenario, r.tau_max_Nm)
 
 
 FOOTPRINT_NOTE = (
@@ -265,7 +264,7 @@ def render_markdown(r: Report, figs: tuple[FigureRef, ...]) -> str:
         out += [NOT_MEASURED, ""]
     out += [f"## {SECTIONS[3]}", "", *md_table(metrics_table(r))]
     if r.compare.study:
-        out += [STUDY_NOTE, "", *md_table(study_table(r))]
+        out += [study_note(r), "", *md_table(study_table(r))]
     out += _figs(figs, "comparison")
     if r.shows_claims:
         out += [f"## {SECTIONS[4]}", ""]

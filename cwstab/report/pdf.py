@@ -25,7 +25,6 @@ from cwstab.report.markdown import (
     FOOTPRINT_NOTE,
     NO_FOOTPRINT,
     SECTIONS,
-    STUDY_NOTE,
     TextTable,
     claims_table,
     eig_table,
@@ -37,6 +36,7 @@ from cwstab.report.markdown import (
     metrics_table,
     param_table,
     sources_table,
+    study_note,
     study_table,
 )
 from cwstab.report.robustness import TITLE as ROBUSTNESS_TITLE
@@ -308,7 +308,7 @@ def render_pdf(
     _heading(pdf, SECTIONS[3])
     _table(pdf, metrics_table(r), 6.5)
     if r.compare.study:
-        _para(pdf, STUDY_NOTE.replace("`", ""), 9)
+        _para(pdf, study_note(r).replace("`", ""), 9)
         _table(pdf, study_table(r), 7)
     figures("comparison")
 

@@ -161,7 +161,7 @@ def compare_step(
     ctrl = check_controller_names(req.controllers, "--controller")
     plant_model = read_model_toml(req.plant_model) if req.plant_model is not None else None
     if on_total is not None:
-        on_total(total_sim_seconds(chosen, ctrl, settings))
+        on_total(total_sim_seconds(chosen, ctrl, settings, model))
     with tempfile.TemporaryDirectory(prefix="cwstab-c-") as tmp:
         libs = None
         if req.compiled:

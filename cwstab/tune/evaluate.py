@@ -179,11 +179,11 @@ class Evaluator:
         self.stderr = dict(stderr or {})
         self.settings = settings
         self.tune = settings.tune
-        self.scenarios: list[Scenario] = select_scenarios(settings, list(self.tune.scenarios) or None)
+        self.scenarios: list[Scenario] = select_scenarios(settings, list(self.tune.scenarios) or None, model=model)
         self.grid = tuning_grid(model, settings.mpc.Ts, self.tune, stderr)
         self.sigma = float(np.deg2rad(settings.noise.imu_sigma_deg))
         n = self.tune.ensemble_samples
-        self.ens_scenario = select_scenarios(settings, [self.tune.ensemble_scenario])[0] if n else None
+        self.ens_scenario = select_scenarios(settings, [self.tune.ensemble_scenario], model=model)[0] if n else None
         rng = np.random.default_rng(self.tune.seed)
         box = {k: (min(v), max(v)) for k, v in (("J", self.grid.J), ("K", self.grid.K), ("B", self.grid.B))}
         self.ensemble = SimPlants(

@@ -276,6 +276,6 @@ def write_tune_dir(summary: TuneSummary, settings: Settings, out: Path | str, he
     return [out / n for n in names]
 
 
-def scenario_names(settings: Settings) -> list[str]:
-    """The objective's scenarios (validated)."""
-    return [sc.name for sc in select_scenarios(settings, list(settings.tune.scenarios) or None)]
+def scenario_names(settings: Settings, model: RollModel | None = None) -> list[str]:
+    """The objective's scenarios (validated; the plant's defaults for ``model`` when ``[tune] scenarios`` is empty)."""
+    return [sc.name for sc in select_scenarios(settings, list(settings.tune.scenarios) or None, model=model)]
