@@ -7,13 +7,15 @@ import math
 from pathlib import Path
 
 import pytest
+from cli_helpers import run_cli
 
 from cwstab.config import Settings, TuneSettings, load_settings, with_tau_max
 from cwstab.design.defaults import apply_defaults
+from cwstab.errors import ConfigError
 from cwstab.model import RollModel
 from cwstab.tune.scale import PLANT_KEYS, RANGE_KEYS, plant_tune, space_lines, tune_keys_given
 from cwstab.tune.space import search_space
-from cwstab.tune.study import run_study
+from cwstab.tune.study import read_trials, run_study
 
 WING = RollModel.nominal()
 IDENTIFIED_WING = RollModel(J=6379.0, K=25503.0, B=3020.0, Td=1.0011)
@@ -119,6 +121,14 @@ def test_explicit_ranges_keep_their_meaning(tmp_path: Path) -> None:
     assert "× the default q_theta" in lines
 
 
+def test_a_plant_without_a_time_scale_needs_explicit_ranges() -> None:
+    free = RollModel(J=1.0, K=0.0, B=0.0, Td=0.0)  # a pure inertia without delay: no time scale
+    s = Settings()
+    with pytest.raises(ConfigError, match=r"^tune: the \[tune\] ranges .* set Np, q_theta"):
+        plant_tune(free, s)
+    assert plant_tune(free, s, PLANT_KEYS) is s  # every key given: nothing to resolve
+
+
 @pytest.mark.slow
 def test_a_short_study_on_the_rig_searches_stable_designs(tmp_path: Path) -> None:
     cfg = tmp_path / "rig.toml"
@@ -135,3 +145,26 @@ def test_a_short_study_on_the_rig_searches_stable_designs(tmp_path: Path) -> Non
             if name in space and not t.is_default:
                 assert space[name].low <= float(v) <= space[name].high, (name, v)
     assert any(float(t.params["r_torque"]) > 1e6 for t in records)  # the rig's scale, not the wing's [0.1, 30]
+
+
+@pytest.mark.slow
+def test_cli_tunes_the_rig_in_its_own_scale(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    model = tmp_path / "rig.toml"
+    model.write_text("[model]\nJ = 0.02\nK = 0.09\nB = 0.006\nTd = 0.046\n", encoding="utf-8")
+    rig_config = (Path(__file__).parent / "data" / "rig" / "rig_config.toml").read_text(encoding="utf-8")
+    cfg = tmp_path / "cfg.toml"
+    cfg.write_text(
+        rig_config + '\n[tune]\nscenarios = ["step_50pct"]\nensemble_samples = 8\ngrid_points = 2\nNp = [10, 40]\n',
+        encoding="utf-8",
+    )
+    out = tmp_path / "tune"
+    argv = ["tune", "--model", str(model), "--config", str(cfg), "--storage", f"sqlite:///{tmp_path / 's.db'}"]
+    code, _, err = run_cli([*argv, "--trials", "3", "--out", str(out), "--check-samples", "8"], capsys)
+    assert code == 0, err
+    md = (out / "tune.md").read_text(encoding="utf-8")
+    assert "`Np` = [10, 40]: set in the config (absolute)" in md
+    assert "`r_torque` = [2.56e+07, 7.68e+09]: [0.1, 30] × the default r_torque 2.56e+08" in md
+    assert "`step_50pct`" in md  # the ensemble's scenario: the rig's reference step, not step_15lb
+    assert "step_15lb" not in md
+    trials = read_trials(f"sqlite:///{tmp_path / 's.db'}", "cwstab-tune")
+    assert all(t.attrs["grid_unstable"] == 0 for t in trials)

@@ -149,7 +149,9 @@ def scaled_ranges(model: RollModel, settings: Settings) -> tuple[PlantScales, tu
         ScaledRange(
             "ensemble_scenario",
             WING_STEP if is_paper_wing(model) else STEP,
-            "the plant's reference step (the paper's wing: step_15lb)",
+            "the paper's wing: its 15 lb step"
+            if is_paper_wing(model)
+            else "the plant's reference step, 0.5 τmax (cwstab/simulate/plant_scenarios.py)",
         ),
     )
     return p, out
@@ -160,11 +162,22 @@ def plant_tune(model: RollModel, settings: Settings, given: Collection[str] = ()
 
     ``settings`` are the design's (defaults already resolved: :func:`cwstab.steps.inputs.plant_settings`);
     ``given`` the keys the config file sets (:func:`tune_keys_given`), which keep their value.
+
+    Raises
+    ------
+    ConfigError
+        A key left out, and a plant without a time scale to resolve it by (K = B = 0 and no delay).
     """
-    _, ranges = scaled_ranges(model, settings)
-    changes: dict[str, Any] = {r.key: r.value for r in ranges if r.key not in given}
-    if not changes:
+    if all(k in given for k in PLANT_KEYS):
         return settings
+    try:
+        _, ranges = scaled_ranges(model, settings)
+    except ConfigError as exc:
+        raise ConfigError(
+            f"tune: the [tune] ranges a config leaves out scale with the plant, and this one has none ({exc}); "
+            f"set {', '.join(k for k in PLANT_KEYS if k not in given)} in [tune]"
+        ) from None
+    changes: dict[str, Any] = {r.key: r.value for r in ranges if r.key not in given}
     return dataclasses.replace(settings, tune=dataclasses.replace(settings.tune, **changes))
 
 
