@@ -1,0 +1,75 @@
+"""What ``make report``, ``cwstab compare`` (C path included) and the 2000-sample sweep compute equals the golden.
+
+The golden (``tests/reference/behaviour_golden.json``) was written by ``tests/reference/behaviour_snapshot.py
+--golden`` at commit aa1b58d, before issue 18's move; these tests recompute a selection of it with the
+current code (the script's quick selection: every run but the cvxpy constrained MPC's on one scenario, the C path's
+every run, the sweep's ``step_30lb`` groups) and compare to 1e-12 relative to each array's largest magnitude
+(a scalar's own), with an absolute floor of 1e-300 so an exact zero must stay zero. The whole golden:
+``python tests/reference/behaviour_snapshot.py --check`` (≈ 70 s of CPU).
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+from types import ModuleType
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _snapshot() -> ModuleType:
+    path = ROOT / "tests" / "reference" / "behaviour_snapshot.py"
+    spec = importlib.util.spec_from_file_location("behaviour_snapshot", path)
+    assert spec is not None
+    assert spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules.setdefault("behaviour_snapshot", mod)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _check(parts: tuple[str, ...], least: int) -> None:
+    """Recompute ``parts`` (the quick selection), compare with the golden; at least ``least`` fingerprints."""
+    snap = _snapshot()
+    new = snap.compute(parts, quick=True)
+    n = len(new["arrays"]) + len(new["scalars"])
+    assert n >= least, f"only {n} fingerprints recomputed"
+    assert snap.compare(new, snap.read_golden()) == []
+
+
+@pytest.mark.slow
+def test_make_reports_model_design_and_comparison_are_unchanged() -> None:
+    """model.toml, design.json and make report's ``compare --design --limit`` (every run but 6 cvxpy QP runs)."""
+    _check(("identify", "design", "report"), 700)
+
+
+@pytest.mark.slow
+def test_the_default_comparison_and_the_sweep_are_unchanged() -> None:
+    """The default ``cwstab compare`` (all scenarios and controllers, the QP by cvxpy on step_30lb), the sweep."""
+    _check(("compare", "sweep"), 500)
+
+
+@pytest.mark.c
+@pytest.mark.slow
+def test_the_c_path_is_unchanged() -> None:
+    """``cwstab compare --design --c``: the compiled C MPCs on every scenario."""
+    _check(("c",), 200)
+
+
+def test_the_golden_catches_a_gain_moved_by_1e_10(tmp_path: Path) -> None:
+    """The default comparison's PID run moves beyond the tolerance when Kp moves by 1e-10 relative (not vacuous)."""
+    from cwstab.steps.compare import CompareRequest, compare_step
+
+    snap = _snapshot()
+    golden = snap.read_golden()
+    for kp, differs in ((3200.0, False), (3200.0 * (1 + 1e-10), True)):
+        config = snap.write_config(tmp_path / "pinned.toml", {"pid": {"Kp": kp}})
+        req = CompareRequest(config=config, scenarios=["step_15lb"], controllers=["pid"], workers=1)
+        new = snap.empty()
+        snap.add_compare(new, "compare", compare_step(req).result)
+        bad = snap.compare(new, golden)
+        assert len(new["arrays"]) >= 8
+        assert bool(bad) is differs, bad
