@@ -54,8 +54,9 @@ def test_the_default_comparison_and_the_sweep_are_unchanged() -> None:
 
 @pytest.mark.c
 @pytest.mark.slow
-def test_the_c_path_is_unchanged() -> None:
-    """``cwstab compare --design --c``: the compiled C MPCs on every scenario."""
+def test_the_c_path_is_unchanged(daqp_src: Path) -> None:
+    """``cwstab compare --design --c``: the compiled C MPCs on every scenario (DAQP's sources: ``make daqp``)."""
+    assert daqp_src.is_dir()
     _check(("c",), 200)
 
 
