@@ -178,6 +178,19 @@ def test_the_review_closes_the_loop_at_the_control_rate_and_refuses_the_lifted_o
         mpc_realisation(fast)
 
 
+def test_the_new_observer_keys_keep_todays_settings_digest() -> None:
+    """``observer.sensors``/``bias_tau_s`` at their defaults are left out of to_dict: old design.json still load."""
+    from cwstab.config.settings import LATER_KEYS
+
+    s = Settings()
+    for (section, key), default in LATER_KEYS.items():
+        assert getattr(getattr(s, section), key) == default
+        assert key not in s.to_dict()[section]
+    assert s.digest() == "08532ebf8ade929e"  # the default settings' digest before the keys existed (aa1b58d)
+    assert imu_settings().digest() != s.digest()
+    assert "sensors" in imu_settings().to_dict()["observer"]
+
+
 def test_bad_estimator_settings_are_one_line_errors() -> None:
     model = RollModel.nominal()
     s = imu_settings()

@@ -50,10 +50,14 @@ class Settings:
     def to_dict(self) -> dict[str, Any]:
         """Plain-data form (JSON/TOML-serialisable; complex poles as [re, im]).
 
-        The default ``[sensors]`` (no IMU declared) is left out, so that today's settings keep their digest.
+        The default ``[sensors]`` (no IMU declared) and the keys of :data:`LATER_KEYS` at their defaults are left
+        out, so that the settings of before they existed keep their digest (and their design.json still loads).
         """
         out: dict[str, Any] = _jsonable(dataclasses.asdict(self))
         del out["scaled"]
+        for (section, key), default in LATER_KEYS.items():
+            if out[section][key] == default:
+                del out[section][key]
         if self.sensors.is_default:
             del out["sensors"]
         else:
@@ -68,6 +72,11 @@ class Settings:
         body = {k: v for k, v in self.to_dict().items() if k != "sweep"}
         blob = json.dumps(body, sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+LATER_KEYS: dict[tuple[str, str], Any] = {("observer", "sensors"): "angle", ("observer", "bias_tau_s"): 0.0}
+"""Settings added after designs were first stored, with their defaults: :meth:`Settings.to_dict` leaves them out
+when at the default (a test checks the defaults are the dataclasses')."""
 
 
 def _jsonable(obj: Any) -> Any:
