@@ -36,9 +36,7 @@ SETS: dict[str, SensorSettings] = {
     "angle+gyro 10 Hz": SensorSettings(imu=(ImuSettings(channels=("angle", "rate"), rate_sigma_deg_s=GYRO_10HZ),)),
     "angle 100 Hz": SensorSettings(imu=(ImuSettings(channels=("angle",), rate_hz=100.0),)),
     "angle+gyro 100 Hz": SensorSettings(
-        imu=(
-            ImuSettings(channels=("angle", "rate"), rate_hz=100.0, rate_sigma_deg_s=GYRO_10HZ * math.sqrt(10.0)),
-        )
+        imu=(ImuSettings(channels=("angle", "rate"), rate_hz=100.0, rate_sigma_deg_s=GYRO_10HZ * math.sqrt(10.0)),)
     ),
 }
 

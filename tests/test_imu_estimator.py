@@ -20,12 +20,14 @@ from cwstab.config import Settings
 from cwstab.config.sensors import ImuSettings, SensorSettings
 from cwstab.controllers.mpc.law import EstimationMPC
 from cwstab.design.bundle import design_estimation_mpc
-from cwstab.design.loop import closed_loop, mpc_realisation, plant_from_discrete
+from cwstab.design.lift import lift_names
+from cwstab.design.loop import closed_loop, mpc_realisation, plant_from_discrete, plant_realisation
 from cwstab.errors import DesignError
 from cwstab.estimators.imu.design import design_imu_estimator
 from cwstab.estimators.imu.observer import ImuObserver
 from cwstab.estimators.observer import DisturbanceObserver
 from cwstab.model import RollModel
+from cwstab.realisation import commands_read, interconnect
 from cwstab.simulate.closed_loop import make_plant, simulate
 from cwstab.simulate.scenarios import known_scenarios
 
@@ -168,14 +170,62 @@ def test_the_gyro_settles_the_15_lb_step_sooner_than_todays_default() -> None:
     assert chatter(gyro.runs[key]) <= chatter(today.runs[key])
 
 
-def test_the_review_closes_the_loop_at_the_control_rate_and_refuses_the_lifted_one() -> None:
+@pytest.mark.parametrize("rate_hz", [None, 100.0])
+def test_the_reviewed_loop_is_the_simulated_one(rate_hz: float | None) -> None:
+    """The review's loop (lifted at 100 Hz) responds to the 15 lb step as the simulator with the run-time estimator.
+
+    Noise-free in effect: every σ scaled by 1e-6 leaves the filter's design unchanged (R scales with
+    observer.R, which is kept) while the readings carry no noise worth a band.
+    """
     model = RollModel.nominal()
-    d = design_estimation_mpc(model, imu_settings(rate_sigma_deg_s=GYRO_10HZ))
+    s = imu_settings(rate_hz=rate_hz, rate_sigma_deg_s=GYRO_10HZ * 1e-6, angle_sigma_deg=0.1e-6)
+    d = design_estimation_mpc(model, s)
     loop = closed_loop(mpc_realisation(d), plant_from_discrete(d.dm))
     assert np.max(np.abs(np.linalg.eigvals(loop.A[0]))) < 1.0
-    fast = design_estimation_mpc(model, imu_settings(rate_hz=100.0, rate_sigma_deg_s=0.03))
-    with pytest.raises(DesignError, match="lifted realisation"):
-        mpc_realisation(fast)
+    scen = replace(known_scenarios(s, model)["step_15lb"], duration_s=25.0)
+    res = simulate(EstimationMPC(d), make_plant(model, s, 0.1), scen, s)
+    x = np.zeros(loop.A.shape[-1])
+    w = loop.inputs.index("tau_w")
+    th = np.empty(res.t.size)
+    c = (loop.C if loop.C.ndim == 2 else loop.C[0])[loop.outputs.index("theta")]
+    for k, tw in enumerate(res.tau_w):
+        th[k] = c @ x
+        x = loop.A[0] @ x + loop.B[0][:, w] * tw
+    # the simulator measures between the samples on the cubic Hermite interpolant of the exact states
+    # (cwstab/sensors.py): exact at the control samples, O(Ts⁴) off between them (2e-4 of the peak here)
+    tol = 1e-6 if rate_hz is None else 1e-3
+    np.testing.assert_allclose(th, res.theta, rtol=0, atol=tol * np.abs(res.theta).max())
+
+
+def test_the_lifted_estimator_is_the_run_time_one_on_exact_samples() -> None:
+    """Fed the plant's exact intersample samples, the run-time estimator + law gives the lifted loop's commands."""
+    model = RollModel.nominal()
+    d = design_estimation_mpc(model, imu_settings(rate_hz=50.0, rate_sigma_deg_s=0.02))
+    assert d.sensing is not None
+    r = d.sensing.ratio
+    ctrl_r = mpc_realisation(d)
+    pb = plant_from_discrete(d.dm)
+    th_names, om_names = lift_names(r)
+    n = max(pb.n, commands_read(ctrl_r))
+    loop = interconnect([plant_realisation(pb, n, 1.0, r), ctrl_r], outputs=[*th_names, *om_names, "tau_m"])
+    A, B = loop.A[0], loop.B[0][:, loop.inputs.index("tau_w")]
+    C = loop.C if loop.C.ndim == 2 else loop.C[0]
+    D = (loop.D if loop.D.ndim == 2 else loop.D[0])[:, loop.inputs.index("tau_w")]
+    ctrl = EstimationMPC(d)
+    x = np.zeros(A.shape[0])
+    prev = np.full((r, 2), np.nan)
+    tw = np.where(np.arange(150) >= 5, 300.0, 0.0)  # within τmax all along (the loop is linear)
+    worst = 0.0
+    for k in range(150):
+        y = C @ x + D * tw[k]
+        now = np.stack([y[:r], y[r : 2 * r]], axis=1)  # samples at t_k + i·Ts/r
+        block = np.vstack([prev[1:], now[:1]])  # (t_{k−1}, t_k]
+        prev = now
+        ctrl.sense(block)
+        u = ctrl.step(float(now[0, 0]))
+        worst = max(worst, abs(u - y[-1]))
+        x = A @ x + B * tw[k]
+    assert worst < 1e-9 * 300.0
 
 
 def test_the_new_observer_keys_keep_todays_settings_digest() -> None:

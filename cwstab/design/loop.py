@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from cwstab.design.bundle import EstimationMPCDesign
+from cwstab.design.lift import lift_names, lift_ratio, lifted_outputs, plant_lift
 from cwstab.errors import DesignError
 from cwstab.estimators.imu.realisation import imu_realisation
 from cwstab.estimators.observer import observer_realisation
@@ -51,11 +52,14 @@ def mpc_realisation(design: EstimationMPCDesign) -> Realisation:
         names.append("x_hat[3]")
         row.append(float(k @ design.mpc.gamma_rate))
     law = static_gain(np.array([row]), names, ["tau_m"], design.Ts)
-    inputs = [*(i for i in ("theta", "rate") if i in obs.inputs), *(command(j) for j in range(1, nb + 1))]
+    measured = [i for i in obs.inputs if i.startswith(("theta", "rate"))]
+    inputs = [*measured, *(command(j) for j in range(1, nb + 1))]
     return interconnect([obs, law], inputs=inputs, outputs=["tau_m"])
 
 
-def plant_realisation(plants: PlantBatch, n: int | None = None, gain: FloatArray | float = 1.0) -> Realisation:
+def plant_realisation(
+    plants: PlantBatch, n: int | None = None, gain: FloatArray | float = 1.0, ratio: int = 1
+) -> Realisation:
     """The plants with their input delay, batched: states ``(θ, θ', tau_m[k-1] … tau_m[k-n])``.
 
     Inputs ``tau_m`` (N·m), ``tau_w`` (N·m) and ``imu_noise`` (rad, added to the reading); outputs ``theta`` (the
@@ -81,9 +85,15 @@ def plant_realisation(plants: PlantBatch, n: int | None = None, gain: FloatArray
         B[:, 2, 0] = 1.0
     C, D = _plant_output(n)
     bufs = past_commands(n)
-    return Realisation(
-        A, B, C, D, ("tau_m", "tau_w", "imu_noise"), ("theta", "rate", *bufs), ("theta", "theta_dot", *bufs), plants.Ts
-    )
+    outputs: tuple[str, ...] = ("theta", "rate", *bufs)
+    if ratio > 1:  # a multi-rate estimator reads the plant between the control samples (cwstab.design.lift)
+        if plants.params is None:
+            raise DesignError("loop: these plants carry no parameters, so their intersample outputs are unknown")
+        Cl, Dl = lifted_outputs(plant_lift(plants.params, plants.Ts, ratio, n), n, gain)
+        C = np.concatenate([np.broadcast_to(C, (N, *C.shape)), Cl], axis=1)
+        D = np.concatenate([np.broadcast_to(D, (N, *D.shape)), Dl], axis=1)
+        outputs = (*outputs, *(name for names in lift_names(ratio) for name in names))
+    return Realisation(A, B, C, D, ("tau_m", "tau_w", "imu_noise"), outputs, ("theta", "theta_dot", *bufs), plants.Ts)
 
 
 @functools.lru_cache(maxsize=64)
@@ -109,7 +119,8 @@ def closed_loop(controller: Realisation, plants: PlantBatch, gain: FloatArray | 
     if not math.isclose(plants.Ts, controller.dt, rel_tol=0.0, abs_tol=1e-12):
         raise DesignError(f"loop: plants at Ts = {plants.Ts} s, controller at {controller.dt} s")
     n = max(plants.n, commands_read(controller))
-    return interconnect([plant_realisation(plants, n, gain), controller], outputs=["theta", "tau_m"])
+    ratio = lift_ratio(controller.inputs)  # > 1: the controller reads the plant between the samples
+    return interconnect([plant_realisation(plants, n, gain, ratio), controller], outputs=["theta", "tau_m"])
 
 
 def loop_matrices(controller: Realisation, plants: PlantBatch, gain: FloatArray | float = 1.0) -> FloatArray:
@@ -133,12 +144,16 @@ class PlantBatch:
         Wind-torque input, per N·m.
     Ts : float
         Sample time, s.
+    params : (N, 4) array or None
+        The physical parameters (J, K, B, Td) the plants were discretised from (what the intersample maps of a
+        multi-rate loop are computed from: :mod:`cwstab.design.lift`); None when unknown.
     """
 
     A: FloatArray
     W: FloatArray
     Bw: FloatArray
     Ts: float = math.nan
+    params: FloatArray | None = None
 
     @property
     def n(self) -> int:
@@ -183,7 +198,8 @@ def discretize_batch(J: FloatArray, K: FloatArray, B: FloatArray, Td: FloatArray
     W[idx, kd] += B0
     has1 = frac > 0
     W[idx[has1], kd[has1] + 1] += B1[has1]
-    return PlantBatch(A=full[:, :2, :2].copy(), W=W, Bw=full[:, :2, 2].copy(), Ts=Ts)
+    params = np.stack([J, K, B, Td], axis=1)
+    return PlantBatch(A=full[:, :2, :2].copy(), W=W, Bw=full[:, :2, 2].copy(), Ts=Ts, params=params)
 
 
 def expm_batch(M: FloatArray) -> FloatArray:
@@ -227,4 +243,6 @@ def plant_from_discrete(dm: DiscreteRollModel, n: int | None = None) -> PlantBat
     W[0, dm.kd] += dm.B0
     if dm.n_buffer > dm.kd:
         W[0, dm.kd + 1] += dm.B1
-    return PlantBatch(A=dm.A[None].copy(), W=W, Bw=dm.Bw[None].copy(), Ts=dm.Ts)
+    m = dm.model
+    params = np.array([[m.J, m.K, m.B, dm.kd * dm.Ts + dm.frac]])
+    return PlantBatch(A=dm.A[None].copy(), W=W, Bw=dm.Bw[None].copy(), Ts=dm.Ts, params=params)

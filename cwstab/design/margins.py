@@ -92,6 +92,7 @@ def _radius_gain(ctrl: Realisation, nominal: PlantBatch, gains: FloatArray) -> F
         W=np.repeat(nominal.W, gains.size, axis=0),
         Bw=np.repeat(nominal.Bw, gains.size, axis=0),
         Ts=nominal.Ts,
+        params=None if nominal.params is None else np.repeat(nominal.params, gains.size, axis=0),
     )
     return spectral_radii(loop_matrices(ctrl, plants, gains))
 

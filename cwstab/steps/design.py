@@ -166,6 +166,9 @@ def design_step(
         model_path, config, delay, given, noise=noise, sigma_explicit=sigma_explicit, shown_as=shown_as
     )
     design = design_estimation_mpc(model, settings)
+    has_c = design.sensing is None  # the IMU estimator has no C variant yet: design.json and design.md only
+    if target is not None and not has_c:
+        raise ExportError(f"--target {target}: observer.sensors = 'all' (the IMU estimator) has no C variant yet")
     review = review_design(design, settings, grid)
     doc = design_to_json(design, review, settings, source)
     digest = str(doc["content_hash"])
@@ -173,9 +176,10 @@ def design_step(
     run: TargetRun | None = None
     with staged_dir(out, "design") as stage:
         atomic_write_text(stage / DESIGN_JSON, dumps_design(doc))
-        atomic_write_text(stage / HEADER_NAME, render_gains_header(design, digest, double=double))
-        names_ += [DESIGN_JSON, DESIGN_MD, HEADER_NAME]
-        names_ += [Path(p).name for p in write_controller_sources(stage, double=double)]
+        names_ += [DESIGN_JSON, DESIGN_MD]
+        if has_c:
+            atomic_write_text(stage / HEADER_NAME, render_gains_header(design, digest, double=double))
+            names_ += [HEADER_NAME, *(Path(p).name for p in write_controller_sources(stage, double=double))]
         if target is not None:
             run = TARGET_BUILDS[target](
                 design, settings, stage, model_path=model_path, model_label=source, design_hash=digest
@@ -186,6 +190,11 @@ def design_step(
         if run is not None:
             qp_md += "\n" + "\n".join(section_markdown(target_section(run.embedded))) + "\n"
         qp_md += "\n" + noise_markdown(noise_choice)
+        if not has_c:
+            qp_md += (
+                '\nNo C export: the IMU estimator (`[observer] sensors = "all"`) has no C variant yet '
+                "(docs/control.md); design.json holds the design.\n"
+            )
         defaults_md = defaults_markdown(model, given, grid)
         atomic_write_text(stage / DESIGN_MD, review_markdown(review, title=title) + "\n" + qp_md + "\n" + defaults_md)
     # figures and builds of an earlier design (footprint.json, firmware/, ...) that this set does not
