@@ -21,6 +21,7 @@ from cwstab.design.defaults import GridSpec, review_grid
 from cwstab.design.dump import defaults_markdown
 from cwstab.design.review import DesignReview, review_design
 from cwstab.design.review_text import review_markdown
+from cwstab.errors import ExportError
 from cwstab.export.c_controller import write_controller_sources
 from cwstab.export.c_header import HEADER_NAME, render_gains_header
 from cwstab.fileio import atomic_write_text, check_output_path, staged_dir
