@@ -9,7 +9,11 @@ settle whose torque chatter (the torque's standard deviation over the last 15 s 
 today's default's — every set held to the same chatter, as the issue asks. Then every step-like scenario and
 the cosine gust, settle and peak against the default.
 
-``python bench/bench_sensors.py`` (about 2 min on one core).
+Each candidate is also reviewed: the issue's tuning grid (J, K, B ±10 %, Td ±1 sample — wider than the
+identified 99 % intervals), the review's default grid (±30 %, ±2 samples), the gain and delay margins; the
+"robust" choice is the fastest with every plant of the tuning grid stable.
+
+``python bench/bench_sensors.py`` (several minutes on one core).
 """
 
 from __future__ import annotations
@@ -24,12 +28,16 @@ import numpy as np
 from cwstab.compare.run import run_compare
 from cwstab.config import Settings
 from cwstab.config.sensors import ImuSettings, SensorSettings
+from cwstab.design.bundle import design_estimation_mpc
+from cwstab.design.margins import delay_margin, gain_margins, robustness_grid
 from cwstab.model import RollModel
 
 SIGMA = math.radians(0.1)
 GYRO_10HZ = 0.0099
 SCENARIOS = ("step_15lb", "step_25lb", "step_30lb", "square_gust_15lb", "wind_profile", "cosine_gust")
-Q_GRID = (1e2, 3e2, 1e3, 3e3, 1e4)
+Q_GRID = (1.0, 10.0, 1e2, 3e2, 1e3)
+QV_GRID = (0.0, 1e-6)
+WF_GRID = (0.3, 1.0)
 CONTROLLER = "mpc_constrained"
 SETS: dict[str, SensorSettings] = {
     "angle 10 Hz": SensorSettings(),
@@ -47,11 +55,25 @@ def base() -> Settings:
     return replace(s, mpc=replace(s.mpc, qp_backend="daqp"))
 
 
-def imu(sensors: SensorSettings, q: float) -> Settings:
-    """The IMU estimator on ``sensors`` with wind random walk ``q`` (N·m)² per control period."""
+def imu(sensors: SensorSettings, q: float, qv: float = 0.0, wf: float = 0.3) -> Settings:
+    """The IMU estimator on ``sensors``: wind random walk ``q`` (N·m)² and rate noise ``qv`` (rad/s)² per control
+    period, wind filter ``wf`` s."""
     s = base()
-    obs = replace(s.observer, method="kalman", sensors="all", R=SIGMA**2, Q=(0.0, 0.0, q))
+    obs = replace(s.observer, method="kalman", sensors="all", R=SIGMA**2, Q=(0.0, qv, q), wind_filter_tau_s=wf)
     return replace(s, observer=obs, sensors=sensors)
+
+
+TUNING_FACTORS = (0.9, 1.0, 1.1)
+"""The issue's tuning grid: J, K, B within ±10 % (the identified 99 % intervals are narrower), Td ±1 sample."""
+TUNING_TD = (-1.0, 0.0, 1.0)
+
+
+def robustness(settings: Settings) -> tuple[int, int, float, float]:
+    """(unstable plants of the ±10 %/±1-sample tuning grid, of the review's default ±30 %/±2-sample grid, upper gain
+    margin, delay margin s)."""
+    d = design_estimation_mpc(RollModel.nominal(), settings)
+    tuning = robustness_grid(d, TUNING_FACTORS, TUNING_TD).n_unstable
+    return tuning, robustness_grid(d).n_unstable, gain_margins(d)[0], delay_margin(d)[0]
 
 
 def run(settings: Settings, scenarios: tuple[str, ...]) -> dict[str, tuple[float, float, float]]:
@@ -66,32 +88,59 @@ def run(settings: Settings, scenarios: tuple[str, ...]) -> dict[str, tuple[float
 
 
 def main() -> int:
-    """Print the tuning and the comparison tables."""
+    """Print the search and the comparison tables."""
     t0 = time.perf_counter()
     today = run(base(), SCENARIOS)
     cap = today["step_15lb"][2]
-    print(f"default (pole placement, angle 10 Hz): step_15lb chatter {cap:.1f} N·m — the cap of every set\n")
-    print("| sensor set | q (N·m)² | step_15lb settle (s) | chatter (N·m) |\n|---|---|---|---|")
-    chosen: dict[str, float] = {}
+    t0n, n0, g0, d0 = robustness(base())
+    print(
+        f"default (pole placement, angle 10 Hz): step_15lb {today['step_15lb'][0]:.1f} s, chatter {cap:.1f} N·m "
+        f"(the cap of every set); review: {t0n} / {n0} unstable plants of the tuning / default grid, "
+        f"gain margin {g0:.2f}, "
+        f"delay margin {d0:.3g} s\n"
+    )
+    head = (
+        "| sensor set | q | qv | wind filter s | step_15lb settle s | chatter N·m | unstable grid plants | gm | dm s |"
+    )
+    print(head)
+    print("|---|---|---|---|---|---|---|---|---|")
+    fast: dict[str, tuple[float, Settings]] = {}
+    robust: dict[str, tuple[float, Settings]] = {}
     for name, sens in SETS.items():
-        best: tuple[float, float] | None = None
         for q in Q_GRID:
-            t, _, ch = run(imu(sens, q), ("step_15lb",))["step_15lb"]
-            print(f"| {name} | {q:g} | {t:.1f} | {ch:.1f}{'' if ch <= cap else ' (over the cap)'} |")
-            if ch <= cap and (best is None or t < best[0]):
-                best = (t, q)
-        if best is not None:
-            chosen[name] = best[1]
-    print("\n| scenario | default settle / peak | " + " | ".join(f"{n} (q {chosen[n]:g})" for n in chosen) + " |")
-    print("|---|---|" + "---|" * len(chosen))
-    results = {n: run(imu(SETS[n], q), SCENARIOS) for n, q in chosen.items()}
-    for sc in SCENARIOS:
-        t0s, p0, _ = today[sc]
-        cells = []
-        for n in chosen:
-            t, p, _ = results[n][sc]
-            cells.append(f"{t:.1f} s ({(t / t0s - 1) * 100:+.0f} %) / {p * 100:.1f} cm")
-        print(f"| {sc} | {t0s:.1f} s / {p0 * 100:.1f} cm | " + " | ".join(cells) + " |")
+            for qv in QV_GRID:
+                for wf in WF_GRID:
+                    st = imu(sens, q, qv, wf)
+                    t, _, ch = run(st, ("step_15lb",))["step_15lb"]
+                    nt, n, g, dm = robustness(st)
+                    print(
+                        f"| {name} | {q:g} | {qv:g} | {wf:g} | {t:.1f} | {ch:.1f} | {nt} / {n} | {g:.2f} | {dm:.3g} |"
+                    )
+                    if ch > cap or not math.isfinite(t):
+                        continue
+                    if name not in fast or t < fast[name][0]:
+                        fast[name] = (t, st)
+                    # the issue's criterion: every plant of the tuning grid stable
+                    if nt == 0 and (name not in robust or t < robust[name][0]):
+                        robust[name] = (t, st)
+    for title, chosen in (
+        ("fastest within the chatter cap (nominal plant only)", fast),
+        ("every plant of the tuning grid (±10 %, ±1 sample) stable", robust),
+    ):
+        print(f"\n{title}:\n")
+        print("| scenario | default settle / peak | " + " | ".join(chosen) + " |")
+        print("|---|---|" + "---|" * len(chosen))
+        results = {name: run(st, SCENARIOS) for name, (_, st) in chosen.items()}
+        for sc in SCENARIOS:
+            t0s, p0, _ = today[sc]
+            cells = []
+            for name in chosen:
+                t, p, _ = results[name][sc]
+                cells.append(f"{t:.1f} s ({(t / t0s - 1) * 100:+.0f} %) / {p * 100:.1f} cm")
+            print(f"| {sc} | {t0s:.1f} s / {p0 * 100:.1f} cm | " + " | ".join(cells) + " |")
+        for name, (_, st) in chosen.items():
+            o = st.observer
+            print(f"- {name}: q {o.Q[2]:g}, qv {o.Q[1]:g}, wind filter {o.wind_filter_tau_s:g} s")
     print(f"\n({time.perf_counter() - t0:.0f} s)")
     return 0
 

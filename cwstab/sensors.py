@@ -43,7 +43,8 @@ class SensorChannel:
 def hermite(xq: FloatArray, Ts: float, theta: FloatArray, rate: FloatArray) -> tuple[FloatArray, FloatArray]:
     """True (θ, θ') at ``xq`` control periods (t = xq·Ts) from the states at the samples ``k·Ts`` (rad, rad/s).
 
-    Cubic Hermite between neighbouring samples (exact at the samples); 0 before t = 0 (rest).
+    Cubic Hermite between neighbouring samples (exact at the samples); 0 before t = 0 (rest). With ``(n, rows)``
+    states (a batch) and ``(q,)`` query times the result is ``(q, rows)``.
     """
     n = theta.shape[0]
     xq = np.asarray(xq, dtype=float)
@@ -53,6 +54,8 @@ def hermite(xq: FloatArray, Ts: float, theta: FloatArray, rate: FloatArray) -> t
     x = np.maximum(xq, 0.0)
     i = np.clip(np.floor(x).astype(int), 0, n - 2)
     s = x - i
+    if theta.ndim == 2:  # (n, rows) states of a batch: the query times run down the first axis
+        s, xq = s[:, None], xq[:, None]
     s2, s3 = s * s, s * s * s
     th = (
         (2 * s3 - 3 * s2 + 1) * theta[i]
@@ -101,17 +104,7 @@ class SensorSuite:
             N = (n - 1) * m.ratio + 1
             self._t[m.index] = np.arange(N, dtype=float) * (Ts / m.ratio)
             for c in m.channels:
-                name = f"{m.prefix}.{c}"
-                if c == "angle":
-                    self._add[name] = angle_stream(m, seed, N)
-                else:
-                    white = m.rate_sigma * np.random.default_rng([seed, 1 + m.index, 1]).standard_normal(N)
-                    bias = np.full(N, m.rate_bias)
-                    if m.bias_walk > 0.0:
-                        z = np.random.default_rng([seed, 1 + m.index, 2]).standard_normal(N)
-                        steps = m.bias_walk * math.sqrt(Ts / m.ratio) * z[:-1]
-                        bias = bias + np.concatenate(([0.0], np.cumsum(steps)))
-                    self._add[name] = bias + white
+                self._add[f"{m.prefix}.{c}"] = channel_stream(m, c, seed, N, Ts)
         self.control_imu = control_imu(imus)
         """The IMU whose angle the controllers read (the first with an angle channel)."""
 
@@ -171,6 +164,20 @@ def _sample(
     return np.asarray(q * np.round(v / q) if q > 0.0 else v, dtype=float)
 
 
+def channel_stream(m: ResolvedImu, kind: str, seed: int, N: int, Ts: float) -> FloatArray:
+    """What channel ``kind`` of IMU ``m`` adds to the true motion over ``N`` samples: white noise, for a rate also
+    the gyro bias (constant + random walk), rad or rad/s (``Ts``: the control sample time, s)."""
+    if kind == "angle":
+        return angle_stream(m, seed, N)
+    white = m.rate_sigma * np.random.default_rng([seed, 1 + m.index, 1]).standard_normal(N)
+    bias = np.full(N, m.rate_bias)
+    if m.bias_walk > 0.0:
+        z = np.random.default_rng([seed, 1 + m.index, 2]).standard_normal(N)
+        steps = m.bias_walk * math.sqrt(Ts / m.ratio) * z[:-1]
+        bias = bias + np.concatenate(([0.0], np.cumsum(steps)))
+    return np.asarray(bias + white, dtype=float)
+
+
 def angle_stream(m: ResolvedImu, seed: int, N: int) -> FloatArray:
     """The white noise of IMU ``m``'s angle channel, ``N`` samples, rad (the stream of :class:`SensorSuite`)."""
     rng = np.random.default_rng(seed if m.index == 0 else [seed, 1 + m.index, 0])
@@ -205,6 +212,47 @@ class BatchAngle:
         j = np.array([float(k * m.ratio)])
         v = _sample(m, "angle", self.Ts, j, theta[: k + 1], rate[: k + 1], self._add[k])
         return np.asarray(v.reshape(-1), dtype=float)
+
+
+class BatchSensors:
+    """The IMU blocks of ``rows`` runs at once (the batched engine): row i is what :meth:`SensorSuite.block` gives
+    with ``seeds[i]``, bit for bit.
+
+    Parameters
+    ----------
+    imus : tuple of ResolvedImu
+        :func:`cwstab.config.sensors.resolved_imus`.
+    seeds : (rows,) int array
+        ``[noise] seed`` per row.
+    Ts : float
+        Control sample time, s.
+    n : int
+        Control samples of the run.
+    """
+
+    def __init__(self, imus: tuple[ResolvedImu, ...], seeds: NDArray[np.int64], Ts: float, n: int) -> None:
+        self.Ts = Ts
+        self._by_name = {f"{m.prefix}.{c}": (m, c) for m in imus for c in m.channels}
+        self._add: dict[str, FloatArray] = {}
+        for name, (m, c) in self._by_name.items():
+            N = (n - 1) * m.ratio + 1
+            self._add[name] = np.stack([channel_stream(m, c, int(s), N, Ts) for s in seeds.tolist()], axis=1)
+
+    def block(self, k: int, names: tuple[str, ...], theta: FloatArray, rate: FloatArray) -> FloatArray:
+        """The rows' samples of ``names`` in ``(t_{k−1}, t_k]``, ``(ratio, len(names), rows)``; before t = 0 NaN.
+
+        ``theta``, ``rate``: (≥ k+1, rows) states up to k.
+        """
+        r = self._by_name[names[0]][0].ratio
+        rows = theta.shape[1]
+        out = np.full((r, len(names), rows), np.nan)
+        j = np.arange((k - 1) * r + 1, k * r + 1)
+        ok = j >= 0
+        jj = j[ok].astype(float)
+        for col, name in enumerate(names):
+            m, c = self._by_name[name]
+            out[ok, col] = _sample(m, c, self.Ts, jj, theta[: k + 1], rate[: k + 1], self._add[name][j[ok]])
+        return out
 
 
 def is_plain(imus: tuple[ResolvedImu, ...], sigma_rad: float) -> bool:

@@ -251,3 +251,26 @@ def test_bad_estimator_settings_are_one_line_errors() -> None:
     )
     with pytest.raises(DesignError, match="one IMU rate"):
         design_imu_estimator(model, replace(s, sensors=two), 0.1)
+
+
+@pytest.mark.parametrize("rate_hz", [None, 100.0])
+def test_the_batched_engine_runs_the_imu_estimator_as_the_single_run(rate_hz: float | None) -> None:
+    """Rows of the batched engine (different plants and noise seeds, a gyro bias) equal single runs to rounding."""
+    from cwstab.simulate.batch import run_batch
+    from cwstab.simulate.batch_plant import PlantBatch
+
+    model = RollModel.nominal()
+    s = imu_settings(rate_hz=rate_hz, rate_sigma_deg_s=0.02, rate_bias_deg_s=0.3)
+    d = design_estimation_mpc(model, s)
+    scen = replace(known_scenarios(s, model)["step_15lb"], duration_s=20.0)
+    J = np.array([1.0, 1.1]) * model.J
+    plants = PlantBatch(J, np.full(2, model.K), np.full(2, model.B), np.full(2, model.delay))
+    seeds = np.array([3, 4])
+    res = run_batch("mpc_unconstrained", model, s, plants, scen, seeds, design=d)
+    for i in range(2):
+        si = replace(s, noise=replace(s.noise, seed=int(seeds[i])))
+        plant = make_plant(RollModel(J=float(J[i]), K=model.K, B=model.B, Td=model.Td), si, 0.1)
+        one = simulate(EstimationMPC(d), plant, scen, si)
+        np.testing.assert_allclose(res.theta[:, i], one.theta, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(res.tau_cmd[:, i], one.tau_cmd, rtol=0, atol=1e-9 * d.tau_max)
+        assert res.rejected_samples[i] == one.rejected_samples

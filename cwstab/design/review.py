@@ -102,6 +102,9 @@ class DesignReview:
         The wind-torque model of the observer and the prediction (``"constant"`` or ``"ramp"``).
     rate_tau_s : float or None
         Persistence of the estimated torque rate (ramp model), s; None for the constant model.
+    sensing : str
+        The IMU estimator's channels and rate (``[observer] sensors = "all"``; its eigenvalues are then per IMU
+        sample, bias states included); "" for the angle observer.
     """
 
     observer_method: str
@@ -120,6 +123,7 @@ class DesignReview:
     disturbance: str = STRUCTURE_NAMES[0]
     rate_tau_s: float | None = None
     loop_zero_eigenvalues: int = 0
+    sensing: str = ""
 
     @property
     def stable(self) -> bool:
@@ -140,6 +144,7 @@ class DesignReview:
             "observer_rate_tau_s": self.rate_tau_s,
             "observer_poles": None if self.observer_poles is None else _cplx(np.array(self.observer_poles)),
             "observer_eigenvalues": _cplx(self.observer_eigenvalues),
+            **({"observer_sensing": self.sensing} if self.sensing else {}),
             "loop_eigenvalues": _cplx(self.loop_eigenvalues),
             "loop_zero_eigenvalues": self.loop_zero_eigenvalues,
             "spectral_radius": self.spectral_radius,
@@ -208,10 +213,18 @@ def review_design(design: EstimationMPCDesign, settings: Settings, grid: GridSpe
     )
     warnings = _fragility(g_up, g_dn, dm_s, design.Ts, grid_)
     poles = tuple(settings.observer.poles) if design.observer.method == "place" else None
+    sens = design.sensing
+    sensing = ""
+    if sens is not None:
+        gyros = sens.aug.n - sens.n_wind
+        sensing = f"{', '.join(sens.channel_names)} at {1.0 / sens.Ts_fast:g} Hz" + (
+            f", {gyros} gyro-bias state{'s' if gyros > 1 else ''}" if gyros else ""
+        )
     return DesignReview(
         observer_method=design.observer.method,
         observer_poles=poles,
-        observer_eigenvalues=design.observer.error_eigenvalues,
+        observer_eigenvalues=design.observer.error_eigenvalues if sens is None else sens.observer.error_eigenvalues,
+        sensing=sensing,
         loop_eigenvalues=eig,
         loop_zero_eigenvalues=zero_eigenvalue_count(M, eig),
         spectral_radius=rho,

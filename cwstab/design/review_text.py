@@ -24,7 +24,9 @@ def _z(z: complex) -> str:
 
 
 def _wind_model(r: DesignReview) -> str:
-    return structure(r.disturbance).describe(len(r.observer_eigenvalues), r.rate_tau_s)
+    n = structure(r.disturbance).n_states if r.sensing else len(r.observer_eigenvalues)
+    text = structure(r.disturbance).describe(n, r.rate_tau_s)
+    return f"{text}; IMU estimator on {r.sensing}, eigenvalues per IMU sample" if r.sensing else text
 
 
 def summary_lines(review: DesignReview) -> list[str]:

@@ -66,7 +66,7 @@ from cwstab.design.bundle import EstimationMPCDesign
 from cwstab.errors import ConfigError
 from cwstab.model import RollModel
 from cwstab.ranges import check_run_samples
-from cwstab.sensors import BatchAngle
+from cwstab.sensors import BatchAngle, BatchSensors
 from cwstab.simulate.batch_plant import BatchSimplePlant, BatchTorqueFn, PlantBatch, noise_batch
 from cwstab.simulate.closed_loop import loop_samples
 from cwstab.simulate.scenarios import Scenario
@@ -147,6 +147,7 @@ def simulate_batch(
     scenario: str = "",
     full: bool = False,
     sensor: ResolvedImu | None = None,
+    imus: tuple[ResolvedImu, ...] | None = None,
 ) -> BatchResult:
     """Run N closed loops from rest for ``duration_s`` (n = round(duration/Ts) + 1 samples).
 
@@ -175,6 +176,9 @@ def simulate_batch(
     sensor : ResolvedImu, optional
         The ``[sensors]`` IMU the controllers read when it is not today's angle (:func:`batch_sensor`): its
         angle from the true motion (:class:`cwstab.sensors.BatchAngle`) replaces the plant's noisy θ.
+    imus : tuple of ResolvedImu, optional
+        Every configured IMU: a controller that reads IMU channels (``channels``, the IMU estimator) gets their
+        blocks each sample (:class:`cwstab.sensors.BatchSensors`, the single run's numbers per row).
     """
     Ts, n = loop_samples(controller.name, controller.Ts, plant.Ts, duration_s)
     if controller.n != plant.n:
@@ -190,14 +194,22 @@ def simulate_batch(
     step_ns = np.empty(n)
     clock = time.perf_counter_ns
     reader = None if sensor is None else BatchAngle(sensor, np.asarray(seeds, dtype=np.int64), Ts, n)
-    rate = np.zeros((n, N) if reader is not None else (0, N))
+    names: tuple[str, ...] = tuple(getattr(controller, "channels", ()))  # the IMU estimator reads its channels
+    suite = None
+    if names:
+        assert imus is not None, "a controller that reads IMU channels needs the IMUs (run_batch passes them)"
+        suite = BatchSensors(imus, np.asarray(seeds, dtype=np.int64), Ts, n)
+    rate = np.zeros((n, N) if reader is not None or suite is not None else (0, N))
     with np.errstate(invalid="ignore", over="ignore"):
         y = plant.reset(tau_w, n, sigma_rad, seeds)
         for k in range(n):
             theta[k] = plant.theta
-            if reader is not None:
+            if reader is not None or suite is not None:
                 rate[k] = plant.rate
+            if reader is not None:
                 y = reader.read(k, theta, rate)
+            if suite is not None:
+                controller.sense(suite.block(k, names, theta, rate))  # type: ignore[attr-defined]
             if full:
                 meas[k] = y
             c0 = clock()
@@ -253,6 +265,9 @@ def run_batch(
 
     shared = SharedTorque(scenario, settings, ctrl.Ts / settings.sim.substeps)
     sigma, sensor = batch_sensor(settings, ctrl.Ts)
+    from cwstab.config.sensors import resolved_imus
+
+    imus = resolved_imus(settings.sensors, ctrl.Ts, settings.noise.imu_sigma_deg)
     return simulate_batch(
         ctrl,
         plant,
@@ -265,6 +280,7 @@ def run_batch(
         scenario=scenario.name,
         full=full,
         sensor=sensor,
+        imus=imus,
     )
 
 

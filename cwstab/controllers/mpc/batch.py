@@ -7,7 +7,7 @@ import numpy as np
 
 from cwstab.controllers.batch_gate import BatchGate, GateCounters
 from cwstab.design.bundle import EstimationMPCDesign
-from cwstab.errors import DesignError
+from cwstab.estimators.imu.batch import BatchImuObserver
 from cwstab.estimators.observer import ObserverNumbers
 from cwstab.validate import BoolArray, FloatArray
 
@@ -26,11 +26,6 @@ class BatchMPC(GateCounters, ObserverNumbers):
     """
 
     def __init__(self, design: EstimationMPCDesign, n: int, constrained: bool = False) -> None:
-        if design.sensing is not None:
-            raise DesignError(
-                "observer.sensors: the batched engine runs the angle observer only; the IMU estimator "
-                "('all') runs in the per-run simulator (cwstab compare)"
-            )
         self.design = design
         self.n = n
         self.name = "mpc_constrained" if constrained else "mpc_unconstrained"
@@ -48,7 +43,10 @@ class BatchMPC(GateCounters, ObserverNumbers):
             from cwstab.controllers.mpc.qp_daqp import DaqpQP
 
             self._qp = DaqpQP(design.qp)
-        self.gate = BatchGate(design.gate, n)
+        # [observer] sensors = "all": the IMU estimator (its own gates) replaces the angle observer
+        self._est = None if design.sensing is None else BatchImuObserver(design.sensing, n)
+        self.channels: tuple[str, ...] = () if self._est is None else self._est.channels
+        self.gate = BatchGate(design.gate, n) if self._est is None else self._est.gate  # type: ignore[assignment]
         self.reset()
 
     def reset(self) -> None:
@@ -60,6 +58,14 @@ class BatchMPC(GateCounters, ObserverNumbers):
         self.qp_fallbacks = np.zeros(n, dtype=np.int64)
         self.qp_solves = 0
         self.gate.reset()
+        if self._est is not None:
+            self._est.reset()
+            self._xh, self._buf, self._tf = self._est.xh, self._est.buf, self._est.tf
+
+    def sense(self, block: FloatArray) -> None:
+        """The rows' IMU samples of the last period, ``(ratio, channels, N)`` (the IMU estimator; else ignored)."""
+        if self._est is not None:
+            self._est.sense(block)
 
     @property
     def tau_w_hat(self) -> FloatArray:
@@ -87,6 +93,8 @@ class BatchMPC(GateCounters, ObserverNumbers):
 
     def step(self, y: FloatArray) -> FloatArray:
         """Measured θ (rad, (N,)) → torque commands (N·m, (N,))."""
+        if self._est is not None:
+            return self._step_imu(y)
         xh = self._xh
         acc = self.gate.accept(y, xh[0])
         self._tf = self._tf + self._alpha * (xh[2] - self._tf)
@@ -114,6 +122,16 @@ class BatchMPC(GateCounters, ObserverNumbers):
         if self._nb:
             buf[1:] = buf[:-1].copy()
             buf[0] = tau
+        return tau
+
+    def _step_imu(self, y: FloatArray) -> FloatArray:
+        """The step with the IMU estimator, in the order of :mod:`cwstab.estimators.base`."""
+        est = self._est
+        assert est is not None
+        acc = est.observe()
+        self._xh, self._buf, self._tf = est.xh, est.buf, est.tf
+        tau = est.guard(self._law(y, acc) - est.tf)
+        est.update(tau)
         return tau
 
     def _law(self, y: FloatArray, acc: BoolArray) -> FloatArray:
