@@ -274,3 +274,13 @@ def test_the_batched_engine_runs_the_imu_estimator_as_the_single_run(rate_hz: fl
         np.testing.assert_allclose(res.theta[:, i], one.theta, rtol=0, atol=1e-12)
         np.testing.assert_allclose(res.tau_cmd[:, i], one.tau_cmd, rtol=0, atol=1e-9 * d.tau_max)
         assert res.rejected_samples[i] == one.rejected_samples
+
+
+def test_the_stale_rule_of_a_very_noisy_channel_is_the_sum_it_replaces() -> None:
+    """The integral form (σ ≫ q) gives the run length the bin sum gives at the switch-over (σ/q = 1e3 .. 5e3)."""
+    from cwstab.estimators.imu.design import _stale
+    from cwstab.safety import stale_run_length
+
+    q = 1e-4
+    for ratio in (1.01e3, 2e3, 5e3):
+        assert _stale(ratio * q, q) == stale_run_length(ratio * q, q)

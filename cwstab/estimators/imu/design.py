@@ -23,6 +23,8 @@ With one angle channel at the control rate this is today's Kalman design exactly
 
 from __future__ import annotations
 
+import dataclasses
+import math
 from dataclasses import dataclass
 from itertools import combinations
 
@@ -35,7 +37,7 @@ from cwstab.errors import DesignError
 from cwstab.estimators.gains import ObserverDesign
 from cwstab.estimators.registry import structure
 from cwstab.model import AugmentedModel, DiscreteRollModel, RollModel
-from cwstab.safety import GateParams, stale_run_length
+from cwstab.safety import STALE_FALSE_REJECT, STALE_MAX_SAMPLES, GateParams, stale_run_length
 from cwstab.validate import FloatArray
 
 
@@ -206,6 +208,20 @@ def _subset_gain(aug: AugmentedModel, n_w: int, Q: FloatArray, R: FloatArray, id
     return L
 
 
+def _stale(sigma: float, quantum: float) -> int:
+    """:func:`cwstab.safety.stale_run_length`, with its sum over bins replaced by the integral when σ ≫ q.
+
+    For ``σ/q > 1e3`` the bins are too many to sum (that function is O(σ/q)); then ``Σ_j P_j^(k+1)`` is
+    ``(q/(σ√(2π)))^k / √(k+1)`` to within 1e-3 relative (a Riemann sum of the Gaussian density's power).
+    """
+    if not (sigma > 0.0 and quantum > 0.0) or sigma <= 1e3 * quantum:
+        return stale_run_length(sigma, quantum)
+    for k in range(1, STALE_MAX_SAMPLES + 1):
+        if (quantum / (sigma * math.sqrt(2.0 * math.pi))) ** k / math.sqrt(k + 1.0) <= STALE_FALSE_REJECT:
+            return k
+    return 0
+
+
 def design_imu_estimator(model: RollModel, settings: Settings, Ts: float) -> ImuEstimatorDesign:
     """The IMU estimator of ``settings`` (``[observer] sensors = "all"``) for ``model`` at control time ``Ts`` (s).
 
@@ -258,19 +274,14 @@ def design_imu_estimator(model: RollModel, settings: Settings, Ts: float) -> Imu
     safety, tau_max = settings.safety, settings.wing.tau_max_Nm
     gates = []
     for c in channels:
-        g = GateParams.from_settings(safety, c.sigma, Ts_f, tau_max)
+        g = GateParams.from_settings(dataclasses.replace(safety, stale_samples=0), c.sigma, Ts_f, tau_max)
+        # the stale rule of the channel's σ and step (a gyro without its own: the angle's taken as rad/s,
+        # 0.01 °/s, a typical LSB), unless the config fixes it
+        q = c.quant if c.quant > 0 else safety.reading_quantum_rad
+        stale = int(safety.stale_samples) if safety.stale_samples >= 0 else _stale(c.sigma, q)
         if c.kind == "rate":  # no innovation gate (a wind step's acceleration is not predicted), bound per s
-            g = GateParams(
-                theta_bound=g.theta_bound / Ts,
-                gate=0.0,
-                reacquire=g.reacquire,
-                # a gyro without its own quantum: the angle's step taken as rad/s (0.01 °/s, a typical LSB)
-                stale=stale_run_length(c.sigma, c.quant if c.quant > 0 else safety.reading_quantum_rad),
-                fail_samples=g.fail_samples,
-                ramp_step=g.ramp_step,
-                tau_max=g.tau_max,
-            )
-        gates.append(g)
+            g = dataclasses.replace(g, theta_bound=g.theta_bound / Ts, gate=0.0)
+        gates.append(dataclasses.replace(g, stale=stale))
     return ImuEstimatorDesign(
         dm=dm,
         dm_fast=dm_fast,
