@@ -26,12 +26,17 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
+import scipy.linalg
+
 from cwstab.artifacts.design_json import load_design
 from cwstab.cli import main as cli
 from cwstab.compare.run import run_compare
 from cwstab.config import load_settings, with_tau_max
+from cwstab.design.bundle import EstimationMPCDesign
 from cwstab.design.defaults import plant_scales, settling_scales
-from cwstab.limit import scenario_limit
+from cwstab.design.loop import closed_loop, mpc_realisation, plant_from_discrete
+from cwstab.limit import causal_limit, scenario_limit
 from cwstab.metrics import SettlingSpec
 from cwstab.simulate.scenarios import scenario_from_mapping
 from cwstab.steps.design import design_step
@@ -42,6 +47,19 @@ T_REF_SAMPLES = 5
 """The reference oracle samples and reacts at T/5 (the wing's rate in units of its time scale T)."""
 RATIO_MAX = 2.5
 """The claim: the MPC settles the 50 % τmax step within this factor of the oracle's least settling time."""
+
+
+def chatter(design: EstimationMPCDesign, sigma_rad: float) -> float:
+    """Steady-state RMS of the torque command from white IMU noise of σ (rad) on the nominal loop, N·m
+    (the causal limit's chatter ``σ‖q‖₂`` of this controller; inf for an unstable nominal loop)."""
+    loop = closed_loop(mpc_realisation(design), plant_from_discrete(design.dm))
+    M = loop.A[0]
+    if float(np.max(np.abs(np.linalg.eigvals(M)))) >= 1.0:
+        return math.inf
+    n = loop.B[0][:, loop.inputs.index("imu_noise")]
+    r = loop.C[loop.outputs.index("tau_m")]
+    P = scipy.linalg.solve_discrete_lyapunov(M, np.outer(n, n) * sigma_rad**2)
+    return float(math.sqrt(max(float(r @ P @ r), 0.0)))
 
 
 def _cli(argv: list[str]) -> None:
@@ -99,7 +117,17 @@ def row(name: str, path: Path, tau_max: float, delay: float | None, work: Path) 
     at_base = replace(settings, mpc=replace(settings.mpc, Ts=p.T / base))
     oracle = scenario_limit(model, at_base, sc, p.T / base, spec).settling_time_s
     oracle_ts = scenario_limit(model, settings, sc, settings.mpc.Ts, spec).settling_time_s
+    sigma = math.radians(settings.noise.imu_sigma_deg)
+    ch = chatter(run.design, sigma)
+    # the honest yardstick: the least settle any LTI controller at the design's Ts reaches through the noisy
+    # angle with at most this design's torque chatter (the Youla SOCP needs a stable plant: K, B > 0)
+    causal = (
+        causal_limit(model, settings, sc, min(ch, tau_max), spec=spec).settling_time_s
+        if model.K > 0 and model.B > 0 and math.isfinite(ch)
+        else math.nan
+    )
     g = run.review.grid
+    ratio = mpc / oracle if oracle > 0 else math.inf
     return {
         "plant": name,
         "J": model.J,
@@ -109,16 +137,35 @@ def row(name: str, path: Path, tau_max: float, delay: float | None, work: Path) 
         "tau_max": tau_max,
         "Ts": settings.mpc.Ts,
         "T": p.T,
+        "speed": p.speed,
         "grid": f"{g.radius.size - g.n_unstable}/{g.radius.size}",
         "unstable": g.n_unstable,
         "gm": run.review.gain_margin_up,
         "warnings": len(run.review.warnings),
+        "chatter": ch,
         "mpc": mpc,
         "oracle0": oracle0,
         "oracle": oracle,
         "oracle_ts": oracle_ts,
-        "ratio": mpc / oracle if oracle > 0 else float("inf"),
+        "causal": causal,
+        "ratio": ratio,
+        "ratio_causal": mpc / causal if causal > 0 else math.nan,
+        "claim": claim(ratio, causal / oracle if oracle > 0 else math.nan, mpc / causal if causal > 0 else math.nan),
     }
+
+
+def claim(ratio: float, causal_ratio: float, ratio_causal: float) -> str:
+    """Which claim a plant meets: the 2.5× oracle one, or why not (the causal limit's own ratio), and the
+    MPC's distance from the causal limit."""
+    if ratio <= RATIO_MAX:
+        return f"<= {RATIO_MAX:g}× oracle"
+    if math.isnan(causal_ratio):
+        return "no causal limit (K = 0): documented answer"
+    if causal_ratio > RATIO_MAX:
+        why = f"unreachable: causal limit {causal_ratio:.2g}× oracle"
+    else:
+        why = f"reachable (causal {causal_ratio:.2g}× oracle), not met"
+    return why + (f"; <= {RATIO_MAX:g}× causal" if ratio_causal <= RATIO_MAX else "")
 
 
 def main() -> None:
@@ -127,19 +174,23 @@ def main() -> None:
     with tempfile.TemporaryDirectory(prefix="bench-defaults-") as tmp:
         work = Path(tmp)
         rows = [row(*case, work) for case in identified(work)]
-    head = f"{'plant':<14} {'J':>9} {'K':>9} {'B':>9} {'Td s':>8} {'τmax':>6} {'Ts s':>7} {'grid stable':>12}"
-    print(head + f" {'GM up':>6} {'warn':>4} {'MPC s':>8} {'oracle0':>8} {'orcl T/5':>8} {'orcl Ts':>8} {'ratio':>5}")
+    head = f"{'plant':<14} {'J':>9} {'K':>9} {'B':>9} {'Td s':>8} {'τmax':>6} {'Ts s':>7} {'speed':>5}"
+    head += f" {'grid stable':>12} {'GM up':>6} {'warn':>4} {'chatter':>9} {'MPC s':>7} {'orcl T/5':>8}"
+    print(head + f" {'causal':>7} {'MPC/or':>6} {'MPC/ca':>6}  claim")
     bad, slow = [], []
     for r in rows:
         print(
             f"{r['plant']:<14} {r['J']:>9.4g} {r['K']:>9.4g} {r['B']:>9.4g} {r['Td']:>8.3g} {r['tau_max']:>6g} "
-            f"{r['Ts']:>7g} {r['grid']:>12} {r['gm']:>6.3g} {r['warnings']:>4} {r['mpc']:>8.4g} "
-            f"{r['oracle0']:>8.4g} {r['oracle']:>8.4g} {r['oracle_ts']:>8.4g} {r['ratio']:>5.2f}"
+            f"{r['Ts']:>7g} {r['speed']:>5.3g} {r['grid']:>12} {r['gm']:>6.3g} {r['warnings']:>4} {r['chatter']:>9.3g} "
+            f"{r['mpc']:>7.4g} {r['oracle']:>8.4g} {r['causal']:>7.4g} {r['ratio']:>6.2f} {r['ratio_causal']:>6.2f}  "
+            f"{r['claim']}"
         )
         if r["unstable"]:
             bad.append(str(r["plant"]))
         if not r["ratio"] <= RATIO_MAX:  # type: ignore[operator]
             slow.append(str(r["plant"]))
+    print("oracle at reaction 0 / at the design's Ts (reacting one Ts late): " + ", ".join(
+        f"{r['plant']} {r['oracle0']:.4g} / {r['oracle_ts']:.4g} s" for r in rows))  # fmt: skip
     print(f"claim: stable on the whole review grid: {'FAILED for ' + ', '.join(bad) if bad else 'met'}")
     verdict = "NOT met for " + ", ".join(slow) if slow else "met"
     print(f"claim: MPC settle <= {RATIO_MAX:g} × oracle (sampled and reacting at T/5): {verdict}")

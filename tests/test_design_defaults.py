@@ -21,6 +21,8 @@ from cwstab.steps.design import design_step
 
 RIG = RollModel(J=0.02, K=0.09, B=0.006, Td=0.046)
 """The tabletop rig of issue 22 (τmax 0.05 N·m)."""
+SILVERBOX = RollModel(J=5.135e-6, K=1.018, B=2.309e-4, Td=0.0)
+"""The identified Silverbox (71 Hz, τmax 0.1)."""
 IDENTIFIED_WING = RollModel(J=6379.0, K=25503.0, B=3020.0, Td=1.0011)
 """The README's identified wing (within its bins: every default the wing's)."""
 
@@ -78,7 +80,9 @@ def test_time_scale_sets_ts_and_continuous_time_poles() -> None:
     s = apply_defaults(sb, with_tau_max(load_settings(None), 0.1))
     assert s.mpc.Ts == pytest.approx(5e-4)
     assert s.pid.Ts == s.mpc.Ts
-    assert s.observer.wind_filter_tau_s == pytest.approx(0.3 * 0.005)
+    assert s.observer.wind_filter_tau_s == pytest.approx(0.3 * 0.005 / 0.7)  # its noisy slow-down (loop_speed)
+    slowed = [z ** (0.7 * (5e-4 / 2.5e-3) / 0.2) for z in (0.65, 0.7, 0.75)]  # s_i ×0.7 at Ts = T/5
+    assert [complex(z).real for z in s.observer.poles] == pytest.approx(slowed)
     # an explicit Ts keeps the poles' continuous-time values: z = 0.65^(Ts / 0.1 s) on the wing
     given = load_settings(None)
     given = type(given)(mpc=MPCSettings(Ts=0.05), scaled=tuple(k for k in given.scaled if k != "mpc.Ts"))
@@ -186,19 +190,22 @@ def test_short_delay_speed_up_is_a_rule_of_dimensionless_ratios() -> None:
     s_rig = apply_defaults(RIG, with_tau_max(load_settings(None), 0.05))
     assert s_small.mpc.Ts == pytest.approx(a * s_rig.mpc.Ts, rel=1e-12)
     assert s_small.observer.poles == pytest.approx(s_rig.observer.poles, rel=1e-12)
-    for model, tau in (
-        (RollModel.nominal(), 800.0),
-        (IDENTIFIED_WING, 800.0),
-        (RollModel(5.135e-6, 1.018, 2.309e-4, 0.0), 0.1),
-    ):
-        p = plant_scales(model, tau, sigma)  # the wing (Td/T = 2) and the noise-limited Silverbox (0.014): unchanged
+    for model, tau in ((RollModel.nominal(), 800.0), (IDENTIFIED_WING, 800.0)):
+        p = plant_scales(model, tau, sigma)  # the wing (Td/T = 2): unchanged
         assert (p.speed, p.per_T) == (1.0, 5)
+    sb = plant_scales(SILVERBOX, 0.1, sigma)  # no delay, noise ratio 0.014: the noisy slow-down, at T/5
+    assert sb.noise_ratio == pytest.approx(0.0143, abs=1e-4)
+    assert (sb.speed, sb.per_T) == (0.7, 5)
     emps = plant_scales(RollModel(J=94.79, K=0.0, B=207.4, Td=0.001), 150.0, sigma)
     assert (emps.speed, emps.per_T) == (1.4, 10)
     assert loop_speed(1.0, 0.0) == (1.0, 5)
     assert loop_speed(0.25, 0.005) == (1.4, 10)
     assert loop_speed(0.625, 0.0) == (pytest.approx(1.2), 5)  # half way along the ramp; T/5 above Td/T = 0.5
     assert loop_speed(0.0, 0.0075) == (pytest.approx(1.2), 10)
+    assert loop_speed(0.0, 0.01) == (1.0, 5)
+    assert loop_speed(0.0, 0.01125) == (pytest.approx(0.85), 5)  # half way to the slow-down
+    assert loop_speed(0.625, 1.0) == (pytest.approx(0.85), 5)
+    assert loop_speed(1.0, 1.0) == loop_speed(2.0, 0.056) == (1.0, 5)  # a delay of T or more: the wing's speed
 
 
 def test_rig_speed_up_settles_a_half_tau_max_step_faster(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -226,3 +233,29 @@ def test_rig_speed_up_settles_a_half_tau_max_step_faster(monkeypatch: pytest.Mon
     oracle = scenario_limit(RIG, base, scenario_from_mapping("half", table), 0.1, spec).settling_time_s
     assert t_fast < 0.75 * t_slow, (t_fast, t_slow)
     assert t_fast <= 3.8 * oracle, (t_fast, oracle)  # measured 1.85 s against 0.5 s (docs/design.md)
+
+
+def test_silverbox_slow_down_settles_a_half_tau_max_step_on_every_noise_seed(monkeypatch: pytest.MonkeyPatch) -> None:
+    from cwstab.compare.run import run_compare
+    from cwstab.design import defaults
+
+    table = {"kind": "torque_steps", "times_s": [0.01], "torques_Nm": [0.05], "duration_s": 0.16}
+    given = with_tau_max(load_settings(None), 0.1)
+
+    def worst(s: Settings) -> float:
+        out = []
+        for seed in (0, 1, 2):
+            mpc = replace(s.mpc, qp_backend="daqp")  # the fast QP path (the same law; cvxpy takes 30 s here)
+            run = replace(s, mpc=mpc, scenarios={"half": table}, noise=replace(s.noise, seed=seed))
+            spec = SettlingSpec(**settling_scales(SILVERBOX, run))
+            res = run_compare(SILVERBOX, run, ["half"], ["mpc_constrained"], workers=1, settling=spec)
+            out.append(res.metrics[("half", "mpc_constrained")].settling_time_s)
+        return max(out)
+
+    slowed = apply_defaults(SILVERBOX, given)
+    monkeypatch.setattr(defaults, "SPEED_MIN", 1.0)  # the rule without the noisy slow-down (the wing's speed)
+    wing_speed = apply_defaults(SILVERBOX, given)
+    assert slowed.mpc.Ts == wing_speed.mpc.Ts == 5e-4
+    t_slow, t_wing = worst(slowed), worst(wing_speed)
+    assert t_slow <= 0.03, t_slow  # measured 0.019 s in the bench (noise seeds 0-2: 0.019, 0.0165, 0.017 s)
+    assert t_slow < 0.5 * t_wing, (t_slow, t_wing)  # the wing's speed: 0.115, 0.0135, 0.1415 s

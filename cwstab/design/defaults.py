@@ -14,8 +14,9 @@ The scales:
 * the time scale ``T``: the plant's fastest own time constant, ``min(1/ωn, J/B)``, ``2·Td`` for a pure inertia;
   snapped to the 1-2-5 series times the wing's 0.5 s, so the sample time ``Ts = T/5`` is a round rate (a delay
   beyond :data:`cwstab.ranges.MAX_DELAY_SAMPLES` samples of it, 10 T, is refused there, naming ``mpc.Ts``);
-  ``T/10`` with a faster observer on a plant with a short delay and a quiet sensor (:func:`loop_speed`, from
-  the dimensionless ``Td/T`` and ``σ/(τmax·T²/J)``: 1 and T/5 on the wing);
+  ``T/10`` with a faster observer on a plant with a short delay and a quiet sensor, a slower observer at T/5
+  on one with a short delay and a noisy sensor (:func:`loop_speed`, from the dimensionless ``Td/T`` and
+  ``σ/(τmax·T²/J)``: 1 and T/5 on the wing);
 * the angle scale ``θs``: the static deflection ``τmax/K``, or ``τmax·T²/J`` for an integrating plant
   (``K·T² < 0.1·J``: the angle the full torque moves the inertia in one time scale); taken as the wing's
   800/25489 rad within ±12 % of it (:func:`snap_near`);
@@ -66,8 +67,16 @@ plant within its 1-2-5 bin: exactly the wing's values), linear in ``Td/T`` betwe
 
 NOISE_FULL, NOISE_NONE = 0.005, 0.01
 """The speed-up also needs a quiet sensor: full for a noise ratio ``σ/(τmax·T²/J) <= NOISE_FULL``, none from
-``NOISE_NONE`` (the Silverbox: 0.014, its settling is noise-limited and a faster loop never settled), linear
-between. The ratio is the IMU σ against the angle the full torque moves the inertia in one time scale."""
+``NOISE_NONE``, linear between. The ratio is the IMU σ against the angle the full torque moves the inertia in
+one time scale."""
+SPEED_MIN = 0.7
+"""The observer's and the wind filter's slow-down on a short-delay plant with a noisy sensor (noise ratio
+``>= NOISE_SLOW``): the continuous-time poles ×0.7, the filter's time constant /0.7. On the Silverbox (noise
+ratio 0.014) the wing's speed turns the IMU noise into true-angle jitter at the edge of the settling band: its
+50 % τmax step settled in 0.115 / 0.0135 / 0.1415 s on noise seeds 0 / 1 / 2; ×0.7 settles in 0.019 / 0.0165 /
+0.017 s, upper gain margin 2.19 → 2.69, chatter halved (×0.8: 0.015 s on seed 0; ×0.6: 0.0205 s; docs/design.md)."""
+NOISE_SLOW = 0.0125
+"""The slow-down is none up to ``NOISE_NONE``, full (:data:`SPEED_MIN`) from this noise ratio, linear between."""
 
 
 def _ramp(x: float, full: float, none: float) -> float:
@@ -81,10 +90,15 @@ def loop_speed(delay_ratio: float, noise_ratio: float) -> tuple[float, int]:
     The wing's tuning is delay-limited (Td = 2 T); a plant with a short delay and a quiet sensor keeps the
     wing's weights but gets a faster observer and wind filter (×:data:`SPEED_MAX` at ``Td/T <= DELAY_FULL``
     and ``σ/(τmax·T²/J) <= NOISE_FULL``) and, with a delay below :data:`DELAY_SHORT` T, twice the sample
-    rate (``Ts = T/10``). Both ratios are dimensionless: the rule is invariant to the units of time and torque.
+    rate (``Ts = T/10``); one with a short delay and a noisy sensor (``σ/(τmax·T²/J) >= NOISE_SLOW``) a
+    slower one (×:data:`SPEED_MIN`, at T/5). A plant with ``Td/T >= DELAY_NONE`` (the wing) keeps the wing's
+    speed whatever its noise. Both ratios are dimensionless: the rule is invariant to the units of time and
+    torque.
     """
-    ramp = _ramp(delay_ratio, DELAY_FULL, DELAY_NONE) * _ramp(noise_ratio, NOISE_FULL, NOISE_NONE)
-    speed = 1.0 + (SPEED_MAX - 1.0) * ramp
+    short = _ramp(delay_ratio, DELAY_FULL, DELAY_NONE)
+    quiet = _ramp(noise_ratio, NOISE_FULL, NOISE_NONE)
+    noisy = 1.0 - _ramp(noise_ratio, NOISE_NONE, NOISE_SLOW)
+    speed = 1.0 + short * ((SPEED_MAX - 1.0) * quiet - (1.0 - SPEED_MIN) * noisy)
     return speed, 10 if speed > 1.0 and delay_ratio < DELAY_SHORT else 5
 
 
@@ -145,7 +159,7 @@ class PlantScales:
         ``σ / (τmax·T²/J)``: the IMU σ against the angle the full torque moves the inertia in one T (0.056 on
         the wing).
     speed : float
-        The observer's and the wind filter's speed-up (:func:`loop_speed`; 1 on the wing).
+        The observer's and the wind filter's speed factor (:func:`loop_speed`; 1 on the wing, < 1: slower).
     per_T : int
         Samples per time scale, ``T / Ts`` (5 on the wing, 10 on a short-delay plant).
     """
