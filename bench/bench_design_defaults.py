@@ -5,10 +5,13 @@ Per plant: the scaled Ts and time scale, the review grid (points, unstable), the
 torque step: the constrained MPC's settling time against the oracle's least settling time (``cwstab limit``),
 with the settling band of :func:`cwstab.design.defaults.settling_scales`. The reference oracle is sampled at the
 plant's base rate T/5 and reacts one such sample late, whatever Ts the design chose (the oracle at reaction 0
-and at the design's Ts are printed too: on a short-delay plant they never leave the noise band). The claims:
-every grid point stable (exit 1 otherwise) and MPC / oracle(T/5) at most 2.5 (printed: met on the wing only —
-the short-delay speed-up of :func:`cwstab.design.defaults.loop_speed` is limited by the gain margin, the
-Silverbox by its noise; docs/design.md).
+and at the design's Ts are printed too: on a short-delay plant they never leave the noise band). Next to it the
+honest yardstick, the causal limit (``cwstab limit --causal-chatter``): the least settle any linear controller
+at the design's Ts reaches through the noisy angle with at most the default design's torque chatter (its
+steady-state RMS from the IMU noise, :func:`chatter`); it needs a stable plant, so EMPS (K = 0) has none.
+The claims: every grid point stable (exit 1 otherwise) and MPC / oracle(T/5) at most 2.5 (printed per plant:
+met, or why not — the causal limit itself beyond 2.5× the oracle, or reachable but not met — and whether
+the MPC is within 2.5× the causal limit; docs/design.md).
 
 τmax: the largest |input| of each real log, rounded (Silverbox 0.1 V, EMPS 150 N), the rig's 0.05 N·m and the
 wing's 800 N·m. The EMPS axis is integrating (K = 0) and its delay is not identifiable by inverse dynamics:
@@ -32,12 +35,13 @@ import scipy.linalg
 from cwstab.artifacts.design_json import load_design
 from cwstab.cli import main as cli
 from cwstab.compare.run import run_compare
-from cwstab.config import load_settings, with_tau_max
+from cwstab.config import Settings, load_settings, with_tau_max
 from cwstab.design.bundle import EstimationMPCDesign
 from cwstab.design.defaults import plant_scales, settling_scales
 from cwstab.design.loop import closed_loop, mpc_realisation, plant_from_discrete
 from cwstab.limit import causal_limit, scenario_limit
 from cwstab.metrics import SettlingSpec
+from cwstab.model import RollModel
 from cwstab.simulate.scenarios import scenario_from_mapping
 from cwstab.steps.design import design_step
 
@@ -60,6 +64,19 @@ def chatter(design: EstimationMPCDesign, sigma_rad: float) -> float:
     r = loop.C[loop.outputs.index("tau_m")]
     P = scipy.linalg.solve_discrete_lyapunov(M, np.outer(n, n) * sigma_rad**2)
     return float(math.sqrt(max(float(r @ P @ r), 0.0)))
+
+
+def detection_time(model: RollModel, settings: Settings, spec: SettlingSpec, t0: float, step: float) -> float:
+    """Time (s) after the step at ``t0`` until the constrained MPC's wind estimate reaches half the ``step``
+    (N·m), on a noise-free run with the same band (the observer's detection time; inf: never)."""
+    sigma = math.radians(settings.noise.imu_sigma_deg)
+    clean = replace(settings, noise=replace(settings.noise, imu_sigma_deg=0.0))
+    band = replace(spec, min_band_m=max(spec.min_band_m, spec.noise_factor * sigma * settings.wing.arm_m))
+    run = run_compare(model, clean, ["step_half_tau"], ["mpc_constrained"], workers=1, settling=band)
+    r = run.runs[("step_half_tau", "mpc_constrained")]
+    t, w = np.asarray(r.t), np.asarray(r.tau_w_hat)
+    k = np.flatnonzero((t > t0) & (w >= 0.5 * step))
+    return float(t[k[0]] - t0) if k.size else math.inf
 
 
 def _cli(argv: list[str]) -> None:
@@ -94,13 +111,41 @@ def identified(work: Path) -> list[tuple[str, Path, float, float | None]]:
     return out
 
 
-def row(name: str, path: Path, tau_max: float, delay: float | None, work: Path) -> dict[str, object]:
-    """Design with no config, review it, and race its constrained MPC against the oracle on a 50 % τmax step."""
+def vary(settings: Settings, variant: str) -> Settings:
+    """``settings`` with a variant applied: comma-separated ``key=factor`` with key ``poles`` (the observer's
+    continuous-time poles ×factor), ``wf`` (the wind filter's time constant ×factor), ``r`` / ``q`` (the MPC's
+    torque / angle weight ×factor) or ``seed`` (the IMU noise seed = factor)."""
+    ob, mpc, noise = settings.observer, settings.mpc, settings.noise
+    for part in filter(None, variant.split(",")):
+        key, _, text = part.partition("=")
+        f = float(text)
+        if key == "poles":
+            ob = replace(ob, poles=tuple(complex(z**f) for z in ob.poles))
+        elif key == "wf":
+            ob = replace(ob, wind_filter_tau_s=ob.wind_filter_tau_s * f)
+        elif key == "r":
+            mpc = replace(mpc, r_torque=mpc.r_torque * f)
+        elif key == "q":
+            mpc = replace(mpc, q_theta=mpc.q_theta * f)
+        elif key == "seed":
+            noise = replace(noise, seed=int(f))
+        else:
+            raise SystemExit(f"bench_design_defaults: unknown variant key {key!r} (poles, wf, r, q, seed)")
+    return replace(settings, observer=ob, mpc=mpc, noise=noise, scaled=())
+
+
+def row(name: str, path: Path, tau_max: float, delay: float | None, work: Path, variant: str = "") -> dict[str, object]:
+    """Design with no config (or the default design with ``variant``, :func:`vary`), review it, and race its
+    constrained MPC against the oracle on a 50 % τmax step."""
     given = with_tau_max(load_settings(None), tau_max)
     out = work / f"design-{path.stem}"
     run = design_step(path, None, delay, out, settings=given)
-    model = run.design.model
     settings = load_design(out / "design.json").settings  # as designed: the chosen σ, the resolved defaults
+    if variant:
+        run = design_step(path, None, delay, work / f"variant-{path.stem}", settings=vary(settings, variant))
+        settings = load_design(work / f"variant-{path.stem}" / "design.json").settings
+        name = f"{name} {variant}"
+    model = run.design.model
     p = plant_scales(model, tau_max, math.radians(settings.noise.imu_sigma_deg))
     t0, span = 4.0 * p.T, 60.0 * p.T
     table = {"kind": "torque_steps", "times_s": [t0], "torques_Nm": [0.5 * tau_max], "duration_s": t0 + span}
@@ -109,6 +154,9 @@ def row(name: str, path: Path, tau_max: float, delay: float | None, work: Path) 
     settings = type(settings)(**{**settings.__dict__, "scenarios": {"step_half_tau": table}})
     res = run_compare(model, settings, ["step_half_tau"], ["mpc_constrained"], workers=1, settling=spec)
     mpc = res.metrics[("step_half_tau", "mpc_constrained")].settling_time_s
+    detect = detection_time(model, settings, spec, t0, 0.5 * tau_max)
+    # the observer's share: the oracle at the design's Ts reacting as late as the wind estimate reaches half the step
+    late = scenario_limit(model, settings, sc, detect, spec).settling_time_s
     oracle0 = scenario_limit(model, settings, sc, 0.0, spec).settling_time_s
     # the reference: the oracle sampled at the plant's base rate T/5 and reacting one such sample late, the same
     # for every design of the plant (at a design's own faster Ts it reacts sooner and on a short-delay plant
@@ -148,6 +196,8 @@ def row(name: str, path: Path, tau_max: float, delay: float | None, work: Path) 
         "oracle": oracle,
         "oracle_ts": oracle_ts,
         "causal": causal,
+        "detect": detect,
+        "late": late,
         "ratio": ratio,
         "ratio_causal": mpc / causal if causal > 0 else math.nan,
         "claim": claim(ratio, causal / oracle if oracle > 0 else math.nan, mpc / causal if causal > 0 else math.nan),
@@ -169,11 +219,18 @@ def claim(ratio: float, causal_ratio: float, ratio_causal: float) -> str:
 
 
 def main() -> None:
-    """Print the table; exit 1 when a claim fails."""
+    """Print the table; exit 1 when a claim fails.
+
+    ``bench_design_defaults.py --variant PLANT VARIANT ...`` prints the rows of one plant (a prefix of its name:
+    silverbox, emps, tabletop, wing) with each variant of :func:`vary` applied to its default design instead.
+    """
     t_start = time.perf_counter()
+    args = sys.argv[1:]
+    plant, variants = (args[1], args[2:]) if args[:1] == ["--variant"] and len(args) > 2 else ("", [""])
     with tempfile.TemporaryDirectory(prefix="bench-defaults-") as tmp:
         work = Path(tmp)
-        rows = [row(*case, work) for case in identified(work)]
+        cases = [c for c in identified(work) if c[0].startswith(plant)]
+        rows = [row(*case, work, variant=v) for case in cases for v in variants]
     head = f"{'plant':<14} {'J':>9} {'K':>9} {'B':>9} {'Td s':>8} {'τmax':>6} {'Ts s':>7} {'speed':>5}"
     head += f" {'grid stable':>12} {'GM up':>6} {'warn':>4} {'chatter':>9} {'MPC s':>7} {'orcl T/5':>8}"
     print(head + f" {'causal':>7} {'MPC/or':>6} {'MPC/ca':>6}  claim")
@@ -191,6 +248,8 @@ def main() -> None:
             slow.append(str(r["plant"]))
     print("oracle at reaction 0 / at the design's Ts (reacting one Ts late): " + ", ".join(
         f"{r['plant']} {r['oracle0']:.4g} / {r['oracle_ts']:.4g} s" for r in rows))  # fmt: skip
+    print("wind estimate at half the step (noise-free) / the oracle reacting that late / MPC: " + ", ".join(
+        f"{r['plant']} {r['detect']:.4g} / {r['late']:.4g} / {r['mpc']:.4g} s" for r in rows))  # fmt: skip
     print(f"claim: stable on the whole review grid: {'FAILED for ' + ', '.join(bad) if bad else 'met'}")
     verdict = "NOT met for " + ", ".join(slow) if slow else "met"
     print(f"claim: MPC settle <= {RATIO_MAX:g} × oracle (sampled and reacting at T/5): {verdict}")
