@@ -157,6 +157,7 @@ def row(name: str, path: Path, tau_max: float, delay: float | None, work: Path, 
     detect = detection_time(model, settings, spec, t0, 0.5 * tau_max)
     # the observer's share: the oracle at the design's Ts reacting as late as the wind estimate reaches half the step
     late = scenario_limit(model, settings, sc, detect, spec).settling_time_s
+    lates = [scenario_limit(model, settings, sc, k * settings.mpc.Ts, spec).settling_time_s for k in (2, 4)]
     oracle0 = scenario_limit(model, settings, sc, 0.0, spec).settling_time_s
     # the reference: the oracle sampled at the plant's base rate T/5 and reacting one such sample late, the same
     # for every design of the plant (at a design's own faster Ts it reacts sooner and on a short-delay plant
@@ -198,6 +199,7 @@ def row(name: str, path: Path, tau_max: float, delay: float | None, work: Path, 
         "causal": causal,
         "detect": detect,
         "late": late,
+        "lates": lates,
         "ratio": ratio,
         "ratio_causal": mpc / causal if causal > 0 else math.nan,
         "claim": claim(ratio, causal / oracle if oracle > 0 else math.nan, mpc / causal if causal > 0 else math.nan),
@@ -248,6 +250,8 @@ def main() -> None:
             slow.append(str(r["plant"]))
     print("oracle at reaction 0 / at the design's Ts (reacting one Ts late): " + ", ".join(
         f"{r['plant']} {r['oracle0']:.4g} / {r['oracle_ts']:.4g} s" for r in rows))  # fmt: skip
+    print("oracle at the design's Ts reacting 2 / 4 Ts late: " + ", ".join(
+        f"{r['plant']} {r['lates'][0]:.4g} / {r['lates'][1]:.4g} s" for r in rows))  # type: ignore[index]  # fmt: skip
     print("wind estimate at half the step (noise-free) / the oracle reacting that late / MPC: " + ", ".join(
         f"{r['plant']} {r['detect']:.4g} / {r['late']:.4g} / {r['mpc']:.4g} s" for r in rows))  # fmt: skip
     print(f"claim: stable on the whole review grid: {'FAILED for ' + ', '.join(bad) if bad else 'met'}")
