@@ -5,18 +5,26 @@ filter) may use it; the command a law computes goes through :meth:`SensorGate.gu
 leaves the controller. Together they give the flight-safety contract of docs/safety.md: whatever
 the sensor sends (NaN, ±inf, 1e30, a stuck value), the command is finite and within ±τmax, and
 the controller re-acquires when good readings return. The exported C (``cwstab_controller.c``)
-and the batched engine implement the same rules, step for step; the tests compare them.
+implements the same rules, step for step; the tests compare them.
 
-The logic is plain Python on floats: it runs once per controller step in the closed-loop hot
-loop, where numpy scalars would cost more than the arithmetic.
+The gate is written once (:class:`GateLaw`), element-wise over one of two namespaces: :class:`FloatOps`
+(plain Python floats, ints and bools: one plant, :class:`SensorGate`) and :class:`ArrayOps` (numpy arrays
+of N rows: the batched engine's :class:`cwstab.controllers.batch_gate.BatchGate`). The same lines run in
+both; the single run does not use N = 1 arrays because it runs once per controller step in the
+closed-loop hot loop, where numpy on one-element arrays costs 50 times the arithmetic (0.8 against
+48 µs a step, ``bench/bench_law_step.py``).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any, Generic, TypeVar
+
+import numpy as np
 
 from cwstab.config import SafetySettings
+from cwstab.validate import BoolArray, FloatArray, IntArray
 
 
 def as_reading(y: object) -> float:
@@ -138,85 +146,186 @@ def resolved_stale_samples(safety: SafetySettings, imu_sigma_rad: float) -> int:
     return stale_run_length(float(imu_sigma_rad), float(safety.reading_quantum_rad))
 
 
-class SensorGate:
-    """Accept or reject each reading; keep the command finite, bounded and safe.
+class FloatOps:
+    """The element-wise operations of the laws on one plant: plain Python floats, ints and bools.
+
+    The laws written over an ``ops`` namespace (:class:`GateLaw`, the PID) take this one for a single run and
+    :class:`ArrayOps` for N rows; each operation here is the one-element case of the numpy function of the same
+    name, so both give the same numbers (IEEE double arithmetic either way).
+    """
+
+    @staticmethod
+    def where(cond: Any, a: Any, b: Any) -> Any:
+        """``a`` if ``cond`` else ``b`` (both already evaluated, as :func:`numpy.where`'s)."""
+        return a if cond else b
+
+    isfinite = staticmethod(math.isfinite)
+    minimum = staticmethod(min)
+    maximum = staticmethod(max)
+
+    @staticmethod
+    def not_(cond: Any) -> bool:
+        """Logical not."""
+        return not cond
+
+    any = staticmethod(bool)
+    all = staticmethod(bool)
+
+    @staticmethod
+    def full(value: Any, dtype: type) -> Any:
+        """The initial value of a state (``dtype(value)``)."""
+        return dtype(value)
+
+    @staticmethod
+    def asfloat(x: Any) -> Any:
+        """The value as it is (already a float)."""
+        return x
+
+
+class ArrayOps:
+    """The element-wise operations of the laws on N rows: numpy arrays of shape (N,).
 
     Parameters
     ----------
-    params : GateParams
-        The gate's numbers.
+    n : int
+        Rows.
+    """
+
+    def __init__(self, n: int) -> None:
+        self.n = n
+
+    where = staticmethod(np.where)
+    isfinite = staticmethod(np.isfinite)
+    minimum = staticmethod(np.minimum)
+    maximum = staticmethod(np.maximum)
+    not_ = staticmethod(np.logical_not)
+
+    @staticmethod
+    def any(a: Any) -> bool:
+        """Whether any row is True."""
+        return bool(np.any(a))
+
+    @staticmethod
+    def all(a: Any) -> bool:
+        """Whether every row is True."""
+        return bool(np.all(a))
+
+    def full(self, value: Any, dtype: type) -> Any:
+        """The initial value of a state, one per row."""
+        return np.full(self.n, value, dtype=np.int64 if dtype is int else dtype)
+
+    @staticmethod
+    def asfloat(x: Any) -> Any:
+        """``x`` as a float array."""
+        return np.asarray(x, dtype=float)
+
+
+F = TypeVar("F", float, FloatArray)
+"""A reading or a command: one float (a single run) or one per row (N rows)."""
+B = TypeVar("B", bool, BoolArray)
+"""A decision: one bool or one per row."""
+C = TypeVar("C", int, IntArray)
+"""A counter: one int or one per row."""
+
+
+class GateLaw(Generic[F, B, C]):
+    """Accept or reject each reading; keep the command finite, bounded and safe — the one implementation.
+
+    Written element-wise over :attr:`ops` (:class:`FloatOps` for one plant, :class:`ArrayOps` for N rows), in
+    the order of docs/safety.md; :class:`SensorGate` and :class:`cwstab.controllers.batch_gate.BatchGate` are
+    this class with one namespace or the other.
 
     Attributes
     ----------
-    rejected : int
+    params : GateParams
+        The gate's numbers.
+    rejected : int or (N,) int array
         Readings rejected since reset.
-    failures : int
+    failures : int or (N,) int array
         Declared sensor failures since reset.
-    failed : bool
+    failed : bool or (N,) bool array
         A failure is declared now (cleared by the next accepted reading).
+    run : int or (N,) int array
+        Readings rejected in a row up to now.
     """
 
-    def __init__(self, params: GateParams) -> None:
-        self.params = params
-        self.reset()
+    ops: Any
+    params: GateParams
+    rejected: C
+    failures: C
+    failed: B
+    run: C
 
     def reset(self) -> None:
         """Clear the counters and the history."""
-        self.rejected = 0
-        self.failures = 0
-        self.failed = False
-        self._run = 0  # rejections in a row
-        self._same = 0  # bit-identical repeats in a row
-        self._last_y = math.nan
-        self._last_tau = 0.0
+        o = self.ops
+        self.rejected = o.full(0, int)
+        self.failures = o.full(0, int)
+        self.failed = o.full(False, bool)
+        self.run = o.full(0, int)  # rejections in a row
+        self._same: Any = o.full(0, int)  # bit-identical repeats in a row
+        self._last_y: Any = o.full(math.nan, float)
+        self._last_tau: Any = o.full(0.0, float)
 
-    @property
-    def run(self) -> int:
-        """Readings rejected in a row up to now."""
-        return self._run
-
-    def accept(self, y: float, y_pred: float) -> bool:
+    def accept(self, y: F, y_pred: F) -> B:
         """Whether reading ``y`` (rad) may be used, given the predicted reading ``y_pred`` (rad).
 
         Updates the counters; a False answer means: predict without a measurement update.
         """
-        p = self.params
-        ok = math.isfinite(y) and abs(y) < p.theta_bound
-        if ok and p.stale > 0:
-            self._same = self._same + 1 if y == self._last_y else 0
-            self._last_y = y
-            if self._same >= p.stale:
-                ok = False
-        if ok and p.gate > 0.0 and self._run < p.reacquire:
-            r = y - y_pred
+        o, p = self.ops, self.params
+        yv: Any = y
+        ok: Any = o.isfinite(yv) & (abs(yv) < p.theta_bound)
+        if p.stale > 0:  # only a usable reading counts as a repeat
+            self._same = o.where(ok, o.where(yv == self._last_y, self._same + 1, 0), self._same)
+            self._last_y = o.where(ok, yv, self._last_y)
+            ok = ok & (self._same < p.stale)
+        if p.gate > 0.0:
+            r = yv - y_pred
             # a non-finite prediction cannot gate: the reading is the better information
-            if math.isfinite(r) and abs(r) > p.gate:
-                ok = False
-        elif ok and p.gate > 0.0 and p.stale > 0 and self._same > 0:
-            ok = False  # the gate re-opens only for a fresh reading, not a repeat of a rejected one
-        if ok:
-            self._run = 0
-            self.failed = False
-            return True
-        self._run += 1
-        self.rejected += 1
-        if not self.failed and self._run >= p.fail_samples:
-            self.failed = True
-            self.failures += 1
-        return False
+            ok = ok & o.not_((self.run < p.reacquire) & o.isfinite(r) & (abs(r) > p.gate))
+            if p.stale > 0:  # the gate re-opens only for a fresh reading, not a repeat of a rejected one
+                ok = ok & o.not_((self.run >= p.reacquire) & (self._same > 0))
+        rej = o.not_(ok)
+        self.run = o.where(ok, 0, self.run + 1)
+        self.rejected = self.rejected + rej
+        failed: Any = self.failed & rej
+        newly = rej & o.not_(failed) & (self.run >= p.fail_samples)
+        self.failed = failed | newly
+        self.failures = self.failures + newly
+        out: B = ok
+        return out
 
-    def guard(self, tau: float) -> float:
+    def guard(self, tau: F) -> F:
         """The command that may leave the controller, from the law's ``tau`` (N·m).
 
         A non-finite ``tau`` is replaced by the last command; during a declared failure the
         command ramps to zero from the last one; the result is saturated to ±τmax.
         """
-        p = self.params
-        if not math.isfinite(tau):
-            tau = self._last_tau
-        if self.failed:
-            last = self._last_tau
-            tau = max(last - p.ramp_step, 0.0) if last > 0.0 else min(last + p.ramp_step, 0.0)
-        tau = min(max(tau, -p.tau_max), p.tau_max)
-        self._last_tau = tau
-        return tau
+        o, p = self.ops, self.params
+        last = self._last_tau
+        t: Any = tau
+        if not o.all(o.isfinite(t)):
+            t = o.where(o.isfinite(t), t, last)
+        if o.any(self.failed):
+            ramp = o.where(last > 0.0, o.maximum(last - p.ramp_step, 0.0), o.minimum(last + p.ramp_step, 0.0))
+            t = o.where(self.failed, ramp, t)
+        t = o.minimum(o.maximum(t, -p.tau_max), p.tau_max)
+        self._last_tau = t
+        out: F = o.asfloat(t)
+        return out
+
+
+class SensorGate(GateLaw[float, bool, int]):
+    """The sensor gate of one controller (:class:`GateLaw` on plain floats).
+
+    Parameters
+    ----------
+    params : GateParams
+        The gate's numbers.
+    """
+
+    ops = FloatOps
+
+    def __init__(self, params: GateParams) -> None:
+        self.params = params
+        self.reset()

@@ -1,26 +1,27 @@
-"""The PID + wind feed-forward for N rows at once (the batched engine's form of
-:class:`cwstab.controllers.pid_ff.law.PIDFeedForward`)."""
+"""The PID + wind feed-forward for N rows at once: the batched observer with the one ``pid_ff`` law
+(:class:`cwstab.controllers.pid_ff.law.FeedForwardLaw`) on N rows."""
 
 from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from cwstab.config import PIDSettings
 from cwstab.controllers.mpc.batch import BatchMPC
 from cwstab.controllers.pid.batch import BatchPID
+from cwstab.controllers.pid_ff.law import FeedForwardLaw
 from cwstab.design.bundle import EstimationMPCDesign
 from cwstab.safety import GateParams
-from cwstab.validate import BoolArray, FloatArray
+from cwstab.validate import BoolArray, FloatArray, IntArray
 
 
-class BatchPIDFF(BatchMPC):
-    """:class:`cwstab.controllers.pid_ff.law.PIDFeedForward` for N rows: the PID law, the MPC design's observer.
+class BatchPIDFF(BatchMPC, FeedForwardLaw[FloatArray, BoolArray, IntArray]):
+    """``pid_ff`` for N rows: the MPC design's batched observer and :class:`FeedForwardLaw` on N rows.
 
     The observer's gate decides; a rejected reading holds the PID's output and state; the command is
-    ``guard(CO − τf)``. Needs ``pid.Ts == mpc.Ts`` (the observer is the MPC design's).
+    ``guard(CO − τf)`` (the observer's step). Needs ``pid.Ts == mpc.Ts`` (the observer is the MPC design's).
     """
+
+    pid: BatchPID
 
     def __init__(self, design: EstimationMPCDesign, pid: PIDSettings, n: int) -> None:
         tau_max = design.tau_max
@@ -31,13 +32,8 @@ class BatchPIDFF(BatchMPC):
     def reset(self) -> None:
         """Observer and PID state zeroed, gate cleared."""
         super().reset()
-        self.pid.reset()
-        self._failures_seen = np.zeros(self.n, dtype=np.int64)
+        self._reset_law()
 
     def _law(self, y: FloatArray, acc: BoolArray) -> FloatArray:
-        # the first accepted reading after a declared failure restarts the PID's integral (as the scalar pid_ff)
-        fresh = acc & (self.gate.failures > self._failures_seen)
-        if fresh.any():
-            self.pid._integral = np.where(fresh, 0.0, self.pid._integral)
-            self._failures_seen = np.where(acc, self.gate.failures, self._failures_seen)
-        return self.pid.step(y, accept=acc)
+        """The PID's output before the feed-forward (N·m): :meth:`FeedForwardLaw._ff_law` with the observer's gate."""
+        return self._ff_law(y, acc, self.gate.failures)

@@ -17,19 +17,45 @@ steady state is zero, and what it held is stale after an outage the command was 
 from __future__ import annotations
 
 import math
+from typing import Any, Generic
 
 import numpy as np
 
 from cwstab.controllers.base import Controller, EstimatorController
 from cwstab.controllers.context import BuildContext
 from cwstab.controllers.pid import PID
+from cwstab.controllers.pid.law import PIDLaw
 from cwstab.estimators.design import design_estimator
 from cwstab.estimators.observer import DisturbanceObserver
 from cwstab.realisation import Realisation, interconnect, static_gain
-from cwstab.safety import GateParams
+from cwstab.safety import B, C, F, GateParams
 
 
-class PIDFeedForward(EstimatorController):
+class FeedForwardLaw(Generic[F, B, C]):
+    """The law of ``pid_ff`` given the estimator's decision — the one implementation, for one plant or N rows.
+
+    An accepted reading steps the PID (its integral first restarted if a sensor failure was declared since the
+    last accepted one); a rejected one holds the PID's state and output. Element-wise over the PID's ``ops``:
+    :class:`PIDFeedForward` runs it on floats, :class:`cwstab.controllers.pid_ff.batch.BatchPIDFF` on N rows.
+    """
+
+    pid: PIDLaw[F, B, C]
+
+    def _reset_law(self) -> None:
+        self.pid.reset()
+        self._failures_seen: Any = self.pid.ops.full(0, int)  # declared failures up to the last accepted reading
+
+    def _ff_law(self, y: F, acc: B, failures: C) -> F:
+        """The PID's output (N·m) before the feed-forward, from reading ``y`` (rad) the estimator's gate judged."""
+        o, pid = self.pid.ops, self.pid
+        fresh = acc & (failures > self._failures_seen)
+        if o.any(fresh):
+            pid._integral = o.where(fresh, 0.0, pid._integral)
+            self._failures_seen = o.where(acc, failures, self._failures_seen)
+        return pid._law(y, acc)
+
+
+class PIDFeedForward(EstimatorController, FeedForwardLaw[float, bool, int]):
     """PID on the filtered roll angle + feed-forward of the observer's wind-torque estimate.
 
     Parameters
@@ -41,6 +67,7 @@ class PIDFeedForward(EstimatorController):
     """
 
     name = "pid_ff"
+    pid: PID
 
     def __init__(self, pid: PID, estimator: DisturbanceObserver) -> None:
         super().__init__(estimator)
@@ -50,19 +77,11 @@ class PIDFeedForward(EstimatorController):
     def reset(self) -> None:
         """Zero PID state and observer, gate cleared."""
         super().reset()
-        self.pid.reset()
-        self._co = 0.0
-        self._failures_seen = 0  # declared failures up to the last accepted reading
+        self._reset_law()
 
     def law(self, y: float, accepted: bool) -> float:
         """The PID's output on an accepted reading (its integral restarted after a failure); else its last, N·m."""
-        if accepted:
-            failures = self.estimator.gate.failures
-            if failures > self._failures_seen:
-                self._failures_seen = failures
-                self.pid.restart_integral()
-            self._co = self.pid.step(y)
-        return self._co
+        return self._ff_law(y, accepted, self.estimator.gate.failures)
 
     def linear_realisation(self) -> Realisation:
         """The linear ``pid_ff``: the PID's realisation and the observer's, ``τm = CO − τf⁺`` (no gate, no saturation).
