@@ -62,8 +62,13 @@ def run_side(tree: Path | None) -> dict[str, float]:
     if tree is not None:
         env["PYTHONPATH"] = str(tree)
     code = "import json, sys; sys.path.insert(0, %r); from bench_engine_ab import measure; print(json.dumps(measure()))"
+    # -P: no working directory at the head of sys.path, else a run from the repo root imports its cwstab/ on both sides
     proc = subprocess.run(
-        [sys.executable, "-c", code % str(Path(__file__).parent)], env=env, capture_output=True, text=True, check=True
+        [sys.executable, "-P", "-c", code % str(Path(__file__).parent)],
+        env=env,
+        capture_output=True,
+        text=True,
+        check=True,
     )
     result: dict[str, float] = json.loads(proc.stdout.strip().splitlines()[-1])
     return result
