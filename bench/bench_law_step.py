@@ -1,15 +1,17 @@
-"""Per-step Python cost of the PID, ``pid_ff`` and the sensor gate: the single-run objects and the batched at N = 1.
+"""Per-step Python cost of each controller and of the sensor gate: the single-run objects and the batched at N = 1.
 
-Run: ``.venv/bin/python bench/bench_law_step.py`` (``PYTHONPATH=DIR`` measures another tree's ``cwstab/``).
-Each object steps through the same 2 000 readings (a decaying oscillation of 0.1 rad with 0.1° noise, the
-gate's and the PID's ordinary path; every 200th reading NaN so the rejection path is in the mix); the figure
-is µs per step, the least of ``--rounds`` runs of 2 000 steps (process CPU time, one BLAS thread).
-Issue 18 item 2: the scalar laws are N = 1 views of the batched ones; this says what that costs per step.
+Run: ``.venv/bin/python bench/bench_law_step.py`` (``cd /tmp && PYTHONPATH=DIR python -P REPO/bench/...``
+measures another tree's ``cwstab/``). Each object steps through the same 2 000 readings (a decaying
+oscillation of 0.1 rad with 0.1° noise, the gate's and the laws' ordinary path; every 200th reading NaN so the
+rejection path is in the mix), open loop; the figure is µs per step, the least of ``--rounds`` runs of 2 000
+steps (process CPU time, one BLAS thread). Default settings, the constrained MPC on DAQP. Issue 18 item 2:
+whether a single run can be the batched law at N = 1, and what the one implementation costs per step.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import time
 from collections.abc import Callable
 
@@ -19,7 +21,7 @@ from threadpoolctl import threadpool_limits
 from cwstab.config import Settings
 from cwstab.controllers.batch_gate import BatchGate
 from cwstab.controllers.context import BuildContext
-from cwstab.controllers.registry import controller_spec
+from cwstab.controllers.registry import CONTROLLERS
 from cwstab.model import RollModel
 from cwstab.safety import SensorGate
 
@@ -51,16 +53,17 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rounds", type=int, default=15)
     args = ap.parse_args()
-    s = Settings()
+    base = Settings()
+    s = dataclasses.replace(base, mpc=dataclasses.replace(base.mpc, qp_backend="daqp"))
     ctx = BuildContext(RollModel.nominal(), s)
     ys = readings()
     rows: list[tuple[str, float]] = []
-    for name in ("pid", "pid_ff"):
-        spec = controller_spec(name)
-        assert spec is not None
-        assert spec.batch is not None
+    for spec in CONTROLLERS:
+        name = spec.name
         c = spec.build(ctx)
         rows.append((f"{name}: Controller.step (single run)", per_step_us(c.step, c.reset, ys, args.rounds)))
+        if spec.batch is None:
+            continue
         b = spec.batch(ctx, 1)
         arr = [np.array([y]) for y in ys]
         it: list[int] = [0]
@@ -89,7 +92,7 @@ def main() -> None:
 
     rows.append(("gate: batched accept + guard, N = 1", per_step_us(bgstep, bg.reset, ys, args.rounds)))
     for label, us in rows:
-        print(f"{label:45s} {us:8.2f} µs/step")
+        print(f"{label:50s} {us:8.2f} µs/step")
 
 
 if __name__ == "__main__":

@@ -159,15 +159,17 @@ class FloatOps:
         """``a`` if ``cond`` else ``b`` (both already evaluated, as :func:`numpy.where`'s)."""
         return a if cond else b
 
-    isfinite = staticmethod(math.isfinite)
-    minimum = staticmethod(min)
-    maximum = staticmethod(max)
+    @staticmethod
+    def minimum(a: Any, b: Any) -> Any:
+        """The smaller of two numbers (``min(a, b)``, written out: a third of the builtin's cost)."""
+        return b if b < a else a
 
     @staticmethod
-    def not_(cond: Any) -> bool:
-        """Logical not."""
-        return not cond
+    def maximum(a: Any, b: Any) -> Any:
+        """The larger of two numbers (``max(a, b)``, written out)."""
+        return b if b > a else a
 
+    isfinite = staticmethod(math.isfinite)
     any = staticmethod(bool)
     all = staticmethod(bool)
 
@@ -175,11 +177,6 @@ class FloatOps:
     def full(value: Any, dtype: type) -> Any:
         """The initial value of a state (``dtype(value)``)."""
         return dtype(value)
-
-    @staticmethod
-    def asfloat(x: Any) -> Any:
-        """The value as it is (already a float)."""
-        return x
 
 
 class ArrayOps:
@@ -198,7 +195,6 @@ class ArrayOps:
     isfinite = staticmethod(np.isfinite)
     minimum = staticmethod(np.minimum)
     maximum = staticmethod(np.maximum)
-    not_ = staticmethod(np.logical_not)
 
     @staticmethod
     def any(a: Any) -> bool:
@@ -213,11 +209,6 @@ class ArrayOps:
     def full(self, value: Any, dtype: type) -> Any:
         """The initial value of a state, one per row."""
         return np.full(self.n, value, dtype=np.int64 if dtype is int else dtype)
-
-    @staticmethod
-    def asfloat(x: Any) -> Any:
-        """``x`` as a float array."""
-        return np.asarray(x, dtype=float)
 
 
 F = TypeVar("F", float, FloatArray)
@@ -274,25 +265,30 @@ class GateLaw(Generic[F, B, C]):
         """
         o, p = self.ops, self.params
         yv: Any = y
+        # element-wise on a bool or a bool array: ``x ^ True`` is not x; ``n * x`` is n where x, else 0
         ok: Any = o.isfinite(yv) & (abs(yv) < p.theta_bound)
         if p.stale > 0:  # only a usable reading counts as a repeat
-            self._same = o.where(ok, o.where(yv == self._last_y, self._same + 1, 0), self._same)
+            self._same = o.where(ok, (self._same + 1) * (yv == self._last_y), self._same)
             self._last_y = o.where(ok, yv, self._last_y)
             ok = ok & (self._same < p.stale)
         if p.gate > 0.0:
             r = yv - y_pred
             # a non-finite prediction cannot gate: the reading is the better information
-            ok = ok & o.not_((self.run < p.reacquire) & o.isfinite(r) & (abs(r) > p.gate))
+            ok = ok & (((self.run < p.reacquire) & o.isfinite(r) & (abs(r) > p.gate)) ^ True)
             if p.stale > 0:  # the gate re-opens only for a fresh reading, not a repeat of a rejected one
-                ok = ok & o.not_((self.run >= p.reacquire) & (self._same > 0))
-        rej = o.not_(ok)
-        self.run = o.where(ok, 0, self.run + 1)
+                ok = ok & (((self.run >= p.reacquire) & (self._same > 0)) ^ True)
+        out: B = ok
+        if o.all(ok):  # the usual sample, every reading accepted: the runs end, the counters stay
+            self.run = self.run * 0
+            self.failed = self.failed & False
+            return out
+        rej = ok ^ True
+        self.run = (self.run + 1) * rej
         self.rejected = self.rejected + rej
         failed: Any = self.failed & rej
-        newly = rej & o.not_(failed) & (self.run >= p.fail_samples)
+        newly = rej & (failed ^ True) & (self.run >= p.fail_samples)
         self.failed = failed | newly
         self.failures = self.failures + newly
-        out: B = ok
         return out
 
     def guard(self, tau: F) -> F:
@@ -311,7 +307,7 @@ class GateLaw(Generic[F, B, C]):
             t = o.where(self.failed, ramp, t)
         t = o.minimum(o.maximum(t, -p.tau_max), p.tau_max)
         self._last_tau = t
-        out: F = o.asfloat(t)
+        out: F = t
         return out
 
 
