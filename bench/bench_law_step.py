@@ -52,6 +52,7 @@ def per_step_us(fn: Callable[[float], object], reset: Callable[[], None], ys: li
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rounds", type=int, default=15)
+    ap.add_argument("--single", action="store_true", help="the single-run objects only (no batched N = 1)")
     args = ap.parse_args()
     base = Settings()
     s = dataclasses.replace(base, mpc=dataclasses.replace(base.mpc, qp_backend="daqp"))
@@ -62,7 +63,7 @@ def main() -> None:
         name = spec.name
         c = spec.build(ctx)
         rows.append((f"{name}: Controller.step (single run)", per_step_us(c.step, c.reset, ys, args.rounds)))
-        if spec.batch is None:
+        if spec.batch is None or args.single:
             continue
         b = spec.batch(ctx, 1)
         arr = [np.array([y]) for y in ys]
@@ -82,6 +83,10 @@ def main() -> None:
         return g.guard(10.0 * y)
 
     rows.append(("gate: accept + guard (single run)", per_step_us(gstep, g.reset, ys, args.rounds)))
+    if args.single:
+        for label, us in rows:
+            print(f"{label:50s} {us:8.2f} µs/step")
+        return
     bg = BatchGate(gp, 1)
     zero = np.zeros(1)
 

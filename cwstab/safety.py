@@ -11,8 +11,8 @@ The gate is written once (:class:`GateLaw`), element-wise over one of two namesp
 (plain Python floats, ints and bools: one plant, :class:`SensorGate`) and :class:`ArrayOps` (numpy arrays
 of N rows: the batched engine's :class:`cwstab.controllers.batch_gate.BatchGate`). The same lines run in
 both; the single run does not use N = 1 arrays because it runs once per controller step in the
-closed-loop hot loop, where numpy on one-element arrays costs 50 times the arithmetic (0.8 against
-48 µs a step, ``bench/bench_law_step.py``).
+closed-loop hot loop, where numpy on one-element arrays costs 20 times the float form (accept + guard
+1.3 against 25 µs, ``bench/bench_law_step.py``; docs/architecture.md).
 """
 
 from __future__ import annotations

@@ -4,8 +4,8 @@
 :class:`~cwstab.safety.FloatOps` or :class:`~cwstab.safety.ArrayOps`); :class:`PID` is it on plain floats (a
 single run, the :class:`~cwstab.controllers.base.Controller`), :class:`cwstab.controllers.pid.batch.BatchPID` on
 N rows (the batched engine). The same lines run in both. The single run is not the N = 1 array form because
-numpy on one-element arrays costs 20 times the arithmetic (1.8 against 41 µs a step, ``bench/bench_law_step.py``),
-and every single-run step is timed and reported.
+numpy on one-element arrays costs 15 times the float form (2.0 against 36 µs a step, ``bench/bench_law_step.py``;
+docs/architecture.md), and every single-run step is timed and reported.
 """
 
 from __future__ import annotations
