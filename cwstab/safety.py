@@ -325,3 +325,24 @@ class SensorGate(GateLaw[float, bool, int]):
     def __init__(self, params: GateParams) -> None:
         self.params = params
         self.reset()
+
+
+class BatchGate(GateLaw[FloatArray, BoolArray, IntArray]):
+    """:class:`GateLaw` for N rows (numpy arrays, :class:`ArrayOps`): the same rules, the same lines (docs/safety.md).
+
+    The batched laws (``controllers/<family>/batch.py``) and the IMU estimator's channels use it; it lives here,
+    beside :class:`SensorGate`, so an estimator (floor 3) can run it.
+
+    Parameters
+    ----------
+    params : GateParams
+        The gate's numbers (one gate design for every row).
+    n : int
+        Rows.
+    """
+
+    def __init__(self, params: GateParams, n: int) -> None:
+        self.params = params
+        self.n = n
+        self.ops = ArrayOps(n)
+        self.reset()

@@ -1,32 +1,17 @@
 """The sensor gate for N rows (the batched engine's) and its counters.
 
-:class:`BatchGate` is :class:`cwstab.safety.GateLaw` — the one implementation of the gate — on numpy arrays
-of N rows (:class:`cwstab.safety.ArrayOps`); the single run's :class:`cwstab.safety.SensorGate` is the same
-class on plain floats. :mod:`cwstab.simulate.batch` runs the batched laws.
+:class:`BatchGate` (defined in :mod:`cwstab.safety`, re-exported here) is :class:`cwstab.safety.GateLaw` — the
+one implementation of the gate — on numpy arrays of N rows (:class:`cwstab.safety.ArrayOps`); the single
+run's :class:`cwstab.safety.SensorGate` is the same class on plain floats.
+:mod:`cwstab.simulate.batch` runs the batched laws.
 """
 
 from __future__ import annotations
 
-from cwstab.safety import ArrayOps, GateLaw, GateParams
-from cwstab.validate import BoolArray, FloatArray, IntArray
+from cwstab.safety import BatchGate
+from cwstab.validate import IntArray
 
-
-class BatchGate(GateLaw[FloatArray, BoolArray, IntArray]):
-    """:class:`cwstab.safety.GateLaw` for N rows: the same rules, the same lines (docs/safety.md).
-
-    Parameters
-    ----------
-    params : GateParams
-        The gate's numbers (one gate design for every row).
-    n : int
-        Rows.
-    """
-
-    def __init__(self, params: GateParams, n: int) -> None:
-        self.params = params
-        self.n = n
-        self.ops = ArrayOps(n)
-        self.reset()
+__all__ = ["BatchGate", "GateCounters"]
 
 
 class GateCounters:

@@ -44,8 +44,11 @@ class PlantLift:
     F: FloatArray
 
 
-def plant_lift(params: FloatArray, Ts: float, ratio: int, n: int) -> PlantLift:
-    """The maps of the plants ``params`` ((N, 4): J, K, B, Td) at control time ``Ts`` (s), a buffer of ``n``.
+def plant_lift(A: FloatArray, W: FloatArray, Bw: FloatArray, ratio: int, n: int) -> PlantLift:
+    """The maps of N plants from their exact discretisation at the IMU time ``Ts/ratio``, a buffer of ``n``.
+
+    ``A`` (N, 2, 2), ``W`` (N, nf + 1, 2) (tap m on the command m IMU samples ago) and ``Bw`` (N, 2) are
+    :func:`cwstab.design.loop.discretize_batch`'s at ``Ts/ratio``.
 
     Raises
     ------
@@ -53,11 +56,7 @@ def plant_lift(params: FloatArray, Ts: float, ratio: int, n: int) -> PlantLift:
         A command older than the buffer would act within a period (cannot happen for a buffer sized by the
         control-rate taps).
     """
-    from cwstab.design.loop import discretize_batch
-
-    J, K, B, Td = (np.asarray(params, dtype=float)[:, c] for c in range(4))
-    fast = discretize_batch(J, K, B, Td, Ts / ratio)
-    N, nf = fast.A.shape[0], fast.n
+    N, nf = A.shape[0], W.shape[1] - 1
     E = np.zeros((N, ratio, 2, 2))
     V = np.zeros((N, ratio, n + 1, 2))
     F = np.zeros((N, ratio, 2))
@@ -66,14 +65,14 @@ def plant_lift(params: FloatArray, Ts: float, ratio: int, n: int) -> PlantLift:
     f = np.zeros((N, 2))
     for i in range(ratio):
         E[:, i], V[:, i], F[:, i] = e, v, f
-        e = fast.A @ e
-        v = np.einsum("nab,njb->nja", fast.A, v)
+        e = A @ e
+        v = np.einsum("nab,njb->nja", A, v)
         for m in range(nf + 1):  # the fast tap m acts on u_f(i − m) = τm(k − ⌈(m − i)/r⌉)
             j = math.ceil((m - i) / ratio)
             if j > n:
                 raise DesignError(f"lift: a command {j} samples old acts within the period; the buffer holds {n}")
-            v[:, j] += fast.W[:, m]
-        f = np.einsum("nab,nb->na", fast.A, f) + fast.Bw
+            v[:, j] += W[:, m]
+        f = np.einsum("nab,nb->na", A, f) + Bw
     return PlantLift(ratio, E, V, F)
 
 

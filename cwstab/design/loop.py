@@ -89,7 +89,9 @@ def plant_realisation(
     if ratio > 1:  # a multi-rate estimator reads the plant between the control samples (cwstab.design.lift)
         if plants.params is None:
             raise DesignError("loop: these plants carry no parameters, so their intersample outputs are unknown")
-        Cl, Dl = lifted_outputs(plant_lift(plants.params, plants.Ts, ratio, n), n, gain)
+        J, K, B_, Td = (plants.params[:, c] for c in range(4))
+        fast = discretize_batch(J, K, B_, Td, plants.Ts / ratio)
+        Cl, Dl = lifted_outputs(plant_lift(fast.A, fast.W, fast.Bw, ratio, n), n, gain)
         C = np.concatenate([np.broadcast_to(C, (N, *C.shape)), Cl], axis=1)
         D = np.concatenate([np.broadcast_to(D, (N, *D.shape)), Dl], axis=1)
         outputs = (*outputs, *(name for names in lift_names(ratio) for name in names))

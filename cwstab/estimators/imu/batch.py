@@ -18,13 +18,13 @@ import math
 
 import numpy as np
 
-from cwstab.controllers.batch_gate import BatchGate
 from cwstab.estimators.imu.design import ImuEstimatorDesign
+from cwstab.safety import BatchGate
 from cwstab.validate import BoolArray, FloatArray, IntArray
 
 
 class BatchGateSet:
-    """The channels' gates and the command guard of N rows (the :class:`~cwstab.controllers.batch_gate.BatchGate`
+    """The channels' gates and the command guard of N rows (the :class:`~cwstab.safety.BatchGate`
     interface the batched controllers read: ``rejected``, ``failures``, ``failed``, ``guard``, ``reset``)."""
 
     def __init__(self, design: ImuEstimatorDesign, n: int) -> None:
