@@ -51,6 +51,11 @@ def toml_value(v: Any) -> str:
 
 
 def _table(name: str, values: dict[str, Any]) -> str:
+    if name == "sensors":  # the IMUs are an array of tables, [[sensors.imu]]
+        imus = values.get("imu", [])
+        return "\n".join(
+            "\n".join(["[[sensors.imu]]", *(f"{k} = {toml_value(v)}" for k, v in m.items())]) + "\n" for m in imus
+        )
     return "\n".join([f"[{name}]", *(f"{k} = {toml_value(v)}" for k, v in values.items())]) + "\n"
 
 
@@ -62,7 +67,7 @@ def base_tables(settings: Settings) -> dict[str, dict[str, Any]]:
     for sec, vals in mine.items():
         if sec in ("scenarios", "sweep") or not isinstance(vals, dict):
             continue
-        diff = {k: v for k, v in vals.items() if default[sec].get(k) != v}
+        diff = {k: v for k, v in vals.items() if default.get(sec, {}).get(k) != v}  # [sensors]: absent by default
         if diff:
             out[sec] = diff
     return out
