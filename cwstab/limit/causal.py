@@ -52,6 +52,8 @@ import numpy as np
 from cwstab.config import Settings
 from cwstab.controllers.base import Controller
 from cwstab.errors import ConfigError, SolverError
+from cwstab.limit.lifting import Channel
+from cwstab.limit.multichannel import MultiChannel, TapLayout
 from cwstab.metrics import SettlingSpec, plant_settling, settling_times
 from cwstab.model import RollModel
 from cwstab.ranges import check_lp_size
@@ -72,6 +74,9 @@ must cover the noise over a whole window, not one sample: at κ = 3 the SOCP's o
 simulator with noise seeds 0–2, settles where the SOCP said; at κ = 1.5 it does not (step_15lb: predicted 2.9 s,
 replayed 5.4 s; ``bench/bench_causal.py``). κ = 0 judges the mean response alone: a strict bound on the mean,
 which a noisy run does not reach."""
+DEFAULT_FAST_TAPS = 20
+"""Free taps per intersample phase of a channel sampled faster than the control rate (2 s at Ts = 0.1 s;
+:mod:`cwstab.limit.multichannel`)."""
 TORQUE_CHECK_FRAC = 0.5
 """The torque bound is imposed on the scenarios whose wind torque reaches this fraction of τmax (elsewhere the
 deterministic command stays far inside it; leaving a constraint out can only lower the bound)."""
@@ -105,6 +110,11 @@ class CausalLimit:
         That Q's tip RMS from the noise alone, m.
     measured_settle_s : float
         metrics.py's settling time of that Q's deterministic response (its own peak sets the band), s.
+    channels : tuple of str
+        The lifted channels ``q`` holds, in order (``q.reshape(len(channels), n_taps)``; N·m per rad or per
+        rad/s); ``()`` for today's single angle at the control rate (``q`` its ``n_taps`` taps).
+    sensor_set : str
+        Name of the sensor set (``""``: today's single angle).
     """
 
     scenario: str
@@ -118,6 +128,8 @@ class CausalLimit:
     chatter_Nm: float
     tip_noise_rms_m: float
     measured_settle_s: float
+    channels: tuple[str, ...] = ()
+    sensor_set: str = ""
 
 
 def responses(model: RollModel, settings: Settings, scenario: Scenario | None, n: int) -> FloatArray:
@@ -193,6 +205,8 @@ class CausalProblem:
         noise_margin: float,
         peak_factor: float,
         spec: SettlingSpec,
+        channels: Sequence[Channel] | None = None,
+        n_fast: int = DEFAULT_FAST_TAPS,
     ) -> None:
         import cvxpy as cp
 
@@ -207,18 +221,29 @@ class CausalProblem:
         scen = [target, *(sc for sc, _ in bounds)]
         n_max = max(round(sc.duration_s / Ts) + 1 for sc in scen)
         # every scenario has two dense (samples × taps) convolution matrices, plus the noise one
-        check_lp_size("causal limit", n_max, n_taps * (2 * len(scen) + 1), "raise mpc.Ts or shorten the scenarios")
+        nf = min(n_fast, n_taps)
+        cols = n_taps if channels is None else sum(TapLayout(c.ratio, n_taps, nf).size for c in channels)
+        check_lp_size("causal limit", n_max, cols * (2 * len(scen) + 1), "raise mpc.Ts or shorten the scenarios")
         self.h = responses(model, settings, None, max(n_max, n_taps))
         self.qs = tmax / 0.01  # one unit of v: τmax per 0.01 rad
-        self.v = cp.Variable(n_taps)
+        # None: today's single angle at the control rate (the same expressions, bit for bit)
+        mc = None if channels is None else MultiChannel(channels, model, settings, n_taps, n_fast, self.h)
+        self.mc = mc
+        self.v = cp.Variable(n_taps if mc is None else mc.size)
         v = self.v
         # the chatter is an RMS torque: above τmax it is no cap (the motors clip there); κ is a count of
         # tip-noise standard deviations, beyond MAX_NOISE_MARGIN no band is left to settle in
         check_scalar("chatter cap (--causal-chatter, N·m)", chatter_cap_Nm, low=0.0, low_open=True, high=tmax)
-        cons = [self.sigma * self.qs * cp.norm(v) <= chatter_cap_Nm * SHRINK]
         kappa = check_scalar("noise_margin", noise_margin, low=0.0, high=MAX_NOISE_MARGIN)
-        hq = _toeplitz(self.h, n_taps)
-        self._tip_noise = hq * (sigma_tip * self.qs)
+        if mc is None:
+            chatter = self.sigma * self.qs * cp.norm(v)
+            self._tip_noise = _toeplitz(self.h, n_taps) * (sigma_tip * self.qs)
+        else:
+            chatter = cp.norm(cp.multiply(mc.chatter_w * self.qs, v))
+            self._tip_noise = mc.tip_noise * (arm * self.qs)
+        cons = [chatter <= chatter_cap_Nm * SHRINK]
+        if mc is not None and mc.dc_rows.shape[0]:
+            cons.append(mc.dc_rows @ v == 0.0)
         tipn = kappa * cp.norm(self._tip_noise @ v) / TIP_UNIT if kappa > 0 else 0.0
         self.data: list[tuple[FloatArray, FloatArray, FloatArray, FloatArray]] = []
         self.windows: list[_Window] = []
@@ -227,9 +252,15 @@ class CausalProblem:
         for i, sc in enumerate(scen):
             n = round(sc.duration_s / Ts) + 1
             d = responses(model, settings, sc, n)
-            hd = np.convolve(self.h[:n], d)[:n]
-            A_tip = _toeplitz(hd, n_taps) * (arm * self.qs)
-            A_u = _toeplitz(d, n_taps) * self.qs
+            if mc is None:
+                hd = np.convolve(self.h[:n], d)[:n]
+                A_tip = _toeplitz(hd, n_taps) * (arm * self.qs)
+                A_u = _toeplitz(d, n_taps) * self.qs
+            else:
+                resp = mc.responses(sc, n)
+                A_u = mc.design(resp) * self.qs
+                hds = [[np.convolve(self.h[:n], x)[:n] for x in xs] for xs in resp]
+                A_tip = mc.design(hds) * (arm * self.qs)
             c_tip = arm * d
             self.data.append((c_tip, A_tip, A_u, d))
             tip = (c_tip + A_tip @ v) / TIP_UNIT
@@ -262,8 +293,15 @@ class CausalProblem:
             cons.append(cp.multiply(par, cp.abs(tip) + tipn) <= w.band * SHRINK / TIP_UNIT)
         self.kappa = kappa
         self.cap = chatter_cap_Nm
-        self.prob = cp.Problem(cp.Minimize(cp.sum_squares(v)), cons)
+        objective = cp.sum_squares(v) if mc is None else cp.sum_squares(cp.multiply(mc.chatter_w / self.sigma, v))
+        self.prob = cp.Problem(cp.Minimize(objective), cons)
         self.bounds = bounds
+
+    def chatter(self, q: FloatArray) -> float:
+        """Torque chatter of the taps ``q`` (N·m per channel unit, the SOCP's order), N·m."""
+        if self.mc is None:
+            return self.sigma * float(np.linalg.norm(q))
+        return float(np.linalg.norm(self.mc.chatter_w * q))
 
     @property
     def max_offset(self) -> int:
@@ -273,8 +311,12 @@ class CausalProblem:
     def _accept(self, v: FloatArray, offset: int) -> bool:
         """Does ``v`` meet every constraint of offset ``offset`` within :data:`FEAS_TOL` (not the status alone)?"""
         tol = 1.0 + FEAS_TOL
-        if self.sigma * self.qs * float(np.linalg.norm(v)) > self.cap * tol:
+        if self.chatter(v * self.qs) > self.cap * tol:
             return False
+        if self.mc is not None and self.mc.dc_rows.shape[0]:
+            dc = np.abs(self.mc.dc_rows @ v)
+            if np.any(dc > FEAS_TOL * (np.abs(self.mc.dc_rows) @ np.abs(v) + 1e-12)):
+                return False
         tipn = self.kappa * float(np.linalg.norm(self._tip_noise @ v))
         for (_c, _A, A_u, _d), rows in zip(self.data, self.torque_rows, strict=True):
             if rows and float(np.max(np.abs(A_u @ v))) > self.tmax * tol:
@@ -320,6 +362,10 @@ def causal_limit(
     noise_margin: float = DEFAULT_NOISE_MARGIN,
     peak_factor: float = 1.1,
     spec: SettlingSpec | None = None,
+    channels: Sequence[Channel] | None = None,
+    n_fast: int = DEFAULT_FAST_TAPS,
+    sensor_set: str = "",
+    hint_s: float | None = None,
 ) -> CausalLimit:
     """The least settling time of ``target`` over LTI controllers with a chatter cap (see the module docstring).
 
@@ -343,6 +389,16 @@ def causal_limit(
         Peak cap per window, a multiple (>= 1) of the uncontrolled wing's peak there; it sets the band.
     spec : SettlingSpec, optional
         Band parameters (by default scaled with the plant: :func:`cwstab.metrics.plant_settling`).
+    channels : sequence of Channel, optional
+        The measured channels (:mod:`cwstab.limit.lifting`); None: today's one angle at the control rate with
+        ``[noise] imu_sigma_deg``. The band's noise floor stays that σ whatever the channels.
+    n_fast : int
+        Free taps per intersample phase of a channel faster than the control rate (>= 1).
+    sensor_set : str
+        Name recorded in the result.
+    hint_s : float, optional
+        A settling time some Q of this problem is known to reach (e.g. a sensor set this one contains), s:
+        the bisection starts there when it is feasible (fewer SOCPs; the result is the same).
 
     Raises
     ------
@@ -357,9 +413,15 @@ def causal_limit(
     pf = check_scalar("peak_factor", peak_factor, low=1.0)
     for sc, ts in bounds:
         check_scalar(f"bound on {sc.name}", ts, low=0.0)
-    pb = CausalProblem(model, settings, target, cap, bounds, n_taps, noise_margin, pf, spec)
+    n_fast = int(check_scalar("n_fast", n_fast, low=1))
+    pb = CausalProblem(model, settings, target, cap, bounds, n_taps, noise_margin, pf, spec, channels, n_fast)
     hi = pb.max_offset
-    best = pb.feasible(hi)
+    best = None
+    if hint_s is not None and math.isfinite(hint_s):
+        k = min(max(round(hint_s / pb.Ts), 0), hi)
+        best = pb.feasible(k)
+        hi = k if best is not None else hi
+    best = best if best is not None else pb.feasible(hi)
     found = best is not None
     if best is not None:
         lo = -1
@@ -380,8 +442,15 @@ def causal_limit(
         t = np.arange(tip.size, dtype=float) * pb.Ts
         times, _ = settling_times(t, tip, target.edges(), pb.sigma * pb.arm, spec)
         measured = max(times)
-        chatter = pb.sigma * float(np.linalg.norm(q))
-        tip_rms = pb.sigma * pb.arm * float(np.linalg.norm(np.convolve(pb.h, q)[: pb.h.size]))
+        chatter = pb.chatter(q)
+        if pb.mc is None:
+            tip_rms = pb.sigma * pb.arm * float(np.linalg.norm(np.convolve(pb.h, q)[: pb.h.size]))
+        else:
+            tip_rms = pb.arm * float(np.linalg.norm(pb.mc.tip_noise @ q))
+    names: tuple[str, ...] = ()
+    if pb.mc is not None:
+        names = pb.mc.names
+        q = pb.mc.lifted(q).ravel() if found else np.zeros(0)
     return CausalLimit(
         scenario=target.name,
         settling_time_s=float(settle),
@@ -394,6 +463,8 @@ def causal_limit(
         chatter_Nm=chatter,
         tip_noise_rms_m=tip_rms,
         measured_settle_s=float(measured),
+        channels=names,
+        sensor_set=sensor_set,
     )
 
 
