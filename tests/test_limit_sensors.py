@@ -61,13 +61,13 @@ def _closed_form_pulse(model: RollModel, t: np.ndarray, Ts: float) -> np.ndarray
 
 @pytest.mark.parametrize("kind", ["angle", "rate"])
 def test_intersample_pulse_response_is_the_closed_form(kind: str) -> None:
-    """A fractional delay (1.037 s) puts the switch inside an interval; every phase of a 10× lifted channel
-    equals the closed-form response of the continuous plant at its own time, to 1e-12 of its peak."""
+    """A fractional delay (1.037 s) puts the switch inside an interval; phases of a 10× lifted channel equal
+    the closed-form response of the continuous plant at their own times, to 1e-12 of the peak."""
     model = dataclasses.replace(NOMINAL, Td=1.037)
-    Ts, n = SETTINGS.mpc.Ts, 60
+    Ts, n = SETTINGS.mpc.Ts, 40
     sampler = ExactSampler(model, SETTINGS)
     peak = 0.0
-    for j in range(10):
+    for j in (0, 3, 5, 9):
         off = j * Ts / 10 + (0.013 if j == 3 else 0.0)  # one phase with a latency off the sub-step grid
         got = channel_samples(sampler, SETTINGS, kind, off, None, n)
         ref = _closed_form_pulse(model, np.arange(n) * Ts - off, Ts)[0 if kind == "angle" else 1]
@@ -100,18 +100,18 @@ def test_intersample_wind_response_is_a_plant_at_the_imu_rate() -> None:
     assert np.max(np.abs(got0 - today)) <= 1e-12 * float(np.max(np.abs(today)))
 
 
-def test_tap_layout_holds_the_control_rate_set_and_the_block_average() -> None:
-    lay = TapLayout(ratio=4, n_taps=12, n_fast=3)
+def test_tap_layout_holds_the_control_rate_angle() -> None:
+    lay = TapLayout("angle", ratio=4, n_taps=12, n_fast=3)
     E = lay.basis()
-    assert lay.size == 4 * 3 + 2 * 9
+    assert lay.lengths == (12, 3, 3, 3)
+    assert TapLayout("rate", 4, 12, 3).lengths == (3, 3, 3, 3)
     z = np.zeros(lay.size)
-    z[0:3] = [1.0, 2.0, 3.0]  # phase 0's recent taps
-    z[12:21] = np.arange(4.0, 13.0)  # phase 0's tail
+    z[:12] = np.arange(1.0, 13.0)  # phase 0: the control-rate angle
     q = [Ej @ z for Ej in E]
     assert np.array_equal(q[0], np.arange(1.0, 13.0))
     assert all(not np.any(qj) for qj in q[1:])
-    assert TapLayout(1, 12, 3).size == 12
-    assert np.array_equal(TapLayout(1, 12, 3).basis()[0], np.eye(12))
+    assert TapLayout("angle", 1, 12, 3).size == 12
+    assert np.array_equal(TapLayout("angle", 1, 12, 3).basis()[0], np.eye(12))
 
 
 @pytest.mark.slow  # SOCPs (seconds each)

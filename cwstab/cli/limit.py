@@ -94,7 +94,9 @@ TapsOpt = Annotated[int, typer.Option("--taps", help="Causal limit: taps of each
 FastTapsOpt = Annotated[
     int,
     typer.Option(
-        "--fast-taps", help="Causal limit: free taps per intersample phase of a channel faster than the control rate."
+        "--fast-taps",
+        help="Causal limit per sensor set: taps of every lifted FIR but the control-rate angle's (an angle's "
+        "intersample phases, every gyro phase).",
     ),
 ]
 

@@ -75,8 +75,8 @@ simulator with noise seeds 0–2, settles where the SOCP said; at κ = 1.5 it do
 replayed 5.4 s; ``bench/bench_causal.py``). κ = 0 judges the mean response alone: a strict bound on the mean,
 which a noisy run does not reach."""
 DEFAULT_FAST_TAPS = 20
-"""Free taps per intersample phase of a channel sampled faster than the control rate (2 s at Ts = 0.1 s;
-:mod:`cwstab.limit.multichannel`)."""
+"""Taps of every lifted FIR but the control-rate angle's (an angle's intersample phases, every gyro phase): 2 s at
+Ts = 0.1 s (:mod:`cwstab.limit.multichannel`)."""
 TORQUE_CHECK_FRAC = 0.5
 """The torque bound is imposed on the scenarios whose wind torque reaches this fraction of τmax (elsewhere the
 deterministic command stays far inside it; leaving a constraint out can only lower the bound)."""
@@ -222,7 +222,7 @@ class CausalProblem:
         n_max = max(round(sc.duration_s / Ts) + 1 for sc in scen)
         # every scenario has two dense (samples × taps) convolution matrices, plus the noise one
         nf = min(n_fast, n_taps)
-        cols = n_taps if channels is None else sum(TapLayout(c.ratio, n_taps, nf).size for c in channels)
+        cols = n_taps if channels is None else sum(TapLayout(c.kind, c.ratio, n_taps, nf).size for c in channels)
         check_lp_size("causal limit", n_max, cols * (2 * len(scen) + 1), "raise mpc.Ts or shorten the scenarios")
         self.h = responses(model, settings, None, max(n_max, n_taps))
         self.qs = tmax / 0.01  # one unit of v: τmax per 0.01 rad
@@ -393,7 +393,7 @@ def causal_limit(
         The measured channels (:mod:`cwstab.limit.lifting`); None: today's one angle at the control rate with
         ``[noise] imu_sigma_deg``. The band's noise floor stays that σ whatever the channels.
     n_fast : int
-        Free taps per intersample phase of a channel faster than the control rate (>= 1).
+        Taps of every lifted FIR but the control-rate angle's, which has ``n_taps`` (>= 1).
     sensor_set : str
         Name recorded in the result.
     hint_s : float, optional

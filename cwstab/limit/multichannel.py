@@ -7,14 +7,14 @@ torque is ``u = Σ_c q_c ∗ (d_c + n_c)`` (d_c the channel's response to the wi
 * the deterministic torque ``Σ_c q_c ∗ d_c`` and tip ``arm·(d + h ∗ Σ_c q_c ∗ d_c)`` are linear in the taps;
 * the torque chatter is ``sqrt(Σ_c σ_c² ‖q_c‖²)`` and the tip's noise RMS ``arm·sqrt(Σ_c σ_c² ‖h ∗ q_c‖²)``.
 
-Taps per channel (:class:`TapLayout`, decision: the SOCP stays near today's size). A channel at the control rate
-has ``n_taps`` free taps. A channel lifted ``r > 1`` times has, for its r phases, ``n_fast`` free taps each (the
-recent past, at the IMU rate), and beyond lag ``n_fast`` two tails of ``n_taps − n_fast`` taps: one for phase 0
-(the control-rate sample itself) and one shared by phases 1 … r−1 (older data as a block sum of the intersample
-readings). The class holds every controller of the control-rate set (phases ≥ 1 at zero) and the plain
-block average; its limit can only be above the unrestricted lifted one. A rate channel's FIRs together have
-zero DC gain (``Σ`` of all its taps = 0, :attr:`MultiChannel.dc_rows`): a constant gyro bias then moves no
-torque.
+Taps per lifted FIR (:class:`TapLayout`, decision: the SOCP stays near today's size). The control-rate angle
+(phase 0 of an angle channel: the sample at t_k) has ``n_taps`` taps, as today; every other lifted FIR — an
+angle's intersample phases 1 … r−1 and every phase of a rate channel — has ``n_fast`` (the recent past: what
+detection needs; the long tail that holds a steady wind is the control-rate angle's). The class holds every
+controller of the control-rate angle set (the others at zero), so adding a channel never raises the limit; it is
+a bound over this class, above (never below) the limit with full-length FIRs on every lifted channel. A rate
+channel's FIRs together have zero DC gain (``Σ`` of all its taps = 0, :attr:`MultiChannel.dc_rows`): a constant
+gyro bias then moves no torque.
 """
 
 from __future__ import annotations
@@ -42,36 +42,31 @@ def toeplitz(x: FloatArray, cols: int) -> FloatArray:
 
 @dataclass(frozen=True)
 class TapLayout:
-    """The free taps of one channel's ``ratio`` lifted FIRs (see the module docstring)."""
+    """The taps of one channel's ``ratio`` lifted FIRs (see the module docstring)."""
 
+    kind: str
     ratio: int
     n_taps: int
     n_fast: int
 
     @property
+    def lengths(self) -> tuple[int, ...]:
+        """Taps of each phase's FIR."""
+        return tuple(self.n_taps if (self.kind == "angle" and j == 0) else self.n_fast for j in range(self.ratio))
+
+    @property
     def size(self) -> int:
         """Free taps."""
-        if self.ratio == 1 or self.n_fast >= self.n_taps:
-            return self.ratio * self.n_taps
-        return self.ratio * self.n_fast + 2 * (self.n_taps - self.n_fast)
+        return sum(self.lengths)
 
     def basis(self) -> list[FloatArray]:
-        """Per phase j the (n_taps × size) 0/1 matrix with ``q_j = E_j z``."""
-        r, N, f = self.ratio, self.n_taps, self.n_fast
-        out = []
-        if r == 1 or f >= N:
-            for j in range(r):
-                E = np.zeros((N, self.size))
-                E[:, j * N : (j + 1) * N] = np.eye(N)
-                out.append(E)
-            return out
-        t0 = r * f
-        for j in range(r):
-            E = np.zeros((N, self.size))
-            E[:f, j * f : (j + 1) * f] = np.eye(f)
-            tail = t0 if j == 0 else t0 + (N - f)
-            E[f:, tail : tail + N - f] = np.eye(N - f)
+        """Per phase j the (n_taps × size) 0/1 matrix with ``q_j = E_j z`` (``q_j`` padded to n_taps)."""
+        out, s = [], 0
+        for L in self.lengths:
+            E = np.zeros((self.n_taps, self.size))
+            E[:L, s : s + L] = np.eye(L)
             out.append(E)
+            s += L
         return out
 
 
@@ -105,7 +100,7 @@ class MultiChannel:
         self.model, self.settings = model, settings
         self.Ts = settings.mpc.Ts
         self.n_taps = n_taps
-        self.layouts = [TapLayout(c.ratio, n_taps, min(n_fast, n_taps)) for c in self.channels]
+        self.layouts = [TapLayout(c.kind, c.ratio, n_taps, min(n_fast, n_taps)) for c in self.channels]
         self.sizes = [lay.size for lay in self.layouts]
         self.size = int(sum(self.sizes))
         self.starts = np.r_[0, np.cumsum(self.sizes)[:-1]].astype(int)
@@ -164,12 +159,11 @@ class MultiChannel:
         """``(n × size)`` matrix ``A`` with ``A z = Σ_c x_c ∗ q_c`` for signals ``x_c`` per channel and phase."""
         n = per_phase[0][0].size
         A = np.zeros((n, self.size))
-        for xs, s, E, lay in zip(per_phase, self.starts, self._bases, self.layouts, strict=True):
-            if lay.ratio == 1:
-                A[:, s : s + lay.size] = toeplitz(xs[0], self.n_taps)
-                continue
-            for x, Ej in zip(xs, E, strict=True):
-                A[:, s : s + lay.size] += toeplitz(x, self.n_taps) @ Ej
+        for xs, s0, lay in zip(per_phase, self.starts, self.layouts, strict=True):
+            s = int(s0)
+            for x, L in zip(xs, lay.lengths, strict=True):
+                A[:, s : s + L] = toeplitz(x, L)
+                s += L
         return A
 
     def lifted(self, z: FloatArray) -> FloatArray:

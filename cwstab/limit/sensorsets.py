@@ -254,7 +254,7 @@ def sensor_markdown(table: SensorSetTable, settings: Settings, command: str) -> 
             "Least settling time (s) any linear time-invariant controller reaches through each sensor set, at the same "
             f"torque chatter cap of {table.chatter_cap_Nm:g} N·m (steady-state RMS from every channel's noise), band "
             f"less {table.noise_margin:g} × the tip noise RMS, {table.n_taps} taps per lifted FIR "
-            f"({table.n_fast} free per intersample phase, then two tails; a rate channel's DC gain is 0; "
+            f"on the control-rate angle, {table.n_fast} on every other lifted channel; a rate channel's DC gain is 0; "
             "docs/limit.md). The band's noise floor is the config's angle σ for every set."
         ),
         "",
