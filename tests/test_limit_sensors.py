@@ -262,5 +262,11 @@ def test_cli_writes_the_sensor_set_table(tmp_path: Path, capsys: pytest.CaptureF
     cells = [float(c) for c in row.strip("|").split("|")[1:]]
     assert cells[2] <= cells[0] + 1e-9
     assert cells[3] <= min(cells[1], cells[0]) + 1e-9
+    rows = (out / "causal_sensor_sets.csv").read_text(encoding="utf-8").splitlines()
+    assert rows[0].startswith("scenario,sensor_set,channels,")
+    assert len(rows) == 1 + 4
+    lifted = "imu0.angle[0] imu0.angle[1] imu0.rate[0] imu0.rate[1]"
+    assert rows[4].startswith(f"tiny_step,angle + rate @ IMU rate,{lifted},")
+    assert float(rows[4].split(",")[7]) == cells[3]
     assert "Reproduce: `cwstab limit --config" in md
     assert "--sensor-sets --imu-rate 20" in md

@@ -18,6 +18,7 @@ from pathlib import Path
 from cwstab.artifacts.csvio import csv_records
 from cwstab.errors import ReportError
 from cwstab.limit import LIMIT_COLUMNS, CausalLimit, LimitResult
+from cwstab.limit.sensorsets import SensorSetTable
 
 LIMIT_FILE = "limit.csv"
 """File name of the limit table."""
@@ -46,6 +47,21 @@ CAUSAL_COLUMNS = (
     "tip_noise_rms_m",
 )
 """Columns of ``causal_limit.csv``, exactly."""
+SENSOR_SETS_FILE = "causal_sensor_sets.csv"
+"""File name of the causal limit per sensor set (``cwstab limit --causal-chatter N --sensor-sets``)."""
+SENSOR_SETS_COLUMNS = (
+    "scenario",
+    "sensor_set",
+    "channels",
+    "chatter_cap_Nm",
+    "noise_margin",
+    "n_taps",
+    "n_fast",
+    "settling_time_s",
+    "chatter_Nm",
+    "tip_noise_rms_m",
+)
+"""Columns of ``causal_sensor_sets.csv``, exactly (``channels``: the lifted channels, space-separated)."""
 
 
 def _fmt(v: float) -> str:
@@ -133,16 +149,48 @@ def causal_csv(results: Sequence[CausalLimit]) -> str:
     return buf.getvalue()
 
 
+def sensor_sets_csv(table: SensorSetTable) -> str:
+    """``causal_sensor_sets.csv`` text: one row per (scenario, sensor set) (:data:`SENSOR_SETS_COLUMNS`)."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(SENSOR_SETS_COLUMNS)
+    for sc in table.scenarios:
+        for st in table.sets:
+            r = table.limits[(sc, st.name)]
+            w.writerow(
+                [
+                    sc,
+                    st.name,
+                    " ".join(r.channels) or "imu0.angle",
+                    _fmt(r.chatter_cap_Nm),
+                    _fmt(r.noise_margin),
+                    r.n_taps,
+                    table.n_fast,
+                    _fmt(r.settling_time_s),
+                    _fmt(r.chatter_Nm),
+                    _fmt(r.tip_noise_rms_m),
+                ]
+            )
+    return buf.getvalue()
+
+
 def write_limit_dir(
-    results: Sequence[LimitResult], markdown: str, out: Path | str, causal: Sequence[CausalLimit] = ()
+    results: Sequence[LimitResult],
+    markdown: str,
+    out: Path | str,
+    causal: Sequence[CausalLimit] = (),
+    sensor_table: SensorSetTable | None = None,
 ) -> list[Path]:
-    """Write limit.csv, limit_trajectories.csv, limit.md (and causal_limit.csv) into ``out`` (staged)."""
+    """Write limit.csv, limit_trajectories.csv, limit.md (and causal_limit.csv, causal_sensor_sets.csv) into
+    ``out`` (staged)."""
     from cwstab.fileio import staged_dir
 
     out = Path(out)
     files = {LIMIT_FILE: limit_csv(results), LIMIT_TRAJ_FILE: limit_trajectories_csv(results), "limit.md": markdown}
     if causal:
         files[CAUSAL_FILE] = causal_csv(causal)
+    if sensor_table is not None:
+        files[SENSOR_SETS_FILE] = sensor_sets_csv(sensor_table)
     with staged_dir(out, "limit") as stage:
         for name, text in files.items():
             (stage / name).write_text(text, encoding="utf-8")

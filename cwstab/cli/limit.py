@@ -175,7 +175,7 @@ def register(app: typer.Typer) -> None:
             typer.echo(f"{'scenario':<20} {'settle s':>9} {'chatter N·m':>12}")
             for c in causal:
                 typer.echo(f"{c.scenario:<20} {settle_text(c.settling_time_s):>9} {c.chatter_Nm:>12.3g}")
-        section = ""
+        section, table = "", None
         if sets and cap is not None:
             table = sensor_set_limits(
                 roll,
@@ -197,5 +197,5 @@ def register(app: typer.Typer) -> None:
             section = sensor_markdown(table, settings, command)
         if out is not None:
             md = limit_markdown(results, roll, settings) + causal_markdown(causal) + section
-            paths = write_limit_dir(results, md, out, causal)
+            paths = write_limit_dir(results, md, out, causal, table)
             typer.echo(f"wrote {len(paths)} files to {out}")
