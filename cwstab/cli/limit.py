@@ -74,7 +74,7 @@ SetOpt = Annotated[
     typer.Option(
         "--sensor-set",
         help="With --causal-chatter: also this set of configured channels, comma-separated, e.g. "
-        "imu0.angle,imu0.rate (repeatable).",
+        "imu0.angle,imu0.rate (repeatable; default: none).",
         show_default=False,
     ),
 ]
@@ -104,7 +104,6 @@ EPILOG = examples(
     "cwstab limit",
     "cwstab limit --model model.toml --tau-max 600 --scenario step_30lb",
     "cwstab limit --reaction 0 --reaction 0.5 --out limit",
-    "cwstab limit --causal-chatter 20 --scenario step_15lb",
     "cwstab limit --causal-chatter 34 --sensor-sets --scenario step_15lb --scenario cosine_gust --out limit",
 )
 

@@ -53,6 +53,7 @@ from cwstab.config import Settings
 from cwstab.controllers.base import Controller
 from cwstab.errors import ConfigError, SolverError
 from cwstab.limit.lifting import Channel
+from cwstab.limit.lifting import responses as responses  # re-exported: the sampled roll (tests, bench)
 from cwstab.limit.multichannel import MultiChannel, TapLayout
 from cwstab.metrics import SettlingSpec, plant_settling, settling_times
 from cwstab.model import RollModel
@@ -130,21 +131,6 @@ class CausalLimit:
     measured_settle_s: float
     channels: tuple[str, ...] = ()
     sensor_set: str = ""
-
-
-def responses(model: RollModel, settings: Settings, scenario: Scenario | None, n: int) -> FloatArray:
-    """Sampled roll (rad) from rest: the wind of ``scenario`` alone, or (None) one 1 N·m pulse of one sample."""
-    plant = SimplePlant(model, settings.mpc.Ts, 1e12, ImuNoise(0.0, 0), settings.sim.substeps)
-    if scenario is None:
-        plant.reset(lambda tt: np.zeros_like(tt), n)
-    else:
-        sc = scenario
-        plant.reset(lambda tt: np.asarray(sc.tau_w(np.asarray(tt, dtype=float), settings), dtype=float), n)
-    out = np.empty(n)
-    for j in range(n):
-        out[j] = plant.theta
-        plant.advance(1.0 if scenario is None and j == 0 else 0.0)
-    return out
 
 
 def _edge_peak(model: RollModel, settings: Settings, scenario: Scenario, t_e: float, n: int) -> float:

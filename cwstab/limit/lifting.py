@@ -28,7 +28,7 @@ import numpy as np
 from cwstab.config import Settings
 from cwstab.errors import ConfigError
 from cwstab.model import RollModel, zoh
-from cwstab.simulate.plant import delay_split, split_interval
+from cwstab.simulate.plant import ImuNoise, SimplePlant, delay_split, split_interval
 from cwstab.simulate.scenarios import Scenario
 from cwstab.validate import FloatArray
 
@@ -78,6 +78,21 @@ class Channel:
     def is_plain_angle(self) -> bool:
         """Today's channel: the angle at the control rate, no latency."""
         return self.kind == "angle" and self.ratio == 1 and self.latency_s == 0.0
+
+
+def responses(model: RollModel, settings: Settings, scenario: Scenario | None, n: int) -> FloatArray:
+    """Sampled roll (rad) from rest: the wind of ``scenario`` alone, or (None) one 1 N·m pulse of one sample."""
+    plant = SimplePlant(model, settings.mpc.Ts, 1e12, ImuNoise(0.0, 0), settings.sim.substeps)
+    if scenario is None:
+        plant.reset(lambda tt: np.zeros_like(tt), n)
+    else:
+        sc = scenario
+        plant.reset(lambda tt: np.asarray(sc.tau_w(np.asarray(tt, dtype=float), settings), dtype=float), n)
+    out = np.empty(n)
+    for j in range(n):
+        out[j] = plant.theta
+        plant.advance(1.0 if scenario is None and j == 0 else 0.0)
+    return out
 
 
 class ExactSampler:

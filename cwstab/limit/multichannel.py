@@ -26,6 +26,7 @@ import numpy as np
 
 from cwstab.config import Settings
 from cwstab.limit.lifting import Channel, ExactSampler, channel_samples
+from cwstab.limit.lifting import responses as angle_responses
 from cwstab.model import RollModel
 from cwstab.simulate.scenarios import Scenario
 from cwstab.validate import FloatArray
@@ -143,8 +144,6 @@ class MultiChannel:
 
     def responses(self, scenario: Scenario | None, n: int) -> list[list[FloatArray]]:
         """Per channel, per phase: the lifted channel's samples (wind of ``scenario`` alone, or one pulse)."""
-        from cwstab.limit.causal import responses as angle_responses
-
         out = []
         for c in self.channels:
             if c.is_plain_angle:  # today's sampled roll, bit for bit
