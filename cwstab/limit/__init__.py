@@ -28,6 +28,10 @@ A controller only sees the disturbance through the noisy IMU: :mod:`cwstab.limit
 *causal* limit, the least settling time of any linear time-invariant controller within a torque-chatter cap
 (an SOCP over the Youla parameter; :mod:`cwstab.limit.youla` replays its controller in the simulator).
 
+Per sensor set (issue 21): :mod:`cwstab.limit.lifting` (channels, lifted to the control rate, and their exact
+sampled responses), :mod:`cwstab.limit.multichannel` (Q as one FIR per lifted channel) and
+:mod:`cwstab.limit.sensorsets` (the named sets from ``[sensors]`` and the table of what each buys).
+
 The LPs are :mod:`cwstab.limit.problem`, the per-edge and per-scenario limit :mod:`cwstab.limit.oracle`,
 the ratios to it and ``limit.md`` :mod:`cwstab.limit.ratios`; import them from here.
 """
@@ -35,6 +39,7 @@ the ratios to it and ``limit.md`` :mod:`cwstab.limit.ratios`; import them from h
 from __future__ import annotations
 
 from cwstab.limit.causal import DEFAULT_NOISE_MARGIN, CausalLimit, causal_limit
+from cwstab.limit.lifting import Channel
 from cwstab.limit.oracle import LIMIT_COLUMNS, EdgeLimit, LimitResult, edge_limit, scenario_limit
 from cwstab.limit.problem import POLISH_DU_WEIGHT
 from cwstab.limit.ratios import (
@@ -45,6 +50,7 @@ from cwstab.limit.ratios import (
     ratio_text,
     settle_text,
 )
+from cwstab.limit.sensorsets import SensorSet, SensorSetTable, named_sets, sensor_set_limits
 
 __all__ = [
     "DEFAULT_NOISE_MARGIN",
@@ -52,14 +58,19 @@ __all__ = [
     "MIN_PEAK_FOR_RATIO_M",
     "POLISH_DU_WEIGHT",
     "CausalLimit",
+    "Channel",
     "EdgeLimit",
     "LimitResult",
+    "SensorSet",
+    "SensorSetTable",
     "causal_limit",
     "causal_markdown",
     "edge_limit",
     "limit_markdown",
     "limit_ratios",
+    "named_sets",
     "ratio_text",
     "scenario_limit",
+    "sensor_set_limits",
     "settle_text",
 ]
