@@ -141,7 +141,7 @@ def test_default_set_is_todays_and_the_general_socp_agrees(scenario: object) -> 
 def test_angle_and_rate_q_replayed_on_the_plant() -> None:
     """Angle + gyro at 20 Hz: the chosen Q's torque Σ q_c ∗ d_c (each lifted channel's own exact wind response)
     applied to SimplePlant gives the SOCP's tip; its chatter is the cap's side of sqrt(Σ σ_c² ‖q_c‖²); the
-    gyro FIRs' taps sum to 0; and it settles no later than the angle alone."""
+    gyro FIRs' taps sum to 0; its torque stays within ±τmax; and it settles no later than the angle alone."""
     r = 2
     chans = [Channel("imu0.angle", "angle", r, SIGMA), Channel("imu0.rate", "rate", r, GYRO * math.sqrt(r))]
     res = causal_limit(NOMINAL, SETTINGS, STEP, 34.0, n_taps=TAPS, channels=chans, n_fast=5)
@@ -159,6 +159,8 @@ def test_angle_and_rate_q_replayed_on_the_plant() -> None:
     sampler = ExactSampler(NOMINAL, SETTINGS)
     d = [channel_samples(sampler, SETTINGS, c.kind, o, STEP, n) for c in chans for o in c.offsets(Ts)]
     u = sum(np.convolve(qc, dc)[:n] for qc, dc in zip(q, d, strict=True))
+    # the torque bound holds on a small wind too (with a gyro, Q would otherwise command beyond τmax)
+    assert float(np.max(np.abs(u))) <= SETTINGS.wing.tau_max_Nm * (1 + 1e-6)
     plant = SimplePlant(NOMINAL, Ts, 1e12, ImuNoise(0.0, 0), SETTINGS.sim.substeps)
     plant.reset(lambda tt: np.asarray(STEP.tau_w(np.asarray(tt), SETTINGS), dtype=float), n)
     theta = np.empty(n)

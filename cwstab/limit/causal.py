@@ -79,8 +79,9 @@ DEFAULT_FAST_TAPS = 20
 """Taps of every lifted FIR but the control-rate angle's (an angle's intersample phases, every gyro phase): 2 s at
 Ts = 0.1 s (:mod:`cwstab.limit.multichannel`)."""
 TORQUE_CHECK_FRAC = 0.5
-"""The torque bound is imposed on the scenarios whose wind torque reaches this fraction of τmax (elsewhere the
-deterministic command stays far inside it; leaving a constraint out can only lower the bound)."""
+"""With today's single angle the torque bound is imposed on the scenarios whose wind torque reaches this fraction
+of τmax (elsewhere its deterministic command stays far inside it; leaving a constraint out can only lower the
+bound); with any other sensor set on every scenario (:mod:`cwstab.limit.multichannel`)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -251,7 +252,10 @@ class CausalProblem:
             self.data.append((c_tip, A_tip, A_u, d))
             tip = (c_tip + A_tip @ v) / TIP_UNIT
             tw = np.asarray(sc.tau_w(np.arange(n, dtype=float) * Ts, settings), dtype=float)
-            self.torque_rows.append(bool(np.max(np.abs(tw)) >= TORQUE_CHECK_FRAC * tmax))
+            # more channels than today's angle: a gyro lets Q command beyond τmax on a small wind (the 15 lb
+            # step: 1 023 N·m unbounded), so the bound holds on every scenario there
+            small = bool(np.max(np.abs(tw)) < TORQUE_CHECK_FRAC * tmax)
+            self.torque_rows.append(mc is not None or not small)
             if self.torque_rows[-1]:
                 cons.append(cp.abs(A_u @ v) <= tmax * SHRINK)
             edges = [float(e) for e in sc.edges()]
