@@ -66,6 +66,13 @@ def _end_workers(pool: concurrent.futures.ProcessPoolExecutor) -> None:
     for p in procs.values():
         with contextlib.suppress(Exception):
             p.join(timeout=5.0)
+    # let the pool's manager thread finish its own tear-down (it closes its wake-up pipe) before the interpreter
+    # exits: otherwise concurrent.futures' exit hook can race it and print an "Exception ignored ... OSError:
+    # [Errno 9] Bad file descriptor" traceback after the one-line stop message (seen once in the SIGTERM test)
+    manager = getattr(pool, "_executor_manager_thread", None)
+    if manager is not None:
+        with contextlib.suppress(Exception):
+            manager.join(timeout=5.0)
 
 
 def run_in_pool(
