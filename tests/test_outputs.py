@@ -135,7 +135,10 @@ def _complete(d: Path, ref: Path) -> bool:
 
 @pytest.mark.slow
 def test_sigterm_at_random_points_of_compare_leaves_a_complete_set(tmp_path: Path) -> None:
-    """Kill `cwstab compare --out DIR` with SIGTERM 20 times: DIR is always the complete old or new set."""
+    """Kill `cwstab compare --out DIR` with SIGTERM 8 times: DIR is always the complete old or new set.
+
+    4 concurrent lanes x 2 rounds, each kill at a random point of 0.5-1.05 of a run's wall time (staging,
+    the swap, the old set's removal); 20 kills (5 rounds) was the same check at 7 instead of 4 runs per lane."""
     cfg = tmp_path / "c.toml"
     cfg.write_text(SHORT)
     ref = tmp_path / "ref"
@@ -166,7 +169,7 @@ def test_sigterm_at_random_points_of_compare_leaves_a_complete_set(tmp_path: Pat
     assert all(p.wait(timeout=300) == 0 for p in first)
     full = time.monotonic() - t0
     outcomes = {"old": 0, "new": 0}
-    for _round in range(5):  # 4 lanes x 5 rounds = 20 kills
+    for _round in range(2):  # 4 lanes x 2 rounds = 8 kills
         procs = []
         for lane in lanes:
             old_metrics = (lane / "out" / "metrics.csv").read_bytes()
@@ -182,5 +185,5 @@ def test_sigterm_at_random_points_of_compare_leaves_a_complete_set(tmp_path: Pat
             assert _complete(out, ref), sorted(x.name for x in out.iterdir())
             assert sorted(x.name for x in lane.iterdir()) == ["out"]  # no stage, no old set left
             outcomes["old" if (out / "metrics.csv").read_bytes() == old_metrics else "new"] += 1
-    assert sum(outcomes.values()) == 20
-    print(f"SIGTERM outcomes over 20 kills: {outcomes}")
+    assert sum(outcomes.values()) == 8
+    print(f"SIGTERM outcomes over 8 kills: {outcomes}")

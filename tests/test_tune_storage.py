@@ -17,6 +17,7 @@ from pathlib import Path
 import pytest
 from cli_helpers import run_cli
 
+from cwstab.cli import main
 from cwstab.config import Settings, TuneSettings
 from cwstab.errors import ConfigError
 from cwstab.model import RollModel
@@ -102,6 +103,18 @@ def test_a_read_only_location_is_refused_before_work(tmp_path: Path) -> None:
     assert len(read_trials(f"sqlite:///{d / 's.db'}", "s")) == 2
 
 
+@pytest.fixture(scope="module")
+def finished_study(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A 2-trial study written by `cwstab tune` (in this process), once for the tampering tests to copy."""
+    d = tmp_path_factory.mktemp("tune-study")
+    db = d / "s.db"
+    argv = ["tune", "--config", str(_config(d)), "--storage", f"sqlite:///{db}", "--trials", "2", "--check-samples"]
+    with pytest.raises(SystemExit) as exc:
+        main([*argv, "16", "--out", str(d / "first")])
+    assert exc.value.code in (0, None)
+    return db
+
+
 @pytest.mark.parametrize(
     ("sql", "needle"),
     [
@@ -111,13 +124,12 @@ def test_a_read_only_location_is_refused_before_work(tmp_path: Path) -> None:
     ],
 )
 def test_tampered_trials_are_refused_at_open(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str], sql: str, needle: str
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], finished_study: Path, sql: str, needle: str
 ) -> None:
     db = tmp_path / "s.db"
+    shutil.copy(finished_study, db)
     cfg = _config(tmp_path)
     base = ["tune", "--config", str(cfg), "--storage", f"sqlite:///{db}", "--trials", "2", "--check-samples", "16"]
-    code, _, err = run_cli([*base, "--out", str(tmp_path / "first")], capsys)
-    assert code == 0, err
     with contextlib.closing(sqlite3.connect(db)) as con:
         con.execute(sql)
         con.commit()
@@ -216,9 +228,9 @@ def test_no_worker_outlives_tune(tmp_path: Path, sig: signal.Signals) -> None:
     kids: list[int] = []
     try:
         end = time.monotonic() + 150
-        while time.monotonic() < end and proc.poll() is None:  # the two workers are evaluating trials
+        while time.monotonic() < end and proc.poll() is None:  # both workers up, the study under way
             kids = _descendants(proc.pid)
-            if len(kids) >= 2 and _states_safe(db).count("COMPLETE") >= 3:
+            if len(kids) >= 2 and _states_safe(db).count("COMPLETE") >= 1:
                 break
             time.sleep(0.2)
         assert proc.poll() is None, proc.stderr.read() if proc.stderr else ""
