@@ -62,8 +62,9 @@ def test_two_processes_share_one_storage(tmp_path: Path) -> None:
 
 
 def test_seeded_runs_repeat(tmp_path: Path) -> None:
-    a = run_study(f"sqlite:///{tmp_path / 'a.db'}", "x", NOMINAL, _settings(), n_trials=4)
-    b = run_study(f"sqlite:///{tmp_path / 'b.db'}", "x", NOMINAL, _settings(), n_trials=4)
+    a = run_study(f"sqlite:///{tmp_path / 'a.db'}", "x", NOMINAL, _settings(), n_trials=3)  # base + 2 sampled
+    b = run_study(f"sqlite:///{tmp_path / 'b.db'}", "x", NOMINAL, _settings(), n_trials=3)
+    assert len({str(t.params) for t in a}) == 3  # the sampled trials differ: the seed, not a constant, repeats
     assert [t.params for t in a] == [t.params for t in b]
     assert [t.values for t in a] == [t.values for t in b]
 
