@@ -10,14 +10,15 @@ import pytest
 from cwstab.export.c_build import find_daqp_sources
 
 # The suite's longest tests (node id prefix → seconds of a --durations run on a loaded 2-core machine, 2026-12-20;
-# only the ranking matters). Under xdist they start first, spread over the workers (see _longest_first).
+# only the ranking matters): per test, or for all the tests of one fixture group it names (see _group).
+# Under xdist they start first, spread over the workers (see _longest_first).
 HEAVY: dict[str, float] = {
     "tests/test_project.py::test_make_report_project_on_the_rig_end_to_end": 177.0,
-    "tests/test_wheel.py::": 188.0,
+    "tests/test_wheel.py::test_installed_": 188.0,
     "tests/test_cli_bare.py::test_bare_sweep": 90.0,
     "tests/test_readme_numbers.py::test_readme_table_and_model_equal_a_fresh_run": 88.0,
     "tests/test_limit_causal.py::test_cli_writes_the_causal_table": 90.0,
-    "tests/test_report_target.py::": 150.0,
+    "tests/test_report_target.py::": 130.0,
     "tests/test_qp_daqp.py::test_daqp_agrees_with_cvxpy_on_every_step": 62.0,
     "tests/test_sweep_scheduler.py::test_a_scheduler_killed_mid_sweep": 62.0,
     "tests/test_limit_causal.py::test_the_default_design_is_inside_the_problem": 38.0,
@@ -28,7 +29,7 @@ HEAVY: dict[str, float] = {
     "tests/test_tune_storage.py::test_resume_after_a_kill_during_the_base_trial_scores_the_default": 35.0,
     "tests/test_sweep_signals.py::": 32.0,
     "tests/test_outputs.py::test_sigterm_at_random_points_of_compare_leaves_a_complete_set": 31.0,
-    "tests/test_tune_storage.py::test_tampered_trials_are_refused_at_open": 27.0,
+    "tests/test_tune_storage.py::test_tampered_trials_are_refused_at_open": 40.0,
     "tests/test_tune.py::test_two_processes_share_one_storage": 30.0,
     "tests/test_cli_bare.py::test_bare_compare": 29.0,
     "tests/test_gate_edges.py::test_edge_readings_on_the_target": 26.0,
@@ -46,12 +47,19 @@ SLOW_S = 3.0
 """The guess for a ``slow`` test not in HEAVY, s (any other test: 0)."""
 
 
-def _estimate(item: pytest.Item) -> float:
-    """Seconds ``item`` is expected to take (HEAVY, else ``SLOW_S`` for a ``slow`` test, else 0)."""
-    for prefix, seconds in HEAVY.items():
-        if item.nodeid.startswith(prefix):
-            return seconds
-    return SLOW_S if item.get_closest_marker("slow") else 0.0
+def _estimate(members: list[pytest.Item]) -> float:
+    """Seconds the tests ``members`` are expected to take: each HEAVY prefix they match once (its figure is
+    for all the tests it names, fixture set-up included), ``SLOW_S`` for each other ``slow`` test."""
+    matched: set[str] = set()
+    total = 0.0
+    for item in members:
+        prefix = next((p for p in HEAVY if item.nodeid.startswith(p)), None)
+        if prefix is None:
+            total += SLOW_S if item.get_closest_marker("slow") else 0.0
+        elif prefix not in matched:
+            matched.add(prefix)
+            total += HEAVY[prefix]
+    return total
 
 
 def _group(item: pytest.Item) -> str:
@@ -75,7 +83,7 @@ def _longest_first(items: list[pytest.Item], workers: int) -> None:
     groups: dict[str, list[pytest.Item]] = {}
     for item in items:
         groups.setdefault(_group(item), []).append(item)
-    weight = {g: sum(map(_estimate, members)) for g, members in groups.items()}
+    weight = {g: _estimate(members) for g, members in groups.items()}
     heavy = sorted((g for g in groups if weight[g] > 0), key=lambda g: -weight[g])
     sizes, left = [], len(items)
     for i in range(workers):
