@@ -9,51 +9,67 @@ import pytest
 
 from cwstab.export.c_build import find_daqp_sources
 
-# The suite's longest tests (node id prefix → seconds of a --durations run on a loaded 2-core machine, 2026-12-20;
-# only the ranking matters): per test, or for all the tests of one fixture group it names (see _group).
-# Under xdist they start first, spread over the workers (see _longest_first).
+# The suite's longest tests: node id prefix → seconds (setup + call) in a `make test` with --durations=0 on
+# this 2-core machine at load average 10-14 (2026-12-20 03:00, 37 min; only the ranking matters), per test or,
+# for tests sharing a module-scoped fixture (see _group), for all of them together. Under xdist they start
+# first, spread over the workers (see _longest_first). A stale or missing entry only costs balance.
 HEAVY: dict[str, float] = {
-    "tests/test_project.py::test_make_report_project_on_the_rig_end_to_end": 177.0,
-    "tests/test_wheel.py::test_installed_": 188.0,
-    "tests/test_cli_bare.py::test_bare_sweep": 90.0,
-    "tests/test_readme_numbers.py::test_readme_table_and_model_equal_a_fresh_run": 88.0,
-    "tests/test_limit_causal.py::test_cli_writes_the_causal_table": 90.0,
-    "tests/test_report_target.py::": 130.0,
-    "tests/test_qp_daqp.py::test_daqp_agrees_with_cvxpy_on_every_step": 62.0,
-    "tests/test_sweep_scheduler.py::test_a_scheduler_killed_mid_sweep": 62.0,
-    "tests/test_limit_causal.py::test_the_default_design_is_inside_the_problem": 38.0,
-    "tests/test_tune_storage.py::test_no_worker_outlives_tune": 36.0,
-    "tests/test_tune_report.py::test_compare_limit_and_report_sections": 42.0,
-    "tests/test_tune.py::test_dask_workers_share_the_storage": 36.0,
-    "tests/test_loop_realisation.py::test_the_60_comparison_loops_equal_the_hand_built_ones": 35.0,
-    "tests/test_tune_storage.py::test_resume_after_a_kill_during_the_base_trial_scores_the_default": 35.0,
-    "tests/test_sweep_signals.py::": 32.0,
-    "tests/test_outputs.py::test_sigterm_at_random_points_of_compare_leaves_a_complete_set": 31.0,
+    "tests/test_project.py::test_make_report_project_on_the_rig_end_to_end": 221.0,
+    "tests/test_qp_daqp.py::test_daqp_agrees_with_cvxpy_on_every_step": 213.0,
+    "tests/test_pipeline.py::": 208.0,
+    "tests/test_report_target.py::": 158.0,
+    "tests/test_outputs.py::test_sigterm_at_random_points_of_compare_leaves_a_complete_set": 140.0,  # 239 at 20 kills
+    "tests/test_c_equivalence.py::": 128.0,
+    "tests/test_gate_edges.py::": 114.0,
+    "tests/test_cli_bare.py::test_bare_compare": 107.0,
+    "tests/test_limit_causal.py::test_cli_writes_the_causal_table": 100.0,
+    "tests/test_outputs_make.py::test_model_step_runs_for_real_on_hostile_names": 90.0,
+    "tests/test_readme_numbers.py::test_readme_table_and_model_equal_a_fresh_run": 80.0,
+    "tests/test_wheel.py::test_installed_": 76.0,
+    "tests/test_pil.py::": 74.0,
+    "tests/test_c_faults.py::": 72.0,
+    "tests/test_cli_bare.py::test_bare_sweep": 63.0,
+    "tests/test_cli_bare.py::test_bare_limit": 59.0,
+    "tests/test_limit.py::": 51.0,
+    "tests/test_ranges.py::test_limit_with_tau_max_1e20_solves_like_an_inactive_bound": 47.0,
+    "tests/test_limit_causal.py::test_the_default_design_is_inside_the_problem": 32.0,
     "tests/test_tune_storage.py::test_tampered_trials_are_refused_at_open": 40.0,
-    "tests/test_tune.py::test_two_processes_share_one_storage": 30.0,
-    "tests/test_cli_bare.py::test_bare_compare": 29.0,
-    "tests/test_gate_edges.py::test_edge_readings_on_the_target": 26.0,
-    "tests/test_tune.py::test_the_wind_model_is_searched_as_a_structure": 26.0,
-    "tests/test_tune.py::test_cli_end_to_end_and_the_chosen_config": 26.0,
-    "tests/test_report.py::test_torque_study_is_reported_when_the_comparison_ran_it": 26.0,
-    "tests/test_sweep_dask.py::test_cli_sweep_on_a_separate_scheduler_and_worker": 23.0,
-    "tests/test_tune.py::test_resume_continues_the_study": 22.0,
-    "tests/test_tune.py::test_seeded_runs_repeat": 22.0,
-    "tests/test_report.py::test_mcu_footprint_is_reported_when_the_firmware_build_ran": 22.0,
-    "examples/quickstart.ipynb::": 21.0,
-    "tests/test_identify_data.py::test_intervals_cover_the_best_linear_fit_under_model_error": 20.0,
+    "tests/test_fuzz_design.py::test_a_mutated_resealed_design_json_loads_in_range_or_fails_cleanly": 36.0,
+    "tests/test_paper.py::test_constrained_beats_clipped_unconstrained_where_the_limit_binds": 34.0,
+    "tests/test_sweep_dask.py::test_local_cluster_and_a_killed_worker_give_the_local_result": 34.0,
+    "tests/test_api.py::test_identified_model_designs_as_its_model_toml": 32.0,
+    "tests/test_pil_plant.py::test_pil_suite_on_the_rig_runs_the_rigs_steps": 32.0,
+    "tests/test_sweep_dask.py::test_cli_sweep_on_a_separate_scheduler_and_worker": 31.0,
+    "tests/test_safety_faults.py::test_step_15lb_with_nan_burst_and_spike[mpc_constrained-cvxpy]": 29.0,
+    "tests/test_compare_parallel.py::test_no_worker_outlives_cwstab_compare": 27.0,
+    "tests/test_c_compare.py::test_compare_design_c_runs_the_exported_c": 28.0,
+    "tests/test_plant.py::test_motor_plant_matches_solve_ivp": 28.0,
+    "tests/test_cli_identify.py::test_cli_rig_log_that_starts_at_the_step_with_lag": 27.0,
+    "tests/test_c_qp_bound.py::test_sampled_iteration_bound_within_cap": 26.0,
+    "tests/test_identify_data.py::test_intervals_cover_the_best_linear_fit_under_model_error": 25.0,
+    "tests/test_tune_storage.py::test_resume_after_a_kill_during_the_base_trial_scores_the_default": 25.0,
+    "tests/test_fuzz_c_qp.py::": 24.0,
+    "tests/test_scale_invariance.py::test_design_and_compare_are_invariant_under_time_and_torque_scaling": 24.0,
+    "tests/test_design_defaults.py::test_rig_speed_up_settles_a_half_tau_max_step_faster": 23.0,
+    "tests/test_loop_realisation.py::test_the_60_comparison_loops_equal_the_hand_built_ones": 22.0,
+    "tests/test_tune_storage.py::test_no_worker_outlives_tune": 22.0,
+    "tests/test_sweep_scheduler.py::test_a_scheduler_killed_mid_sweep": 22.0,
+    "tests/test_tune_report.py::test_compare_limit_and_report_sections": 22.0,
+    "tests/test_sweep_signals.py::test_sweep_stopped_by_a_signal": 20.0,
+    "examples/quickstart.ipynb::quickstart.ipynb": 20.0,
 }
 SLOW_S = 3.0
 """The guess for a ``slow`` test not in HEAVY, s (any other test: 0)."""
 
 
-def _estimate(members: list[pytest.Item]) -> float:
+def _estimate(members: list[pytest.Item], grouped: bool) -> float:
     """Seconds the tests ``members`` are expected to take: each HEAVY prefix they match once (its figure is
-    for all the tests it names, fixture set-up included), ``SLOW_S`` for each other ``slow`` test."""
+    for all the tests it names, fixture set-up included; a whole module's, ``path::``, only for a fixture
+    group), ``SLOW_S`` for each other ``slow`` test."""
     matched: set[str] = set()
     total = 0.0
     for item in members:
-        prefix = next((p for p in HEAVY if item.nodeid.startswith(p)), None)
+        prefix = next((p for p in HEAVY if item.nodeid.startswith(p) and (grouped or not p.endswith("::"))), None)
         if prefix is None:
             total += SLOW_S if item.get_closest_marker("slow") else 0.0
         elif prefix not in matched:
@@ -83,7 +99,7 @@ def _longest_first(items: list[pytest.Item], workers: int) -> None:
     groups: dict[str, list[pytest.Item]] = {}
     for item in items:
         groups.setdefault(_group(item), []).append(item)
-    weight = {g: _estimate(members) for g, members in groups.items()}
+    weight = {g: _estimate(members, "::" not in g) for g, members in groups.items()}
     heavy = sorted((g for g in groups if weight[g] > 0), key=lambda g: -weight[g])
     sizes, left = [], len(items)
     for i in range(workers):
