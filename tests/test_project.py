@@ -123,7 +123,8 @@ def test_make_report_project_on_the_rig_end_to_end(tmp_path: Path) -> None:
     assert "0.5 τmax torque step" in md  # the verdict speaks of the plant's step
     assert ".cwstab-tx-" not in md
     assert "| Model file | out/model.toml |" in md  # the final path (PROJECT_OUT=out), not the stage's
-    assert not (root / "build").exists()
+    made = root / "build"  # a project run writes only its own output directory (what it made, if it did not)
+    assert not made.exists(), sorted(str(p.relative_to(root)) for p in made.rglob("*"))[:20]
     assert not (root / "reports").exists()
     for sub in ("model.toml", "identify", "design/design.json", "compare/limit.csv", "report.pdf"):
         assert (out / sub).exists(), sub
