@@ -20,6 +20,12 @@ def copy_project(root: Path) -> None:
     shutil.copytree(REPO / "mk", root / "mk")
     shutil.copytree(REPO / "cwstab", root / "cwstab", ignore=shutil.ignore_patterns("__pycache__"))
     (root / ".stamp").touch()
+    # the venv's uv, behind a wrapper made now: uv links its files from its cache, so the venv's own uv binary
+    # can be older than the copied mk/uv-requirements.txt (a fresh clone's checkout time), and make would then
+    # bootstrap build/uv in the copy (seen in the clean-clone make test)
+    wrapper = root / ".uv"
+    wrapper.write_text(f'#!/bin/sh\nexec "{Path(sys.executable).parent / "uv"}" "$@"\n')
+    wrapper.chmod(0o755)
 
 
 def run_make(root: Path, *args: str, extra_env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
@@ -34,7 +40,7 @@ def run_make(root: Path, *args: str, extra_env: dict[str, str] | None = None) ->
         str(root),
         f"BIN={Path(sys.executable).parent}",
         f"STAMP={root / '.stamp'}",
-        f"UV={Path(sys.executable).parent / 'uv'}",  # the venv's (locked) uv: nothing to bootstrap in the copy
+        f"UV={root / '.uv' if (root / '.uv').exists() else Path(sys.executable).parent / 'uv'}",  # nothing to bootstrap
         "LOGS=logs",
         "FIRMWARE_ARG=",  # no cross-compilation here, even where arm-none-eabi-gcc is installed
         *args,
