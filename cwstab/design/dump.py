@@ -27,6 +27,7 @@ UNITS: dict[str, str] = {
     "observer.R": "rad²",
     "observer.wind_filter_tau_s": "s",
     "observer.rate_tau_s": "s",
+    "observer.bias_tau_s": "s (0: 100 control samples)",
     "mpc.Ts": "s",
     "mpc.Np": "samples",
     "mpc.q_theta": "per (1 mrad)²",
