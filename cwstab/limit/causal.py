@@ -50,11 +50,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from cwstab.config import Settings
-from cwstab.controllers.base import Controller
 from cwstab.errors import ConfigError, SolverError
 from cwstab.limit.lifting import Channel
 from cwstab.limit.lifting import responses as responses  # re-exported: the sampled roll (tests, bench)
-from cwstab.limit.multichannel import MultiChannel, TapLayout
+from cwstab.limit.multichannel import MultiChannel, TapLayout, toeplitz
+from cwstab.limit.youla import noise_to_torque as noise_to_torque  # re-exported: a controller's Q (tests, bench)
 from cwstab.metrics import SettlingSpec, plant_settling, settling_times
 from cwstab.model import RollModel
 from cwstab.ranges import check_lp_size
@@ -152,15 +152,6 @@ def _edge_peak(model: RollModel, settings: Settings, scenario: Scenario, t_e: fl
     return peak
 
 
-def _toeplitz(x: FloatArray, cols: int) -> FloatArray:
-    """Lower-triangular convolution matrix: ``(T @ q)[i] = Σ_j x[i−j] q[j]`` for the first ``cols`` taps."""
-    m = x.size
-    T = np.zeros((m, cols))
-    for j in range(min(cols, m)):
-        T[j:, j] = x[: m - j]
-    return T
-
-
 @dataclass(frozen=True)
 class _Window:
     scenario: int
@@ -224,7 +215,7 @@ class CausalProblem:
         kappa = check_scalar("noise_margin", noise_margin, low=0.0, high=MAX_NOISE_MARGIN)
         if mc is None:
             chatter = self.sigma * self.qs * cp.norm(v)
-            self._tip_noise = _toeplitz(self.h, n_taps) * (sigma_tip * self.qs)
+            self._tip_noise = toeplitz(self.h, n_taps) * (sigma_tip * self.qs)
         else:
             chatter = cp.norm(cp.multiply(mc.chatter_w * self.qs, v))
             self._tip_noise = mc.tip_noise * (arm * self.qs)
@@ -241,8 +232,8 @@ class CausalProblem:
             d = responses(model, settings, sc, n)
             if mc is None:
                 hd = np.convolve(self.h[:n], d)[:n]
-                A_tip = _toeplitz(hd, n_taps) * (arm * self.qs)
-                A_u = _toeplitz(d, n_taps) * self.qs
+                A_tip = toeplitz(hd, n_taps) * (arm * self.qs)
+                A_u = toeplitz(d, n_taps) * self.qs
             else:
                 resp = mc.responses(sc, n)
                 A_u = mc.design(resp) * self.qs
@@ -456,36 +447,3 @@ def causal_limit(
         channels=names,
         sensor_set=sensor_set,
     )
-
-
-def noise_to_torque(controller: Controller, model: RollModel, settings: Settings, n: int) -> FloatArray:
-    """Q of an existing controller: its torque (N·m/rad) after a small pulse on the reading, in closed loop.
-
-    Parameters
-    ----------
-    controller : Controller
-        Reset here. The pulse (1e-5 rad) stays far inside its sensor gate, so for a linear controller the
-        result is its Q exactly (σ‖q‖ is then its steady-state torque chatter, N·m). Build it with stale-reading
-        detection off (``[safety] stale_samples = 0``): the noise-free probe repeats 0.0 while the delayed
-        plant is still, which a frozen-IMU check would reject; a probe with any reading rejected is an error.
-    model : RollModel
-        The plant it runs against (noise-free).
-    settings : Settings
-        Ts and the simulator's substeps.
-    n : int
-        Samples (taps) returned.
-    """
-    controller.reset()
-    plant = SimplePlant(model, settings.mpc.Ts, 1e12, ImuNoise(0.0, 0), settings.sim.substeps)
-    plant.reset(lambda tt: np.zeros_like(tt), n)
-    eps = 1e-5
-    u = np.empty(n)
-    for k in range(n):
-        u[k] = controller.step(plant.theta + (eps if k == 0 else 0.0))
-        plant.advance(u[k])
-    if controller.rejected_samples:
-        raise ConfigError(
-            f"noise_to_torque: the sensor gate rejected {controller.rejected_samples} probe readings, so the "
-            "result is not the controller's Q; build it with [safety] stale_samples = 0"
-        )
-    return np.asarray(u / eps, dtype=float)

@@ -6,6 +6,10 @@ the LTI controller the SOCP chose; the tests run it through :func:`cwstab.simula
 fine-step plant with its fractional delay) and compare with the SOCP's predicted response. It is a
 yardstick, not a flight controller: it has no sensor gate, only the command guard (a reading that is not a
 finite number is replaced by the model's prediction, and the command is clipped to ±τmax).
+
+The other way round, :func:`noise_to_torque` measures the Q of an existing controller (its torque after a small
+pulse on the reading): the Youla parameter of a design, which the causal limit's "no slower than" bounds and
+chatter cap are taken from.
 """
 
 from __future__ import annotations
@@ -14,9 +18,13 @@ import math
 
 import numpy as np
 
-from cwstab.controllers.base import ControllerBase
+from cwstab.config import Settings
+from cwstab.controllers.base import Controller, ControllerBase
+from cwstab.errors import ConfigError
+from cwstab.model import RollModel
 from cwstab.realisation import Realisation
 from cwstab.safety import as_reading
+from cwstab.simulate.plant import ImuNoise, SimplePlant
 from cwstab.validate import FloatArray
 
 
@@ -84,3 +92,36 @@ class YoulaReplay(ControllerBase):
         rows[nq + 1 :, nq + 1 : m] = np.eye(nh - 1)
         states = (*(f"r[k-{j}]" for j in range(1, nq + 1)), *(f"u[k-{j}]" for j in range(1, nh + 1)))
         return Realisation(rows[:, 1:], rows[:, :1], u[None, 1:], u[None, :1], ("theta",), ("tau_m",), states, self.Ts)
+
+
+def noise_to_torque(controller: Controller, model: RollModel, settings: Settings, n: int) -> FloatArray:
+    """Q of an existing controller: its torque (N·m/rad) after a small pulse on the reading, in closed loop.
+
+    Parameters
+    ----------
+    controller : Controller
+        Reset here. The pulse (1e-5 rad) stays far inside its sensor gate, so for a linear controller the
+        result is its Q exactly (σ‖q‖ is then its steady-state torque chatter, N·m). Build it with stale-reading
+        detection off (``[safety] stale_samples = 0``): the noise-free probe repeats 0.0 while the delayed
+        plant is still, which a frozen-IMU check would reject; a probe with any reading rejected is an error.
+    model : RollModel
+        The plant it runs against (noise-free).
+    settings : Settings
+        Ts and the simulator's substeps.
+    n : int
+        Samples (taps) returned.
+    """
+    controller.reset()
+    plant = SimplePlant(model, settings.mpc.Ts, 1e12, ImuNoise(0.0, 0), settings.sim.substeps)
+    plant.reset(lambda tt: np.zeros_like(tt), n)
+    eps = 1e-5
+    u = np.empty(n)
+    for k in range(n):
+        u[k] = controller.step(plant.theta + (eps if k == 0 else 0.0))
+        plant.advance(u[k])
+    if controller.rejected_samples:
+        raise ConfigError(
+            f"noise_to_torque: the sensor gate rejected {controller.rejected_samples} probe readings, so the "
+            "result is not the controller's Q; build it with [safety] stale_samples = 0"
+        )
+    return np.asarray(u / eps, dtype=float)
