@@ -17,6 +17,7 @@ import subprocess
 import sys
 import tarfile
 import tempfile
+from collections.abc import Sequence
 from importlib import resources
 from pathlib import Path
 
@@ -333,6 +334,14 @@ class CController:
             getattr(self.lib, counter).argtypes = [ctypes.c_void_p]
         self.lib.cwstab_init.argtypes = [ctypes.c_void_p]
         self.lib.cwstab_free.argtypes = [ctypes.c_void_p]
+        # an estimator family with its own fast step (the IMU estimator: cwstab_imu_sample)
+        self.imu = hasattr(self.lib, "cwstab_imu_sample")
+        if self.imu:
+            self.lib.cwstab_imu_sample.restype = ctypes.c_int
+            self.lib.cwstab_imu_sample.argtypes = [ctypes.c_void_p, ctypes.POINTER(self.real), ctypes.c_int]
+            self.lib.cwstab_imu_overruns.restype = ctypes.c_ulong
+            self.lib.cwstab_imu_overruns.argtypes = [ctypes.c_void_p]
+            self.lib.cwstab_imu_state.argtypes = [ctypes.c_void_p, ctypes.POINTER(ctypes.c_double)]
         self._state = ctypes.create_string_buffer(int(self.lib.cwstab_state_size()))
         self._live = False
         self.reset()
@@ -355,6 +364,27 @@ class CController:
         fmt = "<Q" if self.real is ctypes.c_double else "<I"
         y = self.real.from_buffer_copy(struct.pack(fmt, bits))
         return float(self.lib.cwstab_step(self._state, y))
+
+    def imu_sample(self, readings: Sequence[float]) -> int:
+        """One IMU sample (``cwstab_imu_sample``): the channels' readings, rad / rad/s; the accepted-channel mask.
+
+        An ExportError when the library has no IMU estimator.
+        """
+        if not self.imu:
+            raise ExportError("cwstab_imu_sample: the library was not exported with observer.sensors = 'all'")
+        arr = (self.real * max(1, len(readings)))(*readings)
+        return int(self.lib.cwstab_imu_sample(self._state, arr, len(readings)))
+
+    def imu_state(self, n: int) -> list[float]:
+        """The IMU estimator's state ``x̂`` (``n`` = CWSTAB_IMU_NX values; xh + xl in a float build)."""
+        out = (ctypes.c_double * n)()
+        self.lib.cwstab_imu_state(self._state, out)
+        return list(out)
+
+    @property
+    def imu_overruns(self) -> int:
+        """IMU samples the C ignored (more than one period's) since the last reset."""
+        return int(self.lib.cwstab_imu_overruns(self._state)) if self.imu else 0
 
     @property
     def rejected_samples(self) -> int:

@@ -11,7 +11,9 @@ from __future__ import annotations
 from importlib import resources
 from pathlib import Path
 
+from cwstab.design.bundle import EstimationMPCDesign
 from cwstab.export.c_build import DAQP_CORE, DAQP_VERSION, NO_HEAP_WRAP, SOURCES
+from cwstab.export.c_header import estimator_c
 from cwstab.fileio import atomic_write_text
 
 BUILD_MK = "cwstab_build.mk"
@@ -38,7 +40,7 @@ def _build_mk(double: bool) -> str:
     )
 
 
-def write_controller_sources(out_dir: Path, *, double: bool) -> list[Path]:
+def write_controller_sources(out_dir: Path, *, double: bool, design: EstimationMPCDesign | None = None) -> list[Path]:
     """Copy the controller's C files and :data:`BUILD_MK` into ``out_dir``; byte-for-byte deterministic.
 
     Parameters
@@ -47,6 +49,9 @@ def write_controller_sources(out_dir: Path, *, double: bool) -> list[Path]:
         Existing directory (next to ``cwstab_gains.h``).
     double : bool
         Precision of the gains header; only the flags in :data:`BUILD_MK` depend on it.
+    design : EstimationMPCDesign, optional
+        The design exported: an estimator family with its own C (:func:`cwstab.export.c_header.estimator_c`)
+        adds its files (``cwstab_controller.c`` includes them; nothing more to compile).
 
     Returns
     -------
@@ -60,6 +65,12 @@ def write_controller_sources(out_dir: Path, *, double: bool) -> list[Path]:
         text = (pkg / name).read_text(encoding="utf-8")
         atomic_write_text(out_dir / name, text)
         written.append(out_dir / name)
+    part = None if design is None else estimator_c(design)
+    if part is not None:
+        fam = resources.files(part.package)
+        for name in part.files:
+            atomic_write_text(out_dir / name, (fam / name).read_text(encoding="utf-8"))
+            written.append(out_dir / name)
     atomic_write_text(out_dir / BUILD_MK, _build_mk(double))
     written.append(out_dir / BUILD_MK)
     return written

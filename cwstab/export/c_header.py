@@ -14,7 +14,9 @@ from collections.abc import Iterable
 import numpy as np
 
 from cwstab.design.bundle import EstimationMPCDesign
-from cwstab.errors import ExportError
+from cwstab.errors import DesignError, ExportError
+from cwstab.estimators.imu import c as imu_c
+from cwstab.estimators.imu.c import EstimatorC
 
 HEADER_NAME = "cwstab_gains.h"
 """File name of the generated header."""
@@ -84,15 +86,20 @@ def format_real(value: float, *, double: bool) -> str:
     return text if double else text + "f"
 
 
-def _array(name: str, values: np.ndarray, *, double: bool, unit: str) -> str:
+def _array(name: str, values: np.ndarray, *, double: bool, unit: str, integer: str = "") -> str:
     a = np.asarray(values, dtype=float)
     dims = "".join(f"[{d}]" for d in a.shape)
+
+    def fmt(v: float) -> str:
+        return str(int(v)) if integer else format_real(v, double=double)
+
     if a.ndim == 1:
-        body = "{" + ", ".join(format_real(v, double=double) for v in a) + "}"
+        body = "{" + ", ".join(fmt(v) for v in a) + "}"
     else:
-        rows = ("    {" + ", ".join(format_real(v, double=double) for v in row) + "}" for row in a)
+        rows = ("    {" + ", ".join(fmt(v) for v in row) + "}" for row in a)
         body = "{\n" + ",\n".join(rows) + "\n}"
-    return f"/* {unit} */\nstatic const cwstab_real_t {name}{dims} = {body};\n"
+    ctype = integer or "cwstab_real_t"  # an integer type ("int", "signed char"), else the header's real
+    return f"/* {unit} */\nstatic const {ctype} {name}{dims} = {body};\n"
 
 
 def gate_bound_literal(bound: float, *, double: bool) -> float:
@@ -156,13 +163,47 @@ def phi_z_matrix(design: EstimationMPCDesign) -> np.ndarray:
     return np.hstack(cols)
 
 
+def estimator_c(design: EstimationMPCDesign) -> EstimatorC | None:
+    """The C part of the design's estimator when its family brings its own (the IMU estimator, ``sensing``).
+
+    None: the angle observer, whose C is ``cwstab_controller.c``'s own. An ExportError when the family cannot
+    export this design (e.g. too many channels).
+    """
+    if design.sensing is None:
+        return None
+    try:
+        return imu_c.c_part(design.sensing)
+    except DesignError as exc:
+        raise ExportError(f"{HEADER_NAME}: {exc}") from exc
+
+
+def estimator_arrays(part: EstimatorC, *, double: bool) -> list[str]:
+    """The family's constants and initializer tables in the header's precision (a gate bound rounded up in float)."""
+    out = []
+    for a in part.arrays:
+        ctype = {"int": "int", "schar": "signed char"}.get(a.kind, "")
+        out.append(_array(a.name, np.asarray(a.values, dtype=float), double=double, unit=a.unit, integer=ctype))
+
+    def value(v: float, kind: str) -> str:
+        if kind == "int":
+            return str(int(v))
+        return format_real(gate_bound_literal(v, double=double) if kind == "bound" else v, double=double)
+
+    for init in part.inits:
+        rows = ", ".join("{" + ", ".join(value(v, k) for v, k in row) + "}" for row in init.rows)
+        out.append(f"/* {init.comment} */\n#define {init.name} {{{rows}}}\n")
+    return out
+
+
+def _check_arrays(part: EstimatorC) -> None:
+    values = [np.asarray(a.values, dtype=float) for a in part.arrays]
+    values += [np.array([v for row in init.rows for v, _ in row]) for init in part.inits]
+    if not all(np.all(np.isfinite(v)) for v in values):
+        raise ExportError(f"{HEADER_NAME}: the estimator's C part has a non-finite value")
+
+
 def check_observer_dimensions(design: EstimationMPCDesign) -> int:
     """The number of observer states (3 or 4); an ExportError when the arrays disagree with it."""
-    if design.sensing is not None:
-        raise ExportError(
-            f"{HEADER_NAME}: observer.sensors = 'all' (the IMU estimator) has no C variant yet; export a design "
-            "with observer.sensors = 'angle'"
-        )
     na = design.aug.n
     ramp = design.mpc.gamma_rate is not None
     if na not in (3, 4) or ramp != (na == 4) or design.observer.L.shape != (na,):
@@ -195,6 +236,12 @@ def render_gains_header(design: EstimationMPCDesign, digest: str, *, double: boo
     dm, mpc, qp, m, gate = design.dm, design.mpc, design.qp, design.model, design.gate
     Np, nb = mpc.Np, dm.n_buffer
     na = check_observer_dimensions(design)
+    part = estimator_c(design)
+    if part is not None:  # the family's guard and wind filter (the same rules at the control sample time)
+        gate, wind_alpha = part.guard, part.wind_alpha
+        _check_arrays(part)
+    else:
+        wind_alpha = design.wind_alpha
     phi_z = phi_z_matrix(design)
     u_map = mpc.k_first @ phi_z
     fn_map = qp.f_map @ phi_z
@@ -213,6 +260,7 @@ def render_gains_header(design: EstimationMPCDesign, digest: str, *, double: boo
             ]
         )
         + ARRAY_DOC
+        + ("" if part is None else "\n" + _comment_lines(part.doc).rstrip("\n"))
         + "\n */\n"
     )
     guard = "CWSTAB_GAINS_H"
@@ -242,6 +290,8 @@ def render_gains_header(design: EstimationMPCDesign, digest: str, *, double: boo
         ("CWSTAB_QP_ITER_CAP", str(qp.iter_cap), "DAQP iteration cap; reaching it = fallback"),
         ("CWSTAB_GATE_RUN_CAP", str(max(gate.reacquire, gate.fail_samples)), "run counter saturation"),
     ]
+    if part is not None:
+        defines += list(part.defines)
     out.extend(f"#define {n} {v} /* {c} */\n" for n, v, c in defines)
     out.append("\n")
     aug = design.aug
@@ -254,7 +304,7 @@ def render_gains_header(design: EstimationMPCDesign, digest: str, *, double: boo
         _array("cwstab_u_map", u_map, double=double, unit="u_map = k_first Phi_z: N*m per z unit"),
         _array("cwstab_fn_map", fn_map, double=double, unit="fn_map = f_map Phi_z: QP linear term per z unit"),
         _array("cwstab_Fc_map", fc_map, double=double, unit="Fc_map = Phi_z[:NC]: rad per z unit"),
-        _scalar("cwstab_wind_alpha", design.wind_alpha, double=double, unit="wind filter coefficient, -"),
+        _scalar("cwstab_wind_alpha", wind_alpha, double=double, unit="wind filter coefficient, -"),
         _scalar("cwstab_tau_max", design.tau_max, double=double, unit="actuation limit, N*m"),
         _array("cwstab_Hn", qp.Hn, double=double, unit="QP Hessian, dimensionless"),
         _array("cwstab_Gn", qp.Gn, double=double, unit="QP output rows, dimensionless"),
@@ -272,6 +322,8 @@ def render_gains_header(design: EstimationMPCDesign, digest: str, *, double: boo
     ]
     if not double:
         blocks += observer_low_parts(design)
+    if part is not None:
+        blocks += estimator_arrays(part, double=double)
     out.append("\n".join(blocks))
     out.append(f"\n#endif /* {guard} */\n")
     return "".join(out)

@@ -16,6 +16,8 @@ import tempfile
 from importlib import resources
 from pathlib import Path
 
+import numpy as np
+
 from cwstab.controllers.registry import c_variants
 from cwstab.design.bundle import EstimationMPCDesign
 from cwstab.errors import ExportError
@@ -54,13 +56,39 @@ class CompiledController:
         self.constrained = self._c.constrained
         self.double = self._c.real_size == 8
         self.name: str = name or ("c_mpc_constrained" if self.constrained else "c_mpc_unconstrained")
+        sensing = design.sensing
+        if self._c.imu != (sensing is not None):
+            raise ExportError(
+                f"{lib_path}: {'an' if self._c.imu else 'no'} IMU estimator in the library, "
+                f"{'one' if sensing is not None else 'none'} in the design"
+            )
+        self.channels: tuple[str, ...] = () if sensing is None else sensing.channel_names
+        """The IMU channels :meth:`sense` feeds to ``cwstab_imu_sample`` (empty: the angle of :meth:`step`)."""
+        self._started = False
 
     def reset(self) -> None:
         """Re-initialise the C state (zero estimate, empty buffer, zero counters)."""
         self._c.reset()
+        self._started = False
+
+    def sense(self, block: object) -> None:
+        """The IMU samples of the last control period, ``(ratio, channels)`` (rad, rad/s), the last at t_k.
+
+        Each row is one ``cwstab_imu_sample`` call; before the first control step only the last row (the
+        sample at t_0: the C's first sample, as :class:`cwstab.estimators.imu.batch.BatchImuObserver` reads
+        it). A malformed block is a lost period (the C predicts over it). Without channels: ignored.
+        """
+        if not self.channels:
+            return
+        b = np.asarray(block, dtype=float)
+        if b.ndim != 2 or b.shape[1] != len(self.channels):
+            return
+        for row in b[-1:] if not self._started else b:
+            self._c.imu_sample(row.tolist())
 
     def step(self, y: float) -> float:
         """Measured θ (rad) → torque command (N·m), computed by ``cwstab_step``."""
+        self._started = True
         return self._c.step(y)
 
     def step_bits(self, bits: int) -> float:
@@ -124,7 +152,7 @@ def check_exported_c(design_dir: Path, design: EstimationMPCDesign, content_hash
         Naming the file and the mismatch.
     """
     from cwstab.export.c_build import SOURCES
-    from cwstab.export.c_header import HEADER_NAME, render_gains_header
+    from cwstab.export.c_header import HEADER_NAME, estimator_c, render_gains_header
 
     header = Path(design_dir) / HEADER_NAME
     try:
@@ -146,17 +174,29 @@ def check_exported_c(design_dir: Path, design: EstimationMPCDesign, content_hash
             f"re-run `cwstab design --out {design_dir}`"
         )
     pkg = resources.files("cwstab.export") / "templates"
-    for name in SOURCES:
+    part = estimator_c(design)
+    fam = None if part is None else resources.files(part.package)
+    sources = [(n, pkg / n) for n in SOURCES] + (
+        [] if part is None or fam is None else [(n, fam / n) for n in part.files]
+    )
+    for name, template in sources:
         path = Path(design_dir) / name
         if not path.is_file():
             continue  # compile_shared names a missing source
         got = hashlib.sha256(path.read_bytes()).hexdigest()
-        want = hashlib.sha256((pkg / name).read_bytes()).hexdigest()
+        want = hashlib.sha256(template.read_bytes()).hexdigest()
         if got != want:
             raise ExportError(
                 f"{path}: SHA-256 {got[:16]}… is not that of the source this cwstab exports ({want[:16]}…; "
                 f"edited, or from another version); re-run `cwstab design --out {design_dir}`"
             )
+
+
+def family_files(design_dir: Path) -> list[str]:
+    """The estimator family's C files in ``design_dir`` (``cwstab_gains.h``'s ``CWSTAB_ESTIMATOR_*`` includes)."""
+    header = Path(design_dir) / "cwstab_gains.h"
+    text = header.read_text(encoding="utf-8") if header.is_file() else ""
+    return re.findall(r'^#define CWSTAB_ESTIMATOR_\w+ "([\w.]+)"', text, re.MULTILINE)
 
 
 COMPILED_NAMES = c_variants()
@@ -194,7 +234,7 @@ def compile_libraries(
         if csrc is None:
             csrc = require_daqp_sources(None)
     dest.mkdir(parents=True, exist_ok=True)
-    for f in ("cwstab_gains.h", *SOURCES):
+    for f in ("cwstab_gains.h", *SOURCES, *family_files(design_dir)):
         if (design_dir / f).is_file():
             shutil.copy2(design_dir / f, dest / f)
     if expect is not None:

@@ -88,6 +88,12 @@ class StepRecord:
     failures: int
     cap_hits: int
     stack_bytes: int
+    fast_samples: int = 0
+    """IMU samples fed (``cwstab_imu_sample``) before this step (IMU-estimator builds)."""
+    fast_instructions_max: int = 0
+    """Most instructions of one of those fast steps."""
+    fast_instructions_total: int = 0
+    """Instructions of those fast steps together."""
 
 
 class PilController:
@@ -103,13 +109,20 @@ class PilController:
         Identifier.
     timeout_s : float
         Longest wait for one answer of the target, s.
+    channels : tuple of str
+        The IMU channels of an IMU-estimator build (its design's ``sensing.channel_names``): the closed loop
+        hands the IMU block to :meth:`sense`, and each step first sends the period's samples.
     """
 
-    def __init__(self, elf: Path, Ts: float, name: str, timeout_s: float = 30.0) -> None:
+    def __init__(
+        self, elf: Path, Ts: float, name: str, timeout_s: float = 30.0, channels: tuple[str, ...] = ()
+    ) -> None:
         self.elf = Path(elf)
         self.Ts = Ts
         self.name = name
         self.timeout_s = timeout_s
+        self.channels = channels
+        self._rows: list[list[float]] = []
         self.records: list[StepRecord] = []
         self._proc: subprocess.Popen[bytes] | None = None
         self.constrained = False
@@ -130,7 +143,11 @@ class PilController:
             raise ExportError(f"{self.elf.name}: cwstab_init returned {flag - (1 << 32) if flag >> 31 else flag}")
         if real != 4:
             raise ExportError(f"{self.elf.name}: the PIL runs float32 builds (sizeof(cwstab_real_t) = {real})")
-        self.constrained = bool(variant)
+        if variant >> 8 != len(self.channels):
+            raise ExportError(
+                f"{self.elf.name}: the target reads {variant >> 8} IMU channels, expected {len(self.channels)}"
+            )
+        self.constrained = bool(variant & 0xFF)
         self.state_bytes = int(state)
         self._t_empty = int(t_empty)
         self.ticks_per_insn = (t_cal - t_empty) / cal_insns
@@ -150,19 +167,40 @@ class PilController:
     def reset(self) -> None:
         """Boot the target afresh (cwstab_init on the processor)."""
         self.records = []
+        self._rows = []
         self._start()
 
+    def sense(self, block: object) -> None:
+        """The IMU samples of the last period, ``(ratio, channels)``; sent with the next step (before the first
+        step only the last row, the sample at t_0, as :class:`cwstab.verify.ctypes_controller.CompiledController`)."""
+        if not self.channels:
+            return
+        b = np.asarray(block, dtype=float)
+        if b.ndim == 2 and b.shape[1] == len(self.channels):
+            self._rows = [list(map(float, r)) for r in (b[-1:] if not self.records else b)]
+
+    def _insns(self, ticks: int) -> int:
+        return round((ticks - self._t_empty) / self.ticks_per_insn)
+
     def step(self, y: float) -> float:
-        """Send the reading (float32) and return the target's command (N·m)."""
+        """Send the period's IMU samples (if any) and the reading (float32); return the target's command (N·m)."""
         if self._proc is None:
             self._start()
         assert self._proc is not None
         assert self._proc.stdin is not None
-        self._proc.stdin.write(struct.pack("<f", y))
+        msg = b""
+        if self.channels:
+            rows, self._rows = self._rows, []
+            with np.errstate(over="ignore", invalid="ignore"):
+                msg = struct.pack("<I", len(rows)) + np.asarray(rows, dtype="<f4").reshape(-1).tobytes()
+        self._proc.stdin.write(msg + struct.pack("<f", y))
         self._proc.stdin.flush()
         tau, ticks, iters, fb, rej, fail, caps, stack = struct.unpack("<f7I", self._read(32))
-        insns = round((ticks - self._t_empty) / self.ticks_per_insn)
-        self.records.append(StepRecord(float(tau), insns, iters, fb, rej, fail, caps, stack))
+        fast = (0, 0, 0)
+        if self.channels:
+            q, fmax, fsum = struct.unpack("<3I", self._read(12))
+            fast = (q, self._insns(fmax) if q else 0, round((fsum - q * self._t_empty) / self.ticks_per_insn))
+        self.records.append(StepRecord(float(tau), self._insns(ticks), iters, fb, rej, fail, caps, stack, *fast))
         return float(tau)
 
     @property
@@ -200,7 +238,7 @@ def export_design(design: EstimationMPCDesign, out: Path, digest: str = "pil") -
     """Write the float32 header and the controller sources of ``design`` into ``out``."""
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_text(out / HEADER_NAME, render_gains_header(design, digest, double=False))
-    write_controller_sources(out, double=False)
+    write_controller_sources(out, double=False, design=design)
     return out
 
 
@@ -261,6 +299,20 @@ class PilRun:
             "sensor_failures": last.failures,
             "iteration_cap_hits": last.cap_hits,
             "stack_peak_bytes": max(r.stack_bytes for r in self.records),
+            **self._fast_summary(),
+        }
+
+    def _fast_summary(self) -> dict[str, object]:
+        """Instructions per IMU sample (``cwstab_imu_sample``) of an IMU-estimator build; {} otherwise."""
+        n = sum(r.fast_samples for r in self.records)
+        if n == 0:
+            return {}
+        per_step = np.array([r.fast_instructions_total / r.fast_samples for r in self.records if r.fast_samples])
+        return {
+            "fast_samples": n,
+            "fast_instructions_mean": float(sum(r.fast_instructions_total for r in self.records) / n),
+            "fast_instructions_median_of_periods": int(np.median(per_step)),
+            "fast_instructions_max": max(r.fast_instructions_max for r in self.records),
         }
 
 
@@ -284,14 +336,21 @@ def run_pil(
     corrupt the readings the target receives, exactly as in ``cwstab compare``; ``r.theta_meas`` is what it saw.
     """
     name = c_variant_name(constrained)
-    target = PilController(elf, design.Ts, f"pil_{name}")
+    channels = () if design.sensing is None else design.sensing.channel_names
+    target = PilController(elf, design.Ts, f"pil_{name}", channels=channels)
     try:
         plant = make_plant(design.model, settings, design.Ts)
         r = simulate(target, plant, scenario, settings)
         readings = np.array(r.theta_meas, dtype=float)
         # the target receives float32; the Python reference gets the same numbers
         readings = readings.astype(np.float32).astype(float)
-        tau_py = python_commands(design, constrained, readings)
+        if channels:
+            # the IMU estimator's reference is the Python controller in the same closed loop (same plant, seeded
+            # sensors): replayed open loop, its law + estimator alone amplify a float32 rounding (docs/pil.md)
+            py = EstimationMPC(design, DaqpQP(design.qp) if constrained else None)
+            tau_py = simulate(py, make_plant(design.model, settings, design.Ts), scenario, settings).tau_cmd
+        else:
+            tau_py = python_commands(design, constrained, readings)
         return PilRun(
             scenario=scenario.name,
             variant=name,
@@ -362,6 +421,12 @@ def format_run(run: PilRun) -> str:
         f"(~{s['us_max_estimate']:.0f} us at {CLOCK_HZ / 1e6:.0f} MHz, CPI {CPI}), "
         f"iterations max {s['iterations_max']}, "
         f"fallbacks {s['qp_fallbacks']}, rejected {s['rejected']}, stack {s['stack_peak_bytes']} B"
+        + (
+            f"; IMU fast step: {s['fast_samples']} samples, instructions mean {s['fast_instructions_mean']:.0f} "
+            f"max {s['fast_instructions_max']}"
+            if "fast_samples" in s
+            else ""
+        )
     )
 
 

@@ -10,6 +10,10 @@
  *   iterations of the step, QP fallbacks, rejected readings, declared sensor failures,
  *   iteration-cap hits (counts since init), and the peak stack use so far (bytes; the stack is
  *   painted at boot).
+ * An IMU-estimator build (CWSTAB_IMU_M channels; the hello's variant word carries M in bits 8..15) takes,
+ * before each roll reading, a uint32 count q and q samples of M float32 readings (rad, rad/s), each fed to
+ * cwstab_imu_sample and timed, and appends 3 uint32 to its answer: q, the most ticks of one of those
+ * cwstab_imu_sample calls, and their ticks in all.
  * SysTick counts the processor clock; under QEMU's -icount the clock advances a fixed amount per
  * executed instruction, so ticks measure instructions (the host calibrates them with the loop).
  */
@@ -27,6 +31,11 @@
 #define SYST_CVR (*(volatile uint32_t *)0xE000E018u)
 #define CAL_LOOPS 5000u
 #define CAL_INSNS (2u * CAL_LOOPS) /* subs + bne per loop */
+#ifdef CWSTAB_IMU_M
+#define PIL_CHANNELS ((uint32_t)CWSTAB_IMU_M)
+#else
+#define PIL_CHANNELS 0u
+#endif
 
 static cwstab_state_t st;
 extern uint32_t _sstack, _estack;
@@ -98,7 +107,7 @@ int main(void) {
     t_empty = calibrate(0u);
     t_cal = calibrate(CAL_LOOPS);
     put_u32(0x31535743u); /* "CWS1" */
-    put_u32((uint32_t)cwstab_variant(NULL));
+    put_u32((uint32_t)cwstab_variant(NULL) | (PIL_CHANNELS << 8));
     put_u32((uint32_t)sizeof(cwstab_real_t));
     put_u32((uint32_t)cwstab_state_size());
     put_u32(t_empty);
@@ -106,8 +115,27 @@ int main(void) {
     put_u32(CAL_INSNS);
     put_u32(flag);
     for (;;) {
-        uint32_t bits = get_u32(), ticks, t0, tau_bits, iters = 0u, caps = 0u;
+        uint32_t bits, ticks, t0, tau_bits, iters = 0u, caps = 0u;
         float y, tau;
+#ifdef CWSTAB_IMU_M
+        uint32_t q = get_u32(), i, c, fast_max = 0u, fast_sum = 0u;
+        for (i = 0u; i < q; ++i) {
+            cwstab_real_t r[CWSTAB_IMU_M];
+            uint32_t t;
+            for (c = 0u; c < PIL_CHANNELS; ++c) {
+                float v;
+                bits = get_u32();
+                memcpy(&v, &bits, sizeof v);
+                r[c] = (cwstab_real_t)v;
+            }
+            t0 = SYST_CVR;
+            (void)cwstab_imu_sample(&st, r, CWSTAB_IMU_M);
+            t = ticks_since(t0);
+            fast_sum += t;
+            if (t > fast_max) fast_max = t;
+        }
+#endif
+        bits = get_u32();
         memcpy(&y, &bits, sizeof y);
         t0 = SYST_CVR;
         tau = (float)cwstab_step(&st, (cwstab_real_t)y);
@@ -125,5 +153,10 @@ int main(void) {
         put_u32((uint32_t)cwstab_failures(&st));
         put_u32(caps);
         put_u32(stack_used());
+#ifdef CWSTAB_IMU_M
+        put_u32(q);
+        put_u32(fast_max);
+        put_u32(fast_sum);
+#endif
     }
 }

@@ -6,7 +6,18 @@ volatile cwstab_real_t cwstab_fw_in;
 volatile cwstab_real_t cwstab_fw_out;
 static cwstab_state_t cwstab_fw_state;
 
+#ifdef CWSTAB_IMU_M
+/* an IMU-estimator build: CWSTAB_IMU_RATIO fast steps per control step, on readings the compiler cannot know */
+cwstab_real_t cwstab_fw_imu[CWSTAB_IMU_M];
+#endif
+
 int main(void) {
     if (cwstab_init(&cwstab_fw_state) != 0) return 1;
-    for (;;) cwstab_fw_out = cwstab_step(&cwstab_fw_state, cwstab_fw_in);
+    for (;;) {
+#ifdef CWSTAB_IMU_M
+        int i;
+        for (i = 0; i < CWSTAB_IMU_RATIO; ++i) (void)cwstab_imu_sample(&cwstab_fw_state, cwstab_fw_imu, CWSTAB_IMU_M);
+#endif
+        cwstab_fw_out = cwstab_step(&cwstab_fw_state, cwstab_fw_in);
+    }
 }

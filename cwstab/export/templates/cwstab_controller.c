@@ -21,8 +21,9 @@
 #define CWSTAB_ONE ((cwstab_real_t)1)
 #define CWSTAB_ZERO ((cwstab_real_t)0)
 
-#ifndef CWSTAB_DOUBLE
-/* Error-free transformations of the float build's double-float sums (see cwstab_observer). */
+#if !defined(CWSTAB_DOUBLE) && (CWSTAB_CONSTRAINED || !defined(CWSTAB_ESTIMATOR_IMPL))
+/* Error-free transformations of the float build's double-float sums (see cwstab_observer and cwstab_dot_z;
+ * an estimator family with its own C sums in the header's precision). */
 /* s + *e == a + b exactly (Knuth's TwoSum) */
 static cwstab_real_t cwstab_two_sum(cwstab_real_t a, cwstab_real_t b, cwstab_real_t *e) {
     const cwstab_real_t s = a + b, bb = s - a;
@@ -64,9 +65,14 @@ static void cwstab_dot2(cwstab_real_t *hi, cwstab_real_t *lo, cwstab_real_t a, c
  * default design): a plain float sum of the 13 terms (the buffer's ~5e-3 rad each) moved it by
  * ~3e-5 tau_max a step, which the law's feedback through the buffer amplified (docs/export.md). */
 static cwstab_real_t cwstab_dot_z(const cwstab_state_t *st, const cwstab_real_t *row) {
+#ifdef CWSTAB_ESTIMATOR_IMPL
+    cwstab_real_t hi = CWSTAB_ZERO, lo = CWSTAB_ZERO; /* the family's estimate has no low part */
+    int j;
+#else
     cwstab_real_t hi = CWSTAB_ZERO, lo = row[0] * st->xl[0] + row[1] * st->xl[1];
     int j;
     for (j = 3; j < CWSTAB_NX_AUG; ++j) lo += row[CWSTAB_NB + j] * st->xl[j];
+#endif
     for (j = 0; j < CWSTAB_NZ; ++j) cwstab_dot2(&hi, &lo, row[j], CWSTAB_ZERO, st->z[j]);
     return hi + lo;
 }
@@ -360,6 +366,7 @@ void cwstab_free(cwstab_state_t *st) {
 /* x is finite (not NaN, not +-inf): x - x is 0 only then. Needs IEEE arithmetic (no -ffast-math). */
 #define CWSTAB_FINITE(x) ((x) - (x) == CWSTAB_ZERO)
 
+#ifndef CWSTAB_ESTIMATOR_IMPL /* the angle observer (an estimator family with its own C replaces it) */
 #ifndef CWSTAB_DOUBLE
 /* The observer in double-float (float build; issue 19, docs/export.md "The observer in float").
  * With an output bound active, the QP's first move holds the first constrained output on its bound:
@@ -431,66 +438,27 @@ static int cwstab_gate_accept(cwstab_state_t *st, cwstab_real_t y, cwstab_real_t
     return 0;
 }
 
-/* The command guard (cwstab.safety.SensorGate.guard): finite, ramped to zero in a failure, saturated. */
-static cwstab_real_t cwstab_guard(cwstab_state_t *st, cwstab_real_t tau) {
-    if (!CWSTAB_FINITE(tau)) tau = st->last_tau;
-    if (st->failed) {
-        const cwstab_real_t last = st->last_tau;
-        if (last > CWSTAB_ZERO) {
-            tau = last - cwstab_gate_ramp_step;
-            if (tau < CWSTAB_ZERO) tau = CWSTAB_ZERO;
-        } else {
-            tau = last + cwstab_gate_ramp_step;
-            if (tau > CWSTAB_ZERO) tau = CWSTAB_ZERO;
-        }
-    }
-    if (tau > cwstab_tau_max) tau = cwstab_tau_max;
-    if (tau < -cwstab_tau_max) tau = -cwstab_tau_max;
-    st->last_tau = tau;
-    return tau;
+/* The angle observer's hooks of cwstab_step: the gate on the reading (0.), the update (5.). */
+static int cwstab_est_observe(cwstab_state_t *st, cwstab_real_t measured_roll) {
+    return cwstab_gate_accept(st, measured_roll, st->xh[0]);
 }
 
-cwstab_real_t cwstab_step(cwstab_state_t *st, cwstab_real_t measured_roll) {
+/* 5. observer update with the commands acting over [k, k+1); no measurement term if rejected */
+static void cwstab_est_update(cwstab_state_t *st, cwstab_real_t tau, int accepted, cwstab_real_t measured_roll) {
     cwstab_real_t *xh = st->xh;
-    cwstab_real_t u = CWSTAB_ZERO, tau, t0;
+    cwstab_real_t t0;
     cwstab_real_t xn[CWSTAB_NX_AUG];
 #ifndef CWSTAB_DOUBLE
     cwstab_real_t xnl[CWSTAB_NX_AUG];
 #endif
-    int i, j, accepted, finite_state = 1;
-    /* 0. the sensor gate: may this reading update the observer? */
-    accepted = cwstab_gate_accept(st, measured_roll, xh[0]);
-    /* 1. wind-estimate low-pass */
-    st->tau_f += cwstab_wind_alpha * (xh[2] - st->tau_f);
-    /* 2. the state the prediction past the delay depends on: z = (xh[0], xh[1], buf, tau_f[, xh[3]]) (the
-     * ramp wind model's estimated torque rate last); the free response is F = Phi z, and the law and the
-     * QP only need linear maps of it (cwstab_gains.h) */
-    st->z[0] = xh[0];
-    st->z[1] = xh[1];
-    for (j = 0; j < CWSTAB_NB; ++j) st->z[2 + j] = st->buf[j];
-    st->z[CWSTAB_NB + 2] = st->tau_f;
-    for (j = 3; j < CWSTAB_NX_AUG; ++j) st->z[CWSTAB_NB + j] = xh[j];
-    /* 3. explicit law u = k_first . F = u_map . z, or the QP's first move (any QP failure: counted
-     * fallback to the explicit law) */
-    for (j = 0; j < CWSTAB_NZ; ++j) u += cwstab_u_map[j] * st->z[j];
-#if CWSTAB_CONSTRAINED
-    {
-        cwstab_real_t u_qp = CWSTAB_ZERO;
-        int finite_in = 1;
-        st->last_iterations = 0;
-        for (j = 0; j < CWSTAB_NZ; ++j) finite_in = finite_in && CWSTAB_FINITE(st->z[j]);
-        if (st->ready && finite_in && cwstab_qp_solve(st, &u_qp))
-            u = u_qp;
-        else
-            st->qp_fallbacks += 1UL;
-    }
+    int i, finite_state = 1;
+#ifdef CWSTAB_DOUBLE
+    int j;
 #endif
-    /* 4. feed-forward, then the guard: finite, ramped to zero in a sensor failure, saturated */
-    tau = cwstab_guard(st, u - st->tau_f);
-    /* 5. observer update with the commands acting over [k, k+1); no measurement term if rejected */
 #if CWSTAB_KD == 0
     t0 = tau;
 #else
+    (void)tau; /* acts after the delay: the buffer holds it */
     t0 = st->buf[CWSTAB_KD - 1];
 #endif
 #ifdef CWSTAB_DOUBLE
@@ -524,6 +492,70 @@ cwstab_real_t cwstab_step(cwstab_state_t *st, cwstab_real_t measured_roll) {
 #endif
         st->tau_f = CWSTAB_ZERO;
     }
+}
+#endif /* CWSTAB_ESTIMATOR_IMPL */
+
+/* The command guard (cwstab.safety.SensorGate.guard): finite, ramped to zero in a failure, saturated. */
+static cwstab_real_t cwstab_guard(cwstab_state_t *st, cwstab_real_t tau) {
+    if (!CWSTAB_FINITE(tau)) tau = st->last_tau;
+    if (st->failed) {
+        const cwstab_real_t last = st->last_tau;
+        if (last > CWSTAB_ZERO) {
+            tau = last - cwstab_gate_ramp_step;
+            if (tau < CWSTAB_ZERO) tau = CWSTAB_ZERO;
+        } else {
+            tau = last + cwstab_gate_ramp_step;
+            if (tau > CWSTAB_ZERO) tau = CWSTAB_ZERO;
+        }
+    }
+    if (tau > cwstab_tau_max) tau = cwstab_tau_max;
+    if (tau < -cwstab_tau_max) tau = -cwstab_tau_max;
+    st->last_tau = tau;
+    return tau;
+}
+
+#ifdef CWSTAB_ESTIMATOR_IMPL
+#include CWSTAB_ESTIMATOR_IMPL /* the estimator family's C: cwstab_est_observe, cwstab_est_update, its API */
+#endif
+
+cwstab_real_t cwstab_step(cwstab_state_t *st, cwstab_real_t measured_roll) {
+    cwstab_real_t *xh = st->xh;
+    cwstab_real_t u = CWSTAB_ZERO, tau;
+    int j, accepted;
+#if CWSTAB_NB > 0
+    int i;
+#endif
+    /* 0. the estimator: the sensor gate on this reading (the angle observer), or a family's x_hat(t_k) */
+    accepted = cwstab_est_observe(st, measured_roll);
+    /* 1. wind-estimate low-pass */
+    st->tau_f += cwstab_wind_alpha * (xh[2] - st->tau_f);
+    /* 2. the state the prediction past the delay depends on: z = (xh[0], xh[1], buf, tau_f[, xh[3]]) (the
+     * ramp wind model's estimated torque rate last); the free response is F = Phi z, and the law and the
+     * QP only need linear maps of it (cwstab_gains.h) */
+    st->z[0] = xh[0];
+    st->z[1] = xh[1];
+    for (j = 0; j < CWSTAB_NB; ++j) st->z[2 + j] = st->buf[j];
+    st->z[CWSTAB_NB + 2] = st->tau_f;
+    for (j = 3; j < CWSTAB_NX_AUG; ++j) st->z[CWSTAB_NB + j] = xh[j];
+    /* 3. explicit law u = k_first . F = u_map . z, or the QP's first move (any QP failure: counted
+     * fallback to the explicit law) */
+    for (j = 0; j < CWSTAB_NZ; ++j) u += cwstab_u_map[j] * st->z[j];
+#if CWSTAB_CONSTRAINED
+    {
+        cwstab_real_t u_qp = CWSTAB_ZERO;
+        int finite_in = 1;
+        st->last_iterations = 0;
+        for (j = 0; j < CWSTAB_NZ; ++j) finite_in = finite_in && CWSTAB_FINITE(st->z[j]);
+        if (st->ready && finite_in && cwstab_qp_solve(st, &u_qp))
+            u = u_qp;
+        else
+            st->qp_fallbacks += 1UL;
+    }
+#endif
+    /* 4. feed-forward, then the guard: finite, ramped to zero in a sensor failure, saturated */
+    tau = cwstab_guard(st, u - st->tau_f);
+    /* 5. the estimator's update (the angle observer's: x_hat(k+1); a family's: its command history) */
+    cwstab_est_update(st, tau, accepted, measured_roll);
     /* 6. push the command sent */
 #if CWSTAB_NB > 0
     for (i = CWSTAB_NB - 1; i > 0; --i) st->buf[i] = st->buf[i - 1];

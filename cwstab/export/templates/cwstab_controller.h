@@ -40,6 +40,9 @@
 #define CWSTAB_CONTROLLER_H
 
 #include "cwstab_gains.h"
+#ifdef CWSTAB_ESTIMATOR_H
+#include CWSTAB_ESTIMATOR_H /* an estimator family with its own C (cwstab_gains.h names it): its state, its API */
+#endif
 
 #ifndef CWSTAB_CONSTRAINED
 #define CWSTAB_CONSTRAINED 0
@@ -62,7 +65,7 @@ extern "C" {
 #endif
 
 /** Everything the controller keeps between samples. Treat as opaque. */
-typedef struct {
+typedef struct cwstab_state {
     cwstab_real_t xh[CWSTAB_NX_AUG];     /* observer state (theta rad, theta' rad/s, tau_w N*m[, rate N*m/s]) */
     cwstab_real_t buf[CWSTAB_NB_ALLOC];  /* commands sent: tau_m(k-1) .. tau_m(k-NB), N*m */
     cwstab_real_t tau_f;                 /* filtered wind estimate fed forward, N*m */
@@ -80,6 +83,9 @@ typedef struct {
     int have_y;                          /* last_y holds a reading */
     int failed;                          /* a sensor failure is declared now */
     int last_exitflag;                   /* DAQP exit flag of the last step (1 = optimal; 0 unconstrained) */
+#ifdef CWSTAB_ESTIMATOR_H
+    cwstab_est_state_t est;              /* the estimator family's state (xh, xl above: its wind-model states) */
+#endif
 #if CWSTAB_CONSTRAINED
     DAQPWorkspace work;
     DAQPProblem qp;

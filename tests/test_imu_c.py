@@ -1,0 +1,209 @@
+"""The IMU estimator's exported C (``[observer] sensors = "all"``) does what the Python estimator does.
+
+Angle + gyro of one IMU at the control rate (10 Hz) and at 100 Hz (ratio 10): the compiled C (host gcc, strict
+warnings, ctypes), fed every IMU sample through ``cwstab_imu_sample`` and stepped by ``cwstab_step``, runs in
+closed loop against the same plant, scenarios and seeded sensors as the Python controller; the commands agree to
+1e-9 τmax (double) and 1e-3 τmax (float32) on every scenario of the wing, the sensor-fault one too, with the
+same rejection and failure counts. Garbage readings (NaN, ±inf, 1e30, random bit patterns) never give a
+non-finite or out-of-range command, and the C decides on them as Python does.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cwstab.config import Settings
+from cwstab.config.sensors import ImuSettings, SensorSettings
+from cwstab.controllers.mpc import EstimationMPC
+from cwstab.controllers.mpc.qp_daqp import DaqpQP
+from cwstab.design.bundle import EstimationMPCDesign, design_estimation_mpc
+from cwstab.estimators.imu.c import C_FILES
+from cwstab.export.c_build import CController, compile_shared
+from cwstab.export.c_controller import write_controller_sources
+from cwstab.export.c_header import HEADER_NAME, render_gains_header
+from cwstab.model import RollModel
+from cwstab.simulate.closed_loop import make_plant, simulate
+from cwstab.simulate.scenarios import select_scenarios
+from cwstab.verify.ctypes_controller import CompiledController
+
+pytestmark = [pytest.mark.slow, pytest.mark.c]  # C builds and closed-loop runs (still part of make test)
+
+SIGMA = math.radians(0.1)
+RATES = (10.0, 100.0)
+TOL = {False: 1e-3, True: 1e-9}  # × τmax, float32 / double
+
+
+def imu_settings(rate_hz: float) -> Settings:
+    """The wing with angle + gyro of one IMU at ``rate_hz`` (the settings of tests/test_imu_estimator.py)."""
+    s = Settings()
+    obs = replace(s.observer, method="kalman", sensors="all", R=SIGMA**2, Q=(0.0, 0.0, 1e3))
+    sens = SensorSettings(imu=(ImuSettings(channels=("angle", "rate"), rate_hz=rate_hz),))
+    return replace(s, observer=obs, sensors=sens)
+
+
+@pytest.fixture(scope="module")
+def designs() -> dict[float, EstimationMPCDesign]:
+    return {r: design_estimation_mpc(RollModel.nominal(), imu_settings(r)) for r in RATES}
+
+
+@pytest.fixture(scope="module")
+def libs(
+    tmp_path_factory: pytest.TempPathFactory, designs: dict[float, EstimationMPCDesign], daqp_src: Path
+) -> dict[tuple[float, bool, bool], Path]:
+    """(rate, constrained, double) → shared library (strict warnings, -Werror)."""
+    cache = tmp_path_factory.mktemp("daqp-obj")
+    out: dict[tuple[float, bool, bool], Path] = {}
+    for rate, design in designs.items():
+        for double in (False, True):
+            d = tmp_path_factory.mktemp(f"imu{rate:g}-{'double' if double else 'float'}")
+            (d / HEADER_NAME).write_text(render_gains_header(design, "imu-test", double=double))
+            written = {p.name for p in write_controller_sources(d, double=double, design=design)}
+            assert set(C_FILES) <= written
+            for con in (False, True):
+                out[(rate, con, double)] = compile_shared(d, daqp_src, double=double, constrained=con, daqp_cache=cache)
+    return out
+
+
+def test_the_designs_are_the_multi_rate_ones(designs: dict[float, EstimationMPCDesign]) -> None:
+    for rate, design in designs.items():
+        assert design.sensing is not None
+        assert design.sensing.ratio == round(rate / 10.0)
+        assert design.sensing.channel_names == ("imu0.angle", "imu0.rate")
+        assert design.sensing.aug.n == 4  # θ, θ', τw and the gyro's bias
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("constrained", [False, True], ids=["unconstrained", "constrained"])
+@pytest.mark.parametrize("rate", RATES, ids=["10Hz", "100Hz"])
+def test_c_equals_python_on_every_scenario(
+    designs: dict[float, EstimationMPCDesign],
+    libs: dict[tuple[float, bool, bool], Path],
+    rate: float,
+    constrained: bool,
+) -> None:
+    """Closed loop, the same seeded sensors: the C's commands are Python's, float32 and double."""
+    design, s = designs[rate], imu_settings(rate)
+    ctrls = {dbl: CompiledController(libs[(rate, constrained, dbl)], design) for dbl in (False, True)}
+    worst = {False: (0.0, ""), True: (0.0, "")}
+    scenarios = select_scenarios(s)
+    assert any(sc.sensor for sc in scenarios)  # the sensor-fault scenario is among them
+    rejected = 0
+    for sc in scenarios:
+        py = simulate(
+            EstimationMPC(design, DaqpQP(design.qp) if constrained else None),
+            make_plant(design.model, s, design.Ts),
+            sc,
+            s,
+        )
+        for dbl, ctrl in ctrls.items():
+            c = simulate(ctrl, make_plant(design.model, s, design.Ts), sc, s)
+            err = float(np.max(np.abs(c.tau_cmd - py.tau_cmd))) / design.tau_max
+            if err > worst[dbl][0]:
+                worst[dbl] = (err, sc.name)
+            assert (c.rejected_samples, c.sensor_failures) == (py.rejected_samples, py.sensor_failures), sc.name
+            assert c.qp_fallbacks == py.qp_fallbacks == 0
+            assert np.all(np.abs(c.tau_cmd) <= design.tau_max)
+        rejected += py.rejected_samples
+    assert rejected > 0  # the gates were exercised
+    kind = "constrained" if constrained else "unconstrained"
+    for dbl, (err, where) in worst.items():
+        prec = "double" if dbl else "float32"
+        print(f"\nIMU {rate:g} Hz {kind} {prec}: max |tau_C - tau_Py| {err:.3e} tau_max ({where})")
+        assert err <= TOL[dbl], (dbl, where)
+
+
+def _garbage_blocks(ratio: int, n: int, seed: int, double: bool) -> np.ndarray:
+    """``n`` blocks ``(ratio, 2)``: a noisy oscillation with runs of NaN, ±inf, 1e30, stuck values and random bits."""
+    rng = np.random.default_rng(seed)
+    j = np.arange(n * ratio) / ratio
+    y = np.stack([0.01 * np.sin(j / 7.0), 0.01 / 7.0 * np.cos(j / 7.0)], axis=1) + SIGMA * rng.standard_normal(
+        (n * ratio, 2)
+    )
+    specials = [math.nan, math.inf, -math.inf, 1e30, -1e30, 1e-40, 3.0, -0.0]
+    for _ in range(n // 4):
+        a = int(rng.integers(0, n * ratio - 20))
+        kind = int(rng.integers(0, 4))
+        col = int(rng.integers(0, 2))
+        if kind == 0:  # a special value for a while
+            y[a : a + int(rng.integers(1, 20)), col] = specials[int(rng.integers(0, len(specials)))]
+        elif kind == 1:  # stuck
+            y[a : a + int(rng.integers(5, 30)), col] = y[a, col]
+        elif kind == 2:  # random bit patterns
+            fmt, width = ("<d", 64) if double else ("<f", 32)
+            for i in range(a, a + 5):
+                bits = int(rng.integers(0, 2**width, dtype=np.uint64))
+                y[i, col] = struct.unpack(fmt, bits.to_bytes(width // 8, "little"))[0]
+        # kind 3: clean
+    if not double:
+        with np.errstate(over="ignore", invalid="ignore"):
+            y = y.astype(np.float32).astype(float)  # what the float C receives
+    return y.reshape(n, ratio, 2)
+
+
+@pytest.mark.parametrize("double", [False, True], ids=["float32", "double"])
+@pytest.mark.parametrize("rate", RATES, ids=["10Hz", "100Hz"])
+def test_garbage_readings_stay_safe_and_agree(
+    designs: dict[float, EstimationMPCDesign], libs: dict[tuple[float, bool, bool], Path], rate: float, double: bool
+) -> None:
+    """Open loop on garbage: the C's commands finite, within ±τmax, equal to Python's, the same counts."""
+    design = designs[rate]
+    assert design.sensing is not None
+    r = design.sensing.ratio
+    blocks = _garbage_blocks(r, 150, seed=int(rate) + double, double=double)
+    py = EstimationMPC(design, DaqpQP(design.qp))
+    c = CController(libs[(rate, True, double)])
+    worst = 0.0
+    for k, b in enumerate(blocks):
+        py.sense(b)
+        tau_py = py.step(math.nan)
+        for row in b[-1:] if k == 0 else b:
+            c.imu_sample(row.tolist())
+        tau_c = c.step(0.0)
+        assert math.isfinite(tau_c)
+        assert abs(tau_c) <= design.tau_max
+        assert np.all(np.isfinite(c.imu_state(design.sensing.aug.n)))
+        worst = max(worst, abs(tau_c - tau_py))
+    assert (c.rejected_samples, c.sensor_failures) == (py.rejected_samples, py.sensor_failures)
+    assert c.rejected_samples > 100
+    assert worst <= TOL[double] * design.tau_max
+
+
+def test_the_fast_step_api(
+    designs: dict[float, EstimationMPCDesign], libs: dict[tuple[float, bool, bool], Path]
+) -> None:
+    """One sample before the first step, ``ratio`` per period: more are ignored and counted, fewer are lost ones."""
+    design = designs[100.0]
+    c = CController(libs[(100.0, False, True)])
+    assert c.imu
+    assert c.imu_sample([0.0, 0.0]) == 0b11  # both channels accepted
+    assert c.imu_sample([0.0, 0.0]) == -1  # a second sample before the first control step: ignored
+    assert c.imu_overruns == 1
+    c.step(0.0)
+    for i in range(10):
+        assert c.imu_sample([1e-5 * i]) == 0b01  # the gyro's reading missing (n = 1): rejected
+    assert c.imu_sample([1e-4, 0.0]) == -1
+    assert c.imu_overruns == 2
+    rejected = c.rejected_samples
+    assert rejected == 10
+    c.step(0.0)
+    c.step(0.0)  # a period without samples: 10 lost samples of each channel, predicted over
+    assert c.rejected_samples == rejected + 20
+    assert np.all(np.isfinite(c.imu_state(design.sensing.aug.n if design.sensing else 0)))
+    c.reset()
+    assert (c.rejected_samples, c.imu_overruns) == (0, 0)
+
+
+def test_the_angle_only_library_has_no_fast_step(tmp_path: Path) -> None:
+    design = design_estimation_mpc(RollModel.nominal(), Settings())
+    (tmp_path / HEADER_NAME).write_text(render_gains_header(design, "x"))
+    written = {p.name for p in write_controller_sources(tmp_path, double=False, design=design)}
+    assert not set(C_FILES) & written
+    assert "CWSTAB_ESTIMATOR" not in (tmp_path / HEADER_NAME).read_text()
+    c = CController(compile_shared(tmp_path, None, double=False, constrained=False))
+    assert not c.imu
