@@ -142,8 +142,11 @@ def test_floors_only_import_downwards() -> None:
     assert "cwstab.report" not in g["cwstab.artifacts"]
 
 
-EXPORT_MAY_IMPORT = frozenset({"design", "artifacts", "export"} | {n for n, f in FLOORS.items() if f <= 2})
-"""export/ generates code from a design and nothing else: design/, artifacts/ and the base floors 0-2."""
+EXPORT_MAY_IMPORT = frozenset(
+    {"design", "artifacts", "export", "estimators"} | {n for n, f in FLOORS.items() if f <= 2}
+)
+"""export/ generates code from a design and nothing else: design/, artifacts/, the base floors 0-2 and the
+estimator families (below design/), whose C part lives beside them (``estimators/imu/c.py``) and is asked for."""
 
 
 def test_export_generates_code_only_verify_runs_it() -> None:
