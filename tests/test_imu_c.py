@@ -207,3 +207,27 @@ def test_the_angle_only_library_has_no_fast_step(tmp_path: Path) -> None:
     assert "CWSTAB_ESTIMATOR" not in (tmp_path / HEADER_NAME).read_text()
     c = CController(compile_shared(tmp_path, None, double=False, constrained=False))
     assert not c.imu
+
+
+def test_cwstab_design_exports_it_and_compare_c_runs_it(tmp_path: Path, daqp_src: Path) -> None:
+    """``cwstab design`` writes the family's C; ``compare --design DIR --c`` checks, compiles and runs it."""
+    from cwstab.errors import ExportError
+    from cwstab.steps.compare import CompareRequest, compare_step
+    from cwstab.steps.design import design_step
+    from cwstab.verify.ctypes_controller import check_exported_c
+
+    out = tmp_path / "design"
+    run = design_step(None, None, None, out, settings=imu_settings(100.0))
+    assert {p.name for p in run.files} >= {*C_FILES, HEADER_NAME}
+    header = (out / HEADER_NAME).read_text()
+    assert '#define CWSTAB_ESTIMATOR_IMPL "cwstab_imu_impl.h"' in header
+    assert header == render_gains_header(run.design, run.content_hash)  # byte for byte: the same design, the same file
+    names = ["mpc_constrained"]
+    req = CompareRequest(scenarios=["step_15lb"], controllers=names, design_dir=out, workers=1)
+    py = compare_step(req).result.runs[("step_15lb", "mpc_constrained")]
+    c = compare_step(replace(req, compiled=True)).result.runs[("step_15lb", "mpc_constrained")]
+    assert np.max(np.abs(py.tau_cmd - c.tau_cmd)) <= 1e-3 * run.design.tau_max
+    impl = out / C_FILES[1]
+    impl.write_text(impl.read_text() + "\n/* edited */\n")
+    with pytest.raises(ExportError, match=C_FILES[1]):
+        check_exported_c(out, run.design, run.content_hash)
