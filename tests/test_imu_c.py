@@ -231,3 +231,26 @@ def test_cwstab_design_exports_it_and_compare_c_runs_it(tmp_path: Path, daqp_src
     impl.write_text(impl.read_text() + "\n/* edited */\n")
     with pytest.raises(ExportError, match=C_FILES[1]):
         check_exported_c(out, run.design, run.content_hash)
+
+
+def test_the_iteration_bound_samples_the_imu_ensemble(tmp_path: Path) -> None:
+    """``--target`` with a model file: the ensemble's batched runs measure every channel the estimator reads."""
+    from cwstab.steps.target import ensemble_spec
+    from cwstab.verify.qp_bound import EnsembleSpec, cold_iterations, ensemble_states
+
+    model = tmp_path / "model.toml"
+    model.write_text(
+        "[model]\nJ = 6379.57\nK = 25503.3\nB = 3019.33\nTd = 1.0015\n\n"
+        "[stderr]\nJ = 300.0\nK = 2000.0\nB = 300.0\nTd = 0.02\n"
+    )
+    s = imu_settings(100.0)
+    s = replace(s, sweep=replace(s.sweep, samples=6, scenarios=("step_30lb",)))
+    design = design_estimation_mpc(RollModel(6379.57, 25503.3, 3019.33, 1.0015), s)
+    spec = ensemble_spec(design, s, model)
+    assert isinstance(spec, EnsembleSpec)
+    ens = ensemble_states(design, s, spec, max_states=500)  # checks each row against the controller's own F
+    assert ens.n_met == 6 * 601
+    assert np.all(np.isfinite(ens.states))
+    its, failures = cold_iterations(design, ens.states)
+    assert failures == 0
+    assert 1 <= int(its.max()) <= design.qp.iter_cap

@@ -30,11 +30,12 @@ import daqp
 import numpy as np
 
 from cwstab.config import Settings
+from cwstab.config.sensors import resolved_imus
 from cwstab.controllers.mpc import BatchMPC, EstimationMPC
 from cwstab.controllers.mpc.qp_daqp import DaqpQP, daqp_matrices, daqp_vectors
 from cwstab.design.bundle import EstimationMPCDesign
 from cwstab.errors import ExportError
-from cwstab.simulate.batch import BatchSimplePlant, IntArray, PlantBatch, SharedTorque, simulate_batch
+from cwstab.simulate.batch import BatchSimplePlant, IntArray, PlantBatch, SharedTorque, batch_sensor, simulate_batch
 from cwstab.simulate.closed_loop import make_plant, simulate
 from cwstab.simulate.scenarios import Scenario, select_scenarios
 from cwstab.simulate.turbulence import BatchTurbulence, Turbulence
@@ -256,7 +257,10 @@ def ensemble_states(
     """
     plants = spec.plants
     tau_max = settings.wing.tau_max_Nm
-    sigma = float(np.deg2rad(settings.noise.imu_sigma_deg))
+    # the sensors the sweep's batched runs measure (run_batch's): the controllers' angle, and every configured
+    # channel for an estimator that reads them (the IMU estimator)
+    sigma, sensor = batch_sensor(settings, design.Ts)
+    imus = resolved_imus(settings.sensors, design.Ts, settings.noise.imu_sigma_deg)
     met: list[FloatArray] = []
     for sc in spec.scenarios:
         ctrl = _RecordingBatchMPC(design, plants.n)
@@ -275,6 +279,8 @@ def ensemble_states(
             spec.noise_seed,
             arm_m=settings.wing.arm_m,
             scenario=sc.name,
+            sensor=sensor,
+            imus=imus,
         )
         met.extend(ctrl.rows)
     allrows = np.concatenate(met)
