@@ -9,11 +9,15 @@ public fast step ``cwstab_imu_sample``) and ``cwstab_imu_impl.h`` (the code, inc
 What the C runs is :class:`cwstab.estimators.imu.batch.BatchImuObserver` at N = 1, step for step:
 
 * ``cwstab_imu_sample(&st, readings, n)`` at the IMU rate: advance x̂ over the last fast sample with the gain of
-  the channels the gates accepted then (``cwstab_imu_L[gain_row[mask]]``, mask bit c = channel c), then gate the new
-  readings (each channel its own gate) and hold them for the next advance;
+  the channels the gates accepted then (``cwstab_imu_L[gain_row[mask]]``, mask bit c = channel c), then gate the
+  new readings (each channel its own gate) and hold them for the next advance;
 * ``cwstab_step(&st, y)`` at the control rate: the period's missing samples as lost ones, on the first step the
   gyros' biases from their first accepted samples, the set's failure (every angle channel failed), the wind
   filter and the law on the first ``CWSTAB_NX_AUG`` states, the guard, the command history.
+
+The sums are in the header's precision (no double-float low parts as the angle observer's): measured, that is
+within 5e-6 τmax of Python in closed loop, and what fits the constrained image's 16 kB (docs/export.md).
+Not in C: the two-IMU isolation (issue 21 item 4).
 """
 
 from __future__ import annotations
@@ -30,7 +34,8 @@ from cwstab.validate import FloatArray
 C_FILES = ("cwstab_imu.h", "cwstab_imu_impl.h")
 """The family's C files (next to this module), copied into an export of an IMU design."""
 MAX_CHANNELS = 8
-"""The C's gain table has ``2**channels`` rows; beyond 8 channels it would not fit a small target."""
+"""The C's set index has ``2**channels`` entries (one gain row per set with a gain); beyond 8 channels it would not
+fit a small target (two IMUs with angle + gyro, 4 channels, already do not fit the constrained 16 kB)."""
 
 
 @dataclass(frozen=True)
