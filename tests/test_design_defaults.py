@@ -167,6 +167,38 @@ def test_config_dump(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None
     assert not out
 
 
+def test_config_dump_shows_what_tune_sweep_and_the_noise_choice_resolve(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The dump is what the steps run with: [tune] ranges and the sweep's scenarios in the rig's scale, the
+    identified σ; a [tune] key the config sets keeps its value; the wing's dump keeps the wing's numbers."""
+    model = _model_toml(tmp_path / "rig.toml", RIG)
+    with model.open("a", encoding="utf-8") as fh:
+        fh.write("\n[noise]\nangle_sigma_rad = 0.0005\nangle_ci95 = [0.00049, 0.00051]\n")
+    config = tmp_path / "rig_config.toml"
+    config.write_text("[tune]\nr_torque = [1.0, 2.0]\n", encoding="utf-8")
+    code, out, err = run_cli(
+        ["config", "--dump", "--model", str(model), "--tau-max", "0.05", "--config", str(config)], capsys
+    )
+    assert code == 0, err
+    rows = {ln.split()[0]: ln for ln in out.splitlines()[1:]}
+    assert "step_50pct" in rows["sweep.scenarios"]
+    assert "step_15lb" not in rows["sweep.scenarios"]
+    assert "'step_50pct'" in rows["tune.ensemble_scenario"]
+    assert "[10, 120]" in rows["tune.Np"]
+    assert "scaled:" in rows["tune.Np"]
+    assert "[1, 2]" in rows["tune.r_torque"]
+    assert "given" in rows["tune.r_torque"]
+    assert f"{math.degrees(0.0005):.6g}" in rows["noise.imu_sigma_deg"]
+    assert "identified" in rows["noise.imu_sigma_deg"]
+    code, out, err = run_cli(["config", "--dump"], capsys)
+    assert code == 0, err
+    rows = {ln.split()[0]: ln for ln in out.splitlines()[1:]}
+    assert "[5, 60]" in rows["tune.Np"]
+    assert "step_15lb" in rows["sweep.scenarios"]
+    assert "'step_15lb'" in rows["tune.ensemble_scenario"]
+
+
 def test_resolve_defaults_lists_every_scaled_key_once() -> None:
     _, defaults = resolve_defaults(RIG, 0.05, math.radians(0.1))
     assert tuple(d.key for d in defaults) == SCALED_KEYS

@@ -34,10 +34,10 @@ def register(app: typer.Typer) -> None:
     ) -> None:
         """Show the settings a design would use: each with its unit, value and scale rule."""
         from cwstab.cli.options import load_cli_model, settings_with
-        from cwstab.design.dump import dump_text
         from cwstab.errors import ConfigError
+        from cwstab.steps.config import dump_settings
 
         if not dump:
             raise ConfigError("config: nothing to do (give --dump)")
         settings = settings_with(config, tau_max)
-        typer.echo(dump_text(settings, load_cli_model(model, delay)[0]), nl=False)
+        typer.echo(dump_settings(settings, load_cli_model(model, delay)[0], model, config), nl=False)

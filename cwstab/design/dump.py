@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping
 from typing import Any
 
 from cwstab.config import Settings
@@ -84,11 +85,15 @@ def _value(v: Any) -> str:
     return repr(v) if isinstance(v, str) else str(v)
 
 
-def dump_rows(settings: Settings, model: RollModel | None = None) -> list[tuple[str, str, str, str]]:
+def dump_rows(
+    settings: Settings, model: RollModel | None = None, resolved: Mapping[str, tuple[Any, str]] | None = None
+) -> list[tuple[str, str, str, str]]:
     """``(setting, value, unit, source)`` for every setting of ``settings`` (scaled ones resolved for ``model``).
 
     Without ``model`` the scaled settings show the wing's values and their rule; with it, the values the
-    design of that model uses (:func:`cwstab.design.defaults.apply_defaults`).
+    design of that model uses (:func:`cwstab.design.defaults.apply_defaults`). ``resolved`` maps a setting
+    resolved for the plant by a later floor (the ``[tune]`` ranges, the sweep's scenarios:
+    :func:`cwstab.steps.config.plant_rows`) to its ``(value, source)``, shown instead of the setting's own.
 
     Raises
     ------
@@ -115,6 +120,10 @@ def dump_rows(settings: Settings, model: RollModel | None = None) -> list[tuple[
         section = getattr(shown, f.name)
         for g in dataclasses.fields(section):
             key = f"{f.name}.{g.name}"
+            if resolved is not None and key in resolved:
+                value, source = resolved[key]
+                rows.append((key, _value(value), UNITS.get(key, "-"), source))
+                continue
             if key in settings.scaled:
                 source = "scaled: " + rules.get(key, "the wing's value (give --model for the plant's)")
             elif key in SCALED_KEYS:
@@ -125,9 +134,11 @@ def dump_rows(settings: Settings, model: RollModel | None = None) -> list[tuple[
     return rows
 
 
-def dump_text(settings: Settings, model: RollModel | None = None) -> str:
+def dump_text(
+    settings: Settings, model: RollModel | None = None, resolved: Mapping[str, tuple[Any, str]] | None = None
+) -> str:
     """:func:`dump_rows` as aligned text lines (one setting a line)."""
-    rows = [("setting", "value", "unit", "source"), *dump_rows(settings, model)]
+    rows = [("setting", "value", "unit", "source"), *dump_rows(settings, model, resolved)]
     w = [max(len(r[i]) for r in rows) for i in range(3)]
     return "\n".join(f"{a:<{w[0]}}  {b:<{w[1]}}  {c:<{w[2]}}  {d}".rstrip() for a, b, c, d in rows) + "\n"
 
