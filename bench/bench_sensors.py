@@ -145,5 +145,25 @@ def main() -> int:
     return 0
 
 
+def square_gust() -> int:
+    """``--square-gust``: why the angle-only Kalman (q = 300) 'settles' the square gust in 22.7 s: per-edge settles,
+    bands and the last samples outside the band of the worst edge, beside the default's."""
+    for label, s in (("default", base()), ("angle 10 Hz, kalman q 300", imu(SETS["angle 10 Hz"], 300.0))):
+        r = run_compare(RollModel.nominal(), s, scenarios=["square_gust_15lb"], controllers=[CONTROLLER], workers=1)
+        m, res = r.metrics[("square_gust_15lb", CONTROLLER)], r.runs[("square_gust_15lb", CONTROLLER)]
+        worst = int(np.argmax(m.settling_per_edge_s))
+        win = res.t >= res.edges[worst]
+        if worst + 1 < len(res.edges):
+            win &= res.t < res.edges[worst + 1]
+        out = np.flatnonzero(np.abs(res.tip[win]) > m.band_m[worst])
+        last = ", ".join(f"{res.t[win][i]:.1f} s {abs(res.tip[win][i]) * 1e3:.2f} mm" for i in out[-3:])
+        print(
+            f"{label}: per-edge settle {', '.join(f'{x:.1f}' for x in m.settling_per_edge_s)} s, band "
+            f"{m.band_m[worst] * 1e3:.2f} mm, quiet RMS {m.quiet_rms_m * 1e3:.2f} mm; worst edge "
+            f"{res.edges[worst]:.0f} s, last outside: {last}"
+        )
+    return 0
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(square_gust() if "--square-gust" in sys.argv[1:] else main())
