@@ -13,6 +13,7 @@ if TYPE_CHECKING:
     from rich.table import Table
 
     from cwstab.compare.run import CompareResult
+    from cwstab.compare.sensor_outputs import SensorComparison
 
 CONTROLLERS_HELP = REGISTERED_NAMES
 """The names of :data:`cwstab.controllers.registry.CONTROLLER_NAMES`, from :mod:`cwstab.controllers.names` so that
@@ -81,12 +82,24 @@ CompiledOpt = Annotated[
         "--c", help="With --design: run the MPCs as the design's exported C (compiled, loaded through ctypes)."
     ),
 ]
+SensorsOpt = Annotated[
+    list[str] | None,
+    typer.Option(
+        "--sensors",
+        help="Compare sensor sets side by side, comma-separated or repeated: angle (the paper's), angle@100Hz, "
+        "angle+gyro, angle+gyro@100Hz, 2xangle+gyro@100Hz (two IMUs), [...]:KEY=VALUE (angle_sigma °, gyro_sigma "
+        "°/s, q, qv), config, FILE.toml, standard (the first four). Writes sensor_metrics.csv (a sensor_set column) "
+        "and compare_sensors.png (docs/cli.md).",
+        show_default=False,
+    ),
+]
 
 EPILOG = examples(
     "cwstab compare",
     "cwstab compare --scenario step_15lb --controller pid --controller mpc_constrained",
     "cwstab compare --model model.toml --tau-max 600 --out cmp",
     "cwstab compare --design design --c --limit --out cmp",
+    "cwstab compare --sensors angle,angle+gyro@100Hz --scenario step_15lb --out cmp",
 )
 
 
@@ -100,6 +113,21 @@ def rich_table(result: "CompareResult") -> "Table":
     table = Table(title=f"cwstab compare (plant: {result.plant})", header_style="bold")
     for i, h in enumerate(t.headers):
         table.add_column(h, justify="left" if i < 2 else "right")
+    for row in t.rows:
+        table.add_row(*row)
+    return table
+
+
+def sensor_rich_table(comp: "SensorComparison") -> "Table":
+    """The per-sensor-set metrics table (:func:`cwstab.compare.sensor_outputs.sensor_table`) as a rich table."""
+    from rich.table import Table
+
+    from cwstab.compare.sensor_outputs import sensor_table
+
+    t = sensor_table(comp, short=True)
+    table = Table(title=f"cwstab compare --sensors (plant: {comp.results[0].plant})", header_style="bold")
+    for i, h in enumerate(t.headers):
+        table.add_column(h, justify="left" if i < 3 else "right")
     for row in t.rows:
         table.add_row(*row)
     return table
@@ -123,6 +151,7 @@ def register(app: typer.Typer) -> None:
         compiled: CompiledOpt = False,
         tau_max: TauMaxOpt = None,
         workers: WorkersOpt = None,
+        sensors: SensorsOpt = None,
     ) -> None:
         """Run the controllers (PID, PID + wind feed-forward, both MPCs) on the scenarios and print the metrics."""
         from dataclasses import replace
@@ -134,9 +163,10 @@ def register(app: typer.Typer) -> None:
 
         req = CompareRequest(model, config, delay, scenario, controller, plant, design, out)
         req = replace(req, plant_model=plant_model, limit=limit, compiled=compiled, tau_max=tau_max, workers=workers)
+        req = replace(req, sensors=sensors)
         with StepBar("simulating") as bar:
             run = compare_step(req, progress=bar.advance, on_total=bar.start)
         console = Console() if Console().is_terminal else Console(width=160)  # piped: do not squeeze to 80
-        console.print(rich_table(run.result))
+        console.print(rich_table(run.result) if run.sensors is None else sensor_rich_table(run.sensors))
         if out is not None:
             typer.echo(f"wrote {len(run.files)} files to {out}")

@@ -103,6 +103,7 @@ def run_compare(
     limit: bool = False,
     design_dir: Path | None = None,
     c_libs: Mapping[str, Path] | None = None,
+    with_study: bool = True,
 ) -> CompareResult:
     """Run each controller on each scenario and compute the metrics.
 
@@ -142,6 +143,8 @@ def run_compare(
     c_libs : mapping of str to Path, optional
         With ``design``: these controllers run as the compiled C of the design directory (libraries
         from :func:`cwstab.verify.ctypes_controller.compile_libraries`, loaded in each process).
+    with_study : bool
+        Run the torque-limit tuning study when its scenario and both MPCs are run (False: never).
     """
     chosen = select_scenarios(settings, list(scenarios) if scenarios else None, model=model)
     names = check_controller_names(controllers)
@@ -150,7 +153,7 @@ def run_compare(
     libs = tuple(sorted((k, str(v)) for k, v in (c_libs or {}).items())) or None
     pm = plant_model or model
     tasks: list[_Task] = [(model, settings, sc, name, pm, settling, given, libs) for sc in chosen for name in names]
-    sc_study = next((sc for sc in chosen if sc.name == study_scenario(model)), None)
+    sc_study = next((sc for sc in chosen if with_study and sc.name == study_scenario(model)), None)
     study_variants: list[tuple[float, Settings]] = []
     if sc_study is not None and all(c in names for c in MPC_NAMES):
         study_variants = study_settings(settings, model)
@@ -187,6 +190,18 @@ def run_compare(
         design_hash=design_hash,
         limits=tuple(scenario_limit(pm, settings, sc, 0.0, settling) for sc in chosen) if limit else (),
     )
+
+
+def prepare_controllers(
+    model: RollModel, settings: Settings, controllers: Sequence[str], plant_model: RollModel | None = None
+) -> None:
+    """Build (design) the controllers :func:`run_compare` of these arguments will run, into this process's cache:
+    a bad setting raises here, before any simulation (``compare --sensors`` checks every set first)."""
+    pm = plant_model or model
+    for name in check_controller_names(controllers):
+        key = (model, pm, settings.digest(), name, None, None)
+        if key not in _CACHE:
+            _CACHE[key] = _controllers(model, settings, None, [name])[name]
 
 
 def _warn_beyond_sense(chosen: Sequence[Scenario], metrics: Mapping[tuple[str, str], Metrics], s: Settings) -> None:

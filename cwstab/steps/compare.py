@@ -11,7 +11,9 @@ from pathlib import Path
 from cwstab.artifacts.design_json import load_design
 from cwstab.artifacts.model_toml import read_model_toml
 from cwstab.compare.outputs import write_compare_outputs
-from cwstab.compare.run import CompareResult, ProgressFn, run_compare, total_sim_seconds
+from cwstab.compare.run import CompareResult, ProgressFn, prepare_controllers, run_compare, total_sim_seconds
+from cwstab.compare.sensor_outputs import SensorComparison, write_sensor_outputs
+from cwstab.compare.sensor_sets import sensor_sets
 from cwstab.config import Settings, load_settings, with_tau_max
 from cwstab.controllers.factory import check_controller_names
 from cwstab.design.bundle import EstimationMPCDesign
@@ -59,6 +61,10 @@ class CompareRequest:
         ctypes (:mod:`cwstab.verify.ctypes_controller`); the PIDs stay Python (not exported to C).
     tau_max : float or None
         Override of the motor torque limit ``[wing] tau_max_Nm``, N·m; not with ``design_dir``.
+    sensors : sequence of str or None
+        Sensor sets (:mod:`cwstab.compare.sensor_sets`): run the comparison once per set and write
+        sensor_metrics.csv and compare_sensors.png instead of the plain outputs; not with ``design_dir``
+        or ``limit``.
     """
 
     model_path: Path | None = None
@@ -74,14 +80,17 @@ class CompareRequest:
     limit: bool = False
     compiled: bool = False
     tau_max: float | None = None
+    sensors: Sequence[str] | None = None
 
 
 @dataclass(frozen=True, eq=False)
 class CompareRun:
-    """The comparison and the files written (empty without ``out``)."""
+    """The comparison and the files written (empty without ``out``); with sensor sets, ``result`` is the first
+    set's and ``sensors`` holds every set's."""
 
     result: CompareResult
     files: tuple[Path, ...]
+    sensors: SensorComparison | None = None
 
 
 def _same_settings(config: Path, designed: Settings, model: RollModel | None = None) -> bool:
@@ -152,6 +161,9 @@ def compare_step(
         check_output_path("--out", req.out, inputs, directory=True)
     if req.tau_max is not None and req.design_dir is not None:
         raise ConfigError("--tau-max: not with --design (the design holds its τmax; give it to cwstab design)")
+    if req.sensors is not None and (req.design_dir is not None or req.limit):
+        what = "--design (a design fixes its observer; the sets are designed anew)" if req.design_dir else "--limit"
+        raise ConfigError(f"--sensors: not with {what}")
     model, settings, design, design_hash = _inputs(req)
     settings = with_tau_max(settings, req.tau_max)
     if req.plant is not None:
@@ -160,6 +172,8 @@ def compare_step(
     chosen = select_scenarios(settings, list(req.scenarios) if req.scenarios else None, model=model)
     ctrl = check_controller_names(req.controllers, "--controller")
     plant_model = read_model_toml(req.plant_model) if req.plant_model is not None else None
+    if req.sensors is not None:
+        return _sensor_step(req, model, settings, [s.name for s in chosen], ctrl, plant_model, progress, on_total)
     if on_total is not None:
         on_total(total_sim_seconds(chosen, ctrl, settings, model))
     with tempfile.TemporaryDirectory(prefix="cwstab-c-") as tmp:
@@ -187,3 +201,38 @@ def compare_step(
         )
     files = tuple(write_compare_outputs(result, req.out)) if req.out is not None else ()
     return CompareRun(result, files)
+
+
+def _sensor_step(
+    req: CompareRequest,
+    model: RollModel,
+    settings: Settings,
+    scenarios: list[str],
+    ctrl: list[str],
+    plant_model: RollModel | None,
+    progress: ProgressFn | None,
+    on_total: Callable[[float], None] | None,
+) -> CompareRun:
+    """``compare --sensors``: every set validated, then :func:`run_compare` once per set, then the set's files."""
+    sets = sensor_sets(list(req.sensors or ()), settings)
+    chosen = select_scenarios(settings, scenarios, model=model)
+    for s in sets:  # every set's controllers built (designed) before any simulation
+        prepare_controllers(model, s.settings, ctrl, plant_model)
+    if on_total is not None:
+        on_total(len(sets) * len(ctrl) * sum(sc.duration_s for sc in chosen))
+    results = tuple(
+        run_compare(
+            model,
+            s.settings,
+            scenarios,
+            ctrl,
+            progress=progress,
+            workers=req.workers,
+            plant_model=plant_model,
+            with_study=False,
+        )
+        for s in sets
+    )
+    comp = SensorComparison(tuple(s.name for s in sets), tuple(s.settings for s in sets), results)
+    files = tuple(write_sensor_outputs(comp, req.out)) if req.out is not None else ()
+    return CompareRun(results[0], files, comp)
