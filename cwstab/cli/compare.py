@@ -127,7 +127,7 @@ def sensor_rich_table(comp: "SensorComparison") -> "Table":
     t = sensor_table(comp, short=True)
     table = Table(title=f"cwstab compare --sensors (plant: {comp.results[0].plant})", header_style="bold")
     for i, h in enumerate(t.headers):
-        table.add_column(h, justify="left" if i < 3 else "right")
+        table.add_column(h, justify="left" if i < 3 else "right", no_wrap=i == 0)
     for row in t.rows:
         table.add_row(*row)
     return table
