@@ -21,7 +21,8 @@ LEVEL = {"step_15lb": 367.0, "square_gust_15lb": 367.0, "step_25lb": 612.0, "ste
 
 def _row(sc: str, c: str, settle: float, iae: float) -> MetricsRecord:
     vals = dict.fromkeys(METRIC_COLUMNS, 0.0)
-    vals.update(settling_time_s=settle, peak_tip_m=0.13, iae_m_s=iae, rms_tip_m=0.02, max_torque_Nm=700.0)
+    peak = 0.2 if c == "pid" else 0.13  # the MPC's peak 35 % below the PID's: the peak claim met
+    vals.update(settling_time_s=settle, peak_tip_m=peak, iae_m_s=iae, rms_tip_m=0.02, max_torque_Nm=700.0)
     return MetricsRecord(sc, c, vals)
 
 
@@ -59,8 +60,8 @@ def _by_claim(claims: tuple, scenario: str, word: str) -> str:  # type: ignore[t
 
 def test_good_run_meets_every_claim() -> None:
     claims = compute_claims(_metrics(), _trajs(), EDGES)
-    assert len(claims) == 9
-    assert [c.status for c in claims] == ["met"] * 9, [(c.claim, c.measured) for c in claims]
+    assert len(claims) == 10
+    assert [c.status for c in claims] == ["met"] * 10, [(c.claim, c.measured) for c in claims]
     red = next(c for c in claims if c.scenario == "step_15lb" and "shorter" in c.claim)
     assert red.measured.startswith("≥ 92 %")  # PID not settled: lower bound 1 - 3.9/(50 - 1)
 

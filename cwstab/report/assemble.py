@@ -27,7 +27,7 @@ from cwstab import __version__
 from cwstab.artifacts import metrics_csv, torque_study_csv, trajectories_csv
 from cwstab.artifacts.design_dir import DesignSummary, read_design_dir
 from cwstab.artifacts.metrics_csv import MetricsRecord, read_metrics
-from cwstab.artifacts.model_toml import LogFitEntry, ParamEntry, read_model_file
+from cwstab.artifacts.model_toml import LogFitEntry, NoiseEntry, ParamEntry, read_model_file
 from cwstab.artifacts.torque_study_csv import StudyRow, read_study
 from cwstab.artifacts.trajectories_csv import Trajectory, read_trajectories
 from cwstab.config import Settings
@@ -35,7 +35,8 @@ from cwstab.controllers.registry import role_name
 from cwstab.errors import ConfigError, ReportError
 from cwstab.fileio import sha256_file
 from cwstab.model import RollModel
-from cwstab.report.claims import Claim, ClaimCriteria, compute_claims
+from cwstab.report.claims import Claim, ClaimCriteria, compute_claims, sensor_peak_claim
+from cwstab.report.sensors_section import SensorsSection, sensors_section
 from cwstab.simulate.plant_scenarios import STEP, WING_STEP, is_paper_wing
 from cwstab.simulate.scenarios import known_scenarios
 
@@ -56,6 +57,8 @@ class Identification:
     identifiability: tuple[tuple[str, str], ...]
     figures: tuple[tuple[Path, str], ...]
     """PNG files of the identify report (measured vs model, residuals) with their captions, in name order."""
+    noise: NoiseEntry | None = None
+    """model.toml's ``[noise]`` (the sensor noise identified from the logs), None without one."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -94,6 +97,8 @@ class Report:
     verdict: tuple[str, ...]
     paper_wing: bool = True
     """Whether the identified model is the paper's wing (:func:`cwstab.simulate.plant_scenarios.is_paper_wing`)."""
+    sensors: SensorsSection | None = None
+    """The sensors section (:mod:`cwstab.report.sensors_section`), None when it would say nothing new."""
 
     @property
     def shows_claims(self) -> bool:
@@ -110,7 +115,9 @@ def read_identification(model_path: Path, identify_dir: Path | None = None) -> I
     figures: tuple[tuple[Path, str], ...] = ()
     if identify_dir is not None:
         figures = _identify_figures(Path(identify_dir))
-    return Identification(Path(model_path), mf.model, mf.params, mf.fits, mf.sources, mf.identifiability, figures)
+    return Identification(
+        Path(model_path), mf.model, mf.params, mf.fits, mf.sources, mf.identifiability, figures, mf.noise
+    )
 
 
 _IMG = re.compile(r"!\[([^\]]*)\]\(([^)\s]+)\)")
@@ -255,6 +262,9 @@ def assemble_report(
     edges = scenario_edges(settings, trajs, ident.model)
     comp = Comparison(cdir, rows, trajs, edges, read_study(cdir / torque_study_csv.FILE_NAME))
     claims = compute_claims({(r.scenario, r.controller): r for r in rows}, trajs, edges, criteria)
+    sensors = sensors_section(ident.noise, settings, cdir)
+    best = sensor_peak_claim(sensors.records, criteria) if sensors is not None else None
+    claims = claims if best is None else (*claims, best)
     when = (now or dt.datetime.now(dt.UTC)).strftime("%Y-%m-%d %H:%M UTC")
     return Report(
         title="Crosswind stabilisation: identified model, design review and comparison",
@@ -268,6 +278,7 @@ def assemble_report(
         claims=claims,
         verdict=_verdict(design, comp, claims, wing),
         paper_wing=wing,
+        sensors=sensors,
     )
 
 

@@ -14,6 +14,9 @@ of hybrid aerial vehicles*):
 4. Unconstrained MPC performs slightly worse than constrained MPC (§6, Figs. 10–11); checked on the
    paper's 15 lb step and square gust, and on the 30 lb step where the ±τmax limit binds.
 5. The estimator tracks weight steps of 500–600 N·m (§6, Fig. 7).
+6. A significantly lower peak than the PID's (§6, the experiments; docs/control.md, "Note on the peak"): the
+   15 lb peak of the constrained MPC next to the PID's, whatever it is; re-judged with the best sensor set
+   when a ``cwstab compare --sensors`` run is present (:func:`sensor_peak_claim`).
 """
 
 from __future__ import annotations
@@ -60,11 +63,19 @@ class ClaimCriteria:
     """Claim 5: trailing moving average of the estimate, s (the paper plots a filtered estimate)."""
     est_tol_frac: float = 0.10
     """Claim 5 holds if |avg τ̂w − τw| stays within this fraction of the step size."""
+    peak_lower_min: float = 0.20
+    """Claim 6: "significantly lower peak" means 1 − peak_MPC/peak_PID of at least this."""
 
     def __post_init__(self) -> None:
         for name in ("pid_no_settle_s", "mpc_settle_max_s", "est_after_edge_s", "est_avg_s"):
             check_scalar(f"claims.{name}", getattr(self, name), low=0.0, low_open=True)
-        for name in ("reduction_min", "unconstrained_better_tol", "unconstrained_worse_max", "est_tol_frac"):
+        for name in (
+            "reduction_min",
+            "unconstrained_better_tol",
+            "unconstrained_worse_max",
+            "est_tol_frac",
+            "peak_lower_min",
+        ):
             check_scalar(f"claims.{name}", getattr(self, name), low=0.0, high=1.0)
 
 
@@ -178,6 +189,39 @@ def _unconstrained_claim(m: Mapping[Key, MetricRow], sc: str, c: ClaimCriteria, 
     return Claim(claim, where, sc, measured, crit, bool(ok))
 
 
+PEAK_CLAIM = "significantly lower peak than PID (15 lb weight)"
+PEAK_WHERE = "§6 (experiments)"
+
+
+def _peak_claim(
+    mpc: MetricRow | None, pid: MetricRow | None, sc: str, c: ClaimCriteria, claim: str = PEAK_CLAIM, note: str = ""
+) -> Claim:
+    crit = f"1 − peak_MPC/peak_PID ≥ {100 * c.peak_lower_min:.0f} % (constrained MPC)"
+    if mpc is None or pid is None:
+        return _no_data(claim, PEAK_WHERE, sc, crit, f"{sc}/{CON if mpc is None else PID}")
+    p_mpc, p_pid = mpc.peak_tip_m, pid.peak_tip_m
+    red = 1.0 - p_mpc / p_pid if p_pid > 0 and math.isfinite(p_pid + p_mpc) else math.nan
+    measured = f"peak {100 * p_mpc:.1f} cm (MPC) vs {100 * p_pid:.1f} cm (PID): {100 * red:.0f} % lower{note}"
+    return Claim(claim, PEAK_WHERE, sc, measured, crit, bool(math.isfinite(red) and red >= c.peak_lower_min))
+
+
+def sensor_peak_claim(
+    records: Sequence[tuple[str, MetricRow]], criteria: ClaimCriteria | None = None, sc: str = "step_15lb"
+) -> Claim | None:
+    """Claim 6 re-judged with the sensor set whose constrained MPC has the least peak on ``sc`` (rows of
+    ``sensor_metrics.csv``: (sensor set, record)); the PID of the same set (else of the first set that ran it).
+    None without a constrained-MPC row of ``sc``."""
+    c = criteria or ClaimCriteria()
+    con = [(r.peak_tip_m, i, n, r) for i, (n, r) in enumerate(records) if r.scenario == sc and r.controller == CON]
+    con = [x for x in con if math.isfinite(x[0])]
+    if not con:
+        return None
+    _, _, best, mpc = min(con, key=lambda x: (x[0], x[1]))
+    pids = [(n, r) for n, r in records if r.scenario == sc and r.controller == PID]
+    pid = next((r for n, r in pids if n == best), pids[0][1] if pids else None)
+    return _peak_claim(mpc, pid, sc, c, f"{PEAK_CLAIM}, best sensor set `{best}`", f" (of {len(con)} sets)")
+
+
 def _trailing_mean(x: np.ndarray, n: int) -> np.ndarray:
     """Trailing moving average over ``n`` samples (NaN where fewer than n are available)."""
     out = np.full(x.shape, np.nan)
@@ -283,4 +327,5 @@ def compute_claims(
         _unconstrained_claim(metrics, "square_gust_15lb", c, "§6, Fig. 11"),
         _unconstrained_claim(metrics, "step_30lb", c, "§6 (where the torque limit binds)"),
         _estimator_claim(trajectories, edges, "step_25lb", c),
+        _peak_claim(metrics.get(("step_15lb", CON)), metrics.get(("step_15lb", PID)), "step_15lb", c),
     )

@@ -33,7 +33,7 @@ class FigureRef:
     """A figure of the report: where it is (relative to the report) and its caption."""
 
     section: str
-    """``"identification"``, ``"design"`` or ``"comparison"``."""
+    """``"identification"``, ``"design"``, ``"comparison"`` or ``"sensors"``."""
     file: str
     """Path relative to the report directory (POSIX separators)."""
     caption: str
@@ -176,6 +176,15 @@ def render_figures(report: Report, out_dir: Path) -> tuple[FigureRef, ...]:
             "Stability map: spectral radius of the closed loop (plant, delay, observer, unconstrained MPC) "
             "with the controller designed at nominal on the plants of the review grid "
             f"({report.design.grid.span_text()}); green < 1 is stable.",
+        )
+    if report.sensors is not None and report.sensors.figure is not None:  # compare --sensors' overlay, copied
+        shutil.copyfile(report.sensors.figure, fdir / "sensors_compare.png")
+        refs.append(
+            FigureRef(
+                "sensors",
+                f"{FIG_DIR}/sensors_compare.png",
+                "The constrained MPC through each sensor set (cwstab compare --sensors): wingtip and torque.",
+            )
         )
     edges: Mapping[str, tuple[float, ...]] = report.compare.edges
     for sc in PAPER_FIGURE_SCENARIOS if report.paper_wing else ():  # the paper's figures, one quantity each

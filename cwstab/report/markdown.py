@@ -14,6 +14,7 @@ from cwstab.compare.table import fmt
 from cwstab.controllers.registry import role_name
 from cwstab.report.assemble import Report
 from cwstab.report.figures import FigureRef
+from cwstab.report.sensors_section import section_lines
 from cwstab.report.target_section import NOT_MEASURED, section_markdown, target_section
 
 SECTIONS = ("Summary", "Identification", "Design review", "Comparison", "Paper claims")
@@ -270,4 +271,6 @@ def render_markdown(r: Report, figs: tuple[FigureRef, ...]) -> str:
         out += [f"## {SECTIONS[4]}", ""]
         out += ["Each claim of the paper next to what this run measured; the verdict is computed from the data.", ""]
         out += md_table(claims_table(r))
+    if r.sensors is not None:
+        out += section_lines(r.sensors, _figs(figs, "sensors"))
     return "\n".join(out)

@@ -41,6 +41,7 @@ from cwstab.report.markdown import (
 )
 from cwstab.report.robustness import TITLE as ROBUSTNESS_TITLE
 from cwstab.report.robustness import Robustness
+from cwstab.report.sensors_section import TITLE as SENSORS_TITLE
 from cwstab.report.target_section import NOT_MEASURED, target_section
 
 FONT = "DejaVu"
@@ -317,6 +318,16 @@ def render_pdf(
         _heading(pdf, SECTIONS[4])
         _para(pdf, "Each claim of the paper next to what this run measured; the verdict is computed from the data.", 9)
         _table(pdf, claims_table(r), 7)
+    if r.sensors is not None:  # cwstab/report/sensors_section.py
+        pdf.add_page()
+        _heading(pdf, SENSORS_TITLE)
+        for part in r.sensors.parts:
+            _heading(pdf, part.title, level=1)
+            for p in part.paragraphs:
+                _para(pdf, p.replace("`", ""), 9)
+            if part.rows:
+                _table(pdf, TextTable(part.headers, part.rows), 7)
+        figures("sensors")
     if robustness is not None:
         pdf.add_page()
         _heading(pdf, ROBUSTNESS_TITLE)
