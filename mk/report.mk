@@ -133,8 +133,13 @@ $(METRICS_CSV): $(DESIGN_JSON) $(CONFIG_ID_FILE) $(COMPARE_ID_FILE) $(PY_COMPARE
 	$(CWSTAB) compare --design $(call sq,$(DESIGN_DIR)) $(CONFIG_ARG) --limit $(call sqlist,$(COMPARE_ARGS)) \
 		--out $(call sq,$(COMPARE_DIR))
 
+# The sensors section's optional inputs (docs/report.md): `cwstab compare --sensors ... --out $(COMPARE_DIR)` and
+# `cwstab limit --causal-chatter N --sensor-sets --out $(OUT)/limit` (minutes per scenario: never run here).
+SENSOR_INPUTS = $(wildcard $(COMPARE_DIR)/sensor_metrics.csv $(COMPARE_DIR)/compare_sensors.png \
+	$(OUT)/limit/causal_sensor_sets.csv)
+
 $(REPORT_MD) $(REPORT_PDF) &: $(MODEL_TOML) $(DESIGN_JSON) $(METRICS_CSV) $(CONFIG_ID_FILE) $(PY_REPORT) \
-		$(if $(TUNE),$(wildcard $(TUNE)/pareto.csv)) | $(STAMP)
+		$(SENSOR_INPUTS) $(if $(TUNE),$(wildcard $(TUNE)/pareto.csv)) | $(STAMP)
 	$(CWSTAB) report --model $(call sq,$(MODEL_TOML)) --design $(call sq,$(DESIGN_DIR)) \
 		--compare $(call sq,$(COMPARE_DIR)) --identify $(call sq,$(IDENT_DIR)) $(CONFIG_ARG) $(REPORT_SWEEP_ARG) \
 		$(if $(TUNE),--tune $(call sq,$(TUNE))) --out $(call sq,$(OUT))

@@ -91,7 +91,7 @@ def noise_part(noise: NoiseEntry | None, settings: Settings) -> ExtraSection:
     how = noise.method if noise is not None and noise.method else ""
     para = (
         "The sensor noise `cwstab identify` measured on the logs (model.toml `[noise]`, 95 % intervals"
-        + (f"; angle by {how}" if how else "")
+        + (f"; the angle's σ: {how}" if how else "")
         + "), next to the config's `[noise] imu_sigma_deg`; the design takes the identified σ unless the config "
         "sets one (docs/design.md)."
         if noise is not None
