@@ -11,8 +11,9 @@ from cli_helpers import run_cli as _run
 
 from cwstab.compare.sensor_outputs import HEADER, read_sensor_metrics
 from cwstab.compare.sensor_sets import GRID_STABLE, STANDARD, sensor_set, split_specs
-from cwstab.config import Settings
+from cwstab.config import Settings, with_tau_max
 from cwstab.errors import ConfigError
+from cwstab.model import RollModel
 
 CFG = """
 [scenarios.tiny]
@@ -128,6 +129,10 @@ def test_file_set_and_named_set_settings(tmp_path: Path) -> None:
     assert math.isclose(named.sensors.imu[0].rate_sigma_deg_s, 0.0099 * math.sqrt(10.0))
     assert math.isclose(named.observer.R, math.radians(s.noise.imu_sigma_deg) ** 2)
     assert sensor_set("angle", s).settings.digest() == s.digest()  # the paper's set is the default settings
+    rig = with_tau_max(s, 0.05)  # another plant: the wing's q, qv scaled as a torque and a rate-change variance
+    got = sensor_set("angle+gyro", rig, RollModel(J=0.02, K=0.09, B=0.006, Td=0.046)).settings.observer.Q
+    assert math.isclose(got[2], 300.0 * (0.05 / 800.0) ** 2)
+    assert math.isclose(got[1], 1e-6 * ((0.05 / 0.02) / (800.0 / RollModel.nominal().J)) ** 2)
     assert split_specs(["standard", "angle"]) == list(STANDARD)
     f.write_text("[[sensors.imu]]\nangle_sigma_deg = 0.0\n", encoding="utf-8")
     with pytest.raises(ConfigError, match=r"two\.toml: sensors\.imu\[0\]\.angle_sigma_deg"):

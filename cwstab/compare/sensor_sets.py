@@ -20,7 +20,9 @@ walk) and ``qv`` ((rad/s)²: the rate's process noise), e.g. ``angle+gyro@100Hz:
 The IMU estimator needs ``[observer] method = "kalman"``. A config that already has it keeps its Q and R (``q``,
 ``qv`` replace Q's entries); otherwise the set switches to the Kalman filter with R = σ_angle² (the true noise) and
 Q = (0, qv, q) from :data:`GRID_STABLE` — the picks of ``bench/bench_sensors.py`` that kept every plant of the
-issue's ±10 %/±1-sample tuning grid stable (docs/control.md); the wind filter stays the config's.
+issue's ±10 %/±1-sample tuning grid stable on the paper's wing (docs/control.md) — scaled to another plant as
+variances of a torque and of a rate change per control period: q × (τmax/800 N·m)², qv × ((τmax/J)·Ts)² over the
+wing's ((800 N·m/J_wing)·0.1 s)² (both factors 1 on the wing); the wind filter stays the config's.
 """
 
 from __future__ import annotations
@@ -34,6 +36,7 @@ from pathlib import Path
 
 from cwstab.config import ImuSettings, ObserverSettings, SensorSettings, Settings
 from cwstab.errors import ConfigError
+from cwstab.model import RollModel
 
 STANDARD = ("angle", "angle@100Hz", "angle+gyro", "angle+gyro@100Hz")
 """What ``--sensors standard`` expands to (the sets of ``bench/bench_sensors.py``)."""
@@ -49,6 +52,8 @@ GRID_STABLE: dict[tuple[bool, bool], tuple[float, float]] = {
 }
 """(gyro, faster than the control rate) → (q (N·m)², qv (rad/s)²): the Kalman filter's process noise per control
 period of a set, when the config has no Kalman filter of its own (``bench/bench_sensors.py``, docs/control.md)."""
+WING_TAU_MAX, WING_TS = 800.0, 0.1
+"""The paper's wing τmax (N·m) and control period (s), where :data:`GRID_STABLE` was measured."""
 MAX_SETS = 8
 """Most sets one comparison runs."""
 _SPEC = re.compile(r"^(?P<two>2x)?(?P<ch>angle(?:\+gyro)?)(?:@(?P<rate>[0-9.eE+-]+)(?:hz)?)?$", re.IGNORECASE)
@@ -112,7 +117,13 @@ def _keys(spec: str, parts: Sequence[str]) -> dict[str, float]:
 
 
 def _observer(
-    spec: str, settings: Settings, sigma_deg: float, gyro: bool, fast: bool, keys: dict[str, float]
+    spec: str,
+    settings: Settings,
+    sigma_deg: float,
+    gyro: bool,
+    fast: bool,
+    keys: dict[str, float],
+    model: RollModel | None = None,
 ) -> ObserverSettings:
     """The ``[observer]`` of an IMU-estimator set (see the module docstring)."""
     obs = settings.observer
@@ -129,11 +140,15 @@ def _observer(
             '[observer] method = "kalman" with its Q (one per state)'
         )
     q0, qv0 = GRID_STABLE[(gyro, fast)]
-    Q = (0.0, keys.get("qv", qv0), keys.get("q", q0))
+    wing, tau = RollModel.nominal(), settings.wing.tau_max_Nm
+    J = wing.J if model is None else model.J
+    q_scale = (tau / WING_TAU_MAX) ** 2
+    qv_scale = ((tau / J) * settings.mpc.Ts / ((WING_TAU_MAX / wing.J) * WING_TS)) ** 2
+    Q = (0.0, keys.get("qv", qv0 * qv_scale), keys.get("q", q0 * q_scale))
     return dataclasses.replace(obs, method="kalman", sensors="all", R=math.radians(sigma_deg) ** 2, Q=Q)
 
 
-def _named(spec: str, settings: Settings) -> Settings:
+def _named(spec: str, settings: Settings, model: RollModel | None = None) -> Settings:
     head, *rest = spec.split(":")
     m = _SPEC.match(head.strip())
     if m is None:
@@ -166,7 +181,7 @@ def _named(spec: str, settings: Settings) -> Settings:
         channels=channels, rate_hz=rate, angle_sigma_deg=keys.get("angle_sigma"), rate_sigma_deg_s=rate_sigma
     )
     sigma = keys.get("angle_sigma", settings.noise.imu_sigma_deg)
-    obs = _observer(spec, settings, sigma, gyro, ratio > 1, keys)
+    obs = _observer(spec, settings, sigma, gyro, ratio > 1, keys, model)
     return dataclasses.replace(settings, sensors=SensorSettings(imu=(imu, imu) if two else (imu,)), observer=obs)
 
 
@@ -196,8 +211,9 @@ def _from_file(spec: str, settings: Settings) -> Settings:
         raise ConfigError(f"{path}: {exc}") from None
 
 
-def sensor_set(spec: str, settings: Settings) -> SensorSet:
-    """The set ``spec`` (see the module docstring) applied to ``settings``, validated.
+def sensor_set(spec: str, settings: Settings, model: RollModel | None = None) -> SensorSet:
+    """The set ``spec`` (see the module docstring) applied to ``settings`` (for the design ``model``, default the
+    paper's wing: the scale of the Kalman filter's Q), validated.
 
     Raises
     ------
@@ -209,13 +225,13 @@ def sensor_set(spec: str, settings: Settings) -> SensorSet:
         return SensorSet(spec, settings)
     try:
         # Settings' own checks run on the replaced settings (every IMU rate a multiple of the control rate)
-        out = _from_file(spec, settings) if spec.lower().endswith(".toml") else _named(spec, settings)
+        out = _from_file(spec, settings) if spec.lower().endswith(".toml") else _named(spec, settings, model)
     except ConfigError as exc:
         msg = str(exc)
         raise ConfigError(msg if msg.startswith(("--sensors", spec)) else f"--sensors {spec!r}: {msg}") from None
     return SensorSet(spec, out)
 
 
-def sensor_sets(specs: Sequence[str], settings: Settings) -> tuple[SensorSet, ...]:
+def sensor_sets(specs: Sequence[str], settings: Settings, model: RollModel | None = None) -> tuple[SensorSet, ...]:
     """Every set of the ``--sensors`` values (:func:`split_specs`), each validated before any is run."""
-    return tuple(sensor_set(s, settings) for s in split_specs(specs))
+    return tuple(sensor_set(s, settings, model) for s in split_specs(specs))

@@ -214,7 +214,7 @@ def _sensor_step(
     on_total: Callable[[float], None] | None,
 ) -> CompareRun:
     """``compare --sensors``: every set validated, then :func:`run_compare` once per set, then the set's files."""
-    sets = sensor_sets(list(req.sensors or ()), settings)
+    sets = sensor_sets(list(req.sensors or ()), settings, model)
     chosen = select_scenarios(settings, scenarios, model=model)
     for s in sets:  # every set's controllers built (designed) before any simulation
         prepare_controllers(model, s.settings, ctrl, plant_model)
