@@ -12,7 +12,6 @@ from __future__ import annotations
 import csv
 import io
 import math
-from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -167,10 +166,3 @@ def write_sensor_outputs(comp: SensorComparison, out_dir: Path | str) -> list[Pa
         (stage / SENSOR_PAGE).write_text(sensor_markdown(comp, fig is not None), encoding="utf-8")
         names.append(SENSOR_PAGE)
     return [out / n for n in names]
-
-
-def best_set(records: Sequence[tuple[str, MetricsRecord]], scenario: str, controller: str = CON) -> str | None:
-    """The set whose ``controller`` has the least peak on ``scenario`` (ties: the least settle, then the first)."""
-    cand = [(r.peak_tip_m, r.settling_time_s, i, n) for i, (n, r) in enumerate(records)]
-    cand = [c for c, (_, r) in zip(cand, records, strict=True) if r.scenario == scenario and r.controller == controller]
-    return min(cand)[3] if cand else None
