@@ -92,8 +92,8 @@ def noise_part(noise: NoiseEntry | None, settings: Settings) -> ExtraSection:
     para = (
         "The sensor noise `cwstab identify` measured on the logs (model.toml `[noise]`, 95 % intervals"
         + (f"; the angle's σ: {how}" if how else "")
-        + "), next to the config's `[noise] imu_sigma_deg`; the design takes the identified σ unless the config "
-        "sets one (docs/design.md)."
+        + "), next to the config's `[noise] imu_sigma_deg`. The design takes the identified σ unless the user set "
+        "one or the configured σ lies inside the identified interval (`cwstab design --noise`, docs/design.md)."
         if noise is not None
         else "model.toml has no `[noise]` section: the angle's σ is the config value, not identified."
     )
