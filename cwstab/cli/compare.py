@@ -87,19 +87,18 @@ SensorsOpt = Annotated[
     typer.Option(
         "--sensors",
         help="Compare sensor sets side by side, comma-separated or repeated: angle (the paper's), angle@100Hz, "
-        "angle+gyro, angle+gyro@100Hz, 2xangle+gyro@100Hz (two IMUs), [...]:KEY=VALUE (angle_sigma °, gyro_sigma "
-        "°/s, q, qv), config, FILE.toml, standard (the first four). Writes sensor_metrics.csv (a sensor_set column) "
-        "and compare_sensors.png (docs/cli.md).",
+        "angle+gyro, angle+gyro@100Hz, 2xangle+gyro@100Hz (two IMUs), SET:KEY=VALUE (keys angle_sigma °, "
+        "gyro_sigma °/s, q, qv), config, FILE.toml, standard (the first four); writes sensor_metrics.csv with a "
+        "sensor_set column and compare_sensors.png (docs/cli.md; default: one comparison, the config's sensors).",
         show_default=False,
     ),
 ]
 
 EPILOG = examples(
     "cwstab compare",
-    "cwstab compare --scenario step_15lb --controller pid --controller mpc_constrained",
+    "cwstab compare --sensors angle,angle+gyro@100Hz --scenario step_15lb --controller mpc_constrained --out cmp",
     "cwstab compare --model model.toml --tau-max 600 --out cmp",
     "cwstab compare --design design --c --limit --out cmp",
-    "cwstab compare --sensors angle,angle+gyro@100Hz --scenario step_15lb --out cmp",
 )
 
 
