@@ -17,6 +17,7 @@ from cwstab.compare.sensor_outputs import HEADER, SENSOR_FIGURE, SENSOR_METRICS_
 from cwstab.metrics import METRIC_COLUMNS
 from cwstab.report.assemble import assemble_report
 from cwstab.report.claims import ClaimCriteria, sensor_peak_claim
+from cwstab.report.markdown import render_markdown
 from cwstab.report.sensors_section import COMPARE_COMMAND, LIMIT_COMMAND
 
 NOISE = """
@@ -83,6 +84,7 @@ def test_no_section_without_its_inputs_but_the_peak_claim(inputs: dict[str, Path
     assert peak.status == "not met"
 
 
+@pytest.mark.slow
 def test_section_from_fixture_files(
     inputs: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -125,17 +127,17 @@ def test_section_from_fixture_files(
     assert "angle+gyro@100Hz" in text
 
 
-def test_section_says_how_to_make_what_is_missing(
-    inputs: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
+def test_section_says_how_to_make_what_is_missing(inputs: dict[str, Path]) -> None:
     with open(inputs["model"], "a", encoding="utf-8") as fh:
         fh.write(NOISE)
-    out = tmp_path / "out"
-    assert _report(inputs, out, capsys)[0] == 0
-    md = (out / "report.md").read_text(encoding="utf-8")
+    rep = assemble_report(inputs["model"], inputs["design"], inputs["compare"])
+    assert rep.sensors is not None
+    md = render_markdown(rep, ())
+    assert "## Sensors" in md
     assert LIMIT_COMMAND in md
     assert COMPARE_COMMAND in md
     assert "best sensor set" not in md
+    assert "figures/sensors_compare.png" not in md
 
 
 def test_bad_sensor_metrics_one_line_error_nothing_written(
