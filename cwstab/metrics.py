@@ -47,6 +47,9 @@ METRIC_COLUMNS = (
     "sensor_failures",
 )
 """The metric columns of ``metrics.csv``, in order (after ``scenario, controller``)."""
+IMU_COLUMNS = ("imu_isolations", "imu_recoveries")
+"""Columns ``metrics.csv`` adds after :data:`METRIC_COLUMNS` only when a row ran the two-IMU estimator
+(:mod:`cwstab.estimators.imu.isolation`); empty for the other rows of that file."""
 
 
 @dataclass(frozen=True)
@@ -114,10 +117,19 @@ class Metrics:
     """Roll readings the sensor gate rejected (docs/safety.md)."""
     sensor_failures: int = 0
     """Sensor failures the gate declared (a run of rejections of ``safety.failure_after_s``)."""
+    imu_isolations: int | None = None
+    """Times the two-IMU estimator isolated an IMU (None: no such estimator ran)."""
+    imu_recoveries: int | None = None
+    """Times it re-admitted an isolated IMU (None: no such estimator ran)."""
 
     def row(self) -> dict[str, float | int]:
-        """The ``metrics.csv`` columns of this run."""
-        return {c: getattr(self, c) for c in METRIC_COLUMNS}
+        """The ``metrics.csv`` columns of this run (:data:`IMU_COLUMNS` only when the two-IMU estimator ran)."""
+        out: dict[str, float | int] = {c: getattr(self, c) for c in METRIC_COLUMNS}
+        for c in IMU_COLUMNS:
+            v = getattr(self, c)
+            if v is not None:
+                out[c] = v
+        return out
 
 
 def settling_times(
@@ -203,4 +215,6 @@ def compute_metrics(result: SimResult, spec: SettlingSpec | None = None) -> Metr
         step_ms_p99=float(np.percentile(ms, 99)) if ms.size else math.nan,
         rejected_samples=int(result.rejected_samples),
         sensor_failures=int(result.sensor_failures),
+        imu_isolations=result.imu_isolations,
+        imu_recoveries=result.imu_recoveries,
     )

@@ -4,6 +4,8 @@ The columns are ``scenario, controller`` and then :data:`cwstab.metrics.METRIC_C
 scalar fields of :class:`~cwstab.metrics.Metrics` that the CSV carries, in that order — so a metric
 added there (with its field) appears in the file, is read back and reaches the report without a
 change here. A column whose field is an ``int`` is a count (written and read as a whole number).
+When a row ran the two-IMU estimator, :data:`cwstab.metrics.IMU_COLUMNS` follow (counts; empty cells on the
+rows without it); a file without them is byte for byte what it was before those columns existed.
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ from pathlib import Path
 from cwstab.artifacts.csvio import count_cell, csv_records, float_cell, fmt_number
 from cwstab.errors import ReportError
 from cwstab.fileio import atomic_write_text
-from cwstab.metrics import METRIC_COLUMNS, Metrics
+from cwstab.metrics import IMU_COLUMNS, METRIC_COLUMNS, Metrics
 
 FILE_NAME = "metrics.csv"
 HEADER: tuple[str, ...] = ("scenario", "controller", *METRIC_COLUMNS)
@@ -62,11 +64,15 @@ class MetricsRecord:
 
 def metrics_text(rows: Iterable[tuple[str, str, Metrics]]) -> str:
     """``metrics.csv`` text of ``(scenario, controller, Metrics)`` rows, in the order given."""
+    rows = list(rows)
+    extra = [c for c in IMU_COLUMNS if any(getattr(m, c) is not None for _, _, m in rows)]
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow(HEADER)
+    w.writerow((*HEADER, *extra))
     for sc, c, m in rows:
-        w.writerow([sc, c, *(fmt_number(getattr(m, col)) for col in METRIC_COLUMNS)])
+        cells = [fmt_number(getattr(m, col)) for col in METRIC_COLUMNS]
+        cells += ["" if getattr(m, col) is None else fmt_number(getattr(m, col)) for col in extra]
+        w.writerow([sc, c, *cells])
     return buf.getvalue()
 
 
@@ -84,6 +90,10 @@ def read_metrics(path: Path) -> tuple[MetricsRecord, ...]:
         for c in METRIC_COLUMNS:
             cell = rec[c] or ""
             vals[c] = count_cell(path, i, c, cell) if c in COUNT_COLUMNS else float_cell(path, i, c, cell)
+        for c in IMU_COLUMNS:  # optional: present when a row ran the two-IMU estimator
+            cell = rec.get(c) or ""
+            if cell:
+                vals[c] = count_cell(path, i, c, cell)
         rows.append(MetricsRecord(rec["scenario"], rec["controller"], vals))
     if not rows:
         raise ReportError(f"{path}: no metric rows")

@@ -19,8 +19,8 @@ from cwstab.controllers.base import Controller
 from cwstab.errors import ConfigError, SimulationError
 from cwstab.model import RollModel
 from cwstab.ranges import check_model_for_settings, check_run_samples
-from cwstab.sensors import SensorChannel, SensorSuite, is_plain
-from cwstab.simulate.faults import FaultChannel
+from cwstab.sensors import SensorChannel, SensorSuite, control_imu, is_plain
+from cwstab.simulate.faults import FaultChannel, SensorFaults
 from cwstab.simulate.motors import MotorPlant
 from cwstab.simulate.plant import ImuNoise, Plant, SimplePlant
 from cwstab.simulate.scenarios import Scenario
@@ -74,6 +74,11 @@ class SimResult:
         Every configured channel (``[sensors]``), time-stamped at its IMU's rate: ``sensors["imu0.rate"].t``
         (s) and ``.value`` (rad or rad/s; before the scenario's sensor faults). The default is ``imu0.angle``
         at the control rate (equal to ``theta_meas`` without faults).
+    imu_isolations, imu_recoveries : int or None
+        Times the two-IMU estimator isolated an IMU / re-admitted it (:mod:`cwstab.estimators.imu.isolation`);
+        None when no such estimator ran.
+    imu_isolated : (n,) int8 array or None
+        Per control sample, after the step: bit i set while IMU i is isolated (None as above).
     """
 
     scenario: str
@@ -98,6 +103,9 @@ class SimResult:
     sensor_failures: int = 0
     faulted_samples: int = 0
     sensors: Mapping[str, SensorChannel] = field(default_factory=dict)
+    imu_isolations: int | None = None
+    imu_recoveries: int | None = None
+    imu_isolated: np.ndarray | None = None
 
 
 def make_plant(model: RollModel, settings: Settings, Ts: float) -> Plant:
@@ -191,12 +199,19 @@ def simulate(
             f"scenarios.{scenario.name}: the wind torque is not finite at t = {t[k_bad]:g} s "
             "(a weight, torque or speed beyond the float range)"
         )
-    channel = FaultChannel(scenario.sensor, t) if scenario.sensor else None
     sigma = float(np.deg2rad(settings.noise.imu_sigma_deg))
     imus = resolved_imus(settings.sensors, Ts, settings.noise.imu_sigma_deg)
+    ctl = control_imu(imus).index
+    faults = scenario.sensor
+    if faults:  # a fault on an IMU or channel the config does not have: one line, before anything runs
+        faults.check({m.index: m.channels for m in imus}, ctl)
+    on_angle = faults.select(ctl, "angle", ctl)
+    channel = FaultChannel(on_angle, t) if on_angle else None
     names = tuple(getattr(controller, "channels", ()))  # an estimator that reads the IMU channels itself
     suite = None if is_plain(imus, sigma) and not names else SensorSuite(imus, settings.noise.seed, Ts, n)
-    fast = _FastFaults(scenario, suite, names, n) if names and suite is not None and scenario.sensor else None
+    fast = _FastFaults(faults, suite, names, n) if names and suite is not None and faults else None
+    iso = getattr(getattr(controller, "estimator", None), "isolation", None) if names else None
+    isolated = np.zeros(n, dtype=np.int8) if iso is not None else None
     controller.reset()
     y = plant.reset(tau_w_fn, n)
     theta = np.empty(n)
@@ -231,6 +246,8 @@ def simulate(
         step_ns[k] = clock() - c0
         cmd[k] = u
         what[k] = controller.tau_w_hat
+        if iso is not None:
+            isolated[k] = iso.mask  # type: ignore[index]
         y = plant.advance(u)
         applied[k] = plant.applied
         if progress is not None and k - last + 1 >= progress_every:
@@ -268,30 +285,38 @@ def simulate(
         noise_sigma_rad=sigma if suite is None else suite.control_imu.angle_sigma,
         rejected_samples=int(controller.rejected_samples),
         sensor_failures=int(controller.sensor_failures),
-        faulted_samples=channel.corrupted if channel is not None else 0,
+        faulted_samples=faults.touched(t) if faults else 0,
         sensors=sensors,
+        imu_isolations=None if iso is None else int(iso.isolations),
+        imu_recoveries=None if iso is None else int(iso.recoveries),
+        imu_isolated=isolated,
     )
 
 
 class _FastFaults:
-    """The scenario's sensor faults on the control IMU's angle at the IMU rate (a block per control sample)."""
+    """The scenario's sensor faults on every channel the estimator reads, at the IMU rate (a block per control
+    sample); an event without ``imu``/``channel`` acts on the control IMU's angle, as before those keys."""
 
-    def __init__(self, scenario: Scenario, suite: SensorSuite, names: tuple[str, ...], n: int) -> None:
+    def __init__(self, faults: SensorFaults, suite: SensorSuite, names: tuple[str, ...], n: int) -> None:
         m = suite.control_imu
         self.col = names.index(f"{m.prefix}.angle")
         self.r = m.ratio
-        assert scenario.sensor is not None
-        self.channel = FaultChannel(
-            scenario.sensor, np.arange((n - 1) * m.ratio + 1, dtype=float) * (suite.Ts / m.ratio)
-        )
+        t_fast = np.arange((n - 1) * m.ratio + 1, dtype=float) * (suite.Ts / m.ratio)
+        self.channels: list[tuple[int, FaultChannel]] = []
+        for col, name in enumerate(names):
+            imu, kind = name.split(".")
+            on = faults.select(int(imu[3:]), kind, m.index)
+            if on:
+                self.channels.append((col, FaultChannel(on, t_fast)))
 
     def __call__(self, k: int, block: FloatArray) -> float:
-        """Corrupt ``block``'s angle column in place (its samples in time order); the reading at t_k."""
+        """Corrupt ``block``'s faulted columns in place (their samples in time order); the angle at t_k."""
         r = self.r
-        for i in range(r):
-            j = (k - 1) * r + 1 + i
-            if j >= 0:
-                block[i, self.col] = self.channel(j, float(block[i, self.col]))
+        for col, channel in self.channels:
+            for i in range(r):
+                j = (k - 1) * r + 1 + i
+                if j >= 0:
+                    block[i, col] = channel(j, float(block[i, col]))
         return float(block[r - 1, self.col])
 
 

@@ -368,6 +368,36 @@ BUILTIN_TABLES: dict[str, dict[str, Any]] = {
 }
 """The built-in scenario descriptions (the same format as a ``[scenarios.NAME]`` table)."""
 
+_STEP = {"kind": "weight_steps", "duration_s": 60.0, "times_s": [10.0], "weights_lb": [15.0]}
+IMU_FAULT_TABLES: dict[str, dict[str, Any]] = {
+    "step_15lb_imu1_stuck": {
+        **_STEP,
+        "sensor": {
+            "stuck": {"times_s": [11.0, 11.0], "durations_s": [10.0, 10.0], "imu": 1, "channel": ["angle", "rate"]}
+        },
+        "description": "step_15lb; imu1 (angle and gyro) stuck at its last value for 10 s from t = 11 s",
+    },
+    "step_15lb_imu1_drift": {
+        **_STEP,
+        "sensor": {"drifts": {"times_s": [11.0], "rates_per_s": [math.radians(0.5)], "imu": 1}},
+        "description": "step_15lb; imu1's angle drifts at 0.5 °/s from t = 11 s to the end",
+    },
+    "step_15lb_imu1_nan": {
+        **_STEP,
+        "sensor": {
+            "nan_bursts": {"times_s": [11.0, 11.0], "durations_s": [2.0, 2.0], "imu": 1, "channel": ["angle", "rate"]}
+        },
+        "description": "step_15lb; imu1 (angle and gyro) NaN for 2 s from t = 11 s",
+    },
+    "step_15lb_gyro1_bias": {
+        **_STEP,
+        "sensor": {"bias_steps": {"times_s": [11.0], "values_rad": [math.radians(1.0)], "imu": 1, "channel": "rate"}},
+        "description": "step_15lb; imu1's gyro bias steps by 1 °/s at t = 11 s (to the end)",
+    },
+}
+"""The two-IMU fault scenarios of issue 21 (docs/safety.md): known by name, never a default (they need two
+IMUs in ``[sensors]``; on one IMU a run of them is the one-line error of :meth:`SensorFaults.check`)."""
+
 
 def builtin_scenarios() -> dict[str, Scenario]:
     """The built-in (wing) scenarios, by name, in report order."""
@@ -388,7 +418,12 @@ def _known(settings: Settings, model: RollModel | None) -> tuple[dict[str, Scena
     defaults = default_tables(settings, model)
     wing = is_paper_wing(model)
     other = plant_tables(model or RollModel.nominal(), settings.wing.tau_max_Nm) if wing else dict(BUILTIN_TABLES)
-    tables = {**defaults, **{k: v for k, v in other.items() if k not in defaults}, **settings.scenarios}
+    tables = {
+        **defaults,
+        **{k: v for k, v in other.items() if k not in defaults},
+        **IMU_FAULT_TABLES,
+        **settings.scenarios,
+    }
     known = {name: scenario_from_mapping(name, table) for name, table in tables.items()}
     return known, [*defaults, *(n for n in settings.scenarios if n not in defaults)]
 

@@ -19,6 +19,7 @@ import math
 import numpy as np
 
 from cwstab.estimators.imu.design import ImuEstimatorDesign
+from cwstab.estimators.imu.isolation import BatchIsolation
 from cwstab.safety import BatchGate
 from cwstab.validate import BoolArray, FloatArray, IntArray
 
@@ -32,13 +33,17 @@ class BatchGateSet:
         self.channels = [BatchGate(g, n) for g in design.gates]
         self.angle_channels = [i for i, c in enumerate(design.channels) if c.kind == "angle"]
         self._guard = BatchGate(design.gate, n)
+        self.isolation = None if design.isolation is None else BatchIsolation(design.isolation, n)
+        """The cross-IMU check of two IMUs (:mod:`cwstab.estimators.imu.isolation`), else None."""
         self.reset()
 
     def reset(self) -> None:
-        """Clear every gate."""
+        """Clear every gate (and the isolation)."""
         for g in self.channels:
             g.reset()
         self._guard.reset()
+        if self.isolation is not None:
+            self.isolation.reset()
         self.failures = np.zeros(self.n, dtype=np.int64)
 
     @property
@@ -55,8 +60,14 @@ class BatchGateSet:
         return self._guard.failed
 
     def settle(self) -> None:
-        """Declare or clear each row's failure from its channels' (once per control sample)."""
-        failed = np.asarray(np.logical_and.reduce([self.channels[i].failed for i in self.angle_channels]), dtype=bool)
+        """Declare or clear each row's failure from its channels' (once per control sample): every angle channel
+        failed, or isolated (its IMU; :mod:`cwstab.estimators.imu.isolation`)."""
+        iso = self.isolation
+        lost = [
+            self.channels[i].failed if iso is None else self.channels[i].failed | ~iso.admitted(i)
+            for i in self.angle_channels
+        ]
+        failed = np.asarray(np.logical_and.reduce(lost), dtype=bool)
         self.failures += failed & ~self._guard.failed
         self._guard.failed = failed
 
@@ -110,6 +121,7 @@ class BatchImuObserver:
         self._k = 0
         self._held = np.full((self._m, n), math.nan)
         self._held_ok = np.zeros((self._m, n), dtype=bool)
+        self._use = np.zeros((self._m, n), dtype=bool)  # accepted and its IMU not isolated
         self._block = np.full((self._r, self._m, n), math.nan)
         self.gate.reset()
 
@@ -132,6 +144,12 @@ class BatchImuObserver:
         for c, g in enumerate(self.gate.channels):
             self._held_ok[c] = g.accept(y[c], pred[c])
         self._held = y.copy()
+        iso = self.gate.isolation
+        if iso is None:
+            self._use = self._held_ok
+            return
+        iso.step(y - pred, self._held_ok, [g.run for g in self.gate.channels])
+        self._use = iso.usable(self._held_ok)
 
     def _advance(self, j: int, k0: int) -> None:
         """x̂(j) → x̂(j+1) for every row with its held sample j (the channels it accepted)."""
@@ -139,7 +157,7 @@ class BatchImuObserver:
         xn = self._A @ xh + self._B0 * self._u(j - self._kd, k0)
         masks = np.zeros(self.n, dtype=np.int64)
         for c in range(self._m):
-            masks |= self._held_ok[c].astype(np.int64) << c
+            masks |= self._use[c].astype(np.int64) << c
         for mask in np.unique(masks).tolist():
             got = self._gains.get(mask)
             if got is None:  # no channel, or a set without a stabilising gain: predict only
@@ -175,7 +193,7 @@ class BatchImuObserver:
         self.gate.settle()
         self.tf = self.tf + self._alpha * (self.xh[2] - self.tf)
         self._block = np.full((r, self._m, self.n), math.nan)  # a period without sense() is a lost one
-        return np.asarray(np.logical_or.reduce([self._held_ok[i] for i in self.gate.angle_channels]), dtype=bool)
+        return np.asarray(np.logical_or.reduce([self._use[i] for i in self.gate.angle_channels]), dtype=bool)
 
     def guard(self, tau: FloatArray) -> FloatArray:
         """The set's command guard, N·m per row."""

@@ -35,6 +35,7 @@ from cwstab.config import Settings
 from cwstab.config.sensors import ResolvedImu, resolved_imus
 from cwstab.errors import DesignError
 from cwstab.estimators.gains import ObserverDesign
+from cwstab.estimators.imu.isolation import IsolationParams, isolation_params
 from cwstab.estimators.registry import structure
 from cwstab.model import AugmentedModel, DiscreteRollModel, RollModel
 from cwstab.safety import STALE_FALSE_REJECT, STALE_MAX_SAMPLES, GateParams, stale_run_length
@@ -87,6 +88,9 @@ class ImuEstimatorDesign:
         One gate per channel, at the fast sample time (a rate channel: no innovation gate, its bound per s).
     gate : GateParams
         The command guard's numbers at the control sample time.
+    isolation : IsolationParams or None
+        The cross-IMU consistency check (:mod:`cwstab.estimators.imu.isolation`); None unless two IMUs measure
+        a common channel kind.
     """
 
     dm: DiscreteRollModel
@@ -102,6 +106,7 @@ class ImuEstimatorDesign:
     wind_alpha: float
     gates: tuple[GateParams, ...]
     gate: GateParams
+    isolation: IsolationParams | None = None
 
     @property
     def Ts(self) -> float:
@@ -282,6 +287,13 @@ def design_imu_estimator(model: RollModel, settings: Settings, Ts: float) -> Imu
         if c.kind == "rate":  # no innovation gate (a wind step's acceleration is not predicted), bound per s
             g = dataclasses.replace(g, theta_bound=g.theta_bound / Ts, gate=0.0)
         gates.append(dataclasses.replace(g, stale=stale))
+    gyros = sorted({c.imu for c in channels if c.kind == "rate"})
+    bias_var = {
+        i: float(P[n_w + gyros.index(c.imu), n_w + gyros.index(c.imu)]) / kappa
+        for i, c in enumerate(channels)
+        if c.kind == "rate"
+    }
+    iso = isolation_params(tuple((c.imu, c.kind, c.sigma, c.quant) for c in channels), bias_var, Ts_f)
     return ImuEstimatorDesign(
         dm=dm,
         dm_fast=dm_fast,
@@ -296,6 +308,7 @@ def design_imu_estimator(model: RollModel, settings: Settings, Ts: float) -> Imu
         wind_alpha=Ts / (tf + Ts) if tf > 0 else 1.0,
         gates=tuple(gates),
         gate=GateParams.from_settings(safety, ref.sigma, Ts, tau_max),
+        isolation=iso,
     )
 
 

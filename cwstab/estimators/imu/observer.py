@@ -53,6 +53,30 @@ class GateSet:
         return bool(self._gates.failed[0])
 
 
+class IsolationView:
+    """The one row's cross-IMU check (:mod:`cwstab.estimators.imu.isolation`): what the closed loop records."""
+
+    def __init__(self, batch: BatchImuObserver) -> None:
+        iso = batch.gate.isolation
+        assert iso is not None
+        self._iso = iso
+
+    @property
+    def mask(self) -> int:
+        """Bit i set while IMU i is isolated."""
+        return int(self._iso.mask[0])
+
+    @property
+    def isolations(self) -> int:
+        """IMU isolations since reset."""
+        return int(self._iso.isolations[0])
+
+    @property
+    def recoveries(self) -> int:
+        """Re-admissions of an isolated IMU since reset."""
+        return int(self._iso.recoveries[0])
+
+
 class ImuObserver:
     """The IMU estimator of one run (an :class:`cwstab.estimators.base.Estimator` that also takes :meth:`sense`).
 
@@ -68,6 +92,8 @@ class ImuObserver:
         self.channels = design.channel_names
         self._b = BatchImuObserver(design, 1)
         self.gate = GateSet(self._b)
+        self.isolation = None if design.isolation is None else IsolationView(self._b)
+        """The two-IMU check of this run (None unless two IMUs share a channel kind)."""
 
     def reset(self) -> None:
         """Zero estimate, empty command history, gates cleared."""
