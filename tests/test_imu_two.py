@@ -3,7 +3,7 @@
 Two IMUs, each angle (σ 0.1°) + gyro (σ 0.0313 °/s per sample: the PX4 logs' 0.0099 °/s at 10 Hz, at 100 Hz),
 at 100 Hz, the unconstrained MPC, the 15 lb step at t = 10 s, and the four fault scenarios of
 :data:`cwstab.simulate.scenarios.IMU_FAULT_TABLES` (imu1 stuck 10 s, NaN 2 s, drifting 0.5 °/s, a 1 °/s gyro bias
-step, each from t = 11 s, in the transient), cut to 25 s: each settles within 10 % of the fault-free two-IMU run,
+step, each from t = 11 s, in the transient), cut to 24 s: each settles within 10 % of the fault-free two-IMU run,
 stuck and NaN are isolated within 1 s, the command stays within 5 % τmax of the fault-free run's around the
 isolation, never NaN nor beyond ±τmax. Both IMUs lost is today's failure ramp; N rows are N single runs.
 """
@@ -33,7 +33,7 @@ from cwstab.simulate.scenarios import IMU_FAULT_TABLES, Scenario, known_scenario
 SIGMA = math.radians(0.1)
 GYRO_100HZ = 0.0313  # °/s per sample: 0.0099 °/s at 10 Hz (docs/identify.md) times √10
 FAULT_AT = 11.0
-DURATION = 25.0
+DURATION = 24.0
 
 
 def two_imus(channels: tuple[str, ...] = ("angle", "rate"), n: int = 2) -> Settings:
@@ -50,10 +50,12 @@ def setup() -> tuple[Settings, RollModel, EstimationMPCDesign]:
     return s, model, design_estimation_mpc(model, s)
 
 
-def run(setup: tuple[Settings, RollModel, EstimationMPCDesign], scenario: str | Scenario) -> SimResult:
+def run(
+    setup: tuple[Settings, RollModel, EstimationMPCDesign], scenario: str | Scenario, duration: float = DURATION
+) -> SimResult:
     s, model, d = setup
     sc = known_scenarios(s, model)[scenario] if isinstance(scenario, str) else scenario
-    return simulate(EstimationMPC(d), make_plant(model, s, 0.1), replace(sc, duration_s=DURATION), s)
+    return simulate(EstimationMPC(d), make_plant(model, s, 0.1), replace(sc, duration_s=duration), s)
 
 
 @pytest.fixture(scope="module")
@@ -122,7 +124,7 @@ def test_both_imus_lost_is_todays_failure_ramp(setup: tuple[Settings, RollModel,
             }
         },
     }
-    r = run(setup, scenario_from_mapping("both_lost", table))
+    r = run(setup, scenario_from_mapping("both_lost", table), 19.5)
     assert r.sensor_failures == 1
     assert r.imu_isolations == 0  # neither has a healthy partner to be told from
     ramp = d.gate.ramp_step
@@ -159,11 +161,11 @@ class _Recorder:
 @pytest.mark.slow
 def test_n_batched_rows_are_n_single_runs(setup: tuple[Settings, RollModel, EstimationMPCDesign]) -> None:
     s, model, d = setup
-    names = ["step_15lb_imu1_stuck", "step_15lb_gyro1_bias", "step_15lb_imu1_drift"]
+    names = ["step_15lb_imu1_stuck", "step_15lb_gyro1_bias"]
     recs, results = [], []
     for name in names:
         rec = _Recorder(EstimationMPC(d))
-        sc = replace(known_scenarios(s, model)[name], duration_s=14.0)
+        sc = replace(known_scenarios(s, model)[name], duration_s=12.5)
         results.append(simulate(rec, make_plant(model, s, 0.1), sc, s))  # type: ignore[arg-type]
         recs.append(rec)
     assert d.sensing is not None

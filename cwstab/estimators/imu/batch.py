@@ -3,7 +3,8 @@
 Per control sample, as :mod:`cwstab.estimators.imu.observer` describes: :meth:`BatchImuObserver.sense` takes the
 rows' IMU samples of ``(t_{k−1}, t_k]`` (``(ratio, channels, N)``), :meth:`~BatchImuObserver.observe` advances every
 row's fast predictor over the last period (each fast sample with the gain of the channels its row's gates
-accepted) to ``x̂(t_k)``, gates the samples at ``t_k`` and advances the wind filter; :meth:`~BatchImuObserver.guard`
+accepted and, with two IMUs, whose IMU is not isolated: :mod:`cwstab.estimators.imu.isolation`) to ``x̂(t_k)``,
+gates the samples at ``t_k`` and advances the wind filter; :meth:`~BatchImuObserver.guard`
 is the command guard; :meth:`~BatchImuObserver.update` stores the guarded commands. Rows whose accepted channel
 sets differ take different gains: the rows are grouped by their set (at most 2^channels groups).
 

@@ -151,6 +151,15 @@ class BatchIsolation:
     def __init__(self, params: IsolationParams, n: int) -> None:
         self.params = params
         self.n = n
+        p = params
+        self._a = np.array([a for a, _ in p.pairs], dtype=np.int64)
+        self._b = np.array([b for _, b in p.pairs], dtype=np.int64)
+        sig = np.asarray(p.sigma, dtype=float)
+        self._inv_a, self._inv_b = (1.0 / sig[self._a])[:, None], (1.0 / sig[self._b])[:, None]
+        self._s = np.asarray(p.pair_sigma, dtype=float)[:, None]
+        self._s_now = np.asarray(p.pair_sigma_now, dtype=float)[:, None]
+        self._slot = np.asarray(p.slot, dtype=np.int64)
+        self._of = [np.flatnonzero(self._slot == k) for k in (0, 1)]
         self.reset()
 
     def reset(self) -> None:
@@ -176,13 +185,11 @@ class BatchIsolation:
         """Which samples ``(m, n)`` the update may use: accepted by their gate, their IMU not isolated, and not
         *suspect* — an IMU one of whose channels its gate rejects while the other IMU's channel of that kind is
         accepted gives no sample this time (a stuck IMU's stuck gyro is not told by its own gate)."""
-        p = self.params
-        use = ok & ~self.isolated[list(p.slot)]
-        suspect = np.zeros((2, self.n), dtype=bool)
-        for a, b in p.pairs:
-            suspect[0] |= ~ok[a] & ok[b]
-            suspect[1] |= ~ok[b] & ok[a]
-        return np.asarray(use & ~suspect[list(p.slot)], dtype=bool)
+        ok_a, ok_b = ok[self._a], ok[self._b]
+        out = self.isolated.copy()
+        out[0] |= np.any(~ok_a & ok_b, axis=0)
+        out[1] |= np.any(~ok_b & ok_a, axis=0)
+        return np.asarray(ok & ~out[self._slot], dtype=bool)
 
     def step(self, innov: FloatArray, ok: BoolArray, runs: list[IntArray]) -> None:
         """One IMU sample: innovations ``(m, n)``, the gates' decisions ``(m, n)`` and rejection runs per channel."""
@@ -190,35 +197,33 @@ class BatchIsolation:
         m = self._m
         m += np.where(ok, p.beta * (np.where(ok, innov, 0.0) - m), 0.0)
         iso = self.isolated
-        new = np.zeros((2, self.n), dtype=bool)
-        agree = ~np.zeros((2, self.n), dtype=bool)
+        a, b = self._a, self._b
+        ok_a, ok_b = ok[a], ok[b]
+        both = ok_a & ok_b
+        d = np.abs(m[a] - m[b])
         free = ~iso[0] & ~iso[1]
-        for (a, b), s, s_now in zip(p.pairs, p.pair_sigma, p.pair_sigma_now, strict=True):
-            both = ok[a] & ok[b]
-            d = np.abs(m[a] - m[b])
-            # the averaged difference (a drift, a bias step): blame the larger averaged innovation
-            fire = both & (d > ISOLATE_SIGMA * s) & free
-            worse_b = np.abs(m[b]) / p.sigma[b] > np.abs(m[a]) / p.sigma[a]
-            # one sample's difference far beyond its noise (a sensor stuck in motion, a jump): the larger innovation
-            r_a, r_b = np.where(both, innov[a], 0.0), np.where(both, innov[b], 0.0)
-            now = both & (np.abs(r_a - r_b) > INSTANT_SIGMA * s_now) & free & ~fire
-            now_b = np.abs(r_b) / p.sigma[b] > np.abs(r_a) / p.sigma[a]
-            new[0] |= (fire & ~worse_b) | (now & ~now_b)
-            new[1] |= (fire & worse_b) | (now & now_b)
-            agree &= both & (d <= AGREE_SIGMA * s)
-            # a channel rejected this long while its partner is accepted: its IMU is the lost one
-            for c, other, slot in ((a, b, 0), (b, a, 1)):
-                lost = (runs[c] >= p.isolate_samples) & ok[other] & ~iso[1 - slot] & ~new[1 - slot]
-                new[slot] |= lost
-        for c, slot in enumerate(p.slot):
-            agree[slot] &= ok[c]
-        new &= ~iso
-        if new[0].any() or new[1].any():
-            both_new = new[0] & new[1]  # two pairs blaming different IMUs on one sample: isolate slot 0's only
-            new[1] &= ~both_new
+        # the averaged difference (a drift, a bias step): blame the larger averaged innovation
+        fire = both & (d > ISOLATE_SIGMA * self._s) & free
+        worse_b = np.abs(m[b]) * self._inv_b > np.abs(m[a]) * self._inv_a
+        # one sample's difference far beyond its noise (a sensor stuck in motion, a jump): the larger innovation
+        r_a, r_b = np.where(both, innov[a], 0.0), np.where(both, innov[b], 0.0)
+        now = both & (np.abs(r_a - r_b) > INSTANT_SIGMA * self._s_now) & free & ~fire
+        now_b = np.abs(r_b) * self._inv_b > np.abs(r_a) * self._inv_a
+        # a channel rejected this long while its partner is accepted: its IMU is the lost one
+        run = np.stack(runs)
+        new = np.empty((2, self.n), dtype=bool)
+        new[0] = np.any((fire & ~worse_b) | (now & ~now_b) | ((run[a] >= p.isolate_samples) & ok_b), axis=0)
+        new[1] = np.any((fire & worse_b) | (now & now_b) | ((run[b] >= p.isolate_samples) & ok_a), axis=0)
+        new &= free
+        agree = np.all(both & (d <= AGREE_SIGMA * self._s), axis=0)
+        if new.any():
+            new[1] &= ~new[0]  # both blamed on one sample (two pairs disagreeing on which): isolate slot 0's only
             self.isolations += new[0] | new[1]
             iso |= new
-        self._agree = np.where(iso & agree & ~new, self._agree + 1, 0)
+        if not iso.any():
+            return
+        ok_slot = np.stack([np.all(ok[self._of[0]], axis=0), np.all(ok[self._of[1]], axis=0)])
+        self._agree = np.where(iso & agree & ok_slot & ~new, self._agree + 1, 0)
         back = iso & (self._agree >= p.recover_samples)
         if back.any():
             self.recoveries += back[0] | back[1]

@@ -16,7 +16,10 @@ number for number: the update ``x̂(k) → x̂(k+1)`` with y(k) only moves from 
 step k+1.
 
 Each channel has its own gate (at the IMU rate); the command guard declares a failure when every angle channel's
-gate has declared one (a gyro alone cannot hold the angle), and then ramps the command to zero as today.
+gate has declared one (a gyro alone cannot hold the angle), and then ramps the command to zero as today. With two
+IMUs measuring a common channel kind, the cross-IMU check of :mod:`cwstab.estimators.imu.isolation` isolates an
+inconsistent IMU (its samples take no update; the remaining subset's gain runs) and re-admits it when it agrees
+again; :attr:`ImuObserver.isolation` counts both (None with one IMU).
 
 One implementation: this single-run form is :class:`cwstab.estimators.imu.batch.BatchImuObserver` with one row
 (its per-step arithmetic is matrix–vector products at N = 1 too, so a scalar copy would buy nothing).
