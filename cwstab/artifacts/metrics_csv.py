@@ -59,7 +59,9 @@ class MetricsRecord:
     @classmethod
     def from_metrics(cls, scenario: str, controller: str, m: Metrics) -> MetricsRecord:
         """The record of a computed :class:`Metrics`."""
-        return cls(scenario, controller, {c: getattr(m, c) for c in METRIC_COLUMNS})
+        vals = {c: getattr(m, c) for c in METRIC_COLUMNS}
+        vals.update({c: getattr(m, c) for c in IMU_COLUMNS if getattr(m, c) is not None})
+        return cls(scenario, controller, vals)
 
 
 def metrics_text(rows: Iterable[tuple[str, str, Metrics]]) -> str:

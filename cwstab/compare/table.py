@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from cwstab.artifacts.metrics_csv import COUNT_COLUMNS, MetricsRecord
 from cwstab.controllers.registry import controller_order
 from cwstab.limit import ratio_text
+from cwstab.metrics import IMU_COLUMNS
 from cwstab.simulate.plant_scenarios import PLANT_SET
 from cwstab.simulate.scenarios import BUILTIN_TABLES
 
@@ -79,6 +80,8 @@ def columns(records: Iterable[MetricsRecord] = ()) -> tuple[Column, ...]:
     """:data:`COLUMNS` plus a column for each count of ``metrics.csv`` not named there."""
     named = {c.key for c in COLUMNS}
     extra = sorted(c for c in COUNT_COLUMNS if c not in named)
+    recs = list(records)  # the two-IMU counts only when a row has them (cells "—" on the rows without)
+    extra += [c for c in IMU_COLUMNS if any(c in r.values for r in recs)]
     return COLUMNS + tuple(Column(c, c.replace("_", " "), _count) for c in extra)
 
 
@@ -123,7 +126,9 @@ def metrics_table(
     with ``ratios`` ((scenario, controller) → settle and peak over the limit, cwstab.limit) two more columns."""
     recs = ordered(records) if sort else list(records)
     cols = columns(recs)
-    rows = tuple((r.scenario, r.controller, *(c.cell(r.values[c.key]) for c in cols)) for r in recs)
+    rows = tuple(
+        (r.scenario, r.controller, *(c.cell(r.values[c.key]) if c.key in r.values else "—" for c in cols)) for r in recs
+    )
     headers = ("scenario", "controller", *((c.short or c.header) if short else c.header for c in cols))
     widths = (2.1, 2.3, *(c.width for c in cols))
     if ratios:  # settle / limit and peak / limit after the settle and peak columns
