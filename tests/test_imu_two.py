@@ -1,9 +1,9 @@
 """Two IMUs, one fault (issue 21 item 4): the estimator isolates the inconsistent IMU and continues on the other.
 
-Two IMUs, each angle (σ 0.1°) + gyro (σ 0.0313 °/s per sample: the PX4 logs' 0.0099 °/s at 10 Hz, at 100 Hz),
-at 100 Hz, the unconstrained MPC, the 15 lb step at t = 10 s, and the four fault scenarios of
+Two IMUs, each angle (σ 0.1°) + gyro (the PX4 logs' 0.0099 °/s per sample at 10 Hz; 0.0313 °/s at 100 Hz), at
+10 Hz and at 100 Hz, the unconstrained MPC, the 15 lb step at t = 10 s, and the four fault scenarios of
 :data:`cwstab.simulate.scenarios.IMU_FAULT_TABLES` (imu1 stuck 10 s, NaN 2 s, drifting 0.5 °/s, a 1 °/s gyro bias
-step, each from t = 11 s, in the transient), cut to 24 s: each settles within 10 % of the fault-free two-IMU run,
+step, each from t = 11 s, in the transient), cut to 27 s: each settles within 10 % of the fault-free two-IMU run,
 stuck and NaN are isolated within 1 s, the command stays within 5 % τmax of the fault-free run's around the
 isolation, never NaN nor beyond ±τmax. Both IMUs lost is today's failure ramp; N rows are N single runs.
 """
@@ -31,35 +31,40 @@ from cwstab.simulate.closed_loop import SimResult, make_plant, simulate
 from cwstab.simulate.scenarios import IMU_FAULT_TABLES, Scenario, known_scenarios, scenario_from_mapping
 
 SIGMA = math.radians(0.1)
-GYRO_100HZ = 0.0313  # °/s per sample: 0.0099 °/s at 10 Hz (docs/identify.md) times √10
+GYRO = {10.0: 0.0099, 100.0: 0.0313}  # °/s per sample: the PX4 logs' at 10 Hz (docs/identify.md); × √10 at 100 Hz
 FAULT_AT = 11.0
-DURATION = 24.0
+DURATION = 27.0
 
 
-def two_imus(channels: tuple[str, ...] = ("angle", "rate"), n: int = 2) -> Settings:
+def two_imus(channels: tuple[str, ...] = ("angle", "rate"), n: int = 2, rate_hz: float = 100.0) -> Settings:
     s = Settings()
     obs = replace(s.observer, method="kalman", sensors="all", R=SIGMA**2, Q=(0.0, 0.0, 1e3))
-    imu = ImuSettings(channels=channels, rate_hz=100.0, rate_sigma_deg_s=GYRO_100HZ)
+    imu = ImuSettings(channels=channels, rate_hz=rate_hz, rate_sigma_deg_s=GYRO[rate_hz])
     return replace(s, observer=obs, sensors=SensorSettings(imu=(imu,) * n))
 
 
-@pytest.fixture(scope="module")
-def setup() -> tuple[Settings, RollModel, EstimationMPCDesign]:
-    s = two_imus()
+Setup = tuple[Settings, RollModel, EstimationMPCDesign]
+
+
+def make_setup(rate_hz: float) -> Setup:
+    s = two_imus(rate_hz=rate_hz)
     model = RollModel.nominal()
     return s, model, design_estimation_mpc(model, s)
 
 
-def run(
-    setup: tuple[Settings, RollModel, EstimationMPCDesign], scenario: str | Scenario, duration: float = DURATION
-) -> SimResult:
+@pytest.fixture(scope="module", params=[10.0, 100.0], ids=["10Hz", "100Hz"])
+def setup(request: pytest.FixtureRequest) -> Setup:
+    return make_setup(request.param)
+
+
+def run(setup: Setup, scenario: str | Scenario, duration: float = DURATION) -> SimResult:
     s, model, d = setup
     sc = known_scenarios(s, model)[scenario] if isinstance(scenario, str) else scenario
     return simulate(EstimationMPC(d), make_plant(model, s, 0.1), replace(sc, duration_s=duration), s)
 
 
 @pytest.fixture(scope="module")
-def free(setup: tuple[Settings, RollModel, EstimationMPCDesign]) -> SimResult:
+def free(setup: Setup) -> SimResult:
     return run(setup, "step_15lb")
 
 
@@ -82,9 +87,7 @@ CASES = {
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", list(CASES))
-def test_one_faulty_imu_is_isolated_and_the_run_is_the_fault_free_one(
-    setup: tuple[Settings, RollModel, EstimationMPCDesign], free: SimResult, name: str
-) -> None:
+def test_one_faulty_imu_is_isolated_and_the_run_is_the_fault_free_one(setup: Setup, free: SimResult, name: str) -> None:
     soon, back = CASES[name]
     r = run(setup, name)
     tau_max = r.tau_max
@@ -111,7 +114,8 @@ def test_one_faulty_imu_is_isolated_and_the_run_is_the_fault_free_one(
 
 
 @pytest.mark.slow
-def test_both_imus_lost_is_todays_failure_ramp(setup: tuple[Settings, RollModel, EstimationMPCDesign]) -> None:
+def test_both_imus_lost_is_todays_failure_ramp() -> None:
+    setup = make_setup(10.0)
     _, _, d = setup
     table = {
         **IMU_FAULT_TABLES["step_15lb_imu1_nan"],
@@ -159,8 +163,9 @@ class _Recorder:
 
 
 @pytest.mark.slow
-def test_n_batched_rows_are_n_single_runs(setup: tuple[Settings, RollModel, EstimationMPCDesign]) -> None:
-    s, model, d = setup
+def test_n_batched_rows_are_n_single_runs() -> None:
+    """At 100 Hz: ten fast samples per period, the rows isolating at different samples (different gains)."""
+    s, model, d = make_setup(100.0)
     names = ["step_15lb_imu1_stuck", "step_15lb_gyro1_bias"]
     recs, results = [], []
     for name in names:

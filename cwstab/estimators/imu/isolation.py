@@ -12,6 +12,9 @@ sample, for N rows at once (:class:`BatchIsolation`, run by :class:`cwstab.estim
 * **Suspect.** While one IMU's channel is rejected by its gate and the other IMU's channel of that kind is
   accepted, none of the first IMU's samples is used (a stuck IMU: the stale rule rejects its angle, not its
   quieter gyro, whose repeats it cannot tell from a sensor at rest).
+  So is, for one sample, the IMU blamed (the larger ``|r_c|/σ_c``) for a pair's one-sample difference
+  ``|r_a − r_b|`` beyond ``SUSPECT_SIGMA`` of its σ: a sensor stuck in motion is not used even before it is
+  isolated (a healthy pair crosses 4 σ on 6e-5 of its samples, which then run on the other IMU alone).
 * **Isolation.** An IMU is isolated when (a) a pair's ``|m_a − m_b|`` exceeds ``ISOLATE_SIGMA`` times that σ
   while both samples are accepted, or one sample's ``|r_a − r_b|`` exceeds ``INSTANT_SIGMA`` times its σ — the
   one isolated is the IMU whose own ``|m_c|/σ_c`` (``|r_c|/σ_c``) is larger, the one that disagrees with the
@@ -29,7 +32,7 @@ sample, for N rows at once (:class:`BatchIsolation`, run by :class:`cwstab.estim
   IMU is isolated (:meth:`cwstab.estimators.imu.batch.BatchGateSet.settle`), then the command ramps to zero.
 
 The numbers are constants here (stated, not settings): a 0.5 s window, 6 σ (averaged) or 8 σ (one sample) to
-isolate, 3 σ to agree, 0.1 s of rejections, 2 s to recover.
+isolate, 4 σ (one sample) to skip a sample, 3 σ to agree, 0.1 s of rejections, 2 s to recover.
 """
 
 from __future__ import annotations
@@ -47,6 +50,8 @@ ISOLATE_SIGMA = 6.0
 """A pair's averaged difference beyond this many of its σ isolates an IMU."""
 INSTANT_SIGMA = 8.0
 """One sample's difference beyond this many of its σ isolates an IMU at once."""
+SUSPECT_SIGMA = 4.0
+"""One sample's difference beyond this many of its σ: the sample blamed for it is not used (no isolation)."""
 AGREE_SIGMA = 3.0
 """A pair agrees while its averaged difference is within this many of its σ."""
 ISOLATE_AFTER_S = 0.1
@@ -170,6 +175,7 @@ class BatchIsolation:
         self.recoveries = np.zeros(n, dtype=np.int64)
         self._m = np.zeros((len(p.slot), n))
         self._agree = np.zeros((2, n), dtype=np.int64)
+        self._doubt = np.zeros((2, n), dtype=bool)
 
     @property
     def mask(self) -> IntArray:
@@ -184,9 +190,10 @@ class BatchIsolation:
     def usable(self, ok: BoolArray) -> BoolArray:
         """Which samples ``(m, n)`` the update may use: accepted by their gate, their IMU not isolated, and not
         *suspect* — an IMU one of whose channels its gate rejects while the other IMU's channel of that kind is
-        accepted gives no sample this time (a stuck IMU's stuck gyro is not told by its own gate)."""
+        accepted (a stuck IMU's stuck gyro is not told by its own gate), or whose sample is the one blamed for a
+        pair's one-sample difference beyond ``SUSPECT_SIGMA``, gives no sample this time."""
         ok_a, ok_b = ok[self._a], ok[self._b]
-        out = self.isolated.copy()
+        out = self.isolated | self._doubt
         out[0] |= np.any(~ok_a & ok_b, axis=0)
         out[1] |= np.any(~ok_b & ok_a, axis=0)
         return np.asarray(ok & ~out[self._slot], dtype=bool)
@@ -209,6 +216,9 @@ class BatchIsolation:
         r_a, r_b = np.where(both, innov[a], 0.0), np.where(both, innov[b], 0.0)
         now = both & (np.abs(r_a - r_b) > INSTANT_SIGMA * self._s_now) & free & ~fire
         now_b = np.abs(r_b) * self._inv_b > np.abs(r_a) * self._inv_a
+        doubt = both & (np.abs(r_a - r_b) > SUSPECT_SIGMA * self._s_now)
+        self._doubt[0] = np.any(doubt & ~now_b, axis=0)
+        self._doubt[1] = np.any(doubt & now_b, axis=0)
         # a channel rejected this long while its partner is accepted: its IMU is the lost one
         run = np.stack(runs)
         new = np.empty((2, self.n), dtype=bool)
