@@ -25,6 +25,7 @@ from cwstab.controllers.mpc.law import EstimationMPC
 from cwstab.design.bundle import EstimationMPCDesign, design_estimation_mpc
 from cwstab.errors import ConfigError
 from cwstab.estimators.imu.batch import BatchImuObserver
+from cwstab.estimators.imu.observer import ImuObserver
 from cwstab.metrics import compute_metrics
 from cwstab.model import RollModel
 from cwstab.simulate.closed_loop import SimResult, make_plant, simulate
@@ -186,6 +187,29 @@ def test_n_batched_rows_are_n_single_runs() -> None:
     for i, rec in enumerate(recs):
         # the rows' matrix products group differently than one row's: equal to rounding
         np.testing.assert_allclose(b.xh[:, i], rec.ctrl.estimator.x_hat, rtol=1e-12, atol=1e-15)
+
+
+def test_a_gyro_bias_step_at_rest_no_longer_runs_the_estimate_away() -> None:
+    """Open loop at rest: from one IMU a 1 °/s bias step cannot be told from wind (the estimate ran away); with two
+    the differing gyro is isolated at once and the wind estimate stays within its noise."""
+    d = design_estimation_mpc(RollModel.nominal(), two_imus(rate_hz=10.0)).sensing
+    assert d is not None
+    obs = ImuObserver(d)
+    assert obs.isolation is not None
+    rng = np.random.default_rng(0)
+    sig = np.array([c.sigma for c in d.channels])
+    wind = []
+    for k in range(600):
+        block = sig * rng.standard_normal((d.ratio, len(sig)))
+        if k >= 100:
+            block[:, d.channel_names.index("imu1.rate")] += math.radians(1.0)
+        obs.sense(block)
+        obs.observe(0.0)
+        obs.update(0.0)
+        wind.append(abs(obs.x_hat[2]))
+    assert obs.isolation.mask == 2
+    assert obs.isolation.isolations == 1
+    assert max(wind[100:]) <= 2.0 * max(wind[:100])  # measured: 39 N·m against 27 N·m of noise before the step
 
 
 def test_faults_without_imu_or_channel_keep_their_meaning() -> None:
