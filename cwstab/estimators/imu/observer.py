@@ -16,7 +16,10 @@ number for number: the update ``x̂(k) → x̂(k+1)`` with y(k) only moves from 
 step k+1.
 
 Each channel has its own gate (at the IMU rate); the command guard declares a failure when every angle channel's
-gate has declared one (a gyro alone cannot hold the angle), and then ramps the command to zero as today.
+gate has declared one (a gyro alone cannot hold the angle), and then ramps the command to zero as today. With two
+IMUs measuring a common channel kind, the cross-IMU check of :mod:`cwstab.estimators.imu.isolation` isolates an
+inconsistent IMU (its samples take no update; the remaining subset's gain runs) and re-admits it when it agrees
+again; :attr:`ImuObserver.isolation` counts both (None with one IMU).
 
 One implementation: this single-run form is :class:`cwstab.estimators.imu.batch.BatchImuObserver` with one row
 (its per-step arithmetic is matrix–vector products at N = 1 too, so a scalar copy would buy nothing).
@@ -53,6 +56,30 @@ class GateSet:
         return bool(self._gates.failed[0])
 
 
+class IsolationView:
+    """The one row's cross-IMU check (:mod:`cwstab.estimators.imu.isolation`): what the closed loop records."""
+
+    def __init__(self, batch: BatchImuObserver) -> None:
+        iso = batch.gate.isolation
+        assert iso is not None
+        self._iso = iso
+
+    @property
+    def mask(self) -> int:
+        """Bit i set while IMU i is isolated."""
+        return int(self._iso.mask[0])
+
+    @property
+    def isolations(self) -> int:
+        """IMU isolations since reset."""
+        return int(self._iso.isolations[0])
+
+    @property
+    def recoveries(self) -> int:
+        """Re-admissions of an isolated IMU since reset."""
+        return int(self._iso.recoveries[0])
+
+
 class ImuObserver:
     """The IMU estimator of one run (an :class:`cwstab.estimators.base.Estimator` that also takes :meth:`sense`).
 
@@ -68,6 +95,8 @@ class ImuObserver:
         self.channels = design.channel_names
         self._b = BatchImuObserver(design, 1)
         self.gate = GateSet(self._b)
+        self.isolation = None if design.isolation is None else IsolationView(self._b)
+        """The two-IMU check of this run (None unless two IMUs share a channel kind)."""
 
     def reset(self) -> None:
         """Zero estimate, empty command history, gates cleared."""
