@@ -177,6 +177,15 @@ def estimator_c(design: EstimationMPCDesign) -> EstimatorC | None:
         raise ExportError(f"{HEADER_NAME}: {exc}") from exc
 
 
+def c_export_refusal(design: EstimationMPCDesign) -> str | None:
+    """Why ``design`` has no C export (its estimator family cannot export it), or None when it has one."""
+    try:
+        estimator_c(design)
+    except ExportError as exc:
+        return str(exc)
+    return None
+
+
 def estimator_arrays(part: EstimatorC, *, double: bool) -> list[str]:
     """The family's constants and initializer tables in the header's precision (a gate bound rounded up in float)."""
     out = []

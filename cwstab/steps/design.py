@@ -21,8 +21,9 @@ from cwstab.design.defaults import GridSpec, review_grid
 from cwstab.design.dump import defaults_markdown
 from cwstab.design.review import DesignReview, review_design
 from cwstab.design.review_text import review_markdown
+from cwstab.errors import ExportError
 from cwstab.export.c_controller import write_controller_sources
-from cwstab.export.c_header import HEADER_NAME, render_gains_header
+from cwstab.export.c_header import HEADER_NAME, c_export_refusal, render_gains_header
 from cwstab.fileio import atomic_write_text, check_output_path, staged_dir
 from cwstab.model import RollModel
 from cwstab.registry import EXPORT_TARGETS, names
@@ -166,6 +167,9 @@ def design_step(
         model_path, config, delay, given, noise=noise, sigma_explicit=sigma_explicit, shown_as=shown_as
     )
     design = design_estimation_mpc(model, settings)
+    no_c = c_export_refusal(design)  # e.g. two IMUs: the isolation has no C yet (design.json and design.md only)
+    if target is not None and no_c is not None:
+        raise ExportError(f"--target {target}: {no_c}")
     review = review_design(design, settings, grid)
     doc = design_to_json(design, review, settings, source)
     digest = str(doc["content_hash"])
@@ -174,8 +178,10 @@ def design_step(
     with staged_dir(out, "design") as stage:
         atomic_write_text(stage / DESIGN_JSON, dumps_design(doc))
         names_ += [DESIGN_JSON, DESIGN_MD]
-        atomic_write_text(stage / HEADER_NAME, render_gains_header(design, digest, double=double))
-        names_ += [HEADER_NAME, *(Path(p).name for p in write_controller_sources(stage, double=double, design=design))]
+        if no_c is None:
+            atomic_write_text(stage / HEADER_NAME, render_gains_header(design, digest, double=double))
+            written = write_controller_sources(stage, double=double, design=design)
+            names_ += [HEADER_NAME, *(Path(p).name for p in written)]
         if target is not None:
             run = TARGET_BUILDS[target](
                 design, settings, stage, model_path=model_path, model_label=source, design_hash=digest
@@ -186,6 +192,8 @@ def design_step(
         if run is not None:
             qp_md += "\n" + "\n".join(section_markdown(target_section(run.embedded))) + "\n"
         qp_md += "\n" + noise_markdown(noise_choice)
+        if no_c is not None:
+            qp_md += f"\nNo C export: {no_c}; design.json holds the design.\n"
         defaults_md = defaults_markdown(model, given, grid)
         atomic_write_text(stage / DESIGN_MD, review_markdown(review, title=title) + "\n" + qp_md + "\n" + defaults_md)
     # figures and builds of an earlier design (footprint.json, firmware/, ...) that this set does not

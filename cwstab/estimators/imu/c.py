@@ -178,10 +178,16 @@ def c_part(design: ImuEstimatorDesign) -> EstimatorC:
     Raises
     ------
     DesignError
-        More channels than :data:`MAX_CHANNELS`, or a channel matrix the C's rows do not describe.
+        Two IMUs with the cross-IMU isolation (no C variant yet), more channels than :data:`MAX_CHANNELS`, or a
+        channel matrix the C's rows do not describe.
     """
     aug, fast = design.aug, design.dm_fast
     m, n = len(design.channels), aug.n
+    if design.isolation is not None:
+        raise DesignError(
+            "sensors.imu: two IMUs: the cross-IMU isolation (issue 21 item 4) has no C variant yet, and a C without "
+            "it would not be the controller Python runs (docs/export.md)"
+        )
     if not 1 <= m <= MAX_CHANNELS:
         raise DesignError(f"sensors: {m} channels; the C variant takes 1 to {MAX_CHANNELS}")
     gyros = sorted({c.imu for c in design.channels if c.kind == "rate"})
