@@ -36,6 +36,7 @@ from pathlib import Path
 
 from cwstab.config import ImuSettings, ObserverSettings, SensorSettings, Settings
 from cwstab.errors import ConfigError
+from cwstab.estimators.registry import structure
 from cwstab.model import RollModel
 
 STANDARD = ("angle", "angle@100Hz", "angle+gyro", "angle+gyro@100Hz")
@@ -134,7 +135,7 @@ def _observer(
         if "q" in keys:
             q[2] = keys["q"]
         return dataclasses.replace(obs, sensors="all", Q=tuple(q))
-    if obs.disturbance != "constant":
+    if structure(obs.disturbance).n_states != 3:  # the grid-stable Q below is (θ, θ', τw)
         raise ConfigError(
             f"--sensors {spec!r}: the IMU estimator of a {obs.disturbance!r} wind model needs the config's own "
             '[observer] method = "kalman" with its Q (one per state)'
