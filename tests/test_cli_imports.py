@@ -63,3 +63,14 @@ def test_the_guard_fails_on_a_command_that_runs() -> None:
     mods = _imported(["limit", "--tau-max", "-1"], code=2)
     with pytest.raises(AssertionError, match="numpy"):
         _check(mods)
+
+
+def test_design_and_compare_import_no_pandas() -> None:
+    """pandas (0.9 s of CPU per start) only where a table is read: `cwstab design` and `cwstab compare` write
+    theirs with the csv text writers, so their steps (everything a start of either imports) leave it out."""
+    code = "import json, sys, cwstab.steps.compare, cwstab.steps.design; print(json.dumps(sorted(sys.modules)))"
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr
+    mods = {m.split(".")[0] for m in json.loads(res.stdout)}
+    assert {"numpy", "matplotlib", "cwstab"} <= mods  # the probe sees the imports
+    assert "pandas" not in mods

@@ -141,11 +141,17 @@ def test_cli_numbers_beyond_their_range_are_one_line(
     assert not out.exists()
 
 
+# step_15lb cut to 25 s (the step at 5 s instead of 10 s of 60): the same limits (settle 1.7 s, causal 3.1 s at
+# 12.68 N·m) from SOCPs of 250 instead of 600 samples, 4 s of CPU instead of 33 (measured 2026-12-20)
+SHORT_STEP = '[scenarios.step_15lb]\nkind = "weight_steps"\nduration_s = 25.0\ntimes_s = [5.0]\nweights_lb = [15.0]\n'
+
+
 def test_cli_writes_the_causal_table(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "lim"
-    code, stdout, _ = run_cli(
-        ["limit", "--scenario", "step_15lb", "--reaction", "0", "--causal-chatter", "34", "--out", str(out)], capsys
-    )
+    cfg = tmp_path / "short.toml"
+    cfg.write_text(SHORT_STEP)
+    argv = ["limit", "--scenario", "step_15lb", "--config", str(cfg), "--reaction", "0", "--causal-chatter", "34"]
+    code, stdout, _ = run_cli([*argv, "--out", str(out)], capsys)
     assert code == 0, stdout
     assert "causal limit" in stdout
     rows = (out / "causal_limit.csv").read_text(encoding="utf-8").splitlines()

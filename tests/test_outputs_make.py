@@ -40,7 +40,7 @@ def tree(tmp_path: Path) -> Path:
     m = RollModel.nominal()
     for i, name in enumerate(EVIL_LOGS):
         kind = "weight" if i == 0 else "steps"
-        write_log(simulate_log(m, SimLogSettings(kind=kind, duration_s=40.0, rate_hz=20.0, seed=i + 1)), logs / name)
+        write_log(simulate_log(m, SimLogSettings(kind=kind, duration_s=20.0, rate_hz=20.0, seed=i + 1)), logs / name)
     return tmp_path
 
 

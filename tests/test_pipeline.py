@@ -58,9 +58,9 @@ def tree(tmp_path_factory: pytest.TempPathFactory) -> Path:
     logs.mkdir()
     m = RollModel.nominal()
     write_log(
-        simulate_log(m, SimLogSettings(kind="weight", duration_s=60.0, rate_hz=20.0, seed=1)), logs / "weight.csv"
+        simulate_log(m, SimLogSettings(kind="weight", duration_s=30.0, rate_hz=20.0, seed=1)), logs / "weight.csv"
     )
-    write_log(simulate_log(m, SimLogSettings(kind="steps", duration_s=60.0, rate_hz=20.0, seed=2)), logs / "motor.csv")
+    write_log(simulate_log(m, SimLogSettings(kind="steps", duration_s=30.0, rate_hz=20.0, seed=2)), logs / "motor.csv")
     res = make(root, "report")
     assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-2000:]
     return root

@@ -9,7 +9,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 
 from cwstab.errors import ReportError
 from cwstab.fileio import atomic_write_text
@@ -69,6 +68,8 @@ def write_trajectories(path: Path, runs: Mapping[tuple[str, str], SimResult]) ->
 
 def read_trajectories(path: Path) -> dict[tuple[str, str], Trajectory]:
     """Read ``trajectories.csv`` into one :class:`Trajectory` per (scenario, controller)."""
+    import pandas as pd  # here, not at module level: `cwstab compare` writes this file without pandas (0.9 s)
+
     try:
         df = pd.read_csv(path, dtype={"scenario": str, "controller": str}, keep_default_na=False)
     except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:

@@ -11,9 +11,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
-
-import pandas as pd
+from typing import TYPE_CHECKING, Any
 
 from cwstab.artifacts.model_toml import Covariance
 from cwstab.config import Settings
@@ -26,6 +24,9 @@ from cwstab.simulate.turbulence import DEFAULT_TURBULENCE
 from cwstab.sweep.ensemble import build_ensemble, read_covariance
 from cwstab.sweep.run import ProgressFn, SweepRun, SweepSpec, run_sweep
 from cwstab.sweep.scheduler import CONNECT_TIMEOUT_S
+
+if TYPE_CHECKING:  # the tables only: `cwstab design`/`compare` build a spec without pandas (0.9 s)
+    import pandas as pd
 
 
 def sweep_scenarios(
