@@ -66,8 +66,9 @@ def test_the_guard_fails_on_a_command_that_runs() -> None:
 
 
 def test_design_and_compare_import_no_pandas() -> None:
-    """pandas (0.9 s of CPU per start) only where a table is read: `cwstab design` and `cwstab compare` write
-    theirs with the csv text writers, so their steps (everything a start of either imports) leave it out."""
+    """pandas (≈ 0.5 s of CPU per start beside matplotlib) only where a table is read: `cwstab design` and
+    `cwstab compare` write theirs with the csv text writers, so their steps (all a start of either imports)
+    leave it out."""
     code = "import json, sys, cwstab.steps.compare, cwstab.steps.design; print(json.dumps(sorted(sys.modules)))"
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert res.returncode == 0, res.stderr

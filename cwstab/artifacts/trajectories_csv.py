@@ -68,7 +68,7 @@ def write_trajectories(path: Path, runs: Mapping[tuple[str, str], SimResult]) ->
 
 def read_trajectories(path: Path) -> dict[tuple[str, str], Trajectory]:
     """Read ``trajectories.csv`` into one :class:`Trajectory` per (scenario, controller)."""
-    import pandas as pd  # here, not at module level: `cwstab compare` writes this file without pandas (0.9 s)
+    import pandas as pd  # here, not at module level: `cwstab compare` writes this file without pandas (≈ 0.5 s of CPU)
 
     try:
         df = pd.read_csv(path, dtype={"scenario": str, "controller": str}, keep_default_na=False)

@@ -25,7 +25,7 @@ from cwstab.sweep.ensemble import build_ensemble, read_covariance
 from cwstab.sweep.run import ProgressFn, SweepRun, SweepSpec, run_sweep
 from cwstab.sweep.scheduler import CONNECT_TIMEOUT_S
 
-if TYPE_CHECKING:  # the tables only: `cwstab design`/`compare` build a spec without pandas (0.9 s)
+if TYPE_CHECKING:  # the tables only: `cwstab design`/`compare` build a spec without pandas (≈ 0.5 s of CPU)
     import pandas as pd
 
 
