@@ -9,54 +9,50 @@ import pytest
 
 from cwstab.export.c_build import find_daqp_sources
 
-# The suite's longest tests: node id prefix → seconds (setup + call) in a `make test` with --durations=0 on
-# this 2-core machine at load average 10-14 (2026-12-20 03:00, 37 min; only the ranking matters), per test or,
-# for tests sharing a module-scoped fixture (see _group), for all of them together. Under xdist they start
-# first, spread over the workers (see _longest_first). A stale or missing entry only costs balance.
+# The suite's longest tests: node id prefix → seconds, per test or, for tests sharing a module-scoped fixture
+# (see _group), for all of them together: CPU time (the test process's and its waited-for children's), or a
+# fifth of the wall time where that is more (tests that wait on processes), in a `pytest -n 2 --durations=0
+# --nbmake` of the whole suite on this 2-core machine, the mean of two runs (2026-12-20 05:02-05:35 at load
+# average 10-15 and 05:55-06:15 at 3-10, with a per-test getrusage probe; test_limit_causal's CLI test from
+# the second run only, after its cut). Only the ranking matters. Under xdist they start first, spread over the
+# workers (see _longest_first). A stale or missing entry only costs balance.
 HEAVY: dict[str, float] = {
-    "tests/test_project.py::test_make_report_project_on_the_rig_end_to_end": 221.0,
-    "tests/test_qp_daqp.py::test_daqp_agrees_with_cvxpy_on_every_step": 213.0,
-    "tests/test_pipeline.py::": 208.0,
-    "tests/test_report_target.py::": 158.0,
-    "tests/test_outputs.py::test_sigterm_at_random_points_of_compare_leaves_a_complete_set": 140.0,  # 239 at 20 kills
-    "tests/test_c_equivalence.py::": 128.0,
-    "tests/test_gate_edges.py::": 114.0,
-    "tests/test_cli_bare.py::test_bare_compare": 107.0,
-    "tests/test_limit_causal.py::test_cli_writes_the_causal_table": 100.0,
-    "tests/test_outputs_make.py::test_model_step_runs_for_real_on_hostile_names": 90.0,
-    "tests/test_readme_numbers.py::test_readme_table_and_model_equal_a_fresh_run": 80.0,
-    "tests/test_wheel.py::test_installed_": 76.0,
-    "tests/test_pil.py::": 74.0,
-    "tests/test_c_faults.py::": 72.0,
-    "tests/test_cli_bare.py::test_bare_sweep": 63.0,
-    "tests/test_cli_bare.py::test_bare_limit": 59.0,
-    "tests/test_limit.py::": 51.0,
-    "tests/test_ranges.py::test_limit_with_tau_max_1e20_solves_like_an_inactive_bound": 47.0,
-    "tests/test_limit_causal.py::test_the_default_design_is_inside_the_problem": 32.0,
-    "tests/test_tune_storage.py::test_tampered_trials_are_refused_at_open": 40.0,
-    "tests/test_fuzz_design.py::test_a_mutated_resealed_design_json_loads_in_range_or_fails_cleanly": 36.0,
-    "tests/test_paper.py::test_constrained_beats_clipped_unconstrained_where_the_limit_binds": 34.0,
-    "tests/test_sweep_dask.py::test_local_cluster_and_a_killed_worker_give_the_local_result": 34.0,
-    "tests/test_api.py::test_identified_model_designs_as_its_model_toml": 32.0,
-    "tests/test_pil_plant.py::test_pil_suite_on_the_rig_runs_the_rigs_steps": 32.0,
-    "tests/test_sweep_dask.py::test_cli_sweep_on_a_separate_scheduler_and_worker": 31.0,
-    "tests/test_safety_faults.py::test_step_15lb_with_nan_burst_and_spike[mpc_constrained-cvxpy]": 29.0,
-    "tests/test_compare_parallel.py::test_no_worker_outlives_cwstab_compare": 27.0,
-    "tests/test_c_compare.py::test_compare_design_c_runs_the_exported_c": 28.0,
-    "tests/test_plant.py::test_motor_plant_matches_solve_ivp": 28.0,
-    "tests/test_cli_identify.py::test_cli_rig_log_that_starts_at_the_step_with_lag": 27.0,
-    "tests/test_c_qp_bound.py::test_sampled_iteration_bound_within_cap": 26.0,
-    "tests/test_identify_data.py::test_intervals_cover_the_best_linear_fit_under_model_error": 25.0,
-    "tests/test_tune_storage.py::test_resume_after_a_kill_during_the_base_trial_scores_the_default": 25.0,
-    "tests/test_fuzz_c_qp.py::": 24.0,
-    "tests/test_scale_invariance.py::test_design_and_compare_are_invariant_under_time_and_torque_scaling": 24.0,
-    "tests/test_design_defaults.py::test_rig_speed_up_settles_a_half_tau_max_step_faster": 23.0,
-    "tests/test_loop_realisation.py::test_the_60_comparison_loops_equal_the_hand_built_ones": 22.0,
-    "tests/test_tune_storage.py::test_no_worker_outlives_tune": 22.0,
-    "tests/test_sweep_scheduler.py::test_a_scheduler_killed_mid_sweep": 22.0,
-    "tests/test_tune_report.py::test_compare_limit_and_report_sections": 22.0,
-    "tests/test_sweep_signals.py::test_sweep_stopped_by_a_signal": 20.0,
-    "examples/quickstart.ipynb::quickstart.ipynb": 20.0,
+    "tests/test_project.py::test_make_report_project_on_the_rig_end_to_end": 38.5,
+    "tests/test_report.py::": 36.2,
+    "tests/test_report_target.py::": 32.6,
+    "tests/test_outputs.py::test_sigterm_at_random_points_of_compare_leaves_a_complete_set": 26.9,
+    "tests/test_pipeline.py::": 26.6,
+    "tests/test_c_equivalence.py::": 22.5,
+    "tests/test_wheel.py::": 18.7,
+    "tests/test_limit_causal.py::": 18.3,
+    "tests/test_cli_bare.py::test_bare_compare": 17.1,
+    "tests/test_qp_daqp.py::test_daqp_agrees_with_cvxpy_on_every_step": 16.7,
+    "tests/test_pil.py::": 16.4,
+    "tests/test_tune.py::test_dask_workers_share_the_storage": 13.9,
+    "tests/test_behaviour_snapshot.py::test_the_default_comparison_and_the_sweep_are_unchanged": 13.8,
+    "tests/test_readme_numbers.py::test_readme_table_and_model_equal_a_fresh_run": 11.4,
+    "tests/test_sweep_scheduler.py::test_a_scheduler_killed_mid_sweep": 10.6,
+    "tests/test_sweep.py::": 9.2,
+    "tests/test_behaviour_snapshot.py::test_make_reports_model_design_and_comparison_are_unchanged": 9.1,
+    "tests/test_cli_bare.py::test_bare_limit": 8.8,
+    "examples/quickstart.ipynb::quickstart.ipynb": 8.2,
+    "tests/test_c_faults.py::": 7.7,
+    "tests/test_gate_edges.py::": 7.7,
+    "tests/test_cli_bare.py::test_bare_sweep": 7.2,
+    "tests/test_pil_plant.py::test_pil_suite_on_the_rig_runs_the_rigs_steps": 7.1,
+    "tests/test_outputs_owned.py::": 7.1,
+    "tests/test_tune.py::test_cli_end_to_end_and_the_chosen_config": 6.9,
+    "tests/test_sweep_dask.py::test_cli_sweep_on_a_separate_scheduler_and_worker": 6.6,
+    "tests/test_tune_report.py::test_compare_limit_and_report_sections": 6.6,
+    "tests/test_sweep_dask.py::": 6.5,
+    "tests/test_c_faults.py::test_fault_scenario_c_and_python[unconstrained-float32-constant]": 6.0,
+    "tests/test_sweep_signals.py::test_sweep_stopped_by_a_signal_is_one_line_and_leaves_no_worker[SIGHUP]": 6.0,
+    "tests/test_c_qp_bound.py::test_c_reaches_cap_and_falls_back[double]": 5.7,
+    "tests/test_fuzz_c_qp.py::": 5.7,
+    "tests/test_tune.py::test_two_processes_share_one_storage": 5.5,
+    "tests/test_identify_data.py::test_intervals_cover_the_best_linear_fit_under_model_error": 5.2,
+    "tests/test_c_qp_bound.py::test_sampled_iteration_bound_within_cap": 5.2,
+    "tests/test_tune.py::test_the_wind_model_is_searched_as_a_structure": 5.1,
 }
 SLOW_S = 3.0
 """The guess for a ``slow`` test not in HEAVY, s (any other test: 0)."""
