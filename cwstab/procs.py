@@ -6,6 +6,7 @@ pools of ``compare`` and ``tune`` and the local Dask cluster of ``sweep``:
 
 * :func:`die_with_parent`, in each worker: Linux signals the worker when its parent dies
   (``prctl(PR_SET_PDEATHSIG)``), which holds even for SIGKILL of the parent;
+* :func:`stop_signals_held` around starting spawned workers, :func:`release_stop_signals` first in each;
 * :func:`stop_signals_raise`, in the parent around the parallel work: SIGTERM and SIGHUP raise
   :class:`Stopped` (a :class:`~cwstab.errors.CwstabError`, so the CLI prints one line and exits 2) instead of
   killing it; the ``with`` blocks it unwinds shut the workers down. A second signal during that clean-up is
@@ -91,3 +92,24 @@ def stop_signals_raise(what: str, note: str = "") -> Iterator[None]:
     finally:
         for s, h in previous.items():
             signal.signal(s, h)
+
+
+@contextlib.contextmanager
+def stop_signals_held() -> Iterator[None]:
+    """Hold SIGTERM and SIGHUP back while inside (``pthread_sigmask``); one that arrived is delivered on leaving.
+
+    For starting spawned workers: a stop signal whose handler raised (:func:`stop_signals_raise`) while
+    ``Process.start`` writes a child's preparation data would leave the child to read a cut pipe and print an
+    ``EOFError`` traceback. A process started inside inherits the mask, so its first act is
+    :func:`release_stop_signals`.
+    """
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+def release_stop_signals() -> None:
+    """Let SIGTERM and SIGHUP in again (a worker started inside :func:`stop_signals_held`); a pending one ends it."""
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)

@@ -5,6 +5,8 @@ its pool workers (spawned processes) would then run the rest of the study on the
 
 * each worker asks Linux for a signal when its parent dies (``prctl(PR_SET_PDEATHSIG, SIGTERM)``, through
   ctypes, in the pool's initializer) — this holds even for SIGKILL of the parent;
+* the workers are started with SIGTERM and SIGHUP held back (a stop signal that cut a child's start left it to
+  print an ``EOFError`` traceback beside the one line), each lets them in once its guard is set;
 * while the pool runs, SIGTERM and SIGHUP in the parent raise instead of killing it: the pool is terminated
   (its workers are stopped and joined) and the command ends with one line and exit code 2. The trials already
   finished are in the storage, so ``--resume`` continues the study.
@@ -20,12 +22,14 @@ import signal
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from cwstab.procs import die_with_parent, stop_signals_raise
+from cwstab.procs import die_with_parent, release_stop_signals, stop_signals_held, stop_signals_raise
 
 
 def _die_with_parent(parent: int) -> None:
-    """Pool initializer: end this worker (SIGTERM) when ``parent`` ends, or now if it already has."""
+    """Pool initializer: end this worker (SIGTERM) when ``parent`` ends, or now if it already has; then let the
+    stop signals in (the pool was started with them held)."""
     die_with_parent(parent, signal.SIGTERM)
+    release_stop_signals()
 
 
 def run_pool(fn: Callable[[Any], Any], jobs: Sequence[Any]) -> list[Any]:
@@ -41,8 +45,13 @@ def run_pool(fn: Callable[[Any], Any], jobs: Sequence[Any]) -> list[Any]:
         f"its {len(jobs)} worker processes were ended; the finished trials are in the storage "
         "(--resume continues the study)"
     )
-    with (
-        stop_signals_raise("tune", note),
-        ctx.Pool(len(jobs), initializer=_die_with_parent, initargs=(os.getpid(),)) as pool,
-    ):
-        return list(pool.map(fn, jobs))  # leaving the block terminates the pool, also on a signal
+    pool = None
+    with stop_signals_raise("tune", note):
+        try:
+            with stop_signals_held():  # no stop signal cuts a child's start (a signal held here raises on leaving)
+                pool = ctx.Pool(len(jobs), initializer=_die_with_parent, initargs=(os.getpid(),))
+            return list(pool.map(fn, jobs))
+        finally:
+            if pool is not None:  # the workers are stopped and joined, also on a signal
+                pool.terminate()
+                pool.join()
