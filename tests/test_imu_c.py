@@ -37,6 +37,11 @@ pytestmark = [pytest.mark.slow, pytest.mark.c]  # C builds and closed-loop runs 
 SIGMA = math.radians(0.1)
 RATES = (10.0, 100.0)
 TOL = {False: 1e-3, True: 1e-9}  # × τmax, float32 / double
+CROP_S = 42.0
+"""Each scenario is run for its first 42 s at most: every one keeps its first edges (the square gust its on and
+off edges, the wind profile three changes, the sensor faults all), at 59 % of the simulated time of the whole
+runs: the arithmetic compared is the same at every sample, and the C's worst errors (docs/export.md) were found
+in the first seconds after an edge."""
 
 
 def imu_settings(rate_hz: float) -> Settings:
@@ -91,7 +96,7 @@ def test_c_equals_python_on_every_scenario(
     design, s = designs[rate], imu_settings(rate)
     ctrls = {dbl: CompiledController(libs[(rate, constrained, dbl)], design) for dbl in (False, True)}
     worst = {False: (0.0, ""), True: (0.0, "")}
-    scenarios = select_scenarios(s)
+    scenarios = [replace(sc, duration_s=min(sc.duration_s, CROP_S)) for sc in select_scenarios(s)]
     assert any(sc.sensor for sc in scenarios)  # the sensor-fault scenario is among them
     rejected = 0
     for sc in scenarios:
