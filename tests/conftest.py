@@ -53,6 +53,11 @@ HEAVY: dict[str, float] = {
     "tests/test_identify_data.py::test_intervals_cover_the_best_linear_fit_under_model_error": 5.2,
     "tests/test_c_qp_bound.py::test_sampled_iteration_bound_within_cap": 5.2,
     "tests/test_tune.py::test_the_wind_model_is_searched_as_a_structure": 5.1,
+    # added after that run (user + sys of `pytest -n 0` on the module alone, 2026-12-20 06:25, load about 4)
+    "tests/test_imu_c.py::": 53.0,
+    "tests/test_imu_c_pil.py::": 22.0,
+    "tests/test_imu_two.py::": 18.0,
+    "tests/test_compare_sensors.py::test_two_sets_side_by_side": 7.0,
 }
 SLOW_S = 3.0
 """The guess for a ``slow`` test not in HEAVY, s (any other test: 0)."""
