@@ -7,6 +7,12 @@ plants, the constrained MPC (DAQP) on 200, ``step_15lb`` on the nominal wing ±1
 The figure is closed-loop steps per second of the process's own CPU time (best of 3 within a run, best over
 the rounds), which a second job on the machine disturbs far less than wall time. Without ``--before`` only
 this tree is measured. (Issue 18: "no slower" after the controller families moved into their folders.)
+
+Each side's process prints the ``cwstab/__init__.py`` it imported (``-P``: no working directory or script
+directory at the head of ``sys.path``, and ``-P`` is handed on to the compare's worker processes), so a run
+that measured one tree twice shows it. ``--compare`` also times the default ``cwstab compare --out TMP`` of each
+side (a fresh interpreter, run from a temporary directory; wall time and the CPU time of it and its worker
+processes, ``resource.getrusage(RUSAGE_CHILDREN)``), alternated with the engine runs.
 """
 
 from __future__ import annotations
@@ -15,8 +21,10 @@ import argparse
 import dataclasses
 import json
 import os
+import resource
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -56,22 +64,43 @@ def measure() -> dict[str, float]:
     return out
 
 
-def run_side(tree: Path | None) -> dict[str, float]:
-    """:func:`measure` in a fresh process on ``tree`` (None: this checkout's cwstab)."""
+def _env(tree: Path | None) -> dict[str, str]:
     env = dict(os.environ)
+    env.pop("PYTHONPATH", None)
     if tree is not None:
         env["PYTHONPATH"] = str(tree)
-    code = "import json, sys; sys.path.insert(0, %r); from bench_engine_ab import measure; print(json.dumps(measure()))"
+    return env
+
+
+def run_side(tree: Path | None) -> tuple[str, dict[str, float]]:
+    """``(the cwstab/__init__.py imported, measure())`` in a fresh process on ``tree`` (None: this checkout's)."""
+    code = (
+        "import json, sys; sys.path.insert(0, %r); from bench_engine_ab import measure; import cwstab; "
+        "print(json.dumps([cwstab.__file__, measure()]))"
+    )
     # -P: no working directory at the head of sys.path, else a run from the repo root imports its cwstab/ on both sides
     proc = subprocess.run(
         [sys.executable, "-P", "-c", code % str(Path(__file__).parent)],
-        env=env,
+        env=_env(tree),
         capture_output=True,
         text=True,
         check=True,
     )
-    result: dict[str, float] = json.loads(proc.stdout.strip().splitlines()[-1])
-    return result
+    where, rates = json.loads(proc.stdout.strip().splitlines()[-1])
+    return str(where), {k: float(v) for k, v in rates.items()}
+
+
+def compare_side(tree: Path | None) -> tuple[float, float]:
+    """``(wall s, CPU s)`` of the default ``cwstab compare --out TMP`` on ``tree``, its worker processes included."""
+    with tempfile.TemporaryDirectory() as tmp:
+        cmd = [sys.executable, "-P", "-c", "from cwstab.cli import main; main()", "compare", "--out", f"{tmp}/out"]
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
+        t0 = time.perf_counter()
+        subprocess.run(cmd, env=_env(tree), cwd=tmp, check=True, stdout=subprocess.DEVNULL)
+        wall = time.perf_counter() - t0
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return wall, cpu
 
 
 def main() -> None:
@@ -79,19 +108,33 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--before", type=Path, help="a directory holding the older cwstab/ package")
     ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--compare", action="store_true", help="also time the default `cwstab compare --out` per side")
     args = ap.parse_args()
     sides: dict[str, Path | None] = {"after": None}
     if args.before is not None:
         sides = {"before": args.before, "after": None}
     best: dict[str, dict[str, float]] = {k: {} for k in sides}
+    runs: dict[str, list[tuple[float, float]]] = {k: [] for k in sides}
     for _ in range(args.rounds):
         for key, tree in sides.items():
-            for name, v in run_side(tree).items():
+            where, rates = run_side(tree)
+            print(f"{key}: {where}", flush=True)
+            for name, v in rates.items():
                 best[key][name] = max(best[key].get(name, 0.0), v)
+            if args.compare:
+                runs[key].append(compare_side(tree))
+                print(f"{key}: cwstab compare {runs[key][-1][0]:.1f} s wall, {runs[key][-1][1]:.1f} s CPU", flush=True)
     for name, _ in CASES:
         row = "  ".join(f"{key} {best[key][name] / 1e6:.3g} M" for key in sides)
         ratio = f"  after/before {best['after'][name] / best['before'][name]:.3f}" if "before" in best else ""
         print(f"{name:<18} {row} steps per CPU s{ratio}")
+    if args.compare:
+        for what, j in (("wall", 0), ("CPU", 1)):
+            row = "  ".join(f"{key} {min(r[j] for r in runs[key]):.1f} s" for key in sides)
+            ratio = ""
+            if "before" in runs:
+                ratio = f"  after/before {min(r[j] for r in runs['after']) / min(r[j] for r in runs['before']):.3f}"
+            print(f"{'compare ' + what:<18} {row} (least of {args.rounds}){ratio}")
 
 
 if __name__ == "__main__":

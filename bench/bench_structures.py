@@ -404,6 +404,10 @@ class _GustMPC(EstimationMPC):
     def free_response(self) -> np.ndarray:
         return np.asarray(super().free_response() + self._gx @ self.estimator.x_hat[3:], dtype=float)
 
+    def law(self, y: float, accepted: bool) -> float:
+        # the explicit law is computed in its state-feedback form (not from free_response): add k·gx x̂[3:]
+        return super().law(y, accepted) + float(self.design.mpc.k_first @ (self._gx @ self.estimator.x_hat[3:]))
+
 
 def _gust_loop(d: EstimationMPCDesign, gx: np.ndarray, plants: Any) -> Any:
     """The review loop of the gust prototype: the library's MPC realisation with ``k·gx`` on x̂[3:] in its output.

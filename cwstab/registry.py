@@ -51,9 +51,9 @@ DISTURBANCE_MODELS: tuple[Choice, ...] = (
     Choice("constant", "the paper's: τw(k+1) = τw(k) (3 observer states)"),
     Choice("ramp", "a persistent rate: τw(k+1) = τw + Ts·ṙ, ṙ(k+1) = β ṙ (4 observer states; observer.rate_tau_s)"),
 )
-"""Wind-torque models of the observer and the prediction (``[observer] disturbance``;
-:data:`cwstab.estimators.registry.STRUCTURES`, whose specs
-these names and descriptions are: a test checks they are equal)."""
+"""Wind-torque models of the observer and the prediction (``[observer] disturbance``): the one list of structures,
+each the folder ``cwstab/estimators/<name>/`` whose spec :data:`cwstab.estimators.registry.STRUCTURES` takes (a
+test checks the spec's name and description equal the entry's). A new structure is its folder and one line here."""
 
 QP_BACKENDS: tuple[Choice, ...] = (
     Choice("cvxpy", "the reference: a parametrised DPP problem through cvxpy"),

@@ -1,19 +1,22 @@
-"""The controllers cwstab builds, compares and reports: the one list of families.
+"""The controllers cwstab builds, compares and reports: the specs of the one list of families.
 
-:data:`CONTROLLERS` lists the specs the family folders declare (``controllers/<family>/__init__.py``, a
-:class:`~cwstab.controllers.spec.ControllerSpec` each). ``cwstab compare --controller`` choices, the default
-set of a comparison, the batched engine, the stability review, the C export's variants, the report's order,
-line styles, labels and paper roles all derive from it; nothing outside the family folders matches a
-controller's name. A new controller is its folder and one line here (docs/architecture.md). Names met in
-files that are not registered (an older or newer comparison) are kept by the readers and shown after the
-registered ones with a default style.
+:data:`CONTROLLERS` holds the specs the family folders declare (``controllers/<family>/__init__.py``, a
+:class:`~cwstab.controllers.spec.ControllerSpec` each, ``SPEC`` or ``SPECS``), one folder after the other in
+the order of :data:`cwstab.controllers.names.FAMILIES`, the one list. ``cwstab compare --controller``
+choices, the default set of a comparison, the batched engine, the stability review, the C export's variants,
+the report's order, line styles, labels and paper roles all derive from it; nothing outside the family folders
+matches a controller's name. A new family is its folder and one line in ``FAMILIES`` (docs/architecture.md).
+Names met in files that are not registered (an older or newer comparison) are kept by the readers and shown
+after the registered ones with a default style.
 """
 
 from __future__ import annotations
 
-from cwstab.controllers import mpc, pid, pid_ff
+from importlib import import_module
+
 from cwstab.controllers.context import BuildContext
 from cwstab.controllers.mpc import QP_SOLVERS, make_qp_solver
+from cwstab.controllers.names import FAMILIES
 from cwstab.controllers.spec import BatchController, ControllerSpec, LinearPart, linear_of
 from cwstab.errors import ConfigError, DesignError
 from cwstab.realisation import Realisation
@@ -31,13 +34,22 @@ __all__ = [
     "c_variants",
     "controller_order",
     "controller_spec",
+    "family_specs",
     "linear_of",
     "linear_realisation",
     "make_qp_solver",
     "role_name",
 ]
 
-CONTROLLERS: tuple[ControllerSpec, ...] = (pid.SPEC, pid_ff.SPEC, *mpc.SPECS)
+
+def family_specs(folder: str) -> tuple[ControllerSpec, ...]:
+    """The specs family ``folder`` (``cwstab/controllers/<folder>/``) declares: its ``SPECS``, or ``(SPEC,)``."""
+    mod = import_module(f"cwstab.controllers.{folder}")
+    specs = getattr(mod, "SPECS", None)
+    return tuple(specs) if specs is not None else (mod.SPEC,)
+
+
+CONTROLLERS: tuple[ControllerSpec, ...] = tuple(s for folder in FAMILIES for s in family_specs(folder))
 """Every controller, in report order (the paper: PID dashed blue, constrained MPC solid magenta)."""
 
 CONTROLLER_NAMES: tuple[str, ...] = tuple(c.name for c in CONTROLLERS)

@@ -28,10 +28,12 @@ class BatchController(Protocol):
     """Rows."""
     Ts: float
     """Sample time, s."""
-    qp_fallbacks: IntArray
-    """QP fallbacks per row since reset."""
     qp_solves: int
     """QP solves over all rows since reset."""
+
+    @property
+    def qp_fallbacks(self) -> IntArray:
+        """QP fallbacks per row since reset."""
 
     @property
     def rejected(self) -> IntArray:

@@ -1,23 +1,41 @@
 """The wind-torque structures the observer and the prediction run on: the one list of structures.
 
-:data:`STRUCTURES` lists the specs the structure folders declare (``estimators/<structure>/__init__.py``, a
-:class:`~cwstab.estimators.spec.DisturbanceStructure` each). The estimator design, the MPC's rate term, the
-design review, design.json and the tuner ask a spec; nothing outside the folders matches a structure's name.
-:data:`cwstab.registry.DISTURBANCE_MODELS` (floor 0, what the config validates against) is their names and
-descriptions written out; a test checks they are equal. A new structure is its folder, one line here and
-its line there (docs/architecture.md).
+:data:`STRUCTURES` holds the specs the structure folders declare (``estimators/<structure>/__init__.py``, a
+:class:`~cwstab.estimators.spec.DisturbanceStructure` each), one folder per entry of
+:data:`cwstab.registry.DISTURBANCE_MODELS` — the one list (floor 0: the config validates against it and the help
+texts quote it without importing the estimators), in its order; a test checks each spec's name and description
+equal its entry's. The estimator design, the MPC's rate term, the design review, design.json and the tuner ask
+a spec; nothing outside the folders matches a structure's name. A new structure is its folder and one
+``Choice`` line in ``DISTURBANCE_MODELS`` (docs/architecture.md).
 """
 
 from __future__ import annotations
 
+from importlib import import_module
+
 from cwstab.errors import DesignError
-from cwstab.estimators import constant, ramp
 from cwstab.estimators.spec import DisturbanceStructure
 from cwstab.model import AugmentedModel
+from cwstab.registry import DISTURBANCE_MODELS
 
-__all__ = ["STRUCTURES", "STRUCTURE_NAMES", "DisturbanceStructure", "rate_structure", "structure", "structure_of"]
+__all__ = [
+    "STRUCTURES",
+    "STRUCTURE_NAMES",
+    "DisturbanceStructure",
+    "folder_spec",
+    "rate_structure",
+    "structure",
+    "structure_of",
+]
 
-STRUCTURES: tuple[DisturbanceStructure, ...] = (constant.SPEC, ramp.SPEC)
+
+def folder_spec(folder: str) -> DisturbanceStructure:
+    """The spec structure ``folder`` (``cwstab/estimators/<folder>/``) declares (its ``SPEC``)."""
+    spec: DisturbanceStructure = import_module(f"cwstab.estimators.{folder}").SPEC
+    return spec
+
+
+STRUCTURES: tuple[DisturbanceStructure, ...] = tuple(folder_spec(c.name) for c in DISTURBANCE_MODELS)
 """Every wind-torque structure; the first is the default (and that of a design.json that predates the choice)."""
 
 STRUCTURE_NAMES: tuple[str, ...] = tuple(s.name for s in STRUCTURES)

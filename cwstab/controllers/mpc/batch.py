@@ -1,18 +1,20 @@
-"""The estimation-based MPC for N rows at once (the batched engine's form of
-:class:`cwstab.controllers.mpc.law.EstimationMPC`)."""
+"""The estimation-based MPC for N rows at once: the one law (:class:`cwstab.controllers.mpc.law.MPCLaw`) and the one
+observer (:class:`cwstab.estimators.observer.BatchObserver`, or the IMU estimator) on N rows, the batched engine's
+form of :class:`cwstab.controllers.mpc.law.EstimationMPC`."""
 
 from __future__ import annotations
 
-import numpy as np
+from typing import Any
 
 from cwstab.controllers.batch_gate import BatchGate, GateCounters
+from cwstab.controllers.mpc.law import MPCLaw
 from cwstab.design.bundle import EstimationMPCDesign
 from cwstab.estimators.imu.batch import BatchImuObserver
-from cwstab.estimators.observer import ObserverNumbers
-from cwstab.validate import BoolArray, FloatArray
+from cwstab.estimators.observer import BatchObserver, BatchOps
+from cwstab.validate import BoolArray, FloatArray, IntArray
 
 
-class BatchMPC(GateCounters, ObserverNumbers):
+class BatchMPC(GateCounters, MPCLaw[FloatArray, BoolArray, IntArray]):
     """:class:`cwstab.controllers.mpc.law.EstimationMPC` for N rows (one design, one observer state per row).
 
     Parameters
@@ -28,39 +30,36 @@ class BatchMPC(GateCounters, ObserverNumbers):
     def __init__(self, design: EstimationMPCDesign, n: int, constrained: bool = False) -> None:
         self.design = design
         self.n = n
+        self.ops = BatchOps(n)
+        self.Ts = design.Ts
         self.name = "mpc_constrained" if constrained else "mpc_unconstrained"
-        self._take_observer(design.estimator)
-        self._Phi = design.mpc.Phi
-        self._gamma = design.mpc.gamma
-        self._gamma_rate = design.mpc.gamma_rate  # ramp wind model (4 observer states); None: constant
-        self._gain_rate = design.mpc.gain_rate
-        self._k = design.mpc.k_first
-        self._gain_z = design.mpc.gain_z
-        self._gain_w = design.mpc.gain_w
         self.constrained = constrained
-        self._qp = None
+        qp = None
         if constrained:
             from cwstab.controllers.mpc.qp_daqp import DaqpQP
 
-            self._qp = DaqpQP(design.qp)
+            qp = DaqpQP(design.qp)
+        self._setup_mpc(design, qp, screen=True)
         # [observer] sensors = "all": the IMU estimator (its own gates) replaces the angle observer
         self._est = None if design.sensing is None else BatchImuObserver(design.sensing, n)
+        self._obs = BatchObserver(design.estimator, n) if self._est is None else None
         self.channels: tuple[str, ...] = () if self._est is None else self._est.channels
-        self.gate = BatchGate(design.gate, n) if self._est is None else self._est.gate  # type: ignore[assignment]
+        src: Any = self._obs if self._est is None else self._est
+        self.gate: BatchGate = src.gate
         self.reset()
 
     def reset(self) -> None:
         """Zero estimates, empty command buffers, zero counters."""
-        n = self.n
-        self._xh = np.zeros((self._na, n))
-        self._buf = np.zeros((max(self._nb, 1), n))
-        self._tf = np.zeros(n)
-        self.qp_fallbacks = np.zeros(n, dtype=np.int64)
-        self.qp_solves = 0
-        self.gate.reset()
-        if self._est is not None:
-            self._est.reset()
-            self._xh, self._buf, self._tf = self._est.xh, self._est.buf, self._est.tf
+        self._reset_mpc()
+        src: Any = self._obs if self._est is None else self._est
+        src.reset()
+        self._xh, self._buf, self._tf = src.xh, src.buf, src.tf
+
+    @property
+    def qp_fallbacks(self) -> IntArray:
+        """Steps per row on which the QP failed and the explicit law was applied."""
+        out: IntArray = self._fallbacks
+        return out
 
     def sense(self, block: FloatArray) -> None:
         """The rows' IMU samples of the last period, ``(ratio, channels, N)`` (the IMU estimator; else ignored)."""
@@ -70,58 +69,25 @@ class BatchMPC(GateCounters, ObserverNumbers):
     @property
     def tau_w_hat(self) -> FloatArray:
         """The (filtered) wind-torque estimates fed forward at the last step, N·m."""
-        return self._tf
+        return self._tf if self._obs is None else self._obs.tf
+
+    def _state(self) -> tuple[FloatArray, FloatArray, FloatArray]:
+        return self._xh, self._buf, self._tf
 
     def _free_response(self) -> FloatArray:
-        """F (Np, N), element-wise in the order of ``Φ z + γ τf (+ γ_r ṙ̂)``."""
-        Phi = self._Phi
-        z = [self._xh[0], self._xh[1], *(self._buf[i] for i in range(self._nb))]
-        F = Phi[:, 0, None] * z[0]
-        for j in range(1, len(z)):
-            F = F + Phi[:, j, None] * z[j]
-        F = F + self._gamma[:, None] * self._tf
-        if self._gamma_rate is not None:  # ramp wind model: the predicted rest of the wind
-            F = F + self._gamma_rate[:, None] * self._xh[3]
-        return np.asarray(F, dtype=float)
-
-    def _explicit(self, F: FloatArray) -> FloatArray:
-        k = self._k
-        u = k[0] * F[0]
-        for j in range(1, k.size):
-            u = u + k[j] * F[j]
-        return np.asarray(u, dtype=float)
+        """F, ``(Np, N)`` (:meth:`~cwstab.controllers.mpc.law.MPCLaw.free_response`)."""
+        return self.free_response()
 
     def step(self, y: FloatArray) -> FloatArray:
         """Measured θ (rad, (N,)) → torque commands (N·m, (N,))."""
         if self._est is not None:
             return self._step_imu(y)
-        xh = self._xh
-        acc = self.gate.accept(y, xh[0])
-        self._tf = self._tf + self._alpha * (xh[2] - self._tf)
-        tau = self.gate.guard(self._law(y, acc) - self._tf)
-        buf, kd, A, B0, B1, L = self._buf, self._kd, self._Aa, self._B0, self._B1, self._L
-        t0 = tau if kd == 0 else buf[kd - 1]
-        all_acc = bool(acc.all())
-        innov = y - xh[0] if all_acc else np.where(acc, y - xh[0], 0.0)
-        xn = []
-        for i in range(self._na):
-            v = A[i, 0] * xh[0]
-            for j in range(1, self._na):
-                v = v + A[i, j] * xh[j]
-            v = v + B0[i] * t0
-            v = v + L[i] * innov if all_acc else np.where(acc, v + L[i] * innov, v)
-            if self._nb > kd:
-                v = v + B1[i] * buf[kd]
-            xn.append(v)
-        new = np.stack(xn)
-        bad = ~np.all(np.isfinite(new), axis=0)
-        if np.any(bad):
-            new[:, bad] = 0.0
-            self._tf = np.where(bad, 0.0, self._tf)
-        self._xh = new
-        if self._nb:
-            buf[1:] = buf[:-1].copy()
-            buf[0] = tau
+        obs = self._obs
+        assert obs is not None
+        acc = obs.observe(y)
+        self._xh, self._buf, self._tf = obs.xh, obs.buf, obs.tf
+        tau = obs.guard(self._law(y, acc) - obs.tf)
+        obs.update(tau)
         return tau
 
     def _step_imu(self, y: FloatArray) -> FloatArray:
@@ -135,57 +101,5 @@ class BatchMPC(GateCounters, ObserverNumbers):
         return tau
 
     def _law(self, y: FloatArray, acc: BoolArray) -> FloatArray:
-        """The command before feed-forward and guard, N·m (the MPC plan's first move)."""
-        if self.constrained:
-            F = self._free_response()
-            return self._constrained(F, self._explicit(F))
-        # u = k·(Φ z + γ τf [+ γ_r ṙ̂]) in its state-feedback form (the same law, summed in another order)
-        xh, gz = self._xh, self._gain_z
-        u = gz[0] * xh[0] + gz[1] * xh[1]
-        for j in range(self._nb):
-            u = u + gz[2 + j] * self._buf[j]
-        u = u + self._gain_w * self._tf
-        if self._gamma_rate is not None:
-            u = u + self._gain_rate * xh[3]
-        return np.asarray(u, dtype=float)
-
-    def _constrained(self, F: FloatArray, u: FloatArray) -> FloatArray:
-        """Explicit law where no bound is active, DAQP elsewhere; fallbacks counted per row."""
-        qp = self.design.qp
-        tf = self._tf
-        finite = np.all(np.isfinite(F), axis=0) & np.isfinite(tf)
-        self.qp_fallbacks += ~finite
-        # the unconstrained plan's free moves (one per block of U = T w; every move without blocking)
-        Kf = self.design.mpc.K_full[np.argmax(self.design.mpc.blocking, axis=0)]
-        v = np.zeros((Kf.shape[0], F.shape[1]))
-        for j in range(Kf.shape[1]):
-            v = v + Kf[:, j, None] * np.where(finite, F[j], 0.0)
-        v = v / qp.tau_max
-        lb = -1.0 + tf / qp.tau_max
-        ub = 1.0 + tf / qp.tau_max
-        yn = np.zeros((qp.n_c, F.shape[1]))  # the constrained outputs
-        for j in range(qp.n_v):
-            yn = yn + qp.Gn[:, j, None] * v[j]
-        yn = yn + np.where(finite, F[: qp.n_c], 0.0) / qp.theta_max
-        margin = 1e-9
-        inside = (
-            np.all(v >= lb + margin, axis=0)
-            & np.all(v <= ub - margin, axis=0)
-            & np.all(np.abs(yn) <= 1.0 - margin, axis=0)
-        )
-        need = np.flatnonzero(finite & ~inside)
-        if need.size == 0:
-            return u
-        assert self._qp is not None
-        u = u.copy()
-        for i in need.tolist():
-            self.qp_solves += 1
-            try:
-                U = self._qp.solve(F[:, i], float(tf[i]))
-            except Exception:  # a solver failure is a counted fallback, never a crash
-                U = None
-            if U is None or not np.all(np.isfinite(U)):
-                self.qp_fallbacks[i] += 1
-            else:
-                u[i] = float(U[0])
-        return u
+        """The command before feed-forward and guard, N·m (the MPC plan's first move; ``pid_ff``: its PID's)."""
+        return self._plan()
