@@ -1,9 +1,11 @@
 """The batched engine's throughput of this tree against another cwstab source tree, measured side by side.
 
 Run: ``.venv/bin/python bench/bench_engine_ab.py --before DIR`` where DIR holds an older ``cwstab/`` (e.g.
-``mkdir /tmp/old && git archive 645c0e1 cwstab | tar -x -C /tmp/old``). Each side runs in its own process
-(``PYTHONPATH`` selects the tree), alternated ``--rounds`` times: the PID and the unconstrained MPC on 2 000
-plants, the constrained MPC (DAQP) on 200, ``step_15lb`` on the nominal wing ±10 %, BLAS limited to one thread.
+``mkdir /tmp/old && git archive 645c0e1 cwstab | tar -x -C /tmp/old``; ``--after DIR2`` measures a second
+archive instead of this checkout, so that editing the checkout during a run does not change what is measured).
+Each side runs in its own process (``PYTHONPATH`` selects the tree), alternated ``--rounds`` times: the PID and
+the unconstrained MPC on 2 000 plants, the constrained MPC (DAQP) on 200, ``step_15lb`` on the nominal wing
+±10 %, BLAS limited to one thread.
 The figure is closed-loop steps per second of the process's own CPU time (best of 3 within a run, best over
 the rounds), which a second job on the machine disturbs far less than wall time. Without ``--before`` only
 this tree is measured. (Issue 18: "no slower" after the controller families moved into their folders.)
@@ -107,12 +109,13 @@ def main() -> None:
     """Print the best steps/s of each side and their ratio."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--before", type=Path, help="a directory holding the older cwstab/ package")
+    ap.add_argument("--after", type=Path, help="a directory holding the newer cwstab/ (default: this checkout's)")
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--compare", action="store_true", help="also time the default `cwstab compare --out` per side")
     args = ap.parse_args()
-    sides: dict[str, Path | None] = {"after": None}
+    sides: dict[str, Path | None] = {"after": args.after}
     if args.before is not None:
-        sides = {"before": args.before, "after": None}
+        sides = {"before": args.before, "after": args.after}
     best: dict[str, dict[str, float]] = {k: {} for k in sides}
     runs: dict[str, list[tuple[float, float]]] = {k: [] for k in sides}
     for _ in range(args.rounds):
