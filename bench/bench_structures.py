@@ -401,8 +401,8 @@ class _GustMPC(EstimationMPC):
         super().__init__(design, None)
         self._gx = gx
 
-    def free_response(self, z: np.ndarray | None = None) -> np.ndarray:
-        return np.asarray(super().free_response(z) + self._gx @ self.estimator.x_hat[3:], dtype=float)
+    def free_response(self) -> np.ndarray:
+        return np.asarray(super().free_response() + self._gx @ self.estimator.x_hat[3:], dtype=float)
 
     def law(self, y: float, accepted: bool) -> float:
         # the explicit law is computed in its state-feedback form (not from free_response): add k·gx x̂[3:]

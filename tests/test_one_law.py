@@ -63,7 +63,7 @@ def test_the_single_run_and_the_batch_run_the_same_law() -> None:
         assert not {"observe", "update", "guard"} & set(vars(cls)), cls
     for cls in (EstimationMPC, BatchMPC):
         assert issubclass(cls, MPCLaw)
-        assert not {"free_response", "_explicit", "_plan", "_constrained", "_inside"} & set(vars(cls)), cls
+        assert not {"free_response", "_free", "_plan", "_constrained", "_inside"} & set(vars(cls)), cls
 
 
 def _readings(n: int, rows: int, seed: int = 5) -> np.ndarray:

@@ -87,35 +87,31 @@ class MPCLaw(Generic[F, B, C]):
         """``(x̂, command history, τf)`` the law reads at this sample."""
         raise NotImplementedError
 
-    def _z(self) -> FloatArray:
-        """z = (θ̂, θ̂', τm(k−1) … τm(k−n)): the estimate and the commands already sent, ``(2+n,)`` or ``(2+n, N)``."""
-        xh, buf, _ = self._state()
-        return np.concatenate((xh[:2], buf[: self._nz]))
-
-    def free_response(self, z: FloatArray | None = None) -> FloatArray:
+    def free_response(self) -> FloatArray:
         """F(k) for the current estimate and buffer (rad), ``(Np,)`` or ``(Np, N)``: ``Φ z + γ τf (+ γ_r ṙ̂)``."""
-        xh, _, tf = self._state()
-        fr: FloatArray = self.ops.matvec(self._Phi, self._z() if z is None else z) + self._gamma * tf
+        xh, buf, tf = self._state()
+        return self._free(np.concatenate((xh[:2], buf[: self._nz])), xh, tf)
+
+    def _free(self, z: FloatArray, xh: FloatArray, tf: F) -> FloatArray:
+        """F from z = (θ̂, θ̂', τm(k−1) … τm(k−n)), x̂ and τf."""
+        fr: FloatArray = self.ops.matvec(self._Phi, z) + self._gamma * tf
         if self._gamma_r is not None:  # ramp wind model: the predicted rest of the wind
             fr += self._gamma_r * xh[3]
         return fr
 
-    def _explicit(self, z: FloatArray) -> F:
-        """The explicit law ``k·F`` in its state-feedback form ``(kΦ) z + (kγ) τf (+ (kγ_r) ṙ̂)``, N·m."""
-        xh, _, tf = self._state()
-        u = self.ops.dot(self._gz, z) + self._gw * tf
+    def _plan(self) -> F:
+        """u(k): the first planned move (N·m); x̂(k) does not depend on y(k).
+
+        The explicit law ``k·F`` is computed in its state-feedback form ``(kΦ) z + (kγ) τf (+ (kγ_r) ṙ̂)``.
+        """
+        xh, buf, tf = self._state()
+        z = np.concatenate((xh[:2], buf[: self._nz]))  # the estimate and the commands already sent
+        u: F = self.ops.dot(self._gz, z) + self._gw * tf
         if self._gamma_r is not None:
             u = u + self._gr * xh[3]
-        out: F = u
-        return out
-
-    def _plan(self) -> F:
-        """u(k): the first planned move (N·m); x̂(k) does not depend on y(k)."""
-        z = self._z()
-        u = self._explicit(z)
         if self._qp_path is None:
             return u
-        return self._constrained(self.free_response(z), u)
+        return self._constrained(self._free(z, xh, tf), u, tf)
 
     def _inside(self, free: FloatArray, tf: Any, finite: Any) -> Any:
         """Whether the unconstrained plan keeps :data:`QP_MARGIN` inside every bound (then it is the QP's optimum)."""
@@ -131,11 +127,10 @@ class MPCLaw(Generic[F, B, C]):
             & np.all(np.abs(yn) <= 1.0 - QP_MARGIN, axis=0)
         )
 
-    def _constrained(self, free: FloatArray, u: F) -> F:
+    def _constrained(self, free: FloatArray, u: F, tf: F) -> F:
         """The QP's first move where it is solved (counted fallbacks to ``u``, the explicit law), N·m."""
         o = self.ops
-        tf = self._state()[2]
-        finite = np.all(np.isfinite(free), axis=0) & o.isfinite(tf)  # per row (a numpy bool for one plant)
+        finite = np.isfinite(free).all(axis=0) & o.isfinite(tf)  # per row (a numpy bool for one plant)
         self._fallbacks = self._fallbacks + (finite ^ True)
         self.last_U = None
         todo = finite & (self._inside(free, tf, finite) ^ True) if self._screen else finite
