@@ -15,7 +15,8 @@ One implementation (issue 18): :class:`ObserverLaw` is written once over an ``op
 update is the same lines either way; its matrix–vector product is the namespace's (:meth:`SingleOps.matvec`: one
 BLAS product, so the one plant's numbers are the ones it always had and equal the IMU estimator's with one angle
 channel, bit for bit, tests/test_imu_estimator.py; :meth:`BatchOps.matvec`: summed term by term, so a row does
-not depend on the batch).
+not depend on the batch). One plant is not the N = 1 array form for speed: numpy on one-element arrays costs
+several times the float form per step (``bench/bench_law_step.py``; docs/architecture.md).
 """
 
 from __future__ import annotations
@@ -223,6 +224,7 @@ class ObserverLaw(ObserverNumbers, Generic[F, B, C]):
         self._tf: Any = o.full(0.0, float)
         self._y: Any = o.full(math.nan, float)
         self._accepted: Any = o.full(False, bool)
+        self._B0c, self._B1c = o.col(self._B0), o.col(self._B1)  # the commands' columns (L is read each update)
         self.gate.reset()
 
     @property
@@ -258,13 +260,13 @@ class ObserverLaw(ObserverNumbers, Generic[F, B, C]):
         o = self.ops
         xh, buf, kd, acc = self._xh, self._buf, self._kd, self._accepted
         t0 = tau if kd == 0 else buf[kd - 1]
-        xn = o.matvec(self._Aa, xh) + o.col(self._B0) * t0
+        xn = o.matvec(self._Aa, xh) + self._B0c * t0
         if o.all(acc):
             xn += o.col(self._L) * (self._y - xh[0])
         elif o.any(acc):  # some rows only (N rows): a rejected row's innovation is 0
             xn += o.col(self._L) * o.where(acc, self._y - xh[0], 0.0)
         if self._nb > kd:  # fractional delay: the older command still acts early in the interval
-            xn += o.col(self._B1) * buf[kd]
+            xn += self._B1c * buf[kd]
         ok = o.finite_cols(xn)
         if not o.all(ok):
             # cannot happen with finite gains and guarded inputs; if it ever does, start over
@@ -273,7 +275,7 @@ class ObserverLaw(ObserverNumbers, Generic[F, B, C]):
             self._tf = o.where(ok, self._tf, 0.0)
         self._xh = xn
         if self._nb:
-            buf[1:] = buf[:-1].copy()
+            buf[1:] = buf[:-1]  # numpy copies an overlapping source first: the same as with .copy()
             buf[0] = tau
 
     def linear_realisation(self) -> Realisation:

@@ -17,8 +17,9 @@ rows); :class:`EstimationMPC` is it on one plant (the :class:`~cwstab.controller
 :class:`cwstab.controllers.mpc.batch.BatchMPC` on N rows. The explicit law is computed in its state-feedback form
 ``u = (kΦ) z + (kγ) τf (+ (kγ_r) ṙ̂)`` (:attr:`cwstab.design.mpc.MPCDesign.gain_z`), the same law as ``k·F``
 summed in another order (1e-15 relative on the compare runs) and without the Np-row free response, which only the
-QP needs. The one plant is not the N = 1 array form because numpy on one-element arrays costs 5 to 6 times the
-float form per step (``bench/bench_law_step.py``; docs/architecture.md).
+QP needs. The one plant is not the N = 1 array form because numpy on one-element arrays costs about 6 times the
+float form per MPC step (10 against 64 µs unconstrained, 48 against 272 µs with DAQP, ``bench/bench_law_step.py``;
+docs/architecture.md), and every single-run step is timed and reported.
 """
 
 from __future__ import annotations
