@@ -6,7 +6,8 @@ pools of ``compare`` and ``tune`` and the local Dask cluster of ``sweep``:
 
 * :func:`die_with_parent`, in each worker: Linux signals the worker when its parent dies
   (``prctl(PR_SET_PDEATHSIG)``), which holds even for SIGKILL of the parent;
-* :func:`stop_signals_held` around starting spawned workers, :func:`release_stop_signals` first in each;
+* :func:`stop_signals_held` around code a stop must not cut (starting spawned workers): the stop is raised
+  on leaving it;
 * :func:`stop_signals_raise`, in the parent around the parallel work: SIGTERM and SIGHUP raise
   :class:`Stopped` (a :class:`~cwstab.errors.CwstabError`, so the CLI prints one line and exits 2) instead of
   killing it; the ``with`` blocks it unwinds shut the workers down. A second signal during that clean-up is
@@ -68,23 +69,34 @@ def die_with_parent(parent_pid: int | None, sig: signal.Signals = signal.SIGKILL
     return bool(ok)
 
 
+_HELD: list[int] = []
+"""Depth of :func:`stop_signals_held` blocks (its length) in the main thread."""
+_PENDING: list[Stopped] = []
+"""The stop a handler recorded while held (raised on leaving the outermost held block)."""
+
+
 @contextlib.contextmanager
 def stop_signals_raise(what: str, note: str = "") -> Iterator[None]:
     """While inside, SIGTERM and SIGHUP raise :class:`Stopped` ``"<what>: stopped by SIG…; <note>"``.
 
     Only in the main thread (elsewhere the block runs unguarded, as Python allows handlers only there).
     After the first stop signal further ones are ignored until the block is left, so the clean-up of the
-    ``with`` blocks inside is not interrupted.
+    ``with`` blocks inside is not interrupted. Inside :func:`stop_signals_held` the stop is recorded and
+    raised on leaving it.
     """
     if threading.current_thread() is not threading.main_thread():
         yield
         return
 
     def handler(signum: int, _frame: object) -> None:
-        for s in STOP_SIGNALS:
-            signal.signal(s, signal.SIG_IGN)
         tail = f"; {note}" if note else ""
-        raise Stopped(f"{what}: stopped by {signal.Signals(signum).name}{tail}", signum)
+        stop = Stopped(f"{what}: stopped by {signal.Signals(signum).name}{tail}", signum)
+        if _HELD:  # recorded, not ignored: a process spawned now would inherit SIG_IGN and outlive a terminate
+            if not _PENDING:
+                _PENDING.append(stop)
+            return
+        ignore_stop_signals()
+        raise stop
 
     previous = {s: signal.signal(s, handler) for s in STOP_SIGNALS}
     try:
@@ -96,20 +108,38 @@ def stop_signals_raise(what: str, note: str = "") -> Iterator[None]:
 
 @contextlib.contextmanager
 def stop_signals_held() -> Iterator[None]:
-    """Hold SIGTERM and SIGHUP back while inside (``pthread_sigmask``); one that arrived is delivered on leaving.
+    """Inside :func:`stop_signals_raise`: a stop signal that arrives while inside raises only on leaving.
 
-    For starting spawned workers: a stop signal whose handler raised (:func:`stop_signals_raise`) while
-    ``Process.start`` writes a child's preparation data would leave the child to read a cut pipe and print an
-    ``EOFError`` traceback. A process started inside inherits the mask, so its first act is
-    :func:`release_stop_signals`.
+    For code a raise must not cut, such as starting spawned workers: a stop raised while ``Process.start``
+    wrote a child's preparation data left the child to read a cut pipe and print an ``EOFError`` traceback,
+    and one raised inside multiprocessing's own bookkeeping left a half-made finalizer to print another. The
+    handler runs in the main thread whichever thread the signal reached, so this holds in a process with
+    threads too (a signal mask would not: the kernel gives a process-directed signal to any thread that
+    does not block it). Main thread only; elsewhere the block is a no-op.
     """
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    _HELD.append(1)
     try:
         yield
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        _HELD.pop()
+        if not _HELD and _PENDING:
+            stop = _PENDING[0]
+            _PENDING.clear()
+            ignore_stop_signals()
+            raise stop
 
 
-def release_stop_signals() -> None:
-    """Let SIGTERM and SIGHUP in again (a worker started inside :func:`stop_signals_held`); a pending one ends it."""
-    signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)
+def ignore_stop_signals() -> None:
+    """SIGTERM and SIGHUP ignored (after a stop: the clean-up runs to its end)."""
+    for s in STOP_SIGNALS:
+        signal.signal(s, signal.SIG_IGN)
+
+
+def default_stop_signals() -> None:
+    """SIGTERM and SIGHUP back to their default action (a worker whose parent ignored them when it was
+    started inherited SIG_IGN across exec, and would outlive a terminate)."""
+    for s in STOP_SIGNALS:
+        signal.signal(s, signal.SIG_DFL)

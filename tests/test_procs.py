@@ -1,4 +1,4 @@
-"""cwstab/procs.py: a stop signal held while spawned workers start is delivered after, and never cuts a start.
+"""cwstab/procs.py: a stop signal while spawned workers start raises after the start, never inside it.
 
 The tune pool's SIGHUP test (tests/test_tune_storage.py) once failed under load with a spawned child's
 ``EOFError: Ran out of input`` traceback beside the one line: the signal's handler raised while the pool was
@@ -21,8 +21,8 @@ from cwstab.procs import Stopped, stop_signals_held, stop_signals_raise
 def _held_then_left(reached: list[str]) -> None:
     with stop_signals_raise("demo"):
         with stop_signals_held():
-            os.kill(os.getpid(), signal.SIGTERM)
-            reached.append("inside")  # still running: the signal waits
+            signal.raise_signal(signal.SIGTERM)  # to this (the main) thread: its handler runs here, now
+            reached.append("inside")  # still running: the stop waits
         reached.append("after")  # pragma: no cover - the held signal raises on leaving
 
 

@@ -5,8 +5,9 @@ its pool workers (spawned processes) would then run the rest of the study on the
 
 * each worker asks Linux for a signal when its parent dies (``prctl(PR_SET_PDEATHSIG, SIGTERM)``, through
   ctypes, in the pool's initializer) — this holds even for SIGKILL of the parent;
-* the workers are started with SIGTERM and SIGHUP held back (a stop signal that cut a child's start left it to
-  print an ``EOFError`` traceback beside the one line), each lets them in once its guard is set;
+* a stop signal while the pool starts its workers raises only once they are started
+  (:func:`cwstab.procs.stop_signals_held`: one that cut a child's start left it to print an ``EOFError``
+  traceback beside the one line);
 * while the pool runs, SIGTERM and SIGHUP in the parent raise instead of killing it: the pool is terminated
   (its workers are stopped and joined) and the command ends with one line and exit code 2. The trials already
   finished are in the storage, so ``--resume`` continues the study.
@@ -22,14 +23,14 @@ import signal
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from cwstab.procs import die_with_parent, release_stop_signals, stop_signals_held, stop_signals_raise
+from cwstab.procs import default_stop_signals, die_with_parent, stop_signals_held, stop_signals_raise
 
 
 def _die_with_parent(parent: int) -> None:
-    """Pool initializer: end this worker (SIGTERM) when ``parent`` ends, or now if it already has; then let the
-    stop signals in (the pool was started with them held)."""
+    """Pool initializer: end this worker (SIGTERM) when ``parent`` ends, or now if it already has; SIGTERM and
+    SIGHUP at their default action whatever the parent's were (the pool's terminate is a SIGTERM)."""
+    default_stop_signals()
     die_with_parent(parent, signal.SIGTERM)
-    release_stop_signals()
 
 
 def run_pool(fn: Callable[[Any], Any], jobs: Sequence[Any]) -> list[Any]:
