@@ -88,38 +88,53 @@ def _cli(argv: list[str]) -> None:
                 raise RuntimeError(f"cwstab {' '.join(argv)}: {err.getvalue().strip()}") from None
 
 
-def identified(work: Path) -> list[tuple[str, Path, float, float | None]]:
-    """(name, model.toml, τmax, --delay) of each plant, identified from its log in ``work``."""
+def identified(work: Path, plant: str = "") -> list[tuple[str, Path, float, float | None]]:
+    """(name, model.toml, τmax, --delay) of each plant whose name starts with ``plant``, identified from its
+    log in ``work``."""
     sb, emps = DATA / "silverbox", DATA / "emps"
     out: list[tuple[str, Path, float, float | None]] = []
-    _cli(["identify", str(sb / "silverbox_multisine.csv"), "--validate", str(sb / "silverbox_arrow_low.csv"),
-          "--out", str(work / "silverbox.toml")])  # fmt: skip
-    out.append(("silverbox", work / "silverbox.toml", 0.1, None))
-    _cli(["identify", str(emps / "emps_main.csv"), "--validate", str(emps / "emps_pulses.csv"), "--method",
-          "inverse-dynamics", "--coulomb", "--no-stiffness", "--out", str(work / "emps.toml")])  # fmt: skip
-    out.append(("emps (K = 0)", work / "emps.toml", 150.0, 0.001))
-    rig = ["--J", "0.02", "--K", "0.09", "--B", "0.006", "--Td", "0.046"]
-    _cli(["simulate-log", str(work / "rig.csv"), "--kind", "steps", "--motor-nm", "0.018", "--rate", "500",
-          "--duration", "60", "--hold-min", "4", "--hold-max", "8", *rig])  # fmt: skip
-    _cli(["identify", str(work / "rig.csv"), "--out", str(work / "rig.toml")])
-    out.append(("tabletop rig", work / "rig.toml", 0.05, None))
-    logs = sorted((ROOT / "data").glob("*.csv"))
-    fitted = [str(p) for p in logs if not p.name.startswith("validation")]
-    held = [a for p in logs if p.name.startswith("validation") for a in ("--validate", str(p))]
-    _cli(["identify", *fitted, *held, "--out", str(work / "wing.toml")])
-    out.append(("wing", work / "wing.toml", 800.0, None))
+    if "silverbox".startswith(plant):
+        _cli(["identify", str(sb / "silverbox_multisine.csv"), "--validate", str(sb / "silverbox_arrow_low.csv"),
+              "--out", str(work / "silverbox.toml")])  # fmt: skip
+        out.append(("silverbox", work / "silverbox.toml", 0.1, None))
+    if "emps (K = 0)".startswith(plant):
+        _cli(["identify", str(emps / "emps_main.csv"), "--validate", str(emps / "emps_pulses.csv"), "--method",
+              "inverse-dynamics", "--coulomb", "--no-stiffness", "--out", str(work / "emps.toml")])  # fmt: skip
+        out.append(("emps (K = 0)", work / "emps.toml", 150.0, 0.001))
+    if "tabletop rig".startswith(plant):
+        rig = ["--J", "0.02", "--K", "0.09", "--B", "0.006", "--Td", "0.046"]
+        _cli(["simulate-log", str(work / "rig.csv"), "--kind", "steps", "--motor-nm", "0.018", "--rate", "500",
+              "--duration", "60", "--hold-min", "4", "--hold-max", "8", *rig])  # fmt: skip
+        _cli(["identify", str(work / "rig.csv"), "--out", str(work / "rig.toml")])
+        out.append(("tabletop rig", work / "rig.toml", 0.05, None))
+    if "wing".startswith(plant):
+        logs = sorted((ROOT / "data").glob("*.csv"))
+        fitted = [str(p) for p in logs if not p.name.startswith("validation")]
+        held = [a for p in logs if p.name.startswith("validation") for a in ("--validate", str(p))]
+        _cli(["identify", *fitted, *held, "--out", str(work / "wing.toml")])
+        out.append(("wing", work / "wing.toml", 800.0, None))
     return out
 
 
-def vary(settings: Settings, variant: str) -> Settings:
-    """``settings`` with a variant applied: comma-separated ``key=factor`` with key ``poles`` (the observer's
-    continuous-time poles ×factor), ``wf`` (the wind filter's time constant ×factor), ``r`` / ``q`` (the MPC's
-    torque / angle weight ×factor) or ``seed`` (the IMU noise seed = factor)."""
-    ob, mpc, noise = settings.observer, settings.mpc, settings.noise
+def vary(settings: Settings, variant: str, T: float) -> Settings:
+    """``settings`` with a variant applied: comma-separated ``key=factor`` with key ``ts`` (the sample time
+    ×factor, the placed poles re-discretised at it), ``np`` (the horizon ×factor, rounded), ``poles`` (the
+    observer's continuous-time poles ×factor), ``wf`` (the wind filter's time constant ×factor), ``r`` / ``q``
+    (the MPC's torque / angle weight ×factor), ``seed`` (the IMU noise seed = factor), ``sigma`` (the IMU σ
+    ×factor, the design unchanged but for a Kalman R) or ``kalman`` (a
+    steady-state Kalman observer: R = σ², the wind a random walk of ``(factor·τmax)²·Ts/T`` per sample, θ and
+    θ' process noise 1e-6 σ² and 1e-6 (σ/Ts)²); ``T`` is the plant's time scale, s."""
+    ob, mpc, pid, noise = settings.observer, settings.mpc, settings.pid, settings.noise
+    kal = 0.0
     for part in filter(None, variant.split(",")):
         key, _, text = part.partition("=")
         f = float(text)
-        if key == "poles":
+        if key == "ts":
+            mpc, pid = replace(mpc, Ts=mpc.Ts * f), replace(pid, Ts=pid.Ts * f)
+            ob = replace(ob, poles=tuple(complex(z**f) for z in ob.poles))
+        elif key == "np":
+            mpc = replace(mpc, Np=max(1, round(mpc.Np * f)))
+        elif key == "poles":
             ob = replace(ob, poles=tuple(complex(z**f) for z in ob.poles))
         elif key == "wf":
             ob = replace(ob, wind_filter_tau_s=ob.wind_filter_tau_s * f)
@@ -129,9 +144,18 @@ def vary(settings: Settings, variant: str) -> Settings:
             mpc = replace(mpc, q_theta=mpc.q_theta * f)
         elif key == "seed":
             noise = replace(noise, seed=int(f))
+        elif key == "sigma":
+            noise = replace(noise, imu_sigma_deg=noise.imu_sigma_deg * f)
+        elif key == "kalman":
+            kal = f
         else:
-            raise SystemExit(f"bench_design_defaults: unknown variant key {key!r} (poles, wf, r, q, seed)")
-    return replace(settings, observer=ob, mpc=mpc, noise=noise, scaled=())
+            keys = "ts, np, poles, wf, r, q, seed, sigma, kalman"
+            raise SystemExit(f"bench_design_defaults: unknown variant key {key!r} ({keys})")
+    if kal > 0.0:
+        sigma = max(math.radians(noise.imu_sigma_deg), 1e-12)
+        qw = (kal * settings.wing.tau_max_Nm) ** 2 * mpc.Ts / T
+        ob = replace(ob, method="kalman", R=sigma * sigma, Q=(1e-6 * sigma**2, 1e-6 * (sigma / mpc.Ts) ** 2, qw))
+    return replace(settings, observer=ob, mpc=mpc, pid=pid, noise=noise, scaled=())
 
 
 def row(name: str, path: Path, tau_max: float, delay: float | None, work: Path, variant: str = "") -> dict[str, object]:
@@ -142,8 +166,11 @@ def row(name: str, path: Path, tau_max: float, delay: float | None, work: Path, 
     run = design_step(path, None, delay, out, settings=given)
     settings = load_design(out / "design.json").settings  # as designed: the chosen σ, the resolved defaults
     if variant:
-        run = design_step(path, None, delay, work / f"variant-{path.stem}", settings=vary(settings, variant))
-        settings = load_design(work / f"variant-{path.stem}" / "design.json").settings
+        T = plant_scales(run.design.model, tau_max, math.radians(settings.noise.imu_sigma_deg)).T
+        tag = "".join(c if c.isalnum() else "_" for c in variant)
+        vdir = work / f"variant-{path.stem}-{tag}"
+        run = design_step(path, None, delay, vdir, settings=vary(settings, variant, T))
+        settings = load_design(vdir / "design.json").settings
         name = f"{name} {variant}"
     model = run.design.model
     p = plant_scales(model, tau_max, math.radians(settings.noise.imu_sigma_deg))
@@ -231,7 +258,7 @@ def main() -> None:
     plant, variants = (args[1], args[2:]) if args[:1] == ["--variant"] and len(args) > 2 else ("", [""])
     with tempfile.TemporaryDirectory(prefix="bench-defaults-") as tmp:
         work = Path(tmp)
-        cases = [c for c in identified(work) if c[0].startswith(plant)]
+        cases = identified(work, plant)
         rows = [row(*case, work, variant=v) for case in cases for v in variants]
     head = f"{'plant':<14} {'J':>9} {'K':>9} {'B':>9} {'Td s':>8} {'τmax':>6} {'Ts s':>7} {'speed':>5}"
     head += f" {'grid stable':>12} {'GM up':>6} {'warn':>4} {'chatter':>9} {'MPC s':>7} {'orcl T/5':>8}"

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 SCALED_KEYS: tuple[str, ...] = (
     "mpc.Ts",
+    "mpc.Np",
     "mpc.q_theta",
     "mpc.r_torque",
     "mpc.theta_max_rad",

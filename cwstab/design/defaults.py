@@ -79,6 +79,27 @@ NOISE_SLOW = 0.0125
 """The slow-down is none up to ``NOISE_NONE``, full (:data:`SPEED_MIN`) from this noise ratio, linear between."""
 
 
+NOISE_QUIET = 0.003
+"""A short-delay plant (``Td/T <= DELAY_FULL``) with a noise ratio at most this is *very quiet*: its loop is
+sampled at ``Ts = T/20`` with the observer poles :data:`QUIET_POLES`, no wind filter, the angle weight
+×:data:`QUIET_Q` and a horizon of :data:`QUIET_NP` samples (the same 1.5 s = 3 T as 30 at T/10). On the rig
+(noise ratio 0.0028) its 50 % τmax step settles in 1.225 / 1.275 / 1.25 s on noise seeds 0 / 1 / 2 (the speed-up
+alone: 1.85 s), upper gain margin 2.015; it needs the quiet sensor: the same design with σ ×1.3 (noise ratio
+0.0036) no longer settles on seeds 0 and 1 (docs/design.md), so EMPS (0.0044) keeps the speed-up."""
+QUIET_POLES = (6.0, 6.0, 2.6)
+"""The very quiet plant's continuous-time observer poles, × 1/T (the speed-up's ×1.4: 3.0, 2.5, 2.0)."""
+QUIET_Q = 1.5
+"""The very quiet plant's angle weight, × the scaled ``mpc.q_theta``."""
+QUIET_NP = 60
+"""The very quiet plant's horizon, samples past the delay (3 T at T/20; the wing's 30 elsewhere)."""
+
+
+def very_quiet(delay_ratio: float, noise_ratio: float) -> bool:
+    """True for a plant with a short delay (``Td/T <= DELAY_FULL``) and a very quiet sensor
+    (``σ/(τmax·T²/J) <= NOISE_QUIET``): :data:`NOISE_QUIET`'s faster loop at T/20."""
+    return delay_ratio <= DELAY_FULL and noise_ratio <= NOISE_QUIET
+
+
 def _ramp(x: float, full: float, none: float) -> float:
     """1 for ``x <= full``, 0 for ``x >= none``, linear between."""
     return min(max((none - x) / (none - full), 0.0), 1.0)
@@ -161,7 +182,10 @@ class PlantScales:
     speed : float
         The observer's and the wind filter's speed factor (:func:`loop_speed`; 1 on the wing, < 1: slower).
     per_T : int
-        Samples per time scale, ``T / Ts`` (5 on the wing, 10 on a short-delay plant).
+        Samples per time scale, ``T / Ts`` (5 on the wing, 10 on a short-delay plant, 20 on a very quiet one).
+    quiet : bool
+        The plant is very quiet (:func:`very_quiet`): T/20, the observer poles :data:`QUIET_POLES`, no wind
+        filter, the angle weight ×:data:`QUIET_Q`, :data:`QUIET_NP` samples of horizon.
     """
 
     T_raw: float
@@ -179,6 +203,7 @@ class PlantScales:
     noise_ratio: float = 0.056
     speed: float = 1.0
     per_T: int = 5
+    quiet: bool = False
 
     @property
     def T(self) -> float:
@@ -219,6 +244,7 @@ def plant_scales(model: RollModel, tau_max: float, sigma_rad: float) -> PlantSca
     r_sigma = sigma_rad / SIGMA_REF if sigma_rad > 0.0 else NOISE_FREE_SIGMA * THETA_REF * r_theta / SIGMA_REF
     noise_ratio = sigma_rad * model.J / (tau_max * T * T)
     speed, per_T = loop_speed(td / T, noise_ratio)
+    quiet = very_quiet(td / T, noise_ratio)
     return PlantScales(
         T_raw=T_raw,
         T_from=T_from,
@@ -234,7 +260,8 @@ def plant_scales(model: RollModel, tau_max: float, sigma_rad: float) -> PlantSca
         delay_ratio=td / T,
         noise_ratio=noise_ratio,
         speed=speed,
-        per_T=per_T,
+        per_T=20 if quiet else per_T,
+        quiet=quiet,
     )
 
 
@@ -276,25 +303,52 @@ def resolve_defaults(
     ts = ts_rule if Ts is None else Ts
     expo = p.speed * (ts / (T_REF * s)) / (TS_REF / T_REF) if p.speed != 1.0 else (ts / (T_REF * s)) / (TS_REF / T_REF)
     poles = tuple(complex(z**expo) for z in (0.65, 0.7, 0.75))
+    if p.quiet:
+        poles = tuple(complex(math.exp(-c * ts / p.T)) for c in QUIET_POLES)
     T = f"T = {p.T:.4g} s"
     why = f"Td/T = {p.delay_ratio:.3g}, σ/(τmax·T²/J) = {p.noise_ratio:.3g}: loop_speed"
     fast = f", ×{p.speed:.3g} ({why})" if p.speed != 1.0 else ""
+    quiet = (
+        f"very quiet: Td/T = {p.delay_ratio:.3g} <= {DELAY_FULL:g}, σ/(τmax·T²/J) = {p.noise_ratio:.3g} "
+        f"<= {NOISE_QUIET:g}"
+    )
     out = (
         ScaledDefault(
             "mpc.Ts",
             ts_rule,
             "s",
             f"T/{p.per_T} ({T}: {p.T_from} = {p.T_raw:.4g} s snapped to 1-2-5 × 0.5 s, within 0.5 ms … 50 s"
-            + (f"; T/10: Td/T = {p.delay_ratio:.3g} < {DELAY_SHORT:g}, the observer sped up)" if p.per_T != 5 else ")"),
+            + (
+                f"; T/20, {quiet})"
+                if p.quiet
+                else f"; T/10: Td/T = {p.delay_ratio:.3g} < {DELAY_SHORT:g}, the observer sped up)"
+                if p.per_T != 5
+                else ")"
+            ),
         ),
-        ScaledDefault("mpc.q_theta", 1.0 / (rt * rt), "per (1 mrad)²", f"1 × (θ_wing/θs)² (θs = {p.theta:.4g} rad)"),
+        ScaledDefault(
+            "mpc.Np",
+            QUIET_NP if p.quiet else 30,
+            "samples",
+            f"{QUIET_NP} = 3 T at T/20 ({quiet})" if p.quiet else "30 (the wing's)",
+        ),
+        ScaledDefault(
+            "mpc.q_theta",
+            (QUIET_Q if p.quiet else 1.0) / (rt * rt),
+            "per (1 mrad)²",
+            f"{QUIET_Q:g} × (θ_wing/θs)² ({quiet}; θs = {p.theta:.4g} rad)"
+            if p.quiet
+            else f"1 × (θ_wing/θs)² (θs = {p.theta:.4g} rad)",
+        ),
         ScaledDefault("mpc.r_torque", 1.0 / (p.r_tau * p.r_tau), "per (100 N·m)²", "1 × (800 N·m / τmax)²"),
         ScaledDefault("mpc.theta_max_rad", _clip(0.05 * rt, 1e-6, 10.0), "rad", "1.59 θs (the wing's 0.05 rad), ≤ 10"),
         ScaledDefault(
             "observer.poles",
             poles,
             "per sample",
-            f"exp(−c·Ts/T), c = (2.154, 1.783, 1.438){fast}: the wing's 0.65/0.7/0.75 at Ts = 0.1 s, {T}",
+            f"exp(−c·Ts/T), c = {QUIET_POLES} ({quiet}), {T}"
+            if p.quiet
+            else f"exp(−c·Ts/T), c = (2.154, 1.783, 1.438){fast}: the wing's 0.65/0.7/0.75 at Ts = 0.1 s, {T}",
         ),
         ScaledDefault(
             "observer.Q",
@@ -305,9 +359,9 @@ def resolve_defaults(
         ScaledDefault("observer.R", 0.01 * rs * rs, "rad²", "0.01 (σ/σ_wing)², σ_wing = 0.1°"),
         ScaledDefault(
             "observer.wind_filter_tau_s",
-            0.3 * s if p.speed == 1.0 else 0.3 * s / p.speed,
+            0.0 if p.quiet else 0.3 * s if p.speed == 1.0 else 0.3 * s / p.speed,
             "s",
-            f"0.6 T{f' / {p.speed:.3g} ({why})' if p.speed != 1.0 else ''} ({T})",
+            f"0: off ({quiet})" if p.quiet else f"0.6 T{f' / {p.speed:.3g} ({why})' if p.speed != 1.0 else ''} ({T})",
         ),
         ScaledDefault("observer.rate_tau_s", 2.0 * s, "s", f"4 T ({T})"),
         ScaledDefault("pid.Ts", ts, "s", "= mpc.Ts"),
