@@ -121,15 +121,22 @@ def vary(settings: Settings, variant: str, T: float) -> Settings:
     ×factor, the placed poles re-discretised at it), ``np`` (the horizon ×factor, rounded), ``poles`` (the
     observer's continuous-time poles ×factor), ``wf`` (the wind filter's time constant ×factor), ``r`` / ``q``
     (the MPC's torque / angle weight ×factor), ``seed`` (the IMU noise seed = factor), ``sigma`` (the IMU σ
-    ×factor, the design unchanged but for a Kalman R) or ``kalman`` (a
-    steady-state Kalman observer: R = σ², the wind a random walk of ``(factor·τmax)²·Ts/T`` per sample, θ and
-    θ' process noise 1e-6 σ² and 1e-6 (σ/Ts)²); ``T`` is the plant's time scale, s."""
+    ×factor, the design unchanged but for a Kalman R), ``kalman`` (a steady-state Kalman observer: R = σ², the
+    wind a random walk of ``(factor·τmax)²·Ts/T`` per sample, θ and θ' process noise 1e-6 σ² and 1e-6 (σ/Ts)²),
+    ``c=a/b/c`` (the observer's continuous-time poles −(a, b, c)/T, at the Ts so far) or ``wfT`` (the wind
+    filter's time constant = factor·T); applied in order; ``T`` is the plant's time scale, s."""
     ob, mpc, pid, noise = settings.observer, settings.mpc, settings.pid, settings.noise
     kal = 0.0
     for part in filter(None, variant.split(",")):
         key, _, text = part.partition("=")
+        if key == "c":
+            cs = [float(c) for c in text.split("/")]
+            ob = replace(ob, poles=tuple(complex(math.exp(-c * mpc.Ts / T)) for c in cs))
+            continue
         f = float(text)
-        if key == "ts":
+        if key == "wfT":
+            ob = replace(ob, wind_filter_tau_s=f * T)
+        elif key == "ts":
             mpc, pid = replace(mpc, Ts=mpc.Ts * f), replace(pid, Ts=pid.Ts * f)
             ob = replace(ob, poles=tuple(complex(z**f) for z in ob.poles))
         elif key == "np":
@@ -149,13 +156,25 @@ def vary(settings: Settings, variant: str, T: float) -> Settings:
         elif key == "kalman":
             kal = f
         else:
-            keys = "ts, np, poles, wf, r, q, seed, sigma, kalman"
+            keys = "ts, np, poles, wf, wfT, c, r, q, seed, sigma, kalman"
             raise SystemExit(f"bench_design_defaults: unknown variant key {key!r} ({keys})")
     if kal > 0.0:
         sigma = max(math.radians(noise.imu_sigma_deg), 1e-12)
         qw = (kal * settings.wing.tau_max_Nm) ** 2 * mpc.Ts / T
         ob = replace(ob, method="kalman", R=sigma * sigma, Q=(1e-6 * sigma**2, 1e-6 * (sigma / mpc.Ts) ** 2, qw))
     return replace(settings, observer=ob, mpc=mpc, pid=pid, noise=noise, scaled=())
+
+
+def resigma(settings: Settings, variant: str) -> Settings:
+    """``settings`` with a variant's ``sigma`` factor applied again (the design step chooses the identified σ of
+    model.toml over the given one: the variant's sensor is noisier than the one the design was identified with)."""
+    for part in filter(None, variant.split(",")):
+        key, _, text = part.partition("=")
+        if key == "sigma":
+            settings = replace(
+                settings, noise=replace(settings.noise, imu_sigma_deg=settings.noise.imu_sigma_deg * float(text))
+            )
+    return settings
 
 
 def row(name: str, path: Path, tau_max: float, delay: float | None, work: Path, variant: str = "") -> dict[str, object]:
@@ -170,7 +189,7 @@ def row(name: str, path: Path, tau_max: float, delay: float | None, work: Path, 
         tag = "".join(c if c.isalnum() else "_" for c in variant)
         vdir = work / f"variant-{path.stem}-{tag}"
         run = design_step(path, None, delay, vdir, settings=vary(settings, variant, T))
-        settings = load_design(vdir / "design.json").settings
+        settings = resigma(load_design(vdir / "design.json").settings, variant)
         name = f"{name} {variant}"
     model = run.design.model
     p = plant_scales(model, tau_max, math.radians(settings.noise.imu_sigma_deg))
@@ -247,14 +266,61 @@ def claim(ratio: float, causal_ratio: float, ratio_causal: float) -> str:
     return why + (f"; <= {RATIO_MAX:g}× causal" if ratio_causal <= RATIO_MAX else "")
 
 
+def quick(name: str, path: Path, tau_max: float, delay: float | None, work: Path, variant: str) -> str:
+    """One line for ``--quick``: the default design with ``variant`` (:func:`vary`), its review (upper gain
+    margin, delay margin, grid, warnings), chatter, and the 50 % τmax step's settle on noise seeds 0, 1, 2 with
+    the DAQP QP (the same law as cvxpy's, faster), the detection time and the oracle at T/5 (no causal limit)."""
+    given = with_tau_max(load_settings(None), tau_max)
+    run = design_step(path, None, delay, work / f"design-{path.stem}", settings=given)
+    settings = load_design(work / f"design-{path.stem}" / "design.json").settings
+    model = run.design.model
+    p = plant_scales(model, tau_max, math.radians(settings.noise.imu_sigma_deg))
+    if variant:
+        tag = "".join(c if c.isalnum() else "_" for c in variant)
+        run = design_step(path, None, delay, work / f"quick-{tag}", settings=vary(settings, variant, p.T))
+        settings = resigma(load_design(work / f"quick-{tag}" / "design.json").settings, variant)
+    t0 = 4.0 * p.T
+    table = {"kind": "torque_steps", "times_s": [t0], "torques_Nm": [0.5 * tau_max], "duration_s": t0 + 60.0 * p.T}
+    settings = replace(settings, mpc=replace(settings.mpc, qp_backend="daqp"), scenarios={"step_half_tau": table})
+    spec = SettlingSpec(**settling_scales(model, settings))
+    settles = []
+    for seed in (0, 1, 2):
+        s = replace(settings, noise=replace(settings.noise, seed=seed))
+        res = run_compare(model, s, ["step_half_tau"], ["mpc_constrained"], workers=1, settling=spec)
+        settles.append(res.metrics[("step_half_tau", "mpc_constrained")].settling_time_s)
+    detect = detection_time(model, settings, spec, t0, 0.5 * tau_max)
+    sc = scenario_from_mapping("step_half_tau", table)
+    at_base = replace(settings, mpc=replace(settings.mpc, Ts=p.T / T_REF_SAMPLES))
+    oracle = scenario_limit(model, at_base, sc, p.T / T_REF_SAMPLES, spec).settling_time_s
+    rv, ch = run.review, chatter(run.design, math.radians(settings.noise.imu_sigma_deg))
+    g = rv.grid
+    return (
+        f"{name} {variant or 'default'}: Ts {settings.mpc.Ts:g} s, GM up {rv.gain_margin_up:.3g}, delay margin "
+        f"{rv.delay_margin_s:.3g} s, grid {g.radius.size - g.n_unstable}/{g.radius.size}, {len(rv.warnings)} warnings, "
+        f"chatter {ch:.3g} N·m ({100 * ch / tau_max:.2g} % τmax), settle seeds 0/1/2 "
+        + "/".join(f"{t:.4g}" for t in settles)
+        + f" s (/ oracle {oracle:.4g} s: "
+        + "/".join(f"{t / oracle:.2f}" for t in settles)
+        + f"), wind estimate at half the step {detect:.4g} s"
+    )
+
+
 def main() -> None:
     """Print the table; exit 1 when a claim fails.
 
     ``bench_design_defaults.py --variant PLANT VARIANT ...`` prints the rows of one plant (a prefix of its name:
-    silverbox, emps, tabletop, wing) with each variant of :func:`vary` applied to its default design instead.
+    silverbox, emps, tabletop, wing) with each variant of :func:`vary` applied to its default design instead;
+    ``--quick PLANT VARIANT ...`` one line per variant (:func:`quick`: three noise seeds, no causal limit).
     """
     t_start = time.perf_counter()
     args = sys.argv[1:]
+    if args[:1] == ["--quick"] and len(args) > 2:
+        with tempfile.TemporaryDirectory(prefix="bench-defaults-") as tmp:
+            for case in identified(Path(tmp), args[1]):
+                for v in args[2:]:
+                    print(quick(*case, Path(tmp), v), flush=True)
+        print(f"({time.perf_counter() - t_start:.0f} s)")
+        return
     plant, variants = (args[1], args[2:]) if args[:1] == ["--variant"] and len(args) > 2 else ("", [""])
     with tempfile.TemporaryDirectory(prefix="bench-defaults-") as tmp:
         work = Path(tmp)

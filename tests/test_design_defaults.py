@@ -61,18 +61,18 @@ def test_rig_defaults_scale_with_tau_max_and_the_static_deflection() -> None:
     s = apply_defaults(RIG, with_tau_max(load_settings(None), 0.05))
     theta = 0.05 / 0.09  # the rig's static deflection, rad
     assert s.mpc.r_torque == pytest.approx((800 / 0.05) ** 2)
-    assert s.mpc.q_theta == pytest.approx(1.5 * (800 / NOMINAL_K / theta) ** 2)  # ×1.5: very quiet
+    assert s.mpc.q_theta == pytest.approx(2.4 * (800 / NOMINAL_K / theta) ** 2)  # ×2.4: very quiet
     assert s.mpc.theta_max_rad == pytest.approx(0.05 * theta / (800 / NOMINAL_K))
     assert s.safety.innovation_gate_floor_rad == pytest.approx(0.02 * theta / (800 / NOMINAL_K))
     assert s.observer.Q[2] == pytest.approx(3e8 * (0.05 / 800) ** 2)
     assert s.pid.Kp == pytest.approx(3200 * 0.02 / NOMINAL_J)  # same time scale T = 0.5 s as the wing
-    # a short delay (Td/T = 0.092) and a very quiet sensor (noise ratio 0.0028): T/20, the observer's
-    # continuous-time poles (6, 6, 2.6)/T, no wind filter, a 60-sample (1.5 s) horizon
-    assert s.mpc.Ts == 0.025
+    # a short delay (Td/T = 0.092) and a very quiet sensor (noise ratio 0.0028): T/40, the observer's
+    # continuous-time poles (6, 6, 2.6)/T, no wind filter, a 60-sample (0.75 s) horizon
+    assert s.mpc.Ts == 0.0125
     assert s.mpc.Np == 60
-    assert [complex(z).real for z in s.observer.poles] == pytest.approx([math.exp(-c * 0.05) for c in (6, 6, 2.6)])
+    assert [complex(z).real for z in s.observer.poles] == pytest.approx([math.exp(-c / 40) for c in (6, 6, 2.6)])
     assert s.observer.wind_filter_tau_s == 0.0
-    # the speed-up alone (a noisier sensor, noise ratio 0.004 > 0.003): T/10, the observer and filter ×1.4
+    # the speed-up alone (a noisier sensor, noise ratio 0.004 > 0.0035): T/10, the observer and filter ×1.4
     given = with_tau_max(load_settings(None), 0.05)
     s = apply_defaults(RIG, replace(given, noise=replace(given.noise, imu_sigma_deg=0.143)))
     assert (s.mpc.Ts, s.mpc.Np) == (0.05, 30)
@@ -168,7 +168,7 @@ def test_config_dump(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None
     assert "2.56e+08" in rows["mpc.r_torque"]
     assert "per (100 N·m)²" in rows["mpc.r_torque"]
     assert "scaled: 1 × (800 N·m / τmax)²" in rows["mpc.r_torque"]
-    assert "scaled: 60 = 3 T at T/20 (very quiet" in rows["mpc.Np"]  # the rig's quiet sensor (noise ratio 0.0028)
+    assert "scaled: 60 = 1.5 T at T/40 (very quiet" in rows["mpc.Np"]  # the rig's quiet sensor (noise ratio 0.0028)
     assert len(rows) > 60
     code, out, err = run_cli(["config"], capsys)
     assert code == 2
@@ -194,7 +194,7 @@ def test_config_dump_shows_what_tune_sweep_and_the_noise_choice_resolve(
     assert "step_50pct" in rows["sweep.scenarios"]
     assert "step_15lb" not in rows["sweep.scenarios"]
     assert "'step_50pct'" in rows["tune.ensemble_scenario"]
-    assert "[20, 240]" in rows["tune.Np"]  # the wing's [5, 60] × (T/Ts)/5 at the very quiet T/20
+    assert "[40, 480]" in rows["tune.Np"]  # the wing's [5, 60] × (T/Ts)/5 at the very quiet T/40
     assert "scaled:" in rows["tune.Np"]
     assert "[1, 2]" in rows["tune.r_torque"]
     assert "given" in rows["tune.r_torque"]
@@ -219,13 +219,13 @@ def test_short_delay_speed_up_is_a_rule_of_dimensionless_ratios() -> None:
 
     sigma = math.radians(0.1)
     rig = plant_scales(RIG, 0.05, sigma)
-    assert (rig.speed, rig.per_T, rig.quiet) == (1.4, 20, True)  # very quiet (noise ratio 0.0028): T/20
+    assert (rig.speed, rig.per_T, rig.quiet) == (1.4, 40, True)  # very quiet (noise ratio 0.0028): T/40
     assert rig.delay_ratio == pytest.approx(0.046 / 0.5)
     assert rig.noise_ratio == pytest.approx(sigma * 0.02 / (0.05 * 0.25))
     a, b = 0.01, 1e-6  # time ×a, torque ×b: the same ratios, so the same rule
     small_rig = RollModel(J=0.02 * b * a * a, K=0.09 * b, B=0.006 * b * a, Td=0.046 * a)
     small = plant_scales(small_rig, 0.05 * b, sigma)
-    assert (small.speed, small.per_T, small.quiet) == (1.4, 20, True)
+    assert (small.speed, small.per_T, small.quiet) == (1.4, 40, True)
     assert small.delay_ratio == pytest.approx(rig.delay_ratio, rel=1e-12)
     s_small = apply_defaults(small_rig, with_tau_max(load_settings(None), 0.05 * b))
     s_rig = apply_defaults(RIG, with_tau_max(load_settings(None), 0.05))
@@ -238,11 +238,11 @@ def test_short_delay_speed_up_is_a_rule_of_dimensionless_ratios() -> None:
     assert sb.noise_ratio == pytest.approx(0.0143, abs=1e-4)
     assert (sb.speed, sb.per_T) == (0.7, 5)
     emps = plant_scales(RollModel(J=94.79, K=0.0, B=207.4, Td=0.001), 150.0, sigma)
-    assert (emps.speed, emps.per_T, emps.quiet) == (1.4, 10, False)  # noise ratio 0.0044 > 0.003: not very quiet
+    assert (emps.speed, emps.per_T, emps.quiet) == (1.4, 10, False)  # noise ratio 0.0044 > 0.0035: not very quiet
     assert not sb.quiet
-    assert very_quiet(0.25, 0.003)
-    assert not very_quiet(0.26, 0.003)
-    assert not very_quiet(0.0, 0.0031)
+    assert very_quiet(0.25, 0.0035)
+    assert not very_quiet(0.26, 0.0035)
+    assert not very_quiet(0.0, 0.0036)
     assert loop_speed(1.0, 0.0) == (1.0, 5)
     assert loop_speed(0.25, 0.005) == (1.4, 10)
     assert loop_speed(0.625, 0.0) == (pytest.approx(1.2), 5)  # half way along the ramp; T/5 above Td/T = 0.5
@@ -276,13 +276,13 @@ def test_rig_very_quiet_rule_settles_a_half_tau_max_step_within_2_5_oracles(monk
     fast = apply_defaults(RIG, given)
     monkeypatch.setattr(defaults, "SPEED_MAX", 1.0)  # and without the speed-up (T/5, the wing's speed)
     slow = apply_defaults(RIG, given)
-    assert (quiet.mpc.Ts, fast.mpc.Ts, slow.mpc.Ts) == (0.025, 0.05, 0.1)
+    assert (quiet.mpc.Ts, fast.mpc.Ts, slow.mpc.Ts) == (0.0125, 0.05, 0.1)
     t_quiet, t_fast, t_slow = settle(quiet), settle(fast), settle(slow)
     base = replace(slow, scenarios={"half": table})
     spec = SettlingSpec(**settling_scales(RIG, base))
     oracle = scenario_limit(RIG, base, scenario_from_mapping("half", table), 0.1, spec).settling_time_s
     assert t_fast < 0.75 * t_slow, (t_fast, t_slow)  # measured 1.85 s against 2.6 s
-    assert t_quiet < 0.75 * t_fast, (t_quiet, t_fast)  # measured 1.225 s
+    assert t_quiet < 0.75 * t_fast, (t_quiet, t_fast)  # measured 1.2375 s
     assert t_quiet <= 2.5 * oracle, (t_quiet, oracle)  # oracle 0.5 s (docs/design.md)
 
 

@@ -86,7 +86,7 @@ def test_the_rigs_space_is_the_wings_under_the_plant_map() -> None:
     """Each range relative to the plant's default design is the wing's relative to the wing's.
 
     At σ 0.15° (noise ratio 0.0042): the rig's default is then the plant map of the wing's (T/10, ×1.4); with a
-    quieter sensor (noise ratio <= 0.003) its default leaves the map on purpose (T/20, the angle weight ×1.5, no
+    quieter sensor (noise ratio <= 0.0035) its default leaves the map on purpose (T/40, the angle weight ×2.4, no
     wind filter, its own observer poles: docs/design.md, "Tabletop rig"), the [tune] space does not."""
     w, r = resolved(WING, 800.0), resolved(RIG, 0.05, 0.15)
     assert r.mpc.r_torque == pytest.approx(2.56e8)  # (800 N·m / 0.05 N·m)²: the rig's default, not the wing's 1

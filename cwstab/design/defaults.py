@@ -79,24 +79,27 @@ NOISE_SLOW = 0.0125
 """The slow-down is none up to ``NOISE_NONE``, full (:data:`SPEED_MIN`) from this noise ratio, linear between."""
 
 
-NOISE_QUIET = 0.003
+NOISE_QUIET = 0.0035
 """A short-delay plant (``Td/T <= DELAY_FULL``) with a noise ratio at most this is *very quiet*: its loop is
-sampled at ``Ts = T/20`` with the observer poles :data:`QUIET_POLES`, no wind filter, the angle weight
-×:data:`QUIET_Q` and a horizon of :data:`QUIET_NP` samples (the same 1.5 s = 3 T as 30 at T/10). On the rig
-(noise ratio 0.0028) its 50 % τmax step settles in 1.225 / 1.275 / 1.25 s on noise seeds 0 / 1 / 2 (the speed-up
-alone: 1.85 s), upper gain margin 2.015; it needs the quiet sensor: the same design with σ ×1.3 (noise ratio
-0.0036) no longer settles on seeds 0 and 1 (docs/design.md), so EMPS (0.0044) keeps the speed-up."""
+sampled at ``Ts = T/40`` with the observer poles :data:`QUIET_POLES`, no wind filter, the angle weight
+×:data:`QUIET_Q` and a horizon of :data:`QUIET_NP` samples (1.5 T). On the identified rig (noise ratio 0.0028)
+its 50 % τmax step settles in 1.2375 s on noise seeds 0, 1 and 2 (2.48× the oracle; the speed-up alone at T/10:
+1.85 s), upper gain margin 2.09, and as fast with σ ×1.3 (noise ratio 0.0036); at T/20 the same poles settled
+in 1.225 / 1.275 / 1.25 s (GM 2.01) and no longer settled with σ ×1.1 on seed 0 (docs/design.md). EMPS (noise
+ratio 0.0044) keeps the speed-up."""
 QUIET_POLES = (6.0, 6.0, 2.6)
 """The very quiet plant's continuous-time observer poles, × 1/T (the speed-up's ×1.4: 3.0, 2.5, 2.0)."""
-QUIET_Q = 1.5
+QUIET_Q = 2.4
 """The very quiet plant's angle weight, × the scaled ``mpc.q_theta``."""
+QUIET_PER_T = 40
+"""The very quiet plant's samples per time scale (Ts = T/40: the rig's 46 ms delay is 3.7 samples of 12.5 ms)."""
 QUIET_NP = 60
-"""The very quiet plant's horizon, samples past the delay (3 T at T/20; the wing's 30 elsewhere)."""
+"""The very quiet plant's horizon, samples past the delay (1.5 T at T/40; the wing's 30 elsewhere)."""
 
 
 def very_quiet(delay_ratio: float, noise_ratio: float) -> bool:
     """True for a plant with a short delay (``Td/T <= DELAY_FULL``) and a very quiet sensor
-    (``σ/(τmax·T²/J) <= NOISE_QUIET``): :data:`NOISE_QUIET`'s faster loop at T/20."""
+    (``σ/(τmax·T²/J) <= NOISE_QUIET``): :data:`NOISE_QUIET`'s faster loop at T/40."""
     return delay_ratio <= DELAY_FULL and noise_ratio <= NOISE_QUIET
 
 
@@ -182,9 +185,9 @@ class PlantScales:
     speed : float
         The observer's and the wind filter's speed factor (:func:`loop_speed`; 1 on the wing, < 1: slower).
     per_T : int
-        Samples per time scale, ``T / Ts`` (5 on the wing, 10 on a short-delay plant, 20 on a very quiet one).
+        Samples per time scale, ``T / Ts`` (5 on the wing, 10 on a short-delay plant, 40 on a very quiet one).
     quiet : bool
-        The plant is very quiet (:func:`very_quiet`): T/20, the observer poles :data:`QUIET_POLES`, no wind
+        The plant is very quiet (:func:`very_quiet`): T/40, the observer poles :data:`QUIET_POLES`, no wind
         filter, the angle weight ×:data:`QUIET_Q`, :data:`QUIET_NP` samples of horizon.
     """
 
@@ -260,7 +263,7 @@ def plant_scales(model: RollModel, tau_max: float, sigma_rad: float) -> PlantSca
         delay_ratio=td / T,
         noise_ratio=noise_ratio,
         speed=speed,
-        per_T=20 if quiet else per_T,
+        per_T=QUIET_PER_T if quiet else per_T,
         quiet=quiet,
     )
 
@@ -319,7 +322,7 @@ def resolve_defaults(
             "s",
             f"T/{p.per_T} ({T}: {p.T_from} = {p.T_raw:.4g} s snapped to 1-2-5 × 0.5 s, within 0.5 ms … 50 s"
             + (
-                f"; T/20, {quiet})"
+                f"; T/{QUIET_PER_T}, {quiet})"
                 if p.quiet
                 else f"; T/10: Td/T = {p.delay_ratio:.3g} < {DELAY_SHORT:g}, the observer sped up)"
                 if p.per_T != 5
@@ -330,7 +333,7 @@ def resolve_defaults(
             "mpc.Np",
             QUIET_NP if p.quiet else 30,
             "samples",
-            f"{QUIET_NP} = 3 T at T/20 ({quiet})" if p.quiet else "30 (the wing's)",
+            f"{QUIET_NP} = 1.5 T at T/{QUIET_PER_T} ({quiet})" if p.quiet else "30 (the wing's)",
         ),
         ScaledDefault(
             "mpc.q_theta",
