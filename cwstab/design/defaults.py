@@ -16,7 +16,8 @@ The scales:
   beyond :data:`cwstab.ranges.MAX_DELAY_SAMPLES` samples of it, 10 T, is refused there, naming ``mpc.Ts``);
   ``T/10`` with a faster observer on a plant with a short delay and a quiet sensor, a slower observer at T/5
   on one with a short delay and a noisy sensor (:func:`loop_speed`, from the dimensionless ``Td/T`` and
-  ``σ/(τmax·T²/J)``: 1 and T/5 on the wing);
+  ``σ/(τmax·T²/J)``: 1 and T/5 on the wing); ``T/40`` with its own observer poles, weight and horizon on a
+  short-delay plant with a very quiet sensor (:func:`very_quiet`: the rig);
 * the angle scale ``θs``: the static deflection ``τmax/K``, or ``τmax·T²/J`` for an integrating plant
   (``K·T² < 0.1·J``: the angle the full torque moves the inertia in one time scale); taken as the wing's
   800/25489 rad within ±12 % of it (:func:`snap_near`);
