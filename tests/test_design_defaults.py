@@ -240,6 +240,7 @@ def test_short_delay_speed_up_is_a_rule_of_dimensionless_ratios() -> None:
     emps = plant_scales(RollModel(J=94.79, K=0.0, B=207.4, Td=0.001), 150.0, sigma)
     assert (emps.speed, emps.per_T, emps.quiet) == (1.4, 10, False)  # noise ratio 0.0044 > 0.0035: not very quiet
     assert not sb.quiet
+    assert plant_scales(SILVERBOX, 0.1, 0.0).per_T == 10  # noise-free: very quiet, but T/40 < mpc.Ts's 0.1 ms
     assert very_quiet(0.25, 0.0035)
     assert not very_quiet(0.26, 0.0035)
     assert not very_quiet(0.0, 0.0036)

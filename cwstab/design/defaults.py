@@ -96,6 +96,8 @@ QUIET_PER_T = 40
 """The very quiet plant's samples per time scale (Ts = T/40: the rig's 46 ms delay is 3.7 samples of 12.5 ms)."""
 QUIET_NP = 60
 """The very quiet plant's horizon, samples past the delay (1.5 T at T/40; the wing's 30 elsewhere)."""
+TS_MIN = 1e-4
+"""``mpc.Ts``'s lower bound, s: a plant whose T/40 is shorter keeps the speed-up's T/10 (a noise-free Silverbox)."""
 
 
 def very_quiet(delay_ratio: float, noise_ratio: float) -> bool:
@@ -248,7 +250,7 @@ def plant_scales(model: RollModel, tau_max: float, sigma_rad: float) -> PlantSca
     r_sigma = sigma_rad / SIGMA_REF if sigma_rad > 0.0 else NOISE_FREE_SIGMA * THETA_REF * r_theta / SIGMA_REF
     noise_ratio = sigma_rad * model.J / (tau_max * T * T)
     speed, per_T = loop_speed(td / T, noise_ratio)
-    quiet = very_quiet(td / T, noise_ratio)
+    quiet = very_quiet(td / T, noise_ratio) and T / QUIET_PER_T >= TS_MIN
     return PlantScales(
         T_raw=T_raw,
         T_from=T_from,
