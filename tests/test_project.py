@@ -101,8 +101,10 @@ def test_make_report_project_on_the_rig_end_to_end(tmp_path: Path) -> None:
     shutil.copytree(RIG, root / "rig")
     with (root / "rig" / "cwstab.toml").open("a") as f:  # + a small robustness sweep, in this process
         f.write("\n[report]\nsweep_samples = 2\n")
-    with (root / "rig" / "rig_config.toml").open("a") as f:
-        f.write("\n[sweep]\nworkers = 1\ncontrollers = ['mpc_unconstrained']\n")
+    with (root / "rig" / "rig_config.toml").open("a") as f:  # the flow, not the design: at the rig's default T/40
+        # (docs/design.md "very quiet") the limit LPs alone took 180 s; Ts = T/10 keeps them small (the rule
+        # itself: tests/test_design_defaults.py)
+        f.write("\n[sweep]\nworkers = 1\ncontrollers = ['mpc_unconstrained']\n\n[mpc]\nTs = 0.05\n")
     r = run_make(root, "report", "PROJECT=rig/cwstab.toml", "PROJECT_OUT=out")
     assert r.returncode == 0, r.stderr[-3000:]
     out = root / "out"
