@@ -7,7 +7,6 @@ writing a child's preparation data. Here the signal is sent *during* the start, 
 
 from __future__ import annotations
 
-import os
 import signal
 import subprocess
 import sys
