@@ -158,7 +158,10 @@ def test_cli_tunes_the_rig_in_its_own_scale(tmp_path: Path, capsys: pytest.Captu
     rig_config = (Path(__file__).parent / "data" / "rig" / "rig_config.toml").read_text(encoding="utf-8")
     cfg = tmp_path / "cfg.toml"
     cfg.write_text(
-        rig_config + '\n[tune]\nscenarios = ["step_50pct"]\nensemble_samples = 8\ngrid_points = 2\nNp = [10, 40]\n',
+        # Ts at T/10: the scale of the search space is tested, not the very quiet rule's T/40 (4× the steps)
+        rig_config
+        + "\n[mpc]\nTs = 0.05\n"
+        + '\n[tune]\nscenarios = ["step_50pct"]\nensemble_samples = 8\ngrid_points = 2\nNp = [10, 40]\n',
         encoding="utf-8",
     )
     out = tmp_path / "tune"
