@@ -32,6 +32,12 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 from cwstab.config import Settings
+from cwstab.design.review_grid import GRID_FACTORS_WING as GRID_FACTORS_WING  # re-exported: the review grid
+from cwstab.design.review_grid import GRID_MIN_HALF as GRID_MIN_HALF
+from cwstab.design.review_grid import GRID_STEPS as GRID_STEPS
+from cwstab.design.review_grid import GRID_TD_FRAC as GRID_TD_FRAC
+from cwstab.design.review_grid import GridSpec as GridSpec
+from cwstab.design.review_grid import review_grid as review_grid
 from cwstab.errors import ConfigError, CwstabError
 from cwstab.model import NOMINAL_J, NOMINAL_K, RollModel
 
@@ -127,12 +133,6 @@ def loop_speed(delay_ratio: float, noise_ratio: float) -> tuple[float, int]:
     noisy = 1.0 - _ramp(noise_ratio, NOISE_NONE, NOISE_SLOW)
     speed = 1.0 + short * ((SPEED_MAX - 1.0) * quiet - (1.0 - SPEED_MIN) * noisy)
     return speed, 10 if speed > 1.0 and delay_ratio < DELAY_SHORT else 5
-
-
-GRID_MIN_HALF = 0.3
-"""Smallest half-width of the review grid's J, K, B factors (the paper-era ±30 %, wider than the ±10 % asked)."""
-GRID_TD_FRAC = 0.2
-"""Smallest half-width of the review grid's delay, as a fraction of Td (the wing's ±2 samples = ±0.2 s)."""
 
 
 def snap_125(ratio: float) -> float:
@@ -422,56 +422,6 @@ def apply_defaults(model: RollModel, settings: Settings) -> Settings:
             rules = "; ".join(f"{section}.{k} = {values[f'{section}.{k}'].rule}" for k in kw)
             raise ConfigError(f"{exc} (a default scaled with the plant: {rules}; set it in a config)") from None
     return replace(settings, scaled=(), **parts)
-
-
-@dataclass(frozen=True)
-class GridSpec:
-    """The review grid of a design (:func:`cwstab.design.margins.robustness_grid`).
-
-    Attributes
-    ----------
-    factors : tuple of float
-        Factors on J, K and B (7, symmetric about 1).
-    td_offsets : tuple of float
-        Offsets of the plant delay, samples (9, symmetric about 0; fractional ones use the exact model).
-    rule : str
-        Where the half-widths came from.
-    """
-
-    factors: tuple[float, ...]
-    td_offsets: tuple[float, ...]
-    rule: str
-
-
-GRID_FACTORS_WING: tuple[float, ...] = (0.7, 0.8, 0.9, 1.0, 1.1, 1.2, 1.3)
-"""The ±30 % factors (= :data:`cwstab.design.margins.GRID_FACTORS`; a test checks it)."""
-GRID_STEPS = (-1.0, -0.75, -0.5, -0.25, 0.0, 0.25, 0.5, 0.75, 1.0)
-"""The delay offsets as fractions of the delay half-width."""
-
-
-def review_grid(model: RollModel, Ts: float, stderr: dict[str, float] | None = None) -> GridSpec:
-    """The review grid for ``model`` at sample time ``Ts`` (s), from its identified standard errors (SI).
-
-    J, K, B: ±h with h = max(30 %, the largest 95 % half-width 1.96·σ/value of J, K, B), at most 90 %; the
-    delay: ±h_Td seconds with h_Td = max(20 % of Td, 1.96·σ_Td, Ts/10), as 9 offsets in samples. The nominal
-    wing gives the paper-era grid exactly (±30 %, ±2 samples at Ts = 0.1 s).
-    """
-    se = {k: v for k, v in (stderr or {}).items() if math.isfinite(v)}
-    rel = [1.96 * se[k] / abs(v) for k, v in (("J", model.J), ("K", model.K), ("B", model.B)) if k in se and v > 0]
-    h = min(max([GRID_MIN_HALF, *rel]), 0.9)
-    if h == GRID_MIN_HALF:
-        factors = GRID_FACTORS_WING
-        why = "J, K, B ±30 % (the minimum; the 95 % intervals are narrower)"
-    else:
-        factors = tuple(round(1.0 + h * i / 3.0, 12) for i in range(-3, 4))
-        why = f"J, K, B ±{100 * h:.3g} % (the widest identified 95 % interval)"
-    td = model.Td or 0.0
-    cands = [(GRID_TD_FRAC * td, "20 % of Td"), (0.1 * Ts, "Ts/10")]
-    if "Td" in se:
-        cands.append((1.96 * se["Td"], "the identified 95 % interval"))
-    h_td, td_why = max(cands)
-    width = h_td / Ts
-    return GridSpec(factors, tuple(width * f for f in GRID_STEPS), f"{why}; Td ±{h_td:.4g} s ({td_why})")
 
 
 def settling_scales(model: RollModel, settings: Settings) -> dict[str, float]:
