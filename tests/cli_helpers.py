@@ -16,3 +16,13 @@ def run_cli(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, s
         code = int(exc.code or 0)
     out, err = capsys.readouterr()
     return code, out, err
+
+
+TINY_CONFIG = """
+[scenarios.tiny]
+kind = "weight_steps"
+duration_s = 6.0
+times_s = [1.0]
+weights_lb = [15.0]
+"""
+"""A config with one short scenario, ``tiny`` (a 15 lb step at 1 s, 6 s long): the CLI compare tests' run."""

@@ -5,21 +5,14 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from cli_helpers import TINY_CONFIG
 from cli_helpers import run_cli as _run
-
-CFG = """
-[scenarios.tiny]
-kind = "weight_steps"
-duration_s = 6.0
-times_s = [1.0]
-weights_lb = [15.0]
-"""
 
 
 @pytest.fixture
 def cfg(tmp_path: Path) -> Path:
     p = tmp_path / "design.toml"
-    p.write_text(CFG, encoding="utf-8")
+    p.write_text(TINY_CONFIG, encoding="utf-8")
     return p
 
 

@@ -7,6 +7,7 @@ import math
 from pathlib import Path
 
 import pytest
+from cli_helpers import TINY_CONFIG
 from cli_helpers import run_cli as _run
 
 from cwstab.compare.sensor_outputs import HEADER, read_sensor_metrics
@@ -15,19 +16,11 @@ from cwstab.config import Settings, with_tau_max
 from cwstab.errors import ConfigError
 from cwstab.model import RollModel
 
-CFG = """
-[scenarios.tiny]
-kind = "weight_steps"
-duration_s = 6.0
-times_s = [1.0]
-weights_lb = [15.0]
-"""
-
 
 @pytest.fixture
 def cfg(tmp_path: Path) -> Path:
     p = tmp_path / "c.toml"
-    p.write_text(CFG, encoding="utf-8")
+    p.write_text(TINY_CONFIG, encoding="utf-8")
     return p
 
 
