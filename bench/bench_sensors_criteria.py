@@ -16,7 +16,7 @@ Then the torque chatter (std of the command over the last 15 s of the 15 lb step
 tuning grid (J, K, B ±10 %, Td ±1 sample): unstable plants, gain and delay margins. ``--quick``: the 15 lb step
 and the grid only (a few seconds; what tests/test_sensors_criteria.py checks). ``--seeds N``: the settles over
 the IMU-noise seeds 0 … N−1 instead (median and worst per scenario, both designs): one seed's settle is partly
-luck (the band is the noise floor).
+luck (the band is the noise floor). ``--config FILE``: another design than examples/gyro_100hz.toml.
 """
 
 from __future__ import annotations
@@ -42,7 +42,12 @@ STEP_GAIN, COSINE_GAIN = 0.85, 0.90
 LIMIT_FACTOR, OUT_OF_REACH_FACTOR = 1.15, 1.05
 TUNING_FACTORS = (0.9, 1.0, 1.1)
 TUNING_TD = (-1.0, 0.0, 1.0)
-LIMITS: dict[str, tuple[float, float]] = {}
+LIMITS: dict[str, tuple[float, float]] = {
+    "step_15lb": (3.1, 2.0),
+    "step_25lb": (3.1, 2.1),
+    "step_30lb": (3.0, 2.2),
+    "cosine_gust": (5.5, 4.6),
+}
 """Per scenario: the causal limit (s) of "angle @ control rate" and of "angle + rate @ IMU rate" at chatter
 22.6 N·m (the default's), κ = 3, 200 / 20 taps: ``python bench/sensors_limits.py SCENARIO`` (docs/limit.md)."""
 
@@ -57,9 +62,9 @@ def default() -> Settings:
     return daqp(Settings())
 
 
-def chosen() -> Settings:
-    """The chosen angle + gyro @ 100 Hz design, as documented (examples/gyro_100hz.toml)."""
-    return daqp(load_settings(CONFIG))
+def chosen(path: Path = CONFIG) -> Settings:
+    """The chosen angle + gyro @ 100 Hz design, as documented (examples/gyro_100hz.toml), or the config ``path``."""
+    return daqp(load_settings(path))
 
 
 def run(settings: Settings, name: str) -> tuple[float, float, float]:
@@ -86,13 +91,16 @@ def verdict(settle: float, target: float, limit: float | None) -> str:
     return "met" if settle <= min(target, LIMIT_FACTOR * limit) + 1e-9 else "not met"
 
 
-def main(quick: bool) -> int:
+def main(quick: bool, path: Path = CONFIG) -> int:
     """Print the table (module docstring)."""
     t0 = time.perf_counter()
     names = ("step_15lb",) if quick else SCENARIOS
-    base, ours = default(), chosen()
-    print(f"chosen design: {CONFIG.name}; constrained MPC, DAQP, nominal wing")
-    print("| scenario | default s | chosen s | target s | limit s (angle+rate @ 100 Hz) | chosen / limit | verdict |")
+    base, ours = default(), chosen(path)
+    print(f"chosen design: {path.name}; constrained MPC, DAQP, nominal wing")
+    print(
+        "| scenario | default s (its limit: angle @ 10 Hz) | chosen s | target s | limit s (angle + rate @ 100 Hz) | "
+        "chosen / limit | verdict |"
+    )
     print("|---|---|---|---|---|---|---|")
     chatter = {}
     for sc in names:
@@ -101,11 +109,12 @@ def main(quick: bool) -> int:
         if sc == "step_15lb":
             chatter = {"default": ch_d, "chosen": ch_c}
         target = (COSINE_GAIN if sc == "cosine_gust" else STEP_GAIN) * t_d
-        lim = LIMITS.get(sc, (math.nan, math.nan))[1]
+        lim0, lim = LIMITS.get(sc, (math.nan, math.nan))
         lim_v = lim if math.isfinite(lim) else None
         ratio = f"{t_c / lim:.2f}" if lim_v else "—"
         print(
-            f"| {sc} | {t_d:.1f} | {t_c:.1f} | {target:.2f} | {lim:.2f} | {ratio} | {verdict(t_c, target, lim_v)} |",
+            f"| {sc} | {t_d:.1f} ({lim0:.1f}) | {t_c:.1f} | {target:.2f} | {lim:.1f} | {ratio} | "
+            f"{verdict(t_c, target, lim_v)} |",
             flush=True,
         )
     print(
@@ -122,7 +131,7 @@ def main(quick: bool) -> int:
     return 0
 
 
-def seeds(n: int) -> int:
+def seeds(n: int, path: Path = CONFIG) -> int:
     """``--seeds N``: median and worst settle over the noise seeds 0 … n−1 of both designs per scenario."""
     t0 = time.perf_counter()
     print(f"settle over IMU-noise seeds 0-{n - 1} (median / worst), constrained MPC, nominal wing")
@@ -130,7 +139,7 @@ def seeds(n: int) -> int:
     print("|---|---|---|---|")
     for sc in SCENARIOS:
         cells = []
-        for st in (default(), chosen()):
+        for st in (default(), chosen(path)):
             ts = [run(replace(st, noise=replace(st.noise, seed=k)), sc)[0] for k in range(n)]
             cells.append(f"{float(np.median(ts)):.1f} / {max(ts):.1f}")
         t_d = run(default(), sc)[0]
@@ -142,6 +151,7 @@ def seeds(n: int) -> int:
 
 if __name__ == "__main__":
     args = sys.argv[1:]
+    cfg = Path(args[args.index("--config") + 1]) if "--config" in args else CONFIG
     if "--seeds" in args:
-        sys.exit(seeds(int(args[args.index("--seeds") + 1])))
-    sys.exit(main("--quick" in args))
+        sys.exit(seeds(int(args[args.index("--seeds") + 1]), cfg))
+    sys.exit(main("--quick" in args, cfg))

@@ -1,18 +1,22 @@
 """Search a robust angle + gyro @ 100 Hz design for issue 21's criteria (selection over all six scenarios).
 
-``python bench/sensors_search.py [--trials N] [--seed S] [--ramp] [--out FILE]``: optuna (TPE, seeded) over the
-IMU estimator's Kalman Q (q on τw; the rate's qv as the ratio q/qv, which is what decides the tuning grid's
-stability; qθ on the angle), the R scale κ, the wind filter τ, the MPC's q_theta / r_torque / Np and (``--ramp``)
-the disturbance structure (constant / ramp with its qr and rate τ). One trial:
+``python bench/sensors_search.py [--trials N] [--seed S] [--space broad|ramp] [--objective all|steps] [--out F]``:
+optuna (TPE, seeded) over the IMU estimator's Kalman Q (q on τw; the rate's qv as the ratio q/qv, which is what
+decides the tuning grid's stability; qθ on the angle), the R scale κ, the wind filter τ, the MPC's q_theta /
+r_torque / Np and the disturbance structure (``broad``: constant or ramp; ``ramp``: the ramp model, with its qr and
+rate τ, in the region the broad run found; :data:`SPACES`). ``--scan``: the tuning grid's stability over q, q/qv
+and the wind filter only. One trial:
 
 1. the design; every plant of the issue's tuning grid (J, K, B ±10 %, Td ±1 sample) stable, else rejected;
 2. the constrained MPC (DAQP) on the nominal wing, scenario by scenario, hardest first (cosine gust, then the
    15 lb step, whose torque chatter — the torque's std over the last 15 s — must stay ≤ the default's); the
    trial stops as soon as its score exceeds the best complete trial's;
-3. score: a scenario above its issue target (0.85 × the default's settle on the step-like scenarios, 0.9 × on the
-   cosine gust) scores 2 + settle / target (a violated hard requirement); otherwise settle / the criterion's
-   bound (min(target, 1.15 × the causal limit of "angle + rate @ IMU rate"), or 1.05 × the limit where the
-   limit is above the target); the trial's score is the worst over the six scenarios.
+3. score (``--objective all``): a scenario above its issue target (0.85 × the default's settle on the step-like
+   scenarios, 0.9 × on the cosine gust) scores 2 + settle / target (a violated hard requirement); otherwise
+   settle / the criterion's bound (min(target, 1.15 × the causal limit of "angle + rate @ IMU rate"), or
+   1.05 × the limit where the limit is above the target); the trial's score is the worst over the six
+   scenarios. ``--objective steps``: the worst over the five step-like scenarios, the cosine gust's target kept
+   as a hard requirement (its limit is out of reach of every design found: docs/control.md).
 
 Limits: build/limits/limits_*.csv (``bench/sensors_limits.py``) where present, else :data:`PROVISIONAL`.
 
@@ -143,6 +147,18 @@ def score(sc: str, t: float, target: float, limit: float) -> float:
     return t / bound
 
 
+def stability_scan() -> None:
+    """``--scan``: unstable plants of the tuning grid over q, the ratio q/qv and the wind filter (constant model,
+    the other knobs at their defaults): what makes the gyro's filter fragile and what makes it robust."""
+    ratios = (3e7, 1e8, 3e8, 1e9, 1e10)
+    print("| q (N·m)² | wind filter s | " + " | ".join(f"q/qv {r:g}" for r in ratios) + " |")
+    print("|---|---|" + "---|" * len(ratios))
+    for q in (300.0, 1000.0, 3000.0):
+        for wf in (0.0, 0.15, 0.3, 1.0):
+            cells = [str(grid_unstable(candidate({"q": q, "qv": q / r, "wf": wf}))[0]) for r in ratios]
+            print(f"| {q:g} | {wf:g} | " + " | ".join(cells) + " |", flush=True)
+
+
 def main() -> None:
     import optuna
 
@@ -151,7 +167,17 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", type=Path, default=Path("build/search/trials.jsonl"))
     ap.add_argument("--space", choices=sorted(SPACES), default="ramp", help="the search space (SPACES)")
+    ap.add_argument(
+        "--objective",
+        choices=("all", "steps"),
+        default="all",
+        help="all: the worst score over the six; steps: over the step-like five, the cosine gust's target a constraint",
+    )
+    ap.add_argument("--scan", action="store_true", help="only the tuning grid's stability over q, q/qv, wind filter")
     a = ap.parse_args()
+    if a.scan:
+        stability_scan()
+        return
     a.out.parent.mkdir(parents=True, exist_ok=True)
     today = {sc: one(base(), sc) for sc in SCENARIOS}
     tgt = targets(today)
@@ -189,7 +215,10 @@ def main() -> None:
             for sc in ORDER:
                 t, pk, ch = one(st, sc)
                 res[sc] = [t, pk, ch]
-                worst = max(worst, score(sc, t, tgt[sc], lim[sc]))
+                sc_score = score(sc, t, tgt[sc], lim[sc])
+                if a.objective == "steps" and sc == "cosine_gust" and sc_score < 2.0:
+                    sc_score = 0.0  # its target met: the score is the step-like scenarios' alone
+                worst = max(worst, sc_score)
                 if sc == "step_15lb" and ch > cap:
                     worst = max(worst, 5.0 + ch / cap)
                 if worst > best[0]:
@@ -211,6 +240,11 @@ def main() -> None:
             {"q": q, "ratio": ratio, "qth": 1e-10, "kappa": 1, "wf": wf, "q_theta": 1, "r_torque": 1, "Np": 30}
             | ({"disturbance": "constant"} if "disturbance" in SPACES[a.space] else {})
             | ({"qr": 100.0, "rate_tau": 3.0} if a.space == "ramp" else {})
+        )
+    if a.space == "ramp":  # the best of the first ramp run (examples/gyro_100hz.toml's values)
+        study.enqueue_trial(
+            {"q": 1190, "ratio": 4.2e8, "qth": 1.07e-8, "kappa": 0.694, "wf": 0.238, "q_theta": 0.934}
+            | {"r_torque": 1.84, "Np": 26, "qr": 44.0, "rate_tau": 2.65}
         )
     study.optimize(objective, n_trials=a.trials)
     print("best", study.best_value, study.best_params, flush=True)
