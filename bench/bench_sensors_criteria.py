@@ -10,7 +10,7 @@ causal limit of the set "angle + rate @ IMU rate" at the default's chatter (:dat
 * ``met`` — no longer than the target and than 1.15 × the limit;
 * ``out of reach`` — the limit itself is above the target, so no linear controller meets it: the criterion is
   1.05 × the limit instead (met / not met);
-* ``not met`` — otherwise.
+* ``not met`` — otherwise (naming which of the two is not met).
 
 Then the torque chatter (std of the command over the last 15 s of the 15 lb step) against the default's, and the
 tuning grid (J, K, B ±10 %, Td ±1 sample): unstable plants, gain and delay margins. ``--quick``: the 15 lb step
@@ -46,6 +46,8 @@ LIMITS: dict[str, tuple[float, float]] = {
     "step_15lb": (3.1, 2.0),
     "step_25lb": (3.1, 2.1),
     "step_30lb": (3.0, 2.2),
+    "square_gust_15lb": (3.1, 2.0),
+    "wind_profile": (3.1, 2.1),
     "cosine_gust": (5.5, 4.6),
 }
 """Per scenario: the causal limit (s) of "angle @ control rate" and of "angle + rate @ IMU rate" at chatter
@@ -82,13 +84,17 @@ def review(settings: Settings) -> tuple[int, float, float, float]:
 
 
 def verdict(settle: float, target: float, limit: float | None) -> str:
-    """The criterion's verdict for one scenario (module docstring)."""
+    """The criterion's verdict for one scenario (module docstring), naming the part that fails."""
+    t_ok = settle <= target + 1e-9
     if limit is None:
-        return "met (target)" if settle <= target + 1e-9 else "not met (target)"
+        return "met (target; no limit)" if t_ok else "not met (target; no limit)"
     if limit > target:
         ok = settle <= OUT_OF_REACH_FACTOR * limit + 1e-9
         return f"out of reach (1.05× of limit instead): {'met' if ok else 'not met'}"
-    return "met" if settle <= min(target, LIMIT_FACTOR * limit) + 1e-9 else "not met"
+    l_ok = settle <= LIMIT_FACTOR * limit + 1e-9
+    if t_ok and l_ok:
+        return "met"
+    return f"not met (target {'met' if t_ok else 'not met'}; 1.15× limit {'met' if l_ok else 'not met'})"
 
 
 def main(quick: bool, path: Path = CONFIG) -> int:

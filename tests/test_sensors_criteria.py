@@ -12,8 +12,6 @@ import sys
 from pathlib import Path
 from types import ModuleType
 
-import pytest
-
 from cwstab.config import load_settings
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -42,7 +40,6 @@ def test_the_documented_design_is_the_imu_estimator_on_angle_and_gyro_at_100_hz(
     assert math.isclose(imu.rate_sigma_deg_s, 0.0099 * math.sqrt(10.0), rel_tol=0.01)  # the PX4 gyro at 100 Hz
 
 
-@pytest.mark.slow
 def test_grid_stable_and_beats_the_default_on_the_15lb_step() -> None:
     b = bench()
     n_unstable, radius, gain_margin, _ = b.review(b.chosen())
@@ -58,7 +55,7 @@ def test_grid_stable_and_beats_the_default_on_the_15lb_step() -> None:
 def test_verdicts() -> None:
     b = bench()
     assert b.verdict(2.2, 3.06, 2.0) == "met"
-    assert b.verdict(2.4, 3.06, 2.0) == "not met"  # within the target, not within 1.15× the limit
-    assert b.verdict(3.1, 3.06, 2.0) == "not met"
+    assert b.verdict(2.4, 3.06, 2.0) == "not met (target met; 1.15× limit not met)"
+    assert b.verdict(3.1, 3.06, 2.8) == "not met (target not met; 1.15× limit met)"
     assert b.verdict(5.0, 4.0, 4.9).startswith("out of reach (1.05× of limit instead): met")
     assert b.verdict(5.2, 4.0, 4.9).endswith("not met")
