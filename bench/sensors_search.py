@@ -82,6 +82,20 @@ SPACES: dict[str, dict[str, tuple[float, float, bool]]] = {
         "qr": (10.0, 3000.0, True),
         "rate_tau": (1.0, 10.0, True),
     },
+    # the ramp space with wider MPC weights, the terminal weight and a wider wind filter (for the steps)
+    "ramp_wide": {
+        "q": (200.0, 5000.0, True),
+        "ratio": (1e8, 2e9, True),
+        "qth": (1e-10, 1e-6, True),
+        "kappa": (0.3, 3.0, True),
+        "wf": (0.1, 0.6, False),
+        "q_theta": (0.3, 10.0, True),
+        "r_torque": (0.3, 3.0, True),
+        "terminal_weight": (1.0, 200.0, True),
+        "Np": (15, 60, False),
+        "qr": (10.0, 3000.0, True),
+        "rate_tau": (1.0, 10.0, True),
+    },
 }
 ORDER = ("cosine_gust", "step_15lb", "step_30lb", "square_gust_15lb", "wind_profile", "step_25lb")
 STEP_GAIN, COSINE_GAIN = 0.85, 0.90
@@ -239,12 +253,14 @@ def main() -> None:
         study.enqueue_trial(
             {"q": q, "ratio": ratio, "qth": 1e-10, "kappa": 1, "wf": wf, "q_theta": 1, "r_torque": 1, "Np": 30}
             | ({"disturbance": "constant"} if "disturbance" in SPACES[a.space] else {})
-            | ({"qr": 100.0, "rate_tau": 3.0} if a.space == "ramp" else {})
+            | ({"qr": 100.0, "rate_tau": 3.0} if a.space.startswith("ramp") else {})
+            | ({"terminal_weight": 20.0} if a.space == "ramp_wide" else {})
         )
-    if a.space == "ramp":  # the best of the first ramp run (examples/gyro_100hz.toml's values)
+    if a.space.startswith("ramp"):  # the best of the first ramp run (examples/gyro_100hz.toml's values)
         study.enqueue_trial(
             {"q": 1190, "ratio": 4.2e8, "qth": 1.07e-8, "kappa": 0.694, "wf": 0.238, "q_theta": 0.934}
             | {"r_torque": 1.84, "Np": 26, "qr": 44.0, "rate_tau": 2.65}
+            | ({"terminal_weight": 20.0} if a.space == "ramp_wide" else {})
         )
     study.optimize(objective, n_trials=a.trials)
     print("best", study.best_value, study.best_params, flush=True)
