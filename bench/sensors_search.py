@@ -1,11 +1,12 @@
 """Search a robust angle + gyro @ 100 Hz design for issue 21's criteria (selection over all six scenarios).
 
-``python bench/sensors_search.py [--trials N] [--seed S] [--space broad|ramp] [--objective all|steps] [--out F]``:
+``python bench/sensors_search.py [--trials N] [--seed S] [--space broad|ramp|ramp_wide] [--objective all|steps]``:
 optuna (TPE, seeded) over the IMU estimator's Kalman Q (q on τw; the rate's qv as the ratio q/qv, which is what
 decides the tuning grid's stability; qθ on the angle), the R scale κ, the wind filter τ, the MPC's q_theta /
 r_torque / Np and the disturbance structure (``broad``: constant or ramp; ``ramp``: the ramp model, with its qr and
-rate τ, in the region the broad run found; :data:`SPACES`). ``--scan``: the tuning grid's stability over q, q/qv
-and the wind filter only. One trial:
+rate τ, in the region the broad run found; ``ramp_wide``: wider MPC weights and the terminal weight too;
+:data:`SPACES`). ``--out F``: the trials' file. ``--scan``: the tuning grid's stability over q, q/qv and the
+wind filter only. One trial:
 
 1. the design; every plant of the issue's tuning grid (J, K, B ±10 %, Td ±1 sample) stable, else rejected;
 2. the constrained MPC (DAQP) on the nominal wing, scenario by scenario, hardest first (cosine gust, then the
