@@ -1,7 +1,7 @@
 """The chosen angle + gyro @ 100 Hz design of issue 21 (examples/gyro_100hz.toml, docs/control.md), as documented:
 every plant of the issue's tuning grid stable and the 15 lb step settled at least 15 % sooner than today's default
-at no more torque chatter — through ``bench/bench_sensors_criteria.py --quick``, the form ``make bench`` runs in
-full.
+at no more torque chatter — through the functions of ``bench/bench_sensors_criteria.py`` (``--quick`` runs the same;
+``make bench`` runs all six scenarios).
 """
 
 from __future__ import annotations
