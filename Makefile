@@ -15,9 +15,9 @@ UV_VENV := build/uv
 UV := $(UV_VENV)/bin/uv
 # Never download a Python: the machine's $(PYTHON) is the interpreter of every venv.
 export UV_PYTHON_DOWNLOADS := never
-# cwstab's own modules get their .pyc files too (the venv's come from uv --compile-bytecode): a machine
-# with PYTHONDONTWRITEBYTECODE=1 would otherwise compile them again in each of the suite's hundreds of
-# `cwstab` subprocesses.
+# Every process make starts writes the .pyc files of what it imports (the venv's and cwstab's own), once: a
+# machine with PYTHONDONTWRITEBYTECODE=1 would otherwise compile them again in each of the suite's hundreds
+# of `cwstab` subprocesses (tests/conftest.py does the same for a bare `.venv/bin/pytest`).
 unexport PYTHONDONTWRITEBYTECODE
 # Extra prerequisites of the test run (e.g. third-party C sources), appended by mk/*.mk.
 TEST_PREREQS :=
@@ -35,17 +35,19 @@ $(UV): mk/uv-requirements.txt
 	touch $@
 
 # The lock is what gets installed: `uv sync --locked` refuses a uv.lock that no longer matches
-# pyproject.toml (run `make lock`) and removes whatever the lock does not list. --compile-bytecode: uv
-# writes no .pyc by default and with PYTHONDONTWRITEBYTECODE=1 Python writes none either, so every
-# start compiled all its imports again (`cwstab compare --scenario cosine_gust --controller pid`: 6.1 s
-# of CPU without the .pyc files, 2.9 s with them, measured 2026-12-19).
+# pyproject.toml (run `make lock`) and removes whatever the lock does not list. No --compile-bytecode: it
+# compiles all 9333 modules of the venv (uv sync 43 s of CPU, 81 s wall on the shared 2-core machine,
+# against 0.7 s CPU without it); the first import writes the .pyc of the ~2300 modules cwstab, its tests and
+# their tools use (13 s CPU the first time, 4 s after; measured 2026-12-20). Without .pyc files at all every
+# start compiled its imports again (`cwstab compare --scenario cosine_gust --controller pid`: 6.1 s of CPU
+# without them, 2.9 s with them, 2026-12-19): hence the unexport above.
 $(STAMP): pyproject.toml uv.lock | $(UV)
 ifeq ($(LATEST),1)
 	rm -rf $(VENV)
 	$(UV) venv --quiet --python $(PYTHON) $(VENV)
-	VIRTUAL_ENV=$(abspath $(VENV)) $(UV) pip install --quiet --upgrade --resolution highest --compile-bytecode -e '.[dev]'
+	VIRTUAL_ENV=$(abspath $(VENV)) $(UV) pip install --quiet --upgrade --resolution highest -e '.[dev]'
 else
-	UV_PROJECT_ENVIRONMENT=$(VENV) $(UV) sync --quiet --locked --compile-bytecode --extra dev --python $(PYTHON)
+	UV_PROJECT_ENVIRONMENT=$(VENV) $(UV) sync --quiet --locked --extra dev --python $(PYTHON)
 endif
 	touch $(STAMP)
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import sys
 from pathlib import Path
 
 import pytest
@@ -134,6 +135,11 @@ class _LongestFirst:
 
 def pytest_configure(config: pytest.Config) -> None:
     config.pluginmanager.register(_LongestFirst(), "cwstab-longest-first")
+    # The session and the processes it starts (xdist workers, `cwstab` subprocesses) write the .pyc files of
+    # what they import, as under make (the Makefile unexports PYTHONDONTWRITEBYTECODE): the venv comes without
+    # them, and each `cwstab` start would otherwise compile its imports again (about 3 s of CPU).
+    os.environ.pop("PYTHONDONTWRITEBYTECODE", None)
+    sys.dont_write_bytecode = False
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
