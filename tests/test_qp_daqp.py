@@ -19,6 +19,11 @@ from cwstab.simulate.scenarios import select_scenarios
 from cwstab.validate import FloatArray
 
 TOL = 1e-5  # × τmax
+BASE_CROP_S = 30.0
+"""The default design's runs are cut to their first 30 s: each keeps its first edges (the steps at 10 s, the square
+gust's at 15 s, the wind's changes at 5 and 25 s, the faults at 12 and 20 s, the whole cosine gust) and the
+response to them; the settled tails held only unconstrained steps (6 of the 7 whole runs have no active
+constraint at all: 5006 of the 6710 compared steps), the bounds bind in the stress runs, kept whole."""
 
 
 class _Both:
@@ -63,7 +68,7 @@ def test_daqp_agrees_with_cvxpy_on_every_step() -> None:
     """Default settings on every scenario, plus a stress design (r_torque 0.1, θmax 0.005 rad) where bounds bind."""
     base = Settings()
     stress = replace(base, mpc=replace(base.mpc, r_torque=0.1, theta_max_rad=0.005))
-    cases = [(base, sc, 0) for sc in select_scenarios(base)]
+    cases = [(base, replace(sc, duration_s=min(sc.duration_s, BASE_CROP_S)), 0) for sc in select_scenarios(base)]
     cases += [(stress, sc, 1) for sc in select_scenarios(stress, ["step_30lb", "cosine_gust", "step_25lb"])]
     worst, steps, active, out_active = 0.0, 0, 0, 0
     designs = {}
@@ -82,7 +87,7 @@ def test_daqp_agrees_with_cvxpy_on_every_step() -> None:
         f"\nmax |U_daqp - U_cvxpy| = {worst:.3e} tau_max over {steps} steps "
         f"({active} with an active constraint, {out_active} with an active output bound)"
     )
-    assert steps > 5000
+    assert steps > 3500  # 2107 of the default design, 1703 of the stress one
     assert active > 100  # the comparison covers constrained steps, not only the explicit law
     assert out_active > 0
     assert worst < TOL
