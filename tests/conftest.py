@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from daqp_helpers import DaqpObjects
 
 from cwstab.export.c_build import find_daqp_sources
 
@@ -163,3 +164,11 @@ def daqp_src() -> Path:
             pytest.fail(msg)
         pytest.skip(msg)
     return found
+
+
+@pytest.fixture(scope="session")
+def daqp_objects(tmp_path_factory: pytest.TempPathFactory, request: pytest.FixtureRequest) -> DaqpObjects:
+    """The session's shared DAQP objects: under xdist in the workers' common base directory (pytest-xdist's
+    documented pattern for a session fixture made once), else in this session's own."""
+    base = tmp_path_factory.getbasetemp()
+    return DaqpObjects(base.parent if hasattr(request.config, "workerinput") else base)

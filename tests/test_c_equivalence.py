@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from daqp_helpers import DaqpObjects
 
 from cwstab.config import ObserverSettings, Settings
 from cwstab.controllers.mpc import EstimationMPC
@@ -72,11 +73,6 @@ def designs() -> dict[str, EstimationMPCDesign]:
 
 
 @pytest.fixture(scope="module")
-def daqp_cache(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return tmp_path_factory.mktemp("daqp-obj")
-
-
-@pytest.fixture(scope="module")
 def export_dirs(
     tmp_path_factory: pytest.TempPathFactory, designs: dict[str, EstimationMPCDesign]
 ) -> dict[tuple[str, bool], Path]:
@@ -92,14 +88,15 @@ def export_dirs(
 
 @pytest.fixture(scope="module")
 def libs(
-    export_dirs: dict[tuple[str, bool], Path], daqp_src: Path, daqp_cache: Path
+    export_dirs: dict[tuple[str, bool], Path], daqp_src: Path, daqp_objects: DaqpObjects
 ) -> dict[tuple[str, bool, bool], Path]:
     """(config, constrained, double) → shared library; compiled with -Werror and the strict warnings."""
-    return {
-        (cfg, con, dbl): compile_shared(out, daqp_src, double=dbl, constrained=con, daqp_cache=daqp_cache)
-        for (cfg, dbl), out in export_dirs.items()
-        for con in (False, True)
-    }
+    with daqp_objects.lock() as cache:
+        return {
+            (cfg, con, dbl): compile_shared(out, daqp_src, double=dbl, constrained=con, daqp_cache=cache)
+            for (cfg, dbl), out in export_dirs.items()
+            for con in (False, True)
+        }
 
 
 def _python_runs(design: EstimationMPCDesign, cfg: str, constrained: bool) -> list[Run]:
@@ -176,7 +173,7 @@ def test_constrained_differs_from_unconstrained(
 def test_sanitized_harness(
     export_dirs: dict[tuple[str, bool], Path],
     daqp_src: Path,
-    daqp_cache: Path,
+    daqp_objects: DaqpObjects,
     py_runs: dict[tuple[str, bool], list[Run]],
     designs: dict[str, EstimationMPCDesign],
     double: bool,
@@ -185,15 +182,16 @@ def test_sanitized_harness(
     env = {**os.environ, "ASAN_OPTIONS": "detect_leaks=1:abort_on_error=1", "UBSAN_OPTIONS": "halt_on_error=1"}
     tau_max = designs["stress"].tau_max
     for constrained in (False, True):
-        exe = compile_harness(
-            export_dirs[("stress", double)],
-            daqp_src,
-            HARNESS,
-            double=double,
-            constrained=constrained,
-            sanitize=True,
-            daqp_cache=daqp_cache,
-        )
+        with daqp_objects.lock() as cache:
+            exe = compile_harness(
+                export_dirs[("stress", double)],
+                daqp_src,
+                HARNESS,
+                double=double,
+                constrained=constrained,
+                sanitize=True,
+                daqp_cache=cache,
+            )
         runs = [r for r in py_runs[("stress", constrained)] if r[1] == 0 and r[0] in ("step_30lb", "cosine_gust")]
         assert len(runs) == 2
         for name, _seed, meas, tau_py, _fb in runs:
@@ -211,14 +209,15 @@ def test_sanitized_harness(
 
 
 def test_controller_object_uses_no_malloc_or_libm(
-    export_dirs: dict[tuple[str, bool], Path], daqp_src: Path, daqp_cache: Path
+    export_dirs: dict[tuple[str, bool], Path], daqp_src: Path, daqp_objects: DaqpObjects
 ) -> None:
     """The controller's own object references no allocator and no libm (DAQP's are its own)."""
     from cwstab.export.c_build import build_objects
 
     for constrained in (False, True):
         out = export_dirs[("default", False)]
-        obj = build_objects(out, daqp_src, double=False, constrained=constrained, daqp_cache=daqp_cache)[0]
+        with daqp_objects.lock() as cache:
+            obj = build_objects(out, daqp_src, double=False, constrained=constrained, daqp_cache=cache)[0]
         undefined = set(
             subprocess.run(["nm", "-u", str(obj)], capture_output=True, text=True, check=True).stdout.split()
         )

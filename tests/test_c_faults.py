@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from daqp_helpers import DaqpObjects
 
 from cwstab.config import ObserverSettings, Settings
 from cwstab.controllers.mpc import EstimationMPC
@@ -87,31 +88,34 @@ def ramp_design() -> EstimationMPCDesign:
 
 
 def _compile(
-    factory: pytest.TempPathFactory, design: EstimationMPCDesign, daqp_src: Path, tag: str
+    factory: pytest.TempPathFactory, design: EstimationMPCDesign, daqp_src: Path, objects: DaqpObjects, tag: str
 ) -> dict[tuple[bool, bool], Path]:
-    cache = factory.mktemp(f"{tag}-daqp-obj")
     out = {}
     for double in (False, True):
         d = factory.mktemp(f"{tag}-{'double' if double else 'float'}")
         (d / HEADER_NAME).write_text(render_gains_header(design, "test-digest", double=double))
         write_controller_sources(d, double=double)
         for con in (False, True):
-            out[(con, double)] = compile_shared(d, daqp_src, double=double, constrained=con, daqp_cache=cache)
+            with objects.lock() as cache:
+                out[(con, double)] = compile_shared(d, daqp_src, double=double, constrained=con, daqp_cache=cache)
     return out
 
 
 @pytest.fixture(scope="module")
 def libs(
-    tmp_path_factory: pytest.TempPathFactory, design: EstimationMPCDesign, daqp_src: Path
+    tmp_path_factory: pytest.TempPathFactory, design: EstimationMPCDesign, daqp_src: Path, daqp_objects: DaqpObjects
 ) -> dict[tuple[bool, bool], Path]:
-    return _compile(tmp_path_factory, design, daqp_src, "fault")
+    return _compile(tmp_path_factory, design, daqp_src, daqp_objects, "fault")
 
 
 @pytest.fixture(scope="module")
 def ramp_libs(
-    tmp_path_factory: pytest.TempPathFactory, ramp_design: EstimationMPCDesign, daqp_src: Path
+    tmp_path_factory: pytest.TempPathFactory,
+    ramp_design: EstimationMPCDesign,
+    daqp_src: Path,
+    daqp_objects: DaqpObjects,
 ) -> dict[tuple[bool, bool], Path]:
-    return _compile(tmp_path_factory, ramp_design, daqp_src, "ramp")
+    return _compile(tmp_path_factory, ramp_design, daqp_src, daqp_objects, "ramp")
 
 
 def _case(request: pytest.FixtureRequest, wind: str) -> tuple[dict[tuple[bool, bool], Path], EstimationMPCDesign]:
@@ -233,15 +237,16 @@ def test_any_bits_give_a_bounded_command(
 
 @pytest.mark.parametrize("double", [False, True], ids=["float32", "double"])
 def test_init_twice_does_not_leak(
-    libs: dict[tuple[bool, bool], Path], daqp_src: Path, tmp_path: Path, double: bool
+    libs: dict[tuple[bool, bool], Path], daqp_src: Path, daqp_objects: DaqpObjects, double: bool
 ) -> None:
     """ASan/LSan build: ``cwstab_init`` twice without ``cwstab_free``, then faulty readings; no leak, no UB."""
     out = libs[(True, double)].parent
     env = {**os.environ, "ASAN_OPTIONS": "detect_leaks=1:abort_on_error=1", "UBSAN_OPTIONS": "halt_on_error=1"}
     for constrained in (False, True):
-        exe = compile_harness(
-            out, daqp_src, HARNESS, double=double, constrained=constrained, sanitize=True, daqp_cache=tmp_path
-        )
+        with daqp_objects.lock() as cache:
+            exe = compile_harness(
+                out, daqp_src, HARNESS, double=double, constrained=constrained, sanitize=True, daqp_cache=cache
+            )
         good = [f"{0.01 + 1e-4 * i:.4f}" for i in range(20)]  # distinct: not a frozen sensor (stale rule)
         after = [f"{0.0125 - 1e-4 * i:.4f}" for i in range(20)]  # fresh after the fault
         text = "\n".join([*good, "nan", "inf", "-inf", "1e30", "1e35", *after]) + "\n"

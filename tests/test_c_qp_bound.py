@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from daqp_helpers import DaqpObjects
 
 from cwstab.config import Settings
 from cwstab.controllers.mpc import EstimationMPC
@@ -64,12 +65,14 @@ def test_python_daqp_reaches_cap_and_falls_back() -> None:
 
 
 @pytest.mark.parametrize("double", [False, True], ids=["float32", "double"])
-def test_c_reaches_cap_and_falls_back(tmp_path: Path, daqp_src: Path, double: bool) -> None:
+def test_c_reaches_cap_and_falls_back(tmp_path: Path, daqp_src: Path, daqp_objects: DaqpObjects, double: bool) -> None:
     design = _low_cap_design()
     (tmp_path / HEADER_NAME).write_text(render_gains_header(design, "cap-test", double=double))
     write_controller_sources(tmp_path, double=double)
     assert "#define CWSTAB_QP_ITER_CAP 1 " in (tmp_path / HEADER_NAME).read_text()
-    c = CompiledController(compile_shared(tmp_path, daqp_src, double=double, constrained=True), design)
+    with daqp_objects.lock() as cache:
+        lib = compile_shared(tmp_path, daqp_src, double=double, constrained=True, daqp_cache=cache)
+    c = CompiledController(lib, design)
     py = EstimationMPC(design, DaqpQP(design.qp))
     try:
         c.reset()

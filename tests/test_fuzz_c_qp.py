@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from daqp_helpers import DaqpObjects
 from fuzz_support import LONG, record
 
 from cwstab.config import Settings
@@ -75,14 +76,16 @@ def design() -> EstimationMPCDesign:
 
 
 @pytest.fixture(scope="module")
-def libs(tmp_path_factory: pytest.TempPathFactory, design: EstimationMPCDesign, daqp_src: Path) -> dict[bool, Path]:
-    cache = tmp_path_factory.mktemp("qpfuzz-daqp-obj")
+def libs(
+    tmp_path_factory: pytest.TempPathFactory, design: EstimationMPCDesign, daqp_src: Path, daqp_objects: DaqpObjects
+) -> dict[bool, Path]:
     out = {}
     for double in (False, True):
         d = tmp_path_factory.mktemp(f"qpfuzz-{'double' if double else 'float'}")
         (d / HEADER_NAME).write_text(render_gains_header(design, "test-digest", double=double))
         write_controller_sources(d, double=double)
-        out[double] = compile_shared(d, daqp_src, double=double, constrained=True, daqp_cache=cache)
+        with daqp_objects.lock() as cache:
+            out[double] = compile_shared(d, daqp_src, double=double, constrained=True, daqp_cache=cache)
     return out
 
 

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from daqp_helpers import DaqpObjects
 
 from cwstab.config import SafetySettings, Settings
 from cwstab.controllers.mpc import EstimationMPC
@@ -80,16 +81,16 @@ def design() -> EstimationMPCDesign:
 
 @pytest.fixture(scope="module")
 def libs(
-    tmp_path_factory: pytest.TempPathFactory, design: EstimationMPCDesign, daqp_src: Path
+    tmp_path_factory: pytest.TempPathFactory, design: EstimationMPCDesign, daqp_src: Path, daqp_objects: DaqpObjects
 ) -> dict[tuple[bool, bool], Path]:
-    cache = tmp_path_factory.mktemp("edge-daqp-obj")
     out = {}
     for double in (False, True):
         d = tmp_path_factory.mktemp(f"edge-{'double' if double else 'float'}")
         (d / HEADER_NAME).write_text(render_gains_header(design, "test-digest", double=double))
         write_controller_sources(d, double=double)
         for con in (False, True):
-            out[(con, double)] = compile_shared(d, daqp_src, double=double, constrained=con, daqp_cache=cache)
+            with daqp_objects.lock() as cache:
+                out[(con, double)] = compile_shared(d, daqp_src, double=double, constrained=con, daqp_cache=cache)
     return out
 
 

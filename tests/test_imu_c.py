@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from daqp_helpers import DaqpObjects
 
 from cwstab.config import Settings
 from cwstab.config.sensors import ImuSettings, SensorSettings
@@ -59,10 +60,12 @@ def designs() -> dict[float, EstimationMPCDesign]:
 
 @pytest.fixture(scope="module")
 def libs(
-    tmp_path_factory: pytest.TempPathFactory, designs: dict[float, EstimationMPCDesign], daqp_src: Path
+    tmp_path_factory: pytest.TempPathFactory,
+    designs: dict[float, EstimationMPCDesign],
+    daqp_src: Path,
+    daqp_objects: DaqpObjects,
 ) -> dict[tuple[float, bool, bool], Path]:
     """(rate, constrained, double) → shared library (strict warnings, -Werror)."""
-    cache = tmp_path_factory.mktemp("daqp-obj")
     out: dict[tuple[float, bool, bool], Path] = {}
     for rate, design in designs.items():
         for double in (False, True):
@@ -71,7 +74,10 @@ def libs(
             written = {p.name for p in write_controller_sources(d, double=double, design=design)}
             assert set(C_FILES) <= written
             for con in (False, True):
-                out[(rate, con, double)] = compile_shared(d, daqp_src, double=double, constrained=con, daqp_cache=cache)
+                with daqp_objects.lock() as cache:
+                    out[(rate, con, double)] = compile_shared(
+                        d, daqp_src, double=double, constrained=con, daqp_cache=cache
+                    )
     return out
 
 

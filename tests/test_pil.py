@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from daqp_helpers import DaqpObjects
 
 from cwstab.config import Settings
 from cwstab.controllers.registry import c_variants
@@ -96,7 +97,9 @@ def test_pil_matches_python(runs: dict[tuple[bool, str], PilRun], constrained: b
         assert np.median(mine["step_30lb"].instructions) > 3 * np.median(unc)
 
 
-def test_pil_matches_host_c(runs: dict[tuple[bool, str], PilRun], export: Path, csrc: Path, tmp_path: Path) -> None:
+def test_pil_matches_host_c(
+    runs: dict[tuple[bool, str], PilRun], export: Path, csrc: Path, tmp_path: Path, daqp_objects: DaqpObjects
+) -> None:
     """The target's commands are the host float32 C's on the same readings, bit for bit.
 
     Same sources, same DAQP, the same LDP (precomputed on the host for the target), IEEE float
@@ -107,7 +110,9 @@ def test_pil_matches_host_c(runs: dict[tuple[bool, str], PilRun], export: Path, 
     for constrained in (False, True):
         d = tmp_path / ("con" if constrained else "unc")
         shutil.copytree(export, d, ignore=shutil.ignore_patterns("pil", "firmware"))
-        host = CController(compile_shared(d, csrc, double=False, constrained=constrained, daqp_cache=tmp_path / "daqp"))
+        with daqp_objects.lock() as cache:
+            lib = compile_shared(d, csrc, double=False, constrained=constrained, daqp_cache=cache)
+        host = CController(lib)
         try:
             for (con, name), run in runs.items():
                 if con is not constrained:
