@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import ast
+import functools
 from pathlib import Path
 
 import pytest
@@ -35,6 +36,13 @@ from cwstab.steps.design import TARGET_BUILDS
 ROOT = Path(cwstab.__file__).parent
 
 
+@functools.cache
+def _nodes(path: Path) -> tuple[ast.AST, ...]:
+    """Every node of ``path``'s syntax tree, parsed once per test process: the checks below walk the same 355 files
+    of cwstab, tests and bench over and over (each parse of them all took 2 s of CPU; read only, never changed)."""
+    return tuple(ast.walk(ast.parse(path.read_text(encoding="utf-8"))))
+
+
 def _module_name(path: Path) -> str:
     rel = path.relative_to(ROOT.parent).with_suffix("")
     parts = list(rel.parts)
@@ -46,7 +54,7 @@ def _module_name(path: Path) -> str:
 def _imports(path: Path) -> set[str]:
     """Every cwstab module ``path`` imports, at module level or inside functions (TYPE_CHECKING included)."""
     out: set[str] = set()
-    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+    for node in _nodes(path):
         if isinstance(node, ast.Import):
             out |= {a.name for a in node.names if a.name.startswith("cwstab")}
         elif isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("cwstab"):
@@ -164,7 +172,7 @@ def _command_bodies() -> dict[str, int]:
     """Lines of each ``@app.command`` function body in cwstab/cli (docstring excluded)."""
     out = {}
     for path in sorted((ROOT / "cli").glob("*.py")):
-        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        for node in _nodes(path):
             if isinstance(node, ast.FunctionDef) and any(
                 isinstance(d, ast.Call) and getattr(d.func, "attr", "") == "command" for d in node.decorator_list
             ):
@@ -236,7 +244,7 @@ def test_split_modules_keep_their_import_paths(facade: str) -> None:
     used: set[str] = set()
     for top in (ROOT, ROOT.parent / "tests", ROOT.parent / "bench"):
         for path in sorted(top.rglob("*.py")):
-            for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            for node in _nodes(path):
                 if isinstance(node, ast.ImportFrom) and node.module == facade:
                     used |= {a.name for a in node.names}
     assert used, facade
@@ -255,7 +263,7 @@ def _name_literals(names: tuple[str, ...]) -> list[str]:
         rel = path.relative_to(ROOT).as_posix()
         if rel.startswith(NAME_LITERALS_ALLOWED):
             continue
-        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        for node in _nodes(path):
             if isinstance(node, ast.Constant) and isinstance(node.value, str) and node.value in names:
                 hits.append(f"cwstab/{rel}:{node.lineno}: {node.value!r}")
     return hits
@@ -268,11 +276,7 @@ def test_no_controller_name_literals_outside_the_families() -> None:
     assert any(h.startswith("cwstab/api/__init__.py:") for h in _name_literals(("step_15lb",)))
     # ... and the controllers' names are written in their family folders
     mpc = ROOT / "controllers" / "mpc" / "__init__.py"
-    found = [
-        n.value
-        for n in ast.walk(ast.parse(mpc.read_text(encoding="utf-8")))
-        if isinstance(n, ast.Constant) and n.value in CONTROLLER_NAMES
-    ]
+    found = [n.value for n in _nodes(mpc) if isinstance(n, ast.Constant) and n.value in CONTROLLER_NAMES]
     assert sorted(found) == ["mpc_constrained", "mpc_unconstrained"]
 
 
@@ -309,5 +313,5 @@ def test_no_structure_name_literals_outside_the_estimators() -> None:
     assert {h.split(":")[0] for h in _name_literals(STRUCTURE_NAMES)} == {"cwstab/registry.py"}
     for s in STRUCTURES:
         init = ROOT / "estimators" / s.name / "__init__.py"
-        found = [n.value for n in ast.walk(ast.parse(init.read_text(encoding="utf-8"))) if isinstance(n, ast.Constant)]
+        found = [n.value for n in _nodes(init) if isinstance(n, ast.Constant)]
         assert s.name in found
