@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from pathlib import Path
 
 import pytest
 
@@ -27,8 +28,8 @@ RIG = RollModel(J=0.02, K=0.09, B=0.006, Td=0.046)
 """The simulated tabletop rig of tests/data/rig (τmax 0.05 N·m, encoder σ 0.05°, arm 0.15 m)."""
 
 
-def rig_settings() -> Settings:
-    s = with_tau_max(load_settings(None), 0.05)
+def rig_settings(config: Path | None = None) -> Settings:
+    s = with_tau_max(load_settings(config), 0.05)
     s = dataclasses.replace(
         s,
         noise=dataclasses.replace(s.noise, imu_sigma_deg=0.05),
@@ -63,8 +64,12 @@ def test_the_rig_study_is_relative_to_its_own_tau_max() -> None:
 
 
 @pytest.mark.slow
-def test_compare_runs_the_study_on_the_rig() -> None:
-    s = rig_settings()
+def test_compare_runs_the_study_on_the_rig(tmp_path: Path) -> None:
+    # at Ts = T/10, as tests/test_project.py: the study on the rig's scale is tested, not the very quiet rule's
+    # T/40 design (docs/design.md), which has four times the steps and horizon; the weights do not depend on Ts
+    (tmp_path / "ts.toml").write_text("[mpc]\nTs = 0.05\n")
+    s = rig_settings(tmp_path / "ts.toml")
+    assert s.mpc.Ts == 0.05
     res = run_compare(RIG, s, ["step_90pct"], list(MPC_NAMES), workers=1)
     st = res.study
     assert st is not None
