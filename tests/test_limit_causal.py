@@ -29,9 +29,11 @@ pytestmark = pytest.mark.slow  # SOCPs of the causal limit (seconds each): make 
 SETTINGS = Settings()
 NOMINAL = RollModel.nominal()
 SIGMA = math.radians(SETTINGS.noise.imu_sigma_deg)
-# a short gust keeps the SOCPs small: 1 − cos to 10 km/h over 4 s from t = 2 s, 25 s run
+# a short gust keeps the SOCPs small: 1 − cos to 10 km/h over 4 s from t = 2 s, 15 s run (the default MPC settles
+# 6.6 s / 7.1 s after its start, κ = 0 / 3, the causal limits 4.0 s / 4.3 s: the same figures as from a 25 s run,
+# whose SOCPs took 2.5 times the CPU; measured 2026-12-20)
 GUST = scenario_from_mapping(
-    "short_gust", {"kind": "cosine_gust", "duration_s": 25.0, "start_s": 2.0, "length_s": 4.0, "peak_kmh": 10.0}
+    "short_gust", {"kind": "cosine_gust", "duration_s": 15.0, "start_s": 2.0, "length_s": 4.0, "peak_kmh": 10.0}
 )
 TAPS = 120
 
