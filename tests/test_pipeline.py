@@ -3,7 +3,8 @@
 The pipeline runs once (module fixture) on a temporary tree holding the Makefile, mk/, a copy of
 the cwstab sources (their mtimes are the pipeline's prerequisites) and two short simulated logs;
 the commands come from the venv running the tests. The comparison is cut down (two short
-scenarios, via a config and COMPARE_ARGS) to keep the test fast; every step is the real command.
+scenarios, via a config and COMPARE_ARGS) and the sweep to 8 samples in one process to keep the test fast; every
+step is the real command.
 """
 
 from __future__ import annotations
@@ -44,6 +45,10 @@ def make(root: Path, *args: str, config: str = "fast.toml") -> subprocess.Comple
         root,
         f"CONFIG={config}",
         "COMPARE_ARGS=--scenario step_15lb --scenario step_25lb",
+        # the report's sweep step stays in the chain, small and in one process (its command with the default 200
+        # samples: 7.5 s of CPU, with these 5.0 s; the sweep itself: tests/test_sweep*.py)
+        "SWEEP_SAMPLES=8",
+        "SWEEP_ARGS=--workers 1",
         *args,
         extra_env={"NO_COLOR": "1"},
     )
