@@ -12,54 +12,53 @@ from daqp_helpers import DaqpObjects
 from cwstab.export.c_build import find_daqp_sources
 
 # The suite's longest tests: node id prefix → seconds, per test or, for tests sharing a module-scoped fixture
-# (see _group), for all of them together: CPU time (the test process's and its waited-for children's), or a
-# fifth of the wall time where that is more (tests that wait on processes), in a `pytest -n 2 --durations=0
-# --nbmake` of the whole suite on this 2-core machine, the mean of two runs (2026-12-20 05:02-05:35 at load
-# average 10-15 and 05:55-06:15 at 3-10, with a per-test getrusage probe; test_limit_causal's CLI test from
-# the second run only, after its cut). Only the ranking matters. Under xdist they start first, spread over the
-# workers (see _longest_first). A stale or missing entry only costs balance.
+# (see _group), for all of them together: the CPU time (the test process's and its waited-for children's, by a
+# per-test getrusage probe) in a `pytest -n 2 --nbmake --durations=150` of the whole suite on this 2-core machine
+# (2026-12-20 08:02-08:42, load average 8-10), the tests changed after it re-measured alone (`-n 0`, 08:45-08:55).
+# Only the ranking matters. Under xdist they start first, spread over the workers (see _longest_first). A stale
+# or missing entry only costs balance.
 HEAVY: dict[str, float] = {
-    "tests/test_project.py::test_make_report_project_on_the_rig_end_to_end": 38.5,
-    "tests/test_report.py::": 36.2,
-    "tests/test_report_target.py::": 32.6,
-    "tests/test_outputs.py::test_sigterm_at_random_points_of_compare_leaves_a_complete_set": 26.9,
-    "tests/test_pipeline.py::": 26.6,
-    "tests/test_c_equivalence.py::": 22.5,
-    "tests/test_wheel.py::": 18.7,
-    "tests/test_limit_causal.py::": 18.3,
-    "tests/test_cli_bare.py::test_bare_compare": 17.1,
-    "tests/test_qp_daqp.py::test_daqp_agrees_with_cvxpy_on_every_step": 16.7,
-    "tests/test_pil.py::": 16.4,
-    "tests/test_tune.py::test_dask_workers_share_the_storage": 13.9,
-    "tests/test_behaviour_snapshot.py::test_the_default_comparison_and_the_sweep_are_unchanged": 13.8,
-    "tests/test_readme_numbers.py::test_readme_table_and_model_equal_a_fresh_run": 11.4,
-    "tests/test_sweep_scheduler.py::test_a_scheduler_killed_mid_sweep": 10.6,
-    "tests/test_sweep.py::": 9.2,
-    "tests/test_behaviour_snapshot.py::test_make_reports_model_design_and_comparison_are_unchanged": 9.1,
-    "tests/test_cli_bare.py::test_bare_limit": 8.8,
-    "examples/quickstart.ipynb::quickstart.ipynb": 8.2,
-    "tests/test_c_faults.py::": 7.7,
-    "tests/test_gate_edges.py::": 7.7,
-    "tests/test_cli_bare.py::test_bare_sweep": 7.2,
-    "tests/test_pil_plant.py::test_pil_suite_on_the_rig_runs_the_rigs_steps": 7.1,
-    "tests/test_outputs_owned.py::": 7.1,
-    "tests/test_tune.py::test_cli_end_to_end_and_the_chosen_config": 6.9,
-    "tests/test_sweep_dask.py::test_cli_sweep_on_a_separate_scheduler_and_worker": 6.6,
-    "tests/test_tune_report.py::test_compare_limit_and_report_sections": 6.6,
-    "tests/test_sweep_dask.py::": 6.5,
-    "tests/test_c_faults.py::test_fault_scenario_c_and_python[unconstrained-float32-constant]": 6.0,
-    "tests/test_sweep_signals.py::test_sweep_stopped_by_a_signal_is_one_line_and_leaves_no_worker[SIGHUP]": 6.0,
-    "tests/test_c_qp_bound.py::test_c_reaches_cap_and_falls_back[double]": 5.7,
-    "tests/test_fuzz_c_qp.py::": 5.7,
-    "tests/test_tune.py::test_two_processes_share_one_storage": 5.5,
-    "tests/test_identify_data.py::test_intervals_cover_the_best_linear_fit_under_model_error": 5.2,
-    "tests/test_c_qp_bound.py::test_sampled_iteration_bound_within_cap": 5.2,
-    "tests/test_tune.py::test_the_wind_model_is_searched_as_a_structure": 5.1,
-    # added after that run (user + sys of `pytest -n 0` on the module alone, 2026-12-20 06:25, load about 4)
-    "tests/test_imu_c.py::": 53.0,
-    "tests/test_imu_c_pil.py::": 22.0,
-    "tests/test_imu_two.py::": 18.0,
-    "tests/test_compare_sensors.py::test_two_sets_side_by_side": 7.0,
+    "tests/test_project.py::test_make_report_project_on_the_rig_end_to_end": 37.9,
+    "tests/test_imu_c.py::": 32.9,
+    "tests/test_report_target.py::": 26.2,
+    "tests/test_cli_bare.py::test_bare_compare": 25.7,
+    "tests/test_pipeline.py::": 24.1,
+    "tests/test_wheel.py::": 23.2,
+    "tests/test_outputs.py::test_sigterm_at_random_points_of_compare_leaves_a_complete_set": 18.4,
+    "tests/test_report.py::": 17.6,
+    "tests/test_readme_numbers.py::test_readme_table_and_model_equal_a_fresh_run": 17.0,
+    "tests/test_imu_c_pil.py::": 16.4,
+    "tests/test_pil.py::": 15.1,
+    "tests/test_c_equivalence.py::": 14.5,
+    "tests/test_c_faults.py::": 12.2,
+    "tests/test_sweep_dask.py::": 12.1,
+    "tests/test_cli_bare.py::test_bare_limit": 11.9,
+    "tests/test_tune.py::test_dask_workers_share_the_storage": 11.1,
+    "tests/test_limit_causal.py::": 10.4,
+    "tests/test_sweep.py::": 9.9,
+    "tests/test_imu_two.py::": 9.7,
+    "tests/test_sweep_scheduler.py::test_a_scheduler_killed_mid_sweep": 9.4,
+    "examples/quickstart.ipynb::quickstart.ipynb": 8.6,
+    "tests/test_qp_daqp.py::test_daqp_agrees_with_cvxpy_on_every_step": 8.4,
+    "tests/test_cli_bare.py::test_bare_sweep": 8.3,
+    "tests/test_behaviour_snapshot.py::test_the_default_comparison_and_the_sweep_are_unchanged": 8.3,
+    "tests/test_pil_plant.py::test_pil_suite_on_the_rig_runs_the_rigs_steps": 7.5,
+    "tests/test_outputs_owned.py::": 6.3,
+    "tests/test_behaviour_snapshot.py::test_make_reports_model_design_and_comparison_are_unchanged": 6.3,
+    "tests/test_paper.py::test_constrained_beats_clipped_unconstrained_where_the_limit_binds": 6.1,
+    "tests/test_tune_report.py::test_compare_limit_and_report_sections": 6.1,
+    "tests/test_c_compare.py::test_compare_design_c_runs_the_exported_c[constant]": 5.4,
+    "tests/test_cli_identify.py::test_cli_rig_log_that_starts_at_the_step_with_lag": 5.2,
+    "tests/test_gate_edges.py::": 4.9,
+    "tests/test_limit.py::test_issue_numbers_on_the_nominal_wing[step_15lb-1.7-0.105]": 4.7,
+    "tests/test_tune_storage.py::test_resume_after_a_kill_during_the_base_trial_scores_the_default": 4.5,
+    "tests/test_identify_robust.py::test_log_that_starts_at_the_step_at_1khz_with_lag_and_quantisation": 4.4,
+    "tests/test_safety_faults.py::test_step_15lb_with_nan_burst_and_spike[mpc_constrained-cvxpy]": 4.4,
+    "tests/test_tune.py::test_cli_end_to_end_and_the_chosen_config": 4.4,
+    "tests/test_scale_invariance.py::test_design_and_compare_are_invariant_under_time_and_torque_scaling": 4.3,
+    "tests/test_c_qp_bound.py::test_sampled_iteration_bound_within_cap": 4.2,
+    "tests/test_tune.py::test_two_processes_share_one_storage": 4.2,
+    "tests/test_loop_realisation.py::test_the_60_comparison_loops_equal_the_hand_built_ones": 4.0,
 }
 SLOW_S = 3.0
 """The guess for a ``slow`` test not in HEAVY, s (any other test: 0)."""
