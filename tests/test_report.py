@@ -216,11 +216,10 @@ def test_figures_have_labelled_axes(inputs: dict[str, Path]) -> None:
 
 @pytest.mark.slow
 def test_bad_metrics_row_keeps_previous_report(
-    inputs: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    built: Path, inputs: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     out = tmp_path / "out"
-    with pytest.raises(SystemExit):
-        main(_argv(inputs, out))
+    shutil.copytree(built, out)  # the previous report: the module's, as `cwstab report` wrote it (manifest too)
     before = {p: p.read_bytes() for p in (out / "report.md", out / "report.pdf")}
     bad = tmp_path / "compare"
     write_compare_dir(bad)
