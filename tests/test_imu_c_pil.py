@@ -56,6 +56,9 @@ def test_pil_runs_the_fast_steps_and_matches_python(setup: tuple[EstimationMPCDe
     design, export, csrc = setup
     s = imu_settings()
     sc = next(x for x in select_scenarios(s) if x.name == "step_15lb_faults")
+    # its first 30 s: the step at 10 s, the NaN burst at 12 s, the spike at 20 s and 10 s after it (the rest of the
+    # 60 s run is the settled tail, the same arithmetic on every sample; tests/test_imu_c.py compares whole scenarios)
+    sc = replace(sc, duration_s=30.0)
     elf = build_pil_image(export, csrc, constrained=True)
     run = run_pil(design, elf, sc, s, constrained=True)
     summary = run.summary()
