@@ -205,7 +205,7 @@ class DiscreteRollModel:
 
 @dataclass(frozen=True, eq=False)
 class AugmentedModel:
-    """The model augmented with the wind torque: ``x_a = (θ, θ', τw)`` or, ramp model, ``(θ, θ', τw, ṙ)``."""
+    """The model augmented with the wind states: ``x_a = (θ, θ', τw[, w₁ …])`` (cwstab.estimators.spec)."""
 
     A: FloatArray
     B0: FloatArray
@@ -214,12 +214,14 @@ class AugmentedModel:
 
     @property
     def n(self) -> int:
-        """Observer states (3 constant wind model, 4 ramp)."""
+        """Observer states (3 with the torque alone; the structure's ``n_states``)."""
         return int(self.A.shape[0])
 
     @property
     def rate_beta(self) -> float | None:
-        """β of the ramp model, None for the constant one."""
+        """``A_a[3, 3]``: the persistence of the first wind state after the torque (the ramp's β), None without one.
+
+        Only a reading aid (the tests of the ramp): the house asks the structure's spec, not this."""
         return float(self.A[3, 3]) if self.n > 3 else None
 
     def observability_matrix(self) -> FloatArray:

@@ -11,7 +11,39 @@ in :mod:`cwstab.controllers.registry`, because their entries carry the builder f
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+
+
+@dataclass(frozen=True)
+class Param:
+    """A numeric setting a choice brings with it (``[observer] <name>`` of a wind-torque structure).
+
+    The config accepts, validates and stores it, the plant-scaled defaults scale it, design.json and the review
+    name it, all from this declaration (docs/architecture.md, "Estimator structures").
+
+    Attributes
+    ----------
+    name : str
+        The key, in the choice's section (``observer.<name>``).
+    default : float
+        Its value on the paper's wing (and in code-built settings).
+    unit : str
+        Its unit (``"s"``).
+    low, high : float
+        Its range (inclusive; cwstab.validate.check_scalar).
+    label : str
+        Its words in the design review (``"rate persistence"``).
+    per_T : float or None
+        Its plant-scaled default in multiples of the plant's time constant T (docs/design.md); None: not scaled.
+    """
+
+    name: str
+    default: float
+    unit: str
+    low: float
+    high: float
+    label: str
+    per_T: float | None = None
 
 
 @dataclass(frozen=True)
@@ -24,10 +56,13 @@ class Choice:
         The identifier used in configs, options and files.
     description : str
         One line for help texts and docs.
+    params : tuple of Param
+        The settings the choice brings (a wind-torque structure's); not part of its equality.
     """
 
     name: str
     description: str
+    params: tuple[Param, ...] = field(default=(), compare=False)
 
 
 def names(registry: Sequence[Choice]) -> tuple[str, ...]:
@@ -49,11 +84,26 @@ OBSERVERS: tuple[Choice, ...] = (
 
 DISTURBANCE_MODELS: tuple[Choice, ...] = (
     Choice("constant", "the paper's: τw(k+1) = τw(k) (3 observer states)"),
-    Choice("ramp", "a persistent rate: τw(k+1) = τw + Ts·ṙ, ṙ(k+1) = β ṙ (4 observer states; observer.rate_tau_s)"),
+    Choice(
+        "ramp",
+        "a persistent rate: τw(k+1) = τw + Ts·ṙ, ṙ(k+1) = β ṙ (4 observer states; observer.rate_tau_s)",
+        (Param("rate_tau_s", 2.0, "s", 1e-3, 1e6, "rate persistence", per_T=4.0),),
+    ),
 )
 """Wind-torque models of the observer and the prediction (``[observer] disturbance``): the one list of structures,
 each the folder ``cwstab/estimators/<name>/`` whose spec :data:`cwstab.estimators.registry.STRUCTURES` takes (a
-test checks the spec's name and description equal the entry's). A new structure is its folder and one line here."""
+test checks the spec's name and description equal the entry's). A new structure is its folder and one line here;
+its ``params`` are its own ``[observer]`` settings (:func:`structure_params`)."""
+
+
+def structure_params() -> tuple[Param, ...]:
+    """Every wind-torque structure's own ``[observer]`` settings, in registry order (each name once)."""
+    out: dict[str, Param] = {}
+    for c in DISTURBANCE_MODELS:
+        for p in c.params:
+            out.setdefault(p.name, p)
+    return tuple(out.values())
+
 
 QP_BACKENDS: tuple[Choice, ...] = (
     Choice("cvxpy", "the reference: a parametrised DPP problem through cvxpy"),

@@ -294,7 +294,11 @@ def test_disturbance_models_are_the_registered_structures() -> None:
         assert aug.n == s.n_states
         assert structure_of(aug) is s
         assert structure(s.name) is s
-        assert (s.rate_beta(0.1, ObserverSettings()) is not None) == s.has_rate
+        assert len(s.states) == s.n_states - 3  # one named wind state per prediction column after the torque
+        declared = next(c for c in DISTURBANCE_MODELS if c.name == s.name).params
+        assert s.params == tuple(p.name for p in declared)  # its settings are declared with its registry line
+        rows = s.horizon(aug, 5)
+        assert (rows is None) == (s.n_states == 3)
 
 
 def test_no_structure_name_literals_outside_the_estimators() -> None:

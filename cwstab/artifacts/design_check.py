@@ -46,7 +46,7 @@ def _arrays(d: EstimationMPCDesign) -> Iterator[tuple[str, np.ndarray | None]]:
     yield from (("discrete.C", dm.C), ("augmented.A_a", aug.A), ("augmented.B0_a", aug.B0))
     yield from (("augmented.B1_a", aug.B1), ("augmented.C_a", aug.C), ("observer.L", obs.L), ("observer.P", obs.P))
     yield ("observer.error_eigenvalues", np.asarray(obs.error_eigenvalues))
-    for k in ("Phi", "gamma", "G", "Qc", "Rc", "H", "K_full", "k_first", "gamma_rate"):
+    for k in ("Phi", "gamma", "G", "Qc", "Rc", "H", "K_full", "k_first", "gamma_wind"):
         yield f"mpc.{k}", getattr(mpc, k)
     yield from (("qp.Hn", qp.Hn), ("qp.f_map", qp.f_map), ("qp.Gn", qp.Gn))
 

@@ -28,10 +28,11 @@ from cwstab.design.review import DesignReview
 from cwstab.errors import CwstabError, ExportError
 from cwstab.estimators.gains import ObserverDesign
 from cwstab.estimators.imu.design import design_imu_estimator
-from cwstab.estimators.registry import STRUCTURE_NAMES, structure, structure_of
+from cwstab.estimators.registry import STRUCTURE_NAMES, STRUCTURES, structure, structure_of
 from cwstab.fileio import atomic_write_text, read_json
 from cwstab.model import AugmentedModel, DiscreteRollModel, RollModel
 from cwstab.ranges import MAX_DELAY_SAMPLES
+from cwstab.registry import structure_params
 from cwstab.safety import GateParams
 from cwstab.validate import check_int, check_scalar
 
@@ -83,8 +84,10 @@ def design_to_json(
     dm, aug, obs, mpc, qp, m = design.dm, design.aug, design.observer, design.mpc, design.qp, design.model
     x_unit = "rows (rad, rad/s)"
     kind = structure_of(aug)
-    beta = aug.rate_beta  # the torque rate's persistence; None: a structure without a rate state
-    r_x, r_u, r_l = (", N*m/s", ", -", ", N*m/(rad*s)") if kind.has_rate else ("", "", "")
+    # the units of the wind states after the torque (the ramp's rate), their input taps and their gains
+    r_x = "".join(f", {st.unit}" for st in kind.states)
+    r_u = ", -" * len(kind.states)
+    r_l = "".join(f", {st.gain_unit}" for st in kind.states)
     doc: dict[str, Any] = {
         "format": FORMAT,
         "version": VERSION,
@@ -152,12 +155,15 @@ def design_to_json(
         "gate": _gate(design.gate),
         "review": review.to_dict(),
     }
-    if kind.has_rate:
-        assert beta is not None
-        doc["observer"]["rate_tau_s"] = _num(settings.observer.rate_tau_s, "s")
-        doc["observer"]["rate_beta"] = _num(beta, "- per sample (rate(k+1) = beta rate(k))")
-        assert mpc.gamma_rate is not None
-        doc["mpc"]["gamma_rate"] = _mat(mpc.gamma_rate, "rad/(N*m/s): output response to the estimated torque rate")
+    declared = {q.name: q for q in structure_params()}
+    for name in kind.params:  # the structure's own settings, its derived numbers and its prediction columns
+        doc["observer"][name] = _num(settings.observer.param(name), declared[name].unit)
+    for d in kind.derived:
+        doc["observer"][d.key] = _num(float(aug.A[2 + d.row, 2 + d.col]), d.unit)
+    for j, st in enumerate(kind.states):
+        assert mpc.gamma_wind is not None
+        gw = np.ascontiguousarray(mpc.gamma_wind[:, j])
+        doc["mpc"][f"gamma_{st.name}"] = _mat(gw, f"rad/({st.unit}): output response to {st.text}")
     doc["content_hash"] = content_hash(doc)
     return doc
 
@@ -286,7 +292,8 @@ def _num_of(x: Any) -> float:
 
 
 def _wind_model(o: Any, p: Any, aug: AugmentedModel, settings: Settings) -> np.ndarray | None:
-    """``mpc.gamma_rate`` for a ramp design (None for the constant one), checked against the other sections.
+    """``mpc.gamma_<state>`` of the wind states after the torque as ``Γ_w`` (None: the torque alone), checked
+    against the other sections (and the structure's derived numbers against ``A_a``).
 
     A file without ``observer.disturbance`` (written before the ramp model existed) is a constant design.
     """
@@ -295,23 +302,32 @@ def _wind_model(o: Any, p: Any, aug: AugmentedModel, settings: Settings) -> np.n
         raise ExportError(
             f"observer.disturbance: {kind!r}, but the stored settings say {settings.observer.disturbance!r}"
         )
-    n = structure(kind).n_states
+    spec = structure(kind)
+    n = spec.n_states
     if aug.A.shape != (n, n) or aug.B0.shape != (n,) or aug.B1.shape != (n,) or aug.C.shape != (1, n):
         raise ExportError(f"augmented: expected {n} observer states for the {kind} wind model, got A_a {aug.A.shape}")
-    if not structure(kind).has_rate:
-        if "gamma_rate" in p:
-            raise ExportError(f"mpc.gamma_rate: present, but the wind model is {kind}")
+    own = {st.name for st in spec.states}
+    for other in (st.name for s in STRUCTURES for st in s.states if st.name not in own):
+        if f"gamma_{other}" in p:
+            raise ExportError(f"mpc.gamma_{other}: present, but the wind model is {kind}")
+    if not spec.states:
         return None
-    if "gamma_rate" not in p:
-        raise ExportError(f"mpc.gamma_rate: missing (the {kind} wind model needs it)")
-    gr = _arr(p["gamma_rate"], "mpc.gamma_rate")
     Np = check_int("mpc.Np", p["Np"], low=1, error=ExportError)
-    if gr.shape != (Np,):
-        raise ExportError(f"mpc.gamma_rate: expected shape ({Np},), got {gr.shape}")
-    beta = _val(o["rate_beta"], "observer.rate_beta")
-    if beta != float(aug.A[3, 3]):
-        raise ExportError(f"observer.rate_beta: {beta!r}, but augmented.A_a[3][3] is {float(aug.A[3, 3])!r}")
-    return gr
+    cols = []
+    for st in spec.states:
+        key = f"gamma_{st.name}"
+        if key not in p:
+            raise ExportError(f"mpc.{key}: missing (the {kind} wind model needs it)")
+        g = _arr(p[key], f"mpc.{key}")
+        if g.shape != (Np,):
+            raise ExportError(f"mpc.{key}: expected shape ({Np},), got {g.shape}")
+        cols.append(g)
+    for d in spec.derived:
+        v = _val(o[d.key], f"observer.{d.key}")
+        i, j = 2 + d.row, 2 + d.col
+        if v != float(aug.A[i, j]):
+            raise ExportError(f"observer.{d.key}: {v!r}, but augmented.A_a[{i}][{j}] is {float(aug.A[i, j])!r}")
+    return np.column_stack(cols)
 
 
 def design_from_json(doc: dict[str, Any], where: str = "design.json") -> LoadedDesign:
@@ -343,11 +359,11 @@ def design_from_json(doc: dict[str, Any], where: str = "design.json") -> LoadedD
             )
         keys = ("Phi", "gamma", "G", "Qc", "Rc", "H", "K_full", "k_first")
         Phi, gamma, G, Qc, Rc, H, K_full, k_first = (_arr(p[k], f"mpc.{k}") for k in keys)
-        gamma_rate = _wind_model(o, p, aug, settings)
+        gamma_wind = _wind_model(o, p, aug, settings)
         mpc = MPCDesign(
             Np, Phi, gamma, G, Qc, Rc, H, K_full, k_first,
             T=blocking_matrix(Np, settings.mpc.horizon_blocks),  # move blocking: from the stored settings
-            gamma_rate=gamma_rate,
+            gamma_wind=gamma_wind,
         )  # fmt: skip
         qp = QPData(
             Hn=_arr(q["Hn"], "qp.Hn"),

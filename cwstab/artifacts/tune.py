@@ -125,5 +125,8 @@ def chosen_toml(settings: Settings, header: Sequence[str] = ()) -> str:
         obj = getattr(settings, section)
         lines += ["", f"[{section}]"]
         for f in dataclasses.fields(obj):
+            if f.name == "params":  # the wind-torque structures' own settings, as keys of [observer]
+                lines += [f"{k} = {_toml_value(v)}" for k, v in obj.params]
+                continue
             lines.append(f"{f.name} = {_toml_value(getattr(obj, f.name))}")
     return "\n".join(lines).lstrip("\n") + "\n"

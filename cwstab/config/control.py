@@ -11,10 +11,18 @@ Re-exported by :mod:`cwstab.config`.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
+from typing import Any
 
-from cwstab.registry import CVXPY_SOLVERS, DISTURBANCE_MODELS, OBSERVERS, QP_BACKENDS, names
+from cwstab.errors import ConfigError
+from cwstab.registry import CVXPY_SOLVERS, DISTURBANCE_MODELS, OBSERVERS, QP_BACKENDS, names, structure_params
 from cwstab.validate import check_choice, check_int, check_scalar
+
+
+def _declared(name: str) -> float:
+    """The declared default of the structure setting ``name`` (:func:`cwstab.registry.structure_params`)."""
+    return next(p.default for p in structure_params() if p.name == name)
 
 
 @dataclass(frozen=True)
@@ -35,25 +43,61 @@ class ObserverSettings:
     disturbance: str = "constant"
     """Wind-torque model of the observer and the MPC prediction: ``"constant"`` (the paper's) or ``"ramp"``
     (a fourth state, the torque rate ṙ, which persists with time constant ``rate_tau_s``; docs/control.md)."""
-    rate_tau_s: float = 2.0
-    """Persistence of the estimated torque rate (ramp model): ``ṙ(k+1) = exp(−Ts/rate_tau_s) ṙ(k)``, s."""
+    rate_tau_s: float = _declared("rate_tau_s")
+    """Persistence of the estimated torque rate (ramp model): ``ṙ(k+1) = exp(−Ts/rate_tau_s) ṙ(k)``, s. Declared
+    (default, range, scaling) with its structure's registry line; a field of its own because it predates
+    :attr:`params`."""
     sensors: str = "angle"
     """What the observer reads: ``"angle"`` (the paper's: the control IMU's angle once per control period) or
     ``"all"`` (every ``[sensors]`` channel at the IMU rate, a gyro bias state per gyro; needs ``method =
     "kalman"``; :mod:`cwstab.estimators.imu`, docs/control.md)."""
     bias_tau_s: float = 0.0
     """Time constant the IMU filter tracks a gyro bias with, s (``sensors = "all"``; 0: 100 control samples)."""
+    params: tuple[tuple[str, float], ...] = ()
+    """The other settings the wind-torque structures declare (``[observer] <name> = value``, each declared with
+    its structure's line of :data:`cwstab.registry.DISTURBANCE_MODELS`), as ``(name, value)`` pairs; one left out
+    has its declared default (:meth:`param`). No config edit for a new one."""
 
     def __post_init__(self) -> None:
         check_choice("observer.method", self.method, names(OBSERVERS))
         check_choice("observer.disturbance", self.disturbance, names(DISTURBANCE_MODELS))
-        check_scalar("observer.rate_tau_s", self.rate_tau_s, low=1e-3, high=1e6)
+        own = {f.name for f in dataclasses.fields(self)}
+        declared = {p.name for p in structure_params()} - own
+        seen: set[str] = set()
+        for key, _ in self.params:
+            if key not in declared or key in seen:
+                raise ConfigError(f"observer.{key}: unknown or repeated structure setting (expected one of "
+                                  f"{', '.join(sorted(declared)) or 'none'})")  # fmt: skip
+            seen.add(key)
+        for p in structure_params():
+            check_scalar(f"observer.{p.name}", self.param(p.name), low=p.low, high=p.high)
         check_choice("observer.sensors", self.sensors, ("angle", "all"))
         check_scalar("observer.bias_tau_s", self.bias_tau_s, low=0.0, high=1e9)
         check_scalar("observer.wind_filter_tau_s", self.wind_filter_tau_s, low=0.0, high=1e4)
         for i, q in enumerate(self.Q):  # the sign is checked with the matrix (positive semidefinite)
             check_scalar(f"observer.Q[{i}]", q, low=-1e20, high=1e20)
         check_scalar("observer.R", self.R, low=1e-20, high=1e6)
+
+    def param(self, name: str) -> float:
+        """The value of the structure setting ``name`` (a field, an entry of :attr:`params` or its declared default)."""
+        if name in {f.name for f in dataclasses.fields(self)}:
+            return float(getattr(self, name))
+        for key, value in self.params:
+            if key == name:
+                return value
+        found = next((p for p in structure_params() if p.name == name), None)
+        if found is None:
+            raise ConfigError(f"observer.{name}: no wind-torque structure declares this setting")
+        return found.default
+
+    def updated(self, **values: Any) -> ObserverSettings:
+        """A copy with fields and structure settings (:attr:`params`) replaced by name (``dataclasses.replace``'s
+        rule for the fields)."""
+        own = {f.name for f in dataclasses.fields(self)}
+        extra = {k: float(v) for k, v in values.items() if k not in own}
+        kept = tuple((k, v) for k, v in self.params if k not in extra)
+        fields_ = {k: v for k, v in values.items() if k in own}
+        return dataclasses.replace(self, **fields_, params=(*kept, *extra.items()))
 
 
 @dataclass(frozen=True)

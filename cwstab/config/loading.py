@@ -13,10 +13,12 @@ from dataclasses import fields
 from pathlib import Path
 from typing import Any, TypeVar
 
+from cwstab.config.control import ObserverSettings
 from cwstab.config.sensors import sensors_from_mapping
 from cwstab.config.settings import Settings
 from cwstab.errors import ConfigError
 from cwstab.fileio import read_toml
+from cwstab.registry import structure_params
 from cwstab.validate import check_int, check_scalar
 
 _SECTIONS = {f.name: f for f in fields(Settings) if f.name not in ("scenarios", "scaled")}
@@ -52,10 +54,18 @@ def section_from_mapping(cls: type[T], data: dict[str, Any], prefix: str) -> T:
     """Build settings dataclass ``cls`` from a mapping, rejecting unknown keys by name."""
     hints = typing.get_type_hints(cls)
     known = {f.name for f in fields(cls)}  # type: ignore[arg-type]
+    # a section with declared extra keys (``[observer]``: the wind-torque structures' own settings) keeps them
+    # in its ``params`` field as (name, value) pairs, in the file's order
+    extra: set[str] = set()
+    if cls is ObserverSettings:
+        known.discard("params")
+        extra = {p.name for p in structure_params()} - known
     for key in data:
-        if key not in known:
-            raise ConfigError(f"{prefix}.{key}: unknown setting (expected one of {', '.join(sorted(known))})")
-    kwargs = {k: _coerce(f"{prefix}.{k}", v, hints[k]) for k, v in data.items()}
+        if key not in known | extra:
+            raise ConfigError(f"{prefix}.{key}: unknown setting (expected one of {', '.join(sorted(known | extra))})")
+    kwargs = {k: _coerce(f"{prefix}.{k}", v, hints[k]) for k, v in data.items() if k not in extra}
+    if any(k in extra for k in data):
+        kwargs["params"] = tuple((k, check_scalar(f"{prefix}.{k}", v)) for k, v in data.items() if k in extra)
     return cls(**kwargs)
 
 

@@ -6,6 +6,8 @@ A loaded config lists the ones it does not set in :attr:`cwstab.config.Settings.
 
 from __future__ import annotations
 
+from cwstab.registry import structure_params
+
 SCALED_KEYS: tuple[str, ...] = (
     "mpc.Ts",
     "mpc.Np",
@@ -16,7 +18,7 @@ SCALED_KEYS: tuple[str, ...] = (
     "observer.Q",
     "observer.R",
     "observer.wind_filter_tau_s",
-    "observer.rate_tau_s",
+    *(f"observer.{p.name}" for p in structure_params() if p.per_T is not None),  # the structures' own
     "pid.Ts",
     "pid.Kp",
     "pid.Ki",

@@ -50,11 +50,14 @@ class Settings:
     def to_dict(self) -> dict[str, Any]:
         """Plain-data form (JSON/TOML-serialisable; complex poles as [re, im]).
 
+        The structures' own settings (:attr:`ObserverSettings.params`) are keys of ``observer`` as in a config file.
         The default ``[sensors]`` (no IMU declared) and the keys of :data:`LATER_KEYS` at their defaults are left
         out, so that the settings of before they existed keep their digest (and their design.json still loads).
         """
         out: dict[str, Any] = _jsonable(dataclasses.asdict(self))
         del out["scaled"]
+        del out["observer"]["params"]  # the structures' own settings, written as the keys of [observer]
+        out["observer"].update(dict(self.observer.params))
         for (section, key), default in LATER_KEYS.items():
             if out[section][key] == default:
                 del out[section][key]

@@ -13,6 +13,7 @@ from cwstab.design.qp import QPData, build_qp
 from cwstab.estimators.design import EstimatorDesign, design_estimator, gate_params
 from cwstab.estimators.gains import ObserverDesign
 from cwstab.estimators.imu.design import ImuEstimatorDesign, design_imu_estimator
+from cwstab.estimators.registry import structure
 from cwstab.model import AugmentedModel, DiscreteRollModel, RollModel
 from cwstab.ranges import check_model_for_settings
 from cwstab.safety import GateParams
@@ -71,8 +72,8 @@ class EstimationMPCDesign:
         h = hashlib.sha256()
         arrays = [self.dm.A, self.dm.B0, self.dm.B1, self.aug.A, self.aug.B0, self.aug.B1, self.observer.L]
         arrays += [self.mpc.Phi, self.mpc.gamma, self.mpc.k_first, self.qp.Hn, self.qp.f_map, self.qp.Gn]
-        if self.mpc.gamma_rate is not None:
-            arrays.append(self.mpc.gamma_rate)
+        if self.mpc.gamma_wind is not None:
+            arrays.append(self.mpc.gamma_wind)
         if self.sensing is not None:
             arrays += [self.sensing.aug.A, self.sensing.aug.C, self.sensing.Q, self.sensing.R]
             arrays += [self.sensing.gains[k] for k in sorted(self.sensing.gains)]
@@ -103,7 +104,8 @@ def design_estimation_mpc(model: RollModel, settings: Settings) -> EstimationMPC
     """
     check_model_for_settings(model, settings)
     est = design_estimator(model, settings, settings.mpc.Ts)
-    mpc = design_mpc(est.dm, settings.mpc, est.aug.rate_beta)
+    wind = structure(settings.observer.disturbance).horizon(est.aug, est.dm.kd + settings.mpc.Np)
+    mpc = design_mpc(est.dm, settings.mpc, wind)
     qp = build_qp(mpc, settings.mpc, settings.wing.tau_max_Nm)
     return EstimationMPCDesign(
         model=model,

@@ -31,7 +31,7 @@ import math
 from dataclasses import dataclass, replace
 from typing import Any
 
-from cwstab.config import Settings
+from cwstab.config import ObserverSettings, Settings
 from cwstab.design.review_grid import GRID_FACTORS_WING as GRID_FACTORS_WING  # re-exported: the review grid
 from cwstab.design.review_grid import GRID_MIN_HALF as GRID_MIN_HALF
 from cwstab.design.review_grid import GRID_STEPS as GRID_STEPS
@@ -40,6 +40,7 @@ from cwstab.design.review_grid import GridSpec as GridSpec
 from cwstab.design.review_grid import review_grid as review_grid
 from cwstab.errors import ConfigError, CwstabError
 from cwstab.model import NOMINAL_J, NOMINAL_K, RollModel
+from cwstab.registry import structure_params
 
 T_REF = 0.5
 """The wing's time scale, s (1/ωn = 0.50009 s, snapped)."""
@@ -369,7 +370,11 @@ def resolve_defaults(
             "s",
             f"0: off ({quiet})" if p.quiet else f"0.6 T{f' / {p.speed:.3g} ({why})' if p.speed != 1.0 else ''} ({T})",
         ),
-        ScaledDefault("observer.rate_tau_s", 2.0 * s, "s", f"4 T ({T})"),
+        *(  # the wind-torque structures' own settings (their registry lines): per_T × T
+            ScaledDefault(f"observer.{q.name}", q.per_T * p.T, q.unit, f"{q.per_T:g} T ({T})")
+            for q in structure_params()
+            if q.per_T is not None
+        ),
         ScaledDefault("pid.Ts", ts, "s", "= mpc.Ts"),
         ScaledDefault("pid.Kp", 3200.0 * rj / (s * s), "N·m/rad", "3200 (J/J_wing)(0.5 s/T)² (dynamic similarity)"),
         ScaledDefault("pid.Ki", 1200.0 * rj / (s * s * s), "N·m/(rad·s)", "1200 (J/J_wing)(0.5 s/T)³"),
@@ -417,7 +422,8 @@ def apply_defaults(model: RollModel, settings: Settings) -> Settings:
     parts: dict[str, Any] = {}
     for section, kw in changes.items():
         try:
-            parts[section] = replace(getattr(settings, section), **kw)
+            part = getattr(settings, section)
+            parts[section] = part.updated(**kw) if isinstance(part, ObserverSettings) else replace(part, **kw)
         except CwstabError as exc:
             rules = "; ".join(f"{section}.{k} = {values[f'{section}.{k}'].rule}" for k in kw)
             raise ConfigError(f"{exc} (a default scaled with the plant: {rules}; set it in a config)") from None

@@ -18,6 +18,7 @@ from cwstab.config import Settings
 from cwstab.config.scale import SCALED_KEYS
 from cwstab.design.defaults import GridSpec, apply_defaults, resolve_defaults
 from cwstab.model import RollModel
+from cwstab.registry import structure_params
 
 UNITS: dict[str, str] = {
     "wing.span_m": "m",
@@ -120,6 +121,13 @@ def dump_rows(
         section = getattr(shown, f.name)
         for g in dataclasses.fields(section):
             key = f"{f.name}.{g.name}"
+            if key == "observer.params":  # the structures' own settings: one row each, as in a config file
+                own = {h.name for h in dataclasses.fields(section)}
+                for q in (q for q in structure_params() if q.name not in own):
+                    qkey = f"observer.{q.name}"
+                    src = "scaled: " + rules.get(qkey, "the wing's value") if qkey in settings.scaled else "given"
+                    rows.append((qkey, _value(shown.observer.param(q.name)), q.unit, src))
+                continue
             if resolved is not None and key in resolved:
                 value, source = resolved[key]
                 rows.append((key, _value(value), UNITS.get(key, "-"), source))

@@ -12,7 +12,7 @@ grid, the sweep's verdict and the python-control views) into ``s(k+1) = M s(k) +
 
 ``b`` is shared by the plant's delay and the controller's buffer. For the MPC the controller states are the
 observer's ``x̂`` (3, or 4 with the ramp wind model) and the filtered wind estimate ``τf``:
-``τf⁺ = (1−α) τf + α x̂₃``; ``τm(k) = k·(Φx x̂₁₂ + Φb b + γ τf⁺ [+ γ_r x̂₄]) − τf⁺``;
+``τf⁺ = (1−α) τf + α x̂₃``; ``τm(k) = k·(Φx x̂₁₂ + Φb b + γ τf⁺ [+ Γ_w x̂[3:]]) − τf⁺``;
 ``x̂⁺ = A_a x̂ + B0_a τm(k−kd) + B1_a τm(k−kd−1) + L (θ − x̂₁)``. The plant may differ from the design model
 (robustness grid, delay margin) while the controller keeps its design gains and delay. Many plants are
 handled at once as stacked ``(N, m, m)`` arrays.
@@ -40,7 +40,7 @@ from cwstab.validate import FloatArray
 def mpc_realisation(design: EstimationMPCDesign) -> Realisation:
     """The unconstrained MPC's linear part: the observer's realisation closed with the explicit law.
 
-    The law is static, ``τm(k) = k·(Φx x̂₁₂ + Φb b + γ τf⁺ [+ γ_r x̂₄]) − τf⁺``; joined with
+    The law is static, ``τm(k) = k·(Φx x̂₁₂ + Φb b + γ τf⁺ [+ Γ_w x̂[3:]]) − τf⁺``; joined with
     :func:`cwstab.estimators.observer.observer_realisation` (its ``tau_m`` input, with no delay, is this
     output). States ``(x̂, τf)``; inputs ``theta`` and ``tau_m[k-1]`` … ``tau_m[k-n]``; output ``tau_m``.
     """
@@ -48,9 +48,9 @@ def mpc_realisation(design: EstimationMPCDesign) -> Realisation:
     obs = observer_realisation(design.estimator) if design.sensing is None else imu_realisation(design.sensing)
     names = ["x_hat[0]", "x_hat[1]", *(command(j) for j in range(1, nb + 1)), "tau_f"]
     row = [*(k @ design.mpc.Phi[:, :2]), *(k @ design.mpc.Phi[:, 2:]), float(k @ design.mpc.gamma) - 1.0]
-    if design.mpc.gamma_rate is not None:  # ramp wind model: the predicted rest of the wind
-        names.append("x_hat[3]")
-        row.append(float(k @ design.mpc.gamma_rate))
+    for j, g in enumerate(design.mpc.gain_wind):  # the wind states after the torque: the predicted rest of the wind
+        names.append(f"x_hat[{3 + j}]")
+        row.append(float(g))
     law = static_gain(np.array([row]), names, ["tau_m"], design.Ts)
     measured = [i for i in obs.inputs if i.startswith(("theta", "rate"))]
     inputs = [*measured, *(command(j) for j in range(1, nb + 1))]

@@ -7,9 +7,11 @@ The nominal (wind-cancelled) model is written delay-free on ``z = (θ, θ', τm(
     Y = F(k) + G U,      F(k) = Φ z(k) + γ τ̂w(k)
 
 where the applied torque is ``τm = u − τ̂w`` (feed-forward) and τ̂w is held constant over the
-horizon (persistence). With the ramp wind model (``[observer] disturbance = "ramp"``) the wind over the
-horizon is ``τ̂w + c_j ṙ̂`` with ``c_j = Ts (1 + β + … + β^(j−1))``, the observer's own prediction, and
-``F(k) = Φ z(k) + γ τ̂w(k) + γ_r ṙ̂(k)``; only τ̂w is fed forward, the MPC answers the predicted rest.
+horizon (persistence). A wind-torque structure with more wind states ``x̂[3:] = (w₁ … w_m)`` (the ramp's
+torque rate, ``[observer] disturbance``) predicts the torque over the horizon as ``τ̂w + Σ_i c_ij w_i`` with
+``c_ij = e₁ᵀ A_wʲ e_{i+1}``, the observer's own prediction (its rows:
+:meth:`cwstab.estimators.spec.DisturbanceStructure.horizon`), and ``F(k) = Φ z(k) + γ τ̂w(k) + Γ_w x̂[3:](k)``,
+one column of ``Γ_w`` per such state; only τ̂w is fed forward, the MPC answers the predicted rest.
 The cost is ``YᵀQcY + UᵀRcU``.
 
 Move blocking (``[mpc] blocks``): the plan is ``U = T w`` with ``T`` (Np × nw) holding one column of
@@ -62,9 +64,9 @@ class MPCDesign:
     T : (Np, nw) array or None
         Move-blocking matrix, ``U = T w``; None means the identity (no blocking; e.g. an MPCDesign
         rebuilt from a file that does not carry T).
-    gamma_rate : (Np,) array or None
-        Output response to the estimated torque rate ṙ̂ (ramp wind model), rad/(N·m/s); None for the
-        constant wind model.
+    gamma_wind : (Np, m) array or None
+        Output response to the wind states after the torque, ``x̂[3:]`` (the ramp's torque rate ṙ̂: rad/(N·m/s)),
+        one column each; None with the torque alone (the constant wind model).
     """
 
     Np: int
@@ -77,7 +79,17 @@ class MPCDesign:
     K_full: FloatArray
     k_first: FloatArray
     T: FloatArray | None = None
-    gamma_rate: FloatArray | None = None
+    gamma_wind: FloatArray | None = None
+
+    @property
+    def gamma_rate(self) -> FloatArray | None:
+        """The first column of :attr:`gamma_wind` (the ramp's ``γ_r``), None without it."""
+        return None if self.gamma_wind is None else np.ascontiguousarray(self.gamma_wind[:, 0])
+
+    @property
+    def n_wind(self) -> int:
+        """Wind states after the torque the prediction reads (columns of :attr:`gamma_wind`)."""
+        return 0 if self.gamma_wind is None else int(self.gamma_wind.shape[1])
 
     @property
     def blocking(self) -> FloatArray:
@@ -94,15 +106,17 @@ class MPCDesign:
         """Forced response of the outputs to the moves, ``G T`` (Np × nw), rad/(N·m)."""
         return np.asarray(self.G @ self.blocking, dtype=float)
 
-    def free_response(self, z: FloatArray, tau_w_hat: float, rate_hat: float = 0.0) -> FloatArray:
-        """``F(k) = Φ z + γ τ̂w (+ γ_r ṙ̂)`` (rad)."""
+    def free_response(self, z: FloatArray, tau_w_hat: float, wind: FloatArray | None = None) -> FloatArray:
+        """``F(k) = Φ z + γ τ̂w (+ Γ_w w)`` (rad); ``wind`` the wind states after the torque, ``x̂[3:]``."""
         F = self.Phi @ z + self.gamma * tau_w_hat
-        return F + self.gamma_rate * rate_hat if self.gamma_rate is not None else F
+        return F + self.gamma_wind @ np.asarray(wind, dtype=float) if self.gamma_wind is not None else F
 
     @property
-    def gain_rate(self) -> float:
-        """Rate-estimate gain of the state-feedback form (ramp model; 0 otherwise), N·m per N·m/s."""
-        return float(self.k_first @ self.gamma_rate) if self.gamma_rate is not None else 0.0
+    def gain_wind(self) -> FloatArray:
+        """Gains of the state-feedback form on the wind states after the torque, ``k_first Γ_w`` ((m,); empty)."""
+        if self.gamma_wind is None:
+            return np.zeros(0)
+        return np.array([float(self.k_first @ np.ascontiguousarray(g)) for g in self.gamma_wind.T])
 
     @property
     def gain_z(self) -> FloatArray:
@@ -129,15 +143,8 @@ def prediction_matrices(dm: DiscreteRollModel, Np: int) -> tuple[FloatArray, Flo
     return Phi, gamma, G
 
 
-def rate_response(dm: DiscreteRollModel, Np: int, rate_beta: float) -> FloatArray:
-    """``γ_r`` (Np,): outputs ``y(k+kd+1 … k+kd+Np)`` per N·m/s of estimated torque rate (ramp model, β)."""
-    gr = _prediction(dm, Np, rate_beta)[3]
-    assert gr is not None
-    return gr
-
-
 def _prediction(
-    dm: DiscreteRollModel, Np: int, rate_beta: float | None
+    dm: DiscreteRollModel, Np: int, torque_rows: FloatArray | None
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray | None]:
     if Np < 1:
         raise DesignError(f"mpc.Np: expected >= 1, got {Np}")
@@ -162,12 +169,14 @@ def _prediction(
     wind_direct = np.array([markov_e[:i].sum() for i in rows])
     ff = np.array([markov_b[:i].sum() for i in rows])  # response to −τ̂w on all inputs from k on
     gamma = wind_direct - ff
-    if rate_beta is None:
+    if torque_rows is None:
         return Phi, gamma, G, None
-    # ramp: τw(k+j) = τ̂w + c_j ṙ̂, c_j = Ts Σ_{m<j} β^m; y(k+i) gets Σ_{j<i} markov_e[i−1−j] c_j ṙ̂
-    c = dm.Ts * np.concatenate([[0.0], np.cumsum(rate_beta ** np.arange(n_rows - 1))])
-    gamma_rate = np.array([markov_e[:i][::-1] @ c[:i] for i in rows])
-    return Phi, gamma, G, gamma_rate
+    # τw(k+j) = τ̂w + Σ_s c_sj w_s (row j of torque_rows); y(k+i) gets Σ_{j<i} markov_e[i−1−j] c_sj w_s
+    if torque_rows.ndim != 2 or torque_rows.shape[0] < n_rows:
+        raise DesignError(f"mpc: the wind's horizon rows have shape {torque_rows.shape}, expected ({n_rows}, m)")
+    cols = [np.ascontiguousarray(torque_rows[:n_rows, s]) for s in range(torque_rows.shape[1])]
+    gamma_wind = np.array([[markov_e[:i][::-1] @ c[:i] for c in cols] for i in rows]).reshape(Np, len(cols))
+    return Phi, gamma, G, gamma_wind
 
 
 def cost_weights(settings: MPCSettings) -> tuple[FloatArray, FloatArray]:
@@ -193,14 +202,15 @@ def blocking_matrix(Np: int, blocks: tuple[int, ...] = ()) -> FloatArray:
     return T
 
 
-def design_mpc(dm: DiscreteRollModel, settings: MPCSettings, rate_beta: float | None = None) -> MPCDesign:
+def design_mpc(dm: DiscreteRollModel, settings: MPCSettings, torque_rows: FloatArray | None = None) -> MPCDesign:
     """Build the prediction, the Hessian in the free moves and the explicit unconstrained gain.
 
-    ``rate_beta``: β of the ramp wind model (adds ``γ_r``), None for the constant one.
+    ``torque_rows``: ``(kd + Np, m)``, the wind torque at k + j per unit of each wind state after the torque
+    (:meth:`cwstab.estimators.spec.DisturbanceStructure.horizon`; adds ``Γ_w``); None: the torque alone.
     """
     if abs(dm.Ts - settings.Ts) > 1e-12:
         raise DesignError(f"mpc.Ts: model discretised at {dm.Ts} s but settings ask {settings.Ts} s")
-    Phi, gamma, G, gamma_rate = _prediction(dm, settings.Np, rate_beta)
+    Phi, gamma, G, gamma_wind = _prediction(dm, settings.Np, torque_rows)
     Qc, Rc = cost_weights(settings)
     T = blocking_matrix(settings.Np, settings.horizon_blocks)
     GT = G @ T
@@ -223,7 +233,7 @@ def design_mpc(dm: DiscreteRollModel, settings: MPCSettings, rate_beta: float | 
         K_full=K_full,
         k_first=K_full[0].copy(),
         T=T,
-        gamma_rate=gamma_rate,
+        gamma_wind=gamma_wind,
     )
 
 

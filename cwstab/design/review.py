@@ -99,9 +99,10 @@ class DesignReview:
     Ts : float
         Sample time, s.
     disturbance : str
-        The wind-torque model of the observer and the prediction (``"constant"`` or ``"ramp"``).
-    rate_tau_s : float or None
-        Persistence of the estimated torque rate (ramp model), s; None for the constant model.
+        The wind-torque model of the observer and the prediction (a name of :data:`cwstab.registry.DISTURBANCE_MODELS`).
+    structure_values : tuple of (str, float)
+        Its own settings (``[observer] rate_tau_s`` of the ramp …) and their values; design.json's
+        ``review.observer_<name>``.
     sensing : str
         The IMU estimator's channels and rate (``[observer] sensors = "all"``; its eigenvalues are then per IMU
         sample, bias states included); "" for the angle observer.
@@ -121,7 +122,7 @@ class DesignReview:
     Ts: float
     warnings: tuple[str, ...] = field(default=())
     disturbance: str = STRUCTURE_NAMES[0]
-    rate_tau_s: float | None = None
+    structure_values: tuple[tuple[str, float], ...] = ()
     loop_zero_eigenvalues: int = 0
     sensing: str = ""
 
@@ -141,7 +142,7 @@ class DesignReview:
         return {
             "observer_method": self.observer_method,
             "observer_disturbance": self.disturbance,
-            "observer_rate_tau_s": self.rate_tau_s,
+            **{f"observer_{k}": v for k, v in self.structure_values},
             "observer_poles": None if self.observer_poles is None else _cplx(np.array(self.observer_poles)),
             "observer_eigenvalues": _cplx(self.observer_eigenvalues),
             **({"observer_sensing": self.sensing} if self.sensing else {}),
@@ -237,7 +238,7 @@ def review_design(design: EstimationMPCDesign, settings: Settings, grid: GridSpe
         Ts=design.Ts,
         warnings=warnings,
         disturbance=structure_of(design.aug).name,
-        rate_tau_s=structure_of(design.aug).rate_tau_s(settings.observer),
+        structure_values=structure_of(design.aug).values(settings.observer),
     )
 
 

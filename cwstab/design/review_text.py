@@ -25,7 +25,7 @@ def _z(z: complex) -> str:
 
 def _wind_model(r: DesignReview) -> str:
     n = structure(r.disturbance).n_states if r.sensing else len(r.observer_eigenvalues)
-    text = structure(r.disturbance).describe(n, r.rate_tau_s)
+    text = structure(r.disturbance).describe(n, r.structure_values)
     return f"{text}; IMU estimator on {r.sensing}, eigenvalues per IMU sample" if r.sensing else text
 
 

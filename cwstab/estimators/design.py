@@ -49,12 +49,6 @@ def wind_alpha(settings: Settings, Ts: float) -> float:
     return Ts / (tf + Ts) if tf > 0 else 1.0
 
 
-def rate_beta(settings: Settings, Ts: float) -> float | None:
-    """β of the configured structure's torque rate at sample time ``Ts`` (s); None when it has no rate state."""
-    obs = settings.observer
-    return structure(obs.disturbance).rate_beta(Ts, obs)
-
-
 def gate_params(settings: Settings, Ts: float) -> GateParams:
     """The sensor gate of a controller at sample time ``Ts`` (s) designed with ``settings``."""
     sigma = float(np.deg2rad(settings.noise.imu_sigma_deg))

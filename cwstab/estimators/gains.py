@@ -87,10 +87,10 @@ def kalman_observer(aug: AugmentedModel, Q: object, R: object) -> ObserverDesign
     """Steady-state Kalman predictor gain from the DARE (process noise Q, measurement noise R)."""
     aug.check_observable()
     n = aug.A.shape[0]
-    if n == 4 and np.ndim(np.asarray(Q, dtype=object)) == 1 and len(np.asarray(Q, dtype=object)) != 4:
+    if n > 3 and np.ndim(np.asarray(Q, dtype=object)) == 1 and len(np.asarray(Q, dtype=object)) != n:
         raise DesignError(
-            "observer.Q: expected 4 values, one per observer state (the ramp wind model has 4; units rad², "
-            f"(rad/s)², (N·m)², (N·m/s)²), got {len(np.asarray(Q, dtype=object))}"
+            f"observer.Q: expected {n} values, one per observer state (this wind model has {n}; units rad², "
+            f"(rad/s)², (N·m)² and the wind states'), got {len(np.asarray(Q, dtype=object))}"
         )
     Qm = check_psd("observer.Q", Q, n, error=DesignError)
     r = check_scalar("observer.R", R, low=0.0, low_open=True, error=DesignError)

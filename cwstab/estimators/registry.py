@@ -51,13 +51,19 @@ def structure(name: str) -> DisturbanceStructure:
 
 
 def structure_of(aug: AugmentedModel) -> DisturbanceStructure:
-    """The structure an augmented model was built with (asked by its number of observer states)."""
-    found = next((s for s in STRUCTURES if s.n_states == aug.n), None)
-    if found is None:
-        raise DesignError(f"augmented: {aug.n} observer states match no registered wind-torque structure")
-    return found
+    """The structure an augmented model was built with (by its number of observer states; among structures of
+    the same size, the one whose ``recognise`` accepts its wind block ``A_a[2:, 2:]``)."""
+    same = [s for s in STRUCTURES if s.n_states == aug.n]
+    if len(same) > 1:
+        same = [s for s in same if s.recognise is not None and s.recognise(aug.A[2:, 2:])]
+    if len(same) != 1:
+        raise DesignError(
+            f"augmented: {aug.n} observer states and wind block {aug.A[2:, 2:].tolist()} match "
+            f"{'no' if not same else 'more than one'} registered wind-torque structure"
+        )
+    return same[0]
 
 
 def rate_structure() -> DisturbanceStructure:
-    """The structure that carries a persistent torque rate (``rate_tau_s``; the tuner's rate parameters)."""
-    return next(s for s in STRUCTURES if s.has_rate)
+    """The structure that reads ``[observer] rate_tau_s`` (the tuner's rate parameters)."""
+    return next(s for s in STRUCTURES if "rate_tau_s" in s.params)

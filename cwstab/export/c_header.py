@@ -17,6 +17,7 @@ from cwstab.design.bundle import EstimationMPCDesign
 from cwstab.errors import DesignError, ExportError
 from cwstab.estimators.imu import c as imu_c
 from cwstab.estimators.imu.c import EstimatorC
+from cwstab.estimators.registry import structure_of
 
 HEADER_NAME = "cwstab_gains.h"
 """File name of the generated header."""
@@ -154,12 +155,12 @@ def _comment_lines(lines: Iterable[str]) -> str:
 def phi_z_matrix(design: EstimationMPCDesign) -> np.ndarray:
     """``Φz`` (Np × (n_buffer + na)): ``F = Φz z`` with ``z = (θ̂, θ̂', τm(k−1) … τm(k−n), τf[, ṙ̂])``.
 
-    ``[Φ | γ]`` for the constant wind model (na = 3); ``[Φ | γ | γ_r]`` for the ramp model (na = 4), whose
-    estimated torque rate ṙ̂ = x̂[3] is the last element of z.
+    ``[Φ | γ]`` with the torque alone (na = 3); ``[Φ | γ | Γ_w]`` with more wind states (the ramp's rate), whose
+    estimates x̂[3:] are the last elements of z.
     """
     cols = [design.mpc.Phi, design.mpc.gamma[:, None]]
-    if design.mpc.gamma_rate is not None:
-        cols.append(design.mpc.gamma_rate[:, None])
+    if design.mpc.gamma_wind is not None:
+        cols.append(design.mpc.gamma_wind)
     return np.hstack(cols)
 
 
@@ -212,20 +213,25 @@ def _check_arrays(part: EstimatorC) -> None:
 
 
 def check_observer_dimensions(design: EstimationMPCDesign) -> int:
-    """The number of observer states (3 or 4); an ExportError when the arrays disagree with it."""
+    """The number of observer states (3 or more); an ExportError when the arrays disagree with it."""
     na = design.aug.n
-    ramp = design.mpc.gamma_rate is not None
-    if na not in (3, 4) or ramp != (na == 4) or design.observer.L.shape != (na,):
+    nw = design.mpc.n_wind
+    if na < 3 or nw != na - 3 or design.observer.L.shape != (na,):
         raise ExportError(
-            f"{HEADER_NAME}: observer with {na} states, L of shape {design.observer.L.shape} and "
-            f"{'a' if ramp else 'no'} gamma_rate: expected 3 states without or 4 with gamma_rate (ramp wind model)"
+            f"{HEADER_NAME}: observer with {na} states, L of shape {design.observer.L.shape} and {nw} wind "
+            f"columns: expected one prediction column per wind state after the torque ({na - 3})"
         )
     return na
 
 
 def _ramp_text(design: EstimationMPCDesign) -> str:
-    beta = design.aug.rate_beta
-    return "" if beta is None else f", ramp wind model (rate persistence beta = {beta:.17g} per sample)"
+    """The wind model's words in the header (its name and parameters; nothing for the paper's constant one)."""
+    kind = structure_of(design.aug)
+    if not kind.states:
+        return ""
+    values = [(d, f"{float(design.aug.A[2 + d.row, 2 + d.col]):.17g}") for d in kind.derived]
+    wind = ", ".join(d.words.format(v) if d.words else f"{d.key} = {v}" for d, v in values)
+    return f", {kind.name} wind model" + (f" ({wind})" if wind else "")
 
 
 def render_gains_header(design: EstimationMPCDesign, digest: str, *, double: bool = False) -> str:

@@ -2,7 +2,7 @@
 
 The QP of a step depends on the controller state only through ``z = (θ̂, θ̂', τm(k−1) … τm(k−n))``
 (and the wind-rate estimate with the ramp wind model) and the fed-forward wind estimate τf
-(``F = Φ z + γ τf [+ γ_rate · rate]``, bounds shifted by τf). The states are
+(``F = Φ z + γ τf [+ Γ_w w]``, bounds shifted by τf). The states are
 
 * every state the controller met in closed loop on the compare scenarios (Python controller,
   DAQP path),
@@ -170,8 +170,8 @@ class _RecordingQP:
     def solve(self, F: FloatArray, tau_w_hat: float) -> FloatArray | None:
         assert self.ctrl is not None
         est = self.ctrl.estimator
-        rate = [est.x_hat[3]] if self.ctrl.design.mpc.gamma_rate is not None else []
-        row = np.concatenate([est.x_hat[:2], est.commands, rate, [tau_w_hat]])
+        wind = est.x_hat[3 : 3 + self.ctrl.design.mpc.n_wind]  # the wind states after the torque
+        row = np.concatenate([est.x_hat[:2], est.commands, wind, [tau_w_hat]])
         if not np.allclose(free_responses(self.ctrl.design, row[None, :])[0], F, rtol=1e-9, atol=1e-12):
             raise ExportError("qp_bound: the controller's F is not Φ z + γ τf of its state (layout changed?)")
         self.rows.append(row)
@@ -203,8 +203,8 @@ class _RecordingBatchMPC(BatchMPC):
 
     def _law(self, y: FloatArray, acc: np.ndarray) -> FloatArray:
         nb = self.design.dm.n_buffer
-        rate = self._xh[3:4] if self.design.mpc.gamma_rate is not None else self._xh[:0]
-        z = np.vstack([self._xh[:2], self._buf[:nb], rate, self._tf[None, :]]).T
+        wind = self._xh[3 : 3 + self.design.mpc.n_wind]  # the wind states after the torque
+        z = np.vstack([self._xh[:2], self._buf[:nb], wind, self._tf[None, :]]).T
         F = self._free_response()
         mine = free_responses(self.design, z)
         if not np.allclose(mine, F.T, rtol=1e-9, atol=1e-9 * (1.0 + float(np.max(np.abs(F))))):
@@ -309,12 +309,12 @@ def box_states(states: FloatArray, n: int, widen: float, tau_max: float, n_buffe
 
 
 def free_responses(design: EstimationMPCDesign, states: FloatArray) -> FloatArray:
-    """F (rows, Np) of ``(θ̂, θ̂', buffer…, [wind rate], τf)`` rows: ``Φ z + γ τf`` (+ ``γ_rate · rate``)."""
+    """F (rows, Np) of ``(θ̂, θ̂', buffer…, [wind states after the torque], τf)`` rows: ``Φ z + γ τf (+ Γ_w w)``."""
     mpc = design.mpc
     nz = mpc.Phi.shape[1]
     F = states[:, :nz] @ mpc.Phi.T + np.outer(states[:, -1], mpc.gamma)
-    if mpc.gamma_rate is not None:
-        F = F + np.outer(states[:, nz], mpc.gamma_rate)
+    if mpc.gamma_wind is not None:
+        F = F + states[:, nz : nz + mpc.n_wind] @ mpc.gamma_wind.T
     return np.asarray(F, dtype=float)
 
 

@@ -4,7 +4,8 @@ At each sample k, in the order of :mod:`cwstab.estimators.base`, with the observ
 x̂(k) = (θ̂, θ̂', τ̂w) (predictor form, from y up to k−1):
 
 0. the estimator's sensor gate decides whether y(k) may be used; τf ← τf + α (τ̂w − τf);
-1. F = Φ z + γ τf (+ γ_r ṙ̂, ramp wind model) with z = (θ̂, θ̂', τm(k−1) … τm(k−n)) the commands already sent;
+1. F = Φ z + γ τf (+ Γ_w x̂[3:], the wind states after the torque) with z = (θ̂, θ̂', τm(k−1) … τm(k−n)) the
+   commands already sent;
 2. u = first row of −H⁻¹GᵀQc F (unconstrained) or of the QP solution (constrained; on any solver
    failure — an exception, a bad status, a non-finite parameter or result — the explicit law is
    used and counted);
@@ -15,7 +16,7 @@ One implementation (issue 18): :class:`MPCLaw` is steps 1–2, written once over
 (:class:`cwstab.estimators.observer.SingleOps` for one plant, :class:`~cwstab.estimators.observer.BatchOps` for N
 rows); :class:`EstimationMPC` is it on one plant (the :class:`~cwstab.controllers.base.Controller`),
 :class:`cwstab.controllers.mpc.batch.BatchMPC` on N rows. The explicit law is computed in its state-feedback form
-``u = (kΦ) z + (kγ) τf (+ (kγ_r) ṙ̂)`` (:attr:`cwstab.design.mpc.MPCDesign.gain_z`), the same law as ``k·F``
+``u = (kΦ) z + (kγ) τf (+ (kΓ_w) x̂[3:])`` (:attr:`cwstab.design.mpc.MPCDesign.gain_z`), the same law as ``k·F``
 summed in another order (1e-15 relative on the compare runs) and without the Np-row free response, which only the
 QP needs. The one plant is not the N = 1 array form because numpy on one-element arrays costs about 6 times the
 float form per MPC step (10 against 64 µs unconstrained, 48 against 272 µs with DAQP, ``bench/bench_law_step.py``;
@@ -70,8 +71,9 @@ class MPCLaw(Generic[F, B, C]):
         self._nz = design.dm.n_buffer
         self._Phi = mpc.Phi
         self._gamma = o.col(mpc.gamma)
-        self._gamma_r = None if mpc.gamma_rate is None else o.col(mpc.gamma_rate)
-        self._gz, self._gw, self._gr = mpc.gain_z, mpc.gain_w, mpc.gain_rate
+        # the wind states after the torque (x̂[3:]: the ramp's rate), one prediction column and law gain each
+        self._gamma_wind = [] if mpc.gamma_wind is None else [o.col(np.ascontiguousarray(g)) for g in mpc.gamma_wind.T]
+        self._gz, self._gw, self._k_wind = mpc.gain_z, mpc.gain_w, [float(g) for g in mpc.gain_wind]
         self._qp_path = qp
         self._screen = screen
         # the unconstrained plan's free moves (one per block of U = T w; every move without blocking)
@@ -89,27 +91,27 @@ class MPCLaw(Generic[F, B, C]):
         raise NotImplementedError
 
     def free_response(self) -> FloatArray:
-        """F(k) for the current estimate and buffer (rad), ``(Np,)`` or ``(Np, N)``: ``Φ z + γ τf (+ γ_r ṙ̂)``."""
+        """F(k) for the current estimate and buffer (rad), ``(Np,)`` or ``(Np, N)``: ``Φ z + γ τf (+ Γ_w x̂[3:])``."""
         xh, buf, tf = self._state()
         return self._free(np.concatenate((xh[:2], buf[: self._nz])), xh, tf)
 
     def _free(self, z: FloatArray, xh: FloatArray, tf: F) -> FloatArray:
         """F from z = (θ̂, θ̂', τm(k−1) … τm(k−n)), x̂ and τf."""
         fr: FloatArray = self.ops.matvec(self._Phi, z) + self._gamma * tf
-        if self._gamma_r is not None:  # ramp wind model: the predicted rest of the wind
-            fr += self._gamma_r * xh[3]
+        for j, g in enumerate(self._gamma_wind):  # the wind states after the torque: the predicted rest of the wind
+            fr += g * xh[3 + j]
         return fr
 
     def _plan(self) -> F:
         """u(k): the first planned move (N·m); x̂(k) does not depend on y(k).
 
-        The explicit law ``k·F`` is computed in its state-feedback form ``(kΦ) z + (kγ) τf (+ (kγ_r) ṙ̂)``.
+        The explicit law ``k·F`` is computed in its state-feedback form ``(kΦ) z + (kγ) τf (+ (kΓ_w) x̂[3:])``.
         """
         xh, buf, tf = self._state()
         z = np.concatenate((xh[:2], buf[: self._nz]))  # the estimate and the commands already sent
         u: F = self.ops.dot(self._gz, z) + self._gw * tf
-        if self._gamma_r is not None:
-            u = u + self._gr * xh[3]
+        for j, g in enumerate(self._k_wind):
+            u = u + g * xh[3 + j]
         if self._qp_path is None:
             return u
         return self._constrained(self._free(z, xh, tf), u, tf)

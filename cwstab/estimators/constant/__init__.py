@@ -19,5 +19,4 @@ SPEC = DisturbanceStructure(
     description="the paper's: τw(k+1) = τw(k) (3 observer states)",
     n_states=3,
     wind_rows=wind_rows,
-    rate_beta=lambda Ts, obs: None,
 )
