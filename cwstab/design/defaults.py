@@ -28,7 +28,7 @@ The scales:
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 from typing import Any
 
 from cwstab.config import ObserverSettings, Settings
@@ -40,7 +40,7 @@ from cwstab.design.review_grid import GridSpec as GridSpec
 from cwstab.design.review_grid import review_grid as review_grid
 from cwstab.errors import ConfigError, CwstabError
 from cwstab.model import NOMINAL_J, NOMINAL_K, RollModel
-from cwstab.registry import structure_params
+from cwstab.registry import DISTURBANCE_MODELS, structure_params
 
 T_REF = 0.5
 """The wing's time scale, s (1/ωn = 0.50009 s, snapped)."""
@@ -418,6 +418,8 @@ def apply_defaults(model: RollModel, settings: Settings) -> Settings:
     changes: dict[str, dict[str, Any]] = {}
     for key in settings.scaled:
         section, name = key.split(".")
+        if key in _unused_structure_keys(settings):
+            continue  # another structure's own setting: left unset (its declared default), not stored
         changes.setdefault(section, {})[name] = values[key].value
     parts: dict[str, Any] = {}
     for section, kw in changes.items():
@@ -428,6 +430,14 @@ def apply_defaults(model: RollModel, settings: Settings) -> Settings:
             rules = "; ".join(f"{section}.{k} = {values[f'{section}.{k}'].rule}" for k in kw)
             raise ConfigError(f"{exc} (a default scaled with the plant: {rules}; set it in a config)") from None
     return replace(settings, scaled=(), **parts)
+
+
+def _unused_structure_keys(settings: Settings) -> frozenset[str]:
+    """``observer.<name>`` of the structure settings that are not fields and not the selected structure's own."""
+    own = {f.name for f in fields(ObserverSettings)}
+    chosen = next((c for c in DISTURBANCE_MODELS if c.name == settings.observer.disturbance), None)
+    used = {p.name for p in chosen.params} if chosen is not None else set()
+    return frozenset(f"observer.{p.name}" for p in structure_params() if p.name not in own | used)
 
 
 def settling_scales(model: RollModel, settings: Settings) -> dict[str, float]:

@@ -18,7 +18,7 @@ from cwstab.config import Settings
 from cwstab.config.scale import SCALED_KEYS
 from cwstab.design.defaults import GridSpec, apply_defaults, resolve_defaults
 from cwstab.model import RollModel
-from cwstab.registry import structure_params
+from cwstab.registry import DISTURBANCE_MODELS, structure_params
 
 UNITS: dict[str, str] = {
     "wing.span_m": "m",
@@ -123,8 +123,11 @@ def dump_rows(
             key = f"{f.name}.{g.name}"
             if key == "observer.params":  # the structures' own settings: one row each, as in a config file
                 own = {h.name for h in dataclasses.fields(section)}
+                chosen = next((c.params for c in DISTURBANCE_MODELS if c.name == shown.observer.disturbance), ())
                 for q in (q for q in structure_params() if q.name not in own):
                     qkey = f"observer.{q.name}"
+                    if q not in chosen and qkey in settings.scaled:
+                        continue  # another structure's, not set: not this design's setting
                     src = "scaled: " + rules.get(qkey, "the wing's value") if qkey in settings.scaled else "given"
                     rows.append((qkey, _value(shown.observer.param(q.name)), q.unit, src))
                 continue
