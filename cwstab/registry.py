@@ -89,6 +89,11 @@ DISTURBANCE_MODELS: tuple[Choice, ...] = (
         "a persistent rate: τw(k+1) = τw + Ts·ṙ, ṙ(k+1) = β ṙ (4 observer states; observer.rate_tau_s)",
         (Param("rate_tau_s", 2.0, "s", 1e-3, 1e6, "rate persistence", per_T=4.0),),
     ),
+    Choice(
+        "gust",
+        "a mean wind plus a decaying gust: τw = τ̄ + τg, τg(k+1) = φ τg (4 states; observer.gust_tau_s)",
+        (Param("gust_tau_s", 1.0, "s", 1e-3, 1e6, "gust decay", per_T=2.0),),
+    ),
 )
 """Wind-torque models of the observer and the prediction (``[observer] disturbance``): the one list of structures,
 each the folder ``cwstab/estimators/<name>/`` whose spec :data:`cwstab.estimators.registry.STRUCTURES` takes (a
