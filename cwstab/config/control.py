@@ -27,13 +27,13 @@ def _declared(name: str) -> float:
 
 @dataclass(frozen=True)
 class ObserverSettings:
-    """The wind-torque observer on x_a = (θ, θ', τw) or, with the ramp model, (θ, θ', τw, ṙ)."""
+    """The wind-torque observer on x_a = (θ, θ', τw[, the structure's other wind states]) (``disturbance``)."""
 
     method: str = "place"
     """``"place"`` (pole placement) or ``"kalman"`` (steady-state Kalman gain from the DARE)."""
     poles: tuple[complex, ...] = (0.65, 0.7, 0.75)
     """Observer error eigenvalues for ``method = "place"`` (inside the unit disc), one per observer state:
-    3 with ``disturbance = "constant"``, 4 with ``"ramp"``."""
+    3 with ``disturbance = "constant"``, 4 with ``"ramp"`` or ``"gust"`` (the structure's ``n_states``)."""
     Q: tuple[float, ...] = (1e-4, 0.15, 3e8)
     """Kalman process-noise covariance diagonal, units (rad², (rad/s)², (N·m)²[, (N·m/s)²]); one per observer state."""
     R: float = 0.01
@@ -41,8 +41,9 @@ class ObserverSettings:
     wind_filter_tau_s: float = 0.3
     """Time constant of the first-order low-pass on the estimated wind torque, s (0 = off)."""
     disturbance: str = "constant"
-    """Wind-torque model of the observer and the MPC prediction: ``"constant"`` (the paper's) or ``"ramp"``
-    (a fourth state, the torque rate ṙ, which persists with time constant ``rate_tau_s``; docs/control.md)."""
+    """Wind-torque model of the observer and the MPC prediction: a name of :data:`cwstab.registry.DISTURBANCE_MODELS`,
+    ``"constant"`` (the paper's), ``"ramp"`` (a torque rate ṙ persisting with ``rate_tau_s``) or ``"gust"`` (a
+    decaying gust over a mean wind, ``gust_tau_s``); docs/control.md."""
     rate_tau_s: float = _declared("rate_tau_s")
     """Persistence of the estimated torque rate (ramp model): ``ṙ(k+1) = exp(−Ts/rate_tau_s) ṙ(k)``, s. Declared
     (default, range, scaling) with its structure's registry line; a field of its own because it predates

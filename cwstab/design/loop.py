@@ -11,7 +11,7 @@ grid, the sweep's verdict and the python-control views) into ``s(k+1) = M s(k) +
     s = (x (2) | b (n) | controller states),   b = (τm(k−1), …, τm(k−n))
 
 ``b`` is shared by the plant's delay and the controller's buffer. For the MPC the controller states are the
-observer's ``x̂`` (3, or 4 with the ramp wind model) and the filtered wind estimate ``τf``:
+observer's ``x̂`` (the structure's states: 3, or 4 with the ramp or gust model) and the filtered wind estimate ``τf``:
 ``τf⁺ = (1−α) τf + α x̂₃``; ``τm(k) = k·(Φx x̂₁₂ + Φb b + γ τf⁺ [+ Γ_w x̂[3:]]) − τf⁺``;
 ``x̂⁺ = A_a x̂ + B0_a τm(k−kd) + B1_a τm(k−kd−1) + L (θ − x̂₁)``. The plant may differ from the design model
 (robustness grid, delay margin) while the controller keeps its design gains and delay. Many plants are

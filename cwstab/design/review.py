@@ -71,7 +71,7 @@ class DesignReview:
     observer_poles : tuple of complex or None
         Requested observer poles (pole placement), else None.
     observer_eigenvalues : (na,) complex array
-        Eigenvalues of ``A_a − L C_a`` (na = 3 observer states, 4 with the ramp wind model).
+        Eigenvalues of ``A_a − L C_a`` (na = the structure's observer states: 3, or 4 with the ramp or gust model).
     loop_eigenvalues : (n_buffer + 3 + na,) complex array
         Eigenvalues of the nominal closed loop, by decreasing modulus, as computed.
     loop_zero_eigenvalues : int

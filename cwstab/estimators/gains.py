@@ -1,4 +1,4 @@
-"""Observer gain design for the wind-torque estimator on x_a = (θ, θ', τw) (or (θ, θ', τw, ṙ), ramp model).
+"""Observer gain design for the wind-torque estimator on x_a = (θ, θ', τw[, the structure's other wind states]).
 
 Predictor form, as in the paper: ``x̂(k+1) = A_a x̂(k) + B_a τm(k−kd) + L (y(k) − C_a x̂(k))``.
 ``L`` is found by pole placement of ``A_a − L C_a`` or as the steady-state Kalman gain
@@ -29,7 +29,7 @@ class ObserverDesign:
     Attributes
     ----------
     L : (n,) array
-        Gain on the output error; units (1, 1/s, N·m/rad[, N·m/(rad·s)]); n = 3 (constant wind) or 4 (ramp).
+        Gain on the output error; units (1, 1/s, N·m/rad[, N·m/(rad·s)]); n = the structure's n_states.
     method : str
         ``"place"`` or ``"kalman"``.
     error_eigenvalues : (n,) complex array
@@ -48,7 +48,10 @@ def check_poles(poles: tuple[complex, ...] | list[complex], n: int = 3) -> np.nd
     """Validate requested discrete observer poles: n of them, inside the unit disc, conjugate-closed."""
     p = np.asarray(poles, dtype=complex)
     if p.ndim != 1 or p.size != n:
-        what = " (one per observer state: the ramp wind model has 4)" if n == 4 else ""
+        from cwstab.estimators.registry import STRUCTURES
+
+        kinds = " or ".join(x.name for x in STRUCTURES if x.n_states == n)
+        what = f" (one per observer state: the {kinds} wind model has {n})" if n > 3 and kinds else ""
         raise DesignError(f"observer.poles: expected {n} poles{what}, got {p.size}")
     if not np.all(np.isfinite(p)):
         raise DesignError("observer.poles: expected finite values")

@@ -1,4 +1,4 @@
-"""The predictor-form wind-torque observer on x_a = (θ, θ', τw) (ramp model: (θ, θ', τw, ṙ)) with its sensor gate.
+"""The predictor-form wind-torque observer on x_a = (θ, θ', τw[, other wind states]) with its sensor gate.
 
 Per sample k (see :mod:`cwstab.estimators.base` for the order a controller calls it in):
 

@@ -224,7 +224,7 @@ def check_observer_dimensions(design: EstimationMPCDesign) -> int:
     return na
 
 
-def _ramp_text(design: EstimationMPCDesign) -> str:
+def _wind_text(design: EstimationMPCDesign) -> str:
     """The wind model's words in the header (its name and parameters; nothing for the paper's constant one)."""
     kind = structure_of(design.aug)
     if not kind.states:
@@ -270,7 +270,7 @@ def render_gains_header(design: EstimationMPCDesign, digest: str, *, double: boo
                 f"design content hash (design.json): {digest}",
                 f"settings digest: {design.settings_digest}",
                 f"model: J = {m.J:.17g} kg*m^2, K = {m.K:.17g} N*m/rad, B = {m.B:.17g} N*m*s/rad, Td = {td}",
-                f"observer: {design.observer.method}{_ramp_text(design)}; precision: {real}",
+                f"observer: {design.observer.method}{_wind_text(design)}; precision: {real}",
                 "",
             ]
         )
