@@ -66,10 +66,11 @@ from cwstab.design.bundle import EstimationMPCDesign
 from cwstab.errors import ConfigError
 from cwstab.model import RollModel
 from cwstab.ranges import check_run_samples
-from cwstab.sensors import BatchAngle, BatchSensors
+from cwstab.sensors import BatchAngle, BatchSensors, control_imu
 from cwstab.simulate.batch_plant import BatchSimplePlant, BatchTorqueFn, PlantBatch, noise_batch
 from cwstab.simulate.closed_loop import loop_samples
-from cwstab.simulate.scenarios import Scenario
+from cwstab.simulate.faults import BlockFaults, FaultChannel, SensorFaults
+from cwstab.simulate.scenarios import NO_FAULTS, Scenario
 from cwstab.validate import BoolArray, FloatArray, IntArray
 
 __all__ = [
@@ -100,6 +101,8 @@ class BatchResult:
 
     Attributes mirror :class:`cwstab.simulate.closed_loop.SimResult`; the counters are (N,) arrays and
     ``step_ns`` is the wall time of one batched controller step divided by N (amortised per row), ns.
+    ``faulted_samples`` (the scenario's sensor faults, the same on every row) is one int; ``imu_isolations``,
+    ``imu_recoveries`` are (N,) with the two-IMU estimator, else None.
     """
 
     scenario: str
@@ -121,6 +124,9 @@ class BatchResult:
     sensor_failures: IntArray
     qp_solves: int
     noise_sigma_rad: float
+    faulted_samples: int = 0
+    imu_isolations: IntArray | None = None
+    imu_recoveries: IntArray | None = None
 
 
 def make_batch_controller(
@@ -148,6 +154,7 @@ def simulate_batch(
     full: bool = False,
     sensor: ResolvedImu | None = None,
     imus: tuple[ResolvedImu, ...] | None = None,
+    faults: SensorFaults = NO_FAULTS,
 ) -> BatchResult:
     """Run N closed loops from rest for ``duration_s`` (n = round(duration/Ts) + 1 samples).
 
@@ -179,6 +186,16 @@ def simulate_batch(
     imus : tuple of ResolvedImu, optional
         Every configured IMU: a controller that reads IMU channels (``channels``, the IMU estimator) gets their
         blocks each sample (:class:`cwstab.sensors.BatchSensors`, the single run's numbers per row).
+    faults : SensorFaults
+        The scenario's sensor faults (``scenario.sensor``), the same events on every row, applied as
+        :func:`cwstab.simulate.closed_loop.simulate` applies them: on the controllers' angle at the control rate
+        (:class:`~cwstab.simulate.faults.FaultChannel` over the rows) and, for a controller that reads IMU
+        channels, on every channel of its blocks at the IMU rate (:class:`~cwstab.simulate.faults.BlockFaults`).
+
+    Raises
+    ------
+    ConfigError
+        A fault on an IMU or channel that ``imus`` does not declare (:meth:`SensorFaults.check`).
     """
     Ts, n = loop_samples(controller.name, controller.Ts, plant.Ts, duration_s)
     if controller.n != plant.n:
@@ -200,6 +217,7 @@ def simulate_batch(
         assert imus is not None, "a controller that reads IMU channels needs the IMUs (run_batch passes them)"
         suite = BatchSensors(imus, np.asarray(seeds, dtype=np.int64), Ts, n)
     rate = np.zeros((n, N) if reader is not None or suite is not None else (0, N))
+    channel, fast = _fault_channels(faults, imus, names, Ts, n)
     with np.errstate(invalid="ignore", over="ignore"):
         y = plant.reset(tau_w, n, sigma_rad, seeds)
         for k in range(n):
@@ -208,8 +226,13 @@ def simulate_batch(
                 rate[k] = plant.rate
             if reader is not None:
                 y = reader.read(k, theta, rate)
+            if channel is not None:
+                y = channel(k, y)
             if suite is not None:
-                controller.sense(suite.block(k, names, theta, rate))  # type: ignore[attr-defined]
+                block = suite.block(k, names, theta, rate)
+                if fast is not None:
+                    y = fast(k, block)
+                controller.sense(block)  # type: ignore[attr-defined]
             if full:
                 meas[k] = y
             c0 = clock()
@@ -221,6 +244,7 @@ def simulate_batch(
             y = plant.advance(u)
             applied[k] = plant.applied
     ed = np.asarray(edges, dtype=float)
+    iso = getattr(getattr(controller, "gate", None), "isolation", None) if names else None
     return BatchResult(
         scenario=scenario,
         controller=controller.name,
@@ -241,7 +265,28 @@ def simulate_batch(
         sensor_failures=controller.failures.copy(),
         qp_solves=int(controller.qp_solves),
         noise_sigma_rad=float(sigma_rad),
+        faulted_samples=faults.touched(np.arange(n, dtype=float) * Ts) if faults else 0,
+        imu_isolations=None if iso is None else np.asarray(iso.isolations, dtype=np.int64).copy(),
+        imu_recoveries=None if iso is None else np.asarray(iso.recoveries, dtype=np.int64).copy(),
     )
+
+
+def _fault_channels(
+    faults: SensorFaults, imus: tuple[ResolvedImu, ...] | None, names: tuple[str, ...], Ts: float, n: int
+) -> tuple[FaultChannel | None, BlockFaults | None]:
+    """The faults of a batched run: on the controllers' angle (control rate), or on the blocks of a controller
+    that reads IMU channels (IMU rate; its angle is the block's); a refused IMU or channel raises first."""
+    if not faults:
+        return None, None
+    imus = imus if imus is not None else ()
+    declared = {m.index: m.channels for m in imus} if imus else {0: ("angle",)}
+    ctl = control_imu(imus).index if imus else 0
+    faults.check(declared, ctl)  # a fault on an IMU or channel the config lacks: one line, before the run
+    if names:
+        assert imus, "a controller that reads IMU channels needs the IMUs"
+        return None, BlockFaults(faults, control_imu(imus), names, Ts, n)
+    on_angle = faults.select(ctl, "angle", ctl)
+    return (FaultChannel(on_angle, np.arange(n, dtype=float) * Ts) if on_angle else None), None
 
 
 def run_batch(
@@ -281,6 +326,7 @@ def run_batch(
         full=full,
         sensor=sensor,
         imus=imus,
+        faults=scenario.sensor,
     )
 
 
@@ -292,7 +338,7 @@ def batch_sensor(settings: Settings, Ts: float) -> tuple[float, ResolvedImu | No
     single run's); the other channels are not consumed by any controller yet.
     """
     from cwstab.config.sensors import resolved_imus
-    from cwstab.sensors import control_imu, is_plain
+    from cwstab.sensors import is_plain
 
     sigma = float(np.deg2rad(settings.noise.imu_sigma_deg))
     if settings.sensors.is_default:

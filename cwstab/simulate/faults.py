@@ -174,7 +174,11 @@ class SensorFaults:
 
 
 class FaultChannel:
-    """Apply :class:`SensorFaults` to the readings of one run, sample by sample.
+    """Apply :class:`SensorFaults` to the readings of one run, or of N rows at once, sample by sample.
+
+    The same events act on every row (a scenario's faults); each row keeps its own last delivered and held
+    values. :meth:`__call__` takes one reading (a float: the single run) or one per row (an (N,) array: the
+    batched engine), with the same arithmetic in the same order, so a row equals a single run bit for bit.
 
     Parameters
     ----------
@@ -190,14 +194,16 @@ class FaultChannel:
         self._spike: list[float] = spike.tolist()
         self._mode: list[int] = mode.tolist()
         self._stuck: list[float] = stuck.tolist()
-        self._last = 0.0
-        self._held = math.nan
+        self._last: Any = 0.0
+        self._held: Any = math.nan
         self.corrupted = int(np.count_nonzero((bias != 0.0) | (spike != 0.0) | (mode != _NONE)))
         """Samples a fault touches."""
 
-    def __call__(self, k: int, y: float) -> float:
-        """The reading the controller receives at sample ``k`` for the plant's reading ``y`` (rad)."""
-        out = float(y) + self._bias[k]
+    def __call__(self, k: int, y: Any) -> Any:
+        """The reading the controller receives at sample ``k`` for the plant's reading ``y`` (rad or rad/s): a
+        float for a float, an (N,) array (a new one) for one reading per row."""
+        rows = isinstance(y, np.ndarray)
+        out = (y if rows else float(y)) + self._bias[k]
         s = self._spike[k]
         if s != 0.0:
             out = out + s
@@ -206,17 +212,70 @@ class FaultChannel:
             self._held = math.nan
         elif m == _STUCK:
             v = self._stuck[k]
-            if math.isnan(v):
-                if math.isnan(self._held):
-                    self._held = self._last
-                v = self._held
-            out = float(v)
+            if math.isnan(v):  # hold the value delivered just before the fault (per row)
+                held, last = self._held, self._last
+                if rows:
+                    self._held = np.where(np.isnan(held), last, held)
+                elif math.isnan(held):
+                    self._held = last
+                out = self._held
+            else:
+                out = float(v)
         elif m == _DROP:
             out = self._last
         else:
             out = math.nan
+        if rows:
+            out = np.array(np.broadcast_to(out, y.shape), dtype=float)
         self._last = out
         return out
+
+
+class BlockFaults:
+    """The faults on every channel an estimator reads, at the IMU rate: a block of samples per control period.
+
+    An event without ``imu``/``channel`` acts on the control IMU's angle. A block is ``(ratio, channels)``
+    (one run) or ``(ratio, channels, N)`` (N rows of the batched engine; the same events on every row);
+    its rows are the IMU samples ``(k−1)·ratio + 1 … k·ratio`` of control sample k (negative ones, before t = 0,
+    untouched).
+
+    Parameters
+    ----------
+    faults : SensorFaults
+        The scenario's events.
+    control : ResolvedImu-like
+        The control IMU (``index``, ``prefix``, ``ratio``): the first with an angle channel.
+    names : tuple of str
+        The block's columns, ``imu0.angle`` ....
+    Ts : float
+        Control sample time, s.
+    n : int
+        Control samples of the run.
+    """
+
+    def __init__(self, faults: SensorFaults, control: Any, names: tuple[str, ...], Ts: float, n: int) -> None:
+        self.col = names.index(f"{control.prefix}.angle")
+        self.r = int(control.ratio)
+        t_fast = np.arange((n - 1) * self.r + 1, dtype=float) * (Ts / self.r)
+        self.channels: list[tuple[int, FaultChannel]] = []
+        for col, name in enumerate(names):
+            imu, kind = name.split(".")
+            on = faults.select(int(imu[3:]), kind, int(control.index))
+            if on:
+                self.channels.append((col, FaultChannel(on, t_fast)))
+
+    def __call__(self, k: int, block: Any) -> Any:
+        """Corrupt ``block``'s faulted columns in place (their samples in time order); the control angle at t_k
+        (a float for one run, (N,) for a batch)."""
+        r = self.r
+        for col, channel in self.channels:
+            for i in range(r):
+                j = (k - 1) * r + 1 + i
+                if j >= 0:
+                    v = block[i, col]
+                    block[i, col] = channel(j, v if isinstance(v, np.ndarray) else float(v))
+        last = block[r - 1, self.col]
+        return last.copy() if isinstance(last, np.ndarray) else float(last)
 
 
 def _times(p: str, value: Any, n: int | None = None, *, positive: bool = False, inf_ok: bool = False) -> FloatArray:

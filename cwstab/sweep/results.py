@@ -26,7 +26,7 @@ from cwstab.artifacts.sweep import SUMMARY_COLUMNS
 from cwstab.config import Settings
 from cwstab.model import RollModel
 from cwstab.simulate.plant_scenarios import plant_tables
-from cwstab.simulate.scenarios import BUILTIN_TABLES
+from cwstab.simulate.scenarios import BUILTIN_TABLES, IMU_FAULT_TABLES
 from cwstab.simulate.turbulence import DEFAULT_TURBULENCE
 from cwstab.sweep.ensemble import MOTOR_PARAMS
 from cwstab.sweep.run import OUT_METRICS, SweepRun, wilson
@@ -47,6 +47,8 @@ def toml_value(v: Any) -> str:
         return json.dumps(v, ensure_ascii=False)
     if isinstance(v, list | tuple):
         return "[" + ", ".join(toml_value(x) for x in v) + "]"
+    if isinstance(v, dict):  # a scenario's [sensor] faults: an inline table (of inline tables)
+        return "{" + ", ".join(f"{k} = {toml_value(x)}" for k, x in v.items()) + "}"
     raise TypeError(f"cannot write {v!r} to TOML")  # pragma: no cover
 
 
@@ -82,6 +84,8 @@ def scenario_table(settings: Settings, name: str, model: RollModel | None = None
         return dict(DEFAULT_TURBULENCE)
     if name in BUILTIN_TABLES:
         return dict(BUILTIN_TABLES[name])
+    if name in IMU_FAULT_TABLES:
+        return dict(IMU_FAULT_TABLES[name])
     return dict(plant_tables(model or RollModel.nominal(), settings.wing.tau_max_Nm)[name])
 
 
