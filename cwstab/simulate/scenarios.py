@@ -23,7 +23,8 @@ for an array of times (vectorised):
 
 Users add or replace scenarios with ``[scenarios.NAME]`` tables in the config file (see
 :func:`scenario_from_mapping` and ``docs/simulation.md``). The built-ins (the paper's wing, in lb) are in
-:func:`builtin_scenarios`; a model that is not the paper's wing gets the τmax-relative defaults of
+:func:`builtin_scenarios` (the fault scenarios' tables in :mod:`cwstab.simulate.fault_scenarios`, re-exported
+here); a model that is not the paper's wing gets the τmax-relative defaults of
 :mod:`cwstab.simulate.plant_scenarios` instead (:func:`all_scenarios`, :func:`select_scenarios` with ``model``).
 """
 
@@ -41,6 +42,8 @@ from cwstab.errors import ConfigError
 from cwstab.model import RollModel
 from cwstab.registry import SCENARIO_KINDS, names
 from cwstab.simulate import turbulence
+from cwstab.simulate.fault_scenarios import ANGLE_FAULT_TABLES as ANGLE_FAULT_TABLES
+from cwstab.simulate.fault_scenarios import IMU_FAULT_TABLES as IMU_FAULT_TABLES
 from cwstab.simulate.faults import SensorFaults, faults_from_mapping
 from cwstab.simulate.plant_scenarios import is_paper_wing, plant_tables
 from cwstab.units import KMH_MS, lb_torque
@@ -354,49 +357,9 @@ BUILTIN_TABLES: dict[str, dict[str, Any]] = {
         "weights_lb": [30.0],
         "description": "30 lb at the wingtip from t = 10 s (≈ 734 N·m, 92 % of the limit: it binds for seconds)",
     },
-    "step_15lb_faults": {
-        "kind": "weight_steps",
-        "duration_s": 60.0,
-        "times_s": [10.0],
-        "weights_lb": [15.0],
-        "sensor": {
-            "nan_bursts": {"times_s": [12.0], "durations_s": [1.0]},
-            "spikes": {"times_s": [20.0], "values_rad": [1e30]},
-        },
-        "description": "step_15lb with a faulty IMU: NaN for 1 s from t = 12 s and a 1e30 rad spike at t = 20 s",
-    },
+    **ANGLE_FAULT_TABLES,
 }
 """The built-in scenario descriptions (the same format as a ``[scenarios.NAME]`` table)."""
-
-_STEP = {"kind": "weight_steps", "duration_s": 60.0, "times_s": [10.0], "weights_lb": [15.0]}
-IMU_FAULT_TABLES: dict[str, dict[str, Any]] = {
-    "step_15lb_imu1_stuck": {
-        **_STEP,
-        "sensor": {
-            "stuck": {"times_s": [11.0, 11.0], "durations_s": [10.0, 10.0], "imu": 1, "channel": ["angle", "rate"]}
-        },
-        "description": "step_15lb; imu1 (angle and gyro) stuck at its last value for 10 s from t = 11 s",
-    },
-    "step_15lb_imu1_drift": {
-        **_STEP,
-        "sensor": {"drifts": {"times_s": [11.0], "rates_per_s": [math.radians(0.5)], "imu": 1}},
-        "description": "step_15lb; imu1's angle drifts at 0.5 °/s from t = 11 s to the end",
-    },
-    "step_15lb_imu1_nan": {
-        **_STEP,
-        "sensor": {
-            "nan_bursts": {"times_s": [11.0, 11.0], "durations_s": [2.0, 2.0], "imu": 1, "channel": ["angle", "rate"]}
-        },
-        "description": "step_15lb; imu1 (angle and gyro) NaN for 2 s from t = 11 s",
-    },
-    "step_15lb_gyro1_bias": {
-        **_STEP,
-        "sensor": {"bias_steps": {"times_s": [11.0], "values_rad": [math.radians(1.0)], "imu": 1, "channel": "rate"}},
-        "description": "step_15lb; imu1's gyro bias steps by 1 °/s at t = 11 s (to the end)",
-    },
-}
-"""The two-IMU fault scenarios of issue 21 (docs/safety.md): known by name, never a default (they need two
-IMUs in ``[sensors]``; on one IMU a run of them is the one-line error of :meth:`SensorFaults.check`)."""
 
 
 def builtin_scenarios() -> dict[str, Scenario]:
