@@ -1,4 +1,5 @@
-"""Named sensor sets for ``cwstab compare --sensors``: each a ``[sensors]`` + ``[observer]`` override of the settings.
+"""Named sensor sets for ``cwstab compare --sensors`` (or ``[compare] sensors``): each a ``[sensors]`` + ``[observer]``
+override of the settings.
 
 A set is written as ``[2x]CHANNELS[@RATE[Hz]][:KEY=VALUE...]``, a ``.toml`` file, or ``config``:
 
@@ -233,6 +234,18 @@ def sensor_set(spec: str, settings: Settings, model: RollModel | None = None) ->
     return SensorSet(spec, out)
 
 
-def sensor_sets(specs: Sequence[str], settings: Settings, model: RollModel | None = None) -> tuple[SensorSet, ...]:
-    """Every set of the ``--sensors`` values (:func:`split_specs`), each validated before any is run."""
-    return tuple(sensor_set(s, settings, model) for s in split_specs(specs))
+def sensor_sets(
+    specs: Sequence[str], settings: Settings, model: RollModel | None = None, where: str = "--sensors"
+) -> tuple[SensorSet, ...]:
+    """Every set of the ``--sensors`` values (:func:`split_specs`), each validated before any is run.
+
+    ``where`` names the values in an error instead of ``--sensors`` (the config key: ``FILE: compare.sensors``).
+    """
+    try:
+        return tuple(sensor_set(s, settings, model) for s in split_specs(specs))
+    except ConfigError as exc:
+        if where == "--sensors":
+            raise
+        msg = str(exc)
+        tail = msg[len("--sensors") :] if msg.startswith("--sensors") else f": {msg}"
+        raise ConfigError(f"{where}{tail}") from None

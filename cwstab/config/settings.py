@@ -14,7 +14,7 @@ from typing import Any
 from cwstab.config.control import MPCSettings, ObserverSettings, PIDSettings, SafetySettings
 from cwstab.config.plant import MotorSettings, NoiseSettings, SimSettings, WindSettings, WingSettings
 from cwstab.config.sensors import SensorSettings, resolved_imus
-from cwstab.config.studies import SweepSettings, TuneSettings
+from cwstab.config.studies import CompareSettings, SweepSettings, TuneSettings
 
 
 @dataclass(frozen=True)
@@ -32,6 +32,8 @@ class Settings:
     safety: SafetySettings = field(default_factory=SafetySettings)
     sweep: SweepSettings = field(default_factory=SweepSettings)
     tune: TuneSettings = field(default_factory=TuneSettings)
+    compare: CompareSettings = field(default_factory=CompareSettings)
+    """What ``cwstab compare`` runs (``[compare] sensors``); not part of a design: left out of :meth:`to_dict`."""
     sensors: SensorSettings = field(default_factory=SensorSettings)
     """The IMUs (``[[sensors.imu]]``; none declared = the paper's single angle IMU, cwstab.config.sensors)."""
     scenarios: dict[str, dict[str, Any]] = field(default_factory=dict)
@@ -51,10 +53,12 @@ class Settings:
         """Plain-data form (JSON/TOML-serialisable; complex poles as [re, im]).
 
         The default ``[sensors]`` (no IMU declared) and the keys of :data:`LATER_KEYS` at their defaults are left
-        out, so that the settings of before they existed keep their digest (and their design.json still loads).
+        out, so that the settings of before they existed keep their digest (and their design.json still loads);
+        ``[compare]`` is always left out.
         """
         out: dict[str, Any] = _jsonable(dataclasses.asdict(self))
         del out["scaled"]
+        del out["compare"]  # what a comparison runs, not what is designed or simulated
         for (section, key), default in LATER_KEYS.items():
             if out[section][key] == default:
                 del out[section][key]

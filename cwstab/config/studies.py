@@ -1,6 +1,7 @@
-"""The settings of the studies run over many designs or plants: the Monte Carlo sweep and the tuner.
+"""The settings of the studies run over many designs or plants: the Monte Carlo sweep, the tuner, the comparison.
 
-``[sweep]`` (``cwstab sweep``, docs/sweep.md) and ``[tune]`` (``cwstab tune``, docs/tune.md): frozen
+``[sweep]`` (``cwstab sweep``, docs/sweep.md), ``[tune]`` (``cwstab tune``, docs/tune.md) and ``[compare]``
+(``cwstab compare``, docs/cli.md): frozen
 dataclasses with documented defaults, each field checked in ``__post_init__``. Re-exported by
 :mod:`cwstab.config`.
 """
@@ -9,6 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from cwstab.errors import ConfigError
 from cwstab.registry import DISTURBANCE_MODELS, names
 from cwstab.validate import check_choice, check_int, check_scalar
 
@@ -126,3 +128,23 @@ class TuneSettings:
         check_scalar("tune.max_not_settled", self.max_not_settled, low=0.0, high=1.0)
         check_int("tune.seed", self.seed, low=0, high=2**32 - 1)
         check_scalar("tune.chatter_factor", self.chatter_factor, low=0.0, low_open=True)
+
+
+@dataclass(frozen=True)
+class CompareSettings:
+    """``cwstab compare`` (docs/cli.md): what the comparison runs beyond the design settings.
+
+    Not part of a design: :meth:`cwstab.config.Settings.to_dict` (design.json, the digest, a sweep's rerun file)
+    leaves the section out.
+    """
+
+    sensors: tuple[str, ...] = ()
+    """Sensor sets compared side by side, as ``compare --sensors`` takes them (``"angle"``,
+    ``"angle+gyro@100Hz"``, ``"standard"``, a ``.toml`` file …: :mod:`cwstab.compare.sensor_sets`); empty: one
+    comparison with the config's own sensors. The option replaces the list; each set is checked when compare
+    starts (one line naming ``compare.sensors``)."""
+
+    def __post_init__(self) -> None:
+        for i, v in enumerate(self.sensors):
+            if not isinstance(v, str) or not v.strip():
+                raise ConfigError(f"compare.sensors[{i}]: expected a sensor set such as 'angle+gyro@100Hz', got {v!r}")

@@ -64,7 +64,7 @@ class CompareRequest:
     sensors : sequence of str or None
         Sensor sets (:mod:`cwstab.compare.sensor_sets`): run the comparison once per set and write
         sensor_metrics.csv and compare_sensors.png instead of the plain outputs; not with ``design_dir``
-        or ``limit``.
+        or ``limit``. None: the config's ``[compare] sensors`` (when it has any; the option replaces them).
     """
 
     model_path: Path | None = None
@@ -131,6 +131,18 @@ def _inputs(req: CompareRequest) -> tuple[RollModel, Settings, EstimationMPCDesi
     return loaded.design.model, loaded.settings, loaded.design, loaded.content_hash
 
 
+def _sensor_specs(req: CompareRequest) -> tuple[Sequence[str] | None, str]:
+    """The sensor sets to compare and what names them in an error: ``--sensors``, else the config's
+    ``[compare] sensors`` (None: one comparison with the config's own sensors)."""
+    if req.sensors is not None:
+        return req.sensors, "--sensors"
+    if req.config is not None:
+        given = load_settings(req.config).compare.sensors
+        if given:
+            return given, f"{req.config}: compare.sensors"
+    return None, "--sensors"
+
+
 def compare_step(
     req: CompareRequest,
     progress: ProgressFn | None = None,
@@ -161,9 +173,10 @@ def compare_step(
         check_output_path("--out", req.out, inputs, directory=True)
     if req.tau_max is not None and req.design_dir is not None:
         raise ConfigError("--tau-max: not with --design (the design holds its τmax; give it to cwstab design)")
-    if req.sensors is not None and (req.design_dir is not None or req.limit):
+    sets, where = _sensor_specs(req)
+    if sets is not None and (req.design_dir is not None or req.limit):
         what = "--design (a design fixes its observer; the sets are designed anew)" if req.design_dir else "--limit"
-        raise ConfigError(f"--sensors: not with {what}")
+        raise ConfigError(f"{where}: not with {what}")
     model, settings, design, design_hash = _inputs(req)
     settings = with_tau_max(settings, req.tau_max)
     if req.plant is not None:
@@ -172,8 +185,10 @@ def compare_step(
     chosen = select_scenarios(settings, list(req.scenarios) if req.scenarios else None, model=model)
     ctrl = check_controller_names(req.controllers, "--controller")
     plant_model = read_model_toml(req.plant_model) if req.plant_model is not None else None
-    if req.sensors is not None:
-        return _sensor_step(req, model, settings, [s.name for s in chosen], ctrl, plant_model, progress, on_total)
+    if sets is not None:
+        req = dataclasses.replace(req, sensors=sets)
+        picked = [s.name for s in chosen]
+        return _sensor_step(req, model, settings, picked, ctrl, plant_model, progress, on_total, where)
     if on_total is not None:
         on_total(total_sim_seconds(chosen, ctrl, settings, model))
     with tempfile.TemporaryDirectory(prefix="cwstab-c-") as tmp:
@@ -212,9 +227,10 @@ def _sensor_step(
     plant_model: RollModel | None,
     progress: ProgressFn | None,
     on_total: Callable[[float], None] | None,
+    where: str = "--sensors",
 ) -> CompareRun:
     """``compare --sensors``: every set validated, then :func:`run_compare` once per set, then the set's files."""
-    sets = sensor_sets(list(req.sensors or ()), settings, model)
+    sets = sensor_sets(list(req.sensors or ()), settings, model, where)
     chosen = select_scenarios(settings, scenarios, model=model)
     for s in sets:  # every set's controllers built (designed) before any simulation
         prepare_controllers(model, s.settings, ctrl, plant_model)
