@@ -31,6 +31,11 @@ Public API
     Every metric of ``metrics.csv`` (plus the gate's counters and the RMS torque) per row, computed as
     :func:`cwstab.metrics.compute_metrics` does (in its own module: metrics imports the simulator).
 
+Sensor faults: ``run_batch`` passes the scenario's (``scenario.sensor``, :mod:`cwstab.simulate.faults`) to
+``simulate_batch(faults=...)``, which applies them as the single run does — the same events on every row, on the
+controllers' angle at the control rate or, for the IMU estimator, on its channels at the IMU rate
+(tests/test_batch_faults.py: rows equal single runs to 1e-12 relative, the same counts).
+
 Arrays are time-major, (n, N): axis 0 is time, axis 1 the rows. Disturbance functions (``BatchTorqueFn``)
 take times (n,) or (n, N) and return τw in N·m (see its docstring): a named scenario's ``tau_w`` works unchanged.
 
