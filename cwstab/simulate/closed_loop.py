@@ -20,7 +20,7 @@ from cwstab.errors import ConfigError, SimulationError
 from cwstab.model import RollModel
 from cwstab.ranges import check_model_for_settings, check_run_samples
 from cwstab.sensors import SensorChannel, SensorSuite, control_imu, is_plain
-from cwstab.simulate.faults import FaultChannel, SensorFaults
+from cwstab.simulate.faults import BlockFaults, FaultChannel
 from cwstab.simulate.motors import MotorPlant
 from cwstab.simulate.plant import ImuNoise, Plant, SimplePlant
 from cwstab.simulate.scenarios import Scenario
@@ -209,7 +209,7 @@ def simulate(
     channel = FaultChannel(on_angle, t) if on_angle else None
     names = tuple(getattr(controller, "channels", ()))  # an estimator that reads the IMU channels itself
     suite = None if is_plain(imus, sigma) and not names else SensorSuite(imus, settings.noise.seed, Ts, n)
-    fast = _FastFaults(faults, suite, names, n) if names and suite is not None and faults else None
+    fast = BlockFaults(faults, suite.control_imu, names, Ts, n) if names and suite is not None and faults else None
     iso = getattr(getattr(controller, "estimator", None), "isolation", None) if names else None
     isolated = np.zeros(n, dtype=np.int8) if iso is not None else None
     controller.reset()
@@ -291,33 +291,6 @@ def simulate(
         imu_recoveries=None if iso is None else int(iso.recoveries),
         imu_isolated=isolated,
     )
-
-
-class _FastFaults:
-    """The scenario's sensor faults on every channel the estimator reads, at the IMU rate (a block per control
-    sample); an event without ``imu``/``channel`` acts on the control IMU's angle, as before those keys."""
-
-    def __init__(self, faults: SensorFaults, suite: SensorSuite, names: tuple[str, ...], n: int) -> None:
-        m = suite.control_imu
-        self.col = names.index(f"{m.prefix}.angle")
-        self.r = m.ratio
-        t_fast = np.arange((n - 1) * m.ratio + 1, dtype=float) * (suite.Ts / m.ratio)
-        self.channels: list[tuple[int, FaultChannel]] = []
-        for col, name in enumerate(names):
-            imu, kind = name.split(".")
-            on = faults.select(int(imu[3:]), kind, m.index)
-            if on:
-                self.channels.append((col, FaultChannel(on, t_fast)))
-
-    def __call__(self, k: int, block: FloatArray) -> float:
-        """Corrupt ``block``'s faulted columns in place (their samples in time order); the angle at t_k."""
-        r = self.r
-        for col, channel in self.channels:
-            for i in range(r):
-                j = (k - 1) * r + 1 + i
-                if j >= 0:
-                    block[i, col] = channel(j, float(block[i, col]))
-        return float(block[r - 1, self.col])
 
 
 def _true_rate(plant: Plant) -> float:
