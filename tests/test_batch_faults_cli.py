@@ -108,3 +108,21 @@ def test_a_tune_on_a_fault_ensemble_scenario_counts_its_fault(
         fracs = [float(r["not_settled_frac"]) for r in csv.DictReader(f)]
     assert fracs
     assert np.all(np.array(fracs) == 1.0), fracs
+
+
+@pytest.mark.parametrize("key", ["ensemble_scenario", "scenarios"])
+def test_a_tune_on_a_fault_the_config_cannot_run_is_one_line_before_the_storage(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], key: str
+) -> None:
+    """imu1's faults on the one-IMU default: refused before any trial (a trial's ConfigError was optuna's traceback)."""
+    cfg = tmp_path / "c.toml"
+    value = '"step_15lb_imu1_stuck"' if key == "ensemble_scenario" else '["step_15lb_imu1_stuck"]'
+    cfg.write_text(f"[tune]\nensemble_samples = 8\ngrid_points = 2\n{key} = {value}\n", encoding="utf-8")
+    db, out = tmp_path / "s.db", tmp_path / "tune"
+    argv = ["tune", "--config", str(cfg), "--storage", f"sqlite:///{db}", "--trials", "2", "--out", str(out)]
+    code, _, err = run_cli(argv, capsys)
+    assert code == 2
+    assert err.startswith("cwstab: error: scenarios.step_15lb_imu1_stuck.sensor.stuck.imu: expected an IMU"), err
+    assert len(err.strip().splitlines()) == 1
+    assert not db.exists()
+    assert not out.exists()

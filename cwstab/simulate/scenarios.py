@@ -419,3 +419,21 @@ def select_scenarios(
             raise ConfigError(f"scenario {n!r}: unknown (known: {', '.join(known)})")
         out.append(known[n])
     return out
+
+
+def check_faults(scenario: Scenario, settings: Settings) -> None:
+    """Refuse a scenario whose sensor faults name an IMU or channel ``settings`` does not declare, before any run
+    (what :func:`cwstab.simulate.closed_loop.simulate` and the batched engine check when they start).
+
+    Raises
+    ------
+    ConfigError
+        :meth:`cwstab.simulate.faults.SensorFaults.check`'s one line (``scenarios.NAME.sensor.KIND.imu: …``).
+    """
+    if not scenario.sensor:
+        return
+    from cwstab.config.sensors import resolved_imus
+    from cwstab.sensors import control_imu
+
+    imus = resolved_imus(settings.sensors, settings.mpc.Ts, settings.noise.imu_sigma_deg)
+    scenario.sensor.check({m.index: m.channels for m in imus}, control_imu(imus).index)

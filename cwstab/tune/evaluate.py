@@ -52,7 +52,7 @@ from cwstab.model import RollModel
 from cwstab.simulate.batch import PlantBatch as SimPlants
 from cwstab.simulate.batch import run_batch
 from cwstab.simulate.closed_loop import make_plant, simulate
-from cwstab.simulate.scenarios import Scenario, select_scenarios
+from cwstab.simulate.scenarios import Scenario, check_faults, select_scenarios
 
 NOT_SETTLED_S = 1000.0
 """Settling time a scenario that does not settle counts as in the objective, s."""
@@ -184,6 +184,8 @@ class Evaluator:
         self.sigma = float(np.deg2rad(settings.noise.imu_sigma_deg))
         n = self.tune.ensemble_samples
         self.ens_scenario = select_scenarios(settings, [self.tune.ensemble_scenario], model=model)[0] if n else None
+        for sc in [*self.scenarios, *([self.ens_scenario] if self.ens_scenario is not None else [])]:
+            check_faults(sc, settings)  # a fault on an IMU the config lacks: one line, before the storage
         rng = np.random.default_rng(self.tune.seed)
         box = {k: (min(v), max(v)) for k, v in (("J", self.grid.J), ("K", self.grid.K), ("B", self.grid.B))}
         self.ensemble = SimPlants(
