@@ -23,6 +23,7 @@ nan_bursts = { times_s = [5.0], durations_s = [1.0] }
 """1 s of NaN at 10 Hz: ten readings every gate rejects."""
 
 
+@pytest.mark.slow
 def test_a_sweep_on_a_fault_scenario_counts_its_rejected_readings(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
