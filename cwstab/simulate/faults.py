@@ -35,7 +35,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, overload
 
 import numpy as np
 
@@ -199,6 +199,10 @@ class FaultChannel:
         self.corrupted = int(np.count_nonzero((bias != 0.0) | (spike != 0.0) | (mode != _NONE)))
         """Samples a fault touches."""
 
+    @overload
+    def __call__(self, k: int, y: float) -> float: ...
+    @overload
+    def __call__(self, k: int, y: FloatArray) -> FloatArray: ...
     def __call__(self, k: int, y: Any) -> Any:
         """The reading the controller receives at sample ``k`` for the plant's reading ``y`` (rad or rad/s): a
         float for a float, an (N,) array (a new one) for one reading per row."""
