@@ -281,6 +281,7 @@ def ensemble_states(
             scenario=sc.name,
             sensor=sensor,
             imus=imus,
+            faults=sc.sensor,
         )
         met.extend(ctrl.rows)
     allrows = np.concatenate(met)
