@@ -123,7 +123,10 @@ def suggest(trial: Any, space: tuple[Param, ...], tune: TuneSettings) -> dict[st
     else:
         params["observer"] = tune.observer
     if tune.disturbance == "both":
-        params["disturbance"] = trial.suggest_categorical("disturbance", list(STRUCTURE_NAMES))
+        # the structures this space has a search for: the paper's and the ramp (its 4th pole, rate_tau_s, Q_rate);
+        # another registered structure is tuned by naming it (its poles and settings as configured)
+        tuned = [STRUCTURE_NAMES[0], rate_structure().name]
+        params["disturbance"] = trial.suggest_categorical("disturbance", tuned)
     else:
         params["disturbance"] = tune.disturbance
     for p in space:
