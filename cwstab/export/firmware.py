@@ -15,6 +15,7 @@ and the image is checked to contain no allocator.
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import subprocess
 from collections.abc import Mapping
@@ -34,6 +35,7 @@ from cwstab.export.c_build import (
     fetch_daqp_sources,
     find_daqp_sources,
 )
+from cwstab.export.ldp_compact import compact_ldp, parse_dump
 from cwstab.fileio import atomic_write_text
 
 TARGET = "cortex-m4"
@@ -283,13 +285,35 @@ def precompute_ldp(out_dir: Path, csrc: Path, dump_c: Path, build: Path, *, doub
     for f in Path(out_dir).glob("cwstab_*"):
         if f.is_file():
             shutil.copyfile(f, src / f.name)
-    exe = compile_harness(src, csrc, dump_c, double=double, constrained=True, daqp_cache=build / "host-daqp")
+    dense = _dump_ldp(src, csrc, dump_c, build, double=double)
+    nq, m = (int(v) for v in re.findall(r"CWSTAB_QP_N != (\d+) \|\| CWSTAB_QP_M != (\d+)", dense)[0])
+    nc = (m - nq) // 2
+    text, compact = compact_ldp(dense, nq - nc, nc)
+    if compact:
+        # the compact form expanded by the controller's own cwstab_init on the host must be the dump, bit for bit
+        check = Path(build) / "ldp-check"
+        check.mkdir(parents=True, exist_ok=True)
+        for f in src.glob("cwstab_*"):
+            if f.is_file():
+                shutil.copyfile(f, check / f.name)
+        atomic_write_text(check / LDP_FILE, text)
+        gains = check / "cwstab_gains.h"
+        gains.write_text(gains.read_text(encoding="utf-8") + f'\n#define CWSTAB_QP_LDP_FILE "{LDP_FILE}"\n')
+        again = _dump_ldp(check, csrc, dump_c, build, double=double)
+        if parse_dump(again) != parse_dump(dense):
+            text = dense  # cannot happen (the form is checked value by value); the dense copy is always right
+    dest = Path(build) / LDP_FILE
+    atomic_write_text(dest, text)
+    return dest
+
+
+def _dump_ldp(src: Path, csrc: Path, dump_c: Path, build: Path, *, double: bool) -> str:
+    """Compile ``target/ldp_dump.c`` with the controller in ``src`` on the host and return what it prints."""
+    exe = compile_harness(src, csrc, dump_c, double=double, constrained=True, daqp_cache=Path(build) / "host-daqp")
     proc = subprocess.run([str(exe)], capture_output=True, text=True, check=False)
     if proc.returncode != 0:
         raise ExportError(f"{dump_c.name}: {proc.stderr.strip() or 'failed'}")
-    dest = Path(build) / LDP_FILE
-    atomic_write_text(dest, proc.stdout)
-    return dest
+    return proc.stdout
 
 
 def build_firmware(

@@ -228,6 +228,32 @@ static void cwstab_daqp_solve(DAQPResult *res, cwstab_state_t *st) {
     cwstab_extract_result(res, w);
 }
 
+#ifdef CWSTAB_LDP_COMPACT
+/* The precomputed LDP in its compact form (cwstab/export/ldp_compact.py, checked bit for bit against DAQP's
+ * at export): Rinv = blockdiag(Rv, I) with DAQP's -0 right of the diagonal in the slack columns, M's lower
+ * rows equal to its upper rows in the move columns, each row's slack column -/+ its scaling, the lower rows'
+ * scaling the upper rows', the slacks' 1 (set by the caller), sense 0 (cwstab_init's memset). 1 292 B less
+ * flash than the dense copy for the default design (docs/pil.md). */
+static void cwstab_ldp_expand(cwstab_state_t *st) {
+    const int nv = CWSTAB_NV, nc = CWSTAB_NC, nq = CWSTAB_QP_N;
+    const c_float *rv = cwstab_ldp_Rv;
+    int i, j, d;
+    for (i = 0, d = 0; i < nq; d += nq - i, ++i) { /* row i of the packed Rinv: columns i..nq-1 from d */
+        for (j = i; j < nv; ++j) st->dq_Rinv[d + j - i] = *rv++;
+        if (i >= nv) st->dq_Rinv[d] = CWSTAB_ONE;
+        if (i + 1 >= nv && i + 1 < nq) st->dq_Rinv[d + 1] = -CWSTAB_ZERO; /* the rest: cwstab_init's memset */
+    }
+    for (i = 0; i < nc; ++i) {
+        const c_float s = cwstab_ldp_sc[nv + i];
+        for (j = 0; j < nv; ++j) st->dq_M[i * nq + j] = st->dq_M[(nc + i) * nq + j] = cwstab_ldp_Mv[i * nv + j];
+        st->dq_M[i * nq + nv + i] = -s;
+        st->dq_M[(nc + i) * nq + nv + i] = s;
+        st->dq_scaling[nq + i] = st->dq_scaling[nq + nc + i] = s;
+    }
+    for (i = 0; i < nv; ++i) st->dq_scaling[i] = cwstab_ldp_sc[i];
+}
+#endif
+
 static int cwstab_qp_setup(cwstab_state_t *st) {
     const int nv = CWSTAB_NV, nc = CWSTAB_NC, nq = CWSTAB_QP_N;
     DAQPWorkspace *w = &st->work;
@@ -304,10 +330,14 @@ static int cwstab_qp_setup(cwstab_state_t *st) {
     w->v = st->dq_v;
 #ifdef CWSTAB_QP_LDP_FILE
     /* the LDP formed at export time by the same DAQP code on the host (cwstab_qp_ldp.h) */
+#ifdef CWSTAB_LDP_COMPACT
+    cwstab_ldp_expand(st);
+#else
     memcpy(st->dq_Rinv, cwstab_ldp_Rinv, sizeof st->dq_Rinv);
     memcpy(st->dq_M, cwstab_ldp_M, sizeof st->dq_M);
     memcpy(st->dq_scaling, cwstab_ldp_scaling, sizeof st->dq_scaling);
     memcpy(st->dq_sense, cwstab_ldp_sense, sizeof st->dq_sense);
+#endif
     w->qp = &st->qp;
     w->m = CWSTAB_QP_M;
     w->ms = nq;
