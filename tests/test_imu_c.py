@@ -259,28 +259,3 @@ def test_the_iteration_bound_samples_the_imu_ensemble(tmp_path: Path) -> None:
     its, failures = cold_iterations(design, ens.states)
     assert failures == 0
     assert 1 <= int(its.max()) <= design.qp.iter_cap
-
-
-def test_two_imus_with_the_isolation_have_no_c_yet(tmp_path: Path) -> None:
-    """The cross-IMU isolation is Python's only: such a design gets design.json and design.md, no C, no target."""
-    from cwstab.errors import ExportError
-    from cwstab.export.c_header import c_export_refusal
-    from cwstab.steps.design import design_step
-
-    s = imu_settings(10.0)
-    both = (ImuSettings(channels=("angle", "rate"), rate_hz=10.0),) * 2
-    s = replace(s, sensors=SensorSettings(imu=both))
-    design = design_estimation_mpc(RollModel.nominal(), s)
-    assert design.sensing is not None
-    assert design.sensing.isolation is not None
-    assert "isolation" in (c_export_refusal(design) or "")
-    with pytest.raises(ExportError, match="isolation"):
-        render_gains_header(design, "x")
-    with pytest.raises(ExportError, match="isolation"):
-        design_step(None, None, None, tmp_path / "t", settings=s, target="cortex-m4")
-    assert not (tmp_path / "t").exists()
-    run = design_step(None, None, None, tmp_path / "d", settings=s)
-    names = {p.name for p in run.files}
-    assert "design.json" in names
-    assert not names & {HEADER_NAME, *C_FILES}
-    assert "No C export" in (tmp_path / "d" / "design.md").read_text()

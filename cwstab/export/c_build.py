@@ -342,6 +342,11 @@ class CController:
             self.lib.cwstab_imu_overruns.restype = ctypes.c_ulong
             self.lib.cwstab_imu_overruns.argtypes = [ctypes.c_void_p]
             self.lib.cwstab_imu_state.argtypes = [ctypes.c_void_p, ctypes.POINTER(ctypes.c_double)]
+        # two IMUs: the cross-IMU check (cwstab_imu_isolation)
+        self.imu_iso = hasattr(self.lib, "cwstab_imu_isolation")
+        if self.imu_iso:
+            self.lib.cwstab_imu_isolation.restype = ctypes.c_int
+            self.lib.cwstab_imu_isolation.argtypes = [ctypes.c_void_p, ctypes.POINTER(ctypes.c_ulong)]
         self._state = ctypes.create_string_buffer(int(self.lib.cwstab_state_size()))
         self._live = False
         self.reset()
@@ -380,6 +385,17 @@ class CController:
         out = (ctypes.c_double * n)()
         self.lib.cwstab_imu_state(self._state, out)
         return list(out)
+
+    def imu_isolation(self) -> tuple[int, int, int]:
+        """``(isolated slots (bit s), isolations, recoveries)`` of the two-IMU cross check (``cwstab_imu_isolation``).
+
+        An ExportError when the library has no cross check (one IMU, or no IMU estimator).
+        """
+        if not self.imu_iso:
+            raise ExportError("cwstab_imu_isolation: the library has no two-IMU cross check")
+        counts = (ctypes.c_ulong * 2)()
+        slots = int(self.lib.cwstab_imu_isolation(self._state, counts))
+        return slots, int(counts[0]), int(counts[1])
 
     @property
     def imu_overruns(self) -> int:

@@ -9,7 +9,9 @@
  * control period, the last at the control sample. A period with fewer samples: cwstab_step treats the
  * missing ones as lost (predicted, not corrected); more: the extra ones are ignored and counted
  * (cwstab_imu_overruns). Whatever the readings hold (NaN, +-inf, 1e30), the state stays finite and the
- * command finite and within +-tau_max. */
+ * command finite and within +-tau_max. With two IMUs measuring a common channel kind (CWSTAB_IMU_ISO) the
+ * cross-IMU check of cwstab.estimators.imu.isolation runs at every sample: it isolates the inconsistent
+ * IMU, skips a suspect sample, re-admits after 2 s of agreement; both lost is the set's failure. */
 #ifndef CWSTAB_IMU_H
 #define CWSTAB_IMU_H
 
@@ -32,13 +34,29 @@ typedef struct {
     int failed;           /* the channel's failure is declared now */
 } cwstab_imu_gate_t;
 
+#if CWSTAB_IMU_ISO
+/* the two-IMU cross check (cwstab.estimators.imu.isolation.BatchIsolation at one row) */
+typedef struct {
+    cwstab_real_t m[CWSTAB_IMU_M];       /* each channel's innovations' moving average, rad or rad/s */
+    long agree[2];                       /* samples in a row an isolated slot agreed */
+    int isolated;                        /* bit s: IMU slot s isolated now */
+    int doubt;                           /* bit s: slot s blamed for this sample's one-sample difference */
+    unsigned long isolations;            /* isolations since cwstab_init */
+    unsigned long recoveries;            /* re-admissions since cwstab_init */
+} cwstab_imu_iso_t;
+#endif
+
 /* the estimator's part of cwstab_state_t (treat as opaque) */
 typedef struct {
     cwstab_real_t xh[CWSTAB_IMU_NX];     /* (theta rad, theta' rad/s, wind states, gyro biases rad/s) */
     cwstab_real_t held[CWSTAB_IMU_M];    /* the last sample, gated, for the next advance */
-    int held_ok[CWSTAB_IMU_M];           /* its channels' gate decisions */
+    int held_ok;                         /* its channels' gate decisions (bit c: channel c) */
+    int held_use;                        /* those the next advance uses (accepted, and with two IMUs usable) */
     cwstab_real_t hist[CWSTAB_IMU_NH];   /* commands sent: tau_m(k-1), tau_m(k-2), ... N*m */
     cwstab_imu_gate_t gate[CWSTAB_IMU_M];
+#if CWSTAB_IMU_ISO
+    cwstab_imu_iso_t iso;
+#endif
     int started;                         /* a control step has run */
     int period;                          /* IMU samples taken in this control period */
     unsigned long overruns;              /* IMU samples ignored (more than CWSTAB_IMU_RATIO in a period) */
@@ -47,8 +65,10 @@ typedef struct {
 struct cwstab_state;
 
 /** One IMU sample: the channels' readings (readings[c], c < n; a channel c >= n, or readings NULL, is a lost
- * reading). Advances the estimate over the last IMU sample, then gates these readings. Returns the bit mask
- * of the channels accepted (bit c: channel c), or -1 for a sample beyond CWSTAB_IMU_RATIO in this period. */
+ * reading). Advances the estimate over the last IMU sample, then gates these readings (with two IMUs, then
+ * the cross check). Returns the bit mask of the channels the next advance uses (bit c: channel c; accepted by
+ * its gate and, with two IMUs, its IMU neither isolated nor suspect), or -1 for a sample beyond
+ * CWSTAB_IMU_RATIO in this period. */
 int cwstab_imu_sample(struct cwstab_state *st, const cwstab_real_t *readings, int n);
 
 /** IMU samples ignored since cwstab_init (more than CWSTAB_IMU_RATIO between two control steps). */
@@ -56,5 +76,11 @@ unsigned long cwstab_imu_overruns(const struct cwstab_state *st);
 
 /** The estimate x_hat (CWSTAB_IMU_NX values: theta rad, theta' rad/s, wind states, gyro biases rad/s). */
 void cwstab_imu_state(const struct cwstab_state *st, double *x);
+
+#if CWSTAB_IMU_ISO
+/** The two-IMU cross check: returns the isolated slots now (bit s: the IMU of slot s, cwstab_gains.h's
+ * CWSTAB_IMU_SLOT_IMU), and the isolations and re-admissions since cwstab_init in counts[0], counts[1]. */
+int cwstab_imu_isolation(const struct cwstab_state *st, unsigned long *counts);
+#endif
 
 #endif /* CWSTAB_IMU_H */

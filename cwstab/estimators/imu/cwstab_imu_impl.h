@@ -2,7 +2,7 @@
  * Included once by cwstab_controller.c (CWSTAB_ESTIMATOR_IMPL in cwstab_gains.h), not compiled on its own:
  * it provides the estimator hooks cwstab_step calls, cwstab_est_observe and cwstab_est_update, and the
  * public fast step cwstab_imu_sample. Each is cwstab.estimators.imu.batch.BatchImuObserver at one row, in
- * its order. The fast update is summed in the header's precision (float32 within 5e-6 tau_max of Python in
+ * its order; with two IMUs (CWSTAB_IMU_ISO) also BatchIsolation's cross check. The fast update is summed in the header's precision (float32 within 5e-6 tau_max of Python in
  * closed loop, docs/export.md "The IMU estimator in C": no double-float sums, which would not fit the
  * constrained image's 16 kB). */
 
@@ -45,7 +45,9 @@ static cwstab_real_t cwstab_imu_predict(const cwstab_est_state_t *e, int c) {
 }
 
 /* x_hat(j) -> x_hat(j+1) with the held sample j (BatchImuObserver._advance): the fast model, the commands of
- * the control samples the delayed fast inputs fall in, the gain of the accepted channels. */
+ * the control samples the delayed fast inputs fall in, the gain of the channels used. The gyro biases are
+ * held by the model and move nothing else (their rows of A are e_i, their columns zero, their B zero: not
+ * stored, not summed; c.py checks it). */
 static void cwstab_imu_advance(cwstab_state_t *st) {
     cwstab_est_state_t *e = &st->est;
     const int p = e->period; /* this advance's index in the control period */
@@ -54,22 +56,24 @@ static void cwstab_imu_advance(cwstab_state_t *st) {
 #if CWSTAB_IMU_HAS_B1
     const cwstab_real_t u1 = e->hist[(CWSTAB_IMU_KD + 1 - p + CWSTAB_IMU_RATIO - 1) / CWSTAB_IMU_RATIO];
 #endif
+    const int mask = e->held_use;
+    /* -1: no channel, or a set without a stabilising gain: predict only */
+    const int col = cwstab_imu_gain_col[mask];
     cwstab_real_t innov[CWSTAB_IMU_M], xn[CWSTAB_IMU_NX];
-    int i, j, c, row, mask = 0, finite = 1;
-    for (c = 0; c < CWSTAB_IMU_M; ++c) {
-        innov[c] = e->held[c] - cwstab_imu_predict(e, c);
-        mask |= e->held_ok[c] << c;
-    }
-    row = cwstab_imu_gain_row[mask]; /* -1: no channel, or a set without a stabilising gain: predict only */
+    int i, j, c, finite = 1;
+    for (c = 0; c < CWSTAB_IMU_M; ++c) innov[c] = e->held[c] - cwstab_imu_predict(e, c);
     for (i = 0; i < CWSTAB_IMU_NX; ++i) {
-        cwstab_real_t v = cwstab_imu_A[i][0] * e->xh[0];
-        for (j = 1; j < CWSTAB_IMU_NX; ++j) v += cwstab_imu_A[i][j] * e->xh[j];
-        v += cwstab_imu_B0[i] * u0;
-        if (row >= 0)
-            for (c = 0; c < CWSTAB_IMU_M; ++c)
-                if ((mask >> c) & 1) v += cwstab_imu_L[row][i * CWSTAB_IMU_M + c] * innov[c];
+        cwstab_real_t v = e->xh[i];
+        if (i < CWSTAB_IMU_NW) {
+            v = cwstab_imu_A[i][0] * e->xh[0];
+            for (j = 1; j < CWSTAB_IMU_NW; ++j) v += cwstab_imu_A[i][j] * e->xh[j];
+            v += cwstab_imu_B0[i] * u0;
+        }
+        if (col >= 0)
+            for (c = 0, j = col; c < CWSTAB_IMU_M; ++c)
+                if ((mask >> c) & 1) v += cwstab_imu_L[j++][i] * innov[c];
 #if CWSTAB_IMU_HAS_B1
-        v += cwstab_imu_B1[i] * u1;
+        if (i < CWSTAB_IMU_NW) v += cwstab_imu_B1[i] * u1;
 #endif
         xn[i] = v;
         finite = finite && CWSTAB_FINITE(v);
@@ -80,10 +84,93 @@ static void cwstab_imu_advance(cwstab_state_t *st) {
     if (!finite) st->tau_f = CWSTAB_ZERO;
 }
 
+#if CWSTAB_IMU_ISO
+#if defined(__GNUC__) && !defined(CWSTAB_DOUBLE)
+#define CWSTAB_IMU_ABS(x) __builtin_fabsf(x) /* one VABS.F32; its sign of zero does not matter here */
+#elif defined(__GNUC__)
+#define CWSTAB_IMU_ABS(x) __builtin_fabs(x)
+#else
+#define CWSTAB_IMU_ABS(x) ((x) < CWSTAB_ZERO ? -(x) : (x))
+#endif
+/* cwstab.estimators.imu.isolation.BatchIsolation.step at one row: the innovations r (of the accepted
+ * channels), the gates' decisions ok (bit c), then which IMU slot to isolate or re-admit. Per pair p
+ * (cwstab_imu_pair[p]: slot 0's channel, slot 1's), cwstab_imu_pair_thr[p]: the averaged difference's
+ * isolate and agree thresholds, the one sample's isolate and suspect thresholds. */
+static void cwstab_imu_iso_step(cwstab_est_state_t *e, const cwstab_real_t *r, int ok) {
+    cwstab_imu_iso_t *s = &e->iso;
+    const int free_ = s->isolated == 0;
+    int p, c, k, fresh = 0, doubt = 0, agree = 1, back = 0;
+    for (c = 0; c < CWSTAB_IMU_M; ++c)
+        if ((ok >> c) & 1) s->m[c] += CWSTAB_IMU_BETA * (r[c] - s->m[c]);
+    for (p = 0; p < CWSTAB_IMU_PAIRS; ++p) {
+        const int a = cwstab_imu_pair[p][0], b = cwstab_imu_pair[p][1];
+        const int ok_a = (ok >> a) & 1, ok_b = (ok >> b) & 1, both = ok_a & ok_b;
+        const cwstab_real_t *t = cwstab_imu_pair_thr[p];
+        const cwstab_real_t d = CWSTAB_IMU_ABS(s->m[a] - s->m[b]);
+        const cwstab_real_t ra = both ? r[a] : CWSTAB_ZERO, rb = both ? r[b] : CWSTAB_ZERO;
+        const cwstab_real_t dr = CWSTAB_IMU_ABS(ra - rb);
+        /* the averaged difference (a drift, a bias step): blame the larger averaged innovation */
+        const int fire = both & (d > t[0]) & free_;
+        const int worse_b = CWSTAB_IMU_ABS(s->m[b]) * cwstab_imu_inv_sigma[b] >
+                            CWSTAB_IMU_ABS(s->m[a]) * cwstab_imu_inv_sigma[a];
+        /* one sample's difference far beyond its noise: the larger innovation */
+        const int now = both & (dr > t[2]) & free_ & !fire;
+        const int now_b = CWSTAB_IMU_ABS(rb) * cwstab_imu_inv_sigma[b] > CWSTAB_IMU_ABS(ra) * cwstab_imu_inv_sigma[a];
+        if (both & (dr > t[3])) doubt |= 1 << now_b;
+        /* a channel rejected this long while its partner is accepted: its IMU is the lost one */
+        fresh |= ((fire & !worse_b) | (now & !now_b) | ((e->gate[a].run >= CWSTAB_IMU_ISO_AFTER) & ok_b)) |
+                 ((fire & worse_b) | (now & now_b) | ((e->gate[b].run >= CWSTAB_IMU_ISO_AFTER) & ok_a)) << 1;
+        agree &= both & (d <= t[1]);
+    }
+    s->doubt = doubt;
+    if (!free_) fresh = 0;
+    if (fresh) {
+        if (fresh == 3) fresh = 1; /* both blamed on one sample: isolate slot 0's only */
+        s->isolations += 1UL;
+        s->isolated |= fresh;
+    }
+    if (!s->isolated) return;
+    for (k = 0; k < 2; ++k) {
+        const int all_ok = (ok & cwstab_imu_slot_mask[k]) == cwstab_imu_slot_mask[k];
+        s->agree[k] = (((s->isolated & ~fresh) >> k) & 1) && agree && all_ok ? s->agree[k] + 1 : 0;
+        if (((s->isolated >> k) & 1) && s->agree[k] >= CWSTAB_IMU_RECOVER) back |= 1 << k;
+    }
+    if (back) {
+        s->recoveries += 1UL;
+        s->isolated &= ~back;
+        for (k = 0; k < 2; ++k)
+            if ((back >> k) & 1) s->agree[k] = 0;
+    }
+}
+
+/* BatchIsolation.usable: the accepted channels whose IMU slot is neither isolated nor suspect (blamed for a
+ * one-sample difference, or one of its channels rejected while the other IMU's of that kind is accepted) */
+/* the channels of the slots set in `slots` (bit s) */
+static int cwstab_imu_slot_channels(int slots) {
+    return ((slots & 1) ? cwstab_imu_slot_mask[0] : 0) | ((slots & 2) ? cwstab_imu_slot_mask[1] : 0);
+}
+
+static int cwstab_imu_usable(const cwstab_est_state_t *e, int ok) {
+    int out = e->iso.isolated | e->iso.doubt, p;
+    for (p = 0; p < CWSTAB_IMU_PAIRS; ++p) {
+        const int ok_a = (ok >> cwstab_imu_pair[p][0]) & 1, ok_b = (ok >> cwstab_imu_pair[p][1]) & 1;
+        out |= (ok_b & !ok_a) | (ok_a & !ok_b) << 1;
+    }
+    return ok & ~cwstab_imu_slot_channels(out);
+}
+
+int cwstab_imu_isolation(const struct cwstab_state *st, unsigned long *counts) {
+    counts[0] = st->est.iso.isolations;
+    counts[1] = st->est.iso.recoveries;
+    return st->est.iso.isolated;
+}
+#endif
+
 /* One IMU sample (a lost channel: c >= n). */
 int cwstab_imu_sample(struct cwstab_state *st, const cwstab_real_t *readings, int n) {
     cwstab_est_state_t *e = &st->est;
-    int c, mask = 0;
+    cwstab_real_t pred[CWSTAB_IMU_M];
+    int c, ok = 0;
     if (e->period >= (e->started ? CWSTAB_IMU_RATIO : 1)) {
         e->overruns += 1UL;
         return -1;
@@ -92,12 +179,19 @@ int cwstab_imu_sample(struct cwstab_state *st, const cwstab_real_t *readings, in
     for (c = 0; c < CWSTAB_IMU_M; ++c) {
         const int present = readings != NULL && c < n;
         const cwstab_real_t y = present ? readings[c] : CWSTAB_ZERO;
+        pred[c] = cwstab_imu_predict(e, c);
         e->held[c] = y;
-        e->held_ok[c] = cwstab_imu_gate(st, c, present, y, cwstab_imu_predict(e, c));
-        mask |= e->held_ok[c] << c;
+        ok |= cwstab_imu_gate(st, c, present, y, pred[c]) << c;
     }
+    e->held_ok = ok;
+#if CWSTAB_IMU_ISO
+    for (c = 0; c < CWSTAB_IMU_M; ++c) pred[c] = e->held[c] - pred[c]; /* the innovations */
+    cwstab_imu_iso_step(e, pred, ok);
+    ok = cwstab_imu_usable(e, ok);
+#endif
+    e->held_use = ok;
     e->period += 1;
-    return mask;
+    return ok;
 }
 
 unsigned long cwstab_imu_overruns(const struct cwstab_state *st) { return st->est.overruns; }
@@ -110,18 +204,26 @@ void cwstab_imu_state(const struct cwstab_state *st, double *x) {
 /* The estimator at control sample k (BatchImuObserver.observe): the period's missing samples as lost ones,
  * on the first step each gyro's bias from its first accepted sample (the wing starts at rest), the set's
  * failure (every angle channel failed), x_hat(t_k)'s wind-model states into xh for the law.
- * Returns 1 when an angle sample at t_k was accepted. */
+ * Returns 1 when an angle sample at t_k was used. */
 static int cwstab_est_observe(cwstab_state_t *st, cwstab_real_t measured_roll) {
     cwstab_est_state_t *e = &st->est;
+#if CWSTAB_IMU_ISO
+    const int lost = cwstab_imu_slot_channels(e->iso.isolated); /* the channels of an isolated IMU */
+#endif
     int c, i, failed = 1, angle = 0;
     (void)measured_roll; /* the IMU samples hold the angle */
     while (e->period < (e->started ? CWSTAB_IMU_RATIO : 1)) (void)cwstab_imu_sample(st, NULL, 0);
     for (c = 0; c < CWSTAB_IMU_M; ++c) {
         const int b = cwstab_imu_bias[c];
         if (b < 0) {
+            /* an angle channel is lost when its gate failed or (two IMUs) its IMU is isolated */
+#if CWSTAB_IMU_ISO
+            failed = failed && (e->gate[c].failed || ((lost >> c) & 1));
+#else
             failed = failed && e->gate[c].failed;
-            angle = angle || e->held_ok[c];
-        } else if (!e->started && e->held_ok[c]) {
+#endif
+            angle = angle || ((e->held_use >> c) & 1);
+        } else if (!e->started && ((e->held_ok >> c) & 1)) {
             e->xh[b] = e->held[c] - e->xh[1];
         }
     }

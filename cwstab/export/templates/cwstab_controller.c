@@ -236,21 +236,22 @@ static void cwstab_daqp_solve(DAQPResult *res, cwstab_state_t *st) {
  * flash than the dense copy for the default design (docs/pil.md). */
 static void cwstab_ldp_expand(cwstab_state_t *st) {
     const int nv = CWSTAB_NV, nc = CWSTAB_NC, nq = CWSTAB_QP_N;
-    const c_float *rv = cwstab_ldp_Rv;
-    int i, j, d;
-    for (i = 0, d = 0; i < nq; d += nq - i, ++i) { /* row i of the packed Rinv: columns i..nq-1 from d */
-        for (j = i; j < nv; ++j) st->dq_Rinv[d + j - i] = *rv++;
-        if (i >= nv) st->dq_Rinv[d] = CWSTAB_ONE;
-        if (i + 1 >= nv && i + 1 < nq) st->dq_Rinv[d + 1] = -CWSTAB_ZERO; /* the rest: cwstab_init's memset */
+    const c_float *rv = cwstab_ldp_Rv, *mv = cwstab_ldp_Mv;
+    c_float *R = st->dq_Rinv, *M = st->dq_M, *sc = st->dq_scaling;
+    int i, j;
+    for (i = 0; i < nq; R += nq - i, ++i) { /* row i of the packed Rinv: columns i..nq-1 */
+        for (j = i; j < nv; ++j) R[j - i] = *rv++;
+        if (i >= nv) R[0] = CWSTAB_ONE;
+        if (i + 1 >= nv && i + 1 < nq) R[1] = -CWSTAB_ZERO; /* the rest: cwstab_init's memset */
     }
-    for (i = 0; i < nc; ++i) {
+    for (i = 0; i < nv; ++i) sc[i] = cwstab_ldp_sc[i];
+    for (i = 0; i < nc; ++i, M += nq) {
         const c_float s = cwstab_ldp_sc[nv + i];
-        for (j = 0; j < nv; ++j) st->dq_M[i * nq + j] = st->dq_M[(nc + i) * nq + j] = cwstab_ldp_Mv[i * nv + j];
-        st->dq_M[i * nq + nv + i] = -s;
-        st->dq_M[(nc + i) * nq + nv + i] = s;
-        st->dq_scaling[nq + i] = st->dq_scaling[nq + nc + i] = s;
+        for (j = 0; j < nv; ++j) M[j] = M[nc * nq + j] = *mv++;
+        M[nv + i] = -s;
+        M[nc * nq + nv + i] = s;
+        sc[nq + i] = sc[nq + nc + i] = s;
     }
-    for (i = 0; i < nv; ++i) st->dq_scaling[i] = cwstab_ldp_sc[i];
 }
 #endif
 
