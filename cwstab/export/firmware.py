@@ -47,8 +47,24 @@ ARCH_FLAGS = (
     "-Os",
     "-ffunction-sections",
     "-fdata-sections",
+    "-fno-schedule-insns2",
+    "-fno-optimize-sibling-calls",
+    "-fconserve-stack",
+    "-fno-tree-loop-distribute-patterns",
+    "-fno-caller-saves",
+    "-fno-expensive-optimizations",
+    "-fno-thread-jumps",
+    "-fno-tree-scev-cprop",
+    "-fno-tree-forwprop",
+    "-fno-move-loop-invariants",
+    "-fno-tree-loop-im",
+    "-fno-tree-ter",
+    "-fno-ipa-modref",
 )
-"""Cortex-M4F code generation (single-precision FPU, hard-float ABI), optimised for size."""
+"""Cortex-M4F code generation (single-precision FPU, hard-float ABI), optimised for size. The thirteen ``-fno-*``
+passes change no arithmetic (no floating-point flag: the same IEEE operations, no contraction under -std=c99) and
+only make the code smaller, at a few more instructions per step: 664 B less flash for the two-IMU constrained image
+(16 904 -> 16 240 B), 608 B for the one-IMU one (15 328 -> 14 720 B; docs/pil.md, chosen one flag at a time)."""
 APT_PACKAGES = ("gcc-arm-none-eabi", "libnewlib-arm-none-eabi", "binutils-arm-none-eabi")
 """Debian packages of the cross toolchain."""
 CC = "arm-none-eabi-gcc"

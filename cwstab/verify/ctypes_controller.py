@@ -22,6 +22,7 @@ from cwstab.controllers.registry import c_variants
 from cwstab.design.bundle import EstimationMPCDesign
 from cwstab.errors import ExportError
 from cwstab.export.c_build import CController
+from cwstab.verify.isolation_view import CEstimatorView, CIsolationView
 
 
 class CompiledController:
@@ -67,7 +68,7 @@ class CompiledController:
         iso = None if sensing is None else sensing.isolation
         if self._c.imu_iso != (iso is not None):
             raise ExportError(f"{lib_path}: the library's two-IMU cross check does not match the design's")
-        self.estimator = None if iso is None else _CEstimator(_CIsolation(self._c, iso.imus))
+        self.estimator = None if iso is None else CEstimatorView(CIsolationView(self._c.imu_isolation, iso.imus))
         """With two IMUs: ``estimator.isolation`` (``mask``, ``isolations``, ``recoveries``), what
         :func:`cwstab.simulate.closed_loop.simulate` records, read from the C (as Python's
         :class:`cwstab.estimators.imu.observer.IsolationView`)."""
@@ -130,36 +131,6 @@ class CompiledController:
     def close(self) -> None:
         """Release the state (a no-op for the C: it has no heap)."""
         self._c.close()
-
-
-class _CIsolation:
-    """The C's two-IMU cross check as :class:`cwstab.estimators.imu.observer.IsolationView` reads Python's."""
-
-    def __init__(self, c: CController, imus: tuple[int, int]) -> None:
-        self._c, self._imus = c, imus
-
-    @property
-    def mask(self) -> int:
-        """Bit i set while IMU i is isolated."""
-        slots = self._c.imu_isolation()[0]
-        return sum(1 << imu for s, imu in enumerate(self._imus) if (slots >> s) & 1)
-
-    @property
-    def isolations(self) -> int:
-        """IMU isolations since reset."""
-        return self._c.imu_isolation()[1]
-
-    @property
-    def recoveries(self) -> int:
-        """Re-admissions of an isolated IMU since reset."""
-        return self._c.imu_isolation()[2]
-
-
-class _CEstimator:
-    """What the closed loop looks up on a controller's ``estimator`` (its ``isolation``)."""
-
-    def __init__(self, isolation: _CIsolation) -> None:
-        self.isolation = isolation
 
 
 HASH_DEFINE = re.compile(r'^#define CWSTAB_DESIGN_HASH "([^"]*)"', re.MULTILINE)

@@ -43,6 +43,7 @@ from cwstab.simulate.closed_loop import SimResult, make_plant, simulate
 from cwstab.simulate.plant_scenarios import PIL_SET, default_set
 from cwstab.simulate.scenarios import Scenario, select_scenarios
 from cwstab.validate import FloatArray
+from cwstab.verify.isolation_view import CEstimatorView, CIsolationView
 
 QEMU = "qemu-system-arm"
 QEMU_APT = ("qemu-system-arm",)
@@ -94,6 +95,12 @@ class StepRecord:
     """Most instructions of one of those fast steps."""
     fast_instructions_total: int = 0
     """Instructions of those fast steps together."""
+    iso_slots: int = 0
+    """Two-IMU builds: the isolated IMU slots after this step (bit s)."""
+    isolations: int = 0
+    """Two-IMU builds: isolations since init."""
+    recoveries: int = 0
+    """Two-IMU builds: re-admissions since init."""
 
 
 class PilController:
@@ -112,16 +119,29 @@ class PilController:
     channels : tuple of str
         The IMU channels of an IMU-estimator build (its design's ``sensing.channel_names``): the closed loop
         hands the IMU block to :meth:`sense`, and each step first sends the period's samples.
+    isolation : tuple of (int, int), optional
+        The two IMUs (slot order) of a build with the cross-IMU check: the target reports it after each step,
+        and :attr:`estimator` ``.isolation`` gives it to the closed loop as Python's.
     """
 
     def __init__(
-        self, elf: Path, Ts: float, name: str, timeout_s: float = 30.0, channels: tuple[str, ...] = ()
+        self,
+        elf: Path,
+        Ts: float,
+        name: str,
+        timeout_s: float = 30.0,
+        channels: tuple[str, ...] = (),
+        isolation: tuple[int, int] | None = None,
     ) -> None:
         self.elf = Path(elf)
         self.Ts = Ts
         self.name = name
         self.timeout_s = timeout_s
         self.channels = channels
+        self._iso_imus = isolation
+        self.estimator = None if isolation is None else CEstimatorView(CIsolationView(self._iso_now, isolation))
+        """With two IMUs: ``estimator.isolation`` (``mask``, ``isolations``, ``recoveries``) from the target's
+        answers, what :func:`cwstab.simulate.closed_loop.simulate` records."""
         self._rows: list[list[float]] = []
         self.records: list[StepRecord] = []
         self._proc: subprocess.Popen[bytes] | None = None
@@ -143,14 +163,20 @@ class PilController:
             raise ExportError(f"{self.elf.name}: cwstab_init returned {flag - (1 << 32) if flag >> 31 else flag}")
         if real != 4:
             raise ExportError(f"{self.elf.name}: the PIL runs float32 builds (sizeof(cwstab_real_t) = {real})")
-        if variant >> 8 != len(self.channels):
+        if (variant >> 8) & 0xFF != len(self.channels):
             raise ExportError(
-                f"{self.elf.name}: the target reads {variant >> 8} IMU channels, expected {len(self.channels)}"
+                f"{self.elf.name}: the target reads {(variant >> 8) & 0xFF} IMU channels, expected {len(self.channels)}"
             )
+        if bool((variant >> 16) & 1) != (self._iso_imus is not None):
+            raise ExportError(f"{self.elf.name}: the target's two-IMU cross check does not match the design's")
         self.constrained = bool(variant & 0xFF)
         self.state_bytes = int(state)
         self._t_empty = int(t_empty)
         self.ticks_per_insn = (t_cal - t_empty) / cal_insns
+
+    def _iso_now(self) -> tuple[int, int, int]:
+        r = self.records[-1] if self.records else None
+        return (0, 0, 0) if r is None else (r.iso_slots, r.isolations, r.recoveries)
 
     def _read(self, n: int) -> bytes:
         assert self._proc is not None
@@ -200,7 +226,8 @@ class PilController:
         if self.channels:
             q, fmax, fsum = struct.unpack("<3I", self._read(12))
             fast = (q, self._insns(fmax) if q else 0, round((fsum - q * self._t_empty) / self.ticks_per_insn))
-        self.records.append(StepRecord(float(tau), self._insns(ticks), iters, fb, rej, fail, caps, stack, *fast))
+        iso = struct.unpack("<3I", self._read(12)) if self._iso_imus is not None else (0, 0, 0)
+        self.records.append(StepRecord(float(tau), self._insns(ticks), iters, fb, rej, fail, caps, stack, *fast, *iso))
         return float(tau)
 
     @property
@@ -263,6 +290,8 @@ class PilRun:
     tau_python: FloatArray
     records: tuple[StepRecord, ...] = field(repr=False)
     tau_max: float = 0.0
+    iso_python: tuple[int, int] = (0, 0)
+    """Two-IMU builds: the Python controller's isolations and re-admissions in the same closed loop."""
 
     @property
     def max_err(self) -> float:
@@ -300,6 +329,18 @@ class PilRun:
             "iteration_cap_hits": last.cap_hits,
             "stack_peak_bytes": max(r.stack_bytes for r in self.records),
             **self._fast_summary(),
+            **self._iso_summary(),
+        }
+
+    def _iso_summary(self) -> dict[str, object]:
+        """The two-IMU cross check's counts on the target, beside Python's in the same closed loop; {} otherwise."""
+        if self.result.imu_isolations is None:
+            return {}
+        return {
+            "imu_isolations": self.result.imu_isolations,
+            "imu_recoveries": self.result.imu_recoveries,
+            "imu_isolations_python": self.iso_python[0],
+            "imu_recoveries_python": self.iso_python[1],
         }
 
     def _fast_summary(self) -> dict[str, object]:
@@ -337,7 +378,8 @@ def run_pil(
     """
     name = c_variant_name(constrained)
     channels = () if design.sensing is None else design.sensing.channel_names
-    target = PilController(elf, design.Ts, f"pil_{name}", channels=channels)
+    iso = None if design.sensing is None or design.sensing.isolation is None else design.sensing.isolation.imus
+    target = PilController(elf, design.Ts, f"pil_{name}", channels=channels, isolation=iso)
     try:
         plant = make_plant(design.model, settings, design.Ts)
         r = simulate(target, plant, scenario, settings)
@@ -348,9 +390,12 @@ def run_pil(
             # the IMU estimator's reference is the Python controller in the same closed loop (same plant, seeded
             # sensors): replayed open loop, its law + estimator alone amplify a float32 rounding (docs/pil.md)
             py = EstimationMPC(design, DaqpQP(design.qp) if constrained else None)
-            tau_py = simulate(py, make_plant(design.model, settings, design.Ts), scenario, settings).tau_cmd
+            ref = simulate(py, make_plant(design.model, settings, design.Ts), scenario, settings)
+            tau_py = ref.tau_cmd
+            iso_py = (ref.imu_isolations or 0, ref.imu_recoveries or 0)
         else:
             tau_py = python_commands(design, constrained, readings)
+            iso_py = (0, 0)
         return PilRun(
             scenario=scenario.name,
             variant=name,
@@ -360,6 +405,7 @@ def run_pil(
             tau_python=tau_py,
             records=tuple(target.records),
             tau_max=design.tau_max,
+            iso_python=iso_py,
         )
     finally:
         target.close()

@@ -13,7 +13,8 @@
  * An IMU-estimator build (CWSTAB_IMU_M channels; the hello's variant word carries M in bits 8..15) takes,
  * before each roll reading, a uint32 count q and q samples of M float32 readings (rad, rad/s), each fed to
  * cwstab_imu_sample and timed, and appends 3 uint32 to its answer: q, the most ticks of one of those
- * cwstab_imu_sample calls, and their ticks in all.
+ * cwstab_imu_sample calls, and their ticks in all. With two IMUs (CWSTAB_IMU_ISO; bit 16 of the hello's variant
+ * word) 3 more: the isolated IMU slots (bit s), the isolations and the re-admissions since init.
  * SysTick counts the processor clock; under QEMU's -icount the clock advances a fixed amount per
  * executed instruction, so ticks measure instructions (the host calibrates them with the loop).
  */
@@ -35,6 +36,11 @@
 #define PIL_CHANNELS ((uint32_t)CWSTAB_IMU_M)
 #else
 #define PIL_CHANNELS 0u
+#endif
+#if defined(CWSTAB_IMU_M) && CWSTAB_IMU_ISO
+#define PIL_ISO 1u
+#else
+#define PIL_ISO 0u
 #endif
 
 static cwstab_state_t st;
@@ -107,7 +113,7 @@ int main(void) {
     t_empty = calibrate(0u);
     t_cal = calibrate(CAL_LOOPS);
     put_u32(0x31535743u); /* "CWS1" */
-    put_u32((uint32_t)cwstab_variant(NULL) | (PIL_CHANNELS << 8));
+    put_u32((uint32_t)cwstab_variant(NULL) | (PIL_CHANNELS << 8) | (PIL_ISO << 16));
     put_u32((uint32_t)sizeof(cwstab_real_t));
     put_u32((uint32_t)cwstab_state_size());
     put_u32(t_empty);
@@ -157,6 +163,14 @@ int main(void) {
         put_u32(q);
         put_u32(fast_max);
         put_u32(fast_sum);
+#if CWSTAB_IMU_ISO
+        {
+            unsigned long counts[2];
+            put_u32((uint32_t)cwstab_imu_isolation(&st, counts));
+            put_u32((uint32_t)counts[0]);
+            put_u32((uint32_t)counts[1]);
+        }
+#endif
 #endif
     }
 }
