@@ -204,3 +204,30 @@ def test_cwstab_design_exports_the_two_imu_c(tmp_path: Path) -> None:
     header = (tmp_path / "d" / HEADER_NAME).read_text()
     assert "#define CWSTAB_IMU_ISO 1 " in header
     assert "cwstab_imu_pair_thr" in header
+
+
+def test_two_angle_only_imus_in_c(tmp_path: Path, daqp_src: Path) -> None:
+    """Two IMUs with an angle each (one pair, no gyro bias state): the same C, equal to Python, the same isolation."""
+    s = two_imus(10.0)
+    imu = ImuSettings(channels=("angle",), rate_hz=10.0)
+    s = replace(s, sensors=SensorSettings(imu=(imu,) * 2))
+    design = design_estimation_mpc(RollModel.nominal(), s)
+    assert design.sensing is not None
+    assert design.sensing.isolation is not None
+    assert design.sensing.aug.n == 3
+    (tmp_path / HEADER_NAME).write_text(render_gains_header(design, "two-angle", double=True))
+    write_controller_sources(tmp_path, double=True, design=design)
+    lib = compile_shared(tmp_path, daqp_src, double=True, constrained=False)
+    sc = replace(known_scenarios(s, design.model)["step_15lb_imu1_drift"], duration_s=27.0)  # on the angle
+    py = simulate(EstimationMPC(design), make_plant(design.model, s, design.Ts), sc, s)
+    c = simulate(CompiledController(lib, design), make_plant(design.model, s, design.Ts), sc, s)
+    assert py.imu_isolations == 1
+    assert c.imu_isolated is not None
+    assert py.imu_isolated is not None
+    assert np.array_equal(c.imu_isolated, py.imu_isolated)
+    assert (c.imu_isolations, c.imu_recoveries, c.rejected_samples) == (
+        py.imu_isolations,
+        py.imu_recoveries,
+        py.rejected_samples,
+    )
+    assert float(np.max(np.abs(c.tau_cmd - py.tau_cmd))) <= TOL[True] * design.tau_max
