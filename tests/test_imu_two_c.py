@@ -27,9 +27,10 @@ from cwstab.estimators.imu.c import C_FILES
 from cwstab.export.c_build import CController, compile_shared
 from cwstab.export.c_controller import write_controller_sources
 from cwstab.export.c_header import HEADER_NAME, render_gains_header
+from cwstab.metrics import compute_metrics
 from cwstab.model import RollModel
-from cwstab.simulate.closed_loop import make_plant, simulate
-from cwstab.simulate.scenarios import known_scenarios
+from cwstab.simulate.closed_loop import SimResult, make_plant, simulate
+from cwstab.simulate.scenarios import IMU_FAULT_TABLES, known_scenarios, scenario_from_mapping
 from cwstab.verify.ctypes_controller import CompiledController
 
 pytestmark = [pytest.mark.slow, pytest.mark.c]  # C builds and closed-loop runs (still part of make test)
@@ -99,6 +100,7 @@ def test_c_isolates_as_python_on_every_fault(
     ctrls = {dbl: CompiledController(libs[(rate, dbl)], design) for dbl in (False, True)}
     worst = {False: (0.0, ""), True: (0.0, "")}
     counts = {}
+    runs: dict[str, SimResult] = {}  # the float32 C's runs
     for name in ("step_15lb", *FAULTS):
         sc = replace(known[name], duration_s=CROP_S[name] if rate == 100.0 else 27.0)
         qp = DaqpQP(design.qp) if BUILDS[rate] else None
@@ -117,6 +119,8 @@ def test_c_isolates_as_python_on_every_fault(
             assert c.qp_fallbacks == py.qp_fallbacks == 0
             assert np.all(np.isfinite(c.tau_cmd))
             assert np.all(np.abs(c.tau_cmd) <= design.tau_max)
+            if not dbl:
+                runs[name] = c
     # the runs exercised what they are for: nothing isolated fault-free, each fault isolated, stuck and NaN re-admitted
     assert counts["step_15lb"] == (0, 0)
     assert all(counts[f][0] == 1 for f in FAULTS)
@@ -125,6 +129,56 @@ def test_c_isolates_as_python_on_every_fault(
         prec = "double" if dbl else "float32"
         print(f"\ntwo IMUs {rate:g} Hz {prec}: max |tau_C - tau_Py| {err:.3e} tau_max ({where})")
         assert err <= TOL[dbl], (dbl, where)
+    if rate == 10.0:  # whole runs: issue 21's checks on the C's own runs (tests/test_imu_two.py's on Python's)
+        _check_the_faults(runs, design.tau_max)
+
+
+def _check_the_faults(runs: dict[str, SimResult], tau_max: float) -> None:
+    """Each fault: isolated once (imu1 only; stuck and NaN within 1 s of t = 11 s), settle within 10 % of the
+    fault-free run, the command within 5 % τmax of the fault-free run's within 0.5 s of the isolation."""
+    free = runs["step_15lb"]
+    s_free = compute_metrics(free).settling_time_s
+    for name in FAULTS:
+        r = runs[name]
+        assert r.imu_isolated is not None
+        iso = np.flatnonzero(r.imu_isolated != 0)
+        assert set(np.unique(r.imu_isolated[iso]).tolist()) == {2}, name  # imu1, never the healthy imu0
+        t_iso = float(r.t[int(iso[0])])
+        assert t_iso >= 11.0, name
+        if name in ("step_15lb_imu1_stuck", "step_15lb_imu1_nan"):
+            assert t_iso - 11.0 <= 1.0, (name, t_iso)
+        near = (r.t >= t_iso - 0.5) & (r.t <= t_iso + 0.5)
+        assert np.abs(r.tau_cmd - free.tau_cmd)[near].max() <= 0.05 * tau_max, name
+        assert compute_metrics(r).settling_time_s <= 1.1 * s_free, name
+
+
+def test_both_imus_lost_is_the_failure_ramp_in_c(
+    designs: dict[float, EstimationMPCDesign], libs: dict[tuple[float, bool], Path]
+) -> None:
+    """Both IMUs NaN for 5 s: one declared failure and the ramp to zero, in C as in Python (no isolation)."""
+    design, s = designs[10.0], two_imus(10.0)
+    table = {
+        **IMU_FAULT_TABLES["step_15lb_imu1_nan"],
+        "sensor": {
+            "nan_bursts": {
+                "times_s": [14.0] * 4,
+                "durations_s": [5.0] * 4,
+                "imu": [0, 0, 1, 1],
+                "channel": ["angle", "rate", "angle", "rate"],
+            }
+        },
+    }
+    sc = replace(scenario_from_mapping("both_lost", table), duration_s=19.5)
+    py = simulate(EstimationMPC(design), make_plant(design.model, s, design.Ts), sc, s)
+    assert (py.sensor_failures, py.imu_isolations) == (1, 0)
+    for dbl in (False, True):
+        c = simulate(CompiledController(libs[(10.0, dbl)], design), make_plant(design.model, s, design.Ts), sc, s)
+        assert (c.sensor_failures, c.imu_isolations, c.rejected_samples) == (1, 0, py.rejected_samples), dbl
+        assert float(np.max(np.abs(c.tau_cmd - py.tau_cmd))) <= TOL[dbl] * design.tau_max, dbl
+        k0 = int(np.searchsorted(c.t, 16.0 - 1e-9))  # the failure is declared after failure_after_s = 2 s
+        seg = np.abs(c.tau_cmd[k0 : int(np.searchsorted(c.t, 19.0))])
+        assert np.all(np.diff(seg) <= 1e-6 * design.tau_max)  # towards zero
+        assert np.all(np.abs(np.diff(seg)) <= design.gate.ramp_step * (1 + 1e-6))
 
 
 def _garbage_blocks(ratio: int, n: int, seed: int, double: bool) -> np.ndarray:
