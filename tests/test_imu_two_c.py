@@ -226,8 +226,7 @@ def test_garbage_on_either_imu_stays_safe_and_agrees(
     worst, isolated = 0.0, 0
     for k, b in enumerate(blocks):
         py.sense(b)
-        with np.errstate(invalid="ignore"):  # Python's y - prediction warns on a signalling NaN's bits (double)
-            tau_py = py.step(math.nan)
+        tau_py = py.step(math.nan)  # no RuntimeWarning either on a signalling NaN (the suite makes warnings errors)
         for row in b[-1:] if k == 0 else b:
             c.imu_sample(row.tolist())
         tau_c = c.step(0.0)

@@ -167,7 +167,7 @@ def design_step(
         model_path, config, delay, given, noise=noise, sigma_explicit=sigma_explicit, shown_as=shown_as
     )
     design = design_estimation_mpc(model, settings)
-    no_c = c_export_refusal(design)  # e.g. two IMUs: the isolation has no C yet (design.json and design.md only)
+    no_c = c_export_refusal(design)  # a design the C cannot run: design.json and design.md only
     if target is not None and no_c is not None:
         raise ExportError(f"--target {target}: {no_c}")
     review = review_design(design, settings, grid)

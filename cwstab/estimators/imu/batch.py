@@ -149,7 +149,9 @@ class BatchImuObserver:
         if iso is None:
             self._use = self._held_ok
             return
-        iso.step(y - pred, self._held_ok, [g.run for g in self.gate.channels])
+        with np.errstate(invalid="ignore"):  # a signalling-NaN reading (garbage) is rejected above, not warned on
+            innov = y - pred
+        iso.step(innov, self._held_ok, [g.run for g in self.gate.channels])
         self._use = iso.usable(self._held_ok)
 
     def _advance(self, j: int, k0: int) -> None:
