@@ -34,6 +34,10 @@ $(UV): mk/uv-requirements.txt
 	$(UV_VENV)/bin/pip install --quiet --disable-pip-version-check --no-deps --require-hashes -r mk/uv-requirements.txt
 	touch $@
 
+# The .pyc files of what the CLI imports, written once at set-up: a bare `.venv/bin/cwstab` in a shell with
+# PYTHONDONTWRITEBYTECODE=1 would otherwise compile them again at every start.
+WARM_IMPORTS := import cwstab.cli, numpy, scipy.signal, scipy.optimize, control, cvxpy, pandas, matplotlib.pyplot, \
+	dask.distributed, optuna, pyulog, pyarrow.parquet, threadpoolctl
 # The lock is what gets installed: `uv sync --locked` refuses a uv.lock that no longer matches
 # pyproject.toml (run `make lock`) and removes whatever the lock does not list. No --compile-bytecode: it
 # compiles all 9333 modules of the venv (uv sync 43 s of CPU, 81 s wall on the shared 2-core machine,
@@ -49,6 +53,8 @@ ifeq ($(LATEST),1)
 else
 	UV_PROJECT_ENVIRONMENT=$(VENV) $(UV) sync --quiet --locked --extra dev --python $(PYTHON)
 endif
+	$(BIN)/python -m compileall -q cwstab
+	MPLBACKEND=Agg $(BIN)/python -c "$(WARM_IMPORTS)"
 	touch $(STAMP)
 
 # Refresh uv.lock after a change of pyproject.toml (or to take newer releases: `make lock UPGRADE=1`).
