@@ -35,7 +35,9 @@ $(UV): mk/uv-requirements.txt
 	touch $@
 
 # The .pyc files of what the CLI imports, written once at set-up: a bare `.venv/bin/cwstab` in a shell with
-# PYTHONDONTWRITEBYTECODE=1 would otherwise compile them again at every start.
+# PYTHONDONTWRITEBYTECODE=1 would otherwise compile them again at every start (measured 2026-12-20 in a clean
+# clone at load 8: make venv 18.7 s wall with it; then `cwstab compare --scenario cosine_gust --controller pid`
+# 2.2 s of CPU in such a shell, where without it every start cost about 6 s).
 WARM_IMPORTS := import cwstab.cli, numpy, scipy.signal, scipy.optimize, control, cvxpy, pandas, matplotlib.pyplot, \
 	dask.distributed, optuna, pyulog, pyarrow.parquet, threadpoolctl
 # The lock is what gets installed: `uv sync --locked` refuses a uv.lock that no longer matches
