@@ -87,7 +87,9 @@ class TuneSettings:
     wind_filter_tau_s: tuple[float, ...] = (0.0, 1.0)
     """Range of the wind-estimate low-pass time constant, s."""
     disturbance: str = "constant"
-    """Wind models searched: ``"constant"`` (the paper's), ``"ramp"`` or ``"both"`` (a categorical choice)."""
+    """Wind models searched: a registered structure (``"constant"``, the paper's; ``"ramp"``; ``"gust"``), ``"both"``
+    (a categorical choice between ``"constant"`` and ``"ramp"``, as before ``"any"``) or ``"any"`` (a categorical
+    choice among every registered structure); each with its own poles, Kalman Q entries and settings (docs/tune.md)."""
     rate_tau_s: tuple[float, ...] = (0.1, 10.0)
     """Range of the ramp model's rate persistence ``[observer] rate_tau_s``, s (log)."""
     kalman_q_rate: tuple[float, ...] = (1e2, 1e8)
@@ -119,7 +121,7 @@ class TuneSettings:
     def __post_init__(self) -> None:
         check_choice("tune.observer", self.observer, ("place", "kalman", "both"))
         check_choice("tune.sampler", self.sampler, ("tpe", "nsga2"))
-        check_choice("tune.disturbance", self.disturbance, (*names(DISTURBANCE_MODELS), "both"))
+        check_choice("tune.disturbance", self.disturbance, (*names(DISTURBANCE_MODELS), "both", "any"))
         check_scalar("tune.grid_rel", self.grid_rel, low=0.0, high=0.9)
         check_scalar("tune.grid_td_samples", self.grid_td_samples, low=0.0, high=20.0)
         check_int("tune.grid_points", self.grid_points, low=1, high=15)

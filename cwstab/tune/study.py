@@ -112,7 +112,7 @@ def run_worker(job: WorkerJob) -> int:
     with threadpool_limits(limits=1):
         storage = open_storage(job.storage)
         study = optuna.load_study(study_name=job.study, storage=storage, sampler=_sampler(job.settings, job.worker))
-        space = search_space(job.settings.tune)
+        space = search_space(job.settings.tune, job.settings.observer)
         evaluator = Evaluator(job.model, job.settings, job.stderr)
         done = len(study.get_trials(deepcopy=False, states=(TrialState.COMPLETE, TrialState.FAIL)))
         if done >= job.n_trials:
@@ -135,7 +135,7 @@ def create_or_load(storage_url: str, study: str, model: RollModel, settings: Set
     import optuna
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
-    space = search_space(settings.tune)  # an empty space is an error before anything is written
+    space = search_space(settings.tune, settings.observer)  # an empty space is an error before anything is written
     storage = open_storage(storage_url)
     digest = space_digest(model, settings)
     names = [s.study_name for s in _summaries(storage, storage_url)]
