@@ -180,3 +180,18 @@ def test_a_tiny_tune_run_on_the_gust(tmp_path: Path) -> None:
     for t in trials:
         assert all(np.isfinite(v) for v in t.values)
         assert apply_params(s, t.params).observer.disturbance == "gust"
+
+
+def test_tune_md_lists_a_structure_setting_s_range() -> None:
+    """tune.md's "Search space" lines name gust_tau_s's range and its rule; constant/ramp ("both") add none."""
+    from cwstab.tune.scale import PLANT_KEYS, space_lines
+
+    wing = RollModel.nominal()
+    lines = space_lines(wing, dataclasses.replace(Settings(), tune=TuneSettings(disturbance="any")))
+    rule = (
+        "- `gust_tau_s` = [0.3333, 3] s (gust): [v/3, v×3] of the design's gust_tau_s v = 1 s, "
+        "clipped to [0.001, 1e+06]"
+    )
+    assert lines[len(PLANT_KEYS) :] == [rule]
+    both = space_lines(wing, dataclasses.replace(Settings(), tune=TuneSettings(disturbance="both")))
+    assert len(both) == len(PLANT_KEYS)

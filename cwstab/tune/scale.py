@@ -190,4 +190,25 @@ def space_lines(model: RollModel, settings: Settings, given: Collection[str] = (
         shown = "[" + ", ".join(f"{x:.4g}" for x in v) + "]" if isinstance(v, tuple) else f"{v}"
         src = "set in the config (absolute)" if r.key in given else r.rule
         out.append(f"- `{r.key}` = {shown}: {src}")
+    return out + structure_lines(settings)
+
+
+def structure_lines(settings: Settings) -> list[str]:
+    """One bullet per tuned structure's own setting without a ``[tune]`` key (docs/tune.md, "per structure")."""
+    from cwstab.registry import structure_params
+    from cwstab.tune.space import PARAM_SPAN, param_range, tuned_structures
+
+    own = {f.name for f in dataclasses.fields(TuneSettings)}
+    declared = {p.name: p for p in structure_params()}
+    out: list[str] = []
+    for s in tuned_structures(settings.tune):
+        for name in s.params:
+            if name in own or any(f"`{name}`" in line for line in out):
+                continue
+            p, v = declared[name], settings.observer.param(name)
+            low, high = param_range(p, settings.tune, settings.observer)
+            out.append(
+                f"- `{name}` = [{low:.4g}, {high:.4g}] {p.unit} ({s.name}): [v/{PARAM_SPAN:g}, v×{PARAM_SPAN:g}] of "
+                f"the design's {name} v = {v:.4g} {p.unit}, clipped to [{p.low:g}, {p.high:g}]"
+            )
     return out
