@@ -195,3 +195,20 @@ def test_tune_md_lists_a_structure_setting_s_range() -> None:
     assert lines[len(PLANT_KEYS) :] == [rule]
     both = space_lines(wing, dataclasses.replace(Settings(), tune=TuneSettings(disturbance="both")))
     assert len(both) == len(PLANT_KEYS)
+
+
+def test_pareto_csv_carries_another_structure_s_parameters(tmp_path: Path) -> None:
+    """A gust trial's gust_tau_s and kalman_q_gust are columns after the fixed ones (only when a row has one),
+    read back by ``cwstab report``; a constant/ramp table keeps exactly the fixed columns."""
+    from cwstab.artifacts.tune import PARETO_COLUMNS, read_pareto_csv, rows_csv
+
+    base = {"trial": 0, "is_default": True, "worst_settle_s": 3.5, "chatter_Nm": 20.0, "observer": "place"}
+    plain = rows_csv([{**base, "disturbance": "ramp", "rate_tau_s": 2.0}])
+    assert plain.splitlines()[0] == ",".join(PARETO_COLUMNS)
+    text = rows_csv([{**base, "disturbance": "constant"}, {**base, "disturbance": "gust", "gust_tau_s": 0.75}])
+    assert text.splitlines()[0] == ",".join((*PARETO_COLUMNS, "gust_tau_s"))
+    path = tmp_path / "pareto.csv"
+    path.write_text(text, encoding="utf-8")
+    rows = read_pareto_csv(path)
+    assert rows[1]["gust_tau_s"] == 0.75
+    assert np.isnan(float(rows[0]["gust_tau_s"]))

@@ -3,7 +3,9 @@
 ``pareto.csv`` / ``trials.csv`` have the columns :data:`PARETO_COLUMNS` (one row per non-dominated
 feasible design / per finished trial): trial number, whether it is the base design, the objectives, the
 constraint measurements, the ratios to the limit and every searched parameter (empty when a trial did
-not use it). ``chosen.toml`` is a config file with the chosen design's ``[observer]`` and ``[mpc]`` (and
+not use it), then the parameters of another wind-torque structure the trials searched (``gust_tau_s``,
+``kalman_q_gust``: :func:`cwstab.tune.space.search_space` asks the structures), only when a row has one.
+``chosen.toml`` is a config file with the chosen design's ``[observer]`` and ``[mpc]`` (and
 the ``[wing]`` and ``[noise]`` it was tuned for), accepted as it is by ``cwstab design --config``.
 """
 
@@ -71,12 +73,15 @@ def _cell(v: Any) -> str:
 
 
 def rows_csv(rows: Sequence[Mapping[str, Any]]) -> str:
-    """``pareto.csv`` / ``trials.csv`` text from rows keyed by :data:`PARETO_COLUMNS`."""
+    """``pareto.csv`` / ``trials.csv`` text from rows keyed by :data:`PARETO_COLUMNS` (and any other searched
+    parameter a row has, as a column after them, in order of appearance)."""
+    extra = list(dict.fromkeys(c for r in rows for c in r if c not in PARETO_COLUMNS))
+    columns = (*PARETO_COLUMNS, *extra)
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow(PARETO_COLUMNS)
+    w.writerow(columns)
     for r in rows:
-        w.writerow([_cell(r.get(c)) for c in PARETO_COLUMNS])
+        w.writerow([_cell(r.get(c)) for c in columns])
     return buf.getvalue()
 
 
@@ -89,7 +94,7 @@ def read_pareto_csv(path: Path | str) -> list[dict[str, str | float]]:
     out: list[dict[str, str | float]] = []
     for i, raw in csv_records(path, PARETO_COLUMNS, "the Pareto table"):
         row: dict[str, str | float] = {}
-        for c in PARETO_COLUMNS:
+        for c in (*PARETO_COLUMNS, *(k for k in raw if k not in PARETO_COLUMNS and k is not None)):
             v = raw[c]
             if c in ("observer", "disturbance"):
                 row[c] = v

@@ -70,6 +70,7 @@ def row(t: TrialRecord, limits: dict[str, LimitResult]) -> dict[str, Any]:
     }
     for c in PARAM_COLUMNS:
         out[c] = t.params.get(c, "")
+    out.update({c: v for c, v in t.params.items() if c not in PARAM_COLUMNS})  # another structure's (gust_tau_s)
     return out
 
 
