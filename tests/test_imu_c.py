@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from daqp_helpers import DaqpObjects
 
 from cwstab.config import Settings
 from cwstab.config.sensors import ImuSettings, SensorSettings
@@ -59,10 +60,12 @@ def designs() -> dict[float, EstimationMPCDesign]:
 
 @pytest.fixture(scope="module")
 def libs(
-    tmp_path_factory: pytest.TempPathFactory, designs: dict[float, EstimationMPCDesign], daqp_src: Path
+    tmp_path_factory: pytest.TempPathFactory,
+    designs: dict[float, EstimationMPCDesign],
+    daqp_src: Path,
+    daqp_objects: DaqpObjects,
 ) -> dict[tuple[float, bool, bool], Path]:
     """(rate, constrained, double) → shared library (strict warnings, -Werror)."""
-    cache = tmp_path_factory.mktemp("daqp-obj")
     out: dict[tuple[float, bool, bool], Path] = {}
     for rate, design in designs.items():
         for double in (False, True):
@@ -71,7 +74,10 @@ def libs(
             written = {p.name for p in write_controller_sources(d, double=double, design=design)}
             assert set(C_FILES) <= written
             for con in (False, True):
-                out[(rate, con, double)] = compile_shared(d, daqp_src, double=double, constrained=con, daqp_cache=cache)
+                with daqp_objects.lock() as cache:
+                    out[(rate, con, double)] = compile_shared(
+                        d, daqp_src, double=double, constrained=con, daqp_cache=cache
+                    )
     return out
 
 
@@ -259,28 +265,3 @@ def test_the_iteration_bound_samples_the_imu_ensemble(tmp_path: Path) -> None:
     its, failures = cold_iterations(design, ens.states)
     assert failures == 0
     assert 1 <= int(its.max()) <= design.qp.iter_cap
-
-
-def test_two_imus_with_the_isolation_have_no_c_yet(tmp_path: Path) -> None:
-    """The cross-IMU isolation is Python's only: such a design gets design.json and design.md, no C, no target."""
-    from cwstab.errors import ExportError
-    from cwstab.export.c_header import c_export_refusal
-    from cwstab.steps.design import design_step
-
-    s = imu_settings(10.0)
-    both = (ImuSettings(channels=("angle", "rate"), rate_hz=10.0),) * 2
-    s = replace(s, sensors=SensorSettings(imu=both))
-    design = design_estimation_mpc(RollModel.nominal(), s)
-    assert design.sensing is not None
-    assert design.sensing.isolation is not None
-    assert "isolation" in (c_export_refusal(design) or "")
-    with pytest.raises(ExportError, match="isolation"):
-        render_gains_header(design, "x")
-    with pytest.raises(ExportError, match="isolation"):
-        design_step(None, None, None, tmp_path / "t", settings=s, target="cortex-m4")
-    assert not (tmp_path / "t").exists()
-    run = design_step(None, None, None, tmp_path / "d", settings=s)
-    names = {p.name for p in run.files}
-    assert "design.json" in names
-    assert not names & {HEADER_NAME, *C_FILES}
-    assert "No C export" in (tmp_path / "d" / "design.md").read_text()

@@ -1,6 +1,7 @@
-"""The settings of the studies run over many designs or plants: the Monte Carlo sweep and the tuner.
+"""The settings of the studies run over many designs or plants: the Monte Carlo sweep, the tuner, the comparison.
 
-``[sweep]`` (``cwstab sweep``, docs/sweep.md) and ``[tune]`` (``cwstab tune``, docs/tune.md): frozen
+``[sweep]`` (``cwstab sweep``, docs/sweep.md), ``[tune]`` (``cwstab tune``, docs/tune.md) and ``[compare]``
+(``cwstab compare``, docs/cli.md): frozen
 dataclasses with documented defaults, each field checked in ``__post_init__``. Re-exported by
 :mod:`cwstab.config`.
 """
@@ -9,6 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from cwstab.errors import ConfigError
 from cwstab.registry import DISTURBANCE_MODELS, names
 from cwstab.validate import check_choice, check_int, check_scalar
 
@@ -85,7 +87,9 @@ class TuneSettings:
     wind_filter_tau_s: tuple[float, ...] = (0.0, 1.0)
     """Range of the wind-estimate low-pass time constant, s."""
     disturbance: str = "constant"
-    """Wind models searched: ``"constant"`` (the paper's), ``"ramp"`` or ``"both"`` (a categorical choice)."""
+    """Wind models searched: a registered structure (``"constant"``, the paper's; ``"ramp"``; ``"gust"``), ``"both"``
+    (a categorical choice between ``"constant"`` and ``"ramp"``, as before ``"any"``) or ``"any"`` (a categorical
+    choice among every registered structure); each with its own poles, Kalman Q entries and settings (docs/tune.md)."""
     rate_tau_s: tuple[float, ...] = (0.1, 10.0)
     """Range of the ramp model's rate persistence ``[observer] rate_tau_s``, s (log)."""
     kalman_q_rate: tuple[float, ...] = (1e2, 1e8)
@@ -117,7 +121,7 @@ class TuneSettings:
     def __post_init__(self) -> None:
         check_choice("tune.observer", self.observer, ("place", "kalman", "both"))
         check_choice("tune.sampler", self.sampler, ("tpe", "nsga2"))
-        check_choice("tune.disturbance", self.disturbance, (*names(DISTURBANCE_MODELS), "both"))
+        check_choice("tune.disturbance", self.disturbance, (*names(DISTURBANCE_MODELS), "both", "any"))
         check_scalar("tune.grid_rel", self.grid_rel, low=0.0, high=0.9)
         check_scalar("tune.grid_td_samples", self.grid_td_samples, low=0.0, high=20.0)
         check_int("tune.grid_points", self.grid_points, low=1, high=15)
@@ -126,3 +130,23 @@ class TuneSettings:
         check_scalar("tune.max_not_settled", self.max_not_settled, low=0.0, high=1.0)
         check_int("tune.seed", self.seed, low=0, high=2**32 - 1)
         check_scalar("tune.chatter_factor", self.chatter_factor, low=0.0, low_open=True)
+
+
+@dataclass(frozen=True)
+class CompareSettings:
+    """``cwstab compare`` (docs/cli.md): what the comparison runs beyond the design settings.
+
+    Not part of a design: :meth:`cwstab.config.Settings.to_dict` (design.json, the digest, a sweep's rerun file)
+    leaves the section out.
+    """
+
+    sensors: tuple[str, ...] = ()
+    """Sensor sets compared side by side, as ``compare --sensors`` takes them (``"angle"``,
+    ``"angle+gyro@100Hz"``, ``"standard"``, a ``.toml`` file …: :mod:`cwstab.compare.sensor_sets`); empty: one
+    comparison with the config's own sensors. The option replaces the list; each set is checked when compare
+    starts (one line naming ``compare.sensors``)."""
+
+    def __post_init__(self) -> None:
+        for i, v in enumerate(self.sensors):
+            if not isinstance(v, str) or not v.strip():
+                raise ConfigError(f"compare.sensors[{i}]: expected a sensor set such as 'angle+gyro@100Hz', got {v!r}")

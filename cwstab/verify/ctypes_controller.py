@@ -22,6 +22,7 @@ from cwstab.controllers.registry import c_variants
 from cwstab.design.bundle import EstimationMPCDesign
 from cwstab.errors import ExportError
 from cwstab.export.c_build import CController
+from cwstab.verify.isolation_view import CEstimatorView, CIsolationView
 
 
 class CompiledController:
@@ -64,6 +65,13 @@ class CompiledController:
             )
         self.channels: tuple[str, ...] = () if sensing is None else sensing.channel_names
         """The IMU channels :meth:`sense` feeds to ``cwstab_imu_sample`` (empty: the angle of :meth:`step`)."""
+        iso = None if sensing is None else sensing.isolation
+        if self._c.imu_iso != (iso is not None):
+            raise ExportError(f"{lib_path}: the library's two-IMU cross check does not match the design's")
+        self.estimator = None if iso is None else CEstimatorView(CIsolationView(self._c.imu_isolation, iso.imus))
+        """With two IMUs: ``estimator.isolation`` (``mask``, ``isolations``, ``recoveries``), what
+        :func:`cwstab.simulate.closed_loop.simulate` records, read from the C (as Python's
+        :class:`cwstab.estimators.imu.observer.IsolationView`)."""
         self._started = False
 
     def reset(self) -> None:
