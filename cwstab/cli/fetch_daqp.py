@@ -20,7 +20,7 @@ def register(app: typer.Typer) -> None:
 
     @app.command("fetch-daqp", epilog=EPILOG)
     def fetch_daqp_cmd(dest: DestArg) -> None:
-        """Download DAQP's pinned source release (MIT) from PyPI with pip, check its SHA-256 and unpack it.
+        """Download DAQP's pinned source release (MIT) from PyPI, check its SHA-256 and unpack it.
 
         The exported constrained controller (`cwstab design --c`) compiles DAQP's C; cwstab never ships
         it. An existing complete unpack is kept (nothing is downloaded). For sources outside build/daqp-src

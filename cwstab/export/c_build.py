@@ -10,11 +10,11 @@ from __future__ import annotations
 
 import ctypes
 import hashlib
+import io
 import os
 import shutil
 import struct
 import subprocess
-import sys
 import tarfile
 import tempfile
 from collections.abc import Sequence
@@ -26,6 +26,13 @@ from cwstab.errors import ExportError
 DAQP_VERSION = "0.11.0"
 """The DAQP release whose C sources the export is built and tested with (same as the Python package)."""
 DAQP_SDIST_SHA256 = "2f27baf18d2acca14186498e651b34e0bed455627e777d3fd8ba655e7e40f920"
+DAQP_SDIST_URL = (
+    "https://files.pythonhosted.org/packages/c2/5d/6ae925a74c02e68a1356a49261dc42af98fa1cda75c16428e49cb7b1f0f9/"
+    f"daqp-{DAQP_VERSION}.tar.gz"
+)
+"""The sdist's address on PyPI's file host (as PyPI's simple index lists it; the path is a hash of the
+file's content, so it names this one file)."""
+_DOWNLOAD_TIMEOUT_S = 60.0
 """SHA-256 of ``daqp-0.11.0.tar.gz`` on PyPI."""
 DAQP_ENV = "CWSTAB_DAQP_SRC"
 """Environment variable naming an unpacked DAQP sdist (the directory holding ``csrc/``)."""
@@ -107,38 +114,56 @@ def require_daqp_sources(explicit: Path | None = None) -> Path:
     return found
 
 
-def fetch_daqp_sources(dest: Path) -> Path:
-    """Download the pinned DAQP sdist with pip, check its SHA-256 and unpack it to ``dest`` (atomically).
+def fetch_daqp_sources(dest: Path, *, url: str = DAQP_SDIST_URL) -> Path:
+    """Download the pinned DAQP sdist, check its SHA-256 and unpack it to ``dest`` (atomically).
 
-    ``--no-binary daqp`` fetches the source tarball while the build tools pip needs to read its
-    metadata still come as wheels (``--no-binary :all:`` would compile Cython: ~5 min instead of ~6 s).
+    The tarball is read straight from ``url`` (PyPI's file host by default: the release's own address),
+    with no pip run: ``pip download --no-binary`` built the sdist's metadata in an isolated
+    environment first (about 6.5 s CPU, 10 s wall, for the same 86 kB file).
+
+    Parameters
+    ----------
+    dest : Path
+        Directory to unpack into; an existing complete unpack is kept (nothing is downloaded).
+    url : str
+        Where the tarball is read from (``https://``, ``http://`` or ``file://``, e.g. a mirror or
+        an offline copy); it must still hash to :data:`DAQP_SDIST_SHA256`.
 
     Returns
     -------
     Path
         The ``csrc`` directory inside ``dest``.
+
+    Raises
+    ------
+    ExportError
+        One line: the download failed (offline, 404, timeout), the SHA-256 differs, or no DAQP
+        sources are inside.
     """
     dest = Path(dest)
     if (found := _csrc(dest)) is not None:
         return found
+    import urllib.error  # here, not at import: http/ssl cost every CLI start ~30 ms
+    import urllib.request
+
+    name = f"daqp-{DAQP_VERSION}.tar.gz"
+    try:
+        with urllib.request.urlopen(url, timeout=_DOWNLOAD_TIMEOUT_S) as resp:
+            data = resp.read()
+    except (urllib.error.URLError, OSError, ValueError) as exc:
+        reason = getattr(exc, "reason", None) or exc
+        raise ExportError(f"downloading {name} from {url} failed: {reason} (offline? see docs/export.md)") from None
+    digest = hashlib.sha256(data).hexdigest()
+    if digest != DAQP_SDIST_SHA256:
+        raise ExportError(f"{name} from {url}: SHA-256 {digest}, expected {DAQP_SDIST_SHA256}")
     dest.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=dest.parent, prefix=".daqp-dl-") as tmp:
-        cmd = [sys.executable, "-m", "pip", "download", "--quiet", "--no-deps", "--no-binary", "daqp"]
-        cmd += [f"daqp=={DAQP_VERSION}", "-d", tmp]
-        proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
-        tarball = Path(tmp) / f"daqp-{DAQP_VERSION}.tar.gz"
-        if proc.returncode != 0 or not tarball.is_file():
-            last = (proc.stderr.strip().splitlines() or ["no output"])[-1]
-            raise ExportError(f"pip download daqp=={DAQP_VERSION} failed: {last}")
-        digest = hashlib.sha256(tarball.read_bytes()).hexdigest()
-        if digest != DAQP_SDIST_SHA256:
-            raise ExportError(f"{tarball.name}: SHA-256 {digest}, expected {DAQP_SDIST_SHA256}")
         unpack = Path(tmp) / "unpacked"
-        with tarfile.open(tarball) as tf:
+        with tarfile.open(fileobj=io.BytesIO(data), mode="r:gz") as tf:
             tf.extractall(unpack, filter="data")
         root = unpack / f"daqp-{DAQP_VERSION}"
         if _csrc(root) is None:
-            raise ExportError(f"{tarball.name}: no csrc/include/api.h inside")
+            raise ExportError(f"{name}: no csrc/include/api.h inside")
         if dest.exists():
             shutil.rmtree(dest)
         root.rename(dest)
