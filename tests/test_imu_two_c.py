@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from daqp_helpers import DaqpObjects
 
 from cwstab.config import Settings
 from cwstab.config.sensors import ImuSettings, SensorSettings
@@ -72,10 +73,12 @@ def designs() -> dict[float, EstimationMPCDesign]:
 
 @pytest.fixture(scope="module")
 def libs(
-    tmp_path_factory: pytest.TempPathFactory, designs: dict[float, EstimationMPCDesign], daqp_src: Path
+    tmp_path_factory: pytest.TempPathFactory,
+    designs: dict[float, EstimationMPCDesign],
+    daqp_src: Path,
+    daqp_objects: DaqpObjects,
 ) -> dict[tuple[float, bool], Path]:
-    """(rate, double) → shared library (strict warnings, -Werror)."""
-    cache = tmp_path_factory.mktemp("daqp-obj")
+    """(rate, double) → shared library (strict warnings, -Werror); DAQP from the session's shared build."""
     out: dict[tuple[float, bool], Path] = {}
     for rate, design in designs.items():
         for double in (False, True):
@@ -85,7 +88,10 @@ def libs(
             (d / HEADER_NAME).write_text(header)
             written = {p.name for p in write_controller_sources(d, double=double, design=design)}
             assert set(C_FILES) <= written
-            out[(rate, double)] = compile_shared(d, daqp_src, double=double, constrained=BUILDS[rate], daqp_cache=cache)
+            with daqp_objects.lock() as cache:
+                out[(rate, double)] = compile_shared(
+                    d, daqp_src, double=double, constrained=BUILDS[rate], daqp_cache=cache
+                )
     return out
 
 
