@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import random
+import shutil
 import signal
 import subprocess
 import sys
@@ -157,17 +158,19 @@ def test_sigterm_at_random_points_of_compare_leaves_a_complete_set(tmp_path: Pat
             str(out),
         ]
 
-    subprocess.run(argv(ref), check=True, capture_output=True, timeout=300)
-    assert _complete(ref, ref)
     rng = random.Random(20261215)
     lanes = [tmp_path / f"lane{i}" for i in range(4)]
     for lane in lanes:
         lane.mkdir()
-    # the old sets, made by 4 concurrent runs: their wall time calibrates the kill points
+    # the old sets, made by 4 concurrent runs: their wall time calibrates the kill points; the first lane's
+    # (a copy) is the reference every other set must equal (a run of its own was one more cwstab start, 1.9 s CPU)
     t0 = time.monotonic()
     first = [subprocess.Popen(argv(lane / "out"), stdout=subprocess.DEVNULL) for lane in lanes]
     assert all(p.wait(timeout=300) == 0 for p in first)
     full = time.monotonic() - t0
+    shutil.copytree(lanes[0] / "out", ref)
+    assert _complete(ref, ref)
+    assert all(_complete(lane / "out", ref) for lane in lanes)
     outcomes = {"old": 0, "new": 0}
     for _round in range(2):  # 4 lanes x 2 rounds = 8 kills
         procs = []
