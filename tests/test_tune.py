@@ -239,10 +239,11 @@ def test_dask_workers_share_the_storage(tmp_path: Path) -> None:
     with LocalCluster(
         n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address="127.0.0.1:0"
     ) as lc:
-        trials = run_study(url, "d", NOMINAL, _settings(), n_trials=6, workers=2, scheduler=lc.scheduler_address)
-    assert len(trials) >= 6
+        trials = run_study(url, "d", NOMINAL, _settings(), n_trials=3, workers=2, scheduler=lc.scheduler_address)
+    # the base trial here, then one trial per Dask task (quota 1 each): both tasks wrote to the one storage.
+    # 3 trials, not 6: the same check with 3 trials fewer (13.5 -> 11.6 s CPU alone)
     assert trials[0].is_default
-    assert {t.worker for t in trials} == {0, 1}
+    assert sorted(t.worker for t in trials) == [0, 0, 1]
 
 
 def test_the_wind_model_is_searched_as_a_structure(tmp_path: Path) -> None:
