@@ -258,8 +258,26 @@ def identify_and_design(work: Path, config: Path) -> tuple[Path, Path]:
     return model, work / "design"
 
 
-def compute(parts: Iterable[str] = PARTS, quick: bool = False, overrides: Mapping[str, Any] | None = None) -> Snap:
-    """The fingerprints of ``parts`` with the current code (``quick``: the selection of the module docstring)."""
+def prepare(work: Path) -> Path:
+    """The pinned config (``pinned.toml``), ``model.toml`` and ``design/`` of make report's first steps in ``work``.
+
+    :func:`compute` reads them (``prepared=work``) instead of making its own: several computations share one
+    identify and design (about 1 s of CPU each). Returns ``work``.
+    """
+    identify_and_design(work, write_config(work / "pinned.toml"))
+    return work
+
+
+def compute(
+    parts: Iterable[str] = PARTS,
+    quick: bool = False,
+    overrides: Mapping[str, Any] | None = None,
+    prepared: Path | None = None,
+) -> Snap:
+    """The fingerprints of ``parts`` with the current code (``quick``: the selection of the module docstring).
+
+    ``prepared``: a directory made by :func:`prepare` (the pinned settings, no ``overrides``), read only.
+    """
     import tomllib
 
     from cwstab.controllers.registry import CONTROLLER_NAMES
@@ -272,8 +290,13 @@ def compute(parts: Iterable[str] = PARTS, quick: bool = False, overrides: Mappin
     cheap = [c for c in CONTROLLER_NAMES if c != "mpc_constrained"]
     with tempfile.TemporaryDirectory(prefix="cwstab-snapshot-") as tmp:
         work = Path(tmp)
-        config = write_config(work / "pinned.toml", overrides)
-        model, design = identify_and_design(work, config)
+        if prepared is None:
+            config = write_config(work / "pinned.toml", overrides)
+            model, design = identify_and_design(work, config)
+        elif overrides:
+            raise ValueError("a prepared model and design are the pinned settings': no overrides")
+        else:
+            config, model, design = prepared / "pinned.toml", prepared / "model.toml", prepared / "design"
         if "identify" in parts:
             _add_tree(snap, "identify", tomllib.loads(model.read_text(encoding="utf-8")))
         if "design" in parts:
