@@ -14,7 +14,8 @@ from cwstab.export.c_build import find_daqp_sources
 # The suite's longest tests: node id prefix → seconds, per test or, for tests sharing a module-scoped fixture
 # (see _group), for all of them together: the CPU time (the test process's and its waited-for children's, by a
 # per-test getrusage probe) in a `pytest -n 2 --nbmake --durations=150` of the whole suite on this 2-core machine
-# (2026-12-20 08:02-08:42, load average 8-10), the tests changed after it re-measured alone (`-n 0`, 08:45-08:55).
+# (2026-12-20 08:02-08:42, load average 8-10), the tests changed after it re-measured alone (`-n 0`, 08:45-08:55;
+# test_qp_daqp, test_tune's Dask test, test_behaviour_snapshot and test_imu_two_c again at 09:20).
 # Only the ranking matters. Under xdist they start first, spread over the workers (see _longest_first). A stale
 # or missing entry only costs balance.
 HEAVY: dict[str, float] = {
@@ -27,24 +28,24 @@ HEAVY: dict[str, float] = {
     "tests/test_outputs.py::test_sigterm_at_random_points_of_compare_leaves_a_complete_set": 18.4,
     "tests/test_report.py::": 17.6,
     "tests/test_readme_numbers.py::test_readme_table_and_model_equal_a_fresh_run": 17.0,
+    "tests/test_imu_two_c.py::": 16.6,
     "tests/test_imu_c_pil.py::": 16.4,
     "tests/test_pil.py::": 15.1,
     "tests/test_c_equivalence.py::": 14.5,
     "tests/test_c_faults.py::": 12.2,
     "tests/test_sweep_dask.py::": 12.1,
     "tests/test_cli_bare.py::test_bare_limit": 11.9,
-    "tests/test_tune.py::test_dask_workers_share_the_storage": 11.1,
     "tests/test_limit_causal.py::": 10.4,
     "tests/test_sweep.py::": 9.9,
     "tests/test_imu_two.py::": 9.7,
     "tests/test_sweep_scheduler.py::test_a_scheduler_killed_mid_sweep": 9.4,
     "examples/quickstart.ipynb::quickstart.ipynb": 8.6,
-    "tests/test_qp_daqp.py::test_daqp_agrees_with_cvxpy_on_every_step": 8.4,
     "tests/test_cli_bare.py::test_bare_sweep": 8.3,
-    "tests/test_behaviour_snapshot.py::test_the_default_comparison_and_the_sweep_are_unchanged": 8.3,
+    "tests/test_tune.py::test_dask_workers_share_the_storage": 7.5,
     "tests/test_pil_plant.py::test_pil_suite_on_the_rig_runs_the_rigs_steps": 7.5,
+    "tests/test_behaviour_snapshot.py::test_the_default_comparison_and_the_sweep_are_unchanged": 7.3,
+    "tests/test_behaviour_snapshot.py::test_make_reports_model_design_and_comparison_are_unchanged": 7.0,
     "tests/test_outputs_owned.py::": 6.3,
-    "tests/test_behaviour_snapshot.py::test_make_reports_model_design_and_comparison_are_unchanged": 6.3,
     "tests/test_paper.py::test_constrained_beats_clipped_unconstrained_where_the_limit_binds": 6.1,
     "tests/test_tune_report.py::test_compare_limit_and_report_sections": 6.1,
     "tests/test_c_compare.py::test_compare_design_c_runs_the_exported_c[constant]": 5.4,
@@ -59,6 +60,7 @@ HEAVY: dict[str, float] = {
     "tests/test_c_qp_bound.py::test_sampled_iteration_bound_within_cap": 4.2,
     "tests/test_tune.py::test_two_processes_share_one_storage": 4.2,
     "tests/test_loop_realisation.py::test_the_60_comparison_loops_equal_the_hand_built_ones": 4.0,
+    "tests/test_qp_daqp.py::test_daqp_agrees_with_cvxpy_on_every_step": 2.0,
 }
 SLOW_S = 3.0
 """The guess for a ``slow`` test not in HEAVY, s (any other test: 0)."""
