@@ -99,8 +99,15 @@ def test_installed_version_and_location(installed: tuple[Path, Path]) -> None:
 def test_installed_compare_identify_design(installed: tuple[Path, Path], daqp_src: Path) -> None:
     bindir, work = installed
     cw = str(bindir / "cwstab")
-    out = _run([cw, "compare", "--scenario", "step_15lb", "--controller", "mpc_constrained"], work)
+    # the constrained MPC through cvxpy and its solver as installed, on step_15lb cut to 12 s (the step at 2 s):
+    # a missing dependency or file fails as on the whole 60 s run, 0.75 s of CPU sooner (2.5 -> 1.7 s alone)
+    (work / "short.toml").write_text(
+        '[scenarios.step_15lb]\nkind = "weight_steps"\nduration_s = 12.0\ntimes_s = [2.0]\nweights_lb = [15.0]\n'
+    )
+    argv = ["compare", "--config", "short.toml", "--scenario", "step_15lb", "--controller", "mpc_constrained"]
+    out = _run([cw, *argv], work)
     assert "step_15lb" in out
+    assert "mpc_constrained" in out
     shutil.copy(ROOT / "data" / "weight_test.csv", work / "weight_test.csv")
     _run([cw, "identify", "weight_test.csv", str(ROOT / "data" / "motor_steps.csv"), "--out", "model.toml"], work)
     assert "[model]" in (work / "model.toml").read_text()
