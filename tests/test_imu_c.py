@@ -11,13 +11,13 @@ non-finite or out-of-range command, and the C decides on them as Python does.
 from __future__ import annotations
 
 import math
-import struct
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
 from daqp_helpers import DaqpObjects
+from imu_helpers import as_received, corrupt
 
 from cwstab.config import Settings
 from cwstab.config.sensors import ImuSettings, SensorSettings
@@ -136,25 +136,12 @@ def _garbage_blocks(ratio: int, n: int, seed: int, double: bool) -> np.ndarray:
     y = np.stack([0.01 * np.sin(j / 7.0), 0.01 / 7.0 * np.cos(j / 7.0)], axis=1) + SIGMA * rng.standard_normal(
         (n * ratio, 2)
     )
-    specials = [math.nan, math.inf, -math.inf, 1e30, -1e30, 1e-40, 3.0, -0.0]
     for _ in range(n // 4):
         a = int(rng.integers(0, n * ratio - 20))
         kind = int(rng.integers(0, 4))
         col = int(rng.integers(0, 2))
-        if kind == 0:  # a special value for a while
-            y[a : a + int(rng.integers(1, 20)), col] = specials[int(rng.integers(0, len(specials)))]
-        elif kind == 1:  # stuck
-            y[a : a + int(rng.integers(5, 30)), col] = y[a, col]
-        elif kind == 2:  # random bit patterns
-            fmt, width = ("<d", 64) if double else ("<f", 32)
-            for i in range(a, a + 5):
-                bits = int(rng.integers(0, 2**width, dtype=np.uint64))
-                y[i, col] = struct.unpack(fmt, bits.to_bytes(width // 8, "little"))[0]
-        # kind 3: clean
-    if not double:
-        with np.errstate(over="ignore", invalid="ignore"):
-            y = y.astype(np.float32).astype(float)  # what the float C receives
-    return y.reshape(n, ratio, 2)
+        corrupt(y, a, [col], kind, rng, double=double, special_max=20, stuck_max=30)
+    return as_received(y, double).reshape(n, ratio, 2)
 
 
 @pytest.mark.parametrize("double", [False, True], ids=["float32", "double"])

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from cli_helpers import run_cli
+from imu_helpers import both_imus_lost
 
 from cwstab.artifacts.metrics_csv import HEADER, metrics_text, read_metrics
 from cwstab.config import Settings
@@ -29,7 +30,7 @@ from cwstab.estimators.imu.observer import ImuObserver
 from cwstab.metrics import compute_metrics
 from cwstab.model import RollModel
 from cwstab.simulate.closed_loop import SimResult, make_plant, simulate
-from cwstab.simulate.scenarios import IMU_FAULT_TABLES, Scenario, known_scenarios, scenario_from_mapping
+from cwstab.simulate.scenarios import Scenario, known_scenarios, scenario_from_mapping
 
 SIGMA = math.radians(0.1)
 GYRO = {10.0: 0.0099, 100.0: 0.0313}  # °/s per sample: the PX4 logs' at 10 Hz (docs/identify.md); × √10 at 100 Hz
@@ -118,17 +119,7 @@ def test_one_faulty_imu_is_isolated_and_the_run_is_the_fault_free_one(setup: Set
 def test_both_imus_lost_is_todays_failure_ramp() -> None:
     setup = make_setup(10.0)
     _, _, d = setup
-    table = {
-        **IMU_FAULT_TABLES["step_15lb_imu1_nan"],
-        "sensor": {
-            "nan_bursts": {
-                "times_s": [14.0] * 4,
-                "durations_s": [5.0] * 4,
-                "imu": [0, 0, 1, 1],
-                "channel": ["angle", "rate", "angle", "rate"],
-            }
-        },
-    }
+    table = both_imus_lost()
     r = run(setup, scenario_from_mapping("both_lost", table), 19.5)
     assert r.sensor_failures == 1
     assert r.imu_isolations == 0  # neither has a healthy partner to be told from

@@ -11,13 +11,13 @@ bits) on either IMU never gives a non-finite or out-of-range command, and the C 
 from __future__ import annotations
 
 import math
-import struct
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
 from daqp_helpers import DaqpObjects
+from imu_helpers import as_received, both_imus_lost, corrupt
 
 from cwstab.config import Settings
 from cwstab.config.sensors import ImuSettings, SensorSettings
@@ -31,7 +31,7 @@ from cwstab.export.c_header import HEADER_NAME, render_gains_header
 from cwstab.metrics import compute_metrics
 from cwstab.model import RollModel
 from cwstab.simulate.closed_loop import SimResult, make_plant, simulate
-from cwstab.simulate.scenarios import IMU_FAULT_TABLES, known_scenarios, scenario_from_mapping
+from cwstab.simulate.scenarios import known_scenarios, scenario_from_mapping
 from cwstab.verify.ctypes_controller import CompiledController
 
 pytestmark = [pytest.mark.slow, pytest.mark.c]  # C builds and closed-loop runs (still part of make test)
@@ -163,17 +163,7 @@ def test_both_imus_lost_is_the_failure_ramp_in_c(
 ) -> None:
     """Both IMUs NaN for 5 s: one declared failure and the ramp to zero, in C as in Python (no isolation)."""
     design, s = designs[10.0], two_imus(10.0)
-    table = {
-        **IMU_FAULT_TABLES["step_15lb_imu1_nan"],
-        "sensor": {
-            "nan_bursts": {
-                "times_s": [14.0] * 4,
-                "durations_s": [5.0] * 4,
-                "imu": [0, 0, 1, 1],
-                "channel": ["angle", "rate", "angle", "rate"],
-            }
-        },
-    }
+    table = both_imus_lost()
     sc = replace(scenario_from_mapping("both_lost", table), duration_s=19.5)
     py = simulate(EstimationMPC(design), make_plant(design.model, s, design.Ts), sc, s)
     assert (py.sensor_failures, py.imu_isolations) == (1, 0)
@@ -196,26 +186,12 @@ def _garbage_blocks(ratio: int, n: int, seed: int, double: bool) -> np.ndarray:
     clean = np.stack([0.01 * np.sin(w * t), 0.01 * w * np.cos(w * t)], axis=1)  # a roll and its rate
     noise = rng.standard_normal((n * ratio, 4)) * np.array([SIGMA, gyro, SIGMA, gyro])
     y = np.concatenate([clean, clean], axis=1) + noise
-    specials = [math.nan, math.inf, -math.inf, 1e30, -1e30, 1e-40, 3.0, -0.0]
     for _ in range(n // EVERY):
         a = int(rng.integers(0, n * ratio - 30))
         cols = [int(rng.integers(0, 4))] if rng.random() < 0.8 else [0, 1, 2, 3]
         kind = int(rng.integers(0, 4))
-        for col in cols:
-            if kind == 0:  # a special value for a while
-                y[a : a + int(rng.integers(1, 30)), col] = specials[int(rng.integers(0, len(specials)))]
-            elif kind == 1:  # stuck
-                y[a : a + int(rng.integers(5, 40)), col] = y[a, col]
-            elif kind == 2:  # random bit patterns
-                fmt, width = ("<d", 64) if double else ("<f", 32)
-                for i in range(a, a + 5):
-                    bits = int(rng.integers(0, 2**width, dtype=np.uint64))
-                    y[i, col] = struct.unpack(fmt, bits.to_bytes(width // 8, "little"))[0]
-            # kind 3: clean
-    if not double:
-        with np.errstate(over="ignore", invalid="ignore"):
-            y = y.astype(np.float32).astype(float)  # what the float C receives
-    return y.reshape(n, ratio, 4)
+        corrupt(y, a, cols, kind, rng, double=double, special_max=30, stuck_max=40)
+    return as_received(y, double).reshape(n, ratio, 4)
 
 
 @pytest.mark.parametrize("double", [False, True], ids=["float32", "double"])

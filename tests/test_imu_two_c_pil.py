@@ -11,25 +11,23 @@ the stack) and links no allocator.
 from __future__ import annotations
 
 import math
-import shutil
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
+from imu_helpers import pil_setup
 
 from cwstab.config import Settings
 from cwstab.config.sensors import ImuSettings, SensorSettings
 from cwstab.controllers.mpc import EstimationMPC
 from cwstab.controllers.mpc.qp_daqp import DaqpQP
 from cwstab.controllers.registry import c_variants
-from cwstab.design.bundle import EstimationMPCDesign, design_estimation_mpc
-from cwstab.export.c_build import find_daqp_sources
-from cwstab.export.firmware import APT_PACKAGES, build_firmware
-from cwstab.model import RollModel
+from cwstab.design.bundle import EstimationMPCDesign
+from cwstab.export.firmware import build_firmware
 from cwstab.simulate.closed_loop import make_plant, simulate
 from cwstab.simulate.scenarios import known_scenarios
-from cwstab.verify.pil import QEMU, build_pil_image, export_design, run_pil
+from cwstab.verify.pil import build_pil_image, run_pil
 
 pytestmark = [pytest.mark.slow, pytest.mark.c, pytest.mark.pil]  # cross-compiles and runs QEMU
 
@@ -48,16 +46,10 @@ def two_imus() -> Settings:
 
 @pytest.fixture(scope="module")
 def setup(tmp_path_factory: pytest.TempPathFactory) -> tuple[EstimationMPCDesign, Path, Path]:
-    missing = [t for t in (QEMU, "arm-none-eabi-gcc") if shutil.which(t) is None]
-    if missing:
-        pytest.fail(f"{', '.join(missing)} not found: `apt-get install qemu-system-arm {' '.join(APT_PACKAGES)}`")
-    csrc = find_daqp_sources()
-    if csrc is None:
-        pytest.fail("DAQP C sources missing: run `make daqp` (or set CWSTAB_DAQP_SRC)")
-    design = design_estimation_mpc(RollModel.nominal(), two_imus())
+    design, out, csrc = pil_setup(two_imus(), tmp_path_factory, "two-imu-pil")
     assert design.sensing is not None
     assert design.sensing.isolation is not None
-    return design, export_design(design, tmp_path_factory.mktemp("two-imu-pil")), csrc
+    return design, out, csrc
 
 
 def test_pil_isolates_and_readmits_as_python(setup: tuple[EstimationMPCDesign, Path, Path]) -> None:
