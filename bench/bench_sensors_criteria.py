@@ -12,6 +12,11 @@ causal limit of the set "angle + rate @ IMU rate" at the default's chatter (:dat
   1.05 × the limit instead (met / not met);
 * ``not met`` — otherwise (naming which of the two is not met).
 
+and the joint verdict: each limit is its own scenario's best controller, not jointly reachable by one, so the
+column "joint verdict" judges against :data:`JOINT_R`, the least r with ONE linear controller within r × every
+limit (``bench/sensors_joint_limit.py``): "met at 1.15×", or, when r* > 1.15, "out of reach jointly: judged at
+1.05 × r* × limit = X s: met / not met".
+
 Then the torque chatter (std of the command over the last 15 s of the 15 lb step) against the default's, and the
 tuning grid (J, K, B ±10 %, Td ±1 sample): unstable plants, gain and delay margins. ``--quick``: the 15 lb step
 and the grid only (a few seconds; what tests/test_sensors_criteria.py checks). ``--seeds N``: the settles over
@@ -52,6 +57,11 @@ LIMITS: dict[str, tuple[float, float]] = {
 }
 """Per scenario: the causal limit (s) of "angle @ control rate" and of "angle + rate @ IMU rate" at chatter
 22.6 N·m (the default's), κ = 3, 200 / 20 taps: ``python bench/sensors_limits.py SCENARIO`` (docs/limit.md)."""
+JOINT_R = 1.394
+JOINT_OF = "cosine_gust + step_15lb, a lower bound of all six's"
+"""The joint causal limit r* of "angle + rate @ IMU rate": the least r such that ONE linear controller (the same
+chatter, κ, taps, band and τmax bound as :data:`LIMITS`) settles every one of :data:`JOINT_OF` within r × its own
+limit (``python bench/sensors_joint_limit.py --scenarios all``, docs/limit.md "Joint limit")."""
 
 
 def daqp(settings: Settings) -> Settings:
@@ -97,6 +107,20 @@ def verdict(settle: float, target: float, limit: float | None) -> str:
     return f"not met (target {'met' if t_ok else 'not met'}; 1.15× limit {'met' if l_ok else 'not met'})"
 
 
+def joint_verdict(settle: float, limit: float | None, r_star: float = JOINT_R) -> str:
+    """The criterion judged against the joint limit: 1.15× of the scenario's own limit, or — when no one linear
+    controller reaches 1.15× on all the scenarios together (r* > 1.15) — 1.05 × r* × its limit instead."""
+    if limit is None:
+        return "—"
+    if settle <= LIMIT_FACTOR * limit + 1e-9:
+        return "met at 1.15×"
+    if not r_star > LIMIT_FACTOR:
+        return f"not met at 1.15× (jointly reachable: r* = {r_star:.2f})"
+    x = OUT_OF_REACH_FACTOR * r_star * limit
+    ok = settle <= x + 1e-9
+    return f"out of reach jointly: judged at 1.05 × r* × limit = {x:.2f} s: {'met' if ok else 'not met'}"
+
+
 def main(quick: bool, path: Path = CONFIG) -> int:
     """Print the table (module docstring)."""
     t0 = time.perf_counter()
@@ -105,9 +129,9 @@ def main(quick: bool, path: Path = CONFIG) -> int:
     print(f"chosen design: {path.name}; constrained MPC, DAQP, nominal wing")
     print(
         "| scenario | default s (its limit: angle @ 10 Hz) | chosen s | target s | limit s (angle + rate @ 100 Hz) | "
-        "chosen / limit | verdict |"
+        f"chosen / limit | verdict | joint verdict (r* = {JOINT_R:.2f}, {JOINT_OF}) |"
     )
-    print("|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|")
     chatter = {}
     for sc in names:
         t_d, _, ch_d = run(base, sc)
@@ -120,7 +144,7 @@ def main(quick: bool, path: Path = CONFIG) -> int:
         ratio = f"{t_c / lim:.2f}" if lim_v else "—"
         print(
             f"| {sc} | {t_d:.1f} ({lim0:.1f}) | {t_c:.1f} | {target:.2f} | {lim:.1f} | {ratio} | "
-            f"{verdict(t_c, target, lim_v)} |",
+            f"{verdict(t_c, target, lim_v)} | {joint_verdict(t_c, lim_v)} |",
             flush=True,
         )
     print(

@@ -146,6 +146,49 @@ def joint_bisect(
     return hi, best
 
 
+def target_given(
+    setup: JointSetup, r_hold: float, hi_s: float, report: Callable[[float, bool, float], None] | None = None
+) -> tuple[float, CausalProblem, FloatArray | None]:
+    """The target's least settle (s; inf: none up to ``hi_s``) with every other scenario held at r_hold × its
+    limit: one problem, bisection on the target's offset between its own limit (less a sample) and ``hi_s``."""
+    target, t_lim = setup.items[0]
+    bounds = [(sc, r_hold * lim) for sc, lim in setup.items[1:]]
+    spec = plant_settling(setup.model, setup.settings)
+    pb = CausalProblem(
+        setup.model,
+        setup.settings,
+        target,
+        setup.cap_Nm,
+        bounds,
+        setup.n_taps,
+        setup.noise_margin,
+        PEAK_FACTOR,
+        spec,
+        setup.channels,
+        setup.n_fast,
+    )
+
+    def run(k: int) -> FloatArray | None:
+        t0 = time.perf_counter()
+        v = pb.feasible(k)
+        if report is not None:
+            report(k * pb.Ts, v is not None, time.perf_counter() - t0)
+        return v
+
+    lo, hi = samples(t_lim, pb.Ts) - 1, min(samples(hi_s, pb.Ts), pb.max_offset)
+    best = run(hi)
+    if best is None:
+        return math.inf, pb, None
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        v = run(mid)
+        if v is None:
+            lo = mid
+        else:
+            hi, best = mid, v
+    return hi * pb.Ts, pb, best
+
+
 def lifted_taps(pb: CausalProblem, v: FloatArray) -> FloatArray:
     """The Q's taps per lifted channel, ``(channels, n_taps)``, N·m per rad or per rad/s."""
     q = v * pb.qs
@@ -217,6 +260,7 @@ def main() -> None:
     ap.add_argument("--hi", type=float, default=1.6)
     ap.add_argument("--lo", type=float, default=None, help="an r known infeasible (e.g. a subset's last infeasible)")
     ap.add_argument("--at", type=float, default=None, help="one SOCP at this r only")
+    ap.add_argument("--hold", type=float, default=None, help="others held at HOLD × limit: the target's settle")
     ap.add_argument("--replay", action="store_true")
     ap.add_argument("--out", type=Path, default=None)
     a = ap.parse_args()
@@ -237,6 +281,16 @@ def main() -> None:
             with a.out.open("a") as f:
                 f.write(line + "\n")
 
+    if a.hold is not None:
+
+        def said(t: float, ok: bool, sec: float) -> None:
+            print(f"{label},hold {a.hold:g},target settle {t:.1f} s,{ok},{sec:.0f}", flush=True)
+
+        t_s, pb, v = target_given(setup, a.hold, a.hi * items[0][1], said)
+        print(f"{items[0][0].name} with the others at {a.hold:g}× their limits: {t_s:.1f} s = {t_s / items[0][1]:.2f}×")
+        if v is not None:
+            print("SOCP settles (target first): " + " ".join(f"{x:.1f}" for x in socp_settles(pb, v)))
+        return
     print("scenarios,cap_Nm,kappa,fast_taps,r,feasible,seconds,socp_settles_s (target first)", flush=True)
     if a.at is not None:
         step = solve_at(setup, a.at)
