@@ -57,8 +57,8 @@ LIMITS: dict[str, tuple[float, float]] = {
 }
 """Per scenario: the causal limit (s) of "angle @ control rate" and of "angle + rate @ IMU rate" at chatter
 22.6 N·m (the default's), κ = 3, 200 / 20 taps: ``python bench/sensors_limits.py SCENARIO`` (docs/limit.md)."""
-JOINT_R = 1.394
-JOINT_OF = "cosine_gust + step_15lb, a lower bound of all six's"
+JOINT_R = 1.45
+JOINT_OF = "all six"
 """The joint causal limit r* of "angle + rate @ IMU rate": the least r such that ONE linear controller (the same
 chatter, κ, taps, band and τmax bound as :data:`LIMITS`) settles every one of :data:`JOINT_OF` within r × its own
 limit (``python bench/sensors_joint_limit.py --scenarios all``, docs/limit.md "Joint limit")."""

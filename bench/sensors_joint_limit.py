@@ -213,9 +213,13 @@ def socp_settles(pb: CausalProblem, v: FloatArray) -> list[float]:
     return out
 
 
-def replay(setup: JointSetup, pb: CausalProblem, v: FloatArray, seeds: int = 3) -> list[float]:
-    """Worst settle (s, metrics.py) over noise seeds 0…seeds−1 of the Q run with noise, per scenario
-    (bench/bench_causal_sensors.py's replay: each lifted channel its own white noise, the command clipped)."""
+def replay(
+    setup: JointSetup, pb: CausalProblem, v: FloatArray, seeds: int = 3, clip: bool = True
+) -> list[tuple[float, float, float, float]]:
+    """Per scenario: the worst settle (s, metrics.py) over noise seeds 0…seeds−1 of the Q run with noise
+    (bench/bench_causal_sensors.py's replay: each lifted channel its own white noise, the command clipped to
+    ±τmax unless ``clip`` is False), the noise-free command's peak |u|/τmax, the largest fraction of samples
+    clipped in a noisy run and the noise-free run's settle (s, metrics.py: the band of its own peak)."""
     model, settings = setup.model, setup.settings
     Ts, arm, tmax = settings.mpc.Ts, settings.wing.arm_m, settings.wing.tau_max_Nm
     spec = plant_settling(model, settings)
@@ -235,17 +239,22 @@ def replay(setup: JointSetup, pb: CausalProblem, v: FloatArray, seeds: int = 3) 
         dc = [
             d if (k == "angle" and o == 0.0) else channel_samples(sampler, settings, k, o, sc, n) for k, o, _ in chans
         ]
-        worst = 0.0
+        u0 = sum(np.convolve(qc, dcc)[:n] for qc, dcc in zip(q, dc, strict=True))
+        worst = clipped = 0.0
         for seed in range(seeds):
             rng = np.random.default_rng(seed)
             u = np.zeros(n)
             for qc, dcc, (_, _, sig) in zip(q, dc, chans, strict=True):
                 u += np.convolve(qc, dcc + sig * rng.standard_normal(n))[:n]
-            u = np.clip(u, -tmax, tmax)
+            clipped = max(clipped, float(np.mean(np.abs(u) > tmax)))
+            if clip:
+                u = np.clip(u, -tmax, tmax)
             tip = arm * (d + np.convolve(h, u)[:n])
             times, _ = settling_times(t, tip, sc.edges(), sig0 * arm, spec)
             worst = max(worst, max(times))
-        out.append(worst)
+        tip0 = arm * (d + np.convolve(h, np.clip(u0, -tmax, tmax))[:n])
+        mean = max(settling_times(t, tip0, sc.edges(), sig0 * arm, spec)[0])
+        out.append((worst, float(np.max(np.abs(u0))) / tmax, clipped, mean))
     return out
 
 
@@ -263,6 +272,7 @@ def main() -> None:
     ap.add_argument("--hold", type=float, default=None, help="others held at HOLD × limit: the target's settle")
     ap.add_argument("--replay", action="store_true")
     ap.add_argument("--out", type=Path, default=None)
+    ap.add_argument("--save", type=Path, default=None, help="the Q found (scaled taps, .npy)")
     a = ap.parse_args()
     names = list(ALL) if a.scenarios == "all" else a.scenarios.split(",")
     settings, model = Settings(), RollModel.nominal()
@@ -302,12 +312,22 @@ def main() -> None:
     print(f"r* = {r_star:.3f} ({label})")
     if best is None or best.v is None:
         return
+    if a.save is not None:
+        np.save(a.save, best.v)
     settles = socp_settles(best.problem, best.v)
-    reps = replay(setup, best.problem, best.v) if a.replay else [math.nan] * len(items)
-    print("| scenario | own limit s | r*·limit s | the Q's SOCP settle s | its noisy replay (seeds 0-2, worst) s |")
-    print("|---|---|---|---|---|")
-    for (sc, lim), st, rp in zip(items, settles, reps, strict=True):
-        print(f"| {sc.name} | {lim:.1f} | {r_star * lim:.2f} | {st:.1f} | {rp:.1f} |")
+    nan = (math.nan, math.nan, math.nan, math.nan)
+    reps = replay(setup, best.problem, best.v) if a.replay else [nan] * len(items)
+    free = replay(setup, best.problem, best.v, clip=False) if a.replay else [nan] * len(items)
+    print(
+        "| scenario | own limit s | r*·limit s | the Q's SOCP settle s | noisy replay (seeds 0-2, worst) s | "
+        "unclipped s | noise-free peak |u|/τmax | samples clipped | noise-free, metrics.py's band s |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|")
+    for (sc, lim), st, rp, fr in zip(items, settles, reps, free, strict=True):
+        print(
+            f"| {sc.name} | {lim:.1f} | {r_star * lim:.2f} | {st:.1f} | {rp[0]:.1f} | {fr[0]:.1f} | {rp[1]:.3f} | "
+            f"{100 * rp[2]:.1f} % | {rp[3]:.1f} |"
+        )
     print(f"chatter {best.problem.chatter(best.v * best.problem.qs):.1f} N·m")
 
 
