@@ -14,7 +14,11 @@ r·limit_i (its bands from there on). Feasibility is monotone in r. The sensor s
 the limits :data:`bench_sensors_criteria.LIMITS` (measured at the default MPC's chatter 22.6 N·m, κ = 3,
 200 / 20 taps). One line per SOCP: r, feasible, seconds; then r* and each scenario's settle of the Q found
 (its SOCP settle: the first sample from which |mean tip| + κ·tip noise RMS stays in the band). ``--replay``:
-that Q run with noise (seeds 0–2, the command clipped to ±τmax) as ``bench/bench_causal_sensors.py`` does.
+that Q run with noise (seeds 0–2, the command clipped to ±τmax) as ``bench/bench_causal_sensors.py`` does, with
+diagnostics (the same unclipped, the share of clipped samples, the noise-free run's metrics.py settle).
+``--at R``: one SOCP at r = R. ``--lo R``: an r known infeasible (a subset's: fewer constraints, never a larger r*).
+``--hold R``: not uniform — every other scenario held at R × its limit, the target's least settle (bisection on
+its offset in one problem). ``--save FILE``: the Q found (scaled taps, numpy .npy).
 """
 
 from __future__ import annotations
