@@ -79,13 +79,11 @@ def samples(t_s: float, Ts: float) -> int:
     return math.ceil(t_s / Ts - 1e-9)
 
 
-def solve_at(setup: JointSetup, r: float) -> JointStep:
-    """The joint SOCP at ``r``: the target within r·limit, every other scenario bounded at r·limit_i."""
-    t0 = time.perf_counter()
-    target, t_lim = setup.items[0]
+def joint_problem(setup: JointSetup, r: float) -> CausalProblem:
+    """The SOCP of the target with every other scenario bounded at ``r`` × its own limit (built once per r)."""
+    target = setup.items[0][0]
     bounds = [(sc, r * lim) for sc, lim in setup.items[1:]]
-    spec = plant_settling(setup.model, setup.settings)
-    pb = CausalProblem(
+    return CausalProblem(
         setup.model,
         setup.settings,
         target,
@@ -94,10 +92,17 @@ def solve_at(setup: JointSetup, r: float) -> JointStep:
         setup.n_taps,
         setup.noise_margin,
         PEAK_FACTOR,
-        spec,
+        plant_settling(setup.model, setup.settings),
         setup.channels,
         setup.n_fast,
     )
+
+
+def solve_at(setup: JointSetup, r: float) -> JointStep:
+    """The joint SOCP at ``r``: the target within r·limit, every other scenario bounded at r·limit_i."""
+    t0 = time.perf_counter()
+    t_lim = setup.items[0][1]
+    pb = joint_problem(setup, r)
     offset = min(samples(r * t_lim, pb.Ts), pb.max_offset)
     v = pb.feasible(offset)
     return JointStep(r, v is not None, time.perf_counter() - t0, pb, v)
@@ -155,22 +160,8 @@ def target_given(
 ) -> tuple[float, CausalProblem, FloatArray | None]:
     """The target's least settle (s; inf: none up to ``hi_s``) with every other scenario held at r_hold × its
     limit: one problem, bisection on the target's offset between its own limit (less a sample) and ``hi_s``."""
-    target, t_lim = setup.items[0]
-    bounds = [(sc, r_hold * lim) for sc, lim in setup.items[1:]]
-    spec = plant_settling(setup.model, setup.settings)
-    pb = CausalProblem(
-        setup.model,
-        setup.settings,
-        target,
-        setup.cap_Nm,
-        bounds,
-        setup.n_taps,
-        setup.noise_margin,
-        PEAK_FACTOR,
-        spec,
-        setup.channels,
-        setup.n_fast,
-    )
+    t_lim = setup.items[0][1]
+    pb = joint_problem(setup, r_hold)
 
     def run(k: int) -> FloatArray | None:
         t0 = time.perf_counter()
