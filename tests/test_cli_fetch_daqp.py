@@ -12,7 +12,7 @@ import pytest
 
 from cwstab.cli import main
 from cwstab.errors import ExportError
-from cwstab.export import c_build
+from cwstab.export import c_build, daqp_sources
 
 
 def test_an_existing_unpack_is_kept_and_named(
@@ -56,7 +56,7 @@ def test_the_pinned_url_is_the_pinned_version() -> None:
 def test_a_tarball_of_the_pinned_hash_is_unpacked(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     # the pin set to a tarball built here: the real download, check and unpack, without the network
     tarball = _sdist(tmp_path)
-    monkeypatch.setattr(c_build, "DAQP_SDIST_SHA256", hashlib.sha256(tarball.read_bytes()).hexdigest())
+    monkeypatch.setattr(daqp_sources, "DAQP_SDIST_SHA256", hashlib.sha256(tarball.read_bytes()).hexdigest())
     dest = tmp_path / "out" / "daqp-src"
     dest.mkdir(parents=True)
     (dest / "stale.txt").write_text("an incomplete earlier unpack\n")
@@ -79,7 +79,7 @@ def test_a_different_tarball_is_refused_and_nothing_written(tmp_path: Path) -> N
 
 def test_no_sources_inside_is_refused(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     tarball = _sdist(tmp_path, with_api=False)
-    monkeypatch.setattr(c_build, "DAQP_SDIST_SHA256", hashlib.sha256(tarball.read_bytes()).hexdigest())
+    monkeypatch.setattr(daqp_sources, "DAQP_SDIST_SHA256", hashlib.sha256(tarball.read_bytes()).hexdigest())
     dest = tmp_path / "out" / "daqp-src"
     with pytest.raises(ExportError, match=r"no csrc/include/api\.h inside"):
         c_build.fetch_daqp_sources(dest, url=tarball.as_uri())

@@ -87,7 +87,8 @@ def test_floor_table_names_the_tree_and_floors() -> None:
     assert {n.rstrip("/"): f for n, f in floors.items()} == {n: f for n, f in FLOORS.items() if n != "cwstab"}
     for pkg, named in subs.items():
         assert named <= _children(pkg), f"docs/architecture.md: {pkg} has no {sorted(named - _children(pkg))}"
-    assert subs["verify/"] == {"ctypes_controller.py", "qp_bound.py", "pil.py", "on_target.py", "isolation_view.py"}
+    verify = {"ctypes_controller.py", "qp_bound.py", "pil.py", "pil_link.py", "on_target.py", "isolation_view.py"}
+    assert subs["verify/"] == verify
 
 
 def test_readme_layout_names_the_tree() -> None:
