@@ -11,26 +11,18 @@ every run, the sweep's ``step_30lb`` groups) and compare to 1e-12 relative to ea
 from __future__ import annotations
 
 import fcntl
-import importlib.util
-import sys
 import tempfile
 from pathlib import Path
 from types import ModuleType
 
 import pytest
+from module_helpers import load_module
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def _snapshot() -> ModuleType:
-    path = ROOT / "tests" / "reference" / "behaviour_snapshot.py"
-    spec = importlib.util.spec_from_file_location("behaviour_snapshot", path)
-    assert spec is not None
-    assert spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules.setdefault("behaviour_snapshot", mod)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_module(ROOT / "tests" / "reference" / "behaviour_snapshot.py")
 
 
 @pytest.fixture(scope="session")

@@ -5,13 +5,12 @@ and the joint verdict of bench/bench_sensors_criteria.py."""
 
 from __future__ import annotations
 
-import importlib.util
 import math
-import sys
 from pathlib import Path
 from types import ModuleType
 
 import pytest
+from module_helpers import load_module
 
 from cwstab.config import Settings
 from cwstab.limit import causal_limit
@@ -31,13 +30,7 @@ STEP = scenario_from_mapping(
 
 def bench(name: str = "sensors_joint_limit") -> ModuleType:
     """bench/NAME.py as a module."""
-    spec = importlib.util.spec_from_file_location(name, ROOT / "bench" / f"{name}.py")
-    assert spec is not None
-    assert spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = mod
-    spec.loader.exec_module(mod)
-    return mod
+    return load_module(ROOT / "bench" / f"{name}.py")
 
 
 @pytest.mark.slow  # a dozen small SOCPs (7 s)

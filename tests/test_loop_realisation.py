@@ -4,15 +4,14 @@ from __future__ import annotations
 
 import ast
 import dataclasses
-import importlib.util
 import math
-import sys
 from pathlib import Path
 from types import ModuleType
 
 import control
 import numpy as np
 import pytest
+from module_helpers import load_module
 
 from cwstab.config import Settings
 from cwstab.controllers.context import BuildContext
@@ -28,14 +27,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def _snapshot() -> ModuleType:
-    path = ROOT / "tests" / "reference" / "loop_snapshot.py"
-    spec = importlib.util.spec_from_file_location("loop_snapshot", path)
-    assert spec is not None
-    assert spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules.setdefault("loop_snapshot", mod)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_module(ROOT / "tests" / "reference" / "loop_snapshot.py")
 
 
 @pytest.mark.slow

@@ -9,12 +9,12 @@ the gate bit for bit, ``pid_ff`` to 1e-12 of τmax (its observer's batched updat
 
 from __future__ import annotations
 
-import importlib.util
 import math
 from pathlib import Path
 from types import ModuleType
 
 import numpy as np
+from module_helpers import load_module
 
 from cwstab.controllers.batch_gate import BatchGate
 from cwstab.controllers.pid import BatchPID
@@ -26,12 +26,7 @@ TAU_MAX = 800.0
 
 
 def _snapshot() -> ModuleType:
-    spec = importlib.util.spec_from_file_location("pid_gate_snapshot", REFERENCE / "pid_gate_snapshot.py")
-    assert spec is not None
-    assert spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_module(REFERENCE / "pid_gate_snapshot.py")
 
 
 def _golden() -> dict[str, np.ndarray]:

@@ -8,14 +8,13 @@ after a declared failure, scalar and batched).
 
 from __future__ import annotations
 
-import importlib.util
 import math
-import sys
 from pathlib import Path
 from types import ModuleType
 
 import numpy as np
 import pytest
+from module_helpers import load_module
 
 from cwstab.config import SafetySettings, Settings
 from cwstab.design.bundle import design_estimation_mpc
@@ -28,13 +27,7 @@ Q_LOG = math.radians(0.01)  # the bundled logs' roll_deg resolution
 
 
 def _bench() -> ModuleType:
-    spec = importlib.util.spec_from_file_location("bench_recovery", ROOT / "bench" / "bench_recovery.py")
-    assert spec is not None
-    assert spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules.setdefault("bench_recovery", mod)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_module(ROOT / "bench" / "bench_recovery.py")
 
 
 def test_default_run_length_from_the_default_noise() -> None:

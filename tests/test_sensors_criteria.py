@@ -6,11 +6,11 @@ at no more torque chatter — through the functions of ``bench/bench_sensors_cri
 
 from __future__ import annotations
 
-import importlib.util
 import math
-import sys
 from pathlib import Path
 from types import ModuleType
+
+from module_helpers import load_module
 
 from cwstab.config import load_settings
 
@@ -20,15 +20,7 @@ CONFIG = ROOT / "examples" / "gyro_100hz.toml"
 
 def bench() -> ModuleType:
     """bench/bench_sensors_criteria.py as a module."""
-    spec = importlib.util.spec_from_file_location(
-        "bench_sensors_criteria", ROOT / "bench" / "bench_sensors_criteria.py"
-    )
-    assert spec is not None
-    assert spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = mod
-    spec.loader.exec_module(mod)
-    return mod
+    return load_module(ROOT / "bench" / "bench_sensors_criteria.py")
 
 
 def test_the_documented_design_is_the_imu_estimator_on_angle_and_gyro_at_100_hz() -> None:
